@@ -1,0 +1,3 @@
+from motionstereo.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,75 @@
+"""The ``motionstereo`` command line: a thin dispatcher over the stage modules.
+
+Each sub-command lives in the module of its stage, which exposes ``add_arguments(parser)`` and
+``run(args) -> int``. Modules are imported only when their command runs, so start-up stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from motionstereo import __version__
+from motionstereo.errors import InputError
+
+#: sub-command -> (module implementing it, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "synth": ("motionstereo.synth.cli", "render a synthetic conveyor clip with exact ground truth"),
+    "match": ("motionstereo.stereo.cli", "dense disparity for one rectified stereo pair"),
+    "calibrate-camera": ("motionstereo.camera.cli_camera", "camera intrinsics from a board"),
+    "calibrate-belt": ("motionstereo.belt.cli", "belt homography, scale and distance"),
+    "calibrate-rig": ("motionstereo.camera.cli_rig", "binocular rig calibration"),
+    "belt-motion": ("motionstereo.motion.cli", "belt travel per frame, timing recovery"),
+    "run": ("motionstereo.pipeline_cli", "motion-stereo reconstruction of a clip"),
+    "run-binocular": ("motionstereo.pipeline_cli_binocular", "binocular reconstruction"),
+    "evaluate": ("motionstereo.evaluate.cli", "score a reconstruction against ground truth"),
+}
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Build the argument parser; with ``only`` just that sub-command's module is imported."""
+    parser = argparse.ArgumentParser(prog="motionstereo", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"motionstereo {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        cmd = sub.add_parser(name, help=help_text, description=help_text)
+        if only is None or name == only:
+            module = _load(module_name)
+            if module is not None:
+                module.add_arguments(cmd)
+                cmd.set_defaults(_module=module)
+    return parser
+
+
+def _load(module_name: str):  # noqa: ANN202 - returns a module or None
+    try:
+        return importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        if exc.name and module_name.startswith(exc.name):
+            return None
+        raise
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    only = next((a for a in argv if a in COMMANDS), None)
+    parser = build_parser(only)
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    module = getattr(args, "_module", None)
+    if module is None:
+        print(f"motionstereo {args.command}: not available in this build", file=sys.stderr)
+        return 2
+    try:
+        return int(module.run(args) or 0)
+    except InputError as exc:
+        print(f"motionstereo {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
