@@ -53,7 +53,8 @@ def load_camera(path: str | Path) -> CameraModel:
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except cv2.error as exc:
-        raise InputError(f"not a readable OpenCV FileStorage file ({exc.msg.strip()})", path) from exc
+        message = f"not a readable OpenCV FileStorage file ({exc.msg.strip()})"
+        raise InputError(message, path) from exc
     if not fs.isOpened():
         raise InputError("not a readable OpenCV FileStorage file", path)
     try:

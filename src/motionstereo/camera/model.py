@@ -196,7 +196,8 @@ class CameraModel:
             if np.all(np.abs(f) < tol):
                 break
         ok = (theta >= 0) & (theta < np.pi / 2)
-        scale = np.where(theta_d > 1e-12, np.tan(np.where(ok, theta, 0)) / np.maximum(theta_d, 1e-300), 1.0)
+        ratio = np.tan(np.where(ok, theta, 0)) / np.maximum(theta_d, 1e-300)
+        scale = np.where(theta_d > 1e-12, ratio, 1.0)
         out = target * scale[:, None]
         out[~ok] = np.nan
         return out
