@@ -1,0 +1,272 @@
+"""Belt travel from SIFT keypoints matched with FLANN (the published method).
+
+Keypoints are detected on belt pixels only (foreground grown by a margin, ROI only), matched
+between two aligned frames with FLANN and Lowe's ratio test, then the displacement histogram's
+mode is found and refined to sub-pixel: the matches around the mode are iterated to those within
+``inlier_sigmas`` standard deviations of their mean, and the mean of those is the travel. Its
+standard error is the uncertainty.
+
+The reference used FLANN's hierarchical k-means tree (``algorithm=2``); a randomised KD-tree
+forest (``algorithm=1``) is the usual choice for float SIFT descriptors. Both are available
+(``index="kmeans"`` / ``"kdtree"``); on 640x360 belt textures they find the same inliers and the
+KD-tree builds faster (see ``tests/motion/test_keypoints.py`` for the measured comparison).
+
+Example::
+
+    est = KeypointTravelEstimator()
+    f0 = est.features(frame0, foreground=mask0)
+    f1 = est.features(frame1, foreground=mask1)
+    travel = est.estimate(f0, f1)          # TravelEstimate, travel_px along +u
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixels
+
+SOURCE = "keypoints"
+
+_FLANN_KDTREE = 1
+_FLANN_KMEANS = 2
+
+
+@dataclass(frozen=True)
+class Features:
+    """SIFT features of one aligned frame.
+
+    Attributes:
+        points_px: ``(N, 2)`` float32 keypoint positions ``(u, v)``.
+        descriptors: ``(N, 128)`` float32 SIFT descriptors (``(0, 128)`` when none).
+        shape: ``(H, W)`` of the frame.
+    """
+
+    points_px: np.ndarray
+    descriptors: np.ndarray
+    shape: tuple[int, int]
+
+    def __len__(self) -> int:
+        return int(self.points_px.shape[0])
+
+
+class KeypointTravelEstimator:
+    """SIFT + FLANN belt-travel estimator; detection is split from matching so a stream detects
+    each frame once.
+
+    Args:
+        index: FLANN index, ``"kmeans"`` (hierarchical k-means tree, the reference) or
+            ``"kdtree"`` (randomised KD-trees).
+        checks: FLANN search checks (leaves visited); more is slower and more exact.
+        ratio: Lowe's ratio-test threshold.
+        n_features: SIFT feature cap (0 = unlimited).
+        contrast_threshold: SIFT contrast threshold (lower finds more on faint belts).
+        mask_margin_px: foreground is grown by this many pixels before detection.
+        max_dv_px: matches whose v-displacement differs from the mode's by more are dropped.
+        travel_range_px: ``(min, max)`` plausible travel along +u, px.
+        bin_px: width of the displacement-histogram bins, px.
+        inlier_sigmas: inliers are the matches within this many standard deviations of their
+            mean (iterated from the histogram mode); the reference used one.
+        min_inliers: fewer inliers than this and the estimate is reported as failed.
+    """
+
+    def __init__(
+        self,
+        *,
+        index: str = "kdtree",
+        checks: int = 64,
+        ratio: float = 0.75,
+        n_features: int = 4000,
+        contrast_threshold: float = 0.02,
+        mask_margin_px: int = 6,
+        max_dv_px: float = 2.0,
+        travel_range_px: tuple[float, float] = (-1e9, 1e9),
+        bin_px: float = 0.5,
+        inlier_sigmas: float = 1.0,
+        min_inliers: int = 12,
+    ) -> None:
+        if index == "kmeans":
+            index_params = {
+                "algorithm": _FLANN_KMEANS,
+                "branching": 32,
+                "iterations": 11,
+                "cb_index": 0.2,
+            }
+        elif index == "kdtree":
+            index_params = {"algorithm": _FLANN_KDTREE, "trees": 4}
+        else:
+            raise ValueError(f"index must be 'kmeans' or 'kdtree', got {index!r}")
+        self.index = index
+        self._matcher = cv2.FlannBasedMatcher(index_params, {"checks": int(checks)})
+        self._sift = cv2.SIFT_create(
+            nfeatures=int(n_features), contrastThreshold=float(contrast_threshold)
+        )
+        self.ratio = float(ratio)
+        self.mask_margin_px = int(mask_margin_px)
+        self.max_dv_px = float(max_dv_px)
+        self.travel_range_px = (float(travel_range_px[0]), float(travel_range_px[1]))
+        self.bin_px = float(bin_px)
+        self.inlier_sigmas = float(inlier_sigmas)
+        self.min_inliers = int(min_inliers)
+
+    # ------------------------------------------------------------------ detection
+    def features(
+        self,
+        frame: np.ndarray,
+        *,
+        foreground: np.ndarray | None = None,
+        roi: Roi | None = None,
+    ) -> Features:
+        """Detect SIFT features on the belt pixels of one aligned frame.
+
+        Args:
+            frame: ``(H, W)`` or ``(H, W, 3)`` aligned image.
+            foreground: optional ``(H, W)`` map, non-zero on objects (excluded).
+            roi: optional ``(x0, y0, w, h)`` measurement region.
+
+        Returns:
+            The frame's :class:`Features`.
+        """
+        gray = as_gray(frame)
+        allowed = belt_pixels(
+            gray.shape, foreground=foreground, roi=roi, dilate_px=self.mask_margin_px
+        )
+        mask = allowed.astype(np.uint8) * 255
+        if not allowed.any():
+            return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
+                            gray.shape)
+        kps, desc = self._sift.detectAndCompute(gray, mask)
+        if desc is None or len(kps) == 0:
+            return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
+                            gray.shape)
+        pts = np.array([k.pt for k in kps], dtype=np.float32).reshape(-1, 2)
+        return Features(pts, np.asarray(desc, dtype=np.float32), gray.shape)
+
+    # ------------------------------------------------------------------ matching
+    def displacements(self, prev: Features, curr: Features) -> np.ndarray:
+        """Ratio-test matches from ``prev`` to ``curr`` as ``(M, 2)`` displacements (du, dv)."""
+        if len(prev) < 2 or len(curr) < 2:
+            return np.zeros((0, 2), np.float64)
+        knn = self._matcher.knnMatch(prev.descriptors, curr.descriptors, k=2)
+        q, t = [], []
+        for pair in knn:
+            if len(pair) == 2 and pair[0].distance < self.ratio * pair[1].distance:
+                q.append(pair[0].queryIdx)
+                t.append(pair[0].trainIdx)
+        if not q:
+            return np.zeros((0, 2), np.float64)
+        d = curr.points_px[np.array(t)].astype(np.float64) - prev.points_px[np.array(q)]
+        lo, hi = self.travel_range_px
+        keep = (d[:, 0] >= lo) & (d[:, 0] <= hi)
+        return d[keep]
+
+    def estimate(self, prev: Features, curr: Features) -> TravelEstimate:
+        """Belt travel from ``prev`` to ``curr`` (see :func:`travel_from_displacements`)."""
+        if len(prev) < self.min_inliers or len(curr) < self.min_inliers:
+            return TravelEstimate.failed(
+                SOURCE, f"too few keypoints on the belt ({len(prev)}, {len(curr)})",
+                n_inliers=min(len(prev), len(curr)),
+            )
+        return travel_from_displacements(
+            self.displacements(prev, curr),
+            bin_px=self.bin_px,
+            max_dv_px=self.max_dv_px,
+            inlier_sigmas=self.inlier_sigmas,
+            min_inliers=self.min_inliers,
+        )
+
+    def estimate_frames(
+        self,
+        prev: np.ndarray,
+        curr: np.ndarray,
+        *,
+        foreground_prev: np.ndarray | None = None,
+        foreground_curr: np.ndarray | None = None,
+        roi: Roi | None = None,
+    ) -> TravelEstimate:
+        """Convenience: detect on both frames and estimate the travel between them."""
+        return self.estimate(
+            self.features(prev, foreground=foreground_prev, roi=roi),
+            self.features(curr, foreground=foreground_curr, roi=roi),
+        )
+
+
+def travel_from_displacements(
+    d: np.ndarray,
+    *,
+    bin_px: float = 0.5,
+    max_dv_px: float = 2.0,
+    inlier_sigmas: float = 1.0,
+    min_inliers: int = 12,
+    max_iterations: int = 20,
+    source: str = SOURCE,
+) -> TravelEstimate:
+    """The mode of a displacement set, refined to sub-pixel.
+
+    1. Histogram of du (``bin_px`` bins, smoothed [1, 2, 1]); its peak is the coarse mode.
+    2. Matches within two bins of the mode and within ``max_dv_px`` of their median dv are
+       candidates.
+    3. Robust spread of the candidates (1.4826 MAD, per axis); iterate: keep the candidates
+       within ``inlier_sigmas`` spreads of the centre, centre = their mean, until stable.
+    4. travel = mean du of the inliers; sigma = their standard error (std / sqrt(n)).
+
+    Args:
+        d: ``(M, 2)`` displacements ``(du, dv)`` in px.
+        bin_px: histogram bin width, px.
+        max_dv_px: tolerance on dv about the candidates' median, px.
+        inlier_sigmas: clip width in standard deviations.
+        min_inliers: minimum inliers for a usable estimate.
+        max_iterations: cap on the clipping iterations.
+        source: ``source`` of the returned estimate.
+
+    Returns:
+        A :class:`TravelEstimate`; ``ok=False`` with a reason when there is too little support.
+    """
+    d = np.asarray(d, dtype=np.float64).reshape(-1, 2)
+    d = d[np.all(np.isfinite(d), axis=1)]
+    if len(d) < min_inliers:
+        return TravelEstimate.failed(source, f"too few matches ({len(d)})", n_inliers=len(d))
+    du, dv = d[:, 0], d[:, 1]
+    lo = math.floor(du.min() / bin_px) - 2
+    hi = math.ceil(du.max() / bin_px) + 3
+    if hi - lo > 2_000_000:
+        return TravelEstimate.failed(source, "displacement range too wide", n_inliers=len(d))
+    hist, edges = np.histogram(du, bins=np.arange(lo, hi + 1) * bin_px)
+    smooth = np.convolve(hist, [1.0, 2.0, 1.0], mode="same")
+    k = int(np.argmax(smooth))
+    mode = 0.5 * (edges[k] + edges[k + 1])
+    cand = np.abs(du - mode) <= 2.0 * bin_px
+    if cand.sum() < min_inliers:
+        return TravelEstimate.failed(
+            source, f"no clear displacement mode ({int(cand.sum())} matches near it)",
+            n_inliers=int(cand.sum()),
+        )
+    dv0 = float(np.median(dv[cand]))
+    cand &= np.abs(dv - dv0) <= max_dv_px
+    if cand.sum() < min_inliers:
+        return TravelEstimate.failed(
+            source, f"too few matches agree in v ({int(cand.sum())})", n_inliers=int(cand.sum())
+        )
+    # robust spread of the candidates (fixed during the clipping, so a one-sigma clip does not
+    # shrink onto itself), then iterate the centre
+    mu = np.median(d[cand], axis=0)
+    scale = np.maximum(1.4826 * np.median(np.abs(d[cand] - mu), axis=0), 1e-3)
+    sel = cand.copy()
+    for _ in range(max_iterations):
+        new = cand & np.all(np.abs(d - mu) <= inlier_sigmas * scale, axis=1)
+        if new.sum() < 1:
+            break
+        mu_new = d[new].mean(axis=0)
+        done = np.array_equal(new, sel)
+        sel, mu = new, mu_new
+        if done:
+            break
+    n = int(sel.sum())
+    if n < min_inliers:
+        return TravelEstimate.failed(source, f"too few inliers ({n})", n_inliers=n)
+    # standard error of the (truncated) mean
+    sigma = max(float(np.std(du[sel])), 1e-3) / math.sqrt(n)
+    return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True)

@@ -1,0 +1,280 @@
+"""Dense belt-travel estimator: masked normalised cross-correlation along u, refined by direct
+(Gauss-Newton) image alignment on belt pixels.
+
+Independent of the keypoints (no features, every belt pixel votes), so it serves as the
+cross-check of :mod:`motionstereo.motion.keypoints` and as its fallback on faint textures.
+
+1. Coarse: masked NCC (Padfield, "Masked object registration in the Fourier domain", 2012) of
+   the two frames for every shift along u (rows are epipolar lines, so v is held at 0), each
+   frame's own belt mask honoured; FFTs run along rows and the sums over rows. The peak is
+   refined by a parabola.
+2. Fine: symmetric Gauss-Newton on ``curr(x + d/2) - prev(x - d/2) + c`` over pixels that are
+   belt in both frames (cubic-spline sampling, brightness offset ``c`` estimated too), giving
+   ``(du, dv)`` and the standard error from the residual.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from motionstereo.motion.estimate import Roi, TravelEstimate, as_float_gray, belt_pixels
+
+SOURCE = "phase"
+
+
+def masked_ncc_u(
+    prev: np.ndarray,
+    curr: np.ndarray,
+    valid_prev: np.ndarray,
+    valid_curr: np.ndarray,
+    *,
+    min_overlap: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Masked NCC of two frames for every integer shift along u (v shift 0).
+
+    Args:
+        prev: ``(H, W)`` float32 earlier frame.
+        curr: ``(H, W)`` float32 later frame.
+        valid_prev: ``(H, W)`` bool, usable pixels of ``prev``.
+        valid_curr: ``(H, W)`` bool, usable pixels of ``curr``.
+        min_overlap: shifts whose overlap is below this fraction of the smaller mask get NaN.
+
+    Returns:
+        ``(shifts_px, ncc)``: ``(2W-1,)`` int shifts (content at u in ``prev`` is at u + s in
+        ``curr``) and the NCC at each, NaN where undefined.
+    """
+    _h, w = prev.shape
+    n_fft = cv2.getOptimalDFTSize(2 * w)
+    mf = valid_prev.astype(np.float64)
+    mm = valid_curr.astype(np.float64)
+    f = np.where(valid_prev, prev, 0).astype(np.float64)
+    g = np.where(valid_curr, curr, 0).astype(np.float64)
+    # remove the mean to keep the sums well conditioned
+    f_mean = f.sum() / max(mf.sum(), 1.0)
+    g_mean = g.sum() / max(mm.sum(), 1.0)
+    f = (f - f_mean) * mf
+    g = (g - g_mean) * mm
+
+    def spec(a: np.ndarray) -> np.ndarray:
+        return np.fft.rfft(a, n=n_fft, axis=1)
+
+    def xcorr(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
+        # sum over rows of sum_u a(u) b(u + s), for s = -(w-1) .. (w-1)
+        c = np.fft.irfft((np.conj(fa) * fb).sum(axis=0), n=n_fft)
+        return np.concatenate([c[n_fft - (w - 1) :], c[:w]])
+
+    Fm, Mm = spec(mf), spec(mm)
+    Ff, Mg = spec(f), spec(g)
+    Ff2, Mg2 = spec(f * f), spec(g * g)
+    n = xcorr(Fm, Mm)
+    sf = xcorr(Ff, Mm)
+    sg = xcorr(Fm, Mg)
+    sff = xcorr(Ff2, Mm)
+    sgg = xcorr(Fm, Mg2)
+    sfg = xcorr(Ff, Mg)
+    shifts = np.arange(-(w - 1), w)
+    need = min_overlap * min(mf.sum(), mm.sum())
+    with np.errstate(invalid="ignore", divide="ignore"):
+        num = sfg - sf * sg / n
+        den = (sff - sf * sf / n) * (sgg - sg * sg / n)
+        ncc = num / np.sqrt(np.maximum(den, 0))
+    ncc[~(n > max(need, 16.0)) | ~(den > 0)] = np.nan
+    return shifts, ncc
+
+
+def refine_translation(
+    prev: np.ndarray,
+    curr: np.ndarray,
+    valid_prev: np.ndarray,
+    valid_curr: np.ndarray,
+    d0: tuple[float, float],
+    *,
+    iterations: int = 12,
+    stride: int = 1,
+    tol_px: float = 1e-4,
+    correlation_px: float = 2.0,
+) -> tuple[np.ndarray, np.ndarray, int, float]:
+    """Symmetric Gauss-Newton translation between two frames over common belt pixels.
+
+    Minimises ``sum (curr(x + d/2) - prev(x - d/2) + c)^2`` over ``(du, dv, c)``.
+
+    Args:
+        prev, curr: ``(H, W)`` float32 frames.
+        valid_prev, valid_curr: ``(H, W)`` bool usable pixels.
+        d0: starting ``(du, dv)``, px.
+        iterations: maximum Gauss-Newton steps.
+        stride: evaluate every ``stride``-th pixel in u and v (speed).
+        tol_px: stop when the step is below this.
+        correlation_px: residual correlation length used to inflate the formal standard error
+            (neighbouring residuals are not independent).
+
+    Returns:
+        ``(d, cov, n, rms)``: ``(2,)`` displacement, its ``(2, 2)`` covariance (px^2), the
+        number of pixels used and the residual RMS (grey levels).
+    """
+    h, w = prev.shape
+    prev64 = prev.astype(np.float64)
+    curr64 = curr.astype(np.float64)
+    vpf = valid_prev.astype(np.float32)
+    vcf = valid_curr.astype(np.float32)
+    border = np.zeros((h, w), dtype=bool)
+    border[3 : h - 3 : stride, 3 : w - 3 : stride] = True
+    d = np.array(d0, dtype=np.float64)
+    c = 0.0
+    cov = np.full((2, 2), np.inf)
+    n = 0
+    rms = math.nan
+    for _ in range(iterations):
+        hx, hy = d[0] / 2, d[1] / 2
+        # exact cubic-spline resampling (cv2.remap quantises positions to 1/32 px)
+        sp_img = ndimage.shift(prev64, (hy, hx), order=3, mode="nearest")
+        sc_img = ndimage.shift(curr64, (-hy, -hx), order=3, mode="nearest")
+        okp = ndimage.shift(vpf, (hy, hx), order=0, mode="constant", cval=0) > 0.5
+        okc = ndimage.shift(vcf, (-hy, -hx), order=0, mode="constant", cval=0) > 0.5
+        ok = border & okp & okc
+        ok[: math.ceil(abs(hy)) + 3] = False
+        ok[h - math.ceil(abs(hy)) - 3 :] = False
+        ok[:, : math.ceil(abs(hx)) + 3] = False
+        ok[:, w - math.ceil(abs(hx)) - 3 :] = False
+        n = int(ok.sum())
+        if n < 64:
+            return d, np.full((2, 2), np.inf), n, math.nan
+        gx = np.gradient(sp_img + sc_img, axis=1) * 0.5
+        gy = np.gradient(sp_img + sc_img, axis=0) * 0.5
+        sp, sc = sp_img[ok], sc_img[ok]
+        jx, jy = gx[ok], gy[ok]
+        r = (sc - sp).astype(np.float64) + c
+        J = np.stack([jx, jy, np.ones_like(jx)], axis=1).astype(np.float64)
+        A = J.T @ J
+        b = J.T @ r
+        try:
+            step = -np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:
+            return d, np.full((2, 2), np.inf), n, math.nan
+        d += step[:2]
+        c += step[2]
+        rms = float(np.sqrt(np.mean((r + J @ step) ** 2)))
+        s2 = float(np.sum((r + J @ step) ** 2)) / max(n - 3, 1)
+        inflate = max(1.0, (correlation_px / stride) ** 2)
+        try:
+            cov = np.linalg.inv(A)[:2, :2] * s2 * inflate
+        except np.linalg.LinAlgError:
+            cov = np.full((2, 2), np.inf)
+        if np.max(np.abs(step[:2])) < tol_px:
+            break
+    return d, cov, n, rms
+
+
+class PhaseTravelEstimator:
+    """Masked NCC + direct-alignment belt-travel estimator.
+
+    Args:
+        mask_margin_px: foreground is grown by this many pixels.
+        travel_range_px: ``(min, max)`` plausible travel along +u, px (limits the NCC search).
+        min_ncc: an NCC peak below this is reported as failed (no texture to lock on).
+        min_peak_ratio: the peak must exceed the best NCC farther than 3 px from it by this
+            factor, otherwise the match is ambiguous (periodic or featureless belt).
+        max_texture_sigma_px: a refined estimate with a larger standard error fails.
+        stride: pixel stride of the fine alignment.
+        blur_px: Gaussian pre-blur (sigma, px) against sensor noise; 0 for none.
+    """
+
+    def __init__(
+        self,
+        *,
+        mask_margin_px: int = 4,
+        travel_range_px: tuple[float, float] = (-1e9, 1e9),
+        min_ncc: float = 0.2,
+        min_peak_ratio: float = 1.15,
+        max_texture_sigma_px: float = 0.5,
+        stride: int = 1,
+        blur_px: float = 0.0,
+    ) -> None:
+        self.mask_margin_px = int(mask_margin_px)
+        self.travel_range_px = (float(travel_range_px[0]), float(travel_range_px[1]))
+        self.min_ncc = float(min_ncc)
+        self.min_peak_ratio = float(min_peak_ratio)
+        self.max_texture_sigma_px = float(max_texture_sigma_px)
+        self.stride = int(stride)
+        self.blur_px = float(blur_px)
+
+    def estimate_frames(
+        self,
+        prev: np.ndarray,
+        curr: np.ndarray,
+        *,
+        foreground_prev: np.ndarray | None = None,
+        foreground_curr: np.ndarray | None = None,
+        roi: Roi | None = None,
+        initial_px: float | None = None,
+    ) -> TravelEstimate:
+        """Belt travel from ``prev`` to ``curr``.
+
+        Args:
+            prev, curr: ``(H, W)`` or ``(H, W, 3)`` aligned frames.
+            foreground_prev, foreground_curr: optional ``(H, W)`` maps, non-zero on objects.
+            roi: optional ``(x0, y0, w, h)`` measurement region.
+            initial_px: a travel to start the fine alignment from (e.g. the keypoints'); the
+                NCC search is skipped when given.
+
+        Returns:
+            A :class:`TravelEstimate` with ``source="phase"``.
+        """
+        a = as_float_gray(prev, "prev")
+        b = as_float_gray(curr, "curr")
+        if a.shape != b.shape:
+            return TravelEstimate.failed(SOURCE, f"frame shapes differ: {a.shape} vs {b.shape}")
+        if self.blur_px > 0:
+            a = cv2.GaussianBlur(a, (0, 0), self.blur_px)
+            b = cv2.GaussianBlur(b, (0, 0), self.blur_px)
+        vp = belt_pixels(a.shape, foreground=foreground_prev, roi=roi,
+                         dilate_px=self.mask_margin_px)
+        vc = belt_pixels(b.shape, foreground=foreground_curr, roi=roi,
+                         dilate_px=self.mask_margin_px)
+        if vp.sum() < 256 or vc.sum() < 256:
+            return TravelEstimate.failed(SOURCE, "too few belt pixels")
+        peak_note = ""
+        if initial_px is None:
+            shifts, ncc = masked_ncc_u(a, b, vp, vc)
+            lo, hi = self.travel_range_px
+            ncc = np.where((shifts >= lo) & (shifts <= hi), ncc, np.nan)
+            if not np.any(np.isfinite(ncc)):
+                return TravelEstimate.failed(SOURCE, "no overlap of belt pixels")
+            k = int(np.nanargmax(ncc))
+            peak = float(ncc[k])
+            if peak < self.min_ncc:
+                return TravelEstimate.failed(
+                    SOURCE, f"NCC peak {peak:.3f} below {self.min_ncc} (belt without texture?)"
+                )
+            far = np.abs(shifts - shifts[k]) > 3
+            second = float(np.nanmax(ncc[far])) if np.any(np.isfinite(ncc[far])) else 0.0
+            if second > 0 and peak < self.min_peak_ratio * second:
+                return TravelEstimate.failed(
+                    SOURCE, f"ambiguous NCC peak ({peak:.3f} vs {second:.3f})"
+                )
+            du0 = float(shifts[k])
+            if 0 < k < len(ncc) - 1 and np.isfinite(ncc[k - 1]) and np.isfinite(ncc[k + 1]):
+                den = ncc[k - 1] - 2 * ncc[k] + ncc[k + 1]
+                if den < 0:
+                    du0 += float(np.clip(0.5 * (ncc[k - 1] - ncc[k + 1]) / den, -0.5, 0.5))
+            peak_note = f"ncc={peak:.3f}"
+        else:
+            du0 = float(initial_px)
+        d, cov, n, _rms = refine_translation(a, b, vp, vc, (du0, 0.0), stride=self.stride)
+        if not np.all(np.isfinite(cov)) or n < 64:
+            return TravelEstimate.failed(SOURCE, "direct alignment did not converge",
+                                         n_inliers=n)
+        sigma = float(math.sqrt(max(cov[0, 0], 0.0)))
+        if abs(d[0] - du0) > 2.0:
+            return TravelEstimate.failed(
+                SOURCE, f"alignment wandered from {du0:.2f} to {d[0]:.2f} px", n_inliers=n
+            )
+        if sigma > self.max_texture_sigma_px:
+            return TravelEstimate.failed(
+                SOURCE, f"uncertain alignment (sigma {sigma:.3f} px)", n_inliers=n
+            )
+        return TravelEstimate(float(d[0]), float(d[1]), sigma, n, SOURCE, True, peak_note)
