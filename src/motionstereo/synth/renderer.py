@@ -1,0 +1,572 @@
+"""Ray-cast renderer of a conveyor belt seen by a fixed camera, with exact ground truth.
+
+Geometry is exact: every pixel's ray is the true lens model's inverse (Newton-inverted
+distortion, see :class:`~motionstereo.camera.model.CameraModel`), intersected with the belt
+plane analytically and with the object meshes by Open3D's ``RaycastingScene``.
+
+Time model: capture ``k`` starts at ``t_k = k / fps``; sensor row ``r`` is exposed during
+``[t_k + r * line_time_s, t_k + r * line_time_s + exposure_s]``. The image integrates
+``motion_blur_samples`` instants spread over each row's exposure; the ground truth (depth,
+height, mask) is taken at each row's mid-exposure instant, which is also the time of the
+row's belt position reported by :meth:`Renderer.row_times_s`.
+
+Objects are fixed to the belt (they move with it) unless they have explicit per-frame poses
+(boards for camera calibration). Rather than moving the objects, each ray is cast from the
+camera's position in the belt frame at its own instant, which makes rolling shutter and
+motion blur exact with one static acceleration structure.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import open3d as o3d
+
+from motionstereo.camera.model import CameraModel
+from motionstereo.errors import InputError
+from motionstereo.synth import shapes, textures
+from motionstereo.synth.scene import BeltProfile
+
+SURROUNDINGS_ID = 255
+BELT_ID = 0
+
+
+def rotation_x(deg: float) -> np.ndarray:
+    """Rotation about x by ``deg`` degrees."""
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def rotation_y(deg: float) -> np.ndarray:
+    """Rotation about y by ``deg`` degrees."""
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def rotation_z(deg: float) -> np.ndarray:
+    """Rotation about z by ``deg`` degrees."""
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Pose of a camera in the world (belt-plane) frame.
+
+    Attributes:
+        rotation_world_from_cam: 3x3, columns are the camera axes in world coordinates.
+        centre_world_mm: camera centre, world frame (z = height above the belt plane).
+    """
+
+    rotation_world_from_cam: np.ndarray
+    centre_world_mm: np.ndarray
+
+    @property
+    def rotation_cam_from_world(self) -> np.ndarray:
+        """3x3 world-to-camera rotation."""
+        return self.rotation_world_from_cam.T
+
+    @property
+    def translation_cam_from_world_mm(self) -> np.ndarray:
+        """t with ``X_cam = R X_world + t``."""
+        return -self.rotation_world_from_cam.T @ self.centre_world_mm
+
+
+@dataclass
+class FrameTruth:
+    """Ground truth of one rendered frame (per pixel of the delivered, distorted image).
+
+    Attributes:
+        depth_mm: ``(H, W)`` float32 camera-frame Z; NaN where the ray hits nothing.
+        height_mm: ``(H, W)`` float32 height above the belt plane; NaN where no surface.
+        mask: ``(H, W)`` uint8: 0 belt, 1..254 object id, 255 static surroundings.
+        belt_mm_rows: ``(H,)`` belt travel at each row's mid-exposure instant.
+    """
+
+    depth_mm: np.ndarray
+    height_mm: np.ndarray
+    mask: np.ndarray
+    belt_mm_rows: np.ndarray
+
+
+@dataclass
+class _Object:
+    index: int  # 1-based instance id
+    kind: str
+    vertices: np.ndarray
+    triangles: np.ndarray
+    position_mm: np.ndarray  # belt frame (x, y) at belt travel 0
+    yaw_deg: float
+    texture: textures.Texture
+    specular: float
+    shininess: float
+    spec: dict = field(default_factory=dict)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return rotation_z(self.yaw_deg)
+
+
+@dataclass
+class _Board:
+    index: int
+    corners_mm: np.ndarray  # (N, 2) inner corners in board frame
+    size_mm: tuple[float, float]
+    texture: textures.Texture
+    poses: list[tuple[np.ndarray, np.ndarray]]  # per frame (R_world_from_board, t_world)
+    spec: dict = field(default_factory=dict)
+
+
+def camera_model_from_scene(scene: dict) -> CameraModel:
+    """The true intrinsics of the scene's camera."""
+    cam = scene["camera"]
+    w, h = (int(v) for v in cam["image_size"])
+    fx, fy = (float(v) for v in cam["focal_px"])
+    pp = cam["principal_point_px"]
+    cx, cy = ((w - 1) / 2, (h - 1) / 2) if pp is None else (float(pp[0]), float(pp[1]))
+    K = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], float)
+    return CameraModel(K, np.asarray(cam["distortion"], float), (w, h), cam["model"])
+
+
+def camera_pose_from_scene(scene: dict, view: str = "left") -> CameraPose:
+    """Pose of the scene's camera (``view="right"``: the second binocular camera)."""
+    cam = scene["camera"]
+    base = np.array([[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]])  # looking straight down
+    tilt_x, tilt_y = (float(v) for v in cam["tilt_deg"])
+    R = base @ rotation_z(-float(cam["belt_direction_deg"])) @ rotation_x(tilt_x)
+    R = R @ rotation_y(tilt_y)
+    x, y = (float(v) for v in cam["position_mm"])
+    centre = np.array([x, y, float(cam["height_mm"])])
+    if view == "right":
+        if not scene.get("binocular"):
+            raise InputError("scene has no binocular section; there is no right camera")
+        centre = centre + R @ np.array([float(scene["binocular"]["baseline_mm"]), 0.0, 0.0])
+    return CameraPose(R, centre)
+
+
+class Renderer:
+    """Renders frames of a resolved scene (see :mod:`motionstereo.synth.scene`).
+
+    Args:
+        scene: a scene from :func:`~motionstereo.synth.scene.load_scene`.
+    """
+
+    def __init__(self, scene: dict) -> None:
+        self.scene = scene
+        cam = scene["camera"]
+        self.camera = camera_model_from_scene(scene)
+        self.profile = BeltProfile(scene["belt"]["speed"])
+        self.fps = float(cam["fps"])
+        self.exposure_s = float(cam["exposure_s"])
+        self.line_time_s = float(cam["line_time_s"])
+        self.blur_samples = int(cam["motion_blur_samples"])
+        self.supersample = int(cam["supersample"])
+        self._rng = np.random.default_rng(int(scene["seed"]))
+        gsd_mm = float(cam["height_mm"]) / float(cam["focal_px"][0])
+        self._gsd_mm = gsd_mm
+        self._belt_texture = self._make_belt_texture()
+        self._surround_texture = self._make_noise_texture(
+            scene["surroundings"], 2048, feature_mm=6.0, tint=scene["surroundings"]["tint"]
+        )
+        self._objects: list[_Object] = []
+        self._boards: list[_Board] = []
+        self._build_objects()
+        self._scene_rc = o3d.t.geometry.RaycastingScene()
+        self._geometry_to_object: dict[int, _Object] = {}
+        for obj in self._objects:
+            world_v = obj.vertices @ obj.rotation.T
+            world_v[:, :2] += obj.position_mm
+            mesh = o3d.t.geometry.TriangleMesh()
+            mesh.vertex.positions = o3d.core.Tensor(world_v.astype(np.float32))
+            mesh.triangle.indices = o3d.core.Tensor(obj.triangles.astype(np.int32))
+            gid = self._scene_rc.add_triangles(mesh)
+            self._geometry_to_object[int(gid)] = obj
+        self._rays_cache: dict[int, np.ndarray] = {}
+        light = np.asarray(scene["lighting"]["direction"], float)
+        self._light = light / np.linalg.norm(light)
+        self._noise_rng = np.random.default_rng(int(scene["seed"]) + 7919)
+
+    # ------------------------------------------------------------------ scene building
+    def _make_noise_texture(
+        self, spec: dict, size: int, *, feature_mm: float, tint: list[float]
+    ) -> textures.Texture:
+        texel = 1.0
+        img = textures.noise_image(
+            size, size, rng=self._rng, feature_texels=feature_mm / texel,
+            contrast=float(spec["contrast"]), mean=float(spec["mean"]),
+        )
+        img = textures.prefilter(img, 0.5 * self._gsd_mm / texel, periodic=True)
+        return textures.Texture(img, texel, tint=tuple(float(t) for t in tint))
+
+    def _make_belt_texture(self) -> textures.Texture:
+        belt = self.scene["belt"]
+        texel = float(belt["texel_mm"])
+        cols = round(float(belt["loop_mm"]) / texel)
+        rows = round(float(belt["width_mm"]) / texel)
+        if cols > 32000 or rows > 32000:
+            raise InputError("belt texture too large: raise belt.texel_mm or lower loop_mm")
+        tex = belt["texture"]
+        if tex["kind"] == "noise":
+            img = textures.noise_image(
+                rows, cols, rng=self._rng, feature_texels=float(tex["feature_mm"]) / texel,
+                contrast=float(tex["contrast"]), mean=float(tex["mean"]),
+            )
+        elif tex["kind"] == "plain":
+            img = np.full((rows, cols), float(tex["mean"]), np.float32)
+            if float(tex.get("contrast", 0)) > 0:
+                img += float(tex["contrast"]) * textures.noise_image(
+                    rows, cols, rng=self._rng, feature_texels=float(tex["feature_mm"]) / texel,
+                    contrast=1.0, mean=0.0, octaves=2,
+                )
+        else:
+            raise InputError(f"belt.texture.kind must be noise or plain, got {tex['kind']!r}")
+        origin = (0.0, -float(belt["width_mm"]) / 2 + texel / 2)
+        if belt["markers"]:
+            self._draw_markers(img, belt["markers"], texel, origin)
+        if belt["chessboard"]:
+            self._draw_belt_chessboard(img, belt["chessboard"], texel, origin)
+        img = np.clip(img, 0, 1)
+        img = textures.prefilter(img, 0.5 * self._gsd_mm / texel, periodic=True)
+        return textures.Texture(img, texel, origin, periodic=True, tint=tuple(belt["tint"]))
+
+    def _draw_markers(self, img: np.ndarray, spec: dict, texel: float, origin) -> None:
+        size = float(spec["size_mm"])
+        spacing = float(spec["spacing_mm"])
+        inset = float(spec["inset_mm"])
+        width = float(self.scene["belt"]["width_mm"])
+        side = round(size / texel)
+        loop = float(self.scene["belt"]["loop_mm"])
+        count = int(loop // spacing)
+        self.marker_layout: list[dict] = []
+        marker_id = 0
+        for edge, y_centre in (("left", width / 2 - inset), ("right", -width / 2 + inset)):
+            for k in range(count):
+                x_centre = (k + 0.5) * spacing
+                marker = textures.aruco_marker_image(spec["dictionary"], marker_id, side)
+                c0 = round((x_centre - size / 2 - origin[0]) / texel)
+                r0 = round((y_centre - size / 2 - origin[1]) / texel)
+                # the texture's rows run along +y, markers are printed to read correctly
+                # from the camera, which looks down with image v along -y
+                img[r0 : r0 + side, c0 : c0 + side] = marker[::-1, :]
+                x0 = origin[0] + c0 * texel - texel / 2
+                y0 = origin[1] + r0 * texel - texel / 2
+                self.marker_layout.append(
+                    {"id": marker_id, "edge": edge, "x0_mm": x0, "y0_mm": y0,
+                     "size_mm": side * texel}
+                )
+                marker_id += 1
+
+    def _draw_belt_chessboard(self, img: np.ndarray, spec: dict, texel: float, origin) -> None:
+        board_img, board_origin, corners = textures.chessboard_image(
+            tuple(spec["inner_corners"]), float(spec["square_mm"]), texel
+        )
+        board_tex = textures.Texture(board_img, texel, board_origin, periodic=False)
+        cx, cy = (float(v) for v in spec["position_mm"])
+        yaw = float(spec.get("yaw_deg", 0.0))
+        rows, cols = img.shape
+        xs = origin[0] + np.arange(cols) * texel
+        ys = origin[1] + np.arange(rows) * texel
+        half = 0.5 * np.hypot(*board_img.shape) * texel
+        sel_c = np.flatnonzero(np.abs(xs - cx) <= half)
+        sel_r = np.flatnonzero(np.abs(ys - cy) <= half)
+        gx, gy = np.meshgrid(xs[sel_c] - cx, ys[sel_r] - cy)
+        R = rotation_z(-yaw)[:2, :2]
+        # board y runs against belt y so that OpenCV's corner order reads naturally in the image
+        bx = R[0, 0] * gx + R[0, 1] * gy
+        by = -(R[1, 0] * gx + R[1, 1] * gy)
+        patch = board_tex.sample(bx, by)
+        inside = (np.abs(bx) <= board_img.shape[1] * texel / 2) & (
+            np.abs(by) <= board_img.shape[0] * texel / 2
+        )
+        block = img[np.ix_(sel_r, sel_c)]
+        img[np.ix_(sel_r, sel_c)] = np.where(inside, patch, block)
+        Rf = rotation_z(yaw)[:2, :2]
+        pts = corners * np.array([1.0, -1.0])
+        self.belt_board_corners_mm = pts @ Rf.T + np.array([cx, cy])
+
+    def _build_objects(self) -> None:
+        frames = int(self.scene["frames"])
+        for i, spec in enumerate(self.scene["objects"]):
+            index = i + 1
+            if spec["kind"] == "board":
+                self._boards.append(self._make_board(index, spec, frames))
+                continue
+            v, t = shapes.build(spec["kind"], spec["size_mm"])
+            tex_spec = spec["texture"]
+            tex = self._make_noise_texture(
+                tex_spec, 1024, feature_mm=float(tex_spec["feature_mm"]), tint=spec["tint"]
+            )
+            pos = np.asarray(spec["position_mm"], float)
+            self._objects.append(
+                _Object(index, spec["kind"], v, t, pos, float(spec["yaw_deg"]), tex,
+                        float(spec["specular"]), float(spec["shininess"]), spec)
+            )
+
+    def _make_board(self, index: int, spec: dict, frames: int) -> _Board:
+        texel = 0.25
+        img, origin, corners = textures.chessboard_image(
+            tuple(spec["inner_corners"]), float(spec["square_mm"]), texel
+        )
+        img = textures.prefilter(img, 0.3 * self._gsd_mm / texel, periodic=False)
+        tex = textures.Texture(img, texel, origin, periodic=False, border=0.94)
+        size = (img.shape[1] * texel, img.shape[0] * texel)
+        if spec["poses"] == "auto":
+            poses = self._auto_board_poses(size, frames)
+        else:
+            poses = []
+            for p in spec["poses"]:
+                R = cv2.Rodrigues(np.asarray(p["rvec"], float))[0]
+                poses.append((R, np.asarray(p["t_world_mm"], float)))
+        return _Board(index, corners, size, tex, poses, spec)
+
+    def _auto_board_poses(self, size_mm: tuple[float, float], frames: int) -> list:
+        """Board poses spread over the image (corners included) and over tilts."""
+        pose = camera_pose_from_scene(self.scene)
+        K = self.camera.camera_matrix
+        w, h = self.camera.image_size
+        rng = np.random.default_rng(int(self.scene["seed"]) + 101)
+        poses = []
+        grid = [(gx, gy) for gy in (0.2, 0.5, 0.8) for gx in (0.15, 0.5, 0.85)]
+        half = np.array([size_mm[0], size_mm[1]]) / 2
+        local = np.array([[sx * half[0], sy * half[1], 0] for sx in (-1, 1) for sy in (-1, 1)])
+        attempts = 0
+        while len(poses) < frames:
+            attempts += 1
+            if attempts > 5000:
+                raise InputError("could not place the board in view; enlarge the image")
+            gx, gy = grid[len(poses) % len(grid)]
+            gx += rng.uniform(-0.08, 0.08)
+            gy += rng.uniform(-0.08, 0.08)
+            z = rng.uniform(1.6, 2.6) * max(size_mm) * K[0, 0] / w
+            ray = np.linalg.solve(K, np.array([gx * (w - 1), gy * (h - 1), 1.0]))
+            centre_cam = ray * z
+            tilt = rng.uniform(-35, 35, size=2)
+            R_cam_board = rotation_x(tilt[0]) @ rotation_y(tilt[1]) @ rotation_z(
+                rng.uniform(-20, 20)
+            )
+            pts_cam = local @ R_cam_board.T + centre_cam
+            uv = self.camera.project(pts_cam)
+            if not np.all(np.isfinite(uv)):
+                continue
+            margin = 4
+            if (uv[:, 0].min() < margin or uv[:, 1].min() < margin
+                    or uv[:, 0].max() > w - 1 - margin or uv[:, 1].max() > h - 1 - margin):
+                continue
+            R_world_board = pose.rotation_world_from_cam @ R_cam_board
+            t_world = pose.rotation_world_from_cam @ centre_cam + pose.centre_world_mm
+            poses.append((R_world_board, t_world))
+        return poses
+
+    # ------------------------------------------------------------------ timing
+    def row_times_s(self, t_start_s: float) -> np.ndarray:
+        """Mid-exposure instant of every sensor row for a capture starting at ``t_start_s``."""
+        rows = np.arange(self.camera.height)
+        return t_start_s + rows * self.line_time_s + self.exposure_s / 2
+
+    def _rays_cam(self, ss: int) -> np.ndarray:
+        if ss not in self._rays_cache:
+            w, h = self.camera.image_size
+            offsets = (np.arange(ss) + 0.5) / ss - 0.5
+            v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+            uu = (u[:, None, :, None] + offsets[None, None, None, :]).repeat(ss, axis=1)
+            vv = (v[:, None, :, None] + offsets[None, :, None, None]).repeat(ss, axis=3)
+            uv = np.stack([uu.ravel(), vv.ravel()], axis=1)
+            rays = self.camera.unproject(uv).reshape(h, ss, w, ss, 3)
+            self._rays_cache[ss] = rays
+        return self._rays_cache[ss]
+
+    # ------------------------------------------------------------------ rendering
+    def render(
+        self, t_start_s: float, *, view: str = "left", frame_index: int = 0
+    ) -> tuple[np.ndarray, FrameTruth]:
+        """Render one capture.
+
+        Args:
+            t_start_s: true start time of row 0's exposure.
+            view: ``"left"`` (the only camera of a monocular scene) or ``"right"``.
+            frame_index: index into per-frame board poses (calibration scenes).
+
+        Returns:
+            ``(image, truth)``: ``(H, W, 3)`` uint8 RGB and its :class:`FrameTruth`.
+        """
+        pose = camera_pose_from_scene(self.scene, view)
+        h, w = self.camera.height, self.camera.width
+        ss = self.supersample
+        rays = self._rays_cam(ss)
+        n_blur = self.blur_samples
+        rows = np.arange(h)
+        accum = np.zeros((h, ss, w, ss, 3), np.float32)
+        truth = None
+        for j in range(n_blur):
+            t_rows = t_start_s + rows * self.line_time_s + (j + 0.5) / n_blur * self.exposure_s
+            radiance, depth, height, ids = self._trace(pose, rays, t_rows, frame_index)
+            accum += radiance
+            if ss == 1 and n_blur % 2 == 1 and j == n_blur // 2:
+                truth = (depth[:, 0, :, 0], height[:, 0, :, 0], ids[:, 0, :, 0])
+        if truth is None:
+            centre = self._rays_cam(1)
+            t_rows = self.row_times_s(t_start_s)
+            _, depth, height, ids = self._trace(pose, centre, t_rows, frame_index)
+            truth = (depth[:, 0, :, 0], height[:, 0, :, 0], ids[:, 0, :, 0])
+        image = accum.mean(axis=(1, 3)) / n_blur
+        image = self._sensor(image)
+        belt_rows = self.profile.travel_mm(self.row_times_s(t_start_s))
+        return image, FrameTruth(
+            truth[0].astype(np.float32), truth[1].astype(np.float32),
+            truth[2].astype(np.uint8), belt_rows,
+        )
+
+    def _trace(
+        self, pose: CameraPose, rays_cam: np.ndarray, t_rows: np.ndarray, frame_index: int
+    ) -> tuple[np.ndarray, ...]:
+        shape = rays_cam.shape[:-1]  # (h, ss, w, ss)
+        d = rays_cam.reshape(-1, 3) @ pose.rotation_world_from_cam.T  # t along d = camera Z
+        n = d.shape[0]
+        row_of_ray = np.broadcast_to(np.arange(shape[0])[:, None, None, None], shape).ravel()
+        belt_mm = self.profile.travel_mm(t_rows)[row_of_ray]
+        c = pose.centre_world_mm
+        # belt / surroundings plane z = 0 (world)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_plane = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
+        t_best = t_plane.copy()
+        kind = np.zeros(n, np.int16)  # 0 plane, 1 mesh, 2 board
+        normal = np.tile(np.array([0.0, 0.0, 1.0]), (n, 1))
+        ids = np.zeros(n, np.int32)
+        mesh_gid = np.full(n, -1, np.int64)
+        if self._objects:
+            origins_belt = np.tile(c, (n, 1))
+            origins_belt[:, 0] -= belt_mm
+            rays = np.concatenate([origins_belt, d], axis=1).astype(np.float32)
+            hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
+            t_hit = hit["t_hit"].numpy().astype(np.float64)
+            better = np.isfinite(t_hit) & (t_hit < t_best)
+            t_best[better] = t_hit[better]
+            kind[better] = 1
+            normal[better] = hit["primitive_normals"].numpy()[better]
+            mesh_gid[better] = hit["geometry_ids"].numpy()[better].astype(np.int64)
+        board_local = None
+        for board in self._boards:
+            R_wb, t_wb = board.poses[frame_index % len(board.poses)]
+            nb = R_wb[:, 2]
+            denom = d @ nb
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t_b = ((t_wb - c) @ nb) / denom
+            p_local = (c + t_b[:, None] * d - t_wb) @ R_wb
+            inside = (
+                (np.abs(p_local[:, 0]) <= board.size_mm[0] / 2)
+                & (np.abs(p_local[:, 1]) <= board.size_mm[1] / 2)
+                & (t_b > 0) & (t_b < t_best)
+            )
+            t_best[inside] = t_b[inside]
+            kind[inside] = 2
+            normal[inside] = nb
+            ids[inside] = board.index
+            board_local = (board, inside, p_local) if board_local is None else board_local
+        point = c + np.where(np.isfinite(t_best), t_best, 0.0)[:, None] * d
+        valid = np.isfinite(t_best)
+        lum = np.zeros(n, np.float32)
+        tint = np.zeros((n, 3), np.float32)
+        spec_k = np.zeros(n, np.float32)
+        shin = np.ones(n, np.float32)
+        width = float(self.scene["belt"]["width_mm"])
+        on_plane = valid & (kind == 0)
+        on_belt = on_plane & (np.abs(point[:, 1]) <= width / 2)
+        surround = on_plane & ~on_belt
+        if np.any(on_belt):
+            bx = point[on_belt, 0] - belt_mm[on_belt]
+            lum[on_belt] = self._belt_texture.sample(bx, point[on_belt, 1])
+            tint[on_belt] = self._belt_texture.tint
+        if np.any(surround):
+            lum[surround] = self._surround_texture.sample(point[surround, 0], point[surround, 1])
+            tint[surround] = self._surround_texture.tint
+            ids[surround] = SURROUNDINGS_ID
+        for gid, obj in self._geometry_to_object.items():
+            sel = (kind == 1) & (mesh_gid == gid)
+            if not np.any(sel):
+                continue
+            ids[sel] = obj.index
+            p_belt = point[sel].copy()
+            p_belt[:, 0] -= belt_mm[sel]
+            p_obj = (p_belt - np.array([*obj.position_mm, 0.0])) @ obj.rotation
+            n_obj = normal[sel] @ obj.rotation
+            lum[sel] = _triplanar(obj.texture, p_obj, n_obj)
+            tint[sel] = obj.texture.tint
+            spec_k[sel] = obj.specular
+            shin[sel] = obj.shininess
+        for board in self._boards:
+            R_wb, t_wb = board.poses[frame_index % len(board.poses)]
+            sel = kind == 2
+            sel &= ids == board.index
+            if np.any(sel):
+                p_local = (point[sel] - t_wb) @ R_wb
+                lum[sel] = board.texture.sample(p_local[:, 0], p_local[:, 1])
+                tint[sel] = (1.0, 1.0, 1.0)
+        # shading: Lambert + Blinn-Phong, normals facing the camera
+        d_unit = d / np.linalg.norm(d, axis=1, keepdims=True)
+        facing = np.einsum("ij,ij->i", normal, d_unit) > 0
+        normal[facing] *= -1
+        light = self._light
+        ndotl = np.clip(normal @ light, 0.0, 1.0).astype(np.float32)
+        lighting = self.scene["lighting"]
+        shade = float(lighting["ambient"]) + float(lighting["diffuse"]) * ndotl
+        radiance = tint * (lum * shade)[:, None]
+        if np.any(spec_k > 0):
+            half = light[None, :] - d_unit
+            half /= np.linalg.norm(half, axis=1, keepdims=True)
+            ndoth = np.clip(np.einsum("ij,ij->i", normal, half), 0.0, 1.0)
+            radiance += (spec_k * ndoth**shin)[:, None].astype(np.float32)
+        radiance[~valid] = 0.0
+        depth = np.where(valid, t_best, np.nan)
+        height = np.where(valid, point[:, 2], np.nan)
+        height[on_plane] = 0.0
+        return (
+            radiance.reshape(*shape, 3).astype(np.float32),
+            depth.reshape(shape),
+            height.reshape(shape),
+            ids.reshape(shape),
+        )
+
+    def _sensor(self, radiance: np.ndarray) -> np.ndarray:
+        cam = self.scene["camera"]
+        h, w = radiance.shape[:2]
+        vign = float(cam["vignetting"])
+        if vign > 0:
+            rays = self._rays_cam(1)[:, 0, :, 0]
+            cos_t = 1.0 / np.sqrt(rays[..., 0] ** 2 + rays[..., 1] ** 2 + 1.0)
+            radiance = radiance * ((1 - vign) + vign * cos_t**4)[..., None].astype(np.float32)
+        signal = radiance * float(cam["gain"]) * 255.0
+        read = float(cam["read_noise_dn"])
+        shot = float(cam["shot_noise_gain_dn"])
+        if read > 0 or shot > 0:
+            sigma = np.sqrt(read**2 + shot * np.clip(signal, 0, None))
+            signal = signal + sigma * self._noise_rng.standard_normal(signal.shape).astype(
+                np.float32
+            )
+        return np.clip(np.rint(signal), 0, 255).astype(np.uint8)
+
+    # ------------------------------------------------------------------ accessors
+    @property
+    def objects(self) -> list[_Object]:
+        """Belt-fixed objects (meshes in their object frame, placement in the belt frame)."""
+        return self._objects
+
+    @property
+    def boards(self) -> list[_Board]:
+        """Free-standing boards with per-frame poses."""
+        return self._boards
+
+
+def _triplanar(tex: textures.Texture, p: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Sample ``tex`` by projecting along the dominant axis of each surface normal."""
+    axis = np.argmax(np.abs(n), axis=1)
+    out = np.empty(len(p), np.float32)
+    for a, (i, j) in enumerate(((1, 2), (0, 2), (0, 1))):
+        sel = axis == a
+        if np.any(sel):
+            out[sel] = tex.sample(p[sel, i] + 137.0 * a, p[sel, j])
+    return out

@@ -1,0 +1,257 @@
+"""Scene descriptions for the renderer: YAML files, built-in presets, defaults, validation.
+
+A scene is a nested dictionary. :data:`DEFAULTS` lists every key with its default; a preset
+or user file overrides any subset, and an unknown key is an error (a typo must never be
+silently ignored). Units are in the key names (``_mm``, ``_s``, ``_deg``, ``_px``).
+
+Frames: the belt frame has its origin on the belt plane, x along travel, y across, z up. At
+belt travel ``s`` a belt-fixed point ``p`` is at ``p + (s, 0, 0)`` in the world frame; the
+camera is fixed in the world frame.
+"""
+
+from __future__ import annotations
+
+import copy
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from motionstereo.errors import InputError
+
+DEFAULTS: dict[str, Any] = {
+    "name": "custom",
+    "description": "",
+    "seed": 0,
+    "frames": 48,
+    "camera": {
+        "model": "pinhole",
+        "image_size": [1280, 720],
+        "focal_px": [1000.0, 1000.0],
+        "principal_point_px": None,  # default: image centre
+        "distortion": [0.0, 0.0, 0.0, 0.0, 0.0],
+        "height_mm": 750.0,
+        "position_mm": [0.0, 0.0],
+        "belt_direction_deg": 0.0,
+        "tilt_deg": [0.0, 0.0],
+        "fps": 30.0,
+        "exposure_s": 0.001,
+        "line_time_s": 0.0,
+        "motion_blur_samples": 1,
+        "supersample": 1,
+        "read_noise_dn": 1.0,
+        "shot_noise_gain_dn": 0.04,
+        "vignetting": 0.15,
+        "gain": 1.0,
+    },
+    "binocular": None,  # {"baseline_mm": 62.0, "right_time_offset_s": 0.0}
+    "belt": {
+        "width_mm": 800.0,
+        "loop_mm": 4096.0,
+        "texel_mm": 0.5,
+        "texture": {"kind": "noise", "feature_mm": 2.0, "contrast": 0.18, "mean": 0.5},
+        "tint": [0.55, 0.62, 0.7],
+        "markers": None,  # {"dictionary", "size_mm", "spacing_mm", "inset_mm"}
+        "chessboard": None,  # {"inner_corners", "square_mm", "position_mm", "yaw_deg"}
+        "speed": {"profile": "constant", "speed_mm_s": 600.0},
+    },
+    "surroundings": {"mean": 0.22, "contrast": 0.05, "tint": [0.8, 0.8, 0.8]},
+    "lighting": {"direction": [0.35, -0.25, 1.0], "ambient": 0.45, "diffuse": 0.55},
+    "objects": [],
+    "recorder": {
+        "nominal_fps": None,  # default: camera fps
+        "drop_probability": 0.0,
+        "max_burst": 1,
+        "rewrite_timestamps": False,
+        "codec": "libx264",
+        "crf": 14,
+        "preset": "fast",
+    },
+    "truth": {"depth": True, "height": True, "mask": True},
+}
+
+OBJECT_DEFAULTS: dict[str, Any] = {
+    "kind": "box",
+    "size_mm": [100.0, 100.0, 50.0],
+    "position_mm": [0.0, 0.0],
+    "yaw_deg": 0.0,
+    "texture": {"kind": "noise", "feature_mm": 2.5, "contrast": 0.25, "mean": 0.55},
+    "tint": [0.85, 0.75, 0.6],
+    "specular": 0.0,
+    "shininess": 40.0,
+    # a board object: "poses" = "auto" gives one random pose per frame, in front of the camera
+    "inner_corners": None,
+    "square_mm": None,
+    "poses": None,
+}
+
+PRESET_NAMES = (
+    "lab", "lab-sd", "sea", "sea-fisheye", "markers", "binocular",
+    "chessboard-intrinsics", "chessboard-intrinsics-fisheye", "chessboard-belt",
+)
+
+
+def load_scene(preset_or_file: str | Path, overrides: dict[str, Any] | None = None) -> dict:
+    """Resolve a scene: defaults <- preset or YAML file <- overrides.
+
+    Args:
+        preset_or_file: a built-in preset name (see :data:`PRESET_NAMES`) or a YAML file; a
+            file may name a preset to start from with ``base: NAME``.
+        overrides: nested dictionary applied last (e.g. ``{"frames": 8}``).
+
+    Returns:
+        The fully resolved, validated scene dictionary.
+    """
+    spec = _read_spec(preset_or_file)
+    scene = _resolve(spec, str(preset_or_file))
+    if overrides:
+        scene = _merge(scene, overrides, where="overrides")
+    scene["objects"] = [
+        _merge(copy.deepcopy(OBJECT_DEFAULTS), obj, where=f"objects[{i}]")
+        for i, obj in enumerate(scene["objects"])
+    ]
+    validate_scene(scene)
+    return scene
+
+
+def _read_spec(preset_or_file: str | Path) -> dict:
+    name = str(preset_or_file)
+    if name in PRESET_NAMES:
+        text = resources.files("motionstereo.synth.presets").joinpath(f"{name}.yaml").read_text()
+        source = f"preset {name}"
+    else:
+        path = Path(preset_or_file)
+        if not path.is_file():
+            raise InputError(
+                f"not a preset ({', '.join(PRESET_NAMES)}) and no such scene file", path
+            )
+        text, source = path.read_text(), str(path)
+    try:
+        spec = yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise InputError(f"invalid YAML: {exc}", source) from exc
+    if not isinstance(spec, dict):
+        raise InputError("a scene file must hold a mapping", source)
+    return spec
+
+
+def _resolve(spec: dict, source: str) -> dict:
+    spec = dict(spec)
+    base = spec.pop("base", None)
+    if base is not None:
+        if base not in PRESET_NAMES:
+            raise InputError(f"base {base!r} is not a preset", source)
+        scene = _resolve(_read_spec(base), base)
+    else:
+        scene = copy.deepcopy(DEFAULTS)
+    return _merge(scene, spec, where=source)
+
+
+def _merge(base: dict, update: dict, *, where: str, path: str = "") -> dict:
+    out = copy.deepcopy(base)
+    for key, value in update.items():
+        full = f"{path}{key}"
+        if key not in out:
+            raise InputError(f"unknown scene key {full!r}", where)
+        if isinstance(out[key], dict) and isinstance(value, dict):
+            out[key] = _merge(out[key], value, where=where, path=f"{full}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def validate_scene(scene: dict) -> None:
+    """Check ranges and types; raise :class:`InputError` naming the bad key."""
+    cam = scene["camera"]
+    _check(int(scene["frames"]) >= 1, "frames must be >= 1")
+    _check(cam["model"] in ("pinhole", "fisheye"), "camera.model must be pinhole or fisheye")
+    w, h = cam["image_size"]
+    _check(w >= 16 and h >= 16, "camera.image_size too small")
+    _check(cam["height_mm"] > 0, "camera.height_mm must be > 0")
+    _check(cam["fps"] > 0, "camera.fps must be > 0")
+    _check(cam["exposure_s"] >= 0, "camera.exposure_s must be >= 0")
+    _check(cam["line_time_s"] >= 0, "camera.line_time_s must be >= 0")
+    _check(
+        cam["line_time_s"] * h + cam["exposure_s"] < 1.0 / cam["fps"] + 1e-9,
+        "camera: readout (line_time_s * rows) plus exposure must fit in one frame interval",
+    )
+    _check(int(cam["motion_blur_samples"]) >= 1, "camera.motion_blur_samples must be >= 1")
+    _check(int(cam["supersample"]) in (1, 2, 3, 4), "camera.supersample must be 1..4")
+    n = 4 if cam["model"] == "fisheye" else 5
+    _check(len(cam["distortion"]) in ((4,) if n == 4 else (4, 5, 8)), "camera.distortion size")
+    belt = scene["belt"]
+    _check(belt["width_mm"] > 0 and belt["loop_mm"] > 0, "belt.width_mm and loop_mm > 0")
+    speed = belt["speed"]
+    _check(
+        speed.get("profile") in ("constant", "keyframes", "sine"),
+        "belt.speed.profile must be constant, keyframes or sine",
+    )
+    rec = scene["recorder"]
+    _check(0 <= rec["drop_probability"] < 1, "recorder.drop_probability must be in [0, 1)")
+    for i, obj in enumerate(scene["objects"]):
+        _check(
+            obj["kind"] in ("pyramid", "box", "cylinder", "fish", "board"),
+            f"objects[{i}].kind unknown: {obj['kind']!r}",
+        )
+        if obj["kind"] == "board":
+            _check(obj["inner_corners"] is not None, f"objects[{i}]: board needs inner_corners")
+            _check(obj["square_mm"] is not None, f"objects[{i}]: board needs square_mm")
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise InputError(message, "scene")
+
+
+class BeltProfile:
+    """Belt travel ``s(t)`` in mm from a speed profile, integrated exactly.
+
+    Profiles: ``constant`` (``speed_mm_s``), ``keyframes`` (``keyframes: [[t_s, v_mm_s],
+    ...]``, speed linear between them, held after the last), ``sine`` (``mean_mm_s``,
+    ``amplitude_mm_s``, ``period_s``).
+    """
+
+    def __init__(self, speed: dict) -> None:
+        self.spec = dict(speed)
+        profile = speed["profile"]
+        if profile == "constant":
+            self._knots = np.array([[0.0, float(speed["speed_mm_s"])]])
+        elif profile == "keyframes":
+            knots = np.asarray(speed["keyframes"], dtype=np.float64)
+            if knots.ndim != 2 or knots.shape[1] != 2 or np.any(np.diff(knots[:, 0]) <= 0):
+                raise InputError("belt.speed.keyframes must be [[t_s, v], ...] with rising t")
+            self._knots = knots
+        else:
+            self._knots = None
+            self._mean = float(speed["mean_mm_s"])
+            self._amp = float(speed["amplitude_mm_s"])
+            self._period = float(speed["period_s"])
+        if self._knots is not None:
+            t, v = self._knots[:, 0], self._knots[:, 1]
+            self._cum = np.concatenate([[0.0], np.cumsum(np.diff(t) * (v[1:] + v[:-1]) / 2)])
+
+    def speed_mm_s(self, t_s: np.ndarray | float) -> np.ndarray:
+        """Belt speed at times ``t_s``."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if self._knots is None:
+            return self._mean + self._amp * np.sin(2 * np.pi * t / self._period)
+        return np.interp(t, self._knots[:, 0], self._knots[:, 1])
+
+    def travel_mm(self, t_s: np.ndarray | float) -> np.ndarray:
+        """Belt travel since ``t = 0`` (mm) at times ``t_s`` (exact for the profile)."""
+        t = np.asarray(t_s, dtype=np.float64)
+        if self._knots is None:
+            w = 2 * np.pi / self._period
+            return self._mean * t + self._amp * (1 - np.cos(w * t)) / w
+        tk, vk = self._knots[:, 0], self._knots[:, 1]
+        t_rel = t - tk[0]
+        idx = np.clip(np.searchsorted(tk, t, side="right") - 1, 0, len(tk) - 1)
+        dt = t - tk[idx]
+        v0 = vk[idx]
+        nxt = np.minimum(idx + 1, len(tk) - 1)
+        slope = np.where(nxt > idx, (vk[nxt] - v0) / np.maximum(tk[nxt] - tk[idx], 1e-300), 0.0)
+        base = self._cum[idx]
+        before = t < tk[0]
+        return np.where(before, vk[0] * t_rel, base + v0 * dt + 0.5 * slope * dt * dt)
