@@ -1,0 +1,279 @@
+"""Belt motion from ArUco markers fixed on the belt (OpenCV 5 ``cv2.aruco.ArucoDetector``).
+
+A marker's id is a belt-fixed identity, so the travel between two frames is the mean u-offset
+of the corners of the markers seen in both (no matching ambiguity, no texture needed), and the
+spread of the per-marker offsets is the uncertainty. :class:`MarkerBeltLocator` also keeps each
+marker's belt coordinate from its first sighting, giving an absolute belt position per frame
+that does not accumulate frame-to-frame error while any known marker is in view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixels
+
+SOURCE = "markers"
+
+_REFINE = {
+    "subpix": cv2.aruco.CORNER_REFINE_SUBPIX,
+    "contour": cv2.aruco.CORNER_REFINE_CONTOUR,
+    "apriltag": cv2.aruco.CORNER_REFINE_APRILTAG,
+    "none": cv2.aruco.CORNER_REFINE_NONE,
+}
+
+
+@dataclass(frozen=True)
+class MarkerObservation:
+    """Markers detected in one aligned frame.
+
+    Attributes:
+        ids: ``(N,)`` int marker ids.
+        corners_px: ``(N, 4, 2)`` float64 corner positions ``(u, v)`` in OpenCV's order.
+    """
+
+    ids: np.ndarray
+    corners_px: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    def as_dict(self) -> dict[int, np.ndarray]:
+        """``{id: (4, 2) corners}``; a duplicated id (two markers alike) is left out."""
+        ids, counts = np.unique(self.ids, return_counts=True)
+        single = set(ids[counts == 1].tolist())
+        return {int(i): c for i, c in zip(self.ids, self.corners_px, strict=True)
+                if int(i) in single}
+
+
+class MarkerDetector:
+    """ArUco detection with sub-pixel corners.
+
+    Args:
+        dictionary: name of an OpenCV predefined dictionary, e.g. ``"DICT_4X4_100"``.
+        refinement: corner refinement, ``"subpix"``, ``"contour"``, ``"apriltag"`` or
+            ``"none"``.
+        refine_window_px: half-size of the sub-pixel refinement window.
+    """
+
+    def __init__(
+        self,
+        dictionary: str = "DICT_4X4_100",
+        *,
+        refinement: str = "subpix",
+        refine_window_px: int = 4,
+    ) -> None:
+        key = dictionary.upper()
+        if not key.startswith("DICT_"):
+            key = "DICT_" + key
+        if not hasattr(cv2.aruco, key):
+            raise InputError(f"unknown ArUco dictionary {dictionary!r}")
+        if refinement not in _REFINE:
+            raise InputError(f"unknown corner refinement {refinement!r} ({sorted(_REFINE)})")
+        params = cv2.aruco.DetectorParameters()
+        params.cornerRefinementMethod = _REFINE[refinement]
+        params.cornerRefinementWinSize = int(refine_window_px)
+        params.cornerRefinementMaxIterations = 50
+        params.cornerRefinementMinAccuracy = 0.001
+        self.dictionary = key
+        self._detector = cv2.aruco.ArucoDetector(
+            cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key)), params
+        )
+
+    def detect(
+        self,
+        frame: np.ndarray,
+        *,
+        foreground: np.ndarray | None = None,
+        roi: Roi | None = None,
+    ) -> MarkerObservation:
+        """Markers in one aligned frame; those touching the foreground or leaving the ROI are
+        dropped (an object over a marker moves its apparent corners).
+
+        Args:
+            frame: ``(H, W)`` or ``(H, W, 3)`` aligned image.
+            foreground: optional ``(H, W)`` map, non-zero on objects.
+            roi: optional ``(x0, y0, w, h)``.
+
+        Returns:
+            The :class:`MarkerObservation`.
+        """
+        gray = as_gray(frame)
+        corners, ids, _ = self._detector.detectMarkers(gray)
+        if ids is None or len(ids) == 0:
+            return MarkerObservation(np.zeros(0, int), np.zeros((0, 4, 2)))
+        ids = np.asarray(ids).ravel().astype(int)
+        c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+        if foreground is not None or roi is not None:
+            ok_px = belt_pixels(gray.shape, foreground=foreground, roi=roi, dilate_px=2)
+            keep = []
+            for quad in c:
+                m = np.zeros(gray.shape, np.uint8)
+                cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
+                keep.append(bool(np.all(ok_px[m != 0])))
+            keep_arr = np.array(keep, dtype=bool)
+            ids, c = ids[keep_arr], c[keep_arr]
+        return MarkerObservation(ids, c)
+
+
+def travel_from_markers(
+    prev: MarkerObservation,
+    curr: MarkerObservation,
+    *,
+    min_markers: int = 1,
+    max_dv_px: float = 2.0,
+    corner_sigma_px: float = 0.05,
+) -> TravelEstimate:
+    """Travel between two frames from the markers seen in both.
+
+    Args:
+        prev: markers of the earlier frame.
+        curr: markers of the later frame.
+        min_markers: fewer common markers and the estimate fails.
+        max_dv_px: markers whose v-offset differs from the median by more are dropped (a
+            misdetection or a marker under an object's edge).
+        corner_sigma_px: assumed corner precision, the floor of the uncertainty.
+
+    Returns:
+        A :class:`TravelEstimate` with ``source="markers"``; ``n_inliers`` counts corners.
+    """
+    a, b = prev.as_dict(), curr.as_dict()
+    common = sorted(set(a) & set(b))
+    if len(common) < min_markers:
+        return TravelEstimate.failed(SOURCE, f"{len(common)} marker(s) seen in both frames")
+    offs = np.array([(b[i] - a[i]) for i in common])  # (M, 4, 2)
+    per_marker = offs.mean(axis=1)
+    dv_med = np.median(per_marker[:, 1])
+    good = np.abs(per_marker[:, 1] - dv_med) <= max_dv_px
+    du_med = np.median(per_marker[good, 0]) if good.any() else 0.0
+    # a marker whose du disagrees strongly with the rest (misidentified) is dropped too
+    if good.sum() >= 3:
+        mad = 1.4826 * np.median(np.abs(per_marker[good, 0] - du_med))
+        good &= np.abs(per_marker[:, 0] - du_med) <= max(5 * mad, 0.5)
+    if good.sum() < min_markers:
+        return TravelEstimate.failed(SOURCE, "markers disagree in v")
+    corners = offs[good].reshape(-1, 2)
+    du = float(corners[:, 0].mean())
+    dv = float(corners[:, 1].mean())
+    m = int(good.sum())
+    if m >= 3:
+        sigma = float(per_marker[good, 0].std(ddof=1)) / math.sqrt(m)
+    else:
+        sigma = float(corners[:, 0].std(ddof=1)) / math.sqrt(len(corners))
+    sigma = max(sigma, corner_sigma_px / math.sqrt(len(corners)))
+    return TravelEstimate(du, dv, sigma, len(corners), SOURCE, True)
+
+
+@dataclass
+class MarkerBeltLocator:
+    """Absolute belt position from markers with belt-fixed ids.
+
+    Each marker's belt coordinate (its corners' u minus the belt position) is fixed at its first
+    sighting; the position of a later frame is the mean over known markers of
+    ``u - belt_coordinate``. New markers are learnt from the position that the known ones give,
+    so the position stays consistent as markers enter and leave the view.
+
+    Attributes:
+        belt_coords_px: ``{id: (4, 2)}`` corner coordinates in the belt frame (px at position
+            0, i.e. the image of the first frame).
+    """
+
+    belt_coords_px: dict[int, np.ndarray] = field(default_factory=dict)
+    corner_sigma_px: float = 0.05
+
+    def update(
+        self, observation: MarkerObservation, *, position_px: float | None = None
+    ) -> tuple[float, float, int]:
+        """Locate the belt in one frame and learn the new markers.
+
+        Args:
+            observation: the frame's markers.
+            position_px: the belt position to learn new markers from when no known marker is
+                in view (e.g. the tracker's prediction); ignored otherwise.
+
+        Returns:
+            ``(position_px, sigma_px, n_known)``; position NaN when no known marker is in
+            view and ``position_px`` was not given.
+        """
+        obs = observation.as_dict()
+        known = [i for i in obs if i in self.belt_coords_px]
+        if known:
+            per = np.array([(obs[i][:, 0] - self.belt_coords_px[i][:, 0]).mean() for i in known])
+            pos = float(per.mean())
+            if len(per) >= 3:
+                sigma = float(per.std(ddof=1)) / math.sqrt(len(per))
+            else:
+                sigma = self.corner_sigma_px / math.sqrt(2 * len(per))
+            sigma = max(sigma, self.corner_sigma_px / math.sqrt(4 * len(per)))
+        elif not self.belt_coords_px and position_px is None:
+            pos, sigma = 0.0, 0.0  # the first frame defines the origin
+        elif position_px is not None:
+            pos, sigma = float(position_px), math.nan
+        else:
+            return math.nan, math.inf, 0
+        for i, quad in obs.items():
+            if i not in self.belt_coords_px:
+                coords = quad.copy()
+                coords[:, 0] -= pos
+                self.belt_coords_px[i] = coords
+        return pos, sigma, len(known)
+
+
+def marker_regions(shape: tuple[int, int], observation: MarkerObservation, ids: list[int],
+                   *, margin_px: int = 3) -> np.ndarray:
+    """Boolean map covering the given markers' quads grown by ``margin_px`` (their white
+    border carries the edges that locate them)."""
+    m = np.zeros(shape, np.uint8)
+    obs = observation.as_dict()
+    for i in ids:
+        quad = obs[i]
+        c = quad.mean(axis=0)
+        grown = c + (quad - c) * (1 + 2 * margin_px / max(np.ptp(quad[:, 0]), 1.0))
+        cv2.fillConvexPoly(m, np.rint(grown).astype(np.int32), 1)
+    return m != 0
+
+
+def refine_travel_on_markers(
+    prev_frame: np.ndarray,
+    curr_frame: np.ndarray,
+    prev: MarkerObservation,
+    curr: MarkerObservation,
+    coarse: TravelEstimate,
+    *,
+    margin_px: int = 3,
+) -> TravelEstimate:
+    """Refine a marker travel by direct (Gauss-Newton) alignment of the marker patches.
+
+    The corner detector is biased by the corners' sub-pixel phase; aligning every pixel of the
+    markers' patches is not. Falls back to ``coarse`` when the alignment fails or wanders.
+
+    Args:
+        prev_frame, curr_frame: the two aligned frames.
+        prev, curr: their marker observations.
+        coarse: the corner-based estimate (:func:`travel_from_markers`).
+        margin_px: patch margin around each marker quad.
+
+    Returns:
+        The refined :class:`TravelEstimate` (``source="markers"``).
+    """
+    from motionstereo.motion.estimate import as_float_gray
+    from motionstereo.motion.phase import refine_translation
+
+    if not coarse.ok:
+        return coarse
+    common = sorted(set(prev.as_dict()) & set(curr.as_dict()))
+    a = as_float_gray(prev_frame, "prev_frame")
+    b = as_float_gray(curr_frame, "curr_frame")
+    vp = marker_regions(a.shape, prev, common, margin_px=margin_px)
+    vc = marker_regions(b.shape, curr, common, margin_px=margin_px)
+    d, cov, _n, _ = refine_translation(a, b, vp, vc, (coarse.travel_px, coarse.dv_px))
+    if not np.all(np.isfinite(cov)) or abs(d[0] - coarse.travel_px) > 0.5:
+        return coarse
+    sigma = max(float(math.sqrt(max(cov[0, 0], 0.0))), 0.005)
+    return TravelEstimate(float(d[0]), float(d[1]), sigma, coarse.n_inliers, SOURCE, True,
+                          "refined on marker patches")
