@@ -1,0 +1,115 @@
+"""Raw camera frame -> aligned belt image in one ``cv2.remap``.
+
+The lens undistortion and the belt homography are composed into a single float map, computed
+once: for each aligned pixel ``q``, the ideal normalized ray is ``(H K_u)^-1 q`` and the raw
+pixel is the camera's (distorting) projection of that ray.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from motionstereo.belt.geometry import BeltGeometry
+from motionstereo.errors import InputError
+
+_OUTSIDE = -16.0  # map value that lands outside every image (border value)
+
+
+class FrameAligner:
+    """Maps raw (distorted) frames to the aligned belt image and points both ways.
+
+    Args:
+        geometry: the belt geometry (with its camera).
+        interpolation: ``cv2.INTER_LINEAR`` (default) or ``cv2.INTER_CUBIC``, ...
+        border_value: fill for aligned pixels that see nothing of the raw frame.
+        crop_to_roi: :meth:`align` returns only the ROI.
+        rows_per_chunk: the map is built this many rows at a time (memory).
+    """
+
+    def __init__(
+        self,
+        geometry: BeltGeometry,
+        *,
+        interpolation: int = cv2.INTER_LINEAR,
+        border_value: float = 0.0,
+        crop_to_roi: bool = False,
+        rows_per_chunk: int = 256,
+    ) -> None:
+        self.geometry = geometry
+        self.interpolation = interpolation
+        self.border_value = border_value
+        self.crop_to_roi = crop_to_roi
+        self._M = geometry.normalized_to_aligned
+        self._Minv = np.linalg.inv(self._M)
+        self.map_x, self.map_y = self._build_maps(rows_per_chunk)
+        w, h = geometry.camera.image_size
+        self.valid_mask = (
+            (self.map_x >= -0.5)
+            & (self.map_x <= w - 0.5)
+            & (self.map_y >= -0.5)
+            & (self.map_y <= h - 0.5)
+        )
+
+    @property
+    def output_size(self) -> tuple[int, int]:
+        """``(width, height)`` of what :meth:`align` returns."""
+        if self.crop_to_roi:
+            return self.geometry.roi[2], self.geometry.roi[3]
+        return self.geometry.aligned_size
+
+    def _build_maps(self, rows_per_chunk: int) -> tuple[np.ndarray, np.ndarray]:
+        W, H = self.geometry.aligned_size
+        map_x = np.empty((H, W), dtype=np.float32)
+        map_y = np.empty((H, W), dtype=np.float32)
+        u = np.arange(W, dtype=np.float64)
+        for r0 in range(0, H, rows_per_chunk):
+            r1 = min(H, r0 + rows_per_chunk)
+            vv, uu = np.meshgrid(np.arange(r0, r1, dtype=np.float64), u, indexing="ij")
+            raw = self._aligned_to_raw(np.stack([uu.ravel(), vv.ravel()], axis=1))
+            raw[~np.all(np.isfinite(raw), axis=1)] = _OUTSIDE
+            map_x[r0:r1] = raw[:, 0].reshape(r1 - r0, W)
+            map_y[r0:r1] = raw[:, 1].reshape(r1 - r0, W)
+        return map_x, map_y
+
+    # ------------------------------------------------------------------ images
+    def align(self, frame: np.ndarray) -> np.ndarray:
+        """Remap one raw frame ``(h, w[, C])`` to the aligned image ``(H, W[, C])``."""
+        cam = self.geometry.camera
+        if frame.shape[1] != cam.width or frame.shape[0] != cam.height:
+            raise InputError(
+                f"frame is {frame.shape[1]}x{frame.shape[0]}, the camera is "
+                f"{cam.width}x{cam.height}"
+            )
+        mx, my = self.map_x, self.map_y
+        if self.crop_to_roi:
+            x, y, w, h = self.geometry.roi
+            mx, my = mx[y : y + h, x : x + w], my[y : y + h, x : x + w]
+        return cv2.remap(
+            frame,
+            mx,
+            my,
+            self.interpolation,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=self.border_value,
+        )
+
+    # ------------------------------------------------------------------ points
+    def _aligned_to_raw(self, uv: np.ndarray) -> np.ndarray:
+        q = np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self._Minv.T
+        q[~(q[:, 2] > 0)] = np.nan  # beyond the horizon: not on the belt in front
+        return self.geometry.camera.project(q)
+
+    def aligned_to_raw(self, uv_aligned: np.ndarray) -> np.ndarray:
+        """Aligned pixels ``(N, 2)`` (full aligned image) -> raw distorted pixels ``(N, 2)``."""
+        return self._aligned_to_raw(np.asarray(uv_aligned, dtype=np.float64).reshape(-1, 2))
+
+    def raw_to_aligned(self, uv_raw: np.ndarray) -> np.ndarray:
+        """Raw distorted pixels ``(N, 2)`` -> aligned pixels ``(N, 2)`` (full aligned image)."""
+        cam = self.geometry.camera
+        xy = cam.undistort_normalized(cam.pixels_to_normalized(np.asarray(uv_raw, float)))
+        q = np.concatenate([xy, np.ones((len(xy), 1))], axis=1) @ self._M.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = q[:, :2] / q[:, 2:3]
+        out[~(q[:, 2] > 0)] = np.nan
+        return out
