@@ -1,0 +1,1 @@
+"""Evaluation against ground truth: Middlebury stereo metrics (:mod:`.middlebury`), ..."""

@@ -75,3 +75,8 @@ def make_cost(name: str, **params: Any) -> MatchingCost:
         factory = getattr(importlib.import_module(module_name), attr)
         _REGISTRY[name] = factory
     return factory(**params)
+
+
+register_cost("census", "motionstereo.stereo.cost.census:CensusCost")
+register_cost("adcensus", "motionstereo.stereo.cost.adcensus:ADCensusCost")
+register_cost("mccnn", "motionstereo.stereo.cost.mccnn:MCCNNCost")

@@ -1,0 +1,146 @@
+"""Middlebury accuracy/speed benchmark: our matcher presets against OpenCV StereoSGBM.
+
+Runs in one process on every scene of the shared Middlebury data (2014 quarter-size training
+sets and the 2001-2006 sets), scores dense bad-2.0 / bad-1.0 (holes count as bad) and avgerr
+over all pixels with ground truth, times each method (best of ``--repeat`` runs, after a warm-up
+that compiles the numba kernels), and prints per-scene rows, averages and ratios to SGBM HH.
+Also measures the ``motion`` preset's throughput on a 640x360 pair with 32 disparities.
+
+Usage::
+
+    .venv/bin/python benchmarks/middlebury.py [--data ../shared/data/middlebury]
+        [--presets default,accurate,motion] [--scenes Teddy,ArtL] [--repeat 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motionstereo.evaluate.middlebury import evaluate_disparity, list_scenes, load_scene
+from motionstereo.stereo import DenseMatcher, available_presets, preset_available
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def sgbm(left: np.ndarray, right: np.ndarray, min_d: int, num_d: int, mode: int) -> np.ndarray:
+    """OpenCV StereoSGBM with the issue's settings; float32 pixels, NaN where invalid."""
+    m = cv2.StereoSGBM_create(
+        minDisparity=min_d, numDisparities=num_d, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
+        disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=mode,
+    )
+    raw = m.compute(left, right)
+    disp = raw.astype(np.float32) / 16.0
+    disp[raw < (min_d * 16)] = np.nan  # invalid = (minDisparity - 1) * 16
+    return disp
+
+
+def timed(fn, repeat: int):
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return out, best
+
+
+def motion_throughput(n_pairs: int = 40) -> tuple[float, float]:
+    """Pairs/s of the motion preset on a 640x360 video-like sequence, 32 disparities.
+
+    Returns ``(pairs_per_s_video, pairs_per_s_independent)``: with frame keys (each frame's
+    features computed once) and without.
+    """
+    rng = np.random.default_rng(0)
+    base = cv2.GaussianBlur(rng.integers(0, 256, (360, 640 + 4 * n_pairs), np.uint8), (0, 0), 1.0)
+    frames = [np.ascontiguousarray(base[:, 4 * i : 4 * i + 640]) for i in range(n_pairs + 1)]
+    m = DenseMatcher("motion")
+    m.match(frames[1], frames[0], min_disparity=0, num_disparities=32)  # warm-up
+    t0 = time.perf_counter()
+    for i in range(n_pairs):
+        m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32,
+                left_key=i + 1, right_key=i)
+    video = n_pairs / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    for i in range(n_pairs):
+        m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32)
+    indep = n_pairs / (time.perf_counter() - t0)
+    return video, indep
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--data", default=str(ROOT / "../shared/data/middlebury"))
+    p.add_argument("--presets", default=",".join(
+        n for n in ("default", "accurate", "motion", "mccnn-fast", "mccnn-accurate")
+        if n in available_presets()))
+    p.add_argument("--scenes", default="", help="comma-separated scene names (default: all)")
+    p.add_argument("--repeat", type=int, default=1, help="timing runs per method (best kept)")
+    p.add_argument("--no-throughput", action="store_true")
+    args = p.parse_args(argv)
+
+    presets = []
+    for name in [s for s in args.presets.split(",") if s]:
+        if preset_available(name):
+            presets.append(name)
+        else:
+            print(f"# preset {name!r} not available, skipped", file=sys.stderr)
+    wanted = {s for s in args.scenes.split(",") if s}
+    paths = [q for q in list_scenes(args.data) if not wanted or q.name in wanted
+             or f"{q.parent.name}/{q.name}" in wanted]
+    methods: dict[str, object] = {
+        "sgbm-hh": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_HH),
+        "sgbm-3way": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_SGBM_3WAY),
+    }
+    for name in presets:
+        matcher = DenseMatcher(name)
+        methods[name] = (lambda m: lambda L, R, a, b: m.match(
+            L, R, min_disparity=a, num_disparities=b).disparity_px)(matcher)
+    # warm-up: compile every kernel once on a small pair
+    if paths:
+        s0 = load_scene(paths[0])
+        for fn in methods.values():
+            fn(s0.left[:64, :160], s0.right[:64, :160], 0, 32)
+
+    rows: dict[str, list[tuple[float, float, float, float, float]]] = {m: [] for m in methods}
+    print(f"{'scene':24s} {'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} "
+          f"{'time_s':>7s} {'Mpx*D':>7s}")
+    for path in paths:
+        sc = load_scene(path)
+        num_d = int(math.ceil(sc.ndisp / 16.0) * 16)
+        for mname, fn in methods.items():
+            disp, t = timed(lambda: fn(sc.left, sc.right, 0, num_d), args.repeat)  # noqa: B023
+            met = evaluate_disparity(disp, sc.gt_disparity, max_disparity=float(sc.ndisp))
+            rows[mname].append((met.bad_dense[2.0], met.bad_dense[1.0], met.avgerr, t, sc.weight))
+            print(f"{sc.name:24s} {mname:16s} {met.bad_dense[2.0]:7.4f} "
+                  f"{met.bad_dense[1.0]:7.4f} {met.avgerr:7.3f} {t:7.3f} "
+                  f"{sc.left.shape[0] * sc.left.shape[1] * num_d / 1e6:7.1f}", flush=True)
+    if not paths:
+        print("no scenes found", file=sys.stderr)
+        return 1
+    print("\naverage over", len(paths), "scenes (MiddEval3 training weights; others 1.0)")
+    print(f"{'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} {'time_s':>7s} "
+          f"{'bad2/HH':>8s} {'time/HH':>8s}")
+    avg = {}
+    for mname, r in rows.items():
+        a = np.array(r)
+        w = a[:, 4] / a[:, 4].sum()
+        avg[mname] = (a[:, :4] * w[:, None]).sum(0)
+    hh = avg["sgbm-hh"]
+    for mname, (b2, b1, ae, t) in avg.items():
+        print(f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {b2 / hh[0]:8.3f} "
+              f"{t / hh[3]:8.3f}")
+    if not args.no_throughput and "motion" in presets:
+        video, indep = motion_throughput()
+        print(f"\nmotion preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
+              f"feature cache (video), {indep:.1f} pairs/s independent pairs")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

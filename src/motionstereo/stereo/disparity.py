@@ -1,0 +1,137 @@
+"""Winner-takes-all disparity with a uniqueness test, and the right-image disparity."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.stereo._checks import check_range, check_volume
+from motionstereo.stereo.refine import _mode_code, subpixel_offset
+
+
+@dataclass(frozen=True)
+class WTAResult:
+    """Winners of a cost volume for the left image.
+
+    Attributes:
+        disparity_px: ``(H, W)`` float32 disparity with sub-pixel offset, pixels.
+        index: ``(H, W)`` int32 winning index (disparity ``min + index``).
+        margin: ``(H, W)`` float32 ``(c2 - c1) / c2`` of the best ``c1`` and the best ``c2``
+            at least 2 indices away (0..1, 1 when there is no competitor).
+        unique: ``(H, W)`` bool, passed the uniqueness test.
+        right_disparity_px: ``(H, W)`` float32 integer right-image disparity (NaN = none), when
+            asked for.
+    """
+
+    disparity_px: np.ndarray
+    index: np.ndarray
+    margin: np.ndarray
+    unique: np.ndarray
+    right_disparity_px: np.ndarray | None = None
+
+
+@nb.njit(cache=True, fastmath=True)
+def _wta_kernel(vol: np.ndarray, min_d: int, uniq: float, mode: int, want_right: bool):
+    H, W, D = vol.shape
+    disp = np.empty((H, W), dtype=np.float32)
+    idx = np.empty((H, W), dtype=np.int32)
+    margin = np.empty((H, W), dtype=np.float32)
+    unique = np.empty((H, W), dtype=np.bool_)
+    right = np.full((H, W), np.nan, dtype=np.float32)
+    # right-image winners of one row, at offset D (entry j <-> right pixel j - D)
+    rc = np.empty(W + D, dtype=np.float32)
+    ri = np.empty(W + D, dtype=np.int32)
+    big = np.float32(np.inf)
+    for y in range(H):
+        if want_right:
+            rc[:] = big
+            ri[:] = -1
+        for x in range(W):
+            v = vol[y, x]
+            b = v[0]
+            best = 0
+            for k in range(1, D):  # branch-free argmin
+                c = v[k]
+                best = k if c < b else best
+                b = min(c, b)
+            sc = np.inf
+            for k in range(0, max(best - 1, 0)):
+                sc = min(sc, float(v[k]))
+            for k in range(min(best + 2, D), D):
+                sc = min(sc, float(v[k]))
+            bf = float(b)
+            if sc == np.inf:
+                margin[y, x] = 1.0
+                unique[y, x] = True
+            else:
+                margin[y, x] = (sc - bf) / sc if sc > 0.0 else 0.0
+                unique[y, x] = sc > bf * (1.0 + uniq)
+            off = 0.0
+            if mode > 0 and best > 0 and best < D - 1:
+                off = subpixel_offset(float(v[best - 1]), bf, float(v[best + 1]), mode)
+            idx[y, x] = best
+            disp[y, x] = np.float32(min_d + best + off)
+            if want_right:
+                # right pixel xr = x - (min_d + k) sees this cost at disparity min_d + k
+                base = x - min_d + D
+                k0 = max(0, base - (W + D - 1))
+                k1 = min(D, base + 1)
+                for k in range(k0, k1):
+                    j = base - k
+                    c = np.float32(v[k])
+                    better = c < rc[j]
+                    ri[j] = k if better else ri[j]
+                    rc[j] = min(c, rc[j])
+        if want_right:
+            for xr in range(W):
+                if ri[xr + D] >= 0:
+                    right[y, xr] = np.float32(min_d + ri[xr + D])
+    return disp, idx, margin, unique, right
+
+
+def winner_takes_all(
+    volume: np.ndarray, min_disparity: int, *, uniqueness: float = 0.0,
+    subpixel: str = "parabola", with_right: bool = False,
+) -> WTAResult:
+    """Left-image disparity by winner-takes-all over the volume.
+
+    Args:
+        volume: ``(H, W, D)`` cost volume, lower is better; index k is disparity ``min + k``.
+        min_disparity: disparity of index 0, pixels.
+        uniqueness: a winner is unique when every cost at least 2 indices away exceeds it by
+            this ratio (0.1 = 10 %, as OpenCV's ``uniquenessRatio=10``); 0 accepts all.
+        subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+        with_right: also derive the right-image disparity (see :func:`right_disparity`) in
+            the same pass over the volume.
+
+    Returns:
+        :class:`WTAResult`.
+    """
+    volume = check_volume(volume)
+    min_d, _ = check_range(min_disparity, volume.shape[2])
+    if uniqueness < 0:
+        raise InputError(f"uniqueness ratio must be >= 0, got {uniqueness}")
+    disp, idx, margin, unique, right = _wta_kernel(
+        volume, min_d, float(uniqueness), _mode_code(subpixel), bool(with_right))
+    return WTAResult(disp, idx, margin, unique, right if with_right else None)
+
+
+def right_disparity(volume: np.ndarray, min_disparity: int) -> np.ndarray:
+    """Right-image disparity from the left cost volume (no second matching pass).
+
+    Right pixel ``(xr, y)`` takes ``argmin_k volume[y, xr + min + k, k]``.
+
+    Args:
+        volume: ``(H, W, D)`` left cost volume.
+        min_disparity: disparity of index 0, pixels.
+
+    Returns:
+        ``(H, W)`` float32 integer disparities of the right image, NaN where no left pixel
+        of the range is inside the image.
+    """
+    volume = check_volume(volume)
+    min_d, _ = check_range(min_disparity, volume.shape[2])
+    return _wta_kernel(volume, min_d, 0.0, 0, True)[4]

@@ -1,0 +1,311 @@
+"""``DenseMatcher``: cost -> aggregation -> SGM -> WTA -> left-right check -> refinement.
+
+Each stage is a plain function of its own module; this module only composes them according to
+a frozen :class:`MatcherConfig`, and keeps a small LRU cache of per-image features so that in a
+video (frame ``i`` is the right image of one pair and the left image of the next) each frame's
+features are computed once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.stereo import result as R
+from motionstereo.stereo._checks import check_pair, check_range
+from motionstereo.stereo.aggregate import cross_aggregate
+from motionstereo.stereo.cost import make_cost
+from motionstereo.stereo.disparity import winner_takes_all
+from motionstereo.stereo.refine import (
+    SUBPIXEL_MODES,
+    bilateral_filter,
+    fill_invalid,
+    median_filter,
+)
+from motionstereo.stereo.result import DisparityResult
+from motionstereo.stereo.sgm import sgm
+from motionstereo.stereo.validate import left_right_check
+
+
+@dataclass(frozen=True)
+class MatcherConfig:
+    """Configuration of every stage of the dense matcher.
+
+    Attributes:
+        cost: registered matching-cost name (``"census"``, ``"adcensus"``, ``"mccnn"``...).
+        cost_params: keyword parameters of the cost factory (e.g. ``{"window": (9, 7)}``).
+        aggregation: cross-based aggregation on/off.
+        agg_iterations, agg_L1, agg_L2, agg_tau1, agg_tau2: its parameters (Mei et al.).
+        sgm_paths: 0 (no SGM), 4 or 8.
+        P1, P2: SGM penalties, in cost units.
+        p2_gamma: P2 adaptation, intensity levels (``P2 * gamma / |dI|`` above it; 0 = off).
+        uniqueness: uniqueness ratio (0.1 = 10 %; 0 = off).
+        lr_check: left-right consistency check on/off.
+        lr_tolerance: accepted left-right difference, pixels.
+        subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+        fill: fill mismatches (16-direction median) and occlusions (background side).
+        median: median window (0 = off, 3 or 5).
+        bilateral: joint bilateral filter (guided by the left image) on/off.
+        bilateral_radius, bilateral_sigma_space, bilateral_sigma_colour,
+        bilateral_sigma_disparity: its parameters (pixels, pixels, levels, pixels).
+        feature_cache: how many images' features the matcher keeps (LRU, keyed matches only).
+    """
+
+    cost: str = "census"
+    cost_params: Mapping[str, Any] = field(default_factory=dict)
+    aggregation: bool = False
+    agg_iterations: int = 2
+    agg_L1: int = 34
+    agg_L2: int = 17
+    agg_tau1: int = 20
+    agg_tau2: int = 6
+    sgm_paths: int = 8
+    P1: float = 10.0
+    P2: float = 120.0
+    p2_gamma: float = 0.0
+    uniqueness: float = 0.0
+    lr_check: bool = True
+    lr_tolerance: float = 1.0
+    subpixel: str = "equiangular"
+    fill: bool = True
+    median: int = 5
+    bilateral: bool = False
+    bilateral_radius: int = 3
+    bilateral_sigma_space: float = 2.0
+    bilateral_sigma_colour: float = 10.0
+    bilateral_sigma_disparity: float = 1.0
+    feature_cache: int = 4
+
+    def __post_init__(self) -> None:
+        if self.sgm_paths not in (0, 4, 8):
+            raise InputError(f"sgm_paths must be 0, 4 or 8, got {self.sgm_paths}")
+        if self.subpixel not in SUBPIXEL_MODES:
+            raise InputError(f"subpixel must be one of {SUBPIXEL_MODES}, got {self.subpixel!r}")
+        if self.median not in (0, 1, 3, 5, 7):
+            raise InputError(f"median must be 0, 3, 5 or 7, got {self.median}")
+        if self.agg_iterations < 1:
+            raise InputError(f"agg_iterations must be >= 1, got {self.agg_iterations}")
+        if self.feature_cache < 0:
+            raise InputError(f"feature_cache must be >= 0, got {self.feature_cache}")
+
+    def replace(self, **changes: Any) -> MatcherConfig:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form, for writing next to outputs."""
+        d = dataclasses.asdict(self)
+        d["cost_params"] = {k: list(v) if isinstance(v, tuple) else v
+                            for k, v in dict(self.cost_params).items()}
+        return d
+
+
+PresetSource = MatcherConfig | Callable[[], MatcherConfig] | str
+PRESETS: dict[str, PresetSource] = {}
+
+
+def register_preset(name: str, config: PresetSource) -> None:
+    """Register a named configuration.
+
+    Args:
+        name: preset name, e.g. ``"default"``.
+        config: a :class:`MatcherConfig`, a callable returning one, or a lazy
+            ``"module:attribute"`` string naming either (imported on first use, so presets of
+            optional costs cost nothing until asked for).
+    """
+    PRESETS[name] = config
+
+
+def available_presets() -> list[str]:
+    """Names of the registered presets (lazy ones included, even if they cannot load)."""
+    return sorted(PRESETS)
+
+
+def preset_available(name: str) -> bool:
+    """Whether ``name`` resolves to a configuration (imports lazy presets)."""
+    try:
+        get_preset(name)
+    except InputError:
+        return False
+    return True
+
+
+def get_preset(name: str) -> MatcherConfig:
+    """The configuration registered as ``name``.
+
+    Raises:
+        InputError: unknown name, or a lazy preset whose module cannot be imported.
+    """
+    try:
+        source = PRESETS[name]
+    except KeyError:
+        raise InputError(
+            f"unknown matcher preset {name!r}; available: {', '.join(available_presets())}"
+        ) from None
+    if isinstance(source, str):
+        module_name, _, attr = source.partition(":")
+        try:
+            source = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError) as exc:
+            raise InputError(
+                f"matcher preset {name!r} is not available in this installation "
+                f"({source}: {exc})"
+            ) from None
+    if callable(source) and not isinstance(source, MatcherConfig):
+        try:
+            source = source()
+        except ImportError as exc:
+            raise InputError(f"matcher preset {name!r} is not available: {exc}") from None
+    if not isinstance(source, MatcherConfig):
+        raise InputError(f"matcher preset {name!r} did not give a MatcherConfig")
+    return source
+
+
+class DenseMatcher:
+    """Dense stereo matcher for rectified pairs.
+
+    Args:
+        config: a :class:`MatcherConfig` or the name of a registered preset.
+
+    Attributes:
+        config: the resolved configuration.
+        feature_computations: how many times image features were computed (cache misses).
+    """
+
+    def __init__(self, config: MatcherConfig | str = "default") -> None:
+        self.config = get_preset(config) if isinstance(config, str) else config
+        if not isinstance(self.config, MatcherConfig):
+            raise InputError(f"config must be a MatcherConfig or preset name, got {config!r}")
+        self.cost = make_cost(self.config.cost, **dict(self.config.cost_params))
+        self.feature_computations = 0
+        self._cache: OrderedDict[Hashable, tuple[tuple[int, ...], Any]] = OrderedDict()
+
+    def clear_cache(self) -> None:
+        """Forget the cached features."""
+        self._cache.clear()
+
+    def features(self, image: np.ndarray, key: Hashable | None = None) -> Any:
+        """Features of ``image``, from the cache when ``key`` was seen with an image this shape."""
+        if key is not None and key in self._cache:
+            shape, feats = self._cache[key]
+            if shape == image.shape:
+                self._cache.move_to_end(key)
+                return feats
+        feats = self.cost.features(image)
+        self.feature_computations += 1
+        if key is not None and self.config.feature_cache > 0:
+            self._cache[key] = (image.shape, feats)
+            self._cache.move_to_end(key)
+            while len(self._cache) > self.config.feature_cache:
+                self._cache.popitem(last=False)
+        return feats
+
+    def match(
+        self, left: np.ndarray, right: np.ndarray, *, min_disparity: int, num_disparities: int,
+        left_key: Hashable | None = None, right_key: Hashable | None = None,
+    ) -> DisparityResult:
+        """Disparity of the left image of a rectified pair.
+
+        Args:
+            left, right: ``(H, W)`` or ``(H, W, 3)`` uint8 images of the same size (BGR).
+            min_disparity: smallest disparity searched, pixels (may be negative).
+            num_disparities: number of integer disparities, ``>= 1``; range
+                ``[min, min + num)``.
+            left_key, right_key: optional hashable ids of the images (e.g. frame indices):
+                features of a key already seen are reused instead of recomputed.
+
+        Returns:
+            :class:`DisparityResult` for the left image.
+        """
+        left, right = check_pair(left, right)
+        min_d, num_d = check_range(min_disparity, num_disparities)
+        cfg = self.config
+        t: dict[str, float] = {}
+        t0 = time.perf_counter()
+        lf = self.features(left, left_key)
+        rf = self.features(right, right_key)
+        t["features"] = (t1 := time.perf_counter()) - t0
+        vol = self.cost.volume(lf, rf, min_d, num_d)
+        if vol.shape != (*left.shape[:2], num_d):
+            raise InputError(
+                f"cost {cfg.cost!r} returned a volume of shape {vol.shape}, expected "
+                f"{(*left.shape[:2], num_d)}"
+            )
+        t["cost"] = (t2 := time.perf_counter()) - t1
+        if cfg.aggregation:
+            vol = cross_aggregate(vol, left, iterations=cfg.agg_iterations, L1=cfg.agg_L1,
+                                  L2=cfg.agg_L2, tau1=cfg.agg_tau1, tau2=cfg.agg_tau2)
+        t["aggregate"] = (t3 := time.perf_counter()) - t2
+        if cfg.sgm_paths:
+            vol = sgm(vol, left, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2, gamma=cfg.p2_gamma)
+        t["sgm"] = (t4 := time.perf_counter()) - t3
+        wta = winner_takes_all(vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
+                               with_right=cfg.lr_check)
+        disp = wta.disparity_px
+        flags = np.zeros(disp.shape, dtype=np.uint16)
+        flags[~wta.unique] |= R.AMBIGUOUS
+        if num_d > 1:
+            edge = (wta.index == 0) | (wta.index == num_d - 1)
+            flags[edge] |= R.OUT_OF_RANGE
+        # pixels for which part of the range leaves the right image
+        W = disp.shape[1]
+        border_cols = np.arange(W) - (min_d + num_d - 1) < 0
+        border_cols |= np.arange(W) - min_d >= W
+        flags[:, border_cols] |= R.BORDER
+        t["wta"] = (t5 := time.perf_counter()) - t4
+        if cfg.lr_check:
+            lr = left_right_check(disp, wta.right_disparity_px, min_disparity=min_d, num_disparities=num_d,
+                                  tolerance=cfg.lr_tolerance)
+            flags |= lr
+        ambiguous = (flags & R.AMBIGUOUS) != 0
+        mismatch = ((flags & R.MISMATCH) != 0) | (ambiguous & ((flags & R.OCCLUDED) == 0))
+        occluded = (flags & R.OCCLUDED) != 0
+        flags[mismatch] |= R.MISMATCH
+        reliable = ~(mismatch | occluded)
+        t["validate"] = (t6 := time.perf_counter()) - t5
+        if cfg.fill:
+            filled = fill_invalid(disp, reliable, mismatch=mismatch, occluded=occluded)
+            out = np.where(reliable, disp, filled).astype(np.float32)
+            got = ~reliable & np.isfinite(filled)
+            flags[got] |= R.FILLED
+        else:
+            out = np.where(reliable, disp, np.float32(np.nan)).astype(np.float32)
+        if cfg.median > 1:
+            out = median_filter(out, size=cfg.median)
+        if cfg.bilateral:
+            out = bilateral_filter(out, left, radius=cfg.bilateral_radius,
+                                   sigma_space=cfg.bilateral_sigma_space,
+                                   sigma_colour=cfg.bilateral_sigma_colour,
+                                   sigma_disparity=cfg.bilateral_sigma_disparity)
+        finite = np.isfinite(out)
+        flags[finite] |= R.VALID
+        conf = np.clip(wta.margin * np.float32(5.0), 0.0, 1.0).astype(np.float32)
+        conf[(flags & R.FILLED) != 0] = np.float32(0.1)
+        conf[~finite] = 0.0
+        t["refine"] = time.perf_counter() - t6
+        return DisparityResult(out, conf, flags, min_d, num_d, t)
+
+
+# ---------------------------------------------------------------------------- presets
+register_preset("default", MatcherConfig(
+    cost="census", cost_params={"window": (9, 7)}, sgm_paths=4, P1=10.0, P2=120.0,
+    p2_gamma=0.0, uniqueness=0.0, subpixel="equiangular", median=5,
+))
+register_preset("accurate", MatcherConfig(
+    cost="census", cost_params={"window": (9, 7)}, sgm_paths=8, P1=10.0, P2=120.0,
+    p2_gamma=0.0, uniqueness=0.0, subpixel="equiangular", median=5,
+))
+register_preset("motion", MatcherConfig(
+    cost="census", cost_params={"window": (7, 5)}, sgm_paths=4, P1=8.0, P2=80.0,
+    uniqueness=0.0, subpixel="equiangular", median=3,
+))
+register_preset("mccnn-fast", "motionstereo.stereo.cost.mccnn:preset_fast")
+register_preset("mccnn-accurate", "motionstereo.stereo.cost.mccnn:preset_accurate")

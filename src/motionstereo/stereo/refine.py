@@ -1,0 +1,280 @@
+"""Disparity refinement: sub-pixel fits, hole filling, median and bilateral filtering.
+
+Filling follows Zbontar & LeCun (2016) / Mei et al. (2011): a pixel that failed the left-right
+check as a *mismatch* takes the median of the first reliable disparity met along 16 directions;
+an *occluded* pixel takes the background (the smaller) of the nearest reliable disparities to
+its left and right on the same row, since occluded pixels belong to the farther surface.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.stereo._checks import check_image, check_map, check_volume, to_gray
+
+SUBPIXEL_MODES = ("none", "parabola", "equiangular")
+
+
+@nb.njit(cache=True)
+def subpixel_offset(cm: float, c0: float, cp: float, mode: int) -> float:
+    """Offset (-0.5..0.5 px) of the cost minimum from the fit through three costs.
+
+    ``cm, c0, cp`` are the costs at ``d-1, d, d+1`` with ``c0`` the smallest; ``mode`` 1 fits a
+    parabola, 2 the equiangular (V-shaped) line pair of Shimizu & Okutomi; 0 returns 0.
+    """
+    if mode == 1:
+        den = cm - 2.0 * c0 + cp
+        if den <= 0.0:
+            return 0.0
+        off = 0.5 * (cm - cp) / den
+    elif mode == 2:
+        if cm >= cp:
+            den = cm - c0
+        else:
+            den = cp - c0
+        if den <= 0.0:
+            return 0.0
+        off = 0.5 * (cm - cp) / den
+    else:
+        return 0.0
+    return min(max(off, -0.5), 0.5)
+
+
+@nb.njit(cache=True)
+def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
+    H, W, D = vol.shape
+    out = np.zeros((H, W), dtype=np.float32)
+    for y in range(H):
+        for x in range(W):
+            k = idx[y, x]
+            if k > 0 and k < D - 1:
+                out[y, x] = subpixel_offset(
+                    float(vol[y, x, k - 1]), float(vol[y, x, k]), float(vol[y, x, k + 1]), mode
+                )
+    return out
+
+
+def subpixel_refine(volume: np.ndarray, index: np.ndarray, *, mode: str = "parabola") -> np.ndarray:
+    """Sub-pixel offsets of the winners of a cost volume.
+
+    Args:
+        volume: ``(H, W, D)`` cost volume, lower is better.
+        index: ``(H, W)`` int32 winning disparity index (0..D-1).
+        mode: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+
+    Returns:
+        ``(H, W)`` float32 offsets in pixels, in ``[-0.5, 0.5]`` (0 at the range ends).
+    """
+    volume = check_volume(volume)
+    check_map(index, volume.shape[:2], "disparity index", np.int32)
+    return _subpixel_kernel(volume, index, _mode_code(mode))
+
+
+def _mode_code(mode: str) -> int:
+    if mode not in SUBPIXEL_MODES:
+        raise InputError(f"sub-pixel mode must be one of {SUBPIXEL_MODES}, got {mode!r}")
+    return SUBPIXEL_MODES.index(mode)
+
+
+# 16 directions (dx, dy), as in Mei et al. / Zbontar & LeCun
+_DIRS16 = np.array(
+    [[1, 0], [2, 1], [1, 1], [1, 2], [0, 1], [-1, 2], [-1, 1], [-2, 1],
+     [-1, 0], [-2, -1], [-1, -1], [-1, -2], [0, -1], [1, -2], [1, -1], [2, -1]],
+    dtype=np.int64,
+)
+
+
+@nb.njit(cache=True)
+def _fill_kernel(disp: np.ndarray, reliable: np.ndarray, mismatch: np.ndarray,
+                 occluded: np.ndarray, dirs: np.ndarray, max_steps: int) -> np.ndarray:
+    H, W = disp.shape
+    out = disp.copy()
+    vals = np.empty(16, dtype=np.float32)
+    # nearest reliable to the left / right on each row
+    left = np.empty((H, W), dtype=np.float32)
+    right = np.empty((H, W), dtype=np.float32)
+    for y in range(H):
+        last = np.float32(np.nan)
+        for x in range(W):
+            if reliable[y, x]:
+                last = disp[y, x]
+            left[y, x] = last
+        last = np.float32(np.nan)
+        for x in range(W - 1, -1, -1):
+            if reliable[y, x]:
+                last = disp[y, x]
+            right[y, x] = last
+    for y in range(H):
+        for x in range(W):
+            if reliable[y, x]:
+                continue
+            if mismatch[y, x]:
+                n = 0
+                for j in range(16):
+                    dx = dirs[j, 0]
+                    dy = dirs[j, 1]
+                    xx = x + dx
+                    yy = y + dy
+                    s = 0
+                    while 0 <= xx < W and 0 <= yy < H and s < max_steps:
+                        if reliable[yy, xx]:
+                            vals[n] = disp[yy, xx]
+                            n += 1
+                            break
+                        xx += dx
+                        yy += dy
+                        s += 1
+                if n > 0:
+                    v = np.sort(vals[:n])
+                    out[y, x] = v[n // 2] if n % 2 == 1 else np.float32(
+                        0.5 * (v[n // 2 - 1] + v[n // 2]))
+                    continue
+            if occluded[y, x] or mismatch[y, x]:
+                a = left[y, x]
+                b = right[y, x]
+                if math.isnan(a):
+                    out[y, x] = b
+                elif math.isnan(b):
+                    out[y, x] = a
+                else:
+                    out[y, x] = min(a, b)
+    return out
+
+
+def fill_invalid(
+    disparity: np.ndarray, reliable: np.ndarray, *, mismatch: np.ndarray, occluded: np.ndarray,
+    max_steps: int = 256,
+) -> np.ndarray:
+    """Fill unreliable disparities from reliable neighbours.
+
+    Args:
+        disparity: ``(H, W)`` float32 disparity, pixels (values under unreliable pixels ignored).
+        reliable: ``(H, W)`` bool, pixels whose disparity is trusted.
+        mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median.
+        occluded: ``(H, W)`` bool, pixels to fill from the background side along the row.
+        max_steps: how far (steps) each of the 16 rays looks.
+
+    Returns:
+        ``(H, W)`` float32; pixels that are unreliable and neither mismatch nor occluded, or
+        for which nothing reliable was found, keep their input value.
+    """
+    if not isinstance(disparity, np.ndarray) or disparity.ndim != 2:
+        raise InputError("disparity must be a 2-D array")
+    shape = disparity.shape
+    for name, m in (("reliable", reliable), ("mismatch", mismatch), ("occluded", occluded)):
+        check_map(m, shape, f"{name} mask", np.bool_)
+    return _fill_kernel(np.ascontiguousarray(disparity, dtype=np.float32), reliable, mismatch,
+                        occluded, _DIRS16, int(max_steps))
+
+
+@nb.njit(cache=True)
+def _nan_median(disp: np.ndarray, r: int) -> np.ndarray:
+    H, W = disp.shape
+    out = np.empty_like(disp)
+    buf = np.empty((2 * r + 1) ** 2, dtype=np.float32)
+    for y in range(H):
+        for x in range(W):
+            if math.isnan(disp[y, x]):
+                out[y, x] = disp[y, x]
+                continue
+            n = 0
+            for yy in range(max(y - r, 0), min(y + r + 1, H)):
+                for xx in range(max(x - r, 0), min(x + r + 1, W)):
+                    v = disp[yy, xx]
+                    if not math.isnan(v):
+                        buf[n] = v
+                        n += 1
+            s = np.sort(buf[:n])
+            out[y, x] = s[n // 2]
+    return out
+
+
+def median_filter(disparity: np.ndarray, *, size: int = 5) -> np.ndarray:
+    """Median filter that ignores NaN (NaN pixels stay NaN).
+
+    Args:
+        disparity: ``(H, W)`` float32 disparity, pixels.
+        size: odd window side (3 or 5 typical).
+
+    Returns:
+        ``(H, W)`` float32 filtered disparity.
+    """
+    if not isinstance(disparity, np.ndarray) or disparity.ndim != 2:
+        raise InputError("disparity must be a 2-D array")
+    if size < 1 or size % 2 == 0:
+        raise InputError(f"median size must be odd and >= 1, got {size}")
+    d = np.ascontiguousarray(disparity, dtype=np.float32)
+    if size in (3, 5) and not np.isnan(d).any():
+        import cv2
+
+        return cv2.medianBlur(d, size)
+    return _nan_median(d, size // 2)
+
+
+@nb.njit(cache=True)
+def _joint_bilateral(disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc: float,
+                     sd: float) -> np.ndarray:
+    H, W = disp.shape
+    out = np.empty_like(disp)
+    inv_s = -0.5 / (ss * ss)
+    inv_c = -0.5 / (sc * sc)
+    inv_d = -0.5 / (sd * sd) if sd > 0 else 0.0
+    for y in range(H):
+        for x in range(W):
+            d0 = disp[y, x]
+            if math.isnan(d0):
+                out[y, x] = d0
+                continue
+            g0 = float(guide[y, x])
+            acc = 0.0
+            wsum = 0.0
+            for yy in range(max(y - r, 0), min(y + r + 1, H)):
+                for xx in range(max(x - r, 0), min(x + r + 1, W)):
+                    v = disp[yy, xx]
+                    if math.isnan(v):
+                        continue
+                    dg = float(guide[yy, xx]) - g0
+                    dd = float(v) - d0
+                    w = math.exp(((yy - y) ** 2 + (xx - x) ** 2) * inv_s + dg * dg * inv_c
+                                 + dd * dd * inv_d)
+                    acc += w * v
+                    wsum += w
+            out[y, x] = np.float32(acc / wsum)
+    return out
+
+
+def bilateral_filter(
+    disparity: np.ndarray, image: np.ndarray, *, radius: int = 3, sigma_space: float = 2.0,
+    sigma_colour: float = 10.0, sigma_disparity: float = 2.0,
+) -> np.ndarray:
+    """Edge-preserving joint bilateral filter of a disparity map, guided by the left image.
+
+    Weights: ``exp(-r^2 / 2 s_s^2 - dI^2 / 2 s_c^2 - dd^2 / 2 s_d^2)``; NaN pixels are skipped
+    and stay NaN.
+
+    Args:
+        disparity: ``(H, W)`` float32 disparity, pixels.
+        image: ``(H, W)`` or ``(H, W, 3)`` uint8 guide of the same size.
+        radius: window radius, pixels.
+        sigma_space: spatial sigma, pixels.
+        sigma_colour: guide-intensity sigma, levels.
+        sigma_disparity: disparity sigma, pixels (0 = no disparity term).
+
+    Returns:
+        ``(H, W)`` float32 filtered disparity.
+    """
+    image = check_image(image, "bilateral guide image")
+    if not isinstance(disparity, np.ndarray) or disparity.shape != image.shape[:2]:
+        raise InputError(
+            f"disparity {getattr(disparity, 'shape', None)} and guide {image.shape[:2]} "
+            "differ in size"
+        )
+    if radius < 1 or sigma_space <= 0 or sigma_colour <= 0 or sigma_disparity < 0:
+        raise InputError("bilateral filter needs radius >= 1 and positive sigmas")
+    return _joint_bilateral(np.ascontiguousarray(disparity, dtype=np.float32), to_gray(image),
+                            int(radius), float(sigma_space), float(sigma_colour),
+                            float(sigma_disparity))

@@ -1,0 +1,95 @@
+"""The matcher's output: disparity, confidence and a per-pixel validity bit-field."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from motionstereo.errors import InputError
+
+#: the pixel carries a disparity (measured or filled); NaN pixels never have this bit
+VALID = np.uint16(1 << 0)
+#: the left-right check failed and no right pixel matches back: occluded in the right image
+OCCLUDED = np.uint16(1 << 1)
+#: the left-right check failed although some disparity is consistent: a wrong match
+MISMATCH = np.uint16(1 << 2)
+#: the disparity was interpolated from neighbours, not measured (see OCCLUDED / MISMATCH)
+FILLED = np.uint16(1 << 3)
+#: the best disparity sits on the edge of the searched range (the true one may lie outside)
+OUT_OF_RANGE = np.uint16(1 << 4)
+#: no right pixel inside the image for some disparities of the range (image border)
+BORDER = np.uint16(1 << 5)
+#: the winner was not unique enough (uniqueness-ratio test failed)
+AMBIGUOUS = np.uint16(1 << 6)
+
+BIT_NAMES: dict[str, int] = {
+    "VALID": int(VALID),
+    "OCCLUDED": int(OCCLUDED),
+    "MISMATCH": int(MISMATCH),
+    "FILLED": int(FILLED),
+    "OUT_OF_RANGE": int(OUT_OF_RANGE),
+    "BORDER": int(BORDER),
+    "AMBIGUOUS": int(AMBIGUOUS),
+}
+
+
+@dataclass(frozen=True)
+class DisparityResult:
+    """Dense disparity of the left image of a rectified pair.
+
+    Attributes:
+        disparity_px: ``(H, W)`` float32, pixels; left pixel ``(x, y)`` matches right pixel
+            ``(x - d, y)``. NaN where no disparity is given.
+        confidence: ``(H, W)`` float32 in ``[0, 1]``; 0 where the disparity is NaN, lower for
+            filled pixels than for measured ones.
+        validity: ``(H, W)`` uint16 bit-field of :data:`VALID`, :data:`OCCLUDED`,
+            :data:`MISMATCH`, :data:`FILLED`, :data:`OUT_OF_RANGE`, :data:`BORDER`,
+            :data:`AMBIGUOUS`.
+        min_disparity: first disparity searched, pixels.
+        num_disparities: number of integer disparities searched.
+        timings_s: seconds spent per stage (informative).
+    """
+
+    disparity_px: np.ndarray
+    confidence: np.ndarray
+    validity: np.ndarray
+    min_disparity: int = 0
+    num_disparities: int = 0
+    timings_s: dict[str, float] = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        d, c, v = self.disparity_px, self.confidence, self.validity
+        for name, arr, dtype in (
+            ("disparity_px", d, np.float32),
+            ("confidence", c, np.float32),
+            ("validity", v, np.uint16),
+        ):
+            if not isinstance(arr, np.ndarray) or arr.dtype != dtype or arr.ndim != 2:
+                raise InputError(f"DisparityResult.{name} must be a 2-D {np.dtype(dtype)} array")
+        if not (d.shape == c.shape == v.shape):
+            raise InputError(
+                f"DisparityResult arrays differ in shape: {d.shape}, {c.shape}, {v.shape}"
+            )
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(H, W)`` of the maps."""
+        return self.disparity_px.shape  # type: ignore[return-value]
+
+    @property
+    def valid_mask(self) -> np.ndarray:
+        """``(H, W)`` bool, True where a disparity is given."""
+        return np.isfinite(self.disparity_px)
+
+    def fraction(self, bit: int) -> float:
+        """Share of pixels (0..1) that have ``bit`` set in :attr:`validity`."""
+        return float(np.count_nonzero(self.validity & np.uint16(bit))) / max(self.validity.size, 1)
+
+    def summary(self) -> dict[str, Any]:
+        """Density and bit shares, for logs."""
+        out: dict[str, Any] = {"density": float(np.mean(self.valid_mask))}
+        for name, bit in BIT_NAMES.items():
+            out[name.lower()] = self.fraction(bit)
+        return out

@@ -1,0 +1,176 @@
+"""Semi-global matching (Hirschmüller 2008): cost aggregation along 4 or 8 scan-line paths.
+
+``L_r(p, d) = C(p, d) + min(L_r(p-r, d), L_r(p-r, d+-1) + P1, min_k L_r(p-r, k) + P2)
+- min_k L_r(p-r, k)``, summed over the paths. P2 adapts to the intensity step along the path:
+``P2(p) = max(P1, P2 * min(1, gamma / |I(p) - I(p-r)|))`` (the ``P2' / |dI|`` rule; ``gamma``
+in intensity levels, 0 switches the adaptation off).
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.stereo._checks import check_image, check_volume, to_gray
+
+_BIG = np.float32(1e30)
+
+
+@nb.njit(cache=True, fastmath=True)
+def _step(c: np.ndarray, lp: np.ndarray, lc: np.ndarray, minp: np.float32, p1: np.float32,
+          p2: np.float32) -> np.float32:
+    D = c.shape[0]
+    base = minp + p2
+    # two loops: the first vectorises (no reduction), the second is a vectorised min
+    for d in range(D):
+        m = min(min(lp[d + 1], min(lp[d], lp[d + 2]) + p1), base)
+        lc[d + 1] = np.float32(c[d]) + m - minp
+    newmin = _BIG
+    for d in range(D):
+        newmin = min(lc[d + 1], newmin)
+    return newmin
+
+
+@nb.njit(cache=True, fastmath=True)
+def _start(c: np.ndarray, lc: np.ndarray) -> np.float32:
+    D = c.shape[0]
+    newmin = _BIG
+    for d in range(D):
+        v = np.float32(c[d])
+        lc[d + 1] = v
+        newmin = min(v, newmin)
+    return newmin
+
+
+@nb.njit(cache=True)
+def _p2(gray: np.ndarray, y: int, x: int, yp: int, xp: int, p1: np.float32, p2: np.float32,
+        gamma: np.float32) -> np.float32:
+    if gamma <= 0:
+        return p2
+    di = np.float32(abs(np.int32(gray[y, x]) - np.int32(gray[yp, xp])))
+    if di <= gamma:
+        return p2
+    q = p2 * gamma / di
+    return q if q > p1 else p1
+
+
+@nb.njit(cache=True, fastmath=True)
+def _sweep(C: np.ndarray, gray: np.ndarray, p1: np.float32, p2: np.float32, gamma: np.float32,
+           sign: int, diag: bool, S: np.ndarray, add: bool) -> None:
+    """One sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, written into S
+    (added to it when ``add``)."""
+    H, W, D = C.shape
+    nv = 3 if diag else 1
+    prev = np.full((nv, W, D + 2), _BIG, dtype=np.float32)
+    cur = np.full((nv, W, D + 2), _BIG, dtype=np.float32)
+    prev_min = np.zeros((nv, W), dtype=np.float32)
+    cur_min = np.zeros((nv, W), dtype=np.float32)
+    ha = np.full(D + 2, _BIG, dtype=np.float32)
+    hb = np.full(D + 2, _BIG, dtype=np.float32)
+    for iy in range(H):
+        y = iy if sign > 0 else H - 1 - iy
+        yp = y - sign
+        hmin = np.float32(0.0)
+        for ix in range(W):
+            x = ix if sign > 0 else W - 1 - ix
+            c = C[y, x]
+            # horizontal path, from x - sign
+            if ix == 0:
+                hmin = _start(c, hb)
+            else:
+                hmin = _step(c, ha, hb, hmin, p1, _p2(gray, y, x, y, x - sign, p1, p2, gamma))
+            # vertical path, from (yp, x)
+            if iy == 0:
+                cur_min[0, x] = _start(c, cur[0, x])
+            else:
+                cur_min[0, x] = _step(c, prev[0, x], cur[0, x], prev_min[0, x], p1,
+                                      _p2(gray, y, x, yp, x, p1, p2, gamma))
+            s = S[y, x]
+            v0 = cur[0, x]
+            if diag:
+                for j in range(2):
+                    xp = x - sign if j == 0 else x + sign
+                    if iy == 0 or xp < 0 or xp >= W:
+                        cur_min[1 + j, x] = _start(c, cur[1 + j, x])
+                    else:
+                        cur_min[1 + j, x] = _step(
+                            c, prev[1 + j, xp], cur[1 + j, x], prev_min[1 + j, xp], p1,
+                            _p2(gray, y, x, yp, xp, p1, p2, gamma))
+                v1 = cur[1, x]
+                v2 = cur[2, x]
+                if add:
+                    for d in range(D):
+                        s[d] += hb[d + 1] + v0[d + 1] + v1[d + 1] + v2[d + 1]
+                else:
+                    for d in range(D):
+                        s[d] = hb[d + 1] + v0[d + 1] + v1[d + 1] + v2[d + 1]
+            elif add:
+                for d in range(D):
+                    s[d] += hb[d + 1] + v0[d + 1]
+            else:
+                for d in range(D):
+                    s[d] = hb[d + 1] + v0[d + 1]
+            ha, hb = hb, ha
+        prev, cur = cur, prev
+        prev_min, cur_min = cur_min, prev_min
+
+
+@nb.njit(cache=True, parallel=True)
+def _sgm_parallel(C, gray, p1, p2, gamma, diag, S2):
+    for i in nb.prange(2):
+        _sweep(C, gray, p1, p2, gamma, 1 - 2 * i, diag, S2[i], False)
+
+
+@nb.njit(cache=True, fastmath=True)
+def _add(a: np.ndarray, b: np.ndarray) -> None:
+    fa = a.reshape(-1)
+    fb = b.reshape(-1)
+    for i in range(fa.shape[0]):
+        fa[i] += fb[i]
+
+
+def sgm(
+    volume: np.ndarray, image: np.ndarray, *, paths: int = 8, P1: float = 10.0,
+    P2: float = 120.0, gamma: float = 0.0, threads: int = 1,
+) -> np.ndarray:
+    """Semi-global aggregation of a cost volume.
+
+    Args:
+        volume: ``(H, W, D)`` cost volume, lower is better (uint8/uint16/float32, ...).
+        image: ``(H, W)`` or ``(H, W, 3)`` uint8 left image, for the P2 adaptation.
+        paths: 4 (horizontal and vertical) or 8 (plus the diagonals).
+        P1: penalty for a disparity change of 1 between neighbours, cost units.
+        P2: penalty for larger changes, cost units (>= P1).
+        gamma: intensity step (levels) above which P2 shrinks as ``P2 * gamma / |dI|``
+            (never below P1); 0 keeps P2 constant.
+        threads: 2 runs the forward and backward sweeps in two threads (numba), 1 serially.
+
+    Returns:
+        ``(H, W, D)`` float32 summed path costs (scale: ``paths`` x cost units).
+    """
+    volume = check_volume(volume)
+    image = check_image(image, "SGM guide image")
+    if image.shape[:2] != volume.shape[:2]:
+        raise InputError(
+            f"SGM guide image {image.shape[:2]} and cost volume {volume.shape[:2]} differ in size"
+        )
+    if paths not in (4, 8):
+        raise InputError(f"SGM paths must be 4 or 8, got {paths}")
+    if not (0 <= P1 <= P2):
+        raise InputError(f"SGM penalties need 0 <= P1 <= P2, got P1={P1}, P2={P2}")
+    if gamma < 0:
+        raise InputError(f"SGM gamma must be >= 0, got {gamma}")
+    gray = to_gray(image)
+    vol = np.ascontiguousarray(volume)
+    args = (np.float32(P1), np.float32(P2), np.float32(gamma))
+    if threads > 1:
+        S2 = np.empty((2, *vol.shape), dtype=np.float32)
+        _sgm_parallel(vol, gray, *args, paths == 8, S2)
+        S = S2[0]
+        _add(S, S2[1])
+        return S
+    S = np.empty(vol.shape, dtype=np.float32)
+    _sweep(vol, gray, *args, 1, paths == 8, S, False)
+    _sweep(vol, gray, *args, -1, paths == 8, S, True)
+    return S
