@@ -1,0 +1,424 @@
+"""Video sources: iterate ``(t_s, frame)`` with real presentation timestamps.
+
+* :class:`PyAVSource` (default): FFmpeg through PyAV; ``t_s`` is the frame's PTS in seconds
+  (as stored, not re-derived from a nominal rate, so recorder gaps stay visible). Corrupt
+  packets and frames that fail to decode are counted in :attr:`VideoSource.stats` and skipped.
+* :class:`OpenCVSource`: ``cv2.VideoCapture`` fallback; timestamps from
+  ``CAP_PROP_POS_MSEC``.
+* :class:`ImageFolderSource`: a folder of images in name order; timestamps from a given fps or
+  a sidecar CSV (``frame`` or ``file`` column, and ``t_s``).
+
+Frames are BGR uint8 ``(H, W, 3)`` (OpenCV's order), so they feed ``cv2`` directly.
+
+Unreadable, empty and truncated inputs raise :class:`~motionstereo.errors.InputError` naming
+the file; a source that decodes some frames and then hits damage yields what it can and records
+the damage in ``stats``.
+
+Example::
+
+    with open_source("clip.mp4") as src:
+        for t_s, frame in src:
+            ...
+        print(src.stats)
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import warnings
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm")
+
+
+@dataclass
+class DecodeStats:
+    """What happened while reading a source.
+
+    Attributes:
+        frames: frames yielded.
+        corrupt_packets: packets flagged corrupt by the demuxer and skipped.
+        corrupt_frames: packets or frames that failed to decode (or frames flagged corrupt)
+            and were skipped.
+        missing_timestamps: frames without a PTS whose time was derived from the previous one.
+        non_monotonic: frames whose timestamp did not increase (skipped).
+        errors: the first few error messages, for the log.
+    """
+
+    frames: int = 0
+    corrupt_packets: int = 0
+    corrupt_frames: int = 0
+    missing_timestamps: int = 0
+    non_monotonic: int = 0
+    errors: list[str] = field(default_factory=list)
+
+    def note(self, message: str) -> None:
+        """Remember an error message (the first 20)."""
+        if len(self.errors) < 20:
+            self.errors.append(message)
+
+    @property
+    def damaged(self) -> bool:
+        """True when anything was skipped."""
+        return bool(self.corrupt_packets or self.corrupt_frames or self.non_monotonic)
+
+
+class VideoSource(ABC):
+    """A stream of ``(t_s, frame)``; iterate it (each iteration starts from the beginning).
+
+    Attributes:
+        path: the file or folder.
+        stats: counts from the latest iteration.
+        nominal_fps: the rate the container declares (None when unknown).
+        size: ``(width, height)`` in px (None until known).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.stats = DecodeStats()
+        self.nominal_fps: float | None = None
+        self.size: tuple[int, int] | None = None
+
+    @abstractmethod
+    def _frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        """Yield ``(t_s, frame)``; update ``self.stats``."""
+
+    def __iter__(self) -> Iterator[tuple[float, np.ndarray]]:
+        self.stats = DecodeStats()
+        last = -math.inf
+        for t_s, frame in self._frames():
+            if not t_s > last:
+                self.stats.non_monotonic += 1
+                self.stats.note(f"timestamp {t_s:.6f} s does not increase (after {last:.6f})")
+                continue
+            last = t_s
+            self.stats.frames += 1
+            yield t_s, frame
+        if self.stats.frames == 0:
+            detail = f" ({self.stats.errors[0]})" if self.stats.errors else ""
+            raise InputError(f"no decodable video frames{detail}", self.path)
+        if self.stats.damaged:
+            warnings.warn(
+                f"{self.path}: skipped {self.stats.corrupt_packets} corrupt packet(s), "
+                f"{self.stats.corrupt_frames} undecodable frame(s), "
+                f"{self.stats.non_monotonic} frame(s) with non-increasing timestamps",
+                stacklevel=2,
+            )
+
+    def read_all(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """All frames: ``((N,) times_s, [frames])`` (for short clips and tests)."""
+        times, frames = [], []
+        for t, f in self:
+            times.append(t)
+            frames.append(f)
+        return np.asarray(times, dtype=np.float64), frames
+
+    def close(self) -> None:  # noqa: B027 - optional hook, sources open files per iteration
+        """Release resources (nothing to do by default)."""
+
+    def __enter__(self) -> VideoSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _check_file(path: Path) -> None:
+    if not path.exists():
+        raise InputError("video file not found", path)
+    if path.is_dir():
+        raise InputError("is a folder, not a video file (use ImageFolderSource)", path)
+    if path.stat().st_size == 0:
+        raise InputError("video file is empty", path)
+
+
+class PyAVSource(VideoSource):
+    """PyAV (FFmpeg) decoder with real presentation timestamps.
+
+    Args:
+        path: the video file.
+        stream_index: which video stream.
+        gray: yield ``(H, W)`` uint8 grey frames instead of BGR.
+        threads: let FFmpeg decode with frame/slice threads.
+
+    Raises:
+        InputError: file missing, empty, not a video, or with no video stream.
+    """
+
+    def __init__(
+        self, path: str | Path, *, stream_index: int = 0, gray: bool = False,
+        threads: bool = True,
+    ) -> None:
+        super().__init__(path)
+        _check_file(self.path)
+        import av
+
+        self._av = av
+        self.stream_index = int(stream_index)
+        self.gray = bool(gray)
+        self.threads = bool(threads)
+        self.frame_count: int | None = None
+        try:
+            with av.open(str(self.path)) as container:
+                streams = container.streams.video
+                if len(streams) <= self.stream_index:
+                    raise InputError(
+                        f"no video stream #{self.stream_index} ({len(streams)} found)", self.path
+                    )
+                st = streams[self.stream_index]
+                rate = st.base_rate or st.guessed_rate or st.average_rate
+                self.nominal_fps = float(rate) if rate else None
+                self.size = (int(st.codec_context.width), int(st.codec_context.height))
+                self.frame_count = int(st.frames) if st.frames else None
+        except InputError:
+            raise
+        except (av.error.FFmpegError, OSError, ValueError) as exc:
+            raise InputError(f"not a readable video ({_av_message(exc)})", self.path) from exc
+
+    def _frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        av = self._av
+        fmt = "gray" if self.gray else "bgr24"
+        try:
+            container = av.open(str(self.path))
+        except (av.error.FFmpegError, OSError) as exc:
+            raise InputError(f"not a readable video ({_av_message(exc)})", self.path) from exc
+        try:
+            stream = container.streams.video[self.stream_index]
+            if self.threads:
+                stream.thread_type = "AUTO"
+            tb = stream.time_base
+            interval = 1.0 / self.nominal_fps if self.nominal_fps else 0.04
+            last_t: float | None = None
+            packets = container.demux(stream)
+            while True:
+                try:
+                    packet = next(packets)
+                except StopIteration:
+                    break
+                except av.error.FFmpegError as exc:
+                    # the demuxer itself failed: the rest of the file is unreachable
+                    self.stats.corrupt_packets += 1
+                    self.stats.note(f"demux: {_av_message(exc)} (file truncated?)")
+                    break
+                if packet.is_corrupt:
+                    self.stats.corrupt_packets += 1
+                    self.stats.note(f"corrupt packet at pts {packet.pts}")
+                    continue
+                try:
+                    decoded = packet.decode()
+                except av.error.FFmpegError as exc:
+                    self.stats.corrupt_frames += 1
+                    self.stats.note(f"decode: {_av_message(exc)}")
+                    continue
+                for frame in decoded:
+                    if getattr(frame, "is_corrupt", False):
+                        self.stats.corrupt_frames += 1
+                        self.stats.note(f"corrupt frame at pts {frame.pts}")
+                        continue
+                    if frame.pts is not None and tb is not None:
+                        t_s = float(frame.pts * tb)
+                    elif last_t is not None:
+                        self.stats.missing_timestamps += 1
+                        t_s = last_t + interval
+                    else:
+                        self.stats.missing_timestamps += 1
+                        t_s = 0.0
+                    last_t = t_s
+                    img = frame.to_ndarray(format=fmt)
+                    if self.size is None:
+                        self.size = (img.shape[1], img.shape[0])
+                    yield t_s, img
+        finally:
+            container.close()
+
+
+def _av_message(exc: BaseException) -> str:
+    msg = getattr(exc, "strerror", None) or str(exc)
+    return str(msg).strip() or type(exc).__name__
+
+
+class OpenCVSource(VideoSource):
+    """``cv2.VideoCapture`` fallback; timestamps from ``CAP_PROP_POS_MSEC``.
+
+    Args:
+        path: the video file.
+        gray: yield grey frames.
+
+    Raises:
+        InputError: file missing, empty or not openable.
+    """
+
+    def __init__(self, path: str | Path, *, gray: bool = False) -> None:
+        super().__init__(path)
+        _check_file(self.path)
+        self.gray = bool(gray)
+        cap = cv2.VideoCapture(str(self.path))
+        try:
+            if not cap.isOpened():
+                raise InputError("OpenCV cannot open this video", self.path)
+            fps = cap.get(cv2.CAP_PROP_FPS)
+            self.nominal_fps = float(fps) if fps and fps > 0 else None
+            w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+            self.size = (w, h) if w > 0 and h > 0 else None
+        finally:
+            cap.release()
+
+    def _frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        cap = cv2.VideoCapture(str(self.path))
+        interval = 1.0 / self.nominal_fps if self.nominal_fps else 0.04
+        index = 0
+        try:
+            while True:
+                ok, img = cap.read()
+                if not ok:
+                    break
+                msec = cap.get(cv2.CAP_PROP_POS_MSEC)
+                if msec is None or not math.isfinite(msec) or (msec <= 0 and index > 0):
+                    self.stats.missing_timestamps += 1
+                    t_s = index * interval
+                else:
+                    t_s = msec / 1000.0
+                index += 1
+                if self.gray and img.ndim == 3:
+                    img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+                yield t_s, img
+        finally:
+            cap.release()
+
+
+class ImageFolderSource(VideoSource):
+    """Images of a folder in name order, timed by ``fps`` or a sidecar CSV.
+
+    Args:
+        folder: the folder.
+        fps: frame rate for ``t_s = index / fps``.
+        timestamps_csv: CSV with a ``t_s`` column and either ``file`` (image name) or
+            ``frame`` (index in name order); overrides ``fps``. Default: ``timestamps.csv``
+            in the folder when it exists.
+        gray: yield grey frames.
+
+    Raises:
+        InputError: folder missing or without images, no timing given, a bad CSV.
+    """
+
+    def __init__(
+        self,
+        folder: str | Path,
+        *,
+        fps: float | None = None,
+        timestamps_csv: str | Path | None = None,
+        gray: bool = False,
+    ) -> None:
+        super().__init__(folder)
+        if not self.path.is_dir():
+            raise InputError("image folder not found", self.path)
+        self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if not self.files:
+            raise InputError("no images in folder", self.path)
+        self.gray = bool(gray)
+        csv_path = Path(timestamps_csv) if timestamps_csv is not None else None
+        if csv_path is None and (self.path / "timestamps.csv").is_file():
+            csv_path = self.path / "timestamps.csv"
+        if csv_path is not None:
+            self.times_s = self._read_csv(csv_path)
+            d = np.diff(self.times_s)
+            d = d[np.isfinite(d) & (d > 0)]
+            self.nominal_fps = float(1.0 / np.median(d)) if d.size else None
+        elif fps is not None and fps > 0:
+            self.nominal_fps = float(fps)
+            self.times_s = np.arange(len(self.files)) / float(fps)
+        else:
+            raise InputError("image folder needs fps or a timestamps CSV", self.path)
+
+    def _read_csv(self, path: Path) -> np.ndarray:
+        if not path.is_file():
+            raise InputError("timestamps CSV not found", path)
+        times = np.full(len(self.files), np.nan)
+        names = {p.name: i for i, p in enumerate(self.files)}
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            cols = set(reader.fieldnames or [])
+            if "t_s" not in cols or not ({"file", "frame"} & cols):
+                raise InputError("needs columns t_s and file or frame", path)
+            for line, row in enumerate(reader, start=2):
+                try:
+                    t = float(row["t_s"])
+                    if "file" in cols and row.get("file"):
+                        if row["file"] not in names:
+                            continue
+                        i = names[row["file"]]
+                    else:
+                        i = int(row["frame"])
+                except (TypeError, ValueError) as exc:
+                    raise InputError(f"line {line}: bad value ({exc})", path) from exc
+                if 0 <= i < len(times):
+                    times[i] = t
+        missing = int(np.isnan(times).sum())
+        if missing:
+            raise InputError(f"no timestamp for {missing} of {len(times)} images", path)
+        return times
+
+    def _frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        flag = cv2.IMREAD_GRAYSCALE if self.gray else cv2.IMREAD_COLOR
+        for t_s, p in zip(self.times_s, self.files, strict=True):
+            img = cv2.imread(str(p), flag)
+            if img is None:
+                self.stats.corrupt_frames += 1
+                self.stats.note(f"unreadable image {p.name}")
+                continue
+            if self.size is None:
+                self.size = (img.shape[1], img.shape[0])
+            yield float(t_s), img
+
+
+def open_source(
+    path: str | Path,
+    *,
+    backend: str = "auto",
+    fps: float | None = None,
+    timestamps_csv: str | Path | None = None,
+    gray: bool = False,
+) -> VideoSource:
+    """Open a video file or an image folder.
+
+    Args:
+        path: video file or folder of images.
+        backend: ``"auto"`` (PyAV, falling back to OpenCV), ``"pyav"``, ``"opencv"``.
+        fps: for image folders without a timestamps CSV.
+        timestamps_csv: for image folders.
+        gray: yield grey frames.
+
+    Returns:
+        A :class:`VideoSource`.
+
+    Raises:
+        InputError: the input cannot be read by any backend.
+    """
+    p = Path(path)
+    if p.is_dir():
+        return ImageFolderSource(p, fps=fps, timestamps_csv=timestamps_csv, gray=gray)
+    if backend == "pyav":
+        return PyAVSource(p, gray=gray)
+    if backend == "opencv":
+        return OpenCVSource(p, gray=gray)
+    if backend != "auto":
+        raise InputError(f"unknown video backend {backend!r} (auto, pyav, opencv)")
+    try:
+        return PyAVSource(p, gray=gray)
+    except ImportError:
+        return OpenCVSource(p, gray=gray)
+    except InputError as first:
+        _check_file(p)
+        try:
+            return OpenCVSource(p, gray=gray)
+        except InputError:
+            raise first from None
