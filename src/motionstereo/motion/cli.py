@@ -1,0 +1,254 @@
+"""``motionstereo belt-motion CLIP --camera camera.yaml --belt belt.yaml --out motion.csv``.
+
+Reads the clip, aligns every frame to the belt, measures the belt travel between frames
+(markers / keypoints / dense fallback), recovers the frame timing (dropped frames, true frame
+interval), runs the Kalman tracker on the corrected times and writes:
+
+* ``motion.csv``: ``frame, t_s, travel_px, travel_mm, sigma_px, source, dropped`` (travel since
+  the previous delivered frame; ``t_s`` the corrected time; ``dropped`` = frames missing before
+  this one), then ``t_recorded_s, position_mm, speed_mm_s, note``;
+* ``motion.png`` (beside the CSV, or ``--plot``): travel per frame and belt speed over time,
+  dropped frames marked.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of the ``belt-motion`` sub-command."""
+    parser.add_argument("clip", help="video file or folder of images")
+    parser.add_argument("--camera", required=True, help="camera.yaml (OpenCV FileStorage)")
+    parser.add_argument("--belt", required=True, help="belt.yaml (belt geometry)")
+    parser.add_argument("--out", required=True, help="output CSV (motion.csv)")
+    parser.add_argument("--plot", help="output PNG (default: the CSV's name with .png)")
+    parser.add_argument("--masks", help="folder of foreground masks NNNNNN.png in raw image "
+                        "coordinates (non-zero = not belt), e.g. a renderer's truth/mask")
+    parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers, "
+                        "e.g. DICT_4X4_100")
+    parser.add_argument("--no-cross-check", action="store_true",
+                        help="skip the dense cross-check of the keypoint travel (faster)")
+    parser.add_argument("--fps", type=float, help="frame rate for image folders")
+    parser.add_argument("--belt-speed-mm-s", type=float,
+                        help="known belt speed, to time clips whose timestamps were rewritten")
+    parser.add_argument("--max-frames", type=int, help="stop after this many frames")
+    parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sub-command; returns the exit code."""
+    from motionstereo.camera.formats import load_camera
+    from motionstereo.motion.measure import BeltMotion
+    from motionstereo.motion.tracker import BeltTracker
+    from motionstereo.video.source import open_source
+    from motionstereo.video.timing import recover_timing
+
+    try:
+        from motionstereo.belt.align import FrameAligner
+        from motionstereo.belt.geometry import load_belt
+    except ImportError as exc:  # pragma: no cover - the belt package ships with motionstereo
+        raise InputError(f"belt geometry support unavailable ({exc})", args.belt) from exc
+
+    camera = load_camera(args.camera)
+    geometry = load_belt(args.belt, camera=camera)
+    aligner = FrameAligner(geometry, crop_to_roi=True)
+    px_per_mm = float(geometry.px_per_mm)
+    source = open_source(args.clip, fps=args.fps)
+    if source.size is not None and tuple(source.size) != tuple(camera.image_size):
+        raise InputError(
+            f"frames are {source.size[0]}x{source.size[1]} but the camera is "
+            f"{camera.width}x{camera.height}", args.camera)
+    masks_dir = Path(args.masks) if args.masks else None
+    if masks_dir is not None and not masks_dir.is_dir():
+        raise InputError("mask folder not found", masks_dir)
+    motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
+
+    times: list[float] = []
+    estimates: list = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        for i, (t_s, frame) in enumerate(source):
+            if args.max_frames is not None and i >= args.max_frames:
+                break
+            gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
+            aligned = aligner.align(gray)
+            fg = ~_roi_crop(aligner.valid_mask, geometry.roi, aligner)
+            if masks_dir is not None:
+                fg |= _aligned_mask(masks_dir, i, aligner, geometry.roi)
+            estimates.append(motion.measure(aligned, foreground=fg))
+            times.append(float(t_s))
+            if not args.quiet and (i + 1) % 10 == 0:
+                print(f"  measured {i + 1} frames", end="\r", file=sys.stderr)
+    if not args.quiet:
+        print(file=sys.stderr)
+    if len(times) < 2:
+        raise InputError("need at least two frames", args.clip)
+
+    n = len(times)
+    travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
+    sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
+    valid = np.isfinite(travel)
+    nominal = 1.0 / source.nominal_fps if source.nominal_fps else None
+    speed_px_s = args.belt_speed_mm_s * px_per_mm if args.belt_speed_mm_s else None
+    timing = recover_timing(np.array(times), travel, valid=valid, sigma_px=sigma,
+                            nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
+    tracker = BeltTracker(px_per_mm=px_per_mm)
+    states = [tracker.step(float(t), e) for t, e in zip(timing.corrected_t_s, estimates,
+                                                         strict=True)]
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".partial")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["frame", "t_s", "travel_px", "travel_mm", "sigma_px", "source", "dropped",
+                    "t_recorded_s", "position_mm", "speed_mm_s", "note"])
+        for i in range(n):
+            e, s = estimates[i], states[i]
+            if i == 0:
+                tr, sg, src, note = 0.0, 0.0, "start", ""
+            elif e is not None and e.ok:
+                tr, sg, src, note = e.travel_px, e.sigma_px, e.source, e.reason
+            else:
+                tr, sg, src = s.travel_px, s.travel_sigma_px, "predicted"
+                note = e.reason if e is not None else ""
+            w.writerow([i, f"{timing.corrected_t_s[i]:.6f}", f"{tr:.5f}",
+                        f"{tr / px_per_mm:.5f}", f"{sg:.5f}", src,
+                        int(timing.dropped_before[i]), f"{times[i]:.6f}",
+                        f"{s.position_mm:.4f}", f"{s.speed_mm_s:.3f}", note])
+    tmp.replace(out)
+    plot = Path(args.plot) if args.plot else out.with_suffix(".png")
+    img = plot_motion(timing.corrected_t_s, travel, np.array([s.speed_mm_s for s in states]),
+                      timing.dropped_before, px_per_mm=px_per_mm)
+    if not cv2.imwrite(str(plot), img):
+        raise InputError("cannot write the plot", plot)
+
+    failed = int(motion.counts.get("failed", 0))
+    print(f"{out}: {n} frames, travel by {dict(motion.counts)}; "
+          f"frame interval {timing.frame_interval_s * 1e3:.3f} ms ({timing.method}), "
+          f"{timing.n_dropped} dropped frame(s)"
+          + (" [timestamps rewritten]" if timing.timestamps_rewritten else ""))
+    if source.stats.damaged:
+        print(f"warning: {source.stats.corrupt_packets} corrupt packet(s), "
+              f"{source.stats.corrupt_frames} undecodable frame(s) skipped", file=sys.stderr)
+    seen = set()
+    for wmsg in caught:
+        text = str(wmsg.message)
+        if text not in seen:
+            seen.add(text)
+            print(f"warning: {text}", file=sys.stderr)
+    if failed:
+        print(f"warning: {failed} frame(s) without a measured travel (source 'predicted')",
+              file=sys.stderr)
+    unconf = int((~timing.confident).sum())
+    if unconf:
+        print(f"note: dropped-frame count uncertain at {unconf} frame(s) (belt stopped or "
+              "not measured)", file=sys.stderr)
+    return 0
+
+
+def _roi_crop(full: np.ndarray, roi: tuple[int, int, int, int], aligner) -> np.ndarray:
+    if not getattr(aligner, "crop_to_roi", False):
+        return full
+    x, y, w, h = roi
+    return full[y : y + h, x : x + w]
+
+
+def _aligned_mask(folder: Path, index: int, aligner, roi) -> np.ndarray:
+    path = folder / f"{index:06d}.png"
+    m = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if m is None:
+        raise InputError("mask missing or unreadable", path)
+    if m.ndim == 3:
+        m = m[..., 0]
+    binary = (m != 0).astype(np.uint8)
+    mx, my = aligner.map_x, aligner.map_y
+    if getattr(aligner, "crop_to_roi", False):
+        x, y, w, h = roi
+        mx, my = mx[y : y + h, x : x + w], my[y : y + h, x : x + w]
+    out = cv2.remap(binary, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=1)
+    return out != 0
+
+
+def plot_motion(
+    t_s: np.ndarray,
+    travel_px: np.ndarray,
+    speed_mm_s: np.ndarray,
+    dropped: np.ndarray,
+    *,
+    px_per_mm: float,
+    size: tuple[int, int] = (960, 540),
+) -> np.ndarray:
+    """A two-panel plot (travel per frame in mm, speed in mm/s, over time) as a BGR image.
+
+    Args:
+        t_s: ``(N,)`` corrected times, s.
+        travel_px: ``(N,)`` measured travel, px (NaN where not measured).
+        speed_mm_s: ``(N,)`` tracked speed, mm/s.
+        dropped: ``(N,)`` frames dropped before each frame (marked in red).
+        px_per_mm: scale.
+        size: ``(width, height)`` of the image.
+
+    Returns:
+        ``(H, W, 3)`` uint8 image.
+    """
+    W, H = size
+    img = np.full((H, W, 3), 255, np.uint8)
+    t = np.asarray(t_s, float)
+    panels = [
+        ("travel per frame [mm]", np.asarray(travel_px, float) / px_per_mm, (180, 90, 0)),
+        ("belt speed [mm/s]", np.asarray(speed_mm_s, float), (0, 120, 0)),
+    ]
+    left, right, top, gap = 80, 20, 30, 50
+    ph = (H - top - gap - 40) // 2
+    t0, t1 = float(np.nanmin(t)), float(np.nanmax(t))
+    t1 = t1 if t1 > t0 else t0 + 1.0
+    for k, (label, y, colour) in enumerate(panels):
+        y0 = top + k * (ph + gap)
+        cv2.rectangle(img, (left, y0), (W - right, y0 + ph), (0, 0, 0), 1)
+        cv2.putText(img, label, (left, y0 - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        finite = np.isfinite(y)
+        if not finite.any():
+            continue
+        lo, hi = float(np.min(y[finite])), float(np.max(y[finite]))
+        pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+        lo, hi = lo - pad, hi + pad
+        for frac in (0.0, 0.5, 1.0):
+            val = lo + frac * (hi - lo)
+            py = round(y0 + ph - frac * ph)
+            cv2.putText(img, f"{val:.1f}", (5, py + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                        (60, 60, 60), 1, cv2.LINE_AA)
+
+        def xy(tt: float, yy: float, _y0: int = y0, _lo: float = lo, _hi: float = hi):
+            px = left + (tt - t0) / (t1 - t0) * (W - left - right)
+            py = _y0 + ph - (yy - _lo) / (_hi - _lo) * ph
+            return round(px), round(py)
+
+        pts = [xy(a, b) for a, b in zip(t, y, strict=True) if math.isfinite(b)]
+        if len(pts) > 1:
+            cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 1, cv2.LINE_AA)
+        for p in pts:
+            cv2.circle(img, p, 2, colour, -1)
+        for tt, d in zip(t, dropped, strict=True):
+            if d > 0:
+                x = xy(tt, lo)[0]
+                cv2.line(img, (x, y0 + 1), (x, y0 + ph - 1), (0, 0, 220), 1)
+    cv2.putText(img, "t [s] (red: dropped frames before)", (left, H - 12),
+                cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, f"{t0:.2f}", (left, H - 28), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1)
+    cv2.putText(img, f"{t1:.2f}", (W - right - 40, H - 28), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                (0, 0, 0), 1)
+    return img

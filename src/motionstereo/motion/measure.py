@@ -1,0 +1,153 @@
+"""Streaming belt-travel measurement: markers, keypoints, the dense cross-check and fallbacks.
+
+:class:`BeltMotion` takes aligned frames one at a time (with optional foreground masks) and
+returns the travel since the previous frame as a :class:`TravelEstimate`:
+
+1. ArUco markers, when a dictionary is configured and markers are seen in both frames
+   (refined by direct alignment of the marker patches);
+2. SIFT + FLANN keypoints on the belt (the published method), cross-checked by the dense
+   estimator started from the keypoints' travel: a disagreement beyond ``cross_check_px`` is
+   noted in ``reason`` and the estimate with the smaller uncertainty is kept;
+3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
+   warning (faint or white belt);
+4. otherwise a failed estimate (``ok=False``) so the tracker predicts and the output says so.
+
+Every fallback is logged through :mod:`warnings` once per kind and counted in
+:attr:`BeltMotion.counts`.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import Counter
+
+import numpy as np
+
+from motionstereo.motion.estimate import Roi, TravelEstimate
+from motionstereo.motion.keypoints import Features, KeypointTravelEstimator
+from motionstereo.motion.markers import (
+    MarkerDetector,
+    MarkerObservation,
+    refine_travel_on_markers,
+    travel_from_markers,
+)
+from motionstereo.motion.phase import PhaseTravelEstimator
+
+
+class BeltMotion:
+    """Frame-to-frame belt travel of a stream of aligned frames.
+
+    Args:
+        roi: ``(x0, y0, w, h)`` measurement region of the aligned image (default: all).
+        marker_dictionary: ArUco dictionary of belt markers (e.g. ``"DICT_4X4_100"``); None
+            disables markers.
+        use_keypoints: try SIFT + FLANN keypoints.
+        cross_check: run the dense estimator from the keypoints' travel as a cross-check.
+        cross_check_px: disagreement (px) that is reported in ``reason``.
+        travel_range_px: ``(min, max)`` plausible travel per frame, px.
+        keypoints: a configured :class:`KeypointTravelEstimator` (default settings if None).
+        phase: a configured :class:`PhaseTravelEstimator` (default settings if None).
+    """
+
+    def __init__(
+        self,
+        *,
+        roi: Roi | None = None,
+        marker_dictionary: str | None = None,
+        use_keypoints: bool = True,
+        cross_check: bool = True,
+        cross_check_px: float = 0.1,
+        travel_range_px: tuple[float, float] = (-1e9, 1e9),
+        keypoints: KeypointTravelEstimator | None = None,
+        phase: PhaseTravelEstimator | None = None,
+    ) -> None:
+        self.roi = roi
+        self.markers = MarkerDetector(marker_dictionary) if marker_dictionary else None
+        self.use_keypoints = bool(use_keypoints)
+        self.cross_check = bool(cross_check)
+        self.cross_check_px = float(cross_check_px)
+        self.keypoints = keypoints or KeypointTravelEstimator(travel_range_px=travel_range_px)
+        self.phase = phase or PhaseTravelEstimator(travel_range_px=travel_range_px)
+        self.counts: Counter[str] = Counter()
+        self._warned: set[str] = set()
+        self._prev: tuple[np.ndarray, np.ndarray | None, Features | None,
+                          MarkerObservation | None] | None = None
+
+    def _warn(self, key: str, message: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            warnings.warn(message, stacklevel=3)
+
+    def reset(self) -> None:
+        """Forget the previous frame (e.g. after a cut in the video)."""
+        self._prev = None
+
+    def measure(
+        self, frame: np.ndarray, *, foreground: np.ndarray | None = None
+    ) -> TravelEstimate | None:
+        """Travel from the previous frame to this one.
+
+        Args:
+            frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
+            foreground: optional ``(H, W)`` map, non-zero on objects (and anything that is not
+                belt).
+
+        Returns:
+            The estimate, or None for the first frame.
+        """
+        feats = (self.keypoints.features(frame, foreground=foreground, roi=self.roi)
+                 if self.use_keypoints else None)
+        marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
+                 if self.markers is not None else None)
+        prev = self._prev
+        self._prev = (frame, foreground, feats, marks)
+        if prev is None:
+            return None
+        p_frame, p_fg, p_feats, p_marks = prev
+        result = self._estimate(p_frame, frame, p_fg, foreground, p_feats, feats, p_marks, marks)
+        self.counts[result.source if result.ok else "failed"] += 1
+        return result
+
+    def _estimate(self, p_frame, frame, p_fg, fg, p_feats, feats, p_marks, marks) -> TravelEstimate:
+        notes: list[str] = []
+        if marks is not None and p_marks is not None:
+            coarse = travel_from_markers(p_marks, marks)
+            if coarse.ok:
+                return refine_travel_on_markers(p_frame, frame, p_marks, marks, coarse)
+            notes.append(f"markers: {coarse.reason}")
+            self._warn("markers", f"belt markers not usable in some frames ({coarse.reason})")
+        if feats is not None and p_feats is not None:
+            kp = self.keypoints.estimate(p_feats, feats)
+            if kp.ok:
+                if not self.cross_check:
+                    return kp
+                dense = self.phase.estimate_frames(
+                    p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
+                    initial_px=kp.travel_px,
+                )
+                if not dense.ok:
+                    return kp
+                diff = dense.travel_px - kp.travel_px
+                best = dense if dense.sigma_px < kp.sigma_px else kp
+                if abs(diff) > self.cross_check_px:
+                    note = (f"keypoints and dense disagree by {diff:+.3f} px "
+                            f"(kept {best.source})")
+                    return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
+                                          best.n_inliers, best.source, True, note)
+                return kp
+            notes.append(f"keypoints: {kp.reason}")
+            self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
+                       "falling back to dense correlation (plain belt? consider markers)")
+        dense = self.phase.estimate_frames(
+            p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi
+        )
+        if dense.ok:
+            if notes:
+                return TravelEstimate(dense.travel_px, dense.dv_px, dense.sigma_px,
+                                      dense.n_inliers, dense.source, True,
+                                      "fallback; " + "; ".join(notes))
+            return dense
+        notes.append(f"phase: {dense.reason}")
+        self._warn("failed", "belt travel could not be measured in some frames "
+                   f"({'; '.join(notes)}); the tracker predicts through them")
+        return TravelEstimate.failed("none", "; ".join(notes))
