@@ -104,8 +104,9 @@ def run(args: argparse.Namespace) -> int:
     timing = recover_timing(np.array(times), travel, valid=valid, sigma_px=sigma,
                             nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
     tracker = BeltTracker(px_per_mm=px_per_mm)
-    states = [tracker.step(float(t), e) for t, e in zip(timing.corrected_t_s, estimates,
-                                                         strict=True)]
+    for t, e in zip(timing.corrected_t_s, estimates, strict=True):
+        tracker.step(float(t), e)
+    states = tracker.smoothed()
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -226,10 +227,11 @@ def plot_motion(
         lo, hi = float(np.min(y[finite])), float(np.max(y[finite]))
         pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
         lo, hi = lo - pad, hi + pad
+        dec = max(0, 2 - math.floor(math.log10(max(hi - lo, 1e-9))))
         for frac in (0.0, 0.5, 1.0):
             val = lo + frac * (hi - lo)
             py = round(y0 + ph - frac * ph)
-            cv2.putText(img, f"{val:.1f}", (5, py + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+            cv2.putText(img, f"{val:.{dec}f}", (5, py + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
                         (60, 60, 60), 1, cv2.LINE_AA)
 
         def xy(tt: float, yy: float, _y0: int = y0, _lo: float = lo, _hi: float = hi):

@@ -15,7 +15,7 @@ enough to make the innovation plausible, and the measurement is used. Measuremen
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -115,6 +115,8 @@ class BeltTracker:
         self.P: np.ndarray | None = None
         self.t_s: float | None = None
         self.history: list[BeltState] = []
+        # (F, x_pred, P_pred, x_post, P_post) per step, for the RTS smoother
+        self._steps: list[tuple] = []
 
     @property
     def started(self) -> bool:
@@ -161,6 +163,7 @@ class BeltTracker:
                 self.x[0] = self.x[2] = float(position_px)
             state = self._state(t_s, 0.0, measured=False, source="start")
             self.history.append(state)
+            self._steps.append((None, None, None, self.x.copy(), self.P.copy()))
             return state
         assert self.t_s is not None
         dt = t_s - self.t_s
@@ -178,6 +181,7 @@ class BeltTracker:
             measurements.append((_H_POSITION, float(position_px), sig * sig))
             source = "markers" if source == "predicted" else f"{source}+markers"
         x, P = self._predict(dt)
+        boost_used = 1.0
         manoeuvre = False
         if measurements:
             # manoeuvre test on the first measurement's innovation
@@ -191,6 +195,7 @@ class BeltTracker:
                 boost = 1.0 + (y * y - S) / max(dS, 1e-300)
                 boost = min(max(boost, 1.0), self.max_boost)
                 x, P = self._predict(dt, boost=boost)
+                boost_used = boost
                 manoeuvre = True
             for H, z, r in measurements:
                 S = float(H @ P @ H) + r
@@ -210,6 +215,9 @@ class BeltTracker:
                 P[1, :] = 0.0
                 P[:, 1] = 0.0
                 P[1, 1] = var_v
+        F = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+        x_pred, P_pred = self._predict(dt, boost=boost_used)
+        self._steps.append((F, x_pred, P_pred, x.copy(), P.copy()))
         self.x, self.P, self.t_s = x, P, t_s
         state = self._state(t_s, dt, measured=bool(measurements), source=source,
                             manoeuvre=manoeuvre)
@@ -234,6 +242,38 @@ class BeltTracker:
             manoeuvre=manoeuvre,
             px_per_mm=self.px_per_mm,
         )
+
+
+    def smoothed(self) -> list[BeltState]:
+        """Rauch-Tung-Striebel smoothed states of every frame so far (batch use: every
+        estimate then benefits from the later measurements too; the first frame's speed is no
+        longer the prior).
+
+        Returns:
+            One :class:`BeltState` per frame, like :attr:`history`.
+        """
+        n = len(self._steps)
+        if n == 0:
+            return []
+        xs = [st[3].copy() for st in self._steps]
+        Ps = [st[4].copy() for st in self._steps]
+        for k in range(n - 2, -1, -1):
+            F, x_pred, P_pred, _, _ = self._steps[k + 1]
+            C = Ps[k] @ F.T @ np.linalg.pinv(P_pred)
+            xs[k] = xs[k] + C @ (xs[k + 1] - x_pred)
+            Ps[k] = Ps[k] + C @ (Ps[k + 1] - P_pred) @ C.T
+        out = []
+        saved_x, saved_P = self.x, self.P
+        try:
+            for k, h in enumerate(self.history):
+                self.x, self.P = xs[k], 0.5 * (Ps[k] + Ps[k].T)
+                out.append(self._state(h.t_s, 0.0, measured=h.measured, source=h.source,
+                                       manoeuvre=h.manoeuvre))
+        finally:
+            self.x, self.P = saved_x, saved_P
+        if n > 1:  # frame 0 has no previous frame: no travel
+            out[0] = replace(out[0], travel_px=0.0, travel_sigma_px=0.0)
+        return out
 
 
 def track(
