@@ -382,20 +382,33 @@ def propose_belt_roi(
             bottom = k - margin_px
     if bottom <= top:
         return geometry.roi
-    band = valid[top : bottom + 1].all(0)
-    best, cur, start, best_start = 0, 0, 0, 0
-    for x, ok in enumerate(band):
-        if ok:
-            if cur == 0:
-                start = x
-            cur += 1
-            if cur > best:
-                best, best_start = cur, start
-        else:
-            cur = 0
-    if best == 0:
-        return (0, top, geometry.aligned_width, bottom - top + 1)
-    return (best_start, top, best, bottom - top + 1)
+    x, y, w, h = largest_rectangle(valid[top : bottom + 1])
+    if w == 0 or h == 0:
+        return geometry.roi
+    return (x, y + top, w, h)
+
+
+def largest_rectangle(mask: np.ndarray) -> Roi:
+    """Largest axis-aligned rectangle of True pixels in a ``(H, W)`` bool mask, ``(x, y, w, h)``."""
+    H, W = mask.shape
+    heights = np.zeros(W + 1, dtype=np.int64)
+    best = (0, 0, 0, 0)
+    best_area = 0
+    for r in range(H):
+        heights[:W] = np.where(mask[r], heights[:W] + 1, 0)
+        stack: list[int] = []
+        for c in range(W + 1):
+            hc = heights[c]
+            while stack and heights[stack[-1]] >= hc:
+                top = stack.pop()
+                height = int(heights[top])
+                left = stack[-1] + 1 if stack else 0
+                area = height * (c - left)
+                if area > best_area:
+                    best_area = area
+                    best = (left, r - height + 1, c - left, height)
+            stack.append(c)
+    return best
 
 
 def estimate_from_board_clip(
