@@ -497,9 +497,10 @@ def load_belt(path: str | Path, *, camera: CameraModel | None = None) -> BeltGeo
         raise InputError("belt file not found", path)
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:
         raise InputError(
-            f"not a readable OpenCV FileStorage file ({exc.msg.strip()})", path
+            f"not a readable OpenCV FileStorage file ({str(getattr(exc, 'msg', exc)).strip()})",
+            path,
         ) from exc
     if not fs.isOpened():
         raise InputError("not a readable OpenCV FileStorage file", path)
@@ -575,7 +576,7 @@ def _mat(fs: cv2.FileStorage, key: str, path: Path, shape: tuple[int, int] | Non
     if node.isSeq():
         m = np.array([node.at(i).real() for i in range(node.size())], dtype=np.float64)
     else:
-        m = node.mat()
+        m = node.mat() if node.isMap() else None
         if m is None:
             raise InputError(f"key {key!r} is not a matrix", path)
         m = np.asarray(m, dtype=np.float64)

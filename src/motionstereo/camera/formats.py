@@ -240,8 +240,10 @@ def read_camera_node(
 def _load_filestorage(path: Path, model: str | None, size: tuple[int, int] | None) -> CameraModel:
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
-        message = f"not a readable OpenCV FileStorage file ({exc.msg.strip()})"
+    except (cv2.error, SystemError) as exc:
+        message = (
+            f"not a readable OpenCV FileStorage file ({str(getattr(exc, 'msg', exc)).strip()})"
+        )
         raise InputError(message, path) from exc
     if not fs.isOpened():
         raise InputError("not a readable OpenCV FileStorage file", path)
@@ -269,7 +271,7 @@ def _fs_mat(
         if sub.isSeq():
             vals = [sub.at(i).real() for i in range(sub.size())]
             return np.asarray(vals, dtype=np.float64)
-        mat = sub.mat()
+        mat = sub.mat() if sub.isMap() else None
         if mat is None:
             raise InputError(f"key {key!r} is not a matrix", path)
         return np.asarray(mat, dtype=np.float64)

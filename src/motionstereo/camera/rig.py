@@ -376,9 +376,10 @@ def load_rig(path: str | Path) -> StereoRig:
         raise InputError("rig file not found", path)
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as exc:
+    except (cv2.error, SystemError) as exc:
         raise InputError(
-            f"not a readable OpenCV FileStorage file ({exc.msg.strip()})", path
+            f"not a readable OpenCV FileStorage file ({str(getattr(exc, 'msg', exc)).strip()})",
+            path,
         ) from exc
     if not fs.isOpened():
         raise InputError("not a readable OpenCV FileStorage file", path)
@@ -394,7 +395,7 @@ def load_rig(path: str | Path) -> StereoRig:
             node = fs.getNode(key)
             if node.empty():
                 raise InputError(f"missing key {key!r}", path)
-            m = node.mat()
+            m = node.mat() if node.isMap() else None
             if m is None or np.asarray(m).size != shape[0] * shape[1]:
                 raise InputError(f"key {key!r} must be a {shape[0]}x{shape[1]} matrix", path)
             mats[key] = np.asarray(m, dtype=np.float64).reshape(shape)
@@ -407,7 +408,7 @@ def load_rig(path: str | Path) -> StereoRig:
         opt = {}
         for key in ("E", "F"):
             node = fs.getNode(key)
-            opt[key] = None if node.empty() else np.asarray(node.mat(), dtype=np.float64)
+            opt[key] = None if not node.isMap() else np.asarray(node.mat(), dtype=np.float64)
         rms_node = fs.getNode("rms_px")
         rms = float("nan") if rms_node.empty() else float(rms_node.real())
     finally:
