@@ -32,8 +32,16 @@ ROOT = Path(__file__).resolve().parents[1]
 def sgbm(left: np.ndarray, right: np.ndarray, min_d: int, num_d: int, mode: int) -> np.ndarray:
     """OpenCV StereoSGBM with the issue's settings; float32 pixels, NaN where invalid."""
     m = cv2.StereoSGBM_create(
-        minDisparity=min_d, numDisparities=num_d, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
-        disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=mode,
+        minDisparity=min_d,
+        numDisparities=num_d,
+        blockSize=5,
+        P1=8 * 3 * 25,
+        P2=32 * 3 * 25,
+        disp12MaxDiff=-1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
+        mode=mode,
     )
     raw = m.compute(left, right)
     disp = raw.astype(np.float32) / 16.0
@@ -63,8 +71,14 @@ def motion_throughput(n_pairs: int = 40) -> tuple[float, float]:
     m.match(frames[1], frames[0], min_disparity=0, num_disparities=32)  # warm-up
     t0 = time.perf_counter()
     for i in range(n_pairs):
-        m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32,
-                left_key=i + 1, right_key=i)
+        m.match(
+            frames[i + 1],
+            frames[i],
+            min_disparity=0,
+            num_disparities=32,
+            left_key=i + 1,
+            right_key=i,
+        )
     video = n_pairs / (time.perf_counter() - t0)
     t0 = time.perf_counter()
     for i in range(n_pairs):
@@ -76,9 +90,14 @@ def motion_throughput(n_pairs: int = 40) -> tuple[float, float]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", default=str(ROOT / "../shared/data/middlebury"))
-    p.add_argument("--presets", default=",".join(
-        n for n in ("default", "accurate", "motion", "mccnn-fast", "mccnn-accurate")
-        if n in available_presets()))
+    p.add_argument(
+        "--presets",
+        default=",".join(
+            n
+            for n in ("default", "accurate", "motion", "mccnn-fast", "mccnn-accurate")
+            if n in available_presets()
+        ),
+    )
     p.add_argument("--scenes", default="", help="comma-separated scene names (default: all)")
     p.add_argument("--repeat", type=int, default=1, help="timing runs per method (best kept)")
     p.add_argument("--no-throughput", action="store_true")
@@ -91,16 +110,22 @@ def main(argv: list[str] | None = None) -> int:
         else:
             print(f"# preset {name!r} not available, skipped", file=sys.stderr)
     wanted = {s for s in args.scenes.split(",") if s}
-    paths = [q for q in list_scenes(args.data) if not wanted or q.name in wanted
-             or f"{q.parent.name}/{q.name}" in wanted]
+    paths = [
+        q
+        for q in list_scenes(args.data)
+        if not wanted or q.name in wanted or f"{q.parent.name}/{q.name}" in wanted
+    ]
     methods: dict[str, object] = {
         "sgbm-hh": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_HH),
         "sgbm-3way": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_SGBM_3WAY),
     }
     for name in presets:
         matcher = DenseMatcher(name)
-        methods[name] = (lambda m: lambda L, R, a, b: m.match(
-            L, R, min_disparity=a, num_disparities=b).disparity_px)(matcher)
+        methods[name] = (
+            lambda m: (
+                lambda L, R, a, b: m.match(L, R, min_disparity=a, num_disparities=b).disparity_px
+            )
+        )(matcher)
     # warm-up: compile every kernel once on a small pair
     if paths:
         s0 = load_scene(paths[0])
@@ -108,8 +133,10 @@ def main(argv: list[str] | None = None) -> int:
             fn(s0.left[:64, :160], s0.right[:64, :160], 0, 32)
 
     rows: dict[str, list[tuple[float, float, float, float, float]]] = {m: [] for m in methods}
-    print(f"{'scene':24s} {'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} "
-          f"{'time_s':>7s} {'Mpx*D':>7s}")
+    print(
+        f"{'scene':24s} {'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} "
+        f"{'time_s':>7s} {'Mpx*D':>7s}"
+    )
     for path in paths:
         sc = load_scene(path)
         num_d = int(math.ceil(sc.ndisp / 16.0) * 16)
@@ -117,15 +144,20 @@ def main(argv: list[str] | None = None) -> int:
             disp, t = timed(lambda: fn(sc.left, sc.right, 0, num_d), args.repeat)  # noqa: B023
             met = evaluate_disparity(disp, sc.gt_disparity, max_disparity=float(sc.ndisp))
             rows[mname].append((met.bad_dense[2.0], met.bad_dense[1.0], met.avgerr, t, sc.weight))
-            print(f"{sc.name:24s} {mname:16s} {met.bad_dense[2.0]:7.4f} "
-                  f"{met.bad_dense[1.0]:7.4f} {met.avgerr:7.3f} {t:7.3f} "
-                  f"{sc.left.shape[0] * sc.left.shape[1] * num_d / 1e6:7.1f}", flush=True)
+            print(
+                f"{sc.name:24s} {mname:16s} {met.bad_dense[2.0]:7.4f} "
+                f"{met.bad_dense[1.0]:7.4f} {met.avgerr:7.3f} {t:7.3f} "
+                f"{sc.left.shape[0] * sc.left.shape[1] * num_d / 1e6:7.1f}",
+                flush=True,
+            )
     if not paths:
         print("no scenes found", file=sys.stderr)
         return 1
     print("\naverage over", len(paths), "scenes (MiddEval3 training weights; others 1.0)")
-    print(f"{'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} {'time_s':>7s} "
-          f"{'bad2/HH':>8s} {'time/HH':>8s}")
+    print(
+        f"{'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} {'time_s':>7s} "
+        f"{'bad2/HH':>8s} {'time/HH':>8s}"
+    )
     avg = {}
     for mname, r in rows.items():
         a = np.array(r)
@@ -133,12 +165,15 @@ def main(argv: list[str] | None = None) -> int:
         avg[mname] = (a[:, :4] * w[:, None]).sum(0)
     hh = avg["sgbm-hh"]
     for mname, (b2, b1, ae, t) in avg.items():
-        print(f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {b2 / hh[0]:8.3f} "
-              f"{t / hh[3]:8.3f}")
+        print(
+            f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {b2 / hh[0]:8.3f} {t / hh[3]:8.3f}"
+        )
     if not args.no_throughput and "motion" in presets:
         video, indep = motion_throughput()
-        print(f"\nmotion preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
-              f"feature cache (video), {indep:.1f} pairs/s independent pairs")
+        print(
+            f"\nmotion preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
+            f"feature cache (video), {indep:.1f} pairs/s independent pairs"
+        )
     return 0
 
 

@@ -24,7 +24,11 @@ THRESHOLDS: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
 
 #: MiddEval3 training weights for averages (all others 1.0)
 TRAINING_WEIGHTS: dict[str, float] = {
-    "PianoL": 0.5, "Playroom": 0.5, "Playtable": 0.5, "Shelves": 0.5, "Vintage": 0.5,
+    "PianoL": 0.5,
+    "Playroom": 0.5,
+    "Playtable": 0.5,
+    "Shelves": 0.5,
+    "Vintage": 0.5,
 }
 
 # 2001-2006 sets: (left, right, ground truth, scale, ndisp, non-occluded mask or None)
@@ -94,8 +98,11 @@ def read_calib(path: str | Path) -> dict[str, object]:
             except ValueError:
                 out[key] = value
                 continue
-            out[key] = int(num) if key in ("width", "height", "ndisp", "isint", "vmin",
-                                           "vmax") and num.is_integer() else num
+            out[key] = (
+                int(num)
+                if key in ("width", "height", "ndisp", "isint", "vmin", "vmax") and num.is_integer()
+                else num
+            )
     for key in ("cam0", "ndisp"):
         if key not in out:
             raise InputError(f"calib.txt lacks {key!r}", path)
@@ -130,7 +137,7 @@ def load_scene(path: str | Path, *, gt_root: str | Path | None = None) -> Stereo
         parts = list(path.parts)
         if "MiddEval3" in parts:
             i = len(parts) - 1 - parts[::-1].index("MiddEval3")
-            candidates.append(Path(*parts[:i], "MiddEval3GT", *parts[i + 1:]))
+            candidates.append(Path(*parts[:i], "MiddEval3GT", *parts[i + 1 :]))
         gt_dir = next((c for c in candidates if (c / "disp0GT.pfm").exists()), None)
         if gt_dir is None:
             raise InputError("no disp0GT.pfm found for the scene", path)
@@ -142,8 +149,16 @@ def load_scene(path: str | Path, *, gt_root: str | Path | None = None) -> Stereo
         if (gt_dir / "mask0nocc.png").exists():
             mask = _imread(gt_dir / "mask0nocc.png", cv2.IMREAD_GRAYSCALE) == 255
         left, right = _imread(path / "im0.png"), _imread(path / "im1.png")
-        return StereoScene(f"MiddEval3/{path.name}", left, right, gt, mask,
-                           int(calib["ndisp"]), calib, TRAINING_WEIGHTS.get(path.name, 1.0))
+        return StereoScene(
+            f"MiddEval3/{path.name}",
+            left,
+            right,
+            gt,
+            mask,
+            int(calib["ndisp"]),
+            calib,
+            TRAINING_WEIGHTS.get(path.name, 1.0),
+        )
     if path.name in _OLD_SETS:
         lname, rname, gname, scale, ndisp, mname = _OLD_SETS[path.name]
         left, right = _imread(path / lname), _imread(path / rname)
@@ -192,8 +207,12 @@ class DisparityMetrics:
 
 
 def evaluate_disparity(
-    disparity: np.ndarray, gt_disparity: np.ndarray, *, mask: np.ndarray | None = None,
-    max_disparity: float | None = None, thresholds: tuple[float, ...] = THRESHOLDS,
+    disparity: np.ndarray,
+    gt_disparity: np.ndarray,
+    *,
+    mask: np.ndarray | None = None,
+    max_disparity: float | None = None,
+    thresholds: tuple[float, ...] = THRESHOLDS,
 ) -> DisparityMetrics:
     """Score a disparity map against ground truth as the Middlebury SDK does.
 
@@ -218,8 +237,9 @@ def evaluate_disparity(
         sy = gt_disparity.shape[0] / d.shape[0]
         sx = gt_disparity.shape[1] / d.shape[1]
         if not math.isclose(sx, sy, rel_tol=0.02):
-            raise InputError(f"disparity {d.shape} and ground truth {gt_disparity.shape} "
-                             "differ in aspect")
+            raise InputError(
+                f"disparity {d.shape} and ground truth {gt_disparity.shape} differ in aspect"
+            )
         d = cv2.resize(d, gt_disparity.shape[::-1], interpolation=cv2.INTER_NEAREST) * sx
     known = np.isfinite(gt_disparity)
     if mask is not None:
@@ -249,16 +269,27 @@ def evaluate_disparity(
     else:
         q = [float("nan")] * 4
         avg = rms = float("nan")
-    return DisparityMetrics(n, nvalid / n, bad_dense, bad_valid, avg, rms,
-                            float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+    return DisparityMetrics(
+        n,
+        nvalid / n,
+        bad_dense,
+        bad_valid,
+        avg,
+        rms,
+        float(q[0]),
+        float(q[1]),
+        float(q[2]),
+        float(q[3]),
+    )
 
 
 def evaluate_scene(disparity: np.ndarray, scene: StereoScene) -> dict[str, DisparityMetrics]:
     """Scores over all known pixels (``"all"``) and, when the set has a mask, ``"nonocc"``."""
-    out = {"all": evaluate_disparity(disparity, scene.gt_disparity,
-                                     max_disparity=float(scene.ndisp))}
+    out = {
+        "all": evaluate_disparity(disparity, scene.gt_disparity, max_disparity=float(scene.ndisp))
+    }
     if scene.nonocc_mask is not None:
-        out["nonocc"] = evaluate_disparity(disparity, scene.gt_disparity,
-                                           mask=scene.nonocc_mask,
-                                           max_disparity=float(scene.ndisp))
+        out["nonocc"] = evaluate_disparity(
+            disparity, scene.gt_disparity, mask=scene.nonocc_mask, max_disparity=float(scene.ndisp)
+        )
     return out

@@ -78,6 +78,10 @@ def write_pfm(path: str | Path, image: np.ndarray, *, little_endian: bool = True
     magic = b"PF" if arr.ndim == 3 else b"Pf"
     dtype = np.dtype("<f4") if little_endian else np.dtype(">f4")
     body = np.ascontiguousarray(arr[::-1].astype(dtype)).tobytes()
-    header = b"%s\n%d %d\n%s\n" % (magic, arr.shape[1], arr.shape[0],
-                                   b"-1.0" if little_endian else b"1.0")
+    header = b"%s\n%d %d\n%s\n" % (
+        magic,
+        arr.shape[1],
+        arr.shape[0],
+        b"-1.0" if little_endian else b"1.0",
+    )
     Path(path).write_bytes(header + body)

@@ -39,7 +39,11 @@ _MATCHERS: dict[Hashable, DenseMatcher] = {}
 
 
 def match(
-    left: np.ndarray, right: np.ndarray, *, min_disparity: int, num_disparities: int,
+    left: np.ndarray,
+    right: np.ndarray,
+    *,
+    min_disparity: int,
+    num_disparities: int,
     preset: str | MatcherConfig = "default",
 ) -> DisparityResult:
     """Dense disparity of the left image of a rectified pair.
@@ -61,5 +65,4 @@ def match(
         matcher = DenseMatcher(preset)
         if isinstance(preset, str):
             _MATCHERS[key] = matcher
-    return matcher.match(left, right, min_disparity=min_disparity,
-                         num_disparities=num_disparities)
+    return matcher.match(left, right, min_disparity=min_disparity, num_disparities=num_disparities)

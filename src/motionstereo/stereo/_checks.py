@@ -27,9 +27,7 @@ def check_pair(left: object, right: object) -> tuple[np.ndarray, np.ndarray]:
     left_a = check_image(left, "left image")
     right_a = check_image(right, "right image")
     if left_a.shape != right_a.shape:
-        raise InputError(
-            f"left and right images differ in size: {left_a.shape} vs {right_a.shape}"
-        )
+        raise InputError(f"left and right images differ in size: {left_a.shape} vs {right_a.shape}")
     return left_a, right_a
 
 
@@ -39,9 +37,7 @@ def check_range(min_disparity: object, num_disparities: object) -> tuple[int, in
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise InputError(f"{name} must be an integer, got {value!r}")
     if int(num_disparities) < 1:
-        raise InputError(
-            f"empty disparity range: num_disparities={num_disparities} (must be >= 1)"
-        )
+        raise InputError(f"empty disparity range: num_disparities={num_disparities} (must be >= 1)")
     if int(num_disparities) > 4096:
         raise InputError(f"num_disparities={num_disparities} is implausibly large (max 4096)")
     return int(min_disparity), int(num_disparities)
@@ -60,7 +56,9 @@ def check_volume(volume: object, name: str = "cost volume") -> np.ndarray:
     return volume
 
 
-def check_map(arr: object, shape: tuple[int, int], name: str, dtype: type | None = None) -> np.ndarray:
+def check_map(
+    arr: object, shape: tuple[int, int], name: str, dtype: type | None = None
+) -> np.ndarray:
     """Check a 2-D map of the given ``(H, W)`` shape (and dtype when given)."""
     if not isinstance(arr, np.ndarray):
         raise InputError(f"{name} must be a numpy array, got {type(arr).__name__}")

@@ -119,8 +119,15 @@ def cross_arms(
 
 
 def cross_aggregate(
-    volume: np.ndarray, image: np.ndarray, *, iterations: int = 2, L1: int = 34, L2: int = 17,
-    tau1: int = 20, tau2: int = 6, arms: np.ndarray | None = None,
+    volume: np.ndarray,
+    image: np.ndarray,
+    *,
+    iterations: int = 2,
+    L1: int = 34,
+    L2: int = 17,
+    tau1: int = 20,
+    tau2: int = 6,
+    arms: np.ndarray | None = None,
 ) -> np.ndarray:
     """Average a cost volume over each pixel's cross-based support region.
 

@@ -93,8 +93,12 @@ def _wta_kernel(vol: np.ndarray, min_d: int, uniq: float, mode: int, want_right:
 
 
 def winner_takes_all(
-    volume: np.ndarray, min_disparity: int, *, uniqueness: float = 0.0,
-    subpixel: str = "parabola", with_right: bool = False,
+    volume: np.ndarray,
+    min_disparity: int,
+    *,
+    uniqueness: float = 0.0,
+    subpixel: str = "parabola",
+    with_right: bool = False,
 ) -> WTAResult:
     """Left-image disparity by winner-takes-all over the volume.
 
@@ -115,7 +119,8 @@ def winner_takes_all(
     if uniqueness < 0:
         raise InputError(f"uniqueness ratio must be >= 0, got {uniqueness}")
     disp, idx, margin, unique, right = _wta_kernel(
-        volume, min_d, float(uniqueness), _mode_code(subpixel), bool(with_right))
+        volume, min_d, float(uniqueness), _mode_code(subpixel), bool(with_right)
+    )
     return WTAResult(disp, idx, margin, unique, right if with_right else None)
 
 

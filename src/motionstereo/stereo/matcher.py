@@ -28,6 +28,7 @@ from motionstereo.stereo.refine import (
     SUBPIXEL_MODES,
     bilateral_filter,
     fill_invalid,
+    gradient_subpixel,
     median_filter,
 )
 from motionstereo.stereo.result import DisparityResult
@@ -50,13 +51,19 @@ class MatcherConfig:
         uniqueness: uniqueness ratio (0.1 = 10 %; 0 = off).
         lr_check: left-right consistency check on/off.
         lr_tolerance: accepted left-right difference, pixels.
-        subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+        subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"`` (fit to the cost curve).
+        gradient_iterations: Gauss-Newton intensity refinement of the sub-pixel disparity of
+            reliable pixels (:func:`.refine.gradient_subpixel`), 0 = off.
+        gradient_radius: its window radius, pixels.
         fill: fill mismatches (16-direction median) and occlusions (background side).
         median: median window (0 = off, 3 or 5).
         bilateral: joint bilateral filter (guided by the left image) on/off.
         bilateral_radius, bilateral_sigma_space, bilateral_sigma_colour,
         bilateral_sigma_disparity: its parameters (pixels, pixels, levels, pixels).
         feature_cache: how many images' features the matcher keeps (LRU, keyed matches only).
+        border_cost: cost written where the right pixel is outside the image, as a fraction of
+            the cost's ``invalid_cost`` (None = keep it); a neutral value lets SGM carry the
+            disparity of the image interior into the left border band.
     """
 
     cost: str = "census"
@@ -75,6 +82,8 @@ class MatcherConfig:
     lr_check: bool = True
     lr_tolerance: float = 1.0
     subpixel: str = "equiangular"
+    gradient_iterations: int = 0
+    gradient_radius: int = 2
     fill: bool = True
     median: int = 5
     bilateral: bool = False
@@ -83,6 +92,7 @@ class MatcherConfig:
     bilateral_sigma_colour: float = 10.0
     bilateral_sigma_disparity: float = 1.0
     feature_cache: int = 4
+    border_cost: float | None = None
 
     def __post_init__(self) -> None:
         if self.sgm_paths not in (0, 4, 8):
@@ -103,8 +113,9 @@ class MatcherConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form, for writing next to outputs."""
         d = dataclasses.asdict(self)
-        d["cost_params"] = {k: list(v) if isinstance(v, tuple) else v
-                            for k, v in dict(self.cost_params).items()}
+        d["cost_params"] = {
+            k: list(v) if isinstance(v, tuple) else v for k, v in dict(self.cost_params).items()
+        }
         return d
 
 
@@ -156,8 +167,7 @@ def get_preset(name: str) -> MatcherConfig:
             source = getattr(importlib.import_module(module_name), attr)
         except (ImportError, AttributeError) as exc:
             raise InputError(
-                f"matcher preset {name!r} is not available in this installation "
-                f"({source}: {exc})"
+                f"matcher preset {name!r} is not available in this installation ({source}: {exc})"
             ) from None
     if callable(source) and not isinstance(source, MatcherConfig):
         try:
@@ -209,8 +219,14 @@ class DenseMatcher:
         return feats
 
     def match(
-        self, left: np.ndarray, right: np.ndarray, *, min_disparity: int, num_disparities: int,
-        left_key: Hashable | None = None, right_key: Hashable | None = None,
+        self,
+        left: np.ndarray,
+        right: np.ndarray,
+        *,
+        min_disparity: int,
+        num_disparities: int,
+        left_key: Hashable | None = None,
+        right_key: Hashable | None = None,
     ) -> DisparityResult:
         """Disparity of the left image of a rectified pair.
 
@@ -239,16 +255,26 @@ class DenseMatcher:
                 f"cost {cfg.cost!r} returned a volume of shape {vol.shape}, expected "
                 f"{(*left.shape[:2], num_d)}"
             )
+        if cfg.border_cost is not None:
+            vol = _set_border_cost(vol, min_d, cfg.border_cost * float(self.cost.invalid_cost))
         t["cost"] = (t2 := time.perf_counter()) - t1
         if cfg.aggregation:
-            vol = cross_aggregate(vol, left, iterations=cfg.agg_iterations, L1=cfg.agg_L1,
-                                  L2=cfg.agg_L2, tau1=cfg.agg_tau1, tau2=cfg.agg_tau2)
+            vol = cross_aggregate(
+                vol,
+                left,
+                iterations=cfg.agg_iterations,
+                L1=cfg.agg_L1,
+                L2=cfg.agg_L2,
+                tau1=cfg.agg_tau1,
+                tau2=cfg.agg_tau2,
+            )
         t["aggregate"] = (t3 := time.perf_counter()) - t2
         if cfg.sgm_paths:
             vol = sgm(vol, left, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2, gamma=cfg.p2_gamma)
         t["sgm"] = (t4 := time.perf_counter()) - t3
-        wta = winner_takes_all(vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
-                               with_right=cfg.lr_check)
+        wta = winner_takes_all(
+            vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel, with_right=cfg.lr_check
+        )
         disp = wta.disparity_px
         flags = np.zeros(disp.shape, dtype=np.uint16)
         flags[~wta.unique] |= R.AMBIGUOUS
@@ -262,8 +288,13 @@ class DenseMatcher:
         flags[:, border_cols] |= R.BORDER
         t["wta"] = (t5 := time.perf_counter()) - t4
         if cfg.lr_check:
-            lr = left_right_check(disp, wta.right_disparity_px, min_disparity=min_d, num_disparities=num_d,
-                                  tolerance=cfg.lr_tolerance)
+            lr = left_right_check(
+                disp,
+                wta.right_disparity_px,
+                min_disparity=min_d,
+                num_disparities=num_d,
+                tolerance=cfg.lr_tolerance,
+            )
             flags |= lr
         ambiguous = (flags & R.AMBIGUOUS) != 0
         mismatch = ((flags & R.MISMATCH) != 0) | (ambiguous & ((flags & R.OCCLUDED) == 0))
@@ -271,6 +302,15 @@ class DenseMatcher:
         flags[mismatch] |= R.MISMATCH
         reliable = ~(mismatch | occluded)
         t["validate"] = (t6 := time.perf_counter()) - t5
+        if cfg.gradient_iterations > 0:
+            refined = gradient_subpixel(
+                np.where(reliable, disp, np.float32(np.nan)),
+                left,
+                right,
+                radius=cfg.gradient_radius,
+                iterations=cfg.gradient_iterations,
+            )
+            disp = np.where(reliable, refined, disp).astype(np.float32)
         if cfg.fill:
             filled = fill_invalid(disp, reliable, mismatch=mismatch, occluded=occluded)
             out = np.where(reliable, disp, filled).astype(np.float32)
@@ -281,10 +321,14 @@ class DenseMatcher:
         if cfg.median > 1:
             out = median_filter(out, size=cfg.median)
         if cfg.bilateral:
-            out = bilateral_filter(out, left, radius=cfg.bilateral_radius,
-                                   sigma_space=cfg.bilateral_sigma_space,
-                                   sigma_colour=cfg.bilateral_sigma_colour,
-                                   sigma_disparity=cfg.bilateral_sigma_disparity)
+            out = bilateral_filter(
+                out,
+                left,
+                radius=cfg.bilateral_radius,
+                sigma_space=cfg.bilateral_sigma_space,
+                sigma_colour=cfg.bilateral_sigma_colour,
+                sigma_disparity=cfg.bilateral_sigma_disparity,
+            )
         finite = np.isfinite(out)
         flags[finite] |= R.VALID
         conf = np.clip(wta.margin * np.float32(5.0), 0.0, 1.0).astype(np.float32)
@@ -294,18 +338,63 @@ class DenseMatcher:
         return DisparityResult(out, conf, flags, min_d, num_d, t)
 
 
+def _set_border_cost(vol: np.ndarray, min_d: int, value: float) -> np.ndarray:
+    """Write ``value`` where the right pixel ``x - (min_d + k)`` is outside the image."""
+    W, D = vol.shape[1], vol.shape[2]
+    if np.issubdtype(vol.dtype, np.integer):
+        value = float(np.clip(round(value), np.iinfo(vol.dtype).min, np.iinfo(vol.dtype).max))
+    for k in range(D):  # one slice per disparity, not per pixel
+        d = min_d + k
+        if d > 0:
+            vol[:, : min(d, W), k] = value
+        elif d < 0:
+            vol[:, max(W + d, 0) :, k] = value
+    return vol
+
+
 # ---------------------------------------------------------------------------- presets
-register_preset("default", MatcherConfig(
-    cost="census", cost_params={"window": (9, 7)}, sgm_paths=4, P1=10.0, P2=120.0,
-    p2_gamma=0.0, uniqueness=0.0, subpixel="equiangular", median=5,
-))
-register_preset("accurate", MatcherConfig(
-    cost="census", cost_params={"window": (9, 7)}, sgm_paths=8, P1=10.0, P2=120.0,
-    p2_gamma=0.0, uniqueness=0.0, subpixel="equiangular", median=5,
-))
-register_preset("motion", MatcherConfig(
-    cost="census", cost_params={"window": (7, 5)}, sgm_paths=4, P1=8.0, P2=80.0,
-    uniqueness=0.0, subpixel="equiangular", median=3,
-))
+register_preset(
+    "default",
+    MatcherConfig(
+        cost="census",
+        cost_params={"window": (9, 7)},
+        sgm_paths=4,
+        P1=20.0,
+        P2=120.0,
+        p2_gamma=0.0,
+        border_cost=0.3,
+        subpixel="equiangular",
+        median=5,
+    ),
+)
+register_preset(
+    "accurate",
+    MatcherConfig(
+        cost="census",
+        cost_params={"window": (9, 7)},
+        sgm_paths=8,
+        P1=20.0,
+        P2=250.0,
+        p2_gamma=10.0,
+        border_cost=0.3,
+        subpixel="equiangular",
+        median=5,
+    ),
+)
+register_preset(
+    "motion",
+    MatcherConfig(
+        cost="census",
+        cost_params={"window": (7, 5)},
+        sgm_paths=4,
+        P1=12.0,
+        P2=80.0,
+        border_cost=0.3,
+        subpixel="equiangular",
+        gradient_iterations=2,
+        gradient_radius=2,
+        median=3,
+    ),
+)
 register_preset("mccnn-fast", "motionstereo.stereo.cost.mccnn:preset_fast")
 register_preset("mccnn-accurate", "motionstereo.stereo.cost.mccnn:preset_accurate")

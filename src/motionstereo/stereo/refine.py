@@ -82,15 +82,37 @@ def _mode_code(mode: str) -> int:
 
 # 16 directions (dx, dy), as in Mei et al. / Zbontar & LeCun
 _DIRS16 = np.array(
-    [[1, 0], [2, 1], [1, 1], [1, 2], [0, 1], [-1, 2], [-1, 1], [-2, 1],
-     [-1, 0], [-2, -1], [-1, -1], [-1, -2], [0, -1], [1, -2], [1, -1], [2, -1]],
+    [
+        [1, 0],
+        [2, 1],
+        [1, 1],
+        [1, 2],
+        [0, 1],
+        [-1, 2],
+        [-1, 1],
+        [-2, 1],
+        [-1, 0],
+        [-2, -1],
+        [-1, -1],
+        [-1, -2],
+        [0, -1],
+        [1, -2],
+        [1, -1],
+        [2, -1],
+    ],
     dtype=np.int64,
 )
 
 
 @nb.njit(cache=True)
-def _fill_kernel(disp: np.ndarray, reliable: np.ndarray, mismatch: np.ndarray,
-                 occluded: np.ndarray, dirs: np.ndarray, max_steps: int) -> np.ndarray:
+def _fill_kernel(
+    disp: np.ndarray,
+    reliable: np.ndarray,
+    mismatch: np.ndarray,
+    occluded: np.ndarray,
+    dirs: np.ndarray,
+    max_steps: int,
+) -> np.ndarray:
     H, W = disp.shape
     out = disp.copy()
     vals = np.empty(16, dtype=np.float32)
@@ -130,8 +152,9 @@ def _fill_kernel(disp: np.ndarray, reliable: np.ndarray, mismatch: np.ndarray,
                         s += 1
                 if n > 0:
                     v = np.sort(vals[:n])
-                    out[y, x] = v[n // 2] if n % 2 == 1 else np.float32(
-                        0.5 * (v[n // 2 - 1] + v[n // 2]))
+                    out[y, x] = (
+                        v[n // 2] if n % 2 == 1 else np.float32(0.5 * (v[n // 2 - 1] + v[n // 2]))
+                    )
                     continue
             if occluded[y, x] or mismatch[y, x]:
                 a = left[y, x]
@@ -146,7 +169,11 @@ def _fill_kernel(disp: np.ndarray, reliable: np.ndarray, mismatch: np.ndarray,
 
 
 def fill_invalid(
-    disparity: np.ndarray, reliable: np.ndarray, *, mismatch: np.ndarray, occluded: np.ndarray,
+    disparity: np.ndarray,
+    reliable: np.ndarray,
+    *,
+    mismatch: np.ndarray,
+    occluded: np.ndarray,
     max_steps: int = 256,
 ) -> np.ndarray:
     """Fill unreliable disparities from reliable neighbours.
@@ -167,8 +194,14 @@ def fill_invalid(
     shape = disparity.shape
     for name, m in (("reliable", reliable), ("mismatch", mismatch), ("occluded", occluded)):
         check_map(m, shape, f"{name} mask", np.bool_)
-    return _fill_kernel(np.ascontiguousarray(disparity, dtype=np.float32), reliable, mismatch,
-                        occluded, _DIRS16, int(max_steps))
+    return _fill_kernel(
+        np.ascontiguousarray(disparity, dtype=np.float32),
+        reliable,
+        mismatch,
+        occluded,
+        _DIRS16,
+        int(max_steps),
+    )
 
 
 @nb.njit(cache=True)
@@ -216,8 +249,9 @@ def median_filter(disparity: np.ndarray, *, size: int = 5) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _joint_bilateral(disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc: float,
-                     sd: float) -> np.ndarray:
+def _joint_bilateral(
+    disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc: float, sd: float
+) -> np.ndarray:
     H, W = disp.shape
     out = np.empty_like(disp)
     inv_s = -0.5 / (ss * ss)
@@ -239,8 +273,9 @@ def _joint_bilateral(disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc:
                         continue
                     dg = float(guide[yy, xx]) - g0
                     dd = float(v) - d0
-                    w = math.exp(((yy - y) ** 2 + (xx - x) ** 2) * inv_s + dg * dg * inv_c
-                                 + dd * dd * inv_d)
+                    w = math.exp(
+                        ((yy - y) ** 2 + (xx - x) ** 2) * inv_s + dg * dg * inv_c + dd * dd * inv_d
+                    )
                     acc += w * v
                     wsum += w
             out[y, x] = np.float32(acc / wsum)
@@ -248,8 +283,13 @@ def _joint_bilateral(disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc:
 
 
 def bilateral_filter(
-    disparity: np.ndarray, image: np.ndarray, *, radius: int = 3, sigma_space: float = 2.0,
-    sigma_colour: float = 10.0, sigma_disparity: float = 2.0,
+    disparity: np.ndarray,
+    image: np.ndarray,
+    *,
+    radius: int = 3,
+    sigma_space: float = 2.0,
+    sigma_colour: float = 10.0,
+    sigma_disparity: float = 2.0,
 ) -> np.ndarray:
     """Edge-preserving joint bilateral filter of a disparity map, guided by the left image.
 
@@ -275,6 +315,110 @@ def bilateral_filter(
         )
     if radius < 1 or sigma_space <= 0 or sigma_colour <= 0 or sigma_disparity < 0:
         raise InputError("bilateral filter needs radius >= 1 and positive sigmas")
-    return _joint_bilateral(np.ascontiguousarray(disparity, dtype=np.float32), to_gray(image),
-                            int(radius), float(sigma_space), float(sigma_colour),
-                            float(sigma_disparity))
+    return _joint_bilateral(
+        np.ascontiguousarray(disparity, dtype=np.float32),
+        to_gray(image),
+        int(radius),
+        float(sigma_space),
+        float(sigma_colour),
+        float(sigma_disparity),
+    )
+
+
+@nb.njit(cache=True, fastmath=True)
+def _lk_kernel(
+    disp: np.ndarray, left: np.ndarray, right: np.ndarray, r: int, iters: int, max_step: float
+) -> np.ndarray:
+    H, W = disp.shape
+    out = disp.copy()
+    # horizontal gradient of the right image (central differences)
+    gx = np.zeros((H, W), dtype=np.float32)
+    for y in range(H):
+        for x in range(1, W - 1):
+            gx[y, x] = np.float32(0.5) * (right[y, x + 1] - right[y, x - 1])
+    for y in range(r, H - r):
+        for x in range(r, W - r):
+            d0 = disp[y, x]
+            if math.isnan(d0):
+                continue
+            d = d0
+            ok = True
+            for _ in range(iters):
+                num = 0.0
+                den = 0.0
+                sh = int(math.floor(-d))  # right abscissa xx - d = xx + sh + f
+                f = -d - sh
+                if x - r + sh < 1 or x + r + sh >= W - 2:
+                    ok = False
+                    break
+                for yy in range(y - r, y + r + 1):
+                    for xx in range(x - r, x + r + 1):
+                        i0 = xx + sh
+                        ir = (1.0 - f) * right[yy, i0] + f * right[yy, i0 + 1]
+                        g = (1.0 - f) * gx[yy, i0] + f * gx[yy, i0 + 1]
+                        e = left[yy, xx] - ir
+                        num += g * e
+                        den += g * g
+                if not ok or den < 1e-3:
+                    ok = False
+                    break
+                step = -num / den
+                step = min(max(step, -0.5), 0.5)
+                d += step
+                if abs(step) < 1e-3:
+                    break
+            if ok and abs(d - d0) <= max_step:
+                out[y, x] = np.float32(d)
+    return out
+
+
+def gradient_subpixel(
+    disparity: np.ndarray,
+    left: np.ndarray,
+    right: np.ndarray,
+    *,
+    radius: int = 2,
+    iterations: int = 3,
+    max_step: float = 1.0,
+    blur_sigma: float = 0.7,
+) -> np.ndarray:
+    """Sub-pixel refinement by Gauss-Newton on the intensities (1-D Lucas-Kanade along rows).
+
+    For each pixel, minimises ``sum_w (I_L(x, y) - I_R(x - d, y))^2`` over a
+    ``(2r+1)^2`` window, starting from the given disparity; this removes the "pixel locking"
+    bias of cost-curve fits. Pixels where the fit fails or moves more than ``max_step`` keep
+    their input value; NaN stays NaN.
+
+    Args:
+        disparity: ``(H, W)`` float32 disparity, pixels.
+        left, right: ``(H, W)`` or ``(H, W, 3)`` uint8 images of the same size.
+        radius: window radius, pixels.
+        iterations: Gauss-Newton iterations (each step clipped to 0.5 px).
+        max_step: largest accepted total change, pixels.
+        blur_sigma: Gaussian pre-smoothing of both images, pixels (0 = none).
+
+    Returns:
+        ``(H, W)`` float32 refined disparity.
+    """
+    left = check_image(left, "left image")
+    right = check_image(right, "right image")
+    if left.shape != right.shape:
+        raise InputError(f"left and right images differ in size: {left.shape} vs {right.shape}")
+    check_map(disparity, left.shape[:2], "disparity")
+    if radius < 1 or iterations < 1 or max_step <= 0:
+        raise InputError("gradient sub-pixel needs radius >= 1, iterations >= 1, max_step > 0")
+    import cv2
+
+    lg = to_gray(left).astype(np.float32)
+    rg = to_gray(right).astype(np.float32)
+    if blur_sigma > 0:
+        lg = cv2.GaussianBlur(lg, (0, 0), blur_sigma)
+        rg = cv2.GaussianBlur(rg, (0, 0), blur_sigma)
+    return _lk_kernel(
+        np.ascontiguousarray(disparity, dtype=np.float32),
+        lg,
+        rg,
+        int(radius),
+        int(iterations),
+        float(max_step),
+    )

@@ -18,8 +18,9 @@ _BIG = np.float32(1e30)
 
 
 @nb.njit(cache=True, fastmath=True)
-def _step(c: np.ndarray, lp: np.ndarray, lc: np.ndarray, minp: np.float32, p1: np.float32,
-          p2: np.float32) -> np.float32:
+def _step(
+    c: np.ndarray, lp: np.ndarray, lc: np.ndarray, minp: np.float32, p1: np.float32, p2: np.float32
+) -> np.float32:
     D = c.shape[0]
     base = minp + p2
     # two loops: the first vectorises (no reduction), the second is a vectorised min
@@ -44,8 +45,16 @@ def _start(c: np.ndarray, lc: np.ndarray) -> np.float32:
 
 
 @nb.njit(cache=True)
-def _p2(gray: np.ndarray, y: int, x: int, yp: int, xp: int, p1: np.float32, p2: np.float32,
-        gamma: np.float32) -> np.float32:
+def _p2(
+    gray: np.ndarray,
+    y: int,
+    x: int,
+    yp: int,
+    xp: int,
+    p1: np.float32,
+    p2: np.float32,
+    gamma: np.float32,
+) -> np.float32:
     if gamma <= 0:
         return p2
     di = np.float32(abs(np.int32(gray[y, x]) - np.int32(gray[yp, xp])))
@@ -56,8 +65,17 @@ def _p2(gray: np.ndarray, y: int, x: int, yp: int, xp: int, p1: np.float32, p2: 
 
 
 @nb.njit(cache=True, fastmath=True)
-def _sweep(C: np.ndarray, gray: np.ndarray, p1: np.float32, p2: np.float32, gamma: np.float32,
-           sign: int, diag: bool, S: np.ndarray, add: bool) -> None:
+def _sweep(
+    C: np.ndarray,
+    gray: np.ndarray,
+    p1: np.float32,
+    p2: np.float32,
+    gamma: np.float32,
+    sign: int,
+    diag: bool,
+    S: np.ndarray,
+    add: bool,
+) -> None:
     """One sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, written into S
     (added to it when ``add``)."""
     H, W, D = C.shape
@@ -84,8 +102,14 @@ def _sweep(C: np.ndarray, gray: np.ndarray, p1: np.float32, p2: np.float32, gamm
             if iy == 0:
                 cur_min[0, x] = _start(c, cur[0, x])
             else:
-                cur_min[0, x] = _step(c, prev[0, x], cur[0, x], prev_min[0, x], p1,
-                                      _p2(gray, y, x, yp, x, p1, p2, gamma))
+                cur_min[0, x] = _step(
+                    c,
+                    prev[0, x],
+                    cur[0, x],
+                    prev_min[0, x],
+                    p1,
+                    _p2(gray, y, x, yp, x, p1, p2, gamma),
+                )
             s = S[y, x]
             v0 = cur[0, x]
             if diag:
@@ -95,8 +119,13 @@ def _sweep(C: np.ndarray, gray: np.ndarray, p1: np.float32, p2: np.float32, gamm
                         cur_min[1 + j, x] = _start(c, cur[1 + j, x])
                     else:
                         cur_min[1 + j, x] = _step(
-                            c, prev[1 + j, xp], cur[1 + j, x], prev_min[1 + j, xp], p1,
-                            _p2(gray, y, x, yp, xp, p1, p2, gamma))
+                            c,
+                            prev[1 + j, xp],
+                            cur[1 + j, x],
+                            prev_min[1 + j, xp],
+                            p1,
+                            _p2(gray, y, x, yp, xp, p1, p2, gamma),
+                        )
                 v1 = cur[1, x]
                 v2 = cur[2, x]
                 if add:
@@ -131,8 +160,14 @@ def _add(a: np.ndarray, b: np.ndarray) -> None:
 
 
 def sgm(
-    volume: np.ndarray, image: np.ndarray, *, paths: int = 8, P1: float = 10.0,
-    P2: float = 120.0, gamma: float = 0.0, threads: int = 1,
+    volume: np.ndarray,
+    image: np.ndarray,
+    *,
+    paths: int = 8,
+    P1: float = 10.0,
+    P2: float = 120.0,
+    gamma: float = 0.0,
+    threads: int = 1,
 ) -> np.ndarray:
     """Semi-global aggregation of a cost volume.
 

@@ -50,8 +50,12 @@ def _lr_kernel(dl: np.ndarray, dr: np.ndarray, min_d: int, num_d: int, tol: floa
 
 
 def left_right_check(
-    disparity_left: np.ndarray, disparity_right: np.ndarray, *, min_disparity: int,
-    num_disparities: int, tolerance: float = 1.0,
+    disparity_left: np.ndarray,
+    disparity_right: np.ndarray,
+    *,
+    min_disparity: int,
+    num_disparities: int,
+    tolerance: float = 1.0,
 ) -> np.ndarray:
     """Flags of the pixels that fail the left-right consistency check.
 
@@ -80,6 +84,10 @@ def left_right_check(
         )
     if not tolerance >= 0:
         raise InputError(f"left-right tolerance must be >= 0, got {tolerance}")
-    return _lr_kernel(np.ascontiguousarray(disparity_left, dtype=np.float32),
-                      np.ascontiguousarray(disparity_right, dtype=np.float32), min_d, num_d,
-                      float(tolerance))
+    return _lr_kernel(
+        np.ascontiguousarray(disparity_left, dtype=np.float32),
+        np.ascontiguousarray(disparity_right, dtype=np.float32),
+        min_d,
+        num_d,
+        float(tolerance),
+    )

@@ -29,8 +29,15 @@ class ADCensusFeatures:
 
 @nb.njit(cache=True)
 def _adcensus_volume(
-    lb: np.ndarray, rb: np.ndarray, lc: np.ndarray, rc: np.ndarray, min_d: int, num_d: int,
-    lam_ad: float, lam_census: float, invalid: float,
+    lb: np.ndarray,
+    rb: np.ndarray,
+    lc: np.ndarray,
+    rc: np.ndarray,
+    min_d: int,
+    num_d: int,
+    lam_ad: float,
+    lam_census: float,
+    invalid: float,
 ) -> np.ndarray:
     H, W = lb.shape
     C = lc.shape[2]
@@ -95,8 +102,11 @@ class ADCensusCost:
         return ADCensusFeatures(census_transform(image, window=self.window), colour)
 
     def volume(
-        self, left_features: ADCensusFeatures, right_features: ADCensusFeatures,
-        min_disparity: int, num_disparities: int,
+        self,
+        left_features: ADCensusFeatures,
+        right_features: ADCensusFeatures,
+        min_disparity: int,
+        num_disparities: int,
     ) -> np.ndarray:
         """``(H, W, num_disparities)`` float32 AD-census costs."""
         min_d, num_d = check_range(min_disparity, num_disparities)
@@ -109,7 +119,13 @@ class ADCensusCost:
                 f"{left_features.colour.shape} vs {right_features.colour.shape}"
             )
         return _adcensus_volume(
-            left_features.bits, right_features.bits, left_features.colour,
-            right_features.colour, min_d, num_d, float(self.lambda_ad),
-            float(self.lambda_census), float(self.invalid_cost),
+            left_features.bits,
+            right_features.bits,
+            left_features.colour,
+            right_features.colour,
+            min_d,
+            num_d,
+            float(self.lambda_ad),
+            float(self.lambda_census),
+            float(self.invalid_cost),
         )

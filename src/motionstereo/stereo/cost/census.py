@@ -33,7 +33,9 @@ def _census_kernel(padded: np.ndarray, H: int, W: int, wx: int, wy: int) -> np.n
 
 
 @nb.njit(cache=True, parallel=False)
-def _hamming_volume(lf: np.ndarray, rf: np.ndarray, min_d: int, num_d: int, invalid: int) -> np.ndarray:
+def _hamming_volume(
+    lf: np.ndarray, rf: np.ndarray, min_d: int, num_d: int, invalid: int
+) -> np.ndarray:
     H, W = lf.shape
     out = np.empty((H, W, num_d), dtype=np.uint8)
     inv = np.uint8(invalid)
@@ -68,8 +70,12 @@ def census_transform(image: np.ndarray, *, window: tuple[int, int] = (9, 7)) -> 
 
 
 def hamming_volume(
-    left_bits: np.ndarray, right_bits: np.ndarray, min_disparity: int, num_disparities: int,
-    *, invalid_cost: int = 64,
+    left_bits: np.ndarray,
+    right_bits: np.ndarray,
+    min_disparity: int,
+    num_disparities: int,
+    *,
+    invalid_cost: int = 64,
 ) -> np.ndarray:
     """Hamming-distance cost volume of two census images.
 
@@ -131,11 +137,17 @@ class CensusCost:
         return census_transform(image, window=self.window)
 
     def volume(
-        self, left_features: np.ndarray, right_features: np.ndarray, min_disparity: int,
+        self,
+        left_features: np.ndarray,
+        right_features: np.ndarray,
+        min_disparity: int,
         num_disparities: int,
     ) -> np.ndarray:
         """``(H, W, num_disparities)`` uint8 Hamming distances."""
         return hamming_volume(
-            left_features, right_features, min_disparity, num_disparities,
+            left_features,
+            right_features,
+            min_disparity,
+            num_disparities,
             invalid_cost=int(self.invalid_cost),
         )
