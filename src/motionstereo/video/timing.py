@@ -94,7 +94,8 @@ class TimingResult:
 
 
 def _local_linear(
-    x: np.ndarray, y: np.ndarray, w: np.ndarray, half_window: float, *, leave_one_out: bool
+    x: np.ndarray, y: np.ndarray, w: np.ndarray, half_window: float, *, leave_one_out: bool,
+    min_points: int = 3,
 ) -> np.ndarray:
     """Weighted local-linear fit of ``y(x)`` evaluated at every ``x`` (tricube kernel)."""
     n = len(x)
@@ -105,7 +106,7 @@ def _local_linear(
         if leave_one_out:
             k[i] = 0.0
         s0 = k.sum()
-        if s0 <= 1e-12 or np.count_nonzero(k) < 3:
+        if s0 <= 1e-12 or np.count_nonzero(k) < min_points:
             continue
         s1, s2 = (k * dx).sum(), (k * dx * dx).sum()
         t0, t1 = (k * y).sum(), (k * dx * y).sum()
@@ -114,13 +115,26 @@ def _local_linear(
     return out
 
 
+def _local_median(x: np.ndarray, y: np.ndarray, half_window: float) -> np.ndarray:
+    """Leave-one-out median of the finite ``y`` within ``half_window`` of each ``x``."""
+    out = np.full(len(x), np.nan)
+    for i in range(len(x)):
+        sel = (np.abs(x - x[i]) <= half_window) & np.isfinite(y)
+        sel[i] = False
+        if sel.sum() >= 2:
+            out[i] = float(np.median(y[sel]))
+    return out
+
+
 def detect_dropped_frames(
     travel_px: np.ndarray,
     *,
     valid: np.ndarray | None = None,
     sigma_px: np.ndarray | None = None,
-    half_window: float = 8.0,
+    half_window: float = 6.0,
     max_drop: int = 8,
+    drop_bias: float = 0.0,
+    short_window: float = 2.5,
     min_travel_px: float = 0.5,
     min_snr: float = 8.0,
     tolerance: float = 0.25,
@@ -134,6 +148,10 @@ def detect_dropped_frames(
         sigma_px: ``(N,)`` travel standard errors (for the stopped-belt test).
         half_window: half-width of the local model, in camera frames.
         max_drop: largest run of consecutive drops considered.
+        drop_bias: ratios are rounded as ``floor(ratio + 0.5 - drop_bias)``: a ratio must
+            exceed ``n + 0.5 + drop_bias`` to count ``n`` drops (fewer false drops where the
+            speed changes abruptly).
+        short_window: half-width of the nearest-neighbour second opinion, camera frames.
         min_travel_px: a belt moving less than this per camera interval shows no drops.
         min_snr: the per-interval travel must exceed this many sigmas to be trusted.
         tolerance: a ratio farther than this from an integer is not confident.
@@ -148,40 +166,67 @@ def detect_dropped_frames(
         raise InputError("need at least two frames to detect dropped frames")
     ok = np.isfinite(d) if valid is None else (np.asarray(valid, bool).ravel() & np.isfinite(d))
     ok[0] = False
-    sig = np.zeros(n) if sigma_px is None else np.nan_to_num(
-        np.asarray(sigma_px, dtype=np.float64).ravel(), nan=np.inf, posinf=np.inf)
+    sig = (
+        np.zeros(n)
+        if sigma_px is None
+        else np.nan_to_num(
+            np.asarray(sigma_px, dtype=np.float64).ravel(), nan=np.inf, posinf=np.inf
+        )
+    )
     counts = np.ones(n, dtype=np.int64)
     counts[0] = 0
-    w = ok.astype(np.float64)
     expected = np.full(n, np.nan)
     for _ in range(iterations):
         k = np.cumsum(counts).astype(np.float64)
         per = np.where(ok, d / np.maximum(counts, 1), np.nan)
-        # robustness: down-weight points far from a first (leave-one-out) model
+        # robust weights: a travel per interval far from the local (leave-one-out) median is a
+        # miscounted interval (a drop not yet found) and must not pull the model
+        med = _local_median(k, per, half_window)
+        with np.errstate(invalid="ignore"):
+            close = np.abs(per - med) <= np.maximum(0.2 * np.abs(med), 3 * sig + 1e-3)
+        w = (ok & np.isfinite(med) & close).astype(np.float64)
         expected = _local_linear(k, np.nan_to_num(per), w, half_window, leave_one_out=True)
-        resid = per - expected
-        scale = np.nanmedian(np.abs(resid[ok])) * 1.4826 if ok.any() else 0.0
-        scale = max(float(scale), 1e-6)
-        robust_w = w * np.clip(1 - (np.nan_to_num(resid, nan=0.0) / (6 * scale)) ** 2, 0, 1) ** 2
-        expected = _local_linear(k, np.nan_to_num(per), robust_w, half_window,
-                                 leave_one_out=True)
+        # fall back on the median where the weighted fit has no support
+        expected = np.where(np.isfinite(expected), expected, med)
         with np.errstate(invalid="ignore", divide="ignore"):
             ratio = d / expected
         new = counts.copy()
         moving = ok & np.isfinite(ratio) & (expected > min_travel_px)
-        new[moving] = np.clip(np.rint(ratio[moving]), 1, max_drop + 1).astype(np.int64)
+        # round with a bias towards fewer drops: a speed change the model lags behind (a
+        # restart) must not read as a dropped frame
+        new[moving] = np.clip(np.floor(ratio[moving] + 0.5 - drop_bias), 1,
+                              max_drop + 1).astype(np.int64)
         new[~moving] = 1
         new[0] = 0
         if np.array_equal(new, counts):
             break
         counts = new
+    # second opinion from the nearest neighbours only (adapts to kinks: a restart after a
+    # stop); where the two models disagree the smaller count is kept and flagged
+    k = np.cumsum(counts).astype(np.float64)
+    per = np.where(ok, d / np.maximum(counts, 1), np.nan)
+    w_short = (ok & np.isfinite(per)).astype(np.float64)
+    short = _local_linear(k, np.nan_to_num(per), w_short, short_window, leave_one_out=True,
+                          min_points=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r_short = d / short
+    n_short = np.where(np.isfinite(r_short) & (short > min_travel_px),
+                       np.clip(np.floor(np.nan_to_num(r_short) + 0.5 - drop_bias), 1,
+                               max_drop + 1), counts)
+    disagree = ok & (n_short != counts) & (np.arange(n) > 0)
+    counts = np.where(disagree, np.minimum(counts, n_short), counts).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(ok, d / expected, np.nan)
     frac = np.abs(ratio - np.rint(ratio))
     confident = (
-        ok & np.isfinite(ratio) & (expected > min_travel_px) & (frac <= tolerance)
+        ok
+        & np.isfinite(ratio)
+        & (expected > min_travel_px)
+        & (frac <= tolerance)
+        & (ratio >= 1.0 - tolerance)
         & (expected > min_snr * sig)
     )
+    confident &= ~disagree
     confident[0] = True
     return DropDetection(counts, expected, ratio, confident)
 
@@ -253,8 +298,9 @@ def recover_timing(
         if rewritten and belt_speed_px_s:
             per = drops.expected_travel_px[drops.confident & (np.arange(len(t)) > 0)]
             interval = float(np.median(per)) / float(belt_speed_px_s)
-            sigma = 1.2533 * float(np.std(per)) / math.sqrt(max(len(per), 1)) \
-                / float(belt_speed_px_s)
+            sigma = (
+                1.2533 * float(np.std(per)) / math.sqrt(max(len(per), 1)) / float(belt_speed_px_s)
+            )
             method = "belt_speed"
         elif rewritten:
             interval, sigma, method = nominal, 0.0, "nominal"

@@ -1,0 +1,88 @@
+"""Keypoint and dense belt-travel estimators on exactly shifted synthetic textures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
+
+from motionstereo.motion.keypoints import KeypointTravelEstimator, travel_from_displacements
+from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.phase import PhaseTravelEstimator
+
+SHAPE = (240, 320)
+SHIFTS = (2.0, 3.37, 5.81, 8.5, 11.13, 17.96)
+
+
+@pytest.mark.parametrize("index", ["kdtree", "kmeans"])
+def test_keypoints_subpixel_with_objects(index: str) -> None:
+    est = KeypointTravelEstimator(index=index)
+    errors = []
+    for seed, du in enumerate(SHIFTS):
+        f0, f1, m0, m1 = pair_with_objects(SHAPE, du, coverage=0.4, seed=seed)
+        r = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+        assert r.ok, r.reason
+        assert r.source == "keypoints" and r.n_inliers >= 50
+        assert abs(r.dv_px) < 0.05
+        errors.append(r.travel_px - du)
+    rms = float(np.sqrt(np.mean(np.square(errors))))
+    assert rms < 0.02, f"{index}: RMS {rms:.4f} px"
+
+
+def test_keypoints_without_mask_would_see_objects() -> None:
+    # objects covering most of the view and moving 1.3x the belt: the mask is what keeps the
+    # estimate on the belt
+    f0, f1, m0, m1 = pair_with_objects(SHAPE, 6.0, coverage=0.4, object_gain=1.3, seed=3)
+    est = KeypointTravelEstimator()
+    masked = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+    assert abs(masked.travel_px - 6.0) < 0.02
+    only_objects = est.estimate_frames(f0, f1, foreground_prev=~m0, foreground_curr=~m1)
+    assert abs(only_objects.travel_px - 7.8) < 0.1  # the object motion, clearly not the belt
+
+
+def test_keypoints_fail_as_a_value_on_a_blank_belt() -> None:
+    flat = np.full(SHAPE, 200, np.uint8)
+    r = KeypointTravelEstimator().estimate_frames(flat, flat)
+    assert not r.ok and np.isnan(r.travel_px) and "keypoints" in r.reason
+
+
+def test_histogram_mode_ignores_outliers() -> None:
+    rng = np.random.default_rng(0)
+    good = np.column_stack([rng.normal(7.3, 0.2, 300), rng.normal(0, 0.2, 300)])
+    bad = np.column_stack([rng.uniform(-40, 40, 200), rng.uniform(-20, 20, 200)])
+    r = travel_from_displacements(np.vstack([good, bad]))
+    assert r.ok and abs(r.travel_px - 7.3) < 0.03
+    assert 0.003 < r.sigma_px < 0.03
+    assert not travel_from_displacements(bad[:5]).ok
+
+
+def test_dense_estimator_subpixel_and_independent() -> None:
+    est = PhaseTravelEstimator()
+    errors = []
+    for seed, du in enumerate(SHIFTS):
+        f0, f1, m0, m1 = pair_with_objects(SHAPE, du, coverage=0.4, seed=seed + 10)
+        r = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+        assert r.ok, r.reason
+        errors.append(r.travel_px - du)
+    rms = float(np.sqrt(np.mean(np.square(errors))))
+    assert rms < 0.01, rms
+
+
+def test_dense_estimator_refuses_a_featureless_belt() -> None:
+    rng = np.random.default_rng(5)
+    a = quantize(np.full(SHAPE, 200.0), noise=1.0, rng=rng)
+    b = quantize(np.full(SHAPE, 200.0), noise=1.0, rng=rng)
+    r = PhaseTravelEstimator().estimate_frames(a, b)
+    assert not r.ok and r.reason
+
+
+def test_belt_motion_falls_back_to_dense_with_a_warning() -> None:
+    # a faint, smooth belt: too few SIFT keypoints, but the dense estimator still locks on
+    spec = periodic_texture((SHAPE[0] + 64, SHAPE[1] + 64), seed=4, blur_px=4.0, contrast=6.0)
+    frames = [quantize(render_shift(spec, s)[32:-32, 32:-32], noise=0.3) for s in (0.0, 4.4)]
+    motion = BeltMotion(keypoints=KeypointTravelEstimator(min_inliers=400))
+    assert motion.measure(frames[0]) is None
+    with pytest.warns(UserWarning, match="falling back"):
+        r = motion.measure(frames[1])
+    assert r is not None and r.ok and r.source == "phase" and "fallback" in r.reason
+    assert abs(r.travel_px - 4.4) < 0.05
