@@ -23,7 +23,11 @@ def make_camera(model: str = "pinhole", size: tuple[int, int] = (1280, 800)) -> 
     """A distorted camera of either lens model."""
     w, h = size
     K = np.array([[900.0, 0, w / 2 - 3.5], [0, 902.0, h / 2 + 2.25], [0, 0, 1]])
-    d = [-0.28, 0.09, 0.0006, -0.0004, -0.012] if model == "pinhole" else [0.05, -0.02, 0.01, -0.003]
+    d = (
+        [-0.28, 0.09, 0.0006, -0.0004, -0.012]
+        if model == "pinhole"
+        else [0.05, -0.02, 0.01, -0.003]
+    )
     return CameraModel(K, np.array(d), size, model)  # type: ignore[arg-type]
 
 
@@ -69,7 +73,12 @@ def board_views(
         if not np.all(np.isfinite(uv)):
             continue
         w, h = camera.image_size
-        if uv[:, 0].min() < 0 or uv[:, 1].min() < 0 or uv[:, 0].max() > w - 1 or uv[:, 1].max() > h - 1:
+        if (
+            uv[:, 0].min() < 0
+            or uv[:, 1].min() < 0
+            or uv[:, 0].max() > w - 1
+            or uv[:, 1].max() > h - 1
+        ):
             continue
         uv = uv + rng.normal(0, noise_px, uv.shape)
         views.append(BoardView(f"frame {i}", uv, obj.copy(), np.arange(len(obj)), 100.0))

@@ -11,7 +11,9 @@ from motionstereo.belt.align import FrameAligner
 from motionstereo.belt.geometry import BeltGeometry
 
 
-def score_against_truth(geo: BeltGeometry, rig_json: str | Path, *, travel_mm: float = 300.0) -> dict:
+def score_against_truth(
+    geo: BeltGeometry, rig_json: str | Path, *, travel_mm: float = 300.0
+) -> dict:
     """Drift, scale and distance errors of ``geo`` against the true camera pose.
 
     Belt-fixed points on a grid spanning the aligned image are projected with the true pose
@@ -28,7 +30,7 @@ def score_against_truth(geo: BeltGeometry, rig_json: str | Path, *, travel_mm: f
     t = np.asarray(cam["t_cam_from_world_mm"], dtype=np.float64)
     aligner = FrameAligner(geo)
     # world points whose aligned positions span the full aligned width and the ROI rows
-    x, y, w, h = geo.roi
+    _, y, _, h = geo.roi
     uu, vv = np.meshgrid(np.linspace(0, geo.aligned_width - 1, 15), np.linspace(y, y + h - 1, 7))
     uv0 = np.stack([uu.ravel(), vv.ravel()], 1)
     pc = geo.belt_point_to_camera(uv0)  # on the estimated plane: close to the true one
@@ -40,8 +42,11 @@ def score_against_truth(geo: BeltGeometry, rig_json: str | Path, *, travel_mm: f
         raw = (pw + [s, 0.0, 0.0]) @ R.T + t
         uv_raw = geo.camera.project(raw)
         wr, hr = geo.camera.image_size
-        inside = (uv_raw[:, 0] >= 0) & (uv_raw[:, 0] <= wr - 1) & (uv_raw[:, 1] >= 0) & (
-            uv_raw[:, 1] <= hr - 1
+        inside = (
+            (uv_raw[:, 0] >= 0)
+            & (uv_raw[:, 0] <= wr - 1)
+            & (uv_raw[:, 1] >= 0)
+            & (uv_raw[:, 1] <= hr - 1)
         )
         al = aligner.raw_to_aligned(uv_raw)
         al[~inside] = np.nan

@@ -173,7 +173,12 @@ class BoardDetector:
             obj = self._obj[ids]
             if np.linalg.matrix_rank(obj[:, :2] - obj[:, :2].mean(0), tol=1e-6) < 2:
                 return None  # collinear corners
-            pts = self._refine(gray, pts)
+            # the window must stay inside the white gap between the corner and the markers
+            pts = self._refine(
+                gray,
+                pts,
+                gap=(self.board.square_mm - self.board.marker_mm) / 2 / self.board.square_mm,
+            )
         else:
             pts = self._find_chessboard(gray)
             if pts is None:
@@ -204,11 +209,12 @@ class BoardDetector:
             pts = (pts + 0.5) / scale - 0.5
         return self._refine(gray, pts)
 
-    def _refine(self, gray: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    def _refine(self, gray: np.ndarray, pts: np.ndarray, gap: float | None = None) -> np.ndarray:
         win = self.max_subpix_window
         if self.window_fraction is not None:
             pattern = self.board.pattern_size if self._charuco is None else None
-            limit = math.floor(self.window_fraction * _min_spacing(pts, pattern))
+            fraction = self.window_fraction if gap is None else min(self.window_fraction, gap)
+            limit = math.floor(fraction * _min_spacing(pts, pattern))
             win = int(max(2, min(win, limit)))
         c = pts.astype(np.float32).reshape(-1, 1, 2)
         c = cv2.cornerSubPix(gray, c, (win, win), (-1, -1), _SUBPIX_CRITERIA)
