@@ -134,8 +134,10 @@ def render_clip(
         save_camera(renderer.camera, out / "camera_right.yaml")
     captures = plan_captures(scene)
     videos = {v: _VideoWriter(out / _video_name(v, binocular), scene, renderer) for v in views}
-    offset = {"left": 0.0, "right": float((scene.get("binocular") or {}).get(
-        "right_time_offset_s", 0.0))}
+    offset = {
+        "left": 0.0,
+        "right": float((scene.get("binocular") or {}).get("right_time_offset_s", 0.0)),
+    }
     rows = []
     try:
         for cap in captures:
@@ -177,7 +179,8 @@ class _VideoWriter:
         fps = float(rec["nominal_fps"] or scene["camera"]["fps"])
         self.container = av.open(str(path), "w")
         try:
-            self.stream = self.container.add_stream(rec["codec"], rate=Fraction(fps).limit_denominator(1001))
+            rate = Fraction(fps).limit_denominator(1001)
+            self.stream = self.container.add_stream(rec["codec"], rate=rate)
         except (ValueError, av.FFmpegError) as exc:
             raise InputError(f"codec {rec['codec']!r} unavailable: {exc}", path) from exc
         self.stream.width = renderer.camera.width
@@ -191,7 +194,7 @@ class _VideoWriter:
 
     def write(self, image_rgb: np.ndarray, t_s: float) -> None:
         frame = av.VideoFrame.from_ndarray(image_rgb, format="rgb24")
-        pts = max(int(round(t_s / TIME_BASE)), self._last_pts + 1)
+        pts = max(round(t_s / TIME_BASE), self._last_pts + 1)
         self._last_pts = pts
         frame.pts = pts
         frame.time_base = TIME_BASE
@@ -208,26 +211,50 @@ def _write_frames_csv(path: Path, rows: list[Capture], renderer: Renderer) -> No
     prof = renderer.profile
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow([
-            "frame", "capture_index", "t_true_s", "t_recorded_s", "dropped_before",
-            "belt_mm", "belt_mid_mm", "speed_mm_s", "line_time_s", "exposure_s",
-        ])
+        w.writerow(
+            [
+                "frame",
+                "capture_index",
+                "t_true_s",
+                "t_recorded_s",
+                "dropped_before",
+                "belt_mm",
+                "belt_mid_mm",
+                "speed_mm_s",
+                "line_time_s",
+                "exposure_s",
+            ]
+        )
         for c in rows:
             t_mid = c.t_true_s + renderer.exposure_s / 2
-            w.writerow([
-                c.frame, c.capture_index, f"{c.t_true_s:.9f}", f"{c.t_recorded_s:.9f}",
-                c.dropped_before, f"{float(prof.travel_mm(c.t_true_s)):.6f}",
-                f"{float(prof.travel_mm(t_mid)):.6f}", f"{float(prof.speed_mm_s(t_mid)):.6f}",
-                f"{renderer.line_time_s:.9e}", f"{renderer.exposure_s:.9e}",
-            ])
+            w.writerow(
+                [
+                    c.frame,
+                    c.capture_index,
+                    f"{c.t_true_s:.9f}",
+                    f"{c.t_recorded_s:.9f}",
+                    c.dropped_before,
+                    f"{float(prof.travel_mm(c.t_true_s)):.6f}",
+                    f"{float(prof.travel_mm(t_mid)):.6f}",
+                    f"{float(prof.speed_mm_s(t_mid)):.6f}",
+                    f"{renderer.line_time_s:.9e}",
+                    f"{renderer.exposure_s:.9e}",
+                ]
+            )
 
 
 def _write_belt_track(path: Path, rows: list[Capture], renderer: Renderer) -> None:
     t_end = rows[-1].t_true_s + renderer.camera.height * renderer.line_time_s + 0.05
     t = np.arange(0.0, t_end, 0.001)
     data = np.column_stack([t, renderer.profile.travel_mm(t), renderer.profile.speed_mm_s(t)])
-    np.savetxt(path, data, delimiter=",", header="t_s,belt_mm,speed_mm_s", comments="",
-               fmt=["%.4f", "%.6f", "%.6f"])
+    np.savetxt(
+        path,
+        data,
+        delimiter=",",
+        header="t_s,belt_mm,speed_mm_s",
+        comments="",
+        fmt=["%.4f", "%.6f", "%.6f"],
+    )
 
 
 def _write_objects(folder: Path, rows: list[Capture], renderer: Renderer) -> None:
@@ -239,31 +266,42 @@ def _write_objects(folder: Path, rows: list[Capture], renderer: Renderer) -> Non
         name = f"{obj.index:03d}_{obj.kind}.ply"
         o3d.io.write_triangle_mesh(str(folder / name), mesh, write_ascii=False)
         lo, hi = obj.vertices.min(axis=0), obj.vertices.max(axis=0)
-        meta.append({
-            "id": obj.index, "kind": obj.kind, "mesh": name,
-            "size_mm": [float(x) for x in obj.spec["size_mm"]],
-            "position_mm_at_belt_0": [float(x) for x in obj.position_mm],
-            "yaw_deg": obj.yaw_deg,
-            "bbox_object_frame_mm": [lo.tolist(), hi.tolist()],
-            "volume_mm3": shapes.mesh_volume_mm3(obj.vertices, obj.triangles),
-        })
+        meta.append(
+            {
+                "id": obj.index,
+                "kind": obj.kind,
+                "mesh": name,
+                "size_mm": [float(x) for x in obj.spec["size_mm"]],
+                "position_mm_at_belt_0": [float(x) for x in obj.position_mm],
+                "yaw_deg": obj.yaw_deg,
+                "bbox_object_frame_mm": [lo.tolist(), hi.tolist()],
+                "volume_mm3": shapes.mesh_volume_mm3(obj.vertices, obj.triangles),
+            }
+        )
     boards = []
     for board in renderer.boards:
-        boards.append({
-            "id": board.index, "inner_corners": list(board.spec["inner_corners"]),
-            "square_mm": float(board.spec["square_mm"]),
-            "corners_board_mm": board.corners_mm.tolist(),
-            "poses": [
-                {"frame": c.frame, "R_world_from_board": board.poses[c.frame][0].tolist(),
-                 "t_world_mm": board.poses[c.frame][1].tolist()}
-                for c in rows
-            ],
-        })
+        boards.append(
+            {
+                "id": board.index,
+                "inner_corners": list(board.spec["inner_corners"]),
+                "square_mm": float(board.spec["square_mm"]),
+                "corners_board_mm": board.corners_mm.tolist(),
+                "poses": [
+                    {
+                        "frame": c.frame,
+                        "R_world_from_board": board.poses[c.frame][0].tolist(),
+                        "t_world_mm": board.poses[c.frame][1].tolist(),
+                    }
+                    for c in rows
+                ],
+            }
+        )
     doc = {"objects": meta, "boards": boards}
     if hasattr(renderer, "belt_board_corners_mm"):
         spec = renderer.scene["belt"]["chessboard"]
         doc["belt_chessboard"] = {
-            "inner_corners": list(spec["inner_corners"]), "square_mm": float(spec["square_mm"]),
+            "inner_corners": list(spec["inner_corners"]),
+            "square_mm": float(spec["square_mm"]),
             "corners_belt_mm_at_belt_0": renderer.belt_board_corners_mm.tolist(),
         }
     if hasattr(renderer, "marker_layout"):
@@ -279,13 +317,21 @@ def _write_objects(folder: Path, rows: list[Capture], renderer: Renderer) -> Non
             t_mid = c.t_true_s + renderer.exposure_s / 2
             s = float(renderer.profile.travel_mm(t_mid))
             for obj in renderer.objects:
-                w.writerow([c.frame, obj.index, f"{obj.position_mm[0] + s:.6f}",
-                            f"{obj.position_mm[1]:.6f}", "0.0", obj.yaw_deg])
+                w.writerow(
+                    [
+                        c.frame,
+                        obj.index,
+                        f"{obj.position_mm[0] + s:.6f}",
+                        f"{obj.position_mm[1]:.6f}",
+                        "0.0",
+                        obj.yaw_deg,
+                    ]
+                )
 
 
 def _write_rig(path: Path, scene: dict, renderer: Renderer) -> None:
     views = {}
-    for view in (["left", "right"] if scene.get("binocular") else ["left"]):
+    for view in ["left", "right"] if scene.get("binocular") else ["left"]:
         pose = camera_pose_from_scene(scene, view)
         views[view] = {
             "R_world_from_cam": pose.rotation_world_from_cam.tolist(),
@@ -298,7 +344,7 @@ def _write_rig(path: Path, scene: dict, renderer: Renderer) -> None:
     belt_dir_cam = left.rotation_cam_from_world @ np.array([1.0, 0.0, 0.0])
     doc = {
         "frames": "world = belt plane frame: x along travel, y across, z up, mm; a belt-fixed "
-                  "point p is at p + (belt_mm, 0, 0) in the world frame",
+        "point p is at p + (belt_mm, 0, 0) in the world frame",
         "cameras": views,
         "belt_distance_mm": float(left.centre_world_mm[2]),
         "belt_direction_world": [1.0, 0.0, 0.0],
@@ -311,7 +357,7 @@ def _write_rig(path: Path, scene: dict, renderer: Renderer) -> None:
         "line_time_s": renderer.line_time_s,
         "exposure_s": renderer.exposure_s,
         "row_time_rule": "row r of frame k shows the belt at t_true_s(k) + r * line_time_s + "
-                         "exposure_s / 2 (belt_track.csv gives belt_mm at any time)",
+        "exposure_s / 2 (belt_track.csv gives belt_mm at any time)",
         "ground_sample_mm_per_px_at_belt": renderer._gsd_mm,
     }
     if scene.get("binocular"):
@@ -320,10 +366,12 @@ def _write_rig(path: Path, scene: dict, renderer: Renderer) -> None:
         R_r = right.rotation_cam_from_world
         R = R_r @ R_l.T
         T = right.translation_cam_from_world_mm - R @ left.translation_cam_from_world_mm
-        doc["stereo"] = {"R": R.tolist(), "T_mm": T.tolist(),
-                         "baseline_mm": float(np.linalg.norm(T)),
-                         "right_time_offset_s": float(scene["binocular"].get(
-                             "right_time_offset_s", 0.0))}
+        doc["stereo"] = {
+            "R": R.tolist(),
+            "T_mm": T.tolist(),
+            "baseline_mm": float(np.linalg.norm(T)),
+            "right_time_offset_s": float(scene["binocular"].get("right_time_offset_s", 0.0)),
+        }
     path.write_text(json.dumps(doc, indent=1))
 
 

@@ -197,8 +197,12 @@ class Renderer:
     ) -> textures.Texture:
         texel = 1.0
         img = textures.noise_image(
-            size, size, rng=self._rng, feature_texels=feature_mm / texel,
-            contrast=float(spec["contrast"]), mean=float(spec["mean"]),
+            size,
+            size,
+            rng=self._rng,
+            feature_texels=feature_mm / texel,
+            contrast=float(spec["contrast"]),
+            mean=float(spec["mean"]),
         )
         img = textures.prefilter(img, 0.5 * self._gsd_mm / texel, periodic=True)
         return textures.Texture(img, texel, tint=tuple(float(t) for t in tint))
@@ -213,15 +217,24 @@ class Renderer:
         tex = belt["texture"]
         if tex["kind"] == "noise":
             img = textures.noise_image(
-                rows, cols, rng=self._rng, feature_texels=float(tex["feature_mm"]) / texel,
-                contrast=float(tex["contrast"]), mean=float(tex["mean"]),
+                rows,
+                cols,
+                rng=self._rng,
+                feature_texels=float(tex["feature_mm"]) / texel,
+                contrast=float(tex["contrast"]),
+                mean=float(tex["mean"]),
             )
         elif tex["kind"] == "plain":
             img = np.full((rows, cols), float(tex["mean"]), np.float32)
             if float(tex.get("contrast", 0)) > 0:
                 img += float(tex["contrast"]) * textures.noise_image(
-                    rows, cols, rng=self._rng, feature_texels=float(tex["feature_mm"]) / texel,
-                    contrast=1.0, mean=0.0, octaves=2,
+                    rows,
+                    cols,
+                    rng=self._rng,
+                    feature_texels=float(tex["feature_mm"]) / texel,
+                    contrast=1.0,
+                    mean=0.0,
+                    octaves=2,
                 )
         else:
             raise InputError(f"belt.texture.kind must be noise or plain, got {tex['kind']!r}")
@@ -256,8 +269,13 @@ class Renderer:
                 x0 = origin[0] + c0 * texel - texel / 2
                 y0 = origin[1] + r0 * texel - texel / 2
                 self.marker_layout.append(
-                    {"id": marker_id, "edge": edge, "x0_mm": x0, "y0_mm": y0,
-                     "size_mm": side * texel}
+                    {
+                        "id": marker_id,
+                        "edge": edge,
+                        "x0_mm": x0,
+                        "y0_mm": y0,
+                        "size_mm": side * texel,
+                    }
                 )
                 marker_id += 1
 
@@ -266,7 +284,9 @@ class Renderer:
             tuple(spec["inner_corners"]), float(spec["square_mm"]), texel
         )
         board_tex = textures.Texture(board_img, texel, board_origin, periodic=False)
-        cx, cy = (float(v) for v in spec["position_mm"])
+        cx_belt, cy = (float(v) for v in spec["position_mm"])
+        loop = float(self.scene["belt"]["loop_mm"])
+        cx = cx_belt % loop  # the texture is periodic over one belt loop
         yaw = float(spec.get("yaw_deg", 0.0))
         rows, cols = img.shape
         xs = origin[0] + np.arange(cols) * texel
@@ -287,7 +307,7 @@ class Renderer:
         img[np.ix_(sel_r, sel_c)] = np.where(inside, patch, block)
         Rf = rotation_z(yaw)[:2, :2]
         pts = corners * np.array([1.0, -1.0])
-        self.belt_board_corners_mm = pts @ Rf.T + np.array([cx, cy])
+        self.belt_board_corners_mm = pts @ Rf.T + np.array([cx_belt, cy])
 
     def _build_objects(self) -> None:
         frames = int(self.scene["frames"])
@@ -303,8 +323,18 @@ class Renderer:
             )
             pos = np.asarray(spec["position_mm"], float)
             self._objects.append(
-                _Object(index, spec["kind"], v, t, pos, float(spec["yaw_deg"]), tex,
-                        float(spec["specular"]), float(spec["shininess"]), spec)
+                _Object(
+                    index,
+                    spec["kind"],
+                    v,
+                    t,
+                    pos,
+                    float(spec["yaw_deg"]),
+                    tex,
+                    float(spec["specular"]),
+                    float(spec["shininess"]),
+                    spec,
+                )
             )
 
     def _make_board(self, index: int, spec: dict, frames: int) -> _Board:
@@ -327,40 +357,61 @@ class Renderer:
     def _auto_board_poses(self, size_mm: tuple[float, float], frames: int) -> list:
         """Board poses spread over the image (corners included) and over tilts."""
         pose = camera_pose_from_scene(self.scene)
-        K = self.camera.camera_matrix
-        w, h = self.camera.image_size
         rng = np.random.default_rng(int(self.scene["seed"]) + 101)
         poses = []
         grid = [(gx, gy) for gy in (0.2, 0.5, 0.8) for gx in (0.15, 0.5, 0.85)]
         half = np.array([size_mm[0], size_mm[1]]) / 2
         local = np.array([[sx * half[0], sy * half[1], 0] for sx in (-1, 1) for sy in (-1, 1)])
-        attempts = 0
         while len(poses) < frames:
-            attempts += 1
-            if attempts > 5000:
-                raise InputError("could not place the board in view; enlarge the image")
             gx, gy = grid[len(poses) % len(grid)]
-            gx += rng.uniform(-0.08, 0.08)
-            gy += rng.uniform(-0.08, 0.08)
-            z = rng.uniform(1.6, 2.6) * max(size_mm) * K[0, 0] / w
-            ray = np.linalg.solve(K, np.array([gx * (w - 1), gy * (h - 1), 1.0]))
-            centre_cam = ray * z
-            tilt = rng.uniform(-35, 35, size=2)
-            R_cam_board = rotation_x(tilt[0]) @ rotation_y(tilt[1]) @ rotation_z(
-                rng.uniform(-20, 20)
-            )
-            pts_cam = local @ R_cam_board.T + centre_cam
-            uv = self.camera.project(pts_cam)
-            if not np.all(np.isfinite(uv)):
-                continue
-            margin = 4
-            if (uv[:, 0].min() < margin or uv[:, 1].min() < margin
-                    or uv[:, 0].max() > w - 1 - margin or uv[:, 1].max() > h - 1 - margin):
-                continue
+            distance_scale = 1.0
+            for attempt in range(400):
+                if attempt and attempt % 100 == 0:
+                    distance_scale *= 1.15  # the board does not fit: step back
+                cand = self._board_pose_candidate(rng, gx, gy, distance_scale, size_mm, local)
+                if cand is not None:
+                    break
+            else:
+                raise InputError("could not place the board in view; enlarge the image")
+            R_cam_board, centre_cam = cand
             R_world_board = pose.rotation_world_from_cam @ R_cam_board
             t_world = pose.rotation_world_from_cam @ centre_cam + pose.centre_world_mm
             poses.append((R_world_board, t_world))
         return poses
+
+    def _board_pose_candidate(
+        self,
+        rng: np.random.Generator,
+        gx: float,
+        gy: float,
+        distance_scale: float,
+        size_mm: tuple[float, float],
+        local: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        K = self.camera.camera_matrix
+        w, h = self.camera.image_size
+        gx += rng.uniform(-0.08, 0.08)
+        gy += rng.uniform(-0.08, 0.08)
+        z = rng.uniform(2.2, 3.0) * distance_scale * max(size_mm) * K[0, 0] / w
+        ray = self.camera.unproject(np.array([[gx * (w - 1), gy * (h - 1)]]))[0]
+        if not np.all(np.isfinite(ray)):
+            return None
+        centre_cam = ray * z
+        tilt = rng.uniform(-35, 35, size=2)
+        R_cam_board = rotation_x(tilt[0]) @ rotation_y(tilt[1]) @ rotation_z(rng.uniform(-20, 20))
+        pts_cam = local @ R_cam_board.T + centre_cam
+        uv = self.camera.project(pts_cam)
+        margin = 4
+        if not np.all(np.isfinite(uv)) or np.any(pts_cam[:, 2] <= 0):
+            return None
+        if (
+            uv[:, 0].min() < margin
+            or uv[:, 1].min() < margin
+            or uv[:, 0].max() > w - 1 - margin
+            or uv[:, 1].max() > h - 1 - margin
+        ):
+            return None
+        return R_cam_board, centre_cam
 
     # ------------------------------------------------------------------ timing
     def row_times_s(self, t_start_s: float) -> np.ndarray:
@@ -402,33 +453,56 @@ class Renderer:
         rows = np.arange(h)
         accum = np.zeros((h, ss, w, ss, 3), np.float32)
         truth = None
+        shape = rays.shape[:-1]
+        row_of_ray = np.broadcast_to(rows[:, None, None, None], shape).ravel()
         for j in range(n_blur):
             t_rows = t_start_s + rows * self.line_time_s + (j + 0.5) / n_blur * self.exposure_s
-            radiance, depth, height, ids = self._trace(pose, rays, t_rows, frame_index)
-            accum += radiance
+            out = self._trace(pose, rays.reshape(-1, 3), t_rows[row_of_ray], frame_index)
+            accum += out[0].reshape(*shape, 3)
             if ss == 1 and n_blur % 2 == 1 and j == n_blur // 2:
-                truth = (depth[:, 0, :, 0], height[:, 0, :, 0], ids[:, 0, :, 0])
+                truth = tuple(a.reshape(h, w) for a in out[1:])
         if truth is None:
-            centre = self._rays_cam(1)
+            centre = self._rays_cam(1).reshape(-1, 3)
             t_rows = self.row_times_s(t_start_s)
-            _, depth, height, ids = self._trace(pose, centre, t_rows, frame_index)
-            truth = (depth[:, 0, :, 0], height[:, 0, :, 0], ids[:, 0, :, 0])
+            out = self._trace(pose, centre, np.repeat(t_rows, w), frame_index)
+            truth = tuple(a.reshape(h, w) for a in out[1:])
         image = accum.mean(axis=(1, 3)) / n_blur
         image = self._sensor(image)
         belt_rows = self.profile.travel_mm(self.row_times_s(t_start_s))
         return image, FrameTruth(
-            truth[0].astype(np.float32), truth[1].astype(np.float32),
-            truth[2].astype(np.uint8), belt_rows,
+            truth[0].astype(np.float32),
+            truth[1].astype(np.float32),
+            truth[2].astype(np.uint8),
+            belt_rows,
         )
 
+    def cast(
+        self, uv: np.ndarray, t_s: np.ndarray | float, *, view: str = "left", frame_index: int = 0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Exact truth along the rays of arbitrary (sub-pixel) image points.
+
+        Args:
+            uv: ``(N, 2)`` distorted pixel coordinates.
+            t_s: instant(s) of the rays, scalar or ``(N,)``.
+            view: camera.
+            frame_index: index into per-frame board poses.
+
+        Returns:
+            ``(depth_mm, height_mm, ids)``, each ``(N,)``.
+        """
+        rays = self.camera.unproject(np.asarray(uv, float))
+        t = np.broadcast_to(np.asarray(t_s, float), (len(rays),))
+        pose = camera_pose_from_scene(self.scene, view)
+        _, depth, height, ids = self._trace(pose, rays, t, frame_index)
+        return depth, height, ids
+
     def _trace(
-        self, pose: CameraPose, rays_cam: np.ndarray, t_rows: np.ndarray, frame_index: int
+        self, pose: CameraPose, rays_cam: np.ndarray, t_ray: np.ndarray, frame_index: int
     ) -> tuple[np.ndarray, ...]:
-        shape = rays_cam.shape[:-1]  # (h, ss, w, ss)
-        d = rays_cam.reshape(-1, 3) @ pose.rotation_world_from_cam.T  # t along d = camera Z
+        """Trace ``(N, 3)`` camera rays (Z = 1) at instants ``t_ray``; flat outputs."""
+        d = rays_cam @ pose.rotation_world_from_cam.T  # t along d = camera Z
         n = d.shape[0]
-        row_of_ray = np.broadcast_to(np.arange(shape[0])[:, None, None, None], shape).ravel()
-        belt_mm = self.profile.travel_mm(t_rows)[row_of_ray]
+        belt_mm = self.profile.travel_mm(t_ray)
         c = pose.centre_world_mm
         # belt / surroundings plane z = 0 (world)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -460,7 +534,8 @@ class Renderer:
             inside = (
                 (np.abs(p_local[:, 0]) <= board.size_mm[0] / 2)
                 & (np.abs(p_local[:, 1]) <= board.size_mm[1] / 2)
-                & (t_b > 0) & (t_b < t_best)
+                & (t_b > 0)
+                & (t_b < t_best)
             )
             t_best[inside] = t_b[inside]
             kind[inside] = 2
@@ -468,7 +543,7 @@ class Renderer:
             ids[inside] = board.index
             board_local = (board, inside, p_local) if board_local is None else board_local
         point = c + np.where(np.isfinite(t_best), t_best, 0.0)[:, None] * d
-        valid = np.isfinite(t_best)
+        valid = np.isfinite(t_best) & np.all(np.isfinite(d), axis=1)
         lum = np.zeros(n, np.float32)
         tint = np.zeros((n, 3), np.float32)
         spec_k = np.zeros(n, np.float32)
@@ -524,16 +599,10 @@ class Renderer:
         depth = np.where(valid, t_best, np.nan)
         height = np.where(valid, point[:, 2], np.nan)
         height[on_plane] = 0.0
-        return (
-            radiance.reshape(*shape, 3).astype(np.float32),
-            depth.reshape(shape),
-            height.reshape(shape),
-            ids.reshape(shape),
-        )
+        return radiance.astype(np.float32), depth, height, ids
 
     def _sensor(self, radiance: np.ndarray) -> np.ndarray:
         cam = self.scene["camera"]
-        h, w = radiance.shape[:2]
         vign = float(cam["vignetting"])
         if vign > 0:
             rays = self._rays_cam(1)[:, 0, :, 0]

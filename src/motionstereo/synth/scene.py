@@ -88,8 +88,15 @@ OBJECT_DEFAULTS: dict[str, Any] = {
 }
 
 PRESET_NAMES = (
-    "lab", "lab-sd", "sea", "sea-fisheye", "markers", "binocular",
-    "chessboard-intrinsics", "chessboard-intrinsics-fisheye", "chessboard-belt",
+    "lab",
+    "lab-sd",
+    "sea",
+    "sea-fisheye",
+    "markers",
+    "binocular",
+    "chessboard-intrinsics",
+    "chessboard-intrinsics-fisheye",
+    "chessboard-belt",
 )
 
 
@@ -149,13 +156,25 @@ def _resolve(spec: dict, source: str) -> dict:
     return _merge(scene, spec, where=source)
 
 
+#: sub-trees replaced as a whole (their keys depend on a kind or profile they name)
+WHOLE = {
+    "belt.speed",
+    "belt.texture",
+    "belt.markers",
+    "belt.chessboard",
+    "binocular",
+    "texture",
+    "poses",
+}
+
+
 def _merge(base: dict, update: dict, *, where: str, path: str = "") -> dict:
     out = copy.deepcopy(base)
     for key, value in update.items():
         full = f"{path}{key}"
         if key not in out:
             raise InputError(f"unknown scene key {full!r}", where)
-        if isinstance(out[key], dict) and isinstance(value, dict):
+        if isinstance(out[key], dict) and isinstance(value, dict) and full not in WHOLE:
             out[key] = _merge(out[key], value, where=where, path=f"{full}.")
         else:
             out[key] = copy.deepcopy(value)
@@ -215,7 +234,17 @@ class BeltProfile:
 
     def __init__(self, speed: dict) -> None:
         self.spec = dict(speed)
-        profile = speed["profile"]
+        needs = {
+            "constant": ("speed_mm_s",),
+            "keyframes": ("keyframes",),
+            "sine": ("mean_mm_s", "amplitude_mm_s", "period_s"),
+        }
+        profile = speed.get("profile")
+        if profile not in needs:
+            raise InputError(f"belt.speed.profile must be one of {sorted(needs)}", "scene")
+        missing = [k for k in needs[profile] if k not in speed]
+        if missing:
+            raise InputError(f"belt.speed ({profile}) needs {', '.join(missing)}", "scene")
         if profile == "constant":
             self._knots = np.array([[0.0, float(speed["speed_mm_s"])]])
         elif profile == "keyframes":

@@ -18,9 +18,7 @@ def pyramid(base_x_mm: float, base_y_mm: float, height_mm: float) -> Mesh:
     """Square (or rectangular) pyramid with its apex over the base centre."""
     _positive(base_x_mm=base_x_mm, base_y_mm=base_y_mm, height_mm=height_mm)
     hx, hy = base_x_mm / 2, base_y_mm / 2
-    v = np.array(
-        [[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0], [0, 0, height_mm]], float
-    )
+    v = np.array([[-hx, -hy, 0], [hx, -hy, 0], [hx, hy, 0], [-hx, hy, 0], [0, 0, height_mm]], float)
     t = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4], [0, 2, 1], [0, 3, 2]], np.int32)
     return v, t
 
@@ -29,18 +27,22 @@ def box(length_mm: float, width_mm: float, height_mm: float) -> Mesh:
     """Axis-aligned box resting on the belt."""
     _positive(length_mm=length_mm, width_mm=width_mm, height_mm=height_mm)
     hx, hy = length_mm / 2, width_mm / 2
-    v = np.array(
-        [[x, y, z] for z in (0, height_mm) for y in (-hy, hy) for x in (-hx, hx)], float
-    )
+    v = np.array([[x, y, z] for z in (0, height_mm) for y in (-hy, hy) for x in (-hx, hx)], float)
     # vertex index = 4*z + 2*y + x
     t = np.array(
         [
-            [0, 2, 1], [1, 2, 3],  # bottom (normal -z)
-            [4, 5, 6], [5, 7, 6],  # top
-            [0, 1, 4], [1, 5, 4],  # y = -hy
-            [2, 6, 3], [3, 6, 7],  # y = +hy
-            [0, 4, 2], [2, 4, 6],  # x = -hx
-            [1, 3, 5], [3, 7, 5],  # x = +hx
+            [0, 2, 1],
+            [1, 2, 3],  # bottom (normal -z)
+            [4, 5, 6],
+            [5, 7, 6],  # top
+            [0, 1, 4],
+            [1, 5, 4],  # y = -hy
+            [2, 6, 3],
+            [3, 6, 7],  # y = +hy
+            [0, 4, 2],
+            [2, 4, 6],  # x = -hx
+            [1, 3, 5],
+            [3, 7, 5],  # x = +hx
         ],
         np.int32,
     )
@@ -133,7 +135,8 @@ def fish(
     for k in range(ring - 1):
         tris.append([centre, idx(last, k), idx(last, k + 1)])
     tris.append([centre, idx(last, ring - 1), idx(last, 0)])
-    return v, np.array(tris, np.int32)
+    # the loft above is wound inward; flip to the outward convention of every builder
+    return v, np.array(tris, np.int32)[:, ::-1].copy()
 
 
 def board(width_mm: float, height_mm: float) -> Mesh:

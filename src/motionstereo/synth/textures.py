@@ -41,6 +41,8 @@ class Texture:
         map_x = ((np.ravel(x_mm) - self.origin_mm[0]) / self.texel_mm).astype(np.float32)
         map_y = ((np.ravel(y_mm) - self.origin_mm[1]) / self.texel_mm).astype(np.float32)
         n = map_x.size
+        if n == 0:
+            return np.zeros(shape, np.float32)
         # cv2.remap wants 2-D maps with sides below 32767: lay the samples out 1024 wide
         width = 1024
         rows = -(-n // width)
@@ -49,8 +51,12 @@ class Texture:
         map_y = np.pad(map_y, (0, pad)).reshape(rows, width)
         border = cv2.BORDER_WRAP if self.periodic else cv2.BORDER_CONSTANT
         out = cv2.remap(
-            self.image, map_x, map_y, cv2.INTER_LINEAR,
-            borderMode=border, borderValue=float(self.border),
+            self.image,
+            map_x,
+            map_y,
+            cv2.INTER_LINEAR,
+            borderMode=border,
+            borderValue=float(self.border),
         )
         return out.ravel()[:n].reshape(shape)
 

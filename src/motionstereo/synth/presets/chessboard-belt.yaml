@@ -6,3 +6,6 @@ description: >
 belt:
   chessboard: {inner_corners: [9, 6], square_mm: 25.0, position_mm: [-480.0, 0.0], yaw_deg: 0.0}
 objects: []
+camera:
+  supersample: 2
+  motion_blur_samples: 1

@@ -1,0 +1,284 @@
+"""Ground-truth renderer: geometry, timing and truth files checked against independent code.
+
+OpenCV (projectPoints, fisheye.projectPoints, findChessboardCornersSB, calibrateCamera,
+phaseCorrelate) is the independent reference: the renderer's own projection code is never
+used to check itself.
+"""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.synth import (
+    Renderer,
+    camera_pose_from_scene,
+    load_scene,
+    plan_captures,
+)
+from motionstereo.synth.scene import BeltProfile
+
+
+def _cv_project(renderer: Renderer, pts_world: np.ndarray, view: str = "left") -> np.ndarray:
+    pose = camera_pose_from_scene(renderer.scene, view)
+    rvec = cv2.Rodrigues(pose.rotation_cam_from_world)[0]
+    tvec = pose.translation_cam_from_world_mm
+    cam = renderer.camera
+    if cam.model == "fisheye":
+        uv, _ = cv2.fisheye.projectPoints(
+            pts_world.reshape(-1, 1, 3), rvec, tvec, cam.camera_matrix, cam.dist_coeffs
+        )
+    else:
+        uv, _ = cv2.projectPoints(pts_world, rvec, tvec, cam.camera_matrix, cam.dist_coeffs)
+    return uv.reshape(-1, 2)
+
+
+def _detect(image: np.ndarray, pattern: tuple[int, int]) -> np.ndarray:
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    found, corners = cv2.findChessboardCornersSB(gray, pattern, flags=cv2.CALIB_CB_ACCURACY)
+    assert found, "chessboard not found in the rendered image"
+    # the saddle-point refinement is unbiased on curved (distorted) squares
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 100, 1e-4)
+    refined = cv2.cornerSubPix(gray, corners.astype(np.float32), (4, 4), (-1, -1), criteria)
+    return refined.reshape(-1, 2)
+
+
+def _match_order(detected: np.ndarray, expected: np.ndarray) -> np.ndarray:
+    """Detected corners may come in reverse order; pick the order closest to expected."""
+    forward = np.linalg.norm(detected - expected, axis=1)
+    backward = np.linalg.norm(detected[::-1] - expected, axis=1)
+    return forward if forward.mean() < backward.mean() else backward
+
+
+@pytest.mark.parametrize("lens", ["pinhole", "fisheye"])
+def test_board_corners_land_where_opencv_projects_them(lens: str) -> None:
+    preset = "chessboard-intrinsics" if lens == "pinhole" else "chessboard-intrinsics-fisheye"
+    scene = load_scene(preset, {"frames": 4, "camera": {"read_noise_dn": 0.0,
+                                                         "shot_noise_gain_dn": 0.0}})
+    renderer = Renderer(scene)
+    board = renderer.boards[0]
+    errors = []
+    for k in range(4):
+        image, _ = renderer.render(0.0, frame_index=k)
+        R, t = board.poses[k]
+        pts = np.column_stack([board.corners_mm, np.zeros(len(board.corners_mm))]) @ R.T + t
+        expected = _cv_project(renderer, pts)
+        errors.append(_match_order(_detect(image, (9, 6)), expected))
+    err = np.concatenate(errors)
+    assert np.median(err) < 0.05, f"median corner error {np.median(err):.3f} px"
+    assert err.max() < 0.15, f"largest corner error {err.max():.3f} px"
+
+
+def _expected_belt_corners(renderer: Renderer, t_start_s: float) -> np.ndarray:
+    """Where OpenCV projects the belt board's corners, each at its own row's instant."""
+    corners = renderer.belt_board_corners_mm
+    v = np.full(len(corners), renderer.camera.height / 2)
+    for _ in range(8):  # the row decides the instant, the instant decides the row
+        t = t_start_s + v * renderer.line_time_s + renderer.exposure_s / 2
+        pts = np.column_stack([corners[:, 0] + renderer.profile.travel_mm(t), corners[:, 1],
+                               np.zeros(len(corners))])
+        uv = _cv_project(renderer, pts)
+        v = uv[:, 1]
+    return uv
+
+
+@pytest.mark.parametrize("line_time_s", [0.0, 4.0e-5])
+def test_belt_points_move_exactly_the_commanded_travel(line_time_s: float) -> None:
+    """Tilted, distorted lab camera; rolling shutter shears the board by row."""
+    scene = load_scene("chessboard-belt", {"frames": 2, "camera": {
+        "line_time_s": line_time_s, "read_noise_dn": 0.0, "shot_noise_gain_dn": 0.0}})
+    renderer = Renderer(scene)
+    positions = []
+    for t_s in (0.75, 0.85):
+        image, truth = renderer.render(t_s)
+        expected = _expected_belt_corners(renderer, t_s)
+        detected = _detect(image, (9, 6))
+        if np.linalg.norm(detected[0] - expected[0]) > np.linalg.norm(detected[-1] - expected[0]):
+            detected = detected[::-1]
+        err = np.linalg.norm(detected - expected, axis=1)
+        assert np.median(err) < 0.05 and err.max() < 0.15, (np.median(err), err.max())
+        assert np.abs((detected - expected).mean(axis=0)).max() < 0.01  # no bias at all
+        assert np.all(truth.height_mm[truth.mask == 0] == 0.0)
+        positions.append((detected, expected))
+    moved = positions[1][0] - positions[0][0]
+    commanded = positions[1][1] - positions[0][1]
+    assert np.abs(moved - commanded).max() < 0.2
+    assert np.median(np.linalg.norm(moved, axis=1)) > 50  # the board really travelled
+    if line_time_s > 0:
+        # the shear is real and matches: corners on lower rows were exposed later
+        still = load_scene("chessboard-belt", {"frames": 2, "camera": {
+            "read_noise_dn": 0.0, "shot_noise_gain_dn": 0.0}})
+        reference = _expected_belt_corners(Renderer(still), 0.75)
+        shear = positions[0][0][:, 0] - reference[:, 0]
+        rows = reference[:, 1]
+        slope = np.polyfit(rows, shear, 1)[0]
+        speed_px_s = np.median(np.linalg.norm(commanded, axis=1)) / 0.1
+        assert slope == pytest.approx(speed_px_s * line_time_s, rel=0.05)
+
+
+def test_heights_depths_and_rig_geometry_agree() -> None:
+    scene = load_scene("lab-sd", {"frames": 1})
+    renderer = Renderer(scene)
+    t0 = 0.8
+    image, truth = renderer.render(t0)
+    assert image.shape == (360, 640, 3) and image.dtype == np.uint8
+    mask, height, depth = truth.mask, truth.height_mm, truth.depth_mm
+    assert np.all(height[mask == 0] == 0.0) and np.all(height[mask == 255] == 0.0)
+    # every pixel's depth, pushed along its ray into the world, lands at its height
+    rays = renderer.camera.pixel_rays()
+    pose = camera_pose_from_scene(scene)
+    pts_world = (rays * depth[..., None]) @ pose.rotation_world_from_cam.T
+    pts_world += pose.centre_world_mm
+    ok = np.isfinite(depth)
+    assert ok.mean() > 0.99
+    np.testing.assert_allclose(pts_world[ok][:, 2], height[ok], atol=2e-3)
+    # the apex, cast exactly: projected with OpenCV, its ray's height is 140 mm
+    obj = renderer.objects[0]
+    t_mid = t0 + renderer.exposure_s / 2
+    apex_world = np.array([obj.position_mm[0] + renderer.profile.travel_mm(t_mid),
+                           obj.position_mm[1], 140.0])
+    uv = _cv_project(renderer, apex_world[None])
+    _, h_apex, ids = renderer.cast(uv, t_mid)
+    assert ids[0] == 1
+    assert abs(h_apex[0] - 140.0) < 0.5
+    assert 138.0 < np.nanmax(height[mask == 1]) <= 140.0 + 1e-3
+
+
+def test_masks_depth_and_meshes_agree() -> None:
+    import open3d as o3d
+
+    scene = load_scene("sea", {"frames": 1, "camera": {"image_size": [640, 360],
+                                                      "focal_px": [280.0, 280.0],
+                                                      "principal_point_px": [323.0, 176.0]}})
+    renderer = Renderer(scene)
+    t0 = 1.2
+    _, truth = renderer.render(t0)
+    mask, height, depth = truth.mask, truth.height_mm, truth.depth_mm
+    objects = (mask > 0) & (mask < 255)
+    assert objects.sum() > 500, "the sea scene should show fish at t = 1.2 s"
+    assert np.all(np.isfinite(height[objects])) and np.all(height[objects] > 0)
+    rays = renderer.camera.pixel_rays()
+    pose = camera_pose_from_scene(scene)
+    pts = (rays * depth[..., None]) @ pose.rotation_world_from_cam.T + pose.centre_world_mm
+    rows = np.broadcast_to(np.arange(mask.shape[0])[:, None], mask.shape)
+    belt = renderer.profile.travel_mm(renderer.row_times_s(t0))[rows]
+    for obj in renderer.objects:
+        sel = mask == obj.index
+        if sel.sum() < 20:
+            continue
+        p_belt = pts[sel].copy()
+        p_belt[:, 0] -= belt[sel]
+        p_obj = (p_belt - np.array([*obj.position_mm, 0.0])) @ obj.rotation
+        mesh = o3d.t.geometry.TriangleMesh()
+        mesh.vertex.positions = o3d.core.Tensor(obj.vertices.astype(np.float32))
+        mesh.triangle.indices = o3d.core.Tensor(obj.triangles)
+        rc = o3d.t.geometry.RaycastingScene()
+        rc.add_triangles(mesh)
+        dist = rc.compute_distance(o3d.core.Tensor(p_obj.astype(np.float32))).numpy()
+        assert np.percentile(dist, 99.5) < 0.02, (obj.index, dist.max())
+
+
+def test_chessboard_intrinsics_clip_calibrates_to_the_truth() -> None:
+    scene = load_scene("chessboard-intrinsics", {"frames": 14})
+    renderer = Renderer(scene)
+    obj_pts, img_pts = [], []
+    board = renderer.boards[0]
+    grid = np.column_stack([board.corners_mm, np.zeros(len(board.corners_mm))]).astype(
+        np.float32
+    )
+    for k in range(14):
+        image, _ = renderer.render(0.0, frame_index=k)
+        obj_pts.append(grid)
+        img_pts.append(_detect(image, (9, 6)).astype(np.float32))
+    size = renderer.camera.image_size
+    rms, K, dist, _, _ = cv2.calibrateCamera(obj_pts, img_pts, size, None, None)
+    fx_true = renderer.camera.focal_px[0]
+    assert abs(K[0, 0] / fx_true - 1) < 0.005, (K[0, 0], fx_true)
+    assert rms < 0.2
+    # distortion: the two models place image points within a fraction of a pixel
+    xy = np.random.default_rng(0).uniform([-0.6, -0.33], [0.6, 0.33], (500, 2))
+    true_uv = renderer.camera.normalized_to_pixels(renderer.camera.distort_normalized(xy))
+    pts = np.column_stack([xy, np.ones(len(xy))])
+    est_uv, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), K, dist)
+    # compare shapes of the distortion, not K: project with the true K and estimated dist
+    est_uv_true_k, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3),
+                                         renderer.camera.camera_matrix, dist)
+    assert np.abs(est_uv_true_k.reshape(-1, 2) - true_uv).max() < 1.0
+    assert np.median(np.linalg.norm(est_uv.reshape(-1, 2) - true_uv, axis=1)) < 0.5
+
+
+def test_recorded_timestamps_differ_exactly_where_frames_were_dropped() -> None:
+    scene = load_scene("sea", {"frames": 300})
+    captures = plan_captures(scene)
+    t_true = np.array([c.t_true_s for c in captures])
+    t_rec = np.array([c.t_recorded_s for c in captures])
+    dropped = np.array([c.dropped_before for c in captures])
+    interval = 1 / scene["camera"]["fps"]
+    gap = np.diff(t_true) - np.diff(t_rec)
+    assert dropped[1:].sum() > 5, "the sea preset drops frames"
+    np.testing.assert_allclose(gap, dropped[1:] * interval, atol=1e-9)
+    assert np.all((np.abs(gap) > 1e-6) == (dropped[1:] > 0))
+    clean = plan_captures(load_scene("lab", {"frames": 40}))
+    assert all(c.dropped_before == 0 and c.t_recorded_s == c.t_true_s for c in clean)
+
+
+def test_belt_profile_integrates_exactly() -> None:
+    prof = BeltProfile({"profile": "keyframes",
+                        "keyframes": [[0.0, 100.0], [1.0, 300.0], [2.0, 0.0], [3.0, 0.0]]})
+    t = np.linspace(0, 4, 4001)
+    numeric = np.concatenate([[0], np.cumsum((prof.speed_mm_s(t)[1:] +
+                                              prof.speed_mm_s(t)[:-1]) / 2 * np.diff(t))])
+    np.testing.assert_allclose(prof.travel_mm(t), numeric, atol=1e-6)
+    assert prof.travel_mm(2.5) == pytest.approx(prof.travel_mm(3.5))  # stopped belt
+    sine = BeltProfile({"profile": "sine", "mean_mm_s": 200.0, "amplitude_mm_s": 50.0,
+                        "period_s": 2.0})
+    numeric = np.concatenate([[0], np.cumsum((sine.speed_mm_s(t)[1:] +
+                                              sine.speed_mm_s(t)[:-1]) / 2 * np.diff(t))])
+    np.testing.assert_allclose(sine.travel_mm(t), numeric, atol=1e-4)
+
+
+def test_scene_errors_name_the_key(tmp_path) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("base: lab\ncamera: {focal: 3}\n")
+    with pytest.raises(InputError, match=r"camera\.focal"):
+        load_scene(bad)
+    with pytest.raises(InputError, match="no such scene file"):
+        load_scene(tmp_path / "missing.yaml")
+    with pytest.raises(InputError, match=r"objects\[0\]\.kind"):
+        load_scene("lab", {"objects": [{"kind": "teapot"}]})
+
+
+def test_render_clip_writes_the_documented_layout(tmp_path) -> None:
+    import av
+
+    from motionstereo.camera.formats import load_camera
+    from motionstereo.synth import render_clip
+
+    scene = load_scene("sea", {"frames": 6, "camera": {
+        "image_size": [320, 180], "focal_px": [140.0, 140.0],
+        "principal_point_px": [161.0, 88.0], "line_time_s": 0.000175},
+        "recorder": {"drop_probability": 0.4}})
+    out = render_clip(scene, tmp_path / "clip")
+    assert (out / "DONE").exists()
+    cam = load_camera(out / "camera.yaml")
+    assert cam.image_size == (320, 180)
+    np.testing.assert_allclose(cam.dist_coeffs, scene["camera"]["distortion"])
+    rows = np.genfromtxt(out / "truth/frames.csv", delimiter=",", names=True)
+    assert len(rows) == 6
+    with av.open(str(out / "clip.mp4")) as container:
+        stream = container.streams.video[0]
+        pts = [float(f.pts * f.time_base) for f in container.decode(stream)]
+    np.testing.assert_allclose(pts, rows["t_recorded_s"], atol=1e-4)
+    for k in range(6):
+        h = np.load(out / f"truth/height_mm/{k:06d}.npy")
+        m = cv2.imread(str(out / f"truth/mask/{k:06d}.png"), cv2.IMREAD_UNCHANGED)
+        assert h.dtype == np.float32 and h.shape == (180, 320) and m.shape == (180, 320)
+    rig = json.loads((out / "truth/rig.json").read_text())
+    assert rig["belt_distance_mm"] == pytest.approx(1290.0)
+    objects = json.loads((out / "truth/objects/objects.json").read_text())
+    assert len(objects["objects"]) == 6
+    assert all(o["volume_mm3"] > 0 for o in objects["objects"])
