@@ -32,7 +32,7 @@ from motionstereo.stereo.refine import (
     median_filter,
 )
 from motionstereo.stereo.result import DisparityResult
-from motionstereo.stereo.sgm import sgm
+from motionstereo.stereo.sgm import sgm_wta
 from motionstereo.stereo.validate import left_right_check
 
 
@@ -270,11 +270,18 @@ class DenseMatcher:
             )
         t["aggregate"] = (t3 := time.perf_counter()) - t2
         if cfg.sgm_paths:
-            vol = sgm(vol, left, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2, gamma=cfg.p2_gamma)
-        t["sgm"] = (t4 := time.perf_counter()) - t3
-        wta = winner_takes_all(
-            vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel, with_right=cfg.lr_check
-        )
+            vol, wta = sgm_wta(
+                vol, left, min_d, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2,
+                gamma=cfg.p2_gamma, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
+                with_right=cfg.lr_check,
+            )
+            t["sgm"] = (t4 := time.perf_counter()) - t3
+        else:
+            t["sgm"] = (t4 := time.perf_counter()) - t3
+            wta = winner_takes_all(
+                vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
+                with_right=cfg.lr_check,
+            )
         disp = wta.disparity_px
         flags = np.zeros(disp.shape, dtype=np.uint16)
         flags[~wta.unique] |= R.AMBIGUOUS

@@ -12,7 +12,16 @@ import numba as nb
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.stereo._checks import check_image, check_volume, to_gray
+from motionstereo.stereo._checks import check_image, check_range, check_volume, to_gray
+from motionstereo.stereo.disparity import (
+    WTAResult,
+    _right_row,
+    _right_row_flush,
+    _right_row_reset,
+    _wta_buffers,
+    _wta_pixel,
+)
+from motionstereo.stereo.refine import _mode_code
 
 _BIG = np.float32(1e30)
 
@@ -75,9 +84,12 @@ def _sweep(
     diag: bool,
     S: np.ndarray,
     add: bool,
+    wta: bool,
+    wta_args: tuple,
 ) -> None:
     """One sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, written into S
-    (added to it when ``add``)."""
+    (added to it when ``add``); with ``wta`` the winner of each completed pixel is taken at
+    once, while its costs are in cache (``wta_args``: see :func:`sgm_wta`)."""
     H, W, D = C.shape
     nv = 3 if diag else 1
     prev = np.full((nv, W, D + 2), _BIG, dtype=np.float32)
@@ -90,6 +102,8 @@ def _sweep(
         y = iy if sign > 0 else H - 1 - iy
         yp = y - sign
         hmin = np.float32(0.0)
+        if wta:
+            _right_row_reset(wta_args[9], wta_args[10])
         for ix in range(W):
             x = ix if sign > 0 else W - 1 - ix
             c = C[y, x]
@@ -140,15 +154,21 @@ def _sweep(
             else:
                 for d in range(D):
                     s[d] = hb[d + 1] + v0[d + 1]
+            if wta:
+                _wta_pixel(s, y, x, wta_args[0], wta_args[1], wta_args[2], wta_args[4],
+                           wta_args[5], wta_args[6], wta_args[7])
             ha, hb = hb, ha
+        if wta and wta_args[3]:
+            _right_row(S[y], wta_args[0], wta_args[9], wta_args[10])
+            _right_row_flush(y, wta_args[0], D, wta_args[10], wta_args[8])
         prev, cur = cur, prev
         prev_min, cur_min = cur_min, prev_min
 
 
 @nb.njit(cache=True, parallel=True)
-def _sgm_parallel(C, gray, p1, p2, gamma, diag, S2):
+def _sgm_parallel(C, gray, p1, p2, gamma, diag, S2, dummy):
     for i in nb.prange(2):
-        _sweep(C, gray, p1, p2, gamma, 1 - 2 * i, diag, S2[i], False)
+        _sweep(C, gray, p1, p2, gamma, 1 - 2 * i, diag, S2[i], False, False, dummy)
 
 
 @nb.njit(cache=True, fastmath=True)
@@ -186,6 +206,75 @@ def sgm(
     """
     volume = check_volume(volume)
     image = check_image(image, "SGM guide image")
+    _check_sgm_args(volume, image, paths, P1, P2, gamma)
+    gray = to_gray(image)
+    vol = np.ascontiguousarray(volume)
+    args = (np.float32(P1), np.float32(P2), np.float32(gamma))
+    if threads > 1:
+        S2 = np.empty((2, *vol.shape), dtype=np.float32)
+        _sgm_parallel(vol, gray, *args, paths == 8, S2, _dummy_wta_args())
+        S = S2[0]
+        _add(S, S2[1])
+        return S
+    S = np.empty(vol.shape, dtype=np.float32)
+    dummy = _dummy_wta_args()
+    _sweep(vol, gray, *args, 1, paths == 8, S, False, False, dummy)
+    _sweep(vol, gray, *args, -1, paths == 8, S, True, False, dummy)
+    return S
+
+
+def sgm_wta(
+    volume: np.ndarray,
+    image: np.ndarray,
+    min_disparity: int,
+    *,
+    paths: int = 8,
+    P1: float = 10.0,
+    P2: float = 120.0,
+    gamma: float = 0.0,
+    uniqueness: float = 0.0,
+    subpixel: str = "equiangular",
+    with_right: bool = True,
+) -> tuple[np.ndarray, WTAResult]:
+    """:func:`sgm` followed by :func:`.disparity.winner_takes_all`, fused.
+
+    The winner of each pixel is taken in the last sweep right after its summed costs are
+    complete, which saves a pass over the volume; results equal the two stages run apart.
+
+    Args:
+        volume, image, paths, P1, P2, gamma: as for :func:`sgm`.
+        min_disparity: disparity of index 0, pixels.
+        uniqueness, subpixel, with_right: as for :func:`.disparity.winner_takes_all`.
+
+    Returns:
+        ``(S, wta)``: the ``(H, W, D)`` float32 summed costs and the :class:`WTAResult`.
+    """
+    volume = check_volume(volume)
+    image = check_image(image, "SGM guide image")
+    _check_sgm_args(volume, image, paths, P1, P2, gamma)
+    min_d, _ = check_range(min_disparity, volume.shape[2])
+    if uniqueness < 0:
+        raise InputError(f"uniqueness ratio must be >= 0, got {uniqueness}")
+    mode = _mode_code(subpixel)
+    gray = to_gray(image)
+    vol = np.ascontiguousarray(volume)
+    H, W, D = vol.shape
+    disp, idx, margin, unique, right, rc, ri = _wta_buffers(H, W, D)
+    wta_args = (min_d, float(uniqueness), mode, bool(with_right), disp, idx, margin, unique,
+                right, rc, ri)
+    args = (np.float32(P1), np.float32(P2), np.float32(gamma))
+    S = np.empty(vol.shape, dtype=np.float32)
+    _sweep(vol, gray, *args, 1, paths == 8, S, False, False, wta_args)
+    _sweep(vol, gray, *args, -1, paths == 8, S, True, True, wta_args)
+    return S, WTAResult(disp, idx, margin, unique, right if with_right else None)
+
+
+def _dummy_wta_args() -> tuple:
+    disp, idx, margin, unique, right, rc, ri = _wta_buffers(1, 1, 1)
+    return (0, 0.0, 0, False, disp, idx, margin, unique, right, rc, ri)
+
+
+def _check_sgm_args(volume, image, paths, P1, P2, gamma) -> None:
     if image.shape[:2] != volume.shape[:2]:
         raise InputError(
             f"SGM guide image {image.shape[:2]} and cost volume {volume.shape[:2]} differ in size"
@@ -196,16 +285,3 @@ def sgm(
         raise InputError(f"SGM penalties need 0 <= P1 <= P2, got P1={P1}, P2={P2}")
     if gamma < 0:
         raise InputError(f"SGM gamma must be >= 0, got {gamma}")
-    gray = to_gray(image)
-    vol = np.ascontiguousarray(volume)
-    args = (np.float32(P1), np.float32(P2), np.float32(gamma))
-    if threads > 1:
-        S2 = np.empty((2, *vol.shape), dtype=np.float32)
-        _sgm_parallel(vol, gray, *args, paths == 8, S2)
-        S = S2[0]
-        _add(S, S2[1])
-        return S
-    S = np.empty(vol.shape, dtype=np.float32)
-    _sweep(vol, gray, *args, 1, paths == 8, S, False)
-    _sweep(vol, gray, *args, -1, paths == 8, S, True)
-    return S
