@@ -100,8 +100,10 @@ def spread_poses(
             uv = camera.project(obj @ R.T + t)
             if not np.all(np.isfinite(uv)):
                 continue
-            if (uv.min(0) >= margin_px).all() and uv[:, 0].max() <= w - 1 - margin_px and (
-                uv[:, 1].max() <= h - 1 - margin_px
+            if (
+                (uv.min(0) >= margin_px).all()
+                and uv[:, 0].max() <= w - 1 - margin_px
+                and (uv[:, 1].max() <= h - 1 - margin_px)
             ):
                 poses.append((R, t))
                 break
