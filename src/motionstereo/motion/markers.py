@@ -59,6 +59,7 @@ class MarkerDetector:
         refinement: corner refinement, ``"subpix"``, ``"contour"``, ``"apriltag"`` or
             ``"none"``.
         refine_window_px: half-size of the sub-pixel refinement window.
+        pad_px: bright margin added around the frame before detection.
     """
 
     def __init__(
@@ -67,7 +68,9 @@ class MarkerDetector:
         *,
         refinement: str = "subpix",
         refine_window_px: int = 4,
+        pad_px: int = 8,
     ) -> None:
+        self.pad_px = int(pad_px)
         key = dictionary.upper()
         if not key.startswith("DICT_"):
             key = "DICT_" + key
@@ -104,11 +107,20 @@ class MarkerDetector:
             The :class:`MarkerObservation`.
         """
         gray = as_gray(frame)
-        corners, ids, _ = self._detector.detectMarkers(gray)
+        # a bright frame around the image gives markers that touch the border (a tight ROI)
+        # the quiet zone the detector needs; quads reaching the border itself are cut markers
+        pad = int(self.pad_px)
+        bright = int(np.percentile(gray, 95)) if gray.size else 255
+        padded = cv2.copyMakeBorder(gray, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=bright)
+        corners, ids, _ = self._detector.detectMarkers(padded)
         if ids is None or len(ids) == 0:
             return MarkerObservation(np.zeros(0, int), np.zeros((0, 4, 2)))
         ids = np.asarray(ids).ravel().astype(int)
-        c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+        c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2) - pad
+        h, w = gray.shape
+        inside = np.all((c[..., 0] >= 0.5) & (c[..., 0] <= w - 1.5)
+                        & (c[..., 1] >= 0.5) & (c[..., 1] <= h - 1.5), axis=1)
+        ids, c = ids[inside], c[inside]
         if foreground is not None or roi is not None:
             ok_px = belt_pixels(gray.shape, foreground=foreground, roi=roi, dilate_px=2)
             keep = []

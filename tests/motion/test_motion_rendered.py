@@ -1,0 +1,143 @@
+"""Belt motion on clips from the renderer (motionstereo.synth), against its exact truth.
+
+Small clips keep the suite short; the full-size acceptance figures are measured by
+``benchmarks``-style runs reported in the issue.
+"""
+
+from __future__ import annotations
+
+import csv
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from synth_clips import read_frames_csv, render, truth_geometry
+
+from motionstereo.belt.align import FrameAligner
+from motionstereo.belt.geometry import save_belt
+from motionstereo.camera.formats import load_camera
+from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.tracker import BeltTracker
+from motionstereo.video.source import open_source
+
+# six boxes over a 440 mm belt: ~40 % of the belt in view is covered at mid-clip
+BOXES = [
+    {"kind": "box", "size_mm": [170.0, 165.0, h], "position_mm": [x, y], "yaw_deg": yaw}
+    for (x, y, h, yaw) in [
+        (-560.0, -105.0, 60.0, 5.0), (-560.0, 105.0, 110.0, -8.0), (-300.0, -100.0, 40.0, 0.0),
+        (-300.0, 110.0, 90.0, 12.0), (-40.0, -105.0, 120.0, -3.0), (-40.0, 100.0, 70.0, 20.0),
+    ]
+]
+
+
+def _measure(out: Path, *, markers: str | None = None, use_masks: bool = True,
+             margin_mm: float = 15.0):
+    camera = load_camera(out / "camera.yaml")
+    geometry = truth_geometry(out, margin_mm=margin_mm)
+    aligner = FrameAligner(geometry, crop_to_roi=True)
+    x, y, w, h = geometry.roi
+    motion = BeltMotion(marker_dictionary=markers)
+    times, estimates = [], []
+    for i, (t_s, frame) in enumerate(open_source(out / "clip.mp4")):
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        fg = None
+        if use_masks:
+            m = cv2.imread(str(out / "truth" / "mask" / f"{i:06d}.png"), cv2.IMREAD_UNCHANGED)
+            mx, my = aligner.map_x[y : y + h, x : x + w], aligner.map_y[y : y + h, x : x + w]
+            fg = cv2.remap((m != 0).astype(np.uint8), mx, my, cv2.INTER_NEAREST,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=1) != 0
+        estimates.append(motion.measure(aligner.align(gray), foreground=fg))
+        times.append(t_s)
+    assert camera.image_size == geometry.camera.image_size
+    truth = read_frames_csv(out)
+    true_px = np.diff(truth["belt_mid_mm"]) * geometry.px_per_mm
+    return np.array(times), estimates, true_px, geometry, motion
+
+
+@pytest.fixture(scope="module")
+def loaded_clip(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synth") / "lab-sd-loaded"
+    return render("lab-sd", out, {"frames": 14, "objects": BOXES,
+                                  "camera": {"motion_blur_samples": 1}})
+
+
+def test_textured_belt_with_objects(loaded_clip: Path) -> None:
+    masks = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+             for p in sorted((loaded_clip / "truth" / "mask").glob("*.png"))]
+    belt_or_obj = np.array([(m != 255).sum() for m in masks])
+    cover = np.array([((m > 0) & (m < 255)).sum() for m in masks]) / belt_or_obj
+    assert cover.max() > 0.3  # the scene really is loaded
+    t, est, true_px, geometry, _motion = _measure(loaded_clip)
+    travel = np.array([e.travel_px for e in est[1:]])
+    assert all(e.ok for e in est[1:])
+    err = travel - true_px
+    rms = float(np.sqrt(np.mean(err**2)))
+    assert rms < 0.05, f"per-frame travel RMS {rms:.4f} px"
+    assert abs(err.sum()) < 0.5  # accumulated position error over the clip
+    tracker = BeltTracker(px_per_mm=geometry.px_per_mm)
+    for ti, e in zip(t, est, strict=True):
+        tracker.step(ti, e)
+    states = tracker.smoothed()
+    pos_err = np.array([s.position_px for s in states[1:]]) - np.cumsum(true_px)
+    assert np.max(np.abs(pos_err)) < 0.5
+    speed = np.array([s.speed_mm_s for s in states])
+    assert np.all(np.abs(speed - 600.0) < 3.0)
+
+
+def test_white_belt_with_markers(tmp_path_factory) -> None:
+    out = render("markers", tmp_path_factory.mktemp("synth") / "markers",
+                 {"frames": 8, "objects": [], "camera": {
+                     "image_size": [640, 360], "focal_px": [500.0, 500.0],
+                     "principal_point_px": [320.9, 178.65], "motion_blur_samples": 1}})
+    _, est, true_px, _, _motion = _measure(out, markers="DICT_4X4_100", margin_mm=0.0)
+    assert all(e.ok and e.source == "markers" for e in est[1:])
+    err = np.array([e.travel_px for e in est[1:]]) - true_px
+    assert float(np.sqrt(np.mean(err**2))) < 0.1
+
+
+def test_plain_belt_without_markers_warns(tmp_path_factory) -> None:
+    out = render("markers", tmp_path_factory.mktemp("synth") / "plain",
+                 {"frames": 4, "objects": [], "belt": {"markers": None}, "camera": {
+                     "image_size": [640, 360], "focal_px": [500.0, 500.0],
+                     "principal_point_px": [320.9, 178.65], "motion_blur_samples": 1}})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        _, est, true_px, _, _ = _measure(out)
+    messages = " ".join(str(w.message) for w in caught)
+    assert "keypoints failed" in messages or "could not be measured" in messages
+    for e, truth in zip(est[1:], true_px, strict=True):
+        # never a silent guess: either a measured dense fallback (and then a close one) or an
+        # explicit failure the tracker will predict through
+        if e.ok:
+            assert e.source == "phase" and "fallback" in e.reason
+            assert abs(e.travel_px - truth) < 5 * max(e.sigma_px, 0.05)
+        else:
+            assert e.reason
+
+
+def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path) -> None:
+    from motionstereo.cli import main
+
+    save_belt(truth_geometry(loaded_clip), tmp_path / "belt.yaml")
+    out = tmp_path / "motion.csv"
+    rc = main(["belt-motion", str(loaded_clip / "clip.mp4"), "--camera",
+               str(loaded_clip / "camera.yaml"), "--belt", str(tmp_path / "belt.yaml"),
+               "--out", str(out), "--masks", str(loaded_clip / "truth" / "mask"), "--quiet",
+               "--no-cross-check"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out, newline="")))
+    assert list(rows[0])[:7] == ["frame", "t_s", "travel_px", "travel_mm", "sigma_px",
+                                 "source", "dropped"]
+    truth = read_frames_csv(loaded_clip)
+    mm = np.array([float(r["travel_mm"]) for r in rows[1:]])
+    np.testing.assert_allclose(mm, np.diff(truth["belt_mid_mm"]), atol=0.1)
+    assert all(r["dropped"] == "0" for r in rows)
+    np.testing.assert_allclose([float(r["t_s"]) for r in rows], truth["t_true_s"], atol=1e-4)
+    img = cv2.imread(str(out.with_suffix(".png")))
+    assert img is not None and img.shape[0] > 100
+    # bad input: a missing clip is a clear error naming it
+    assert main(["belt-motion", str(tmp_path / "nope.mp4"), "--camera",
+                 str(loaded_clip / "camera.yaml"), "--belt", str(tmp_path / "belt.yaml"),
+                 "--out", str(tmp_path / "x.csv")]) == 1
