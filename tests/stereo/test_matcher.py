@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import synthetic_pair, texture, sample
+from conftest import sample, synthetic_pair, texture
 
 from motionstereo.errors import InputError
 from motionstereo.stereo import (
@@ -90,7 +90,7 @@ def test_lr_check_marks_occluded_band_next_to_step() -> None:
 
 
 def test_occlusion_filled_from_background() -> None:
-    left, right, gt, lo, hi = _step_scene()
+    left, right, _, lo, hi = _step_scene()
     res = match(left, right, min_disparity=0, num_disparities=32, preset="default")
     band = res.disparity_px[:, lo + 1 : hi - 2]
     assert np.isfinite(band).all()
@@ -112,7 +112,7 @@ def test_presets_registered_and_lazy_mccnn_presets() -> None:
     assert matcher_module.PRESETS["mccnn-fast"] == "motionstereo.stereo.cost.mccnn:preset_fast"
     register_preset("broken-test", "motionstereo.stereo.cost.no_such_module:preset")
     try:
-        with pytest.raises(InputError, match="broken-test.*not available"):
+        with pytest.raises(InputError, match=r"broken-test.*not available"):
             get_preset("broken-test")
         with pytest.raises(InputError, match="broken-test"):
             DenseMatcher("broken-test")
@@ -138,14 +138,21 @@ def test_feature_cache_computes_each_frame_once() -> None:
     for i in range(6):
         # frame i+1 is the left image of this pair and the right image of none so far;
         # frame i was the left image of the previous pair
-        m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=16,
-                left_key=i + 1, right_key=i)
+        m.match(
+            frames[i + 1],
+            frames[i],
+            min_disparity=0,
+            num_disparities=16,
+            left_key=i + 1,
+            right_key=i,
+        )
     assert m.feature_computations == 7
     m.match(frames[1], frames[0], min_disparity=0, num_disparities=16)  # no keys: no cache
     assert m.feature_computations == 9
     # a key seen with an image of another size is not reused
-    m.match(frames[6][:30], frames[5][:30], min_disparity=0, num_disparities=16,
-            left_key=6, right_key=5)
+    m.match(
+        frames[6][:30], frames[5][:30], min_disparity=0, num_disparities=16, left_key=6, right_key=5
+    )
     assert m.feature_computations == 11
 
 
@@ -165,7 +172,10 @@ def test_match_api_colour_and_grey(preset: str) -> None:
     left, right, gt = synthetic_pair(64, 128, 7.2, 0.0, seed=9)
     grey = match(left, right, min_disparity=0, num_disparities=16, preset=preset)
     colour = match(
-        np.dstack([left] * 3), np.dstack([right] * 3), min_disparity=0, num_disparities=16,
+        np.dstack([left] * 3),
+        np.dstack([right] * 3),
+        min_disparity=0,
+        num_disparities=16,
         preset=preset,
     )
     np.testing.assert_allclose(grey.disparity_px, colour.disparity_px, atol=1e-5)
@@ -175,10 +185,18 @@ def test_match_api_colour_and_grey(preset: str) -> None:
 
 def test_adcensus_and_aggregation_config() -> None:
     left, right, gt = synthetic_pair(64, 128, 7.2, 0.0, seed=9)
-    cfg = MatcherConfig(cost="adcensus", aggregation=True, agg_iterations=2, P1=0.3, P2=1.5,
-                        sgm_paths=8, border_cost=0.3)
-    res = DenseMatcher(cfg).match(np.dstack([left] * 3), np.dstack([right] * 3),
-                                  min_disparity=0, num_disparities=16)
+    cfg = MatcherConfig(
+        cost="adcensus",
+        aggregation=True,
+        agg_iterations=2,
+        P1=0.3,
+        P2=1.5,
+        sgm_paths=8,
+        border_cost=0.3,
+    )
+    res = DenseMatcher(cfg).match(
+        np.dstack([left] * 3), np.dstack([right] * 3), min_disparity=0, num_disparities=16
+    )
     assert np.mean(np.abs(res.disparity_px - gt)[:, 20:] < 0.5) > 0.95
 
 

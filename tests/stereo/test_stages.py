@@ -89,15 +89,25 @@ def test_cross_aggregate_is_regional_mean() -> None:
 
 
 def test_sgm_smooths_and_fused_equals_separate() -> None:
-    left, right, gt = synthetic_pair(40, 80, 5.0, 0.0)
+    left, right, _ = synthetic_pair(40, 80, 5.0, 0.0)
     cost = make_cost("census")
     vol = cost.volume(cost.features(left), cost.features(right), 0, 12)
     for paths in (4, 8):
         S = sgm(vol, left, paths=paths, P1=10, P2=120, gamma=10)
         assert S.shape == vol.shape and S.dtype == np.float32
         w = winner_takes_all(S, 0, uniqueness=0.05, subpixel="equiangular", with_right=True)
-        S2, w2 = sgm_wta(vol, left, 0, paths=paths, P1=10, P2=120, gamma=10, uniqueness=0.05,
-                         subpixel="equiangular", with_right=True)
+        S2, w2 = sgm_wta(
+            vol,
+            left,
+            0,
+            paths=paths,
+            P1=10,
+            P2=120,
+            gamma=10,
+            uniqueness=0.05,
+            subpixel="equiangular",
+            with_right=True,
+        )
         np.testing.assert_array_equal(S, S2)
         np.testing.assert_array_equal(w.disparity_px, w2.disparity_px)
         np.testing.assert_array_equal(w.right_disparity_px, w2.right_disparity_px)
@@ -164,8 +174,7 @@ def test_median_and_bilateral_filters() -> None:
     ramp = np.tile(np.arange(12, dtype=np.float32), (12, 1))
     guide = np.zeros((12, 12), np.uint8)
     guide[:, 6:] = 255
-    b = bilateral_filter(ramp, guide, radius=3, sigma_space=2, sigma_colour=5,
-                         sigma_disparity=0)
+    b = bilateral_filter(ramp, guide, radius=3, sigma_space=2, sigma_colour=5, sigma_disparity=0)
     assert b[5, 5] < 5.0 and b[5, 6] > 6.0  # no averaging across the image edge
 
 
@@ -243,7 +252,7 @@ def test_volume_stage_checks() -> None:
         sgm(vol[..., :0], IMG)
     with pytest.raises(InputError, match="differ in size"):
         sgm(vol[:-1], IMG)
-    with pytest.raises(InputError, match="float64|uint8/uint16"):
+    with pytest.raises(InputError, match=r"float64|uint8/uint16"):
         sgm(vol.astype(np.float64), IMG)
     with pytest.raises(InputError, match="paths"):
         sgm(vol, IMG, paths=3)

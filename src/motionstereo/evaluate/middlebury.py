@@ -172,7 +172,10 @@ def load_scene(path: str | Path, *, gt_root: str | Path | None = None) -> Stereo
 
 
 def list_scenes(root: str | Path) -> list[Path]:
-    """Scene folders under a Middlebury data root (``MiddEval3/*/<scene>``, ``MiddEval2/<scene>``)."""
+    """Scene folders under a Middlebury data root.
+
+    Finds ``MiddEval3/<split>/<scene>`` (with ``im0.png``) and ``MiddEval2/<scene>``.
+    """
     root = Path(root)
     if not root.is_dir():
         raise InputError("Middlebury data folder not found", root)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.stereo import result as R
+from motionstereo.stereo import result as vbits
 from motionstereo.stereo._checks import check_pair, check_range
 from motionstereo.stereo.aggregate import cross_aggregate
 from motionstereo.stereo.cost import make_cost
@@ -44,7 +44,7 @@ class MatcherConfig:
         cost: registered matching-cost name (``"census"``, ``"adcensus"``, ``"mccnn"``...).
         cost_params: keyword parameters of the cost factory (e.g. ``{"window": (9, 7)}``).
         aggregation: cross-based aggregation on/off.
-        agg_iterations, agg_L1, agg_L2, agg_tau1, agg_tau2: its parameters (Mei et al.).
+        agg_iterations, agg_l1, agg_l2, agg_tau1, agg_tau2: its parameters (Mei et al.).
         sgm_paths: 0 (no SGM), 4 or 8.
         P1, P2: SGM penalties, in cost units.
         p2_gamma: P2 adaptation, intensity levels (``P2 * gamma / |dI|`` above it; 0 = off).
@@ -70,8 +70,8 @@ class MatcherConfig:
     cost_params: Mapping[str, Any] = field(default_factory=dict)
     aggregation: bool = False
     agg_iterations: int = 2
-    agg_L1: int = 34
-    agg_L2: int = 17
+    agg_l1: int = 34
+    agg_l2: int = 17
     agg_tau1: int = 20
     agg_tau2: int = 6
     sgm_paths: int = 8
@@ -263,36 +263,46 @@ class DenseMatcher:
                 vol,
                 left,
                 iterations=cfg.agg_iterations,
-                L1=cfg.agg_L1,
-                L2=cfg.agg_L2,
+                L1=cfg.agg_l1,
+                L2=cfg.agg_l2,
                 tau1=cfg.agg_tau1,
                 tau2=cfg.agg_tau2,
             )
         t["aggregate"] = (t3 := time.perf_counter()) - t2
         if cfg.sgm_paths:
             vol, wta = sgm_wta(
-                vol, left, min_d, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2,
-                gamma=cfg.p2_gamma, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
+                vol,
+                left,
+                min_d,
+                paths=cfg.sgm_paths,
+                P1=cfg.P1,
+                P2=cfg.P2,
+                gamma=cfg.p2_gamma,
+                uniqueness=cfg.uniqueness,
+                subpixel=cfg.subpixel,
                 with_right=cfg.lr_check,
             )
             t["sgm"] = (t4 := time.perf_counter()) - t3
         else:
             t["sgm"] = (t4 := time.perf_counter()) - t3
             wta = winner_takes_all(
-                vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel,
+                vol,
+                min_d,
+                uniqueness=cfg.uniqueness,
+                subpixel=cfg.subpixel,
                 with_right=cfg.lr_check,
             )
         disp = wta.disparity_px
         flags = np.zeros(disp.shape, dtype=np.uint16)
-        flags[~wta.unique] |= R.AMBIGUOUS
+        flags[~wta.unique] |= vbits.AMBIGUOUS
         if num_d > 1:
             edge = (wta.index == 0) | (wta.index == num_d - 1)
-            flags[edge] |= R.OUT_OF_RANGE
+            flags[edge] |= vbits.OUT_OF_RANGE
         # pixels for which part of the range leaves the right image
         W = disp.shape[1]
         border_cols = np.arange(W) - (min_d + num_d - 1) < 0
         border_cols |= np.arange(W) - min_d >= W
-        flags[:, border_cols] |= R.BORDER
+        flags[:, border_cols] |= vbits.BORDER
         t["wta"] = (t5 := time.perf_counter()) - t4
         if cfg.lr_check:
             lr = left_right_check(
@@ -303,10 +313,10 @@ class DenseMatcher:
                 tolerance=cfg.lr_tolerance,
             )
             flags |= lr
-        ambiguous = (flags & R.AMBIGUOUS) != 0
-        mismatch = ((flags & R.MISMATCH) != 0) | (ambiguous & ((flags & R.OCCLUDED) == 0))
-        occluded = (flags & R.OCCLUDED) != 0
-        flags[mismatch] |= R.MISMATCH
+        ambiguous = (flags & vbits.AMBIGUOUS) != 0
+        mismatch = ((flags & vbits.MISMATCH) != 0) | (ambiguous & ((flags & vbits.OCCLUDED) == 0))
+        occluded = (flags & vbits.OCCLUDED) != 0
+        flags[mismatch] |= vbits.MISMATCH
         reliable = ~(mismatch | occluded)
         t["validate"] = (t6 := time.perf_counter()) - t5
         if cfg.gradient_iterations > 0:
@@ -322,7 +332,7 @@ class DenseMatcher:
             filled = fill_invalid(disp, reliable, mismatch=mismatch, occluded=occluded)
             out = np.where(reliable, disp, filled).astype(np.float32)
             got = ~reliable & np.isfinite(filled)
-            flags[got] |= R.FILLED
+            flags[got] |= vbits.FILLED
         else:
             out = np.where(reliable, disp, np.float32(np.nan)).astype(np.float32)
         if cfg.median > 1:
@@ -337,9 +347,9 @@ class DenseMatcher:
                 sigma_disparity=cfg.bilateral_sigma_disparity,
             )
         finite = np.isfinite(out)
-        flags[finite] |= R.VALID
+        flags[finite] |= vbits.VALID
         conf = np.clip(wta.margin * np.float32(5.0), 0.0, 1.0).astype(np.float32)
-        conf[(flags & R.FILLED) != 0] = np.float32(0.1)
+        conf[(flags & vbits.FILLED) != 0] = np.float32(0.1)
         conf[~finite] = 0.0
         t["refine"] = time.perf_counter() - t6
         return DisparityResult(out, conf, flags, min_d, num_d, t)

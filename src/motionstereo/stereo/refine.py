@@ -346,7 +346,7 @@ def _lk_kernel(
             for _ in range(iters):
                 num = 0.0
                 den = 0.0
-                sh = int(math.floor(-d))  # right abscissa xx - d = xx + sh + f
+                sh = math.floor(-d)  # right abscissa xx - d = xx + sh + f
                 f = -d - sh
                 if x - r + sh < 1 or x + r + sh >= W - 2:
                     ok = False

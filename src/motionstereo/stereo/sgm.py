@@ -155,8 +155,18 @@ def _sweep(
                 for d in range(D):
                     s[d] = hb[d + 1] + v0[d + 1]
             if wta:
-                _wta_pixel(s, y, x, wta_args[0], wta_args[1], wta_args[2], wta_args[4],
-                           wta_args[5], wta_args[6], wta_args[7])
+                _wta_pixel(
+                    s,
+                    y,
+                    x,
+                    wta_args[0],
+                    wta_args[1],
+                    wta_args[2],
+                    wta_args[4],
+                    wta_args[5],
+                    wta_args[6],
+                    wta_args[7],
+                )
             ha, hb = hb, ha
         if wta and wta_args[3]:
             _right_row(S[y], wta_args[0], wta_args[9], wta_args[10])
@@ -260,8 +270,19 @@ def sgm_wta(
     vol = np.ascontiguousarray(volume)
     H, W, D = vol.shape
     disp, idx, margin, unique, right, rc, ri = _wta_buffers(H, W, D)
-    wta_args = (min_d, float(uniqueness), mode, bool(with_right), disp, idx, margin, unique,
-                right, rc, ri)
+    wta_args = (
+        min_d,
+        float(uniqueness),
+        mode,
+        bool(with_right),
+        disp,
+        idx,
+        margin,
+        unique,
+        right,
+        rc,
+        ri,
+    )
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     S = np.empty(vol.shape, dtype=np.float32)
     _sweep(vol, gray, *args, 1, paths == 8, S, False, False, wta_args)

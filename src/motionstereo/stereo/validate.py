@@ -26,7 +26,7 @@ def _lr_kernel(dl: np.ndarray, dr: np.ndarray, min_d: int, num_d: int, tol: floa
             if math.isnan(d):
                 flags[y, x] = _MIS
                 continue
-            xr = int(math.floor(x - d + 0.5))
+            xr = math.floor(x - d + 0.5)
             if xr < 0 or xr >= W:
                 flags[y, x] = _OCC | _BOR
                 continue

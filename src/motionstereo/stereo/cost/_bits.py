@@ -7,7 +7,7 @@ from numba.extending import intrinsic
 
 
 @intrinsic
-def popcount64(typingctx, x):  # noqa: ARG001 - numba intrinsic signature
+def popcount64(typingctx, x):
     """Number of set bits of a uint64 (LLVM ``ctpop``), usable inside ``@njit`` code."""
     if not isinstance(x, types.Integer):
         return None

@@ -66,7 +66,9 @@ def _adcensus_volume(
 
 @dataclass(frozen=True)
 class ADCensusCost:
-    """AD-census: ``rho(census, lambda_census) + rho(AD, lambda_ad)``, ``rho(c, l) = 1 - exp(-c/l)``.
+    """AD-census: ``rho(census, lambda_census) + rho(AD, lambda_ad)``.
+
+    ``rho(c, l) = 1 - exp(-c / l)``; AD is the mean absolute colour difference.
 
     Args:
         window: census window ``(width, height)``, default 9x7 as in Mei et al.
