@@ -347,9 +347,7 @@ def geometry_from_belt_corners(
     xy = _ideal_normalized(camera, c)
     if not np.all(np.isfinite(xy)):
         raise InputError("a corner lies outside the lens model's valid field", "--corners")
-    unit = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64)
-    H = cv2.getPerspectiveTransform(unit.astype(np.float32), xy.astype(np.float32))
-    H = H.astype(np.float64)
+    H = _unit_square_homography(xy)
     h1, h2, h3 = H[:, 0], H[:, 1], H[:, 2]
     lam = belt_width_mm / np.linalg.norm(h2)
     t = lam * h3
@@ -385,6 +383,22 @@ def geometry_from_belt_corners(
         rectangle_length_mm=length, orthogonality_deg=abs(90.0 - ortho), corners_aligned_px=rect_al
     )
     return geo
+
+
+def _unit_square_homography(xy: np.ndarray) -> np.ndarray:
+    """Homography (float64) taking (0,0), (1,0), (1,1), (0,1) to the four points ``xy``."""
+    unit = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=np.float64)
+    A = np.zeros((8, 8))
+    b = np.zeros(8)
+    for i, ((x, y), (u, v)) in enumerate(zip(unit, xy, strict=True)):
+        A[2 * i] = [x, y, 1, 0, 0, 0, -u * x, -u * y]
+        A[2 * i + 1] = [0, 0, 0, x, y, 1, -v * x, -v * y]
+        b[2 * i], b[2 * i + 1] = u, v
+    try:
+        h = np.linalg.solve(A, b)
+    except np.linalg.LinAlgError as exc:
+        raise InputError("three of the corners are collinear", "--corners") from exc
+    return np.append(h, 1.0).reshape(3, 3)
 
 
 def _inscribed_rect(quad: np.ndarray) -> Roi:
@@ -561,7 +575,7 @@ def load_belt(path: str | Path, *, camera: CameraModel | None = None) -> BeltGeo
 def _decompose(H: np.ndarray, Ku: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Normal and direction from ``H K_u = K_v R_v`` (RQ decomposition)."""
     M = H @ Ku
-    K, R = cv2.RQDecomp3x3(M)[:2]
+    K, R = cv2.RQDecomp3x3(M)[1:3]
     K, R = np.asarray(K), np.asarray(R)
     # make the diagonal of K positive
     S = np.diag(np.sign(np.diag(K)))

@@ -1,0 +1,232 @@
+"""Belt geometry from projected board corners, from four belt corners; aligner; belt.yaml."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from synthetic import belt_scene, board_views, make_camera
+
+from motionstereo.belt.align import FrameAligner
+from motionstereo.belt.estimate import estimate_belt_geometry, largest_rectangle
+from motionstereo.belt.geometry import (
+    BeltGeometry,
+    geometry_from_belt_corners,
+    geometry_from_plane,
+    load_belt,
+    save_belt,
+)
+from motionstereo.camera.calibrate import BoardSpec
+from motionstereo.camera.formats import save_camera
+from motionstereo.errors import InputError
+
+BOARD = BoardSpec(9, 6, 25.0)
+
+
+def score(geo: BeltGeometry, R: np.ndarray, t: np.ndarray, *, distance_mm: float) -> dict:
+    """Row drift of belt-fixed points over the full aligned width, scale and Z_b errors."""
+    aligner = FrameAligner(geo)
+    _, y, _, h = geo.roi
+    uu, vv = np.meshgrid(np.linspace(0, geo.aligned_width - 1, 15), np.linspace(y, y + h - 1, 7))
+    pc = geo.belt_point_to_camera(np.stack([uu.ravel(), vv.ravel()], 1))
+    pw = (pc - t) @ R
+    pw[:, 2] = 0.0
+    steps = np.linspace(-200, 200, 9)
+    tr = []
+    for s in steps:
+        uv = geo.camera.project((pw + [s, 0, 0]) @ R.T + t)
+        w, hh = geo.camera.image_size
+        inside = (uv >= 0).all(1) & (uv[:, 0] <= w - 1) & (uv[:, 1] <= hh - 1)
+        al = aligner.raw_to_aligned(uv)
+        al[~inside] = np.nan
+        tr.append(al)
+    tr = np.stack(tr)
+    ok = np.all(np.isfinite(tr), axis=2)
+    drift = [np.ptp(tr[ok[:, j], j, 1]) for j in range(tr.shape[1]) if ok[:, j].sum() > 1]
+    scale = [
+        np.polyfit(steps[ok[:, j]], tr[ok[:, j], j, 0], 1)[0]
+        for j in range(tr.shape[1])
+        if ok[:, j].sum() > 1
+    ]
+    span = np.nanmax(tr[..., 0]) - np.nanmin(tr[..., 0])
+    return {
+        "drift_px": float(np.max(drift)),
+        "span_px": float(span),
+        "scale_rel": float(np.median(scale)) / geo.px_per_mm - 1,
+        "zb_err_mm": geo.belt_distance_mm - distance_mm,
+    }
+
+
+@pytest.mark.parametrize("model", ["pinhole", "fisheye"])
+@pytest.mark.parametrize(("tilt", "yaw"), [(0.0, 0.0), (10.0, 30.0)])
+def test_board_clip_estimation(model: str, tilt: float, yaw: float) -> None:
+    cam = make_camera(model, (960, 600))
+    R, t, D = belt_scene(tilt_deg=tilt, yaw_deg=yaw, distance_mm=600.0)
+    views = board_views(cam, BOARD, R, t, travel_mm=np.linspace(0, 300, 24), noise_px=0.05)
+    assert len(views) >= 10
+    geo = estimate_belt_geometry(views, cam)
+    sc = score(geo, R, t, distance_mm=D)
+    assert sc["span_px"] > 0.8 * geo.aligned_width * 0.5
+    assert sc["drift_px"] < 0.05
+    assert abs(sc["scale_rel"]) < 0.002
+    assert abs(sc["zb_err_mm"]) < 1.0
+    assert geo.belt_direction @ (R @ [1.0, 0, 0]) > np.cos(np.radians(0.05))
+    assert geo.extra["bundle_rms_px"] < 0.1
+
+
+def test_board_thickness_and_flip() -> None:
+    """A board order flipped by the detector in some frames and a 3 mm thick board."""
+    cam = make_camera("pinhole", (960, 600))
+    R, t, D = belt_scene(tilt_deg=5.0, yaw_deg=-20.0, distance_mm=700.0)
+    # the board surface (world z = 0 of board_views) is 3 mm above the belt, so the camera is
+    # D - 3 mm above it
+    views = board_views(cam, BOARD, R, t + R @ [0, 0, 3.0], travel_mm=np.linspace(0, 250, 16))
+    for v in views[::3]:
+        v.image_points = v.image_points[::-1].copy()
+    geo = estimate_belt_geometry(views, cam, board_thickness_mm=3.0)
+    assert geo.belt_distance_mm == pytest.approx(D, abs=0.05)
+    assert geo.belt_direction @ (R @ [1.0, 0, 0]) > 0.99999
+
+
+def test_board_must_move() -> None:
+    cam = make_camera("pinhole", (960, 600))
+    R, t, _ = belt_scene(tilt_deg=0.0, yaw_deg=0.0)
+    views = board_views(cam, BOARD, R, t, travel_mm=np.zeros(6))
+    assert len(views) == 6
+    with pytest.raises(InputError, match="did not move"):
+        estimate_belt_geometry(views, cam)
+
+
+@pytest.mark.parametrize("model", ["pinhole", "fisheye"])
+def test_four_corners(model: str) -> None:
+    cam = make_camera(model, (960, 600))
+    R, t, D = belt_scene(tilt_deg=10.0, yaw_deg=25.0, distance_mm=800.0)
+    width = 400.0
+    rect_w = np.array([[-200, -200, 0], [200, -200, 0], [200, 200, 0], [-200, 200, 0]], float)
+    corners = cam.project(rect_w @ R.T + t)
+    geo = geometry_from_belt_corners(cam, corners, width)
+    assert geo.belt_distance_mm == pytest.approx(D, abs=1e-6)
+    assert geo.extra["rectangle_length_mm"] == pytest.approx(400.0, abs=1e-6)
+    assert geo.extra["orthogonality_deg"] < 1e-6
+    assert geo.belt_direction @ (R @ [1.0, 0, 0]) == pytest.approx(1.0, abs=1e-12)
+    sc = score(geo, R, t, distance_mm=D)
+    assert sc["drift_px"] < 1e-6 and abs(sc["scale_rel"]) < 1e-9
+    _, _, w, h = geo.roi
+    assert w == pytest.approx(400 * geo.px_per_mm, abs=2) and h == pytest.approx(
+        width * geo.px_per_mm, abs=2
+    )
+    with pytest.raises(InputError, match="--corners"):
+        geometry_from_belt_corners(cam, corners[:3], width)
+
+
+def test_aligner_single_remap_matches_two_steps() -> None:
+    cam = make_camera("pinhole", (640, 400))
+    R, _, _ = belt_scene(tilt_deg=8.0, yaw_deg=15.0, distance_mm=500.0)
+    geo = geometry_from_plane(cam, R @ [0, 0, -1.0], 500.0, R @ [1.0, 0, 0])
+    aligner = FrameAligner(geo)
+    rng = np.random.default_rng(0)
+    raw = cv2.GaussianBlur(rng.uniform(0, 255, (400, 640)).astype(np.float32), (0, 0), 4)
+    one = aligner.align(raw)
+    mx, my = cam.undistort_maps()
+    und = cv2.remap(raw, mx, my, cv2.INTER_LINEAR)
+    two = cv2.warpPerspective(und, geo.homography, geo.aligned_size, flags=cv2.INTER_LINEAR)
+    inner = cv2.erode(aligner.valid_mask.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0
+    assert inner.mean() > 0.3
+    assert np.median(np.abs(one - two)[inner]) < 0.3  # interpolating twice vs once
+    # points both ways
+    pts = np.array([[100.5, 50.25], [320.0, 200.0], [600.0, 380.0]])
+    back = aligner.aligned_to_raw(aligner.raw_to_aligned(pts))
+    np.testing.assert_allclose(back, pts, atol=1e-6)
+    # the aligned image at the mapped points holds the raw image's values there
+    from scipy.ndimage import map_coordinates
+
+    q = aligner.raw_to_aligned(pts)
+    raw_val = map_coordinates(raw, [pts[:, 1], pts[:, 0]], order=1)
+    al_val = map_coordinates(one, [q[:, 1], q[:, 0]], order=1)
+    np.testing.assert_allclose(al_val, raw_val, atol=0.5)
+    aligner_roi = FrameAligner(geo, crop_to_roi=True)
+    assert aligner_roi.align(raw).shape[::-1] == tuple(geo.roi[2:])
+
+
+def test_belt_yaml_roundtrip(tmp_path: Path) -> None:
+    cam = make_camera("fisheye", (640, 400))
+    R, _, _ = belt_scene(tilt_deg=10.0, yaw_deg=30.0, distance_mm=650.0)
+    geo = geometry_from_plane(cam, R @ [0, 0, -1.0], 650.0, R @ [1.0, 0, 0], roi=(5, 6, 70, 80))
+    emb = load_belt(save_belt(geo, tmp_path / "embedded.yaml"))
+    cam_path = save_camera(cam, tmp_path / "cams" / "camera.yaml")
+    ref = load_belt(save_belt(geo.with_camera_path(cam_path), tmp_path / "belt.yaml"))
+    assert "cams/camera.yaml" in (tmp_path / "belt.yaml").read_text()
+    for back in (emb, ref):
+        np.testing.assert_allclose(back.homography, geo.homography, rtol=1e-12)
+        assert back.aligned_size == geo.aligned_size and back.roi == (5, 6, 70, 80)
+        assert back.px_per_mm == pytest.approx(geo.px_per_mm)
+        assert back.belt_distance_mm == pytest.approx(650.0)
+        assert back.camera.model == "fisheye"
+        np.testing.assert_allclose(back.belt_direction, geo.belt_direction, atol=1e-12)
+    # direction and normal are recovered from the homography when a file lacks them
+    text = (tmp_path / "embedded.yaml").read_text()
+    lines = text.splitlines()
+    keep = []
+    skip = False
+    for ln in lines:
+        if ln.startswith(("belt_direction:", "belt_normal:")):
+            skip = True
+            continue
+        if skip and ln.startswith(" "):
+            continue
+        skip = False
+        keep.append(ln)
+    (tmp_path / "minimal.yaml").write_text("\n".join(keep) + "\n")
+    mini = load_belt(tmp_path / "minimal.yaml")
+    np.testing.assert_allclose(mini.belt_direction, geo.belt_direction, atol=1e-9)
+    np.testing.assert_allclose(mini.belt_normal, geo.belt_normal, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "key",
+    [
+        "homography",
+        "aligned_width",
+        "aligned_height",
+        "px_per_mm",
+        "belt_distance_mm",
+        "roi",
+        "camera",
+    ],
+)
+def test_belt_yaml_missing_key(tmp_path: Path, key: str) -> None:
+    cam = make_camera("pinhole", (640, 400))
+    geo = geometry_from_plane(cam, [0, 0.1, 1.0], 600.0, [1.0, 0, 0])
+    text = save_belt(geo, tmp_path / "belt.yaml").read_text()
+    bad = tmp_path / "bad_belt.yaml"
+    bad.write_text(text.replace(f"\n{key}:", f"\nx_{key}:"))
+    with pytest.raises(InputError) as info:
+        load_belt(bad)
+    assert "bad_belt.yaml" in str(info.value) and repr(key) in str(info.value)
+
+
+def test_belt_yaml_bad_values(tmp_path: Path) -> None:
+    cam = make_camera("pinhole", (640, 400))
+    geo = geometry_from_plane(cam, [0, 0.1, 1.0], 600.0, [1.0, 0, 0])
+    text = save_belt(geo, tmp_path / "belt.yaml").read_text()
+    bad = tmp_path / "neg.yaml"
+    bad.write_text(text.replace("px_per_mm: ", "px_per_mm: -"))
+    with pytest.raises(InputError, match=r"neg\.yaml.*'px_per_mm'"):
+        load_belt(bad)
+    bad.write_text(text.replace("belt_distance_mm: ", "belt_distance_mm: abc #"))
+    with pytest.raises(InputError, match=r"neg\.yaml.*'belt_distance_mm'"):
+        load_belt(bad)
+    missing_cam = tmp_path / "ref.yaml"
+    save_belt(geo.with_camera_path(tmp_path / "gone.yaml"), missing_cam)
+    with pytest.raises(InputError, match=r"gone\.yaml"):
+        load_belt(missing_cam)
+
+
+def test_largest_rectangle() -> None:
+    m = np.zeros((40, 50), bool)
+    m[5:20, 3:45] = True
+    m[2:38, 20:25] = True
+    assert largest_rectangle(m) == (3, 5, 42, 15)
+    assert largest_rectangle(np.zeros((4, 4), bool))[2] == 0
