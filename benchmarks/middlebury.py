@@ -23,6 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from motionstereo.errors import InputError
 from motionstereo.evaluate.middlebury import evaluate_disparity, list_scenes, load_scene
 from motionstereo.stereo import DenseMatcher, available_presets, preset_available
 
@@ -58,8 +59,8 @@ def timed(fn, repeat: int):
     return out, best
 
 
-def motion_throughput(n_pairs: int = 40) -> tuple[float, float]:
-    """Pairs/s of the motion preset on a 640x360 video-like sequence, 32 disparities.
+def motion_throughput(preset: str = "motion", n_pairs: int = 40) -> tuple[float, float]:
+    """Pairs/s of a preset on a 640x360 video-like sequence, 32 disparities.
 
     Returns ``(pairs_per_s_video, pairs_per_s_independent)``: with frame keys (each frame's
     features computed once) and without.
@@ -67,7 +68,7 @@ def motion_throughput(n_pairs: int = 40) -> tuple[float, float]:
     rng = np.random.default_rng(0)
     base = cv2.GaussianBlur(rng.integers(0, 256, (360, 640 + 4 * n_pairs), np.uint8), (0, 0), 1.0)
     frames = [np.ascontiguousarray(base[:, 4 * i : 4 * i + 640]) for i in range(n_pairs + 1)]
-    m = DenseMatcher("motion")
+    m = DenseMatcher(preset)
     m.match(frames[1], frames[0], min_disparity=0, num_disparities=32)  # warm-up
     t0 = time.perf_counter()
     for i in range(n_pairs):
@@ -120,7 +121,11 @@ def main(argv: list[str] | None = None) -> int:
         "sgbm-3way": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_SGBM_3WAY),
     }
     for name in presets:
-        matcher = DenseMatcher(name)
+        try:
+            matcher = DenseMatcher(name)
+        except (InputError, ImportError) as exc:
+            print(f"# preset {name!r} cannot run here, skipped: {exc}", file=sys.stderr)
+            continue
         methods[name] = (
             lambda m: (
                 lambda L, R, a, b: m.match(L, R, min_disparity=a, num_disparities=b).disparity_px
@@ -168,12 +173,13 @@ def main(argv: list[str] | None = None) -> int:
         print(
             f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {b2 / hh[0]:8.3f} {t / hh[3]:8.3f}"
         )
-    if not args.no_throughput and "motion" in presets:
-        video, indep = motion_throughput()
-        print(
-            f"\nmotion preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
-            f"feature cache (video), {indep:.1f} pairs/s independent pairs"
-        )
+    for name in ("motion", "motion-precise"):
+        if not args.no_throughput and name in presets:
+            video, indep = motion_throughput(name)
+            print(
+                f"\n{name} preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
+                f"feature cache (video), {indep:.1f} pairs/s independent pairs"
+            )
     return 0
 
 

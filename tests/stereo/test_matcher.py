@@ -26,15 +26,19 @@ def _rms(d: np.ndarray, gt: np.ndarray, margin_x: int) -> float:
     return float(np.sqrt(np.mean(e**2)))
 
 
-@pytest.mark.parametrize("preset", ["default", "motion"])
+@pytest.mark.parametrize(
+    ("preset", "overrides"),
+    [("motion-precise", {}), ("default", {"gradient_iterations": 3})],
+    ids=["motion-precise", "default+gradient"],
+)
 @pytest.mark.parametrize(
     ("a", "b"),
     [(10.3, 0.0), (12.7, 0.0), (6.0, 0.02), (3.4, 0.012)],
     ids=["const10.3", "const12.7", "slope0.02", "slope0.012"],
 )
-def test_subpixel_disparity_recovered(preset: str, a: float, b: float) -> None:
+def test_subpixel_disparity_recovered(preset: str, overrides: dict, a: float, b: float) -> None:
     left, right, gt = synthetic_pair(96, 192, a, b, seed=3)
-    cfg = get_preset(preset).replace(gradient_iterations=3)
+    cfg = get_preset(preset).replace(**overrides)
     res = DenseMatcher(cfg).match(left, right, min_disparity=0, num_disparities=32)
     assert isinstance(res, DisparityResult)
     assert res.disparity_px.dtype == np.float32 and res.disparity_px.shape == gt.shape

@@ -398,8 +398,23 @@ register_preset(
         median=5,
     ),
 )
+#: motion stereo: small disparity ranges at video rate; the sub-pixel value comes from the
+#: equiangular fit (add ``gradient_iterations`` or use ``motion-precise`` for < 0.1 px)
 register_preset(
     "motion",
+    MatcherConfig(
+        cost="census",
+        cost_params={"window": (7, 5)},
+        sgm_paths=4,
+        P1=12.0,
+        P2=80.0,
+        border_cost=0.3,
+        subpixel="equiangular",
+        median=3,
+    ),
+)
+register_preset(
+    "motion-precise",
     MatcherConfig(
         cost="census",
         cost_params={"window": (7, 5)},
