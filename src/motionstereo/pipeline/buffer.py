@@ -1,0 +1,108 @@
+"""FIFO frame buffer that waits until the belt has moved the target baseline.
+
+Every aligned frame enters with its tracked belt position; when the newest frame is at least
+the target travel past an earlier one, a :class:`StereoPair` is emitted with the newest frame
+as the left image (belt points have moved to larger u, so disparity is positive).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionstereo.errors import InputError
+
+
+@dataclass(frozen=True)
+class BufferedFrame:
+    """One aligned frame waiting in the buffer.
+
+    Attributes:
+        index: frame index in the clip.
+        t_s: corrected frame time, s.
+        image: ``(H, W[, 3])`` aligned frame.
+        foreground: ``(H, W)`` bool, True on objects.
+        position_px: tracked belt position (aligned px along +u).
+        position_sigma_px: its standard deviation.
+    """
+
+    index: int
+    t_s: float
+    image: np.ndarray
+    foreground: np.ndarray
+    position_px: float
+    position_sigma_px: float
+
+
+@dataclass(frozen=True)
+class StereoPair:
+    """A motion-stereo pair: ``left`` is the later frame.
+
+    Attributes:
+        left, right: the two buffered frames.
+        travel_px: belt travel from right to left, aligned px (> 0).
+        travel_sigma_px: its standard deviation.
+    """
+
+    left: BufferedFrame
+    right: BufferedFrame
+    travel_px: float
+    travel_sigma_px: float
+
+
+class FrameBuffer:
+    """Bounded FIFO of aligned frames that emits pairs at the target travel.
+
+    Args:
+        target_travel_px: the baseline, as belt travel in aligned pixels.
+        tolerance: a pair is emitted once the travel reaches ``target * (1 - tolerance)``
+            (measured travel scatters around the nominal value); of the frames that qualify,
+            the one whose travel is closest to the target is used.
+        max_frames: frames kept at most (older ones are dropped; a belt that crawls below
+            ``target / max_frames`` px per frame emits nothing, by design).
+    """
+
+    def __init__(
+        self, target_travel_px: float, *, tolerance: float = 0.05, max_frames: int = 64
+    ) -> None:
+        if not target_travel_px > 0:
+            raise InputError(f"target travel must be > 0 px, got {target_travel_px}")
+        if not 0 <= tolerance < 0.5:
+            raise InputError(f"tolerance must be in [0, 0.5), got {tolerance}")
+        self.target_travel_px = float(target_travel_px)
+        self.tolerance = float(tolerance)
+        self._frames: deque[BufferedFrame] = deque(maxlen=int(max_frames))
+
+    def __len__(self) -> int:
+        return len(self._frames)
+
+    def push(self, frame: BufferedFrame) -> StereoPair | None:
+        """Add the newest frame; return the pair it completes, if any."""
+        if self._frames and frame.position_px < self._frames[-1].position_px - 1e3:
+            self._frames.clear()  # the belt position was reset (a cut in the video)
+        self._frames.append(frame)
+        threshold = self.target_travel_px * (1.0 - self.tolerance)
+        best: BufferedFrame | None = None
+        for earlier in list(self._frames)[:-1]:
+            travel = frame.position_px - earlier.position_px
+            if travel >= threshold and (
+                best is None
+                or abs(travel - self.target_travel_px)
+                < abs(frame.position_px - best.position_px - self.target_travel_px)
+            ):
+                best = earlier
+        if best is None:
+            return None
+        while self._frames and self._frames[0].index < best.index:
+            self._frames.popleft()
+        sigma = float(np.hypot(frame.position_sigma_px, best.position_sigma_px))
+        return StereoPair(frame, best, frame.position_px - best.position_px, sigma)
+
+    @property
+    def pending_travel_px(self) -> float:
+        """Travel between the oldest and newest buffered frames (0 with fewer than two)."""
+        if len(self._frames) < 2:
+            return 0.0
+        return self._frames[-1].position_px - self._frames[0].position_px

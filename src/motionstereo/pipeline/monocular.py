@@ -1,0 +1,340 @@
+"""The motion-stereo pipeline: one camera over a moving belt -> depth, clouds, measurements.
+
+Two streaming passes over the clip, each with bounded memory:
+
+1. **Motion**: align every frame to the belt, segment the foreground, measure the belt
+   travel on belt pixels, recover the frame timing (dropped frames, rewritten timestamps) and
+   smooth the belt position with the Kalman tracker (RTS). Only numbers are kept.
+2. **Stereo**: align and segment again, correct the rolling shutter with the tracked speed,
+   feed the FIFO buffer; every emitted pair is pre-processed (shift + belt painting), matched,
+   post-processed (shift added back, exact travel on the belt) and reprojected to mm.
+
+Algorithms see only ``(t_s, frame)`` and arrays; :mod:`motionstereo.pipeline.products` writes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
+from motionstereo.pipeline.preprocess import belt_texture, prepare_pair
+from motionstereo.reconstruct.reproject import (
+    AlignedCamera,
+    Reconstruction,
+    height_to_disparity,
+    reproject,
+)
+
+
+class ForegroundSegmenter(Protocol):
+    """What the pipeline needs from a segmenter (see :mod:`motionstereo.segment`)."""
+
+    def segment(
+        self, frame: np.ndarray, *, frame_index: int, travel_px: float | None = None
+    ) -> np.ndarray:
+        """``(H, W)`` bool foreground (True = object) of an aligned frame."""
+        ...
+
+    def reset(self) -> None:
+        """Forget state (before a new pass over the clip)."""
+        ...
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Tuning of the motion-stereo pipeline.
+
+    Attributes:
+        baseline_mm: target belt travel between the two frames of a pair.
+        baseline_tolerance: a pair is emitted at ``baseline * (1 - tolerance)`` or more.
+        preset: matcher preset (``motion``, ``default``, ``accurate``, ``mccnn-fast``...).
+        min_height_mm, max_height_mm: heights searched (sets the disparity range).
+        paint_belt: paint belt pixels with the shared texture (zero residual disparity).
+        markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``.
+        line_time_s: rolling-shutter line time (None or 0: global shutter).
+        max_pairs: stop after this many pairs.
+        pair_stride: emit every k-th completed pair (long archive runs).
+        min_confidence: disparities below this confidence are dropped.
+        write_clouds: write a PLY per pair.
+    """
+
+    baseline_mm: float = 62.0
+    baseline_tolerance: float = 0.05
+    preset: str = "motion"
+    min_height_mm: float = -15.0
+    max_height_mm: float = 200.0
+    paint_belt: bool = True
+    markers: str | None = None
+    line_time_s: float | None = None
+    max_pairs: int | None = None
+    pair_stride: int = 1
+    min_confidence: float = 0.0
+    write_clouds: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.baseline_mm > 0:
+            raise InputError(f"baseline must be > 0 mm, got {self.baseline_mm}")
+        if not self.max_height_mm > self.min_height_mm:
+            raise InputError("max_height_mm must exceed min_height_mm")
+        if self.pair_stride < 1:
+            raise InputError("pair_stride must be >= 1")
+
+
+@dataclass
+class FrameMotion:
+    """Pass-1 result for one frame."""
+
+    index: int
+    t_recorded_s: float
+    t_s: float
+    travel_px: float
+    sigma_px: float
+    source: str
+    dropped_before: int
+    position_px: float
+    position_sigma_px: float
+    speed_px_s: float
+    note: str = ""
+
+
+@dataclass
+class PairResult:
+    """One reconstructed pair (arrays on the ROI-cropped aligned grid of the left frame)."""
+
+    index: int
+    pair: StereoPair
+    baseline_mm: float
+    disparity_px: np.ndarray
+    confidence: np.ndarray
+    validity: np.ndarray
+    reconstruction: Reconstruction
+    foreground: np.ndarray
+    colour_bgr: np.ndarray
+    timings_s: dict[str, float]
+    status: str = "ok"
+
+
+@dataclass
+class MotionSummary:
+    """What pass 1 found."""
+
+    frames: list[FrameMotion]
+    frame_interval_s: float
+    n_dropped: int
+    timestamps_rewritten: bool
+    counts: dict[str, int]
+    warnings: list[str] = field(default_factory=list)
+
+
+def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: int,
+             travel: float | None, outside: np.ndarray) -> np.ndarray:
+    if segmenter is None:
+        fg = np.zeros(image.shape[:2], bool)
+    else:
+        fg = np.asarray(segmenter.segment(image, frame_index=index, travel_px=travel), bool)
+        if fg.shape != image.shape[:2]:
+            raise InputError(f"segmenter returned a mask of shape {fg.shape}, expected "
+                             f"{image.shape[:2]}")
+    return fg | outside
+
+
+class MotionStereoPipeline:
+    """Monocular motion stereo over a clip.
+
+    Args:
+        geometry: :class:`~motionstereo.belt.geometry.BeltGeometry` (with its camera).
+        config: :class:`PipelineConfig`.
+        segmenter: foreground segmenter (None: everything is belt, no painting of objects).
+        progress: called as ``progress(stage, done, total_or_None)``.
+    """
+
+    def __init__(
+        self,
+        geometry: Any,
+        config: PipelineConfig | None = None,
+        *,
+        segmenter: ForegroundSegmenter | None = None,
+        progress: Callable[[str, int, int | None], None] | None = None,
+    ) -> None:
+        from motionstereo.belt.align import FrameAligner
+        from motionstereo.stereo.matcher import DenseMatcher
+
+        self.geometry = geometry
+        self.config = config or PipelineConfig()
+        self.segmenter = segmenter
+        self.progress = progress
+        self.aligner = FrameAligner(geometry, crop_to_roi=True)
+        self.camera = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
+        self.px_per_mm = float(geometry.px_per_mm)
+        x, y, w, h = geometry.roi
+        if w < 16 or h < 16:
+            raise InputError(f"belt ROI {geometry.roi} is too small to match")
+        self.outside = ~self.aligner.valid_mask[y : y + h, x : x + w]
+        self.matcher = DenseMatcher(self.config.preset)
+        self._texture: np.ndarray | None = None
+        self._row_time: np.ndarray | None = None
+        if self.config.line_time_s:
+            # the raw row each aligned pixel comes from sets its exposure offset
+            self._row_time = self.aligner.map_y[y : y + h, x : x + w].astype(np.float64)
+            self._row_time = np.clip(self._row_time, 0, None) * float(self.config.line_time_s)
+
+    # ------------------------------------------------------------------ pass 1
+    def measure_motion(self, frames: Iterable[tuple[float, np.ndarray]]) -> MotionSummary:
+        """Pass 1: belt travel per frame, timing recovery and the smoothed belt position."""
+        from motionstereo.motion.measure import BeltMotion
+        from motionstereo.motion.tracker import BeltTracker
+        from motionstereo.video.timing import recover_timing
+
+        motion = BeltMotion(marker_dictionary=self.config.markers)
+        if self.segmenter is not None:
+            self.segmenter.reset()
+        times: list[float] = []
+        estimates: list[Any] = []
+        caught_messages: list[str] = []
+        last_travel: float | None = None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            for i, (t_s, frame) in enumerate(frames):
+                aligned = self.aligner.align(frame)
+                fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
+                gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
+                est = motion.measure(gray, foreground=fg.astype(np.uint8))
+                last_travel = est.travel_px if est is not None and est.ok else None
+                estimates.append(est)
+                times.append(float(t_s))
+                if self.progress is not None:
+                    self.progress("motion", i + 1, None)
+            caught_messages = sorted({str(w.message) for w in caught})
+        if len(times) < 2:
+            raise InputError(f"the clip has {len(times)} frame(s); motion stereo needs two")
+        travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
+        sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
+        timing = recover_timing(np.array(times), travel, valid=np.isfinite(travel),
+                                sigma_px=sigma)
+        tracker = BeltTracker(px_per_mm=self.px_per_mm)
+        for t, e in zip(timing.corrected_t_s, estimates, strict=True):
+            tracker.step(float(t), e)
+        states = tracker.smoothed()
+        out = []
+        for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
+            measured = e is not None and e.ok
+            out.append(FrameMotion(
+                index=i, t_recorded_s=times[i], t_s=float(timing.corrected_t_s[i]),
+                travel_px=float(e.travel_px) if measured else float(s.travel_px if i else 0.0),
+                sigma_px=float(e.sigma_px) if measured else float(s.travel_sigma_px),
+                source=(e.source if measured else ("start" if i == 0 else "predicted")),
+                dropped_before=int(timing.dropped_before[i]),
+                position_px=float(s.position_px), position_sigma_px=float(s.position_sigma_px),
+                speed_px_s=float(s.speed_px_s), note=(e.reason if e is not None else ""),
+            ))
+        return MotionSummary(out, float(timing.frame_interval_s), int(timing.n_dropped),
+                             bool(timing.timestamps_rewritten), dict(motion.counts),
+                             caught_messages)
+
+    # ------------------------------------------------------------------ pass 2
+    def reconstruct(
+        self,
+        frames: Iterable[tuple[float, np.ndarray]],
+        motion: MotionSummary,
+        *,
+        skip_pair: Callable[[int], bool] | None = None,
+    ) -> Iterator[PairResult]:
+        """Pass 2: pairs at the target baseline, matched and reprojected.
+
+        Args:
+            frames: the same clip again.
+            motion: the pass-1 result.
+            skip_pair: ``skip_pair(pair_index)`` True for pairs already written (resume);
+                they are counted but not matched.
+
+        Yields:
+            One :class:`PairResult` per emitted pair.
+        """
+        cfg = self.config
+        buffer = FrameBuffer(cfg.baseline_mm * self.px_per_mm, tolerance=cfg.baseline_tolerance)
+        if self.segmenter is not None:
+            self.segmenter.reset()
+        completed = 0
+        emitted = 0
+        for i, (_t, frame) in enumerate(frames):
+            if i >= len(motion.frames):
+                break
+            fm = motion.frames[i]
+            aligned = self.aligner.align(frame)
+            travel = fm.travel_px if i > 0 else None
+            fg = _segment(self.segmenter, aligned, i, travel, self.outside)
+            if self._row_time is not None and abs(fm.speed_px_s) > 0:
+                from motionstereo.belt.rolling_shutter import correct_rolling_shutter
+
+                aligned = correct_rolling_shutter(aligned, self._row_time, fm.speed_px_s)
+                fg = correct_rolling_shutter(fg.astype(np.uint8), self._row_time,
+                                             fm.speed_px_s,
+                                             interpolation=cv2.INTER_NEAREST).astype(bool)
+            pair = buffer.push(BufferedFrame(i, fm.t_s, aligned, fg, fm.position_px,
+                                             fm.position_sigma_px))
+            if self.progress is not None:
+                self.progress("stereo", i + 1, len(motion.frames))
+            if pair is None:
+                continue
+            completed += 1
+            if (completed - 1) % cfg.pair_stride:
+                continue
+            index = emitted
+            emitted += 1
+            if skip_pair is not None and skip_pair(index):
+                continue
+            yield self.match_pair(index, pair)
+            if cfg.max_pairs is not None and emitted >= cfg.max_pairs:
+                break
+
+    def match_pair(self, index: int, pair: StereoPair) -> PairResult:
+        """Pre-process, match and reproject one pair."""
+        cfg = self.config
+        t0 = time.perf_counter()
+        travel = pair.travel_px
+        if self._texture is None or self._texture.shape != pair.left.image.shape:
+            self._texture = belt_texture(pair.left.image.shape)
+        prepared = prepare_pair(pair.left.image, pair.right.image, pair.left.foreground,
+                                pair.right.foreground, travel, paint_belt=cfg.paint_belt,
+                                texture=self._texture)
+        baseline_mm = travel / self.px_per_mm
+        d_lo = float(height_to_disparity(cfg.min_height_mm, self.camera, baseline_mm=baseline_mm))
+        d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
+        min_d = math.floor(d_lo - prepared.shift_px) - 1
+        num_d = max(4, math.ceil(d_hi - prepared.shift_px) + 2 - min_d)
+        t1 = time.perf_counter()
+        result = self.matcher.match(prepared.left, prepared.right, min_disparity=min_d,
+                                    num_disparities=num_d)
+        t2 = time.perf_counter()
+        disparity = result.disparity_px.astype(np.float64) + prepared.shift_px
+        confidence = result.confidence.astype(np.float32).copy()
+        if cfg.paint_belt:
+            belt = prepared.painted & ~self.outside
+            disparity[belt] = travel  # the belt is exactly at the travel
+            confidence[belt] = 1.0
+        disparity[self.outside] = np.nan
+        if cfg.min_confidence > 0:
+            disparity[confidence < cfg.min_confidence] = np.nan
+        recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
+        t3 = time.perf_counter()
+        return PairResult(
+            index=index, pair=pair, baseline_mm=baseline_mm,
+            disparity_px=disparity.astype(np.float32), confidence=confidence,
+            validity=result.validity, reconstruction=recon,
+            foreground=pair.left.foreground & ~self.outside, colour_bgr=pair.left.image,
+            timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
+        )
+
+
+def config_to_dict(config: PipelineConfig) -> dict:
+    """The resolved configuration, for ``summary.json``."""
+    return asdict(config)

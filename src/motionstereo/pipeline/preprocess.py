@@ -1,0 +1,113 @@
+"""Stereo pre-processing of a motion-stereo pair.
+
+The right (earlier) frame is shifted by the integer part of the belt travel, so the belt
+lies at a residual disparity below one pixel and objects at small positive residuals: the
+matcher searches a short range. Belt pixels of both frames are painted with one shared
+pseudo-random texture, which forces zero residual disparity on the belt; the post-processor
+puts the exact (sub-pixel) travel back on belt pixels, and adds the integer shift elsewhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+
+
+@dataclass(frozen=True)
+class PreparedPair:
+    """Matcher input made from a pair.
+
+    Attributes:
+        left, right: ``(H, W[, 3])`` uint8 images for the matcher.
+        shift_px: integer shift applied to the right frame.
+        painted: ``(H, W)`` bool, True where the left image was painted (belt).
+        right_valid: ``(H, W)`` bool, False where the shifted right frame has no data.
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    shift_px: int
+    painted: np.ndarray
+    right_valid: np.ndarray
+
+
+def belt_texture(shape: tuple[int, ...], *, seed: int = 12345, feature_px: float = 1.2) -> np.ndarray:
+    """A pseudo-random, well-matchable texture (uint8) of ``shape``; the same for a seed."""
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal(shape[:2]).astype(np.float32)
+    noise = cv2.GaussianBlur(noise, (0, 0), feature_px)
+    noise = (noise - noise.mean()) / (noise.std() + 1e-9)
+    tex = np.clip(128 + 45 * noise, 0, 255).astype(np.uint8)
+    if len(shape) == 3:
+        tex = np.repeat(tex[:, :, None], shape[2], axis=2)
+    return tex
+
+
+def shift_right_image(image: np.ndarray, shift_px: int, fill: int = 0) -> np.ndarray:
+    """``out[:, u] = image[:, u - shift_px]`` (content moves to larger u); fill where empty."""
+    out = np.full_like(image, fill)
+    w = image.shape[1]
+    s = int(shift_px)
+    if s >= w or -s >= w:
+        return out
+    if s >= 0:
+        out[:, s:] = image[:, : w - s]
+    else:
+        out[:, : w + s] = image[:, -s:]
+    return out
+
+
+def prepare_pair(
+    left: np.ndarray,
+    right: np.ndarray,
+    left_foreground: np.ndarray,
+    right_foreground: np.ndarray,
+    travel_px: float,
+    *,
+    paint_belt: bool = True,
+    texture: np.ndarray | None = None,
+) -> PreparedPair:
+    """Shift the right frame by ``floor(travel_px)`` and paint the belt of both frames.
+
+    Args:
+        left, right: ``(H, W[, 3])`` uint8 aligned frames, left = the later one.
+        left_foreground, right_foreground: ``(H, W)`` bool object masks of each frame.
+        travel_px: belt travel from right to left (aligned px, > 0).
+        paint_belt: paint non-foreground pixels with the shared texture.
+        texture: the shared texture (default :func:`belt_texture` of the image's shape).
+
+    Returns:
+        The :class:`PreparedPair`.
+    """
+    if left.shape != right.shape:
+        raise InputError(f"pair images differ in shape: {left.shape} vs {right.shape}")
+    if left.dtype != np.uint8 or right.dtype != np.uint8:
+        raise InputError("pair images must be uint8")
+    for name, m in (("left_foreground", left_foreground), ("right_foreground", right_foreground)):
+        if m.shape != left.shape[:2]:
+            raise InputError(f"{name} has shape {m.shape}, expected {left.shape[:2]}")
+    if not (math.isfinite(travel_px) and travel_px > 0):
+        raise InputError(f"belt travel must be a positive number of pixels, got {travel_px}")
+    shift = math.floor(travel_px)
+    right_shifted = shift_right_image(right, shift)
+    right_fg = shift_right_image(right_foreground.astype(np.uint8), shift).astype(bool)
+    right_valid = shift_right_image(np.ones(right.shape[:2], np.uint8), shift).astype(bool)
+    painted = ~left_foreground.astype(bool)
+    if paint_belt:
+        tex = belt_texture(left.shape) if texture is None else texture
+        if tex.shape != left.shape:
+            raise InputError(f"texture has shape {tex.shape}, expected {left.shape}")
+        left = np.where(_expand(painted, left), tex, left)
+        right_belt = ~right_fg & right_valid
+        right_shifted = np.where(_expand(right_belt, right_shifted), tex, right_shifted)
+    return PreparedPair(left, right_shifted, shift, painted if paint_belt else
+                        np.zeros_like(painted), right_valid)
+
+
+def _expand(mask: np.ndarray, like: np.ndarray) -> np.ndarray:
+    return mask[:, :, None] if like.ndim == 3 else mask

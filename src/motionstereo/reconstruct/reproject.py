@@ -1,0 +1,114 @@
+"""Disparity -> depth, height above the belt and belt-frame coordinates, in millimetres.
+
+The aligned belt image is the view of a virtual pinhole camera at the real camera's centre
+whose optical axis is the belt normal and whose x axis is the travel direction; a motion-
+stereo pair of aligned frames is therefore a rectified stereo pair with baseline equal to the
+belt travel, and ``Z_v = f_v * B / d`` with ``f_v = Z_b * px_per_mm``.
+
+Frames: virtual camera (X along travel, Y = n x d, Z = n, the normal pointing to the belt);
+belt frame (x along travel, y across, z up = height, origin on the belt plane below the
+camera centre); camera frame (the real camera's OpenCV frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionstereo.errors import InputError
+
+
+@dataclass(frozen=True)
+class AlignedCamera:
+    """The virtual camera of (a crop of) the aligned belt image.
+
+    Attributes:
+        focal_px: ``f_v`` in pixels.
+        principal_point_px: ``(cx, cy)`` in the (cropped) aligned image.
+        belt_distance_mm: ``Z_b``.
+        rotation_cam_from_virtual: ``(3, 3)`` virtual camera frame -> real camera frame.
+    """
+
+    focal_px: float
+    principal_point_px: tuple[float, float]
+    belt_distance_mm: float
+    rotation_cam_from_virtual: np.ndarray
+
+    @classmethod
+    def from_geometry(cls, geometry, *, crop_to_roi: bool = True) -> AlignedCamera:  # noqa: ANN001
+        """From a :class:`~motionstereo.belt.geometry.BeltGeometry`."""
+        K = geometry.aligned_camera_matrix
+        cx, cy = float(K[0, 2]), float(K[1, 2])
+        if crop_to_roi:
+            cx -= geometry.roi[0]
+            cy -= geometry.roi[1]
+        return cls(float(geometry.focal_px), (cx, cy), float(geometry.belt_distance_mm),
+                   geometry.rotation.T.copy())
+
+    def q_matrix(self, baseline_mm: float) -> np.ndarray:
+        """OpenCV-style 4x4 ``Q``: ``[X Y Z W]^T = Q [u v d 1]^T`` in the virtual frame."""
+        cx, cy = self.principal_point_px
+        return np.array([
+            [1.0, 0.0, 0.0, -cx],
+            [0.0, 1.0, 0.0, -cy],
+            [0.0, 0.0, 0.0, self.focal_px],
+            [0.0, 0.0, 1.0 / baseline_mm, 0.0],
+        ])
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """Per-pixel 3D of one pair (left image grid), NaN where invalid.
+
+    Attributes:
+        height_mm: ``(H, W)`` float32 height above the belt.
+        depth_mm: ``(H, W)`` float32 real-camera Z.
+        xyz_belt_mm: ``(H, W, 3)`` float32 belt-frame coordinates.
+    """
+
+    height_mm: np.ndarray
+    depth_mm: np.ndarray
+    xyz_belt_mm: np.ndarray
+
+
+def reproject(
+    disparity_px: np.ndarray, camera: AlignedCamera, *, baseline_mm: float
+) -> Reconstruction:
+    """Reproject a disparity map of a motion-stereo (or rectified binocular) pair.
+
+    Args:
+        disparity_px: ``(H, W)`` float disparity (total, not residual), NaN invalid.
+        camera: the virtual camera of the left image.
+        baseline_mm: belt travel (or rig baseline) between the two frames, > 0.
+
+    Returns:
+        The :class:`Reconstruction`.
+    """
+    d = np.asarray(disparity_px, dtype=np.float64)
+    if d.ndim != 2:
+        raise InputError(f"disparity must be (H, W), got shape {d.shape}")
+    if not (np.isfinite(baseline_mm) and baseline_mm > 0):
+        raise InputError(f"baseline must be > 0 mm, got {baseline_mm}")
+    h, w = d.shape
+    Q = camera.q_matrix(baseline_mm)
+    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        W = Q[3, 2] * d
+        ok = np.isfinite(d) & (d > 0)
+        X = np.where(ok, (u + Q[0, 3]) / W, np.nan)
+        Y = np.where(ok, (v + Q[1, 3]) / W, np.nan)
+        Z = np.where(ok, Q[2, 3] / W, np.nan)
+    P_v = np.stack([X, Y, Z], axis=-1)
+    height = camera.belt_distance_mm - Z
+    xyz = np.stack([X, -Y, height], axis=-1)
+    depth = P_v @ camera.rotation_cam_from_virtual[2]
+    return Reconstruction(height.astype(np.float32), depth.astype(np.float32),
+                          xyz.astype(np.float32))
+
+
+def height_to_disparity(height_mm: float | np.ndarray, camera: AlignedCamera,
+                        *, baseline_mm: float) -> np.ndarray:
+    """Disparity at which a point ``height_mm`` above the belt appears (inverse of the above)."""
+    z = camera.belt_distance_mm - np.asarray(height_mm, dtype=np.float64)
+    return camera.focal_px * baseline_mm / z

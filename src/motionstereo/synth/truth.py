@@ -1,0 +1,136 @@
+"""Read a rendered clip's ground truth, and express it in the pipeline's terms.
+
+The exact belt geometry follows from ``truth/rig.json``: the belt plane's normal and the
+travel direction in the camera frame and the camera's height above the plane.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from motionstereo.camera.formats import load_camera
+from motionstereo.errors import InputError
+
+
+@dataclass(frozen=True)
+class ClipTruth:
+    """Ground truth of a rendered clip.
+
+    Attributes:
+        folder: the clip folder.
+        frames: ``frames.csv`` as columns (``frame``, ``t_true_s``, ``belt_mm``, ...).
+        rig: ``rig.json``.
+        objects: ``objects/objects.json``.
+    """
+
+    folder: Path
+    frames: dict[str, np.ndarray]
+    rig: dict
+    objects: dict
+
+    def height_mm(self, frame: int, view: str = "left") -> np.ndarray:
+        """True height map of a delivered frame (raw distorted image grid)."""
+        return np.load(self._truth_dir(view) / "height_mm" / f"{frame:06d}.npy")
+
+    def depth_mm(self, frame: int, view: str = "left") -> np.ndarray:
+        """True camera-frame depth of a delivered frame."""
+        return np.load(self._truth_dir(view) / "depth_mm" / f"{frame:06d}.npy")
+
+    def mask(self, frame: int, view: str = "left") -> np.ndarray:
+        """Instance mask of a delivered frame (0 belt, 1..254 objects, 255 surroundings)."""
+        path = self._truth_dir(view) / "mask" / f"{frame:06d}.png"
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise InputError("missing truth mask", path)
+        return img
+
+    def belt_mm(self, frame: int) -> float:
+        """Belt travel at the start of a frame's exposure."""
+        return float(self.frames["belt_mm"][frame])
+
+    def _truth_dir(self, view: str) -> Path:
+        return self.folder / "truth" if view == "left" else self.folder / "truth" / view
+
+
+def load_truth(folder: str | Path) -> ClipTruth:
+    """Read ``truth/`` of a clip written by :func:`~motionstereo.synth.clip.render_clip`."""
+    folder = Path(folder)
+    truth = folder / "truth"
+    for name in ("frames.csv", "rig.json", "objects/objects.json"):
+        if not (truth / name).is_file():
+            raise InputError(f"not a rendered clip: missing truth/{name}", folder)
+    with open(truth / "frames.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    frames = {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    frames["frame"] = frames["frame"].astype(int)
+    rig = json.loads((truth / "rig.json").read_text())
+    objects = json.loads((truth / "objects/objects.json").read_text())
+    return ClipTruth(folder, frames, rig, objects)
+
+
+def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: float = 15.0):  # noqa: ANN201
+    """The exact :class:`~motionstereo.belt.geometry.BeltGeometry` of a rendered clip.
+
+    The ROI is the part of the aligned image that sees the belt (inset by ``margin_mm`` from
+    the belt edges) and lies inside the raw frame.
+    """
+    from motionstereo.belt.align import FrameAligner
+    from motionstereo.belt.geometry import geometry_from_plane
+
+    folder = Path(folder)
+    tr = load_truth(folder)
+    camera = load_camera(folder / ("camera.yaml" if view == "left" else "camera_right.yaml"))
+    cam = tr.rig["cameras"][view]
+    R_cw = np.asarray(cam["R_cam_from_world"], float)
+    normal = R_cw @ np.array([0.0, 0.0, -1.0])
+    direction = R_cw @ np.array([1.0, 0.0, 0.0])
+    distance = float(cam["belt_distance_mm"])
+    geom = geometry_from_plane(camera, normal, distance, direction,
+                               camera_path=str(folder / "camera.yaml"))
+    aligner = FrameAligner(geom)
+    # aligned rows whose belt-frame y lies on the belt, columns inside the raw frame
+    half = tr.rig["belt_width_mm"] / 2 - margin_mm
+    W, H = geom.aligned_size
+    centre_y = float(np.asarray(cam["centre_world_mm"])[1])
+    v = np.arange(H, dtype=float)
+    belt_y = -geom.aligned_to_belt_mm(np.column_stack([np.zeros(H), v]))[:, 1] + centre_y
+    # belt y = -(virtual Y) + camera y (the virtual Y axis points against the belt y axis)
+    rows_on_belt = np.abs(belt_y) <= half
+    inside = aligner.valid_mask & rows_on_belt[:, None]
+    x, y, w, h = _largest_rectangle(inside)
+    return _with_roi(geom, (x, y, w, h))
+
+
+def _with_roi(geom, roi):  # noqa: ANN001, ANN202
+    from dataclasses import replace
+
+    return replace(geom, roi=tuple(int(v) for v in roi))
+
+
+def _largest_rectangle(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """Largest axis-aligned rectangle of True pixels (histogram method), ``(x, y, w, h)``."""
+    h, w = mask.shape
+    heights = np.zeros(w, int)
+    best = (0, 0, 0, 0)
+    best_area = 0
+    for r in range(h):
+        heights = np.where(mask[r], heights + 1, 0)
+        stack: list[int] = []
+        for c in range(w + 1):
+            cur = heights[c] if c < w else 0
+            while stack and heights[stack[-1]] >= cur:
+                top = stack.pop()
+                height = heights[top]
+                left = stack[-1] + 1 if stack else 0
+                area = height * (c - left)
+                if area > best_area:
+                    best_area = area
+                    best = (left, r - height + 1, c - left, height)
+            stack.append(c)
+    return best
