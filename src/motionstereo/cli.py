@@ -23,8 +23,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate-belt": ("motionstereo.belt.cli", "belt homography, scale and distance"),
     "calibrate-rig": ("motionstereo.camera.cli_rig", "binocular rig calibration"),
     "belt-motion": ("motionstereo.motion.cli", "belt travel per frame, timing recovery"),
-    "run": ("motionstereo.pipeline_cli", "motion-stereo reconstruction of a clip"),
-    "run-binocular": ("motionstereo.pipeline_cli_binocular", "binocular reconstruction"),
+    "run": ("motionstereo.pipeline.cli", "motion-stereo reconstruction of a clip"),
+    "run-binocular": ("motionstereo.pipeline.cli_binocular", "binocular reconstruction"),
     "evaluate": ("motionstereo.evaluate.cli", "score a reconstruction against ground truth"),
 }
 

@@ -36,7 +36,9 @@ class PreparedPair:
     right_valid: np.ndarray
 
 
-def belt_texture(shape: tuple[int, ...], *, seed: int = 12345, feature_px: float = 1.2) -> np.ndarray:
+def belt_texture(
+    shape: tuple[int, ...], *, seed: int = 12345, feature_px: float = 1.2
+) -> np.ndarray:
     """A pseudo-random, well-matchable texture (uint8) of ``shape``; the same for a seed."""
     rng = np.random.default_rng(seed)
     noise = rng.standard_normal(shape[:2]).astype(np.float32)

@@ -36,7 +36,7 @@ class AlignedCamera:
     rotation_cam_from_virtual: np.ndarray
 
     @classmethod
-    def from_geometry(cls, geometry, *, crop_to_roi: bool = True) -> AlignedCamera:  # noqa: ANN001
+    def from_geometry(cls, geometry, *, crop_to_roi: bool = True) -> AlignedCamera:
         """From a :class:`~motionstereo.belt.geometry.BeltGeometry`."""
         K = geometry.aligned_camera_matrix
         cx, cy = float(K[0, 2]), float(K[1, 2])

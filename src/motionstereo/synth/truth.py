@@ -74,7 +74,7 @@ def load_truth(folder: str | Path) -> ClipTruth:
     return ClipTruth(folder, frames, rig, objects)
 
 
-def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: float = 15.0):  # noqa: ANN201
+def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: float = 15.0):
     """The exact :class:`~motionstereo.belt.geometry.BeltGeometry` of a rendered clip.
 
     The ROI is the part of the aligned image that sees the belt (inset by ``margin_mm`` from
@@ -96,7 +96,7 @@ def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: flo
     aligner = FrameAligner(geom)
     # aligned rows whose belt-frame y lies on the belt, columns inside the raw frame
     half = tr.rig["belt_width_mm"] / 2 - margin_mm
-    W, H = geom.aligned_size
+    H = geom.aligned_size[1]
     centre_y = float(np.asarray(cam["centre_world_mm"])[1])
     v = np.arange(H, dtype=float)
     belt_y = -geom.aligned_to_belt_mm(np.column_stack([np.zeros(H), v]))[:, 1] + centre_y
@@ -107,7 +107,7 @@ def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: flo
     return _with_roi(geom, (x, y, w, h))
 
 
-def _with_roi(geom, roi):  # noqa: ANN001, ANN202
+def _with_roi(geom, roi):
     from dataclasses import replace
 
     return replace(geom, roi=tuple(int(v) for v in roi))

@@ -1,0 +1,284 @@
+"""Score a reconstruction (``motionstereo run`` output) against a rendered clip's truth.
+
+The published protocol and more:
+
+* per-pixel height error on objects and on the belt (median, IQR, 95th percentile of |e|, RMS,
+  coverage = fraction of truth object pixels with a height);
+* cloud-to-CAD distance: each object's points against its true mesh placed at the left
+  frame's pose, refined by ICP (the published "after registration"), distances point-to-mesh
+  (Open3D ``RaycastingScene.compute_distance``, exact); median, IQR, max after statistical
+  outlier removal;
+* object bounding box (footprint minimum-area rectangle and maximum height) vs truth;
+* precision over consecutive pairs: IQR of the z error near the optical centre, and the
+  spread of the bounding box.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+
+
+@dataclass(frozen=True)
+class ErrorStats:
+    """Robust statistics of an error sample (mm)."""
+
+    n: int
+    median: float
+    iqr: float
+    p95_abs: float
+    rms: float
+
+    @classmethod
+    def of(cls, errors: np.ndarray) -> ErrorStats:
+        e = np.asarray(errors, dtype=np.float64)
+        e = e[np.isfinite(e)]
+        if e.size == 0:
+            return cls(0, float("nan"), float("nan"), float("nan"), float("nan"))
+        q1, q3 = np.percentile(e, [25, 75])
+        return cls(int(e.size), float(np.median(e)), float(q3 - q1),
+                   float(np.percentile(np.abs(e), 95)), float(np.sqrt(np.mean(e * e))))
+
+    def to_dict(self) -> dict[str, float]:
+        return {"n": self.n, "median_mm": self.median, "iqr_mm": self.iqr,
+                "p95_abs_mm": self.p95_abs, "rms_mm": self.rms}
+
+
+def _read_pairs(out: Path) -> list[dict[str, str]]:
+    path = out / "pairs.csv"
+    if not path.is_file():
+        raise InputError("not a motionstereo run (no pairs.csv)", out)
+    summary = out / "summary.json"
+    if not summary.is_file() or not json.loads(summary.read_text()).get("complete"):
+        raise InputError("the run is incomplete (summary.json missing or not complete)", out)
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def evaluate_run(
+    out_dir: str | Path,
+    truth_dir: str | Path,
+    *,
+    cloud_pairs: int = 30,
+    centre_radius_frac: float = 0.2,
+    min_object_height_mm: float = 2.0,
+) -> dict[str, Any]:
+    """Compare a run with the truth of the clip it was made from.
+
+    Args:
+        out_dir: the run's output folder.
+        truth_dir: the rendered clip folder (with ``truth/``).
+        cloud_pairs: pairs whose clouds are registered to the CAD meshes (the most central).
+        centre_radius_frac: "near the optical centre" = within this fraction of the aligned
+            image width of the principal point.
+        min_object_height_mm: object points lower than this are left out of clouds/boxes.
+
+    Returns:
+        Nested dictionary of metrics (also written to ``OUT/evaluation.json``).
+    """
+    import open3d as o3d
+
+    from motionstereo.belt.align import FrameAligner
+    from motionstereo.belt.geometry import load_belt
+    from motionstereo.reconstruct.reproject import AlignedCamera
+    from motionstereo.synth.truth import load_truth
+
+    out = Path(out_dir)
+    pairs = _read_pairs(out)
+    truth = load_truth(truth_dir)
+    geometry = load_belt(out / "belt.yaml")
+    aligner = FrameAligner(geometry)
+    x0, y0, w, h = geometry.roi
+    cam = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
+    exposure = float(truth.rig["exposure_s"])
+    centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
+
+    def to_aligned(img: np.ndarray) -> np.ndarray:
+        a = cv2.remap(img, aligner.map_x, aligner.map_y, cv2.INTER_NEAREST,
+                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan if img.dtype.kind == "f"
+                      else 255)
+        return a[y0 : y0 + h, x0 : x0 + w]
+
+    meshes = {o["id"]: o for o in truth.objects["objects"]}
+    obj_err, belt_err, centre_err = [], [], []
+    coverage_num = coverage_den = 0
+    per_pair = []
+    vv, uu = np.mgrid[0:h, 0:w]
+    cx, cy = cam.principal_point_px
+    near_centre = np.hypot(uu - cx, vv - cy) <= centre_radius_frac * w
+    for row in pairs:
+        name = f"{int(row['pair']):06d}"
+        left = int(row["left_frame"])
+        est = np.load(out / "height_mm" / f"{name}.npy")
+        t_height = to_aligned(truth.height_mm(left))
+        t_mask = to_aligned(truth.mask(left))
+        objects = (t_mask > 0) & (t_mask < 255) & (t_height > min_object_height_mm)
+        belt = t_mask == 0
+        e = est - t_height
+        obj_err.append(e[objects])
+        belt_err.append(e[belt])
+        centre_err.append(e[objects & near_centre])
+        coverage_num += int(np.isfinite(est[objects]).sum())
+        coverage_den += int(objects.sum())
+        per_pair.append({"pair": int(row["pair"]), "left_frame": left,
+                         "object_median_mm": float(np.nanmedian(e[objects]))
+                         if objects.any() else None})
+    result: dict[str, Any] = {
+        "pairs": len(pairs),
+        "height_error_objects": ErrorStats.of(np.concatenate(obj_err)).to_dict()
+        if obj_err else None,
+        "height_error_belt": ErrorStats.of(np.concatenate(belt_err)).to_dict()
+        if belt_err else None,
+        "object_coverage": coverage_num / coverage_den if coverage_den else 0.0,
+    }
+    centre_all = np.concatenate(centre_err) if centre_err else np.array([])
+    stats = ErrorStats.of(centre_all)
+    result["precision_near_centre"] = {"z_iqr_mm": stats.iqr, "z_iqr_half_mm": stats.iqr / 2,
+                                       "n": stats.n, "pairs": len(pairs)}
+
+    # clouds against CAD: the pairs whose object is nearest the optical centre
+    cloud_rows = []
+    for row in pairs:
+        name = f"{int(row['pair']):06d}"
+        left = int(row["left_frame"])
+        t_mask = to_aligned(truth.mask(left))
+        for oid in meshes:
+            sel = t_mask == oid
+            if sel.sum() < 200:
+                continue
+            cu = float(np.mean(uu[sel]))
+            cloud_rows.append((abs(cu - cx), name, left, oid))
+    cloud_rows.sort()
+    by_object: dict[int, list[dict]] = {}
+    for _, name, left, oid in cloud_rows:
+        if len(by_object.get(oid, [])) >= cloud_pairs:
+            continue
+        meta = meshes[oid]
+        mesh_path = Path(truth_dir) / "truth" / "objects" / meta["mesh"]
+        res = _cloud_to_cad(o3d, out, name, left, meta, mesh_path, truth, exposure, centre,
+                            to_aligned, min_object_height_mm)
+        if res is not None:
+            by_object.setdefault(oid, []).append(res)
+    objects_summary = {}
+    for oid, rows in by_object.items():
+        meta = meshes[oid]
+        dims = np.array([[r["bbox_length_mm"], r["bbox_width_mm"], r["bbox_height_mm"]]
+                         for r in rows])
+        true_dims = _true_dims(meta)
+        objects_summary[str(oid)] = {
+            "kind": meta["kind"],
+            "pairs": len(rows),
+            "cloud_to_cad_median_mm": float(np.median([r["median_mm"] for r in rows])),
+            "cloud_to_cad_iqr_mm": float(np.median([r["iqr_mm"] for r in rows])),
+            "cloud_to_cad_max_mm": float(np.median([r["max_mm"] for r in rows])),
+            "bbox_mm": np.median(dims, axis=0).tolist(),
+            "bbox_truth_mm": true_dims,
+            "bbox_error_mm": (np.median(dims, axis=0) - np.asarray(true_dims)).tolist(),
+            "bbox_spread_mm": np.std(dims, axis=0).tolist(),
+            "per_pair": rows,
+        }
+    result["objects"] = objects_summary
+    result["per_pair"] = per_pair
+    (out / "evaluation.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _true_dims(meta: dict) -> list[float]:
+    lo, hi = (np.asarray(v) for v in meta["bbox_object_frame_mm"])
+    size = hi - lo
+    return [float(max(size[0], size[1])), float(min(size[0], size[1])), float(size[2])]
+
+
+def _cloud_to_cad(o3d, out: Path, name: str, left: int, meta: dict, mesh_path: Path,
+                  truth, exposure: float, centre: np.ndarray, to_aligned,
+                  min_height: float) -> dict | None:
+    from motionstereo.synth.renderer import rotation_z
+    from motionstereo.synth.scene import BeltProfile
+
+    est_h = np.load(out / "height_mm" / f"{name}.npy")
+    fg = cv2.imread(str(out / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
+    t_mask = to_aligned(truth.mask(left))
+    sel = (t_mask == meta["id"]) & (fg > 0) & np.isfinite(est_h) & (est_h > min_height)
+    if sel.sum() < 200:
+        return None
+    xyz = _pair_xyz(out, name)[sel].astype(np.float64)
+    xyz[:, 0] += centre[0]
+    xyz[:, 1] += centre[1]
+    profile = BeltProfile(truth.rig["belt_speed"])
+    t_mid = float(truth.frames["t_true_s"][left]) + exposure / 2
+    s = float(profile.travel_mm(t_mid))
+    mesh = o3d.io.read_triangle_mesh(str(mesh_path))
+    R = rotation_z(meta["yaw_deg"])
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [meta["position_mm_at_belt_0"][0] + s, meta["position_mm_at_belt_0"][1], 0.0]
+    mesh.transform(T)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
+    pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
+    target = mesh.sample_points_uniformly(number_of_points=60000)
+    reg = o3d.pipelines.registration.registration_icp(
+        pcd, target, 5.0, np.eye(4),
+        o3d.pipelines.registration.TransformationEstimationPointToPoint())
+    pcd.transform(reg.transformation)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    pts = np.asarray(pcd.points, dtype=np.float32)
+    dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy()
+    q1, q3 = np.percentile(dist, [25, 75])
+    foot = pts[:, :2].astype(np.float32)
+    (_, _), (a, b), _ = cv2.minAreaRect(foot)
+    return {"pair": int(name), "left_frame": left, "points": len(pts),
+            "median_mm": float(np.median(dist)), "iqr_mm": float(q3 - q1),
+            "max_mm": float(dist.max()),
+            "icp_translation_mm": reg.transformation[:3, 3].tolist(),
+            "bbox_length_mm": float(max(a, b)), "bbox_width_mm": float(min(a, b)),
+            "bbox_height_mm": float(pts[:, 2].max())}
+
+
+def _pair_xyz(out: Path, name: str) -> np.ndarray:
+    """Belt-frame xyz of a pair from its height map and the run's geometry."""
+    from motionstereo.belt.geometry import load_belt
+    from motionstereo.reconstruct.reproject import AlignedCamera
+
+    geometry = load_belt(out / "belt.yaml")
+    cam = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
+    height = np.load(out / "height_mm" / f"{name}.npy").astype(np.float64)
+    z = cam.belt_distance_mm - height
+    hh, ww = height.shape
+    vv, uu = np.mgrid[0:hh, 0:ww]
+    cx, cy = cam.principal_point_px
+    x = (uu - cx) * z / cam.focal_px
+    y = -(vv - cy) * z / cam.focal_px
+    return np.stack([x, y, height], axis=-1)
+
+
+def format_report(result: dict[str, Any]) -> str:
+    """A short human-readable report."""
+    lines = [f"pairs evaluated: {result['pairs']}"]
+    for key, label in (("height_error_objects", "height error on objects"),
+                       ("height_error_belt", "height error on belt")):
+        s = result.get(key)
+        if s and s["n"]:
+            lines.append(f"{label}: median {s['median_mm']:+.2f} mm, IQR {s['iqr_mm']:.2f} mm, "
+                         f"|e| p95 {s['p95_abs_mm']:.2f} mm, RMS {s['rms_mm']:.2f} mm "
+                         f"(n={s['n']})")
+    lines.append(f"object coverage: {100 * result['object_coverage']:.1f} %")
+    p = result["precision_near_centre"]
+    lines.append(f"z precision near the optical centre: IQR {p['z_iqr_mm']:.2f} mm "
+                 f"(+/-{p['z_iqr_half_mm']:.2f} mm) over {p['pairs']} pairs")
+    for oid, o in result["objects"].items():
+        b, t = o["bbox_mm"], o["bbox_truth_mm"]
+        lines.append(
+            f"object {oid} ({o['kind']}, {o['pairs']} pairs): cloud-to-CAD median "
+            f"{o['cloud_to_cad_median_mm']:.2f} mm, IQR {o['cloud_to_cad_iqr_mm']:.2f} mm, max "
+            f"{o['cloud_to_cad_max_mm']:.2f} mm; bbox {b[0]:.1f} x {b[1]:.1f} x {b[2]:.1f} mm "
+            f"(truth {t[0]:.1f} x {t[1]:.1f} x {t[2]:.1f})")
+    return "\n".join(lines)

@@ -1,0 +1,114 @@
+"""``motionstereo run [CLIP --camera camera.yaml --belt belt.yaml] --out OUT``.
+
+Without a clip, the built-in default runs: the renderer's ``lab`` clip (the published
+reference rig) is rendered into ``OUT/input`` with its exact calibration, reconstructed, and
+scored against its ground truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from motionstereo.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``run``."""
+    parser.add_argument("clip", nargs="?", help="video file or image folder (default: render "
+                        "the built-in lab clip)")
+    parser.add_argument("--camera", help="camera.yaml (OpenCV FileStorage)")
+    parser.add_argument("--belt", help="belt.yaml (from calibrate-belt)")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--preset", default="motion", help="matcher preset (default: motion)")
+    parser.add_argument("--baseline-mm", type=float, default=62.0, help="target baseline")
+    parser.add_argument("--min-height-mm", type=float, default=-15.0)
+    parser.add_argument("--max-height-mm", type=float, default=200.0)
+    parser.add_argument("--segmentation", default="threshold",
+                        choices=["threshold", "belt-model", "masks", "onnx", "none"])
+    parser.add_argument("--masks", help="folder of masks NNNNNN.png (segmentation 'masks')")
+    parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
+    parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers")
+    parser.add_argument("--line-time-s", type=float, help="rolling-shutter line time")
+    parser.add_argument("--max-pairs", type=int, help="stop after this many pairs")
+    parser.add_argument("--pair-stride", type=int, default=1, help="keep every k-th pair")
+    parser.add_argument("--no-clouds", action="store_true", help="do not write PLY clouds")
+    parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
+    parser.add_argument("--truth", type=Path, help="rendered clip folder: evaluate against it")
+    parser.add_argument("--preset-scene", default="lab", help="scene rendered when no clip is "
+                        "given (default: lab)")
+    parser.add_argument("--frames", type=int, help="frames of the rendered default clip")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the pipeline (and the evaluation when the truth is known)."""
+    from motionstereo.pipeline.monocular import PipelineConfig
+    from motionstereo.pipeline.run import load_inputs, make_segmenter_for, print_progress, run_clip
+
+    out: Path = args.out
+    truth = args.truth
+    if args.clip is None:
+        clip, geometry, truth, inputs = _default_input(out, args.preset_scene, args.frames)
+    else:
+        if not args.camera or not args.belt:
+            raise InputError("a clip needs --camera and --belt")
+        geometry = load_inputs(args.camera, args.belt)
+        clip = args.clip
+        inputs = {"clip": str(clip), "camera": str(args.camera), "belt": str(args.belt)}
+    config = PipelineConfig(
+        baseline_mm=args.baseline_mm, preset=args.preset, min_height_mm=args.min_height_mm,
+        max_height_mm=args.max_height_mm, markers=args.markers, line_time_s=args.line_time_s,
+        max_pairs=args.max_pairs, pair_stride=args.pair_stride, write_clouds=not args.no_clouds,
+    )
+    segmenter = make_segmenter_for(args.segmentation, geometry, masks_dir=args.masks,
+                                   onnx_model=args.onnx_model)
+    print(f"motionstereo run: {clip} -> {out}", file=sys.stderr)
+    summary = run_clip(clip, geometry, out, config=config, segmenter=segmenter,
+                       resume=not args.no_resume, progress=print_progress, inputs=inputs)
+    t = summary["timings_s"]
+    print(f"{summary['pairs']} pair(s) from {summary['frames']} frames "
+          f"(baseline {config.baseline_mm:g} mm, {summary['dropped_frames']} dropped frame(s)); "
+          f"motion {t['motion_per_frame'] * 1e3:.0f} ms/frame, stereo {t['pairs_per_s']:.2f} "
+          f"pairs/s -> {out}")
+    for note in summary["notes"]:
+        print(f"note: {note}")
+    for warning in summary["warnings"]:
+        print(f"warning: {warning}", file=sys.stderr)
+    if truth is not None and summary["pairs"]:
+        from motionstereo.evaluate.reconstruction import evaluate_run, format_report
+
+        result = evaluate_run(out, truth)
+        print("accuracy against the ground truth:")
+        print(format_report(result))
+    return 0
+
+
+def _default_input(out: Path, scene_name: str, frames: int | None):
+    """Render (or reuse) the default clip with its exact calibration."""
+    from motionstereo.belt.geometry import save_belt
+    from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.clip import print_progress as render_progress
+    from motionstereo.synth.truth import true_belt_geometry
+
+    clip_dir = out / "input"
+    overrides = {"frames": frames} if frames else {}
+    scene = load_scene(scene_name, overrides)
+    done = clip_dir / "DONE"
+    same = (clip_dir / "scene.yaml").exists() and done.exists() and json.dumps(
+        _read_yaml(clip_dir / "scene.yaml"), sort_keys=True) == json.dumps(scene, sort_keys=True)
+    if not same:
+        print(f"rendering the built-in '{scene_name}' clip into {clip_dir}", file=sys.stderr)
+        render_clip(scene, clip_dir, progress=render_progress)
+    geometry = true_belt_geometry(clip_dir)
+    save_belt(geometry, clip_dir / "belt.yaml")
+    inputs = {"clip": str(clip_dir / "clip.mp4"), "camera": str(clip_dir / "camera.yaml"),
+              "belt": str(clip_dir / "belt.yaml"), "note": "exact calibration of the render"}
+    return clip_dir / "clip.mp4", geometry, clip_dir, inputs
+
+
+def _read_yaml(path: Path) -> dict:
+    import yaml
+
+    return yaml.safe_load(path.read_text())

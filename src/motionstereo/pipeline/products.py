@@ -1,0 +1,198 @@
+"""Writers of the pipeline's products (the algorithms never touch files).
+
+Layout of ``OUT``::
+
+    pairs.csv                 pair, left_frame, right_frame, baseline_mm, status, ...
+    frames.csv                per frame: times, travel, drops, belt position (pass 1)
+    height_mm/<pair>.npy      float32 height above the belt (NaN invalid)
+    height_mm/<pair>.png      uint16, value = round(10 * (height_mm + 1000)), 0 = invalid
+    depth_mm/<pair>.npy       float32 real-camera Z
+    depth_mm/<pair>.png       uint16, value = round(10 * depth_mm), 0 = invalid
+    confidence/<pair>.png     uint8, 255 * confidence
+    colour/<pair>.png         the left aligned frame
+    foreground/<pair>.png     uint8 instance labels of the left frame (0 = belt)
+    clouds/<pair>.ply         binary PLY, float32 xyz mm (belt frame), colour, confidence
+    pairs/<pair>.json         per-pair record (written last: a pair without it is redone)
+    objects.csv, objects.json per-object measurements (length, width, heights, volume, ...)
+    summary.json              timings, counts, configuration; "complete": true at the end
+
+The PNGs keep 0.1 mm steps in 16 bits; the NPY files are exact.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.io.ply import write_ply
+from motionstereo.pipeline.monocular import MotionSummary, PairResult
+from motionstereo.reconstruct.measure import ObjectMeasurement
+
+HEIGHT_PNG_OFFSET_MM = 1000.0
+PNG_STEPS_PER_MM = 10.0
+PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
+                "travel_sigma_px", "valid_fraction", "objects", "match_s"]
+OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
+                  "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
+                  "centroid_y_mm", "valid_fraction"]
+
+
+def pair_name(index: int) -> str:
+    """File stem of a pair."""
+    return f"{index:06d}"
+
+
+class ProductWriter:
+    """Writes pairs as they come; resumes a run that was interrupted.
+
+    Args:
+        out_dir: output folder.
+        resume: keep pairs already complete (``pairs/<pair>.json`` present).
+    """
+
+    def __init__(self, out_dir: str | Path, *, resume: bool = True) -> None:
+        self.out = Path(out_dir)
+        self.out.mkdir(parents=True, exist_ok=True)
+        summary = self.out / "summary.json"
+        if summary.exists():
+            summary.unlink()  # an interrupted rerun must not look complete
+        for sub in ("height_mm", "depth_mm", "confidence", "colour", "foreground", "clouds",
+                    "pairs"):
+            (self.out / sub).mkdir(exist_ok=True)
+        if not resume:
+            for f in (self.out / "pairs").glob("*.json"):
+                f.unlink()
+
+    def is_done(self, index: int) -> bool:
+        """True when pair ``index`` was completely written by an earlier run."""
+        return (self.out / "pairs" / f"{pair_name(index)}.json").exists()
+
+    def write_pair(
+        self,
+        result: PairResult,
+        labels: np.ndarray,
+        objects: list[ObjectMeasurement],
+        *,
+        write_cloud: bool = True,
+    ) -> dict[str, Any]:
+        """Write every product of one pair; returns its record."""
+        name = pair_name(result.index)
+        rec = result.reconstruction
+        _save_npy(self.out / "height_mm" / f"{name}.npy", rec.height_mm)
+        _save_npy(self.out / "depth_mm" / f"{name}.npy", rec.depth_mm)
+        _write_png(self.out / "height_mm" / f"{name}.png",
+                   _png16(rec.height_mm + HEIGHT_PNG_OFFSET_MM))
+        _write_png(self.out / "depth_mm" / f"{name}.png", _png16(rec.depth_mm))
+        conf8 = np.clip(np.nan_to_num(result.confidence) * 255, 0, 255).astype(np.uint8)
+        _write_png(self.out / "confidence" / f"{name}.png", conf8)
+        _write_png(self.out / "colour" / f"{name}.png", result.colour_bgr)
+        _write_png(self.out / "foreground" / f"{name}.png",
+                   np.clip(labels, 0, 255).astype(np.uint8))
+        valid = np.isfinite(rec.height_mm)
+        if write_cloud:
+            xyz = rec.xyz_belt_mm[valid]
+            bgr = result.colour_bgr[valid] if result.colour_bgr.ndim == 3 else np.repeat(
+                result.colour_bgr[valid][:, None], 3, axis=1)
+            write_ply(self.out / "clouds" / f"{name}.ply", xyz, bgr[:, ::-1],
+                      result.confidence[valid])
+        record = {
+            "pair": result.index,
+            "left_frame": result.pair.left.index,
+            "right_frame": result.pair.right.index,
+            "baseline_mm": round(result.baseline_mm, 6),
+            "status": result.status,
+            "travel_px": round(result.pair.travel_px, 6),
+            "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
+            "valid_fraction": round(float(valid.mean()), 6),
+            "objects": [o.to_dict() for o in objects],
+            "match_s": round(result.timings_s.get("match", 0.0), 4),
+            "timings_s": result.timings_s,
+        }
+        tmp = self.out / "pairs" / f"{name}.json.part"
+        tmp.write_text(json.dumps(record))
+        tmp.replace(self.out / "pairs" / f"{name}.json")
+        return record
+
+    def write_frames(self, motion: MotionSummary, px_per_mm: float) -> None:
+        """``frames.csv``: the pass-1 motion of every frame."""
+        with open(self.out / "frames.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["frame", "t_recorded_s", "t_s", "travel_px", "travel_mm", "sigma_px",
+                        "source", "dropped", "position_mm", "speed_mm_s", "note"])
+            for f in motion.frames:
+                w.writerow([f.index, f"{f.t_recorded_s:.6f}", f"{f.t_s:.6f}",
+                            f"{f.travel_px:.5f}", f"{f.travel_px / px_per_mm:.5f}",
+                            f"{f.sigma_px:.5f}", f.source, f.dropped_before,
+                            f"{f.position_px / px_per_mm:.4f}",
+                            f"{f.speed_px_s / px_per_mm:.3f}", f.note])
+
+    def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
+        """Write ``pairs.csv``, ``objects.csv/json`` from the per-pair records, then the summary."""
+        records = [json.loads(p.read_text()) for p in sorted((self.out / "pairs").glob("*.json"))]
+        with open(self.out / "pairs.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(PAIR_COLUMNS)
+            for r in records:
+                w.writerow([r["pair"], r["left_frame"], r["right_frame"], r["baseline_mm"],
+                            r["status"], r["travel_px"], r["travel_sigma_px"],
+                            r["valid_fraction"], len(r["objects"]), r["match_s"]])
+        objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
+                   for r in records for o in r["objects"]]
+        with open(self.out / "objects.csv", "w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=OBJECT_COLUMNS)
+            w.writeheader()
+            for o in objects:
+                w.writerow({k: (round(o[k], 4) if isinstance(o[k], float) else o[k])
+                            for k in OBJECT_COLUMNS})
+        (self.out / "objects.json").write_text(json.dumps(objects, indent=1))
+        summary = {**summary, "pairs": len(records), "complete": True}
+        tmp = self.out / "summary.json.part"
+        tmp.write_text(json.dumps(summary, indent=1, default=_json_default))
+        tmp.replace(self.out / "summary.json")
+        return summary
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return str(value)
+    raise TypeError(f"cannot serialise {type(value)}")
+
+
+def _png16(values_mm: np.ndarray) -> np.ndarray:
+    v = np.asarray(values_mm, dtype=np.float64) * PNG_STEPS_PER_MM
+    ok = np.isfinite(v) & (v >= 0.5) & (v < 65535.5)
+    out = np.zeros(v.shape, np.uint16)
+    out[ok] = np.rint(v[ok]).astype(np.uint16)
+    return out
+
+
+def _save_npy(path: Path, array: np.ndarray) -> None:
+    tmp = path.with_name(path.name + ".part")
+    with open(tmp, "wb") as fh:
+        np.save(fh, np.asarray(array, np.float32))
+    tmp.replace(path)
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), image):
+        raise InputError("cannot write image", path)
+
+
+def decode_height_png(path: str | Path) -> np.ndarray:
+    """Height (mm, NaN invalid) from a ``height_mm/<pair>.png``."""
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.dtype != np.uint16:
+        raise InputError("not a 16-bit height PNG", path)
+    out = img.astype(np.float32) / PNG_STEPS_PER_MM - HEIGHT_PNG_OFFSET_MM
+    out[img == 0] = np.nan
+    return out

@@ -1,0 +1,163 @@
+"""Run the motion-stereo pipeline on a clip and write its products (the ``run`` command)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig, config_to_dict
+from motionstereo.pipeline.products import ProductWriter
+from motionstereo.reconstruct.measure import measure_objects
+
+
+def load_inputs(camera_path: str | Path, belt_path: str | Path) -> Any:
+    """Read ``camera.yaml`` and ``belt.yaml`` (the belt file's camera is overridden)."""
+    from motionstereo.belt.geometry import load_belt
+    from motionstereo.camera.formats import load_camera
+
+    camera = load_camera(camera_path)
+    geometry = load_belt(belt_path, camera=camera)
+    if tuple(geometry.camera.image_size) != tuple(camera.image_size):
+        raise InputError(f"belt geometry is for {geometry.camera.image_size}, camera is "
+                         f"{camera.image_size}", belt_path)
+    return geometry
+
+
+def make_segmenter_for(
+    name: str, geometry: Any, *, masks_dir: str | Path | None = None,
+    onnx_model: str | Path | None = None,
+) -> Any:
+    """A segmenter by name, wired to the aligned frames of ``geometry``."""
+    if name == "none":
+        return None
+    from motionstereo.segment.base import make_segmenter
+
+    if name == "masks":
+        if masks_dir is None:
+            raise InputError("segmentation 'masks' needs --masks DIR")
+        from motionstereo.belt.align import FrameAligner
+
+        aligner = FrameAligner(geometry, crop_to_roi=True, interpolation=0)  # nearest
+        return make_segmenter("masks", folder=masks_dir, to_aligned=aligner.align)
+    if name == "onnx":
+        if onnx_model is None:
+            raise InputError("segmentation 'onnx' needs --onnx-model FILE")
+        return make_segmenter("onnx", model_path=onnx_model, color_order="bgr")
+    return make_segmenter(name, color_order="bgr")
+
+
+def run_clip(
+    clip: str | Path,
+    geometry: Any,
+    out_dir: str | Path,
+    *,
+    config: PipelineConfig | None = None,
+    segmenter: Any = None,
+    resume: bool = True,
+    progress: Callable[[str, int, int | None], None] | None = None,
+    inputs: dict[str, str] | None = None,
+) -> dict[str, Any]:
+    """Reconstruct every pair of a clip into ``out_dir``.
+
+    Args:
+        clip: video file or image folder.
+        geometry: the belt geometry (with its camera).
+        out_dir: output folder (layout in :mod:`motionstereo.pipeline.products`).
+        config: pipeline configuration.
+        segmenter: foreground segmenter (None: no segmentation).
+        resume: keep pairs a previous run completed.
+        progress: ``progress(stage, done, total)`` callback.
+        inputs: paths of the inputs, recorded in the summary.
+
+    Returns:
+        The summary written to ``summary.json``.
+    """
+    from motionstereo.segment.tracking import InstanceTracker
+    from motionstereo.video.source import open_source
+
+    config = config or PipelineConfig()
+    camera = geometry.camera
+    source = open_source(clip)
+    if source.size is not None and tuple(source.size) != tuple(camera.image_size):
+        raise InputError(f"frames are {source.size[0]}x{source.size[1]} but the camera file is "
+                         f"for {camera.width}x{camera.height}", clip)
+    writer = ProductWriter(out_dir, resume=resume)
+    from motionstereo.belt.geometry import save_belt
+
+    save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
+    pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress)
+    t0 = time.perf_counter()
+    motion = pipeline.measure_motion(source)
+    t_motion = time.perf_counter() - t0
+    writer.write_frames(motion, pipeline.px_per_mm)
+    tracker = InstanceTracker()
+    matched = 0
+    statuses: dict[str, int] = {}
+    match_time = 0.0
+    last_left_position: float | None = None
+    t1 = time.perf_counter()
+    for result in pipeline.reconstruct(open_source(clip), motion, skip_pair=writer.is_done):
+        shift = (0.0 if last_left_position is None
+                 else result.pair.left.position_px - last_left_position)
+        last_left_position = result.pair.left.position_px
+        labels = tracker.update(result.foreground, travel_px=shift).labels
+        objects = measure_objects(result.reconstruction.height_mm, labels,
+                                  result.reconstruction.xyz_belt_mm,
+                                  px_per_mm=pipeline.px_per_mm)
+        writer.write_pair(result, labels, objects, write_cloud=config.write_clouds)
+        matched += 1
+        match_time += result.timings_s["match"]
+        statuses[result.status] = statuses.get(result.status, 0) + 1
+    t_stereo = time.perf_counter() - t1
+    positions = np.array([f.position_px for f in motion.frames])
+    travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
+    notes = []
+    if not writer.is_done(0):
+        if travel_total_mm < config.baseline_mm:
+            notes.append(f"no pair: the belt moved {travel_total_mm:.1f} mm in the whole clip, "
+                         f"less than the {config.baseline_mm:.1f} mm baseline (stopped belt?)")
+        else:
+            notes.append("no pair emitted")
+    stopped = int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05))
+    summary = {
+        "clip": str(clip),
+        "inputs": inputs or {},
+        "config": config_to_dict(config),
+        "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
+        "frames": len(motion.frames),
+        "pairs_matched_this_run": matched,
+        "status_counts": statuses,
+        "frame_interval_s": motion.frame_interval_s,
+        "dropped_frames": motion.n_dropped,
+        "timestamps_rewritten": motion.timestamps_rewritten,
+        "motion_sources": motion.counts,
+        "stopped_frames": stopped,
+        "belt_travel_total_mm": travel_total_mm,
+        "px_per_mm": pipeline.px_per_mm,
+        "belt_distance_mm": float(geometry.belt_distance_mm),
+        "aligned_roi": list(geometry.roi),
+        "timings_s": {
+            "motion_pass": t_motion,
+            "stereo_pass": t_stereo,
+            "matching": match_time,
+            "motion_per_frame": t_motion / max(1, len(motion.frames)),
+            "pairs_per_s": matched / t_stereo if t_stereo > 0 and matched else 0.0,
+        },
+        "warnings": motion.warnings,
+        "notes": notes,
+    }
+    return writer.finish(summary)
+
+
+def print_progress(stage: str, done: int, total: int | None) -> None:
+    """One refreshing line of progress on stderr."""
+    if done % 5 and done != total:
+        return
+    text = f"  {stage}: {done}" + (f"/{total}" if total else "") + " frames"
+    print(text, end="\r" if done != total else "\n", file=sys.stderr)
