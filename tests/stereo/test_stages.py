@@ -293,3 +293,49 @@ def test_map_stage_checks() -> None:
         gradient_subpixel(d, IMG, IMG[:, :-1])
     with pytest.raises(InputError, match="shape"):
         gradient_subpixel(d[:-1], IMG, IMG)
+
+
+def _sgm_reference(
+    C: np.ndarray, gray: np.ndarray, paths: int, P1: float, P2: float, gamma: float
+) -> np.ndarray:
+    """Plain-Python SGM (Hirschmüller's recursion path by path), for tiny volumes."""
+    H, W, D = C.shape
+    dirs = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+    if paths == 8:
+        dirs += [(1, 1), (-1, -1), (-1, 1), (1, -1)]
+    S = np.zeros((H, W, D))
+    for dx, dy in dirs:
+        L = np.zeros((H, W, D))
+        ys = range(H) if dy >= 0 else range(H - 1, -1, -1)
+        xs = list(range(W)) if dx >= 0 else list(range(W - 1, -1, -1))
+        for y in ys:
+            for x in xs:
+                yp, xp = y - dy, x - dx
+                if not (0 <= yp < H and 0 <= xp < W):
+                    L[y, x] = C[y, x]
+                    continue
+                prev = L[yp, xp]
+                p2 = P2
+                di = abs(int(gray[y, x]) - int(gray[yp, xp]))
+                if gamma > 0 and di > gamma:
+                    p2 = max(P1, P2 * gamma / di)
+                for d in range(D):
+                    best = prev[d]
+                    if d > 0:
+                        best = min(best, prev[d - 1] + P1)
+                    if d < D - 1:
+                        best = min(best, prev[d + 1] + P1)
+                    best = min(best, prev.min() + p2)
+                    L[y, x, d] = C[y, x, d] + best - prev.min()
+        S += L
+    return S
+
+
+@pytest.mark.parametrize("paths", [4, 8])
+@pytest.mark.parametrize("gamma", [0.0, 12.0])
+def test_sgm_equals_reference(paths: int, gamma: float) -> None:
+    rng = np.random.default_rng(paths + int(gamma))
+    C = rng.integers(0, 40, (7, 9, 6)).astype(np.uint8)
+    gray = rng.integers(0, 256, (7, 9)).astype(np.uint8)
+    S = sgm(C, gray, paths=paths, P1=3.0, P2=25.0, gamma=gamma)
+    np.testing.assert_allclose(S, _sgm_reference(C, gray, paths, 3.0, 25.0, gamma), rtol=1e-5)

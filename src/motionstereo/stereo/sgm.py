@@ -26,33 +26,6 @@ from motionstereo.stereo.refine import _mode_code
 _BIG = np.float32(1e30)
 
 
-@nb.njit(cache=True, fastmath=True)
-def _step(
-    c: np.ndarray, lp: np.ndarray, lc: np.ndarray, minp: np.float32, p1: np.float32, p2: np.float32
-) -> np.float32:
-    D = c.shape[0]
-    base = minp + p2
-    # two loops: the first vectorises (no reduction), the second is a vectorised min
-    for d in range(D):
-        m = min(min(lp[d + 1], min(lp[d], lp[d + 2]) + p1), base)
-        lc[d + 1] = np.float32(c[d]) + m - minp
-    newmin = _BIG
-    for d in range(D):
-        newmin = min(lc[d + 1], newmin)
-    return newmin
-
-
-@nb.njit(cache=True, fastmath=True)
-def _start(c: np.ndarray, lc: np.ndarray) -> np.float32:
-    D = c.shape[0]
-    newmin = _BIG
-    for d in range(D):
-        v = np.float32(c[d])
-        lc[d + 1] = v
-        newmin = min(v, newmin)
-    return newmin
-
-
 @nb.njit(cache=True)
 def _p2(
     gray: np.ndarray,
@@ -74,6 +47,54 @@ def _p2(
 
 
 @nb.njit(cache=True, fastmath=True)
+def _row_start(crow: np.ndarray, lc: np.ndarray, lmin: np.ndarray) -> None:
+    W, D = crow.shape
+    for x in range(W):
+        m = _BIG
+        for d in range(D):
+            v = np.float32(crow[x, d])
+            lc[x, d + 1] = v
+            m = min(m, v)
+        lmin[x] = m
+
+
+@nb.njit(cache=True, fastmath=True)
+def _row_from_prev(
+    crow: np.ndarray,
+    prev: np.ndarray,
+    prev_min: np.ndarray,
+    shift: int,
+    lc: np.ndarray,
+    lmin: np.ndarray,
+    gray: np.ndarray,
+    y: int,
+    yp: int,
+    p1: np.float32,
+    p2: np.float32,
+    gamma: np.float32,
+) -> None:
+    """One row of a path coming from the previous row; the predecessor of ``x`` is
+    ``x - shift`` there (0: vertical, +-1: diagonal); outside the image the path restarts."""
+    W, D = crow.shape
+    for x in range(W):
+        xp = x - shift
+        if xp < 0 or xp >= W:
+            for d in range(D):
+                lc[x, d + 1] = np.float32(crow[x, d])
+            continue
+        mp = prev_min[xp]
+        base = mp + _p2(gray, y, x, yp, xp, p1, p2, gamma)
+        for d in range(D):  # vectorises over d
+            m = min(min(prev[xp, d + 1], min(prev[xp, d], prev[xp, d + 2]) + p1), base)
+            lc[x, d + 1] = np.float32(crow[x, d]) + m - mp
+    for x in range(W):
+        m = _BIG
+        for d in range(D):
+            m = min(m, lc[x, d + 1])
+        lmin[x] = m
+
+
+@nb.njit(cache=True, fastmath=True)
 def _sweep(
     C: np.ndarray,
     gray: np.ndarray,
@@ -87,76 +108,66 @@ def _sweep(
     wta: bool,
     wta_args: tuple,
 ) -> None:
-    """One sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, written into S
-    (added to it when ``add``); with ``wta`` the winner of each completed pixel is taken at
-    once, while its costs are in cache (``wta_args``: see :func:`sgm_wta`)."""
+    """One sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, row by row, written
+    into S (added to it when ``add``); with ``wta`` the winners of each completed row are taken
+    at once, while its costs are in cache (``wta_args``: see :func:`sgm_wta`)."""
     H, W, D = C.shape
-    nv = 3 if diag else 1
-    prev = np.full((nv, W, D + 2), _BIG, dtype=np.float32)
-    cur = np.full((nv, W, D + 2), _BIG, dtype=np.float32)
-    prev_min = np.zeros((nv, W), dtype=np.float32)
-    cur_min = np.zeros((nv, W), dtype=np.float32)
-    ha = np.full(D + 2, _BIG, dtype=np.float32)
-    hb = np.full(D + 2, _BIG, dtype=np.float32)
+    nd = 3 if diag else 1
+    A = np.full((nd, W, D + 2), _BIG, dtype=np.float32)  # previous row, per path
+    B = np.full((nd, W, D + 2), _BIG, dtype=np.float32)  # current row
+    Am = np.zeros((nd, W), dtype=np.float32)
+    Bm = np.zeros((nd, W), dtype=np.float32)
+    Lh = np.full((W, D + 2), _BIG, dtype=np.float32)  # horizontal path of the current row
     for iy in range(H):
         y = iy if sign > 0 else H - 1 - iy
         yp = y - sign
-        hmin = np.float32(0.0)
-        if wta:
-            _right_row_reset(wta_args[9], wta_args[10])
-        for ix in range(W):
-            x = ix if sign > 0 else W - 1 - ix
-            c = C[y, x]
-            # horizontal path, from x - sign
-            if ix == 0:
-                hmin = _start(c, hb)
-            else:
-                hmin = _step(c, ha, hb, hmin, p1, _p2(gray, y, x, y, x - sign, p1, p2, gamma))
-            # vertical path, from (yp, x)
-            if iy == 0:
-                cur_min[0, x] = _start(c, cur[0, x])
-            else:
-                cur_min[0, x] = _step(
-                    c,
-                    prev[0, x],
-                    cur[0, x],
-                    prev_min[0, x],
-                    p1,
-                    _p2(gray, y, x, yp, x, p1, p2, gamma),
-                )
-            s = S[y, x]
-            v0 = cur[0, x]
+        crow = C[y]
+        srow = S[y]
+        if iy == 0:
+            for j in range(nd):
+                _row_start(crow, B[j], Bm[j])
+        else:
+            _row_from_prev(crow, A[0], Am[0], 0, B[0], Bm[0], gray, y, yp, p1, p2, gamma)
             if diag:
-                for j in range(2):
-                    xp = x - sign if j == 0 else x + sign
-                    if iy == 0 or xp < 0 or xp >= W:
-                        cur_min[1 + j, x] = _start(c, cur[1 + j, x])
-                    else:
-                        cur_min[1 + j, x] = _step(
-                            c,
-                            prev[1 + j, xp],
-                            cur[1 + j, x],
-                            prev_min[1 + j, xp],
-                            p1,
-                            _p2(gray, y, x, yp, xp, p1, p2, gamma),
-                        )
-                v1 = cur[1, x]
-                v2 = cur[2, x]
+                _row_from_prev(crow, A[1], Am[1], sign, B[1], Bm[1], gray, y, yp, p1, p2, gamma)
+                _row_from_prev(crow, A[2], Am[2], -sign, B[2], Bm[2], gray, y, yp, p1, p2, gamma)
+        # horizontal path, x in sweep order
+        x0 = 0 if sign > 0 else W - 1
+        hm = _BIG
+        for d in range(D):
+            v = np.float32(crow[x0, d])
+            Lh[x0, d + 1] = v
+            hm = min(hm, v)
+        for ix in range(1, W):
+            x = ix if sign > 0 else W - 1 - ix
+            xp = x - sign
+            base = hm + _p2(gray, y, x, y, xp, p1, p2, gamma)
+            for d in range(D):
+                m = min(min(Lh[xp, d + 1], min(Lh[xp, d], Lh[xp, d + 2]) + p1), base)
+                Lh[x, d + 1] = np.float32(crow[x, d]) + m - hm
+            nm = _BIG
+            for d in range(D):
+                nm = min(nm, Lh[x, d + 1])
+            hm = nm
+        for x in range(W):
+            s = srow[x]
+            if diag:
                 if add:
                     for d in range(D):
-                        s[d] += hb[d + 1] + v0[d + 1] + v1[d + 1] + v2[d + 1]
+                        s[d] += Lh[x, d + 1] + B[0, x, d + 1] + B[1, x, d + 1] + B[2, x, d + 1]
                 else:
                     for d in range(D):
-                        s[d] = hb[d + 1] + v0[d + 1] + v1[d + 1] + v2[d + 1]
+                        s[d] = Lh[x, d + 1] + B[0, x, d + 1] + B[1, x, d + 1] + B[2, x, d + 1]
             elif add:
                 for d in range(D):
-                    s[d] += hb[d + 1] + v0[d + 1]
+                    s[d] += Lh[x, d + 1] + B[0, x, d + 1]
             else:
                 for d in range(D):
-                    s[d] = hb[d + 1] + v0[d + 1]
-            if wta:
+                    s[d] = Lh[x, d + 1] + B[0, x, d + 1]
+        if wta:
+            for x in range(W):
                 _wta_pixel(
-                    s,
+                    srow[x],
                     y,
                     x,
                     wta_args[0],
@@ -167,12 +178,12 @@ def _sweep(
                     wta_args[6],
                     wta_args[7],
                 )
-            ha, hb = hb, ha
-        if wta and wta_args[3]:
-            _right_row(S[y], wta_args[0], wta_args[9], wta_args[10])
-            _right_row_flush(y, wta_args[0], D, wta_args[10], wta_args[8])
-        prev, cur = cur, prev
-        prev_min, cur_min = cur_min, prev_min
+            if wta_args[3]:
+                _right_row_reset(wta_args[9], wta_args[10])
+                _right_row(srow, wta_args[0], wta_args[9], wta_args[10])
+                _right_row_flush(y, wta_args[0], D, wta_args[10], wta_args[8])
+        A, B = B, A
+        Am, Bm = Bm, Am
 
 
 @nb.njit(cache=True, parallel=True)
