@@ -51,41 +51,40 @@ def sgbm(left: np.ndarray, right: np.ndarray, min_d: int, num_d: int, mode: int)
 
 
 def timed(fn, repeat: int):
-    best, out = math.inf, None
+    """``(result, best wall seconds, best process CPU seconds)`` over ``repeat`` runs."""
+    best, best_cpu, out = math.inf, math.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = fn()
         best = min(best, time.perf_counter() - t0)
-    return out, best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return out, best, best_cpu
 
 
-def motion_throughput(preset: str = "motion", n_pairs: int = 40) -> tuple[float, float]:
+def motion_throughput(preset: str = "motion", n_pairs: int = 40) -> dict[str, float]:
     """Pairs/s of a preset on a 640x360 video-like sequence, 32 disparities.
 
-    Returns ``(pairs_per_s_video, pairs_per_s_independent)``: with frame keys (each frame's
-    features computed once) and without.
+    Returns pairs per wall-clock second and per CPU second of this process, with frame keys
+    (each frame's features computed once: ``video``) and without (``independent``).
     """
     rng = np.random.default_rng(0)
     base = cv2.GaussianBlur(rng.integers(0, 256, (360, 640 + 4 * n_pairs), np.uint8), (0, 0), 1.0)
-    frames = [np.ascontiguousarray(base[:, 4 * i : 4 * i + 640]) for i in range(n_pairs + 1)]
+    # the belt moves the content by +4 px per frame: the later frame is the left image, d = 4
+    frames = [
+        np.ascontiguousarray(base[:, 4 * (n_pairs - i) : 4 * (n_pairs - i) + 640])
+        for i in range(n_pairs + 1)
+    ]
     m = DenseMatcher(preset)
     m.match(frames[1], frames[0], min_disparity=0, num_disparities=32)  # warm-up
-    t0 = time.perf_counter()
-    for i in range(n_pairs):
-        m.match(
-            frames[i + 1],
-            frames[i],
-            min_disparity=0,
-            num_disparities=32,
-            left_key=i + 1,
-            right_key=i,
-        )
-    video = n_pairs / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    for i in range(n_pairs):
-        m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32)
-    indep = n_pairs / (time.perf_counter() - t0)
-    return video, indep
+    out = {}
+    for mode in ("video", "independent"):
+        c0, t0 = time.process_time(), time.perf_counter()
+        for i in range(n_pairs):
+            keys = {"left_key": i + 1, "right_key": i} if mode == "video" else {}
+            m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32, **keys)
+        out[f"{mode}_wall"] = n_pairs / (time.perf_counter() - t0)
+        out[f"{mode}_cpu"] = n_pairs / max(time.process_time() - c0, 1e-9)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,21 +136,23 @@ def main(argv: list[str] | None = None) -> int:
         for fn in methods.values():
             fn(s0.left[:64, :160], s0.right[:64, :160], 0, 32)
 
-    rows: dict[str, list[tuple[float, float, float, float, float]]] = {m: [] for m in methods}
+    rows: dict[str, list[tuple[float, ...]]] = {m: [] for m in methods}
     print(
         f"{'scene':24s} {'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} "
-        f"{'time_s':>7s} {'Mpx*D':>7s}"
+        f"{'time_s':>7s} {'cpu_s':>7s} {'Mpx*D':>7s}"
     )
     for path in paths:
         sc = load_scene(path)
         num_d = int(math.ceil(sc.ndisp / 16.0) * 16)
         for mname, fn in methods.items():
-            disp, t = timed(lambda: fn(sc.left, sc.right, 0, num_d), args.repeat)  # noqa: B023
+            disp, t, tc = timed(lambda: fn(sc.left, sc.right, 0, num_d), args.repeat)  # noqa: B023
             met = evaluate_disparity(disp, sc.gt_disparity, max_disparity=float(sc.ndisp))
-            rows[mname].append((met.bad_dense[2.0], met.bad_dense[1.0], met.avgerr, t, sc.weight))
+            rows[mname].append(
+                (met.bad_dense[2.0], met.bad_dense[1.0], met.avgerr, t, tc, sc.weight)
+            )
             print(
                 f"{sc.name:24s} {mname:16s} {met.bad_dense[2.0]:7.4f} "
-                f"{met.bad_dense[1.0]:7.4f} {met.avgerr:7.3f} {t:7.3f} "
+                f"{met.bad_dense[1.0]:7.4f} {met.avgerr:7.3f} {t:7.3f} {tc:7.3f} "
                 f"{sc.left.shape[0] * sc.left.shape[1] * num_d / 1e6:7.1f}",
                 flush=True,
             )
@@ -161,24 +162,28 @@ def main(argv: list[str] | None = None) -> int:
     print("\naverage over", len(paths), "scenes (MiddEval3 training weights; others 1.0)")
     print(
         f"{'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} {'time_s':>7s} "
-        f"{'bad2/HH':>8s} {'time/HH':>8s}"
+        f"{'cpu_s':>7s} {'bad2/HH':>8s} {'time/HH':>8s} {'cpu/HH':>8s}"
     )
     avg = {}
     for mname, r in rows.items():
         a = np.array(r)
-        w = a[:, 4] / a[:, 4].sum()
-        avg[mname] = (a[:, :4] * w[:, None]).sum(0)
+        w = a[:, 5] / a[:, 5].sum()
+        avg[mname] = (a[:, :5] * w[:, None]).sum(0)
     hh = avg["sgbm-hh"]
-    for mname, (b2, b1, ae, t) in avg.items():
+    for mname, (b2, b1, ae, t, tc) in avg.items():
         print(
-            f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {b2 / hh[0]:8.3f} {t / hh[3]:8.3f}"
+            f"{mname:16s} {b2:7.4f} {b1:7.4f} {ae:7.3f} {t:7.3f} {tc:7.3f} {b2 / hh[0]:8.3f} "
+            f"{t / hh[3]:8.3f} {tc / hh[4]:8.3f}"
         )
+    print("(time = wall clock, cpu = CPU seconds of this process; SGBM may use 2 threads)")
     for name in ("motion", "motion-precise"):
         if not args.no_throughput and name in presets:
-            video, indep = motion_throughput(name)
+            r = motion_throughput(name)
             print(
-                f"\n{name} preset, 640x360, 32 disparities: {video:.1f} pairs/s with per-frame "
-                f"feature cache (video), {indep:.1f} pairs/s independent pairs"
+                f"\n{name} preset, 640x360, 32 disparities, pairs/s: video (per-frame feature "
+                f"cache) {r['video_wall']:.1f} wall, {r['video_cpu']:.1f} per CPU-s; "
+                f"independent pairs {r['independent_wall']:.1f} wall, "
+                f"{r['independent_cpu']:.1f} per CPU-s"
             )
     return 0
 
