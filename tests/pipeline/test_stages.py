@@ -1,0 +1,123 @@
+"""Pipeline stages on arrays: buffer, pre-processor, reprojection, measurements, PLY."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.io.ply import read_ply, write_ply
+from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer
+from motionstereo.pipeline.preprocess import belt_texture, prepare_pair, shift_right_image
+from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.reconstruct.reproject import AlignedCamera, height_to_disparity, reproject
+
+
+def _frame(i: int, pos: float) -> BufferedFrame:
+    img = np.zeros((4, 4), np.uint8)
+    return BufferedFrame(i, i / 30, img, np.zeros((4, 4), bool), pos, 0.01)
+
+
+def test_buffer_emits_the_pair_closest_to_the_target() -> None:
+    buf = FrameBuffer(60.0, tolerance=0.05)
+    pairs = [buf.push(_frame(i, 20.0 * i)) for i in range(8)]
+    assert pairs[:3] == [None, None, None]
+    first = pairs[3]
+    assert (first.left.index, first.right.index) == (3, 0)
+    assert first.travel_px == pytest.approx(60.0)
+    assert all(p.travel_px == pytest.approx(60.0) for p in pairs[3:])
+
+
+def test_buffer_with_a_stopped_belt_emits_nothing() -> None:
+    buf = FrameBuffer(60.0)
+    assert all(buf.push(_frame(i, 5.0)) is None for i in range(100))
+    assert buf.pending_travel_px == 0.0
+    with pytest.raises(InputError):
+        FrameBuffer(0.0)
+
+
+def test_buffer_uses_the_measured_travel_across_a_drop() -> None:
+    """A dropped frame doubles one step; the pair's travel is the real position difference."""
+    buf = FrameBuffer(60.0, tolerance=0.05)
+    positions = [0.0, 20.0, 60.0, 80.0, 100.0]  # a frame was dropped between 1 and 2
+    pairs = [buf.push(_frame(i, p)) for i, p in enumerate(positions)]
+    assert pairs[2] is not None and (pairs[2].left.index, pairs[2].right.index) == (2, 0)
+    assert pairs[2].travel_px == pytest.approx(60.0)
+    assert pairs[3].travel_px == pytest.approx(60.0) and pairs[3].right.index == 1
+
+
+def test_prepare_pair_shifts_and_paints_consistently() -> None:
+    rng = np.random.default_rng(0)
+    right = rng.integers(0, 255, (40, 120, 3), dtype=np.uint8)
+    left = shift_right_image(right, 17)  # the belt moved 17 px
+    fg_r = np.zeros((40, 120), bool)
+    fg_r[10:20, 30:50] = True
+    fg_l = shift_right_image(fg_r.astype(np.uint8), 17).astype(bool)
+    p = prepare_pair(left, right, fg_l, fg_r, 17.4)
+    assert p.shift_px == 17
+    valid = p.right_valid
+    # belt pixels identical in both images (zero residual disparity), objects untouched
+    np.testing.assert_array_equal(p.left[valid], p.right[valid])
+    tex = belt_texture(left.shape)
+    np.testing.assert_array_equal(p.left[~fg_l], tex[~fg_l])
+    np.testing.assert_array_equal(p.left[fg_l], left[fg_l])
+    with pytest.raises(InputError, match="positive"):
+        prepare_pair(left, right, fg_l, fg_r, 0.0)
+    with pytest.raises(InputError, match="shape"):
+        prepare_pair(left, right[:, :-1], fg_l, fg_r, 3.0)
+
+
+def test_reprojection_inverts_height_to_disparity() -> None:
+    cam = AlignedCamera(1000.0, (320.0, 180.0), 750.0, np.eye(3))
+    heights = np.array([[0.0, 10.0, 140.0], [55.5, 1.0, 200.0]])
+    d = height_to_disparity(heights, cam, baseline_mm=62.0)
+    np.testing.assert_allclose(d[0, 0], 1000.0 * 62.0 / 750.0)
+    rec = reproject(d, cam, baseline_mm=62.0)
+    np.testing.assert_allclose(rec.height_mm, heights, atol=1e-4)
+    np.testing.assert_allclose(rec.depth_mm, 750.0 - heights, atol=1e-3)
+    # x grows with u, belt y against v
+    assert rec.xyz_belt_mm[0, 2, 0] > rec.xyz_belt_mm[0, 0, 0]
+    nan = reproject(np.array([[np.nan, -1.0]]), cam, baseline_mm=62.0)
+    assert np.all(np.isnan(nan.height_mm))
+    with pytest.raises(InputError):
+        reproject(d, cam, baseline_mm=0.0)
+    q = cam.q_matrix(62.0)
+    X = q @ np.array([400.0, 100.0, 82.0, 1.0])
+    assert X[2] / X[3] == pytest.approx(1000.0 * 62.0 / 82.0)
+
+
+def test_measure_objects_of_a_known_box() -> None:
+    px_per_mm = 2.0
+    h = np.zeros((200, 300), np.float32)
+    labels = np.zeros((200, 300), np.int32)
+    h[50:110, 40:240] = 25.0  # 100 mm x 30 mm x 25 mm
+    labels[45:115, 35:245] = 7
+    vv, uu = np.mgrid[0:200, 0:300]
+    xyz = np.stack([uu / px_per_mm, -vv / px_per_mm, h], axis=-1)
+    (m,) = measure_objects(h, labels, xyz, px_per_mm=px_per_mm)
+    assert m.track_id == 7
+    assert m.length_mm == pytest.approx(100.0, abs=1.0)
+    assert m.width_mm == pytest.approx(30.0, abs=1.0)
+    assert m.max_height_mm == pytest.approx(25.0)
+    assert m.volume_mm3 == pytest.approx(100 * 30 * 25, rel=1e-6)
+    assert m.footprint_area_mm2 == pytest.approx(3000.0)
+    assert m.centroid_x_mm == pytest.approx(69.75, abs=0.3)
+
+
+def test_ply_round_trip(tmp_path) -> None:
+    rng = np.random.default_rng(1)
+    xyz = rng.normal(size=(100, 3)).astype(np.float32) * 100
+    rgb = rng.integers(0, 255, (100, 3), dtype=np.uint8)
+    conf = rng.random(100).astype(np.float32)
+    path = write_ply(tmp_path / "c.ply", xyz, rgb, conf)
+    back = read_ply(path)
+    np.testing.assert_array_equal(back["xyz_mm"], xyz)
+    np.testing.assert_array_equal(back["colour_rgb"], rgb)
+    np.testing.assert_array_equal(back["confidence"], conf)
+    import open3d as o3d
+
+    pcd = o3d.io.read_point_cloud(str(path))
+    np.testing.assert_allclose(np.asarray(pcd.points), xyz, rtol=1e-6)
+    (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
+    with pytest.raises(InputError, match="bad.ply"):
+        read_ply(tmp_path / "bad.ply")
