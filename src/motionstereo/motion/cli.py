@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output CSV (motion.csv)")
     parser.add_argument("--plot", help="output PNG (default: the CSV's name with .png)")
     parser.add_argument("--masks", help="folder of foreground masks NNNNNN.png in raw image "
-                        "coordinates (non-zero = not belt), e.g. a renderer's truth/mask")
+                        "coordinates (0 belt, 1..254 objects, 255 static surroundings), e.g. "
+                        "a renderer's truth/mask")
     parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers, "
                         "e.g. DICT_4X4_100")
     parser.add_argument("--no-cross-check", action="store_true",
@@ -74,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("mask folder not found", masks_dir)
     motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
 
+    usable = _roi_crop(aligner.valid_mask, geometry.roi, aligner) & _round_trip_ok(
+        aligner, geometry.roi)
     times: list[float] = []
     estimates: list = []
     with warnings.catch_warnings(record=True) as caught:
@@ -83,9 +86,12 @@ def run(args: argparse.Namespace) -> int:
                 break
             gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
             aligned = aligner.align(gray)
-            fg = ~_roi_crop(aligner.valid_mask, geometry.roi, aligner)
+            # label map: 0 belt, 1..254 objects, 255 static (outside the camera's view)
+            fg = np.where(usable, 0, 255)
+            fg = fg.astype(np.uint8)
             if masks_dir is not None:
-                fg |= _aligned_mask(masks_dir, i, aligner, geometry.roi)
+                labels = _aligned_mask(masks_dir, i, aligner, geometry.roi)
+                fg = np.where(fg == 0, labels, fg)
             estimates.append(motion.measure(aligned, foreground=fg))
             times.append(float(t_s))
             if not args.quiet and (i + 1) % 10 == 0:
@@ -166,6 +172,26 @@ def _roi_crop(full: np.ndarray, roi: tuple[int, int, int, int], aligner) -> np.n
     return full[y : y + h, x : x + w]
 
 
+def _round_trip_ok(aligner, roi, *, step: int = 4, tol_px: float = 0.5) -> np.ndarray:
+    """Aligned pixels whose raw source maps back onto them (within ``tol_px``).
+
+    A strong barrel model folds back beyond its valid radius: the aligner then samples raw
+    pixels that belong elsewhere, static garbage that must not vote for the belt travel.
+    Evaluated every ``step`` pixels and expanded.
+    """
+    x, y, w, h = roi if getattr(aligner, "crop_to_roi", False) else (0, 0, *aligner.output_size)
+    vv, uu = np.mgrid[0:h:step, 0:w:step]
+    q = np.stack([uu.ravel() + x, vv.ravel() + y], axis=1).astype(np.float64)
+    raw = aligner.aligned_to_raw(q)
+    back = aligner.raw_to_aligned(raw)
+    err = np.linalg.norm(back - q, axis=1)
+    ok = (np.isfinite(err) & (err <= tol_px)).reshape(vv.shape).astype(np.uint8)
+    ok = cv2.erode(ok, np.ones((3, 3), np.uint8))  # a margin of one grid step
+    big = cv2.resize(ok, (ok.shape[1] * step, ok.shape[0] * step),
+                     interpolation=cv2.INTER_NEAREST)
+    return big[:h, :w] != 0
+
+
 def _aligned_mask(folder: Path, index: int, aligner, roi) -> np.ndarray:
     path = folder / f"{index:06d}.png"
     m = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
@@ -173,14 +199,14 @@ def _aligned_mask(folder: Path, index: int, aligner, roi) -> np.ndarray:
         raise InputError("mask missing or unreadable", path)
     if m.ndim == 3:
         m = m[..., 0]
-    binary = (m != 0).astype(np.uint8)
+    if m.dtype != np.uint8:  # a bool / 16-bit mask: any non-zero is an object
+        m = np.where(m != 0, 1, 0).astype(np.uint8)
     mx, my = aligner.map_x, aligner.map_y
     if getattr(aligner, "crop_to_roi", False):
         x, y, w, h = roi
         mx, my = mx[y : y + h, x : x + w], my[y : y + h, x : x + w]
-    out = cv2.remap(binary, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                    borderValue=1)
-    return out != 0
+    return cv2.remap(m, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                     borderValue=255)
 
 
 def plot_motion(

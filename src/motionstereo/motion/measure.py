@@ -10,7 +10,10 @@ returns the travel since the previous frame as a :class:`TravelEstimate`:
    noted in ``reason`` and the estimate with the smaller uncertainty is kept;
 3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
    warning (faint or white belt);
-4. otherwise a failed estimate (``ok=False``) so the tracker predicts and the output says so.
+4. the objects riding on the belt (foreground labels other than the static ``255``), with a
+   warning and an uncertainty that covers their height bias (``source="objects"``; good for
+   timing recovery, a few percent off as a baseline);
+5. otherwise a failed estimate (``ok=False``) so the tracker predicts and the output says so.
 
 Every fallback is logged through :mod:`warnings` once per kind and counted in
 :attr:`BeltMotion.counts`.
@@ -33,6 +36,10 @@ from motionstereo.motion.markers import (
 )
 from motionstereo.motion.phase import PhaseTravelEstimator
 
+#: label of static surroundings in foreground label maps (the renderer's convention); a
+#: boolean foreground map has no such label, so the object fallback sees only the ROI
+STATIC_LABEL = 255
+
 
 class BeltMotion:
     """Frame-to-frame belt travel of a stream of aligned frames.
@@ -47,6 +54,9 @@ class BeltMotion:
         travel_range_px: ``(min, max)`` plausible travel per frame, px.
         keypoints: a configured :class:`KeypointTravelEstimator` (default settings if None).
         phase: a configured :class:`PhaseTravelEstimator` (default settings if None).
+        object_fallback: when the belt cannot be measured, measure the objects on it (label
+            maps: every non-zero label except ``STATIC_LABEL`` counts as an object).
+        object_bias: relative uncertainty given to object-based travel (height bias).
     """
 
     def __init__(
@@ -60,7 +70,11 @@ class BeltMotion:
         travel_range_px: tuple[float, float] = (-1e9, 1e9),
         keypoints: KeypointTravelEstimator | None = None,
         phase: PhaseTravelEstimator | None = None,
+        object_fallback: bool = True,
+        object_bias: float = 0.05,
     ) -> None:
+        self.object_fallback = bool(object_fallback)
+        self.object_bias = float(object_bias)
         self.roi = roi
         self.markers = MarkerDetector(marker_dictionary) if marker_dictionary else None
         self.use_keypoints = bool(use_keypoints)
@@ -148,6 +162,37 @@ class BeltMotion:
                                       "fallback; " + "; ".join(notes))
             return dense
         notes.append(f"phase: {dense.reason}")
+        if self.object_fallback and (p_fg is not None or fg is not None):
+            obj = self._objects_travel(p_frame, frame, p_fg, fg)
+            if obj.ok:
+                self._warn("objects", "the belt itself shows no usable texture in some "
+                           "frames; their travel is measured on the objects riding on it "
+                           "(biased by the objects' height, source 'objects')")
+                return TravelEstimate(obj.travel_px, obj.dv_px, obj.sigma_px, obj.n_inliers,
+                                      "objects", True, "fallback; " + "; ".join(notes))
+            notes.append(f"objects: {obj.reason}")
         self._warn("failed", "belt travel could not be measured in some frames "
                    f"({'; '.join(notes)}); the tracker predicts through them")
         return TravelEstimate.failed("none", "; ".join(notes))
+
+    def _objects_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+        """Travel of the objects (foreground) when the belt has no texture.
+
+        Only label value ``STATIC_LABEL`` (static surroundings) stays excluded; the result is
+        inflated by ``object_bias`` of the travel (objects stand above the belt and move
+        faster in the image).
+        """
+        def static(m):
+            return None if m is None else (np.asarray(m) == STATIC_LABEL)
+
+        s0, s1 = static(p_fg), static(fg)
+        f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
+        f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
+        est = self.keypoints.estimate(f0, f1)
+        if not est.ok:
+            est = self.phase.estimate_frames(p_frame, frame, foreground_prev=s0,
+                                             foreground_curr=s1, roi=self.roi)
+        if not est.ok:
+            return est
+        sigma = max(est.sigma_px, self.object_bias * abs(est.travel_px))
+        return TravelEstimate(est.travel_px, est.dv_px, sigma, est.n_inliers, "objects", True)
