@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import cv2
 import pytest
 
 from motionstereo.camera.formats import load_camera
@@ -29,6 +30,8 @@ def test_cli_fisheye(tmp_path: Path, capsys) -> None:
             str(out),
             "--report",
             str(report),
+            "--coverage-png",
+            str(tmp_path / "coverage.png"),
         ]
     )
     assert rc == 0
@@ -38,6 +41,8 @@ def test_cli_fisheye(tmp_path: Path, capsys) -> None:
     assert cam.model == "fisheye"
     doc = json.loads(report.read_text())
     assert len(doc["per_view_rms_px"]) >= 20 and "corners_reached" in doc
+    fig = cv2.imread(str(tmp_path / "coverage.png"))
+    assert fig is not None and fig.shape[1] == 800 and fig[..., 1].max() > 150
 
 
 def test_cli_errors(tmp_path: Path, capsys) -> None:

@@ -424,6 +424,47 @@ def coverage(
     return float(np.mean(counts > 0)), counts
 
 
+def coverage_image(
+    views: Sequence[BoardView],
+    image_size: tuple[int, int],
+    *,
+    rejected: Sequence[BoardView] = (),
+    max_width: int = 960,
+) -> np.ndarray:
+    """A picture of the coverage: every view's board outline and corners on the image frame.
+
+    Args:
+        views: used views (outlines green, corners shaded by how many views cover a cell).
+        image_size: ``(width, height)``.
+        rejected: views drawn in red.
+        max_width: the picture is scaled down to at most this width.
+
+    Returns:
+        ``(h, w, 3)`` uint8 BGR image.
+    """
+    w, h = image_size
+    s = min(1.0, max_width / w)
+    out_w, out_h = max(1, round(w * s)), max(1, round(h * s))
+    heat = np.zeros((out_h, out_w), np.float32)
+    for v in views:
+        mask = np.zeros_like(heat, dtype=np.uint8)
+        hull = cv2.convexHull((v.image_points * s).astype(np.float32)).astype(np.int32)
+        cv2.fillConvexPoly(mask, hull, 1)
+        heat += mask
+    peak = max(float(heat.max()), 1.0)
+    img = np.full((out_h, out_w, 3), 40, np.uint8)
+    img[..., 1] = np.clip(40 + 180 * heat / peak, 0, 255).astype(np.uint8)
+    for v in views:
+        hull = cv2.convexHull((v.image_points * s).astype(np.float32)).astype(np.int32)
+        cv2.polylines(img, [hull], True, (200, 255, 200), 1, cv2.LINE_AA)
+        for x, y in v.image_points * s:
+            cv2.circle(img, (round(x), round(y)), 1, (255, 255, 255), -1)
+    for v in rejected:
+        hull = cv2.convexHull((v.image_points * s).astype(np.float32)).astype(np.int32)
+        cv2.polylines(img, [hull], True, (0, 0, 255), 2, cv2.LINE_AA)
+    return img
+
+
 def corners_reached(
     views: Sequence[BoardView], image_size: tuple[int, int], *, corner_fraction: float = 0.15
 ) -> dict[str, bool]:
@@ -467,6 +508,7 @@ class CalibrationResult:
         corners_reached: per image corner, whether the board got there.
         warnings: human-readable warnings.
         frames_searched: frames read from the input (0 when views were passed directly).
+        rejected_views: the rejected views themselves.
     """
 
     camera: CameraModel
@@ -480,6 +522,13 @@ class CalibrationResult:
     corners_reached: dict[str, bool] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     frames_searched: int = 0
+    rejected_views: list[BoardView] = field(default_factory=list)
+
+    def coverage_image(self, *, max_width: int = 960) -> np.ndarray:
+        """The coverage figure (see :func:`coverage_image`), BGR uint8."""
+        return coverage_image(
+            self.views, self.camera.image_size, rejected=self.rejected_views, max_width=max_width
+        )
 
     @property
     def rms_px(self) -> float:
@@ -563,6 +612,7 @@ def calibrate_views(
     if max_rejections is None:
         max_rejections = len(views) // 3
     rejected: list[tuple[str, float]] = []
+    rejected_views: list[BoardView] = []
     while True:
         cam, rvecs, tvecs, errs = _calibrate_once(
             views,
@@ -580,7 +630,7 @@ def calibrate_views(
         if errs[worst] <= limit or len(rejected) >= max_rejections or len(views) <= min_views:
             break
         rejected.append((views[worst].name, float(errs[worst])))
-        del views[worst]
+        rejected_views.append(views.pop(worst))
     cov, counts = coverage(views, image_size)
     reached = corners_reached(views, image_size, corner_fraction=corner_fraction)
     warnings: list[str] = []
@@ -610,6 +660,7 @@ def calibrate_views(
         coverage_counts=counts,
         corners_reached=reached,
         warnings=warnings,
+        rejected_views=rejected_views,
     )
 
 

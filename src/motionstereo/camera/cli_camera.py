@@ -14,6 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
+import cv2
+
 from motionstereo.camera.calibrate import BoardSpec, calibrate_camera, parse_board_size
 from motionstereo.camera.formats import camera_to_dict, save_camera
 
@@ -69,6 +71,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, help="camera file (.yaml/.xml/.json)")
     parser.add_argument("--report", help="also write the report as JSON here")
+    parser.add_argument("--coverage-png", help="write the coverage figure (PNG) here")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -94,6 +97,10 @@ def run(args: argparse.Namespace) -> int:
     print(result.report())
     out = save_camera(result.camera, args.out)
     print(f"wrote {out}")
+    if args.coverage_png:
+        Path(args.coverage_png).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(args.coverage_png, result.coverage_image())
+        print(f"wrote {args.coverage_png}")
     if args.report:
         doc = {
             "camera": camera_to_dict(result.camera),
