@@ -230,3 +230,46 @@ def test_largest_rectangle() -> None:
     m[2:38, 20:25] = True
     assert largest_rectangle(m) == (3, 5, 42, 15)
     assert largest_rectangle(np.zeros((4, 4), bool))[2] == 0
+
+
+def test_cli_corners_mode(tmp_path: Path, capsys) -> None:
+    from motionstereo.cli import main
+
+    cam = make_camera("pinhole", (960, 600))
+    cam_path = save_camera(cam, tmp_path / "camera.yaml")
+    R, t, D = belt_scene(tilt_deg=6.0, yaw_deg=-12.0, distance_mm=750.0)
+    rect = np.array([[-250, -220, 0], [250, -220, 0], [250, 220, 0], [-250, 220, 0]], float)
+    c = cam.project(rect @ R.T + t)
+    out = tmp_path / "belt.yaml"
+    rc = main(
+        [
+            "calibrate-belt",
+            "--camera",
+            str(cam_path),
+            "--corners",
+            ",".join(f"{v:.6f}" for v in c.ravel()),
+            "--belt-width-mm",
+            "440",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 0
+    assert "rectangle 500.0 x 440.0 mm" in capsys.readouterr().out
+    geo = load_belt(out)
+    assert geo.belt_distance_mm == pytest.approx(D, abs=0.01)
+    assert geo.camera_path is not None and Path(geo.camera_path).name == "camera.yaml"
+    rc = main(
+        [
+            "calibrate-belt",
+            "--camera",
+            str(cam_path),
+            "--corners",
+            "1,2,3",
+            "--belt-width-mm",
+            "440",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 1 and "--corners" in capsys.readouterr().err
