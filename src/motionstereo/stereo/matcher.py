@@ -63,7 +63,8 @@ class MatcherConfig:
         feature_cache: how many images' features the matcher keeps (LRU, keyed matches only).
         border_cost: cost written where the right pixel is outside the image, as a fraction of
             the cost's ``invalid_cost`` (None = keep it); a neutral value lets SGM carry the
-            disparity of the image interior into the left border band.
+            disparity of the image interior into the left border band (0.3 lowers dense
+            bad-2.0 on the shared Middlebury scenes by about a fifth for census and MC-CNN).
     """
 
     cost: str = "census"
@@ -92,7 +93,7 @@ class MatcherConfig:
     bilateral_sigma_colour: float = 10.0
     bilateral_sigma_disparity: float = 1.0
     feature_cache: int = 4
-    border_cost: float | None = None
+    border_cost: float | None = 0.3
 
     def __post_init__(self) -> None:
         if self.sgm_paths not in (0, 4, 8):
