@@ -359,6 +359,8 @@ class DenseMatcher:
 def _set_border_cost(vol: np.ndarray, min_d: int, value: float) -> np.ndarray:
     """Write ``value`` where the right pixel ``x - (min_d + k)`` is outside the image."""
     W, D = vol.shape[1], vol.shape[2]
+    if not vol.flags.writeable:
+        vol = vol.copy()
     if np.issubdtype(vol.dtype, np.integer):
         value = float(np.clip(round(value), np.iinfo(vol.dtype).min, np.iinfo(vol.dtype).max))
     for k in range(D):  # one slice per disparity, not per pixel
