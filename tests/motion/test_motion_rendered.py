@@ -83,7 +83,8 @@ def test_textured_belt_with_objects(loaded_clip: Path) -> None:
     pos_err = np.array([s.position_px for s in states[1:]]) - np.cumsum(true_px)
     assert np.max(np.abs(pos_err)) < 0.5
     speed = np.array([s.speed_mm_s for s in states])
-    assert np.all(np.abs(speed - 600.0) < 3.0)
+    true_speed = read_frames_csv(loaded_clip)["speed_mm_s"]
+    assert np.all(np.abs(speed - true_speed) < 3.0)
 
 
 def test_white_belt_with_markers(tmp_path_factory) -> None:
@@ -141,3 +142,80 @@ def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path) -> None:
     assert main(["belt-motion", str(tmp_path / "nope.mp4"), "--camera",
                  str(loaded_clip / "camera.yaml"), "--belt", str(tmp_path / "belt.yaml"),
                  "--out", str(tmp_path / "x.csv")]) == 1
+
+
+def test_rolling_shutter_correction_on_rendered_frames() -> None:
+    from motionstereo.belt.rolling_shutter import (
+        band_travels,
+        correct_rolling_shutter,
+        exposure_time_offsets,
+    )
+    from motionstereo.synth import Renderer, load_scene
+
+    h, L = 180, 160e-6  # 29 ms readout at 30 fps
+    cam = {"image_size": [320, h], "focal_px": [250.0, 250.0], "principal_point_px": [159.5, 89.5],
+           "tilt_deg": [0.0, 0.0], "distortion": [0.0] * 5, "belt_direction_deg": 0.0,
+           "motion_blur_samples": 1, "exposure_s": 0.0005}
+    base = {"frames": 2, "objects": [], "camera": {**cam, "line_time_s": L}}
+    rs = Renderer(load_scene("lab-sd", base))
+    gs = Renderer(load_scene("lab-sd", {**base, "camera": {**cam, "line_time_s": 0.0}}))
+    T = 1 / 30
+    t0 = 0.2
+    gray = lambda im: cv2.cvtColor(im, cv2.COLOR_RGB2GRAY)  # noqa: E731
+    f0, tr0 = rs.render(t0)
+    f1, _ = rs.render(t0 + T)
+    ref_row = (h - 1) / 2
+    g_ref, g_truth = gs.render(t0 + ref_row * L)  # global-shutter view at the reference row
+    # belt pixels only: the static surroundings must not vote (grown past the shear)
+    not_belt = cv2.dilate((g_truth.mask != 0).astype(np.uint8), np.ones((17, 17), np.uint8))
+    # speed from the measured travel (the tracker's job in the pipeline)
+    motion = BeltMotion()
+    motion.measure(gray(f0))
+    est = motion.measure(gray(f1))
+    assert est is not None and est.ok
+    speed_px_s = est.travel_px / T
+    true_speed = float(rs.profile.speed_mm_s(t0 + T / 2)) * 250.0 / 750.0
+    assert abs(speed_px_s - true_speed) < 0.5
+    # row-dependent shear against the global-shutter frame, before and after correction
+    kw = {"n_bands": 6, "margin_px": 12, "foreground_prev": not_belt, "foreground_curr": not_belt}
+    before, _, _ = band_travels(gray(g_ref), gray(f0), **kw)
+    corrected = correct_rolling_shutter(gray(f0), exposure_time_offsets(h, L,
+                                        reference_row=ref_row), speed_px_s)
+    after, _, _ = band_travels(gray(g_ref), corrected, **kw)
+    assert np.ptp(before) > 3.0, before  # the renderer's shear is there
+    assert np.max(np.abs(after)) < 0.1, after
+    # and the truth agrees with the model: belt position per row is linear in the row
+    rows_mm = tr0.belt_mm_rows
+    np.testing.assert_allclose(np.diff(rows_mm), float(rs.profile.speed_mm_s(t0)) * L,
+                               rtol=1e-6)
+
+
+def test_dropped_frames_found_through_the_cli(tmp_path_factory, tmp_path: Path) -> None:
+    """A recorder that drops frames and rewrites timestamps, belt speed varying (no stop)."""
+    from motionstereo.cli import main
+
+    out = render("lab-sd", tmp_path_factory.mktemp("synth") / "drops", {
+        "frames": 40, "objects": [], "seed": 4,
+        "camera": {"image_size": [320, 180], "focal_px": [250.0, 250.0],
+                   "principal_point_px": [160.4, 89.3], "motion_blur_samples": 1, "fps": 25.0},
+        "belt": {"speed": {"profile": "keyframes",
+                           "keyframes": [[0.0, 420.0], [0.8, 520.0], [1.6, 300.0],
+                                         [2.4, 450.0]]}},
+        "recorder": {"nominal_fps": 25.0, "drop_probability": 0.15, "max_burst": 2,
+                     "rewrite_timestamps": True},
+    })
+    save_belt(truth_geometry(out), tmp_path / "belt.yaml")
+    csv_path = tmp_path / "motion.csv"
+    assert main(["belt-motion", str(out / "clip.mp4"), "--camera", str(out / "camera.yaml"),
+                 "--belt", str(tmp_path / "belt.yaml"), "--out", str(csv_path), "--quiet",
+                 "--masks", str(out / "truth" / "mask"), "--no-cross-check"]) == 0
+    rows = list(csv.DictReader(open(csv_path, newline="")))
+    truth = read_frames_csv(out)
+    got = np.array([int(r["dropped"]) for r in rows])
+    true = truth["dropped_before"].astype(int)
+    assert (true > 0).sum() >= 4  # the clip really drops frames
+    assert np.array_equal(got, true), (got, true)
+    np.testing.assert_allclose([float(r["t_s"]) for r in rows], truth["t_true_s"], atol=1e-6)
+    # travel across a drop is the travel of all the intervals it spans
+    mm = np.array([float(r["travel_mm"]) for r in rows[1:]])
+    np.testing.assert_allclose(mm, np.diff(truth["belt_mid_mm"]), atol=0.3)  # 0.1 px

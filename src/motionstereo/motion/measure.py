@@ -54,8 +54,9 @@ class BeltMotion:
         travel_range_px: ``(min, max)`` plausible travel per frame, px.
         keypoints: a configured :class:`KeypointTravelEstimator` (default settings if None).
         phase: a configured :class:`PhaseTravelEstimator` (default settings if None).
-        object_fallback: when the belt cannot be measured, measure the objects on it (label
-            maps: every non-zero label except ``STATIC_LABEL`` counts as an object).
+        object_fallback: when the belt cannot be measured, measure the objects on it (needs
+            label maps as foreground: 0 belt, ``STATIC_LABEL`` static surroundings, any other
+            value an object; boolean masks cannot tell objects from surroundings).
         object_bias: relative uncertainty given to object-based travel (height bias).
     """
 
@@ -184,6 +185,14 @@ class BeltMotion:
         """
         def static(m):
             return None if m is None else (np.asarray(m) == STATIC_LABEL)
+
+        def has_objects(m):
+            a = None if m is None else np.asarray(m)
+            return a is not None and a.dtype != bool and bool(
+                np.any((a > 0) & (a != STATIC_LABEL)))
+
+        if not (has_objects(p_fg) and has_objects(fg)):
+            return TravelEstimate.failed("objects", "no labelled objects in view")
 
         s0, s1 = static(p_fg), static(fg)
         f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
