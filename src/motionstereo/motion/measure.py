@@ -56,7 +56,8 @@ class BeltMotion:
         phase: a configured :class:`PhaseTravelEstimator` (default settings if None).
         object_fallback: when the belt cannot be measured, measure the objects on it (needs
             label maps as foreground: 0 belt, ``STATIC_LABEL`` static surroundings, any other
-            value an object; boolean masks cannot tell objects from surroundings).
+            value an object; boolean and 0/1 masks cannot tell objects from surroundings, so
+            they disable this fallback).
         object_bias: relative uncertainty given to object-based travel (height bias).
     """
 
@@ -188,8 +189,9 @@ class BeltMotion:
 
         def has_objects(m):
             a = None if m is None else np.asarray(m)
-            return a is not None and a.dtype != bool and bool(
-                np.any((a > 0) & (a != STATIC_LABEL)))
+            # a 0/1 map is a boolean mask: it cannot tell objects from static surroundings
+            return a is not None and a.dtype != bool and a.size > 0 and int(a.max()) > 1 \
+                and bool(np.any((a > 0) & (a != STATIC_LABEL)))
 
         if not (has_objects(p_fg) and has_objects(fg)):
             return TravelEstimate.failed("objects", "no labelled objects in view")
