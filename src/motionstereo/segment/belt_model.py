@@ -11,7 +11,8 @@ but textured objects are found this way; the colour model
 object parts too low to show parallax. The colour model is refitted on each frame without
 the pixels the motion test called foreground (a running belt-appearance model). The first
 frame, a frame without a known travel, and a frame whose index does not follow the previous
-one use the colour model alone.
+one use the colour model alone. The median compensated difference (``last_belt_residual``)
+tells how well the given travel explains the belt: a wrong travel raises it several-fold.
 """
 
 from __future__ import annotations
@@ -97,6 +98,7 @@ class BeltModelSegmenter:
         self.color = ThresholdSegmenter(margin_px=0, **params)
         self.last_labels: np.ndarray | None = None
         self.last_motion: np.ndarray | None = None
+        self.last_belt_residual: float | None = None
         self._history: deque[tuple[np.ndarray, float]] = deque(maxlen=self.lag_frames)
         self._last_index: int | None = None
 
@@ -105,6 +107,7 @@ class BeltModelSegmenter:
         self._history.clear()
         self._last_index = None
         self.last_motion = None
+        self.last_belt_residual = None
         self.color.reset()
 
     def segment(
@@ -137,6 +140,7 @@ class BeltModelSegmenter:
                 "belt-model segmenter",
             )
         motion = None
+        self.last_belt_residual = None
         if self._history and travel_px is not None:
             # the oldest kept frame; total travel from it to now
             total = float(travel_px) + sum(t for _, t in list(self._history)[1:])
@@ -169,6 +173,7 @@ class BeltModelSegmenter:
         if sample.size < 16:
             return np.zeros((h, w), bool)
         med = float(np.median(sample))
+        self.last_belt_residual = med
         mad = float(np.median(np.abs(sample - med))) * 1.4826
         thr = max(med + self.k * mad, self.min_diff)
         out = diff > thr
