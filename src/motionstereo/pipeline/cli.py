@@ -67,11 +67,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"motionstereo run: {clip} -> {out}", file=sys.stderr)
     summary = run_clip(clip, geometry, out, config=config, segmenter=segmenter,
                        resume=not args.no_resume, progress=print_progress, inputs=inputs)
+    print(file=sys.stderr)  # end the progress line
     t = summary["timings_s"]
     print(f"{summary['pairs']} pair(s) from {summary['frames']} frames "
           f"(baseline {config.baseline_mm:g} mm, {summary['dropped_frames']} dropped frame(s)); "
-          f"motion {t['motion_per_frame'] * 1e3:.0f} ms/frame, stereo {t['pairs_per_s']:.2f} "
-          f"pairs/s -> {out}")
+          f"{t['per_frame'] * 1e3:.0f} ms/frame, {t['pairs_per_s']:.2f} pairs/s end to end "
+          f"-> {out}")
     for note in summary["notes"]:
         print(f"note: {note}")
     for warning in summary["warnings"]:

@@ -1,13 +1,12 @@
 """The motion-stereo pipeline: one camera over a moving belt -> depth, clouds, measurements.
 
-Two streaming passes over the clip, each with bounded memory:
-
-1. **Motion**: align every frame to the belt, segment the foreground, measure the belt
-   travel on belt pixels, recover the frame timing (dropped frames, rewritten timestamps) and
-   smooth the belt position with the Kalman tracker (RTS). Only numbers are kept.
-2. **Stereo**: align and segment again, correct the rolling shutter with the tracked speed,
-   feed the FIFO buffer; every emitted pair is pre-processed (shift + belt painting), matched,
-   post-processed (shift added back, exact travel on the belt) and reprojected to mm.
+One streaming pass over the clip with bounded memory (the FIFO holds the frames of one
+baseline): align every frame to the belt, segment the foreground, measure the belt travel on
+belt pixels, filter the belt position (Kalman), correct the rolling shutter with the tracked
+speed and feed the FIFO buffer; every emitted pair is pre-processed (shift + belt painting),
+matched, post-processed (shift added back, exact travel on the belt) and reprojected to mm.
+After the pass the frame timing is recovered (dropped frames, rewritten timestamps) and the
+track smoothed (RTS) for the report; only numbers are kept for that.
 
 Algorithms see only ``(t_s, frame)`` and arrays; :mod:`motionstereo.pipeline.products` writes.
 """
@@ -62,6 +61,8 @@ class PipelineConfig:
         markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``.
         line_time_s: rolling-shutter line time (None or 0: global shutter).
         max_pairs: stop after this many pairs.
+        motion_features: SIFT features per frame for the belt travel.
+        motion_cross_check: also run the dense estimator on every frame (slower).
         pair_stride: emit every k-th completed pair (long archive runs).
         min_confidence: disparities below this confidence are dropped.
         write_clouds: write a PLY per pair.
@@ -79,6 +80,8 @@ class PipelineConfig:
     pair_stride: int = 1
     min_confidence: float = 0.0
     write_clouds: bool = True
+    motion_features: int = 1500
+    motion_cross_check: bool = False
 
     def __post_init__(self) -> None:
         if not self.baseline_mm > 0:
@@ -187,19 +190,42 @@ class MotionStereoPipeline:
             self._row_time = self.aligner.map_y[y : y + h, x : x + w].astype(np.float64)
             self._row_time = np.clip(self._row_time, 0, None) * float(self.config.line_time_s)
 
-    # ------------------------------------------------------------------ pass 1
-    def measure_motion(self, frames: Iterable[tuple[float, np.ndarray]]) -> MotionSummary:
-        """Pass 1: belt travel per frame, timing recovery and the smoothed belt position."""
+    # ------------------------------------------------------------------ streaming
+    def process(
+        self,
+        frames: Iterable[tuple[float, np.ndarray]],
+        *,
+        skip_pair: Callable[[int], bool] | None = None,
+    ) -> Iterator[PairResult]:
+        """One streaming pass: motion, buffering and matching, frame by frame.
+
+        Each frame is aligned and segmented once; its belt travel since the previous frame is
+        measured on belt pixels and filtered by the Kalman tracker (causal), whose position
+        feeds the FIFO buffer. A dropped frame needs no special case: the travel across the
+        gap is measured like any other. After the pass, :meth:`motion_summary` recovers the
+        frame timing and smooths the track for the report.
+
+        Args:
+            frames: ``(t_s, frame)`` in clip order (raw, distorted frames).
+            skip_pair: ``skip_pair(pair_index)`` True for pairs already written (resume).
+
+        Yields:
+            One :class:`PairResult` per emitted pair.
+        """
+        from motionstereo.motion.keypoints import KeypointTravelEstimator
         from motionstereo.motion.measure import BeltMotion
         from motionstereo.motion.tracker import BeltTracker
-        from motionstereo.video.timing import recover_timing
 
-        motion = BeltMotion(marker_dictionary=self.config.markers)
+        cfg = self.config
+        keypoints = KeypointTravelEstimator(n_features=cfg.motion_features)
+        self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
+                                  cross_check=cfg.motion_cross_check)
+        self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
+        self._times, self._estimates, self._states = [], [], []
+        buffer = FrameBuffer(cfg.baseline_mm * self.px_per_mm, tolerance=cfg.baseline_tolerance)
         if self.segmenter is not None:
             self.segmenter.reset()
-        times: list[float] = []
-        estimates: list[Any] = []
-        caught_messages: list[str] = []
+        completed = emitted = 0
         last_travel: float | None = None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -207,15 +233,45 @@ class MotionStereoPipeline:
                 aligned = self.aligner.align(frame)
                 fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
                 gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
-                est = motion.measure(gray, foreground=fg.astype(np.uint8))
+                est = self._motion.measure(gray, foreground=fg.astype(np.uint8))
                 last_travel = est.travel_px if est is not None and est.ok else None
-                estimates.append(est)
-                times.append(float(t_s))
+                state = self._tracker.step(float(t_s), est)
+                self._times.append(float(t_s))
+                self._estimates.append(est)
+                self._states.append(state)
+                if self._row_time is not None and abs(state.speed_px_s) > 0:
+                    from motionstereo.belt.rolling_shutter import correct_rolling_shutter
+
+                    aligned = correct_rolling_shutter(aligned, self._row_time, state.speed_px_s)
+                    fg = correct_rolling_shutter(
+                        fg.astype(np.uint8), self._row_time, state.speed_px_s,
+                        interpolation=cv2.INTER_NEAREST).astype(bool)
+                pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, state.position_px,
+                                                 state.position_sigma_px))
                 if self.progress is not None:
-                    self.progress("motion", i + 1, None)
-            caught_messages = sorted({str(w.message) for w in caught})
-        if len(times) < 2:
-            raise InputError(f"the clip has {len(times)} frame(s); motion stereo needs two")
+                    self.progress("frames", i + 1, None)
+                if pair is None:
+                    continue
+                completed += 1
+                if (completed - 1) % cfg.pair_stride:
+                    continue
+                index = emitted
+                emitted += 1
+                if skip_pair is not None and skip_pair(index):
+                    continue
+                yield self.match_pair(index, pair)
+                if cfg.max_pairs is not None and emitted >= cfg.max_pairs:
+                    break
+            self._warnings = sorted({str(w.message) for w in caught})
+        if len(self._times) < 2:
+            raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")
+
+    def motion_summary(self) -> MotionSummary:
+        """Timing recovery and the smoothed belt track of the frames :meth:`process` saw."""
+        from motionstereo.motion.tracker import BeltTracker
+        from motionstereo.video.timing import recover_timing
+
+        times, estimates = self._times, self._estimates
         travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
         sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
         timing = recover_timing(np.array(times), travel, valid=np.isfinite(travel),
@@ -237,64 +293,8 @@ class MotionStereoPipeline:
                 speed_px_s=float(s.speed_px_s), note=(e.reason if e is not None else ""),
             ))
         return MotionSummary(out, float(timing.frame_interval_s), int(timing.n_dropped),
-                             bool(timing.timestamps_rewritten), dict(motion.counts),
-                             caught_messages)
-
-    # ------------------------------------------------------------------ pass 2
-    def reconstruct(
-        self,
-        frames: Iterable[tuple[float, np.ndarray]],
-        motion: MotionSummary,
-        *,
-        skip_pair: Callable[[int], bool] | None = None,
-    ) -> Iterator[PairResult]:
-        """Pass 2: pairs at the target baseline, matched and reprojected.
-
-        Args:
-            frames: the same clip again.
-            motion: the pass-1 result.
-            skip_pair: ``skip_pair(pair_index)`` True for pairs already written (resume);
-                they are counted but not matched.
-
-        Yields:
-            One :class:`PairResult` per emitted pair.
-        """
-        cfg = self.config
-        buffer = FrameBuffer(cfg.baseline_mm * self.px_per_mm, tolerance=cfg.baseline_tolerance)
-        if self.segmenter is not None:
-            self.segmenter.reset()
-        completed = 0
-        emitted = 0
-        for i, (_t, frame) in enumerate(frames):
-            if i >= len(motion.frames):
-                break
-            fm = motion.frames[i]
-            aligned = self.aligner.align(frame)
-            travel = fm.travel_px if i > 0 else None
-            fg = _segment(self.segmenter, aligned, i, travel, self.outside)
-            if self._row_time is not None and abs(fm.speed_px_s) > 0:
-                from motionstereo.belt.rolling_shutter import correct_rolling_shutter
-
-                aligned = correct_rolling_shutter(aligned, self._row_time, fm.speed_px_s)
-                fg = correct_rolling_shutter(fg.astype(np.uint8), self._row_time,
-                                             fm.speed_px_s,
-                                             interpolation=cv2.INTER_NEAREST).astype(bool)
-            pair = buffer.push(BufferedFrame(i, fm.t_s, aligned, fg, fm.position_px,
-                                             fm.position_sigma_px))
-            if self.progress is not None:
-                self.progress("stereo", i + 1, len(motion.frames))
-            if pair is None:
-                continue
-            completed += 1
-            if (completed - 1) % cfg.pair_stride:
-                continue
-            index = emitted
-            emitted += 1
-            if skip_pair is not None and skip_pair(index):
-                continue
-            yield self.match_pair(index, pair)
-            if cfg.max_pairs is not None and emitted >= cfg.max_pairs:
-                break
+                             bool(timing.timestamps_rewritten), dict(self._motion.counts),
+                             self._warnings)
 
     def match_pair(self, index: int, pair: StereoPair) -> PairResult:
         """Pre-process, match and reproject one pair."""

@@ -92,21 +92,17 @@ def run_clip(
 
     save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
     pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress)
-    t0 = time.perf_counter()
-    motion = pipeline.measure_motion(source)
-    t_motion = time.perf_counter() - t0
-    writer.write_frames(motion, pipeline.px_per_mm)
     tracker = InstanceTracker()
     matched = 0
     statuses: dict[str, int] = {}
     match_time = 0.0
     last_left_position: float | None = None
     t1 = time.perf_counter()
-    for result in pipeline.reconstruct(open_source(clip), motion, skip_pair=writer.is_done):
+    for result in pipeline.process(source, skip_pair=writer.is_done):
         shift = (0.0 if last_left_position is None
                  else result.pair.left.position_px - last_left_position)
         last_left_position = result.pair.left.position_px
-        labels = tracker.update(result.foreground, travel_px=shift).labels
+        labels, _ = tracker.update(result.foreground, travel_px=shift)
         objects = measure_objects(result.reconstruction.height_mm, labels,
                                   result.reconstruction.xyz_belt_mm,
                                   px_per_mm=pipeline.px_per_mm)
@@ -114,7 +110,9 @@ def run_clip(
         matched += 1
         match_time += result.timings_s["match"]
         statuses[result.status] = statuses.get(result.status, 0) + 1
-    t_stereo = time.perf_counter() - t1
+    t_total = time.perf_counter() - t1
+    motion = pipeline.motion_summary()
+    writer.write_frames(motion, pipeline.px_per_mm)
     positions = np.array([f.position_px for f in motion.frames])
     travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
     notes = []
@@ -143,11 +141,10 @@ def run_clip(
         "belt_distance_mm": float(geometry.belt_distance_mm),
         "aligned_roi": list(geometry.roi),
         "timings_s": {
-            "motion_pass": t_motion,
-            "stereo_pass": t_stereo,
+            "total": t_total,
             "matching": match_time,
-            "motion_per_frame": t_motion / max(1, len(motion.frames)),
-            "pairs_per_s": matched / t_stereo if t_stereo > 0 and matched else 0.0,
+            "per_frame": t_total / max(1, len(motion.frames)),
+            "pairs_per_s": matched / t_total if t_total > 0 and matched else 0.0,
         },
         "warnings": motion.warnings,
         "notes": notes,
