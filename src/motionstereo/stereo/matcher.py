@@ -399,6 +399,7 @@ register_preset(
         border_cost=0.3,
         subpixel="equiangular",
         median=5,
+        bilateral=True,
     ),
 )
 #: motion stereo: small disparity ranges at video rate; the sub-pixel value comes from the
