@@ -235,8 +235,11 @@ def estimate_belt_geometry(
         geo.roi = roi_from_corners(geo, roi_corners)
     elif propose_roi and len(raw_frames):
         rows = al[..., 1][np.isfinite(al[..., 1])]
+        obj = poses[0][3].object_points
+        square_mm = float(np.min(np.linalg.norm(obj[1:] - obj[0], axis=1)))
+        pad = square_mm * geo.px_per_mm  # the board's outer squares lie beyond the corners
         geo.roi = propose_belt_roi(
-            geo, raw_frames, board_rows=(float(rows.min()), float(rows.max()))
+            geo, raw_frames, board_rows=(float(rows.min()) - pad, float(rows.max()) + pad)
         )
     return geo
 
@@ -382,10 +385,44 @@ def propose_belt_roi(
             bottom = k - margin_px
     if bottom <= top:
         return geometry.roi
-    x, y, w, h = largest_rectangle(valid[top : bottom + 1])
-    if w == 0 or h == 0:
-        return geometry.roi
-    return (x, y + top, w, h)
+    if board_rows is None:
+        x, y, w, h = largest_rectangle(valid[top : bottom + 1])
+        return geometry.roi if w == 0 or h == 0 else (x, y + top, w, h)
+    return _largest_band_rectangle(valid, top, bottom, math.floor(b0), math.ceil(b1))
+
+
+def _largest_band_rectangle(
+    valid: np.ndarray, top: int, bottom: int, keep0: int, keep1: int, *, step: int = 2
+) -> Roi:
+    """Largest valid rectangle with rows inside ``[top, bottom]`` that spans ``[keep0, keep1]``
+    (the rows the board, hence the belt's objects, travelled along)."""
+    keep0, keep1 = max(keep0, top), min(keep1, bottom)
+    if keep1 < keep0:
+        keep0 = keep1 = (top + bottom) // 2
+    bad = np.concatenate([np.zeros((1, valid.shape[1]), np.int64), np.cumsum(~valid, axis=0)])
+    best: Roi = (0, 0, 0, 0)
+    best_area = 0
+    tops = list(range(top, keep0 + 1, step)) + [keep0]
+    bottoms = list(range(bottom, keep1 - 1, -step)) + [keep1]
+    for t0 in tops:
+        for b in bottoms:
+            cols = (bad[b + 1] - bad[t0]) == 0  # columns valid in every row t0..b
+            x, w = _longest_run(cols)
+            area = w * (b - t0 + 1)
+            if area > best_area:
+                best_area, best = area, (x, t0, w, b - t0 + 1)
+    return best
+
+
+def _longest_run(flags: np.ndarray) -> tuple[int, int]:
+    """Start and length of the longest run of True in a 1-D bool array."""
+    f = np.concatenate([[False], flags.astype(bool), [False]])
+    d = np.diff(f.astype(np.int8))
+    starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    if starts.size == 0:
+        return 0, 0
+    k = int(np.argmax(ends - starts))
+    return int(starts[k]), int(ends[k] - starts[k])
 
 
 def largest_rectangle(mask: np.ndarray) -> Roi:
