@@ -221,4 +221,4 @@ def test_config_rejects_bad_values() -> None:
         DenseMatcher(MatcherConfig(cost="nonsense"))
     cfg = get_preset("default")
     assert cfg.replace(P1=3.0).P1 == 3.0 and cfg.P1 != 3.0
-    assert cfg.to_dict()["cost_params"]["window"] == [9, 7]
+    assert cfg.to_dict()["cost_params"]["window"] == [7, 5]

@@ -377,10 +377,10 @@ register_preset(
     "default",
     MatcherConfig(
         cost="census",
-        cost_params={"window": (9, 7)},
+        cost_params={"window": (7, 5)},
         sgm_paths=4,
-        P1=20.0,
-        P2=120.0,
+        P1=12.0,
+        P2=80.0,
         p2_gamma=0.0,
         border_cost=0.3,
         subpixel="equiangular",
