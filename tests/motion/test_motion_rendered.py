@@ -219,3 +219,29 @@ def test_dropped_frames_found_through_the_cli(tmp_path_factory, tmp_path: Path) 
     # travel across a drop is the travel of all the intervals it spans
     mm = np.array([float(r["travel_mm"]) for r in rows[1:]])
     np.testing.assert_allclose(mm, np.diff(truth["belt_mid_mm"]), atol=0.3)  # 0.1 px
+
+
+def test_line_time_estimated_through_the_cli(tmp_path_factory, tmp_path: Path, capsys) -> None:
+    from motionstereo.cli import main
+
+    L = 160e-6
+    out = render("lab-sd", tmp_path_factory.mktemp("synth") / "rs", {
+        "frames": 24, "objects": [],
+        "camera": {"image_size": [320, 180], "focal_px": [250.0, 250.0],
+                   "principal_point_px": [159.5, 89.5], "tilt_deg": [0.0, 0.0],
+                   "distortion": [0.0] * 5, "belt_direction_deg": 0.0,
+                   "motion_blur_samples": 1, "exposure_s": 0.0005, "line_time_s": L},
+        "belt": {"speed": {"profile": "keyframes",
+                           "keyframes": [[0.0, 300.0], [0.3, 900.0], [0.6, 150.0],
+                                         [1.0, 800.0]]}},
+    })
+    save_belt(truth_geometry(out), tmp_path / "belt.yaml")
+    assert main(["belt-motion", str(out / "clip.mp4"), "--camera", str(out / "camera.yaml"),
+                 "--belt", str(tmp_path / "belt.yaml"), "--out", str(tmp_path / "m.csv"),
+                 "--quiet", "--estimate-line-time", "--no-cross-check"]) == 0
+    printed = capsys.readouterr().out
+    line = next(s for s in printed.splitlines() if s.startswith("line time:"))
+    value_us = float(line.split()[2])
+    assert abs(value_us * 1e-6 - L) < 0.05 * L, line
+    rows = list(csv.DictReader(open(tmp_path / "m.csv", newline="")))
+    assert all(r["dropped"] == "0" for r in rows)  # speed changes are not drops

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import math
 import sys
 import warnings
@@ -44,11 +45,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--belt-speed-mm-s", type=float,
                         help="known belt speed, to time clips whose timestamps were rewritten")
     parser.add_argument("--max-frames", type=int, help="stop after this many frames")
+    parser.add_argument("--estimate-line-time", action="store_true",
+                        help="estimate the rolling-shutter line time from the shear of the "
+                        "belt texture (needs speed changes) and print it")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command; returns the exit code."""
+    from motionstereo.belt.rolling_shutter import band_travels, estimate_line_time
     from motionstereo.camera.formats import load_camera
     from motionstereo.motion.measure import BeltMotion
     from motionstereo.motion.tracker import BeltTracker
@@ -79,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
         aligner, geometry.roi)
     times: list[float] = []
     estimates: list = []
+    bands: list[tuple[int, np.ndarray, np.ndarray]] = []
+    prev: tuple[np.ndarray, np.ndarray] | None = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         for i, (t_s, frame) in enumerate(source):
@@ -92,8 +99,17 @@ def run(args: argparse.Namespace) -> int:
             if masks_dir is not None:
                 labels = _aligned_mask(masks_dir, i, aligner, geometry.roi)
                 fg = np.where(fg == 0, labels, fg)
-            estimates.append(motion.measure(aligned, foreground=fg))
+            est = motion.measure(aligned, foreground=fg)
+            estimates.append(est)
             times.append(float(t_s))
+            if args.estimate_line_time:
+                if est is not None and est.ok and prev is not None:
+                    travel_b, sigma_b, _ = band_travels(prev[0], aligned, n_bands=8,
+                                                        initial_px=est.travel_px,
+                                                        foreground_prev=prev[1] != 0,
+                                                        foreground_curr=fg != 0)
+                    bands.append((i, travel_b, sigma_b))
+                prev = (aligned, fg)
             if not args.quiet and (i + 1) % 10 == 0:
                 print(f"  measured {i + 1} frames", end="\r", file=sys.stderr)
     if not args.quiet:
@@ -158,11 +174,35 @@ def run(args: argparse.Namespace) -> int:
     if failed:
         print(f"warning: {failed} frame(s) without a measured travel (source 'predicted')",
               file=sys.stderr)
+    if args.estimate_line_time:
+        _report_line_time(bands, timing.corrected_t_s, aligner, geometry.roi,
+                          estimate_line_time)
     unconf = int((~timing.confident).sum())
     if unconf:
         print(f"note: dropped-frame count uncertain at {unconf} frame(s) (belt stopped or "
               "not measured)", file=sys.stderr)
     return 0
+
+
+def _report_line_time(bands, t_s, aligner, roi, estimate_line_time) -> None:
+    """Line time from consecutive measured pairs' band travels (printed)."""
+    if len(bands) < 3:
+        print("line time: too few measured frame pairs", file=sys.stderr)
+        return
+    x, y, w, h = roi
+    map_y = aligner.map_y[y : y + h, x : x + w]
+    edges = np.linspace(0, h, 9).astype(int)
+    rows = np.array([float(np.median(map_y[a:b])) for a, b in itertools.pairwise(edges)])
+    idx = np.array([b[0] for b in bands])
+    D = np.array([b[1] for b in bands])
+    S = np.array([b[2] for b in bands])
+    dt = t_s[idx] - t_s[idx - 1]
+    est = estimate_line_time(D, rows, dt, band_sigma_px=S)
+    if est.ok:
+        print(f"line time: {est.line_time_s * 1e6:.2f} +- {est.sigma_s * 1e6:.2f} us "
+              f"({est.n_pairs} informative pairs)")
+    else:
+        print(f"line time: not estimated ({est.reason})", file=sys.stderr)
 
 
 def _roi_crop(full: np.ndarray, roi: tuple[int, int, int, int], aligner) -> np.ndarray:
