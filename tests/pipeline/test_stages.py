@@ -119,5 +119,5 @@ def test_ply_round_trip(tmp_path) -> None:
     pcd = o3d.io.read_point_cloud(str(path))
     np.testing.assert_allclose(np.asarray(pcd.points), xyz, rtol=1e-6)
     (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
-    with pytest.raises(InputError, match="bad.ply"):
+    with pytest.raises(InputError, match=r"bad\.ply"):
         read_ply(tmp_path / "bad.ply")

@@ -257,11 +257,11 @@ class MotionStereoPipeline:
                     continue
                 index = emitted
                 emitted += 1
+                if cfg.max_pairs is not None and index >= cfg.max_pairs:
+                    break
                 if skip_pair is not None and skip_pair(index):
                     continue
                 yield self.match_pair(index, pair)
-                if cfg.max_pairs is not None and emitted >= cfg.max_pairs:
-                    break
             self._warnings = sorted({str(w.message) for w in caught})
         if len(self._times) < 2:
             raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")

@@ -1,0 +1,152 @@
+"""End-to-end motion stereo on rendered clips, scored against their ground truth."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import load_truth, true_belt_geometry
+
+
+@pytest.fixture(scope="module")
+def lab_sd_clip(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("lab-sd")
+    render_clip(load_scene("lab-sd", {"frames": 14}), folder)
+    return folder
+
+
+def _pairs(out: Path) -> list[dict[str, str]]:
+    with open(out / "pairs.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, tmp_path: Path) -> None:
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    geometry = true_belt_geometry(lab_sd_clip)
+    out = tmp_path / "run"
+    summary = run_clip(lab_sd_clip / "clip.mp4", geometry, out,
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["complete"] and summary["pairs"] == 11  # 14 frames, 3 frames per baseline
+    truth = load_truth(lab_sd_clip)
+    for row in _pairs(out):
+        true_baseline = truth.belt_mm(int(row["left_frame"])) - truth.belt_mm(
+            int(row["right_frame"]))
+        assert float(row["baseline_mm"]) == pytest.approx(true_baseline, abs=0.05)
+    result = evaluate_run(out, lab_sd_clip)
+    objects = result["height_error_objects"]
+    assert abs(objects["median_mm"]) < 1.0
+    assert objects["iqr_mm"] < 4.0
+    assert result["object_coverage"] > 0.95
+    pyramid = result["objects"]["1"]
+    assert pyramid["cloud_to_cad_median_mm"] < 1.5  # lab-sd target: 3.5 mm
+    length, width, height = pyramid["bbox_mm"]
+    assert abs(length - 190) < 6 and abs(width - 190) < 6 and abs(height - 140) < 10
+    # products: layout, units, readable clouds
+    name = "000000"
+    for rel in (f"height_mm/{name}.npy", f"height_mm/{name}.png", f"depth_mm/{name}.npy",
+                f"clouds/{name}.ply", f"confidence/{name}.png", "objects.csv", "summary.json"):
+        assert (out / rel).is_file(), rel
+    from motionstereo.io.ply import read_ply
+    from motionstereo.pipeline.products import decode_height_png
+
+    cloud = read_ply(out / "clouds" / f"{name}.ply")
+    assert cloud["xyz_mm"].shape[0] > 1000 and np.nanmax(cloud["xyz_mm"][:, 2]) > 100
+    h_npy = np.load(out / "height_mm" / f"{name}.npy")
+    h_png = decode_height_png(out / "height_mm" / f"{name}.png")
+    ok = np.isfinite(h_npy)
+    np.testing.assert_allclose(h_png[ok], h_npy[ok], atol=0.051)
+    with open(out / "objects.csv", newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if float(r["max_height_mm"]) > 100]
+    assert rows, "the pyramid is measured"
+    assert np.median([float(r["max_height_mm"]) for r in rows]) == pytest.approx(140, abs=10)
+
+
+def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:
+    geometry = true_belt_geometry(lab_sd_clip)
+    out = tmp_path / "run"
+    config = PipelineConfig(max_pairs=2, write_clouds=False)
+    first = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=config)
+    assert first["pairs_matched_this_run"] == 2
+    again = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=config)
+    assert again["pairs_matched_this_run"] == 0 and again["pairs"] == 2
+
+
+def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path) -> None:
+    scene = load_scene("lab-sd", {"frames": 10, "seed": 3, "recorder": {
+        "drop_probability": 0.3, "rewrite_timestamps": True, "max_burst": 1}})
+    clip = render_clip(scene, tmp_path / "clip")
+    truth = load_truth(clip)
+    assert truth.frames["dropped_before"].sum() >= 1
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
+        write_clouds=False))
+    rows = _pairs(out)
+    assert rows
+    straddling = 0
+    for row in rows:
+        lf, rf = int(row["left_frame"]), int(row["right_frame"])
+        dropped = truth.frames["dropped_before"][rf + 1 : lf + 1].sum()
+        straddling += dropped > 0
+        true_baseline = truth.belt_mm(lf) - truth.belt_mm(rf)
+        assert float(row["baseline_mm"]) == pytest.approx(true_baseline, abs=0.05)
+    assert straddling >= 1
+    assert summary["dropped_frames"] == int(truth.frames["dropped_before"].sum())
+
+
+def test_stopped_belt_emits_no_pair_and_says_why(tmp_path: Path) -> None:
+    scene = load_scene("lab-sd", {"frames": 6, "belt": {"speed": {
+        "profile": "constant", "speed_mm_s": 0.0}}})
+    clip = render_clip(scene, tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    summary = run_clip(clip / "clip.mp4", geometry, tmp_path / "run")
+    assert summary["pairs"] == 0 and summary["complete"]
+    assert any("stopped" in note for note in summary["notes"])
+    assert summary["stopped_frames"] == 5
+
+
+def test_bad_inputs_fail_clearly(lab_sd_clip: Path, tmp_path: Path) -> None:
+    from motionstereo.belt.geometry import load_belt, save_belt
+    from motionstereo.camera.formats import load_camera
+    from motionstereo.pipeline.run import load_inputs
+
+    geometry = true_belt_geometry(lab_sd_clip)
+    garbage = tmp_path / "garbage.mp4"
+    garbage.write_bytes(b"\x00not a video" * 100)
+    with pytest.raises(InputError, match=r"garbage\.mp4"):
+        run_clip(garbage, geometry, tmp_path / "o1")
+    assert not (tmp_path / "o1" / "summary.json").exists()
+    truncated = tmp_path / "truncated.mp4"
+    truncated.write_bytes((lab_sd_clip / "clip.mp4").read_bytes()[:2000])
+    with pytest.raises(InputError, match=r"truncated\.mp4"):
+        run_clip(truncated, geometry, tmp_path / "o2")
+    assert not (tmp_path / "o2" / "summary.json").exists()
+    # a camera file for another resolution
+    hd = load_scene("lab", {"frames": 1})
+    render_clip(hd, tmp_path / "hd")
+    save_belt(geometry, tmp_path / "belt.yaml", embed_camera=True)
+    with pytest.raises(InputError, match=r"1280x720|1280, 720"):
+        run_clip(lab_sd_clip / "clip.mp4", true_belt_geometry(tmp_path / "hd"), tmp_path / "o3")
+    # a belt file without Z_b
+    text = (tmp_path / "belt.yaml").read_text().splitlines()
+    (tmp_path / "nozb.yaml").write_text(
+        "\n".join(line for line in text if "belt_distance_mm" not in line) + "\n")
+    with pytest.raises(InputError, match="belt_distance_mm"):
+        load_inputs(lab_sd_clip / "camera.yaml", tmp_path / "nozb.yaml")
+    assert load_belt(tmp_path / "belt.yaml").belt_distance_mm == pytest.approx(750.0)
+    assert load_camera(lab_sd_clip / "camera.yaml").image_size == (640, 360)
+    # an incomplete run cannot be evaluated as if it were complete
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    (tmp_path / "o4").mkdir()
+    (tmp_path / "o4" / "pairs.csv").write_text("pair\n")
+    with pytest.raises(InputError, match="incomplete"):
+        evaluate_run(tmp_path / "o4", lab_sd_clip)
