@@ -32,7 +32,13 @@ from motionstereo.belt.geometry import (
     roi_from_corners,
 )
 from motionstereo.camera.calibrate import BoardDetector, BoardSpec, BoardView
-from motionstereo.camera.media import is_video, iter_video_gray, list_images, read_gray
+from motionstereo.camera.media import (
+    count_video_frames,
+    is_video,
+    iter_video_gray,
+    list_images,
+    read_gray,
+)
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
 
@@ -67,28 +73,40 @@ def read_board_views(
 ) -> tuple[list[BoardView], list[np.ndarray], tuple[int, int], int]:
     """Detect the board in (up to ``max_frames`` evenly spaced) frames of a clip or folder.
 
+    Frames are streamed: only the searched frames are decoded into detections and only
+    ``keep_frames`` raw frames are kept.
+
     Returns:
         ``(views, raw_frames, image_size, frames_read)``; ``raw_frames`` holds up to
         ``keep_frames`` greyscale frames spread over the clip (for the ROI proposal).
     """
     det = detector or BoardDetector(board)
-    frames: list[tuple[str, np.ndarray]] = []
-    if not isinstance(source, (list, tuple)) and is_video(source):  # type: ignore[arg-type]
-        frames = [(f"frame {i}", g) for i, g in iter_video_gray(source)]  # type: ignore[arg-type]
+    video = not isinstance(source, (list, tuple)) and is_video(source)  # type: ignore[arg-type]
+    if video:
+        total = count_video_frames(source)  # type: ignore[arg-type]
+        frames = ((f"frame {i}", g) for i, g in iter_video_gray(source))  # type: ignore[arg-type]
     else:
-        frames = [(f.name, read_gray(f)) for f in list_images(source)]  # type: ignore[arg-type]
-    if not frames:
+        files = list_images(source)  # type: ignore[arg-type]
+        total = len(files)
+        frames = ((f.name, read_gray(f)) for f in files)
+    step = max(1, math.ceil(total / max_frames)) if total else 1
+    keep_step = max(1, math.ceil(total / keep_frames)) if total else 1
+    views: list[BoardView] = []
+    raw: list[np.ndarray] = []
+    size: tuple[int, int] | None = None
+    count = 0
+    for i, (name, gray) in enumerate(frames):
+        count += 1
+        size = size or (gray.shape[1], gray.shape[0])
+        if i % keep_step == 0 and len(raw) < keep_frames:
+            raw.append(gray)
+        if i % step == 0 and len(views) < max_frames:
+            v = det.detect(gray, name)
+            if v is not None:
+                views.append(v)
+    if size is None:
         raise InputError("no frames could be read", str(source))
-    size = (frames[0][1].shape[1], frames[0][1].shape[0])
-    idx = np.unique(np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round())
-    views = []
-    for i in idx.astype(int):
-        v = det.detect(frames[i][1], frames[i][0])
-        if v is not None:
-            views.append(v)
-    keep = np.unique(np.linspace(0, len(frames) - 1, min(keep_frames, len(frames))).round())
-    raw = [frames[i][1] for i in keep.astype(int)]
-    return views, raw, size, len(frames)
+    return views, raw, size, count
 
 
 def _consistent_poses(
