@@ -71,10 +71,13 @@ class InstanceTracker:
 
     def reset(self) -> None:
         """Forget all tracks (ids restart at 1)."""
-        self._state: np.ndarray | None = None  # int32 track ids incl. missed tracks
-        self._missed: dict[int, int] = {}
-        self._age: dict[int, int] = {}
+        self._drop_tracks()
         self._next_id = 1
+
+    def _drop_tracks(self) -> None:
+        self._state: np.ndarray | None = None  # int32 track ids incl. missed tracks
+        self._missed: dict[int, int] = {}  # alive track -> frames missed in a row
+        self._age: dict[int, int] = {}
 
     @property
     def active_ids(self) -> list[int]:
@@ -108,7 +111,7 @@ class InstanceTracker:
         comps, n = self._components(mask, instance_labels)
 
         if self._state is not None and self._state.shape != (h, w):
-            self.reset()
+            self._drop_tracks()  # a new frame size: nothing can be matched (ids not reused)
         pred = None if self._state is None else _shift_int(self._state, round(shift))
 
         assign = np.zeros(n + 1, np.int64)  # component -> track id
