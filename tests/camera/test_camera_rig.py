@@ -91,14 +91,20 @@ def _synthetic_pairs(left: CameraModel, right: CameraModel, R: np.ndarray, T: np
     return pairs
 
 
-def test_synthetic_rig_baseline_and_depth() -> None:
-    K = np.array([[800.0, 0, 639.5], [0, 800.0, 359.5], [0, 0, 1]])
-    left = CameraModel(K, np.array([-0.1, 0.03, 0, 0, 0]), (1280, 720))
-    right = CameraModel(K * [[1.01], [1.01], [1]], np.array([-0.09, 0.02, 0, 0, 0]), (1280, 720))
+@pytest.mark.parametrize("model", ["pinhole", "fisheye"])
+def test_synthetic_rig_baseline_and_depth(model: str) -> None:
+    if model == "pinhole":
+        K = np.array([[800.0, 0, 639.5], [0, 800.0, 359.5], [0, 0, 1]])
+        d_left, d_right = np.array([-0.1, 0.03, 0, 0, 0]), np.array([-0.09, 0.02, 0, 0, 0])
+    else:
+        K = np.array([[500.0, 0, 639.5], [0, 500.0, 359.5], [0, 0, 1]])
+        d_left, d_right = np.array([0.05, -0.02, 0.004, -0.001]), np.array([0.04, -0.01, 0.003, 0])
+    left = CameraModel(K, d_left, (1280, 720), model)
+    right = CameraModel(K * [[1.01], [1.01], [1]], d_right, (1280, 720), model)
     R = cv2.Rodrigues(np.radians([0.5, -2.0, 0.3]))[0]
     centre_right = np.array([62.0, 1.0, -0.5])  # right camera centre in the left frame, mm
     T = -R @ centre_right
-    rig = calibrate_rig(_synthetic_pairs(left, right, R, T), (1280, 720))
+    rig = calibrate_rig(_synthetic_pairs(left, right, R, T), (1280, 720), model=model)
     assert rig.baseline_mm == pytest.approx(np.linalg.norm(centre_right), rel=0.005)
     assert rig.extra["epipolar_rms_px"] < 0.1
     # a point at known depth: rectified disparity gives it back through the same convention
