@@ -275,9 +275,7 @@ def geometry_from_plane(
         half = max_size_factor * 0.5 * np.array(camera.image_size, dtype=float) / s
         lo = np.maximum(plane.min(0), c_mm - half)
         hi = np.minimum(plane.max(0), c_mm + half)
-        if not np.any(~front):
-            pass
-        else:  # the border crosses the horizon: the far side is clipped by max_size_factor
+        if np.any(~front):  # the border crosses the horizon: clip the far side
             far = rays[~front, :2]
             for k in range(2):
                 if np.any(far[:, k] < 0):
