@@ -86,33 +86,23 @@ def evaluate_run(
     """
     import open3d as o3d
 
-    from motionstereo.belt.align import FrameAligner
-    from motionstereo.belt.geometry import load_belt
-    from motionstereo.reconstruct.reproject import AlignedCamera
     from motionstereo.synth.truth import load_truth
 
     out = Path(out_dir)
     pairs = _read_pairs(out)
     truth = load_truth(truth_dir)
-    geometry = load_belt(out / "belt.yaml")
-    aligner = FrameAligner(geometry)
-    x0, y0, w, h = geometry.roi
-    cam = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
+    grid = load_grid(out)
+    h, w = grid.map_x.shape
     exposure = float(truth.rig["exposure_s"])
     centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
-
-    def to_aligned(img: np.ndarray) -> np.ndarray:
-        a = cv2.remap(img, aligner.map_x, aligner.map_y, cv2.INTER_NEAREST,
-                      borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan if img.dtype.kind == "f"
-                      else 255)
-        return a[y0 : y0 + h, x0 : x0 + w]
+    to_aligned = grid.resample
 
     meshes = {o["id"]: o for o in truth.objects["objects"]}
     obj_err, belt_err, centre_err = [], [], []
     coverage_num = coverage_den = 0
     per_pair = []
     vv, uu = np.mgrid[0:h, 0:w]
-    cx, cy = cam.principal_point_px
+    cx, cy = grid.principal_point_px
     near_centre = np.hypot(uu - cx, vv - cy) <= centre_radius_frac * w
     for row in pairs:
         name = f"{int(row['pair']):06d}"
@@ -164,7 +154,7 @@ def evaluate_run(
         meta = meshes[oid]
         mesh_path = Path(truth_dir) / "truth" / "objects" / meta["mesh"]
         res = _cloud_to_cad(o3d, out, name, left, meta, mesh_path, truth, exposure, centre,
-                            to_aligned, min_object_height_mm)
+                            grid, min_object_height_mm)
         if res is not None:
             by_object.setdefault(oid, []).append(res)
     objects_summary = {}
@@ -197,19 +187,19 @@ def _true_dims(meta: dict) -> list[float]:
     return [float(max(size[0], size[1])), float(min(size[0], size[1])), float(size[2])]
 
 
-def _cloud_to_cad(o3d, out: Path, name: str, left: int, meta: dict, mesh_path: Path,
-                  truth, exposure: float, centre: np.ndarray, to_aligned,
+def _cloud_to_cad(o3d: Any, out: Path, name: str, left: int, meta: dict, mesh_path: Path,
+                  truth: Any, exposure: float, centre: np.ndarray, grid: OutputGrid,
                   min_height: float) -> dict | None:
     from motionstereo.synth.renderer import rotation_z
     from motionstereo.synth.scene import BeltProfile
 
     est_h = np.load(out / "height_mm" / f"{name}.npy")
     fg = cv2.imread(str(out / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
-    t_mask = to_aligned(truth.mask(left))
+    t_mask = grid.resample(truth.mask(left))
     sel = (t_mask == meta["id"]) & (fg > 0) & np.isfinite(est_h) & (est_h > min_height)
     if sel.sum() < 200:
         return None
-    xyz = _pair_xyz(out, name)[sel].astype(np.float64)
+    xyz = grid.xyz_belt_mm(est_h)[sel].astype(np.float64)
     xyz[:, 0] += centre[0]
     xyz[:, 1] += centre[1]
     profile = BeltProfile(truth.rig["belt_speed"])
@@ -243,21 +233,88 @@ def _cloud_to_cad(o3d, out: Path, name: str, left: int, meta: dict, mesh_path: P
             "bbox_height_mm": float(pts[:, 2].max())}
 
 
-def _pair_xyz(out: Path, name: str) -> np.ndarray:
-    """Belt-frame xyz of a pair from its height map and the run's geometry."""
-    from motionstereo.belt.geometry import load_belt
-    from motionstereo.reconstruct.reproject import AlignedCamera
+@dataclass(frozen=True)
+class OutputGrid:
+    """The pixel grid of a run's outputs (``grid.npz``): origin in the raw frame, rays."""
 
-    geometry = load_belt(out / "belt.yaml")
-    cam = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
-    height = np.load(out / "height_mm" / f"{name}.npy").astype(np.float64)
-    z = cam.belt_distance_mm - height
-    hh, ww = height.shape
-    vv, uu = np.mgrid[0:hh, 0:ww]
-    cx, cy = cam.principal_point_px
-    x = (uu - cx) * z / cam.focal_px
-    y = -(vv - cy) * z / cam.focal_px
-    return np.stack([x, y, height], axis=-1)
+    map_x: np.ndarray
+    map_y: np.ndarray
+    pixel_to_ray: np.ndarray
+    belt_distance_mm: float
+
+    @property
+    def principal_point_px(self) -> tuple[float, float]:
+        """Output pixel whose ray is the belt normal."""
+        c = np.linalg.solve(self.pixel_to_ray, np.array([0.0, 0.0, 1.0]))
+        return float(c[0] / c[2]), float(c[1] / c[2])
+
+    def resample(self, raw: np.ndarray) -> np.ndarray:
+        """A raw-frame image (truth height, mask) on the output grid, nearest neighbour."""
+        border = np.nan if raw.dtype.kind == "f" else 255
+        return cv2.remap(raw, self.map_x, self.map_y, cv2.INTER_NEAREST,
+                         borderMode=cv2.BORDER_CONSTANT, borderValue=border)
+
+    def xyz_belt_mm(self, height_mm: np.ndarray) -> np.ndarray:
+        """``(H, W, 3)`` belt-frame points (origin below the camera centre) from heights."""
+        h, w = height_mm.shape
+        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+        rays = np.stack([uu, vv, np.ones_like(uu)], axis=-1) @ self.pixel_to_ray.T
+        scale = (self.belt_distance_mm - height_mm) / rays[..., 2]
+        P = rays * scale[..., None]
+        return np.stack([P[..., 0], -P[..., 1], height_mm], axis=-1)
+
+
+def load_grid(out: Path) -> OutputGrid:
+    """Read ``OUT/grid.npz``."""
+    path = Path(out) / "grid.npz"
+    if not path.is_file():
+        raise InputError("missing grid.npz (not a motionstereo run?)", out)
+    with np.load(path) as z:
+        return OutputGrid(z["map_x"], z["map_y"], z["pixel_to_ray"],
+                          float(z["belt_distance_mm"]))
+
+
+def coincident_fraction(
+    cloud_a_mm: np.ndarray, cloud_b_mm: np.ndarray, *, voxel_mm: float = 2.5
+) -> dict[str, float]:
+    """Fraction of each cloud's occupied voxels that the other cloud also occupies.
+
+    Args:
+        cloud_a_mm, cloud_b_mm: ``(N, 3)`` points in the same frame, mm.
+        voxel_mm: voxel size (the published comparison used 2.5 mm).
+    """
+    va = {tuple(v) for v in np.floor(cloud_a_mm / voxel_mm).astype(np.int64)}
+    vb = {tuple(v) for v in np.floor(cloud_b_mm / voxel_mm).astype(np.int64)}
+    if not va or not vb:
+        return {"a_in_b": 0.0, "b_in_a": 0.0, "voxel_mm": voxel_mm}
+    common = len(va & vb)
+    return {"a_in_b": common / len(va), "b_in_a": common / len(vb), "voxel_mm": voxel_mm}
+
+
+def compare_runs(
+    mono_dir: str | Path, bino_dir: str | Path, *, voxel_mm: float = 2.5,
+    min_height_mm: float = 2.0,
+) -> dict[str, Any]:
+    """Monocular vs binocular clouds of the same frames (pairs matched by left frame)."""
+    mono, bino = Path(mono_dir), Path(bino_dir)
+    gm, gb = load_grid(mono), load_grid(bino)
+    bino_by_frame = {int(r["left_frame"]): r for r in _read_pairs(bino)}
+    rows = []
+    for r in _read_pairs(mono):
+        frame = int(r["left_frame"])
+        if frame not in bino_by_frame:
+            continue
+        hm = np.load(mono / "height_mm" / f"{int(r['pair']):06d}.npy")
+        hb = np.load(bino / "height_mm" / f"{int(bino_by_frame[frame]['pair']):06d}.npy")
+        pm = gm.xyz_belt_mm(hm)[np.nan_to_num(hm, nan=0.0) > min_height_mm]
+        pb = gb.xyz_belt_mm(hb)[np.nan_to_num(hb, nan=0.0) > min_height_mm]
+        rows.append({"frame": frame, **coincident_fraction(pm, pb, voxel_mm=voxel_mm)})
+    if not rows:
+        raise InputError("no frame is reconstructed by both runs", mono)
+    return {"pairs": len(rows),
+            "mono_in_bino": float(np.median([r["a_in_b"] for r in rows])),
+            "bino_in_mono": float(np.median([r["b_in_a"] for r in rows])),
+            "voxel_mm": voxel_mm, "per_frame": rows}
 
 
 def format_report(result: dict[str, Any]) -> str:

@@ -81,43 +81,79 @@ class ProductWriter:
         *,
         write_cloud: bool = True,
     ) -> dict[str, Any]:
-        """Write every product of one pair; returns its record."""
-        name = pair_name(result.index)
-        rec = result.reconstruction
+        """Write every product of one motion-stereo pair; returns its record."""
+        return self.write_arrays(
+            result.index, result.reconstruction, result.confidence, result.colour_bgr,
+            labels, objects, write_cloud=write_cloud,
+            record={
+                "left_frame": result.pair.left.index,
+                "right_frame": result.pair.right.index,
+                "baseline_mm": round(result.baseline_mm, 6),
+                "status": result.status,
+                "travel_px": round(result.pair.travel_px, 6),
+                "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
+                "match_s": round(result.timings_s.get("match", 0.0), 4),
+                "timings_s": result.timings_s,
+            },
+        )
+
+    def write_arrays(
+        self,
+        index: int,
+        rec: Any,
+        confidence: np.ndarray,
+        colour_bgr: np.ndarray,
+        labels: np.ndarray,
+        objects: list[ObjectMeasurement],
+        *,
+        record: dict[str, Any],
+        write_cloud: bool = True,
+    ) -> dict[str, Any]:
+        """Write the products of one reconstruction (monocular or binocular)."""
+        name = pair_name(index)
         _save_npy(self.out / "height_mm" / f"{name}.npy", rec.height_mm)
         _save_npy(self.out / "depth_mm" / f"{name}.npy", rec.depth_mm)
         _write_png(self.out / "height_mm" / f"{name}.png",
                    _png16(rec.height_mm + HEIGHT_PNG_OFFSET_MM))
         _write_png(self.out / "depth_mm" / f"{name}.png", _png16(rec.depth_mm))
-        conf8 = np.clip(np.nan_to_num(result.confidence) * 255, 0, 255).astype(np.uint8)
+        conf8 = np.clip(np.nan_to_num(confidence) * 255, 0, 255).astype(np.uint8)
         _write_png(self.out / "confidence" / f"{name}.png", conf8)
-        _write_png(self.out / "colour" / f"{name}.png", result.colour_bgr)
+        _write_png(self.out / "colour" / f"{name}.png", colour_bgr)
         _write_png(self.out / "foreground" / f"{name}.png",
                    np.clip(labels, 0, 255).astype(np.uint8))
         valid = np.isfinite(rec.height_mm)
         if write_cloud:
             xyz = rec.xyz_belt_mm[valid]
-            bgr = result.colour_bgr[valid] if result.colour_bgr.ndim == 3 else np.repeat(
-                result.colour_bgr[valid][:, None], 3, axis=1)
+            bgr = colour_bgr[valid] if colour_bgr.ndim == 3 else np.repeat(
+                colour_bgr[valid][:, None], 3, axis=1)
             write_ply(self.out / "clouds" / f"{name}.ply", xyz, bgr[:, ::-1],
-                      result.confidence[valid])
-        record = {
-            "pair": result.index,
-            "left_frame": result.pair.left.index,
-            "right_frame": result.pair.right.index,
-            "baseline_mm": round(result.baseline_mm, 6),
-            "status": result.status,
-            "travel_px": round(result.pair.travel_px, 6),
-            "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
+                      confidence[valid])
+        full = {
+            "pair": index, "left_frame": index, "right_frame": index, "baseline_mm": 0.0,
+            "status": "ok", "travel_px": 0.0, "travel_sigma_px": 0.0, "match_s": 0.0,
+            **record,
             "valid_fraction": round(float(valid.mean()), 6),
             "objects": [o.to_dict() for o in objects],
-            "match_s": round(result.timings_s.get("match", 0.0), 4),
-            "timings_s": result.timings_s,
         }
         tmp = self.out / "pairs" / f"{name}.json.part"
-        tmp.write_text(json.dumps(record))
+        tmp.write_text(json.dumps(full))
         tmp.replace(self.out / "pairs" / f"{name}.json")
-        return record
+        return full
+
+    def write_grid(self, map_x: np.ndarray, map_y: np.ndarray, pixel_to_ray: np.ndarray,
+                   belt_distance_mm: float) -> None:
+        """``grid.npz``: where each output pixel comes from, and its ray in the belt frame.
+
+        Args:
+            map_x, map_y: ``(H, W)`` raw (distorted) pixel coordinates of each output pixel.
+            pixel_to_ray: ``(3, 3)``: ``[u, v, 1]`` of an output pixel -> ray direction in the
+                virtual belt camera frame (X along travel, Y = n x d, Z = n); the point of
+                height ``h`` on it is ``ray * (Z_b - h) / ray_z``.
+            belt_distance_mm: ``Z_b``.
+        """
+        np.savez(self.out / "grid.npz", map_x=np.asarray(map_x, np.float32),
+                 map_y=np.asarray(map_y, np.float32), pixel_to_ray=np.asarray(pixel_to_ray),
+                 belt_distance_mm=float(belt_distance_mm))
 
     def write_frames(self, motion: MotionSummary, px_per_mm: float) -> None:
         """``frames.csv``: the pass-1 motion of every frame."""

@@ -92,6 +92,13 @@ def run_clip(
 
     save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
     pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress)
+    x, y, w, h = geometry.roi
+    K = pipeline.camera
+    Kv = np.array([[K.focal_px, 0, K.principal_point_px[0]], [0, K.focal_px,
+                   K.principal_point_px[1]], [0, 0, 1.0]])
+    writer.write_grid(pipeline.aligner.map_x[y : y + h, x : x + w],
+                      pipeline.aligner.map_y[y : y + h, x : x + w], np.linalg.inv(Kv),
+                      geometry.belt_distance_mm)
     tracker = InstanceTracker()
     matched = 0
     statuses: dict[str, int] = {}

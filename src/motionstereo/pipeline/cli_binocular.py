@@ -1,0 +1,134 @@
+"""``motionstereo run-binocular LEFT RIGHT --rig rig.yaml --belt belt.yaml --out OUT``.
+
+The products have the monocular layout (height/depth maps, clouds in the belt frame of the
+left camera, objects), on the rectified left grid. ``--time-offset-s`` compensates a right
+camera that exposes later than the left one (unsynchronised USB cameras); the belt speed comes
+from ``--belt-speed-mm-s`` or is measured on the left clip.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from motionstereo.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``run-binocular``."""
+    parser.add_argument("left", help="left video or image folder")
+    parser.add_argument("right", help="right video or image folder")
+    parser.add_argument("--rig", required=True, help="rig.yaml (from calibrate-rig)")
+    parser.add_argument("--belt", required=True,
+                        help="belt.yaml of the left camera (belt plane, for heights)")
+    parser.add_argument("--out", required=True, type=Path, help="output folder")
+    parser.add_argument("--preset", default="default", help="matcher preset")
+    parser.add_argument("--min-height-mm", type=float, default=-15.0)
+    parser.add_argument("--max-height-mm", type=float, default=200.0)
+    parser.add_argument("--time-offset-s", type=float, default=0.0,
+                        help="right exposure minus left exposure, s")
+    parser.add_argument("--belt-speed-mm-s", type=float, help="belt speed (for the offset)")
+    parser.add_argument("--stride", type=int, default=1, help="use every k-th frame pair")
+    parser.add_argument("--max-pairs", type=int)
+    parser.add_argument("--no-clouds", action="store_true")
+
+
+def run_binocular(
+    left: str | Path, right: str | Path, rig: Any, belt: Any, out: str | Path, *,
+    preset: str = "default", min_height_mm: float = -15.0, max_height_mm: float = 200.0,
+    time_offset_s: float = 0.0, belt_speed_mm_s: float | None = None, stride: int = 1,
+    max_pairs: int | None = None, write_clouds: bool = True,
+) -> dict[str, Any]:
+    """Binocular reconstruction of a pair of clips into ``out`` (library entry point)."""
+    import numpy as np
+
+    from motionstereo.belt.geometry import save_belt
+    from motionstereo.pipeline.binocular import BinocularPipeline, compensate_time_offset
+    from motionstereo.pipeline.products import ProductWriter
+    from motionstereo.reconstruct.measure import measure_objects
+    from motionstereo.video.source import open_source
+
+    if time_offset_s and belt_speed_mm_s is None:
+        belt_speed_mm_s = _measure_speed(left, belt)
+    rig_eff = compensate_time_offset(rig, belt.belt_direction, belt_speed_mm_s or 0.0,
+                                     time_offset_s)
+    pipe = BinocularPipeline(rig_eff, belt, preset=preset, min_height_mm=min_height_mm,
+                             max_height_mm=max_height_mm)
+    writer = ProductWriter(out)
+    save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
+    (lx, ly), _ = pipe._maps
+    writer.write_grid(lx, ly, pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
+                      belt.belt_distance_mm)
+    t0 = time.perf_counter()
+    n = 0
+    for res in pipe.run(open_source(left), open_source(right), stride=stride,
+                        max_pairs=max_pairs):
+        fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0
+        labels = fg.astype(np.int32)
+        objects = measure_objects(res.reconstruction.height_mm, labels,
+                                  res.reconstruction.xyz_belt_mm,
+                                  px_per_mm=pipe.rig.focal_px / belt.belt_distance_mm)
+        writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
+                            labels, objects, write_cloud=write_clouds, record={
+                                "left_frame": res.frame, "right_frame": res.frame,
+                                "baseline_mm": round(pipe.rig.baseline_mm, 6),
+                                "match_s": round(res.timings_s["match"], 4),
+                                "timings_s": res.timings_s})
+        n += 1
+    elapsed = time.perf_counter() - t0
+    if n == 0:
+        raise InputError("no frame pairs could be read", left)
+    return writer.finish({
+        "mode": "binocular", "left": str(left), "right": str(right),
+        "baseline_mm": pipe.rig.baseline_mm, "rectified_focal_px": pipe.rig.focal_px,
+        "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
+        "disparity_range": list(pipe._range),
+        "timings_s": {"total": elapsed, "pairs_per_s": n / elapsed if elapsed > 0 else 0.0},
+    })
+
+
+def _measure_speed(left: str | Path, belt: Any) -> float:
+    """Median belt speed (mm/s) of the left clip, from the motion estimator and tracker."""
+    import cv2
+    import numpy as np
+
+    from motionstereo.belt.align import FrameAligner
+    from motionstereo.motion.measure import BeltMotion
+    from motionstereo.video.source import open_source
+
+    aligner = FrameAligner(belt, crop_to_roi=True)
+    motion = BeltMotion(cross_check=False)
+    times, travel = [], []
+    for t_s, frame in open_source(left):
+        gray = cv2.cvtColor(aligner.align(frame), cv2.COLOR_BGR2GRAY)
+        est = motion.measure(gray)
+        if est is not None and est.ok:
+            travel.append(est.travel_px)
+            times.append(t_s)
+        if len(travel) >= 10:
+            break
+    if not travel:
+        raise InputError("cannot measure the belt speed on the left clip; give "
+                         "--belt-speed-mm-s", left)
+    dt = np.median(np.diff(times)) if len(times) > 1 else 1.0 / 30
+    return float(np.median(travel) / belt.px_per_mm / dt)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sub-command."""
+    from motionstereo.belt.geometry import load_belt
+    from motionstereo.camera.rig import load_rig
+
+    rig = load_rig(args.rig)
+    belt = load_belt(args.belt, camera=rig.left)
+    summary = run_binocular(
+        args.left, args.right, rig, belt, args.out, preset=args.preset,
+        min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
+        time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
+        stride=args.stride, max_pairs=args.max_pairs, write_clouds=not args.no_clouds)
+    print(f"{summary['pairs']} binocular pair(s), baseline {summary['baseline_mm']:.2f} mm, "
+          f"{summary['timings_s']['pairs_per_s']:.2f} pairs/s -> {args.out}", file=sys.stderr)
+    return 0
