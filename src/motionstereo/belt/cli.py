@@ -50,7 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--px-per-mm",
         type=float,
-        help="aligned scale (default: the resolution at the image centre)",
+        help="aligned scale (default: focal length / belt distance, the camera's own resolution)",
     )
     parser.add_argument("--roi", help="ROI in the aligned image: x,y,w,h")
     parser.add_argument("--roi-corners", help="ROI as four raw-image corners: x0,y0,...,x3,y3")

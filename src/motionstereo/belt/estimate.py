@@ -191,7 +191,7 @@ def estimate_belt_geometry(
         views: chessboard detections, in time order, of the same board moving with the belt.
         camera: intrinsics.
         raw_frames: greyscale raw frames for the ROI proposal.
-        px_per_mm: aligned scale (default: keep the resolution at the image centre).
+        px_per_mm: aligned scale (default: :func:`~motionstereo.belt.geometry.default_px_per_mm`).
         board_thickness_mm: the board's top surface is this far above the belt.
         roi: explicit ROI ``(x, y, w, h)`` in the aligned image.
         roi_corners: ``(4, 2)`` raw-image corners of the belt region (any order).

@@ -205,17 +205,19 @@ def footprint_points(
 
 
 def default_px_per_mm(camera: CameraModel, normal: np.ndarray, distance_mm: float) -> float:
-    """Scale that keeps the original resolution at the image centre.
+    """Scale that keeps the camera's own resolution: ``px_per_mm = f / Z_b``.
 
-    At the principal point the camera sees the belt at range ``Z_b / n_z`` with
-    ``f / range`` pixels per mm across the tilt (no foreshortening there), so
-    ``px_per_mm = f n_z / Z_b`` with ``f`` the mean focal length.
+    The aligned view is then the undistorted camera itself, only rotated to look straight at
+    the belt (virtual focal length = the camera's mean focal length ``f``), so the homography
+    is the pure rotation ``K R_v K^-1`` up to a shift. At the image centre of a camera tilted
+    by ``a`` the original resolution is ``f cos(a) / Z_b`` across the tilt and
+    ``f cos(a)^2 / Z_b`` along it, so nothing is lost there (a slight oversampling of
+    ``1 / cos(a)``).
     """
-    f = float(np.mean(camera.focal_px))
     nz = float(_unit(normal)[2])
     if nz <= 0.05:
         raise InputError("the belt plane is (nearly) parallel to the optical axis")
-    return f * nz / float(distance_mm)
+    return float(np.mean(camera.focal_px)) / float(distance_mm)
 
 
 def geometry_from_plane(
@@ -327,7 +329,7 @@ def geometry_from_belt_corners(
         camera: intrinsics.
         corners_px: ``(4, 2)`` raw (distorted) pixels.
         belt_width_mm: belt width, mm.
-        px_per_mm: aligned scale (default: keep the centre resolution).
+        px_per_mm: aligned scale (default: :func:`default_px_per_mm`).
         crop_to_corners: the aligned image covers just the rectangle (else all of the
             visible belt plane); either way the ROI is the rectangle's rows and columns.
         camera_path: recorded for saving.

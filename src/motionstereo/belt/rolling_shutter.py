@@ -172,6 +172,7 @@ def estimate_line_time(
     band_sigma_px: np.ndarray | None = None,
     min_speed_change_px_s: float = 5.0,
     min_pairs: int = 3,
+    kink_tolerance: float = 0.3,
 ) -> LineTimeEstimate:
     """Line time from the row-dependence of the travel measured in row bands.
 
@@ -179,7 +180,8 @@ def estimate_line_time(
     ``k`` is the belt travel over that interval delayed by ``r_b L``, so to first order
     ``D_b(k) - D(k) = (r_b - r) L (v(t_k) - v(t_{k-1}))``. The speed change is taken from the
     band-mean travels by central differences; ``L`` is the least-squares slope over all
-    bands and pairs whose speed change exceeds ``min_speed_change_px_s``.
+    bands and pairs whose speed change exceeds ``min_speed_change_px_s`` and whose
+    acceleration is steady (no kink).
 
     Args:
         band_travel_px: ``(K, B)`` travel per frame pair (rows: consecutive pairs of a clip,
@@ -189,6 +191,8 @@ def estimate_line_time(
         band_sigma_px: ``(K, B)`` standard errors (weights); optional.
         min_speed_change_px_s: pairs with a smaller speed change carry no information.
         min_pairs: fewer informative pairs and the estimate fails.
+        kink_tolerance: pairs whose acceleration before and after differ by more than this
+            fraction are left out (the speed profile has a kink there).
 
     Returns:
         A :class:`LineTimeEstimate`.
@@ -210,7 +214,15 @@ def estimate_line_time(
     speed = Dm / dt  # speed at the middle of pair k
     dv = np.full(K, np.nan)
     dv[1:-1] = 0.5 * (speed[2:] - speed[:-2])  # v(t_{k+1}) - v(t_k) ~ (s_{k+1} - s_{k-1}) / 2
-    use = np.isfinite(dv) & (np.abs(dv) >= min_speed_change_px_s)
+    # where the acceleration jumps (a kink of the speed profile: a stop, a restart) the
+    # central difference is wrong: such pairs are left out
+    a_left = np.full(K, np.nan)
+    a_right = np.full(K, np.nan)
+    a_left[1:-1] = speed[1:-1] - speed[:-2]
+    a_right[1:-1] = speed[2:] - speed[1:-1]
+    smooth = np.abs(a_right - a_left) <= kink_tolerance * np.maximum(np.abs(a_left),
+                                                                   np.abs(a_right))
+    use = np.isfinite(dv) & (np.abs(dv) >= min_speed_change_px_s) & smooth
     if use.sum() < min_pairs:
         return LineTimeEstimate(
             math.nan, math.inf, int(use.sum()), False,
