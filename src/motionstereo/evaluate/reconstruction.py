@@ -277,18 +277,26 @@ def load_grid(out: Path) -> OutputGrid:
 def coincident_fraction(
     cloud_a_mm: np.ndarray, cloud_b_mm: np.ndarray, *, voxel_mm: float = 2.5
 ) -> dict[str, float]:
-    """Fraction of each cloud's occupied voxels that the other cloud also occupies.
+    """Fraction of each cloud's points that have a point of the other within one voxel.
+
+    Two clouds sampled on different pixel grids never share voxels exactly, so a point
+    "coincides" when the other cloud has a point within ``voxel_mm`` (the published
+    comparison's 2.5 mm quantisation).
 
     Args:
         cloud_a_mm, cloud_b_mm: ``(N, 3)`` points in the same frame, mm.
-        voxel_mm: voxel size (the published comparison used 2.5 mm).
+        voxel_mm: the tolerance.
     """
-    va = {tuple(v) for v in np.floor(cloud_a_mm / voxel_mm).astype(np.int64)}
-    vb = {tuple(v) for v in np.floor(cloud_b_mm / voxel_mm).astype(np.int64)}
-    if not va or not vb:
+    import open3d as o3d
+
+    if len(cloud_a_mm) == 0 or len(cloud_b_mm) == 0:
         return {"a_in_b": 0.0, "b_in_a": 0.0, "voxel_mm": voxel_mm}
-    common = len(va & vb)
-    return {"a_in_b": common / len(va), "b_in_a": common / len(vb), "voxel_mm": voxel_mm}
+    pa = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(cloud_a_mm, float)))
+    pb = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(cloud_b_mm, float)))
+    da = np.asarray(pa.compute_point_cloud_distance(pb))
+    db = np.asarray(pb.compute_point_cloud_distance(pa))
+    return {"a_in_b": float(np.mean(da <= voxel_mm)), "b_in_a": float(np.mean(db <= voxel_mm)),
+            "voxel_mm": voxel_mm}
 
 
 def compare_runs(
@@ -329,8 +337,11 @@ def format_report(result: dict[str, Any]) -> str:
                          f"(n={s['n']})")
     lines.append(f"object coverage: {100 * result['object_coverage']:.1f} %")
     p = result["precision_near_centre"]
-    lines.append(f"z precision near the optical centre: IQR {p['z_iqr_mm']:.2f} mm "
-                 f"(+/-{p['z_iqr_half_mm']:.2f} mm) over {p['pairs']} pairs")
+    if p["n"]:
+        lines.append(f"z precision near the optical centre: IQR {p['z_iqr_mm']:.2f} mm "
+                     f"(+/-{p['z_iqr_half_mm']:.2f} mm) over {p['pairs']} pairs")
+    else:
+        lines.append("z precision near the optical centre: no object passed the centre")
     for oid, o in result["objects"].items():
         b, t = o["bbox_mm"], o["bbox_truth_mm"]
         lines.append(

@@ -82,6 +82,7 @@ class BinocularResult:
     frame: int
     disparity_px: np.ndarray
     confidence: np.ndarray
+    validity: np.ndarray
     reconstruction: Reconstruction
     colour_bgr: np.ndarray
     timings_s: dict[str, float]
@@ -162,7 +163,7 @@ class BinocularPipeline:
                              xyz.astype(np.float32))
         t3 = time.perf_counter()
         return BinocularResult(index, frame, disparity.astype(np.float32),
-                               res.confidence.astype(np.float32), rec, rl,
+                               res.confidence.astype(np.float32), res.validity, rec, rl,
                                {"rectify": t1 - t0, "match": t2 - t1, "reproject": t3 - t2})
 
     def run(self, left_frames: Iterable[tuple[float, np.ndarray]],

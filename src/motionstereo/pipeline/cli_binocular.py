@@ -66,13 +66,14 @@ def run_binocular(
     n = 0
     for res in pipe.run(open_source(left), open_source(right), stride=stride,
                         max_pairs=max_pairs):
-        fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0
+        fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0  # objects: > 5 mm
         labels = fg.astype(np.int32)
         objects = measure_objects(res.reconstruction.height_mm, labels,
                                   res.reconstruction.xyz_belt_mm,
                                   px_per_mm=pipe.rig.focal_px / belt.belt_distance_mm)
         writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
-                            labels, objects, write_cloud=write_clouds, record={
+                            labels, objects, write_cloud=write_clouds,
+                            validity=res.validity, record={
                                 "left_frame": res.frame, "right_frame": res.frame,
                                 "baseline_mm": round(pipe.rig.baseline_mm, 6),
                                 "match_s": round(res.timings_s["match"], 4),

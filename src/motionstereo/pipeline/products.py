@@ -11,6 +11,7 @@ Layout of ``OUT``::
     confidence/<pair>.png     uint8, 255 * confidence
     colour/<pair>.png         the left aligned frame
     foreground/<pair>.png     uint8 instance labels of the left frame (0 = belt)
+    validity/<pair>.png       uint16 matcher validity bits (motionstereo.stereo.result)
     clouds/<pair>.ply         binary PLY, float32 xyz mm (belt frame), colour, confidence
     pairs/<pair>.json         per-pair record (written last: a pair without it is redone)
     objects.csv, objects.json per-object measurements (length, width, heights, volume, ...)
@@ -63,7 +64,7 @@ class ProductWriter:
         if summary.exists():
             summary.unlink()  # an interrupted rerun must not look complete
         for sub in ("height_mm", "depth_mm", "confidence", "colour", "foreground", "clouds",
-                    "pairs"):
+                    "validity", "pairs"):
             (self.out / sub).mkdir(exist_ok=True)
         if not resume:
             for f in (self.out / "pairs").glob("*.json"):
@@ -84,7 +85,7 @@ class ProductWriter:
         """Write every product of one motion-stereo pair; returns its record."""
         return self.write_arrays(
             result.index, result.reconstruction, result.confidence, result.colour_bgr,
-            labels, objects, write_cloud=write_cloud,
+            labels, objects, write_cloud=write_cloud, validity=result.validity,
             record={
                 "left_frame": result.pair.left.index,
                 "right_frame": result.pair.right.index,
@@ -108,9 +109,12 @@ class ProductWriter:
         *,
         record: dict[str, Any],
         write_cloud: bool = True,
+        validity: np.ndarray | None = None,
     ) -> dict[str, Any]:
         """Write the products of one reconstruction (monocular or binocular)."""
         name = pair_name(index)
+        if validity is not None:
+            _write_png(self.out / "validity" / f"{name}.png", validity.astype(np.uint16))
         _save_npy(self.out / "height_mm" / f"{name}.npy", rec.height_mm)
         _save_npy(self.out / "depth_mm" / f"{name}.npy", rec.depth_mm)
         _write_png(self.out / "height_mm" / f"{name}.png",
