@@ -137,8 +137,9 @@ def _baselines(out: Path) -> list[float]:
 
 def format_table1(rows: list[dict[str, Any]]) -> str:
     """Table 1 as text (truth: 190 x 190 x 140 mm pyramid)."""
-    head = (f"{'mode':<10}{'res':<4}{'B mm':>7}{'x/y mm':>8}{'z mm':>7}{'bbox mm (190x190x140)':>26}"
-            f"{'C2CAD med':>10}{'max':>7}{'mismatch':>9}{'coincide':>9}")
+    head = (f"{'mode':<10}{'res':<4}{'B mm':>7}{'x/y mm':>8}{'z mm':>7}"
+            f"{'bbox mm (190x190x140)':>26}{'C2CAD med':>10}{'max':>7}{'mismatch':>9}"
+            f"{'coincide':>9}")
     lines = [head]
     for r in rows:
         b = r["bbox_mm"]
