@@ -65,7 +65,8 @@ def test_chessboard_belt(clip: Path) -> None:
     sc = score_against_truth(geo, clip / "truth" / "rig.json")
     assert sc["u_span_px"] > 0.8 * camera.width  # points tracked across the full width
     assert sc["drift_px"] < 0.05
-    assert abs(sc["scale_rel_err"]) < 0.002
+    assert abs(sc["scale_rel_err"]) < 0.002  # the aligned image has the scale it claims
+    assert abs(sc["px_per_mm_rel_err"]) < 0.002  # and it is the renderer's f / Z_b
     assert abs(sc["zb_err_mm"]) < 1.0
     _, _, w, h = geo.roi
     assert w > 0.5 * camera.width and h > 0.3 * camera.height

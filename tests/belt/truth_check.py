@@ -67,6 +67,8 @@ def score_against_truth(
         "u_span_px": float(np.nanmax(tr[..., 0]) - np.nanmin(tr[..., 0])),
         "scale_rel_err": scale / geo.px_per_mm - 1.0,
         "zb_err_mm": geo.belt_distance_mm - float(truth["belt_distance_mm"]),
+        # the renderer's scale at the belt, Z_b / f: the default px_per_mm is f / Z_b
+        "px_per_mm_rel_err": geo.px_per_mm * float(truth["ground_sample_mm_per_px_at_belt"]) - 1,
         "direction_err_deg": float(
             np.degrees(np.arccos(np.clip(geo.belt_direction @ truth["belt_direction_cam"], -1, 1)))
         ),
