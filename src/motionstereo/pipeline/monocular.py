@@ -222,6 +222,7 @@ class MotionStereoPipeline:
                                   cross_check=cfg.motion_cross_check)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
         self._times, self._estimates, self._states = [], [], []
+        self.stage_seconds: dict[str, float] = {}
         buffer = FrameBuffer(cfg.baseline_mm * self.px_per_mm, tolerance=cfg.baseline_tolerance)
         if self.segmenter is not None:
             self.segmenter.reset()
@@ -229,13 +230,19 @@ class MotionStereoPipeline:
         last_travel: float | None = None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
+            clock = time.perf_counter()
             for i, (t_s, frame) in enumerate(frames):
+                now = time.perf_counter()
+                self._tick("decode", now - clock)
                 aligned = self.aligner.align(frame)
+                self._tick("align", (t_a := time.perf_counter()) - now)
                 fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
+                self._tick("segment", (t_b := time.perf_counter()) - t_a)
                 gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
                 est = self._motion.measure(gray, foreground=fg.astype(np.uint8))
                 last_travel = est.travel_px if est is not None and est.ok else None
                 state = self._tracker.step(float(t_s), est)
+                self._tick("motion", time.perf_counter() - t_b)
                 self._times.append(float(t_s))
                 self._estimates.append(est)
                 self._states.append(state)
@@ -251,20 +258,30 @@ class MotionStereoPipeline:
                 if self.progress is not None:
                     self.progress("frames", i + 1, None)
                 if pair is None:
+                    clock = time.perf_counter()
                     continue
                 completed += 1
                 if (completed - 1) % cfg.pair_stride:
+                    clock = time.perf_counter()
                     continue
                 index = emitted
                 emitted += 1
                 if cfg.max_pairs is not None and index >= cfg.max_pairs:
                     break
                 if skip_pair is not None and skip_pair(index):
+                    clock = time.perf_counter()
                     continue
-                yield self.match_pair(index, pair)
+                result = self.match_pair(index, pair)
+                for stage, seconds in result.timings_s.items():
+                    self._tick(stage, seconds)
+                yield result
+                clock = time.perf_counter()
             self._warnings = sorted({str(w.message) for w in caught})
         if len(self._times) < 2:
             raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")
+
+    def _tick(self, stage: str, seconds: float) -> None:
+        self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + seconds
 
     def motion_summary(self) -> MotionSummary:
         """Timing recovery and the smoothed belt track of the frames :meth:`process` saw."""

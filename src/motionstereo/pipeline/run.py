@@ -152,6 +152,7 @@ def run_clip(
             "matching": match_time,
             "per_frame": t_total / max(1, len(motion.frames)),
             "pairs_per_s": matched / t_total if t_total > 0 and matched else 0.0,
+            "stages": pipeline.stage_seconds,
         },
         "warnings": motion.warnings,
         "notes": notes,
