@@ -39,6 +39,7 @@ from motionstereo.motion.phase import PhaseTravelEstimator
 #: label of static surroundings in foreground label maps (the renderer's convention); a
 #: boolean foreground map has no such label, so the object fallback sees only the ROI
 STATIC_LABEL = 255
+SOURCE_DENSE = "phase"
 
 
 class BeltMotion:
@@ -59,6 +60,9 @@ class BeltMotion:
             value an object; boolean and 0/1 masks cannot tell objects from surroundings, so
             they disable this fallback).
         object_bias: relative uncertainty given to object-based travel (height bias).
+        static_px: a dense fallback travel below this (the belt too plain for keypoints) is
+            rejected unless the objects on the belt confirm the stop: it may be a lock onto
+            static compression artefacts.
     """
 
     def __init__(
@@ -74,7 +78,9 @@ class BeltMotion:
         phase: PhaseTravelEstimator | None = None,
         object_fallback: bool = True,
         object_bias: float = 0.05,
+        static_px: float = 0.3,
     ) -> None:
+        self.static_px = float(static_px)
         self.object_fallback = bool(object_fallback)
         self.object_bias = float(object_bias)
         self.roi = roi
@@ -157,6 +163,18 @@ class BeltMotion:
         dense = self.phase.estimate_frames(
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi
         )
+        if dense.ok and notes and abs(dense.travel_px) < self.static_px:
+            # a belt too plain for keypoints, in compressed video, correlates at zero shift
+            # (skipped blocks copy the previous frame): zero is only believed when the objects
+            # on the belt confirm the stop
+            obj = (self._objects_travel(p_frame, frame, p_fg, fg) if self.object_fallback
+                   else TravelEstimate.failed("objects", "object fallback disabled"))
+            if not (obj.ok and abs(obj.travel_px) < 3 * self.static_px):
+                detail = (f"the objects move {obj.travel_px:+.2f} px" if obj.ok
+                          else "nothing confirms a stop")
+                dense = TravelEstimate.failed(
+                    SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
+                    f"a stop or a compression artefact; {detail}")
         if dense.ok:
             if notes:
                 return TravelEstimate(dense.travel_px, dense.dv_px, dense.sigma_px,

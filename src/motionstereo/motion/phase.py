@@ -181,6 +181,8 @@ class PhaseTravelEstimator:
         max_texture_sigma_px: a refined estimate with a larger standard error fails.
         stride: pixel stride of the fine alignment.
         blur_px: Gaussian pre-blur (sigma, px) against sensor noise; 0 for none.
+        highpass_px: the NCC search sees the frames minus a Gaussian blur of this sigma (px),
+            so static shading cannot fake a match; 0 for none.
     """
 
     def __init__(
@@ -193,7 +195,9 @@ class PhaseTravelEstimator:
         max_texture_sigma_px: float = 0.5,
         stride: int = 1,
         blur_px: float = 0.0,
+        highpass_px: float = 4.0,
     ) -> None:
+        self.highpass_px = float(highpass_px)
         self.mask_margin_px = int(mask_margin_px)
         self.travel_range_px = (float(travel_range_px[0]), float(travel_range_px[1]))
         self.min_ncc = float(min_ncc)
@@ -239,7 +243,14 @@ class PhaseTravelEstimator:
             return TravelEstimate.failed(SOURCE, "too few belt pixels")
         peak_note = ""
         if initial_px is None:
-            shifts, ncc = masked_ncc_u(a, b, vp, vc)
+            # the search runs on high-passed frames: shading and vignetting are static and
+            # would pull a texture-less belt's correlation towards zero travel
+            if self.highpass_px > 0:
+                ha = a - cv2.GaussianBlur(a, (0, 0), self.highpass_px)
+                hb = b - cv2.GaussianBlur(b, (0, 0), self.highpass_px)
+            else:
+                ha, hb = a, b
+            shifts, ncc = masked_ncc_u(ha, hb, vp, vc)
             lo, hi = self.travel_range_px
             ncc = np.where((shifts >= lo) & (shifts <= hi), ncc, np.nan)
             if not np.any(np.isfinite(ncc)):
@@ -250,8 +261,13 @@ class PhaseTravelEstimator:
                 return TravelEstimate.failed(
                     SOURCE, f"NCC peak {peak:.3f} below {self.min_ncc} (belt without texture?)"
                 )
-            far = np.abs(shifts - shifts[k]) > 3
-            second = float(np.nanmax(ncc[far])) if np.any(np.isfinite(ncc[far])) else 0.0
+            # the runner-up is the best other local maximum (a broad main peak's shoulder
+            # is not a rival)
+            z = np.nan_to_num(ncc, nan=-np.inf)
+            peaks = np.zeros(len(z), dtype=bool)
+            peaks[1:-1] = (z[1:-1] >= z[:-2]) & (z[1:-1] >= z[2:]) & np.isfinite(z[1:-1])
+            peaks &= np.abs(shifts - shifts[k]) > 1
+            second = float(np.max(z[peaks])) if peaks.any() else 0.0
             if second > 0 and peak < self.min_peak_ratio * second:
                 return TravelEstimate.failed(
                     SOURCE, f"ambiguous NCC peak ({peak:.3f} vs {second:.3f})"

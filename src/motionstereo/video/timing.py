@@ -126,6 +126,20 @@ def _local_median(x: np.ndarray, y: np.ndarray, half_window: float) -> np.ndarra
     return out
 
 
+def _short_counts(d, ok, counts, window, min_travel_px, drop_bias, max_drop) -> np.ndarray:
+    """Interval counts from a nearest-neighbour local-linear model (no opinion: ``counts``)."""
+    k = np.cumsum(counts).astype(np.float64) - 0.5 * counts
+    per = np.where(ok, d / np.maximum(counts, 1), np.nan)
+    w = (ok & np.isfinite(per)).astype(np.float64)
+    short = _local_linear(k, np.nan_to_num(per), w, window, leave_one_out=True, min_points=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = d / short
+    have = np.isfinite(r) & (short > min_travel_px)
+    out = counts.copy()
+    out[have] = np.clip(np.floor(r[have] + 0.5 - drop_bias), 1, max_drop + 1).astype(np.int64)
+    return out
+
+
 def detect_dropped_frames(
     travel_px: np.ndarray,
     *,
@@ -134,7 +148,7 @@ def detect_dropped_frames(
     half_window: float = 6.0,
     max_drop: int = 8,
     drop_bias: float = 0.0,
-    short_window: float = 2.5,
+    short_window: float = 3.5,
     min_travel_px: float = 0.5,
     min_snr: float = 8.0,
     tolerance: float = 0.25,
@@ -176,14 +190,18 @@ def detect_dropped_frames(
     counts = np.ones(n, dtype=np.int64)
     counts[0] = 0
     expected = np.full(n, np.nan)
-    for _ in range(iterations):
-        k = np.cumsum(counts).astype(np.float64)
+    disagree = np.zeros(n, dtype=bool)
+    veto = False
+    for _ in range(2 * iterations):
+        # travel per interval sits at the middle of the intervals it spans
+        k = np.cumsum(counts).astype(np.float64) - 0.5 * counts
         per = np.where(ok, d / np.maximum(counts, 1), np.nan)
         # robust weights: a travel per interval far from the local (leave-one-out) median is a
         # miscounted interval (a drop not yet found) and must not pull the model
         med = _local_median(k, per, half_window)
         with np.errstate(invalid="ignore"):
-            close = np.abs(per - med) <= np.maximum(0.2 * np.abs(med), 3 * sig + 1e-3)
+            rel = per / med
+            close = ((rel >= 0.65) & (rel <= 1.5)) | (np.abs(per - med) <= 3 * sig + 1e-3)
         w = (ok & np.isfinite(med) & close).astype(np.float64)
         expected = _local_linear(k, np.nan_to_num(per), w, half_window, leave_one_out=True)
         # fall back on the median where the weighted fit has no support
@@ -198,23 +216,21 @@ def detect_dropped_frames(
                               max_drop + 1).astype(np.int64)
         new[~moving] = 1
         new[0] = 0
+        # second opinion from the nearest neighbours only (adapts to kinks: a restart after a
+        # stop, a reversal of the acceleration); where the two disagree the smaller count is
+        # kept and flagged
+        # (only once the long model has settled, so runs of drops support each other)
+        if veto:
+            n_short = _short_counts(d, ok, counts, short_window, min_travel_px, drop_bias,
+                                    max_drop)
+            disagree = ok & (n_short != new)
+            disagree[0] = False
+            new = np.where(disagree, np.minimum(new, n_short), new).astype(np.int64)
         if np.array_equal(new, counts):
-            break
+            if veto:
+                break
+            veto = True
         counts = new
-    # second opinion from the nearest neighbours only (adapts to kinks: a restart after a
-    # stop); where the two models disagree the smaller count is kept and flagged
-    k = np.cumsum(counts).astype(np.float64)
-    per = np.where(ok, d / np.maximum(counts, 1), np.nan)
-    w_short = (ok & np.isfinite(per)).astype(np.float64)
-    short = _local_linear(k, np.nan_to_num(per), w_short, short_window, leave_one_out=True,
-                          min_points=2)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        r_short = d / short
-    n_short = np.where(np.isfinite(r_short) & (short > min_travel_px),
-                       np.clip(np.floor(np.nan_to_num(r_short) + 0.5 - drop_bias), 1,
-                               max_drop + 1), counts)
-    disagree = ok & (n_short != counts) & (np.arange(n) > 0)
-    counts = np.where(disagree, np.minimum(counts, n_short), counts).astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(ok, d / expected, np.nan)
     frac = np.abs(ratio - np.rint(ratio))
