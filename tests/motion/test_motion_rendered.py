@@ -118,7 +118,7 @@ def test_plain_belt_without_markers_warns(tmp_path_factory) -> None:
             assert e.reason
 
 
-def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path) -> None:
+def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path, capsys) -> None:
     from motionstereo.cli import main
 
     save_belt(truth_geometry(loaded_clip), tmp_path / "belt.yaml")
@@ -138,10 +138,19 @@ def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path) -> None:
     np.testing.assert_allclose([float(r["t_s"]) for r in rows], truth["t_true_s"], atol=1e-4)
     img = cv2.imread(str(out.with_suffix(".png")))
     assert img is not None and img.shape[0] > 100
-    # bad input: a missing clip is a clear error naming it
+    # bad input: a missing clip, a camera of another resolution: clear errors naming them
     assert main(["belt-motion", str(tmp_path / "nope.mp4"), "--camera",
                  str(loaded_clip / "camera.yaml"), "--belt", str(tmp_path / "belt.yaml"),
                  "--out", str(tmp_path / "x.csv")]) == 1
+    assert "nope.mp4" in capsys.readouterr().err
+    from motionstereo.camera.formats import save_camera
+
+    small = tmp_path / "small.yaml"
+    save_camera(load_camera(loaded_clip / "camera.yaml").with_size((320, 180)), small)
+    assert main(["belt-motion", str(loaded_clip / "clip.mp4"), "--camera", str(small),
+                 "--belt", str(tmp_path / "belt.yaml"), "--out", str(tmp_path / "y.csv")]) == 1
+    assert not (tmp_path / "y.csv").exists()
+    assert capsys.readouterr().err.strip()
 
 
 def test_rolling_shutter_correction_on_rendered_frames() -> None:
