@@ -1,13 +1,14 @@
 """Threshold + morphology segmentation for lab rigs (belt appearance learnt from the frames).
 
-Model: in CIE L*a*b* (optionally box-smoothed over ``smooth_px``) the belt's colour
-is a smooth function of the position (a low-order polynomial in u and v: vignetting, uneven
-light) plus texture/noise with a 3x3 covariance. The model is fitted robustly to the frame
-itself, assuming the belt covers the largest part of it: start from the per-channel median/MAD
-(or the previous frame's model), then re-fit the polynomial and the covariance to the inliers
-a few times. The foreground is the hysteresis threshold of the Mahalanobis distance
-(``k_low`` grows the regions seeded at ``k_high``, or Otsu on the distance), followed by the
-shared clean-up (:func:`~motionstereo.segment.base.finish_mask`).
+Model: in CIE L*a*b* (optionally box-smoothed over ``smooth_px``) the belt's colour is a
+smooth function of the position (a low-order polynomial in u and v: vignetting, uneven light)
+plus texture/noise with a 3x3 covariance. The model is fitted robustly to the frame itself,
+assuming the belt is the largest region of one colour (true of aligned frames cropped to the
+belt): start from the densest cell of a coarse colour histogram (or the previous frame's
+model), then re-fit the polynomial and the covariance to the inliers a few times. The
+foreground is the hysteresis threshold of the Mahalanobis distance (``k_low`` grows the
+regions seeded at ``k_high``, or Otsu on the distance), followed by the shared clean-up
+(:func:`~motionstereo.segment.base.finish_mask`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from motionstereo.errors import InputError
 from motionstereo.segment.base import (
@@ -73,7 +75,10 @@ class ThresholdSegmenter:
         learn_rate: blend of each frame's fitted model into the running model (1 = each
             frame on its own, smaller = steadier); the running model seeds the next fit.
         sample_step: fit the model on every ``sample_step``-th pixel in u and v.
-        sigma_floor: smallest residual standard deviation per Lab channel.
+        fit_iterations: most re-fits of the polynomial and the covariance to the inliers.
+        sigma_floor: added in quadrature to the residual standard deviation of each Lab
+            channel (compressed video quantises the chroma of a plain belt into flat blocks
+            whose steps a tighter model would call foreground).
         min_belt_fraction: below this share of belt-like pixels the frame is rejected.
     """
 
@@ -93,7 +98,8 @@ class ThresholdSegmenter:
         margin_px: int = 3,
         learn_rate: float = 0.5,
         sample_step: int = 4,
-        sigma_floor: float = 0.4,
+        fit_iterations: int = 8,
+        sigma_floor: float = 1.0,
         min_belt_fraction: float = 0.2,
     ) -> None:
         self.color_order = check_color_order(color_order)
@@ -112,6 +118,9 @@ class ThresholdSegmenter:
         self.min_area_px = int(check_number(min_area_px, "min_area_px", minimum=0, integer=True))
         self.margin_px = int(check_number(margin_px, "margin_px", minimum=0, integer=True))
         self.learn_rate = float(check_number(learn_rate, "learn_rate", minimum=1e-6, maximum=1))
+        self.fit_iterations = int(
+            check_number(fit_iterations, "fit_iterations", minimum=1, integer=True)
+        )
         self.sample_step = int(check_number(sample_step, "sample_step", minimum=1, integer=True))
         self.sigma_floor = float(check_number(sigma_floor, "sigma_floor", minimum=1e-3))
         self.min_belt_fraction = float(
@@ -235,7 +244,7 @@ class ThresholdSegmenter:
         gate = max(3.0, min(self.k_low, 4.0))
         coeffs = np.zeros((A.shape[1], 3))
         cov = np.eye(3) * floor
-        for _ in range(3):
+        for _ in range(self.fit_iterations):
             if inl.sum() < max(3 * A.shape[1], 30):
                 raise InputError(
                     "too few belt-like pixels to learn the belt colour (is the frame mostly belt?)",
@@ -249,7 +258,10 @@ class ThresholdSegmenter:
             cov *= 1.0 / _trunc_var_factor(gate)
             prec = np.linalg.inv(cov)
             d2 = np.einsum("ni,ij,nj->n", r, prec, r)
-            inl = usable & (d2 < gate**2)
+            new = usable & (d2 < gate**2)
+            if np.array_equal(new, inl):
+                break
+            inl = new
         frac = float(inl.sum() / max(usable.sum(), 1))
         if frac < self.min_belt_fraction:
             raise InputError(
@@ -259,30 +271,46 @@ class ThresholdSegmenter:
         return BeltAppearance(coeffs, np.linalg.inv(cov), np.sqrt(np.diag(cov)), frac)
 
     def _initial_inliers(self, x: np.ndarray, usable: np.ndarray) -> np.ndarray:
+        """Pixels near the densest colour: the belt is the largest region, not the majority."""
         pool = x[usable] if usable.any() else x
-        med = np.median(pool, axis=0)
-        mad = np.median(np.abs(pool - med), axis=0) * 1.4826 + self.sigma_floor
+        width = np.array([4.0, 3.0, 3.0])  # cell size in L*, a*, b*
+        lo = pool.min(axis=0)
+        cells = np.floor((pool - lo) / width).astype(np.int64)
+        dims = cells.max(axis=0) + 1
+        hist = np.bincount(np.ravel_multi_index(cells.T, dims), minlength=int(np.prod(dims)))
+        hist = ndimage.uniform_filter(hist.reshape(dims).astype(float), size=3, mode="constant")
+        mode = lo + (np.array(np.unravel_index(int(np.argmax(hist)), dims)) + 0.5) * width
+        near = (np.abs(pool - mode) <= 2.5 * width).all(axis=1)
+        local = pool[near] if near.sum() >= 30 else pool
+        med = np.median(local, axis=0)
+        mad = np.median(np.abs(local - med), axis=0) * 1.4826 + self.sigma_floor
         z = np.abs((x - med) / mad)
         return usable & (z < 3.0).all(axis=1)
 
     def _distance_full(self, lab: np.ndarray, model: BeltAppearance) -> np.ndarray:
         h, w = lab.shape[:2]
-        # the polynomial is separable: belt[v, u] = sum c_ij u^i v^j = V C U^T per channel
-        un, vn = self._norm_uv(np.arange(w), np.arange(h), h, w)
+        # the belt colour is smooth: evaluate it on a grid of cell centres, 8 px apart, at the
+        # abscissae cv2.resize samples, and interpolate; the polynomial is separable there:
+        # belt[v, u] = sum c_ij u^i v^j = V C U^T per channel
+        gh, gw = max(-(-h // 8), 2), max(-(-w // 8), 2)
+        uc = (np.arange(gw) + 0.5) * (w / gw) - 0.5
+        vc = (np.arange(gh) + 0.5) * (h / gh) - 0.5
+        un, vn = self._norm_uv(uc, vc, h, w)
         o = self.background_order
-        U = np.stack([un**i for i in range(o + 1)], axis=1)  # (W, o+1)
-        V = np.stack([vn**j for j in range(o + 1)], axis=1)  # (H, o+1)
+        U = np.stack([un**i for i in range(o + 1)], axis=1)  # (gw, o+1)
+        V = np.stack([vn**j for j in range(o + 1)], axis=1)  # (gh, o+1)
         C = np.zeros((3, o + 1, o + 1))  # [channel, j (v power), i (u power)]
         t = 0
         for deg in range(o + 1):
             for j in range(deg + 1):
                 C[:, j, deg - j] = model.coeffs[t]
                 t += 1
-        belt = np.stack([V @ C[c] @ U.T for c in range(3)], axis=-1).astype(np.float32)
-        r = lab - belt
+        coarse = np.stack([V @ C[c] @ U.T for c in range(3)], axis=-1).astype(np.float32)
+        belt = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
         L = np.linalg.cholesky(model.precision)  # precision = L L^T, so d^2 = |L^T r|^2
-        y = cv2.transform(r, L.T.astype(np.float32))
-        return np.sqrt(np.einsum("hwc,hwc->hw", y, y))
+        y = cv2.transform(cv2.subtract(lab, belt), L.T.astype(np.float32))
+        d2 = cv2.transform(cv2.multiply(y, y), np.ones((1, 3), np.float32))
+        return cv2.sqrt(d2)
 
 
 def _trunc_var_factor(gate: float) -> float:
