@@ -162,6 +162,9 @@ def run(args: argparse.Namespace) -> int:
           f"frame interval {timing.frame_interval_s * 1e3:.3f} ms ({timing.method}), "
           f"{timing.n_dropped} dropped frame(s)"
           + (" [timestamps rewritten]" if timing.timestamps_rewritten else ""))
+    if timing.method == "nominal":
+        print("note: the timestamps were rewritten, so the frame interval is the nominal one; "
+              "give --belt-speed-mm-s to measure it from the belt", file=sys.stderr)
     if source.stats.damaged:
         print(f"warning: {source.stats.corrupt_packets} corrupt packet(s), "
               f"{source.stats.corrupt_frames} undecodable frame(s) skipped", file=sys.stderr)

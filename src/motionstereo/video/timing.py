@@ -100,16 +100,21 @@ def _local_linear(
     """Weighted local-linear fit of ``y(x)`` evaluated at every ``x`` (tricube kernel)."""
     n = len(x)
     out = np.full(n, np.nan)
+    # x increases: each fit only looks at the points inside its window (O(N window))
+    lo_idx = np.searchsorted(x, x - half_window, side="left")
+    hi_idx = np.searchsorted(x, x + half_window, side="right")
     for i in range(n):
-        dx = x - x[i]
-        k = np.clip(1 - np.abs(dx / half_window) ** 3, 0, None) ** 3 * w
+        lo, hi = lo_idx[i], hi_idx[i]
+        dx = x[lo:hi] - x[i]
+        k = np.clip(1 - np.abs(dx / half_window) ** 3, 0, None) ** 3 * w[lo:hi]
+        y_w = y[lo:hi]
         if leave_one_out:
-            k[i] = 0.0
+            k[i - lo] = 0.0
         s0 = k.sum()
         if s0 <= 1e-12 or np.count_nonzero(k) < min_points:
             continue
         s1, s2 = (k * dx).sum(), (k * dx * dx).sum()
-        t0, t1 = (k * y).sum(), (k * dx * y).sum()
+        t0, t1 = (k * y_w).sum(), (k * dx * y_w).sum()
         det = s0 * s2 - s1 * s1
         out[i] = t0 / s0 if abs(det) < 1e-12 * max(s0 * s2, 1e-300) else (s2 * t0 - s1 * t1) / det
     return out
@@ -118,11 +123,14 @@ def _local_linear(
 def _local_median(x: np.ndarray, y: np.ndarray, half_window: float) -> np.ndarray:
     """Leave-one-out median of the finite ``y`` within ``half_window`` of each ``x``."""
     out = np.full(len(x), np.nan)
+    lo_idx = np.searchsorted(x, x - half_window, side="left")
+    hi_idx = np.searchsorted(x, x + half_window, side="right")
     for i in range(len(x)):
-        sel = (np.abs(x - x[i]) <= half_window) & np.isfinite(y)
-        sel[i] = False
+        lo, hi = lo_idx[i], hi_idx[i]
+        sel = np.isfinite(y[lo:hi])
+        sel[i - lo] = False
         if sel.sum() >= 2:
-            out[i] = float(np.median(y[sel]))
+            out[i] = float(np.median(y[lo:hi][sel]))
     return out
 
 
