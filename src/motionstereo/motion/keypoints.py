@@ -211,7 +211,7 @@ def travel_from_displacements(
        candidates.
     3. Robust spread of the candidates (1.4826 MAD, per axis); iterate: keep the candidates
        within ``inlier_sigmas`` spreads of the centre, centre = their mean, until stable.
-    4. travel = mean du of the inliers; sigma = their standard error (std / sqrt(n)).
+    4. travel = mean du of the inliers; sigma = the robust spread / sqrt(n).
 
     Args:
         d: ``(M, 2)`` displacements ``(du, dv)`` in px.
@@ -267,6 +267,7 @@ def travel_from_displacements(
     n = int(sel.sum())
     if n < min_inliers:
         return TravelEstimate.failed(source, f"too few inliers ({n})", n_inliers=n)
-    # standard error of the (truncated) mean
-    sigma = max(float(np.std(du[sel])), 1e-3) / math.sqrt(n)
+    # standard error from the un-truncated (robust) spread: the truncated inliers' own spread
+    # would understate it
+    sigma = max(float(scale[0]), float(np.std(du[sel])), 1e-3) / math.sqrt(n)
     return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True)
