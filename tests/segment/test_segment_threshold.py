@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 from segment_truth import iou, recall
@@ -36,6 +37,24 @@ def test_sea_fish_iou_and_recall(sea_clip):
         # every fish is found, each by most of its pixels
         for obj in np.unique(fr.ids[fr.objects]):
             assert recall(core, fr.ids == obj) > 0.95, f"fish {obj}"
+
+
+def jpeg(image: np.ndarray, quality: int) -> np.ndarray:
+    """RGB image after a JPEG round trip (block artefacts, 4:2:0 chroma, like H.264)."""
+    ok, buf = cv2.imencode(".jpg", image[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1])
+
+
+@pytest.mark.parametrize(("clip", "min_iou"), [("lab_clip", 0.93), ("sea_clip", 0.75)])
+def test_compressed_frames_keep_recall(request, clip, min_iou):
+    for fr in request.getfixturevalue(clip)[:2]:
+        image = jpeg(fr.image, 60)
+        core = ThresholdSegmenter(margin_px=0).segment(image, frame_index=fr.index)
+        safe = ThresholdSegmenter(margin_px=3).segment(image, frame_index=fr.index)
+        assert recall(core, fr.objects) > 0.97
+        assert recall(safe, fr.objects) > 0.999
+        assert iou(core, fr.objects) > min_iou
 
 
 def test_color_order_flag_and_otsu(lab_clip):
