@@ -87,3 +87,6 @@ def test_bad_inputs(lab_clip):
         seg.segment(img, frame_index=1, travel_px=float("inf"))
     with pytest.raises(InputError, match="shape"):
         seg.segment(np.ascontiguousarray(img[:-4]), frame_index=1, travel_px=1.0)
+    # after the error the segmenter starts afresh with the new size
+    small = np.ascontiguousarray(img[:-4])
+    assert seg.segment(small, frame_index=2, travel_px=1.0).shape == small.shape[:2]

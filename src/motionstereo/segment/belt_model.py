@@ -134,9 +134,10 @@ class BeltModelSegmenter:
         if not follows or travel_px is None:
             self._history.clear()
         if self._history and self._history[0][0].shape != lum.shape:
+            previous = self._history[0][0].shape
+            self.reset()  # the next frame starts afresh
             raise InputError(
-                f"frame shape {image.shape[:2]} differs from the previous frame's "
-                f"{self._history[0][0].shape}",
+                f"frame shape {image.shape[:2]} differs from the previous frame's {previous}",
                 "belt-model segmenter",
             )
         motion = None
