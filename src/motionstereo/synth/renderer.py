@@ -509,20 +509,25 @@ class Renderer:
             t_plane = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
         t_best = t_plane.copy()
         kind = np.zeros(n, np.int16)  # 0 plane, 1 mesh, 2 board
-        normal = np.tile(np.array([0.0, 0.0, 1.0]), (n, 1))
+        normal = np.zeros((n, 3))
+        normal[:, 2] = 1.0
         ids = np.zeros(n, np.int32)
         mesh_gid = np.full(n, -1, np.int64)
         if self._objects:
-            origins_belt = np.tile(c, (n, 1))
-            origins_belt[:, 0] -= belt_mm
-            rays = np.concatenate([origins_belt, d], axis=1).astype(np.float32)
-            hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
-            t_hit = hit["t_hit"].numpy().astype(np.float64)
-            better = np.isfinite(t_hit) & (t_hit < t_best)
-            t_best[better] = t_hit[better]
-            kind[better] = 1
-            normal[better] = hit["primitive_normals"].numpy()[better]
-            mesh_gid[better] = hit["geometry_ids"].numpy()[better].astype(np.int64)
+            cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm))
+            if cand.size:
+                rays = np.empty((cand.size, 6), np.float32)
+                rays[:, :3] = c
+                rays[:, 0] -= belt_mm[cand]
+                rays[:, 3:] = d[cand]
+                hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
+                t_hit = hit["t_hit"].numpy().astype(np.float64)
+                ok = np.isfinite(t_hit) & (t_hit < t_best[cand])
+                idx = cand[ok]
+                t_best[idx] = t_hit[ok]
+                kind[idx] = 1
+                normal[idx] = hit["primitive_normals"].numpy()[ok]
+                mesh_gid[idx] = hit["geometry_ids"].numpy()[ok].astype(np.int64)
         board_local = None
         for board in self._boards:
             R_wb, t_wb = board.poses[frame_index % len(board.poses)]
@@ -600,6 +605,37 @@ class Renderer:
         height = np.where(valid, point[:, 2], np.nan)
         height[on_plane] = 0.0
         return radiance.astype(np.float32), depth, height, ids
+
+    def _may_hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray) -> np.ndarray:
+        """Rays whose path through the objects' height range crosses an object's box.
+
+        Exact culling (a conservative test): a ray can only hit an object if its segment
+        between the belt plane and the top of the tallest object, in the belt frame at the
+        ray's instant, overlaps the object's axis-aligned footprint.
+        """
+        if not hasattr(self, "_boxes"):
+            boxes = []
+            for obj in self._objects:
+                v = obj.vertices @ obj.rotation.T
+                v[:, :2] += obj.position_mm
+                boxes.append((v.min(axis=0) - 1.0, v.max(axis=0) + 1.0))
+            self._boxes = boxes
+            self._z_top = max(hi[2] for _, hi in boxes)
+        dz = d[:, 2]
+        down = dz < -1e-9
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t0 = np.where(down, -c[2] / dz, 0.0)
+            t1 = np.where(down, (self._z_top - c[2]) / dz, 0.0)
+        x0 = c[0] + t0 * d[:, 0] - belt_mm
+        x1 = c[0] + t1 * d[:, 0] - belt_mm
+        y0 = c[1] + t0 * d[:, 1]
+        y1 = c[1] + t1 * d[:, 1]
+        xlo, xhi = np.minimum(x0, x1), np.maximum(x0, x1)
+        ylo, yhi = np.minimum(y0, y1), np.maximum(y0, y1)
+        hit = ~down  # rays that do not go down to the belt are always cast
+        for lo, hi in self._boxes:
+            hit |= (xlo <= hi[0]) & (xhi >= lo[0]) & (ylo <= hi[1]) & (yhi >= lo[1])
+        return hit
 
     def _sensor(self, radiance: np.ndarray) -> np.ndarray:
         cam = self.scene["camera"]
