@@ -9,7 +9,9 @@ returns the travel since the previous frame as a :class:`TravelEstimate`:
    estimator started from the keypoints' travel: a disagreement beyond ``cross_check_px`` is
    noted in ``reason`` and the estimate with the smaller uncertainty is kept;
 3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
-   warning (faint or white belt);
+   warning (faint or white belt); a result at zero shift is not believed on such a belt
+   unless the objects confirm a stop (compressed video locks onto static blocks), and the
+   estimator is rerun after removing the static background (median of the latest frames);
 4. the objects riding on the belt (foreground labels other than the static ``255``), with a
    warning and an uncertainty that covers their height bias (``source="objects"``; good for
    timing recovery, a few percent off as a baseline);
@@ -22,7 +24,7 @@ Every fallback is logged through :mod:`warnings` once per kind and counted in
 from __future__ import annotations
 
 import warnings
-from collections import Counter
+from collections import Counter, deque
 
 import numpy as np
 
@@ -63,6 +65,9 @@ class BeltMotion:
         static_px: a dense fallback travel below this (the belt too plain for keypoints) is
             rejected unless the objects on the belt confirm the stop: it may be a lock onto
             static compression artefacts.
+        background_frames: the static background (median of the latest frames) removed
+            before the plain-belt fallback; 0 disables it.
+        background_min_ncc: NCC threshold of that fallback (faint textures correlate weakly).
     """
 
     def __init__(
@@ -79,7 +84,10 @@ class BeltMotion:
         object_fallback: bool = True,
         object_bias: float = 0.05,
         static_px: float = 0.3,
+        background_frames: int = 9,
+        background_min_ncc: float = 0.05,
     ) -> None:
+        self.background_min_ncc = float(background_min_ncc)
         self.static_px = float(static_px)
         self.object_fallback = bool(object_fallback)
         self.object_bias = float(object_bias)
@@ -90,6 +98,8 @@ class BeltMotion:
         self.cross_check_px = float(cross_check_px)
         self.keypoints = keypoints or KeypointTravelEstimator(travel_range_px=travel_range_px)
         self.phase = phase or PhaseTravelEstimator(travel_range_px=travel_range_px)
+        self.background_frames = int(background_frames)
+        self._recent: deque[np.ndarray] = deque(maxlen=max(self.background_frames, 1))
         self.counts: Counter[str] = Counter()
         self._warned: set[str] = set()
         self._prev: tuple[np.ndarray, np.ndarray | None, Features | None,
@@ -103,6 +113,7 @@ class BeltMotion:
     def reset(self) -> None:
         """Forget the previous frame (e.g. after a cut in the video)."""
         self._prev = None
+        self._recent.clear()
 
     def measure(
         self, frame: np.ndarray, *, foreground: np.ndarray | None = None
@@ -123,6 +134,9 @@ class BeltMotion:
                  if self.markers is not None else None)
         prev = self._prev
         self._prev = (frame, foreground, feats, marks)
+        if self.background_frames > 0:
+            self._recent.append(np.asarray(frame, dtype=np.float32) if np.ndim(frame) == 2
+                                else np.asarray(frame, dtype=np.float32).mean(axis=2))
         if prev is None:
             return None
         p_frame, p_fg, p_feats, p_marks = prev
@@ -182,6 +196,15 @@ class BeltMotion:
                                       "fallback; " + "; ".join(notes))
             return dense
         notes.append(f"phase: {dense.reason}")
+        faint = self._faint_belt_travel(p_frame, frame, p_fg, fg)
+        if faint.ok:
+            self._warn("faint", "the belt is too plain for keypoints; its travel is measured "
+                       "by correlation after removing the static background (source "
+                       "'phase', larger uncertainty)")
+            return TravelEstimate(faint.travel_px, faint.dv_px, faint.sigma_px,
+                                  faint.n_inliers, faint.source, True,
+                                  "fallback, static background removed; " + "; ".join(notes))
+        notes.append(f"background-removed: {faint.reason}")
         if self.object_fallback and (p_fg is not None or fg is not None):
             obj = self._objects_travel(p_frame, frame, p_fg, fg)
             if obj.ok:
@@ -194,6 +217,34 @@ class BeltMotion:
         self._warn("failed", "belt travel could not be measured in some frames "
                    f"({'; '.join(notes)}); the tracker predicts through them")
         return TravelEstimate.failed("none", "; ".join(notes))
+
+    def _faint_belt_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+        """Dense travel after subtracting the median of the latest frames.
+
+        Shading, vignetting, fixed-pattern noise and blocks the codec copied from frame to
+        frame are static and dominate the correlation of a plain belt (it then locks at zero);
+        the median of frames over which the belt moved keeps only them.
+        """
+        if self.background_frames <= 0 or len(self._recent) < min(5, self.background_frames):
+            return TravelEstimate.failed(SOURCE_DENSE, "too few frames for a background")
+        bg = np.median(np.stack(list(self._recent)), axis=0)
+
+        def gray(f):
+            a = np.asarray(f, dtype=np.float32)
+            return a if a.ndim == 2 else a.mean(axis=2)
+
+        a = gray(p_frame) - bg
+        b = gray(frame) - bg
+        est = PhaseTravelEstimator(
+            travel_range_px=self.phase.travel_range_px, min_ncc=self.background_min_ncc,
+            highpass_px=self.phase.highpass_px, max_texture_sigma_px=0.25,
+        ).estimate_frames(a, b, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi)
+        if est.ok and abs(est.travel_px) < self.static_px:
+            return TravelEstimate.failed(SOURCE_DENSE, "still locked at zero shift")
+        if est.ok:  # the formal error understates it ~4x on faint belts (measured, renderer)
+            est = TravelEstimate(est.travel_px, est.dv_px, 4.0 * est.sigma_px, est.n_inliers,
+                                 est.source, True, est.reason)
+        return est
 
     def _objects_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
         """Travel of the objects (foreground) when the belt has no texture.
