@@ -100,22 +100,26 @@ def test_white_belt_with_markers(tmp_path_factory) -> None:
 
 def test_plain_belt_without_markers_warns(tmp_path_factory) -> None:
     out = render("markers", tmp_path_factory.mktemp("synth") / "plain",
-                 {"frames": 4, "objects": [], "belt": {"markers": None}, "camera": {
+                 {"frames": 10, "objects": [], "belt": {"markers": None}, "camera": {
                      "image_size": [640, 360], "focal_px": [500.0, 500.0],
                      "principal_point_px": [320.9, 178.65], "motion_blur_samples": 1}})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        _, est, true_px, _, _ = _measure(out)
+        _, est, true_px, _, _ = _measure(out, margin_mm=0.0)
     messages = " ".join(str(w.message) for w in caught)
-    assert "keypoints failed" in messages or "could not be measured" in messages
+    assert "keypoints failed" in messages
+    assert "static background" in messages
+    measured = 0
     for e, truth in zip(est[1:], true_px, strict=True):
-        # never a silent guess: either a measured dense fallback (and then a close one) or an
-        # explicit failure the tracker will predict through
+        # never a silent guess: a measured fallback, flagged, or an explicit failure
         if e.ok:
+            measured += 1
             assert e.source == "phase" and "fallback" in e.reason
-            assert abs(e.travel_px - truth) < 5 * max(e.sigma_px, 0.05)
+            assert abs(e.travel_px - truth) < max(3 * e.sigma_px, 0.15)
         else:
-            assert e.reason
+            assert e.reason and not np.isfinite(e.travel_px)
+    assert measured >= 5  # once a few frames give the static background
+    assert not est[1].ok  # the first pair (no background yet) would lock at zero: refused
 
 
 def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path, capsys) -> None:
