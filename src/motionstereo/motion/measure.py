@@ -10,11 +10,11 @@ returns the travel since the previous frame as a :class:`TravelEstimate`:
    noted in ``reason`` and the estimate with the smaller uncertainty is kept;
 3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
    warning (faint or white belt); a result at zero shift is not believed on such a belt
-   unless the objects confirm a stop (compressed video locks onto static blocks), and the
-   estimator is rerun after removing the static background (median of the latest frames);
+   unless the objects confirm a stop (compressed video locks onto static blocks);
 4. the objects riding on the belt (foreground labels other than the static ``255``), with a
    warning and an uncertainty that covers their height bias (``source="objects"``; good for
-   timing recovery, a few percent off as a baseline);
+   timing recovery, a few percent off as a baseline); without objects, the dense estimator on
+   the belt rerun after removing the static background (median of the latest frames);
 5. otherwise a failed estimate (``ok=False``) so the tracker predicts and the output says so.
 
 Every fallback is logged through :mod:`warnings` once per kind and counted in
@@ -177,13 +177,14 @@ class BeltMotion:
         dense = self.phase.estimate_frames(
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi
         )
+        obj: TravelEstimate | None = None
         if dense.ok and notes and abs(dense.travel_px) < self.static_px:
             # a belt too plain for keypoints, in compressed video, correlates at zero shift
             # (skipped blocks copy the previous frame): zero is only believed when the objects
             # on the belt confirm the stop
-            obj = (self._objects_travel(p_frame, frame, p_fg, fg) if self.object_fallback
-                   else TravelEstimate.failed("objects", "object fallback disabled"))
-            if not (obj.ok and abs(obj.travel_px) < 3 * self.static_px):
+            obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
+            still = obj.ok and abs(obj.travel_px) <= max(3 * obj.sigma_px, 0.1)
+            if not still:
                 detail = (f"the objects move {obj.travel_px:+.2f} px" if obj.ok
                           else "nothing confirms a stop")
                 dense = TravelEstimate.failed(
@@ -196,6 +197,17 @@ class BeltMotion:
                                       "fallback; " + "; ".join(notes))
             return dense
         notes.append(f"phase: {dense.reason}")
+        # objects before the background-removed belt: a slow belt leaves its own texture in
+        # the median background, objects are only biased by their height (a few percent)
+        if obj is None:
+            obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
+        if obj.ok:
+            self._warn("objects", "the belt itself shows no usable texture in some "
+                       "frames; their travel is measured on the objects riding on it "
+                       "(biased by the objects' height, source 'objects')")
+            return TravelEstimate(obj.travel_px, obj.dv_px, obj.sigma_px, obj.n_inliers,
+                                  "objects", True, "fallback; " + "; ".join(notes))
+        notes.append(f"objects: {obj.reason}")
         faint = self._faint_belt_travel(p_frame, frame, p_fg, fg)
         if faint.ok:
             self._warn("faint", "the belt is too plain for keypoints; its travel is measured "
@@ -205,18 +217,14 @@ class BeltMotion:
                                   faint.n_inliers, faint.source, True,
                                   "fallback, static background removed; " + "; ".join(notes))
         notes.append(f"background-removed: {faint.reason}")
-        if self.object_fallback and (p_fg is not None or fg is not None):
-            obj = self._objects_travel(p_frame, frame, p_fg, fg)
-            if obj.ok:
-                self._warn("objects", "the belt itself shows no usable texture in some "
-                           "frames; their travel is measured on the objects riding on it "
-                           "(biased by the objects' height, source 'objects')")
-                return TravelEstimate(obj.travel_px, obj.dv_px, obj.sigma_px, obj.n_inliers,
-                                      "objects", True, "fallback; " + "; ".join(notes))
-            notes.append(f"objects: {obj.reason}")
         self._warn("failed", "belt travel could not be measured in some frames "
                    f"({'; '.join(notes)}); the tracker predicts through them")
         return TravelEstimate.failed("none", "; ".join(notes))
+
+    def _objects_or_fail(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+        if not self.object_fallback or (p_fg is None and fg is None):
+            return TravelEstimate.failed("objects", "no object masks")
+        return self._objects_travel(p_frame, frame, p_fg, fg)
 
     def _faint_belt_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
         """Dense travel after subtracting the median of the latest frames.
