@@ -19,12 +19,17 @@ import itertools
 import math
 import sys
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
+
+if TYPE_CHECKING:
+    from motionstereo.belt.align import FrameAligner
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -187,7 +192,10 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _report_line_time(bands, t_s, aligner, roi, estimate_line_time) -> None:
+def _report_line_time(
+    bands: list, t_s: np.ndarray, aligner: FrameAligner, roi: tuple[int, int, int, int],
+    estimate_line_time: Callable,
+) -> None:
     """Line time from consecutive measured pairs' band travels (printed)."""
     if len(bands) < 3:
         print("line time: too few measured frame pairs", file=sys.stderr)
@@ -208,14 +216,18 @@ def _report_line_time(bands, t_s, aligner, roi, estimate_line_time) -> None:
         print(f"line time: not estimated ({est.reason})", file=sys.stderr)
 
 
-def _roi_crop(full: np.ndarray, roi: tuple[int, int, int, int], aligner) -> np.ndarray:
+def _roi_crop(
+    full: np.ndarray, roi: tuple[int, int, int, int], aligner: FrameAligner
+) -> np.ndarray:
     if not getattr(aligner, "crop_to_roi", False):
         return full
     x, y, w, h = roi
     return full[y : y + h, x : x + w]
 
 
-def _round_trip_ok(aligner, roi, *, step: int = 4, tol_px: float = 0.5) -> np.ndarray:
+def _round_trip_ok(
+    aligner: FrameAligner, roi: tuple[int, int, int, int], *, step: int = 4, tol_px: float = 0.5
+) -> np.ndarray:
     """Aligned pixels whose raw source maps back onto them (within ``tol_px``).
 
     A strong barrel model folds back beyond its valid radius: the aligner then samples raw
@@ -235,7 +247,9 @@ def _round_trip_ok(aligner, roi, *, step: int = 4, tol_px: float = 0.5) -> np.nd
     return big[:h, :w] != 0
 
 
-def _aligned_mask(folder: Path, index: int, aligner, roi) -> np.ndarray:
+def _aligned_mask(
+    folder: Path, index: int, aligner: FrameAligner, roi: tuple[int, int, int, int]
+) -> np.ndarray:
     path = folder / f"{index:06d}.png"
     m = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if m is None:

@@ -144,7 +144,17 @@ class BeltMotion:
         self.counts[result.source if result.ok else "failed"] += 1
         return result
 
-    def _estimate(self, p_frame, frame, p_fg, fg, p_feats, feats, p_marks, marks) -> TravelEstimate:
+    def _estimate(
+        self,
+        p_frame: np.ndarray,
+        frame: np.ndarray,
+        p_fg: np.ndarray | None,
+        fg: np.ndarray | None,
+        p_feats: Features | None,
+        feats: Features | None,
+        p_marks: MarkerObservation | None,
+        marks: MarkerObservation | None,
+    ) -> TravelEstimate:
         notes: list[str] = []
         if marks is not None and p_marks is not None:
             coarse = travel_from_markers(p_marks, marks)
@@ -221,12 +231,18 @@ class BeltMotion:
                    f"({'; '.join(notes)}); the tracker predicts through them")
         return TravelEstimate.failed("none", "; ".join(notes))
 
-    def _objects_or_fail(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+    def _objects_or_fail(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None,
+    ) -> TravelEstimate:
         if not self.object_fallback or (p_fg is None and fg is None):
             return TravelEstimate.failed("objects", "no object masks")
         return self._objects_travel(p_frame, frame, p_fg, fg)
 
-    def _faint_belt_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+    def _faint_belt_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None,
+    ) -> TravelEstimate:
         """Dense travel after subtracting the median of the latest frames.
 
         Shading, vignetting, fixed-pattern noise and blocks the codec copied from frame to
@@ -254,7 +270,10 @@ class BeltMotion:
                                  est.source, True, est.reason)
         return est
 
-    def _objects_travel(self, p_frame, frame, p_fg, fg) -> TravelEstimate:
+    def _objects_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None,
+    ) -> TravelEstimate:
         """Travel of the objects (foreground) when the belt has no texture.
 
         Only label value ``STATIC_LABEL`` (static surroundings) stays excluded; the result is
