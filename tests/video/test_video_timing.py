@@ -107,3 +107,14 @@ def test_resample_uniform() -> None:
     pos = t * 100.0
     np.testing.assert_allclose(r.interpolate(pos), r.t_s * 100.0)
     assert r.nearest[2] in (1, 2)
+
+
+def test_reversed_belt_and_sigma_gate() -> None:
+    _, travel, counts, moving = _clip(5)
+    truth = np.maximum(counts - 1, 0)
+    r = detect_dropped_frames(-travel)
+    seen = moving & (truth > 0)
+    assert np.mean(r.dropped_before[seen] == truth[seen]) >= 0.99
+    # travels no better than their noise are never trusted
+    noisy = detect_dropped_frames(travel, sigma_px=np.full(len(travel), 5.0))
+    assert not noisy.confident[1:].any()

@@ -188,6 +188,8 @@ def detect_dropped_frames(
         raise InputError("need at least two frames to detect dropped frames")
     ok = np.isfinite(d) if valid is None else (np.asarray(valid, bool).ravel() & np.isfinite(d))
     ok[0] = False
+    if ok.any() and np.median(d[ok]) < 0:  # a belt running towards -u: same analysis
+        d = -d
     sig = (
         np.zeros(n)
         if sigma_px is None
