@@ -23,7 +23,7 @@ from motionstereo.camera.formats import load_camera
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
 
-DATA = Path("/work/shared/data")
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 SAMPLES = DATA / "opencv-samples"
 needs_data = pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared data not present")
 
@@ -126,11 +126,10 @@ def test_rendered_calibration_accuracy(rendered) -> None:
     assert res.rms_px < 0.2
 
 
+@pytest.mark.parametrize("rendered", ["pinhole"], indirect=True)
 def test_video_frame_selection(tmp_path: Path, rendered) -> None:
     """Sharp frames are preferred over blurred ones, and a video calibrates like images."""
     truth, images, _ = rendered
-    if truth.model != "pinhole":
-        pytest.skip("one lens model is enough for the video path")
     path = tmp_path / "board.mp4"
     with av.open(str(path), "w") as out:
         stream = out.add_stream("libx264", rate=10)

@@ -13,8 +13,6 @@ from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
-if not DATA.is_dir():
-    DATA = Path("/work/shared/data")
 
 
 def _pinhole() -> CameraModel:

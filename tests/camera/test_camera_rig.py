@@ -15,7 +15,7 @@ from motionstereo.camera.rig import calibrate_rig, calibrate_rig_from_images, lo
 from motionstereo.cli import main
 from motionstereo.errors import InputError
 
-SAMPLES = Path("/work/shared/data/opencv-samples")
+SAMPLES = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencv-samples"
 needs_data = pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared data not present")
 
 

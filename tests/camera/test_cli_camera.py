@@ -11,7 +11,7 @@ import pytest
 from motionstereo.camera.formats import load_camera
 from motionstereo.cli import main
 
-DATA = Path("/work/shared/data")
+DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 
 
 @pytest.mark.skipif(not DATA.is_dir(), reason="shared data not present")
