@@ -632,7 +632,9 @@ class Renderer:
         y1 = c[1] + t1 * d[:, 1]
         xlo, xhi = np.minimum(x0, x1), np.maximum(x0, x1)
         ylo, yhi = np.minimum(y0, y1), np.maximum(y0, y1)
-        hit = ~down  # rays that do not go down to the belt are always cast
+        # rays that do not go down to the belt are always cast; rays outside the lens
+        # model's domain (NaN) never are
+        hit = ~down & np.all(np.isfinite(d), axis=1)
         for lo, hi in self._boxes:
             hit |= (xlo <= hi[0]) & (xhi >= lo[0]) & (ylo <= hi[1]) & (yhi >= lo[1])
         return hit
@@ -642,7 +644,7 @@ class Renderer:
         vign = float(cam["vignetting"])
         if vign > 0:
             rays = self._rays_cam(1)[:, 0, :, 0]
-            cos_t = 1.0 / np.sqrt(rays[..., 0] ** 2 + rays[..., 1] ** 2 + 1.0)
+            cos_t = np.nan_to_num(1.0 / np.sqrt(rays[..., 0] ** 2 + rays[..., 1] ** 2 + 1.0))
             radiance = radiance * ((1 - vign) + vign * cos_t**4)[..., None].astype(np.float32)
         signal = radiance * float(cam["gain"]) * 255.0
         read = float(cam["read_noise_dn"])
