@@ -135,8 +135,9 @@ def _reference_fast(fl: np.ndarray, fr: np.ndarray, dmin: int, nd: int, inv: flo
 
 @pytest.mark.parametrize(("dmin", "nd"), [(0, 24), (-5, 13), (3, 1), (0, 70)])
 def test_fast_volume_is_exact_and_finite(dmin: int, nd: int) -> None:
-    cost = M.MCCNNCost(architecture="fast", device="cpu", backend="torch",
-                       max_chunk_elements=1 << 16)
+    cost = M.MCCNNCost(
+        architecture="fast", device="cpu", backend="torch", max_chunk_elements=1 << 16
+    )
     left, right = _texture(23, 61, 1), _texture(23, 61, 2)
     fl, fr = cost.features(left), cost.features(right)
     vol = cost.volume(fl, fr, dmin, nd)
@@ -150,7 +151,8 @@ def test_fast_volume_is_exact_and_finite(dmin: int, nd: int) -> None:
 
 
 def test_accurate_volume_matches_the_networks_head() -> None:
-    cost = M.MCCNNCost(architecture="accurate", device="cpu", max_chunk_elements=1 << 16)
+    cost = M.MCCNNCost(architecture="accurate", device="cpu", max_chunk_elements=1 << 16,
+                       disparity_bias=0.0)
     left, right = _texture(12, 40, 3), _texture(12, 40, 4)
     fl, fr = cost.features(left), cost.features(right)
     assert fl.data.shape == (12, 40, 112) and bool((fl.data >= 0).all())  # ReLU output
@@ -168,6 +170,28 @@ def test_accurate_volume_matches_the_networks_head() -> None:
                     np.testing.assert_allclose(vol[:, x, k], 1.0 - s.numpy(), atol=1e-5)
                 else:
                     assert (vol[:, x, k] == cost.invalid_cost).all()
+
+
+@pytest.mark.parametrize("bias", [0.5, -0.25])
+def test_disparity_bias_resamples_the_volume(bias: float) -> None:
+    plain = M.MCCNNCost(architecture="fast", device="cpu", backend="torch")
+    shifted = M.MCCNNCost(architecture="fast", device="cpu", backend="torch",
+                          disparity_bias=bias)
+    fl, fr = plain.features(_texture(16, 40, 9)), plain.features(_texture(16, 40, 10))
+    dmin, nd = 2, 10
+    lo = math.floor(bias)
+    ref = plain.volume(fl, fr, dmin + lo, nd + 1)  # disparities dmin + lo ... dmin + lo + nd
+    got = shifted.volume(fl, fr, dmin, nd)
+    frac = bias - lo
+    mixed = (1 - frac) * ref[..., :nd] + frac * ref[..., 1:]
+    inner = slice(dmin + nd + 1, None)  # columns where both neighbours are inside the image
+    np.testing.assert_allclose(got[:, inner], mixed[:, inner], atol=1e-6)
+    own = ref[..., :nd] if lo == 0 else ref[..., 1:]
+    outside = own == plain.invalid_cost
+    assert np.array_equal(got == plain.invalid_cost, outside)
+    assert M.MCCNNCost(architecture="accurate", device="cpu").disparity_bias == M.ACCURATE_BIAS_PX
+    with pytest.raises(InputError, match="disparity_bias"):
+        M.MCCNNCost(architecture="fast", device="cpu", disparity_bias=1.0)
 
 
 def test_fast_cost_finds_a_known_shift() -> None:
@@ -189,8 +213,17 @@ def test_video_frames_compute_features_once_each(backend: str) -> None:
     frames = [np.ascontiguousarray(tex[:, 3 * i : 3 * i + 80]) for i in range(n)]  # d = 3
     m = DenseMatcher(M.preset_fast(device="cpu", backend=backend))
     assert m.cost.backend == backend
-    results = [m.match(frames[i], frames[i + 1], min_disparity=0, num_disparities=8,
-                       left_key=i, right_key=i + 1) for i in range(n - 1)]
+    results = [
+        m.match(
+            frames[i],
+            frames[i + 1],
+            min_disparity=0,
+            num_disparities=8,
+            left_key=i,
+            right_key=i + 1,
+        )
+        for i in range(n - 1)
+    ]
     assert m.cost.feature_calls == n  # the network ran once per frame
     assert m.feature_computations == n
     # cached features give the same result as computing them afresh
@@ -212,8 +245,15 @@ def test_presets_resolve() -> None:
 
 def _sgbm_hh(left: np.ndarray, right: np.ndarray, num_d: int) -> np.ndarray:
     m = cv2.StereoSGBM_create(
-        minDisparity=0, numDisparities=num_d, blockSize=5, P1=8 * 3 * 25, P2=32 * 3 * 25,
-        disp12MaxDiff=-1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+        minDisparity=0,
+        numDisparities=num_d,
+        blockSize=5,
+        P1=8 * 3 * 25,
+        P2=32 * 3 * 25,
+        disp12MaxDiff=-1,
+        uniquenessRatio=10,
+        speckleWindowSize=100,
+        speckleRange=2,
         mode=cv2.STEREO_SGBM_MODE_HH,
     )
     raw = m.compute(left, right)
@@ -228,13 +268,17 @@ def test_mccnn_fast_beats_sgbm_hh_on_middlebury() -> None:
 
     sc = load_scene(SCENE)
     num_d = int(math.ceil(sc.ndisp / 16.0) * 16)
-    res = DenseMatcher("mccnn-fast").match(sc.left, sc.right, min_disparity=0,
-                                            num_disparities=num_d)
+    res = DenseMatcher("mccnn-fast").match(
+        sc.left, sc.right, min_disparity=0, num_disparities=num_d
+    )
     ours = evaluate_disparity(res.disparity_px, sc.gt_disparity, max_disparity=float(sc.ndisp))
-    hh = evaluate_disparity(_sgbm_hh(sc.left, sc.right, num_d), sc.gt_disparity,
-                            max_disparity=float(sc.ndisp))
-    print(f"{sc.name}: mccnn-fast dense bad-2.0 {ours.bad_dense[2.0]:.4f}, "
-          f"SGBM HH {hh.bad_dense[2.0]:.4f}")
+    hh = evaluate_disparity(
+        _sgbm_hh(sc.left, sc.right, num_d), sc.gt_disparity, max_disparity=float(sc.ndisp)
+    )
+    print(
+        f"{sc.name}: mccnn-fast dense bad-2.0 {ours.bad_dense[2.0]:.4f}, "
+        f"SGBM HH {hh.bad_dense[2.0]:.4f}"
+    )
     assert ours.bad_dense[2.0] < hh.bad_dense[2.0]
     assert ours.density == 1.0  # filled everywhere
 

@@ -15,7 +15,15 @@ Two architectures:
 * ``accurate``: a 112-channel tower and a learned similarity head (4 fully connected layers on
   the concatenated left/right vectors, sigmoid output ``s``); the cost is ``1 - s`` in ``[0, 1]``.
   The head's first layer is split into a left and a right projection so that the 224 -> 384
-  product is done once per pixel rather than once per disparity.
+  product is done once per pixel rather than once per disparity. The shipped accurate weights
+  put cost minima half a pixel too far (median +0.49..+0.63 px on four Middlebury scenes); the
+  volume is resampled by that much (``disparity_bias``).
+
+Backends for the fast network's features: PyTorch (CPU or CUDA), or ONNX Runtime with the int8
+model that ships in ``mccnn`` (``mc_cnn_fast_int8_excl_01.onnx``). That model is a separately
+trained network, not an export of the PyTorch weights; on the CPU it is about 3-5x faster and
+slightly more accurate here, so ``backend="auto"`` (the preset's) picks it on CPU-only runs and
+PyTorch on CUDA.
 
 Images are converted to grey (0.299 R + 0.587 G + 0.114 B, as in training), normalised to zero
 mean and unit standard deviation per image (as in training), and padded by 5 pixels (reflect)
@@ -29,6 +37,8 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -50,6 +60,8 @@ _WEIGHT_FILES = {
     # int8-quantised export of the fast network (first layers kept in float), shipped by mccnn
     "onnx_fast": "mc_cnn_fast_int8_excl_01.onnx",
 }
+#: measured disparity bias of the shipped accurate weights, pixels (see ``disparity_bias``)
+ACCURATE_BIAS_PX = 0.5
 _INSTALL_HINT = "install it with: pip install torch==2.13.0 && pip install --no-deps mccnn==1.4.1"
 
 
@@ -219,6 +231,11 @@ class MCCNNCost:
         channel_order: colour order of 3-channel inputs, ``"bgr"`` (OpenCV) or ``"rgb"``.
         max_chunk_elements: upper bound on the floats held by one intermediate product while
             building the volume (memory knob; results do not depend on it).
+        disparity_bias: systematic disparity error of the network, pixels, in ``(-1, 1)``; the
+            volume is resampled along the disparity axis (linear interpolation,
+            ``cost'(d) = cost(d + bias)``) so that its minima sit on the true disparity.
+            None = the value measured for the shipped weights: 0 for ``fast``,
+            :data:`ACCURATE_BIAS_PX` for ``accurate`` (its minima sit half a pixel too far).
 
     Attributes:
         feature_calls: number of times :meth:`features` ran the network (for cache checks).
@@ -237,6 +254,7 @@ class MCCNNCost:
         num_threads: int | None = None,
         channel_order: Literal["bgr", "rgb"] = "bgr",
         max_chunk_elements: int = 1 << 24,
+        disparity_bias: float | None = None,
     ) -> None:
         if architecture not in ARCHITECTURES:
             raise InputError(f"architecture must be one of {ARCHITECTURES}, got {architecture!r}")
@@ -259,6 +277,11 @@ class MCCNNCost:
                     backend = "onnx"
         self.backend = backend
         self.max_chunk_elements = int(max_chunk_elements)
+        if disparity_bias is None:
+            disparity_bias = ACCURATE_BIAS_PX if architecture == "accurate" else 0.0
+        if not -1.0 < float(disparity_bias) < 1.0:
+            raise InputError(f"disparity_bias must be in (-1, 1) px, got {disparity_bias}")
+        self.disparity_bias = float(disparity_bias)
         if num_threads is not None:
             torch.set_num_threads(int(num_threads))
         #: fast: 1 - cos in [0, 2] (2 = opposite); accurate: 1 - sigmoid in [0, 1]
@@ -359,12 +382,26 @@ class MCCNNCost:
         t0 = time.perf_counter()
         fl = left_features.data.to(self.device)
         fr = right_features.data.to(self.device)
+        dmin, nd = int(min_disparity), int(num_disparities)
+        b = self.disparity_bias
+        lo = math.floor(b)  # cost'(d_k) = (1 - f) cost(d_k + lo) + f cost(d_k + lo + 1)
+        frac = b - lo
+        extra = 1 if frac > 0 else 0
+        build = self._fast_volume if self.architecture == "fast" else self._accurate_volume
         with torch.inference_mode():
-            if self.architecture == "fast":
-                vol = self._fast_volume(fl, fr, int(min_disparity), int(num_disparities))
-            else:
-                vol = self._accurate_volume(fl, fr, int(min_disparity), int(num_disparities))
-            out = vol.cpu().numpy()
+            vol = build(fl, fr, dmin + lo, nd + extra)
+            if extra:
+                valid = self._valid_mask(vol.shape[1], dmin + lo, nd + extra)[None]
+                a, c = vol[..., :nd], vol[..., 1:]
+                va, vc = valid[..., :nd], valid[..., 1:]
+                mixed = (1.0 - frac) * a + frac * c
+                # d_k itself is a (bias > 0) or c (bias < 0); next to the image border, where
+                # its neighbour is outside, it keeps its own cost; where it is outside itself,
+                # invalid_cost as the protocol says
+                own, v_own = (a, va) if lo == 0 else (c, vc)
+                vol = torch.where(va & vc, mixed, own)
+                vol = vol.masked_fill(~v_own, self.invalid_cost)
+            out = vol.contiguous().cpu().numpy()
         self.volume_seconds += time.perf_counter() - t0
         return out
 
@@ -462,15 +499,21 @@ def _onnx_session(device: str) -> Any:
 # --------------------------------------------------------------------------------------------
 # matcher presets
 # --------------------------------------------------------------------------------------------
-def preset_fast(*, device: str = "auto", backend: str = "auto", **overrides: Any) -> Any:
+def _default_device() -> str:
+    return os.environ.get("MOTIONSTEREO_MCCNN_DEVICE", "auto")
+
+
+def preset_fast(*, device: str | None = None, backend: str = "auto", **overrides: Any) -> Any:
     """``mccnn-fast``: MC-CNN fast cost, 8-path SGM tuned for ``1 - cos`` costs, refinement.
 
-    Penalties are in cost units (``1 - cos`` in ``[0, 2]``), tuned on the shared Middlebury
-    quarter-size scenes (``benchmarks/middlebury.py``); Zbontar's Middlebury-fast values
-    (P1 2.3, P2 24.3) over-smooth with this SGM.
+    Penalties are in cost units (``1 - cos`` in ``[0, 2]``), tuned with the full matcher on the
+    19 shared Middlebury scenes (``benchmarks/middlebury.py``); Zbontar's Middlebury-fast values
+    (P1 2.3, P2 24.3) over-smooth with this SGM (SGM + WTA on four scenes: mean dense bad-2.0
+    0.183 against 0.157 at P1 0.5, P2 4).
 
     Args:
-        device: ``"auto"``, ``"cpu"`` or ``"cuda"`` for the network.
+        device: ``"auto"``, ``"cpu"`` or ``"cuda"`` for the network; None reads the
+            environment variable ``MOTIONSTEREO_MCCNN_DEVICE`` (default ``"auto"``).
         backend: ``"auto"`` (ONNX Runtime int8 network on the CPU when ``onnxruntime`` is
             installed, PyTorch otherwise and on CUDA), ``"torch"`` or ``"onnx"``.
         **overrides: any other :class:`~motionstereo.stereo.matcher.MatcherConfig` field.
@@ -484,18 +527,23 @@ def preset_fast(*, device: str = "auto", backend: str = "auto", **overrides: Any
     params.update(overrides)
     return MatcherConfig(
         cost="mccnn",
-        cost_params={"architecture": "fast", "device": device, "backend": backend},
+        cost_params={
+            "architecture": "fast", "device": device or _default_device(), "backend": backend
+        },
         **params,
     )
 
 
-def preset_accurate(*, device: str = "auto", **overrides: Any) -> Any:
+def preset_accurate(*, device: str | None = None, **overrides: Any) -> Any:
     """``mccnn-accurate``: MC-CNN accurate cost (learned similarity head) with SGM.
 
-    About 45x slower than ``mccnn-fast`` on a CPU; meant for a CUDA device.
+    Two orders of magnitude slower than ``mccnn-fast`` on a CPU (about 75 s for the cost
+    volume of the 384x288 Tsukuba pair with 16 disparities on 2 shared cores); meant for a CUDA
+    device. The shipped weights place cost minima half a pixel too far; the cost corrects it
+    (``disparity_bias``, :data:`ACCURATE_BIAS_PX`).
 
     Args:
-        device: ``"auto"``, ``"cpu"`` or ``"cuda"``.
+        device: ``"auto"``, ``"cpu"`` or ``"cuda"``; None reads ``MOTIONSTEREO_MCCNN_DEVICE``.
         **overrides: any other :class:`~motionstereo.stereo.matcher.MatcherConfig` field.
 
     Returns:
@@ -507,32 +555,42 @@ def preset_accurate(*, device: str = "auto", **overrides: Any) -> Any:
     params.update(overrides)
     return MatcherConfig(
         cost="mccnn",
-        cost_params={"architecture": "accurate", "device": device, "backend": "torch"},
+        cost_params={
+            "architecture": "accurate", "device": device or _default_device(), "backend": "torch"
+        },
         **params,
     )
 
 
+#: tuned with the full matcher on the 19 shared Middlebury scenes (quarter-size 2014 and the
+#: 2001-2006 sets, ONNX features): flat optimum around P1 0.15-0.25, P2 1.5-2, gamma 2-3;
+#: border_cost 0.2 x invalid_cost (= 0.4, a middling 1 - cos) beats 0.1 and 0.3
 _FAST_PRESET: dict[str, Any] = {
     "sgm_paths": 8,
-    "P1": 0.4,
-    "P2": 4.5,
-    "p2_gamma": 5.0,
+    "P1": 0.2,
+    "P2": 2.0,
+    "p2_gamma": 3.0,
     "uniqueness": 0.0,
     "lr_check": True,
     "lr_tolerance": 1.0,
     "subpixel": "parabola",
     "fill": True,
     "median": 5,
+    "border_cost": 0.2,
 }
+#: the accurate cost (1 - sigmoid, in [0, 1]) was tuned on Tsukuba and crops of Venus and
+#: Teddy only (a CPU needs minutes per scene), where P1 0.5 / P2 5 beat 0.1-0.3 / 1-3; verify
+#: on the whole benchmark on a GPU (benchmarks/gpu_check.sh)
 _ACCURATE_PRESET: dict[str, Any] = {
     "sgm_paths": 8,
-    "P1": 0.2,
-    "P2": 2.25,
-    "p2_gamma": 5.0,
+    "P1": 0.5,
+    "P2": 5.0,
+    "p2_gamma": 3.0,
     "uniqueness": 0.0,
     "lr_check": True,
     "lr_tolerance": 1.0,
     "subpixel": "parabola",
     "fill": True,
     "median": 5,
+    "border_cost": 0.2,
 }
