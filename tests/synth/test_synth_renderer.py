@@ -250,6 +250,10 @@ def test_scene_errors_name_the_key(tmp_path) -> None:
         load_scene(tmp_path / "missing.yaml")
     with pytest.raises(InputError, match=r"objects\[0\]\.kind"):
         load_scene("lab", {"objects": [{"kind": "teapot"}]})
+    # a lens whose distortion folds back inside the image has no ray per pixel
+    with pytest.raises(InputError, match="distortion"):
+        Renderer(load_scene("sea", {"frames": 1, "camera": {
+            "distortion": [-0.30, 0.09, 0.0, 0.0, -0.012]}}))
 
 
 def test_render_clip_writes_the_documented_layout(tmp_path) -> None:

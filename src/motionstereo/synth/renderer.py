@@ -187,6 +187,7 @@ class Renderer:
             gid = self._scene_rc.add_triangles(mesh)
             self._geometry_to_object[int(gid)] = obj
         self._rays_cache: dict[int, np.ndarray] = {}
+        _check_lens_invertible(self.camera, self._rays_cam(1))
         light = np.asarray(scene["lighting"]["direction"], float)
         self._light = light / np.linalg.norm(light)
         self._noise_rng = np.random.default_rng(int(scene["seed"]) + 7919)
@@ -666,6 +667,24 @@ class Renderer:
     def boards(self) -> list[_Board]:
         """Free-standing boards with per-frame poses."""
         return self._boards
+
+
+def _check_lens_invertible(camera: CameraModel, rays: np.ndarray) -> None:
+    """Refuse a lens whose distortion folds back inside the image (no unique ray per pixel)."""
+    r = np.hypot(rays[..., 0], rays[..., 1])
+    if not np.all(np.isfinite(r)):
+        raise InputError("the lens distortion has no inverse at some pixels (the image corners "
+                         "lie outside the lens' image circle): weaken the distortion or raise "
+                         "the focal length", "scene camera")
+    radius = np.linspace(0.0, float(r.max()) * 1.02, 512)
+    if camera.model == "fisheye":
+        radius = radius[radius < 1e3]
+    pts = np.column_stack([radius, np.zeros_like(radius)])
+    distorted = np.hypot(*camera.distort_normalized(pts).T)
+    if np.any(np.diff(distorted) <= 0):
+        raise InputError("the lens distortion folds back inside the image (the distorted "
+                         "radius stops growing): use coefficients that stay monotonic over "
+                         "the field of view", "scene camera")
 
 
 def _triplanar(tex: textures.Texture, p: np.ndarray, n: np.ndarray) -> np.ndarray:

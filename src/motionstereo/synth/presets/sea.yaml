@@ -10,7 +10,7 @@ camera:
   image_size: [1280, 720]
   focal_px: [560.0, 560.0]
   principal_point_px: [646.0, 352.0]
-  distortion: [-0.30, 0.09, 0.0008, -0.0006, -0.012]
+  distortion: [-0.18, 0.03, 0.0008, -0.0006, 0.0]
   height_mm: 1290.0
   tilt_deg: [6.0, 4.0]
   belt_direction_deg: -3.0
