@@ -239,7 +239,9 @@ class MotionStereoPipeline:
                 fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
                 self._tick("segment", (t_b := time.perf_counter()) - t_a)
                 gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
-                est = self._motion.measure(gray, foreground=fg.astype(np.uint8))
+                # label map for the motion estimators: 0 belt, 1 objects, 255 static
+                labels = np.where(self.outside, np.uint8(255), fg.astype(np.uint8))
+                est = self._motion.measure(gray, foreground=labels)
                 last_travel = est.travel_px if est is not None and est.ok else None
                 state = self._tracker.step(float(t_s), est)
                 self._tick("motion", time.perf_counter() - t_b)
