@@ -508,8 +508,8 @@ def preset_fast(*, device: str | None = None, backend: str = "auto", **overrides
 
     Penalties are in cost units (``1 - cos`` in ``[0, 2]``), tuned with the full matcher on the
     19 shared Middlebury scenes (``benchmarks/middlebury.py``); Zbontar's Middlebury-fast values
-    (P1 2.3, P2 24.3) over-smooth with this SGM (SGM + WTA on four scenes: mean dense bad-2.0
-    0.183 against 0.157 at P1 0.5, P2 4).
+    (P1 2.3, P2 24.3) over-smooth with this SGM (SGM + WTA, no refinement, on four scenes:
+    mean dense bad-2.0 0.183 against 0.157 at P1 0.5, P2 4).
 
     Args:
         device: ``"auto"``, ``"cpu"`` or ``"cuda"`` for the network; None reads the
@@ -563,13 +563,15 @@ def preset_accurate(*, device: str | None = None, **overrides: Any) -> Any:
 
 
 #: tuned with the full matcher on the 19 shared Middlebury scenes (quarter-size 2014 and the
-#: 2001-2006 sets, ONNX features): flat optimum around P1 0.15-0.25, P2 1.5-2, gamma 2-3;
-#: border_cost 0.2 x invalid_cost (= 0.4, a middling 1 - cos) beats 0.1 and 0.3
+#: 2001-2006 sets, ONNX features; benchmarks/middlebury.py): a flat optimum around P1 0.4-0.6,
+#: P2 4-6, gamma 6-7 (weighted dense bad-2.0 0.1072-0.1078; P1 0.15 / P2 2 / gamma 3: 0.111;
+#: gamma 0: +0.02); border_cost 0.2 x invalid_cost (= 0.4, a middling 1 - cos) beat 0.1 and 0.3;
+#: cross aggregation, gradient refinement, a wider LR tolerance made it worse
 _FAST_PRESET: dict[str, Any] = {
     "sgm_paths": 8,
-    "P1": 0.2,
-    "P2": 2.0,
-    "p2_gamma": 3.0,
+    "P1": 0.4,
+    "P2": 5.0,
+    "p2_gamma": 6.0,
     "uniqueness": 0.0,
     "lr_check": True,
     "lr_tolerance": 1.0,
