@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
         "--presets",
         default=",".join(
             n
-            for n in ("default", "accurate", "motion", "mccnn-fast", "mccnn-accurate")
+            # mccnn-accurate costs minutes per scene on a CPU: ask for it explicitly
+            for n in ("default", "accurate", "motion", "mccnn-fast")
             if n in available_presets()
         ),
     )
