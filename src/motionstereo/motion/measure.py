@@ -9,8 +9,9 @@ returns the travel since the previous frame as a :class:`TravelEstimate`:
    estimator started from the keypoints' travel: a disagreement beyond ``cross_check_px`` is
    noted in ``reason`` and the estimate with the smaller uncertainty is kept;
 3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
-   warning (faint or white belt); a result at zero shift is not believed on such a belt
-   unless the objects confirm a stop (compressed video locks onto static blocks);
+   warning (faint or white belt); on such a belt the result must agree with the objects
+   riding on it when there are any, and a zero shift is not believed without them
+   (compressed video locks onto static blocks);
 4. the objects riding on the belt (foreground labels other than the static ``255``), with a
    warning and an uncertainty that covers their height bias (``source="objects"``; good for
    timing recovery, a few percent off as a baseline); without objects, the dense estimator on
@@ -188,18 +189,22 @@ class BeltMotion:
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi
         )
         obj: TravelEstimate | None = None
-        if dense.ok and notes and abs(dense.travel_px) < self.static_px:
-            # a belt too plain for keypoints, in compressed video, correlates at zero shift
-            # (skipped blocks copy the previous frame): zero is only believed when the objects
-            # on the belt confirm the stop
+        if dense.ok and notes:
+            # a belt too plain for keypoints, in compressed video, correlates with static
+            # content (skipped blocks copy the previous frame) and reads (nearly) zero: with
+            # objects on the belt the dense travel must agree with theirs, without them a zero
+            # is not believed
             obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
-            still = obj.ok and abs(obj.travel_px) <= max(3 * obj.sigma_px, 0.1)
-            if not still:
-                detail = (f"the objects move {obj.travel_px:+.2f} px" if obj.ok
-                          else "nothing confirms a stop")
+            if obj.ok:
+                tol = max(3 * obj.sigma_px, 0.1)
+                if abs(dense.travel_px - obj.travel_px) > tol:
+                    dense = TravelEstimate.failed(
+                        SOURCE_DENSE, f"dense travel {dense.travel_px:+.2f} px on a plain belt "
+                        f"disagrees with the objects' {obj.travel_px:+.2f} px (static lock?)")
+            elif abs(dense.travel_px) < self.static_px:
                 dense = TravelEstimate.failed(
                     SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
-                    f"a stop or a compression artefact; {detail}")
+                    "a stop or a compression artefact; nothing confirms a stop")
         if dense.ok:
             if notes:
                 return TravelEstimate(dense.travel_px, dense.dv_px, dense.sigma_px,
