@@ -290,8 +290,9 @@ class BeltMotion:
 
         def has_objects(m):
             a = None if m is None else np.asarray(m)
-            # a 0/1 map is a boolean mask: it cannot tell objects from static surroundings
-            return a is not None and a.dtype != bool and a.size > 0 and int(a.max()) > 1 \
+            # a boolean mask cannot tell objects from static surroundings; a label map can,
+            # even when its only object is labelled 1
+            return a is not None and a.dtype != bool and a.size > 0 \
                 and bool(np.any((a > 0) & (a != STATIC_LABEL)))
 
         if not (has_objects(p_fg) and has_objects(fg)):
