@@ -81,6 +81,7 @@ def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: flo
     the belt edges) and lies inside the raw frame.
     """
     from motionstereo.belt.align import FrameAligner
+    from motionstereo.belt.estimate import largest_rectangle
     from motionstereo.belt.geometry import geometry_from_plane
 
     folder = Path(folder)
@@ -103,7 +104,7 @@ def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: flo
     # belt y = -(virtual Y) + camera y (the virtual Y axis points against the belt y axis)
     rows_on_belt = np.abs(belt_y) <= half
     inside = aligner.valid_mask & rows_on_belt[:, None]
-    x, y, w, h = _largest_rectangle(inside)
+    x, y, w, h = largest_rectangle(inside)
     return _with_roi(geom, (x, y, w, h))
 
 
@@ -111,26 +112,3 @@ def _with_roi(geom, roi):
     from dataclasses import replace
 
     return replace(geom, roi=tuple(int(v) for v in roi))
-
-
-def _largest_rectangle(mask: np.ndarray) -> tuple[int, int, int, int]:
-    """Largest axis-aligned rectangle of True pixels (histogram method), ``(x, y, w, h)``."""
-    h, w = mask.shape
-    heights = np.zeros(w, int)
-    best = (0, 0, 0, 0)
-    best_area = 0
-    for r in range(h):
-        heights = np.where(mask[r], heights + 1, 0)
-        stack: list[int] = []
-        for c in range(w + 1):
-            cur = heights[c] if c < w else 0
-            while stack and heights[stack[-1]] >= cur:
-                top = stack.pop()
-                height = heights[top]
-                left = stack[-1] + 1 if stack else 0
-                area = height * (c - left)
-                if area > best_area:
-                    best_area = area
-                    best = (left, r - height + 1, c - left, height)
-            stack.append(c)
-    return best
