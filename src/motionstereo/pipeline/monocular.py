@@ -61,7 +61,8 @@ class PipelineConfig:
         markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``.
         line_time_s: rolling-shutter line time (None or 0: global shutter).
         max_pairs: stop after this many pairs.
-        motion_features: SIFT features per frame for the belt travel.
+        motion_features: SIFT features per frame for the belt travel (None: one per 500 px
+            of the belt ROI, at least 700).
         motion_cross_check: also run the dense estimator on every frame (slower).
         pair_stride: emit every k-th completed pair (long archive runs).
         min_confidence: disparities below this confidence are dropped.
@@ -80,7 +81,7 @@ class PipelineConfig:
     pair_stride: int = 1
     min_confidence: float = 0.0
     write_clouds: bool = True
-    motion_features: int = 1500
+    motion_features: int | None = None
     motion_cross_check: bool = False
 
     def __post_init__(self) -> None:
@@ -217,7 +218,8 @@ class MotionStereoPipeline:
         from motionstereo.motion.tracker import BeltTracker
 
         cfg = self.config
-        keypoints = KeypointTravelEstimator(n_features=cfg.motion_features)
+        n_features = cfg.motion_features or max(700, self.outside.size // 500)
+        keypoints = KeypointTravelEstimator(n_features=n_features)
         self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
                                   cross_check=cfg.motion_cross_check)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
