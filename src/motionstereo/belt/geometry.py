@@ -32,7 +32,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from motionstereo.camera.formats import load_camera, read_camera_node, write_camera_node
+from motionstereo.camera.formats import (
+    load_camera,
+    open_file_storage,
+    read_camera_node,
+    write_camera_node,
+)
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
 
@@ -509,15 +514,7 @@ def load_belt(path: str | Path, *, camera: CameraModel | None = None) -> BeltGeo
     path = Path(path)
     if not path.is_file():
         raise InputError("belt file not found", path)
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:
-        raise InputError(
-            f"not a readable OpenCV FileStorage file ({str(getattr(exc, 'msg', exc)).strip()})",
-            path,
-        ) from exc
-    if not fs.isOpened():
-        raise InputError("not a readable OpenCV FileStorage file", path)
+    fs = open_file_storage(path)
     try:
         for key in REQUIRED_KEYS:
             if fs.getNode(key).empty():

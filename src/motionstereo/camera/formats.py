@@ -237,7 +237,8 @@ def read_camera_node(
     return _build(K, d.ravel(), (w, h), stated, model, rms, path, "opencv", ros=False)
 
 
-def _load_filestorage(path: Path, model: str | None, size: tuple[int, int] | None) -> CameraModel:
+def open_file_storage(path: Path) -> cv2.FileStorage:
+    """Open an OpenCV FileStorage file for reading, or raise an :class:`InputError` naming it."""
     try:
         fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as exc:
@@ -247,6 +248,11 @@ def _load_filestorage(path: Path, model: str | None, size: tuple[int, int] | Non
         raise InputError(message, path) from exc
     if not fs.isOpened():
         raise InputError("not a readable OpenCV FileStorage file", path)
+    return fs
+
+
+def _load_filestorage(path: Path, model: str | None, size: tuple[int, int] | None) -> CameraModel:
+    fs = open_file_storage(path)
     try:
         return read_camera_node(fs.root(), path, model=model, image_size=size)
     finally:

@@ -27,7 +27,7 @@ from motionstereo.camera.calibrate import (
     BoardView,
     calibrate_views,
 )
-from motionstereo.camera.formats import read_camera_node, write_camera_node
+from motionstereo.camera.formats import open_file_storage, read_camera_node, write_camera_node
 from motionstereo.camera.media import list_images, read_gray
 from motionstereo.camera.model import CameraModel, LensModel
 from motionstereo.errors import InputError
@@ -374,15 +374,7 @@ def load_rig(path: str | Path) -> StereoRig:
     path = Path(path)
     if not path.is_file():
         raise InputError("rig file not found", path)
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except (cv2.error, SystemError) as exc:
-        raise InputError(
-            f"not a readable OpenCV FileStorage file ({str(getattr(exc, 'msg', exc)).strip()})",
-            path,
-        ) from exc
-    if not fs.isOpened():
-        raise InputError("not a readable OpenCV FileStorage file", path)
+    fs = open_file_storage(path)
     try:
         cams = {}
         for name in ("left", "right"):
