@@ -61,9 +61,8 @@ def run(args: argparse.Namespace) -> int:
     from motionstereo.belt.rolling_shutter import band_travels, estimate_line_time
     from motionstereo.camera.formats import load_camera
     from motionstereo.motion.measure import BeltMotion
-    from motionstereo.motion.tracker import BeltTracker
+    from motionstereo.motion.tracker import recover_and_smooth
     from motionstereo.video.source import open_source
-    from motionstereo.video.timing import recover_timing
 
     try:
         from motionstereo.belt.align import FrameAligner
@@ -124,16 +123,10 @@ def run(args: argparse.Namespace) -> int:
 
     n = len(times)
     travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
-    sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
-    valid = np.isfinite(travel)
     nominal = 1.0 / source.nominal_fps if source.nominal_fps else None
     speed_px_s = args.belt_speed_mm_s * px_per_mm if args.belt_speed_mm_s else None
-    timing = recover_timing(np.array(times), travel, valid=valid, sigma_px=sigma,
-                            nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
-    tracker = BeltTracker(px_per_mm=px_per_mm)
-    for t, e in zip(timing.corrected_t_s, estimates, strict=True):
-        tracker.step(float(t), e)
-    states = tracker.smoothed()
+    timing, states = recover_and_smooth(np.array(times), estimates, px_per_mm=px_per_mm,
+                                        nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
 
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from motionstereo.motion.estimate import TravelEstimate
+from motionstereo.video.timing import TimingResult, recover_timing
 
 
 @dataclass(frozen=True)
@@ -296,3 +297,36 @@ def track(
     for i, t in enumerate(np.asarray(times_s, dtype=np.float64)):
         out.append(tracker.step(float(t), estimates[i] if i > 0 else None))
     return out
+
+
+def recover_and_smooth(
+    recorded_t_s: np.ndarray,
+    estimates: list[TravelEstimate | None],
+    *,
+    px_per_mm: float = math.nan,
+    nominal_interval_s: float | None = None,
+    belt_speed_px_s: float | None = None,
+) -> tuple[TimingResult, list[BeltState]]:
+    """Frame-timing recovery, then the RTS-smoothed belt track on the corrected times.
+
+    Args:
+        recorded_t_s: ``(N,)`` timestamps as stored, s.
+        estimates: ``N`` travels; entry ``i`` is from frame ``i-1`` to ``i``.
+        px_per_mm: aligned scale, for the states' mm properties.
+        nominal_interval_s: the container's nominal frame interval, if known.
+        belt_speed_px_s: a known constant belt speed, for clips with rewritten timestamps.
+
+    Returns:
+        ``(timing, states)``: the :class:`~motionstereo.video.timing.TimingResult` and one
+        smoothed :class:`BeltState` per frame.
+    """
+    travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
+    sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
+    timing = recover_timing(np.asarray(recorded_t_s, dtype=np.float64), travel,
+                            valid=np.isfinite(travel), sigma_px=sigma,
+                            nominal_interval_s=nominal_interval_s,
+                            belt_speed_px_s=belt_speed_px_s)
+    tracker = BeltTracker(px_per_mm=px_per_mm)
+    for t, e in zip(timing.corrected_t_s, estimates, strict=True):
+        tracker.step(float(t), e)
+    return timing, tracker.smoothed()

@@ -289,18 +289,11 @@ class MotionStereoPipeline:
 
     def motion_summary(self) -> MotionSummary:
         """Timing recovery and the smoothed belt track of the frames :meth:`process` saw."""
-        from motionstereo.motion.tracker import BeltTracker
-        from motionstereo.video.timing import recover_timing
+        from motionstereo.motion.tracker import recover_and_smooth
 
         times, estimates = self._times, self._estimates
-        travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
-        sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
-        timing = recover_timing(np.array(times), travel, valid=np.isfinite(travel),
-                                sigma_px=sigma)
-        tracker = BeltTracker(px_per_mm=self.px_per_mm)
-        for t, e in zip(timing.corrected_t_s, estimates, strict=True):
-            tracker.step(float(t), e)
-        states = tracker.smoothed()
+        timing, states = recover_and_smooth(np.array(times), estimates,
+                                            px_per_mm=self.px_per_mm)
         out = []
         for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
             measured = e is not None and e.ok
