@@ -24,6 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     parser.add_argument("--preset", default="motion", help="matcher preset (default: motion)")
     parser.add_argument("--baseline-mm", type=float, default=62.0, help="target baseline")
+    parser.add_argument("--target-disparity-px", type=float,
+                        help="target baseline as a belt disparity, aligned px (wins over "
+                        "--baseline-mm; use ~130 for a camera >1 m above the belt)")
+    parser.add_argument("--belt-contact", default="auto", choices=["auto", "always", "off"],
+                        help="rescale baselines so objects rest on the belt (auto: when the "
+                        "travel was measured on the objects, i.e. a belt without texture)")
     parser.add_argument("--min-height-mm", type=float, default=-15.0)
     parser.add_argument("--max-height-mm", type=float, default=200.0)
     parser.add_argument("--segmentation", default="threshold",
@@ -61,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
         baseline_mm=args.baseline_mm, preset=args.preset, min_height_mm=args.min_height_mm,
         max_height_mm=args.max_height_mm, markers=args.markers, line_time_s=args.line_time_s,
         max_pairs=args.max_pairs, pair_stride=args.pair_stride, write_clouds=not args.no_clouds,
+        target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
     )
     segmenter = make_segmenter_for(args.segmentation, geometry, masks_dir=args.masks,
                                    onnx_model=args.onnx_model)
@@ -70,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     print(file=sys.stderr)  # end the progress line
     t = summary["timings_s"]
     print(f"{summary['pairs']} pair(s) from {summary['frames']} frames "
-          f"(baseline {config.baseline_mm:g} mm, {summary['dropped_frames']} dropped frame(s)); "
+          f"(baseline {summary['target_baseline_mm']:.1f} mm, "
+          f"{summary['dropped_frames']} dropped frame(s)); "
           f"{t['per_frame'] * 1e3:.0f} ms/frame, {t['pairs_per_s']:.2f} pairs/s end to end "
           f"-> {out}")
     for note in summary["notes"]:

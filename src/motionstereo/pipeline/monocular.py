@@ -2,9 +2,11 @@
 
 One streaming pass over the clip with bounded memory (the FIFO holds the frames of one
 baseline): align every frame to the belt, segment the foreground, measure the belt travel on
-belt pixels, filter the belt position (Kalman), correct the rolling shutter with the tracked
-speed and feed the FIFO buffer; every emitted pair is pre-processed (shift + belt painting),
-matched, post-processed (shift added back, exact travel on the belt) and reprojected to mm.
+belt pixels, accumulate it (odometry; the Kalman tracker bridges failed measurements),
+correct the rolling shutter with the speed over the last interval and feed the FIFO buffer;
+every emitted pair is pre-processed (shift + belt painting), matched, post-processed (shift
+added back, exact travel on the belt; on a belt without texture the baseline rescaled so the
+objects rest on it) and reprojected to mm.
 After the pass the frame timing is recovered (dropped frames, rewritten timestamps) and the
 track smoothed (RTS) for the report; only numbers are kept for that.
 
@@ -26,12 +28,14 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.preprocess import belt_texture, prepare_pair
+from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
     Reconstruction,
     height_to_disparity,
     reproject,
 )
+from motionstereo.stereo import result as vbits
 
 
 class ForegroundSegmenter(Protocol):
@@ -46,6 +50,12 @@ class ForegroundSegmenter(Protocol):
     def reset(self) -> None:
         """Forget state (before a new pass over the clip)."""
         ...
+
+
+BELT_CONTACT_MODES = ("auto", "always", "off")
+#: extra depth searched below the belt when the baseline may be rescaled by belt contact, as a
+#: fraction of the belt distance (objects' travel exceeds the belt's by their height / Z_b)
+_CONTACT_MARGIN = 0.04
 
 
 @dataclass(frozen=True)
@@ -67,6 +77,14 @@ class PipelineConfig:
         pair_stride: emit every k-th completed pair (long archive runs).
         min_confidence: disparities below this confidence are dropped.
         write_clouds: write a PLY per pair.
+        target_disparity_px: the baseline as a belt disparity in aligned px instead (wins
+            over ``baseline_mm``; e.g. 128 px for a camera high above the belt, where 62 mm
+            would leave only a few pixels of disparity between the belt and an object).
+        belt_contact: rescale each pair's baseline so the objects' lowest visible parts rest
+            on the belt (:mod:`motionstereo.reconstruct.belt_contact`): ``"auto"`` when the
+            pair's travel was measured on the objects (a belt without texture), ``"always"``
+            or ``"off"``.
+        belt_contact_percentile: the objects' floor is this percentile of their heights.
     """
 
     baseline_mm: float = 62.0
@@ -83,10 +101,24 @@ class PipelineConfig:
     write_clouds: bool = True
     motion_features: int | None = None
     motion_cross_check: bool = False
+    target_disparity_px: float | None = None
+    belt_contact: str = "auto"
+    belt_contact_percentile: float = 5.0
+
+    def target_baseline_mm(self, px_per_mm: float) -> float:
+        """The target baseline in mm on a belt imaged at ``px_per_mm``."""
+        if self.target_disparity_px is not None:
+            return float(self.target_disparity_px) / float(px_per_mm)
+        return float(self.baseline_mm)
 
     def __post_init__(self) -> None:
         if not self.baseline_mm > 0:
             raise InputError(f"baseline must be > 0 mm, got {self.baseline_mm}")
+        if self.target_disparity_px is not None and not self.target_disparity_px > 0:
+            raise InputError(f"target disparity must be > 0 px, got {self.target_disparity_px}")
+        if self.belt_contact not in BELT_CONTACT_MODES:
+            raise InputError(f"belt_contact must be one of {BELT_CONTACT_MODES}, "
+                             f"got {self.belt_contact!r}")
         if not self.max_height_mm > self.min_height_mm:
             raise InputError("max_height_mm must exceed min_height_mm")
         if self.pair_stride < 1:
@@ -125,6 +157,7 @@ class PairResult:
     colour_bgr: np.ndarray
     timings_s: dict[str, float]
     status: str = "ok"
+    belt_contact: ContactCorrection | None = None
 
 
 @dataclass
@@ -190,6 +223,10 @@ class MotionStereoPipeline:
             # the raw row each aligned pixel comes from sets its exposure offset
             self._row_time = self.aligner.map_y[y : y + h, x : x + w].astype(np.float64)
             self._row_time = np.clip(self._row_time, 0, None) * float(self.config.line_time_s)
+            # reference instant = the mean exposure time of the belt: the travel measured on
+            # belt points refers to it, so baselines between corrected frames stay exact while
+            # the belt changes speed (a row-0 reference would be off by dv * mean row time)
+            self._row_time -= float(np.mean(self._row_time[~self.outside]))
 
     # ------------------------------------------------------------------ streaming
     def process(
@@ -201,10 +238,13 @@ class MotionStereoPipeline:
         """One streaming pass: motion, buffering and matching, frame by frame.
 
         Each frame is aligned and segmented once; its belt travel since the previous frame is
-        measured on belt pixels and filtered by the Kalman tracker (causal), whose position
-        feeds the FIFO buffer. A dropped frame needs no special case: the travel across the
-        gap is measured like any other. After the pass, :meth:`motion_summary` recovers the
-        frame timing and smooths the track for the report.
+        measured on belt pixels; the odometer (:class:`~motionstereo.motion.odometry.
+        BeltOdometry`: the sum of measured travels, the causal Kalman tracker bridging frames
+        without a measurement) feeds the FIFO buffer, so a baseline is the measured travel
+        between its two frames and never the lagging filter's. A dropped frame needs no special
+        case for the baseline: the travel across the gap is measured like any other; the
+        rolling-shutter speed allows for it. After the pass, :meth:`motion_summary` recovers
+        the frame timing and smooths the track for the report.
 
         Args:
             frames: ``(t_s, frame)`` in clip order (raw, distorted frames).
@@ -215,6 +255,7 @@ class MotionStereoPipeline:
         """
         from motionstereo.motion.keypoints import KeypointTravelEstimator
         from motionstereo.motion.measure import BeltMotion
+        from motionstereo.motion.odometry import BeltOdometry
         from motionstereo.motion.tracker import BeltTracker
 
         cfg = self.config
@@ -223,9 +264,11 @@ class MotionStereoPipeline:
         self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
                                   cross_check=cfg.motion_cross_check)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
+        odometry = BeltOdometry()
         self._times, self._estimates, self._states = [], [], []
         self.stage_seconds: dict[str, float] = {}
-        buffer = FrameBuffer(cfg.baseline_mm * self.px_per_mm, tolerance=cfg.baseline_tolerance)
+        buffer = FrameBuffer(cfg.target_baseline_mm(self.px_per_mm) * self.px_per_mm,
+                             tolerance=cfg.baseline_tolerance)
         if self.segmenter is not None:
             self.segmenter.reset()
         completed = emitted = 0
@@ -246,19 +289,28 @@ class MotionStereoPipeline:
                 est = self._motion.measure(gray, foreground=labels)
                 last_travel = est.travel_px if est is not None and est.ok else None
                 state = self._tracker.step(float(t_s), est)
+                measured = est is not None and est.ok
+                odo = odometry.step(
+                    float(t_s) - (self._times[-1] if self._times else float(t_s)),
+                    est.travel_px if measured else state.travel_px,
+                    est.sigma_px if measured else state.travel_sigma_px)
                 self._tick("motion", time.perf_counter() - t_b)
                 self._times.append(float(t_s))
                 self._estimates.append(est)
                 self._states.append(state)
-                if self._row_time is not None and abs(state.speed_px_s) > 0:
+                if self._row_time is not None:
+                    if not odo.speed_known:
+                        # no speed yet to undo this frame's shear: measured, never paired
+                        clock = time.perf_counter()
+                        continue
                     from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 
-                    aligned = correct_rolling_shutter(aligned, self._row_time, state.speed_px_s)
+                    aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
                     fg = correct_rolling_shutter(
-                        fg.astype(np.uint8), self._row_time, state.speed_px_s,
+                        fg.astype(np.uint8), self._row_time, odo.speed_px_s,
                         interpolation=cv2.INTER_NEAREST).astype(bool)
-                pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, state.position_px,
-                                                 state.position_sigma_px))
+                pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, odo.position_px,
+                                                 odo.position_sigma_px))
                 if self.progress is not None:
                     self.progress("frames", i + 1, None)
                 if pair is None:
@@ -310,6 +362,11 @@ class MotionStereoPipeline:
                              bool(timing.timestamps_rewritten), dict(self._motion.counts),
                              self._warnings)
 
+    def _travel_from_objects(self, pair: StereoPair) -> bool:
+        """Whether any travel between the pair's frames was measured on the objects."""
+        between = self._estimates[pair.right.index + 1 : pair.left.index + 1]
+        return any(e is not None and e.ok and e.source == "objects" for e in between)
+
     def match_pair(self, index: int, pair: StereoPair) -> PairResult:
         """Pre-process, match and reproject one pair."""
         cfg = self.config
@@ -321,7 +378,11 @@ class MotionStereoPipeline:
                                 pair.right.foreground, travel, paint_belt=cfg.paint_belt,
                                 texture=self._texture)
         baseline_mm = travel / self.px_per_mm
-        d_lo = float(height_to_disparity(cfg.min_height_mm, self.camera, baseline_mm=baseline_mm))
+        use_contact = cfg.belt_contact == "always" or (
+            cfg.belt_contact == "auto" and self._travel_from_objects(pair))
+        z_belt = self.camera.belt_distance_mm
+        min_height = cfg.min_height_mm - (_CONTACT_MARGIN * z_belt if use_contact else 0.0)
+        d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
         min_d = math.floor(d_lo - prepared.shift_px) - 1
         num_d = max(4, math.ceil(d_hi - prepared.shift_px) + 2 - min_d)
@@ -339,9 +400,21 @@ class MotionStereoPipeline:
         if cfg.min_confidence > 0:
             disparity[confidence < cfg.min_confidence] = np.nan
         recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
+        contact = None
+        if use_contact:
+            bits = result.validity
+            measured = ((bits & vbits.VALID) > 0) & ((bits & vbits.FILLED) == 0)
+            contact = belt_contact_travel(
+                recon.height_mm, pair.left.foreground & ~self.outside & measured, travel,
+                z_belt, percentile=cfg.belt_contact_percentile)
+            if contact.applied:
+                baseline_mm = contact.travel_px / self.px_per_mm
+                if cfg.paint_belt:
+                    disparity[belt] = contact.travel_px
+                recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         t3 = time.perf_counter()
         return PairResult(
-            index=index, pair=pair, baseline_mm=baseline_mm,
+            index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
             disparity_px=disparity.astype(np.float32), confidence=confidence,
             validity=result.validity, reconstruction=recon,
             foreground=pair.left.foreground & ~self.outside, colour_bgr=pair.left.image,

@@ -38,7 +38,7 @@ from motionstereo.reconstruct.measure import ObjectMeasurement
 HEIGHT_PNG_OFFSET_MM = 1000.0
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
-                "travel_sigma_px", "valid_fraction", "objects", "match_s"]
+                "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction"]
@@ -93,6 +93,7 @@ class ProductWriter:
                 "status": result.status,
                 "travel_px": round(result.pair.travel_px, 6),
                 "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
+                "belt_contact_mm": _contact_mm(result),
                 "match_s": round(result.timings_s.get("match", 0.0), 4),
                 "timings_s": result.timings_s,
             },
@@ -181,7 +182,8 @@ class ProductWriter:
             for r in records:
                 w.writerow([r["pair"], r["left_frame"], r["right_frame"], r["baseline_mm"],
                             r["status"], r["travel_px"], r["travel_sigma_px"],
-                            r["valid_fraction"], len(r["objects"]), r["match_s"]])
+                            r.get("belt_contact_mm", ""), r["valid_fraction"],
+                            len(r["objects"]), r["match_s"]])
         objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
                    for r in records for o in r["objects"]]
         with open(self.out / "objects.csv", "w", newline="") as fh:
@@ -236,3 +238,9 @@ def decode_height_png(path: str | Path) -> np.ndarray:
     out = img.astype(np.float32) / PNG_STEPS_PER_MM - HEIGHT_PNG_OFFSET_MM
     out[img == 0] = np.nan
     return out
+
+
+def _contact_mm(result: Any) -> float | str:
+    """The objects' floor height the baseline was corrected by ('' when not corrected)."""
+    contact = getattr(result, "belt_contact", None)
+    return round(contact.floor_height_mm, 3) if contact is not None and contact.applied else ""

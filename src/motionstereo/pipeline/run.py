@@ -124,9 +124,10 @@ def run_clip(
     travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
     notes = []
     if not writer.is_done(0):
-        if travel_total_mm < config.baseline_mm:
+        target_mm = config.target_baseline_mm(pipeline.px_per_mm)
+        if travel_total_mm < target_mm:
             notes.append(f"no pair: the belt moved {travel_total_mm:.1f} mm in the whole clip, "
-                         f"less than the {config.baseline_mm:.1f} mm baseline (stopped belt?)")
+                         f"less than the {target_mm:.1f} mm baseline (stopped belt?)")
         else:
             notes.append("no pair emitted")
     stopped = int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05))
@@ -134,6 +135,7 @@ def run_clip(
         "clip": str(clip),
         "inputs": inputs or {},
         "config": config_to_dict(config),
+        "target_baseline_mm": config.target_baseline_mm(pipeline.px_per_mm),
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
         "frames": len(motion.frames),
         "pairs_matched_this_run": matched,

@@ -1,0 +1,68 @@
+"""Belt-contact baseline: objects measured with a travel biased by their height are put back
+on the belt."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.reconstruct.belt_contact import belt_contact_travel
+
+Z_B = 1290.0
+
+
+def _fish_heights(shape=(200, 400)) -> tuple[np.ndarray, np.ndarray]:
+    """True heights (mm) of two fish-like bodies lying on the belt: a rounded body whose
+    rim touches the belt and a thin tail fan, plus their mask."""
+    h, w = shape
+    vv, uu = np.mgrid[0:h, 0:w].astype(float)
+    heights = np.zeros(shape)
+    for cx, cy, length, thick in [(120, 70, 160, 45.0), (280, 140, 120, 30.0)]:
+        x = (uu - cx) / (length / 2)
+        y = (vv - cy) / (0.12 * length)
+        r2 = x**2 + y**2
+        body = r2 < 1
+        heights[body] = np.maximum(heights[body], thick * (1 - r2[body]) ** 0.45)
+        tail = (x < -1) & (x > -1.45) & (np.abs(y) < 0.3 + 1.2 * (-1 - x))
+        heights[tail] = np.maximum(heights[tail], 2.0)
+    return heights, heights > 0
+
+
+def _heights_seen_with(travel_used: float, travel_true: float, heights: np.ndarray,
+                       noise_px: float, seed: int = 0) -> np.ndarray:
+    """Heights a pipeline computes from the true disparities with a wrong travel."""
+    disparity = travel_true * Z_B / (Z_B - heights)
+    disparity = disparity + np.random.default_rng(seed).normal(0, noise_px, heights.shape)
+    return Z_B - Z_B * travel_used / disparity
+
+
+@pytest.mark.parametrize("bias", [0.008, 0.015, 0.03])
+def test_objects_travel_bias_is_removed(bias: float) -> None:
+    heights, mask = _fish_heights()
+    travel_true = 130.0
+    seen = _heights_seen_with(travel_true * (1 + bias), travel_true, heights, noise_px=0.15)
+    before = np.median((seen - heights)[mask])
+    assert before < -8.0  # the bias puts the fish 10-40 mm too low
+    c = belt_contact_travel(seen, mask, travel_true * (1 + bias), Z_B)
+    assert c.applied and c.floor_height_mm < 0
+    assert c.travel_px == pytest.approx(travel_true, rel=0.0025)
+    fixed = Z_B - Z_B * c.travel_px / (travel_true * Z_B / (Z_B - heights))
+    assert abs(np.median((fixed - heights)[mask])) < 3.5
+
+
+def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
+    """A box seen from straight above shows only its top: the floor reads above the belt."""
+    heights = np.zeros((100, 100))
+    heights[20:80, 20:80] = 80.0
+    mask = heights > 0
+    seen = _heights_seen_with(101.0, 100.0, heights, noise_px=0.05)
+    c = belt_contact_travel(seen, mask, 101.0, Z_B)
+    assert not c.applied and c.travel_px == 101.0 and c.floor_height_mm > 60
+    assert "above the belt" in c.reason
+    few = belt_contact_travel(seen, mask & (np.arange(100) < 21)[:, None], 101.0, Z_B)
+    assert not few.applied and "object pixels" in few.reason
+    with pytest.raises(InputError):
+        belt_contact_travel(seen, mask[:50], 101.0, Z_B)
+    with pytest.raises(InputError):
+        belt_contact_travel(seen, mask, 0.0, Z_B)
