@@ -1,0 +1,57 @@
+"""End-to-end on the rendered `sea` clip: white belt, H.264, rolling shutter, dropped frames.
+
+The belt shows no usable texture, so the travel is measured on the fish; the belt-contact
+correction must put them back on the belt (issue target: median height error on fish pixels
+<= 6 mm with >= 90 % coverage).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+
+
+@pytest.fixture(scope="module")
+def sea_clip(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("sea")
+    render_clip(load_scene("sea", {"frames": 26}), folder)
+    return folder
+
+
+def _run(clip: Path, out: Path) -> dict:
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    geometry = true_belt_geometry(clip)
+    rig = json.loads((clip / "truth" / "rig.json").read_text())
+    config = PipelineConfig(target_disparity_px=130.0, max_height_mm=120.0,
+                            line_time_s=float(rig["line_time_s"]), belt_contact="auto",
+                            pair_stride=2, write_clouds=False)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=config,
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["complete"] and summary["pairs"] >= 3
+    return evaluate_run(out, clip, cloud_pairs=0)
+
+
+def test_sea_fish_heights_with_belt_contact(sea_clip: Path, tmp_path: Path) -> None:
+    result = _run(sea_clip, tmp_path / "contact")
+    fish = result["height_error_objects"]
+    assert abs(fish["median_mm"]) <= 6.0
+    assert fish["iqr_mm"] < 15.0
+    assert result["object_coverage"] >= 0.9
+    with open(tmp_path / "contact" / "pairs.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    # every pair's baseline was rescaled, downwards (the fish outrun the belt) and by far more
+    # than the target: uncorrected, the fish would read about that much too low
+    floors = [float(r["belt_contact_mm"]) for r in rows if r["belt_contact_mm"]]
+    assert len(floors) == len(rows)
+    assert max(floors) < -8.0
+    print(f"sea: fish height error median {fish['median_mm']:+.2f} mm, IQR {fish['iqr_mm']:.2f}, "
+          f"coverage {result['object_coverage']:.3f}, floors {min(floors):.1f}..{max(floors):.1f}")
