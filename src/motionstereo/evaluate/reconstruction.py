@@ -301,9 +301,18 @@ def coincident_fraction(
 
 def compare_runs(
     mono_dir: str | Path, bino_dir: str | Path, *, voxel_mm: float = 2.5,
-    min_height_mm: float = 2.0,
+    min_height_mm: float = 2.0, measured_only: bool = True,
 ) -> dict[str, Any]:
-    """Monocular vs binocular clouds of the same frames (pairs matched by left frame)."""
+    """Monocular vs binocular clouds of the same frames (pairs matched by left frame).
+
+    Args:
+        mono_dir, bino_dir: the two runs' output folders.
+        voxel_mm: coincidence tolerance (see :func:`coincident_fraction`).
+        min_height_mm: points lower than this (the belt) are left out.
+        measured_only: leave out the pixels the matcher filled by interpolation (validity
+            bit FILLED: occlusions and mismatches), so that measurements are compared and not
+            the two runs' guesses.
+    """
     mono, bino = Path(mono_dir), Path(bino_dir)
     gm, gb = load_grid(mono), load_grid(bino)
     bino_by_frame = {int(r["left_frame"]): r for r in _read_pairs(bino)}
@@ -312,10 +321,9 @@ def compare_runs(
         frame = int(r["left_frame"])
         if frame not in bino_by_frame:
             continue
-        hm = np.load(mono / "height_mm" / f"{int(r['pair']):06d}.npy")
-        hb = np.load(bino / "height_mm" / f"{int(bino_by_frame[frame]['pair']):06d}.npy")
-        pm = gm.xyz_belt_mm(hm)[np.nan_to_num(hm, nan=0.0) > min_height_mm]
-        pb = gb.xyz_belt_mm(hb)[np.nan_to_num(hb, nan=0.0) > min_height_mm]
+        pm = _object_points(mono, gm, int(r["pair"]), min_height_mm, measured_only)
+        pb = _object_points(bino, gb, int(bino_by_frame[frame]["pair"]), min_height_mm,
+                            measured_only)
         rows.append({"frame": frame, **coincident_fraction(pm, pb, voxel_mm=voxel_mm)})
     if not rows:
         raise InputError("no frame is reconstructed by both runs", mono)
@@ -323,6 +331,23 @@ def compare_runs(
             "mono_in_bino": float(np.median([r["a_in_b"] for r in rows])),
             "bino_in_mono": float(np.median([r["b_in_a"] for r in rows])),
             "voxel_mm": voxel_mm, "per_frame": rows}
+
+
+def _object_points(out: Path, grid: OutputGrid, pair: int, min_height_mm: float,
+                   measured_only: bool) -> np.ndarray:
+    """``(N, 3)`` belt-frame points of one pair above ``min_height_mm``."""
+    from motionstereo.stereo.result import FILLED
+
+    name = f"{pair:06d}"
+    height = np.load(out / "height_mm" / f"{name}.npy")
+    keep = np.nan_to_num(height, nan=0.0) > min_height_mm
+    validity_png = out / "validity" / f"{name}.png"
+    if measured_only and validity_png.is_file():
+        validity = cv2.imread(str(validity_png), cv2.IMREAD_UNCHANGED)
+        if validity is None or validity.shape != height.shape:
+            raise InputError(f"unreadable validity map or wrong size {height.shape}", validity_png)
+        keep &= (validity & int(FILLED)) == 0
+    return grid.xyz_belt_mm(height)[keep]
 
 
 def format_report(result: dict[str, Any]) -> str:
