@@ -29,6 +29,21 @@ def test_keypoints_subpixel_with_objects(index: str) -> None:
     assert rms < 0.02, f"{index}: RMS {rms:.4f} px"
 
 
+def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None:
+    """Odd frame sizes too: positions map back through the resize's exact ratio."""
+    est = KeypointTravelEstimator(detect_scale=0.5)
+    errors = []
+    for seed, du in enumerate(SHIFTS):
+        f0, f1, m0, m1 = pair_with_objects((481, 641), du, coverage=0.3, seed=seed)
+        r = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+        assert r.ok, r.reason
+        errors.append(r.travel_px - du)
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.03
+    assert abs(float(np.mean(errors))) < 0.015  # no scale bias
+    with pytest.raises(ValueError):
+        KeypointTravelEstimator(detect_scale=1.5)
+
+
 def test_keypoints_without_mask_would_see_objects() -> None:
     # objects covering most of the view and moving 1.3x the belt: the mask is what keeps the
     # estimate on the belt

@@ -71,6 +71,11 @@ class KeypointTravelEstimator:
         inlier_sigmas: inliers are the matches within this many standard deviations of their
             mean (iterated from the histogram mode); the reference used one.
         min_inliers: fewer inliers than this and the estimate is reported as failed.
+        detect_scale: detect on the frame resized by this factor (<= 1; positions are mapped
+            back to full-resolution pixels). SIFT doubles its input first, so 0.5 on a
+            1280x720 frame costs about a quarter of full size while its sub-pixel keypoints,
+            averaged over hundreds of inliers, still give the travel to a few hundredths of
+            a pixel.
     """
 
     def __init__(
@@ -87,7 +92,11 @@ class KeypointTravelEstimator:
         bin_px: float = 0.5,
         inlier_sigmas: float = 1.0,
         min_inliers: int = 12,
+        detect_scale: float = 1.0,
     ) -> None:
+        if not 0.1 <= detect_scale <= 1.0:
+            raise ValueError(f"detect_scale must be in [0.1, 1], got {detect_scale}")
+        self.detect_scale = float(detect_scale)
         if index == "kmeans":
             index_params = {
                 "algorithm": _FLANN_KMEANS,
@@ -138,11 +147,24 @@ class KeypointTravelEstimator:
         if not allowed.any():
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
                             gray.shape)
-        kps, desc = self._sift.detectAndCompute(gray, mask)
+        s = self.detect_scale
+        if s < 1.0:
+            # an explicit size makes OpenCV map with exactly W / w (with fx it would use 1 / s)
+            size = (max(1, round(gray.shape[1] * s)), max(1, round(gray.shape[0] * s)))
+            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+            mask = cv2.resize(mask, (small.shape[1], small.shape[0]),
+                              interpolation=cv2.INTER_NEAREST)
+            kps, desc = self._sift.detectAndCompute(small, mask)
+        else:
+            kps, desc = self._sift.detectAndCompute(gray, mask)
         if desc is None or len(kps) == 0:
             return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
                             gray.shape)
         pts = np.array([k.pt for k in kps], dtype=np.float32).reshape(-1, 2)
+        if s < 1.0:
+            # pixel centres: full-resolution x = (x_small + 0.5) / s - 0.5 (INTER_AREA)
+            sx, sy = gray.shape[1] / small.shape[1], gray.shape[0] / small.shape[0]
+            pts = ((pts + 0.5) * np.array([sx, sy], np.float32) - 0.5).astype(np.float32)
         return Features(pts, np.asarray(desc, dtype=np.float32), gray.shape)
 
     # ------------------------------------------------------------------ matching

@@ -73,6 +73,9 @@ class PipelineConfig:
         max_pairs: stop after this many pairs.
         motion_features: SIFT features per frame for the belt travel (None: one per 500 px
             of the belt ROI, at least 700).
+        motion_detect_scale: SIFT runs on the frame resized by this factor (None: 0.5 when
+            the belt ROI exceeds 0.4 Mpx, e.g. 1280x720, else 1; at 1280x720 0.5 detects 4-5x
+            faster with the same travel accuracy, see ``KeypointTravelEstimator``).
         motion_cross_check: also run the dense estimator on every frame (slower).
         pair_stride: emit every k-th completed pair (long archive runs).
         min_confidence: disparities below this confidence are dropped.
@@ -100,6 +103,7 @@ class PipelineConfig:
     min_confidence: float = 0.0
     write_clouds: bool = True
     motion_features: int | None = None
+    motion_detect_scale: float | None = None
     motion_cross_check: bool = False
     target_disparity_px: float | None = None
     belt_contact: str = "auto"
@@ -260,7 +264,8 @@ class MotionStereoPipeline:
 
         cfg = self.config
         n_features = cfg.motion_features or max(700, self.outside.size // 500)
-        keypoints = KeypointTravelEstimator(n_features=n_features)
+        scale = cfg.motion_detect_scale or (0.5 if self.outside.size > 400_000 else 1.0)
+        keypoints = KeypointTravelEstimator(n_features=n_features, detect_scale=scale)
         self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
                                   cross_check=cfg.motion_cross_check)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
