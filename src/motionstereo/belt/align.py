@@ -49,7 +49,7 @@ class FrameAligner:
             & (self.map_x <= w - 0.5)
             & (self.map_y >= -0.5)
             & (self.map_y <= h - 0.5)
-        )
+        ) & self._round_trip_ok()
 
     @property
     def output_size(self) -> tuple[int, int]:
@@ -71,6 +71,27 @@ class FrameAligner:
             map_x[r0:r1] = raw[:, 0].reshape(r1 - r0, W)
             map_y[r0:r1] = raw[:, 1].reshape(r1 - r0, W)
         return map_x, map_y
+
+    def _round_trip_ok(self, *, step: int = 4, tol_px: float = 0.5) -> np.ndarray:
+        """Aligned pixels whose raw source maps back onto them (within ``tol_px``).
+
+        A strong barrel model folds back beyond its valid radius: the map then samples raw
+        pixels that belong elsewhere (static garbage that would vote for a zero belt travel
+        and match as a wrong depth). Evaluated every ``step`` pixels, with a one-step margin.
+        """
+        H, W = self.map_x.shape
+        vv, uu = np.mgrid[0:H:step, 0:W:step]
+        q = np.stack([uu.ravel(), vv.ravel()], axis=1).astype(np.float64)
+        raw = np.stack([self.map_x[vv, uu].ravel(), self.map_y[vv, uu].ravel()], axis=1)
+        raw = raw.astype(np.float64)
+        raw[raw[:, 0] == _OUTSIDE] = np.nan
+        with np.errstate(invalid="ignore"):
+            err = np.linalg.norm(self.raw_to_aligned(raw) - q, axis=1)
+        ok = (np.isfinite(err) & (err <= tol_px)).reshape(vv.shape).astype(np.uint8)
+        ok = cv2.erode(ok, np.ones((3, 3), np.uint8))
+        big = cv2.resize(ok, (ok.shape[1] * step, ok.shape[0] * step),
+                         interpolation=cv2.INTER_NEAREST)
+        return big[:H, :W] != 0
 
     # ------------------------------------------------------------------ images
     def align(self, frame: np.ndarray) -> np.ndarray:

@@ -84,8 +84,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("mask folder not found", masks_dir)
     motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
 
-    usable = _roi_crop(aligner.valid_mask, geometry.roi, aligner) & _round_trip_ok(
-        aligner, geometry.roi)
+    usable = _roi_crop(aligner.valid_mask, geometry.roi, aligner)
     times: list[float] = []
     estimates: list = []
     bands: list[tuple[int, np.ndarray, np.ndarray]] = []
@@ -216,28 +215,6 @@ def _roi_crop(
         return full
     x, y, w, h = roi
     return full[y : y + h, x : x + w]
-
-
-def _round_trip_ok(
-    aligner: FrameAligner, roi: tuple[int, int, int, int], *, step: int = 4, tol_px: float = 0.5
-) -> np.ndarray:
-    """Aligned pixels whose raw source maps back onto them (within ``tol_px``).
-
-    A strong barrel model folds back beyond its valid radius: the aligner then samples raw
-    pixels that belong elsewhere, static garbage that must not vote for the belt travel.
-    Evaluated every ``step`` pixels and expanded.
-    """
-    x, y, w, h = roi if getattr(aligner, "crop_to_roi", False) else (0, 0, *aligner.output_size)
-    vv, uu = np.mgrid[0:h:step, 0:w:step]
-    q = np.stack([uu.ravel() + x, vv.ravel() + y], axis=1).astype(np.float64)
-    raw = aligner.aligned_to_raw(q)
-    back = aligner.raw_to_aligned(raw)
-    err = np.linalg.norm(back - q, axis=1)
-    ok = (np.isfinite(err) & (err <= tol_px)).reshape(vv.shape).astype(np.uint8)
-    ok = cv2.erode(ok, np.ones((3, 3), np.uint8))  # a margin of one grid step
-    big = cv2.resize(ok, (ok.shape[1] * step, ok.shape[0] * step),
-                     interpolation=cv2.INTER_NEAREST)
-    return big[:h, :w] != 0
 
 
 def _aligned_mask(
