@@ -55,8 +55,12 @@ def run(args: argparse.Namespace) -> int:
 
     out: Path = args.out
     truth = args.truth
+    line_time_s = args.line_time_s
     if args.clip is None:
         clip, geometry, truth, inputs = _default_input(out, args.preset_scene, args.frames)
+        if line_time_s is None:  # the exact calibration includes the sensor's line time
+            rig = json.loads((truth / "truth" / "rig.json").read_text())
+            line_time_s = float(rig.get("line_time_s") or 0.0) or None
     else:
         if not args.camera or not args.belt:
             raise InputError("a clip needs --camera and --belt")
@@ -65,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         inputs = {"clip": str(clip), "camera": str(args.camera), "belt": str(args.belt)}
     config = PipelineConfig(
         baseline_mm=args.baseline_mm, preset=args.preset, min_height_mm=args.min_height_mm,
-        max_height_mm=args.max_height_mm, markers=args.markers, line_time_s=args.line_time_s,
+        max_height_mm=args.max_height_mm, markers=args.markers, line_time_s=line_time_s,
         max_pairs=args.max_pairs, pair_stride=args.pair_stride, write_clouds=not args.no_clouds,
         target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
     )
