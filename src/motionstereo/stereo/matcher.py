@@ -32,8 +32,12 @@ from motionstereo.stereo.refine import (
     median_filter,
 )
 from motionstereo.stereo.result import DisparityResult
-from motionstereo.stereo.sgm import sgm_wta
+from motionstereo.stereo.sgm import sgm, sgm_wta
 from motionstereo.stereo.validate import left_right_check
+from motionstereo.stereo.zbontar import normalized_guide, sgm_zbontar, threshold_blur
+
+#: SGM penalty rules (:attr:`MatcherConfig.sgm_rule`)
+SGM_RULES = ("hirschmuller", "zbontar")
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,14 @@ class MatcherConfig:
         sgm_paths: 0 (no SGM), 4 or 8.
         P1, P2: SGM penalties, in cost units.
         p2_gamma: P2 adaptation, intensity levels (``P2 * gamma / |dI|`` above it; 0 = off).
+        sgm_rule: ``"hirschmuller"`` (the ``p2_gamma`` rule on the left image) or
+            ``"zbontar"`` (:func:`.zbontar.sgm_zbontar`: penalties divided by ``sgm_q1`` or
+            ``sgm_q2`` where one or both images step by ``sgm_tau`` or more, ``P1`` divided by
+            ``sgm_v`` on vertical paths; steps measured on the cost's ``guide_image``, else on
+            the grey image normalised to zero mean and unit standard deviation).
+        sgm_tau, sgm_q1, sgm_q2, sgm_v: parameters of the ``"zbontar"`` rule.
+        agg_after_iterations: cross-based aggregation passes of the SGM output, before the
+            winner is taken (Zbontar's ``cbca_i2``; 0 = off; arms as for ``aggregation``).
         uniqueness: uniqueness ratio (0.1 = 10 %; 0 = off).
         lr_check: left-right consistency check on/off.
         lr_tolerance: accepted left-right difference, pixels.
@@ -60,6 +72,9 @@ class MatcherConfig:
         bilateral: joint bilateral filter (guided by the left image) on/off.
         bilateral_radius, bilateral_sigma_space, bilateral_sigma_colour,
         bilateral_sigma_disparity: its parameters (pixels, pixels, levels, pixels).
+        blur_sigma: last step, :func:`.zbontar.threshold_blur` (Gaussian mean over neighbours
+            within ``blur_threshold`` pixels of disparity), spatial sigma in pixels; 0 = off.
+        blur_threshold: its disparity threshold, pixels.
         feature_cache: how many images' features the matcher keeps (LRU, keyed matches only).
         border_cost: cost written where the right pixel is outside the image, as a fraction of
             the cost's ``invalid_cost`` (None = keep it); a neutral value lets SGM carry the
@@ -79,6 +94,12 @@ class MatcherConfig:
     P1: float = 10.0
     P2: float = 120.0
     p2_gamma: float = 0.0
+    sgm_rule: str = "hirschmuller"
+    sgm_tau: float = 0.08
+    sgm_q1: float = 4.0
+    sgm_q2: float = 8.0
+    sgm_v: float = 1.5
+    agg_after_iterations: int = 0
     uniqueness: float = 0.0
     lr_check: bool = True
     lr_tolerance: float = 1.0
@@ -92,6 +113,8 @@ class MatcherConfig:
     bilateral_sigma_space: float = 2.0
     bilateral_sigma_colour: float = 10.0
     bilateral_sigma_disparity: float = 1.0
+    blur_sigma: float = 0.0
+    blur_threshold: float = 2.0
     feature_cache: int = 4
     border_cost: float | None = 0.3
 
@@ -102,6 +125,12 @@ class MatcherConfig:
             raise InputError(f"subpixel must be one of {SUBPIXEL_MODES}, got {self.subpixel!r}")
         if self.median not in (0, 1, 3, 5, 7):
             raise InputError(f"median must be 0, 3, 5 or 7, got {self.median}")
+        if self.sgm_rule not in SGM_RULES:
+            raise InputError(f"sgm_rule must be one of {SGM_RULES}, got {self.sgm_rule!r}")
+        if self.agg_after_iterations < 0:
+            raise InputError(f"agg_after_iterations must be >= 0, got {self.agg_after_iterations}")
+        if self.blur_sigma < 0:
+            raise InputError(f"blur_sigma must be >= 0, got {self.blur_sigma}")
         if self.agg_iterations < 1:
             raise InputError(f"agg_iterations must be >= 1, got {self.agg_iterations}")
         if self.feature_cache < 0:
@@ -270,7 +299,37 @@ class DenseMatcher:
                 tau2=cfg.agg_tau2,
             )
         t["aggregate"] = (t3 := time.perf_counter()) - t2
-        if cfg.sgm_paths:
+        fused = cfg.sgm_rule == "hirschmuller" and cfg.agg_after_iterations == 0
+        if cfg.sgm_paths and cfg.sgm_rule == "zbontar":
+            guide = getattr(self.cost, "guide_image", normalized_guide)
+            vol = sgm_zbontar(
+                vol,
+                guide(left),
+                guide(right),
+                min_d,
+                paths=cfg.sgm_paths,
+                P1=cfg.P1,
+                P2=cfg.P2,
+                tau=cfg.sgm_tau,
+                Q1=cfg.sgm_q1,
+                Q2=cfg.sgm_q2,
+                V=cfg.sgm_v,
+            )
+        elif cfg.sgm_paths and not fused:
+            vol = sgm(
+                vol, left, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2, gamma=cfg.p2_gamma
+            )
+        if cfg.sgm_paths and cfg.agg_after_iterations > 0:
+            vol = cross_aggregate(
+                vol,
+                left,
+                iterations=cfg.agg_after_iterations,
+                L1=cfg.agg_l1,
+                L2=cfg.agg_l2,
+                tau1=cfg.agg_tau1,
+                tau2=cfg.agg_tau2,
+            )
+        if cfg.sgm_paths and fused:
             vol, wta = sgm_wta(
                 vol,
                 left,
@@ -286,7 +345,7 @@ class DenseMatcher:
             t["sgm"] = (t4 := time.perf_counter()) - t3
         else:
             t["sgm"] = (t4 := time.perf_counter()) - t3
-            wta = winner_takes_all(
+            wta = winner_takes_all(  # after SGM when not fused, or without SGM
                 vol,
                 min_d,
                 uniqueness=cfg.uniqueness,
@@ -347,6 +406,8 @@ class DenseMatcher:
                 sigma_colour=cfg.bilateral_sigma_colour,
                 sigma_disparity=cfg.bilateral_sigma_disparity,
             )
+        if cfg.blur_sigma > 0:
+            out = threshold_blur(out, sigma=cfg.blur_sigma, threshold=cfg.blur_threshold)
         finite = np.isfinite(out)
         flags[finite] |= vbits.VALID
         conf = np.clip(wta.margin * np.float32(5.0), 0.0, 1.0).astype(np.float32)
