@@ -504,12 +504,14 @@ def _default_device() -> str:
 
 
 def preset_fast(*, device: str | None = None, backend: str = "auto", **overrides: Any) -> Any:
-    """``mccnn-fast``: MC-CNN fast cost, 8-path SGM tuned for ``1 - cos`` costs, refinement.
+    """``mccnn-fast``: MC-CNN fast cost, 4-path SGM with Zbontar & LeCun's two-image penalty
+    rule, refinement.
 
-    Penalties are in cost units (``1 - cos`` in ``[0, 2]``), tuned with the full matcher on the
-    19 shared Middlebury scenes (``benchmarks/middlebury.py``); Zbontar's Middlebury-fast values
-    (P1 2.3, P2 24.3) over-smooth with this SGM (SGM + WTA, no refinement, on four scenes:
-    mean dense bad-2.0 0.183 against 0.157 at P1 0.5, P2 4).
+    Penalties are in cost units (``1 - cos`` in ``[0, 2]``, the scale of Zbontar's ``-cos``),
+    tuned with the full matcher on the 19 shared Middlebury scenes (``benchmarks/middlebury.py``;
+    see ``_FAST_PRESET``). Zbontar's Middlebury-fast values (P1 2.3, P2 24.3, Q1 4, Q2 8,
+    V 1.5, D 0.08) are the starting point; a larger step threshold and Q2 and somewhat lower
+    penalties do better here.
 
     Args:
         device: ``"auto"``, ``"cpu"`` or ``"cuda"`` for the network; None reads the
@@ -563,22 +565,33 @@ def preset_accurate(*, device: str | None = None, **overrides: Any) -> Any:
 
 
 #: tuned with the full matcher on the 19 shared Middlebury scenes (quarter-size 2014 and the
-#: 2001-2006 sets, ONNX features; benchmarks/middlebury.py): a flat optimum around P1 0.4-0.6,
-#: P2 4-6, gamma 6-7 (weighted dense bad-2.0 0.1072-0.1078; P1 0.15 / P2 2 / gamma 3: 0.111;
-#: gamma 0: +0.02); border_cost 0.2 x invalid_cost (= 0.4, a middling 1 - cos) beat 0.1 and 0.3;
-#: cross aggregation, gradient refinement, a wider LR tolerance made it worse
+#: 2001-2006 sets, ONNX features, cost volumes cached, weighted dense bad-2.0):
+#: * lr_tolerance 0.6 instead of 1.0 (the left disparity is sub-pixel, the right one an
+#:   integer; 1.0 accepts winners one disparity off): 0.1073 -> 0.1038, 18 of 19 scenes better
+#:   (0.5-0.75 within 0.0003); equiangular fit, bilateral filter and border_cost 0.3: 0.1021;
+#: * Zbontar's SGM rule (sgm_rule "zbontar", 4 paths) with his Middlebury-fast values: 0.1031;
+#:   coordinate descent on P1, P2, tau, Q1, Q2, V gave a flat optimum at P1 1.4, P2 14,
+#:   tau 0.2, Q1 5, Q2 16, V 1.5: 0.0982 (16 of 19 scenes better than without the rule);
+#: * no gain (within 0.0005) or worse: 8 paths (+0.0008), cross aggregation before SGM
+#:   (+0.006) or after it (+0.002), Zbontar's thresholded blur (+0.0007), median 3 or 7,
+#:   parabola fit, uniqueness 0.02, border_cost 0.25 / 0.4, lr_tolerance 0.5 / 0.75.
 _FAST_PRESET: dict[str, Any] = {
-    "sgm_paths": 8,
-    "P1": 0.4,
-    "P2": 5.0,
-    "p2_gamma": 6.0,
+    "sgm_paths": 4,
+    "sgm_rule": "zbontar",
+    "P1": 1.4,
+    "P2": 14.0,
+    "sgm_tau": 0.2,
+    "sgm_q1": 5.0,
+    "sgm_q2": 16.0,
+    "sgm_v": 1.5,
     "uniqueness": 0.0,
     "lr_check": True,
-    "lr_tolerance": 1.0,
-    "subpixel": "parabola",
+    "lr_tolerance": 0.6,
+    "subpixel": "equiangular",
     "fill": True,
     "median": 5,
-    "border_cost": 0.2,
+    "bilateral": True,
+    "border_cost": 0.3,
 }
 #: the accurate cost (1 - sigmoid, in [0, 1]) was tuned on Tsukuba and crops of Venus and
 #: Teddy only (a CPU needs minutes per scene), where P1 0.5 / P2 5 beat 0.1-0.3 / 1-3; verify
