@@ -58,26 +58,48 @@ def _path(
     v: float,
     S: np.ndarray,
 ) -> None:
-    """Add the path costs ``L_r`` of direction ``(dx, dy)`` to ``S``."""
+    """Add the path costs ``L_r`` of direction ``(dx, dy)`` to ``S``.
+
+    Path rows hold ``D + 2`` entries with a large sentinel at both ends, so that the
+    neighbours ``d - 1`` and ``d + 1`` need no test; the right image's steps are classified
+    once per row, and the penalties come from a 3-entry table indexed by the number of images
+    (0, 1, 2) that step by ``tau`` or more.
+    """
     H, W, D = C.shape
-    prev = np.full((W, D), _BIG, dtype=np.float32)
-    cur = np.full((W, D), _BIG, dtype=np.float32)
+    prev = np.full((W, D + 2), _BIG, dtype=np.float32)
+    cur = np.full((W, D + 2), _BIG, dtype=np.float32)
     pmin = np.zeros(W, dtype=np.float32)
     cmin = np.zeros(W, dtype=np.float32)
-    P1 = np.empty(D, dtype=np.float32)
-    P2 = np.empty(D, dtype=np.float32)
-    vert = dx == 0
+    rstep = np.zeros(W, dtype=np.int32)
+    t1 = np.empty(3, dtype=np.float32)
+    t2 = np.empty(3, dtype=np.float32)
+    vdiv = np.float32(v) if dx == 0 else np.float32(1.0)
+    for j, q in enumerate((1.0, q1, q2)):
+        t1[j] = np.float32(p1) / np.float32(q) / vdiv
+        t2[j] = np.float32(p2) / np.float32(q)
+    ftau = np.float32(tau)
+    # a right pixel whose predecessor is outside the image counts as a step of 10 (Zbontar)
+    out_step = 1 if np.float32(10.0) >= ftau else 0
     for iy in range(H):
         y = iy if dy >= 0 else H - 1 - iy
         yp = y - dy
+        row_ok = 0 <= yp < H
+        if row_ok:
+            for xr in range(W):
+                xrp = xr - dx
+                if 0 <= xrp < W:
+                    rstep[xr] = 1 if abs(gr[y, xr] - gr[yp, xrp]) >= ftau else 0
+                else:
+                    rstep[xr] = out_step
         for ix in range(W):
             x = ix if dx >= 0 else W - 1 - ix
             xp = x - dx
-            if yp < 0 or yp >= H or xp < 0 or xp >= W:
+            lc = cur[x]
+            if not row_ok or xp < 0 or xp >= W:
                 m = _BIG
                 for k in range(D):
                     c = np.float32(C[y, x, k])
-                    cur[x, k] = c
+                    lc[k + 1] = c
                     m = min(m, c)
                 cmin[x] = m
                 continue
@@ -87,37 +109,22 @@ def _path(
             else:
                 lp = prev[xp]
                 mp = pmin[xp]
-            d1 = abs(gl[y, x] - gl[yp, xp])
-            for k in range(D):
-                xr = x - (min_d + k)
-                xrp = xr - dx
-                d2 = np.float32(10.0)
-                if 0 <= xr < W and 0 <= xrp < W:
-                    d2 = abs(gr[y, xr] - gr[yp, xrp])
-                if d1 < tau and d2 < tau:
-                    s = np.float32(1.0)
-                elif d1 >= tau and d2 >= tau:
-                    s = np.float32(1.0 / q2)
-                else:
-                    s = np.float32(1.0 / q1)
-                P1[k] = np.float32(p1) * s / (np.float32(v) if vert else np.float32(1.0))
-                P2[k] = np.float32(p2) * s
+            lstep = 1 if abs(gl[y, x] - gl[yp, xp]) >= ftau else 0
+            x0 = x - min_d
             m = _BIG
             for k in range(D):
-                best = min(lp[k], mp + P2[k])
-                if k > 0:
-                    best = min(best, lp[k - 1] + P1[k])
-                if k < D - 1:
-                    best = min(best, lp[k + 1] + P1[k])
+                xr = x0 - k
+                cls = lstep + (rstep[xr] if 0 <= xr < W else out_step)
+                best = min(min(lp[k + 1], min(lp[k], lp[k + 2]) + t1[cls]), mp + t2[cls])
                 val = np.float32(C[y, x, k]) + best - mp
-                cur[x, k] = val
+                lc[k + 1] = val
                 m = min(m, val)
             cmin[x] = m
         for x in range(W):
             srow = S[y, x]
             crow = cur[x]
             for k in range(D):
-                srow[k] += crow[k]
+                srow[k] += crow[k + 1]
         prev, cur = cur, prev
         pmin, cmin = cmin, pmin
 
