@@ -572,6 +572,10 @@ def preset_accurate(*, device: str | None = None, **overrides: Any) -> Any:
 #: * Zbontar's SGM rule (sgm_rule "zbontar", 4 paths) with his Middlebury-fast values: 0.1031;
 #:   coordinate descent on P1, P2, tau, Q1, Q2, V gave a flat optimum at P1 1.4, P2 14,
 #:   tau 0.2, Q1 5, Q2 16, V 1.5: 0.0982 (16 of 19 scenes better than without the rule);
+#: * half-split check (descent from Zbontar's values on one half, scored on the other): tuned
+#:   on the 8 MiddEval3 scenes, MiddEval2 scores 0.0750 (0.0773 without the rule, 0.0748 with
+#:   these values); tuned on the 11 MiddEval2 scenes (P1 3, P2 18.7, Q2 18), MiddEval3 scores
+#:   0.1393 (0.1386 without the rule, 0.1325 with these values): P1 is the sensitive value;
 #: * no gain (within 0.0005) or worse: 8 paths (+0.0008), cross aggregation before SGM
 #:   (+0.006) or after it (+0.002), Zbontar's thresholded blur (+0.0007), median 3 or 7,
 #:   parabola fit, uniqueness 0.02, border_cost 0.25 / 0.4, lr_tolerance 0.5 / 0.75.
