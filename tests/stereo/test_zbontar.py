@@ -140,6 +140,11 @@ def test_matcher_options_default_off_and_equivalences() -> None:
     inner = np.s_[6:-6, 22:-6]
     assert np.mean(np.abs(res.disparity_px[inner] - gt[inner]) < 0.5) > 0.98
     assert set(res.timings_s) >= {"sgm", "refine"}
+    # Hirschmüller's rule with aggregation after SGM takes the unfused SGM + WTA path
+    agg = DenseMatcher(_census(agg_after_iterations=1)).match(
+        left, right, min_disparity=0, num_disparities=16
+    )
+    assert np.mean(np.abs(agg.disparity_px[inner] - gt[inner]) < 0.5) > 0.98
 
 
 def test_matcher_rejects_bad_new_options() -> None:
