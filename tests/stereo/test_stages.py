@@ -339,3 +339,66 @@ def test_sgm_equals_reference(paths: int, gamma: float) -> None:
     gray = rng.integers(0, 256, (7, 9)).astype(np.uint8)
     S = sgm(C, gray, paths=paths, P1=3.0, P2=25.0, gamma=gamma)
     np.testing.assert_allclose(S, _sgm_reference(C, gray, paths, 3.0, 25.0, gamma), rtol=1e-5)
+
+
+@pytest.mark.parametrize("paths", [4, 8])
+@pytest.mark.parametrize("subpixel", ["equiangular", "parabola", "none"])
+def test_integer_sgm_wta_equals_float_kernels(paths: int, subpixel: str) -> None:
+    """The int16/uint16 kernels (uint8 costs, integer penalties) give exactly the float32
+    kernels' sums and winners, right-image winners (taken along the diagonals of the sums)
+    included, over random sizes, ranges and uniqueness ratios."""
+    rng = np.random.default_rng(7 + paths + len(subpixel))
+    for trial in range(12):
+        H, W, D = int(rng.integers(1, 20)), int(rng.integers(1, 45)), int(rng.integers(1, 40))
+        vol = rng.integers(0, 40, (H, W, D)).astype(np.uint8)
+        vol[:, :, rng.integers(0, D)] = vol[:, :, 0]  # ties between disparities
+        img = rng.integers(0, 256, (H, W)).astype(np.uint8)
+        min_d = int(rng.integers(-12, 12))
+        kw = dict(paths=paths, P1=7.0, P2=30.0, uniqueness=[0.0, 0.1][trial % 2])
+        Sf, wf = sgm_wta(vol.astype(np.float32), img, min_d, subpixel=subpixel, **kw)
+        Si, wi = sgm_wta(vol, img, min_d, subpixel=subpixel, **kw)
+        assert Si.dtype == np.uint16 and Sf.dtype == np.float32
+        np.testing.assert_array_equal(Si, Sf)
+        for name in ("disparity_px", "index", "margin", "unique", "right_disparity_px"):
+            np.testing.assert_array_equal(getattr(wi, name), getattr(wf, name), err_msg=name)
+        # the separate stages on the sums agree too (right winners: second pass on S)
+        w2 = winner_takes_all(Sf, min_d, uniqueness=kw["uniqueness"], subpixel=subpixel)
+        np.testing.assert_array_equal(wi.disparity_px, w2.disparity_px)
+        np.testing.assert_array_equal(wi.right_disparity_px, right_disparity(Sf, min_d))
+        np.testing.assert_array_equal(sgm(vol, img, paths=paths, P1=7, P2=30), Sf)
+        if D <= 2:  # no competitor 2 indices away: margin 1 and unique
+            assert (wi.margin == 1.0).all() and wi.unique.all()
+
+
+def test_integer_sgm_workspace_and_fallbacks() -> None:
+    rng = np.random.default_rng(3)
+    vol = rng.integers(0, 30, (9, 30, 8)).astype(np.uint8)
+    img = rng.integers(0, 256, (9, 30)).astype(np.uint8)
+    S, w = sgm_wta(vol, img, 0, paths=4, P1=5, P2=40)
+    ws = np.zeros(vol.shape, np.uint16)
+    S2, w2 = sgm_wta(vol, img, 0, paths=4, P1=5, P2=40, keep_volume=False, workspace=ws)
+    assert S2 is None and ws.any()  # the first sweep's sums went into the workspace
+    np.testing.assert_array_equal(w.disparity_px, w2.disparity_px)
+    S3, _ = sgm_wta(vol, img, 0, paths=4, P1=5, P2=40, workspace=ws)
+    assert S3 is ws and np.array_equal(S3, S)
+    # non-integer penalties, adaptive P2 and float costs take the float32 kernels
+    for kw in ({"P1": 5.5, "P2": 40.0}, {"P1": 5.0, "P2": 40.0, "gamma": 8.0}):
+        Sf, _ = sgm_wta(vol, img, 0, paths=4, **kw)
+        assert Sf.dtype == np.float32
+        np.testing.assert_allclose(
+            Sf, sgm_wta(vol.astype(np.float32), img, 0, paths=4, **kw)[0], rtol=0
+        )
+    # uint16 costs too large for uint16 sums fall back as well
+    big = (vol.astype(np.uint16) * 2000).astype(np.uint16)
+    assert sgm_wta(big, img, 0, paths=4, P1=5, P2=40)[0].dtype == np.float32
+
+
+def test_wta_without_competitor_has_margin_one() -> None:
+    """With 2 disparities nothing is 2 indices away: margin 1, unique (every kernel; the
+    float32 one once gave NaN here, comparing to inf under fastmath)."""
+    vol = np.random.default_rng(0).integers(0, 9, (4, 7, 2)).astype(np.uint8)
+    for v in (vol, vol.astype(np.float32)):
+        _, w = sgm_wta(v, IMG[:4, :7], 0, paths=4, P1=2, P2=9)
+        assert (w.margin == 1.0).all() and w.unique.all()
+        w = winner_takes_all(v, 0)
+        assert (w.margin == 1.0).all() and w.unique.all()

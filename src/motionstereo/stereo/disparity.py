@@ -60,7 +60,7 @@ def _wta_pixel(
     for k in range(min(best + 2, D), D):
         sc = min(sc, float(v[k]))
     bf = float(b)
-    if sc == np.inf:
+    if best < 2 and best + 2 >= D:  # no competitor (not ``sc == inf``: fastmath assumes finite)
         margin[y, x] = 1.0
         unique[y, x] = True
     else:
@@ -71,6 +71,108 @@ def _wta_pixel(
         off = subpixel_offset(float(v[best - 1]), bf, float(v[best + 1]), mode)
     idx[y, x] = best
     disp[y, x] = np.float32(min_d + best + off)
+
+
+#: above every key ``cost << shift | d`` of the integer kernels (int32)
+_KBIG = np.int32(2**31 - 1)
+
+
+@nb.njit(cache=True)
+def key_shift(D: int) -> int:
+    """Bits of the disparity index in a key ``cost << shift | k`` (k < D)."""
+    sh = 1
+    while (1 << sh) < D:
+        sh += 1
+    return sh
+
+
+@nb.njit(cache=True, inline="always")
+def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
+    """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (D,) int32:
+    one vectorised min finds the first minimum, a masked one the best competitor at least 2
+    indices away. Writes ``row[:, x]`` = (winning key, competitor key or _KBIG, cost at
+    index - 1, cost at index + 1) for :func:`_wta_row_finish` (no branches: they cost more
+    than the two reductions here)."""
+    D = key.shape[0]
+    m = np.int32((1 << sh) - 1)
+    kb = _KBIG
+    for k in range(D):
+        kb = min(kb, key[k])
+    best = kb & m
+    ks = _KBIG
+    for k in range(D):
+        kk = key[k]
+        ks = min(ks, kk if abs((kk & m) - best) > 1 else _KBIG)
+    row[0, x] = kb
+    row[1, x] = ks
+    row[2, x] = key[max(best - 1, 0)] >> sh
+    row[3, x] = key[min(best + 1, D - 1)] >> sh
+
+
+@nb.njit(cache=True, fastmath=True)
+def _wta_row_finish(
+    row: np.ndarray,
+    y: int,
+    D: int,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    disp: np.ndarray,
+    idx: np.ndarray,
+    margin: np.ndarray,
+    unique: np.ndarray,
+) -> None:
+    """Margin, uniqueness and sub-pixel disparity of one row of integer winners (``row``
+    from :func:`_wta_key_pixel`), branch-free over the pixels; the same arithmetic (float64)
+    as :func:`_wta_pixel` and :func:`.refine.subpixel_offset`, hence the same results."""
+    u1 = 1.0 + uniq
+    sh = key_shift(D)
+    msk = (1 << sh) - 1
+    for x in range(row.shape[1]):  # vectorises over x
+        best = row[0, x] & msk
+        bf = float(row[0, x] >> sh)
+        sc = float(row[1, x] >> sh)
+        has = row[1, x] != _KBIG
+        m = (sc - bf) / sc if sc > 0.0 else 0.0
+        margin[y, x] = np.float32(m if has else 1.0)
+        unique[y, x] = (sc > bf * u1) or not has
+        cm = float(row[2, x])
+        cp = float(row[3, x])
+        if mode == 1:
+            den = cm - 2.0 * bf + cp
+        else:
+            den = max(cm, cp) - bf
+        off = 0.5 * (cm - cp) / den if den > 0.0 else 0.0
+        off = min(max(off, -0.5), 0.5)
+        inner = mode > 0 and best > 0 and best < D - 1
+        idx[y, x] = best
+        disp[y, x] = np.float32(min_d + best + (off if inner else 0.0))
+
+
+@nb.njit(cache=True)
+def _right_key_row(K: np.ndarray, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray):
+    """Right-image winners of one row of keys ``K`` (W, D): right pixel ``xr`` takes the
+    smallest key ``K[xr + min_d + k, k]`` (ties: smaller k), written to ``right[y]``.
+
+    The running minimum of right pixel ``xr`` sits at ``rk[W - 1 - xr + D]`` (``rk``:
+    (W + 2D,) int32), so that left pixel ``x`` updates the contiguous ``rk[j0 : j0 + D]``,
+    ``j0 = W - 1 - x + min_d + D``; pixels are visited D apart so that consecutive updates
+    do not overlap (no store-to-load stalls)."""
+    W, D = K.shape
+    rk[:] = _KBIG
+    for phase in range(D):
+        for x in range(phase, W, D):
+            if x - min_d < 0 or x - min_d - D >= W - 1:
+                continue  # every right pixel of its range is outside the image
+            j0 = W - 1 - x + min_d + D
+            kx = K[x]
+            for k in range(D):
+                rk[j0 + k] = min(rk[j0 + k], kx[k])
+    m = (1 << sh) - 1
+    for xr in range(W):
+        kk = rk[W - 1 - xr + D]
+        if kk != _KBIG:
+            right[y, xr] = np.float32(min_d + (kk & m))
 
 
 @nb.njit(cache=True, fastmath=True)

@@ -198,6 +198,14 @@ class DenseMatcher:
         self.cost = make_cost(self.config.cost, **dict(self.config.cost_params))
         self.feature_computations = 0
         self._cache: OrderedDict[Hashable, tuple[tuple[int, ...], Any]] = OrderedDict()
+        self._sgm_buffer: np.ndarray | None = None
+
+    def _workspace(self, shape: tuple[int, ...]) -> np.ndarray:
+        """The uint16 SGM sum buffer for volumes of ``shape``, reused from call to call (a
+        fresh one costs a page fault per 4 KiB at every pair)."""
+        if self._sgm_buffer is None or self._sgm_buffer.shape != shape:
+            self._sgm_buffer = np.empty(shape, dtype=np.uint16)
+        return self._sgm_buffer
 
     def clear_cache(self) -> None:
         """Forget the cached features."""
@@ -282,6 +290,8 @@ class DenseMatcher:
                 uniqueness=cfg.uniqueness,
                 subpixel=cfg.subpixel,
                 with_right=cfg.lr_check,
+                keep_volume=False,
+                workspace=self._workspace(vol.shape),
             )
             t["sgm"] = (t4 := time.perf_counter()) - t3
         else:

@@ -15,11 +15,15 @@ from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_range, check_volume, to_gray
 from motionstereo.stereo.disparity import (
     WTAResult,
+    _right_key_row,
     _right_row,
     _right_row_flush,
     _right_row_reset,
     _wta_buffers,
+    _wta_key_pixel,
     _wta_pixel,
+    _wta_row_finish,
+    key_shift,
 )
 from motionstereo.stereo.refine import _mode_code
 
@@ -200,6 +204,173 @@ def _add(a: np.ndarray, b: np.ndarray) -> None:
         fa[i] += fb[i]
 
 
+# ---------------------------------------------------------------------------- integer kernels
+#: sentinel of the int16 path costs: above every path cost, and ``_IBIG + P1`` fits in int16
+_IBIG = 16383
+#: largest ``max cost + P2`` of the integer kernels (one path's cost stays below it)
+_IMAX_PATH = 16000
+
+
+@nb.njit(cache=True, inline="always")
+def _istep(c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray) -> int:
+    """One int16 path step: ``lc[1:D+1]`` from the predecessor ``lp`` (its minimum ``mp``) and
+    the costs ``c`` (D,); returns the new minimum. ``lp``/``lc``: (D+2,) padded with _IBIG."""
+    D = c.shape[0]
+    P1 = np.int16(p1)
+    base = np.int16(mp + p2)
+    m0 = np.int16(mp)
+    nm = np.int16(_IBIG)
+    for d in range(D):  # 16-bit lanes (D = 32 is one AVX-512 vector); min fused in
+        a = np.int16(min(lp[d], lp[d + 2]) + P1)
+        m = min(min(lp[d + 1], a), base)
+        v = np.int16(np.int16(c[d]) + np.int16(m - m0))
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
+@nb.njit(cache=True, inline="always")
+def _istart(c: np.ndarray, lc: np.ndarray) -> int:
+    """First pixel of a path: ``lc[1:D+1] = c``; returns its minimum."""
+    nm = np.int16(_IBIG)
+    for d in range(c.shape[0]):
+        v = np.int16(c[d])
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
+@nb.njit(cache=True)
+def _isweep(
+    C: np.ndarray,
+    p1: int,
+    p2: int,
+    sign: int,
+    diag: bool,
+    S: np.ndarray,
+    last: bool,
+    keep: bool,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    want_right: bool,
+    out: tuple,
+) -> None:
+    """One integer sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, pixel by
+    pixel with every path of the sweep in one loop.
+
+    The first sweep writes its path sum into the uint16 ``S``; the ``last`` one (``sign``
+    -1) adds its own paths to it and takes the winners of each pixel from the total at once
+    (``out``: the buffers of :func:`.disparity._wta_buffers`), writing the total back into
+    ``S`` only when ``keep``. The right-image winners are a running minimum along the
+    diagonals ``xr = x - d`` of the total (ties to the smaller disparity, as the second-pass
+    search of :func:`.disparity.right_disparity`)."""
+    H, W, D = C.shape
+    disp, idx, margin, unique, right, _, _ = out
+    nd = 3 if diag else 1
+    A = np.full((nd, W, D + 2), _IBIG, dtype=np.int16)  # previous row, per path
+    B = np.full((nd, W, D + 2), _IBIG, dtype=np.int16)  # current row
+    Am = np.zeros((nd, W), dtype=np.int16)
+    Bm = np.zeros((nd, W), dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)  # horizontal path: previous, current
+    sh = key_shift(D)
+    K = np.empty((W, D), dtype=np.int32)  # keys of the current row (last sweep)
+    rk = np.empty(W + 2 * D, dtype=np.int32)
+    row = np.empty((4, W), dtype=np.int32)  # integer winners of the current row
+    for iy in range(H):
+        y = iy if sign > 0 else H - 1 - iy
+        crow = C[y]
+        srow = S[y]
+        hm = 0
+        for ix in range(W):
+            x = ix if sign > 0 else W - 1 - ix
+            c = crow[x]
+            if iy == 0:
+                for j in range(nd):
+                    Bm[j, x] = _istart(c, B[j, x])
+            else:
+                Bm[0, x] = _istep(c, A[0, x], Am[0, x], p1, p2, B[0, x])
+                if diag:
+                    xp = x - sign
+                    if 0 <= xp < W:
+                        Bm[1, x] = _istep(c, A[1, xp], Am[1, xp], p1, p2, B[1, x])
+                    else:
+                        Bm[1, x] = _istart(c, B[1, x])
+                    xp = x + sign
+                    if 0 <= xp < W:
+                        Bm[2, x] = _istep(c, A[2, xp], Am[2, xp], p1, p2, B[2, x])
+                    else:
+                        Bm[2, x] = _istart(c, B[2, x])
+            cur = Lh[ix & 1]
+            if ix == 0:
+                hm = _istart(c, cur)
+            else:
+                hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            b0 = B[0, x]
+            if not last:
+                if diag:
+                    b1 = B[1, x]
+                    b2 = B[2, x]
+                    for d in range(D):
+                        s[d] = np.uint16(
+                            np.uint16(cur[d + 1])
+                            + np.uint16(b0[d + 1])
+                            + np.uint16(b1[d + 1])
+                            + np.uint16(b2[d + 1])
+                        )
+                else:
+                    for d in range(D):
+                        s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+                continue
+            # key = total << sh | d: one min gives the winner and breaks ties to the smaller d
+            kx = K[x]
+            if diag:
+                b1 = B[1, x]
+                b2 = B[2, x]
+                for d in range(D):
+                    t = (
+                        np.int32(s[d])
+                        + np.int32(cur[d + 1])
+                        + np.int32(b0[d + 1])
+                        + np.int32(b1[d + 1])
+                        + np.int32(b2[d + 1])
+                    )
+                    kx[d] = np.int32(t << sh) | np.int32(d)
+            else:
+                for d in range(D):
+                    t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+                    kx[d] = np.int32(t << sh) | np.int32(d)
+            if keep:
+                for d in range(D):
+                    s[d] = np.uint16(kx[d] >> sh)
+        if last:
+            for x in range(W):  # winners of the completed row: independent pixels
+                _wta_key_pixel(K[x], sh, x, row)
+            _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
+            if want_right:
+                _right_key_row(K, min_d, sh, rk, y, right)
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
+def _integer_penalties(volume: np.ndarray, paths: int, P1: float, P2: float, gamma: float):
+    """``(p1, p2)`` as ints when the exact integer kernels apply to this volume, else None.
+
+    They apply to uint8/uint16 costs with integer penalties and a constant P2 (``gamma`` 0),
+    when one path's cost (at most ``max cost + P2``) fits int16 and the sum of the paths
+    fits uint16; their results then equal the float32 kernels' (integers are exact there).
+    """
+    if gamma != 0 or volume.dtype not in (np.uint8, np.uint16):
+        return None
+    if not (float(P1).is_integer() and float(P2).is_integer()):
+        return None
+    cmax = 255 if volume.dtype == np.uint8 else int(volume.max())
+    if cmax + P2 > _IMAX_PATH or paths * (cmax + P2) > 65535:
+        return None
+    return int(P1), int(P2)
+
+
 def sgm(
     volume: np.ndarray,
     image: np.ndarray,
@@ -230,6 +401,13 @@ def sgm(
     _check_sgm_args(volume, image, paths, P1, P2, gamma)
     gray = to_gray(image)
     vol = np.ascontiguousarray(volume)
+    ipen = _integer_penalties(vol, paths, P1, P2, gamma)
+    if ipen is not None:  # exact integer kernels; the winners they take are not used
+        S16 = np.empty(vol.shape, dtype=np.uint16)
+        out = _wta_buffers(*vol.shape)
+        _isweep(vol, *ipen, 1, paths == 8, S16, False, False, 0, 0.0, 0, False, out)
+        _isweep(vol, *ipen, -1, paths == 8, S16, True, True, 0, 0.0, 0, False, out)
+        return S16.astype(np.float32)
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     if threads > 1:
         S2 = np.empty((2, *vol.shape), dtype=np.float32)
@@ -256,19 +434,32 @@ def sgm_wta(
     uniqueness: float = 0.0,
     subpixel: str = "equiangular",
     with_right: bool = True,
-) -> tuple[np.ndarray, WTAResult]:
+    keep_volume: bool = True,
+    workspace: np.ndarray | None = None,
+) -> tuple[np.ndarray | None, WTAResult]:
     """:func:`sgm` followed by :func:`.disparity.winner_takes_all`, fused.
 
     The winner of each pixel is taken in the last sweep right after its summed costs are
     complete, which saves a pass over the volume; results equal the two stages run apart.
+    Integer volumes (uint8/uint16) with integer penalties and ``gamma`` 0 run on exact int16
+    kernels (path costs int16, sums uint16) that are several times faster than the float32
+    ones; the right-image winners then come from the same summed costs, along their
+    diagonals, without a second pass.
 
     Args:
         volume, image, paths, P1, P2, gamma: as for :func:`sgm`.
         min_disparity: disparity of index 0, pixels.
         uniqueness, subpixel, with_right: as for :func:`.disparity.winner_takes_all`.
+        keep_volume: return the summed costs (False saves writing them back: integer kernels
+            only; the float32 ones always return them).
+        workspace: ``(H, W, D)`` uint16 buffer the integer kernels may use for the sums of
+            the first sweep (reused from call to call by :class:`.matcher.DenseMatcher`);
+            ignored when of another shape or dtype.
 
     Returns:
-        ``(S, wta)``: the ``(H, W, D)`` float32 summed costs and the :class:`WTAResult`.
+        ``(S, wta)``: the ``(H, W, D)`` summed costs (float32, or uint16 from the integer
+        kernels, which is then ``workspace`` when given; None when not ``keep_volume`` there)
+        and the :class:`WTAResult`.
     """
     volume = check_volume(volume)
     image = check_image(image, "SGM guide image")
@@ -294,6 +485,18 @@ def sgm_wta(
         rc,
         ri,
     )
+    ipen = _integer_penalties(vol, paths, P1, P2, gamma)
+    if ipen is not None:
+        S16 = workspace
+        if S16 is None or S16.shape != vol.shape or S16.dtype != np.uint16:
+            S16 = np.empty(vol.shape, dtype=np.uint16)
+        out = (disp, idx, margin, unique, right, rc, ri)
+        wargs = (min_d, float(uniqueness), mode, bool(with_right), out)
+        _isweep(vol, *ipen, 1, paths == 8, S16, False, False, *wargs)
+        _isweep(vol, *ipen, -1, paths == 8, S16, True, keep_volume, *wargs)
+        return (S16 if keep_volume else None), WTAResult(
+            disp, idx, margin, unique, right if with_right else None
+        )
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     S = np.empty(vol.shape, dtype=np.float32)
     _sweep(vol, gray, *args, 1, paths == 8, S, False, False, wta_args)
