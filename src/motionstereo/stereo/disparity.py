@@ -149,25 +149,32 @@ def _wta_row_finish(
         disp[y, x] = np.float32(min_d + best + (off if inner else 0.0))
 
 
+#: chunk of the right-winner update: a constant trip count, which LLVM vectorises fully
+_RCHUNK = 32
+
+
 @nb.njit(cache=True)
-def _right_key_row(K: np.ndarray, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray):
-    """Right-image winners of one row of keys ``K`` (W, D): right pixel ``xr`` takes the
+def _right_key_row(
+    K: np.ndarray, D: int, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray
+) -> None:
+    """Right-image winners of one row of keys ``K`` (W, Dp): right pixel ``xr`` takes the
     smallest key ``K[xr + min_d + k, k]`` (ties: smaller k), written to ``right[y]``.
 
-    The running minimum of right pixel ``xr`` sits at ``rk[W - 1 - xr + D]`` (``rk``:
-    (W + 2D,) int32), so that left pixel ``x`` updates the contiguous ``rk[j0 : j0 + D]``,
-    ``j0 = W - 1 - x + min_d + D``; pixels are visited D apart so that consecutive updates
-    do not overlap (no store-to-load stalls)."""
-    W, D = K.shape
+    ``K`` has ``Dp`` (a multiple of :data:`_RCHUNK`) >= D columns, those past D holding
+    ``_KBIG``. The running minimum of right pixel ``xr`` sits at ``rk[W - 1 - xr + D]``
+    (``rk``: (W + D + Dp,) int32), so that left pixel ``x`` updates the contiguous
+    ``rk[j0 : j0 + Dp]``, ``j0 = W - 1 - x + min_d + D``."""
+    W, Dp = K.shape
     rk[:] = _KBIG
-    for phase in range(D):
-        for x in range(phase, W, D):
-            if x - min_d < 0 or x - min_d - D >= W - 1:
-                continue  # every right pixel of its range is outside the image
-            j0 = W - 1 - x + min_d + D
-            kx = K[x]
-            for k in range(D):
-                rk[j0 + k] = min(rk[j0 + k], kx[k])
+    for x in range(W):
+        if x - min_d < 0 or x - min_d - D >= W - 1:
+            continue  # every right pixel of its range is outside the image
+        j0 = W - 1 - x + min_d + D
+        for c in range(0, Dp, _RCHUNK):
+            r = rk[j0 + c : j0 + c + _RCHUNK]
+            kc = K[x, c : c + _RCHUNK]
+            for k in range(_RCHUNK):
+                r[k] = min(r[k], kc[k])
     m = (1 << sh) - 1
     for xr in range(W):
         kk = rk[W - 1 - xr + D]

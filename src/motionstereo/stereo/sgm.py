@@ -14,6 +14,8 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_range, check_volume, to_gray
 from motionstereo.stereo.disparity import (
+    _KBIG,
+    _RCHUNK,
     WTAResult,
     _right_key_row,
     _right_row,
@@ -274,8 +276,9 @@ def _isweep(
     Bm = np.zeros((nd, W), dtype=np.int16)
     Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)  # horizontal path: previous, current
     sh = key_shift(D)
-    K = np.empty((W, D), dtype=np.int32)  # keys of the current row (last sweep)
-    rk = np.empty(W + 2 * D, dtype=np.int32)
+    Dp = -(-D // _RCHUNK) * _RCHUNK
+    K = np.full((W, Dp), _KBIG, dtype=np.int32)  # keys of the current row (last sweep)
+    rk = np.empty(W + D + Dp, dtype=np.int32)
     row = np.empty((4, W), dtype=np.int32)  # integer winners of the current row
     for iy in range(H):
         y = iy if sign > 0 else H - 1 - iy
@@ -346,10 +349,10 @@ def _isweep(
                     s[d] = np.uint16(kx[d] >> sh)
         if last:
             for x in range(W):  # winners of the completed row: independent pixels
-                _wta_key_pixel(K[x], sh, x, row)
+                _wta_key_pixel(K[x, :D], sh, x, row)
             _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
             if want_right:
-                _right_key_row(K, min_d, sh, rk, y, right)
+                _right_key_row(K, D, min_d, sh, rk, y, right)
         A, B = B, A
         Am, Bm = Bm, Am
 
