@@ -88,11 +88,12 @@ def key_shift(D: int) -> int:
 
 @nb.njit(cache=True, inline="always")
 def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
-    """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (D,) int32:
-    one vectorised min finds the first minimum, a masked one the best competitor at least 2
-    indices away. Writes ``row[:, x]`` = (winning key, competitor key or _KBIG, cost at
-    index - 1, cost at index + 1) for :func:`_wta_row_finish` (no branches: they cost more
-    than the two reductions here)."""
+    """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (Dp,) int32,
+    padded past the D disparities with ``_KBIG`` (neutral; a whole C-contiguous row keeps
+    the loops vectorised): one min finds the first minimum, a masked one the best competitor
+    at least 2 indices away. Writes ``row[:, x]`` = (winning key, competitor key or _KBIG,
+    cost at index - 1, cost at index + 1; the last two are only used for inner indices) for
+    :func:`_wta_row_finish` (no branches: they cost more than the two reductions here)."""
     D = key.shape[0]
     m = np.int32((1 << sh) - 1)
     kb = _KBIG
@@ -170,9 +171,10 @@ def _right_key_row(
         if x - min_d < 0 or x - min_d - D >= W - 1:
             continue  # every right pixel of its range is outside the image
         j0 = W - 1 - x + min_d + D
+        kx = K[x]  # 1-D slices of C-contiguous rows stay contiguous for numba (not K[x, a:b])
         for c in range(0, Dp, _RCHUNK):
             r = rk[j0 + c : j0 + c + _RCHUNK]
-            kc = K[x, c : c + _RCHUNK]
+            kc = kx[c : c + _RCHUNK]
             for k in range(_RCHUNK):
                 r[k] = min(r[k], kc[k])
     m = (1 << sh) - 1

@@ -349,7 +349,7 @@ def _isweep(
                     s[d] = np.uint16(kx[d] >> sh)
         if last:
             for x in range(W):  # winners of the completed row: independent pixels
-                _wta_key_pixel(K[x, :D], sh, x, row)
+                _wta_key_pixel(K[x], sh, x, row)  # padding keys are _KBIG: neutral
             _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
             if want_right:
                 _right_key_row(K, D, min_d, sh, rk, y, right)
