@@ -4,6 +4,11 @@
 - min_k L_r(p-r, k)``, summed over the paths. P2 adapts to the intensity step along the path:
 ``P2(p) = max(P1, P2 * min(1, gamma / |I(p) - I(p-r)|))`` (the ``P2' / |dI|`` rule; ``gamma``
 in intensity levels, 0 switches the adaptation off).
+
+Two implementations give the same results: float32 kernels for any volume, and exact integer
+kernels (:func:`_isweep`: int16 path costs, uint16 sums, winners from int32 keys
+``cost << shift | d``) that :func:`sgm` and :func:`sgm_wta` pick for uint8/uint16 costs with
+integer penalties and ``gamma`` 0 (census presets), several times faster.
 """
 
 from __future__ import annotations
