@@ -399,7 +399,9 @@ def sgm(
         P2: penalty for larger changes, cost units (>= P1).
         gamma: intensity step (levels) above which P2 shrinks as ``P2 * gamma / |dI|``
             (never below P1); 0 keeps P2 constant.
-        threads: 2 runs the forward and backward sweeps in two threads (numba), 1 serially.
+        threads: 2 runs the forward and backward sweeps in two threads (numba), 1 serially;
+            float32 kernels only (the integer ones run serially: on this 2-vCPU machine
+            two threads were slower, 55 vs 36 ms wall for a 640x360x32 volume).
 
     Returns:
         ``(H, W, D)`` float32 summed path costs (scale: ``paths`` x cost units).
