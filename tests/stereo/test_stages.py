@@ -402,3 +402,30 @@ def test_wta_without_competitor_has_margin_one() -> None:
         assert (w.margin == 1.0).all() and w.unique.all()
         w = winner_takes_all(v, 0)
         assert (w.margin == 1.0).all() and w.unique.all()
+
+
+def test_specialised_4path_sweeps_equal_general_sweep() -> None:
+    """The 4-path integer sweeps with the direction fixed in the code equal the general
+    integer sweep (runtime direction) on sums, winners and right winners."""
+    from motionstereo.stereo import sgm as sgm_module
+    from motionstereo.stereo.disparity import _wta_buffers
+
+    rng = np.random.default_rng(11)
+    for H, W, D, min_d in ((1, 1, 1, 0), (5, 17, 7, -3), (13, 40, 32, 2), (6, 9, 40, -20)):
+        vol = rng.integers(0, 50, (H, W, D)).astype(np.uint8)
+        outs, sums = [], []
+        for special in (False, True):
+            S = np.zeros(vol.shape, np.uint16)
+            out = _wta_buffers(H, W, D)
+            args = (min_d, 0.05, 2, True, out)
+            if special:
+                sgm_module._isweep4_first(vol, 6, 45, S)
+                sgm_module._isweep4_last(vol, 6, 45, S, True, *args)
+            else:
+                sgm_module._isweep(vol, 6, 45, 1, False, S, False, False, *args)
+                sgm_module._isweep(vol, 6, 45, -1, False, S, True, True, *args)
+            outs.append(out[:5])
+            sums.append(S)
+        np.testing.assert_array_equal(sums[0], sums[1])
+        for a, b in zip(*outs, strict=True):
+            np.testing.assert_array_equal(a, b)

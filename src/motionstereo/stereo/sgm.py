@@ -362,6 +362,116 @@ def _isweep(
         Am, Bm = Bm, Am
 
 
+@nb.njit(cache=True)
+def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
+    """:func:`_isweep` for 4 paths, first sweep (top-left to bottom-right): the horizontal
+    and vertical path sums into ``S``. The direction and settings are fixed in the code: the
+    general kernel's runtime direction and tests cost it 40 % more time here."""
+    H, W, D = C.shape
+    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Am = np.zeros(W, dtype=np.int16)
+    Bm = np.zeros(W, dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    for y in range(H):
+        crow = C[y]
+        srow = S[y]
+        if y == 0:
+            for x in range(W):
+                Bm[x] = _istart(crow[x], B[x])
+        else:
+            Bm[0] = _istep(crow[0], A[0], Am[0], p1, p2, B[0])
+        hm = _istart(crow[0], Lh[0])
+        s = srow[0]
+        for d in range(D):
+            s[d] = np.uint16(np.uint16(Lh[0, d + 1]) + np.uint16(B[0, d + 1]))
+        for x in range(1, W):
+            c = crow[x]
+            if y > 0:
+                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+            cur = Lh[x & 1]
+            hm = _istep(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            b0 = B[x]
+            for d in range(D):
+                s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
+@nb.njit(cache=True)
+def _isweep4_last(
+    C: np.ndarray,
+    p1: int,
+    p2: int,
+    S: np.ndarray,
+    keep: bool,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    want_right: bool,
+    out: tuple,
+) -> None:
+    """:func:`_isweep` for 4 paths, last sweep (bottom-right to top-left): totals with the
+    first sweep's ``S``, winners and right-image winners of each row (same arguments as
+    there), with the direction fixed in the code."""
+    H, W, D = C.shape
+    disp, idx, margin, unique, right, _, _ = out
+    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Am = np.zeros(W, dtype=np.int16)
+    Bm = np.zeros(W, dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    sh = key_shift(D)
+    Dp = -(-D // _RCHUNK) * _RCHUNK
+    K = np.full((W, Dp), _KBIG, dtype=np.int32)
+    rk = np.empty(W + D + Dp, dtype=np.int32)
+    row = np.empty((4, W), dtype=np.int32)
+    for iy in range(H):
+        y = H - 1 - iy
+        crow = C[y]
+        srow = S[y]
+        if iy == 0:
+            for x in range(W):
+                Bm[x] = _istart(crow[x], B[x])
+        else:
+            Bm[W - 1] = _istep(crow[W - 1], A[W - 1], Am[W - 1], p1, p2, B[W - 1])
+        hm = _istart(crow[W - 1], Lh[0])
+        s = srow[W - 1]
+        kx = K[W - 1]
+        b0 = B[W - 1]
+        cur = Lh[0]
+        for d in range(D):
+            t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+            kx[d] = np.int32(t << sh) | np.int32(d)
+        for ix in range(1, W):
+            x = W - 1 - ix
+            c = crow[x]
+            if iy > 0:
+                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+            cur = Lh[ix & 1]
+            hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            kx = K[x]
+            b0 = B[x]
+            for d in range(D):
+                t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+                kx[d] = np.int32(t << sh) | np.int32(d)
+        if keep:
+            for x in range(W):
+                s = srow[x]
+                kx = K[x]
+                for d in range(D):
+                    s[d] = np.uint16(kx[d] >> sh)
+        for x in range(W):
+            _wta_key_pixel(K[x], sh, x, row)
+        _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
+        if want_right:
+            _right_key_row(K, D, min_d, sh, rk, y, right)
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
 def _integer_penalties(volume: np.ndarray, paths: int, P1: float, P2: float, gamma: float):
     """``(p1, p2)`` as ints when the exact integer kernels apply to this volume, else None.
 
@@ -415,8 +525,12 @@ def sgm(
     if ipen is not None:  # exact integer kernels; the winners they take are not used
         S16 = np.empty(vol.shape, dtype=np.uint16)
         out = _wta_buffers(*vol.shape)
-        _isweep(vol, *ipen, 1, paths == 8, S16, False, False, 0, 0.0, 0, False, out)
-        _isweep(vol, *ipen, -1, paths == 8, S16, True, True, 0, 0.0, 0, False, out)
+        if paths == 4:
+            _isweep4_first(vol, *ipen, S16)
+            _isweep4_last(vol, *ipen, S16, True, 0, 0.0, 0, False, out)
+        else:
+            _isweep(vol, *ipen, 1, True, S16, False, False, 0, 0.0, 0, False, out)
+            _isweep(vol, *ipen, -1, True, S16, True, True, 0, 0.0, 0, False, out)
         return S16.astype(np.float32)
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     if threads > 1:
@@ -502,8 +616,12 @@ def sgm_wta(
             S16 = np.empty(vol.shape, dtype=np.uint16)
         out = (disp, idx, margin, unique, right, rc, ri)
         wargs = (min_d, float(uniqueness), mode, bool(with_right), out)
-        _isweep(vol, *ipen, 1, paths == 8, S16, False, False, *wargs)
-        _isweep(vol, *ipen, -1, paths == 8, S16, True, keep_volume, *wargs)
+        if paths == 4:
+            _isweep4_first(vol, *ipen, S16)
+            _isweep4_last(vol, *ipen, S16, keep_volume, *wargs)
+        else:
+            _isweep(vol, *ipen, 1, True, S16, False, False, *wargs)
+            _isweep(vol, *ipen, -1, True, S16, True, keep_volume, *wargs)
         return (S16 if keep_volume else None), WTAResult(
             disp, idx, margin, unique, right if with_right else None
         )
