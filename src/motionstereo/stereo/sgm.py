@@ -19,18 +19,12 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_range, check_volume, to_gray
 from motionstereo.stereo.disparity import (
-    _KBIG,
-    _RCHUNK,
     WTAResult,
-    _right_key_row,
     _right_row,
     _right_row_flush,
     _right_row_reset,
     _wta_buffers,
-    _wta_key_pixel,
     _wta_pixel,
-    _wta_row_finish,
-    key_shift,
 )
 from motionstereo.stereo.refine import _mode_code
 
@@ -212,6 +206,118 @@ def _add(a: np.ndarray, b: np.ndarray) -> None:
 
 
 # ---------------------------------------------------------------------------- integer kernels
+# (all in this module: numba's cache of a kernel does not see edits to other files)
+#: above every key ``cost << shift | d`` of the integer kernels (int32)
+_KBIG = np.int32(2**31 - 1)
+
+
+@nb.njit(cache=True)
+def key_shift(D: int) -> int:
+    """Bits of the disparity index in a key ``cost << shift | k`` (k < D)."""
+    sh = 1
+    while (1 << sh) < D:
+        sh += 1
+    return sh
+
+
+@nb.njit(cache=True, inline="always")
+def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
+    """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (Dp,) int32,
+    padded past the D disparities with ``_KBIG`` (neutral; a whole C-contiguous row keeps
+    the loops vectorised): one min finds the first minimum, a masked one the best competitor
+    at least 2 indices away. Writes ``row[:, x]`` = (winning key, competitor key or _KBIG,
+    cost at index - 1, cost at index + 1; the last two are only used for inner indices) for
+    :func:`_wta_row_finish` (no branches: they cost more than the two reductions here)."""
+    D = key.shape[0]
+    m = np.int32((1 << sh) - 1)
+    kb = _KBIG
+    for k in range(D):
+        kb = min(kb, key[k])
+    best = kb & m
+    ks = _KBIG
+    for k in range(D):
+        kk = key[k]
+        ks = min(ks, kk if abs((kk & m) - best) > 1 else _KBIG)
+    row[0, x] = kb
+    row[1, x] = ks
+    row[2, x] = key[max(best - 1, 0)] >> sh
+    row[3, x] = key[min(best + 1, D - 1)] >> sh
+
+
+@nb.njit(cache=True, fastmath=True)
+def _wta_row_finish(
+    row: np.ndarray,
+    y: int,
+    D: int,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    disp: np.ndarray,
+    idx: np.ndarray,
+    margin: np.ndarray,
+    unique: np.ndarray,
+) -> None:
+    """Margin, uniqueness and sub-pixel disparity of one row of integer winners (``row``
+    from :func:`_wta_key_pixel`), branch-free over the pixels; the same arithmetic (float64)
+    as :func:`_wta_pixel` and :func:`.refine.subpixel_offset`, hence the same results."""
+    u1 = 1.0 + uniq
+    sh = key_shift(D)
+    msk = (1 << sh) - 1
+    for x in range(row.shape[1]):  # vectorises over x
+        best = row[0, x] & msk
+        bf = float(row[0, x] >> sh)
+        sc = float(row[1, x] >> sh)
+        has = row[1, x] != _KBIG
+        m = (sc - bf) / sc if sc > 0.0 else 0.0
+        margin[y, x] = np.float32(m if has else 1.0)
+        unique[y, x] = (sc > bf * u1) or not has
+        cm = float(row[2, x])
+        cp = float(row[3, x])
+        if mode == 1:
+            den = cm - 2.0 * bf + cp
+        else:
+            den = max(cm, cp) - bf
+        off = 0.5 * (cm - cp) / den if den > 0.0 else 0.0
+        off = min(max(off, -0.5), 0.5)
+        inner = mode > 0 and best > 0 and best < D - 1
+        idx[y, x] = best
+        disp[y, x] = np.float32(min_d + best + (off if inner else 0.0))
+
+
+#: chunk of the right-winner update: a constant trip count, which LLVM vectorises fully
+_RCHUNK = 32
+
+
+@nb.njit(cache=True)
+def _right_key_row(
+    K: np.ndarray, D: int, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray
+) -> None:
+    """Right-image winners of one row of keys ``K`` (W, Dp): right pixel ``xr`` takes the
+    smallest key ``K[xr + min_d + k, k]`` (ties: smaller k), written to ``right[y]``.
+
+    ``K`` has ``Dp`` (a multiple of :data:`_RCHUNK`) >= D columns, those past D holding
+    ``_KBIG``. The running minimum of right pixel ``xr`` sits at ``rk[W - 1 - xr + D]``
+    (``rk``: (W + D + Dp,) int32), so that left pixel ``x`` updates the contiguous
+    ``rk[j0 : j0 + Dp]``, ``j0 = W - 1 - x + min_d + D``."""
+    W, Dp = K.shape
+    rk[:] = _KBIG
+    for x in range(W):
+        if x - min_d < 0 or x - min_d - D >= W - 1:
+            continue  # every right pixel of its range is outside the image
+        j0 = W - 1 - x + min_d + D
+        kx = K[x]  # 1-D slices of C-contiguous rows stay contiguous for numba (not K[x, a:b])
+        for c in range(0, Dp, _RCHUNK):
+            r = rk[j0 + c : j0 + c + _RCHUNK]
+            kc = kx[c : c + _RCHUNK]
+            for k in range(_RCHUNK):
+                r[k] = min(r[k], kc[k])
+    m = (1 << sh) - 1
+    for xr in range(W):
+        kk = rk[W - 1 - xr + D]
+        if kk != _KBIG:
+            right[y, xr] = np.float32(min_d + (kk & m))
+
+
 #: sentinel of the int16 path costs: above every path cost, and ``_IBIG + P1`` fits in int16
 _IBIG = 16383
 #: largest ``max cost + P2`` of the integer kernels (one path's cost stays below it)
