@@ -60,7 +60,7 @@ def _wta_pixel(
     for k in range(min(best + 2, D), D):
         sc = min(sc, float(v[k]))
     bf = float(b)
-    if sc == np.inf:
+    if best < 2 and best + 2 >= D:  # no competitor (not ``sc == inf``: fastmath assumes finite)
         margin[y, x] = 1.0
         unique[y, x] = True
     else:

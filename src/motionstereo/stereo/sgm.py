@@ -4,6 +4,11 @@
 - min_k L_r(p-r, k)``, summed over the paths. P2 adapts to the intensity step along the path:
 ``P2(p) = max(P1, P2 * min(1, gamma / |I(p) - I(p-r)|))`` (the ``P2' / |dI|`` rule; ``gamma``
 in intensity levels, 0 switches the adaptation off).
+
+Two implementations give the same results: float32 kernels for any volume, and exact integer
+kernels (:func:`_isweep`: int16 path costs, uint16 sums, winners from int32 keys
+``cost << shift | d``) that :func:`sgm` and :func:`sgm_wta` pick for uint8/uint16 costs with
+integer penalties and ``gamma`` 0 (census presets), several times faster.
 """
 
 from __future__ import annotations
@@ -200,6 +205,396 @@ def _add(a: np.ndarray, b: np.ndarray) -> None:
         fa[i] += fb[i]
 
 
+# ---------------------------------------------------------------------------- integer kernels
+# (all in this module: numba's cache of a kernel does not see edits to other files)
+#: above every key ``cost << shift | d`` of the integer kernels (int32)
+_KBIG = np.int32(2**31 - 1)
+
+
+@nb.njit(cache=True)
+def key_shift(D: int) -> int:
+    """Bits of the disparity index in a key ``cost << shift | k`` (k < D)."""
+    sh = 1
+    while (1 << sh) < D:
+        sh += 1
+    return sh
+
+
+@nb.njit(cache=True, inline="always")
+def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
+    """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (Dp,) int32,
+    padded past the D disparities with ``_KBIG`` (neutral; a whole C-contiguous row keeps
+    the loops vectorised): one min finds the first minimum, a masked one the best competitor
+    at least 2 indices away. Writes ``row[:, x]`` = (winning key, competitor key or _KBIG,
+    cost at index - 1, cost at index + 1; the last two are only used for inner indices) for
+    :func:`_wta_row_finish` (no branches: they cost more than the two reductions here)."""
+    D = key.shape[0]
+    m = np.int32((1 << sh) - 1)
+    kb = _KBIG
+    for k in range(D):
+        kb = min(kb, key[k])
+    best = kb & m
+    ks = _KBIG
+    for k in range(D):
+        kk = key[k]
+        ks = min(ks, kk if abs((kk & m) - best) > 1 else _KBIG)
+    row[0, x] = kb
+    row[1, x] = ks
+    row[2, x] = key[max(best - 1, 0)] >> sh
+    row[3, x] = key[min(best + 1, D - 1)] >> sh
+
+
+@nb.njit(cache=True, fastmath=True)
+def _wta_row_finish(
+    row: np.ndarray,
+    y: int,
+    D: int,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    disp: np.ndarray,
+    idx: np.ndarray,
+    margin: np.ndarray,
+    unique: np.ndarray,
+) -> None:
+    """Margin, uniqueness and sub-pixel disparity of one row of integer winners (``row``
+    from :func:`_wta_key_pixel`), branch-free over the pixels; the same arithmetic (float64)
+    as :func:`_wta_pixel` and :func:`.refine.subpixel_offset`, hence the same results."""
+    u1 = 1.0 + uniq
+    sh = key_shift(D)
+    msk = (1 << sh) - 1
+    for x in range(row.shape[1]):  # vectorises over x
+        best = row[0, x] & msk
+        bf = float(row[0, x] >> sh)
+        sc = float(row[1, x] >> sh)
+        has = row[1, x] != _KBIG
+        m = (sc - bf) / sc if sc > 0.0 else 0.0
+        margin[y, x] = np.float32(m if has else 1.0)
+        unique[y, x] = (sc > bf * u1) or not has
+        cm = float(row[2, x])
+        cp = float(row[3, x])
+        if mode == 1:
+            den = cm - 2.0 * bf + cp
+        else:
+            den = max(cm, cp) - bf
+        off = 0.5 * (cm - cp) / den if den > 0.0 else 0.0
+        off = min(max(off, -0.5), 0.5)
+        inner = mode > 0 and best > 0 and best < D - 1
+        idx[y, x] = best
+        disp[y, x] = np.float32(min_d + best + (off if inner else 0.0))
+
+
+#: chunk of the right-winner update: a constant trip count, which LLVM vectorises fully
+_RCHUNK = 32
+
+
+@nb.njit(cache=True)
+def _right_key_row(
+    K: np.ndarray, D: int, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray
+) -> None:
+    """Right-image winners of one row of keys ``K`` (W, Dp): right pixel ``xr`` takes the
+    smallest key ``K[xr + min_d + k, k]`` (ties: smaller k), written to ``right[y]``.
+
+    ``K`` has ``Dp`` (a multiple of :data:`_RCHUNK`) >= D columns, those past D holding
+    ``_KBIG``. The running minimum of right pixel ``xr`` sits at ``rk[W - 1 - xr + D]``
+    (``rk``: (W + D + Dp,) int32), so that left pixel ``x`` updates the contiguous
+    ``rk[j0 : j0 + Dp]``, ``j0 = W - 1 - x + min_d + D``."""
+    W, Dp = K.shape
+    rk[:] = _KBIG
+    for x in range(W):
+        if x - min_d < 0 or x - min_d - D >= W - 1:
+            continue  # every right pixel of its range is outside the image
+        j0 = W - 1 - x + min_d + D
+        kx = K[x]  # 1-D slices of C-contiguous rows stay contiguous for numba (not K[x, a:b])
+        for c in range(0, Dp, _RCHUNK):
+            r = rk[j0 + c : j0 + c + _RCHUNK]
+            kc = kx[c : c + _RCHUNK]
+            for k in range(_RCHUNK):
+                r[k] = min(r[k], kc[k])
+    m = (1 << sh) - 1
+    for xr in range(W):
+        kk = rk[W - 1 - xr + D]
+        if kk != _KBIG:
+            right[y, xr] = np.float32(min_d + (kk & m))
+
+
+#: sentinel of the int16 path costs: above every path cost, and ``_IBIG + P1`` fits in int16
+_IBIG = 16383
+#: largest ``max cost + P2`` of the integer kernels (one path's cost stays below it)
+_IMAX_PATH = 16000
+
+
+@nb.njit(cache=True, inline="always")
+def _istep(c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray) -> int:
+    """One int16 path step: ``lc[1:D+1]`` from the predecessor ``lp`` (its minimum ``mp``) and
+    the costs ``c`` (D,); returns the new minimum. ``lp``/``lc``: (D+2,) padded with _IBIG."""
+    D = c.shape[0]
+    P1 = np.int16(p1)
+    base = np.int16(mp + p2)
+    m0 = np.int16(mp)
+    nm = np.int16(_IBIG)
+    for d in range(D):  # 16-bit lanes (D = 32 is one AVX-512 vector); min fused in
+        a = np.int16(min(lp[d], lp[d + 2]) + P1)
+        m = min(min(lp[d + 1], a), base)
+        v = np.int16(np.int16(c[d]) + np.int16(m - m0))
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
+@nb.njit(cache=True, inline="always")
+def _istart(c: np.ndarray, lc: np.ndarray) -> int:
+    """First pixel of a path: ``lc[1:D+1] = c``; returns its minimum."""
+    nm = np.int16(_IBIG)
+    for d in range(c.shape[0]):
+        v = np.int16(c[d])
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
+@nb.njit(cache=True)
+def _isweep(
+    C: np.ndarray,
+    p1: int,
+    p2: int,
+    sign: int,
+    diag: bool,
+    S: np.ndarray,
+    last: bool,
+    keep: bool,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    want_right: bool,
+    out: tuple,
+) -> None:
+    """One integer sweep (``sign`` +1: top-left to bottom-right) of 2 or 4 paths, pixel by
+    pixel with every path of the sweep in one loop.
+
+    The first sweep writes its path sum into the uint16 ``S``; the ``last`` one (``sign``
+    -1) adds its own paths to it and takes the winners of each pixel from the total at once
+    (``out``: the buffers of :func:`.disparity._wta_buffers`), writing the total back into
+    ``S`` only when ``keep``. The right-image winners are a running minimum along the
+    diagonals ``xr = x - d`` of the total (ties to the smaller disparity, as the second-pass
+    search of :func:`.disparity.right_disparity`)."""
+    H, W, D = C.shape
+    disp, idx, margin, unique, right, _, _ = out
+    nd = 3 if diag else 1
+    A = np.full((nd, W, D + 2), _IBIG, dtype=np.int16)  # previous row, per path
+    B = np.full((nd, W, D + 2), _IBIG, dtype=np.int16)  # current row
+    Am = np.zeros((nd, W), dtype=np.int16)
+    Bm = np.zeros((nd, W), dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)  # horizontal path: previous, current
+    sh = key_shift(D)
+    Dp = -(-D // _RCHUNK) * _RCHUNK
+    K = np.full((W, Dp), _KBIG, dtype=np.int32)  # keys of the current row (last sweep)
+    rk = np.empty(W + D + Dp, dtype=np.int32)
+    row = np.empty((4, W), dtype=np.int32)  # integer winners of the current row
+    for iy in range(H):
+        y = iy if sign > 0 else H - 1 - iy
+        crow = C[y]
+        srow = S[y]
+        hm = 0
+        for ix in range(W):
+            x = ix if sign > 0 else W - 1 - ix
+            c = crow[x]
+            if iy == 0:
+                for j in range(nd):
+                    Bm[j, x] = _istart(c, B[j, x])
+            else:
+                Bm[0, x] = _istep(c, A[0, x], Am[0, x], p1, p2, B[0, x])
+                if diag:
+                    xp = x - sign
+                    if 0 <= xp < W:
+                        Bm[1, x] = _istep(c, A[1, xp], Am[1, xp], p1, p2, B[1, x])
+                    else:
+                        Bm[1, x] = _istart(c, B[1, x])
+                    xp = x + sign
+                    if 0 <= xp < W:
+                        Bm[2, x] = _istep(c, A[2, xp], Am[2, xp], p1, p2, B[2, x])
+                    else:
+                        Bm[2, x] = _istart(c, B[2, x])
+            cur = Lh[ix & 1]
+            if ix == 0:
+                hm = _istart(c, cur)
+            else:
+                hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            b0 = B[0, x]
+            if not last:
+                if diag:
+                    b1 = B[1, x]
+                    b2 = B[2, x]
+                    for d in range(D):
+                        s[d] = np.uint16(
+                            np.uint16(cur[d + 1])
+                            + np.uint16(b0[d + 1])
+                            + np.uint16(b1[d + 1])
+                            + np.uint16(b2[d + 1])
+                        )
+                else:
+                    for d in range(D):
+                        s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+                continue
+            # key = total << sh | d: one min gives the winner and breaks ties to the smaller d
+            kx = K[x]
+            if diag:
+                b1 = B[1, x]
+                b2 = B[2, x]
+                for d in range(D):
+                    t = (
+                        np.int32(s[d])
+                        + np.int32(cur[d + 1])
+                        + np.int32(b0[d + 1])
+                        + np.int32(b1[d + 1])
+                        + np.int32(b2[d + 1])
+                    )
+                    kx[d] = np.int32(t << sh) | np.int32(d)
+            else:
+                for d in range(D):
+                    t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+                    kx[d] = np.int32(t << sh) | np.int32(d)
+            if keep:
+                for d in range(D):
+                    s[d] = np.uint16(kx[d] >> sh)
+        if last:
+            for x in range(W):  # winners of the completed row: independent pixels
+                _wta_key_pixel(K[x], sh, x, row)  # padding keys are _KBIG: neutral
+            _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
+            if want_right:
+                _right_key_row(K, D, min_d, sh, rk, y, right)
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
+@nb.njit(cache=True)
+def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
+    """:func:`_isweep` for 4 paths, first sweep (top-left to bottom-right): the horizontal
+    and vertical path sums into ``S``. The direction and settings are fixed in the code: the
+    general kernel's runtime direction and tests cost it 40 % more time here."""
+    H, W, D = C.shape
+    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Am = np.zeros(W, dtype=np.int16)
+    Bm = np.zeros(W, dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    for y in range(H):
+        crow = C[y]
+        srow = S[y]
+        if y == 0:
+            for x in range(W):
+                Bm[x] = _istart(crow[x], B[x])
+        else:
+            Bm[0] = _istep(crow[0], A[0], Am[0], p1, p2, B[0])
+        hm = _istart(crow[0], Lh[0])
+        s = srow[0]
+        for d in range(D):
+            s[d] = np.uint16(np.uint16(Lh[0, d + 1]) + np.uint16(B[0, d + 1]))
+        for x in range(1, W):
+            c = crow[x]
+            if y > 0:
+                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+            cur = Lh[x & 1]
+            hm = _istep(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            b0 = B[x]
+            for d in range(D):
+                s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
+@nb.njit(cache=True)
+def _isweep4_last(
+    C: np.ndarray,
+    p1: int,
+    p2: int,
+    S: np.ndarray,
+    keep: bool,
+    min_d: int,
+    uniq: float,
+    mode: int,
+    want_right: bool,
+    out: tuple,
+) -> None:
+    """:func:`_isweep` for 4 paths, last sweep (bottom-right to top-left): totals with the
+    first sweep's ``S``, winners and right-image winners of each row (same arguments as
+    there), with the direction fixed in the code."""
+    H, W, D = C.shape
+    disp, idx, margin, unique, right, _, _ = out
+    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Am = np.zeros(W, dtype=np.int16)
+    Bm = np.zeros(W, dtype=np.int16)
+    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    sh = key_shift(D)
+    Dp = -(-D // _RCHUNK) * _RCHUNK
+    K = np.full((W, Dp), _KBIG, dtype=np.int32)
+    rk = np.empty(W + D + Dp, dtype=np.int32)
+    row = np.empty((4, W), dtype=np.int32)
+    for iy in range(H):
+        y = H - 1 - iy
+        crow = C[y]
+        srow = S[y]
+        if iy == 0:
+            for x in range(W):
+                Bm[x] = _istart(crow[x], B[x])
+        else:
+            Bm[W - 1] = _istep(crow[W - 1], A[W - 1], Am[W - 1], p1, p2, B[W - 1])
+        hm = _istart(crow[W - 1], Lh[0])
+        s = srow[W - 1]
+        kx = K[W - 1]
+        b0 = B[W - 1]
+        cur = Lh[0]
+        for d in range(D):
+            t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+            kx[d] = np.int32(t << sh) | np.int32(d)
+        for ix in range(1, W):
+            x = W - 1 - ix
+            c = crow[x]
+            if iy > 0:
+                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+            cur = Lh[ix & 1]
+            hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
+            s = srow[x]
+            kx = K[x]
+            b0 = B[x]
+            for d in range(D):
+                t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
+                kx[d] = np.int32(t << sh) | np.int32(d)
+        if keep:
+            for x in range(W):
+                s = srow[x]
+                kx = K[x]
+                for d in range(D):
+                    s[d] = np.uint16(kx[d] >> sh)
+        for x in range(W):
+            _wta_key_pixel(K[x], sh, x, row)
+        _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
+        if want_right:
+            _right_key_row(K, D, min_d, sh, rk, y, right)
+        A, B = B, A
+        Am, Bm = Bm, Am
+
+
+def _integer_penalties(volume: np.ndarray, paths: int, P1: float, P2: float, gamma: float):
+    """``(p1, p2)`` as ints when the exact integer kernels apply to this volume, else None.
+
+    They apply to uint8/uint16 costs with integer penalties and a constant P2 (``gamma`` 0),
+    when one path's cost (at most ``max cost + P2``) fits int16 and the sum of the paths
+    fits uint16; their results then equal the float32 kernels' (integers are exact there).
+    """
+    if gamma != 0 or volume.dtype not in (np.uint8, np.uint16):
+        return None
+    if not (float(P1).is_integer() and float(P2).is_integer()):
+        return None
+    cmax = 255 if volume.dtype == np.uint8 else int(volume.max())
+    if cmax + P2 > _IMAX_PATH or paths * (cmax + P2) > 65535:
+        return None
+    return int(P1), int(P2)
+
+
 def sgm(
     volume: np.ndarray,
     image: np.ndarray,
@@ -220,7 +615,9 @@ def sgm(
         P2: penalty for larger changes, cost units (>= P1).
         gamma: intensity step (levels) above which P2 shrinks as ``P2 * gamma / |dI|``
             (never below P1); 0 keeps P2 constant.
-        threads: 2 runs the forward and backward sweeps in two threads (numba), 1 serially.
+        threads: 2 runs the forward and backward sweeps in two threads (numba), 1 serially;
+            float32 kernels only (the integer ones run serially: on this 2-vCPU machine
+            two threads were slower, 55 vs 36 ms wall for a 640x360x32 volume).
 
     Returns:
         ``(H, W, D)`` float32 summed path costs (scale: ``paths`` x cost units).
@@ -230,6 +627,17 @@ def sgm(
     _check_sgm_args(volume, image, paths, P1, P2, gamma)
     gray = to_gray(image)
     vol = np.ascontiguousarray(volume)
+    ipen = _integer_penalties(vol, paths, P1, P2, gamma)
+    if ipen is not None:  # exact integer kernels; the winners they take are not used
+        S16 = np.empty(vol.shape, dtype=np.uint16)
+        out = _wta_buffers(*vol.shape)
+        if paths == 4:
+            _isweep4_first(vol, *ipen, S16)
+            _isweep4_last(vol, *ipen, S16, True, 0, 0.0, 0, False, out)
+        else:
+            _isweep(vol, *ipen, 1, True, S16, False, False, 0, 0.0, 0, False, out)
+            _isweep(vol, *ipen, -1, True, S16, True, True, 0, 0.0, 0, False, out)
+        return S16.astype(np.float32)
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     if threads > 1:
         S2 = np.empty((2, *vol.shape), dtype=np.float32)
@@ -256,19 +664,32 @@ def sgm_wta(
     uniqueness: float = 0.0,
     subpixel: str = "equiangular",
     with_right: bool = True,
-) -> tuple[np.ndarray, WTAResult]:
+    keep_volume: bool = True,
+    workspace: np.ndarray | None = None,
+) -> tuple[np.ndarray | None, WTAResult]:
     """:func:`sgm` followed by :func:`.disparity.winner_takes_all`, fused.
 
     The winner of each pixel is taken in the last sweep right after its summed costs are
     complete, which saves a pass over the volume; results equal the two stages run apart.
+    Integer volumes (uint8/uint16) with integer penalties and ``gamma`` 0 run on exact int16
+    kernels (path costs int16, sums uint16) that are several times faster than the float32
+    ones; the right-image winners then come from the same summed costs, along their
+    diagonals, without a second pass.
 
     Args:
         volume, image, paths, P1, P2, gamma: as for :func:`sgm`.
         min_disparity: disparity of index 0, pixels.
         uniqueness, subpixel, with_right: as for :func:`.disparity.winner_takes_all`.
+        keep_volume: return the summed costs (False saves writing them back: integer kernels
+            only; the float32 ones always return them).
+        workspace: ``(H, W, D)`` uint16 buffer the integer kernels may use for the sums of
+            the first sweep (reused from call to call by :class:`.matcher.DenseMatcher`);
+            ignored when of another shape or dtype.
 
     Returns:
-        ``(S, wta)``: the ``(H, W, D)`` float32 summed costs and the :class:`WTAResult`.
+        ``(S, wta)``: the ``(H, W, D)`` summed costs (float32, or uint16 from the integer
+        kernels, which is then ``workspace`` when given; None when not ``keep_volume`` there)
+        and the :class:`WTAResult`.
     """
     volume = check_volume(volume)
     image = check_image(image, "SGM guide image")
@@ -294,6 +715,22 @@ def sgm_wta(
         rc,
         ri,
     )
+    ipen = _integer_penalties(vol, paths, P1, P2, gamma)
+    if ipen is not None:
+        S16 = workspace
+        if S16 is None or S16.shape != vol.shape or S16.dtype != np.uint16:
+            S16 = np.empty(vol.shape, dtype=np.uint16)
+        out = (disp, idx, margin, unique, right, rc, ri)
+        wargs = (min_d, float(uniqueness), mode, bool(with_right), out)
+        if paths == 4:
+            _isweep4_first(vol, *ipen, S16)
+            _isweep4_last(vol, *ipen, S16, keep_volume, *wargs)
+        else:
+            _isweep(vol, *ipen, 1, True, S16, False, False, *wargs)
+            _isweep(vol, *ipen, -1, True, S16, True, keep_volume, *wargs)
+        return (S16 if keep_volume else None), WTAResult(
+            disp, idx, margin, unique, right if with_right else None
+        )
     args = (np.float32(P1), np.float32(P2), np.float32(gamma))
     S = np.empty(vol.shape, dtype=np.float32)
     _sweep(vol, gray, *args, 1, paths == 8, S, False, False, wta_args)
