@@ -53,6 +53,8 @@ class ForegroundSegmenter(Protocol):
 
 
 BELT_CONTACT_MODES = ("auto", "always", "off")
+#: belt-ROI area SIFT detection is scaled to (see ``motion_detect_scale``)
+_SIFT_DETECT_AREA_PX = 120_000
 #: extra depth searched below the belt when the baseline may be rescaled by belt contact, as a
 #: fraction of the belt distance (objects' travel exceeds the belt's by their height / Z_b)
 _CONTACT_MARGIN = 0.04
@@ -73,9 +75,10 @@ class PipelineConfig:
         max_pairs: stop after this many pairs.
         motion_features: SIFT features per frame for the belt travel (None: one per 500 px
             of the belt ROI, at least 700).
-        motion_detect_scale: SIFT runs on the frame resized by this factor (None: 0.5 when
-            the belt ROI exceeds 0.4 Mpx, e.g. 1280x720, else 1; at 1280x720 0.5 detects 4-5x
-            faster with the same travel accuracy, see ``KeypointTravelEstimator``).
+        motion_detect_scale: SIFT runs on the frame resized by this factor (None: the
+            belt ROI brought to about 0.12 Mpx, within [0.5, 1]: 0.8 at 640x360 and 0.5 at
+            1280x720, 2x and 4-5x faster than full size with the same travel accuracy on the
+            rendered lab clips; see ``KeypointTravelEstimator``).
         motion_cross_check: also run the dense estimator on every frame (slower).
         pair_stride: emit every k-th completed pair (long archive runs).
         min_confidence: disparities below this confidence are dropped.
@@ -264,7 +267,8 @@ class MotionStereoPipeline:
 
         cfg = self.config
         n_features = cfg.motion_features or max(700, self.outside.size // 500)
-        scale = cfg.motion_detect_scale or (0.5 if self.outside.size > 400_000 else 1.0)
+        scale = cfg.motion_detect_scale or min(1.0, max(0.5, math.sqrt(
+            _SIFT_DETECT_AREA_PX / self.outside.size)))
         keypoints = KeypointTravelEstimator(n_features=n_features, detect_scale=scale)
         self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
                                   cross_check=cfg.motion_cross_check)
