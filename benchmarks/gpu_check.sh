@@ -10,8 +10,11 @@
 # when none with CUDA is importable (torch==${TORCH_VERSION:-2.13.0}, whose Linux wheel on PyPI
 # is the CUDA build); mccnn==1.4.1 always with --no-deps (its opencv-python-headless requirement
 # would replace opencv-contrib); this package runs from src/ (the matcher needs numpy, scipy,
-# opencv, numba, pyyaml only; nothing is built). Offline machines: put the wheels in ./.whl (or WHEEL_DIR), e.g.
-#   pip download --no-deps --only-binary=:all: --python-version 3.12 -d .whl mccnn==1.4.1
+# opencv, numba, pyyaml only; nothing is built). Offline machines: put the wheels in ./.whl
+# (or WHEEL_DIR; .whl/ is git-ignored, so name it in the device run's carry), e.g. (the
+# platform tag is needed, or pip finds nothing for another Python):
+#   pip download --no-deps --only-binary=:all: --python-version 3.12 \
+#       --platform manylinux_2_28_x86_64 -d .whl mccnn==1.4.1
 # Data: Middlebury 2014 quarter-size scenes under --data (default ../shared/data/middlebury, or
 # ./shared/data/middlebury); without them a synthetic pair is used.
 set -euo pipefail
