@@ -150,3 +150,12 @@ def test_bad_inputs_fail_clearly(lab_sd_clip: Path, tmp_path: Path) -> None:
     (tmp_path / "o4" / "pairs.csv").write_text("pair\n")
     with pytest.raises(InputError, match="incomplete"):
         evaluate_run(tmp_path / "o4", lab_sd_clip)
+
+
+def test_bad_pipeline_settings_fail_clearly() -> None:
+    with pytest.raises(InputError, match="target disparity"):
+        PipelineConfig(target_disparity_px=0.0)
+    with pytest.raises(InputError, match="belt_contact"):
+        PipelineConfig(belt_contact="sometimes")
+    assert PipelineConfig(target_disparity_px=130.0).target_baseline_mm(0.5) == 260.0
+    assert PipelineConfig(baseline_mm=62.0).target_baseline_mm(0.5) == 62.0
