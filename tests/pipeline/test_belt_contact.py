@@ -66,3 +66,27 @@ def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
         belt_contact_travel(seen, mask[:50], 101.0, Z_B)
     with pytest.raises(InputError):
         belt_contact_travel(seen, mask, 0.0, Z_B)
+
+
+def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
+    """The lab pyramid on a belt without texture: its travel, measured on the pyramid, reads
+    it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights."""
+    from motionstereo.evaluate.reconstruction import evaluate_run
+    from motionstereo.pipeline.monocular import PipelineConfig
+    from motionstereo.pipeline.run import make_segmenter_for, run_clip
+    from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_belt_geometry
+
+    clip = tmp_path / "clip"
+    render_clip(load_scene("lab-sd", {"frames": 12, "belt": {
+        "texture": {"kind": "plain", "mean": 0.82, "contrast": 0.01, "feature_mm": 4.0}}}), clip)
+    geometry = true_belt_geometry(clip)
+    medians = {}
+    for mode in ("auto", "off"):
+        out = tmp_path / mode
+        run_clip(clip / "clip.mp4", geometry, out,
+                 config=PipelineConfig(belt_contact=mode, write_clouds=False),
+                 segmenter=make_segmenter_for("threshold", geometry))
+        medians[mode] = evaluate_run(out, clip, cloud_pairs=0)["height_error_objects"]["median_mm"]
+    assert medians["off"] < -25.0
+    assert abs(medians["auto"]) < 4.0

@@ -110,7 +110,7 @@ class PipelineConfig:
     motion_cross_check: bool = False
     target_disparity_px: float | None = None
     belt_contact: str = "auto"
-    belt_contact_percentile: float = 5.0
+    belt_contact_percentile: float = 3.0
 
     def target_baseline_mm(self, px_per_mm: float) -> float:
         """The target baseline in mm on a belt imaged at ``px_per_mm``."""

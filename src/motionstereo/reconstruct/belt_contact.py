@@ -55,7 +55,7 @@ def belt_contact_travel(
     travel_px: float,
     belt_distance_mm: float,
     *,
-    percentile: float = 5.0,
+    percentile: float = 3.0,
     min_pixels: int = 200,
 ) -> ContactCorrection:
     """Travel that puts the objects' lowest visible parts on the belt.
