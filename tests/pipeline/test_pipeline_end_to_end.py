@@ -77,6 +77,10 @@ def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:
     assert first["pairs_matched_this_run"] == 2
     again = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=config)
     assert again["pairs_matched_this_run"] == 0 and again["pairs"] == 2
+    # other settings: nothing of the earlier run is kept
+    other = PipelineConfig(max_pairs=2, write_clouds=False, max_height_mm=150.0)
+    redone = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=other)
+    assert redone["pairs_matched_this_run"] == 2
 
 
 def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path) -> None:

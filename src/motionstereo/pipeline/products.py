@@ -16,6 +16,7 @@ Layout of ``OUT``::
     pairs/<pair>.json         per-pair record (written last: a pair without it is redone)
     objects.csv, objects.json per-object measurements (length, width, heights, volume, ...)
     summary.json              timings, counts, configuration; "complete": true at the end
+    run_settings.json         what the pairs present were made with (see ``run.run_clip``)
 
 The PNGs keep 0.1 mm steps in 16 bits; the NPY files are exact.
 """

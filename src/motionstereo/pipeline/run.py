@@ -71,7 +71,8 @@ def run_clip(
         out_dir: output folder (layout in :mod:`motionstereo.pipeline.products`).
         config: pipeline configuration.
         segmenter: foreground segmenter (None: no segmentation).
-        resume: keep pairs a previous run completed.
+        resume: keep pairs a previous run completed with the same clip, geometry, settings
+            and segmenter (anything else changed: every pair is redone, with a note).
         progress: ``progress(stage, done, total)`` callback.
         inputs: paths of the inputs, recorded in the summary.
 
@@ -87,6 +88,7 @@ def run_clip(
     if source.size is not None and tuple(source.size) != tuple(camera.image_size):
         raise InputError(f"frames are {source.size[0]}x{source.size[1]} but the camera file is "
                          f"for {camera.width}x{camera.height}", clip)
+    resume = resume and _same_settings(Path(out_dir), clip, geometry, config, segmenter)
     writer = ProductWriter(out_dir, resume=resume)
     from motionstereo.belt.geometry import save_belt
 
@@ -168,3 +170,41 @@ def print_progress(stage: str, done: int, total: int | None) -> None:
         return
     text = f"  {stage}: {done}" + (f"/{total}" if total else "") + " frames"
     print(text, end="\r" if done != total else "\n", file=sys.stderr)
+
+
+_SETTINGS_FILE = "run_settings.json"
+
+
+def _same_settings(out: Path, clip: str | Path, geometry: Any, config: PipelineConfig,
+                   segmenter: Any) -> bool:
+    """Record this run's settings in ``OUT``; False when an earlier run there used others."""
+    import json
+
+    clip_path = Path(clip)
+    stat = clip_path.stat() if clip_path.is_file() else None
+    settings = {
+        "clip": str(clip_path.resolve()),
+        "clip_bytes": stat.st_size if stat else None,
+        "clip_mtime_ns": stat.st_mtime_ns if stat else None,
+        "homography": np.round(np.asarray(geometry.homography, float), 9).tolist(),
+        "belt_distance_mm": round(float(geometry.belt_distance_mm), 6),
+        "roi": list(geometry.roi),
+        "config": config_to_dict(config),
+        "segmenter": type(segmenter).__name__ if segmenter is not None else None,
+    }
+    settings = json.loads(json.dumps(settings))  # tuples -> lists, as read back
+    path = out / _SETTINGS_FILE
+    previous = None
+    if path.is_file():
+        try:
+            previous = json.loads(path.read_text())
+        except (OSError, ValueError):
+            previous = None
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(settings, indent=1))
+    same = previous == settings
+    if previous is not None and not same and any((out / "pairs").glob("*.json")):
+        changed = sorted(k for k in settings if settings.get(k) != previous.get(k))
+        print(f"note: {out} holds a run with other settings ({', '.join(changed)}); "
+              "redoing every pair", file=sys.stderr)
+    return same
