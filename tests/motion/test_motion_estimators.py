@@ -44,6 +44,23 @@ def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None
         KeypointTravelEstimator(detect_scale=1.5)
 
 
+def test_keypoints_do_not_depend_on_opencv_rng_state() -> None:
+    """The same frames give the same travel whatever drew from OpenCV's RNG before."""
+    import cv2
+
+    est = KeypointTravelEstimator(index="kmeans")
+    pairs = [pair_with_objects((481, 641), du, coverage=0.3, seed=s) for s, du in
+             enumerate(SHIFTS)]
+    runs = []
+    for seed in (1, 12345):
+        cv2.setRNGSeed(seed)
+        cv2.randu(np.zeros((64, 64), np.float32), 0.0, 1.0)
+        runs.append([est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+                     for f0, f1, m0, m1 in pairs])
+    for a, b in zip(*runs, strict=True):
+        assert (a.travel_px, a.sigma_px, a.n_inliers) == (b.travel_px, b.sigma_px, b.n_inliers)
+
+
 def test_keypoints_without_mask_would_see_objects() -> None:
     # objects covering most of the view and moving 1.3x the belt: the mask is what keeps the
     # estimate on the belt

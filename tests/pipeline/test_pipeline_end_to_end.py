@@ -36,10 +36,16 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, tmp_path: Path) ->
                        segmenter=make_segmenter_for("threshold", geometry))
     assert summary["complete"] and summary["pairs"] == 11  # 14 frames, 3 frames per baseline
     truth = load_truth(lab_sd_clip)
+    baseline_errors_mm = []
     for row in _pairs(out):
         true_baseline = truth.belt_mm(int(row["left_frame"])) - truth.belt_mm(
             int(row["right_frame"]))
-        assert float(row["baseline_mm"]) == pytest.approx(true_baseline, abs=0.05)
+        baseline_errors_mm.append(float(row["baseline_mm"]) - true_baseline)
+    # each baseline sums 3 frame travels at 0.67 px/mm: 0.1 mm is 0.067 px, about 0.04 px
+    # per frame, inside the 0.05 px RMS the belt-motion stage must meet; the RMS over the
+    # pairs must be tighter still
+    assert np.max(np.abs(baseline_errors_mm)) < 0.1
+    assert float(np.sqrt(np.mean(np.square(baseline_errors_mm)))) < 0.04
     result = evaluate_run(out, lab_sd_clip)
     objects = result["height_error_objects"]
     assert abs(objects["median_mm"]) < 1.0

@@ -31,6 +31,7 @@ from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixe
 
 SOURCE = "keypoints"
 
+_FLANN_SEED = 0x5EED
 _FLANN_KDTREE = 1
 _FLANN_KMEANS = 2
 
@@ -172,6 +173,10 @@ class KeypointTravelEstimator:
         """Ratio-test matches from ``prev`` to ``curr`` as ``(M, 2)`` displacements (du, dv)."""
         if len(prev) < 2 or len(curr) < 2:
             return np.zeros((0, 2), np.float64)
+        # FLANN builds its randomised index from OpenCV's per-thread RNG: without a fixed
+        # seed, the matches (and the travel, by a few thousandths of a pixel) would depend
+        # on whatever drew from that RNG earlier in the process.
+        cv2.setRNGSeed(_FLANN_SEED)
         knn = self._matcher.knnMatch(prev.descriptors, curr.descriptors, k=2)
         q, t = [], []
         for pair in knn:
