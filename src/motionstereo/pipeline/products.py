@@ -10,7 +10,7 @@ Layout of ``OUT``::
     depth_mm/<pair>.png       uint16, value = round(10 * depth_mm), 0 = invalid
     confidence/<pair>.png     uint8, 255 * confidence
     colour/<pair>.png         the left aligned frame
-    foreground/<pair>.png     uint8 instance labels of the left frame (0 = belt)
+    foreground/<pair>.png     uint16 track ids of the left frame's objects (0 = belt)
     validity/<pair>.png       uint16 matcher validity bits (motionstereo.stereo.result)
     clouds/<pair>.ply         binary PLY, float32 xyz mm (belt frame), colour, confidence
     pairs/<pair>.json         per-pair record (written last: a pair without it is redone)
@@ -126,7 +126,7 @@ class ProductWriter:
         _write_png(self.out / "confidence" / f"{name}.png", conf8)
         _write_png(self.out / "colour" / f"{name}.png", colour_bgr)
         _write_png(self.out / "foreground" / f"{name}.png",
-                   np.clip(labels, 0, 255).astype(np.uint8))
+                   np.clip(labels, 0, 65535).astype(np.uint16))  # long runs: > 255 tracks
         valid = np.isfinite(rec.height_mm)
         if write_cloud:
             xyz = rec.xyz_belt_mm[valid]
