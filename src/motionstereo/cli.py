@@ -25,6 +25,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "belt-motion": ("motionstereo.motion.cli", "belt travel per frame, timing recovery"),
     "run": ("motionstereo.pipeline.cli", "motion-stereo reconstruction of a clip"),
     "run-binocular": ("motionstereo.pipeline.cli_binocular", "binocular reconstruction"),
+    "models": ("motionstereo.reconstruct.cli", "fused 3D model, measurements and new views "
+               "per object of a run"),
     "evaluate": ("motionstereo.evaluate.cli", "score a reconstruction against ground truth"),
 }
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -27,13 +28,19 @@ def _pairs(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
-def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, tmp_path: Path) -> None:
-    from motionstereo.evaluate.reconstruction import evaluate_run
-
+@pytest.fixture(scope="module")
+def lab_sd_run(lab_sd_clip: Path, tmp_path_factory) -> tuple[Path, dict]:
     geometry = true_belt_geometry(lab_sd_clip)
-    out = tmp_path / "run"
+    out = tmp_path_factory.mktemp("lab-sd-run") / "run"
     summary = run_clip(lab_sd_clip / "clip.mp4", geometry, out,
                        segmenter=make_segmenter_for("threshold", geometry))
+    return out, summary
+
+
+def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> None:
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    out, summary = lab_sd_run
     assert summary["complete"] and summary["pairs"] == 11  # 14 frames, 3 frames per baseline
     truth = load_truth(lab_sd_clip)
     baseline_errors_mm = []
@@ -73,6 +80,79 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, tmp_path: Path) ->
         rows = [r for r in csv.DictReader(fh) if float(r["max_height_mm"]) > 100]
     assert rows, "the pyramid is measured"
     assert np.median([float(r["max_height_mm"]) for r in rows]) == pytest.approx(140, abs=10)
+
+
+def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
+                                                           lab_sd_run) -> None:
+    from motionstereo.evaluate.reconstruction import (
+        evaluate_models,
+        model_offset_to_belt0_mm,
+        points_to_cad,
+    )
+    from motionstereo.reconstruct.model_files import _read_pair, _read_run, build_object_models
+    from motionstereo.reconstruct.models import Observation, fuse_observations
+    from motionstereo.synth.truth import load_truth
+
+    out, _ = lab_sd_run
+    result = build_object_models(out, azimuths_deg=(0, 180), elevations_deg=(45,),
+                                 view_size_px=128)
+    assert not result["skipped"]
+    (track,) = [t for t in result["tracks"] if t["model"]]
+    assert track["pairs"] == 11 and track["whole_views"] >= 8
+    # measurements: the pyramid is 190 x 190 x 140 mm, 1.685 litres
+    assert track["length_mm"] == pytest.approx(190, abs=12)
+    assert track["model_length_mm"] == pytest.approx(190, abs=10)
+    assert track["model_width_mm"] == pytest.approx(190, abs=10)
+    assert track["model_height_mm"] == pytest.approx(140, abs=12)  # SD rounds the apex
+    assert track["model_volume_mm3"] == pytest.approx(190 * 190 * 140 / 3, rel=0.06)
+    with open(out / "tracks.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["track_id"]) for r in rows] == [t["track_id"] for t in result["tracks"]]
+    # the model against the CAD mesh: accurate, and more complete than the best single pair
+    score = evaluate_models(out, lab_sd_clip)[str(track["track_id"])]
+    assert score["object"] == 1 and score["median_mm"] < 1.2 and score["max_mm"] < 20
+    assert score["completeness"] > 0.9
+    records, positions, grid = _read_run(out)
+    truth = load_truth(lab_sd_clip)
+    meta = {o["id"]: o for o in truth.objects["objects"]}[1]
+    offset = model_offset_to_belt0_mm(out, lab_sd_clip)
+    single = []
+    for rec in records[4:]:  # pairs that see the whole pyramid
+        arrays = _read_pair(out, int(rec["pair"]), grid, True)
+        sel = (arrays["labels"] == track["track_id"]) & arrays["valid"]
+        obs = Observation(int(rec["pair"]), arrays["xyz"][sel], arrays["rgb"][sel],
+                          arrays["confidence"][sel], positions[int(rec["left_frame"])])
+        one = fuse_observations(1, [obs], voxel_mm=1.0)
+        pts = one.xyz_mm + one.origin_belt_mm + offset
+        single.append(points_to_cad(pts, meta, lab_sd_clip / "truth" / "objects" /
+                                    meta["mesh"])["completeness"])
+    assert score["completeness"] > max(single) + 0.05
+    # views: RGBA images with the object in the middle and a transparent background
+    assert len(track["views"]) == 2
+    view = cv2.imread(str(out / track["views"][0]), cv2.IMREAD_UNCHANGED)
+    assert view.shape == (128, 128, 4)
+    alpha = view[..., 3] > 0
+    assert 0.1 < alpha.mean() < 0.8 and alpha[64, 64] and not alpha[0, 0]
+    # finished work is skipped; other settings redo it
+    assert build_object_models(out, azimuths_deg=(0, 180), elevations_deg=(45,),
+                               view_size_px=128)["skipped"]
+    assert not build_object_models(out, min_views=2, render=False)["skipped"]
+
+
+def test_object_models_need_a_finished_monocular_run(lab_sd_run, tmp_path: Path) -> None:
+    import shutil
+
+    from motionstereo.reconstruct.model_files import build_object_models
+
+    out, _ = lab_sd_run
+    copy = tmp_path / "run"
+    shutil.copytree(out, copy)
+    (copy / "frames.csv").unlink()
+    with pytest.raises(InputError, match=r"frames\.csv"):
+        build_object_models(copy)
+    (copy / "summary.json").unlink()
+    with pytest.raises(InputError, match="incomplete"):
+        build_object_models(copy)
 
 
 def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:

@@ -45,10 +45,18 @@ def run(args: argparse.Namespace) -> int:
     result = evaluate_run(args.out, args.truth)
     if args.compare is not None:
         result["coincidence"] = compare_runs(args.out, args.compare)
+    if (Path(args.out) / "tracks.json").is_file():
+        from motionstereo.evaluate.reconstruction import evaluate_models
+
+        result["models"] = evaluate_models(args.out, args.truth)
     if args.json:
         print(json.dumps(result, indent=1, default=float))
     else:
         print(format_report(result))
+        if "models" in result:
+            from motionstereo.reconstruct.cli import format_model_scores
+
+            print(format_model_scores(result["models"]))
         if "coincidence" in result:
             c = result["coincidence"]
             print(f"coincident points at {c['voxel_mm']} mm: {100 * c['mono_in_bino']:.1f} % of "

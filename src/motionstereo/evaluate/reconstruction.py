@@ -233,6 +233,107 @@ def _cloud_to_cad(o3d: Any, out: Path, name: str, left: int, meta: dict, mesh_pa
             "bbox_height_mm": float(pts[:, 2].max())}
 
 
+def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
+                  icp_max_mm: float = 5.0, complete_within_mm: float = 2.0) -> dict[str, Any]:
+    """Score points of one object, given in its belt-0 frame, against its CAD mesh.
+
+    The belt-0 frame is the truth's world frame at belt travel 0 (where ``objects.json``
+    places the object); the points are registered with ICP (``icp_max_mm``) first, as in
+    the published protocol.
+
+    Returns:
+        ``median_mm``, ``iqr_mm``, ``max_mm`` (point to mesh), ``completeness``: the fraction
+        of the mesh surface above the belt (z > 1 mm: the face on the belt is never seen)
+        within ``complete_within_mm`` of a point, ``points``.
+    """
+    import open3d as o3d
+
+    from motionstereo.synth.renderer import rotation_z
+
+    mesh = o3d.io.read_triangle_mesh(str(mesh_path))
+    T = np.eye(4)
+    T[:3, :3] = rotation_z(meta["yaw_deg"])
+    T[:3, 3] = [meta["position_mm_at_belt_0"][0], meta["position_mm_at_belt_0"][1], 0.0]
+    mesh.transform(T)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_mm, float)))
+    target = mesh.sample_points_uniformly(number_of_points=60000)
+    reg = o3d.pipelines.registration.registration_icp(
+        pcd, target, icp_max_mm, np.eye(4),
+        o3d.pipelines.registration.TransformationEstimationPointToPoint())
+    pcd.transform(reg.transformation)
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    pts = np.asarray(pcd.points, dtype=np.float32)
+    dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy()
+    surface = np.asarray(target.points)
+    surface = surface[surface[:, 2] > 1.0]
+    to_points = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(surface))
+                           .compute_point_cloud_distance(pcd))
+    q1, q3 = np.percentile(dist, [25, 75])
+    return {"points": len(pts), "median_mm": float(np.median(dist)),
+            "iqr_mm": float(q3 - q1), "max_mm": float(dist.max()),
+            "completeness": float(np.mean(to_points <= complete_within_mm)),
+            "icp_translation_mm": reg.transformation[:3, 3].tolist()}
+
+
+def model_offset_to_belt0_mm(out_dir: str | Path, truth_dir: str | Path) -> np.ndarray:
+    """Add to a model's belt-fixed points to put them in the truth's belt-0 frame.
+
+    A run's belt-fixed frame is the belt frame at the run's belt position 0 (its first
+    frame); the truth's world frame is centred elsewhere (the camera centre's offset) and at
+    belt travel 0.
+    """
+    from motionstereo.synth.scene import BeltProfile
+    from motionstereo.synth.truth import load_truth
+
+    truth = load_truth(truth_dir)
+    centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
+    with open(Path(out_dir) / "frames.csv", newline="") as fh:
+        first = next(csv.DictReader(fh))
+    frame = int(first["frame"])
+    t_mid = float(truth.frames["t_true_s"][frame]) + float(truth.rig["exposure_s"]) / 2
+    s0 = float(BeltProfile(truth.rig["belt_speed"]).travel_mm(t_mid))
+    return np.array([centre[0] - s0 + float(first["position_mm"]), centre[1], 0.0])
+
+
+def evaluate_models(out_dir: str | Path, truth_dir: str | Path) -> dict[str, Any]:
+    """Score the fused object models of a run (``tracks.json``) against the CAD meshes.
+
+    Each model is assigned to the truth object nearest its footprint centre.
+
+    Returns:
+        ``{"<track_id>": {"object": id, "median_mm", "iqr_mm", "max_mm", "completeness",
+        "bbox_mm", "bbox_truth_mm", ...}}``.
+    """
+    from motionstereo.io.ply import read_ply
+    from motionstereo.synth.truth import load_truth
+
+    out = Path(out_dir)
+    tracks_json = out / "tracks.json"
+    if not tracks_json.is_file():
+        raise InputError("no tracks.json (run `motionstereo models` first)", out)
+    truth = load_truth(truth_dir)
+    meshes = {o["id"]: o for o in truth.objects["objects"]}
+    offset = model_offset_to_belt0_mm(out, truth_dir)
+    result = {}
+    for track in json.loads(tracks_json.read_text())["tracks"]:
+        if not track.get("model"):
+            continue
+        points = read_ply(out / track["model"])["xyz_mm"].astype(np.float64)
+        points += np.asarray(track["origin_belt_mm"]) + offset
+        centre = points[:, :2].mean(axis=0)
+        oid = min(meshes, key=lambda i: float(np.hypot(
+            *(np.asarray(meshes[i]["position_mm_at_belt_0"][:2]) - centre))))
+        meta = meshes[oid]
+        score = points_to_cad(points, meta, Path(truth_dir) / "truth" / "objects" / meta["mesh"])
+        result[str(track["track_id"])] = {
+            "object": oid, "kind": meta["kind"], **score,
+            "bbox_mm": [track["model_length_mm"], track["model_width_mm"],
+                        track["model_height_mm"]],
+            "bbox_truth_mm": _true_dims(meta)}
+    return result
+
+
 @dataclass(frozen=True)
 class OutputGrid:
     """The pixel grid of a run's outputs (``grid.npz``): origin in the raw frame, rays."""

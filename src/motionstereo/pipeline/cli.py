@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pair-stride", type=int, default=1, help="keep every k-th pair")
     parser.add_argument("--no-clouds", action="store_true", help="do not write PLY clouds")
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
+    parser.add_argument("--no-models", action="store_true", help="do not fuse per-object "
+                        "models and views at the end (see `motionstereo models`)")
     parser.add_argument("--truth", type=Path, help="rendered clip folder: evaluate against it")
     parser.add_argument("--preset-scene", default="lab", help="scene rendered when no clip is "
                         "given (default: lab)")
@@ -89,12 +91,23 @@ def run(args: argparse.Namespace) -> int:
         print(f"note: {note}")
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
+    if not args.no_models and summary["pairs"]:
+        from motionstereo.reconstruct.cli import format_tracks, print_model_progress
+        from motionstereo.reconstruct.model_files import build_object_models
+
+        models = build_object_models(out, progress=print_model_progress)
+        print(format_tracks(models["tracks"], skipped=models["skipped"], out=out))
     if truth is not None and summary["pairs"]:
         from motionstereo.evaluate.reconstruction import evaluate_run, format_report
 
         result = evaluate_run(out, truth)
         print("accuracy against the ground truth:")
         print(format_report(result))
+        if not args.no_models:
+            from motionstereo.evaluate.reconstruction import evaluate_models
+            from motionstereo.reconstruct.cli import format_model_scores
+
+            print(format_model_scores(evaluate_models(out, truth)))
     return 0
 
 

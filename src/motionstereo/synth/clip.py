@@ -380,6 +380,7 @@ def print_progress(done: int, total: int) -> None:
     now = time.monotonic()
     if not hasattr(print_progress, "_t0") or done == 1:
         print_progress._t0 = now  # type: ignore[attr-defined]
-    rate = done / max(now - print_progress._t0, 1e-6)  # type: ignore[attr-defined]
+    elapsed = now - print_progress._t0  # type: ignore[attr-defined]
+    rate = f" ({(done - 1) / elapsed:.1f} frames/s)" if done > 1 and elapsed > 0 else ""
     end = "\n" if done == total else "\r"
-    print(f"  rendered {done}/{total} frames ({rate:.1f} frames/s)", end=end, file=sys.stderr)
+    print(f"  rendered {done}/{total} frames{rate}", end=end, file=sys.stderr)

@@ -1,0 +1,98 @@
+"""``motionstereo models OUT``: fused 3D models, track measurements and new views per object."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from motionstereo.errors import InputError
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``models``."""
+    parser.add_argument("out", type=Path, help="output folder of a finished `motionstereo run`")
+    parser.add_argument("--voxel-mm", type=float, default=1.0, help="fusion voxel (mm)")
+    parser.add_argument("--min-views", type=int, default=3,
+                        help="pairs that must confirm a point (default 3)")
+    parser.add_argument("--support-mm", type=float, default=4.0,
+                        help="radius within which another pair confirms a point (mm)")
+    parser.add_argument("--with-filled", action="store_true",
+                        help="also fuse pixels the matcher interpolated")
+    parser.add_argument("--azimuths-deg", default="0,45,90,135,180,225,270,315",
+                        help="view directions about the vertical, from the travel direction")
+    parser.add_argument("--elevations-deg", default="45,70",
+                        help="view elevations above the belt (90 = from above)")
+    parser.add_argument("--view-size-px", type=int, default=320, help="view width and height")
+    parser.add_argument("--no-views", action="store_true", help="do not render views")
+    parser.add_argument("--truth", type=Path, help="rendered clip folder: score the models")
+    parser.add_argument("--force", action="store_true", help="redo finished work")
+
+
+def _angles(text: str, option: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise InputError(f"expected comma-separated degrees, got {text!r}", option) from exc
+    if not values:
+        raise InputError("give at least one angle", option)
+    return values
+
+
+def print_model_progress(stage: str, done: int, total: int | None) -> None:
+    """One refreshing line of progress on stderr."""
+    print(f"  {stage}: {done}/{total} pairs", end="\r" if done != total else "\n",
+          file=sys.stderr)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the sub-command."""
+    from motionstereo.reconstruct.model_files import build_object_models
+
+    result = build_object_models(
+        args.out, voxel_mm=args.voxel_mm, min_views=args.min_views, support_mm=args.support_mm,
+        measured_only=not args.with_filled, render=not args.no_views,
+        azimuths_deg=_angles(args.azimuths_deg, "--azimuths-deg"),
+        elevations_deg=_angles(args.elevations_deg, "--elevations-deg"),
+        view_size_px=args.view_size_px, force=args.force, progress=print_model_progress)
+    print(format_tracks(result["tracks"], skipped=result["skipped"], out=args.out))
+    if args.truth is not None:
+        from motionstereo.evaluate.reconstruction import evaluate_models
+
+        print(format_model_scores(evaluate_models(args.out, args.truth)))
+    return 0
+
+
+def format_tracks(tracks: list[dict[str, Any]], *, skipped: bool, out: Path) -> str:
+    """A table of the tracks' measurements."""
+    lines = [f"{len(tracks)} object(s){' (already done)' if skipped else ''} -> "
+             f"{out / 'tracks.csv'}",
+             f"{'track':>6} {'pairs':>5} {'length':>7} {'width':>7} {'height':>7}  "
+             f"{'model L x W x H':>19} {'volume_cm3':>10} {'points':>7}"]
+
+    def mm(v: float | None) -> str:
+        return "-" if v is None else f"{v:.1f}"
+
+    for t in tracks:
+        vol = t["model_volume_mm3"]
+        model = (f"{mm(t['model_length_mm'])} x {mm(t['model_width_mm'])} x "
+                 f"{mm(t['model_height_mm'])}")
+        lines.append(f"{t['track_id']:>6} {t['pairs']:>5} {mm(t['length_mm']):>7} "
+                     f"{mm(t['width_mm']):>7} {mm(t['max_height_mm']):>7}  {model:>19} "
+                     f"{'-' if vol is None else f'{vol / 1000:.1f}':>10} "
+                     f"{t['model_points']:>7}")
+    lines.append("(mm; length, width, height: median over the pairs that see the whole "
+                 "object; model: the object fused over all its pairs)")
+    return "\n".join(lines)
+
+
+def format_model_scores(scores: dict[str, dict[str, Any]]) -> str:
+    """The models' accuracy against the CAD meshes."""
+    lines = ["models against CAD:"]
+    for tid, s in scores.items():
+        lines.append(f"  track {tid} ({s['kind']} {s['object']}): {s['points']} points, "
+                     f"median {s['median_mm']:.2f} mm, IQR {s['iqr_mm']:.2f}, max "
+                     f"{s['max_mm']:.2f}; {100 * s['completeness']:.1f} % of the surface "
+                     f"within 2 mm")
+    return "\n".join(lines)

@@ -1,0 +1,274 @@
+"""The ``models`` stage: one fused 3D model, track measurements and new views per object.
+
+Reads a finished monocular run (``OUT``) and writes::
+
+    models/<track>.ply         fused model, float32 xyz mm in the object frame, colour,
+                               confidence (see :mod:`motionstereo.reconstruct.models`)
+    views/<track>/<view>.png   RGBA renderings of the model (transparent background)
+    tracks.csv, tracks.json    per object: the per-pair measurements' median and IQR over
+                               the pairs where the object is wholly in view, and the model's
+    models/manifest.json       settings and the run it was made from; a rerun with the same
+                               settings on the same run skips the work
+
+Memory stays bounded on long runs: a track's observations are held only until its last pair.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+from motionstereo.io.ply import write_ply
+from motionstereo.reconstruct.models import (
+    ObjectModel,
+    Observation,
+    fuse_observations,
+    measure_model,
+)
+from motionstereo.reconstruct.render import orbit_views, render_points
+
+TRACK_COLUMNS = [
+    "track_id", "pairs", "first_frame", "last_frame", "whole_views", "length_mm",
+    "length_iqr_mm", "width_mm", "width_iqr_mm", "max_height_mm", "max_height_iqr_mm",
+    "volume_mm3", "volume_iqr_mm3", "model_points", "model_length_mm", "model_width_mm",
+    "model_height_mm", "model_volume_mm3",
+]
+_MEASURES = ("length_mm", "width_mm", "max_height_mm", "volume_mm3")
+
+
+def build_object_models(
+    out_dir: str | Path,
+    *,
+    voxel_mm: float = 1.0,
+    min_views: int = 3,
+    support_mm: float = 4.0,
+    min_height_mm: float = 2.0,
+    measured_only: bool = True,
+    min_points: int = 200,
+    render: bool = True,
+    azimuths_deg: tuple[float, ...] = (0, 45, 90, 135, 180, 225, 270, 315),
+    elevations_deg: tuple[float, ...] = (45.0, 70.0),
+    view_size_px: int = 320,
+    force: bool = False,
+    progress: Callable[[str, int, int | None], None] | None = None,
+) -> dict[str, Any]:
+    """Fuse, measure and render every tracked object of a finished monocular run.
+
+    Args:
+        out_dir: the run's output folder.
+        voxel_mm: fusion voxel, mm.
+        min_views: pairs that must confirm a point (see :func:`fuse_observations`).
+        support_mm: the radius within which another pair's point confirms a point, mm.
+        min_height_mm: lower points are belt.
+        measured_only: leave out pixels the matcher filled by interpolation.
+        min_points: tracks whose model has fewer points get no model file (noise, slivers).
+        render: write the views.
+        azimuths_deg, elevations_deg: the views' directions (see :func:`orbit_views`).
+        view_size_px: width and height of each view.
+        force: redo the work even when ``models/manifest.json`` says it is done.
+        progress: ``progress(stage, done, total)`` callback.
+
+    Returns:
+        ``{"tracks": [...], "skipped": bool, ...}``, also written to ``tracks.json``.
+    """
+    out = Path(out_dir)
+    settings = {"voxel_mm": voxel_mm, "min_views": min_views, "support_mm": support_mm,
+                "min_height_mm": min_height_mm,
+                "measured_only": measured_only, "min_points": min_points, "render": render,
+                "azimuths_deg": list(azimuths_deg), "elevations_deg": list(elevations_deg),
+                "view_size_px": view_size_px}
+    records, positions, grid = _read_run(out)
+    identity = {"run": _run_identity(out), "settings": settings}
+    manifest = out / "models" / "manifest.json"
+    if not force and manifest.is_file() and (out / "tracks.json").is_file():
+        try:
+            done = json.loads(manifest.read_text()) == identity
+        except json.JSONDecodeError:
+            done = False
+        if done:
+            result = json.loads((out / "tracks.json").read_text())
+            result["skipped"] = True
+            return result
+    if manifest.exists():
+        manifest.unlink()  # an interrupted redo must not look finished
+    (out / "models").mkdir(exist_ok=True)
+
+    last_pair = {}
+    per_pair_objects: dict[int, list[dict[str, Any]]] = {}
+    for rec in records:
+        for obj in rec["objects"]:
+            last_pair[int(obj["track_id"])] = int(rec["pair"])
+            per_pair_objects.setdefault(int(obj["track_id"]), [])
+    pending: dict[int, list[Observation]] = {}
+    whole: dict[int, list[dict[str, Any]]] = {}
+    frames: dict[int, list[int]] = {}
+    tracks = []
+    for done_pairs, rec in enumerate(records, start=1):
+        pair, left = int(rec["pair"]), int(rec["left_frame"])
+        if left not in positions:
+            raise InputError(f"frames.csv has no belt position for frame {left}", out)
+        arrays = _read_pair(out, pair, grid, measured_only)
+        labels = arrays["labels"]
+        border = _border_labels(labels)
+        for obj in rec["objects"]:
+            tid = int(obj["track_id"])
+            frames.setdefault(tid, []).append(left)
+            if tid not in border:
+                whole.setdefault(tid, []).append(obj)
+            sel = (labels == tid) & arrays["valid"]
+            pending.setdefault(tid, []).append(Observation(
+                pair, arrays["xyz"][sel], arrays["rgb"][sel], arrays["confidence"][sel],
+                positions[left]))
+        for tid in [t for t, last in last_pair.items() if last == pair and t in pending]:
+            model = fuse_observations(tid, pending.pop(tid), voxel_mm=voxel_mm,
+                                      min_views=min_views, support_mm=support_mm,
+                                      min_height_mm=min_height_mm)
+            tracks.append(_finish_track(out, model, whole.get(tid, []), frames[tid],
+                                        min_points=min_points, render=render,
+                                        azimuths_deg=azimuths_deg,
+                                        elevations_deg=elevations_deg,
+                                        view_size_px=view_size_px))
+        if progress is not None:
+            progress("models", done_pairs, len(records))
+    tracks.sort(key=lambda t: t["track_id"])
+    _write_tracks_csv(out / "tracks.csv", tracks)
+    result = {"tracks": tracks, "settings": settings, "skipped": False}
+    (out / "tracks.json").write_text(json.dumps(result, indent=1))
+    manifest.write_text(json.dumps(identity))
+    return result
+
+
+def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any]:
+    """Pair records (status ok, in order), belt position per frame, the output grid."""
+    from motionstereo.evaluate.reconstruction import load_grid
+
+    summary = out / "summary.json"
+    if not summary.is_file() or not json.loads(summary.read_text()).get("complete"):
+        raise InputError("the run is incomplete (summary.json missing or not complete)", out)
+    frames_csv = out / "frames.csv"
+    if not frames_csv.is_file():
+        raise InputError("no frames.csv: object models need the belt position of every frame "
+                         "(a monocular run)", out)
+    positions = {}
+    with open(frames_csv, newline="") as fh:
+        for row in csv.DictReader(fh):
+            try:
+                positions[int(row["frame"])] = float(row["position_mm"])
+            except (KeyError, ValueError) as exc:
+                raise InputError(f"bad row {row}: {exc}", frames_csv) from exc
+    records = []
+    for path in sorted((out / "pairs").glob("*.json")):
+        rec = json.loads(path.read_text())
+        if rec.get("status") == "ok":
+            records.append(rec)
+    return records, positions, load_grid(out)
+
+
+def _run_identity(out: Path) -> str:
+    h = hashlib.sha256()
+    for name in ("summary.json", "frames.csv", "pairs.csv"):
+        path = out / name
+        if path.is_file():
+            h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str, np.ndarray]:
+    from motionstereo.stereo.result import FILLED
+
+    name = f"{pair:06d}"
+    height = np.load(out / "height_mm" / f"{name}.npy")
+    images = {}
+    for sub, flag in (("foreground", cv2.IMREAD_UNCHANGED), ("colour", cv2.IMREAD_COLOR),
+                      ("confidence", cv2.IMREAD_UNCHANGED)):
+        path = out / sub / f"{name}.png"
+        img = cv2.imread(str(path), flag)
+        if img is None or img.shape[:2] != height.shape:
+            raise InputError(f"unreadable image or not {height.shape[1]}x{height.shape[0]}", path)
+        images[sub] = img
+    valid = np.isfinite(height)
+    validity_png = out / "validity" / f"{name}.png"
+    if measured_only and validity_png.is_file():
+        validity = cv2.imread(str(validity_png), cv2.IMREAD_UNCHANGED)
+        if validity is None or validity.shape != height.shape:
+            raise InputError(f"unreadable validity map or not {height.shape}", validity_png)
+        valid &= (validity & int(FILLED)) == 0
+    return {"labels": images["foreground"].astype(np.int64), "valid": valid,
+            "xyz": grid.xyz_belt_mm(np.nan_to_num(height)),
+            "rgb": images["colour"][..., ::-1], "confidence": images["confidence"] / 255.0}
+
+
+def _border_labels(labels: np.ndarray) -> set[int]:
+    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
+    return {int(v) for v in np.unique(edge) if v > 0}
+
+
+def _finish_track(out: Path, model: ObjectModel, whole_views: list[dict[str, Any]],
+                  frames: list[int], *, min_points: int, render: bool,
+                  azimuths_deg: tuple[float, ...], elevations_deg: tuple[float, ...],
+                  view_size_px: int) -> dict[str, Any]:
+    row: dict[str, Any] = {"track_id": model.track_id, "pairs": len(model.pairs),
+                           "first_frame": min(frames), "last_frame": max(frames),
+                           "whole_views": len(whole_views)}
+    for key in _MEASURES:
+        values = np.array([float(o[key]) for o in whole_views])
+        unit = key.rsplit("_", 1)[1]
+        if len(values):
+            q1, q3 = np.percentile(values, [25, 75])
+            row[key] = float(np.median(values))
+            row[f"{key[: -len(unit) - 1]}_iqr_{unit}"] = float(q3 - q1)
+        else:
+            row[key] = row[f"{key[: -len(unit) - 1]}_iqr_{unit}"] = None
+    size = measure_model(model) if len(model) >= min_points else None
+    row["model_points"] = len(model) if size else 0
+    row["model_length_mm"] = size.length_mm if size else None
+    row["model_width_mm"] = size.width_mm if size else None
+    row["model_height_mm"] = size.height_mm if size else None
+    row["model_volume_mm3"] = size.volume_mm3 if size else None
+    row["origin_belt_mm"] = model.origin_belt_mm.tolist()
+    row["model"] = None
+    row["views"] = []
+    if size is None:
+        return row
+    name = f"{model.track_id:06d}"
+    write_ply(out / "models" / f"{name}.ply", model.xyz_mm, model.colour_rgb, model.confidence)
+    row["model"] = f"models/{name}.ply"
+    if render:
+        target = np.array([0.0, 0.0, 0.5 * size.height_mm])
+        radius = float(np.max(np.linalg.norm(model.xyz_mm - target, axis=1)))
+        focal = 0.8 * view_size_px  # a field of view of about 64 degrees
+        # the bounding sphere fills 95 % of the half-width from every direction
+        half_angle = np.arctan(0.95 * 0.5 * view_size_px / focal)
+        distance = radius / np.sin(half_angle)
+        view_dir = out / "views" / name
+        view_dir.mkdir(parents=True, exist_ok=True)
+        for view in orbit_views(distance_mm=distance, azimuths_deg=azimuths_deg,
+                                elevations_deg=elevations_deg, target_mm=target,
+                                focal_px=focal, size=(view_size_px, view_size_px)):
+            image = render_points(model.xyz_mm, model.colour_rgb, view,
+                                  point_radius_mm=0.75 * model.voxel_mm)
+            path = view_dir / f"{view.name}.png"
+            bgra = image.rgba[..., [2, 1, 0, 3]]
+            if not cv2.imwrite(str(path), bgra):
+                raise InputError("cannot write the view image", path)
+            row["views"].append(f"views/{name}/{view.name}.png")
+    return row
+
+
+def _write_tracks_csv(path: Path, tracks: list[dict[str, Any]]) -> None:
+    tmp = path.with_suffix(".csv.part")
+    with open(tmp, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(TRACK_COLUMNS)
+        for t in tracks:
+            w.writerow(["" if t[c] is None else (round(t[c], 3) if isinstance(t[c], float)
+                                                  else t[c]) for c in TRACK_COLUMNS])
+    tmp.replace(path)
