@@ -238,11 +238,12 @@ def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
     """Score points of one object, given in its belt-0 frame, against its CAD mesh.
 
     The belt-0 frame is the truth's world frame at belt travel 0 (where ``objects.json``
-    places the object); the points are registered with ICP (``icp_max_mm``) first, as in
-    the published protocol.
+    places the object). As for the per-pair clouds (the published protocol), statistical
+    outliers are removed and the points registered with ICP (``icp_max_mm``) first.
 
     Returns:
-        ``median_mm``, ``iqr_mm``, ``max_mm`` (point to mesh), ``completeness``: the fraction
+        ``median_mm``, ``iqr_mm``, ``max_mm`` (point to mesh, after outlier removal),
+        ``outliers_removed``, ``completeness``: the fraction
         of the mesh surface above the belt (z > 1 mm: the face on the belt is never seen)
         within ``complete_within_mm`` of a point, ``points``.
     """
@@ -256,21 +257,27 @@ def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
     T[:3, 3] = [meta["position_mm_at_belt_0"][0], meta["position_mm_at_belt_0"][1], 0.0]
     mesh.transform(T)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_mm, float)))
+    every_point = o3d.geometry.PointCloud(pcd)
+    n_in = len(pcd.points)
+    pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)  # as per pair
     target = mesh.sample_points_uniformly(number_of_points=60000)
     reg = o3d.pipelines.registration.registration_icp(
         pcd, target, icp_max_mm, np.eye(4),
         o3d.pipelines.registration.TransformationEstimationPointToPoint())
     pcd.transform(reg.transformation)
+    every_point.transform(reg.transformation)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
     pts = np.asarray(pcd.points, dtype=np.float32)
     dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy()
     surface = np.asarray(target.points)
     surface = surface[surface[:, 2] > 1.0]
+    # completeness counts every point: outlier removal thins sparse but true surface
     to_points = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(surface))
-                           .compute_point_cloud_distance(pcd))
+                           .compute_point_cloud_distance(every_point))
     q1, q3 = np.percentile(dist, [25, 75])
-    return {"points": len(pts), "median_mm": float(np.median(dist)),
+    return {"points": len(pts), "outliers_removed": n_in - len(pts),
+            "median_mm": float(np.median(dist)),
             "iqr_mm": float(q3 - q1), "max_mm": float(dist.max()),
             "completeness": float(np.mean(to_points <= complete_within_mm)),
             "icp_translation_mm": reg.transformation[:3, 3].tolist()}
