@@ -444,18 +444,28 @@ def compare_runs(
 def _object_points(out: Path, grid: OutputGrid, pair: int, min_height_mm: float,
                    measured_only: bool) -> np.ndarray:
     """``(N, 3)`` belt-frame points of one pair above ``min_height_mm``."""
-    from motionstereo.stereo.result import FILLED
-
     name = f"{pair:06d}"
     height = np.load(out / "height_mm" / f"{name}.npy")
     keep = np.nan_to_num(height, nan=0.0) > min_height_mm
-    validity_png = out / "validity" / f"{name}.png"
-    if measured_only and validity_png.is_file():
-        validity = cv2.imread(str(validity_png), cv2.IMREAD_UNCHANGED)
-        if validity is None or validity.shape != height.shape:
-            raise InputError(f"unreadable validity map or wrong size {height.shape}", validity_png)
-        keep &= (validity & int(FILLED)) == 0
+    if measured_only:
+        keep &= measured_pixels(out, pair, height.shape)
     return grid.xyz_belt_mm(height)[keep]
+
+
+def measured_pixels(out: str | Path, pair: int, shape: tuple[int, ...]) -> np.ndarray:
+    """``(H, W)`` bool: the pixels of a pair the matcher measured (not FILLED by interpolation).
+
+    All True when the run wrote no validity maps.
+    """
+    from motionstereo.stereo.result import FILLED
+
+    path = Path(out) / "validity" / f"{pair:06d}.png"
+    if not path.is_file():
+        return np.ones(shape, bool)
+    validity = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if validity is None or validity.shape != tuple(shape):
+        raise InputError(f"unreadable validity map or not {shape[1]}x{shape[0]}", path)
+    return (validity & int(FILLED)) == 0
 
 
 def format_report(result: dict[str, Any]) -> str:

@@ -182,7 +182,7 @@ def _run_identity(out: Path) -> str:
 
 
 def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str, np.ndarray]:
-    from motionstereo.stereo.result import FILLED
+    from motionstereo.evaluate.reconstruction import measured_pixels
 
     name = f"{pair:06d}"
     height = np.load(out / "height_mm" / f"{name}.npy")
@@ -195,12 +195,8 @@ def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str
             raise InputError(f"unreadable image or not {height.shape[1]}x{height.shape[0]}", path)
         images[sub] = img
     valid = np.isfinite(height)
-    validity_png = out / "validity" / f"{name}.png"
-    if measured_only and validity_png.is_file():
-        validity = cv2.imread(str(validity_png), cv2.IMREAD_UNCHANGED)
-        if validity is None or validity.shape != height.shape:
-            raise InputError(f"unreadable validity map or not {height.shape}", validity_png)
-        valid &= (validity & int(FILLED)) == 0
+    if measured_only:
+        valid &= measured_pixels(out, pair, height.shape)
     return {"labels": images["foreground"].astype(np.int64), "valid": valid,
             "xyz": grid.xyz_belt_mm(np.nan_to_num(height)),
             "rgb": images["colour"][..., ::-1], "confidence": images["confidence"] / 255.0}
