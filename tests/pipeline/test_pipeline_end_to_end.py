@@ -57,13 +57,17 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> Non
     objects = result["height_error_objects"]
     assert abs(objects["median_mm"]) < 1.0
     assert objects["iqr_mm"] < 4.0
-    assert result["object_coverage"] > 0.95
+    # object pixels outside the right frame's view (the pyramid entering) have no match:
+    # they are left invalid, not given whatever the matcher found (p95 was 17 mm with them)
+    assert objects["p95_abs_mm"] < 8.0 and objects["rms_mm"] < 8.0
+    assert result["object_coverage_visible"] > 0.98
+    assert 0.85 < result["object_coverage"] < result["object_coverage_visible"]
     pyramid = result["objects"]["1"]
     assert pyramid["cloud_to_cad_median_mm"] < 1.5  # lab-sd target: 3.5 mm
     length, width, height = pyramid["bbox_mm"]
     assert abs(length - 190) < 6 and abs(width - 190) < 6 and abs(height - 140) < 10
     # products: layout, units, readable clouds
-    name = "000000"
+    name = "000005"  # the pyramid wholly in view
     for rel in (f"height_mm/{name}.npy", f"height_mm/{name}.png", f"depth_mm/{name}.npy",
                 f"clouds/{name}.ply", f"confidence/{name}.png", "objects.csv", "summary.json"):
         assert (out / rel).is_file(), rel

@@ -8,7 +8,12 @@ import pytest
 from motionstereo.errors import InputError
 from motionstereo.io.ply import read_ply, write_ply
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer
-from motionstereo.pipeline.preprocess import belt_texture, prepare_pair, shift_right_image
+from motionstereo.pipeline.preprocess import (
+    belt_texture,
+    prepare_pair,
+    shift_right_image,
+    without_right_counterpart,
+)
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.reconstruct.reproject import AlignedCamera, height_to_disparity, reproject
 
@@ -65,6 +70,21 @@ def test_prepare_pair_shifts_and_paints_consistently() -> None:
         prepare_pair(left, right, fg_l, fg_r, 0.0)
     with pytest.raises(InputError, match="shape"):
         prepare_pair(left, right[:, :-1], fg_l, fg_r, 3.0)
+
+
+def test_pixels_matched_outside_the_shifted_right_frame_are_found() -> None:
+    h, w, shift = 4, 60, 20
+    has_data = shift_right_image(np.ones((h, w), np.uint8), shift).astype(bool)  # u >= 20
+    residual = np.full((h, w), 3.5)
+    residual[0, 30] = np.nan
+    unseen = without_right_counterpart(residual, has_data)
+    # x - 3.5 needs columns floor and ceil >= 20: x >= 24 is seen
+    assert unseen[1, :24].all() and not unseen[1, 24:].any()
+    assert not unseen[0, 30]  # no disparity: nothing to reject
+    negative = without_right_counterpart(np.full((h, w), -2.0), np.ones((h, w), bool))
+    assert negative[:, -2:].all() and not negative[:, :-2].any()  # x + 2 beyond the edge
+    with pytest.raises(InputError):
+        without_right_counterpart(residual, has_data[:, :10])
 
 
 def test_reprojection_inverts_height_to_disparity() -> None:

@@ -100,6 +100,8 @@ def evaluate_run(
     meshes = {o["id"]: o for o in truth.objects["objects"]}
     obj_err, belt_err, centre_err = [], [], []
     coverage_num = coverage_den = 0
+    visible_num = visible_den = 0
+    f_px = 1.0 / float(grid.pixel_to_ray[0, 0])
     per_pair = []
     vv, uu = np.mgrid[0:h, 0:w]
     cx, cy = grid.principal_point_px
@@ -118,6 +120,13 @@ def evaluate_run(
         centre_err.append(e[objects & near_centre])
         coverage_num += int(np.isfinite(est[objects]).sum())
         coverage_den += int(objects.sum())
+        # visible in both frames: the true match x - d lies inside the right frame
+        d_true = f_px * float(row["baseline_mm"]) / (
+            grid.belt_distance_mm - np.nan_to_num(t_height))
+        src = uu - d_true
+        seen = objects & (src >= 0) & (src <= w - 1)
+        visible_num += int(np.isfinite(est[seen]).sum())
+        visible_den += int(seen.sum())
         per_pair.append({"pair": int(row["pair"]), "left_frame": left,
                          "object_median_mm": float(np.nanmedian(e[objects]))
                          if objects.any() else None})
@@ -128,6 +137,7 @@ def evaluate_run(
         "height_error_belt": ErrorStats.of(np.concatenate(belt_err)).to_dict()
         if belt_err else None,
         "object_coverage": coverage_num / coverage_den if coverage_den else 0.0,
+        "object_coverage_visible": visible_num / visible_den if visible_den else 0.0,
     }
     centre_all = np.concatenate(centre_err) if centre_err else np.array([])
     stats = ErrorStats.of(centre_all)
@@ -478,7 +488,9 @@ def format_report(result: dict[str, Any]) -> str:
             lines.append(f"{label}: median {s['median_mm']:+.2f} mm, IQR {s['iqr_mm']:.2f} mm, "
                          f"|e| p95 {s['p95_abs_mm']:.2f} mm, RMS {s['rms_mm']:.2f} mm "
                          f"(n={s['n']})")
-    lines.append(f"object coverage: {100 * result['object_coverage']:.1f} %")
+    lines.append(f"object coverage: {100 * result['object_coverage']:.1f} % of object pixels, "
+                 f"{100 * result.get('object_coverage_visible', 0.0):.1f} % of those in view "
+                 "in both frames of their pair")
     p = result["precision_near_centre"]
     if p["n"]:
         lines.append(f"z precision near the optical centre: IQR {p['z_iqr_mm']:.2f} mm "

@@ -27,7 +27,12 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
-from motionstereo.pipeline.preprocess import belt_texture, prepare_pair
+from motionstereo.pipeline.preprocess import (
+    belt_texture,
+    prepare_pair,
+    shift_right_image,
+    without_right_counterpart,
+)
 from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
@@ -401,6 +406,13 @@ class MotionStereoPipeline:
         t2 = time.perf_counter()
         disparity = result.disparity_px.astype(np.float64) + prepared.shift_px
         confidence = result.confidence.astype(np.float32).copy()
+        validity = result.validity.copy()
+        right_has_data = shift_right_image((~self.outside).astype(np.uint8),
+                                           prepared.shift_px).astype(bool)
+        unseen = without_right_counterpart(result.disparity_px, right_has_data)
+        disparity[unseen] = np.nan
+        confidence[unseen] = 0.0
+        validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
         if cfg.paint_belt:
             belt = prepared.painted & ~self.outside
             disparity[belt] = travel  # the belt is exactly at the travel
@@ -411,7 +423,7 @@ class MotionStereoPipeline:
         recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         contact = None
         if use_contact:
-            bits = result.validity
+            bits = validity
             measured = ((bits & vbits.VALID) > 0) & ((bits & vbits.FILLED) == 0)
             contact = belt_contact_travel(
                 recon.height_mm, pair.left.foreground & ~self.outside & measured, travel,
@@ -425,7 +437,7 @@ class MotionStereoPipeline:
         return PairResult(
             index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
             disparity_px=disparity.astype(np.float32), confidence=confidence,
-            validity=result.validity, reconstruction=recon,
+            validity=validity, reconstruction=recon,
             foreground=pair.left.foreground & ~self.outside, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
         )

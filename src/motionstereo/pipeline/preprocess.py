@@ -64,6 +64,35 @@ def shift_right_image(image: np.ndarray, shift_px: int, fill: int = 0) -> np.nda
     return out
 
 
+def without_right_counterpart(disparity_px: np.ndarray, right_has_data: np.ndarray
+                              ) -> np.ndarray:
+    """Left pixels whose match ``x - d`` falls where the (shifted) right frame has no data.
+
+    After the right frame is shifted by the belt travel, its first columns are empty: an
+    object pixel of the left frame there was outside the camera's view in the right frame,
+    so whatever the matcher found for it is not a measurement.
+
+    Args:
+        disparity_px: ``(H, W)`` residual disparity of the matcher (NaN: none).
+        right_has_data: ``(H, W)`` bool, True where the matcher's right image holds data.
+
+    Returns:
+        ``(H, W)`` bool, True where either pixel neighbouring ``x - d`` has no data.
+    """
+    if disparity_px.shape != right_has_data.shape:
+        raise InputError(f"disparity {disparity_px.shape} and right mask "
+                         f"{right_has_data.shape} differ")
+    w = disparity_px.shape[1]
+    ok = np.isfinite(disparity_px)
+    src = np.arange(w)[None, :] - np.where(ok, disparity_px, 0.0)
+    lo, hi = np.floor(src).astype(np.int64), np.ceil(src).astype(np.int64)
+    inside = (lo >= 0) & (hi <= w - 1)
+    lo, hi = np.clip(lo, 0, w - 1), np.clip(hi, 0, w - 1)
+    data = (np.take_along_axis(right_has_data, lo, axis=1)
+            & np.take_along_axis(right_has_data, hi, axis=1))
+    return ok & ~(inside & data)
+
+
 def prepare_pair(
     left: np.ndarray,
     right: np.ndarray,
