@@ -101,12 +101,13 @@ def build_object_models(
         manifest.unlink()  # an interrupted redo must not look finished
     (out / "models").mkdir(exist_ok=True)
 
-    last_pair = {}
-    per_pair_objects: dict[int, list[dict[str, Any]]] = {}
+    last_pair = {}  # a track's observations are fused after its last pair and then freed
     for rec in records:
         for obj in rec["objects"]:
             last_pair[int(obj["track_id"])] = int(rec["pair"])
-            per_pair_objects.setdefault(int(obj["track_id"]), [])
+    ending: dict[int, list[int]] = {}
+    for tid, pair in last_pair.items():
+        ending.setdefault(pair, []).append(tid)
     pending: dict[int, list[Observation]] = {}
     whole: dict[int, list[dict[str, Any]]] = {}
     frames: dict[int, list[int]] = {}
@@ -127,7 +128,7 @@ def build_object_models(
             pending.setdefault(tid, []).append(Observation(
                 pair, arrays["xyz"][sel], arrays["rgb"][sel], arrays["confidence"][sel],
                 positions[left]))
-        for tid in [t for t, last in last_pair.items() if last == pair and t in pending]:
+        for tid in [t for t in ending.get(pair, []) if t in pending]:
             model = fuse_observations(tid, pending.pop(tid), voxel_mm=voxel_mm,
                                       min_views=min_views, support_mm=support_mm,
                                       min_height_mm=min_height_mm)
