@@ -140,7 +140,10 @@ def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
     # finished work is skipped; other settings redo it
     assert build_object_models(out, azimuths_deg=(0, 180), elevations_deg=(45,),
                                view_size_px=128)["skipped"]
-    assert not build_object_models(out, min_views=2, render=False)["skipped"]
+    redo = build_object_models(out, min_views=2, render=False)
+    assert not redo["skipped"] and not (out / "views").exists()  # no stale views left
+    assert [t["track_id"] for t in redo["tracks"] if t["model"]] == [track["track_id"]]
+    assert (out / track["model"]).is_file()
 
 
 def test_object_models_need_a_finished_monocular_run(lab_sd_run, tmp_path: Path) -> None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -99,6 +100,9 @@ def build_object_models(
             return result
     if manifest.exists():
         manifest.unlink()  # an interrupted redo must not look finished
+    for stale in (out / "models").glob("*.ply"):  # a redo may find other tracks
+        stale.unlink()
+    shutil.rmtree(out / "views", ignore_errors=True)
     (out / "models").mkdir(exist_ok=True)
 
     last_pair = {}  # a track's observations are fused after its last pair and then freed
