@@ -52,6 +52,17 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     heights = ev["height_error_objects"]
     assert abs(heights["median_mm"]) < 1.5 and ev["object_coverage"] > 0.9
     assert ev["objects"]["1"]["cloud_to_cad_median_mm"] < 2.0
+    # each pair measures the pyramid as an object of its own, not lumped with stray blobs
+    import csv
+
+    with open(bino / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    largest = {}
+    for r in rows:
+        if float(r["volume_mm3"]) > float(largest.get(r["pair"], {"volume_mm3": 0})["volume_mm3"]):
+            largest[r["pair"]] = r
+    lengths = [float(r["length_mm"]) for r in largest.values()]
+    assert len(lengths) >= 3 and abs(np.median(lengths) - 190.0) < 12.0
     both = compare_runs(mono, bino, min_height_mm=10.0)
     assert both["pairs"] >= 3
     # at 640x360 one disparity step is ~18 mm of depth, so 2.5 mm is a tight tolerance

@@ -44,6 +44,7 @@ def run_binocular(
 ) -> dict[str, Any]:
     """Binocular reconstruction of a pair of clips into ``out`` (library entry point)."""
     import numpy as np
+    from scipy import ndimage
 
     from motionstereo.belt.geometry import save_belt
     from motionstereo.pipeline.binocular import BinocularPipeline, compensate_time_offset
@@ -67,7 +68,7 @@ def run_binocular(
     for res in pipe.run(open_source(left), open_source(right), stride=stride,
                         max_pairs=max_pairs):
         fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0  # objects: > 5 mm
-        labels = fg.astype(np.int32)
+        labels, _ = ndimage.label(fg, structure=np.ones((3, 3)))  # one id per object, per pair
         objects = measure_objects(res.reconstruction.height_mm, labels,
                                   res.reconstruction.xyz_belt_mm,
                                   px_per_mm=pipe.rig.focal_px / belt.belt_distance_mm)
