@@ -160,6 +160,15 @@ def test_object_models_need_a_finished_monocular_run(lab_sd_run, tmp_path: Path)
     (copy / "summary.json").unlink()
     with pytest.raises(InputError, match="incomplete"):
         build_object_models(copy)
+    with pytest.raises(InputError, match="not found"):
+        build_object_models(tmp_path / "nowhere")
+    # bad settings fail before anything of the earlier result is touched
+    models_before = sorted(p.name for p in (out / "models").glob("*"))
+    with pytest.raises(InputError, match="voxel_mm"):
+        build_object_models(out, voxel_mm=0.0)
+    with pytest.raises(InputError, match="elevation"):
+        build_object_models(out, elevations_deg=(120.0,))
+    assert sorted(p.name for p in (out / "models").glob("*")) == models_before
 
 
 def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:

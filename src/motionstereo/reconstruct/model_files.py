@@ -81,6 +81,18 @@ def build_object_models(
         ``{"tracks": [...], "skipped": bool, ...}``, also written to ``tracks.json``.
     """
     out = Path(out_dir)
+    if not out.is_dir():
+        raise InputError("run folder not found", out)
+    # settings are checked before anything of an earlier result is removed
+    for name, value, ok, rule in (("voxel_mm", voxel_mm, voxel_mm > 0, "> 0"),
+                                  ("support_mm", support_mm, support_mm > 0, "> 0"),
+                                  ("min_views", min_views, min_views >= 1, ">= 1"),
+                                  ("view_size_px", view_size_px, view_size_px >= 8, ">= 8")):
+        if not ok:
+            raise InputError(f"{name} must be {rule}, got {value}")
+    if render:
+        orbit_views(distance_mm=1.0, azimuths_deg=azimuths_deg, elevations_deg=elevations_deg,
+                    size=(view_size_px, view_size_px))
     settings = {"voxel_mm": voxel_mm, "min_views": min_views, "support_mm": support_mm,
                 "min_height_mm": min_height_mm,
                 "measured_only": measured_only, "min_points": min_points, "render": render,
