@@ -84,7 +84,6 @@ def evaluate_run(
     Returns:
         Nested dictionary of metrics (also written to ``OUT/evaluation.json``).
     """
-    import open3d as o3d
 
     from motionstereo.synth.truth import load_truth
 
@@ -163,7 +162,7 @@ def evaluate_run(
             continue
         meta = meshes[oid]
         mesh_path = Path(truth_dir) / "truth" / "objects" / meta["mesh"]
-        res = _cloud_to_cad(o3d, out, name, left, meta, mesh_path, truth, exposure, centre,
+        res = _cloud_to_cad(out, name, left, meta, mesh_path, truth, exposure, centre,
                             grid, min_object_height_mm)
         if res is not None:
             by_object.setdefault(oid, []).append(res)
@@ -197,10 +196,9 @@ def _true_dims(meta: dict) -> list[float]:
     return [float(max(size[0], size[1])), float(min(size[0], size[1])), float(size[2])]
 
 
-def _cloud_to_cad(o3d: Any, out: Path, name: str, left: int, meta: dict, mesh_path: Path,
+def _cloud_to_cad(out: Path, name: str, left: int, meta: dict, mesh_path: Path,
                   truth: Any, exposure: float, centre: np.ndarray, grid: OutputGrid,
                   min_height: float) -> dict | None:
-    from motionstereo.synth.renderer import rotation_z
     from motionstereo.synth.scene import BeltProfile
 
     est_h = np.load(out / "height_mm" / f"{name}.npy")
@@ -215,30 +213,9 @@ def _cloud_to_cad(o3d: Any, out: Path, name: str, left: int, meta: dict, mesh_pa
     profile = BeltProfile(truth.rig["belt_speed"])
     t_mid = float(truth.frames["t_true_s"][left]) + exposure / 2
     s = float(profile.travel_mm(t_mid))
-    mesh = o3d.io.read_triangle_mesh(str(mesh_path))
-    R = rotation_z(meta["yaw_deg"])
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = [meta["position_mm_at_belt_0"][0] + s, meta["position_mm_at_belt_0"][1], 0.0]
-    mesh.transform(T)
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
-    pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
-    target = mesh.sample_points_uniformly(number_of_points=60000)
-    reg = o3d.pipelines.registration.registration_icp(
-        pcd, target, 5.0, np.eye(4),
-        o3d.pipelines.registration.TransformationEstimationPointToPoint())
-    pcd.transform(reg.transformation)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
-    pts = np.asarray(pcd.points, dtype=np.float32)
-    dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy()
-    q1, q3 = np.percentile(dist, [25, 75])
-    foot = pts[:, :2].astype(np.float32)
-    (_, _), (a, b), _ = cv2.minAreaRect(foot)
-    return {"pair": int(name), "left_frame": left, "points": len(pts),
-            "median_mm": float(np.median(dist)), "iqr_mm": float(q3 - q1),
-            "max_mm": float(dist.max()),
-            "icp_translation_mm": reg.transformation[:3, 3].tolist(),
+    score, pts = _score_against_cad(xyz, meta, mesh_path, travel_mm=s)
+    (_, _), (a, b), _ = cv2.minAreaRect(pts[:, :2].astype(np.float32))
+    return {"pair": int(name), "left_frame": left, **score,
             "bbox_length_mm": float(max(a, b)), "bbox_width_mm": float(min(a, b)),
             "bbox_height_mm": float(pts[:, 2].max())}
 
@@ -257,6 +234,21 @@ def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
         of the mesh surface above the belt (z > 1 mm: the face on the belt is never seen)
         within ``complete_within_mm`` of a point, ``points``.
     """
+    score, _ = _score_against_cad(points_mm, meta, mesh_path, icp_max_mm=icp_max_mm,
+                                  complete_within_mm=complete_within_mm)
+    return score
+
+
+def _score_against_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
+                       travel_mm: float = 0.0, icp_max_mm: float = 5.0,
+                       complete_within_mm: float | None = None
+                       ) -> tuple[dict[str, Any], np.ndarray]:
+    """Outlier removal, ICP to the mesh placed at belt travel ``travel_mm``, distances.
+
+    Returns:
+        The scores (completeness only when ``complete_within_mm`` is given) and the
+        registered inlier points ``(N, 3)`` float32.
+    """
     import open3d as o3d
 
     from motionstereo.synth.renderer import rotation_z
@@ -264,33 +256,36 @@ def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
     mesh = o3d.io.read_triangle_mesh(str(mesh_path))
     T = np.eye(4)
     T[:3, :3] = rotation_z(meta["yaw_deg"])
-    T[:3, 3] = [meta["position_mm_at_belt_0"][0], meta["position_mm_at_belt_0"][1], 0.0]
+    T[:3, 3] = [meta["position_mm_at_belt_0"][0] + travel_mm,
+                meta["position_mm_at_belt_0"][1], 0.0]
     mesh.transform(T)
     pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points_mm, float)))
     every_point = o3d.geometry.PointCloud(pcd)
     n_in = len(pcd.points)
-    pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)  # as per pair
+    pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
     target = mesh.sample_points_uniformly(number_of_points=60000)
     reg = o3d.pipelines.registration.registration_icp(
         pcd, target, icp_max_mm, np.eye(4),
         o3d.pipelines.registration.TransformationEstimationPointToPoint())
     pcd.transform(reg.transformation)
-    every_point.transform(reg.transformation)
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
     pts = np.asarray(pcd.points, dtype=np.float32)
     dist = scene.compute_distance(o3d.core.Tensor(pts)).numpy()
-    surface = np.asarray(target.points)
-    surface = surface[surface[:, 2] > 1.0]
-    # completeness counts every point: outlier removal thins sparse but true surface
-    to_points = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(surface))
-                           .compute_point_cloud_distance(every_point))
     q1, q3 = np.percentile(dist, [25, 75])
-    return {"points": len(pts), "outliers_removed": n_in - len(pts),
-            "median_mm": float(np.median(dist)),
-            "iqr_mm": float(q3 - q1), "max_mm": float(dist.max()),
-            "completeness": float(np.mean(to_points <= complete_within_mm)),
-            "icp_translation_mm": reg.transformation[:3, 3].tolist()}
+    score: dict[str, Any] = {
+        "points": len(pts), "outliers_removed": n_in - len(pts),
+        "median_mm": float(np.median(dist)), "iqr_mm": float(q3 - q1),
+        "max_mm": float(dist.max()), "icp_translation_mm": reg.transformation[:3, 3].tolist()}
+    if complete_within_mm is not None:
+        # completeness counts every point: outlier removal thins sparse but true surface
+        every_point.transform(reg.transformation)
+        surface = np.asarray(target.points)
+        surface = surface[surface[:, 2] > 1.0]
+        to_points = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(surface))
+                               .compute_point_cloud_distance(every_point))
+        score["completeness"] = float(np.mean(to_points <= complete_within_mm))
+    return score, pts
 
 
 def model_offset_to_belt0_mm(out_dir: str | Path, truth_dir: str | Path) -> np.ndarray:

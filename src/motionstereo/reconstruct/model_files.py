@@ -42,7 +42,9 @@ TRACK_COLUMNS = [
     "volume_mm3", "volume_iqr_mm3", "model_points", "model_length_mm", "model_width_mm",
     "model_height_mm", "model_volume_mm3",
 ]
-_MEASURES = ("length_mm", "width_mm", "max_height_mm", "volume_mm3")
+#: per-pair measurement -> the column of its spread over the track's whole views
+_MEASURES = {"length_mm": "length_iqr_mm", "width_mm": "width_iqr_mm",
+             "max_height_mm": "max_height_iqr_mm", "volume_mm3": "volume_iqr_mm3"}
 
 
 def build_object_models(
@@ -231,15 +233,13 @@ def _finish_track(out: Path, model: ObjectModel, whole_views: list[dict[str, Any
     row: dict[str, Any] = {"track_id": model.track_id, "pairs": len(model.pairs),
                            "first_frame": min(frames), "last_frame": max(frames),
                            "whole_views": len(whole_views)}
-    for key in _MEASURES:
+    for key, iqr_key in _MEASURES.items():
         values = np.array([float(o[key]) for o in whole_views])
-        unit = key.rsplit("_", 1)[1]
         if len(values):
             q1, q3 = np.percentile(values, [25, 75])
-            row[key] = float(np.median(values))
-            row[f"{key[: -len(unit) - 1]}_iqr_{unit}"] = float(q3 - q1)
+            row[key], row[iqr_key] = float(np.median(values)), float(q3 - q1)
         else:
-            row[key] = row[f"{key[: -len(unit) - 1]}_iqr_{unit}"] = None
+            row[key] = row[iqr_key] = None
     size = measure_model(model) if len(model) >= min_points else None
     row["model_points"] = len(model) if size else 0
     row["model_length_mm"] = size.length_mm if size else None
