@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
 
 from motionstereo.errors import InputError
@@ -82,15 +83,24 @@ def without_right_counterpart(disparity_px: np.ndarray, right_has_data: np.ndarr
     if disparity_px.shape != right_has_data.shape:
         raise InputError(f"disparity {disparity_px.shape} and right mask "
                          f"{right_has_data.shape} differ")
-    w = disparity_px.shape[1]
-    ok = np.isfinite(disparity_px)
-    src = np.arange(w)[None, :] - np.where(ok, disparity_px, 0.0)
-    lo, hi = np.floor(src).astype(np.int64), np.ceil(src).astype(np.int64)
-    inside = (lo >= 0) & (hi <= w - 1)
-    lo, hi = np.clip(lo, 0, w - 1), np.clip(hi, 0, w - 1)
-    data = (np.take_along_axis(right_has_data, lo, axis=1)
-            & np.take_along_axis(right_has_data, hi, axis=1))
-    return ok & ~(inside & data)
+    out = np.zeros(disparity_px.shape, bool)
+    _without_counterpart(np.asarray(disparity_px, np.float32),
+                         np.ascontiguousarray(right_has_data, bool), out)
+    return out
+
+
+@numba.njit(cache=True, parallel=True)
+def _without_counterpart(disparity, has_data, out):  # pragma: no cover - numba
+    h, w = disparity.shape
+    for y in numba.prange(h):
+        for x in range(w):
+            d = disparity[y, x]
+            if not np.isfinite(d):
+                continue
+            src = x - d
+            lo = int(np.floor(src))
+            hi = int(np.ceil(src))
+            out[y, x] = lo < 0 or hi > w - 1 or not (has_data[y, lo] and has_data[y, hi])
 
 
 def prepare_pair(
