@@ -6,6 +6,10 @@ matching, reprojection (products are not written, so disk speed is left out). Th
 run in the same process is OpenCV's StereoSGBM (MODE_SGBM_3WAY, blockSize 5) on the same
 prepared pairs, i.e. what the matching step would cost with OpenCV's matcher.
 
+Each configuration runs with one matching thread (everything serial: the stage times add up)
+and with the default number (``auto``: pairs are matched in worker threads while the next
+frames are decoded, aligned, segmented and measured).
+
 Run: ``.venv/bin/python benchmarks/pipeline_throughput.py [--presets motion,default]``.
 Targets (issue 7): >= 10 pairs/s at 640x360 and >= 3 pairs/s at 1280x720 on 2 cores.
 """
@@ -22,6 +26,7 @@ import numpy as np
 
 from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for
+from motionstereo.stereo.matcher import DenseMatcher
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 from motionstereo.video.source import open_source
@@ -44,46 +49,57 @@ def sgbm_seconds(pairs: list[tuple[np.ndarray, np.ndarray, int, int]]) -> float:
     return (time.perf_counter() - t0) / len(pairs)
 
 
+def _capture_matcher_inputs() -> list[tuple[np.ndarray, np.ndarray, int, int]]:
+    """Record every prepared pair any ``DenseMatcher`` matches (for the SGBM baseline)."""
+    captured: list[tuple[np.ndarray, np.ndarray, int, int]] = []
+    original = DenseMatcher.match
+
+    def spy(self: DenseMatcher, left: np.ndarray, right: np.ndarray, *, min_disparity: int,
+            num_disparities: int, **kw: Any) -> Any:
+        captured.append((left, right, min_disparity, num_disparities))
+        return original(self, left, right, min_disparity=min_disparity,
+                        num_disparities=num_disparities, **kw)
+
+    DenseMatcher.match = spy  # type: ignore[method-assign]
+    return captured
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("out/bench-throughput"))
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--presets", default="motion")
     parser.add_argument("--sizes", default=",".join(SIZES))
+    parser.add_argument("--workers", default="1,auto",
+                        help="matching threads to run, comma-separated ('auto': the default)")
     args = parser.parse_args()
-    print(f"{'size':<10}{'preset':<16}{'pairs':>6}{'pairs/s':>9}{'ms/pair':>9}"
+    worker_counts = [None if w == "auto" else int(w) for w in args.workers.split(",")]
+    captured = _capture_matcher_inputs()
+    print(f"{'size':<10}{'preset':<16}{'workers':>8}{'pairs':>6}{'pairs/s':>9}{'ms/pair':>9}"
           f"{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}  stages (ms/frame)")
     for size in args.sizes.split(","):
         clip = args.work / SIZES[size]
         render_clip(load_scene(SIZES[size], {"frames": args.frames}), clip, overwrite=False)
         geometry = true_belt_geometry(clip)
         for preset in args.presets.split(","):
-            pipe = MotionStereoPipeline(geometry, PipelineConfig(preset=preset),
-                                        segmenter=make_segmenter_for("threshold", geometry))
-            captured: list[tuple[np.ndarray, np.ndarray, int, int]] = []
-            original = pipe.matcher.match
-
-            def spy(left: np.ndarray, right: np.ndarray, *, min_disparity: int,
-                    num_disparities: int, _orig: Any = original,
-                    _cap: list = captured, **kw: Any) -> Any:
-                _cap.append((left, right, min_disparity, num_disparities))
-                return _orig(left, right, min_disparity=min_disparity,
-                             num_disparities=num_disparities, **kw)
-
-            pipe.matcher.match = spy  # type: ignore[method-assign]
-            list(pipe.process(open_source(clip / "clip.mp4"), skip_pair=None))  # warm-up
-            captured.clear()
-            t0 = time.perf_counter()
-            n = sum(1 for _ in pipe.process(open_source(clip / "clip.mp4")))
-            elapsed = time.perf_counter() - t0
-            frames = len(pipe._times)
-            match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
-            sgbm = sgbm_seconds(captured)
-            stages = " ".join(f"{k} {1e3 * v / frames:.0f}" for k, v in
-                              pipe.stage_seconds.items() if k != "match")
-            print(f"{size:<10}{preset:<16}{n:>6}{n / elapsed:>9.2f}{1e3 * elapsed / n:>9.0f}"
-                  f"{1e3 * match_s:>10.0f}{1e3 * sgbm:>9.0f}{match_s / sgbm:>11.2f}  {stages}")
-
+            for workers in worker_counts:
+                pipe = MotionStereoPipeline(geometry, PipelineConfig(preset=preset),
+                                            segmenter=make_segmenter_for("threshold", geometry),
+                                            workers=workers)
+                list(pipe.process(open_source(clip / "clip.mp4")))  # warm-up
+                captured.clear()
+                t0 = time.perf_counter()
+                n = sum(1 for _ in pipe.process(open_source(clip / "clip.mp4")))
+                elapsed = time.perf_counter() - t0
+                frames = len(pipe._times)
+                match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
+                pairs = list(captured)
+                sgbm = sgbm_seconds(pairs)
+                stages = " ".join(f"{k} {1e3 * v / frames:.0f}" for k, v in
+                                  pipe.stage_seconds.items() if k != "match")
+                print(f"{size:<10}{preset:<16}{pipe.workers:>8}{n:>6}{n / elapsed:>9.2f}"
+                      f"{1e3 * elapsed / n:>9.0f}{1e3 * match_s:>10.0f}{1e3 * sgbm:>9.0f}"
+                      f"{match_s / sgbm:>11.2f}  {stages}", flush=True)
 
 if __name__ == "__main__":
     main()

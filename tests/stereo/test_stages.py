@@ -45,6 +45,21 @@ def test_census_matches_brute_force() -> None:
     assert int(bits[y, x]) == expected
 
 
+@pytest.mark.parametrize("window", [(3, 3), (7, 5), (9, 7), (1, 3), (11, 5)])
+def test_census_whole_image_equals_brute_force(window: tuple[int, int]) -> None:
+    wx, wy = window
+    bits = census_transform(IMG, window=window)
+    padded = np.pad(IMG, ((wy // 2,), (wx // 2,)), mode="edge").astype(np.int32)
+    h, w = IMG.shape
+    expected = np.zeros((h, w), np.uint64)
+    for dy in range(wy):
+        for dx in range(wx):
+            if (dy, dx) != (wy // 2, wx // 2):
+                darker = padded[dy : dy + h, dx : dx + w] < IMG
+                expected = (expected << np.uint64(1)) | darker.astype(np.uint64)
+    np.testing.assert_array_equal(bits, expected)
+
+
 def test_hamming_volume_convention_and_invalid() -> None:
     cost = make_cost("census", window=(5, 5))
     lf, rf = cost.features(IMG), cost.features(np.roll(IMG, -3, axis=1))
@@ -57,6 +72,22 @@ def test_hamming_volume_convention_and_invalid() -> None:
     assert (vol[:, 3, 3:] == cost.invalid_cost).all() and (vol[:, 3, :3] < 64).all()
     popc = bin(int(lf[5, 10]) ^ int(rf[5, 8])).count("1")
     assert vol[5, 10, 1] == popc
+
+
+@pytest.mark.parametrize("min_d", [-50, -41, -3, 0, 5, 39, 40, 100])
+@pytest.mark.parametrize("num_d", [1, 7, 36, 90])
+def test_hamming_volume_equals_brute_force_for_any_range(min_d: int, num_d: int) -> None:
+    rng = np.random.default_rng(min_d + 1000 * num_d)
+    lf, rf = (rng.integers(0, 2**62, (3, 40), dtype=np.uint64) for _ in range(2))
+    vol = hamming_volume(lf, rf, min_d, num_d, invalid_cost=77)
+    expected = np.full((3, 40, num_d), 77, np.uint8)
+    for x in range(40):
+        for k in range(num_d):
+            xr = x - (min_d + k)
+            if 0 <= xr < 40:
+                expected[:, x, k] = [bin(int(a) ^ int(b)).count("1")
+                                     for a, b in zip(lf[:, x], rf[:, xr], strict=True)]
+    np.testing.assert_array_equal(vol, expected)
 
 
 def test_adcensus_volume_range_and_zero_at_truth() -> None:

@@ -83,7 +83,7 @@ class KeypointTravelEstimator:
         self,
         *,
         index: str = "kdtree",
-        checks: int = 64,
+        checks: int = 32,
         ratio: float = 0.75,
         n_features: int = 4000,
         contrast_threshold: float = 0.02,

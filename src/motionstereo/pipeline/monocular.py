@@ -16,9 +16,12 @@ Algorithms see only ``(t_s, frame)`` and arrays; :mod:`motionstereo.pipeline.pro
 from __future__ import annotations
 
 import math
+import threading
 import time
 import warnings
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
@@ -26,6 +29,7 @@ import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.pipeline._workers import resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.preprocess import (
     belt_texture,
@@ -63,6 +67,8 @@ _SIFT_DETECT_AREA_PX = 120_000
 #: extra depth searched below the belt when the baseline may be rescaled by belt contact, as a
 #: fraction of the belt distance (objects' travel exceeds the belt's by their height / Z_b)
 _CONTACT_MARGIN = 0.04
+#: narrowest strip the matcher is given when the empty columns of a pair are cut off
+_MIN_MATCH_WIDTH_PX = 32
 
 
 @dataclass(frozen=True)
@@ -204,6 +210,10 @@ class MotionStereoPipeline:
         config: :class:`PipelineConfig`.
         segmenter: foreground segmenter (None: everything is belt, no painting of objects).
         progress: called as ``progress(stage, done, total_or_None)``.
+        workers: threads that match pairs while the next frames are aligned, segmented and
+            measured (None: one per CPU, at most 2; 1: everything in the calling thread).
+            The results do not depend on it: each pair is matched on its own, in its own
+            thread's matcher, and the pairs come out in order.
     """
 
     def __init__(
@@ -213,14 +223,15 @@ class MotionStereoPipeline:
         *,
         segmenter: ForegroundSegmenter | None = None,
         progress: Callable[[str, int, int | None], None] | None = None,
+        workers: int | None = None,
     ) -> None:
         from motionstereo.belt.align import FrameAligner
-        from motionstereo.stereo.matcher import DenseMatcher
 
         self.geometry = geometry
         self.config = config or PipelineConfig()
         self.segmenter = segmenter
         self.progress = progress
+        self.workers = resolve_workers(workers)
         self.aligner = FrameAligner(geometry, crop_to_roi=True)
         self.camera = AlignedCamera.from_geometry(geometry, crop_to_roi=True)
         self.px_per_mm = float(geometry.px_per_mm)
@@ -228,8 +239,10 @@ class MotionStereoPipeline:
         if w < 16 or h < 16:
             raise InputError(f"belt ROI {geometry.roi} is too small to match")
         self.outside = ~self.aligner.valid_mask[y : y + h, x : x + w]
-        self.matcher = DenseMatcher(self.config.preset)
+        self._local = threading.local()
+        self.matcher = self._matcher()  # fails early on an unknown preset
         self._texture: np.ndarray | None = None
+        self._texture_lock = threading.Lock()
         self._row_time: np.ndarray | None = None
         if self.config.line_time_s:
             # the raw row each aligned pixel comes from sets its exposure offset
@@ -239,6 +252,15 @@ class MotionStereoPipeline:
             # belt points refers to it, so baselines between corrected frames stay exact while
             # the belt changes speed (a row-0 reference would be off by dv * mean row time)
             self._row_time -= float(np.mean(self._row_time[~self.outside]))
+
+    def _matcher(self) -> Any:
+        """The calling thread's matcher (a matcher keeps per-call work buffers)."""
+        matcher = getattr(self._local, "matcher", None)
+        if matcher is None:
+            from motionstereo.stereo.matcher import DenseMatcher
+
+            matcher = self._local.matcher = DenseMatcher(self.config.preset)
+        return matcher
 
     # ------------------------------------------------------------------ streaming
     def process(
@@ -285,70 +307,135 @@ class MotionStereoPipeline:
                              tolerance=cfg.baseline_tolerance)
         if self.segmenter is not None:
             self.segmenter.reset()
-        completed = emitted = 0
-        last_travel: float | None = None
+        self._completed = self._emitted = 0
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            clock = time.perf_counter()
-            for i, (t_s, frame) in enumerate(frames):
-                now = time.perf_counter()
-                self._tick("decode", now - clock)
-                aligned = self.aligner.align(frame)
-                self._tick("align", (t_a := time.perf_counter()) - now)
-                fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
-                self._tick("segment", (t_b := time.perf_counter()) - t_a)
-                gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
-                # label map for the motion estimators: 0 belt, 1 objects, 255 static
-                labels = np.where(self.outside, np.uint8(255), fg.astype(np.uint8))
-                est = self._motion.measure(gray, foreground=labels)
-                last_travel = est.travel_px if est is not None and est.ok else None
-                state = self._tracker.step(float(t_s), est)
-                measured = est is not None and est.ok
-                odo = odometry.step(
-                    float(t_s) - (self._times[-1] if self._times else float(t_s)),
-                    est.travel_px if measured else state.travel_px,
-                    est.sigma_px if measured else state.travel_sigma_px)
-                self._tick("motion", time.perf_counter() - t_b)
-                self._times.append(float(t_s))
-                self._estimates.append(est)
-                self._states.append(state)
-                if self._row_time is not None:
-                    if not odo.speed_known:
-                        # no speed yet to undo this frame's shear: measured, never paired
-                        clock = time.perf_counter()
-                        continue
-                    from motionstereo.belt.rolling_shutter import correct_rolling_shutter
-
-                    aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
-                    fg = correct_rolling_shutter(
-                        fg.astype(np.uint8), self._row_time, odo.speed_px_s,
-                        interpolation=cv2.INTER_NEAREST).astype(bool)
-                pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, odo.position_px,
-                                                 odo.position_sigma_px))
-                if self.progress is not None:
-                    self.progress("frames", i + 1, None)
-                if pair is None:
-                    clock = time.perf_counter()
-                    continue
-                completed += 1
-                if (completed - 1) % cfg.pair_stride:
-                    clock = time.perf_counter()
-                    continue
-                index = emitted
-                emitted += 1
-                if cfg.max_pairs is not None and index >= cfg.max_pairs:
-                    break
-                if skip_pair is not None and skip_pair(index):
-                    clock = time.perf_counter()
-                    continue
-                result = self.match_pair(index, pair)
-                for stage, seconds in result.timings_s.items():
-                    self._tick(stage, seconds)
-                yield result
-                clock = time.perf_counter()
+            pairs = self._front_end(frames, buffer, odometry, skip_pair)
+            if self.workers == 1:
+                for index, pair in pairs:
+                    yield self._finished(self.match_pair(index, pair))
+            else:
+                with ThreadPoolExecutor(self.workers, thread_name_prefix="match") as pool:
+                    pending: deque[Future[PairResult]] = deque()
+                    try:
+                        for index, pair in pairs:
+                            pending.append(pool.submit(self.match_pair, index, pair))
+                            # at most `workers` pairs in flight: memory stays bounded
+                            while len(pending) > self.workers:
+                                yield self._finished(pending.popleft().result())
+                        while pending:
+                            yield self._finished(pending.popleft().result())
+                    finally:
+                        for future in pending:
+                            future.cancel()
             self._warnings = sorted({str(w.message) for w in caught})
         if len(self._times) < 2:
             raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")
+
+    def _front_end(
+        self,
+        frames: Iterable[tuple[float, np.ndarray]],
+        buffer: FrameBuffer,
+        odometry: Any,
+        skip_pair: Callable[[int], bool] | None,
+    ) -> Iterator[tuple[int, StereoPair]]:
+        """Align, segment and measure each frame; yield ``(pair_index, pair)`` to match."""
+        # segmenters that do not use the belt travel run ahead with the decoding, in a thread
+        ahead = self.workers > 1 and (
+            self.segmenter is None or not getattr(self.segmenter, "uses_travel", True))
+        stream = self._aligned_frames(frames, segment=ahead)
+        if ahead:
+            stream = run_ahead(stream, depth=2)
+        try:
+            yield from self._measured_pairs(stream, buffer, odometry, skip_pair)
+        finally:
+            stream.close()  # stops the read-ahead thread when the caller stops early
+
+    def _measured_pairs(
+        self,
+        stream: Iterator[tuple[int, float, np.ndarray, np.ndarray | None, dict[str, float]]],
+        buffer: FrameBuffer,
+        odometry: Any,
+        skip_pair: Callable[[int], bool] | None,
+    ) -> Iterator[tuple[int, StereoPair]]:
+        """Segment (unless done ahead), measure the belt travel and buffer each frame."""
+        cfg = self.config
+        last_travel: float | None = None
+        for i, t_s, aligned, fg, seconds in stream:
+            for stage, dt in seconds.items():
+                self._tick(stage, dt)
+            if fg is None:
+                t_a = time.perf_counter()
+                fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
+                self._tick("segment", time.perf_counter() - t_a)
+            t_b = time.perf_counter()
+            gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
+            # label map for the motion estimators: 0 belt, 1 objects, 255 static
+            labels = np.where(self.outside, np.uint8(255), fg.astype(np.uint8))
+            est = self._motion.measure(gray, foreground=labels)
+            last_travel = est.travel_px if est is not None and est.ok else None
+            state = self._tracker.step(float(t_s), est)
+            measured = est is not None and est.ok
+            odo = odometry.step(
+                float(t_s) - (self._times[-1] if self._times else float(t_s)),
+                est.travel_px if measured else state.travel_px,
+                est.sigma_px if measured else state.travel_sigma_px)
+            self._tick("motion", time.perf_counter() - t_b)
+            self._times.append(float(t_s))
+            self._estimates.append(est)
+            self._states.append(state)
+            if self._row_time is not None:
+                if not odo.speed_known:
+                    # no speed yet to undo this frame's shear: measured, never paired
+                    continue
+                from motionstereo.belt.rolling_shutter import correct_rolling_shutter
+
+                aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
+                fg = correct_rolling_shutter(
+                    fg.astype(np.uint8), self._row_time, odo.speed_px_s,
+                    interpolation=cv2.INTER_NEAREST).astype(bool)
+            pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, odo.position_px,
+                                             odo.position_sigma_px))
+            if self.progress is not None:
+                self.progress("frames", i + 1, None)
+            if pair is None:
+                continue
+            self._completed += 1
+            if (self._completed - 1) % cfg.pair_stride:
+                continue
+            index = self._emitted
+            self._emitted += 1
+            if cfg.max_pairs is not None and index >= cfg.max_pairs:
+                break
+            if skip_pair is None or not skip_pair(index):
+                yield index, pair
+
+    def _aligned_frames(
+        self, frames: Iterable[tuple[float, np.ndarray]], *, segment: bool
+    ) -> Iterator[tuple[int, float, np.ndarray, np.ndarray | None, dict[str, float]]]:
+        """Decode and align each frame (and segment it, where ``segment``).
+
+        Yields:
+            ``(index, t_s, aligned, foreground or None, seconds per stage)``.
+        """
+        clock = time.perf_counter()
+        for i, (t_s, frame) in enumerate(frames):
+            now = time.perf_counter()
+            aligned = self.aligner.align(frame)
+            t_a = time.perf_counter()
+            seconds = {"decode": now - clock, "align": t_a - now}
+            fg = None
+            if segment:
+                fg = _segment(self.segmenter, aligned, i, None, self.outside)
+                seconds["segment"] = time.perf_counter() - t_a
+            yield i, float(t_s), aligned, fg, seconds
+            clock = time.perf_counter()
+
+    def _finished(self, result: PairResult) -> PairResult:
+        """Account a matched pair's stage times (in the consuming thread)."""
+        for stage, seconds in result.timings_s.items():
+            self._tick(stage, seconds)
+        return result
 
     def _tick(self, stage: str, seconds: float) -> None:
         self.stage_seconds[stage] = self.stage_seconds.get(stage, 0.0) + seconds
@@ -386,8 +473,9 @@ class MotionStereoPipeline:
         cfg = self.config
         t0 = time.perf_counter()
         travel = pair.travel_px
-        if self._texture is None or self._texture.shape != pair.left.image.shape:
-            self._texture = belt_texture(pair.left.image.shape)
+        with self._texture_lock:
+            if self._texture is None or self._texture.shape != pair.left.image.shape:
+                self._texture = belt_texture(pair.left.image.shape)
         prepared = prepare_pair(pair.left.image, pair.right.image, pair.left.foreground,
                                 pair.right.foreground, travel, paint_belt=cfg.paint_belt,
                                 texture=self._texture)
@@ -401,15 +489,12 @@ class MotionStereoPipeline:
         min_d = math.floor(d_lo - prepared.shift_px) - 1
         num_d = max(4, math.ceil(d_hi - prepared.shift_px) + 2 - min_d)
         t1 = time.perf_counter()
-        result = self.matcher.match(prepared.left, prepared.right, min_disparity=min_d,
-                                    num_disparities=num_d)
+        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
         t2 = time.perf_counter()
-        disparity = result.disparity_px.astype(np.float64) + prepared.shift_px
-        confidence = result.confidence.astype(np.float32).copy()
-        validity = result.validity.copy()
+        disparity = residual.astype(np.float64) + prepared.shift_px
         right_has_data = shift_right_image((~self.outside).astype(np.uint8),
                                            prepared.shift_px).astype(bool)
-        unseen = without_right_counterpart(result.disparity_px, right_has_data)
+        unseen = without_right_counterpart(residual, right_has_data)
         disparity[unseen] = np.nan
         confidence[unseen] = 0.0
         validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
@@ -417,6 +502,7 @@ class MotionStereoPipeline:
             belt = prepared.painted & ~self.outside
             disparity[belt] = travel  # the belt is exactly at the travel
             confidence[belt] = 1.0
+            validity[belt] |= vbits.VALID
         disparity[self.outside] = np.nan
         if cfg.min_confidence > 0:
             disparity[confidence < cfg.min_confidence] = np.nan
@@ -441,6 +527,35 @@ class MotionStereoPipeline:
             foreground=pair.left.foreground & ~self.outside, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
         )
+
+    def _match_visible(self, prepared: Any, min_d: int, num_d: int
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Match the columns of a prepared pair that the right frame can see.
+
+        The first ``shift_px`` columns of the shifted right frame are empty, so left pixels
+        left of ``shift_px + min(min_d, 0)`` have no possible match: they are not matched
+        (a 6 % saving at the default baseline, and their garbage no longer runs along the
+        SGM paths) and come back NaN with the BORDER bit.
+
+        Returns:
+            Residual disparity (float32, NaN invalid), confidence and validity, full size.
+        """
+        h, w = prepared.left.shape[:2]
+        start = max(0, prepared.shift_px + min(min_d, 0))
+        if w - start < _MIN_MATCH_WIDTH_PX:
+            start = 0
+        result = self._matcher().match(prepared.left[:, start:], prepared.right[:, start:],
+                                       min_disparity=min_d, num_disparities=num_d)
+        if start == 0:
+            return (result.disparity_px, result.confidence.astype(np.float32, copy=True),
+                    result.validity.copy())
+        disparity = np.full((h, w), np.nan, np.float32)
+        confidence = np.zeros((h, w), np.float32)
+        validity = np.full((h, w), vbits.BORDER, np.uint16)
+        disparity[:, start:] = result.disparity_px
+        confidence[:, start:] = result.confidence
+        validity[:, start:] = result.validity
+        return disparity, confidence, validity
 
 
 def config_to_dict(config: PipelineConfig) -> dict:

@@ -89,10 +89,10 @@ def without_right_counterpart(disparity_px: np.ndarray, right_has_data: np.ndarr
     return out
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def _without_counterpart(disparity, has_data, out):  # pragma: no cover - numba
     h, w = disparity.shape
-    for y in numba.prange(h):
+    for y in range(h):
         for x in range(w):
             d = disparity[y, x]
             if not np.isfinite(d):

@@ -153,7 +153,7 @@ def render_points(
     return RenderedView(image, depth_out)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _splat(cam, rgb, fx, fy, cx, cy, radius_mm, depth, image):  # pragma: no cover - numba
     h, w = depth.shape
     for i in range(cam.shape[0]):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from motionstereo.errors import InputError
@@ -85,26 +86,52 @@ def reproject(
     Returns:
         The :class:`Reconstruction`.
     """
-    d = np.asarray(disparity_px, dtype=np.float64)
+    d = np.asarray(disparity_px)
     if d.ndim != 2:
         raise InputError(f"disparity must be (H, W), got shape {d.shape}")
+    if not np.issubdtype(d.dtype, np.floating):
+        raise InputError(f"disparity must be a float array, got {d.dtype}")
     if not (np.isfinite(baseline_mm) and baseline_mm > 0):
         raise InputError(f"baseline must be > 0 mm, got {baseline_mm}")
     h, w = d.shape
-    Q = camera.q_matrix(baseline_mm)
-    v, u = np.mgrid[0:h, 0:w].astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        W = Q[3, 2] * d
-        ok = np.isfinite(d) & (d > 0)
-        X = np.where(ok, (u + Q[0, 3]) / W, np.nan)
-        Y = np.where(ok, (v + Q[1, 3]) / W, np.nan)
-        Z = np.where(ok, Q[2, 3] / W, np.nan)
-    P_v = np.stack([X, Y, Z], axis=-1)
-    height = camera.belt_distance_mm - Z
-    xyz = np.stack([X, -Y, height], axis=-1)
-    depth = P_v @ camera.rotation_cam_from_virtual[2]
-    return Reconstruction(height.astype(np.float32), depth.astype(np.float32),
-                          xyz.astype(np.float32))
+    height = np.empty((h, w), np.float32)
+    depth = np.empty((h, w), np.float32)
+    xyz = np.empty((h, w, 3), np.float32)
+    cx, cy = camera.principal_point_px
+    _reproject_kernel(np.ascontiguousarray(d), float(cx), float(cy), float(camera.focal_px),
+                      float(baseline_mm), float(camera.belt_distance_mm),
+                      np.ascontiguousarray(camera.rotation_cam_from_virtual[2], np.float64),
+                      height, depth, xyz)
+    return Reconstruction(height, depth, xyz)
+
+
+@numba.njit(cache=True, nogil=True)
+def _reproject_kernel(d, cx, cy, f, baseline, z_belt, r_depth, height, depth, xyz
+                      ):  # pragma: no cover - numba
+    # Q of ``AlignedCamera.q_matrix`` applied per pixel, in float64: W = d / B,
+    # X = (u - cx) / W, Y = (v - cy) / W, Z = f / W
+    h, w = d.shape
+    nan = np.float32(np.nan)
+    for v in range(h):
+        for u in range(w):
+            dv = np.float64(d[v, u])
+            if not (dv > 0.0 and dv < np.inf):
+                height[v, u] = nan
+                depth[v, u] = nan
+                xyz[v, u, 0] = nan
+                xyz[v, u, 1] = nan
+                xyz[v, u, 2] = nan
+                continue
+            inv_w = baseline / dv
+            X = (u - cx) * inv_w
+            Y = (v - cy) * inv_w
+            Z = f * inv_w
+            hz = z_belt - Z
+            height[v, u] = hz
+            depth[v, u] = X * r_depth[0] + Y * r_depth[1] + Z * r_depth[2]
+            xyz[v, u, 0] = X
+            xyz[v, u, 1] = -Y
+            xyz[v, u, 2] = hz
 
 
 def height_to_disparity(height_mm: float | np.ndarray, camera: AlignedCamera,

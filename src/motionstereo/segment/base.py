@@ -28,9 +28,15 @@ COLOR_ORDERS = ("rgb", "bgr")
 
 @runtime_checkable
 class Segmenter(Protocol):
-    """Foreground segmentation of aligned belt frames (a small streaming stage)."""
+    """Foreground segmentation of aligned belt frames (a small streaming stage).
+
+    A segmenter whose ``uses_travel`` is False promises that its masks do not depend on the
+    ``travel_px`` it is given, so the pipeline may segment frames before their travel is
+    measured (in a read-ahead thread); one without the attribute is assumed to use it.
+    """
 
     last_labels: np.ndarray | None
+    uses_travel: bool
 
     def segment(
         self, frame: np.ndarray, *, frame_index: int, travel_px: float | None = None
@@ -57,6 +63,9 @@ class Segmenter(Protocol):
 
 class NoSegmenter:
     """No segmentation: every pixel is foreground, so nothing of the frame gets painted."""
+
+    #: whether :meth:`segment` uses ``travel_px`` (if not, frames may be segmented ahead)
+    uses_travel = False
 
     def __init__(self) -> None:
         self.last_labels: np.ndarray | None = None

@@ -60,6 +60,9 @@ class BeltModelSegmenter:
             is ignored.
     """
 
+    #: whether :meth:`segment` uses ``travel_px`` (if not, frames may be segmented ahead)
+    uses_travel = True
+
     def __init__(
         self,
         *,

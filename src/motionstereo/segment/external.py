@@ -39,6 +39,9 @@ class ExternalMaskSegmenter:
         min_area_px: components smaller than this are dropped (0 = keep all).
     """
 
+    #: whether :meth:`segment` uses ``travel_px`` (if not, frames may be segmented ahead)
+    uses_travel = False
+
     def __init__(
         self,
         folder: str | Path,

@@ -60,6 +60,9 @@ class OnnxSegmenter:
         providers: ONNX Runtime execution providers (``None`` = the CPU).
     """
 
+    #: whether :meth:`segment` uses ``travel_px`` (if not, frames may be segmented ahead)
+    uses_travel = False
+
     def __init__(
         self,
         model_path: str | Path,

@@ -9,7 +9,7 @@ from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_volume
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _colour_diff(img: np.ndarray, y0: int, x0: int, y1: int, x1: int) -> int:
     m = 0
     for c in range(img.shape[2]):
@@ -19,7 +19,7 @@ def _colour_diff(img: np.ndarray, y0: int, x0: int, y1: int, x1: int) -> int:
     return m
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _arms_kernel(img: np.ndarray, L1: int, L2: int, tau1: int, tau2: int) -> np.ndarray:
     H, W = img.shape[0], img.shape[1]
     arms = np.zeros((4, H, W), dtype=np.int16)  # left, right, up, down
@@ -46,7 +46,7 @@ def _arms_kernel(img: np.ndarray, L1: int, L2: int, tau1: int, tau2: int) -> np.
     return arms
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _pass_h(vol: np.ndarray, arms: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     H, W, D = vol.shape
     out = np.empty_like(vol)
@@ -67,7 +67,7 @@ def _pass_h(vol: np.ndarray, arms: np.ndarray, cnt: np.ndarray) -> tuple[np.ndar
     return out, cout
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _pass_v(vol: np.ndarray, arms: np.ndarray, cnt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     H, W, D = vol.shape
     out = np.empty_like(vol)
@@ -88,7 +88,7 @@ def _pass_v(vol: np.ndarray, arms: np.ndarray, cnt: np.ndarray) -> tuple[np.ndar
     return out, cout
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _normalise(vol: np.ndarray, cnt: np.ndarray) -> None:
     H, W, D = vol.shape
     for y in range(H):

@@ -33,7 +33,7 @@ class WTAResult:
     right_disparity_px: np.ndarray | None = None
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _wta_pixel(
     v: np.ndarray,
     y: int,
@@ -73,7 +73,7 @@ def _wta_pixel(
     disp[y, x] = np.float32(min_d + best + off)
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _right_row(row: np.ndarray, min_d: int, rc: np.ndarray, ri: np.ndarray) -> None:
     """Right-image winners of one row of the volume, ``row`` (W, D): right pixel ``xr`` takes
     ``argmin_k row[xr + min_d + k, k]``; written to ``ri[xr + D]`` (-1 = none)."""
@@ -88,20 +88,20 @@ def _right_row(row: np.ndarray, min_d: int, rc: np.ndarray, ri: np.ndarray) -> N
             rc[j] = min(c, rc[j])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _right_row_reset(rc: np.ndarray, ri: np.ndarray) -> None:
     rc[:] = np.float32(np.inf)
     ri[:] = -1
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _right_row_flush(y: int, min_d: int, D: int, ri: np.ndarray, right: np.ndarray) -> None:
     for xr in range(right.shape[1]):
         if ri[xr + D] >= 0:
             right[y, xr] = np.float32(min_d + ri[xr + D])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _wta_buffers(H: int, W: int, D: int):
     disp = np.empty((H, W), dtype=np.float32)
     idx = np.empty((H, W), dtype=np.int32)
@@ -113,7 +113,7 @@ def _wta_buffers(H: int, W: int, D: int):
     return disp, idx, margin, unique, right, rc, ri
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _wta_kernel(vol: np.ndarray, min_d: int, uniq: float, mode: int, want_right: bool):
     H, W, D = vol.shape
     disp, idx, margin, unique, right, rc, ri = _wta_buffers(H, W, D)

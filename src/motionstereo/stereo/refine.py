@@ -19,7 +19,7 @@ from motionstereo.stereo._checks import check_image, check_map, check_volume, to
 SUBPIXEL_MODES = ("none", "parabola", "equiangular")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def subpixel_offset(cm: float, c0: float, cp: float, mode: int) -> float:
     """Offset (-0.5..0.5 px) of the cost minimum from the fit through three costs.
 
@@ -44,7 +44,7 @@ def subpixel_offset(cm: float, c0: float, cp: float, mode: int) -> float:
     return min(max(off, -0.5), 0.5)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
     H, W, D = vol.shape
     out = np.zeros((H, W), dtype=np.float32)
@@ -104,7 +104,7 @@ _DIRS16 = np.array(
 )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _fill_kernel(
     disp: np.ndarray,
     reliable: np.ndarray,
@@ -204,7 +204,7 @@ def fill_invalid(
     )
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _nan_median(disp: np.ndarray, r: int) -> np.ndarray:
     H, W = disp.shape
     out = np.empty_like(disp)
@@ -248,7 +248,7 @@ def median_filter(disparity: np.ndarray, *, size: int = 5) -> np.ndarray:
     return _nan_median(d, size // 2)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _joint_bilateral(
     disp: np.ndarray, guide: np.ndarray, r: int, ss: float, sc: float, sd: float
 ) -> np.ndarray:
@@ -325,7 +325,7 @@ def bilateral_filter(
     )
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _lk_kernel(
     disp: np.ndarray, left: np.ndarray, right: np.ndarray, r: int, iters: int, max_step: float
 ) -> np.ndarray:

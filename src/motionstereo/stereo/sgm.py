@@ -31,7 +31,7 @@ from motionstereo.stereo.refine import _mode_code
 _BIG = np.float32(1e30)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _p2(
     gray: np.ndarray,
     y: int,
@@ -51,7 +51,7 @@ def _p2(
     return q if q > p1 else p1
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _row_start(crow: np.ndarray, lc: np.ndarray, lmin: np.ndarray) -> None:
     W, D = crow.shape
     for x in range(W):
@@ -63,7 +63,7 @@ def _row_start(crow: np.ndarray, lc: np.ndarray, lmin: np.ndarray) -> None:
         lmin[x] = m
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _row_from_prev(
     crow: np.ndarray,
     prev: np.ndarray,
@@ -99,7 +99,7 @@ def _row_from_prev(
         lmin[x] = m
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _sweep(
     C: np.ndarray,
     gray: np.ndarray,
@@ -191,13 +191,13 @@ def _sweep(
         Am, Bm = Bm, Am
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def _sgm_parallel(C, gray, p1, p2, gamma, diag, S2, dummy):
     for i in nb.prange(2):
         _sweep(C, gray, p1, p2, gamma, 1 - 2 * i, diag, S2[i], False, False, dummy)
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _add(a: np.ndarray, b: np.ndarray) -> None:
     fa = a.reshape(-1)
     fb = b.reshape(-1)
@@ -211,7 +211,7 @@ def _add(a: np.ndarray, b: np.ndarray) -> None:
 _KBIG = np.int32(2**31 - 1)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def key_shift(D: int) -> int:
     """Bits of the disparity index in a key ``cost << shift | k`` (k < D)."""
     sh = 1
@@ -220,7 +220,7 @@ def key_shift(D: int) -> int:
     return sh
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
     """Integer winner of one pixel from its keys ``key[k] = cost[k] << sh | k`` (Dp,) int32,
     padded past the D disparities with ``_KBIG`` (neutral; a whole C-contiguous row keeps
@@ -244,7 +244,7 @@ def _wta_key_pixel(key: np.ndarray, sh: int, x: int, row: np.ndarray) -> None:
     row[3, x] = key[min(best + 1, D - 1)] >> sh
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _wta_row_finish(
     row: np.ndarray,
     y: int,
@@ -288,7 +288,7 @@ def _wta_row_finish(
 _RCHUNK = 32
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _right_key_row(
     K: np.ndarray, D: int, min_d: int, sh: int, rk: np.ndarray, y: int, right: np.ndarray
 ) -> None:
@@ -324,7 +324,7 @@ _IBIG = 16383
 _IMAX_PATH = 16000
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _istep(c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray) -> int:
     """One int16 path step: ``lc[1:D+1]`` from the predecessor ``lp`` (its minimum ``mp``) and
     the costs ``c`` (D,); returns the new minimum. ``lp``/``lc``: (D+2,) padded with _IBIG."""
@@ -342,7 +342,7 @@ def _istep(c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndar
     return nm
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, nogil=True, inline="always")
 def _istart(c: np.ndarray, lc: np.ndarray) -> int:
     """First pixel of a path: ``lc[1:D+1] = c``; returns its minimum."""
     nm = np.int16(_IBIG)
@@ -353,7 +353,7 @@ def _istart(c: np.ndarray, lc: np.ndarray) -> int:
     return nm
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _isweep(
     C: np.ndarray,
     p1: int,
@@ -468,7 +468,7 @@ def _isweep(
         Am, Bm = Bm, Am
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
     """:func:`_isweep` for 4 paths, first sweep (top-left to bottom-right): the horizontal
     and vertical path sums into ``S``. The direction and settings are fixed in the code: the
@@ -505,7 +505,7 @@ def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
         Am, Bm = Bm, Am
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _isweep4_last(
     C: np.ndarray,
     p1: int,

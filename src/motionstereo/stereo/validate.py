@@ -16,7 +16,7 @@ _MIS = int(MISMATCH)
 _BOR = int(BORDER)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _lr_kernel(dl: np.ndarray, dr: np.ndarray, min_d: int, num_d: int, tol: float) -> np.ndarray:
     H, W = dl.shape
     flags = np.zeros((H, W), dtype=np.uint16)

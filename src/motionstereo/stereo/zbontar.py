@@ -42,7 +42,7 @@ def normalized_guide(image: np.ndarray) -> np.ndarray:
     return ((g - float(g.mean())) / (std if std > 0 else 1.0)).astype(np.float32)
 
 
-@nb.njit(cache=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _path(
     C: np.ndarray,
     gl: np.ndarray,
@@ -187,7 +187,7 @@ def sgm_zbontar(
     return S
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _threshold_blur(disp: np.ndarray, kernel: np.ndarray, r: int, t: float) -> np.ndarray:
     H, W = disp.shape
     out = np.empty_like(disp)

@@ -27,7 +27,7 @@ class ADCensusFeatures:
     colour: np.ndarray
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _adcensus_volume(
     lb: np.ndarray,
     rb: np.ndarray,

@@ -1,0 +1,132 @@
+"""Threads of the streaming pipeline: how many match pairs, and the frame read-ahead."""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+import warnings
+from collections.abc import Iterable, Iterator
+from typing import Any, TypeVar
+
+from motionstereo.errors import InputError
+
+T = TypeVar("T")
+
+#: default ceiling: the front end (decode, align, segment, belt motion) runs in one thread, so
+#: more than two matching threads rarely pay; ask for more with ``workers=``
+DEFAULT_MAX_WORKERS = 2
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (the affinity mask where the OS has one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def resolve_workers(workers: int | None) -> int:
+    """The number of matching threads for a requested ``workers`` (None: automatic).
+
+    Threads share the process, so they help only because the heavy kernels (numba with
+    ``nogil``, OpenCV) release the GIL; numba's parallel kernels must then run on a
+    thread-safe layer (OpenMP or TBB). Where only the workqueue layer exists, one thread is
+    used whatever was asked, since concurrent calls into it abort the process.
+
+    Raises:
+        InputError: ``workers`` below 1.
+    """
+    if workers is not None and int(workers) < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    n = min(available_cpus(), DEFAULT_MAX_WORKERS) if workers is None else int(workers)
+    if n > 1 and not _threadsafe_numba():
+        return 1
+    return n
+
+
+def _threadsafe_numba() -> bool:
+    """Whether numba's parallel kernels may be entered from several threads at once."""
+    import numba
+    import numpy as np
+
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # no parallel kernel has run yet: run one, which picks the layer
+
+        @numba.njit(parallel=True)
+        def _sum(a: np.ndarray) -> float:
+            s = 0.0
+            for i in numba.prange(a.shape[0]):
+                s += a[i]
+            return s
+
+        with warnings.catch_warnings():
+            # numba tells of each layer it passes over (an old TBB, say): not our concern
+            warnings.simplefilter("ignore", numba.NumbaWarning)
+            _sum(np.zeros(2))
+        layer = numba.threading_layer()
+    return layer != "workqueue"
+
+
+_DONE = object()
+
+
+class _Failure:
+    """An exception raised in the producer thread, handed to the consumer."""
+
+    def __init__(self, error: BaseException) -> None:
+        self.error = error
+
+
+def run_ahead(items: Iterable[T], *, depth: int = 2) -> Iterator[T]:
+    """Iterate ``items`` in a background thread, at most ``depth`` items ahead.
+
+    The producer's work (decoding, aligning, segmenting the next frames) then overlaps the
+    consumer's. Items come out in order; an exception raised while producing is raised here,
+    at the item where it happened; closing this generator early stops the producer.
+
+    Args:
+        items: any iterable (it is iterated in the background thread only).
+        depth: queue length, ``>= 1``.
+
+    Yields:
+        The items of ``items``.
+    """
+    if depth < 1:
+        raise InputError(f"depth must be >= 1, got {depth}")
+    slots: queue.Queue[Any] = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                slots.put(item, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def produce() -> None:
+        try:
+            for item in items:
+                if not put(item):
+                    return
+        except BaseException as error:  # handed over, raised in the consumer
+            put(_Failure(error))
+            return
+        put(_DONE)
+
+    thread = threading.Thread(target=produce, name="run-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item = slots.get()
+            if item is _DONE:
+                return
+            if isinstance(item, _Failure):
+                raise item.error
+            yield item
+    finally:
+        stop.set()
+        thread.join()
