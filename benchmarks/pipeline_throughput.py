@@ -4,7 +4,9 @@ For each resolution a short ``lab`` clip is rendered once (cached in ``--work``)
 whole pipeline runs on it: decode, align, segment, belt motion, buffer, pre-processing,
 matching, reprojection (products are not written, so disk speed is left out). The baseline
 run in the same process is OpenCV's StereoSGBM (MODE_SGBM_3WAY, blockSize 5) on the same
-prepared pairs, i.e. what the matching step would cost with OpenCV's matcher.
+prepared pairs (the crop the pipeline matches: the objects' box), i.e. what the matching step
+would cost with OpenCV's matcher. ``host ms`` is SGBM on the whole prepared pairs: a measure
+of the machine's speed at the time of the run, to compare runs on different (or busy) hosts.
 
 Each configuration runs with one matching thread (everything serial: the stage times add up)
 and with the default number (``auto``: pairs are matched in worker threads while the next
@@ -24,6 +26,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from motionstereo.pipeline import monocular
 from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.stereo.matcher import DenseMatcher
@@ -47,6 +50,20 @@ def sgbm_seconds(pairs: list[tuple[np.ndarray, np.ndarray, int, int]]) -> float:
                                      mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
         sgbm.compute(left, right)
     return (time.perf_counter() - t0) / len(pairs)
+
+
+def _capture_prepared_pairs() -> list[tuple[np.ndarray, np.ndarray]]:
+    """Record every whole prepared pair (before the pipeline crops it to what it matches)."""
+    captured: list[tuple[np.ndarray, np.ndarray]] = []
+    original = monocular.prepare_pair
+
+    def spy(*args: Any, **kw: Any) -> Any:
+        prepared = original(*args, **kw)
+        captured.append((prepared.left, prepared.right))
+        return prepared
+
+    monocular.prepare_pair = spy
+    return captured
 
 
 def _capture_matcher_inputs() -> list[tuple[np.ndarray, np.ndarray, int, int]]:
@@ -75,8 +92,9 @@ def main() -> None:
     args = parser.parse_args()
     worker_counts = [None if w == "auto" else int(w) for w in args.workers.split(",")]
     captured = _capture_matcher_inputs()
+    whole = _capture_prepared_pairs()
     print(f"{'size':<10}{'preset':<16}{'workers':>8}{'pairs':>6}{'pairs/s':>9}{'ms/pair':>9}"
-          f"{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}  stages (ms/frame)")
+          f"{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'host ms':>10}  stages (ms/frame)")
     for size in args.sizes.split(","):
         clip = args.work / SIZES[size]
         render_clip(load_scene(SIZES[size], {"frames": args.frames}), clip, overwrite=False)
@@ -88,6 +106,7 @@ def main() -> None:
                                             workers=workers)
                 list(pipe.process(open_source(clip / "clip.mp4")))  # warm-up
                 captured.clear()
+                whole.clear()
                 t0 = time.perf_counter()
                 n = sum(1 for _ in pipe.process(open_source(clip / "clip.mp4")))
                 elapsed = time.perf_counter() - t0
@@ -95,11 +114,17 @@ def main() -> None:
                 match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
                 pairs = list(captured)
                 sgbm = sgbm_seconds(pairs)
+                # host speed: SGBM on the whole prepared pairs, as the pipeline matched them
+                # before it cropped to the objects (10-11 ms at 640x360 and 50-67 ms at
+                # 1280x720 on the host of the README's first table)
+                host = (sgbm_seconds([(left, right, lo, num) for (left, right), (_, _, lo, num)
+                                      in zip(whole, pairs, strict=True)])
+                        if pipe.workers == 1 else float("nan"))
                 stages = " ".join(f"{k} {1e3 * v / frames:.0f}" for k, v in
                                   pipe.stage_seconds.items() if k != "match")
                 print(f"{size:<10}{preset:<16}{pipe.workers:>8}{n:>6}{n / elapsed:>9.2f}"
                       f"{1e3 * elapsed / n:>9.0f}{1e3 * match_s:>10.0f}{1e3 * sgbm:>9.0f}"
-                      f"{match_s / sgbm:>11.2f}  {stages}", flush=True)
+                      f"{match_s / sgbm:>11.2f}{1e3 * host:>10.0f}  {stages}", flush=True)
 
 if __name__ == "__main__":
     main()

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import warnings
 from collections import Counter, deque
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,6 +44,19 @@ from motionstereo.motion.phase import PhaseTravelEstimator
 #: boolean foreground map has no such label, so the object fallback sees only the ROI
 STATIC_LABEL = 255
 SOURCE_DENSE = "phase"
+
+
+@dataclass(frozen=True)
+class FrameObservation:
+    """One frame's belt keypoints and markers (see :meth:`BeltMotion.observe`).
+
+    Attributes:
+        features: SIFT features on the belt, None when keypoints are not used.
+        markers: ArUco marker observation, None without a marker dictionary.
+    """
+
+    features: Features | None
+    markers: MarkerObservation | None
 
 
 class BeltMotion:
@@ -116,8 +130,31 @@ class BeltMotion:
         self._prev = None
         self._recent.clear()
 
-    def measure(
+    def observe(
         self, frame: np.ndarray, *, foreground: np.ndarray | None = None
+    ) -> FrameObservation:
+        """What this frame shows of the belt: its keypoints and markers.
+
+        It keeps no state, so a stream may observe frames ahead, in another thread, and hand
+        each observation to :meth:`measure` (one thread per estimator object: OpenCV's
+        detectors are not shared between threads).
+
+        Args:
+            frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
+            foreground: optional ``(H, W)`` map, non-zero on objects.
+        """
+        feats = (self.keypoints.features(frame, foreground=foreground, roi=self.roi)
+                 if self.use_keypoints else None)
+        marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
+                 if self.markers is not None else None)
+        return FrameObservation(feats, marks)
+
+    def measure(
+        self,
+        frame: np.ndarray,
+        *,
+        foreground: np.ndarray | None = None,
+        observation: FrameObservation | None = None,
     ) -> TravelEstimate | None:
         """Travel from the previous frame to this one.
 
@@ -125,14 +162,15 @@ class BeltMotion:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
             foreground: optional ``(H, W)`` map, non-zero on objects (and anything that is not
                 belt).
+            observation: this frame's :meth:`observe` result, when already made (made here
+                otherwise).
 
         Returns:
             The estimate, or None for the first frame.
         """
-        feats = (self.keypoints.features(frame, foreground=foreground, roi=self.roi)
-                 if self.use_keypoints else None)
-        marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
-                 if self.markers is not None else None)
+        if observation is None:
+            observation = self.observe(frame, foreground=foreground)
+        feats, marks = observation.features, observation.markers
         prev = self._prev
         self._prev = (frame, foreground, feats, marks)
         if self.background_frames > 0:

@@ -22,7 +22,7 @@ import warnings
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Protocol
 
 import cv2
@@ -64,11 +64,16 @@ class ForegroundSegmenter(Protocol):
 BELT_CONTACT_MODES = ("auto", "always", "off")
 #: belt-ROI area SIFT detection is scaled to (see ``motion_detect_scale``)
 _SIFT_DETECT_AREA_PX = 120_000
+#: default SIFT feature cap: at 1280x720, 1000 instead of 1420 features cost 19 % less time
+#: for 0.0074 instead of 0.0056 px RMS travel error on the rendered lab clip (limit 0.05)
+_SIFT_MAX_FEATURES = 1000
 #: extra depth searched below the belt when the baseline may be rescaled by belt contact, as a
 #: fraction of the belt distance (objects' travel exceeds the belt's by their height / Z_b)
 _CONTACT_MARGIN = 0.04
-#: narrowest strip the matcher is given when the empty columns of a pair are cut off
+#: narrowest strip the matcher is given when a pair is cropped to what needs matching
 _MIN_MATCH_WIDTH_PX = 32
+#: painted belt kept around the objects' box when only the box is matched, px
+_MATCH_MARGIN_PX = 16
 
 
 @dataclass(frozen=True)
@@ -85,7 +90,7 @@ class PipelineConfig:
         line_time_s: rolling-shutter line time (None or 0: global shutter).
         max_pairs: stop after this many pairs.
         motion_features: SIFT features per frame for the belt travel (None: one per 500 px
-            of the belt ROI, at least 700).
+            of the belt ROI, within [700, 1000]).
         motion_detect_scale: SIFT runs on the frame resized by this factor (None: the
             belt ROI brought to about 0.12 Mpx, within [0.5, 1]: 0.8 at 640x360 and 0.5 at
             1280x720, 2x and 4-5x faster than full size with the same travel accuracy on the
@@ -202,6 +207,20 @@ def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: in
     return fg | outside
 
 
+@dataclass(frozen=True)
+class _Frame:
+    """A frame on its way through the front end (fields filled stage by stage)."""
+
+    index: int
+    t_s: float
+    aligned: np.ndarray
+    foreground: np.ndarray | None
+    seconds: dict[str, float]
+    gray: np.ndarray | None = None
+    labels: np.ndarray | None = None
+    observation: Any = None
+
+
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -293,7 +312,8 @@ class MotionStereoPipeline:
         from motionstereo.motion.tracker import BeltTracker
 
         cfg = self.config
-        n_features = cfg.motion_features or max(700, self.outside.size // 500)
+        n_features = cfg.motion_features or min(_SIFT_MAX_FEATURES,
+                                                 max(700, self.outside.size // 500))
         scale = cfg.motion_detect_scale or min(1.0, max(0.5, math.sqrt(
             _SIFT_DETECT_AREA_PX / self.outside.size)))
         keypoints = KeypointTravelEstimator(n_features=n_features, detect_scale=scale)
@@ -339,21 +359,25 @@ class MotionStereoPipeline:
         odometry: Any,
         skip_pair: Callable[[int], bool] | None,
     ) -> Iterator[tuple[int, StereoPair]]:
-        """Align, segment and measure each frame; yield ``(pair_index, pair)`` to match."""
-        # segmenters that do not use the belt travel run ahead with the decoding, in a thread
+        """Align, segment and measure each frame; yield ``(pair_index, pair)`` to match.
+
+        With several workers and a segmenter that does not use the belt travel, decoding,
+        alignment and segmentation run in one read-ahead thread and the belt keypoint
+        detection in a second, so this thread only matches keypoints and buffers.
+        """
         ahead = self.workers > 1 and (
             self.segmenter is None or not getattr(self.segmenter, "uses_travel", True))
-        stream = self._aligned_frames(frames, segment=ahead)
+        stream: Iterator[_Frame] = self._aligned_frames(frames, segment=ahead)
         if ahead:
-            stream = run_ahead(stream, depth=2)
+            stream = run_ahead(self._observed_frames(run_ahead(stream, depth=2)), depth=2)
         try:
             yield from self._measured_pairs(stream, buffer, odometry, skip_pair)
         finally:
-            stream.close()  # stops the read-ahead thread when the caller stops early
+            stream.close()  # stops the read-ahead threads when the caller stops early
 
     def _measured_pairs(
         self,
-        stream: Iterator[tuple[int, float, np.ndarray, np.ndarray | None, dict[str, float]]],
+        stream: Iterator[_Frame],
         buffer: FrameBuffer,
         odometry: Any,
         skip_pair: Callable[[int], bool] | None,
@@ -361,18 +385,19 @@ class MotionStereoPipeline:
         """Segment (unless done ahead), measure the belt travel and buffer each frame."""
         cfg = self.config
         last_travel: float | None = None
-        for i, t_s, aligned, fg, seconds in stream:
-            for stage, dt in seconds.items():
+        for frame in stream:
+            i, t_s, aligned, fg = frame.index, frame.t_s, frame.aligned, frame.foreground
+            for stage, dt in frame.seconds.items():
                 self._tick(stage, dt)
             if fg is None:
                 t_a = time.perf_counter()
                 fg = _segment(self.segmenter, aligned, i, last_travel, self.outside)
                 self._tick("segment", time.perf_counter() - t_a)
             t_b = time.perf_counter()
-            gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
-            # label map for the motion estimators: 0 belt, 1 objects, 255 static
-            labels = np.where(self.outside, np.uint8(255), fg.astype(np.uint8))
-            est = self._motion.measure(gray, foreground=labels)
+            if frame.observation is None:
+                frame = self._observe(frame, fg)
+            est = self._motion.measure(frame.gray, foreground=frame.labels,
+                                       observation=frame.observation)
             last_travel = est.travel_px if est is not None and est.ok else None
             state = self._tracker.step(float(t_s), est)
             measured = est is not None and est.ok
@@ -412,24 +437,38 @@ class MotionStereoPipeline:
 
     def _aligned_frames(
         self, frames: Iterable[tuple[float, np.ndarray]], *, segment: bool
-    ) -> Iterator[tuple[int, float, np.ndarray, np.ndarray | None, dict[str, float]]]:
-        """Decode and align each frame (and segment it, where ``segment``).
-
-        Yields:
-            ``(index, t_s, aligned, foreground or None, seconds per stage)``.
-        """
+    ) -> Iterator[_Frame]:
+        """Decode and align each frame (and segment it, where ``segment``)."""
         clock = time.perf_counter()
-        for i, (t_s, frame) in enumerate(frames):
+        for i, (t_s, raw) in enumerate(frames):
             now = time.perf_counter()
-            aligned = self.aligner.align(frame)
+            aligned = self.aligner.align(raw)
             t_a = time.perf_counter()
             seconds = {"decode": now - clock, "align": t_a - now}
             fg = None
             if segment:
                 fg = _segment(self.segmenter, aligned, i, None, self.outside)
                 seconds["segment"] = time.perf_counter() - t_a
-            yield i, float(t_s), aligned, fg, seconds
+            yield _Frame(i, float(t_s), aligned, fg, seconds)
             clock = time.perf_counter()
+
+    def _observed_frames(self, stream: Iterable[_Frame]) -> Iterator[_Frame]:
+        """Detect the belt keypoints (and markers) of segmented frames."""
+        for frame in stream:
+            t0 = time.perf_counter()
+            observed = self._observe(frame, frame.foreground)
+            observed.seconds["detect"] = time.perf_counter() - t0
+            yield observed
+
+    def _observe(self, frame: _Frame, foreground: np.ndarray) -> _Frame:
+        """``frame`` with its grey image, motion label map and belt observation."""
+        aligned = frame.aligned
+        gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
+        # label map for the motion estimators: 0 belt, 1 objects, 255 static
+        labels = np.where(self.outside, np.uint8(255), foreground.astype(np.uint8))
+        observation = self._motion.observe(gray, foreground=labels)
+        return replace(frame, foreground=foreground, gray=gray, labels=labels,
+                       observation=observation)
 
     def _finished(self, result: PairResult) -> PairResult:
         """Account a matched pair's stage times (in the consuming thread)."""
@@ -489,7 +528,8 @@ class MotionStereoPipeline:
         min_d = math.floor(d_lo - prepared.shift_px) - 1
         num_d = max(4, math.ceil(d_hi - prepared.shift_px) + 2 - min_d)
         t1 = time.perf_counter()
-        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        objects = pair.left.foreground & ~self.outside
+        residual, confidence, validity = self._match_visible(prepared, objects, min_d, num_d)
         t2 = time.perf_counter()
         disparity = residual.astype(np.float64) + prepared.shift_px
         right_has_data = shift_right_image((~self.outside).astype(np.uint8),
@@ -528,33 +568,57 @@ class MotionStereoPipeline:
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
         )
 
-    def _match_visible(self, prepared: Any, min_d: int, num_d: int
+    def _match_visible(self, prepared: Any, objects: np.ndarray, min_d: int, num_d: int
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Match the columns of a prepared pair that the right frame can see.
+        """Match the part of a prepared pair that holds something to measure.
 
-        The first ``shift_px`` columns of the shifted right frame are empty, so left pixels
-        left of ``shift_px + min(min_d, 0)`` have no possible match: they are not matched
-        (a 6 % saving at the default baseline, and their garbage no longer runs along the
-        SGM paths) and come back NaN with the BORDER bit.
+        Two savings, both exact for what the pipeline keeps:
+
+        - The first ``shift_px`` columns of the shifted right frame are empty, so left pixels
+          left of ``shift_px + min(min_d, 0)`` have no possible match; they are not matched
+          (and their garbage no longer runs along the SGM paths).
+        - With the belt painted, every belt pixel's disparity is the travel, whatever the
+          matcher says; only the objects' bounding box needs matching, widened by the
+          disparity range (their matches in the right frame) and by ``_MATCH_MARGIN_PX`` of
+          painted belt on every side, which anchors the SGM paths as the whole frame did.
+
+        Args:
+            prepared: the :class:`~motionstereo.pipeline.preprocess.PreparedPair`.
+            objects: ``(H, W)`` bool, the left frame's object pixels inside the ROI.
+            min_d, num_d: residual disparity range.
 
         Returns:
-            Residual disparity (float32, NaN invalid), confidence and validity, full size.
+            Residual disparity (float32, NaN invalid), confidence and validity, full size;
+            pixels not matched are NaN with the BORDER bit.
         """
         h, w = prepared.left.shape[:2]
-        start = max(0, prepared.shift_px + min(min_d, 0))
-        if w - start < _MIN_MATCH_WIDTH_PX:
-            start = 0
-        result = self._matcher().match(prepared.left[:, start:], prepared.right[:, start:],
+        x0, x1, y0, y1 = max(0, prepared.shift_px + min(min_d, 0)), w, 0, h
+        if self.config.paint_belt:
+            rows = np.flatnonzero(objects.any(axis=1))
+            if rows.size == 0:
+                return (np.full((h, w), np.nan, np.float32), np.zeros((h, w), np.float32),
+                        np.full((h, w), vbits.BORDER, np.uint16))
+            cols = np.flatnonzero(objects.any(axis=0))
+            m = _MATCH_MARGIN_PX
+            y0, y1 = max(0, int(rows[0]) - m), min(h, int(rows[-1]) + 1 + m)
+            x0 = max(x0, int(cols[0]) - max(min_d + num_d - 1, 0) - m)
+            x1 = min(w, int(cols[-1]) + 1 + max(-min_d, 0) + m)
+        if x1 - x0 < _MIN_MATCH_WIDTH_PX:
+            x0, x1 = max(0, x1 - _MIN_MATCH_WIDTH_PX), min(w, max(x1, _MIN_MATCH_WIDTH_PX))
+        if y1 - y0 < _MIN_MATCH_WIDTH_PX:
+            y0, y1 = max(0, y1 - _MIN_MATCH_WIDTH_PX), min(h, max(y1, _MIN_MATCH_WIDTH_PX))
+        result = self._matcher().match(prepared.left[y0:y1, x0:x1],
+                                       prepared.right[y0:y1, x0:x1],
                                        min_disparity=min_d, num_disparities=num_d)
-        if start == 0:
+        if (x0, x1, y0, y1) == (0, w, 0, h):
             return (result.disparity_px, result.confidence.astype(np.float32, copy=True),
                     result.validity.copy())
         disparity = np.full((h, w), np.nan, np.float32)
         confidence = np.zeros((h, w), np.float32)
         validity = np.full((h, w), vbits.BORDER, np.uint16)
-        disparity[:, start:] = result.disparity_px
-        confidence[:, start:] = result.confidence
-        validity[:, start:] = result.validity
+        disparity[y0:y1, x0:x1] = result.disparity_px
+        confidence[y0:y1, x0:x1] = result.confidence
+        validity[y0:y1, x0:x1] = result.validity
         return disparity, confidence, validity
 
 
