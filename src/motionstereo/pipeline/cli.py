@@ -42,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pair-stride", type=int, default=1, help="keep every k-th pair")
     parser.add_argument("--no-clouds", action="store_true", help="do not write PLY clouds")
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
+    parser.add_argument("--workers", type=int, help="threads that match pairs (default: one "
+                        "per CPU, at most 2; 1 runs everything in one thread)")
     parser.add_argument("--no-models", action="store_true", help="do not fuse per-object "
                         "models and views at the end (see `motionstereo models`)")
     parser.add_argument("--truth", type=Path, help="rendered clip folder: evaluate against it")
@@ -79,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
                                    onnx_model=args.onnx_model)
     print(f"motionstereo run: {clip} -> {out}", file=sys.stderr)
     summary = run_clip(clip, geometry, out, config=config, segmenter=segmenter,
-                       resume=not args.no_resume, progress=print_progress, inputs=inputs)
+                       resume=not args.no_resume, progress=print_progress, inputs=inputs,
+                       workers=args.workers)
     print(file=sys.stderr)  # end the progress line
     t = summary["timings_s"]
     print(f"{summary['pairs']} pair(s) from {summary['frames']} frames "

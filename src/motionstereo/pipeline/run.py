@@ -62,6 +62,7 @@ def run_clip(
     resume: bool = True,
     progress: Callable[[str, int, int | None], None] | None = None,
     inputs: dict[str, str] | None = None,
+    workers: int | None = None,
 ) -> dict[str, Any]:
     """Reconstruct every pair of a clip into ``out_dir``.
 
@@ -75,6 +76,8 @@ def run_clip(
             and segmenter (anything else changed: every pair is redone, with a note).
         progress: ``progress(stage, done, total)`` callback.
         inputs: paths of the inputs, recorded in the summary.
+        workers: threads that match pairs (see :class:`MotionStereoPipeline`); the
+            products do not depend on it.
 
     Returns:
         The summary written to ``summary.json``.
@@ -93,7 +96,8 @@ def run_clip(
     from motionstereo.belt.geometry import save_belt
 
     save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
-    pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress)
+    pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress,
+                                    workers=workers)
     x, y, w, h = geometry.roi
     K = pipeline.camera
     Kv = np.array([[K.focal_px, 0, K.principal_point_px[0]], [0, K.focal_px,
@@ -139,6 +143,7 @@ def run_clip(
         "config": config_to_dict(config),
         "target_baseline_mm": config.target_baseline_mm(pipeline.px_per_mm),
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
+        "workers": pipeline.workers,
         "frames": len(motion.frames),
         "pairs_matched_this_run": matched,
         "status_counts": statuses,

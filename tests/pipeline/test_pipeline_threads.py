@@ -1,0 +1,146 @@
+"""Threads and cropping of the monocular pipeline: same results, faster.
+
+The pipeline matches pairs in worker threads, reads and segments frames ahead, and matches
+only the objects' box of a painted pair; none of that may change what it measures.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline import monocular
+from motionstereo.pipeline._workers import resolve_workers, run_ahead
+from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+from motionstereo.video.source import open_source
+
+
+@pytest.fixture(scope="module")
+def short_clip(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("threads") / "lab-sd"
+    render_clip(load_scene("lab-sd", {"frames": 10}), folder)
+    return folder
+
+
+def _run(clip: Path, workers: int) -> tuple[list, MotionStereoPipeline]:
+    geometry = true_belt_geometry(clip)
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(),
+                                segmenter=make_segmenter_for("threshold", geometry),
+                                workers=workers)
+    return list(pipe.process(open_source(clip / "clip.mp4"))), pipe
+
+
+def test_threads_give_the_same_pairs_in_order(short_clip: Path) -> None:
+    serial, pipe1 = _run(short_clip, 1)
+    threaded, pipe2 = _run(short_clip, 2)
+    assert pipe2.workers == 2 and len(serial) == len(threaded) == 7
+    assert [r.index for r in threaded] == list(range(7))
+    for a, b in zip(serial, threaded, strict=True):
+        assert a.pair.left.index == b.pair.left.index and a.baseline_mm == b.baseline_mm
+        np.testing.assert_array_equal(a.disparity_px, b.disparity_px)
+        np.testing.assert_array_equal(a.validity, b.validity)
+        np.testing.assert_array_equal(a.reconstruction.height_mm, b.reconstruction.height_mm)
+    # the front end ran in its threads and accounted its stages
+    assert {"decode", "align", "segment", "detect", "motion", "match"} <= set(
+        pipe2.stage_seconds)
+    assert [f.travel_px for f in pipe1.motion_summary().frames] == [
+        f.travel_px for f in pipe2.motion_summary().frames]
+
+
+def test_matching_the_objects_box_keeps_the_object_heights(short_clip: Path,
+                                                           monkeypatch) -> None:
+    cropped, _ = _run(short_clip, 1)
+    monkeypatch.setattr(monocular, "_MATCH_MARGIN_PX", 10**6)  # the whole frame
+    whole, _ = _run(short_clip, 1)
+    differ = total = 0
+    for a, b in zip(cropped, whole, strict=True):
+        objects = a.foreground
+        ha, hb = a.reconstruction.height_mm[objects], b.reconstruction.height_mm[objects]
+        assert np.array_equal(np.isfinite(ha), np.isfinite(hb)) or (
+            np.mean(np.isfinite(ha) != np.isfinite(hb)) < 1e-3)
+        both = np.isfinite(ha) & np.isfinite(hb)
+        differ += int(np.sum(np.abs(ha[both] - hb[both]) > 0.5))
+        total += int(both.sum())
+        # belt pixels carry the travel either way
+        belt = ~objects & np.isfinite(b.reconstruction.height_mm)
+        np.testing.assert_allclose(a.reconstruction.height_mm[belt],
+                                   b.reconstruction.height_mm[belt], atol=1e-4)
+    assert total > 50_000 and differ / total < 1e-3
+
+
+def test_a_pair_without_objects_is_not_matched(short_clip: Path, monkeypatch) -> None:
+    calls = []
+    original = monocular.MotionStereoPipeline._matcher
+
+    def counting(self: MotionStereoPipeline) -> object:
+        matcher = original(self)
+        calls.append(matcher)
+        return matcher
+
+    geometry = true_belt_geometry(short_clip)
+    monkeypatch.setattr(monocular.MotionStereoPipeline, "_matcher", counting)
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(),
+                                segmenter=make_segmenter_for("threshold", geometry), workers=1)
+    calls.clear()
+    results = list(pipe.process(open_source(short_clip / "clip.mp4")))
+    assert results and len(calls) == len(results)  # the pyramid is matched in every pair
+    # without a segmenter every pixel is belt: nothing to match, the belt at the travel
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(), segmenter=None, workers=1)
+    calls.clear()
+    results = list(pipe.process(open_source(short_clip / "clip.mp4")))
+    assert results and not calls
+    inside = ~pipe.outside
+    for r in results:
+        np.testing.assert_allclose(r.disparity_px[inside], r.pair.travel_px, rtol=1e-6)
+        assert np.all(np.abs(r.reconstruction.height_mm[inside]) < 1e-3)
+
+
+def test_run_ahead_keeps_order_passes_errors_and_stops_early() -> None:
+    assert list(run_ahead(iter(range(50)), depth=3)) == list(range(50))
+
+    def failing() -> object:
+        yield 1
+        yield 2
+        raise InputError("frame 3 is corrupt")
+
+    got = []
+    with pytest.raises(InputError, match="frame 3 is corrupt"):
+        for item in run_ahead(failing(), depth=2):
+            got.append(item)
+    assert got == [1, 2]
+
+    produced = []
+
+    def endless() -> object:
+        i = 0
+        while True:
+            produced.append(i)
+            yield i
+            i += 1
+
+    before = threading.active_count()
+    stream = run_ahead(endless(), depth=2)
+    assert [next(stream) for _ in range(3)] == [0, 1, 2]
+    stream.close()
+    time.sleep(0.2)
+    n = len(produced)
+    time.sleep(0.2)
+    assert len(produced) == n <= 3 + 2 + 1  # bounded look-ahead, then stopped
+    assert threading.active_count() == before
+    with pytest.raises(InputError, match="depth"):
+        list(run_ahead(iter([]), depth=0))
+
+
+def test_workers_setting_is_checked() -> None:
+    assert resolve_workers(1) == 1
+    assert 1 <= resolve_workers(None) <= 2
+    with pytest.raises(InputError, match="workers"):
+        resolve_workers(0)
