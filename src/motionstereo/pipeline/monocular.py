@@ -299,8 +299,13 @@ class MotionStereoPipeline:
         rolling-shutter speed allows for it. After the pass, :meth:`motion_summary` recovers
         the frame timing and smooths the track for the report.
 
+        With ``workers > 1`` the work overlaps in threads (see :meth:`_front_end`): pairs are
+        matched in a pool while the next frames are read, segmented and measured; the pairs
+        and every number in them are the same as with one thread.
+
         Args:
-            frames: ``(t_s, frame)`` in clip order (raw, distorted frames).
+            frames: ``(t_s, frame)`` in clip order (raw, distorted frames); with several
+                workers they are iterated in a read-ahead thread.
             skip_pair: ``skip_pair(pair_index)`` True for pairs already written (resume).
 
         Yields:
