@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -84,6 +86,19 @@ def motion_throughput(preset: str = "motion", n_pairs: int = 40) -> dict[str, fl
             m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32, **keys)
         out[f"{mode}_wall"] = n_pairs / (time.perf_counter() - t0)
         out[f"{mode}_cpu"] = n_pairs / max(time.process_time() - c0, 1e-9)
+    # two threads, one matcher each, as the pipeline matches pairs (the kernels release the GIL)
+    matchers = threading.local()
+
+    def match(i: int) -> None:
+        if not hasattr(matchers, "m"):
+            matchers.m = DenseMatcher(preset)
+        matchers.m.match(frames[i + 1], frames[i], min_disparity=0, num_disparities=32)
+
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(match, range(2)))  # warm-up, one matcher per thread
+        t0 = time.perf_counter()
+        list(pool.map(match, range(n_pairs)))
+        out["two_threads_wall"] = n_pairs / (time.perf_counter() - t0)
     return out
 
 
@@ -184,7 +199,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"\n{name} preset, 640x360, 32 disparities, pairs/s: video (per-frame feature "
                 f"cache) {r['video_wall']:.1f} wall, {r['video_cpu']:.1f} per CPU-s; "
                 f"independent pairs {r['independent_wall']:.1f} wall, "
-                f"{r['independent_cpu']:.1f} per CPU-s"
+                f"{r['independent_cpu']:.1f} per CPU-s; two threads "
+                f"{r['two_threads_wall']:.1f} wall"
             )
     return 0
 
