@@ -70,3 +70,84 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     # interpolated pixels are guesses: comparing measurements only agrees better
     raw = compare_runs(mono, bino, min_height_mm=10.0, measured_only=False)
     assert both["mono_in_bino"] > raw["mono_in_bino"] and both["bino_in_mono"] > raw["bino_in_mono"]
+
+
+def _frames(path: Path, n: int) -> list[tuple[float, np.ndarray]]:
+    from motionstereo.video.source import open_source
+
+    return [item for item, _ in zip(open_source(path), range(n), strict=False)]
+
+
+def test_binocular_threads_give_the_same_pairs_and_reprojection_is_exact(
+    binocular_clip: Path,
+) -> None:
+    from motionstereo.pipeline.binocular import BinocularPipeline, true_rig
+    from motionstereo.synth.truth import true_belt_geometry
+
+    rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
+    left, right = _frames(binocular_clip / "left.mp4", 4), _frames(binocular_clip / "right.mp4", 4)
+    serial = list(BinocularPipeline(rig, belt, workers=1).run(left, right))
+    threaded_pipe = BinocularPipeline(rig, belt, workers=2)
+    threaded = list(threaded_pipe.run(left, right))
+    assert [(r.index, r.frame) for r in threaded] == [(0, 0), (1, 1), (2, 2), (3, 3)]
+    for a, b in zip(serial, threaded, strict=True):
+        np.testing.assert_array_equal(a.disparity_px, b.disparity_px)
+        np.testing.assert_array_equal(a.validity, b.validity)
+        np.testing.assert_array_equal(a.reconstruction.height_mm, b.reconstruction.height_mm)
+    # the ray-grid reprojection against the textbook one: X = (u - cx) Z / f, rotated
+    pipe, d = threaded_pipe, serial[1].disparity_px.astype(np.float64)
+    Z = rig.depth_from_disparity(d)
+    h, w = d.shape
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    K = rig.P1
+    P = np.stack([(uu - K[0, 2]) * Z / K[0, 0], (vv - K[1, 2]) * Z / K[1, 1], Z], axis=-1)
+    P_v = P @ pipe._R_virtual_from_rect.T
+    rec = serial[1].reconstruction
+    ok = np.isfinite(rec.height_mm)
+    assert ok.mean() > 0.5 and np.array_equal(ok, np.isfinite(d) & (Z > 0))
+    np.testing.assert_allclose(rec.height_mm[ok], belt.belt_distance_mm - P_v[..., 2][ok],
+                               atol=1e-3)
+    np.testing.assert_allclose(rec.xyz_belt_mm[..., 0][ok], P_v[..., 0][ok], atol=1e-3)
+    np.testing.assert_allclose(rec.xyz_belt_mm[..., 1][ok], -P_v[..., 1][ok], atol=1e-3)
+    np.testing.assert_allclose(rec.depth_mm[ok], (P @ rig.R1[:, 2])[ok], atol=1e-3)
+    # and against the truth: the belt around the pyramid lies at height 0
+    belt_px = np.abs(rec.height_mm) < 5.0
+    assert belt_px.mean() > 0.3 and abs(float(np.median(rec.height_mm[belt_px]))) < 0.5
+
+
+def test_binocular_bad_frames_and_unequal_clips(binocular_clip: Path, tmp_path: Path) -> None:
+    import cv2
+
+    from motionstereo.errors import InputError
+    from motionstereo.pipeline.binocular import BinocularPipeline, true_rig
+    from motionstereo.pipeline.cli_binocular import run_binocular
+    from motionstereo.synth.truth import true_belt_geometry
+
+    rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
+    left, right = _frames(binocular_clip / "left.mp4", 3), _frames(binocular_clip / "right.mp4", 2)
+    pipe = BinocularPipeline(rig, belt, workers=1)
+    assert [r.frame for r in pipe.run(left, right)] == [0, 1]
+    assert pipe.ended_first == "right" and pipe.frames_in_shorter == 2
+    small = [(t, cv2.resize(f, (320, 180))) for t, f in right]
+    with pytest.raises(InputError, match="right frame 0 is 320x180 px, the rig's right camera "
+                       "is 640x360"):
+        list(pipe.run(left, small))
+    # a right clip of another size, as an image folder: named in the error
+    folder = tmp_path / "right_small"
+    folder.mkdir()
+    for i, (_t, f) in enumerate(small):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), f)
+    (folder / "timestamps.csv").write_text("frame,t_s\n0,0.0\n1,0.04\n")
+    with pytest.raises(InputError, match="right frame 0 is 320x180"):
+        run_binocular(binocular_clip / "left.mp4", folder, rig, belt, tmp_path / "bad")
+    # a shorter right clip: the pairs it has, and a note saying so
+    short = tmp_path / "right_short"
+    short.mkdir()
+    for i, (_t, f) in enumerate(right):
+        cv2.imwrite(str(short / f"{i:03d}.png"), f)
+    (short / "timestamps.csv").write_text("frame,t_s\n0,0.0\n1,0.04\n")
+    summary = run_binocular(binocular_clip / "left.mp4", short, rig, belt, tmp_path / "short",
+                            write_clouds=False)
+    assert summary["pairs"] == 2
+    assert summary["notes"] == ["the right clip has only 2 frame(s); the other clip's later "
+                                "frames were not used"]

@@ -15,17 +15,25 @@ every depth as long as the speed over the offset is constant.
 
 from __future__ import annotations
 
+import itertools
 import math
+import threading
 import time
+from collections import deque
 from collections.abc import Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
 import cv2
+import numba
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.pipeline._workers import resolve_workers, run_ahead
 from motionstereo.reconstruct.reproject import Reconstruction
+
+_END = object()
 
 
 def rectified_rig(left: Any, right: Any, R: np.ndarray, T: np.ndarray, *, alpha: float = 0.0,
@@ -96,23 +104,57 @@ class BinocularPipeline:
         belt: the left camera's belt geometry (for heights and the belt frame).
         preset: matcher preset.
         min_height_mm, max_height_mm: heights searched.
+        workers: threads that match pairs while the next frames are decoded (None: one per
+            CPU, at most two; see :func:`~motionstereo.pipeline._workers.resolve_workers`).
+            The results do not depend on it.
+
+    Attributes:
+        ended_first: after :meth:`run`, ``"left"`` or ``"right"`` when that clip ran out of
+            frames before the other one (the rest of the longer clip is not used), else None.
+        frames_in_shorter: the shorter clip's frame count when ``ended_first`` is set.
     """
 
     def __init__(self, rig: Any, belt: Any, *, preset: str = "default",
-                 min_height_mm: float = -15.0, max_height_mm: float = 200.0) -> None:
-        from motionstereo.stereo.matcher import DenseMatcher
-
+                 min_height_mm: float = -15.0, max_height_mm: float = 200.0,
+                 workers: int | None = None) -> None:
         if tuple(rig.left.image_size) != tuple(belt.camera.image_size):
             raise InputError("the rig's left camera and the belt geometry differ in size")
         self.rig = rig
         self.belt = belt
-        self.matcher = DenseMatcher(preset)
+        self.preset = preset
+        self.workers = resolve_workers(workers)
+        self._local = threading.local()
+        self.matcher = self._matcher()  # fails early on an unknown preset
         self.min_height_mm = min_height_mm
         self.max_height_mm = max_height_mm
         self._maps = rig.rectify_maps()
         # rectified left frame -> virtual belt camera frame
         self._R_virtual_from_rect = belt.rotation @ rig.R1.T
         self._range = self._disparity_range()
+        self._rays_virtual, self._ray_depth_cam = self._ray_grids()
+        self.ended_first: str | None = None
+        self.frames_in_shorter: int | None = None
+
+    def _matcher(self) -> Any:
+        """The calling thread's matcher (a matcher keeps per-call work buffers)."""
+        matcher = getattr(self._local, "matcher", None)
+        if matcher is None:
+            from motionstereo.stereo.matcher import DenseMatcher
+
+            matcher = self._local.matcher = DenseMatcher(self.preset)
+        return matcher
+
+    def _ray_grids(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per rectified pixel: its ray at unit rectified depth in the virtual belt camera
+        (``(H, W, 3)``) and that ray's left-camera depth (``(H, W)``), both float64, C order."""
+        w, h = self.rig.rectified_size
+        K = self.rig.P1
+        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+        rays = np.stack([(uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1],
+                         np.ones_like(uu)], axis=-1)
+        # the left camera's Z of a rectified point P is the third row of R1^T P
+        return (np.ascontiguousarray(rays @ self._R_virtual_from_rect.T),
+                np.ascontiguousarray(rays @ self.rig.R1[:, 2]))
 
     def _disparity_range(self) -> tuple[int, int]:
         """Disparities of the belt plane and of the top of the height range in view."""
@@ -136,48 +178,139 @@ class BinocularPipeline:
         hi = math.ceil(max(d[0].max(), d[1].max())) + 2
         return lo, hi - lo
 
+    def _check_frame(self, side: str, frame: int, image: np.ndarray, camera: Any) -> None:
+        w, h = camera.image_size
+        if image.ndim not in (2, 3) or image.shape[:2] != (h, w):
+            raise InputError(f"{side} frame {frame} is {image.shape[1]}x{image.shape[0]} px, "
+                             f"the rig's {side} camera is {w}x{h} px")
+
     def match_frames(self, index: int, frame: int, left: np.ndarray,
                      right: np.ndarray) -> BinocularResult:
-        """Rectify, match and reproject one synchronised pair."""
+        """Rectify, match and reproject one synchronised pair.
+
+        Args:
+            index: pair index (as written in the products).
+            frame: frame index in both clips.
+            left, right: raw ``HxW`` or ``HxWx3`` uint8 frames of the rig's cameras.
+
+        Raises:
+            InputError: a frame of another size than its camera.
+        """
+        self._check_frame("left", frame, left, self.rig.left)
+        self._check_frame("right", frame, right, self.rig.right)
         t0 = time.perf_counter()
         (lx, ly), (rx, ry) = self._maps
         rl = cv2.remap(left, lx, ly, cv2.INTER_LINEAR)
         rr = cv2.remap(right, rx, ry, cv2.INTER_LINEAR)
         t1 = time.perf_counter()
         min_d, num_d = self._range
-        res = self.matcher.match(rl, rr, min_disparity=min_d, num_disparities=num_d)
+        res = self._matcher().match(rl, rr, min_disparity=min_d, num_disparities=num_d)
         t2 = time.perf_counter()
-        disparity = res.disparity_px.astype(np.float64)
-        depth_rect = self.rig.depth_from_disparity(disparity)
-        h, w = disparity.shape
-        vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
-        K = self.rig.P1
-        X = (uu - K[0, 2]) * depth_rect / K[0, 0]
-        Y = (vv - K[1, 2]) * depth_rect / K[1, 1]
-        P_rect = np.stack([X, Y, depth_rect], axis=-1)
-        P_v = P_rect @ self._R_virtual_from_rect.T
-        height = self.belt.belt_distance_mm - P_v[..., 2]
-        xyz = np.stack([P_v[..., 0], -P_v[..., 1], height], axis=-1)
-        depth_cam = P_rect @ self.rig.R1[:, 2]  # left camera Z (R1^T P, third row)
-        rec = Reconstruction(height.astype(np.float32), depth_cam.astype(np.float32),
-                             xyz.astype(np.float32))
+        rec = self.reproject(res.disparity_px)
         t3 = time.perf_counter()
-        return BinocularResult(index, frame, disparity.astype(np.float32),
+        return BinocularResult(index, frame, res.disparity_px.astype(np.float32),
                                res.confidence.astype(np.float32), res.validity, rec, rl,
                                {"rectify": t1 - t0, "match": t2 - t1, "reproject": t3 - t2})
+
+    def reproject(self, disparity_px: np.ndarray) -> Reconstruction:
+        """Heights, left-camera depth and belt-frame xyz (mm) of a rectified disparity map.
+
+        Args:
+            disparity_px: ``(H, W)`` disparity on the rectified left grid, NaN where invalid.
+
+        Returns:
+            A :class:`~motionstereo.reconstruct.reproject.Reconstruction` (float32, NaN where
+            the disparity is invalid).
+        """
+        d = np.ascontiguousarray(disparity_px, np.float32)
+        if d.shape != self._ray_depth_cam.shape:
+            raise InputError(f"disparity map is {d.shape}, the rectified grid "
+                             f"{self._ray_depth_cam.shape}")
+        h, w = d.shape
+        height = np.empty((h, w), np.float32)
+        depth = np.empty((h, w), np.float32)
+        xyz = np.empty((h, w, 3), np.float32)
+        _reproject_rays(d, float(self.rig.focal_px * self.rig.baseline_mm),
+                        float(self.rig.P1[0, 2] - self.rig.P2[0, 2]), self._rays_virtual,
+                        self._ray_depth_cam, float(self.belt.belt_distance_mm), height, depth,
+                        xyz)
+        return Reconstruction(height, depth, xyz)
+
+    def _frame_pairs(self, left_frames: Iterable[tuple[float, np.ndarray]],
+                     right_frames: Iterable[tuple[float, np.ndarray]], stride: int,
+                     max_pairs: int | None) -> Iterator[tuple[int, int, np.ndarray, np.ndarray]]:
+        """``(pair index, frame, left, right)`` for every ``stride``-th frame of both clips."""
+        if stride < 1:
+            raise InputError(f"stride must be >= 1, got {stride}")
+        self.ended_first, self.frames_in_shorter = None, None
+        emitted = 0
+        for i, (left, right) in enumerate(itertools.zip_longest(left_frames, right_frames,
+                                                                fillvalue=_END)):
+            if left is _END or right is _END:
+                self.ended_first = "left" if left is _END else "right"
+                self.frames_in_shorter = i
+                return
+            if i % stride:
+                continue
+            yield emitted, i, left[1], right[1]
+            emitted += 1
+            if max_pairs is not None and emitted >= max_pairs:
+                return
 
     def run(self, left_frames: Iterable[tuple[float, np.ndarray]],
             right_frames: Iterable[tuple[float, np.ndarray]], *, stride: int = 1,
             max_pairs: int | None = None) -> Iterator[BinocularResult]:
-        """Match frame ``i`` of the left stream with frame ``i`` of the right stream."""
-        emitted = 0
-        for i, ((_tl, fl), (_tr, fr)) in enumerate(zip(left_frames, right_frames, strict=False)):
-            if i % stride:
+        """Match frame ``i`` of the left stream with frame ``i`` of the right stream.
+
+        With ``workers > 1`` both clips are decoded in a read-ahead thread and pairs are
+        matched in a pool, at most ``workers`` in flight; results come out in frame order and
+        are the same as with one thread.
+
+        Yields:
+            One :class:`BinocularResult` per pair, in order.
+        """
+        pairs = self._frame_pairs(left_frames, right_frames, stride, max_pairs)
+        if self.workers == 1:
+            for args in pairs:
+                yield self.match_frames(*args)
+            return
+        with ThreadPoolExecutor(self.workers, thread_name_prefix="match") as pool:
+            pending: deque[Future[BinocularResult]] = deque()
+            try:
+                for args in run_ahead(pairs, depth=2):
+                    pending.append(pool.submit(self.match_frames, *args))
+                    while len(pending) > self.workers:
+                        yield pending.popleft().result()
+                while pending:
+                    yield pending.popleft().result()
+            finally:
+                for future in pending:
+                    future.cancel()
+
+
+@numba.njit(cache=True, nogil=True)
+def _reproject_rays(d, f_times_b, cx_offset, rays_virtual, ray_depth, z_belt, height, depth, xyz
+                    ):  # pragma: no cover - numba
+    # rectified depth Z = f B / (d - cx_offset); a point is Z times its unit-depth ray
+    h, w = d.shape
+    nan = np.float32(np.nan)
+    for v in range(h):
+        for u in range(w):
+            disparity = np.float64(d[v, u]) - cx_offset
+            if not (disparity > 0.0 and disparity < np.inf):
+                height[v, u] = nan
+                depth[v, u] = nan
+                xyz[v, u, 0] = nan
+                xyz[v, u, 1] = nan
+                xyz[v, u, 2] = nan
                 continue
-            yield self.match_frames(emitted, i, fl, fr)
-            emitted += 1
-            if max_pairs is not None and emitted >= max_pairs:
-                return
+            z = f_times_b / disparity
+            hz = z_belt - z * rays_virtual[v, u, 2]
+            height[v, u] = hz
+            depth[v, u] = z * ray_depth[v, u]
+            xyz[v, u, 0] = z * rays_virtual[v, u, 0]
+            xyz[v, u, 1] = -z * rays_virtual[v, u, 1]
+            xyz[v, u, 2] = hz
 
 
 def true_rig(folder: Any) -> Any:

@@ -11,6 +11,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections import deque
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -34,15 +37,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stride", type=int, default=1, help="use every k-th frame pair")
     parser.add_argument("--max-pairs", type=int)
     parser.add_argument("--no-clouds", action="store_true")
+    parser.add_argument("--workers", type=int, help="threads that match pairs (default: one "
+                        "per CPU, at most two); results do not depend on it")
 
 
 def run_binocular(
     left: str | Path, right: str | Path, rig: Any, belt: Any, out: str | Path, *,
     preset: str = "default", min_height_mm: float = -15.0, max_height_mm: float = 200.0,
     time_offset_s: float = 0.0, belt_speed_mm_s: float | None = None, stride: int = 1,
-    max_pairs: int | None = None, write_clouds: bool = True,
+    max_pairs: int | None = None, write_clouds: bool = True, workers: int | None = None,
+    progress: Callable[[str, int, int | None], None] | None = None,
 ) -> dict[str, Any]:
-    """Binocular reconstruction of a pair of clips into ``out`` (library entry point)."""
+    """Binocular reconstruction of a pair of clips into ``out`` (library entry point).
+
+    Args:
+        left, right: the synchronised clips (videos or image folders) of the rig's cameras.
+        rig: the calibrated :class:`~motionstereo.camera.rig.StereoRig`.
+        belt: the left camera's belt geometry.
+        out: output folder (the monocular layout).
+        preset: matcher preset.
+        min_height_mm, max_height_mm: heights searched.
+        time_offset_s: right exposure minus left exposure, s.
+        belt_speed_mm_s: belt speed for the offset (None: measured on the left clip).
+        stride: use every ``stride``-th frame pair.
+        max_pairs: stop after this many pairs.
+        write_clouds: write the PLY clouds.
+        workers: matching threads (see :class:`~motionstereo.pipeline.binocular.
+            BinocularPipeline`); the products are then written in a thread of their own.
+        progress: ``progress("pairs", done, None)`` after each pair.
+
+    Returns:
+        The summary written to ``out/summary.json``.
+
+    Raises:
+        InputError: unreadable clips, frames of another size than the rig's cameras, or no
+            frame pair at all.
+    """
     import numpy as np
     from scipy import ndimage
 
@@ -57,21 +87,26 @@ def run_binocular(
     rig_eff = compensate_time_offset(rig, belt.belt_direction, belt_speed_mm_s or 0.0,
                                      time_offset_s)
     pipe = BinocularPipeline(rig_eff, belt, preset=preset, min_height_mm=min_height_mm,
-                             max_height_mm=max_height_mm)
+                             max_height_mm=max_height_mm, workers=workers)
+    sources = open_source(left), open_source(right)
+    for source, camera, side in zip(sources, (rig.left, rig.right), ("left", "right"),
+                                    strict=True):
+        if source.size is not None and tuple(source.size) != tuple(camera.image_size):
+            raise InputError(f"frames are {source.size[0]}x{source.size[1]} px, the rig's "
+                             f"{side} camera is {camera.image_size[0]}x{camera.image_size[1]} px",
+                             source.path)
     writer = ProductWriter(out)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
     (lx, ly), _ = pipe._maps
     writer.write_grid(lx, ly, pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
                       belt.belt_distance_mm)
-    t0 = time.perf_counter()
-    n = 0
-    for res in pipe.run(open_source(left), open_source(right), stride=stride,
-                        max_pairs=max_pairs):
+    px_per_mm = pipe.rig.focal_px / belt.belt_distance_mm
+
+    def measure_and_write(res: Any) -> None:
         fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0  # objects: > 5 mm
         labels, _ = ndimage.label(fg, structure=np.ones((3, 3)))  # one id per object, per pair
         objects = measure_objects(res.reconstruction.height_mm, labels,
-                                  res.reconstruction.xyz_belt_mm,
-                                  px_per_mm=pipe.rig.focal_px / belt.belt_distance_mm)
+                                  res.reconstruction.xyz_belt_mm, px_per_mm=px_per_mm)
         writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
                             labels, objects, write_cloud=write_clouds,
                             validity=res.validity, record={
@@ -79,7 +114,25 @@ def run_binocular(
                                 "baseline_mm": round(pipe.rig.baseline_mm, 6),
                                 "match_s": round(res.timings_s["match"], 4),
                                 "timings_s": res.timings_s})
-        n += 1
+
+    t0 = time.perf_counter()
+    n = 0
+    # products (PNG, NPY, PLY: their writers release the GIL) are written in a thread while
+    # the next pairs are matched; the files are the same as with one thread
+    with ThreadPoolExecutor(1, thread_name_prefix="write") as io:
+        writing: deque[Future[None]] = deque()
+        for res in pipe.run(*sources, stride=stride, max_pairs=max_pairs):
+            if pipe.workers == 1:
+                measure_and_write(res)
+            else:
+                writing.append(io.submit(measure_and_write, res))
+                while len(writing) > 2:  # at most two pairs wait to be written
+                    writing.popleft().result()
+            n += 1
+            if progress is not None:
+                progress("pairs", n, None)
+        while writing:
+            writing.popleft().result()
     elapsed = time.perf_counter() - t0
     if n == 0:
         raise InputError("no frame pairs could be read", left)
@@ -88,6 +141,10 @@ def run_binocular(
         "baseline_mm": pipe.rig.baseline_mm, "rectified_focal_px": pipe.rig.focal_px,
         "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
         "disparity_range": list(pipe._range),
+        "workers": pipe.workers,
+        "notes": ([] if pipe.ended_first is None else [
+            f"the {pipe.ended_first} clip has only {pipe.frames_in_shorter} frame(s); the "
+            f"other clip's later frames were not used"]),
         "timings_s": {"total": elapsed, "pairs_per_s": n / elapsed if elapsed > 0 else 0.0},
     })
 
@@ -119,6 +176,12 @@ def _measure_speed(left: str | Path, belt: Any) -> float:
     return float(np.median(travel) / belt.px_per_mm / dt)
 
 
+def _print_pairs(stage: str, done: int, total: int | None) -> None:
+    """One refreshing progress line on stderr, every fifth pair."""
+    if done % 5 == 0:
+        print(f"  {stage}: {done}", end="\r", file=sys.stderr)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command."""
     from motionstereo.belt.geometry import load_belt
@@ -130,7 +193,11 @@ def run(args: argparse.Namespace) -> int:
         args.left, args.right, rig, belt, args.out, preset=args.preset,
         min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
         time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
-        stride=args.stride, max_pairs=args.max_pairs, write_clouds=not args.no_clouds)
+        stride=args.stride, max_pairs=args.max_pairs, write_clouds=not args.no_clouds,
+        workers=args.workers, progress=_print_pairs)
+    print(file=sys.stderr)  # end the progress line
+    for note in summary.get("notes", []):
+        print(f"note: {note}", file=sys.stderr)
     print(f"{summary['pairs']} binocular pair(s), baseline {summary['baseline_mm']:.2f} mm, "
           f"{summary['timings_s']['pairs_per_s']:.2f} pairs/s -> {args.out}", file=sys.stderr)
     return 0
