@@ -118,3 +118,70 @@ def test_belt_motion_falls_back_to_dense_with_a_warning() -> None:
         r = motion.measure(frames[1])
     assert r is not None and r.ok and r.source == "phase" and "fallback" in r.reason
     assert abs(r.travel_px - 4.4) < 0.05
+
+
+@pytest.mark.parametrize("shift_yx", [(0.0, 0.0), (0.3, 7.61), (-1.25, -9.5), (2.49, 12.0),
+                                      (0.5, -0.5)])
+def test_separable_spline_shift_equals_scipy(shift_yx: tuple[float, float]) -> None:
+    from scipy import ndimage
+
+    from motionstereo.motion.phase import shift_cubic, shift_nearest, spline_coefficients
+
+    rng = np.random.default_rng(3)
+    image = ndimage.gaussian_filter(rng.normal(size=(90, 130)), 1.5) * 50 + 100
+    expected = ndimage.shift(image, shift_yx, order=3, mode="nearest")
+    np.testing.assert_allclose(shift_cubic(spline_coefficients(image), shift_yx), expected,
+                               rtol=0, atol=1e-7)
+    mask = rng.random(image.shape) > 0.3
+    expected_mask = ndimage.shift(mask.astype(np.float32), shift_yx, order=0, mode="constant",
+                                  cval=0) > 0.5
+    np.testing.assert_array_equal(shift_nearest(mask, shift_yx), expected_mask)
+
+
+def test_dense_estimator_stops_early_only_when_it_cannot_agree() -> None:
+    est = PhaseTravelEstimator()
+    f0, f1, m0, m1 = pair_with_objects(SHAPE, 5.81, coverage=0.3, seed=21)
+    free = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1)
+    assert free.ok and abs(free.travel_px - 5.81) < 0.02
+    # an expectation it meets: the same estimate, to the bit
+    near = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1,
+                               expected_px=(5.9, 0.2))
+    assert near.ok and near.travel_px == free.travel_px and near.sigma_px == free.sigma_px
+    # one it cannot meet even after the largest refinement step: failed, with the reason
+    far = est.estimate_frames(f0, f1, foreground_prev=m0, foreground_curr=m1,
+                              expected_px=(0.0, 0.1))
+    assert not far.ok and "disagrees with the expected +0.00 px" in far.reason
+
+
+def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> None:
+    # a plain belt carrying textured objects: keypoints fail on the belt, so the objects'
+    # travel is measured (and the dense one checked against it); the stream reuses each
+    # frame's object keypoints as the next pair's earlier frame, which must change nothing
+    import warnings
+
+    spec = periodic_texture((SHAPE[0] + 64, SHAPE[1] + 64), seed=8, contrast=35.0)
+    # the belt shows only static fixed-pattern shading, on which a dense search locks at zero
+    static = render_shift(periodic_texture(SHAPE, seed=9, blur_px=3.0, contrast=4.0), 0.0)
+    rng = np.random.default_rng(2)
+    frames, labels = [], []
+    for s in (0.0, 3.3, 6.9, 10.2):
+        texture = render_shift(spec, s)[32:-32, 32:-32]
+        label = np.zeros(SHAPE, np.uint16)
+        x0 = 40 + round(s)
+        label[60:180, x0 : x0 + 150] = 1
+        image = np.where(label > 0, texture, static + 72.0)
+        frames.append(quantize(image, noise=0.8, rng=rng))
+        labels.append(label)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        streamed = BeltMotion()
+        results = [streamed.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
+        for k in range(1, len(frames)):
+            fresh = BeltMotion()
+            fresh.measure(frames[k - 1], foreground=labels[k - 1])
+            single = fresh.measure(frames[k], foreground=labels[k])
+            assert "fallback" in single.reason and results[k].source == single.source == "objects"
+            assert results[k].travel_px == single.travel_px
+            assert results[k].sigma_px == single.sigma_px
+    errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
+    assert np.max(np.abs(errors)) < 0.05, errors

@@ -119,6 +119,9 @@ class BeltMotion:
         self._warned: set[str] = set()
         self._prev: tuple[np.ndarray, np.ndarray | None, Features | None,
                           MarkerObservation | None] | None = None
+        # (frame, foreground, keypoints on its objects): the later frame of one object
+        # measurement is the earlier frame of the next
+        self._object_features: tuple[np.ndarray, np.ndarray | None, Features] | None = None
 
     def _warn(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -128,6 +131,7 @@ class BeltMotion:
     def reset(self) -> None:
         """Forget the previous frame (e.g. after a cut in the video)."""
         self._prev = None
+        self._object_features = None
         self._recent.clear()
 
     def observe(
@@ -223,22 +227,27 @@ class BeltMotion:
             notes.append(f"keypoints: {kp.reason}")
             self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
                        "falling back to dense correlation (plain belt? consider markers)")
-        dense = self.phase.estimate_frames(
-            p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi
-        )
         obj: TravelEstimate | None = None
-        if dense.ok and notes:
+        expected: tuple[float, float] | None = None
+        if notes:
             # a belt too plain for keypoints, in compressed video, correlates with static
             # content (skipped blocks copy the previous frame) and reads (nearly) zero: with
             # objects on the belt the dense travel must agree with theirs, without them a zero
-            # is not believed
+            # is not believed. The objects go first, so that a dense search that cannot agree
+            # stops before its costly fine alignment.
             obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
             if obj.ok:
-                tol = max(3 * obj.sigma_px, 0.1)
-                if abs(dense.travel_px - obj.travel_px) > tol:
+                expected = (obj.travel_px, max(3 * obj.sigma_px, 0.1))
+        dense = self.phase.estimate_frames(
+            p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
+            expected_px=expected,
+        )
+        if dense.ok and notes:
+            if expected is not None:
+                if abs(dense.travel_px - expected[0]) > expected[1]:
                     dense = TravelEstimate.failed(
                         SOURCE_DENSE, f"dense travel {dense.travel_px:+.2f} px on a plain belt "
-                        f"disagrees with the objects' {obj.travel_px:+.2f} px (static lock?)")
+                        f"disagrees with the objects' {expected[0]:+.2f} px (static lock?)")
             elif abs(dense.travel_px) < self.static_px:
                 dense = TravelEstimate.failed(
                     SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
@@ -337,8 +346,13 @@ class BeltMotion:
             return TravelEstimate.failed("objects", "no labelled objects in view")
 
         s0, s1 = static(p_fg), static(fg)
-        f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
+        cached = self._object_features
+        if cached is not None and cached[0] is p_frame and cached[1] is p_fg:
+            f0 = cached[2]
+        else:
+            f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
         f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
+        self._object_features = (frame, fg, f1)
         est = self.keypoints.estimate(f0, f1)
         if not est.ok:
             est = self.phase.estimate_frames(p_frame, frame, foreground_prev=s0,

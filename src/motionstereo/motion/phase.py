@@ -18,12 +18,120 @@ from __future__ import annotations
 import math
 
 import cv2
+import numba
 import numpy as np
 from scipy import ndimage
 
 from motionstereo.motion.estimate import Roi, TravelEstimate, as_float_gray, belt_pixels
 
 SOURCE = "phase"
+
+#: edge padding before the spline prefilter, as :func:`scipy.ndimage.shift` pads for
+#: ``mode="nearest"``: the coefficients, and so the shifted images, are the same as its
+_SPLINE_PAD = 12
+
+#: the fine alignment may move the coarse travel by at most this; beyond it the estimate fails
+MAX_REFINE_STEP_PX = 2.0
+
+
+def spline_coefficients(image: np.ndarray) -> np.ndarray:
+    """Cubic B-spline coefficients of an image, edge-padded by ``_SPLINE_PAD`` px.
+
+    Args:
+        image: ``(H, W)`` float image.
+
+    Returns:
+        ``(H + 24, W + 24)`` float64 coefficients for :func:`shift_cubic`.
+    """
+    padded = np.pad(np.asarray(image, np.float64), _SPLINE_PAD, mode="edge")
+    return ndimage.spline_filter(padded, order=3, mode="mirror")
+
+
+def shift_cubic(coefficients: np.ndarray, shift_yx: tuple[float, float]) -> np.ndarray:
+    """An image translated by ``shift_yx`` px, sampled exactly on its cubic B-spline.
+
+    ``out[y, x] = f(y - sy, x - sx)``, as :func:`scipy.ndimage.shift` with ``order=3,
+    mode="nearest"``. A translation samples every pixel at the same fractional offset, so the
+    interpolation is a separable 4-tap filter (8 products per pixel instead of 16, and no
+    prefilter per call): equal to SciPy's to rounding wherever the taps stay inside the
+    padded image, i.e. for shifts up to ``_SPLINE_PAD - 2`` px beyond the border.
+
+    Args:
+        coefficients: from :func:`spline_coefficients`.
+        shift_yx: ``(sy, sx)`` in px.
+
+    Returns:
+        ``(H, W)`` float64.
+    """
+    return _shift_cubic_kernel(coefficients, float(shift_yx[0]), float(shift_yx[1]),
+                               _SPLINE_PAD)
+
+
+def shift_nearest(mask: np.ndarray, shift_yx: tuple[float, float]) -> np.ndarray:
+    """A boolean mask translated by ``shift_yx`` px (nearest pixel, False outside).
+
+    Args:
+        mask: ``(H, W)`` bool.
+        shift_yx: ``(sy, sx)`` in px: ``out[y, x] = mask[round(y - sy), round(x - sx)]``.
+
+    Returns:
+        ``(H, W)`` bool.
+    """
+    return _shift_nearest_kernel(np.ascontiguousarray(mask, np.bool_), float(shift_yx[0]),
+                                 float(shift_yx[1]))
+
+
+@numba.njit(cache=True, nogil=True)
+def _bspline3_weights(t: float) -> tuple[float, float, float, float]:  # pragma: no cover
+    # weights of the taps at floor(p) - 1 .. floor(p) + 2 for fractional part t
+    s = 1.0 - t
+    return (s * s * s / 6.0, (3.0 * t * t * t - 6.0 * t * t + 4.0) / 6.0,
+            (3.0 * s * s * s - 6.0 * s * s + 4.0) / 6.0, t * t * t / 6.0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _shift_cubic_kernel(c, sy, sx, pad):  # pragma: no cover - numba
+    hp, wp = c.shape
+    h, w = hp - 2 * pad, wp - 2 * pad
+    iy = int(np.floor(-sy))
+    ix = int(np.floor(-sx))
+    wy0, wy1, wy2, wy3 = _bspline3_weights(-sy - iy)
+    wx0, wx1, wx2, wx3 = _bspline3_weights(-sx - ix)
+    cols = np.empty(w, np.int64)
+    for x in range(w):
+        cols[x] = min(max(x + pad + ix - 1, 0), wp - 4)
+    tmp = np.empty((hp, w), np.float64)
+    for y in range(hp):
+        row = c[y]
+        for x in range(w):
+            j = cols[x]
+            tmp[y, x] = wx0 * row[j] + wx1 * row[j + 1] + wx2 * row[j + 2] + wx3 * row[j + 3]
+    out = np.empty((h, w), np.float64)
+    for y in range(h):
+        i = min(max(y + pad + iy - 1, 0), hp - 4)
+        r0, r1, r2, r3 = tmp[i], tmp[i + 1], tmp[i + 2], tmp[i + 3]
+        o = out[y]
+        for x in range(w):
+            o[x] = wy0 * r0[x] + wy1 * r1[x] + wy2 * r2[x] + wy3 * r3[x]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _shift_nearest_kernel(m, sy, sx):  # pragma: no cover - numba
+    h, w = m.shape
+    out = np.zeros((h, w), np.bool_)
+    # like scipy.ndimage.shift(order=0, mode="constant"): a source position outside
+    # [0, n - 1] is outside, even when it rounds to an edge pixel
+    for y in range(h):
+        py = y - sy
+        if py < 0.0 or py > h - 1:
+            continue
+        yy = min(int(np.floor(py + 0.5)), h - 1)
+        for x in range(w):
+            px = x - sx
+            if 0.0 <= px <= w - 1:
+                out[y, x] = m[yy, min(int(np.floor(px + 0.5)), w - 1)]
+    return out
 
 
 def masked_ncc_u(
@@ -117,12 +225,8 @@ def refine_translation(
         number of pixels used and the residual RMS (grey levels).
     """
     h, w = prev.shape
-    prev64 = prev.astype(np.float64)
-    curr64 = curr.astype(np.float64)
-    vpf = valid_prev.astype(np.float32)
-    vcf = valid_curr.astype(np.float32)
-    border = np.zeros((h, w), dtype=bool)
-    border[3 : h - 3 : stride, 3 : w - 3 : stride] = True
+    prev_coeffs = spline_coefficients(prev)
+    curr_coeffs = spline_coefficients(curr)
     d = np.array(d0, dtype=np.float64)
     c = 0.0
     cov = np.full((2, 2), np.inf)
@@ -131,34 +235,26 @@ def refine_translation(
     for _ in range(iterations):
         hx, hy = d[0] / 2, d[1] / 2
         # exact cubic-spline resampling (cv2.remap quantises positions to 1/32 px)
-        sp_img = ndimage.shift(prev64, (hy, hx), order=3, mode="nearest")
-        sc_img = ndimage.shift(curr64, (-hy, -hx), order=3, mode="nearest")
-        okp = ndimage.shift(vpf, (hy, hx), order=0, mode="constant", cval=0) > 0.5
-        okc = ndimage.shift(vcf, (-hy, -hx), order=0, mode="constant", cval=0) > 0.5
-        ok = border & okp & okc
-        ok[: math.ceil(abs(hy)) + 3] = False
-        ok[h - math.ceil(abs(hy)) - 3 :] = False
-        ok[:, : math.ceil(abs(hx)) + 3] = False
-        ok[:, w - math.ceil(abs(hx)) - 3 :] = False
-        n = int(ok.sum())
+        sp_img = shift_cubic(prev_coeffs, (hy, hx))
+        sc_img = shift_cubic(curr_coeffs, (-hy, -hx))
+        okp = shift_nearest(valid_prev, (hy, hx))
+        okc = shift_nearest(valid_curr, (-hy, -hx))
+        # pixels 3 px inside the frame and inside both shifted frames
+        my, mx = math.ceil(abs(hy)) + 3, math.ceil(abs(hx)) + 3
+        A, b, rr, n = _normal_equations(sp_img, sc_img, okp, okc, c, int(stride), my,
+                                        h - my, mx, w - mx)
         if n < 64:
             return d, np.full((2, 2), np.inf), n, math.nan
-        gx = np.gradient(sp_img + sc_img, axis=1) * 0.5
-        gy = np.gradient(sp_img + sc_img, axis=0) * 0.5
-        sp, sc = sp_img[ok], sc_img[ok]
-        jx, jy = gx[ok], gy[ok]
-        r = (sc - sp).astype(np.float64) + c
-        J = np.stack([jx, jy, np.ones_like(jx)], axis=1).astype(np.float64)
-        A = J.T @ J
-        b = J.T @ r
         try:
             step = -np.linalg.solve(A, b)
         except np.linalg.LinAlgError:
             return d, np.full((2, 2), np.inf), n, math.nan
         d += step[:2]
         c += step[2]
-        rms = float(np.sqrt(np.mean((r + J @ step) ** 2)))
-        s2 = float(np.sum((r + J @ step) ** 2)) / max(n - 3, 1)
+        # sum of (r + J step)^2, expanded: the residuals are not stored
+        after = max(rr + 2.0 * float(step @ b) + float(step @ A @ step), 0.0)
+        rms = math.sqrt(after / n)
+        s2 = after / max(n - 3, 1)
         inflate = max(1.0, (correlation_px / stride) ** 2)
         try:
             cov = np.linalg.inv(A)[:2, :2] * s2 * inflate
@@ -167,6 +263,41 @@ def refine_translation(
         if np.max(np.abs(step[:2])) < tol_px:
             break
     return d, cov, n, rms
+
+
+@numba.njit(cache=True, nogil=True)
+def _normal_equations(sp, sc, okp, okc, c, stride, y0, y1, x0, x1):  # pragma: no cover
+    # Gauss-Newton sums over the pixels used: J = (gx, gy, 1) with the gradient of the mean
+    # of both shifted frames (central differences), r = sc - sp + c
+    h, w = sp.shape
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    rr = 0.0
+    n = 0
+    for y in range(3, h - 3, stride):
+        if y < y0 or y >= y1:
+            continue
+        for x in range(3, w - 3, stride):
+            if x < x0 or x >= x1 or not (okp[y, x] and okc[y, x]):
+                continue
+            gx = 0.25 * (sp[y, x + 1] + sc[y, x + 1] - sp[y, x - 1] - sc[y, x - 1])
+            gy = 0.25 * (sp[y + 1, x] + sc[y + 1, x] - sp[y - 1, x] - sc[y - 1, x])
+            r = sc[y, x] - sp[y, x] + c
+            A[0, 0] += gx * gx
+            A[0, 1] += gx * gy
+            A[0, 2] += gx
+            A[1, 1] += gy * gy
+            A[1, 2] += gy
+            b[0] += gx * r
+            b[1] += gy * r
+            b[2] += r
+            rr += r * r
+            n += 1
+    A[1, 0] = A[0, 1]
+    A[2, 0] = A[0, 2]
+    A[2, 1] = A[1, 2]
+    A[2, 2] = n
+    return A, b, rr, n
 
 
 class PhaseTravelEstimator:
@@ -215,6 +346,7 @@ class PhaseTravelEstimator:
         foreground_curr: np.ndarray | None = None,
         roi: Roi | None = None,
         initial_px: float | None = None,
+        expected_px: tuple[float, float] | None = None,
     ) -> TravelEstimate:
         """Belt travel from ``prev`` to ``curr``.
 
@@ -224,6 +356,11 @@ class PhaseTravelEstimator:
             roi: optional ``(x0, y0, w, h)`` measurement region.
             initial_px: a travel to start the fine alignment from (e.g. the keypoints'); the
                 NCC search is skipped when given.
+            expected_px: ``(travel, tolerance)``: a travel measured otherwise that the result
+                must match within the tolerance to be of use (e.g. the objects' on a plain
+                belt). A coarse peak too far from it for the fine alignment (which moves at
+                most ``MAX_REFINE_STEP_PX``) to bring it within the tolerance fails at once,
+                without the alignment.
 
         Returns:
             A :class:`TravelEstimate` with ``source="phase"``.
@@ -278,6 +415,12 @@ class PhaseTravelEstimator:
                 if den < 0:
                     du0 += float(np.clip(0.5 * (ncc[k - 1] - ncc[k + 1]) / den, -0.5, 0.5))
             peak_note = f"ncc={peak:.3f}"
+            if expected_px is not None:
+                expected, tolerance = expected_px
+                if abs(du0 - expected) > tolerance + MAX_REFINE_STEP_PX:
+                    return TravelEstimate.failed(
+                        SOURCE, f"dense travel {du0:+.2f} px (coarse) disagrees with the "
+                        f"expected {expected:+.2f} px")
         else:
             du0 = float(initial_px)
         d, cov, n, _rms = refine_translation(a, b, vp, vc, (du0, 0.0), stride=self.stride)
@@ -285,7 +428,7 @@ class PhaseTravelEstimator:
             return TravelEstimate.failed(SOURCE, "direct alignment did not converge",
                                          n_inliers=n)
         sigma = float(math.sqrt(max(cov[0, 0], 0.0)))
-        if abs(d[0] - du0) > 2.0:
+        if abs(d[0] - du0) > MAX_REFINE_STEP_PX:
             return TravelEstimate.failed(
                 SOURCE, f"alignment wandered from {du0:.2f} to {d[0]:.2f} px", n_inliers=n
             )
