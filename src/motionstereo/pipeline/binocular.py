@@ -31,7 +31,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline._workers import resolve_workers, run_ahead
-from motionstereo.reconstruct.reproject import Reconstruction
+from motionstereo.reconstruct.reproject import Reconstruction, write_invalid_point
 
 _END = object()
 
@@ -293,16 +293,11 @@ def _reproject_rays(d, f_times_b, cx_offset, rays_virtual, ray_depth, z_belt, he
                     ):  # pragma: no cover - numba
     # rectified depth Z = f B / (d - cx_offset); a point is Z times its unit-depth ray
     h, w = d.shape
-    nan = np.float32(np.nan)
     for v in range(h):
         for u in range(w):
             disparity = np.float64(d[v, u]) - cx_offset
             if not (disparity > 0.0 and disparity < np.inf):
-                height[v, u] = nan
-                depth[v, u] = nan
-                xyz[v, u, 0] = nan
-                xyz[v, u, 1] = nan
-                xyz[v, u, 2] = nan
+                write_invalid_point(height, depth, xyz, v, u)
                 continue
             z = f_times_b / disparity
             hz = z_belt - z * rays_virtual[v, u, 2]

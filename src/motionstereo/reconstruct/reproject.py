@@ -105,22 +105,28 @@ def reproject(
     return Reconstruction(height, depth, xyz)
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def write_invalid_point(height, depth, xyz, v, u):  # pragma: no cover - numba
+    """NaN height, depth and xyz at pixel ``(v, u)`` (inside numba kernels)."""
+    nan = np.float32(np.nan)
+    height[v, u] = nan
+    depth[v, u] = nan
+    xyz[v, u, 0] = nan
+    xyz[v, u, 1] = nan
+    xyz[v, u, 2] = nan
+
+
 @numba.njit(cache=True, nogil=True)
 def _reproject_kernel(d, cx, cy, f, baseline, z_belt, r_depth, height, depth, xyz
                       ):  # pragma: no cover - numba
     # Q of ``AlignedCamera.q_matrix`` applied per pixel, in float64: W = d / B,
     # X = (u - cx) / W, Y = (v - cy) / W, Z = f / W
     h, w = d.shape
-    nan = np.float32(np.nan)
     for v in range(h):
         for u in range(w):
             dv = np.float64(d[v, u])
             if not (dv > 0.0 and dv < np.inf):
-                height[v, u] = nan
-                depth[v, u] = nan
-                xyz[v, u, 0] = nan
-                xyz[v, u, 1] = nan
-                xyz[v, u, 2] = nan
+                write_invalid_point(height, depth, xyz, v, u)
                 continue
             inv_w = baseline / dv
             X = (u - cx) * inv_w
