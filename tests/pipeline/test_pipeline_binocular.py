@@ -151,3 +151,38 @@ def test_binocular_bad_frames_and_unequal_clips(binocular_clip: Path, tmp_path: 
     assert summary["pairs"] == 2
     assert summary["notes"] == ["the right clip has only 2 frame(s); the other clip's later "
                                 "frames were not used"]
+
+
+def test_run_binocular_command(binocular_clip: Path, tmp_path: Path,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from motionstereo.belt.geometry import save_belt
+    from motionstereo.camera.rig import save_rig
+    from motionstereo.cli import main
+    from motionstereo.pipeline.binocular import true_rig
+    from motionstereo.synth.truth import true_belt_geometry
+
+    rig_path = save_rig(true_rig(binocular_clip), tmp_path / "rig.yaml")
+    belt_path = save_belt(true_belt_geometry(binocular_clip), tmp_path / "belt.yaml")
+    out = tmp_path / "out"
+    code = main(["run-binocular", str(binocular_clip / "left.mp4"),
+                 str(binocular_clip / "right.mp4"), "--rig", str(rig_path), "--belt",
+                 str(belt_path), "--out", str(out), "--max-pairs", "3", "--workers", "2",
+                 "--no-clouds"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["pairs"] == 3 and summary["workers"] in (1, 2) and summary["notes"] == []
+    assert "3 binocular pair(s)" in capsys.readouterr().err
+    # the same products as the library with one thread (its accuracy is tested above)
+    from motionstereo.pipeline.cli_binocular import run_binocular
+
+    serial = tmp_path / "serial"
+    run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4",
+                  true_rig(binocular_clip), true_belt_geometry(binocular_clip), serial,
+                  max_pairs=3, workers=1, write_clouds=False)
+    for pair in range(3):
+        name = f"{pair:06d}.npy"
+        np.testing.assert_array_equal(np.load(out / "height_mm" / name),
+                                      np.load(serial / "height_mm" / name))
+    assert (out / "objects.csv").read_text() == (serial / "objects.csv").read_text()
