@@ -153,14 +153,10 @@ def test_dense_estimator_stops_early_only_when_it_cannot_agree() -> None:
     assert not far.ok and "disagrees with the expected +0.00 px" in far.reason
 
 
-def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> None:
-    # a plain belt carrying textured objects: keypoints fail on the belt, so the objects'
-    # travel is measured (and the dense one checked against it); the stream reuses each
-    # frame's object keypoints as the next pair's earlier frame, which must change nothing
-    import warnings
-
+def _plain_belt_with_an_object(*, static_shading: bool) -> tuple[list, list]:
+    """Frames of a plain belt (flat grey, or static fixed-pattern shading) carrying one
+    textured object; the object moves 3.3, 3.6, 3.3 px, and its label map with it."""
     spec = periodic_texture((SHAPE[0] + 64, SHAPE[1] + 64), seed=8, contrast=35.0)
-    # the belt shows only static fixed-pattern shading, on which a dense search locks at zero
     static = render_shift(periodic_texture(SHAPE, seed=9, blur_px=3.0, contrast=4.0), 0.0)
     rng = np.random.default_rng(2)
     frames, labels = [], []
@@ -169,9 +165,40 @@ def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> No
         label = np.zeros(SHAPE, np.uint16)
         x0 = 40 + round(s)
         label[60:180, x0 : x0 + 150] = 1
-        image = np.where(label > 0, texture, static + 72.0)
-        frames.append(quantize(image, noise=0.8, rng=rng))
+        belt = static + 72.0 if static_shading else 200.0
+        frames.append(quantize(np.where(label > 0, texture, belt), noise=0.8, rng=rng))
         labels.append(label)
+    return frames, labels
+
+
+def test_dense_estimator_does_not_lock_onto_object_edges_on_a_plain_belt() -> None:
+    # the step between a dark object and a bright plain belt, high-passed without its mask,
+    # used to leak past the 4 px margin and give a confident NCC peak at the object's travel
+    frames, labels = _plain_belt_with_an_object(static_shading=False)
+    est = PhaseTravelEstimator()
+    for k in range(1, len(frames)):
+        r = est.estimate_frames(frames[k - 1], frames[k], foreground_prev=labels[k - 1],
+                                foreground_curr=labels[k])
+        assert not r.ok and "NCC peak" in r.reason, r
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        motion = BeltMotion()
+        results = [motion.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
+    assert any("measured on the objects" in str(w.message) for w in caught)
+    assert all(r.source == "objects" for r in results[1:])
+    errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
+    assert np.max(np.abs(errors)) < 0.05, errors
+
+
+def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> None:
+    # keypoints fail on the belt, so the objects' travel is measured (and the dense one, which
+    # locks onto the belt's static shading at zero, rejected against it); the stream reuses
+    # each frame's object keypoints as the next pair's earlier frame, which must change nothing
+    import warnings
+
+    frames, labels = _plain_belt_with_an_object(static_shading=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         streamed = BeltMotion()

@@ -196,6 +196,29 @@ def masked_ncc_u(
     return shifts, ncc
 
 
+def masked_highpass(image: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:
+    """An image minus its local mean over its valid pixels only (normalised convolution).
+
+    A plain high-pass would carry the step between an object and the belt a few sigma into
+    the belt pixels next to it, and a plain belt's correlation would then lock onto the
+    objects' edges (their travel, not the belt's).
+
+    Args:
+        image: ``(H, W)`` float32.
+        valid: ``(H, W)`` bool, the pixels that count.
+        sigma_px: Gaussian sigma of the local mean, px.
+
+    Returns:
+        ``(H, W)`` float32, 0 outside ``valid``.
+    """
+    weight = valid.astype(np.float32)
+    total = cv2.GaussianBlur(np.where(valid, image, 0).astype(np.float32), (0, 0), sigma_px)
+    norm = cv2.GaussianBlur(weight, (0, 0), sigma_px)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        local = total / norm
+    return np.where(valid & (norm > 1e-3), image - local, 0).astype(np.float32)
+
+
 def refine_translation(
     prev: np.ndarray,
     curr: np.ndarray,
@@ -385,8 +408,8 @@ class PhaseTravelEstimator:
             # the search runs on high-passed frames: shading and vignetting are static and
             # would pull a texture-less belt's correlation towards zero travel
             if self.highpass_px > 0:
-                ha = a - cv2.GaussianBlur(a, (0, 0), self.highpass_px)
-                hb = b - cv2.GaussianBlur(b, (0, 0), self.highpass_px)
+                ha = masked_highpass(a, vp, self.highpass_px)
+                hb = masked_highpass(b, vc, self.highpass_px)
             else:
                 ha, hb = a, b
             shifts, ncc = masked_ncc_u(ha, hb, vp, vc)
