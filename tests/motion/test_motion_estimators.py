@@ -212,3 +212,21 @@ def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> No
             assert results[k].sigma_px == single.sigma_px
     errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
     assert np.max(np.abs(errors)) < 0.05, errors
+
+
+def test_dense_estimator_reuses_a_frame_only_when_it_is_the_same() -> None:
+    spec = periodic_texture((SHAPE[0] + 64, SHAPE[1] + 64), seed=12, contrast=30.0)
+    frames = [quantize(render_shift(spec, s)[32:-32, 32:-32], noise=0.5) for s in (0.0, 4.2, 9.1)]
+    streamed = PhaseTravelEstimator()
+    fresh = [PhaseTravelEstimator().estimate_frames(frames[k - 1], frames[k]) for k in (1, 2)]
+    chained = [streamed.estimate_frames(frames[k - 1], frames[k]) for k in (1, 2)]
+    assert [r.travel_px for r in chained] == [r.travel_px for r in fresh]
+    assert abs(chained[0].travel_px - 4.2) < 0.02 and abs(chained[1].travel_px - 4.9) < 0.02
+    # a caller that refills one buffer: the kept terms of the old content must not be used
+    buffer_prev, buffer_curr = frames[0].copy(), frames[1].copy()
+    refilled = PhaseTravelEstimator()
+    refilled.estimate_frames(buffer_prev, buffer_curr)
+    buffer_curr[:] = frames[2]
+    buffer_prev[:] = frames[1]
+    r = refilled.estimate_frames(buffer_curr, buffer_prev)  # frames 2 -> 1: -4.9 px
+    assert abs(r.travel_px + 4.9) < 0.02, r

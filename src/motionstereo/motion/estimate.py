@@ -88,6 +88,14 @@ def as_float_gray(frame: np.ndarray, name: str = "frame") -> np.ndarray:
     return a.astype(np.float32, copy=False)
 
 
+def same_frame(kept: np.ndarray | None, frame: np.ndarray | None) -> bool:
+    """Whether ``frame`` holds what ``kept`` (a copy made earlier) holds: lets an estimator
+    reuse per-frame work for the next pair, even when a caller refills one buffer."""
+    if kept is None or frame is None:
+        return kept is None and frame is None
+    return kept.shape == frame.shape and kept.dtype == frame.dtype and np.array_equal(kept, frame)
+
+
 def belt_pixels(
     shape: tuple[int, int],
     *,

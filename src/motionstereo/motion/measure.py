@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from motionstereo.motion.estimate import Roi, TravelEstimate
+from motionstereo.motion.estimate import Roi, TravelEstimate, same_frame
 from motionstereo.motion.keypoints import Features, KeypointTravelEstimator
 from motionstereo.motion.markers import (
     MarkerDetector,
@@ -119,8 +119,8 @@ class BeltMotion:
         self._warned: set[str] = set()
         self._prev: tuple[np.ndarray, np.ndarray | None, Features | None,
                           MarkerObservation | None] | None = None
-        # (frame, foreground, keypoints on its objects): the later frame of one object
-        # measurement is the earlier frame of the next
+        # (copies of a frame and its foreground, keypoints on its objects): the later frame of
+        # one object measurement is the earlier frame of the next
         self._object_features: tuple[np.ndarray, np.ndarray | None, Features] | None = None
 
     def _warn(self, key: str, message: str) -> None:
@@ -347,12 +347,13 @@ class BeltMotion:
 
         s0, s1 = static(p_fg), static(fg)
         cached = self._object_features
-        if cached is not None and cached[0] is p_frame and cached[1] is p_fg:
+        if (cached is not None and same_frame(cached[0], np.asarray(p_frame))
+                and same_frame(cached[1], np.asarray(p_fg))):
             f0 = cached[2]
         else:
             f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
         f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
-        self._object_features = (frame, fg, f1)
+        self._object_features = (np.array(frame), np.array(fg), f1)
         est = self.keypoints.estimate(f0, f1)
         if not est.ok:
             est = self.phase.estimate_frames(p_frame, frame, foreground_prev=s0,

@@ -16,6 +16,7 @@ cross-check of :mod:`motionstereo.motion.keypoints` and as its fallback on faint
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import cv2
 import numba
@@ -23,7 +24,14 @@ import numpy as np
 import scipy.fft
 from scipy import ndimage
 
-from motionstereo.motion.estimate import Roi, TravelEstimate, as_float_gray, belt_pixels
+from motionstereo.errors import InputError
+from motionstereo.motion.estimate import (
+    Roi,
+    TravelEstimate,
+    as_float_gray,
+    belt_pixels,
+    same_frame,
+)
 
 SOURCE = "phase"
 
@@ -135,59 +143,81 @@ def _shift_nearest_kernel(m, sy, sx):  # pragma: no cover - numba
     return out
 
 
+@dataclass(frozen=True)
+class NccTerms:
+    """One frame's share of :func:`masked_ncc_u`: row spectra of its mask, its mean-free
+    masked image and that image squared (reused when the frame is in two pairs)."""
+
+    width: int
+    n_fft: int
+    count: float
+    mask: np.ndarray
+    image: np.ndarray
+    image_sq: np.ndarray
+
+
+def ncc_terms(image: np.ndarray, valid: np.ndarray) -> NccTerms:
+    """The spectra :func:`masked_ncc_u` needs of one frame.
+
+    Args:
+        image: ``(H, W)`` float32 frame.
+        valid: ``(H, W)`` bool, its usable pixels.
+    """
+    w = image.shape[1]
+    n_fft = cv2.getOptimalDFTSize(2 * w)
+    m = valid.astype(np.float64)
+    f = np.where(valid, image, 0).astype(np.float64)
+    count = float(m.sum())
+    # remove the mean to keep the sums well conditioned
+    f = (f - f.sum() / max(count, 1.0)) * m
+
+    def spec(a: np.ndarray) -> np.ndarray:
+        # SciPy's pocketfft vectorises across rows: the same spectra, 2.4x faster than NumPy's
+        return scipy.fft.rfft(a, n=n_fft, axis=1)
+
+    return NccTerms(w, n_fft, count, spec(m), spec(f), spec(f * f))
+
+
 def masked_ncc_u(
-    prev: np.ndarray,
-    curr: np.ndarray,
-    valid_prev: np.ndarray,
-    valid_curr: np.ndarray,
+    prev: np.ndarray | NccTerms,
+    curr: np.ndarray | NccTerms,
+    valid_prev: np.ndarray | None = None,
+    valid_curr: np.ndarray | None = None,
     *,
     min_overlap: float = 0.05,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Masked NCC of two frames for every integer shift along u (v shift 0).
 
     Args:
-        prev: ``(H, W)`` float32 earlier frame.
-        curr: ``(H, W)`` float32 later frame.
-        valid_prev: ``(H, W)`` bool, usable pixels of ``prev``.
-        valid_curr: ``(H, W)`` bool, usable pixels of ``curr``.
+        prev: ``(H, W)`` float32 earlier frame, or its :func:`ncc_terms`.
+        curr: ``(H, W)`` float32 later frame, or its :func:`ncc_terms`.
+        valid_prev: ``(H, W)`` bool, usable pixels of ``prev`` (with an image only).
+        valid_curr: ``(H, W)`` bool, usable pixels of ``curr`` (with an image only).
         min_overlap: shifts whose overlap is below this fraction of the smaller mask get NaN.
 
     Returns:
         ``(shifts_px, ncc)``: ``(2W-1,)`` int shifts (content at u in ``prev`` is at u + s in
         ``curr``) and the NCC at each, NaN where undefined.
     """
-    _h, w = prev.shape
-    n_fft = cv2.getOptimalDFTSize(2 * w)
-    mf = valid_prev.astype(np.float64)
-    mm = valid_curr.astype(np.float64)
-    f = np.where(valid_prev, prev, 0).astype(np.float64)
-    g = np.where(valid_curr, curr, 0).astype(np.float64)
-    # remove the mean to keep the sums well conditioned
-    f_mean = f.sum() / max(mf.sum(), 1.0)
-    g_mean = g.sum() / max(mm.sum(), 1.0)
-    f = (f - f_mean) * mf
-    g = (g - g_mean) * mm
-
-    def spec(a: np.ndarray) -> np.ndarray:
-        # SciPy's pocketfft vectorises across rows: the same spectra, 2.4x faster than NumPy's
-        return scipy.fft.rfft(a, n=n_fft, axis=1)
+    tp = prev if isinstance(prev, NccTerms) else ncc_terms(prev, valid_prev)
+    tc = curr if isinstance(curr, NccTerms) else ncc_terms(curr, valid_curr)
+    if (tp.width, tp.n_fft, tp.mask.shape) != (tc.width, tc.n_fft, tc.mask.shape):
+        raise InputError(f"frames differ in size: {tp.mask.shape} vs {tc.mask.shape}")
+    w, n_fft = tp.width, tp.n_fft
 
     def xcorr(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
         # sum over rows of sum_u a(u) b(u + s), for s = -(w-1) .. (w-1)
         c = scipy.fft.irfft((np.conj(fa) * fb).sum(axis=0), n=n_fft)
         return np.concatenate([c[n_fft - (w - 1) :], c[:w]])
 
-    Fm, Mm = spec(mf), spec(mm)
-    Ff, Mg = spec(f), spec(g)
-    Ff2, Mg2 = spec(f * f), spec(g * g)
-    n = xcorr(Fm, Mm)
-    sf = xcorr(Ff, Mm)
-    sg = xcorr(Fm, Mg)
-    sff = xcorr(Ff2, Mm)
-    sgg = xcorr(Fm, Mg2)
-    sfg = xcorr(Ff, Mg)
+    n = xcorr(tp.mask, tc.mask)
+    sf = xcorr(tp.image, tc.mask)
+    sg = xcorr(tp.mask, tc.image)
+    sff = xcorr(tp.image_sq, tc.mask)
+    sgg = xcorr(tp.mask, tc.image_sq)
+    sfg = xcorr(tp.image, tc.image)
     shifts = np.arange(-(w - 1), w)
-    need = min_overlap * min(mf.sum(), mm.sum())
+    need = min_overlap * min(tp.count, tc.count)
     with np.errstate(invalid="ignore", divide="ignore"):
         num = sfg - sf * sg / n
         den = (sff - sf * sf / n) * (sgg - sg * sg / n)
@@ -361,6 +391,23 @@ class PhaseTravelEstimator:
         self.max_texture_sigma_px = float(max_texture_sigma_px)
         self.stride = int(stride)
         self.blur_px = float(blur_px)
+        # the latest frame's NCC terms, with copies of the (frame, foreground) they came from
+        self._last_terms: tuple[np.ndarray, np.ndarray | None, Roi | None, NccTerms] | None = None
+
+    def _terms(self, frame: np.ndarray, foreground: np.ndarray | None, roi: Roi | None,
+               gray: np.ndarray, valid: np.ndarray) -> NccTerms:
+        """A frame's NCC terms, reused when the same frame and foreground come again as the
+        earlier frame of the next pair."""
+        cached = self._last_terms
+        fg = None if foreground is None else np.asarray(foreground)
+        if (cached is not None and cached[2] == roi and same_frame(cached[0], frame)
+                and same_frame(cached[1], fg)):
+            return cached[3]
+        if self.highpass_px > 0:
+            gray = masked_highpass(gray, valid, self.highpass_px)
+        terms = ncc_terms(gray, valid)
+        self._last_terms = (np.array(frame), None if fg is None else fg.copy(), roi, terms)
+        return terms
 
     def estimate_frames(
         self,
@@ -407,12 +454,8 @@ class PhaseTravelEstimator:
         if initial_px is None:
             # the search runs on high-passed frames: shading and vignetting are static and
             # would pull a texture-less belt's correlation towards zero travel
-            if self.highpass_px > 0:
-                ha = masked_highpass(a, vp, self.highpass_px)
-                hb = masked_highpass(b, vc, self.highpass_px)
-            else:
-                ha, hb = a, b
-            shifts, ncc = masked_ncc_u(ha, hb, vp, vc)
+            shifts, ncc = masked_ncc_u(self._terms(prev, foreground_prev, roi, a, vp),
+                                       self._terms(curr, foreground_curr, roi, b, vc))
             lo, hi = self.travel_range_px
             ncc = np.where((shifts >= lo) & (shifts <= hi), ncc, np.nan)
             if not np.any(np.isfinite(ncc)):
