@@ -59,3 +59,19 @@ def test_sea_fish_heights_with_belt_contact(sea_clip: Path, tmp_path: Path) -> N
     print(f"sea: fish height error median {fish['median_mm']:+.2f} mm, IQR {fish['iqr_mm']:.2f}, "
           f"coverage {result['object_coverage']:.3f} (in view: "
           f"{result['object_coverage_visible']:.3f}), floors {min(floors):.1f}..{max(floors):.1f}")
+
+
+def test_sea_through_a_fisheye_lens(tmp_path: Path) -> None:
+    # the same footage through an equidistant fisheye: undistortion, belt alignment and
+    # rolling-shutter rows all go through the fisheye model
+    clip = tmp_path / "clip"
+    render_clip(load_scene("sea-fisheye", {"frames": 22}), clip)
+    from motionstereo.camera.formats import load_camera
+
+    assert load_camera(clip / "camera.yaml").model == "fisheye"
+    result = _run(clip, tmp_path / "out")
+    fish = result["height_error_objects"]
+    assert abs(fish["median_mm"]) <= 6.0 and fish["iqr_mm"] < 15.0
+    assert result["object_coverage_visible"] >= 0.9
+    print(f"sea-fisheye: fish height error median {fish['median_mm']:+.2f} mm, IQR "
+          f"{fish['iqr_mm']:.2f}, coverage in view {result['object_coverage_visible']:.3f}")
