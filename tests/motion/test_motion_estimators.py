@@ -230,3 +230,15 @@ def test_dense_estimator_reuses_a_frame_only_when_it_is_the_same() -> None:
     buffer_prev[:] = frames[1]
     r = refilled.estimate_frames(buffer_curr, buffer_prev)  # frames 2 -> 1: -4.9 px
     assert abs(r.travel_px + 4.9) < 0.02, r
+
+
+def test_spline_shift_checks_its_input() -> None:
+    from motionstereo.errors import InputError
+    from motionstereo.motion.phase import shift_cubic, shift_nearest, spline_coefficients
+
+    with pytest.raises(InputError, match="expected an \\(H, W\\) image"):
+        spline_coefficients(np.zeros((5, 5, 3)))
+    with pytest.raises(InputError, match="must come from spline_coefficients"):
+        shift_cubic(np.zeros((10, 10)), (0.5, 0.5))
+    with pytest.raises(InputError, match="expected an \\(H, W\\) mask"):
+        shift_nearest(np.zeros(7, bool), (1.0, 0.0))

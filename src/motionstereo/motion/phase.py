@@ -52,7 +52,10 @@ def spline_coefficients(image: np.ndarray) -> np.ndarray:
     Returns:
         ``(H + 24, W + 24)`` float64 coefficients for :func:`shift_cubic`.
     """
-    padded = np.pad(np.asarray(image, np.float64), _SPLINE_PAD, mode="edge")
+    image = np.asarray(image, np.float64)
+    if image.ndim != 2 or min(image.shape) < 4:
+        raise InputError(f"expected an (H, W) image of at least 4x4 px, got shape {image.shape}")
+    padded = np.pad(image, _SPLINE_PAD, mode="edge")
     return ndimage.spline_filter(padded, order=3, mode="mirror")
 
 
@@ -72,8 +75,11 @@ def shift_cubic(coefficients: np.ndarray, shift_yx: tuple[float, float]) -> np.n
     Returns:
         ``(H, W)`` float64.
     """
-    return _shift_cubic_kernel(coefficients, float(shift_yx[0]), float(shift_yx[1]),
-                               _SPLINE_PAD)
+    c = np.asarray(coefficients)
+    if c.ndim != 2 or c.dtype != np.float64 or min(c.shape) < 2 * _SPLINE_PAD + 4:
+        raise InputError("coefficients must come from spline_coefficients(): float64 (H + "
+                         f"{2 * _SPLINE_PAD}, W + {2 * _SPLINE_PAD}), got {c.dtype} {c.shape}")
+    return _shift_cubic_kernel(c, float(shift_yx[0]), float(shift_yx[1]), _SPLINE_PAD)
 
 
 def shift_nearest(mask: np.ndarray, shift_yx: tuple[float, float]) -> np.ndarray:
@@ -86,8 +92,10 @@ def shift_nearest(mask: np.ndarray, shift_yx: tuple[float, float]) -> np.ndarray
     Returns:
         ``(H, W)`` bool.
     """
-    return _shift_nearest_kernel(np.ascontiguousarray(mask, np.bool_), float(shift_yx[0]),
-                                 float(shift_yx[1]))
+    mask = np.ascontiguousarray(mask, np.bool_)
+    if mask.ndim != 2:
+        raise InputError(f"expected an (H, W) mask, got shape {mask.shape}")
+    return _shift_nearest_kernel(mask, float(shift_yx[0]), float(shift_yx[1]))
 
 
 @numba.njit(cache=True, nogil=True)
