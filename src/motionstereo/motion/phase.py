@@ -164,16 +164,22 @@ class NccTerms:
     image_sq: np.ndarray
 
 
-def ncc_terms(image: np.ndarray, valid: np.ndarray) -> NccTerms:
+def ncc_terms(image: np.ndarray, valid: np.ndarray | None) -> NccTerms:
     """The spectra :func:`masked_ncc_u` needs of one frame.
 
     Args:
         image: ``(H, W)`` float32 frame.
         valid: ``(H, W)`` bool, its usable pixels.
+
+    Raises:
+        InputError: no mask, or shapes that are not one ``(H, W)``.
     """
+    if valid is None or np.ndim(image) != 2 or np.shape(valid) != np.shape(image):
+        raise InputError("NCC needs an (H, W) image and a bool mask of the same shape, got "
+                         f"{np.shape(image)} and {None if valid is None else np.shape(valid)}")
     w = image.shape[1]
     n_fft = cv2.getOptimalDFTSize(2 * w)
-    m = valid.astype(np.float64)
+    m = np.asarray(valid, bool).astype(np.float64)
     f = np.where(valid, image, 0).astype(np.float64)
     count = float(m.sum())
     # remove the mean to keep the sums well conditioned
