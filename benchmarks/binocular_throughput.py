@@ -1,11 +1,13 @@
 """Binocular throughput (decode, rectification, matching, reprojection) at 640x360 and 1280x720.
 
-For each resolution a short ``binocular`` clip (the lab scene seen by two cameras 62 mm apart)
+For each resolution a ``binocular`` clip (the lab scene seen by two cameras 62 mm apart)
 is rendered once (cached in ``--work``); then :class:`~motionstereo.pipeline.binocular.
 BinocularPipeline` runs on it with one matching thread and with the default number (``auto``:
 both clips decoded in a read-ahead thread, pairs matched in worker threads). Products are not
 written. The baseline, run in the same process on the same rectified pairs and disparity
 range, is OpenCV's StereoSGBM (MODE_SGBM_3WAY, blockSize 5, single call per pair).
+``pairs/s`` counts every pair; ``steady`` leaves out each matching thread's first two pairs,
+which allocate its work buffers, as a long run does once.
 
 Unlike motion stereo, a binocular pair has no painted belt: the whole rectified frame is
 matched, over the disparity range of the belt and the height range.
@@ -53,7 +55,7 @@ def sgbm_seconds(pairs: list[tuple[np.ndarray, np.ndarray]], min_d: int, num_d: 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("out/bench-binocular"))
-    parser.add_argument("--frames", type=int, default=12)
+    parser.add_argument("--frames", type=int, default=30)
     parser.add_argument("--presets", default="default")
     parser.add_argument("--sizes", default=",".join(SIZES))
     parser.add_argument("--workers", default="1,auto",
@@ -61,7 +63,8 @@ def main() -> None:
     args = parser.parse_args()
     worker_counts = [None if w == "auto" else int(w) for w in args.workers.split(",")]
     print(f"{'size':<10}{'preset':<10}{'workers':>8}{'pairs':>6}{'disp':>6}{'pairs/s':>9}"
-          f"{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'rectify ms':>11}{'reproject ms':>13}")
+          f"{'steady':>8}{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'rectify ms':>11}"
+          f"{'reproject ms':>13}")
     for size in args.sizes.split(","):
         clip = args.work / size
         camera = SIZES[size]
@@ -73,12 +76,20 @@ def main() -> None:
         for preset in args.presets.split(","):
             for workers in worker_counts:
                 pipe = BinocularPipeline(rig, belt, preset=preset, workers=workers)
-                list(pipe.run(left[:2], right[:2]))  # warm-up: compile, buffers
+                list(pipe.run(left[:2], right[:2]))  # warm-up: compile
                 t0 = time.perf_counter()
-                results = list(pipe.run(open_source(clip / "left.mp4"),
-                                        open_source(clip / "right.mp4")))
-                elapsed = time.perf_counter() - t0
+                results, done_s = [], []
+                for res in pipe.run(open_source(clip / "left.mp4"),
+                                    open_source(clip / "right.mp4")):
+                    results.append(res)
+                    done_s.append(time.perf_counter())
+                elapsed = done_s[-1] - t0
                 n = len(results)
+                # each matching thread's first pair allocates its work buffers (hundreds of MB
+                # at 1280x720): a long run pays that once, so the steady rate leaves them out
+                skip = 2 * pipe.workers
+                steady = ((n - skip) / (done_s[-1] - done_s[skip - 1]) if n > skip + 1
+                          else float("nan"))
                 mean = {k: 1e3 * np.mean([r.timings_s[k] for r in results])
                         for k in ("rectify", "match", "reproject")}
                 (lx, ly), (rx, ry) = pipe._maps
@@ -87,7 +98,7 @@ def main() -> None:
                              for (_, fl), (_, fr) in zip(left, right, strict=True)]
                 sgbm = 1e3 * sgbm_seconds(rectified, *pipe._range)
                 print(f"{size:<10}{preset:<10}{pipe.workers:>8}{n:>6}{pipe._range[1]:>6}"
-                      f"{n / elapsed:>9.2f}{mean['match']:>10.0f}{sgbm:>9.0f}"
+                      f"{n / elapsed:>9.2f}{steady:>8.2f}{mean['match']:>10.0f}{sgbm:>9.0f}"
                       f"{mean['match'] / sgbm:>11.2f}{mean['rectify']:>11.1f}"
                       f"{mean['reproject']:>13.1f}", flush=True)
 

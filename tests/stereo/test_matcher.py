@@ -222,3 +222,27 @@ def test_config_rejects_bad_values() -> None:
     cfg = get_preset("default")
     assert cfg.replace(P1=3.0).P1 == 3.0 and cfg.P1 != 3.0
     assert cfg.to_dict()["cost_params"]["window"] == [7, 5]
+
+
+def test_reused_work_buffers_leave_no_trace_between_pairs() -> None:
+    # one matcher keeps its cost volume and SGM buffers from pair to pair (and remakes them
+    # for another size): every pair must come out as from a fresh matcher
+    pairs = [synthetic_pair(96, 192, 10.3, seed=3), synthetic_pair(96, 192, 6.0, 0.02, seed=4),
+             synthetic_pair(80, 160, 12.7, seed=5), synthetic_pair(96, 192, 10.3, seed=3)]
+    kept = DenseMatcher("motion")
+    for left, right, gt in pairs:
+        again = kept.match(left, right, min_disparity=0, num_disparities=32)
+        fresh = DenseMatcher("motion").match(left, right, min_disparity=0, num_disparities=32)
+        np.testing.assert_array_equal(again.disparity_px, fresh.disparity_px)
+        np.testing.assert_array_equal(again.validity, fresh.validity)
+        assert _rms(again.disparity_px, gt, margin_x=40) < 0.25
+
+
+def test_hamming_volume_out_buffer_is_checked() -> None:
+    from motionstereo.stereo.cost.census import hamming_volume
+
+    bits = np.zeros((4, 6), np.uint64)
+    with pytest.raises(InputError, match="out must be a C-contiguous uint8 array of shape"):
+        hamming_volume(bits, bits, 0, 3, out=np.zeros((4, 6, 2), np.uint8))
+    out = np.full((4, 6, 3), 7, np.uint8)
+    assert hamming_volume(bits, bits, 0, 3, out=out) is out and out[:, 2:].max() == 0

@@ -23,6 +23,7 @@ from motionstereo.stereo import result as vbits
 from motionstereo.stereo._checks import check_pair, check_range
 from motionstereo.stereo.aggregate import cross_aggregate
 from motionstereo.stereo.cost import make_cost
+from motionstereo.stereo.cost.census import CensusCost
 from motionstereo.stereo.disparity import winner_takes_all
 from motionstereo.stereo.refine import (
     SUBPIXEL_MODES,
@@ -228,6 +229,7 @@ class DenseMatcher:
         self.feature_computations = 0
         self._cache: OrderedDict[Hashable, tuple[tuple[int, ...], Any]] = OrderedDict()
         self._sgm_buffer: np.ndarray | None = None
+        self._cost_buffer: np.ndarray | None = None
 
     def _workspace(self, shape: tuple[int, ...]) -> np.ndarray:
         """The uint16 SGM sum buffer for volumes of ``shape``, reused from call to call (a
@@ -287,7 +289,14 @@ class DenseMatcher:
         lf = self.features(left, left_key)
         rf = self.features(right, right_key)
         t["features"] = (t1 := time.perf_counter()) - t0
-        vol = self.cost.volume(lf, rf, min_d, num_d)
+        if isinstance(self.cost, CensusCost):
+            # the volume is consumed within this call: one buffer serves every pair
+            shape = (*left.shape[:2], num_d)
+            if self._cost_buffer is None or self._cost_buffer.shape != shape:
+                self._cost_buffer = np.empty(shape, dtype=np.uint8)
+            vol = self.cost.volume(lf, rf, min_d, num_d, out=self._cost_buffer)
+        else:
+            vol = self.cost.volume(lf, rf, min_d, num_d)
         if vol.shape != (*left.shape[:2], num_d):
             raise InputError(
                 f"cost {cfg.cost!r} returned a volume of shape {vol.shape}, expected "

@@ -47,10 +47,9 @@ def _census_kernel(padded: np.ndarray, H: int, W: int, wx: int, wy: int) -> np.n
 
 @nb.njit(cache=True, nogil=True)
 def _hamming_volume(
-    lf: np.ndarray, rf: np.ndarray, min_d: int, num_d: int, invalid: int
+    lf: np.ndarray, rf: np.ndarray, min_d: int, num_d: int, invalid: int, out: np.ndarray
 ) -> np.ndarray:
     H, W = lf.shape
-    out = np.empty((H, W, num_d), dtype=np.uint8)
     inv = np.uint8(invalid)
     for y in range(H):
         lrow = lf[y]
@@ -98,6 +97,7 @@ def hamming_volume(
     num_disparities: int,
     *,
     invalid_cost: int = 64,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Hamming-distance cost volume of two census images.
 
@@ -105,9 +105,11 @@ def hamming_volume(
         left_bits, right_bits: ``(H, W)`` uint64 census strings of the same size.
         min_disparity, num_disparities: range ``[min, min + num)``, pixels.
         invalid_cost: stored where the right pixel falls outside the image.
+        out: optional C-contiguous ``(H, W, num_disparities)`` uint8 buffer to write into
+            (a large fresh array costs a page fault per 4 KiB at every call).
 
     Returns:
-        ``(H, W, num_disparities)`` uint8, number of differing bits.
+        ``(H, W, num_disparities)`` uint8, number of differing bits (``out`` when given).
     """
     min_d, num_d = check_range(min_disparity, num_disparities)
     for name, arr in (("left census", left_bits), ("right census", right_bits)):
@@ -117,7 +119,13 @@ def hamming_volume(
         raise InputError(
             f"left and right census differ in size: {left_bits.shape} vs {right_bits.shape}"
         )
-    return _hamming_volume(left_bits, right_bits, min_d, num_d, int(invalid_cost))
+    shape = (*left_bits.shape, num_d)
+    if out is None:
+        out = np.empty(shape, dtype=np.uint8)
+    elif out.shape != shape or out.dtype != np.uint8 or not out.flags.c_contiguous:
+        raise InputError(f"out must be a C-contiguous uint8 array of shape {shape}, got "
+                         f"{out.dtype} {out.shape}")
+    return _hamming_volume(left_bits, right_bits, min_d, num_d, int(invalid_cost), out)
 
 
 def _check_window(window: tuple[int, int]) -> tuple[int, int]:
@@ -164,12 +172,15 @@ class CensusCost:
         right_features: np.ndarray,
         min_disparity: int,
         num_disparities: int,
+        *,
+        out: np.ndarray | None = None,
     ) -> np.ndarray:
-        """``(H, W, num_disparities)`` uint8 Hamming distances."""
+        """``(H, W, num_disparities)`` uint8 Hamming distances (into ``out`` when given)."""
         return hamming_volume(
             left_features,
             right_features,
             min_disparity,
             num_disparities,
             invalid_cost=int(self.invalid_cost),
+            out=out,
         )
