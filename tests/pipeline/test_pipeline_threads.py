@@ -15,7 +15,12 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline import monocular
-from motionstereo.pipeline._workers import resolve_workers, run_ahead
+from motionstereo.pipeline._workers import (
+    BackgroundCalls,
+    map_in_order,
+    resolve_workers,
+    run_ahead,
+)
 from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.synth import load_scene, render_clip
@@ -144,3 +149,35 @@ def test_workers_setting_is_checked() -> None:
     assert 1 <= resolve_workers(None) <= 2
     with pytest.raises(InputError, match="workers"):
         resolve_workers(0)
+
+
+def test_map_in_order_and_background_calls() -> None:
+    def slow_square(k: int) -> tuple[int, str]:
+        time.sleep(0.002 * (5 - k % 5))  # later items finish first
+        return k * k, threading.current_thread().name
+
+    for workers in (1, 2):
+        out = list(map_in_order(slow_square, [(k,) for k in range(10)], workers=workers))
+        assert [v for v, _ in out] == [k * k for k in range(10)]
+        names = {n for _, n in out}
+        assert (names == {threading.current_thread().name}) == (workers == 1)
+
+    def fails(k: int) -> int:
+        if k == 3:
+            raise ValueError("item 3")
+        return k
+
+    got = []
+    with pytest.raises(ValueError, match="item 3"):
+        for v in map_in_order(fails, [(k,) for k in range(8)], workers=2):
+            got.append(v)
+    assert got == [0, 1, 2]
+
+    done: list[int] = []
+    with BackgroundCalls(enabled=True, max_pending=2) as io:
+        for k in range(6):
+            io.submit(done.append, k)
+    assert done == list(range(6))
+    with pytest.raises(ValueError, match="item 3"), BackgroundCalls(enabled=True) as io:
+        for k in range(8):
+            io.submit(fails, k)

@@ -6,12 +6,16 @@ import os
 import queue
 import threading
 import warnings
-from collections.abc import Iterable, Iterator
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
+from types import TracebackType
 from typing import Any, TypeVar
 
 from motionstereo.errors import InputError
 
 T = TypeVar("T")
+R = TypeVar("R")
 
 #: default ceiling: the front end (decode, align, segment, belt motion) runs in one thread, so
 #: more than two matching threads rarely pay; ask for more with ``workers=``
@@ -130,3 +134,77 @@ def run_ahead(items: Iterable[T], *, depth: int = 2) -> Iterator[T]:
     finally:
         stop.set()
         thread.join()
+
+
+def map_in_order(
+    function: Callable[..., R], items: Iterable[tuple[Any, ...]], *, workers: int
+) -> Iterator[R]:
+    """``function(*item)`` for each item, in ``workers`` threads, results in item order.
+
+    At most ``workers`` calls are in flight (memory stays bounded); with one worker
+    everything runs in the calling thread. An exception is raised at its item; closing the
+    generator early cancels the calls not yet started.
+
+    Args:
+        function: called as ``function(*item)``.
+        items: argument tuples, consumed in the calling thread.
+        workers: threads, ``>= 1``.
+    """
+    if workers < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    if workers == 1:
+        for item in items:
+            yield function(*item)
+        return
+    with ThreadPoolExecutor(workers, thread_name_prefix="match") as pool:
+        pending: deque[Future[R]] = deque()
+        try:
+            for item in items:
+                pending.append(pool.submit(function, *item))
+                while len(pending) > workers:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for future in pending:
+                future.cancel()
+
+
+class BackgroundCalls:
+    """Calls run one after another in a thread of their own, at most ``max_pending`` waiting.
+
+    For writing products while the next pairs are made: the calls run in submission order,
+    and an exception raised by one is raised by a later :meth:`submit` or on leaving the
+    ``with`` block. Disabled, every call runs at once in the calling thread.
+
+    Args:
+        enabled: use the thread.
+        max_pending: calls queued before :meth:`submit` waits for the oldest.
+    """
+
+    def __init__(self, *, enabled: bool, max_pending: int = 2) -> None:
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="write") if enabled else None
+        self._pending: deque[Future[Any]] = deque()
+        self.max_pending = int(max_pending)
+
+    def submit(self, function: Callable[..., Any], *args: Any) -> None:
+        """Run ``function(*args)`` (in the thread when enabled)."""
+        if self._pool is None:
+            function(*args)
+            return
+        self._pending.append(self._pool.submit(function, *args))
+        while len(self._pending) > self.max_pending:
+            self._pending.popleft().result()
+
+    def __enter__(self) -> BackgroundCalls:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        try:
+            if exc_type is None:
+                while self._pending:
+                    self._pending.popleft().result()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True, cancel_futures=True)

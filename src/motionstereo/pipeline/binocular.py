@@ -19,9 +19,7 @@ import itertools
 import math
 import threading
 import time
-from collections import deque
 from collections.abc import Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +28,7 @@ import numba
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.pipeline._workers import resolve_workers, run_ahead
+from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.reconstruct.reproject import Reconstruction, write_invalid_point
 
 _END = object()
@@ -269,23 +267,13 @@ class BinocularPipeline:
         Yields:
             One :class:`BinocularResult` per pair, in order.
         """
-        pairs = self._frame_pairs(left_frames, right_frames, stride, max_pairs)
-        if self.workers == 1:
-            for args in pairs:
-                yield self.match_frames(*args)
-            return
-        with ThreadPoolExecutor(self.workers, thread_name_prefix="match") as pool:
-            pending: deque[Future[BinocularResult]] = deque()
-            try:
-                for args in run_ahead(pairs, depth=2):
-                    pending.append(pool.submit(self.match_frames, *args))
-                    while len(pending) > self.workers:
-                        yield pending.popleft().result()
-                while pending:
-                    yield pending.popleft().result()
-            finally:
-                for future in pending:
-                    future.cancel()
+        pairs: Iterator[Any] = self._frame_pairs(left_frames, right_frames, stride, max_pairs)
+        if self.workers > 1:
+            pairs = run_ahead(pairs, depth=2)
+        try:
+            yield from map_in_order(self.match_frames, pairs, workers=self.workers)
+        finally:
+            pairs.close()  # stops the read-ahead thread when the caller stops early
 
 
 @numba.njit(cache=True, nogil=True)

@@ -11,9 +11,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +75,7 @@ def run_binocular(
     from scipy import ndimage
 
     from motionstereo.belt.geometry import save_belt
+    from motionstereo.pipeline._workers import BackgroundCalls
     from motionstereo.pipeline.binocular import BinocularPipeline, compensate_time_offset
     from motionstereo.pipeline.products import ProductWriter
     from motionstereo.reconstruct.measure import measure_objects
@@ -119,20 +118,12 @@ def run_binocular(
     n = 0
     # products (PNG, NPY, PLY: their writers release the GIL) are written in a thread while
     # the next pairs are matched; the files are the same as with one thread
-    with ThreadPoolExecutor(1, thread_name_prefix="write") as io:
-        writing: deque[Future[None]] = deque()
+    with BackgroundCalls(enabled=pipe.workers > 1) as io:
         for res in pipe.run(*sources, stride=stride, max_pairs=max_pairs):
-            if pipe.workers == 1:
-                measure_and_write(res)
-            else:
-                writing.append(io.submit(measure_and_write, res))
-                while len(writing) > 2:  # at most two pairs wait to be written
-                    writing.popleft().result()
+            io.submit(measure_and_write, res)
             n += 1
             if progress is not None:
                 progress("pairs", n, None)
-        while writing:
-            writing.popleft().result()
     elapsed = time.perf_counter() - t0
     if n == 0:
         raise InputError("no frame pairs could be read", left)

@@ -19,9 +19,7 @@ import math
 import threading
 import time
 import warnings
-from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Protocol
 
@@ -29,7 +27,7 @@ import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.pipeline._workers import resolve_workers, run_ahead
+from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.preprocess import (
     belt_texture,
@@ -336,23 +334,8 @@ class MotionStereoPipeline:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             pairs = self._front_end(frames, buffer, odometry, skip_pair)
-            if self.workers == 1:
-                for index, pair in pairs:
-                    yield self._finished(self.match_pair(index, pair))
-            else:
-                with ThreadPoolExecutor(self.workers, thread_name_prefix="match") as pool:
-                    pending: deque[Future[PairResult]] = deque()
-                    try:
-                        for index, pair in pairs:
-                            pending.append(pool.submit(self.match_pair, index, pair))
-                            # at most `workers` pairs in flight: memory stays bounded
-                            while len(pending) > self.workers:
-                                yield self._finished(pending.popleft().result())
-                        while pending:
-                            yield self._finished(pending.popleft().result())
-                    finally:
-                        for future in pending:
-                            future.cancel()
+            for result in map_in_order(self.match_pair, pairs, workers=self.workers):
+                yield self._finished(result)
             self._warnings = sorted({str(w.message) for w in caught})
         if len(self._times) < 2:
             raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import deque
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +82,7 @@ def run_clip(
     Returns:
         The summary written to ``summary.json``.
     """
+    from motionstereo.pipeline._workers import BackgroundCalls
     from motionstereo.segment.tracking import InstanceTracker
     from motionstereo.video.source import open_source
 
@@ -122,24 +121,16 @@ def run_clip(
 
     # the products of a pair (PNG compression, PLY, NPY: they release the GIL) are written
     # in a thread while the next pairs are made; the tracker stays here, in pair order
-    with ThreadPoolExecutor(1, thread_name_prefix="write") as io:
-        writing: deque[Future[None]] = deque()
+    with BackgroundCalls(enabled=pipeline.workers > 1) as io:
         for result in pipeline.process(source, skip_pair=writer.is_done):
             shift = (0.0 if last_left_position is None
                      else result.pair.left.position_px - last_left_position)
             last_left_position = result.pair.left.position_px
             labels, _ = tracker.update(result.foreground, travel_px=shift)
-            if pipeline.workers == 1:
-                measure_and_write(result, labels)
-            else:
-                writing.append(io.submit(measure_and_write, result, labels))
-                while len(writing) > 2:  # bounded: at most two pairs wait to be written
-                    writing.popleft().result()
+            io.submit(measure_and_write, result, labels)
             matched += 1
             match_time += result.timings_s["match"]
             statuses[result.status] = statuses.get(result.status, 0) + 1
-        while writing:
-            writing.popleft().result()
     t_total = time.perf_counter() - t1
     motion = pipeline.motion_summary()
     writer.write_frames(motion, pipeline.px_per_mm)
