@@ -95,6 +95,7 @@ def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
     )
     from motionstereo.reconstruct.model_files import _read_pair, _read_run, build_object_models
     from motionstereo.reconstruct.models import Observation, fuse_observations
+    from motionstereo.segment.base import label_cores
     from motionstereo.synth.truth import load_truth
 
     out, _ = lab_sd_run
@@ -116,14 +117,16 @@ def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
     score = evaluate_models(out, lab_sd_clip)[str(track["track_id"])]
     assert score["object"] == 1 and score["median_mm"] < 1.2 and score["max_mm"] < 20
     assert score["completeness"] > 0.9
-    records, positions, grid = _read_run(out)
+    records, positions, grid, margin_px = _read_run(out)
+    assert margin_px == 3  # the threshold segmenter's margin, recorded by the run
     truth = load_truth(lab_sd_clip)
     meta = {o["id"]: o for o in truth.objects["objects"]}[1]
     offset = model_offset_to_belt0_mm(out, lab_sd_clip)
     single = []
     for rec in records[4:]:  # pairs that see the whole pyramid
         arrays = _read_pair(out, int(rec["pair"]), grid, True)
-        sel = (arrays["labels"] == track["track_id"]) & arrays["valid"]
+        # the points the model takes: the objects' own outlines, without the margin
+        sel = (label_cores(arrays["labels"], margin_px) == track["track_id"]) & arrays["valid"]
         obs = Observation(int(rec["pair"]), arrays["xyz"][sel], arrays["rgb"][sel],
                           arrays["confidence"][sel], positions[int(rec["left_frame"])])
         one = fuse_observations(1, [obs], voxel_mm=1.0)
@@ -183,6 +186,17 @@ def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:
     other = PipelineConfig(max_pairs=2, write_clouds=False, max_height_mm=150.0)
     redone = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=other)
     assert redone["pairs_matched_this_run"] == 2
+    # a run made by a version whose products differ (here: one that did not record its
+    # products version) is redone too: its pair records hold measurements made another way
+    import json
+
+    settings_path = out / "run_settings.json"
+    settings = json.loads(settings_path.read_text())
+    assert settings["products_version"] >= 2 and settings["segmentation_margin_px"] == 0
+    del settings["products_version"]
+    settings_path.write_text(json.dumps(settings))
+    older = run_clip(lab_sd_clip / "clip.mp4", geometry, out, config=other)
+    assert older["pairs_matched_this_run"] == 2
 
 
 def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path) -> None:

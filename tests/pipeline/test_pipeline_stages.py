@@ -14,7 +14,6 @@ from motionstereo.pipeline.preprocess import (
     shift_right_image,
     without_right_counterpart,
 )
-from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.reconstruct.reproject import AlignedCamera, height_to_disparity, reproject
 
 
@@ -104,24 +103,6 @@ def test_reprojection_inverts_height_to_disparity() -> None:
     q = cam.q_matrix(62.0)
     X = q @ np.array([400.0, 100.0, 82.0, 1.0])
     assert X[2] / X[3] == pytest.approx(1000.0 * 62.0 / 82.0)
-
-
-def test_measure_objects_of_a_known_box() -> None:
-    px_per_mm = 2.0
-    h = np.zeros((200, 300), np.float32)
-    labels = np.zeros((200, 300), np.int32)
-    h[50:110, 40:240] = 25.0  # 100 mm x 30 mm x 25 mm
-    labels[45:115, 35:245] = 7
-    vv, uu = np.mgrid[0:200, 0:300]
-    xyz = np.stack([uu / px_per_mm, -vv / px_per_mm, h], axis=-1)
-    (m,) = measure_objects(h, labels, xyz, px_per_mm=px_per_mm)
-    assert m.track_id == 7
-    assert m.length_mm == pytest.approx(100.0, abs=1.0)
-    assert m.width_mm == pytest.approx(30.0, abs=1.0)
-    assert m.max_height_mm == pytest.approx(25.0)
-    assert m.volume_mm3 == pytest.approx(100 * 30 * 25, rel=1e-6)
-    assert m.footprint_area_mm2 == pytest.approx(3000.0)
-    assert m.centroid_x_mm == pytest.approx(69.75, abs=0.3)
 
 
 def test_ply_round_trip(tmp_path) -> None:

@@ -105,7 +105,8 @@ def run_binocular(
         fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0  # objects: > 5 mm
         labels, _ = ndimage.label(fg, structure=np.ones((3, 3)))  # one id per object, per pair
         objects = measure_objects(res.reconstruction.height_mm, labels,
-                                  res.reconstruction.xyz_belt_mm, px_per_mm=px_per_mm)
+                                  res.reconstruction.xyz_belt_mm, px_per_mm=px_per_mm,
+                                  belt_distance_mm=belt.belt_distance_mm)
         writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
                             labels, objects, write_cloud=write_clouds,
                             validity=res.validity, record={

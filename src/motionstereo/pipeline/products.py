@@ -37,6 +37,9 @@ from motionstereo.pipeline.monocular import MotionSummary, PairResult
 from motionstereo.reconstruct.measure import ObjectMeasurement
 
 HEIGHT_PNG_OFFSET_MM = 1000.0
+#: raised whenever what a finished pair's products hold changes (a run made by another
+#: version is redone, not resumed): 2 = objects measured on their own outlines, from above
+PRODUCTS_VERSION = 2
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s"]

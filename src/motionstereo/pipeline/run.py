@@ -12,8 +12,9 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig, config_to_dict
-from motionstereo.pipeline.products import ProductWriter
+from motionstereo.pipeline.products import PRODUCTS_VERSION, ProductWriter
 from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.segment.base import label_cores, segmentation_margin_px
 
 
 def load_inputs(camera_path: str | Path, belt_path: str | Path) -> Any:
@@ -113,10 +114,14 @@ def run_clip(
     last_left_position: float | None = None
     t1 = time.perf_counter()
 
+    margin_px = segmentation_margin_px(segmenter)
+
     def measure_and_write(result: Any, labels: np.ndarray) -> None:
-        objects = measure_objects(result.reconstruction.height_mm, labels,
+        objects = measure_objects(result.reconstruction.height_mm,
+                                  label_cores(labels, margin_px),
                                   result.reconstruction.xyz_belt_mm,
-                                  px_per_mm=pipeline.px_per_mm)
+                                  px_per_mm=pipeline.px_per_mm,
+                                  belt_distance_mm=float(geometry.belt_distance_mm))
         writer.write_pair(result, labels, objects, write_cloud=config.write_clouds)
 
     # the products of a pair (PNG compression, PLY, NPY: they release the GIL) are written
@@ -151,6 +156,7 @@ def run_clip(
         "config": config_to_dict(config),
         "target_baseline_mm": config.target_baseline_mm(pipeline.px_per_mm),
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
+        "segmentation_margin_px": margin_px,
         "workers": pipeline.workers,
         "frames": len(motion.frames),
         "pairs_matched_this_run": matched,
@@ -204,6 +210,8 @@ def _same_settings(out: Path, clip: str | Path, geometry: Any, config: PipelineC
         "roi": list(geometry.roi),
         "config": config_to_dict(config),
         "segmenter": type(segmenter).__name__ if segmenter is not None else None,
+        "segmentation_margin_px": segmentation_margin_px(segmenter),
+        "products_version": PRODUCTS_VERSION,
     }
     settings = json.loads(json.dumps(settings))  # tuples -> lists, as read back
     path = out / _SETTINGS_FILE

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -16,12 +17,16 @@ class ObjectMeasurement:
 
     Attributes:
         track_id: instance id (stable across pairs when tracked).
-        length_mm, width_mm: sides of the minimum-area rectangle of the footprint.
-        max_height_mm, mean_height_mm: over the object's valid pixels.
-        volume_mm3: integral of height over the footprint.
-        footprint_area_mm2: area of the footprint.
+        length_mm, width_mm: sides of the minimum-area rectangle of the footprint seen from
+            above (the belt-frame ``x, y`` of its points).
+        max_height_mm: highest point of the footprint after a small median filter (isolated
+            mismatches do not set it).
+        mean_height_mm: mean height over the footprint.
+        volume_mm3: integral of height over the object's labelled pixels, each pixel
+            covering its horizontal area at its height.
+        footprint_area_mm2: horizontal area of the footprint.
         centroid_x_mm, centroid_y_mm: footprint centroid, belt frame.
-        valid_fraction: fraction of the footprint with a measured height.
+        valid_fraction: fraction of the object's labelled pixels with a measured height.
     """
 
     track_id: int
@@ -46,49 +51,84 @@ def measure_objects(
     xyz_belt_mm: np.ndarray,
     *,
     px_per_mm: float,
+    belt_distance_mm: float,
     min_height_mm: float = 3.0,
     min_area_px: int = 50,
+    peak_window_px: int = 5,
 ) -> list[ObjectMeasurement]:
-    """Measure every labelled object.
+    """Measure every labelled object of one pair.
+
+    The footprint of an object is its labelled pixels standing at least ``min_height_mm``
+    above the belt. Labels should be the objects' own outlines: a segmenter's mask with its
+    safety margin taken off (:func:`~motionstereo.segment.base.label_cores`), or the margin's
+    belt pixels, whose heights are noise and fattening, count as object.
+
+    Sizes are taken from above, in the belt frame: the length and width come from the
+    reconstructed ``x, y`` of the footprint's points, not from their pixels. A pixel sees the
+    point where its ray meets the object, so counting pixels would measure the object's
+    outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
         labels: ``(H, W)`` int instance labels, 0 = belt.
-        xyz_belt_mm: ``(H, W, 3)`` belt-frame coordinates (for centroids).
-        px_per_mm: aligned scale: each pixel covers ``1 / px_per_mm**2`` mm² of belt.
+        xyz_belt_mm: ``(H, W, 3)`` belt-frame coordinates of each pixel's point, mm.
+        px_per_mm: aligned scale on the belt: a pixel covers ``1 / px_per_mm**2`` mm² there.
+        belt_distance_mm: camera centre to belt plane, mm; at height ``h`` a pixel covers
+            ``((Z - h) / Z)**2`` of its belt area (for the footprint area and the volume).
         min_height_mm: pixels lower than this are not part of the object's footprint.
-        min_area_px: smaller objects are ignored.
+        min_area_px: objects with a smaller footprint are ignored.
+        peak_window_px: the maximum height is taken after a median filter of this size
+            (3 or 5), so that a few mismatched pixels at an occluding edge do not set it.
 
     Returns:
         One :class:`ObjectMeasurement` per object.
+
+    Raises:
+        InputError: shapes that disagree or settings out of range.
     """
-    if height_mm.shape != labels.shape:
-        raise InputError(f"height {height_mm.shape} and labels {labels.shape} differ")
+    height_mm = np.asarray(height_mm, dtype=np.float64)
+    if height_mm.ndim != 2 or height_mm.shape != np.shape(labels):
+        raise InputError(f"height {height_mm.shape} and labels {np.shape(labels)} differ")
+    if np.shape(xyz_belt_mm) != (*height_mm.shape, 3):
+        raise InputError(f"xyz_belt_mm has shape {np.shape(xyz_belt_mm)}, expected "
+                         f"{(*height_mm.shape, 3)}")
+    if not (math.isfinite(px_per_mm) and px_per_mm > 0):
+        raise InputError(f"px_per_mm must be > 0, got {px_per_mm}")
+    if not (math.isfinite(belt_distance_mm) and belt_distance_mm > 0):
+        raise InputError(f"belt_distance_mm must be > 0, got {belt_distance_mm}")
+    if peak_window_px not in (3, 5):
+        raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
+    labels = np.asarray(labels)
     pixel_area = 1.0 / px_per_mm**2
+    h0 = np.nan_to_num(height_mm, nan=0.0)
+    above = np.clip(h0, 0.0, belt_distance_mm)
+    # horizontal area each pixel's patch covers at its height (a pinhole's footprint shrinks
+    # towards the camera)
+    area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
     out = []
     for track_id in np.unique(labels):
         if track_id == 0:
             continue
         region = labels == track_id
-        h = height_mm[region]
-        valid = np.isfinite(h)
-        foot = region & (np.nan_to_num(height_mm, nan=0.0) >= min_height_mm)
+        valid = np.isfinite(height_mm[region])
+        foot = region & (h0 >= min_height_mm)
         if foot.sum() < min_area_px:
             continue
-        pts = np.column_stack(np.nonzero(foot)[::-1]).astype(np.float32)
-        (_, _), (a, b), _ = cv2.minAreaRect(pts)
         hv = height_mm[foot]
-        xyz = xyz_belt_mm[foot]
+        xy = np.asarray(xyz_belt_mm, dtype=np.float64)[foot][:, :2]
+        (_, _), (a, b), _ = cv2.minAreaRect(xy.astype(np.float32))
+        # only the object's own heights enter the filter (the belt around it reads 0)
+        peak = cv2.medianBlur(np.where(region, h0, 0.0).astype(np.float32), peak_window_px)
         out.append(ObjectMeasurement(
             track_id=int(track_id),
-            length_mm=float(max(a, b) / px_per_mm),
-            width_mm=float(min(a, b) / px_per_mm),
-            max_height_mm=float(np.nanmax(hv)),
-            mean_height_mm=float(np.nanmean(hv)),
-            volume_mm3=float(np.nansum(np.clip(height_mm[region], 0, None)) * pixel_area),
-            footprint_area_mm2=float(foot.sum() * pixel_area),
-            centroid_x_mm=float(np.nanmean(xyz[:, 0])),
-            centroid_y_mm=float(np.nanmean(xyz[:, 1])),
+            length_mm=float(max(a, b)),
+            width_mm=float(min(a, b)),
+            max_height_mm=float(peak[foot].max()),
+            mean_height_mm=float(np.mean(hv)),
+            volume_mm3=float(np.sum((above * area_mm2)[region])),
+            footprint_area_mm2=float(np.sum(area_mm2[foot])),
+            centroid_x_mm=float(np.mean(xy[:, 0])),
+            centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
         ))
     return out

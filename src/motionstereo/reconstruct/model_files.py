@@ -35,6 +35,7 @@ from motionstereo.reconstruct.models import (
     measure_model,
 )
 from motionstereo.reconstruct.render import orbit_views, render_points
+from motionstereo.segment.base import label_cores
 
 TRACK_COLUMNS = [
     "track_id", "pairs", "first_frame", "last_frame", "whole_views", "length_mm",
@@ -100,7 +101,7 @@ def build_object_models(
                 "measured_only": measured_only, "min_points": min_points, "render": render,
                 "azimuths_deg": list(azimuths_deg), "elevations_deg": list(elevations_deg),
                 "view_size_px": view_size_px}
-    records, positions, grid = _read_run(out)
+    records, positions, grid, margin_px = _read_run(out)
     identity = {"run": _run_identity(out), "settings": settings}
     manifest = out / "models" / "manifest.json"
     if not force and manifest.is_file() and (out / "tracks.json").is_file():
@@ -137,12 +138,14 @@ def build_object_models(
         arrays = _read_pair(out, pair, grid, measured_only)
         labels = arrays["labels"]
         border = _border_labels(labels)
+        # the objects' own outlines: the segmenter's safety margin is belt
+        cores = label_cores(labels, margin_px)
         for obj in rec["objects"]:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(left)
             if tid not in border:
                 whole.setdefault(tid, []).append(obj)
-            sel = (labels == tid) & arrays["valid"]
+            sel = (cores == tid) & arrays["valid"]
             pending.setdefault(tid, []).append(Observation(
                 pair, arrays["xyz"][sel], arrays["rgb"][sel], arrays["confidence"][sel],
                 positions[left]))
@@ -165,12 +168,14 @@ def build_object_models(
     return result
 
 
-def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any]:
-    """Pair records (status ok, in order), belt position per frame, the output grid."""
+def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, int]:
+    """Pair records (status ok, in order), belt position per frame, the output grid, and the
+    segmenter's margin (0 for runs written before it was recorded)."""
     from motionstereo.evaluate.reconstruction import load_grid
 
-    summary = out / "summary.json"
-    if not summary.is_file() or not json.loads(summary.read_text()).get("complete"):
+    summary_path = out / "summary.json"
+    summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    if not summary.get("complete"):
         raise InputError("the run is incomplete (summary.json missing or not complete)", out)
     frames_csv = out / "frames.csv"
     if not frames_csv.is_file():
@@ -188,7 +193,7 @@ def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any]:
         rec = json.loads(path.read_text())
         if rec.get("status") == "ok":
             records.append(rec)
-    return records, positions, load_grid(out)
+    return records, positions, load_grid(out), int(summary.get("segmentation_margin_px", 0))
 
 
 def _run_identity(out: Path) -> str:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from motionstereo.errors import InputError
 
@@ -226,9 +227,10 @@ class ModelMeasurement:
     Attributes:
         length_mm, width_mm: extents of the points seen from above, along the sides of
             their minimum-area rectangle (trimmed, see :func:`measure_model`).
-        height_mm: the points' trimmed maximum height.
-        volume_mm3: integral over the footprint of the highest point in each cell.
-        footprint_area_mm2: area of the footprint cells.
+        height_mm: the highest footprint cell, each cell at the median height of its points.
+        volume_mm3: integral over the footprint of each cell's median height (cells inside
+            the outline that no view saw take the height of the cells around them).
+        footprint_area_mm2: area of the footprint cells, holes filled.
         n_points: voxels in the model.
     """
 
@@ -257,15 +259,32 @@ def measure_model(model: ObjectModel, *, cell_mm: float | None = None,
     xyz = model.xyz_mm.astype(np.float64)
     ij = np.floor(xyz[:, :2] / cell).astype(np.int64)
     cells, inverse = np.unique(ij, axis=0, return_inverse=True)
-    top = np.full(len(cells), -np.inf)
-    np.maximum.at(top, inverse.ravel(), xyz[:, 2])
-    # the outline runs through the boundary cells: on average half of each is inside
+    # each cell's height is the median of its points: a fused surface is a shell as thick as
+    # the height noise, and its top (the maximum) read 5-15 mm high and volumes 40-160 %
+    # large on the sea clip; the median is also the mean height of a sloping face in the cell
+    cell_of = inverse.ravel()
+    order = np.lexsort((xyz[:, 2], cell_of))
+    starts = np.searchsorted(cell_of[order], np.arange(len(cells)))
+    ends = np.append(starts[1:], len(order))
+    lower = xyz[order[starts + (ends - starts - 1) // 2], 2]
+    upper = xyz[order[starts + (ends - starts) // 2], 2]
+    top = 0.5 * (lower + upper)
     lo = cells.min(axis=0)
-    grid = np.zeros(tuple(cells.max(axis=0) - lo + 3), bool)
+    shape = tuple(cells.max(axis=0) - lo + 3)
     gi, gj = cells[:, 0] - lo[0] + 1, cells[:, 1] - lo[1] + 1
-    grid[gi, gj] = True
-    interior = (grid[gi - 1, gj] & grid[gi + 1, gj] & grid[gi, gj - 1] & grid[gi, gj + 1])
-    share = np.where(interior, 1.0, 0.5)
+    seen = np.zeros(shape, bool)
+    seen[gi, gj] = True
+    height = np.zeros(shape, np.float32)
+    height[gi, gj] = top
+    # cells inside the outline that no view saw (a face turned away from every pair) are
+    # part of the object: their height is interpolated from the cells around them
+    footprint = ndimage.binary_fill_holes(seen)
+    holes = footprint & ~seen
+    if holes.any():
+        height = cv2.inpaint(height, holes.astype(np.uint8), 2, cv2.INPAINT_TELEA)
+    # the outline runs through the boundary cells: on average half of each is inside
+    interior = ndimage.binary_erosion(footprint, structure=ndimage.generate_binary_structure(2, 1))
+    share = np.where(interior, 1.0, 0.5)[footprint]
     area = float(np.sum(share)) * cell**2
     (_, _), _, angle_deg = cv2.minAreaRect(xyz[:, :2].astype(np.float32))
     t = np.radians(angle_deg)
@@ -275,8 +294,8 @@ def measure_model(model: ObjectModel, *, cell_mm: float | None = None,
     return ModelMeasurement(
         length_mm=float(extent.max()),
         width_mm=float(extent.min()),
-        height_mm=float(np.percentile(xyz[:, 2], 100 - trim_percent)),
-        volume_mm3=float(np.sum(share * np.maximum(top, 0.0)) * cell**2),
+        height_mm=float(top.max()),
+        volume_mm3=float(np.sum(share * np.maximum(height[footprint], 0.0)) * cell**2),
         footprint_area_mm2=area,
         n_points=len(model),
     )

@@ -268,6 +268,49 @@ def finish_mask(
     return out
 
 
+def label_cores(labels: np.ndarray, margin_px: int) -> np.ndarray:
+    """Undo the conservative dilation of a segmenter on an instance image.
+
+    Each label keeps the pixels whose whole disk of radius ``margin_px`` carries that label: the
+    region eroded by the disk the segmenter dilated with. Eroding a dilation gives the closing
+    of the segmenter's own mask, so an object's outline and extents are those the segmenter
+    saw, without the safety margin of belt around it (whose heights are belt noise or matcher
+    fattening, and which made objects measure two margins too long and too wide). The image
+    border does not erode: an object cut by it still touches it.
+
+    Args:
+        labels: ``(H, W)`` int instance labels, 0 = belt.
+        margin_px: the segmenter's ``margin_px`` (0 returns the labels unchanged).
+
+    Returns:
+        ``(H, W)`` int64 labels of the cores, 0 elsewhere.
+
+    Raises:
+        InputError: labels not 2-D, negative, above 2**24, or a negative margin.
+    """
+    lab = np.asarray(labels)
+    if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
+        raise InputError(f"labels must be a 2-D integer image, got {lab.dtype} {lab.shape}")
+    margin = int(margin_px)
+    if margin < 0:
+        raise InputError(f"margin_px must be >= 0, got {margin_px}")
+    out = lab.astype(np.int64)
+    if margin == 0 or not out.any():
+        return out
+    if out.min() < 0 or out.max() >= 2**24:
+        raise InputError("labels must lie in [0, 2**24) (exact in float32)")
+    f = out.astype(np.float32)
+    k = disk(margin)
+    same = (cv2.erode(f, k) == f) & (cv2.dilate(f, k) == f)
+    return np.where(same, out, 0)
+
+
+def segmentation_margin_px(segmenter: Any) -> int:
+    """The safety margin a segmenter dilates its masks by (0 for none or one without it)."""
+    margin = getattr(segmenter, "margin_px", 0) if segmenter is not None else 0
+    return int(margin or 0)
+
+
 def shift_along_u(image: np.ndarray, shift_px: float, *, interpolation: int) -> np.ndarray:
     """Translate an image by ``shift_px`` along +u (``out[v, u] = image[v, u - shift]``).
 

@@ -1,0 +1,127 @@
+"""Per-pair object measurements against boxes ray-traced through a pinhole above the belt."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.segment.base import disk, label_cores
+
+BELT_DISTANCE_MM = 750.0
+PX_PER_MM = 2.0
+
+
+def trace_box(box_mm: tuple[float, float, float, float, float], shape=(240, 520),
+              nadir_px=(160.0, 120.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Height map and belt-frame points of a box ``(x0, x1, y0, y1, height)`` on the belt.
+
+    Each pixel's ray runs from the camera centre (``BELT_DISTANCE_MM`` above the nadir) to its
+    point on the belt plane; it reports the height and ``x, y`` where it first enters the box
+    (its top or a side facing the camera), else the belt.
+    """
+    x0, x1, y0, y1, top = box_mm
+    vv, uu = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
+    px = (uu - nadir_px[0]) / PX_PER_MM  # belt-plane point of each pixel, mm from the nadir
+    py = (nadir_px[1] - vv) / PX_PER_MM
+    z = BELT_DISTANCE_MM
+    # the ray: (px s, py s, z (1 - s)), s = 1 on the belt; slabs of the box in s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sx = np.sort(np.stack([x0 / px, x1 / px]), axis=0)
+        sy = np.sort(np.stack([y0 / py, y1 / py]), axis=0)
+    s_top = 1.0 - top / z
+    enter = np.maximum.reduce([sx[0], sy[0], np.full(shape, s_top)])
+    leave = np.minimum.reduce([sx[1], sy[1], np.ones(shape)])
+    hit = enter <= leave
+    s = np.where(hit, enter, 1.0)
+    height = z * (1.0 - s)
+    xyz = np.stack([px * s, py * s, height], axis=-1)
+    return height, xyz
+
+
+def test_a_box_off_the_nadir_measures_its_true_size() -> None:
+    # 100 x 30 x 25 mm, 50-150 mm from the nadir: its pixels show it 3.4 % larger
+    box = (50.0, 150.0, -20.0, 10.0, 25.0)
+    height, xyz = trace_box(box)
+    labels = (height > 0).astype(np.int32) * 4
+    (m,) = measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM,
+                           belt_distance_mm=BELT_DISTANCE_MM, min_height_mm=0.5)
+    assert m.track_id == 4
+    u = np.nonzero(labels.any(axis=0))[0]
+    assert (u.max() - u.min() + 1) / PX_PER_MM > 103.0  # what counting pixels would give
+    assert m.length_mm == pytest.approx(100.0, abs=0.6)
+    assert m.width_mm == pytest.approx(30.0, abs=0.6)
+    assert m.max_height_mm == pytest.approx(25.0)
+    # the sides seen from above add a thin strip at their heights, nothing more
+    assert m.volume_mm3 == pytest.approx(100 * 30 * 25, rel=0.03)
+    assert m.footprint_area_mm2 == pytest.approx(3000.0, rel=0.04)
+    assert m.centroid_x_mm == pytest.approx(100.0, abs=1.0)
+    assert m.centroid_y_mm == pytest.approx(-5.0, abs=1.0)
+    assert m.valid_fraction == 1.0
+
+
+def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
+    box = (-40.0, 60.0, -15.0, 15.0, 25.0)
+    height, xyz = trace_box(box)
+    own = height > 0
+    margin = 4
+    labels = (cv2_dilate(own, margin)).astype(np.int32)  # what a segmenter hands on
+    rng = np.random.default_rng(3)
+    ring = labels.astype(bool) & ~own
+    noisy = height.copy()
+    noisy[ring] = rng.normal(0.0, 4.0, int(ring.sum()))  # belt heights: noise and fattening
+    noisy[own & (rng.random(own.shape) < 0.002)] = 160.0  # a few mismatched pixels on top
+    kwargs = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    (raw,) = measure_objects(noisy, labels, xyz, **kwargs)
+    (m,) = measure_objects(noisy, label_cores(labels, margin), xyz, **kwargs)
+    assert raw.length_mm > 102.5  # the margin's noisy pixels stretch the footprint
+    assert m.length_mm == pytest.approx(100.0, abs=0.6)
+    assert m.width_mm == pytest.approx(30.0, abs=0.6)
+    assert m.max_height_mm == pytest.approx(25.0)  # the spikes do not set it
+    assert m.volume_mm3 == pytest.approx(100 * 30 * 25, rel=0.04)
+
+
+def cv2_dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:
+    import cv2
+
+    return cv2.dilate(mask.astype(np.uint8), disk(radius_px)).astype(bool)
+
+
+def test_label_cores_undo_the_dilation_of_each_object() -> None:
+    labels = np.zeros((60, 90), np.int32)
+    labels[10:30, 10:40] = 1
+    labels[10:30, 40:70] = 2  # touching its neighbour
+    labels[40:60, 0:20] = 3  # cut by the image border
+    dilated = np.zeros_like(labels)
+    for k in (1, 2, 3):
+        dilated[cv2_dilate(labels == k, 3) & (dilated == 0)] = k
+    cores = label_cores(dilated, 3)
+    for k in (1, 2, 3):
+        got = np.argwhere(cores == k)
+        want = np.argwhere(labels == k)
+        # the extents come back; the boundary between touching objects loses 3 px each side
+        assert got[:, 0].min() == want[:, 0].min() and got[:, 0].max() == want[:, 0].max()
+        if k == 3:
+            assert got[:, 1].min() == 0 and got[:, 0].max() == 59  # still touches the border
+    assert cores[20, 15] == 1 and cores[20, 60] == 2
+    assert cores[20, 39] == 1 and not cores[20, 40:46].any()  # the seam is given up
+    np.testing.assert_array_equal(label_cores(dilated, 0), dilated)
+    with pytest.raises(InputError, match="2-D integer"):
+        label_cores(dilated.astype(np.float32), 3)
+    with pytest.raises(InputError, match="margin_px"):
+        label_cores(dilated, -1)
+
+
+def test_measure_objects_rejects_bad_input() -> None:
+    height, xyz = trace_box((0.0, 50.0, 0.0, 20.0, 10.0))
+    labels = (height > 0).astype(np.int32)
+    ok = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    with pytest.raises(InputError, match="differ"):
+        measure_objects(height, labels[:-1], xyz, **ok)
+    with pytest.raises(InputError, match="xyz_belt_mm"):
+        measure_objects(height, labels, xyz[..., :2], **ok)
+    with pytest.raises(InputError, match="belt_distance_mm"):
+        measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM, belt_distance_mm=0.0)
+    with pytest.raises(InputError, match="peak_window_px"):
+        measure_objects(height, labels, xyz, **ok, peak_window_px=4)
