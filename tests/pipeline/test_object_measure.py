@@ -125,3 +125,34 @@ def test_measure_objects_rejects_bad_input() -> None:
         measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM, belt_distance_mm=0.0)
     with pytest.raises(InputError, match="peak_window_px"):
         measure_objects(height, labels, xyz, **ok, peak_window_px=4)
+
+
+def test_objects_cut_by_the_field_of_view_are_flagged() -> None:
+    from motionstereo.reconstruct.measure import labels_cut_by_view
+    from motionstereo.stereo.result import BORDER, VALID, without_counterpart
+
+    labels = np.zeros((50, 80), np.int32)
+    labels[10:20, 0:10] = 1  # at the grid's border
+    labels[10:20, 22:30] = 2  # next to the part of the grid the camera does not see
+    labels[30:40, 40:50] = 3  # inside
+    labels[30:40, 60:70] = 4  # some pixels had no counterpart in the other frame
+    in_view = np.ones(labels.shape, bool)
+    in_view[:, 15:21] = False
+    validity = np.full(labels.shape, VALID, np.uint16)
+    validity[30:40, 60:62] = BORDER  # no match inside the other image
+    validity[0:5, 0:5] = BORDER | VALID  # the matcher's range ran off the image: still matched
+    seen = in_view & ~without_counterpart(validity)
+    assert without_counterpart(validity).sum() == 20
+    assert labels_cut_by_view(labels) == {1}
+    assert labels_cut_by_view(labels, in_view) == {1}  # object 2 is one pixel away
+    labels[10:20, 21] = 2
+    assert labels_cut_by_view(labels, seen) == {1, 2, 4}
+    height = np.where(labels > 0, 10.0, 0.0)
+    vv, uu = np.mgrid[0:50, 0:80]
+    xyz = np.stack([uu / PX_PER_MM, -vv / PX_PER_MM, height], axis=-1)
+    got = {m.track_id: m.whole_in_view for m in measure_objects(
+        height, labels, xyz, px_per_mm=PX_PER_MM, belt_distance_mm=BELT_DISTANCE_MM,
+        min_area_px=20, in_view=seen)}
+    assert got == {1: False, 2: False, 3: True, 4: False}
+    with pytest.raises(InputError, match="in_view"):
+        labels_cut_by_view(labels, in_view[:-1])

@@ -11,6 +11,7 @@ import csv
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
@@ -56,9 +57,51 @@ def test_sea_fish_heights_with_belt_contact(sea_clip: Path, tmp_path: Path) -> N
     floors = [float(r["belt_contact_mm"]) for r in rows if r["belt_contact_mm"]]
     assert len(floors) == len(rows)
     assert max(floors) < -8.0
+    lengths = _whole_fish_lengths(sea_clip, tmp_path / "contact")
+    assert len(lengths) >= 2  # fish wholly in view, not touching another
+    for oid, (measured, true) in lengths.items():
+        # the median over the pairs; measured on the segmenter's margin and counting pixels,
+        # fish read 15-18 mm long
+        assert abs(float(np.median(measured)) - true) < 5.0, (oid, measured, true)
+        # single pairs stray where the segmenter takes a fish's shadow in (a 160 mm fish
+        # read 187 mm once at the view's edge); most pairs agree
+        assert np.mean(np.abs(np.asarray(measured) - true) < 6.0) >= 0.75, (oid, measured)
     print(f"sea: fish height error median {fish['median_mm']:+.2f} mm, IQR {fish['iqr_mm']:.2f}, "
           f"coverage {result['object_coverage']:.3f} (in view: "
           f"{result['object_coverage_visible']:.3f}), floors {min(floors):.1f}..{max(floors):.1f}")
+
+
+def _whole_fish_lengths(clip: Path, out: Path) -> dict[int, tuple[list[float], float]]:
+    """Per-pair lengths of the fish the run calls wholly in view, apart from others, by
+    truth id (and the true length)."""
+    import cv2
+
+    from motionstereo.evaluate.reconstruction import load_grid
+    from motionstereo.synth.truth import load_truth
+
+    truth, grid = load_truth(clip), load_grid(out)
+    size = {o["id"]: float(o["size_mm"][0]) for o in truth.objects["objects"]}
+    pairs = {r["pair"]: int(r["left_frame"]) for r in csv.DictReader(open(out / "pairs.csv"))}
+    found: dict[int, tuple[list[float], float]] = {}
+    cut: dict[int, list[float]] = {}
+    for row in csv.DictReader(open(out / "objects.csv", newline="")):
+        ids = grid.resample(truth.mask(pairs[row["pair"]])).astype(int)
+        labels = cv2.imread(str(out / "foreground" / f"{int(row['pair']):06d}.png"),
+                            cv2.IMREAD_UNCHANGED)
+        region = labels == int(row["track_id"])
+        inside = np.unique(ids[region])
+        fish = [int(i) for i in inside if 0 < i < 255]
+        if len(fish) != 1:
+            continue  # belt only, or touching fish (one object for the segmenter)
+        if row["whole_in_view"] != "True":
+            cut.setdefault(fish[0], []).append(float(row["length_mm"]))
+            continue
+        found.setdefault(fish[0], ([], size[fish[0]]))[0].append(float(row["length_mm"]))
+    # fish 6 (450 mm) enters the view all through this clip: the later frame of a pair sees
+    # more of it than the earlier one, and its pixels without a counterpart are invalid
+    assert 6 not in found and len(cut.get(6, [])) >= 3
+    assert max(cut[6]) < size[6] - 20
+    return found
 
 
 def test_sea_through_a_fisheye_lens(tmp_path: Path) -> None:

@@ -354,6 +354,16 @@ class OutputGrid:
     map_y: np.ndarray
     pixel_to_ray: np.ndarray
     belt_distance_mm: float
+    raw_size_px: tuple[int, int] | None = None
+
+    def in_view(self) -> np.ndarray:
+        """``(H, W)`` bool: output pixels inside the raw frame (all, for grids written before
+        the raw size was recorded)."""
+        if self.raw_size_px is None:
+            return np.ones(self.map_x.shape, bool)
+        w, h = self.raw_size_px
+        return ((self.map_x >= 0) & (self.map_x <= w - 1) & (self.map_y >= 0)
+                & (self.map_y <= h - 1))
 
     @property
     def principal_point_px(self) -> tuple[float, float]:
@@ -383,8 +393,9 @@ def load_grid(out: Path) -> OutputGrid:
     if not path.is_file():
         raise InputError("missing grid.npz (not a motionstereo run?)", out)
     with np.load(path) as z:
+        raw = tuple(int(v) for v in z["raw_size_px"]) if "raw_size_px" in z else None
         return OutputGrid(z["map_x"], z["map_y"], z["pixel_to_ray"],
-                          float(z["belt_distance_mm"]))
+                          float(z["belt_distance_mm"]), raw)
 
 
 def coincident_fraction(

@@ -79,6 +79,7 @@ def run_binocular(
     from motionstereo.pipeline.binocular import BinocularPipeline, compensate_time_offset
     from motionstereo.pipeline.products import ProductWriter
     from motionstereo.reconstruct.measure import measure_objects
+    from motionstereo.stereo.result import without_counterpart
     from motionstereo.video.source import open_source
 
     if time_offset_s and belt_speed_mm_s is None:
@@ -98,7 +99,9 @@ def run_binocular(
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
     (lx, ly), _ = pipe._maps
     writer.write_grid(lx, ly, pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
-                      belt.belt_distance_mm)
+                      belt.belt_distance_mm, raw_size_px=tuple(rig.left.image_size))
+    raw_w, raw_h = rig.left.image_size
+    in_view = (lx >= 0) & (lx <= raw_w - 1) & (ly >= 0) & (ly <= raw_h - 1)
     px_per_mm = pipe.rig.focal_px / belt.belt_distance_mm
 
     def measure_and_write(res: Any) -> None:
@@ -106,7 +109,8 @@ def run_binocular(
         labels, _ = ndimage.label(fg, structure=np.ones((3, 3)))  # one id per object, per pair
         objects = measure_objects(res.reconstruction.height_mm, labels,
                                   res.reconstruction.xyz_belt_mm, px_per_mm=px_per_mm,
-                                  belt_distance_mm=belt.belt_distance_mm)
+                                  belt_distance_mm=belt.belt_distance_mm,
+                                  in_view=in_view & ~without_counterpart(res.validity))
         writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
                             labels, objects, write_cloud=write_clouds,
                             validity=res.validity, record={

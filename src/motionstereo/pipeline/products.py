@@ -45,7 +45,7 @@ PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "t
                 "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
-                  "centroid_y_mm", "valid_fraction"]
+                  "centroid_y_mm", "valid_fraction", "whole_in_view"]
 
 
 def pair_name(index: int) -> str:
@@ -150,7 +150,8 @@ class ProductWriter:
         return full
 
     def write_grid(self, map_x: np.ndarray, map_y: np.ndarray, pixel_to_ray: np.ndarray,
-                   belt_distance_mm: float) -> None:
+                   belt_distance_mm: float, *, raw_size_px: tuple[int, int] | None = None
+                   ) -> None:
         """``grid.npz``: where each output pixel comes from, and its ray in the belt frame.
 
         Args:
@@ -159,10 +160,13 @@ class ProductWriter:
                 virtual belt camera frame (X along travel, Y = n x d, Z = n); the point of
                 height ``h`` on it is ``ray * (Z_b - h) / ray_z``.
             belt_distance_mm: ``Z_b``.
+            raw_size_px: ``(width, height)`` of the raw frames (which output pixels the camera
+                sees: an object touching the others is cut by the field of view).
         """
+        extra = {} if raw_size_px is None else {"raw_size_px": np.asarray(raw_size_px, int)}
         np.savez(self.out / "grid.npz", map_x=np.asarray(map_x, np.float32),
                  map_y=np.asarray(map_y, np.float32), pixel_to_ray=np.asarray(pixel_to_ray),
-                 belt_distance_mm=float(belt_distance_mm))
+                 belt_distance_mm=float(belt_distance_mm), **extra)
 
     def write_frames(self, motion: MotionSummary, px_per_mm: float) -> None:
         """``frames.csv``: the pass-1 motion of every frame."""
@@ -195,7 +199,7 @@ class ProductWriter:
             w.writeheader()
             for o in objects:
                 w.writerow({k: (round(o[k], 4) if isinstance(o[k], float) else o[k])
-                            for k in OBJECT_COLUMNS})
+                            for k in OBJECT_COLUMNS if k in o})
         (self.out / "objects.json").write_text(json.dumps(objects, indent=1))
         summary = {**summary, "pairs": len(records), "complete": True}
         tmp = self.out / "summary.json.part"

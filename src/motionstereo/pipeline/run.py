@@ -15,6 +15,7 @@ from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
 from motionstereo.pipeline.products import PRODUCTS_VERSION, ProductWriter
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores, segmentation_margin_px
+from motionstereo.stereo.result import without_counterpart
 
 
 def load_inputs(camera_path: str | Path, belt_path: str | Path) -> Any:
@@ -106,7 +107,10 @@ def run_clip(
                    K.principal_point_px[1]], [0, 0, 1.0]])
     writer.write_grid(pipeline.aligner.map_x[y : y + h, x : x + w],
                       pipeline.aligner.map_y[y : y + h, x : x + w], np.linalg.inv(Kv),
-                      geometry.belt_distance_mm)
+                      geometry.belt_distance_mm,
+                      raw_size_px=tuple(geometry.camera.image_size))
+    in_view = _in_view(pipeline.aligner.map_x[y : y + h, x : x + w],
+                       pipeline.aligner.map_y[y : y + h, x : x + w], geometry.camera.image_size)
     tracker = InstanceTracker()
     matched = 0
     statuses: dict[str, int] = {}
@@ -121,7 +125,8 @@ def run_clip(
                                   label_cores(labels, margin_px),
                                   result.reconstruction.xyz_belt_mm,
                                   px_per_mm=pipeline.px_per_mm,
-                                  belt_distance_mm=float(geometry.belt_distance_mm))
+                                  belt_distance_mm=float(geometry.belt_distance_mm),
+                                  in_view=in_view & ~without_counterpart(result.validity))
         writer.write_pair(result, labels, objects, write_cloud=config.write_clouds)
 
     # the products of a pair (PNG compression, PLY, NPY: they release the GIL) are written
@@ -181,6 +186,12 @@ def run_clip(
         "notes": notes,
     }
     return writer.finish(summary)
+
+
+def _in_view(map_x: np.ndarray, map_y: np.ndarray, raw_size_px: tuple[int, int]) -> np.ndarray:
+    """``(H, W)`` bool: output pixels whose source lies inside the raw frame."""
+    w, h = raw_size_px
+    return (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
 
 
 def print_progress(stage: str, done: int, total: int | None) -> None:

@@ -27,6 +27,8 @@ class ObjectMeasurement:
         footprint_area_mm2: horizontal area of the footprint.
         centroid_x_mm, centroid_y_mm: footprint centroid, belt frame.
         valid_fraction: fraction of the object's labelled pixels with a measured height.
+        whole_in_view: the object touches neither the grid's border nor the edge of the
+            camera's field of view (its size is not cut short).
     """
 
     track_id: int
@@ -39,6 +41,7 @@ class ObjectMeasurement:
     centroid_x_mm: float
     centroid_y_mm: float
     valid_fraction: float
+    whole_in_view: bool = True
 
     def to_dict(self) -> dict:
         """Plain dictionary (for CSV / JSON)."""
@@ -55,6 +58,7 @@ def measure_objects(
     min_height_mm: float = 3.0,
     min_area_px: int = 50,
     peak_window_px: int = 5,
+    in_view: np.ndarray | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -79,6 +83,8 @@ def measure_objects(
         min_area_px: objects with a smaller footprint are ignored.
         peak_window_px: the maximum height is taken after a median filter of this size
             (3 or 5), so that a few mismatched pixels at an occluding edge do not set it.
+        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all), for
+            ``whole_in_view``.
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -99,6 +105,7 @@ def measure_objects(
     if peak_window_px not in (3, 5):
         raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
     labels = np.asarray(labels)
+    cut = labels_cut_by_view(labels, in_view)
     pixel_area = 1.0 / px_per_mm**2
     h0 = np.nan_to_num(height_mm, nan=0.0)
     above = np.clip(h0, 0.0, belt_distance_mm)
@@ -130,5 +137,32 @@ def measure_objects(
             centroid_x_mm=float(np.mean(xy[:, 0])),
             centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
+            whole_in_view=int(track_id) not in cut,
         ))
     return out
+
+
+def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:
+    """Labels that touch the grid's border or the edge of the camera's field of view.
+
+    The aligned grid can reach past the raw frame (a wide belt, a tilted camera): an object
+    entering the view there is cut by the frame's edge, not by the grid's border.
+
+    Args:
+        labels: ``(H, W)`` int instance labels, 0 = belt.
+        in_view: ``(H, W)`` bool, pixels inside the raw frame (default: all).
+
+    Returns:
+        The ids of the cut objects.
+    """
+    lab = np.asarray(labels)
+    edge = [lab[0], lab[-1], lab[:, 0], lab[:, -1]]
+    if in_view is not None:
+        if np.shape(in_view) != lab.shape:
+            raise InputError(f"in_view has shape {np.shape(in_view)}, expected {lab.shape}")
+        outside = ~np.asarray(in_view, bool)
+        if outside.any():
+            # pixels next to the unseen region (8-neighbourhood)
+            near = cv2.dilate(outside.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            edge.append(lab[near & ~outside])
+    return {int(v) for v in np.unique(np.concatenate([e.ravel() for e in edge])) if v > 0}

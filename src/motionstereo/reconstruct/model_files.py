@@ -28,6 +28,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.ply import write_ply
+from motionstereo.reconstruct.measure import labels_cut_by_view
 from motionstereo.reconstruct.models import (
     ObjectModel,
     Observation,
@@ -36,6 +37,7 @@ from motionstereo.reconstruct.models import (
 )
 from motionstereo.reconstruct.render import orbit_views, render_points
 from motionstereo.segment.base import label_cores
+from motionstereo.stereo.result import without_counterpart
 
 TRACK_COLUMNS = [
     "track_id", "pairs", "first_frame", "last_frame", "whole_views", "length_mm",
@@ -102,6 +104,7 @@ def build_object_models(
                 "azimuths_deg": list(azimuths_deg), "elevations_deg": list(elevations_deg),
                 "view_size_px": view_size_px}
     records, positions, grid, margin_px = _read_run(out)
+    in_view = grid.in_view()
     identity = {"run": _run_identity(out), "settings": settings}
     manifest = out / "models" / "manifest.json"
     if not force and manifest.is_file() and (out / "tracks.json").is_file():
@@ -137,7 +140,7 @@ def build_object_models(
             raise InputError(f"frames.csv has no belt position for frame {left}", out)
         arrays = _read_pair(out, pair, grid, measured_only)
         labels = arrays["labels"]
-        border = _border_labels(labels)
+        border = labels_cut_by_view(labels, in_view & arrays["seen_in_both"])
         # the objects' own outlines: the segmenter's safety margin is belt
         cores = label_cores(labels, margin_px)
         for obj in rec["objects"]:
@@ -221,14 +224,14 @@ def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str
     valid = np.isfinite(height)
     if measured_only:
         valid &= measured_pixels(out, pair, height.shape)
+    validity_path = out / "validity" / f"{name}.png"
+    validity = cv2.imread(str(validity_path), cv2.IMREAD_UNCHANGED)
+    seen = (np.ones(height.shape, bool) if validity is None or validity.shape != height.shape
+            else ~without_counterpart(validity))
     return {"labels": images["foreground"].astype(np.int64), "valid": valid,
+            "seen_in_both": seen,
             "xyz": grid.xyz_belt_mm(np.nan_to_num(height)),
             "rgb": images["colour"][..., ::-1], "confidence": images["confidence"] / 255.0}
-
-
-def _border_labels(labels: np.ndarray) -> set[int]:
-    edge = np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])
-    return {int(v) for v in np.unique(edge) if v > 0}
 
 
 def _finish_track(out: Path, model: ObjectModel, whole_views: list[dict[str, Any]],

@@ -35,6 +35,14 @@ BIT_NAMES: dict[str, int] = {
 }
 
 
+def without_counterpart(validity: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: pixels left without a disparity because their match would lie outside
+    the other image (:data:`BORDER` set, :data:`VALID` clear). An object with such pixels is
+    cut by the other view's edge."""
+    v = np.asarray(validity)
+    return ((v & BORDER) != 0) & ((v & VALID) == 0)
+
+
 @dataclass(frozen=True)
 class DisparityResult:
     """Dense disparity of the left image of a rectified pair.
