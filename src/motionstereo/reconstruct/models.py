@@ -171,6 +171,16 @@ def fuse_observations(
     )
 
 
+def _median_by_group(group: np.ndarray, n_groups: int, values: np.ndarray) -> np.ndarray:
+    """``(n_groups,)`` median of ``values`` in each group (``group`` in ``[0, n_groups)``, every
+    group non-empty)."""
+    order = np.lexsort((values, group))
+    starts = np.searchsorted(group[order], np.arange(n_groups))
+    ends = np.append(starts[1:], len(order))
+    v = values[order]
+    return 0.5 * (v[starts + (ends - starts - 1) // 2] + v[starts + (ends - starts) // 2])
+
+
 def _ball_mean(centres: np.ndarray, points: np.ndarray, weight: np.ndarray, radius_mm: float,
                *, max_neighbours: int = 24) -> np.ndarray:
     """Weighted mean of the ``points`` within ``radius_mm`` of each centre (itself if none)."""
@@ -262,13 +272,7 @@ def measure_model(model: ObjectModel, *, cell_mm: float | None = None,
     # each cell's height is the median of its points: a fused surface is a shell as thick as
     # the height noise, and its top (the maximum) read 5-15 mm high and volumes 40-160 %
     # large on the sea clip; the median is also the mean height of a sloping face in the cell
-    cell_of = inverse.ravel()
-    order = np.lexsort((xyz[:, 2], cell_of))
-    starts = np.searchsorted(cell_of[order], np.arange(len(cells)))
-    ends = np.append(starts[1:], len(order))
-    lower = xyz[order[starts + (ends - starts - 1) // 2], 2]
-    upper = xyz[order[starts + (ends - starts) // 2], 2]
-    top = 0.5 * (lower + upper)
+    top = _median_by_group(inverse.ravel(), len(cells), xyz[:, 2])
     lo = cells.min(axis=0)
     shape = tuple(cells.max(axis=0) - lo + 3)
     gi, gj = cells[:, 0] - lo[0] + 1, cells[:, 1] - lo[1] + 1
