@@ -230,12 +230,17 @@ def test_reused_work_buffers_leave_no_trace_between_pairs() -> None:
     pairs = [synthetic_pair(96, 192, 10.3, seed=3), synthetic_pair(96, 192, 6.0, 0.02, seed=4),
              synthetic_pair(80, 160, 12.7, seed=5), synthetic_pair(96, 192, 10.3, seed=3)]
     kept = DenseMatcher("motion")
+    buffers = []
     for left, right, gt in pairs:
         again = kept.match(left, right, min_disparity=0, num_disparities=32)
+        buffers.append(kept._cost_buffer)
         fresh = DenseMatcher("motion").match(left, right, min_disparity=0, num_disparities=32)
         np.testing.assert_array_equal(again.disparity_px, fresh.disparity_px)
         np.testing.assert_array_equal(again.validity, fresh.validity)
         assert _rms(again.disparity_px, gt, margin_x=40) < 0.25
+    # the census cost fills the kept volume (its ``out_dtype``); another size remakes it
+    assert buffers[0] is buffers[1] and buffers[2] is not buffers[1]
+    assert buffers[0].dtype == np.uint8
 
 
 def test_hamming_volume_out_buffer_is_checked() -> None:

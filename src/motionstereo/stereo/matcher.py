@@ -23,7 +23,6 @@ from motionstereo.stereo import result as vbits
 from motionstereo.stereo._checks import check_pair, check_range
 from motionstereo.stereo.aggregate import cross_aggregate
 from motionstereo.stereo.cost import make_cost
-from motionstereo.stereo.cost.census import CensusCost
 from motionstereo.stereo.disparity import winner_takes_all
 from motionstereo.stereo.refine import (
     SUBPIXEL_MODES,
@@ -289,12 +288,14 @@ class DenseMatcher:
         lf = self.features(left, left_key)
         rf = self.features(right, right_key)
         t["features"] = (t1 := time.perf_counter()) - t0
-        if isinstance(self.cost, CensusCost):
+        out_dtype = getattr(self.cost, "out_dtype", None)
+        if out_dtype is not None:
             # the volume is consumed within this call: one buffer serves every pair
             shape = (*left.shape[:2], num_d)
-            if self._cost_buffer is None or self._cost_buffer.shape != shape:
-                self._cost_buffer = np.empty(shape, dtype=np.uint8)
-            vol = self.cost.volume(lf, rf, min_d, num_d, out=self._cost_buffer)
+            buffer = self._cost_buffer
+            if buffer is None or buffer.shape != shape or buffer.dtype != out_dtype:
+                self._cost_buffer = buffer = np.empty(shape, dtype=out_dtype)
+            vol = self.cost.volume(lf, rf, min_d, num_d, out=buffer)
         else:
             vol = self.cost.volume(lf, rf, min_d, num_d)
         if vol.shape != (*left.shape[:2], num_d):

@@ -24,7 +24,12 @@ from motionstereo.errors import InputError
 
 @runtime_checkable
 class MatchingCost(Protocol):
-    """What the matcher needs from a matching cost."""
+    """What the matcher needs from a matching cost.
+
+    A cost that can fill a caller's buffer also has an ``out_dtype`` attribute (its volume's
+    dtype) and takes ``out=`` in :meth:`volume`: the matcher then keeps one volume buffer from
+    pair to pair instead of faulting in fresh pages for every pair.
+    """
 
     name: str
     #: value stored where the right pixel is outside the image

@@ -153,6 +153,8 @@ class CensusCost:
 
     window: tuple[int, int] = (9, 7)
     name: str = "census"
+    #: the volume's dtype; :meth:`volume` writes into a caller's buffer of it (``out=``)
+    out_dtype = np.dtype(np.uint8)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "window", _check_window(self.window))
