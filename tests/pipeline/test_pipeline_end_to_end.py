@@ -281,3 +281,29 @@ def test_bad_pipeline_settings_fail_clearly() -> None:
         PipelineConfig(belt_contact="sometimes")
     assert PipelineConfig(target_disparity_px=130.0).target_baseline_mm(0.5) == 260.0
     assert PipelineConfig(baseline_mm=62.0).target_baseline_mm(0.5) == 62.0
+
+
+def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
+    # the fisheries case on the published rig: a 300 mm fish (33 mm high, a tail fan 1.6-3.4
+    # mm thick) entering the view and crossing it
+    clip = render_clip(load_scene("lab", {"frames": 16, "objects": [
+        {"kind": "fish", "size_mm": [300.0], "position_mm": [-420.0, 0.0], "yaw_deg": 10.0,
+         "tint": [0.95, 0.92, 0.85],
+         "texture": {"kind": "noise", "feature_mm": 2.0, "contrast": 0.26, "mean": 0.6}}]}),
+        tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(write_clouds=False),
+             segmenter=make_segmenter_for("threshold", geometry))
+    with open(out / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    whole = [r for r in rows if r["whole_in_view"] == "True"]
+    cut = [r for r in rows if r["whole_in_view"] != "True"]
+    # the first pairs see the fish entering: flagged, and short
+    assert cut and all(float(r["length_mm"]) < 296.0 for r in cut)
+    assert len(whole) >= 8
+    for r in whole:
+        # (with little height noise the thin tail still counts: its last third is under 3 mm)
+        assert float(r["length_mm"]) == pytest.approx(300.0, abs=5.0), r
+        assert float(r["width_mm"]) == pytest.approx(72.0, abs=3.0), r  # 0.24 x 300 mm
+        assert float(r["max_height_mm"]) == pytest.approx(33.0, abs=3.0), r  # 0.11 x 300 mm
