@@ -303,7 +303,8 @@ def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
     assert cut and all(float(r["length_mm"]) < 296.0 for r in cut)
     assert len(whole) >= 8
     for r in whole:
-        # (with little height noise the thin tail still counts: its last third is under 3 mm)
+        # (most of the tail fan is under 3 mm high, the footprint threshold; the length still
+        # comes out within 2-4 mm)
         assert float(r["length_mm"]) == pytest.approx(300.0, abs=5.0), r
         assert float(r["width_mm"]) == pytest.approx(72.0, abs=3.0), r  # 0.24 x 300 mm
         assert float(r["max_height_mm"]) == pytest.approx(33.0, abs=3.0), r  # 0.11 x 300 mm
