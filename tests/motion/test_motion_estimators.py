@@ -242,3 +242,26 @@ def test_spline_shift_checks_its_input() -> None:
         shift_cubic(np.zeros((10, 10)), (0.5, 0.5))
     with pytest.raises(InputError, match="expected an \\(H, W\\) mask"):
         shift_nearest(np.zeros(7, bool), (1.0, 0.0))
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.6])
+def test_one_detection_gives_the_features_of_both_masks(scale: float) -> None:
+    # a textured frame with more keypoints than the cap, objects, static surroundings, and a
+    # speckled mask: the belt's features taken out of one detection over belt and objects are
+    # the features of a detection on the belt alone, in order, with the same descriptors
+    f0, _, m0, _ = pair_with_objects((301, 457), 3.3, coverage=0.3, seed=11)
+    labels = m0.astype(np.uint8)
+    labels[:, :40] = 255  # static surroundings
+    labels[np.random.default_rng(2).random(labels.shape) < 0.01] = 1
+    est = KeypointTravelEstimator(n_features=600, detect_scale=scale)
+    scene, belt = est.features_and_subset(f0, foreground=labels == 255,
+                                          subset_foreground=labels)
+    alone = est.features(f0, foreground=labels)
+    whole = est.features(f0, foreground=labels == 255)
+    assert len(est.features(f0)) == 600  # the cap binds
+    assert 0 < len(belt) < len(scene) < 600
+    for got, want in ((belt, alone), (scene, whole)):
+        np.testing.assert_array_equal(got.points_px, want.points_px)
+        np.testing.assert_array_equal(got.descriptors, want.descriptors)
+    with pytest.raises(ValueError, match="subset_foreground"):
+        est.features_and_subset(f0, foreground=labels, subset_foreground=labels == 255)

@@ -144,29 +144,70 @@ class KeypointTravelEstimator:
         allowed = belt_pixels(
             gray.shape, foreground=foreground, roi=roi, dilate_px=self.mask_margin_px
         )
-        mask = allowed.astype(np.uint8) * 255
-        if not allowed.any():
-            return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
-                            gray.shape)
+        return self._detect(gray, [allowed])[0]
+
+    def features_and_subset(
+        self,
+        frame: np.ndarray,
+        *,
+        foreground: np.ndarray | None,
+        subset_foreground: np.ndarray | None,
+        roi: Roi | None = None,
+    ) -> tuple[Features, Features]:
+        """The features of :meth:`features` for two masks, from one detection.
+
+        ``subset_foreground`` must exclude at least what ``foreground`` excludes (e.g. the
+        belt only, inside everything but the static surroundings). OpenCV's SIFT keeps its
+        ``n_features`` strongest keypoints of the whole image before it applies the mask, and
+        the mask only drops keypoints by their position, so the keypoints of the smaller mask
+        are exactly those of the larger one that lie in it, in the same order, with the same
+        descriptors: the result equals two calls of :meth:`features` at the cost of one.
+
+        Returns:
+            ``(features with foreground, features with subset_foreground)``.
+        """
+        gray = as_gray(frame)
+        wide = belt_pixels(gray.shape, foreground=foreground, roi=roi,
+                           dilate_px=self.mask_margin_px)
+        narrow = belt_pixels(gray.shape, foreground=subset_foreground, roi=roi,
+                             dilate_px=self.mask_margin_px)
+        if np.any(narrow & ~wide):
+            raise ValueError("subset_foreground must exclude everything foreground excludes")
+        full, part = self._detect(gray, [wide, narrow])
+        return full, part
+
+    def _detect(self, gray: np.ndarray, allowed: list[np.ndarray]) -> list[Features]:
+        """Detect once with ``allowed[0]``; the features inside each of ``allowed`` (the
+        later masks lie inside the first)."""
+        empty = Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
+                         gray.shape)
+        if not allowed[0].any():
+            return [empty] * len(allowed)
+        masks = [a.astype(np.uint8) * 255 for a in allowed]
         s = self.detect_scale
+        image = gray
         if s < 1.0:
             # an explicit size makes OpenCV map with exactly W / w (with fx it would use 1 / s)
             size = (max(1, round(gray.shape[1] * s)), max(1, round(gray.shape[0] * s)))
-            small = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
-            mask = cv2.resize(mask, (small.shape[1], small.shape[0]),
-                              interpolation=cv2.INTER_NEAREST)
-            kps, desc = self._sift.detectAndCompute(small, mask)
-        else:
-            kps, desc = self._sift.detectAndCompute(gray, mask)
+            image = cv2.resize(gray, size, interpolation=cv2.INTER_AREA)
+            masks = [cv2.resize(m, size, interpolation=cv2.INTER_NEAREST) for m in masks]
+        kps, desc = self._sift.detectAndCompute(image, masks[0])
         if desc is None or len(kps) == 0:
-            return Features(np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32),
-                            gray.shape)
+            return [empty] * len(allowed)
         pts = np.array([k.pt for k in kps], dtype=np.float32).reshape(-1, 2)
+        desc = np.asarray(desc, dtype=np.float32)
+        # OpenCV's mask test: the pixel at (int)(pt + 0.5)
+        iu = (pts[:, 0] + np.float32(0.5)).astype(np.int64)
+        iv = (pts[:, 1] + np.float32(0.5)).astype(np.int64)
         if s < 1.0:
             # pixel centres: full-resolution x = (x_small + 0.5) / s - 0.5 (INTER_AREA)
-            sx, sy = gray.shape[1] / small.shape[1], gray.shape[0] / small.shape[0]
+            sx, sy = gray.shape[1] / image.shape[1], gray.shape[0] / image.shape[0]
             pts = ((pts + 0.5) * np.array([sx, sy], np.float32) - 0.5).astype(np.float32)
-        return Features(pts, np.asarray(desc, dtype=np.float32), gray.shape)
+        out = [Features(pts, desc, gray.shape)]
+        for m in masks[1:]:
+            keep = m[iv, iu] > 0
+            out.append(Features(pts[keep], desc[keep], gray.shape))
+        return out
 
     # ------------------------------------------------------------------ matching
     def displacements(self, prev: Features, curr: Features) -> np.ndarray:

@@ -53,10 +53,19 @@ class FrameObservation:
     Attributes:
         features: SIFT features on the belt, None when keypoints are not used.
         markers: ArUco marker observation, None without a marker dictionary.
+        scene_features: SIFT features on the belt and the objects on it (all but the static
+            surroundings), for the travel of the objects when the belt is too plain; None
+            when the foreground is not a label map (the objects cannot be told apart).
     """
 
     features: Features | None
     markers: MarkerObservation | None
+    scene_features: Features | None = None
+
+
+def _is_label_map(foreground: np.ndarray | None) -> bool:
+    """Whether a foreground can tell objects from static surroundings (see ``object_fallback``)."""
+    return foreground is not None and np.asarray(foreground).dtype != bool
 
 
 class BeltMotion:
@@ -118,7 +127,7 @@ class BeltMotion:
         self.counts: Counter[str] = Counter()
         self._warned: set[str] = set()
         self._prev: tuple[np.ndarray, np.ndarray | None, Features | None,
-                          MarkerObservation | None] | None = None
+                          MarkerObservation | None, Features | None] | None = None
         # (copies of a frame and its foreground, keypoints on its objects): the later frame of
         # one object measurement is the earlier frame of the next
         self._object_features: tuple[np.ndarray, np.ndarray | None, Features] | None = None
@@ -147,11 +156,19 @@ class BeltMotion:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
             foreground: optional ``(H, W)`` map, non-zero on objects.
         """
-        feats = (self.keypoints.features(frame, foreground=foreground, roi=self.roi)
-                 if self.use_keypoints else None)
+        feats = scene = None
+        if self.use_keypoints:
+            if self.object_fallback and _is_label_map(foreground):
+                # one detection serves the belt and, on a plain belt, the objects (the same
+                # features as two detections, see KeypointTravelEstimator.features_and_subset)
+                scene, feats = self.keypoints.features_and_subset(
+                    frame, foreground=np.asarray(foreground) == STATIC_LABEL,
+                    subset_foreground=foreground, roi=self.roi)
+            else:
+                feats = self.keypoints.features(frame, foreground=foreground, roi=self.roi)
         marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
                  if self.markers is not None else None)
-        return FrameObservation(feats, marks)
+        return FrameObservation(feats, marks, scene)
 
     def measure(
         self,
@@ -176,14 +193,16 @@ class BeltMotion:
             observation = self.observe(frame, foreground=foreground)
         feats, marks = observation.features, observation.markers
         prev = self._prev
-        self._prev = (frame, foreground, feats, marks)
+        self._prev = (frame, foreground, feats, marks, observation.scene_features)
         if self.background_frames > 0:
             self._recent.append(np.asarray(frame, dtype=np.float32) if np.ndim(frame) == 2
                                 else np.asarray(frame, dtype=np.float32).mean(axis=2))
         if prev is None:
             return None
-        p_frame, p_fg, p_feats, p_marks = prev
-        result = self._estimate(p_frame, frame, p_fg, foreground, p_feats, feats, p_marks, marks)
+        p_frame, p_fg, p_feats, p_marks, p_scene = prev
+        scenes = (p_scene, observation.scene_features)
+        result = self._estimate(p_frame, frame, p_fg, foreground, p_feats, feats, p_marks, marks,
+                                scenes)
         self.counts[result.source if result.ok else "failed"] += 1
         return result
 
@@ -197,6 +216,7 @@ class BeltMotion:
         feats: Features | None,
         p_marks: MarkerObservation | None,
         marks: MarkerObservation | None,
+        scenes: tuple[Features | None, Features | None] = (None, None),
     ) -> TravelEstimate:
         notes: list[str] = []
         if marks is not None and p_marks is not None:
@@ -235,7 +255,7 @@ class BeltMotion:
             # objects on the belt the dense travel must agree with theirs, without them a zero
             # is not believed. The objects go first, so that a dense search that cannot agree
             # stops before its costly fine alignment.
-            obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
+            obj = self._objects_or_fail(p_frame, frame, p_fg, fg, scenes)
             if obj.ok:
                 expected = (obj.travel_px, max(3 * obj.sigma_px, 0.1))
         dense = self.phase.estimate_frames(
@@ -262,7 +282,7 @@ class BeltMotion:
         # objects before the background-removed belt: a slow belt leaves its own texture in
         # the median background, objects are only biased by their height (a few percent)
         if obj is None:
-            obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
+            obj = self._objects_or_fail(p_frame, frame, p_fg, fg, scenes)
         if obj.ok:
             self._warn("objects", "the belt itself shows no usable texture in some "
                        "frames; their travel is measured on the objects riding on it "
@@ -285,11 +305,11 @@ class BeltMotion:
 
     def _objects_or_fail(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
-        fg: np.ndarray | None,
+        fg: np.ndarray | None, scenes: tuple[Features | None, Features | None] = (None, None),
     ) -> TravelEstimate:
         if not self.object_fallback or (p_fg is None and fg is None):
             return TravelEstimate.failed("objects", "no object masks")
-        return self._objects_travel(p_frame, frame, p_fg, fg)
+        return self._objects_travel(p_frame, frame, p_fg, fg, scenes)
 
     def _faint_belt_travel(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
@@ -324,7 +344,7 @@ class BeltMotion:
 
     def _objects_travel(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
-        fg: np.ndarray | None,
+        fg: np.ndarray | None, scenes: tuple[Features | None, Features | None] = (None, None),
     ) -> TravelEstimate:
         """Travel of the objects (foreground) when the belt has no texture.
 
@@ -346,14 +366,17 @@ class BeltMotion:
             return TravelEstimate.failed("objects", "no labelled objects in view")
 
         s0, s1 = static(p_fg), static(fg)
-        cached = self._object_features
-        if (cached is not None and same_frame(cached[0], np.asarray(p_frame))
-                and same_frame(cached[1], np.asarray(p_fg))):
-            f0 = cached[2]
+        if scenes[0] is not None and scenes[1] is not None:
+            f0, f1 = scenes  # detected with the belt's keypoints (observe)
         else:
-            f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
-        f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
-        self._object_features = (np.array(frame), np.array(fg), f1)
+            cached = self._object_features
+            if (cached is not None and same_frame(cached[0], np.asarray(p_frame))
+                    and same_frame(cached[1], np.asarray(p_fg))):
+                f0 = cached[2]
+            else:
+                f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
+            f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
+            self._object_features = (np.array(frame), np.array(fg), f1)
         est = self.keypoints.estimate(f0, f1)
         if not est.ok:
             est = self.phase.estimate_frames(p_frame, frame, foreground_prev=s0,
