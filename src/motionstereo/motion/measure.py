@@ -131,6 +131,7 @@ class BeltMotion:
         # (copies of a frame and its foreground, keypoints on its objects): the later frame of
         # one object measurement is the earlier frame of the next
         self._object_features: tuple[np.ndarray, np.ndarray | None, Features] | None = None
+        self._belt_looked_plain = False  # a speed hint of observe()
 
     def _warn(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -141,6 +142,7 @@ class BeltMotion:
         """Forget the previous frame (e.g. after a cut in the video)."""
         self._prev = None
         self._object_features = None
+        self._belt_looked_plain = False
         self._recent.clear()
 
     def observe(
@@ -148,9 +150,12 @@ class BeltMotion:
     ) -> FrameObservation:
         """What this frame shows of the belt: its keypoints and markers.
 
-        It keeps no state, so a stream may observe frames ahead, in another thread, and hand
-        each observation to :meth:`measure` (one thread per estimator object: OpenCV's
-        detectors are not shared between threads).
+        It keeps nothing that changes a result, so a stream may observe frames ahead, in
+        another thread, and hand each observation to :meth:`measure` (one thread per
+        estimator object: OpenCV's detectors are not shared between threads). It keeps one
+        speed hint: after a frame whose belt showed too few keypoints to be measured (a plain
+        belt), the next frame's keypoints on the objects come out of the same detection (the
+        objects' travel will be needed; the features are those a separate detection finds).
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
@@ -158,7 +163,7 @@ class BeltMotion:
         """
         feats = scene = None
         if self.use_keypoints:
-            if self.object_fallback and _is_label_map(foreground):
+            if self._belt_looked_plain and self.object_fallback and _is_label_map(foreground):
                 # one detection serves the belt and, on a plain belt, the objects (the same
                 # features as two detections, see KeypointTravelEstimator.features_and_subset)
                 scene, feats = self.keypoints.features_and_subset(
@@ -166,6 +171,7 @@ class BeltMotion:
                     subset_foreground=foreground, roi=self.roi)
             else:
                 feats = self.keypoints.features(frame, foreground=foreground, roi=self.roi)
+            self._belt_looked_plain = len(feats) < self.keypoints.min_inliers
         marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
                  if self.markers is not None else None)
         return FrameObservation(feats, marks, scene)
@@ -366,15 +372,17 @@ class BeltMotion:
             return TravelEstimate.failed("objects", "no labelled objects in view")
 
         s0, s1 = static(p_fg), static(fg)
-        if scenes[0] is not None and scenes[1] is not None:
-            f0, f1 = scenes  # detected with the belt's keypoints (observe)
-        else:
+        # the features come from observe() where it detected them with the belt's, else from
+        # the previous object measurement, else from a detection here: the same either way
+        f0, f1 = scenes
+        if f0 is None:
             cached = self._object_features
             if (cached is not None and same_frame(cached[0], np.asarray(p_frame))
                     and same_frame(cached[1], np.asarray(p_fg))):
                 f0 = cached[2]
             else:
                 f0 = self.keypoints.features(p_frame, foreground=s0, roi=self.roi)
+        if f1 is None:
             f1 = self.keypoints.features(frame, foreground=s1, roi=self.roi)
             self._object_features = (np.array(frame), np.array(fg), f1)
         est = self.keypoints.estimate(f0, f1)
