@@ -265,3 +265,41 @@ def test_one_detection_gives_the_features_of_both_masks(scale: float) -> None:
         np.testing.assert_array_equal(got.descriptors, want.descriptors)
     with pytest.raises(ValueError, match="subset_foreground"):
         est.features_and_subset(f0, foreground=labels, subset_foreground=labels == 255)
+
+
+def test_after_a_plain_belt_frame_one_detection_serves_belt_and_objects() -> None:
+    # the speed hint of observe(): it changes how the features are found, never what they are
+    frames, labels = _plain_belt_with_an_object(static_shading=False)
+    motion = BeltMotion()
+    first = motion.observe(frames[0], foreground=labels[0])
+    second = motion.observe(frames[1], foreground=labels[1])
+    assert len(first.features) < motion.keypoints.min_inliers  # the belt shows (nearly) none
+    assert first.scene_features is None and second.scene_features is not None
+    static = labels[1] == 255
+    alone = motion.keypoints.features(frames[1], foreground=static)
+    np.testing.assert_array_equal(second.scene_features.points_px, alone.points_px)
+    assert len(second.scene_features) > len(second.features)
+    # bool masks cannot tell objects from surroundings: no object features
+    plain = BeltMotion()
+    plain.observe(frames[0], foreground=labels[0] > 0)
+    assert plain.observe(frames[1], foreground=labels[1] > 0).scene_features is None
+
+
+def test_flat_plain_belt_streamed_with_shared_detection_equals_pair_by_pair() -> None:
+    import warnings
+
+    frames, labels = _plain_belt_with_an_object(static_shading=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        streamed = BeltMotion()
+        results = [streamed.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
+        for k in range(1, len(frames)):
+            fresh = BeltMotion()  # detects the objects' keypoints on its own
+            fresh.measure(frames[k - 1], foreground=labels[k - 1])
+            single = fresh.measure(frames[k], foreground=labels[k])
+            assert results[k].source == single.source
+            assert results[k].travel_px == single.travel_px
+            assert results[k].sigma_px == single.sigma_px
+    assert {r.source for r in results[1:]} == {"objects"}
+    errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
+    assert np.max(np.abs(errors)) < 0.05, errors
