@@ -153,6 +153,23 @@ def test_dense_estimator_stops_early_only_when_it_cannot_agree() -> None:
     assert not far.ok and "disagrees with the expected +0.00 px" in far.reason
 
 
+def _streamed_and_pair_by_pair(frames: list, labels: list) -> tuple[list, list]:
+    """The travels of one BeltMotion fed the whole stream, and of a fresh one per pair (which
+    detects every frame's keypoints on its own)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        streamed = BeltMotion()
+        results = [streamed.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
+        singles = []
+        for k in range(1, len(frames)):
+            fresh = BeltMotion()
+            fresh.measure(frames[k - 1], foreground=labels[k - 1])
+            singles.append(fresh.measure(frames[k], foreground=labels[k]))
+    return results, singles
+
+
 def _plain_belt_with_an_object(*, static_shading: bool) -> tuple[list, list]:
     """Frames of a plain belt (flat grey, or static fixed-pattern shading) carrying one
     textured object; the object moves 3.3, 3.6, 3.3 px, and its label map with it."""
@@ -196,20 +213,12 @@ def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> No
     # keypoints fail on the belt, so the objects' travel is measured (and the dense one, which
     # locks onto the belt's static shading at zero, rejected against it); the stream reuses
     # each frame's object keypoints as the next pair's earlier frame, which must change nothing
-    import warnings
-
     frames, labels = _plain_belt_with_an_object(static_shading=True)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        streamed = BeltMotion()
-        results = [streamed.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
-        for k in range(1, len(frames)):
-            fresh = BeltMotion()
-            fresh.measure(frames[k - 1], foreground=labels[k - 1])
-            single = fresh.measure(frames[k], foreground=labels[k])
-            assert "fallback" in single.reason and results[k].source == single.source == "objects"
-            assert results[k].travel_px == single.travel_px
-            assert results[k].sigma_px == single.sigma_px
+    results, singles = _streamed_and_pair_by_pair(frames, labels)
+    for streamed, single in zip(results[1:], singles, strict=True):
+        assert "fallback" in single.reason and streamed.source == single.source == "objects"
+        assert streamed.travel_px == single.travel_px
+        assert streamed.sigma_px == single.sigma_px
     errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
     assert np.max(np.abs(errors)) < 0.05, errors
 
@@ -286,20 +295,11 @@ def test_after_a_plain_belt_frame_one_detection_serves_belt_and_objects() -> Non
 
 
 def test_flat_plain_belt_streamed_with_shared_detection_equals_pair_by_pair() -> None:
-    import warnings
-
     frames, labels = _plain_belt_with_an_object(static_shading=False)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        streamed = BeltMotion()
-        results = [streamed.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
-        for k in range(1, len(frames)):
-            fresh = BeltMotion()  # detects the objects' keypoints on its own
-            fresh.measure(frames[k - 1], foreground=labels[k - 1])
-            single = fresh.measure(frames[k], foreground=labels[k])
-            assert results[k].source == single.source
-            assert results[k].travel_px == single.travel_px
-            assert results[k].sigma_px == single.sigma_px
+    results, singles = _streamed_and_pair_by_pair(frames, labels)
+    for streamed, single in zip(results[1:], singles, strict=True):
+        assert (streamed.source, streamed.travel_px, streamed.sigma_px) == (
+            single.source, single.travel_px, single.sigma_px)
     assert {r.source for r in results[1:]} == {"objects"}
     errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
     assert np.max(np.abs(errors)) < 0.05, errors
