@@ -308,3 +308,22 @@ def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
         assert float(r["length_mm"]) == pytest.approx(300.0, abs=5.0), r
         assert float(r["width_mm"]) == pytest.approx(72.0, abs=3.0), r  # 0.24 x 300 mm
         assert float(r["max_height_mm"]) == pytest.approx(33.0, abs=3.0), r  # 0.11 x 300 mm
+
+
+def test_models_of_a_run_made_before_the_margin_was_recorded_say_so(lab_sd_run,
+                                                                     tmp_path: Path) -> None:
+    import json
+    import shutil
+
+    from motionstereo.reconstruct.model_files import build_object_models
+
+    out = tmp_path / "old-run"
+    shutil.copytree(lab_sd_run[0], out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary.pop("segmentation_margin_px") == 3
+    (out / "summary.json").write_text(json.dumps(summary))
+    result = build_object_models(out, render=False, force=True)
+    assert any("rerun `motionstereo run`" in n for n in result["notes"])
+    shutil.copytree(lab_sd_run[0], tmp_path / "run")
+    current = build_object_models(tmp_path / "run", render=False, force=True)
+    assert current["notes"] == []

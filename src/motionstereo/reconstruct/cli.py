@@ -57,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
         elevations_deg=_angles(args.elevations_deg, "--elevations-deg"),
         view_size_px=args.view_size_px, force=args.force, progress=print_model_progress)
     print(format_tracks(result["tracks"], skipped=result["skipped"], out=args.out))
+    for note in result.get("notes", []):
+        print(f"note: {note}", file=sys.stderr)
     if args.truth is not None:
         from motionstereo.evaluate.reconstruction import evaluate_models
 

@@ -105,6 +105,12 @@ def build_object_models(
                 "view_size_px": view_size_px}
     records, positions, grid, margin_px = _read_run(out)
     in_view = grid.in_view()
+    notes = []
+    if margin_px is None:
+        margin_px = 0
+        notes.append("this run was made before its segmentation margin was recorded: the "
+                     "models take the margin's belt pixels as object, and its objects.csv "
+                     "was measured the old way; rerun `motionstereo run` on it")
     identity = {"run": _run_identity(out), "settings": settings}
     manifest = out / "models" / "manifest.json"
     if not force and manifest.is_file() and (out / "tracks.json").is_file():
@@ -165,15 +171,15 @@ def build_object_models(
             progress("models", done_pairs, len(records))
     tracks.sort(key=lambda t: t["track_id"])
     _write_tracks_csv(out / "tracks.csv", tracks)
-    result = {"tracks": tracks, "settings": settings, "skipped": False}
+    result = {"tracks": tracks, "settings": settings, "skipped": False, "notes": notes}
     (out / "tracks.json").write_text(json.dumps(result, indent=1))
     manifest.write_text(json.dumps(identity))
     return result
 
 
-def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, int]:
+def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, int | None]:
     """Pair records (status ok, in order), belt position per frame, the output grid, and the
-    segmenter's margin (0 for runs written before it was recorded)."""
+    segmenter's margin (None for runs written before it was recorded)."""
     from motionstereo.evaluate.reconstruction import load_grid
 
     summary_path = out / "summary.json"
@@ -196,7 +202,8 @@ def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, i
         rec = json.loads(path.read_text())
         if rec.get("status") == "ok":
             records.append(rec)
-    return records, positions, load_grid(out), int(summary.get("segmentation_margin_px", 0))
+    margin = summary.get("segmentation_margin_px")
+    return records, positions, load_grid(out), None if margin is None else int(margin)
 
 
 def _run_identity(out: Path) -> str:
