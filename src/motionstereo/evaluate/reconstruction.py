@@ -359,11 +359,11 @@ class OutputGrid:
     def in_view(self) -> np.ndarray:
         """``(H, W)`` bool: output pixels inside the raw frame (all, for grids written before
         the raw size was recorded)."""
+        from motionstereo.reconstruct.measure import in_raw_view
+
         if self.raw_size_px is None:
             return np.ones(self.map_x.shape, bool)
-        w, h = self.raw_size_px
-        return ((self.map_x >= 0) & (self.map_x <= w - 1) & (self.map_y >= 0)
-                & (self.map_y <= h - 1))
+        return in_raw_view(self.map_x, self.map_y, self.raw_size_px)
 
     @property
     def principal_point_px(self) -> tuple[float, float]:

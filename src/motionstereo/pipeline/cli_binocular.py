@@ -78,7 +78,7 @@ def run_binocular(
     from motionstereo.pipeline._workers import BackgroundCalls
     from motionstereo.pipeline.binocular import BinocularPipeline, compensate_time_offset
     from motionstereo.pipeline.products import ProductWriter
-    from motionstereo.reconstruct.measure import measure_objects
+    from motionstereo.reconstruct.measure import in_raw_view, measure_objects
     from motionstereo.stereo.result import without_counterpart
     from motionstereo.video.source import open_source
 
@@ -100,8 +100,7 @@ def run_binocular(
     (lx, ly), _ = pipe._maps
     writer.write_grid(lx, ly, pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
                       belt.belt_distance_mm, raw_size_px=tuple(rig.left.image_size))
-    raw_w, raw_h = rig.left.image_size
-    in_view = (lx >= 0) & (lx <= raw_w - 1) & (ly >= 0) & (ly <= raw_h - 1)
+    in_view = in_raw_view(lx, ly, rig.left.image_size)
     px_per_mm = pipe.rig.focal_px / belt.belt_distance_mm
 
     def measure_and_write(res: Any) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig, config_to_dict
 from motionstereo.pipeline.products import PRODUCTS_VERSION, ProductWriter
-from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.reconstruct.measure import in_raw_view, measure_objects
 from motionstereo.segment.base import label_cores, segmentation_margin_px
 from motionstereo.stereo.result import without_counterpart
 
@@ -109,8 +109,9 @@ def run_clip(
                       pipeline.aligner.map_y[y : y + h, x : x + w], np.linalg.inv(Kv),
                       geometry.belt_distance_mm,
                       raw_size_px=tuple(geometry.camera.image_size))
-    in_view = _in_view(pipeline.aligner.map_x[y : y + h, x : x + w],
-                       pipeline.aligner.map_y[y : y + h, x : x + w], geometry.camera.image_size)
+    in_view = in_raw_view(pipeline.aligner.map_x[y : y + h, x : x + w],
+                          pipeline.aligner.map_y[y : y + h, x : x + w],
+                          geometry.camera.image_size)
     tracker = InstanceTracker()
     matched = 0
     statuses: dict[str, int] = {}
@@ -186,12 +187,6 @@ def run_clip(
         "notes": notes,
     }
     return writer.finish(summary)
-
-
-def _in_view(map_x: np.ndarray, map_y: np.ndarray, raw_size_px: tuple[int, int]) -> np.ndarray:
-    """``(H, W)`` bool: output pixels whose source lies inside the raw frame."""
-    w, h = raw_size_px
-    return (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
 
 
 def print_progress(stage: str, done: int, total: int | None) -> None:

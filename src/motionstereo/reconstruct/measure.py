@@ -27,8 +27,9 @@ class ObjectMeasurement:
         footprint_area_mm2: horizontal area of the footprint.
         centroid_x_mm, centroid_y_mm: footprint centroid, belt frame.
         valid_fraction: fraction of the object's labelled pixels with a measured height.
-        whole_in_view: the object touches neither the grid's border nor the edge of the
-            camera's field of view (its size is not cut short).
+        whole_in_view: the object touches neither the grid's border nor pixels outside
+            ``in_view`` (the camera's field of view, and pixels without a counterpart in the
+            pair's other frame): its size is not cut short.
     """
 
     track_id: int
@@ -140,6 +141,14 @@ def measure_objects(
             whole_in_view=int(track_id) not in cut,
         ))
     return out
+
+
+def in_raw_view(map_x: np.ndarray, map_y: np.ndarray, raw_size_px: tuple[int, int]
+                ) -> np.ndarray:
+    """``(H, W)`` bool: grid pixels whose source (``map_x, map_y``, raw pixels) lies inside a
+    raw frame of ``(width, height)`` ``raw_size_px``."""
+    w, h = raw_size_px
+    return (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
 
 
 def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:
