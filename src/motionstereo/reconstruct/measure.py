@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from motionstereo.errors import InputError
 
@@ -106,6 +107,8 @@ def measure_objects(
     if peak_window_px not in (3, 5):
         raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
     labels = np.asarray(labels)
+    if not np.issubdtype(labels.dtype, np.integer) or (labels.size and labels.min() < 0):
+        raise InputError(f"labels must be non-negative integers, got {labels.dtype}")
     cut = labels_cut_by_view(labels, in_view)
     pixel_area = 1.0 / px_per_mm**2
     h0 = np.nan_to_num(height_mm, nan=0.0)
@@ -113,28 +116,35 @@ def measure_objects(
     # horizontal area each pixel's patch covers at its height (a pinhole's footprint shrinks
     # towards the camera)
     area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
+    xyz = np.asarray(xyz_belt_mm)
     out = []
-    for track_id in np.unique(labels):
-        if track_id == 0:
+    # each object's work stays inside its box (grown by the median's reach, so the filter sees
+    # what it would see on the whole image)
+    reach = peak_window_px // 2
+    for index, box in enumerate(ndimage.find_objects(labels)):
+        if box is None:
             continue
-        region = labels == track_id
-        valid = np.isfinite(height_mm[region])
-        foot = region & (h0 >= min_height_mm)
+        track_id = index + 1
+        sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
+        region = labels[sub] == track_id
+        h_sub = h0[sub]
+        valid = np.isfinite(height_mm[sub][region])
+        foot = region & (h_sub >= min_height_mm)
         if foot.sum() < min_area_px:
             continue
-        hv = height_mm[foot]
-        xy = np.asarray(xyz_belt_mm, dtype=np.float64)[foot][:, :2]
+        hv = height_mm[sub][foot]
+        xy = xyz[sub][foot][:, :2].astype(np.float64)
         (_, _), (a, b), _ = cv2.minAreaRect(xy.astype(np.float32))
         # only the object's own heights enter the filter (the belt around it reads 0)
-        peak = cv2.medianBlur(np.where(region, h0, 0.0).astype(np.float32), peak_window_px)
+        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
         out.append(ObjectMeasurement(
             track_id=int(track_id),
             length_mm=float(max(a, b)),
             width_mm=float(min(a, b)),
             max_height_mm=float(peak[foot].max()),
             mean_height_mm=float(np.mean(hv)),
-            volume_mm3=float(np.sum((above * area_mm2)[region])),
-            footprint_area_mm2=float(np.sum(area_mm2[foot])),
+            volume_mm3=float(np.sum((above[sub] * area_mm2[sub])[region])),
+            footprint_area_mm2=float(np.sum(area_mm2[sub][foot])),
             centroid_x_mm=float(np.mean(xy[:, 0])),
             centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
