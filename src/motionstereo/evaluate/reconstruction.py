@@ -475,13 +475,26 @@ def measured_pixels(out: str | Path, pair: int, shape: tuple[int, ...]) -> np.nd
     """
     from motionstereo.stereo.result import FILLED
 
+    validity = read_validity(out, pair, shape)
+    if validity is None:
+        return np.ones(shape, bool)
+    return (validity & int(FILLED)) == 0
+
+
+def read_validity(out: str | Path, pair: int, shape: tuple[int, ...]) -> np.ndarray | None:
+    """A pair's ``(H, W)`` uint16 validity bits (``validity/<pair>.png``); None when the run
+    wrote no validity maps.
+
+    Raises:
+        InputError: the map is unreadable or not ``shape``.
+    """
     path = Path(out) / "validity" / f"{pair:06d}.png"
     if not path.is_file():
-        return np.ones(shape, bool)
+        return None
     validity = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if validity is None or validity.shape != tuple(shape):
         raise InputError(f"unreadable validity map or not {shape[1]}x{shape[0]}", path)
-    return (validity & int(FILLED)) == 0
+    return validity
 
 
 def format_report(result: dict[str, Any]) -> str:

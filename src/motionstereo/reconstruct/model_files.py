@@ -216,7 +216,8 @@ def _run_identity(out: Path) -> str:
 
 
 def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str, np.ndarray]:
-    from motionstereo.evaluate.reconstruction import measured_pixels
+    from motionstereo.evaluate.reconstruction import read_validity
+    from motionstereo.stereo.result import FILLED
 
     name = f"{pair:06d}"
     height = np.load(out / "height_mm" / f"{name}.npy")
@@ -229,12 +230,12 @@ def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str
             raise InputError(f"unreadable image or not {height.shape[1]}x{height.shape[0]}", path)
         images[sub] = img
     valid = np.isfinite(height)
-    if measured_only:
-        valid &= measured_pixels(out, pair, height.shape)
-    validity_path = out / "validity" / f"{name}.png"
-    validity = cv2.imread(str(validity_path), cv2.IMREAD_UNCHANGED)
-    seen = (np.ones(height.shape, bool) if validity is None or validity.shape != height.shape
-            else ~without_counterpart(validity))
+    seen = np.ones(height.shape, bool)
+    validity = read_validity(out, pair, height.shape)  # None: the run wrote no validity maps
+    if validity is not None:
+        if measured_only:
+            valid &= (validity & int(FILLED)) == 0  # not filled by interpolation
+        seen = ~without_counterpart(validity)
     return {"labels": images["foreground"].astype(np.int64), "valid": valid,
             "seen_in_both": seen,
             "xyz": grid.xyz_belt_mm(np.nan_to_num(height)),
