@@ -160,8 +160,8 @@ class ProductWriter:
                 virtual belt camera frame (X along travel, Y = n x d, Z = n); the point of
                 height ``h`` on it is ``ray * (Z_b - h) / ray_z``.
             belt_distance_mm: ``Z_b``.
-            raw_size_px: ``(width, height)`` of the raw frames (which output pixels the camera
-                sees: an object touching the others is cut by the field of view).
+            raw_size_px: ``(width, height)`` of the raw frames: which output pixels the camera
+                sees (an object touching one it does not see is cut by the field of view).
         """
         extra = {} if raw_size_px is None else {"raw_size_px": np.asarray(raw_size_px, int)}
         np.savez(self.out / "grid.npz", map_x=np.asarray(map_x, np.float32),

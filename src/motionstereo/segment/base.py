@@ -33,6 +33,10 @@ class Segmenter(Protocol):
     A segmenter whose ``uses_travel`` is False promises that its masks do not depend on the
     ``travel_px`` it is given, so the pipeline may segment frames before their travel is
     measured (in a read-ahead thread); one without the attribute is assumed to use it.
+
+    A segmenter that grows its masks by a safety margin says so in ``margin_px`` (px): the
+    objects are measured without it (:func:`label_cores`); one without the attribute grows
+    nothing.
     """
 
     last_labels: np.ndarray | None
