@@ -362,11 +362,12 @@ class BeltMotion:
             return None if m is None else (np.asarray(m) == STATIC_LABEL)
 
         def has_objects(m):
-            a = None if m is None else np.asarray(m)
             # a boolean mask cannot tell objects from static surroundings; a label map can,
             # even when its only object is labelled 1
-            return a is not None and a.dtype != bool and a.size > 0 \
-                and bool(np.any((a > 0) & (a != STATIC_LABEL)))
+            if not _is_label_map(m):
+                return False
+            a = np.asarray(m)
+            return a.size > 0 and bool(np.any((a > 0) & (a != STATIC_LABEL)))
 
         if not (has_objects(p_fg) and has_objects(fg)):
             return TravelEstimate.failed("objects", "no labelled objects in view")
