@@ -90,6 +90,10 @@ OBJECT_DEFAULTS: dict[str, Any] = {
 PRESET_NAMES = (
     "lab",
     "lab-sd",
+    "lab-grey",
+    "lab-grey-sd",
+    "mixed-grey",
+    "mixed-grey-sd",
     "sea",
     "sea-fisheye",
     "markers",

@@ -160,11 +160,16 @@ def build(kind: str, size_mm: list[float]) -> Mesh:
     Args:
         kind: shape name.
         size_mm: pyramid ``[base_x, base_y, height]``, box ``[length, width, height]``,
-            cylinder ``[diameter, height]``, fish ``[length]``, board ``[width, height]``.
+            cylinder ``[diameter, height]``, fish ``[length]`` or ``[length, width, height]``,
+            board ``[width, height]``.
     """
     expected = {"pyramid": 3, "box": 3, "cylinder": 2, "fish": 1, "board": 2}
     if kind not in expected:
         raise InputError(f"unknown object kind {kind!r}; use one of {sorted(expected)}")
+    if kind == "fish" and len(size_mm) == 3:
+        length, width, height = (float(x) for x in size_mm)
+        _positive(length_mm=length, width_mm=width, height_mm=height)
+        return fish(length, body_width_ratio=width / length, thickness_ratio=height / length)
     if len(size_mm) != expected[kind]:
         raise InputError(f"{kind} needs size_mm with {expected[kind]} values, got {size_mm}")
     builder = {"pyramid": pyramid, "box": box, "cylinder": cylinder, "fish": fish, "board": board}
