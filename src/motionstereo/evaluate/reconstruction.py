@@ -63,6 +63,13 @@ def _read_pairs(out: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(fh))
 
 
+#: an object pixel is "lost" when truly higher than this, and its height is missing, more
+#: than _LOST_ERROR_MM off, or below _LOST_READ_AS_BELT_MM (read as belt)
+_LOST_MIN_TRUE_MM = 5.0
+_LOST_ERROR_MM = 20.0
+_LOST_READ_AS_BELT_MM = 2.0
+
+
 def evaluate_run(
     out_dir: str | Path,
     truth_dir: str | Path,
@@ -100,6 +107,7 @@ def evaluate_run(
     obj_err, belt_err, centre_err = [], [], []
     coverage_num = coverage_den = 0
     visible_num = visible_den = 0
+    lost_num = lost_den = lost_seen_num = lost_seen_den = 0
     f_px = 1.0 / float(grid.pixel_to_ray[0, 0])
     per_pair = []
     vv, uu = np.mgrid[0:h, 0:w]
@@ -126,6 +134,14 @@ def evaluate_run(
         seen = objects & (src >= 0) & (src <= w - 1)
         visible_num += int(np.isfinite(est[seen]).sum())
         visible_den += int(seen.sum())
+        # lost: an object pixel (> 5 mm) without a height, more than 20 mm off, or read as belt
+        tall = objects & (t_height > _LOST_MIN_TRUE_MM)
+        lost = tall & ~(np.abs(np.nan_to_num(e, nan=np.inf)) <= _LOST_ERROR_MM) & ~(
+            est >= _LOST_READ_AS_BELT_MM)
+        lost_num += int(lost.sum())
+        lost_den += int(tall.sum())
+        lost_seen_num += int((lost & seen).sum())
+        lost_seen_den += int((tall & seen).sum())
         per_pair.append({"pair": int(row["pair"]), "left_frame": left,
                          "object_median_mm": float(np.nanmedian(e[objects]))
                          if objects.any() else None})
@@ -137,6 +153,8 @@ def evaluate_run(
         if belt_err else None,
         "object_coverage": coverage_num / coverage_den if coverage_den else 0.0,
         "object_coverage_visible": visible_num / visible_den if visible_den else 0.0,
+        "object_lost": lost_num / lost_den if lost_den else 0.0,
+        "object_lost_visible": lost_seen_num / lost_seen_den if lost_seen_den else 0.0,
     }
     centre_all = np.concatenate(centre_err) if centre_err else np.array([])
     stats = ErrorStats.of(centre_all)
@@ -510,6 +528,10 @@ def format_report(result: dict[str, Any]) -> str:
     lines.append(f"object coverage: {100 * result['object_coverage']:.1f} % of object pixels, "
                  f"{100 * result.get('object_coverage_visible', 0.0):.1f} % of those in view "
                  "in both frames of their pair")
+    if "object_lost" in result:
+        lines.append(f"object pixels lost (> 5 mm high, read missing, > 20 mm off or < 2 mm): "
+                     f"{100 * result['object_lost_visible']:.2f} % of those in view in both "
+                     f"frames ({100 * result['object_lost']:.2f} % of all)")
     p = result["precision_near_centre"]
     if p["n"]:
         lines.append(f"z precision near the optical centre: IQR {p['z_iqr_mm']:.2f} mm "
