@@ -32,8 +32,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "travel was measured on the objects, i.e. a belt without texture)")
     parser.add_argument("--min-height-mm", type=float, default=-15.0)
     parser.add_argument("--max-height-mm", type=float, default=200.0)
-    parser.add_argument("--segmentation", default="threshold",
-                        choices=["threshold", "belt-model", "masks", "onnx", "none"])
+    parser.add_argument("--segmentation", default="auto",
+                        choices=["auto", "threshold", "belt-model", "masks", "onnx", "none"],
+                        help="segmenter that refines the objects (auto: the colour threshold "
+                        "segmenter with --foreground auto)")
+    parser.add_argument("--foreground", default="auto", choices=["auto", "geometry", "colour"],
+                        help="how objects are found: geometry = what stands above the belt "
+                        "(unpainted match, the segmenter only refines outlines), colour = the "
+                        "segmenter's mask with the belt painted where it also moves like the "
+                        "belt; auto (default) = geometry wherever the belt shows texture")
     parser.add_argument("--masks", help="folder of masks NNNNNN.png (segmentation 'masks')")
     parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
     parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers")
@@ -76,8 +83,10 @@ def run(args: argparse.Namespace) -> int:
         max_height_mm=args.max_height_mm, markers=args.markers, line_time_s=line_time_s,
         max_pairs=args.max_pairs, pair_stride=args.pair_stride, write_clouds=not args.no_clouds,
         target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
+        foreground=args.foreground,
     )
-    segmenter = make_segmenter_for(args.segmentation, geometry, masks_dir=args.masks,
+    segmentation = "threshold" if args.segmentation == "auto" else args.segmentation
+    segmenter = make_segmenter_for(segmentation, geometry, masks_dir=args.masks,
                                    onnx_model=args.onnx_model)
     print(f"motionstereo run: {clip} -> {out}", file=sys.stderr)
     summary = run_clip(clip, geometry, out, config=config, segmenter=segmenter,
@@ -92,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
           f"-> {out}")
     for note in summary["notes"]:
         print(f"note: {note}")
+
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     if not args.no_models and summary["pairs"]:

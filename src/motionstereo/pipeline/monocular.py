@@ -29,6 +29,16 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
+from motionstereo.pipeline.foreground import (
+    FOREGROUND_MODES,
+    ForegroundThresholds,
+    SegmenterCheck,
+    belt_is_textured,
+    belt_texture_std_dn,
+    geometric_foreground,
+    moves_like_belt,
+    refine_with_segmenter,
+)
 from motionstereo.pipeline.preprocess import (
     belt_texture,
     prepare_pair,
@@ -72,6 +82,9 @@ _CONTACT_MARGIN = 0.04
 _MIN_MATCH_WIDTH_PX = 32
 #: painted belt kept around the objects' box when only the box is matched, px
 _MATCH_MARGIN_PX = 16
+#: pixels of a region that did not move like the belt, outside every segmented object, that
+#: make it something the segmenter missed (smaller: noise, compression, glints)
+_MIN_UNEXPLAINED_PX = 40
 
 
 @dataclass(frozen=True)
@@ -105,6 +118,14 @@ class PipelineConfig:
             pair's travel was measured on the objects (a belt without texture), ``"always"``
             or ``"off"``.
         belt_contact_percentile: the objects' floor is this percentile of their heights.
+        foreground: how a pair's objects are found (:mod:`motionstereo.pipeline.foreground`):
+            ``"geometry"`` matches the pair without painting and takes the objects from their
+            heights (the segmenter only refines outlines), ``"colour"`` paints what the
+            segmenter calls belt and moves like the belt, ``"auto"`` (default) picks
+            geometry for every pair whose two frames show a textured belt.
+        foreground_seed_mm, foreground_grow_mm: hysteresis thresholds of the geometric
+            foreground: an object stands ``seed_mm`` high somewhere and is grown into its
+            connected parts above ``grow_mm``.
     """
 
     baseline_mm: float = 62.0
@@ -125,6 +146,15 @@ class PipelineConfig:
     target_disparity_px: float | None = None
     belt_contact: str = "auto"
     belt_contact_percentile: float = 3.0
+    foreground: str = "auto"
+    foreground_seed_mm: float = 8.0
+    foreground_grow_mm: float = 2.0
+
+    @property
+    def foreground_thresholds(self) -> ForegroundThresholds:
+        """The hysteresis thresholds of the geometric foreground."""
+        return ForegroundThresholds(seed_mm=self.foreground_seed_mm,
+                                    grow_mm=self.foreground_grow_mm)
 
     def target_baseline_mm(self, px_per_mm: float) -> float:
         """The target baseline in mm on a belt imaged at ``px_per_mm``."""
@@ -144,6 +174,10 @@ class PipelineConfig:
             raise InputError("max_height_mm must exceed min_height_mm")
         if self.pair_stride < 1:
             raise InputError("pair_stride must be >= 1")
+        if self.foreground not in FOREGROUND_MODES:
+            raise InputError(f"foreground must be one of {FOREGROUND_MODES}, "
+                             f"got {self.foreground!r}")
+        self.foreground_thresholds  # noqa: B018 - checks the thresholds
 
 
 @dataclass
@@ -179,6 +213,9 @@ class PairResult:
     timings_s: dict[str, float]
     status: str = "ok"
     belt_contact: ContactCorrection | None = None
+    foreground_mode: str = "colour"
+    check: SegmenterCheck = field(default_factory=SegmenterCheck)
+    margin_px: int = 0
 
 
 @dataclass
@@ -217,6 +254,7 @@ class _Frame:
     gray: np.ndarray | None = None
     labels: np.ndarray | None = None
     observation: Any = None
+    texture_dn: float = 0.0
 
 
 class MotionStereoPipeline:
@@ -325,6 +363,7 @@ class MotionStereoPipeline:
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
         odometry = BeltOdometry()
         self._times, self._estimates, self._states = [], [], []
+        self._belt_texture_dn: list[float] = []
         self.stage_seconds: dict[str, float] = {}
         buffer = FrameBuffer(cfg.target_baseline_mm(self.px_per_mm) * self.px_per_mm,
                              tolerance=cfg.baseline_tolerance)
@@ -395,6 +434,7 @@ class MotionStereoPipeline:
                 est.sigma_px if measured else state.travel_sigma_px)
             self._tick("motion", time.perf_counter() - t_b)
             self._times.append(float(t_s))
+            self._belt_texture_dn.append(frame.texture_dn)
             self._estimates.append(est)
             self._states.append(state)
             if self._row_time is not None:
@@ -455,8 +495,15 @@ class MotionStereoPipeline:
         # label map for the motion estimators: 0 belt, 1 objects, 255 static
         labels = np.where(self.outside, np.uint8(255), foreground.astype(np.uint8))
         observation = self._motion.observe(gray, foreground=labels)
+        texture = belt_texture_std_dn(gray, labels == 0)
         return replace(frame, foreground=foreground, gray=gray, labels=labels,
-                       observation=observation)
+                       observation=observation, texture_dn=texture)
+
+    @property
+    def belt_texture_dn(self) -> list[float]:
+        """Belt texture (:func:`~motionstereo.pipeline.foreground.belt_texture_std_dn`) of
+        every frame seen so far."""
+        return list(self._belt_texture_dn)
 
     def _finished(self, result: PairResult) -> PairResult:
         """Account a matched pair's stage times (in the consuming thread)."""
@@ -495,17 +542,45 @@ class MotionStereoPipeline:
         between = self._estimates[pair.right.index + 1 : pair.left.index + 1]
         return any(e is not None and e.ok and e.source == "objects" for e in between)
 
+    def pair_foreground_mode(self, pair: StereoPair) -> str:
+        """``"geometry"`` or ``"colour"``: how the objects of ``pair`` are found.
+
+        ``auto`` re-checks every pair: geometry when both of its frames showed a textured
+        belt (:func:`~motionstereo.pipeline.foreground.belt_is_textured`), else colour.
+        """
+        mode = self.config.foreground
+        if mode != "auto":
+            return mode
+        texture = self._belt_texture_dn
+        frames = (pair.right.index, pair.left.index)
+        textured = all(i < len(texture) and belt_is_textured(texture[i]) for i in frames)
+        return "geometry" if textured else "colour"
+
     def match_pair(self, index: int, pair: StereoPair) -> PairResult:
-        """Pre-process, match and reproject one pair."""
+        """Pre-process, match and reproject one pair; find its objects.
+
+        With the geometric foreground the pair is matched without painting and its objects
+        are what stands above the belt (refined by the segmenter); with the colour foreground
+        the belt is painted where the segmenter calls it belt *and* it moves like the belt,
+        and the heights of what did not move like the belt decide whether it is an object.
+        Either way every pixel outside the objects is belt, at exactly the travel.
+        """
         cfg = self.config
         t0 = time.perf_counter()
         travel = pair.travel_px
+        mode = self.pair_foreground_mode(pair)
+        geometric = mode == "geometry"
+        paint = cfg.paint_belt and not geometric
+        segmented = pair.left.foreground & ~self.outside
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
                 self._texture = belt_texture(pair.left.image.shape)
+        unpainted = self._moving_on_their_own(pair, segmented) if paint else None
         prepared = prepare_pair(pair.left.image, pair.right.image, pair.left.foreground,
-                                pair.right.foreground, travel, paint_belt=cfg.paint_belt,
-                                texture=self._texture)
+                                pair.right.foreground, travel, paint_belt=paint,
+                                texture=self._texture, never_paint=unpainted,
+                                subpixel=geometric)
+        offset = prepared.disparity_offset_px
         baseline_mm = travel / self.px_per_mm
         use_contact = cfg.belt_contact == "always" or (
             cfg.belt_contact == "auto" and self._travel_from_objects(pair))
@@ -513,21 +588,44 @@ class MotionStereoPipeline:
         min_height = cfg.min_height_mm - (_CONTACT_MARGIN * z_belt if use_contact else 0.0)
         d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
-        min_d = math.floor(d_lo - prepared.shift_px) - 1
-        num_d = max(4, math.ceil(d_hi - prepared.shift_px) + 2 - min_d)
+        min_d = math.floor(d_lo - offset) - 1
+        num_d = max(4, math.ceil(d_hi - offset) + 2 - min_d)
         t1 = time.perf_counter()
-        objects = pair.left.foreground & ~self.outside
-        residual, confidence, validity = self._match_visible(prepared, objects, min_d, num_d)
+        to_match = segmented if unpainted is None else segmented | (unpainted & ~self.outside)
+        residual, confidence, validity = self._match_visible(
+            prepared, to_match, min_d, num_d, crop_to_objects=paint)
         t2 = time.perf_counter()
-        disparity = residual.astype(np.float64) + prepared.shift_px
+        disparity = residual.astype(np.float64) + offset
         right_has_data = shift_right_image((~self.outside).astype(np.uint8),
-                                           prepared.shift_px).astype(bool)
+                                           math.ceil(offset)).astype(bool)
         unseen = without_right_counterpart(residual, right_has_data)
         disparity[unseen] = np.nan
         confidence[unseen] = 0.0
         validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
-        if cfg.paint_belt:
-            belt = prepared.painted & ~self.outside
+        foreground, check, margin = segmented, SegmenterCheck(), self.segmenter_margin_px
+        if geometric:
+            heights = reproject(disparity, self.camera, baseline_mm=baseline_mm).height_mm
+            found, _ = geometric_foreground(heights, ~self.outside, px_per_mm=self.px_per_mm,
+                                            thresholds=cfg.foreground_thresholds)
+            foreground, check = refine_with_segmenter(found, segmented, margin_px=margin)
+            margin = 0  # the outlines are the heights', the segmenter's margin is taken off
+        elif unpainted is not None and unpainted.any():
+            foreground, check = self._objects_among_unpainted(
+                disparity, baseline_mm, segmented, unpainted & ~self.outside)
+        if geometric or paint:
+            belt = ~foreground & ~self.outside
+            if geometric:
+                # proven belt only: a pixel whose belt match lies outside the earlier frame
+                # was never compared with it, and may be an object entering the view
+                seen = right_has_data & prepared.right_valid
+                seen[:, 1:] &= seen[:, :-1]  # the sub-pixel part of the travel
+                seen &= ~_entering_band(foreground, seen, min_d + num_d)
+                never_compared = belt & ~seen
+                disparity[never_compared] = np.nan
+                confidence[never_compared] = 0.0
+                validity[never_compared] = ((validity[never_compared] | vbits.BORDER)
+                                            & ~vbits.VALID)
+                belt &= seen
             disparity[belt] = travel  # the belt is exactly at the travel
             confidence[belt] = 1.0
             validity[belt] |= vbits.VALID
@@ -540,11 +638,11 @@ class MotionStereoPipeline:
             bits = validity
             measured = ((bits & vbits.VALID) > 0) & ((bits & vbits.FILLED) == 0)
             contact = belt_contact_travel(
-                recon.height_mm, pair.left.foreground & ~self.outside & measured, travel,
+                recon.height_mm, foreground & measured, travel,
                 z_belt, percentile=cfg.belt_contact_percentile)
             if contact.applied:
                 baseline_mm = contact.travel_px / self.px_per_mm
-                if cfg.paint_belt:
+                if geometric or paint:
                     disparity[belt] = contact.travel_px
                 recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         t3 = time.perf_counter()
@@ -552,12 +650,61 @@ class MotionStereoPipeline:
             index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
             disparity_px=disparity.astype(np.float32), confidence=confidence,
             validity=validity, reconstruction=recon,
-            foreground=pair.left.foreground & ~self.outside, colour_bgr=pair.left.image,
+            foreground=foreground, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
+            foreground_mode=mode, check=check, margin_px=margin,
         )
 
-    def _match_visible(self, prepared: Any, objects: np.ndarray, min_d: int, num_d: int
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    @property
+    def segmenter_margin_px(self) -> int:
+        """The safety margin the segmenter grows its masks by (px)."""
+        from motionstereo.segment.base import segmentation_margin_px
+
+        return segmentation_margin_px(self.segmenter)
+
+    def _moving_on_their_own(self, pair: StereoPair, segmented: np.ndarray) -> np.ndarray:
+        """Pixels the segmenter left to the belt that do not move like the belt (never paint).
+
+        Differences the segmented objects explain (their own pixels, and the belt they cover
+        in the other frame) are left to them; what remains, in regions of some size, is
+        something the segmenter missed.
+        """
+        shift = math.floor(pair.travel_px)
+        right = shift_right_image(pair.right.image, shift)
+        right_fg = shift_right_image(pair.right.foreground.astype(np.uint8), shift).astype(bool)
+        region = shift_right_image(np.ones(right_fg.shape, np.uint8), shift).astype(bool)
+        region &= ~self.outside
+        moves = moves_like_belt(pair.left.image, right, pair.travel_px - shift, region)
+        differs = ~moves & region
+        if not differs.any():
+            return np.zeros_like(differs)
+        explained = cv2.dilate((segmented | right_fg).astype(np.uint8), np.ones((5, 5), np.uint8))
+        unexplained = differs & ~explained.astype(bool)
+        n, labels = cv2.connectedComponents(differs.astype(np.uint8), connectivity=8)
+        count = np.bincount(labels[unexplained], minlength=n)
+        keep = count >= _MIN_UNEXPLAINED_PX
+        keep[0] = False
+        return keep[labels]
+
+    def _objects_among_unpainted(
+        self, disparity: np.ndarray, baseline_mm: float, segmented: np.ndarray,
+        unpainted: np.ndarray,
+    ) -> tuple[np.ndarray, SegmenterCheck]:
+        """The segmented objects plus what the heights of unpainted pixels show."""
+        heights = reproject(disparity, self.camera, baseline_mm=baseline_mm).height_mm
+        found, _ = geometric_foreground(heights, unpainted, px_per_mm=self.px_per_mm,
+                                        thresholds=self.config.foreground_thresholds)
+        n, labels = cv2.connectedComponents(found.astype(np.uint8), connectivity=8)
+        touching = np.zeros(n, bool)
+        touching[np.unique(labels[found & segmented])] = True
+        missed = [k for k in range(1, n) if not touching[k]]
+        missed_px = int(np.isin(labels, missed).sum()) if missed else 0
+        check = SegmenterCheck(missed_objects=len(missed), missed_px=missed_px,
+                               unpainted_px=int((unpainted & ~segmented).sum()))
+        return segmented | found, check
+
+    def _match_visible(self, prepared: Any, objects: np.ndarray, min_d: int, num_d: int, *,
+                       crop_to_objects: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Match the part of a prepared pair that holds something to measure.
 
         Two savings, both exact for what the pipeline keeps:
@@ -565,8 +712,9 @@ class MotionStereoPipeline:
         - The first ``shift_px`` columns of the shifted right frame are empty, so left pixels
           left of ``shift_px + min(min_d, 0)`` have no possible match; they are not matched
           (and their garbage no longer runs along the SGM paths).
-        - With the belt painted, every belt pixel's disparity is the travel, whatever the
-          matcher says; only the objects' bounding box needs matching, widened by the
+        - With the belt painted (``crop_to_objects``), every belt pixel's disparity is the
+          travel, whatever the matcher says; only the objects' bounding box needs matching,
+          widened by the
           disparity range (their matches in the right frame) and by ``_MATCH_MARGIN_PX`` of
           painted belt on every side, which anchors the SGM paths as the whole frame did.
 
@@ -574,6 +722,7 @@ class MotionStereoPipeline:
             prepared: the :class:`~motionstereo.pipeline.preprocess.PreparedPair`.
             objects: ``(H, W)`` bool, the left frame's object pixels inside the ROI.
             min_d, num_d: residual disparity range.
+            crop_to_objects: match only the objects' box (the belt is painted).
 
         Returns:
             Residual disparity (float32, NaN invalid), confidence and validity, full size;
@@ -581,7 +730,7 @@ class MotionStereoPipeline:
         """
         h, w = prepared.left.shape[:2]
         x0, x1, y0, y1 = max(0, prepared.shift_px + min(min_d, 0)), w, 0, h
-        if self.config.paint_belt:
+        if crop_to_objects:
             rows = np.flatnonzero(objects.any(axis=1))
             if rows.size == 0:
                 return (np.full((h, w), np.nan, np.float32), np.zeros((h, w), np.float32),
@@ -608,6 +757,35 @@ class MotionStereoPipeline:
         confidence[y0:y1, x0:x1] = result.confidence
         validity[y0:y1, x0:x1] = result.validity
         return disparity, confidence, validity
+
+
+def _entering_band(foreground: np.ndarray, seen: np.ndarray, reach_px: int) -> np.ndarray:
+    """Pixels next to the earlier frame's edge that may belong to an object entering the view.
+
+    Along the rows an object touching it spans, the first ``reach_px`` columns where the
+    earlier frame has data are ambiguous: a part of the object up to the highest height
+    searched would have its counterpart outside the earlier frame, and the matcher would find
+    it "on the belt". Those pixels are left unknown, not called belt.
+
+    Args:
+        foreground: ``(H, W)`` bool objects found.
+        seen: ``(H, W)`` bool, pixels whose belt match lies in the earlier frame.
+        reach_px: largest residual disparity searched, px.
+
+    Returns:
+        ``(H, W)`` bool, the ambiguous pixels.
+    """
+    h, w = seen.shape
+    first = np.argmax(seen, axis=1)  # first column with data, per row
+    cols = np.arange(w)[None, :]
+    band = seen & (cols < first[:, None] + max(int(reach_px), 0) + 2)
+    touching = (foreground & (cols < first[:, None] + max(int(reach_px), 0) + 4)).any(axis=1)
+    if not touching.any():
+        return np.zeros_like(seen)
+    rows = np.flatnonzero(touching)
+    near = np.zeros(h, bool)
+    near[max(0, rows.min() - 2) : rows.max() + 3] = True
+    return band & near[:, None]
 
 
 def config_to_dict(config: PipelineConfig) -> dict:

@@ -25,7 +25,7 @@ class PreparedPair:
 
     Attributes:
         left, right: ``(H, W[, 3])`` uint8 images for the matcher.
-        shift_px: integer shift applied to the right frame.
+        shift_px: integer part of the shift applied to the right frame.
         painted: ``(H, W)`` bool, True where the left image was painted (belt).
         right_valid: ``(H, W)`` bool, False where the shifted right frame has no data.
     """
@@ -35,6 +35,12 @@ class PreparedPair:
     shift_px: int
     painted: np.ndarray
     right_valid: np.ndarray
+    offset_px: float | None = None
+
+    @property
+    def disparity_offset_px(self) -> float:
+        """What to add to a residual disparity: the shift the right frame was given."""
+        return float(self.shift_px if self.offset_px is None else self.offset_px)
 
 
 def belt_texture(
@@ -112,6 +118,8 @@ def prepare_pair(
     *,
     paint_belt: bool = True,
     texture: np.ndarray | None = None,
+    never_paint: np.ndarray | None = None,
+    subpixel: bool = False,
 ) -> PreparedPair:
     """Shift the right frame by ``floor(travel_px)`` and paint the belt of both frames.
 
@@ -121,6 +129,12 @@ def prepare_pair(
         travel_px: belt travel from right to left (aligned px, > 0).
         paint_belt: paint non-foreground pixels with the shared texture.
         texture: the shared texture (default :func:`belt_texture` of the image's shape).
+        never_paint: ``(H, W)`` bool, columns of the left frame (and of the shifted right
+            frame) never painted in either frame, whatever the masks say (pixels that did
+            not move like the belt).
+        subpixel: shift the right frame by the exact travel (cubic interpolation) instead of
+            its integer part, so the belt lies at a residual of exactly 0, where a matcher's
+            sub-pixel estimate has no pixel-locking bias (unpainted matching of the belt).
 
     Returns:
         The :class:`PreparedPair`.
@@ -135,17 +149,33 @@ def prepare_pair(
     if not (math.isfinite(travel_px) and travel_px > 0):
         raise InputError(f"belt travel must be a positive number of pixels, got {travel_px}")
     shift = math.floor(travel_px)
-    right_shifted = shift_right_image(right, shift)
+    if subpixel:
+        M = np.array([[1.0, 0.0, float(travel_px)], [0.0, 1.0, 0.0]])
+        right_shifted = cv2.warpAffine(right, M, (right.shape[1], right.shape[0]),
+                                       flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_CONSTANT)
+        shift = math.ceil(travel_px) + 1  # the first columns with a whole cubic support
+    else:
+        right_shifted = shift_right_image(right, shift)
     right_fg = shift_right_image(right_foreground.astype(np.uint8), shift).astype(bool)
     right_valid = shift_right_image(np.ones(right.shape[:2], np.uint8), shift).astype(bool)
     painted = ~left_foreground.astype(bool)
+    right_belt = ~right_fg & right_valid
+    if never_paint is not None:
+        if never_paint.shape != left.shape[:2]:
+            raise InputError(f"never_paint has shape {never_paint.shape}, expected "
+                             f"{left.shape[:2]}")
+        painted &= ~never_paint
+        right_belt &= ~never_paint
     if paint_belt:
         tex = belt_texture(left.shape) if texture is None else texture
         if tex.shape != left.shape:
             raise InputError(f"texture has shape {tex.shape}, expected {left.shape}")
         left = np.where(_expand(painted, left), tex, left)
-        right_belt = ~right_fg & right_valid
         right_shifted = np.where(_expand(right_belt, right_shifted), tex, right_shifted)
+    if subpixel:
+        return PreparedPair(left, right_shifted, math.floor(travel_px),
+                            painted if paint_belt else np.zeros_like(painted), right_valid,
+                            offset_px=float(travel_px))
     return PreparedPair(left, right_shifted, shift, painted if paint_belt else
                         np.zeros_like(painted), right_valid)
 

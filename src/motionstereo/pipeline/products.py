@@ -39,10 +39,11 @@ from motionstereo.reconstruct.measure import ObjectMeasurement
 HEIGHT_PNG_OFFSET_MM = 1000.0
 #: raised whenever what a finished pair's products hold changes (a run made by another
 #: version is redone, not resumed): 2 = objects measured on their own outlines, from above
-PRODUCTS_VERSION = 2
+PRODUCTS_VERSION = 3
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
-                "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s"]
+                "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s",
+                "foreground", "segmentation_check"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view"]
@@ -100,6 +101,10 @@ class ProductWriter:
                 "belt_contact_mm": _contact_mm(result),
                 "match_s": round(result.timings_s.get("match", 0.0), 4),
                 "timings_s": result.timings_s,
+                "foreground": result.foreground_mode,
+                "margin_px": result.margin_px,
+                "segmentation_check": result.check.describe(),
+                "segmenter_missed_objects": result.check.missed_objects,
             },
         )
 
@@ -191,7 +196,8 @@ class ProductWriter:
                 w.writerow([r["pair"], r["left_frame"], r["right_frame"], r["baseline_mm"],
                             r["status"], r["travel_px"], r["travel_sigma_px"],
                             r.get("belt_contact_mm", ""), r["valid_fraction"],
-                            len(r["objects"]), r["match_s"]])
+                            len(r["objects"]), r["match_s"], r.get("foreground", ""),
+                            r.get("segmentation_check", "")])
         objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
                    for r in records for o in r["objects"]]
         with open(self.out / "objects.csv", "w", newline="") as fh:
@@ -201,11 +207,17 @@ class ProductWriter:
                 w.writerow({k: (round(o[k], 4) if isinstance(o[k], float) else o[k])
                             for k in OBJECT_COLUMNS if k in o})
         (self.out / "objects.json").write_text(json.dumps(objects, indent=1))
-        summary = {**summary, "pairs": len(records), "complete": True}
+        summary = {**summary, "pairs": len(records),
+                   "objects_found": sum(len(r["objects"]) for r in records),
+                   "complete": True}
+        self.write_summary(summary)
+        return summary
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        """Write ``summary.json`` atomically."""
         tmp = self.out / "summary.json.part"
         tmp.write_text(json.dumps(summary, indent=1, default=_json_default))
         tmp.replace(self.out / "summary.json")
-        return summary
 
 
 def _json_default(value: Any) -> Any:

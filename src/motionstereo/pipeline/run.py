@@ -114,6 +114,9 @@ def run_clip(
                           geometry.camera.image_size)
     tracker = InstanceTracker()
     matched = 0
+    modes: dict[str, int] = {}
+    disagreeing: list[int] = []
+    missed_objects = 0
     statuses: dict[str, int] = {}
     match_time = 0.0
     last_left_position: float | None = None
@@ -123,7 +126,7 @@ def run_clip(
 
     def measure_and_write(result: Any, labels: np.ndarray) -> None:
         objects = measure_objects(result.reconstruction.height_mm,
-                                  label_cores(labels, margin_px),
+                                  label_cores(labels, result.margin_px),
                                   result.reconstruction.xyz_belt_mm,
                                   px_per_mm=pipeline.px_per_mm,
                                   belt_distance_mm=float(geometry.belt_distance_mm),
@@ -140,6 +143,10 @@ def run_clip(
             labels, _ = tracker.update(result.foreground, travel_px=shift)
             io.submit(measure_and_write, result, labels)
             matched += 1
+            modes[result.foreground_mode] = modes.get(result.foreground_mode, 0) + 1
+            if result.check.disagrees:
+                disagreeing.append(result.index)
+                missed_objects += result.check.missed_objects
             match_time += result.timings_s["match"]
             statuses[result.status] = statuses.get(result.status, 0) + 1
     t_total = time.perf_counter() - t1
@@ -156,6 +163,12 @@ def run_clip(
         else:
             notes.append("no pair emitted")
     stopped = int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05))
+    foreground = _foreground_record(config, pipeline, modes, disagreeing, missed_objects)
+    if disagreeing:
+        warning = (f"segmentation and geometry disagree in {len(disagreeing)} of {matched} "
+                   f"pair(s) made now ({missed_objects} object(s) the segmenter called belt "
+                   "were kept by their height); see the segmentation_check column of pairs.csv")
+        motion.warnings.append(warning)
     summary = {
         "clip": str(clip),
         "inputs": inputs or {},
@@ -163,6 +176,7 @@ def run_clip(
         "target_baseline_mm": config.target_baseline_mm(pipeline.px_per_mm),
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
         "segmentation_margin_px": margin_px,
+        "foreground": foreground,
         "workers": pipeline.workers,
         "frames": len(motion.frames),
         "pairs_matched_this_run": matched,
@@ -186,7 +200,47 @@ def run_clip(
         "warnings": motion.warnings,
         "notes": notes,
     }
-    return writer.finish(summary)
+    summary = writer.finish(summary)
+    if summary["pairs"] and not summary["objects_found"]:
+        summary["notes"].append(f"no object found in any of the {summary['pairs']} pair(s): "
+                                f"{foreground['reason']}")
+        writer.write_summary(summary)
+    return summary
+
+
+def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
+                       modes: dict[str, int], disagreeing: list[int], missed: int
+                       ) -> dict[str, Any]:
+    """How the objects were found, and why (for ``summary.json``)."""
+    from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
+
+    texture = np.asarray(pipeline.belt_texture_dn, float)
+    median = float(np.median(texture)) if texture.size else 0.0
+    if config.foreground != "auto":
+        reason = f"--foreground {config.foreground} was asked for"
+    elif modes.get("geometry") and not modes.get("colour"):
+        reason = (f"the belt shows texture (median local spread {median:.1f} DN >= "
+                  f"{TEXTURED_BELT_MIN_STD_DN:g}): objects are what stands above it")
+    elif modes.get("colour") and not modes.get("geometry"):
+        reason = (f"the belt is plain (median local spread {median:.1f} DN < "
+                  f"{TEXTURED_BELT_MIN_STD_DN:g}): colour segmentation with belt painting, "
+                  "painted only where the belt also moves like the belt")
+    else:
+        reason = ("the belt's texture varies along the clip: each pair uses geometry where "
+                  "both its frames show texture, colour elsewhere")
+    return {
+        "mode": config.foreground,
+        "pairs_by_mode": modes,
+        "reason": reason,
+        "belt_texture_dn": {"median": median,
+                            "min": float(texture.min()) if texture.size else 0.0,
+                            "max": float(texture.max()) if texture.size else 0.0,
+                            "textured_from": TEXTURED_BELT_MIN_STD_DN},
+        "seed_mm": config.foreground_seed_mm,
+        "grow_mm": config.foreground_grow_mm,
+        "pairs_disagreeing": disagreeing,
+        "objects_missed_by_segmenter": missed,
+    }
 
 
 def print_progress(stage: str, done: int, total: int | None) -> None:

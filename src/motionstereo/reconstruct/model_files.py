@@ -148,7 +148,7 @@ def build_object_models(
         labels = arrays["labels"]
         border = labels_cut_by_view(labels, in_view & arrays["seen_in_both"])
         # the objects' own outlines: the segmenter's safety margin is belt
-        cores = label_cores(labels, margin_px)
+        cores = label_cores(labels, int(rec.get("margin_px", margin_px)))
         for obj in rec["objects"]:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(left)

@@ -1,0 +1,307 @@
+"""Foreground from geometry: what stands above the belt is an object, whatever its colour.
+
+In motion stereo the parallax itself is the most reliable foreground cue: a point above the
+belt has a disparity above the belt's travel. Where the belt has texture, a pair is matched
+without painting and its foreground is taken from the heights (:func:`geometric_foreground`);
+a colour, ONNX or mask segmenter then only refines the outlines
+(:func:`refine_with_segmenter`), it can never flatten an object. Where the belt is plain
+there is nothing to match on the belt, painting stays, and only pixels that are belt by
+colour *and* whose appearance moves like the belt are painted (:func:`moves_like_belt`).
+
+All functions take arrays on the aligned grid of a pair's left frame and touch no files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from motionstereo.errors import InputError
+
+FOREGROUND_MODES = ("auto", "geometry", "colour")
+#: local grey-level spread (DN, 7x7 std, median over the belt) above which the belt has texture
+#: enough to be matched: the rendered lab belt shows 16-20, the plain `sea` belt 2-3
+TEXTURED_BELT_MIN_STD_DN = 6.0
+
+
+@dataclass(frozen=True)
+class ForegroundThresholds:
+    """Hysteresis thresholds of the geometric foreground, mm above the belt.
+
+    Attributes:
+        seed_mm: a region is an object when some of it stands this high (at least).
+        grow_mm: the object grows into connected pixels this high (its low parts: sloping
+            sides, bellies, tails, rims).
+        noise_factor_seed, noise_factor_grow: the thresholds are raised to this many times the
+            pair's own height noise on the belt, where that is larger.
+        min_seed_area_mm2: seeds smaller than this (in belt-plane area) are matcher noise.
+        reach_mm, min_part_area_mm2: a region above ``grow_mm`` of at least this area within
+            this distance of an object is a low part of it cut off by a lower neck.
+    """
+
+    seed_mm: float = 8.0
+    grow_mm: float = 2.0
+    noise_factor_seed: float = 6.0
+    noise_factor_grow: float = 2.0
+    min_seed_area_mm2: float = 150.0
+    reach_mm: float = 12.0
+    min_part_area_mm2: float = 40.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.grow_mm <= self.seed_mm:
+            raise InputError(f"foreground thresholds need 0 < grow_mm <= seed_mm, got "
+                             f"{self.grow_mm}, {self.seed_mm}")
+
+
+def belt_texture_std_dn(gray: np.ndarray, belt: np.ndarray) -> float:
+    """How much texture the belt shows: median 7x7 grey-level standard deviation over it.
+
+    Args:
+        gray: ``(H, W)`` uint8 aligned frame.
+        belt: ``(H, W)`` bool, pixels that may be belt (objects and the outside excluded).
+
+    Returns:
+        The median local standard deviation in grey levels (DN); 0 for no belt pixel.
+    """
+    if gray.ndim != 2 or belt.shape != gray.shape:
+        raise InputError(f"texture needs a grey image and a mask of its shape, got "
+                         f"{gray.shape} and {belt.shape}")
+    # every 2nd pixel in each direction: the median moves by < 1 %, 4x less work
+    g = np.ascontiguousarray(gray[::2, ::2], np.float32)
+    m = belt[::2, ::2]
+    if not m.any():
+        return 0.0
+    mean = cv2.boxFilter(g, -1, (4, 4))
+    sq = cv2.boxFilter(g * g, -1, (4, 4))
+    std = np.sqrt(np.maximum(sq - mean * mean, 0.0))
+    return float(np.median(std[m]))
+
+
+def belt_is_textured(texture_std_dn: float) -> bool:
+    """Whether a belt with this :func:`belt_texture_std_dn` can be matched on its own."""
+    return bool(texture_std_dn >= TEXTURED_BELT_MIN_STD_DN)
+
+
+def height_noise_mm(height_mm: np.ndarray, region: np.ndarray) -> float:
+    """Robust spread (1.4826 MAD, mm) of the heights of ``region``, mostly bare belt."""
+    values = height_mm[region & np.isfinite(height_mm)]
+    if values.size < 100:
+        return 0.0
+    med = np.median(values)
+    return float(1.4826 * np.median(np.abs(values - med)))
+
+
+def geometric_foreground(
+    height_mm: np.ndarray,
+    region: np.ndarray,
+    *,
+    px_per_mm: float,
+    thresholds: ForegroundThresholds | None = None,
+) -> tuple[np.ndarray, float]:
+    """Objects found by their height alone: seeds above ``seed_mm``, grown down to ``grow_mm``.
+
+    The heights are median-filtered (3x3) first, so single mismatches neither seed nor join an
+    object. A seed counts when its area exceeds ``min_seed_area_mm2``; the object is every
+    pixel above the grow threshold connected to a seed (hysteresis), holes filled.
+
+    Args:
+        height_mm: ``(H, W)`` float32 height above the belt of an *unpainted* match, NaN
+            invalid.
+        region: ``(H, W)`` bool, pixels that may hold an object (inside the belt ROI).
+        px_per_mm: aligned pixels per mm on the belt plane.
+        thresholds: the :class:`ForegroundThresholds`.
+
+    Returns:
+        ``(H, W)`` bool foreground and the belt height noise (mm) the thresholds allowed for.
+    """
+    if height_mm.shape != region.shape:
+        raise InputError(f"heights {height_mm.shape} and region {region.shape} differ")
+    th = thresholds or ForegroundThresholds()
+    h = np.where(region & np.isfinite(height_mm), height_mm, 0.0).astype(np.float32)
+    h = cv2.medianBlur(h, 3)
+    noise = height_noise_mm(h, region)
+    seed_mm = max(th.seed_mm, th.noise_factor_seed * noise)
+    grow_mm = min(seed_mm, max(th.grow_mm, th.noise_factor_grow * noise))
+    grow = (h > grow_mm) & region
+    seeds = (h > seed_mm) & grow
+    if not seeds.any():
+        return np.zeros_like(region), noise
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(grow.astype(np.uint8), 8)
+    seed_area = np.bincount(labels[seeds], minlength=n)
+    keep = seed_area >= th.min_seed_area_mm2 * px_per_mm * px_per_mm
+    keep[0] = False
+    fg = keep[labels]
+    if fg.any() and th.reach_mm > 0:
+        # low parts cut off by a lower neck (a fish's tail beyond its peduncle, a rim): a
+        # region above the grow threshold, of some size, within reach of an object joins it
+        r = max(1, round(th.reach_mm * px_per_mm))
+        near = cv2.dilate(fg.astype(np.uint8), cv2.getStructuringElement(
+            cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool)
+        touched = np.zeros(n, bool)
+        touched[np.unique(labels[near & grow])] = True
+        area = stats[:, cv2.CC_STAT_AREA]
+        touched &= area >= th.min_part_area_mm2 * px_per_mm * px_per_mm
+        touched[0] = False
+        fg |= touched[labels]
+    return fill_holes(fg), noise
+
+
+def fill_holes(mask: np.ndarray) -> np.ndarray:
+    """``mask`` with every region it encloses (not connected to the image border) filled."""
+    inverse = (~mask.astype(bool)).astype(np.uint8)
+    n, labels = cv2.connectedComponents(inverse, connectivity=4)
+    if n <= 1:
+        return mask.astype(bool).copy()
+    hole = np.ones(n, bool)
+    hole[0] = False  # label 0 of the inverse is the mask itself
+    hole[np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))] = False
+    return mask.astype(bool) | hole[labels]
+
+
+@dataclass(frozen=True)
+class SegmenterCheck:
+    """How a pair's segmentation agreed with its geometry.
+
+    Attributes:
+        missed_objects: objects the heights show that the segmenter called belt (kept).
+        missed_px: their pixels.
+        flat_objects: segmenter objects with nothing above the belt (dropped: not 3D).
+        unpainted_px: pixels the segmenter called belt that did not move like the belt, so
+            were not painted (colour + paint mode).
+    """
+
+    missed_objects: int = 0
+    missed_px: int = 0
+    flat_objects: int = 0
+    unpainted_px: int = 0
+
+    @property
+    def disagrees(self) -> bool:
+        """True when the segmentation and the geometry disagreed on an object."""
+        return bool(self.missed_objects or self.unpainted_px)
+
+    def describe(self) -> str:
+        """One short phrase for ``pairs.csv`` (empty when they agreed)."""
+        parts = []
+        if self.missed_objects:
+            parts.append(f"segmenter missed {self.missed_objects} object(s), "
+                         f"{self.missed_px} px, kept by their height")
+        if self.unpainted_px:
+            parts.append(f"{self.unpainted_px} px called belt did not move like the belt, "
+                         "not painted")
+        if self.flat_objects:
+            parts.append(f"{self.flat_objects} segmented region(s) with no height dropped")
+        return "; ".join(parts)
+
+
+def refine_with_segmenter(
+    geometric: np.ndarray,
+    segmented: np.ndarray,
+    *,
+    margin_px: int,
+) -> tuple[np.ndarray, SegmenterCheck]:
+    """The geometric foreground refined by a segmenter's mask, and how far they agreed.
+
+    The segmenter's regions (eroded by its safety margin) join the foreground where they
+    touch an object the heights found (it may know an outline the heights blur); a region
+    with nothing above the belt is no 3D object and is left out (counted); an object the
+    heights show is kept whatever the segmenter said (counted as missed when it had no
+    segmented pixel).
+
+    Args:
+        geometric: ``(H, W)`` bool, :func:`geometric_foreground`.
+        segmented: ``(H, W)`` bool, the segmenter's mask (with its margin).
+        margin_px: the segmenter's safety margin.
+
+    Returns:
+        ``(H, W)`` bool foreground and the :class:`SegmenterCheck`.
+    """
+    if geometric.shape != segmented.shape:
+        raise InputError(f"masks differ in shape: {geometric.shape} vs {segmented.shape}")
+    core = segmented
+    if margin_px > 0 and segmented.any():
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+        core = cv2.erode(segmented.astype(np.uint8), disk,
+                         borderType=cv2.BORDER_REPLICATE).astype(bool)
+    n_s, seg_labels = cv2.connectedComponents(core.astype(np.uint8), connectivity=8)
+    supported = np.zeros(n_s, bool)
+    supported[np.unique(seg_labels[core & geometric])] = True
+    supported[0] = False
+    n_g, geo_labels = cv2.connectedComponents(geometric.astype(np.uint8), connectivity=8)
+    seen = np.zeros(n_g, bool)
+    seen[np.unique(geo_labels[core & geometric])] = True
+    missed = np.flatnonzero(~seen[1:]) + 1
+    missed_px = int(np.isin(geo_labels, missed).sum()) if missed.size else 0
+    flat = int(n_s - 1 - supported[1:].sum())
+    fg = geometric | supported[seg_labels]
+    return fg, SegmenterCheck(missed_objects=int(missed.size), missed_px=missed_px,
+                              flat_objects=flat)
+
+
+def moves_like_belt(
+    left: np.ndarray,
+    right_shifted: np.ndarray,
+    residual_px: float,
+    region: np.ndarray,
+    *,
+    tolerance_dn: float | None = None,
+    min_area_px: int = 30,
+) -> np.ndarray:
+    """Pixels whose appearance moves with the belt between the two frames of a pair.
+
+    The right (earlier) frame, already shifted by the integer travel, is shifted by the
+    remaining ``residual_px`` and compared with the left frame, both band-passed (a
+    difference of Gaussians, so the slow brightness changes of vignetting and lighting across
+    the view do not count); a pixel whose value differs by more than the tolerance did not
+    move like the belt (it stands above it, or it moved on its own). Isolated differing
+    pixels (noise) are ignored.
+
+    Args:
+        left: ``(H, W[, 3])`` uint8 left frame.
+        right_shifted: ``(H, W[, 3])`` uint8 right frame shifted by ``floor(travel)``.
+        residual_px: ``travel - floor(travel)``, in [0, 1).
+        region: ``(H, W)`` bool, where both frames have data.
+        tolerance_dn: largest band-passed grey-level difference of belt pixels (None: 4 x
+            the robust spread of the differences over ``region``, at least 4).
+        min_area_px: differing regions smaller than this are noise.
+
+    Returns:
+        ``(H, W)`` bool, True where the pixel moved like the belt (or lies outside
+        ``region``).
+    """
+    if left.shape != right_shifted.shape or region.shape != left.shape[:2]:
+        raise InputError(f"frames {left.shape}, {right_shifted.shape} and region "
+                         f"{region.shape} differ")
+    gl = left if left.ndim == 2 else cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
+    gr = right_shifted if right_shifted.ndim == 2 else cv2.cvtColor(right_shifted,
+                                                                    cv2.COLOR_BGR2GRAY)
+    gl, gr = _band_pass(gl), _band_pass(gr)
+    M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
+    gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE)
+    diff = np.abs(gl - gr)
+    inside = region.copy()
+    inside[:, :2] = False
+    if not inside.any():
+        return np.ones(region.shape, bool)
+    if tolerance_dn is None:
+        spread = 1.4826 * float(np.median(diff[inside]))
+        tolerance_dn = max(4.0, 4.0 * spread)
+    differs = (diff > tolerance_dn) & inside
+    differs = cv2.morphologyEx(differs.astype(np.uint8), cv2.MORPH_OPEN,
+                               np.ones((3, 3), np.uint8))
+    # a texture displaced by a few px differs at its edges and blobs, not everywhere: close
+    # the gaps so what did not move like the belt is one solid region
+    differs = cv2.morphologyEx(differs, cv2.MORPH_CLOSE, cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (9, 9))) & inside.astype(np.uint8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(differs, connectivity=8)
+    big = stats[:, cv2.CC_STAT_AREA] >= min_area_px
+    big[0] = False
+    return ~big[labels]
+
+
+def _band_pass(gray: np.ndarray) -> np.ndarray:
+    g = gray.astype(np.float32)
+    return cv2.GaussianBlur(g, (0, 0), 1.0) - cv2.GaussianBlur(g, (0, 0), 6.0)
