@@ -39,6 +39,7 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     from motionstereo.evaluate.reconstruction import compare_runs, evaluate_run
     from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.cli_binocular import run_binocular
+    from motionstereo.pipeline.monocular import PipelineConfig
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
     from motionstereo.synth.truth import true_belt_geometry
 
@@ -46,8 +47,9 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     bino, mono = tmp_path / "bino", tmp_path / "mono"
     run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4",
                   true_rig(binocular_clip), geometry, bino)
-    run_clip(binocular_clip / "left.mp4", geometry, mono,
-             segmenter=make_segmenter_for("threshold", geometry))
+    # the colour foreground: its interpolated pixels are what the last assertion is about
+    run_clip(binocular_clip / "left.mp4", geometry, mono, config=PipelineConfig(
+        foreground="colour"), segmenter=make_segmenter_for("threshold", geometry))
     ev = evaluate_run(bino, binocular_clip, cloud_pairs=2)
     heights = ev["height_error_objects"]
     assert abs(heights["median_mm"]) < 1.5 and ev["object_coverage"] > 0.9

@@ -82,6 +82,9 @@ def test_matching_the_objects_box_keeps_the_object_heights(short_clip: Path,
 
 
 def test_a_pair_without_objects_is_not_matched(short_clip: Path, monkeypatch) -> None:
+    """The colour foreground's saving: with the belt painted, only the objects are matched
+    (the geometric foreground matches every pair unpainted: tests/pipeline/
+    test_geometric_foreground.py)."""
     calls = []
     original = monocular.MotionStereoPipeline._matcher
 
@@ -92,20 +95,25 @@ def test_a_pair_without_objects_is_not_matched(short_clip: Path, monkeypatch) ->
 
     geometry = true_belt_geometry(short_clip)
     monkeypatch.setattr(monocular.MotionStereoPipeline, "_matcher", counting)
-    pipe = MotionStereoPipeline(geometry, PipelineConfig(),
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(foreground="colour"),
                                 segmenter=make_segmenter_for("threshold", geometry), workers=1)
     calls.clear()
     results = list(pipe.process(open_source(short_clip / "clip.mp4")))
     assert results and len(calls) == len(results)  # the pyramid is matched in every pair
-    # without a segmenter every pixel is belt: nothing to match, the belt at the travel
-    pipe = MotionStereoPipeline(geometry, PipelineConfig(), segmenter=None, workers=1)
+    # without a segmenter the pyramid does not move like the belt: it is never painted and it
+    # is matched (it used to be painted flat, as belt). Known gap (session 7 note): its
+    # heights inside the unpainted region do not yet seed an object in the colour mode.
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(foreground="colour"), segmenter=None,
+                                workers=1)
     calls.clear()
     results = list(pipe.process(open_source(short_clip / "clip.mp4")))
-    assert results and not calls
+    assert results and len(calls) == len(results)
+    assert sum(r.check.unpainted_px > 0 for r in results) >= len(results) - 2  # entering
     inside = ~pipe.outside
     for r in results:
-        np.testing.assert_allclose(r.disparity_px[inside], r.pair.travel_px, rtol=1e-6)
-        assert np.all(np.abs(r.reconstruction.height_mm[inside]) < 1e-3)
+        belt = inside & ~r.foreground & np.isfinite(r.disparity_px)
+        np.testing.assert_allclose(r.disparity_px[belt], r.pair.travel_px, rtol=1e-6)
+        assert r.check.describe() == "" or "not move like the belt" in r.check.describe()
 
 
 def test_run_ahead_keeps_order_passes_errors_and_stops_early() -> None:

@@ -22,7 +22,7 @@ from motionstereo.errors import InputError
 
 FOREGROUND_MODES = ("auto", "geometry", "colour")
 #: local grey-level spread (DN, 7x7 std, median over the belt) above which the belt has texture
-#: enough to be matched: the rendered lab belt shows 16-20, the plain `sea` belt 2-3
+#: enough to be matched: the rendered lab belts show 14-19, the plain `sea` belt 2-3
 TEXTURED_BELT_MIN_STD_DN = 6.0
 
 
@@ -277,7 +277,7 @@ def moves_like_belt(
     gl = left if left.ndim == 2 else cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
     gr = right_shifted if right_shifted.ndim == 2 else cv2.cvtColor(right_shifted,
                                                                     cv2.COLOR_BGR2GRAY)
-    gl, gr = _band_pass(gl), _band_pass(gr)
+    gl, gr = _band_pass(gl, region), _band_pass(gr, region)
     M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
     gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
@@ -302,6 +302,13 @@ def moves_like_belt(
     return ~big[labels]
 
 
-def _band_pass(gray: np.ndarray) -> np.ndarray:
-    g = gray.astype(np.float32)
-    return cv2.GaussianBlur(g, (0, 0), 1.0) - cv2.GaussianBlur(g, (0, 0), 6.0)
+def _band_pass(gray: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """Difference of Gaussians over ``region`` only (normalised convolution), so the empty
+    columns of a shifted frame do not bleed into it."""
+    m = region.astype(np.float32)
+    g = gray.astype(np.float32) * m
+    weight = np.maximum(cv2.GaussianBlur(m, (0, 0), 1.0), 1e-3)
+    fine = cv2.GaussianBlur(g, (0, 0), 1.0) / weight
+    coarse = cv2.GaussianBlur(g, (0, 0), 6.0) / np.maximum(cv2.GaussianBlur(m, (0, 0), 6.0),
+                                                           1e-3)
+    return (fine - coarse) * m

@@ -556,21 +556,27 @@ class MotionStereoPipeline:
         textured = all(i < len(texture) and belt_is_textured(texture[i]) for i in frames)
         return "geometry" if textured else "colour"
 
-    def match_pair(self, index: int, pair: StereoPair) -> PairResult:
+    def match_pair(self, index: int, pair: StereoPair, *, mode: str | None = None
+                   ) -> PairResult:
         """Pre-process, match and reproject one pair; find its objects.
 
         With the geometric foreground the pair is matched without painting and its objects
         are what stands above the belt (refined by the segmenter); with the colour foreground
         the belt is painted where the segmenter calls it belt *and* it moves like the belt,
         and the heights of what did not move like the belt decide whether it is an object.
-        Either way every pixel outside the objects is belt, at exactly the travel.
+        Either way every pixel outside the objects is belt, at exactly the travel. In
+        ``auto``, a pair on a textured belt whose segmenter saw every object its heights show
+        is then matched the colour way (its painted match keeps thin low parts, such as fish
+        tails, that an unpainted match smooths into the belt); one where the segmenter missed
+        an object keeps the geometric foreground.
         """
         cfg = self.config
         t0 = time.perf_counter()
         travel = pair.travel_px
-        mode = self.pair_foreground_mode(pair)
+        mode = mode or self.pair_foreground_mode(pair)
         geometric = mode == "geometry"
         paint = cfg.paint_belt and not geometric
+        checked = mode == "colour+checked"
         segmented = pair.left.foreground & ~self.outside
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
@@ -608,6 +614,11 @@ class MotionStereoPipeline:
             found, _ = geometric_foreground(heights, ~self.outside, px_per_mm=self.px_per_mm,
                                             thresholds=cfg.foreground_thresholds)
             foreground, check = refine_with_segmenter(found, segmented, margin_px=margin)
+            if (cfg.foreground == "auto" and cfg.paint_belt and segmented.any()
+                    and check.missed_objects == 0):
+                # the segmenter saw every object the heights show: its painted match keeps
+                # thin low parts (tails) that the unpainted match smooths into the belt
+                return self.match_pair(index, pair, mode="colour+checked")
             margin = 0  # the outlines are the heights', the segmenter's margin is taken off
         elif unpainted is not None and unpainted.any():
             foreground, check = self._objects_among_unpainted(
@@ -652,7 +663,8 @@ class MotionStereoPipeline:
             validity=validity, reconstruction=recon,
             foreground=foreground, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
-            foreground_mode=mode, check=check, margin_px=margin,
+            foreground_mode="geometry+colour" if checked else mode, check=check,
+            margin_px=margin,
         )
 
     @property

@@ -218,10 +218,13 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
     median = float(np.median(texture)) if texture.size else 0.0
     if config.foreground != "auto":
         reason = f"--foreground {config.foreground} was asked for"
-    elif modes.get("geometry") and not modes.get("colour"):
+    elif not modes.get("colour"):
         reason = (f"the belt shows texture (median local spread {median:.1f} DN >= "
                   f"{TEXTURED_BELT_MIN_STD_DN:g}): objects are what stands above it")
-    elif modes.get("colour") and not modes.get("geometry"):
+        if modes.get("geometry+colour"):
+            reason += ("; in the pairs where the segmenter saw every such object "
+                       "(geometry+colour), its painted match was kept")
+    elif not modes.get("geometry") and not modes.get("geometry+colour"):
         reason = (f"the belt is plain (median local spread {median:.1f} DN < "
                   f"{TEXTURED_BELT_MIN_STD_DN:g}): colour segmentation with belt painting, "
                   "painted only where the belt also moves like the belt")
