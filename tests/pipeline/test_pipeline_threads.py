@@ -100,15 +100,20 @@ def test_a_pair_without_objects_is_not_matched(short_clip: Path, monkeypatch) ->
     calls.clear()
     results = list(pipe.process(open_source(short_clip / "clip.mp4")))
     assert results and len(calls) == len(results)  # the pyramid is matched in every pair
-    # without a segmenter the pyramid does not move like the belt: it is never painted and it
-    # is matched (it used to be painted flat, as belt). Known gap (session 7 note): its
-    # heights inside the unpainted region do not yet seed an object in the colour mode.
+    # without a segmenter the pyramid does not move like the belt: it is never painted, it is
+    # matched and found by its heights (it used to be painted flat, as belt)
     pipe = MotionStereoPipeline(geometry, PipelineConfig(foreground="colour"), segmenter=None,
                                 workers=1)
     calls.clear()
     results = list(pipe.process(open_source(short_clip / "clip.mp4")))
     assert results and len(calls) == len(results)
     assert sum(r.check.unpainted_px > 0 for r in results) >= len(results) - 2  # entering
+    found = [r for r in results if r.foreground.any()]
+    assert len(found) >= len(results) - 2 and all(r.check.missed_objects for r in found)
+    assert max(np.nanmax(r.reconstruction.height_mm) for r in found) > 120  # the apex
+    for r in found:
+        tall = r.reconstruction.height_mm > 20
+        assert r.foreground[tall].all()
     inside = ~pipe.outside
     for r in results:
         belt = inside & ~r.foreground & np.isfinite(r.disparity_px)

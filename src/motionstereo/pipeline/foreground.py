@@ -99,6 +99,7 @@ def geometric_foreground(
     *,
     px_per_mm: float,
     thresholds: ForegroundThresholds | None = None,
+    noise_mm: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """Objects found by their height alone: seeds above ``seed_mm``, grown down to ``grow_mm``.
 
@@ -112,6 +113,8 @@ def geometric_foreground(
         region: ``(H, W)`` bool, pixels that may hold an object (inside the belt ROI).
         px_per_mm: aligned pixels per mm on the belt plane.
         thresholds: the :class:`ForegroundThresholds`.
+        noise_mm: the belt's height noise, where ``region`` is not mostly belt (None: its
+            robust spread over ``region``).
 
     Returns:
         ``(H, W)`` bool foreground and the belt height noise (mm) the thresholds allowed for.
@@ -121,7 +124,7 @@ def geometric_foreground(
     th = thresholds or ForegroundThresholds()
     h = np.where(region & np.isfinite(height_mm), height_mm, 0.0).astype(np.float32)
     h = cv2.medianBlur(h, 3)
-    noise = height_noise_mm(h, region)
+    noise = height_noise_mm(h, region) if noise_mm is None else float(noise_mm)
     seed_mm = max(th.seed_mm, th.noise_factor_seed * noise)
     grow_mm = min(seed_mm, max(th.grow_mm, th.noise_factor_grow * noise))
     grow = (h > grow_mm) & region

@@ -704,8 +704,10 @@ class MotionStereoPipeline:
     ) -> tuple[np.ndarray, SegmenterCheck]:
         """The segmented objects plus what the heights of unpainted pixels show."""
         heights = reproject(disparity, self.camera, baseline_mm=baseline_mm).height_mm
+        # the region is what did not move like the belt, mostly object: no noise measure
         found, _ = geometric_foreground(heights, unpainted, px_per_mm=self.px_per_mm,
-                                        thresholds=self.config.foreground_thresholds)
+                                        thresholds=self.config.foreground_thresholds,
+                                        noise_mm=0.0)
         n, labels = cv2.connectedComponents(found.astype(np.uint8), connectivity=8)
         touching = np.zeros(n, bool)
         touching[np.unique(labels[found & segmented])] = True
