@@ -204,19 +204,22 @@ def refine_with_segmenter(
     segmented: np.ndarray,
     *,
     margin_px: int,
+    min_missed_px: int = 0,
 ) -> tuple[np.ndarray, SegmenterCheck]:
     """The geometric foreground refined by a segmenter's mask, and how far they agreed.
 
     The segmenter's regions (eroded by its safety margin) join the foreground where they
     touch an object the heights found (it may know an outline the heights blur); a region
     with nothing above the belt is no 3D object and is left out (counted); an object the
-    heights show is kept whatever the segmenter said (counted as missed when it had no
-    segmented pixel).
+    heights show is kept whatever the segmenter said (counted as missed when no segmented
+    pixel lies on it or within 2 px of it).
 
     Args:
         geometric: ``(H, W)`` bool, :func:`geometric_foreground`.
         segmented: ``(H, W)`` bool, the segmenter's mask (with its margin).
         margin_px: the segmenter's safety margin.
+        min_missed_px: smaller objects the segmenter did not see are kept but not counted
+            as missed (fragments of a seen object cut off by the earlier frame's edge).
 
     Returns:
         ``(H, W)`` bool foreground and the :class:`SegmenterCheck`.
@@ -234,8 +237,12 @@ def refine_with_segmenter(
     supported[0] = False
     n_g, geo_labels = cv2.connectedComponents(geometric.astype(np.uint8), connectivity=8)
     seen = np.zeros(n_g, bool)
-    seen[np.unique(geo_labels[core & geometric])] = True
-    missed = np.flatnonzero(~seen[1:]) + 1
+    # an object counts as seen where it touches the segmenter's mask (with its margin, and
+    # 2 px more): a sloping rim just outside the segmenter's outline is the same object
+    near = cv2.dilate(segmented.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    seen[np.unique(geo_labels[near & geometric])] = True
+    area = np.bincount(geo_labels.ravel(), minlength=n_g)
+    missed = np.flatnonzero(~seen[1:] & (area[1:] >= min_missed_px)) + 1
     missed_px = int(np.isin(geo_labels, missed).sum()) if missed.size else 0
     flat = int(n_s - 1 - supported[1:].sum())
     fg = geometric | supported[seg_labels]

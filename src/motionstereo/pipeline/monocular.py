@@ -36,6 +36,7 @@ from motionstereo.pipeline.foreground import (
     belt_is_textured,
     belt_texture_std_dn,
     geometric_foreground,
+    height_noise_mm,
     moves_like_belt,
     refine_with_segmenter,
 )
@@ -308,13 +309,16 @@ class MotionStereoPipeline:
             # the belt changes speed (a row-0 reference would be off by dv * mean row time)
             self._row_time -= float(np.mean(self._row_time[~self.outside]))
 
-    def _matcher(self) -> Any:
-        """The calling thread's matcher (a matcher keeps per-call work buffers)."""
-        matcher = getattr(self._local, "matcher", None)
+    def _matcher(self, *, coarse: bool = False) -> Any:
+        """The calling thread's matcher (a matcher keeps per-call work buffers); the coarse
+        one (half-resolution candidates) keeps its own, of its own sizes."""
+        name = "coarse_matcher" if coarse else "matcher"
+        matcher = getattr(self._local, name, None)
         if matcher is None:
             from motionstereo.stereo.matcher import DenseMatcher
 
-            matcher = self._local.matcher = DenseMatcher(self.config.preset)
+            matcher = DenseMatcher(self.config.preset)
+            setattr(self._local, name, matcher)
         return matcher
 
     # ------------------------------------------------------------------ streaming
@@ -581,12 +585,6 @@ class MotionStereoPipeline:
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
                 self._texture = belt_texture(pair.left.image.shape)
-        unpainted = self._moving_on_their_own(pair, segmented) if paint else None
-        prepared = prepare_pair(pair.left.image, pair.right.image, pair.left.foreground,
-                                pair.right.foreground, travel, paint_belt=paint,
-                                texture=self._texture, never_paint=unpainted,
-                                subpixel=geometric)
-        offset = prepared.disparity_offset_px
         baseline_mm = travel / self.px_per_mm
         use_contact = cfg.belt_contact == "always" or (
             cfg.belt_contact == "auto" and self._travel_from_objects(pair))
@@ -594,12 +592,37 @@ class MotionStereoPipeline:
         min_height = cfg.min_height_mm - (_CONTACT_MARGIN * z_belt if use_contact else 0.0)
         d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
+        candidates = coarse = None
+        if geometric:
+            candidates, coarse = self._candidates(pair, d_lo - travel, d_hi - travel)
+            _, coarse_check = refine_with_segmenter(coarse, segmented,
+                                                    margin_px=self.segmenter_margin_px,
+                                                    min_missed_px=self._min_object_px)
+            if (cfg.foreground == "auto" and cfg.paint_belt and segmented.any()
+                    and coarse_check.missed_objects == 0):
+                # the segmenter saw every object the heights show: its painted match keeps
+                # thin low parts (tails) that an unpainted match smooths into the belt
+                return self.match_pair(index, pair, mode="colour+checked")
+        # (a pair the heights checked needs no test of what moves like the belt)
+        unpainted = self._moving_on_their_own(pair, segmented) if paint and not checked else None
+        prepared = prepare_pair(pair.left.image, pair.right.image, pair.left.foreground,
+                                pair.right.foreground, travel, paint_belt=paint,
+                                texture=self._texture, never_paint=unpainted,
+                                subpixel=geometric)
+        offset = prepared.disparity_offset_px
         min_d = math.floor(d_lo - offset) - 1
         num_d = max(4, math.ceil(d_hi - offset) + 2 - min_d)
         t1 = time.perf_counter()
         to_match = segmented if unpainted is None else segmented | (unpainted & ~self.outside)
+        crop = paint
+        if geometric:
+            assert candidates is not None
+            if cfg.paint_belt:
+                prepared = _paint_proven_belt(prepared, candidates, self._texture,
+                                              reach_px=min_d + num_d)
+            to_match, crop = candidates, True
         residual, confidence, validity = self._match_visible(
-            prepared, to_match, min_d, num_d, crop_to_objects=paint)
+            prepared, to_match, min_d, num_d, crop_to_objects=crop)
         t2 = time.perf_counter()
         disparity = residual.astype(np.float64) + offset
         right_has_data = shift_right_image((~self.outside).astype(np.uint8),
@@ -610,15 +633,16 @@ class MotionStereoPipeline:
         validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
         foreground, check, margin = segmented, SegmenterCheck(), self.segmenter_margin_px
         if geometric:
-            heights = reproject(disparity, self.camera, baseline_mm=baseline_mm).height_mm
-            found, _ = geometric_foreground(heights, ~self.outside, px_per_mm=self.px_per_mm,
-                                            thresholds=cfg.foreground_thresholds)
-            foreground, check = refine_with_segmenter(found, segmented, margin_px=margin)
-            if (cfg.foreground == "auto" and cfg.paint_belt and segmented.any()
-                    and check.missed_objects == 0):
-                # the segmenter saw every object the heights show: its painted match keeps
-                # thin low parts (tails) that the unpainted match smooths into the belt
-                return self.match_pair(index, pair, mode="colour+checked")
+            assert candidates is not None and coarse is not None
+            heights = (z_belt * (1.0 - travel / disparity)).astype(np.float32)
+            ring = candidates & ~cv2.dilate(coarse.astype(np.uint8), np.ones((5, 5), np.uint8),
+                                            ).astype(bool)
+            noise = height_noise_mm(heights, ring) if ring.sum() > 200 else None
+            found, _ = geometric_foreground(heights, candidates, px_per_mm=self.px_per_mm,
+                                            thresholds=cfg.foreground_thresholds,
+                                            noise_mm=noise)
+            foreground, check = refine_with_segmenter(found, segmented, margin_px=margin,
+                                                      min_missed_px=self._min_object_px)
             margin = 0  # the outlines are the heights', the segmenter's margin is taken off
         elif unpainted is not None and unpainted.any():
             foreground, check = self._objects_among_unpainted(
@@ -666,6 +690,65 @@ class MotionStereoPipeline:
             foreground_mode="geometry+colour" if checked else mode, check=check,
             margin_px=margin,
         )
+
+    def _candidates(self, pair: StereoPair, residual_lo_px: float, residual_hi_px: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """Where objects may be: a half-resolution unpainted match of the whole pair.
+
+        Both frames are taken to grey at half resolution and the earlier one is shifted by
+        the exact travel; the heights of their match give the objects
+        (:func:`geometric_foreground` at half the scale). The candidates are those grown by
+        the reach of their low parts and a few pixels: the only part the full-resolution
+        match needs to see unpainted.
+
+        Args:
+            pair: the stereo pair.
+            residual_lo_px, residual_hi_px: disparities searched minus the travel
+                (full-resolution px).
+
+        Returns:
+            ``(H, W)`` bool candidates and the coarse objects, full resolution.
+        """
+        travel = pair.travel_px
+        h, w = pair.left.image.shape[:2]
+        found = np.zeros((h, w), bool)
+        size = (w // 2, h // 2)
+        grey = [im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)
+                for im in (pair.left.image, pair.right.image)]
+        left, right = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in grey)
+        M = np.array([[1.0, 0.0, travel / 2], [0.0, 1.0, 0.0]])
+        right = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
+                               borderMode=cv2.BORDER_CONSTANT)
+        lo = math.floor(residual_lo_px / 2) - 1
+        num = max(4, math.ceil(residual_hi_px / 2) + 2 - lo)
+        x0 = max(0, math.ceil(travel / 2) + 2 + min(lo, 0))  # no data left of it
+        if size[0] - x0 < _MIN_MATCH_WIDTH_PX // 2 or size[1] < 8:
+            return found, found
+        result = self._matcher(coarse=True).match(left[:, x0:], right[:, x0:],
+                                                  min_disparity=lo, num_disparities=num)
+        d = travel + 2.0 * result.disparity_px.astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            heights = (self.camera.belt_distance_mm * (1.0 - travel / d)).astype(np.float32)
+        inside = cv2.resize((~self.outside).astype(np.uint8), size,
+                            interpolation=cv2.INTER_NEAREST).astype(bool)[:, x0:]
+        coarse, _ = geometric_foreground(heights, inside, px_per_mm=self.px_per_mm / 2,
+                                         thresholds=self.config.foreground_thresholds)
+        half = np.zeros(size[::-1], np.uint8)
+        half[:, x0:] = coarse
+        found[: 2 * size[1], : 2 * size[0]] = cv2.resize(
+            half, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST).astype(bool)
+        found &= ~self.outside
+        if not found.any():
+            return found, found
+        r = round(self.config.foreground_thresholds.reach_mm * self.px_per_mm) + 4
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+        candidates = cv2.dilate(found.astype(np.uint8), disk).astype(bool) & ~self.outside
+        return candidates, found
+
+    @property
+    def _min_object_px(self) -> int:
+        """The smallest object the heights can find, in aligned px."""
+        return round(self.config.foreground_thresholds.min_seed_area_mm2 * self.px_per_mm ** 2)
 
     @property
     def segmenter_margin_px(self) -> int:
@@ -771,6 +854,29 @@ class MotionStereoPipeline:
         confidence[y0:y1, x0:x1] = result.confidence
         validity[y0:y1, x0:x1] = result.validity
         return disparity, confidence, validity
+
+
+def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarray, *,
+                       reach_px: int) -> Any:
+    """Paint the belt of a sub-pixel-shifted pair wherever no object can be.
+
+    The left frame is painted outside the candidates; the right frame also where a
+    candidate's counterpart may lie (up to ``reach_px`` to its left), so every object pixel
+    meets its own image in the other frame and the belt around it anchors the SGM paths at a
+    residual of exactly 0, as painting does for the colour foreground.
+    """
+    from motionstereo.pipeline.preprocess import PreparedPair
+
+    reach = max(int(reach_px), 0) + 2
+    kernel = np.zeros((1, 2 * reach + 1), np.uint8)
+    kernel[0, reach:] = 1  # a pixel is covered when a candidate lies up to reach to its right
+    right_keep = cv2.dilate(candidates.astype(np.uint8), kernel, anchor=(reach, 0)).astype(bool)
+    left_paint, right_paint = ~candidates, ~right_keep & prepared.right_valid
+    expand = (lambda m: m[:, :, None]) if prepared.left.ndim == 3 else (lambda m: m)
+    left = np.where(expand(left_paint), texture, prepared.left)
+    right = np.where(expand(right_paint), texture, prepared.right)
+    return PreparedPair(left, right, prepared.shift_px, left_paint, prepared.right_valid,
+                        offset_px=prepared.offset_px)
 
 
 def _entering_band(foreground: np.ndarray, seen: np.ndarray, reach_px: int) -> np.ndarray:
