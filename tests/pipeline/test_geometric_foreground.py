@@ -57,18 +57,6 @@ def test_geometric_foreground_keeps_the_low_sides_and_ignores_belt_noise() -> No
     assert not geometric_foreground(flat, region, px_per_mm=PX_PER_MM)[0].any()
 
 
-def test_a_low_part_beyond_a_lower_neck_joins_its_object() -> None:
-    """A fish's tail fan (4 mm) beyond its peduncle (1.5 mm, below the grow threshold)."""
-    heights = np.zeros((80, 200), np.float32)
-    heights[20:60, 20:100] = 30.0  # body
-    heights[38:42, 100:106] = 1.5  # peduncle
-    heights[25:55, 106:120] = 4.0  # tail fan, 420 mm^2, within reach of the body
-    heights[30:50, 170:190] = 4.0  # a low thing 70 px away: no seed, no object
-    fg, _ = geometric_foreground(heights, np.ones(heights.shape, bool), px_per_mm=PX_PER_MM)
-    assert fg[26:54, 107:119].all()  # the 3x3 median trims its corners
-    assert not fg[30:50, 170:190].any()
-
-
 def test_a_wrong_segmentation_is_overridden_and_counted() -> None:
     geometric = np.zeros((60, 100), bool)
     geometric[10:30, 10:40] = True

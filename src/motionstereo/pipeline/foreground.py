@@ -37,8 +37,6 @@ class ForegroundThresholds:
         noise_factor_seed, noise_factor_grow: the thresholds are raised to this many times the
             pair's own height noise on the belt, where that is larger.
         min_seed_area_mm2: seeds smaller than this (in belt-plane area) are matcher noise.
-        reach_mm, min_part_area_mm2: a region above ``grow_mm`` of at least this area within
-            this distance of an object is a low part of it cut off by a lower neck.
     """
 
     seed_mm: float = 8.0
@@ -46,8 +44,6 @@ class ForegroundThresholds:
     noise_factor_seed: float = 6.0
     noise_factor_grow: float = 2.0
     min_seed_area_mm2: float = 150.0
-    reach_mm: float = 12.0
-    min_part_area_mm2: float = 40.0
 
     def __post_init__(self) -> None:
         if not 0 < self.grow_mm <= self.seed_mm:
@@ -131,23 +127,11 @@ def geometric_foreground(
     seeds = (h > seed_mm) & grow
     if not seeds.any():
         return np.zeros_like(region), noise
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(grow.astype(np.uint8), 8)
+    n, labels = cv2.connectedComponents(grow.astype(np.uint8), connectivity=8)
     seed_area = np.bincount(labels[seeds], minlength=n)
     keep = seed_area >= th.min_seed_area_mm2 * px_per_mm * px_per_mm
     keep[0] = False
     fg = keep[labels]
-    if fg.any() and th.reach_mm > 0:
-        # low parts cut off by a lower neck (a fish's tail beyond its peduncle, a rim): a
-        # region above the grow threshold, of some size, within reach of an object joins it
-        r = max(1, round(th.reach_mm * px_per_mm))
-        near = cv2.dilate(fg.astype(np.uint8), cv2.getStructuringElement(
-            cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool)
-        touched = np.zeros(n, bool)
-        touched[np.unique(labels[near & grow])] = True
-        area = stats[:, cv2.CC_STAT_AREA]
-        touched &= area >= th.min_part_area_mm2 * px_per_mm * px_per_mm
-        touched[0] = False
-        fg |= touched[labels]
     return fill_holes(fg), noise
 
 

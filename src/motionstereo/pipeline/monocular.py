@@ -86,6 +86,9 @@ _MATCH_MARGIN_PX = 16
 #: pixels of a region that did not move like the belt, outside every segmented object, that
 #: make it something the segmenter missed (smaller: noise, compression, glints)
 _MIN_UNEXPLAINED_PX = 40
+#: belt around the objects the coarse match found that the full-resolution match sees
+#: unpainted (their low parts, below what the coarse heights resolve), mm
+_CANDIDATE_MARGIN_MM = 12.0
 
 
 @dataclass(frozen=True)
@@ -698,8 +701,8 @@ class MotionStereoPipeline:
         Both frames are taken to grey at half resolution and the earlier one is shifted by
         the exact travel; the heights of their match give the objects
         (:func:`geometric_foreground` at half the scale). The candidates are those grown by
-        the reach of their low parts and a few pixels: the only part the full-resolution
-        match needs to see unpainted.
+        ``_CANDIDATE_MARGIN_MM`` (their low parts, which the coarse heights do not resolve)
+        and a few pixels: the only part the full-resolution match needs to see unpainted.
 
         Args:
             pair: the stereo pair.
@@ -740,7 +743,7 @@ class MotionStereoPipeline:
         found &= ~self.outside
         if not found.any():
             return found, found
-        r = round(self.config.foreground_thresholds.reach_mm * self.px_per_mm) + 4
+        r = round(_CANDIDATE_MARGIN_MM * self.px_per_mm) + 4
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         candidates = cv2.dilate(found.astype(np.uint8), disk).astype(bool) & ~self.outside
         return candidates, found
