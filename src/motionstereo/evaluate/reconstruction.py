@@ -66,6 +66,8 @@ def _read_pairs(out: Path) -> list[dict[str, str]]:
 #: an object pixel is "lost" when truly higher than this, and its height is missing, more
 #: than _LOST_ERROR_MM off, or below _LOST_READ_AS_BELT_MM (read as belt)
 _LOST_MIN_TRUE_MM = 5.0
+#: the per-pair box compared with the truth's takes the points higher than this
+_BOX_MIN_HEIGHT_MM = 5.0
 _LOST_ERROR_MM = 20.0
 _LOST_READ_AS_BELT_MM = 2.0
 
@@ -200,12 +202,27 @@ def evaluate_run(
             "bbox_truth_mm": true_dims,
             "bbox_error_mm": (np.median(dims, axis=0) - np.asarray(true_dims)).tolist(),
             "bbox_spread_mm": np.std(dims, axis=0).tolist(),
+            **_box_against_truth(rows),
             "per_pair": rows,
         }
     result["objects"] = objects_summary
     result["per_pair"] = per_pair
     (out / "evaluation.json").write_text(json.dumps(result, indent=1))
     return result
+
+
+def _box_against_truth(rows: list[dict]) -> dict[str, Any]:
+    """Median per-pair box of the points > 5 mm, and of the truth's points seen the same
+    way, with their difference (issue 13's measure)."""
+    both = [(r["bbox_5mm"], r["bbox_5mm_truth"]) for r in rows
+            if r.get("bbox_5mm") and r.get("bbox_5mm_truth")]
+    if not both:
+        return {}
+    est = np.median([b[0] for b in both], axis=0)
+    true = np.median([b[1] for b in both], axis=0)
+    diff = np.median([np.subtract(b[0], b[1]) for b in both], axis=0)
+    return {"bbox_5mm_mm": est.tolist(), "bbox_5mm_truth_mm": true.tolist(),
+            "bbox_5mm_error_mm": diff.tolist()}
 
 
 def _true_dims(meta: dict) -> list[float]:
@@ -233,9 +250,23 @@ def _cloud_to_cad(out: Path, name: str, left: int, meta: dict, mesh_path: Path,
     s = float(profile.travel_mm(t_mid))
     score, pts = _score_against_cad(xyz, meta, mesh_path, travel_mm=s)
     (_, _), (a, b), _ = cv2.minAreaRect(pts[:, :2].astype(np.float32))
+    # the same measure on the truth: the points the camera sees of the object, > 5 mm
+    t_height = grid.resample(truth.height_mm(left))
+    t_sel = (t_mask == meta["id"]) & (t_height > _BOX_MIN_HEIGHT_MM)
+    t_xyz = grid.xyz_belt_mm(t_height)[t_sel].astype(np.float64)
     return {"pair": int(name), "left_frame": left, **score,
             "bbox_length_mm": float(max(a, b)), "bbox_width_mm": float(min(a, b)),
-            "bbox_height_mm": float(pts[:, 2].max())}
+            "bbox_height_mm": float(pts[:, 2].max()),
+            "bbox_5mm": _box(pts[pts[:, 2] > _BOX_MIN_HEIGHT_MM]),
+            "bbox_5mm_truth": _box(t_xyz)}
+
+
+def _box(points: np.ndarray) -> list[float] | None:
+    """Length, width (minimum-area rectangle) and height of ``(N, 3)`` points."""
+    if len(points) < 10:
+        return None
+    (_, _), (a, b), _ = cv2.minAreaRect(np.asarray(points)[:, :2].astype(np.float32))
+    return [float(max(a, b)), float(min(a, b)), float(np.max(np.asarray(points)[:, 2]))]
 
 
 def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
@@ -545,4 +576,10 @@ def format_report(result: dict[str, Any]) -> str:
             f"{o['cloud_to_cad_median_mm']:.2f} mm, IQR {o['cloud_to_cad_iqr_mm']:.2f} mm, max "
             f"{o['cloud_to_cad_max_mm']:.2f} mm; bbox {b[0]:.1f} x {b[1]:.1f} x {b[2]:.1f} mm "
             f"(truth {t[0]:.1f} x {t[1]:.1f} x {t[2]:.1f})")
+        if "bbox_5mm_mm" in o:
+            b5, t5 = o["bbox_5mm_mm"], o["bbox_5mm_truth_mm"]
+            lines.append(
+                f"  points > 5 mm: {b5[0]:.1f} x {b5[1]:.1f} x {b5[2]:.1f} mm, the truth seen "
+                f"the same way {t5[0]:.1f} x {t5[1]:.1f} x {t5[2]:.1f} (median difference "
+                + " / ".join(f"{v:+.1f}" for v in o["bbox_5mm_error_mm"]) + " mm)")
     return "\n".join(lines)
