@@ -71,15 +71,14 @@ def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
 def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
     """The lab pyramid on a belt without texture: its travel, measured on the pyramid, reads
     it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights."""
+    from pipeline_runs import PLAIN_BELT, render_preset
+
     from motionstereo.evaluate.reconstruction import evaluate_run
     from motionstereo.pipeline.monocular import PipelineConfig
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
-    from motionstereo.synth import load_scene, render_clip
     from motionstereo.synth.truth import true_belt_geometry
 
-    clip = tmp_path / "clip"
-    render_clip(load_scene("lab-sd", {"frames": 12, "belt": {
-        "texture": {"kind": "plain", "mean": 0.82, "contrast": 0.01, "feature_mm": 4.0}}}), clip)
+    clip = render_preset(tmp_path / "clip", "lab-sd", frames=12, belt=PLAIN_BELT)
     geometry = true_belt_geometry(clip)
     medians = {}
     for mode in ("auto", "off"):

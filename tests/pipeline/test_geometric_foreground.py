@@ -14,6 +14,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
 from motionstereo.pipeline.foreground import (
     belt_is_textured,
@@ -24,7 +25,6 @@ from motionstereo.pipeline.foreground import (
 )
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
-from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 
 PX_PER_MM = 1.0
@@ -113,14 +113,7 @@ def test_belt_texture_tells_a_plain_belt_from_a_textured_one() -> None:
 
 @pytest.fixture(scope="module")
 def grey_clip(tmp_path_factory) -> Path:
-    folder = tmp_path_factory.mktemp("lab-grey-sd")
-    render_clip(load_scene("lab-grey-sd", {"frames": 14}), folder)
-    return folder
-
-
-def _pairs(out: Path) -> list[dict[str, str]]:
-    with open(out / "pairs.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
+    return render_preset(tmp_path_factory.mktemp("lab-grey-sd"), "lab-grey-sd", frames=14)
 
 
 @pytest.mark.slow
@@ -146,7 +139,7 @@ def test_lab_grey_sd_end_to_end(grey_clip: Path, tmp_path: Path) -> None:
     assert pyramid["cloud_to_cad_median_mm"] < 1.0
     length, width, height = pyramid["bbox_mm"]
     assert abs(length - 190) < 4 and abs(width - 190) < 4 and abs(height - 140) < 10
-    rows = _pairs(out)
+    rows = read_pairs_csv(out)
     assert all(r["foreground"] == "geometry" for r in rows)
     # the threshold segmenter sees no object: the self-check says so in every pair
     assert all("segmenter missed" in r["segmentation_check"] for r in rows)
@@ -189,7 +182,7 @@ def test_geometry_alone_and_an_all_belt_segmenter_find_the_pyramid(grey_clip: Pa
         summary = run_clip(grey_clip / "clip.mp4", geometry, out, config=config,
                            segmenter=segmenter)
         assert summary["objects_found"] == 3, name
-        for row in _pairs(out):
+        for row in read_pairs_csv(out):
             fg = cv2.imread(str(out / "foreground" / f"{int(row['pair']):06d}.png"),
                             cv2.IMREAD_UNCHANGED) > 0
             height = np.load(out / "height_mm" / f"{int(row['pair']):06d}.npy")
@@ -208,9 +201,7 @@ def test_geometry_alone_and_an_all_belt_segmenter_find_the_pyramid(grey_clip: Pa
 def test_a_plain_belt_keeps_painting(tmp_path: Path) -> None:
     """On a plain belt ``auto`` paints as before: every pair in colour mode, the belt at
     exactly height 0, and the same heights as ``--foreground colour``."""
-    clip = tmp_path / "clip"
-    render_clip(load_scene("lab-sd", {"frames": 8, "belt": {
-        "texture": {"kind": "plain", "mean": 0.82, "contrast": 0.01, "feature_mm": 4.0}}}), clip)
+    clip = render_preset(tmp_path / "clip", "lab-sd", frames=8, belt=PLAIN_BELT)
     geometry = true_belt_geometry(clip)
     outs = {}
     for mode in ("auto", "colour"):
@@ -221,7 +212,7 @@ def test_a_plain_belt_keeps_painting(tmp_path: Path) -> None:
         assert summary["foreground"]["pairs_by_mode"] == {"colour": summary["pairs"]}
     assert "plain" in json.loads((outs["auto"] / "summary.json").read_text())[
         "foreground"]["reason"]
-    for row in _pairs(outs["auto"]):
+    for row in read_pairs_csv(outs["auto"]):
         name = f"{int(row['pair']):06d}"
         a = np.load(outs["auto"] / "height_mm" / f"{name}.npy")
         b = np.load(outs["colour"] / "height_mm" / f"{name}.npy")
@@ -235,8 +226,7 @@ def test_a_plain_belt_keeps_painting(tmp_path: Path) -> None:
 def test_a_run_without_objects_says_so_in_one_line(tmp_path: Path, capsys) -> None:
     from motionstereo.cli import main
 
-    clip = tmp_path / "clip"
-    render_clip(load_scene("lab-sd", {"frames": 5, "objects": []}), clip)
+    clip = render_preset(tmp_path / "clip", "lab-sd", frames=5, objects=[])
     geometry = true_belt_geometry(clip)
     from motionstereo.belt.geometry import save_belt
 

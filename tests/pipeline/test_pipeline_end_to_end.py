@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from pipeline_runs import read_pairs_csv
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.monocular import PipelineConfig
@@ -23,9 +24,6 @@ def lab_sd_clip(tmp_path_factory) -> Path:
     return folder
 
 
-def _pairs(out: Path) -> list[dict[str, str]]:
-    with open(out / "pairs.csv", newline="") as fh:
-        return list(csv.DictReader(fh))
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +42,7 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> Non
     assert summary["complete"] and summary["pairs"] == 11  # 14 frames, 3 frames per baseline
     truth = load_truth(lab_sd_clip)
     baseline_errors_mm = []
-    for row in _pairs(out):
+    for row in read_pairs_csv(out):
         true_baseline = truth.belt_mm(int(row["left_frame"])) - truth.belt_mm(
             int(row["right_frame"]))
         baseline_errors_mm.append(float(row["baseline_mm"]) - true_baseline)
@@ -176,7 +174,7 @@ def test_object_models_need_a_finished_monocular_run(lab_sd_run, tmp_path: Path)
     assert sorted(p.name for p in (out / "models").glob("*")) == models_before
 
 
-def test_resume_skips_finished_pairs(lab_sd_clip: Path, tmp_path: Path) -> None:
+def test_resume_skips_finishedread_pairs_csv(lab_sd_clip: Path, tmp_path: Path) -> None:
     geometry = true_belt_geometry(lab_sd_clip)
     out = tmp_path / "run"
     config = PipelineConfig(max_pairs=2, write_clouds=False)
@@ -211,7 +209,7 @@ def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path
     out = tmp_path / "run"
     summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
         write_clouds=False))
-    rows = _pairs(out)
+    rows = read_pairs_csv(out)
     assert rows
     straddling = 0
     for row in rows:
