@@ -35,6 +35,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """Build the argument parser; with ``only`` just that sub-command's module is imported."""
     parser = argparse.ArgumentParser(prog="motionstereo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"motionstereo {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the full traceback of an error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         cmd = sub.add_parser(name, help=help_text, description=help_text)
@@ -76,3 +78,28 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except (OSError, MemoryError) as exc:
+        # ordinary conditions of the machine (a folder that cannot be written, a full disk,
+        # a file that vanished, too little memory): one line naming the path, not a traceback
+        if getattr(args, "debug", False):
+            raise
+        print(f"motionstereo {args.command}: error: {describe_os_error(exc)}", file=sys.stderr)
+        return 1
+
+
+def describe_os_error(exc: BaseException) -> str:
+    """One line for an OS-level failure: the path(s) and the problem."""
+    if isinstance(exc, MemoryError):
+        return ("out of memory (a belt ROI or output grid far larger than the frames? check "
+                "belt.yaml)")
+    assert isinstance(exc, OSError)
+    paths = [str(p) for p in (exc.filename, exc.filename2) if p]
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    hint = ""
+    import errno
+
+    if exc.errno == errno.ENOSPC:
+        hint = " (the disk is full: free space and rerun, finished pairs are kept)"
+    elif exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        hint = " (no permission to write there: choose another --out)"
+    return (" -> ".join(paths) + ": " if paths else "") + reason + hint

@@ -167,6 +167,33 @@ class PipelineConfig:
         return float(self.baseline_mm)
 
     def __post_init__(self) -> None:
+        for name in ("baseline_mm", "baseline_tolerance", "min_height_mm", "max_height_mm",
+                     "min_confidence", "belt_contact_percentile", "foreground_seed_mm",
+                     "foreground_grow_mm"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value)):
+                raise InputError(f"{name} must be a finite number, got {value!r}")
+        for name in ("line_time_s", "target_disparity_px", "motion_detect_scale"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int | float)
+                                          and math.isfinite(value)):
+                raise InputError(f"{name} must be a finite number, got {value!r}")
+        if self.line_time_s is not None and self.line_time_s < 0:
+            raise InputError(f"line_time_s (--line-time-s) must be >= 0 s, got "
+                             f"{self.line_time_s}")
+        if not 0 <= self.baseline_tolerance < 1:
+            raise InputError(f"baseline_tolerance must lie in [0, 1), got "
+                             f"{self.baseline_tolerance}")
+        if self.max_pairs is not None and self.max_pairs < 1:
+            raise InputError(f"max_pairs (--max-pairs) must be >= 1, got {self.max_pairs}")
+        if not 0 <= self.belt_contact_percentile <= 50:
+            raise InputError(f"belt_contact_percentile must lie in [0, 50], got "
+                             f"{self.belt_contact_percentile}")
+        if self.motion_detect_scale is not None and not 0.1 <= self.motion_detect_scale <= 1:
+            raise InputError(f"motion_detect_scale must lie in [0.1, 1], got "
+                             f"{self.motion_detect_scale}")
+        if self.motion_features is not None and self.motion_features < 10:
+            raise InputError(f"motion_features must be >= 10, got {self.motion_features}")
         if not self.baseline_mm > 0:
             raise InputError(f"baseline must be > 0 mm, got {self.baseline_mm}")
         if self.target_disparity_px is not None and not self.target_disparity_px > 0:

@@ -83,7 +83,31 @@ def run_clip(
 
     Returns:
         The summary written to ``summary.json``.
+
+    Raises:
+        InputError: bad inputs, or another run is writing into ``out_dir`` (its lock,
+            :func:`~motionstereo.pipeline.lock.output_lock`, names the holder).
     """
+    from motionstereo.pipeline.lock import output_lock
+
+    with output_lock(out_dir, command="run"):
+        return _run_clip(clip, geometry, out_dir, config=config, segmenter=segmenter,
+                         resume=resume, progress=progress, inputs=inputs, workers=workers)
+
+
+def _run_clip(
+    clip: str | Path,
+    geometry: Any,
+    out_dir: str | Path,
+    *,
+    config: PipelineConfig | None = None,
+    segmenter: Any = None,
+    resume: bool = True,
+    progress: Callable[[str, int, int | None], None] | None = None,
+    inputs: dict[str, str] | None = None,
+    workers: int | None = None,
+) -> dict[str, Any]:
+    """:func:`run_clip` with the output folder locked."""
     from motionstereo.pipeline._workers import BackgroundCalls
     from motionstereo.segment.tracking import InstanceTracker
     from motionstereo.video.source import open_source
@@ -94,6 +118,13 @@ def run_clip(
     if source.size is not None and tuple(source.size) != tuple(camera.image_size):
         raise InputError(f"frames are {source.size[0]}x{source.size[1]} but the camera file is "
                          f"for {camera.width}x{camera.height}", clip)
+    if config.line_time_s and source.nominal_fps:
+        readout_s = config.line_time_s * camera.height
+        if readout_s >= 1.0 / source.nominal_fps:
+            raise InputError(f"line time {config.line_time_s:g} s x {camera.height} rows = "
+                             f"{readout_s * 1e3:.1f} ms of readout, longer than a frame "
+                             f"interval ({1e3 / source.nominal_fps:.1f} ms at "
+                             f"{source.nominal_fps:g} fps): --line-time-s is wrong", clip)
     resume = resume and _same_settings(Path(out_dir), clip, geometry, config, segmenter)
     writer = ProductWriter(out_dir, resume=resume)
     from motionstereo.belt.geometry import save_belt

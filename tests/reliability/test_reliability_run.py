@@ -1,0 +1,106 @@
+"""Bad inputs and unlucky conditions end well: a clear one-line error or a correct result.
+
+Each case is one a careless or unlucky user hit (issue 15): two runs into one folder, a
+killed run's stale lock, impossible numbers on the command line, outputs in impossible
+places. None may end in a traceback or in output that looks complete but is not.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from motionstereo.belt.geometry import save_belt
+from motionstereo.cli import main
+from motionstereo.errors import InputError
+from motionstereo.pipeline.lock import LOCK_NAME
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import run_clip
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("clip")
+    render_clip(load_scene("lab-sd", {"frames": 5}), folder)
+    save_belt(true_belt_geometry(folder), folder / "belt.yaml", embed_camera=True)
+    return folder
+
+
+def _run_cli(clip: Path, out: Path, *extra: str) -> int:
+    return main(["run", str(clip / "clip.mp4"), "--camera", str(clip / "camera.yaml"),
+                 "--belt", str(clip / "belt.yaml"), "--out", str(out), "--no-models",
+                 "--no-clouds", *extra])
+
+
+def _lock(out: Path, pid: int, host: str | None = None) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / LOCK_NAME).write_text(json.dumps({"pid": pid, "host": host or socket.gethostname(),
+                                             "command": "run", "started": "earlier"}))
+
+
+def test_a_second_run_into_a_busy_folder_is_refused(clip: Path, tmp_path: Path, capsys) -> None:
+    out = tmp_path / "out"
+    _lock(out, os.getpid())  # a live process holds it
+    with pytest.raises(InputError, match=f"another run is writing here .*pid {os.getpid()}"):
+        run_clip(clip / "clip.mp4", true_belt_geometry(clip), out)
+    assert not (out / "summary.json").exists() and not (out / "pairs").exists()
+    assert _run_cli(clip, out) == 1
+    err = capsys.readouterr().err
+    assert "another run is writing here" in err and "Traceback" not in err
+    _lock(out, 1, host="another-host")  # a run on another machine sharing the folder
+    with pytest.raises(InputError, match="another-host"):
+        run_clip(clip / "clip.mp4", true_belt_geometry(clip), out)
+
+
+def test_a_killed_runs_lock_is_taken_over_and_released(clip: Path, tmp_path: Path,
+                                                       capsys) -> None:
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    out = tmp_path / "out"
+    _lock(out, dead.pid)
+    summary = run_clip(clip / "clip.mp4", true_belt_geometry(clip), out,
+                       config=PipelineConfig(write_clouds=False))
+    assert summary["complete"] and summary["pairs"] == 2
+    assert "taking it over" in capsys.readouterr().err
+    assert not (out / LOCK_NAME).exists()  # released at the end
+
+
+@pytest.mark.parametrize(("option", "value", "named"), [
+    ("--line-time-s", "-1", "line_time_s"),
+    ("--line-time-s", "nan", "line_time_s"),
+    ("--line-time-s", "0.001", "readout"),  # 360 ms of readout at 30 fps
+    ("--max-pairs", "0", "max_pairs"),
+    ("--baseline-mm", "inf", "baseline_mm"),
+    ("--max-height-mm", "nan", "max_height_mm"),
+])
+def test_impossible_numbers_are_refused_by_name(clip: Path, tmp_path: Path, capsys,
+                                                option: str, value: str, named: str) -> None:
+    out = tmp_path / "out"
+    assert _run_cli(clip, out, option, value) == 1
+    err = capsys.readouterr().err
+    assert named in err and "Traceback" not in err
+    assert not (out / "summary.json").exists()
+
+
+def test_outputs_in_impossible_places_give_one_line(clip: Path, tmp_path: Path,
+                                                    capsys) -> None:
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    assert _run_cli(clip, a_file / "out") == 1
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert len(errors) == 1 and str(a_file) in errors[0] and "Not a directory" in errors[0]
+    assert "Traceback" not in err
+    assert main(["synth", "lab-sd", str(a_file / "clip"), "--frames", "2"]) == 1
+    err = capsys.readouterr().err
+    assert str(a_file) in err and "Traceback" not in err
+    with pytest.raises(OSError):  # --debug shows the traceback
+        main(["--debug", "synth", "lab-sd", str(a_file / "clip"), "--frames", "2"])
