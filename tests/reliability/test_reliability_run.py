@@ -104,3 +104,23 @@ def test_outputs_in_impossible_places_give_one_line(clip: Path, tmp_path: Path,
     assert str(a_file) in err and "Traceback" not in err
     with pytest.raises(OSError):  # --debug shows the traceback
         main(["--debug", "synth", "lab-sd", str(a_file / "clip"), "--frames", "2"])
+
+
+def test_evaluate_refuses_the_truth_of_another_clip(clip: Path, tmp_path: Path,
+                                                    capsys) -> None:
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    out = tmp_path / "out"
+    run_clip(clip / "clip.mp4", true_belt_geometry(clip), out,
+             config=PipelineConfig(write_clouds=False))
+    assert evaluate_run(out, clip, cloud_pairs=0)["truth"]["matches"] is True
+    other = tmp_path / "other"
+    render_clip(load_scene("lab-sd", {"frames": 5, "seed": 7}), other)
+    with pytest.raises(InputError, match="another clip"):
+        evaluate_run(out, other, cloud_pairs=0)
+    assert main(["evaluate", str(out), "--truth", str(other)]) == 1
+    err = capsys.readouterr().err
+    assert "another clip" in err and "--force" in err and "Traceback" not in err
+    forced = evaluate_run(out, other, cloud_pairs=0, force=True)
+    assert forced["truth"]["matches"] is False  # recorded, and said in the report
+    assert json.loads((out / "evaluation.json").read_text())["truth"]["matches"] is False

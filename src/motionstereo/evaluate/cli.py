@@ -30,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reproduce the published Table 1 in folder WORK")
     parser.add_argument("--frames", type=int, default=14, help="frames per Table 1 clip")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.add_argument("--force", action="store_true", help="score against a truth whose "
+                        "clip is not the run's (recorded in evaluation.json)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.out is None or args.truth is None:
         raise InputError("give OUT and --truth SYNTH_DIR (or --table1 WORK)")
-    result = evaluate_run(args.out, args.truth)
+    result = evaluate_run(args.out, args.truth, force=args.force)
     if args.compare is not None:
         result["coincidence"] = compare_runs(args.out, args.compare)
     if (Path(args.out) / "tracks.json").is_file():

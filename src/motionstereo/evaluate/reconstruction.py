@@ -79,8 +79,13 @@ def evaluate_run(
     cloud_pairs: int = 30,
     centre_radius_frac: float = 0.2,
     min_object_height_mm: float = 2.0,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Compare a run with the truth of the clip it was made from.
+
+    The truth must belong to the run: the fingerprint of the clip the run recorded
+    (``run_settings.json``) must be that of a clip in ``truth_dir``; the truth used is
+    recorded in the result (and ``evaluation.json``).
 
     Args:
         out_dir: the run's output folder.
@@ -89,6 +94,7 @@ def evaluate_run(
         centre_radius_frac: "near the optical centre" = within this fraction of the aligned
             image width of the principal point.
         min_object_height_mm: object points lower than this are left out of clouds/boxes.
+        force: score even a truth whose clip is not the run's (recorded as such).
 
     Returns:
         Nested dictionary of metrics (also written to ``OUT/evaluation.json``).
@@ -98,6 +104,7 @@ def evaluate_run(
 
     out = Path(out_dir)
     pairs = _read_pairs(out)
+    truth_record = check_truth_belongs(out, truth_dir, force=force)
     truth = load_truth(truth_dir)
     grid = load_grid(out)
     h, w = grid.map_x.shape
@@ -148,6 +155,7 @@ def evaluate_run(
                          "object_median_mm": float(np.nanmedian(e[objects]))
                          if objects.any() else None})
     result: dict[str, Any] = {
+        "truth": truth_record,
         "pairs": len(pairs),
         "height_error_objects": ErrorStats.of(np.concatenate(obj_err)).to_dict()
         if obj_err else None,
@@ -223,6 +231,45 @@ def _box_against_truth(rows: list[dict]) -> dict[str, Any]:
     diff = np.median([np.subtract(b[0], b[1]) for b in both], axis=0)
     return {"bbox_5mm_mm": est.tolist(), "bbox_5mm_truth_mm": true.tolist(),
             "bbox_5mm_error_mm": diff.tolist()}
+
+
+def check_truth_belongs(out: Path, truth_dir: str | Path, *, force: bool = False
+                        ) -> dict[str, Any]:
+    """Check that ``truth_dir`` renders the clip the run in ``out`` was made from.
+
+    Returns:
+        ``{"path", "fingerprint", "matches"}``; ``matches`` is None where the run recorded no
+        fingerprint (a binocular run, or one made before it was recorded).
+
+    Raises:
+        InputError: the run's clip is not among the truth's clips (unless ``force``).
+    """
+    from motionstereo.video.fingerprint import clip_fingerprint
+
+    truth_dir = Path(truth_dir)
+    if not (truth_dir / "truth").is_dir():
+        raise InputError("not a rendered clip folder (no truth/ inside)", truth_dir)
+    settings_path = out / "run_settings.json"
+    recorded = None
+    if settings_path.is_file():
+        try:
+            recorded = json.loads(settings_path.read_text()).get("clip_fingerprint")
+        except ValueError:
+            recorded = None
+    clips = [p for p in sorted(truth_dir.iterdir())
+             if p.is_file() and p.suffix.lower() in (".mp4", ".mkv", ".avi", ".mov")]
+    prints = {clip_fingerprint(p): p.name for p in clips}
+    record: dict[str, Any] = {"path": str(truth_dir.resolve()), "matches": None,
+                              "fingerprint": recorded}
+    if recorded is None:
+        return record
+    record["matches"] = recorded in prints
+    if not record["matches"] and not force:
+        names = ", ".join(prints.values()) or "none"
+        raise InputError(f"this truth is of another clip: the run was made from a clip "
+                         f"whose fingerprint matches none of the truth's ({names}); give "
+                         f"the truth it was rendered with, or --force to score anyway", out)
+    return record
 
 
 def _true_dims(meta: dict) -> list[float]:
@@ -549,6 +596,13 @@ def read_validity(out: str | Path, pair: int, shape: tuple[int, ...]) -> np.ndar
 def format_report(result: dict[str, Any]) -> str:
     """A short human-readable report."""
     lines = [f"pairs evaluated: {result['pairs']}"]
+    truth = result.get("truth") or {}
+    if truth.get("matches") is False:
+        lines.append(f"WARNING: scored against {truth['path']}, the truth of another clip "
+                     "(--force)")
+    elif truth and truth.get("matches") is None:
+        lines.append(f"note: could not check that {truth['path']} is this run's truth (the "
+                     "run recorded no clip fingerprint)")
     for key, label in (("height_error_objects", "height error on objects"),
                        ("height_error_belt", "height error on belt")):
         s = result.get(key)

@@ -293,12 +293,15 @@ def _same_settings(out: Path, clip: str | Path, geometry: Any, config: PipelineC
     """Record this run's settings in ``OUT``; False when an earlier run there used others."""
     import json
 
+    from motionstereo.video.fingerprint import clip_fingerprint
+
     clip_path = Path(clip)
     stat = clip_path.stat() if clip_path.is_file() else None
     settings = {
         "clip": str(clip_path.resolve()),
         "clip_bytes": stat.st_size if stat else None,
         "clip_mtime_ns": stat.st_mtime_ns if stat else None,
+        "clip_fingerprint": clip_fingerprint(clip_path),
         "homography": np.round(np.asarray(geometry.homography, float), 9).tolist(),
         "belt_distance_mm": round(float(geometry.belt_distance_mm), 6),
         "roi": list(geometry.roi),
