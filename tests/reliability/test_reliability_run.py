@@ -124,3 +124,28 @@ def test_evaluate_refuses_the_truth_of_another_clip(clip: Path, tmp_path: Path,
     forced = evaluate_run(out, other, cloud_pairs=0, force=True)
     assert forced["truth"]["matches"] is False  # recorded, and said in the report
     assert json.loads((out / "evaluation.json").read_text())["truth"]["matches"] is False
+
+
+def test_resume_redoes_missing_or_damaged_products(clip: Path, tmp_path: Path,
+                                                   capsys) -> None:
+    out = tmp_path / "out"
+    geometry = true_belt_geometry(clip)
+    run_clip(clip / "clip.mp4", geometry, out)
+    clean = {p.relative_to(out): p.read_bytes() for p in out.glob("*/00000*.*")}
+    (out / "height_mm" / "000001.npy").unlink()
+    (out / "clouds" / "000000.ply").unlink()
+    depth = out / "depth_mm" / "000000.png"
+    depth.write_bytes(b"\0" * depth.stat().st_size)  # zeroed, same size
+    summary = run_clip(clip / "clip.mp4", geometry, out)
+    err = capsys.readouterr().err
+    assert "000001.npy is missing" in err and "changed since it was written" in err
+    assert summary["pairs_matched_this_run"] == 2 and summary["complete"]
+    again = {p.relative_to(out): p.read_bytes() for p in out.glob("*/00000*.*")}
+    assert again.keys() == clean.keys()
+    for rel, data in clean.items():  # products identical to the clean run's, byte for byte
+        if rel.parts[0] != "pairs":  # (the records hold timings)
+            assert again[rel] == data, rel
+    # a redo with settings that give fewer pairs leaves none of the old ones behind
+    run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(max_pairs=1))
+    assert sorted(p.name for p in (out / "pairs").glob("*.json")) == ["000000.json"]
+    assert not list(out.glob("*/000001.*"))

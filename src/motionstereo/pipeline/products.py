@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +66,7 @@ class ProductWriter:
 
     def __init__(self, out_dir: str | Path, *, resume: bool = True) -> None:
         self.out = Path(out_dir)
+        self._seen: set[int] = set()
         self.out.mkdir(parents=True, exist_ok=True)
         summary = self.out / "summary.json"
         if summary.exists():
@@ -71,12 +74,35 @@ class ProductWriter:
         for sub in ("height_mm", "depth_mm", "confidence", "colour", "foreground", "clouds",
                     "validity", "pairs"):
             (self.out / sub).mkdir(exist_ok=True)
-        if not resume:
-            for f in (self.out / "pairs").glob("*.json"):
-                f.unlink()
+        if not resume:  # every pair is redone: none of the old ones may survive
+            for f in sorted((self.out / "pairs").glob("*.json")):
+                self._remove_pair(f)
 
     def is_done(self, index: int) -> bool:
-        """True when pair ``index`` was completely written by an earlier run."""
+        """True when pair ``index`` was completely written by an earlier run and its products
+        are intact.
+
+        The pair's record lists every product with its size and CRC-32; a product missing,
+        truncated or altered since makes the pair be redone (with a note). Either way the
+        pair belongs to this run (:meth:`finish` removes the pairs no run call named).
+        """
+        self._seen.add(int(index))
+        path = self.out / "pairs" / f"{pair_name(index)}.json"
+        if not path.exists():
+            return False
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            record = None
+        damaged = _damaged_products(self.out, record)
+        if damaged is None:
+            return True
+        print(f"note: pair {index}: {damaged}; redoing it", file=sys.stderr)
+        path.unlink(missing_ok=True)
+        return False
+
+    def has_record(self, index: int) -> bool:
+        """Whether pair ``index`` has a record (written now or by an earlier run)."""
         return (self.out / "pairs" / f"{pair_name(index)}.json").exists()
 
     def write_pair(
@@ -123,7 +149,12 @@ class ProductWriter:
     ) -> dict[str, Any]:
         """Write the products of one reconstruction (monocular or binocular)."""
         name = pair_name(index)
+        self._seen.add(int(index))
+        written = [f"height_mm/{name}.npy", f"depth_mm/{name}.npy", f"height_mm/{name}.png",
+                   f"depth_mm/{name}.png", f"confidence/{name}.png", f"colour/{name}.png",
+                   f"foreground/{name}.png"]
         if validity is not None:
+            written.append(f"validity/{name}.png")
             _write_png(self.out / "validity" / f"{name}.png", validity.astype(np.uint16))
         _save_npy(self.out / "height_mm" / f"{name}.npy", rec.height_mm)
         _save_npy(self.out / "depth_mm" / f"{name}.npy", rec.depth_mm)
@@ -142,12 +173,14 @@ class ProductWriter:
                 colour_bgr[valid][:, None], 3, axis=1)
             write_ply(self.out / "clouds" / f"{name}.ply", xyz, bgr[:, ::-1],
                       confidence[valid])
+            written.append(f"clouds/{name}.ply")
         full = {
             "pair": index, "left_frame": index, "right_frame": index, "baseline_mm": 0.0,
             "status": "ok", "travel_px": 0.0, "travel_sigma_px": 0.0, "match_s": 0.0,
             **record,
             "valid_fraction": round(float(valid.mean()), 6),
             "objects": [o.to_dict() for o in objects],
+            "files": {rel: _size_and_crc(self.out / rel) for rel in written},
         }
         tmp = self.out / "pairs" / f"{name}.json.part"
         tmp.write_text(json.dumps(full))
@@ -188,6 +221,7 @@ class ProductWriter:
 
     def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
         """Write ``pairs.csv``, ``objects.csv/json`` from the per-pair records, then the summary."""
+        self._remove_stale_pairs()
         records = [json.loads(p.read_text()) for p in sorted((self.out / "pairs").glob("*.json"))]
         with open(self.out / "pairs.csv", "w", newline="") as fh:
             w = csv.writer(fh)
@@ -213,6 +247,28 @@ class ProductWriter:
         self.write_summary(summary)
         return summary
 
+    def _remove_stale_pairs(self) -> None:
+        """Remove the pairs an earlier run wrote that this run did not make or keep (a redo
+        with settings that give fewer pairs)."""
+        for path in sorted((self.out / "pairs").glob("*.json")):
+            try:
+                index = int(path.stem)
+            except ValueError:
+                continue
+            if index not in self._seen:
+                self._remove_pair(path)
+
+    def _remove_pair(self, record_path: Path) -> None:
+        """Remove one pair's record and every product it lists (or would have)."""
+        try:
+            files = json.loads(record_path.read_text()).get("files", {})
+        except (OSError, ValueError, AttributeError):
+            files = {}
+        name = record_path.stem
+        for rel in [*files, *(f"{sub}/{name}{ext}" for sub, ext in _PAIR_PRODUCTS)]:
+            (self.out / rel).unlink(missing_ok=True)
+        record_path.unlink(missing_ok=True)
+
     def write_summary(self, summary: dict[str, Any]) -> None:
         """Write ``summary.json`` atomically."""
         tmp = self.out / "summary.json.part"
@@ -236,6 +292,36 @@ def _png16(values_mm: np.ndarray) -> np.ndarray:
     out = np.zeros(v.shape, np.uint16)
     out[ok] = np.rint(v[ok]).astype(np.uint16)
     return out
+
+
+#: every per-pair product: (folder, extension)
+_PAIR_PRODUCTS = (("height_mm", ".npy"), ("height_mm", ".png"), ("depth_mm", ".npy"),
+                  ("depth_mm", ".png"), ("confidence", ".png"), ("colour", ".png"),
+                  ("foreground", ".png"), ("validity", ".png"), ("clouds", ".ply"))
+
+
+def _size_and_crc(path: Path) -> list[int]:
+    """``[size, crc32]`` of a file."""
+    crc = 0
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 22):
+            crc = zlib.crc32(chunk, crc)
+    return [path.stat().st_size, crc]
+
+
+def _damaged_products(out: Path, record: dict[str, Any] | None) -> str | None:
+    """What is wrong with a finished pair's products (None: nothing)."""
+    if record is None:
+        return "its record is unreadable"
+    for rel, expected in record.get("files", {}).items():
+        path = out / rel
+        if not path.is_file():
+            return f"{rel} is missing"
+        if path.stat().st_size != expected[0]:
+            return f"{rel} has {path.stat().st_size} bytes, {expected[0]} were written"
+        if _size_and_crc(path)[1] != expected[1]:
+            return f"{rel} changed since it was written"
+    return None
 
 
 def _save_npy(path: Path, array: np.ndarray) -> None:

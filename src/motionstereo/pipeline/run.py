@@ -186,7 +186,7 @@ def _run_clip(
     positions = np.array([f.position_px for f in motion.frames])
     travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
     notes = []
-    if not writer.is_done(0):
+    if not writer.has_record(0):
         target_mm = config.target_baseline_mm(pipeline.px_per_mm)
         if travel_total_mm < target_mm:
             notes.append(f"no pair: the belt moved {travel_total_mm:.1f} mm in the whole clip, "
