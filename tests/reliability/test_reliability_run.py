@@ -149,3 +149,28 @@ def test_resume_redoes_missing_or_damaged_products(clip: Path, tmp_path: Path,
     run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(max_pairs=1))
     assert sorted(p.name for p in (out / "pairs").glob("*.json")) == ["000000.json"]
     assert not list(out.glob("*/000001.*"))
+
+
+def test_a_belt_file_for_another_camera_is_refused(clip: Path, tmp_path: Path,
+                                                   capsys) -> None:
+    from dataclasses import replace
+
+    import numpy as np
+
+    from motionstereo.camera.formats import load_camera, save_camera
+    from motionstereo.pipeline.run import load_inputs
+
+    camera = load_camera(clip / "camera.yaml")
+    same = load_inputs(clip / "camera.yaml", clip / "belt.yaml").camera
+    np.testing.assert_array_equal(same.camera_matrix, camera.camera_matrix)
+    K = np.array(camera.camera_matrix, float)
+    K[0, 0] *= 1.1  # a camera with a 10 % longer lens, same size
+    K[1, 1] *= 1.1
+    other = save_camera(replace(camera, camera_matrix=K), tmp_path / "other.yaml")
+    with pytest.raises(InputError, match=r"made for another camera .*focal length"):
+        load_inputs(other, clip / "belt.yaml")
+    assert load_inputs(other, clip / "belt.yaml", allow_other_camera=True) is not None
+    code = main(["run", str(clip / "clip.mp4"), "--camera", str(other), "--belt",
+                 str(clip / "belt.yaml"), "--out", str(tmp_path / "out"), "--no-models"])
+    err = capsys.readouterr().err
+    assert code == 1 and "another camera" in err and "--allow-other-camera" in err

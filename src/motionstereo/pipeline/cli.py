@@ -21,6 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "the built-in lab clip)")
     parser.add_argument("--camera", help="camera.yaml (OpenCV FileStorage)")
     parser.add_argument("--belt", help="belt.yaml (from calibrate-belt)")
+    parser.add_argument("--allow-other-camera", action="store_true",
+                        help="use a belt file made for another camera than --camera")
     parser.add_argument("--out", required=True, type=Path, help="output folder")
     parser.add_argument("--preset", default="motion", help="matcher preset (default: motion)")
     parser.add_argument("--baseline-mm", type=float, default=62.0, help="target baseline")
@@ -75,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         if not args.camera or not args.belt:
             raise InputError("a clip needs --camera and --belt")
-        geometry = load_inputs(args.camera, args.belt)
+        geometry = load_inputs(args.camera, args.belt,
+                               allow_other_camera=args.allow_other_camera)
         clip = args.clip
         inputs = {"clip": str(clip), "camera": str(args.camera), "belt": str(args.belt)}
     config = PipelineConfig(

@@ -18,17 +18,56 @@ from motionstereo.segment.base import label_cores, segmentation_margin_px
 from motionstereo.stereo.result import without_counterpart
 
 
-def load_inputs(camera_path: str | Path, belt_path: str | Path) -> Any:
-    """Read ``camera.yaml`` and ``belt.yaml`` (the belt file's camera is overridden)."""
+def load_inputs(camera_path: str | Path, belt_path: str | Path, *,
+                allow_other_camera: bool = False) -> Any:
+    """Read ``camera.yaml`` and ``belt.yaml`` (the belt geometry with the given camera).
+
+    A belt file records the camera it was calibrated with; one made for another camera (other
+    size, intrinsics, distortion or lens model) would give wrong heights with no other sign,
+    so it is refused unless ``allow_other_camera``.
+
+    Raises:
+        InputError: a file cannot be read, or the belt file is for another camera.
+    """
     from motionstereo.belt.geometry import load_belt
     from motionstereo.camera.formats import load_camera
 
     camera = load_camera(camera_path)
+    try:
+        own = load_belt(belt_path).camera
+    except InputError:
+        own = None  # the camera it names cannot be read: nothing to compare
+    if own is not None and not allow_other_camera:
+        difference = camera_difference(own, camera)
+        if difference:
+            raise InputError(f"made for another camera than {camera_path} ({difference}): "
+                             "calibrate the belt with this camera, or pass "
+                             "--allow-other-camera", belt_path)
     geometry = load_belt(belt_path, camera=camera)
     if tuple(geometry.camera.image_size) != tuple(camera.image_size):
         raise InputError(f"belt geometry is for {geometry.camera.image_size}, camera is "
                          f"{camera.image_size}", belt_path)
     return geometry
+
+
+def camera_difference(a: Any, b: Any) -> str:
+    """How two camera models differ, in words ("" when they are the same camera)."""
+    if tuple(a.image_size) != tuple(b.image_size):
+        return f"image size {tuple(a.image_size)} vs {tuple(b.image_size)}"
+    if a.model != b.model:
+        return f"lens model {a.model} vs {b.model}"
+    Ka, Kb = np.asarray(a.camera_matrix, float), np.asarray(b.camera_matrix, float)
+    if not np.allclose([Ka[0, 0], Ka[1, 1]], [Kb[0, 0], Kb[1, 1]], rtol=2e-3):
+        return f"focal length {Ka[0, 0]:.1f} vs {Kb[0, 0]:.1f} px"
+    if not np.allclose([Ka[0, 2], Ka[1, 2]], [Kb[0, 2], Kb[1, 2]], atol=1.0):
+        return (f"principal point ({Ka[0, 2]:.1f}, {Ka[1, 2]:.1f}) vs "
+                f"({Kb[0, 2]:.1f}, {Kb[1, 2]:.1f}) px")
+    da, db = (np.ravel(np.asarray(d, float)) for d in (a.dist_coeffs, b.dist_coeffs))
+    n = max(da.size, db.size)
+    da, db = np.pad(da, (0, n - da.size)), np.pad(db, (0, n - db.size))
+    if not np.allclose(da, db, atol=1e-4, rtol=1e-2):
+        return "distortion coefficients differ"
+    return ""
 
 
 def make_segmenter_for(
