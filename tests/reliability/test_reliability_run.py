@@ -174,3 +174,24 @@ def test_a_belt_file_for_another_camera_is_refused(clip: Path, tmp_path: Path,
                  str(clip / "belt.yaml"), "--out", str(tmp_path / "out"), "--no-models"])
     err = capsys.readouterr().err
     assert code == 1 and "another camera" in err and "--allow-other-camera" in err
+
+
+def test_a_truncated_clip_says_which_frames_are_missing(clip: Path, tmp_path: Path) -> None:
+    """A clip cut short whose index survives (moov atom first) decodes fewer frames than it
+    declares: the run says so, it does not just look complete."""
+    import av
+
+    fast, cut = tmp_path / "fast.mp4", tmp_path / "cut.mp4"
+    with av.open(str(clip / "clip.mp4")) as src, \
+            av.open(str(fast), "w", options={"movflags": "faststart"}) as dst:
+        stream = dst.add_stream_from_template(src.streams.video[0])
+        for packet in src.demux(src.streams.video[0]):
+            if packet.dts is not None:
+                packet.stream = stream
+                dst.mux(packet)
+    data = fast.read_bytes()
+    cut.write_bytes(data[: int(len(data) * 0.75)])
+    summary = run_clip(cut, true_belt_geometry(clip), tmp_path / "out",
+                       config=PipelineConfig(write_clouds=False))
+    assert summary["frames"] < 5
+    assert any("declares 5 frames" in w and "missing" in w for w in summary["warnings"])

@@ -113,6 +113,15 @@ class VideoSource(ABC):
                 f"{self.stats.non_monotonic} frame(s) with non-increasing timestamps",
                 stacklevel=2,
             )
+        declared = getattr(self, "frame_count", None)
+        seen = self.stats.frames + self.stats.corrupt_frames + self.stats.non_monotonic
+        if declared and seen < declared:
+            warnings.warn(
+                f"{self.path}: the file declares {declared} frames but only {seen} could be "
+                f"read (frames {seen}-{declared - 1} are missing: a truncated or damaged "
+                "file); the products cover the frames read",
+                stacklevel=2,
+            )
 
     def read_all(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """All frames: ``((N,) times_s, [frames])`` (for short clips and tests)."""
