@@ -195,3 +195,25 @@ def test_a_truncated_clip_says_which_frames_are_missing(clip: Path, tmp_path: Pa
                        config=PipelineConfig(write_clouds=False))
     assert summary["frames"] < 5
     assert any("declares 5 frames" in w and "missing" in w for w in summary["warnings"])
+
+
+def test_the_summary_says_when_the_models_stage_did_not_finish(clip: Path, tmp_path: Path,
+                                                               monkeypatch) -> None:
+    from motionstereo.reconstruct import model_files
+
+    out = tmp_path / "out"
+
+    def killed(*args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt  # the run is stopped during the models stage
+
+    monkeypatch.setattr(model_files, "build_object_models", killed)
+    code = main(["run", str(clip / "clip.mp4"), "--camera", str(clip / "camera.yaml"),
+                 "--belt", str(clip / "belt.yaml"), "--out", str(out)])
+    assert code == 130  # interrupted
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and summary["models"] == "pending"
+    monkeypatch.undo()
+    assert main(["run", str(clip / "clip.mp4"), "--camera", str(clip / "camera.yaml"),
+                 "--belt", str(clip / "belt.yaml"), "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["models"] == "done"
+    assert (out / "models" / "manifest.json").is_file()

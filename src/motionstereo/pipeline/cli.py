@@ -108,10 +108,14 @@ def run(args: argparse.Namespace) -> int:
     for warning in summary["warnings"]:
         print(f"warning: {warning}", file=sys.stderr)
     if not args.no_models and summary["pairs"]:
+        from motionstereo.pipeline.products import update_summary
         from motionstereo.reconstruct.cli import format_tracks, print_model_progress
         from motionstereo.reconstruct.model_files import build_object_models
 
+        # a run killed during the models stage must not look finished with its models
+        update_summary(out, models="pending")
         models = build_object_models(out, progress=print_model_progress)
+        update_summary(out, models="done")
         print(format_tracks(models["tracks"], skipped=models["skipped"], out=out))
     if truth is not None and summary["pairs"]:
         from motionstereo.evaluate.reconstruction import evaluate_run, format_report

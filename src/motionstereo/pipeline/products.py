@@ -276,6 +276,16 @@ class ProductWriter:
         tmp.replace(self.out / "summary.json")
 
 
+def update_summary(out_dir: str | Path, **fields: Any) -> dict[str, Any]:
+    """Set ``fields`` in a finished run's ``summary.json`` (atomically); returns it."""
+    path = Path(out_dir) / "summary.json"
+    summary = {**json.loads(path.read_text()), **fields}
+    tmp = path.with_name("summary.json.part")
+    tmp.write_text(json.dumps(summary, indent=1, default=_json_default))
+    tmp.replace(path)
+    return summary
+
+
 def _json_default(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()

@@ -207,11 +207,22 @@ def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, i
 
 
 def _run_identity(out: Path) -> str:
+    """What the models are made from: the run's summary (less the models stage's own
+    state, which it sets), frames and pairs."""
     h = hashlib.sha256()
     for name in ("summary.json", "frames.csv", "pairs.csv"):
         path = out / name
-        if path.is_file():
-            h.update(path.read_bytes())
+        if not path.is_file():
+            continue
+        data = path.read_bytes()
+        if name == "summary.json":
+            try:
+                summary = json.loads(data)
+                summary.pop("models", None)
+                data = json.dumps(summary, sort_keys=True).encode()
+            except ValueError:
+                pass
+        h.update(data)
     return h.hexdigest()
 
 
