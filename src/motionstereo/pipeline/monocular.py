@@ -89,6 +89,9 @@ _MIN_UNEXPLAINED_PX = 40
 #: belt around the objects the coarse match found that the full-resolution match sees
 #: unpainted (their low parts, below what the coarse heights resolve), mm
 _CANDIDATE_MARGIN_MM = 12.0
+#: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
+#: close to the earlier frame's edge is compared with a window partly outside it
+_WINDOW_EDGE_PX = 3
 
 
 @dataclass(frozen=True)
@@ -661,6 +664,15 @@ class MotionStereoPipeline:
         disparity[unseen] = np.nan
         confidence[unseen] = 0.0
         validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
+        if geometric:
+            # a counterpart within the matching window's reach of the earlier frame's edge
+            # was compared with a window partly outside it (on lab-grey such pixels read
+            # 15-20 mm RMS): it takes the value of the nearest measured pixel inside, FILLED
+            edge = without_right_counterpart(
+                residual, _eroded_from_left(right_has_data, _WINDOW_EDGE_PX)) & ~unseen
+            _fill_from_the_right(disparity, edge, reach_px=2 * _WINDOW_EDGE_PX + 2)
+            confidence[edge] = 0.0
+            validity[edge] |= vbits.FILLED
         foreground, check, margin = segmented, SegmenterCheck(), self.segmenter_margin_px
         if geometric:
             assert candidates is not None and coarse is not None
@@ -907,6 +919,30 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
     right = np.where(expand(right_paint), texture, prepared.right)
     return PreparedPair(left, right, prepared.shift_px, left_paint, prepared.right_valid,
                         offset_px=prepared.offset_px)
+
+
+def _fill_from_the_right(disparity: np.ndarray, holes: np.ndarray, *, reach_px: int) -> None:
+    """Give each ``holes`` pixel the disparity of the nearest pixel to its right (within
+    ``reach_px``) that is not a hole, in place; NaN where there is none."""
+    disparity[holes] = np.nan
+    todo = holes.copy()
+    for k in range(1, reach_px + 1):
+        if not todo.any():
+            break
+        source = np.full(disparity.shape, np.nan)
+        source[:, :-k] = np.where(holes[:, k:], np.nan, disparity[:, k:])
+        take = todo & np.isfinite(source)
+        disparity[take] = source[take]
+        todo &= ~take
+
+
+def _eroded_from_left(mask: np.ndarray, px: int) -> np.ndarray:
+    """``mask`` without the first ``px`` columns of each of its runs along the rows."""
+    out = mask.copy()
+    for i in range(1, px + 1):
+        out[:, i:] &= mask[:, :-i]
+        out[:, :i] = False
+    return out
 
 
 def _entering_band(foreground: np.ndarray, seen: np.ndarray, reach_px: int) -> np.ndarray:
