@@ -217,3 +217,16 @@ def test_the_summary_says_when_the_models_stage_did_not_finish(clip: Path, tmp_p
                  "--belt", str(clip / "belt.yaml"), "--out", str(out)]) == 0
     assert json.loads((out / "summary.json").read_text())["models"] == "done"
     assert (out / "models" / "manifest.json").is_file()
+
+
+def test_a_clip_without_pairs_says_why() -> None:
+    import numpy as np
+
+    from motionstereo.pipeline.run import no_pair_note
+
+    backwards = no_pair_note(np.linspace(0, -300, 20), 62.0)
+    assert "ran backwards" in backwards and "-300.0 mm" in backwards
+    assert "did not move" in no_pair_note(np.zeros(10), 62.0)
+    short = no_pair_note(np.linspace(0, 40, 5), 99.2, target_disparity_px=66.1)
+    assert "40.0 mm" in short and "--target-disparity-px 66.1" in short
+    assert "stopped" not in short

@@ -226,12 +226,9 @@ def _run_clip(
     travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
     notes = []
     if not writer.has_record(0):
-        target_mm = config.target_baseline_mm(pipeline.px_per_mm)
-        if travel_total_mm < target_mm:
-            notes.append(f"no pair: the belt moved {travel_total_mm:.1f} mm in the whole clip, "
-                         f"less than the {target_mm:.1f} mm baseline (stopped belt?)")
-        else:
-            notes.append("no pair emitted")
+        notes.append(no_pair_note(positions / pipeline.px_per_mm,
+                                  config.target_baseline_mm(pipeline.px_per_mm),
+                                  target_disparity_px=config.target_disparity_px))
     stopped = int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05))
     foreground = _foreground_record(config, pipeline, modes, disagreeing, missed_objects)
     if disagreeing:
@@ -276,6 +273,32 @@ def _run_clip(
                                 f"{foreground['reason']}")
         writer.write_summary(summary)
     return summary
+
+
+def no_pair_note(position_mm: np.ndarray, target_mm: float, *,
+                 target_disparity_px: float | None = None) -> str:
+    """Why a clip gave no stereo pair, in one line.
+
+    Args:
+        position_mm: the belt position of every frame (odometry), mm.
+        target_mm: the baseline a pair needs, mm.
+        target_disparity_px: the baseline as asked for in px, if it was.
+    """
+    pos = np.asarray(position_mm, float)
+    if pos.size < 2:
+        return f"no pair: the clip has {pos.size} frame(s); a pair needs two"
+    net = float(pos[-1] - pos[0])
+    span = float(pos.max() - pos.min())
+    asked = (f"--target-disparity-px {target_disparity_px:g} = {target_mm:.1f} mm"
+             if target_disparity_px is not None else f"the {target_mm:.1f} mm baseline")
+    if span < 1.0:
+        return f"no pair: the belt did not move in the whole clip ({span:.2f} mm): stopped?"
+    if net < 0 and -net >= 0.5 * span:
+        return (f"no pair: the belt ran backwards ({net:+.1f} mm over the clip); pairs need the "
+                "belt moving along +u of the aligned frames: is the belt file's direction "
+                "reversed?")
+    return (f"no pair: the belt moved {span:.1f} mm in the whole clip, less than {asked} "
+            "(a clip too short for the baseline, or a baseline too long for the clip)")
 
 
 def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
