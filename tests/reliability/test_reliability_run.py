@@ -230,3 +230,16 @@ def test_a_clip_without_pairs_says_why() -> None:
     short = no_pair_note(np.linspace(0, 40, 5), 99.2, target_disparity_px=66.1)
     assert "40.0 mm" in short and "--target-disparity-px 66.1" in short
     assert "stopped" not in short
+
+
+@pytest.mark.parametrize("fps", [-5.0, 0.0, float("nan")])
+def test_an_image_folder_with_an_impossible_frame_rate_is_refused(tmp_path: Path,
+                                                                  fps: float) -> None:
+    import cv2
+    import numpy as np
+
+    from motionstereo.video.source import open_source
+
+    cv2.imwrite(str(tmp_path / "000000.png"), np.zeros((8, 8), np.uint8))
+    with pytest.raises(InputError, match="fps must be a positive number"):
+        open_source(tmp_path, fps=fps)

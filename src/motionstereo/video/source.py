@@ -330,6 +330,9 @@ class ImageFolderSource(VideoSource):
         super().__init__(folder)
         if not self.path.is_dir():
             raise InputError("image folder not found", self.path)
+        if fps is not None and not (math.isfinite(fps) and fps > 0):
+            raise InputError(f"fps must be a positive number of frames per second, got {fps}",
+                             self.path)
         self.files = sorted(p for p in self.path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         if not self.files:
             raise InputError("no images in folder", self.path)
