@@ -59,7 +59,7 @@ def _load(module_name: str) -> ModuleType | None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the process exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _join_negative_ranges(list(sys.argv[1:] if argv is None else argv))
     only = next((a for a in argv if a in COMMANDS), None)
     parser = build_parser(only)
     args = parser.parse_args(argv)
@@ -85,6 +85,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print(f"motionstereo {args.command}: error: {describe_os_error(exc)}", file=sys.stderr)
         return 1
+
+
+#: options whose value may start with a minus sign that argparse would take for an option
+_RANGE_OPTIONS = ("--disparities",)
+
+
+def _join_negative_ranges(argv: list[str]) -> list[str]:
+    """``--disparities -32:64`` as ``--disparities=-32:64`` (argparse takes ``-32:64``, which
+    is no plain negative number, for an option)."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        token = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if token in _RANGE_OPTIONS and nxt[:1] == "-" and nxt[1:2].isdigit():
+            out.append(f"{token}={nxt}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
 
 
 def describe_os_error(exc: BaseException) -> str:

@@ -101,3 +101,18 @@ def test_match_cli_errors(tmp_path: Path, capsys) -> None:
     )
     assert "unknown matcher preset" in capsys.readouterr().err
     assert not (tmp_path / "o.pfm").exists()
+
+
+def test_match_cli_takes_a_negative_disparity_range(tmp_path: Path) -> None:
+    """``--disparities -4:16`` (argparse alone takes ``-4:16`` for an option): a pair whose
+    right image is shifted the other way, disparity -2.6, is matched in that range."""
+    left, right, gt = synthetic_pair(80, 160, -2.6, 0.0, seed=3)
+    cv2.imwrite(str(tmp_path / "l.png"), left)
+    cv2.imwrite(str(tmp_path / "r.png"), right)
+    out = tmp_path / "disp.pfm"
+    assert main(["match", str(tmp_path / "l.png"), str(tmp_path / "r.png"),
+                 "--disparities", "-4:16", "--out", str(out)]) == 0
+    meta = json.loads((tmp_path / "disp_config.json").read_text())
+    assert meta["min_disparity"] == -4 and meta["num_disparities"] == 16
+    d = read_pfm(out)
+    assert np.mean(np.abs(d - gt)[:, 8:-8] < 0.5) > 0.9
