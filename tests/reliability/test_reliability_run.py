@@ -243,3 +243,16 @@ def test_an_image_folder_with_an_impossible_frame_rate_is_refused(tmp_path: Path
     cv2.imwrite(str(tmp_path / "000000.png"), np.zeros((8, 8), np.uint8))
     with pytest.raises(InputError, match="fps must be a positive number"):
         open_source(tmp_path, fps=fps)
+
+
+def test_an_image_of_another_size_in_a_folder_is_named(tmp_path: Path) -> None:
+    import cv2
+    import numpy as np
+
+    from motionstereo.video.source import open_source
+
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"{i:06d}.png"), np.zeros((8, 12 if i != 1 else 10),
+                                                             np.uint8))
+    with pytest.raises(InputError, match=r"000001\.png is 10x8, the folder's images are 12x8"):
+        list(open_source(tmp_path, fps=10.0))

@@ -389,6 +389,10 @@ class ImageFolderSource(VideoSource):
                 continue
             if self.size is None:
                 self.size = (img.shape[1], img.shape[0])
+            elif (img.shape[1], img.shape[0]) != tuple(self.size):
+                raise InputError(f"image {p.name} is {img.shape[1]}x{img.shape[0]}, the "
+                                 f"folder's images are {self.size[0]}x{self.size[1]}",
+                                 self.path)
             yield float(t_s), img
 
 
