@@ -130,22 +130,14 @@ def run_clip(
     from motionstereo.pipeline.lock import output_lock
 
     with output_lock(out_dir, command="run"):
-        return _run_clip(clip, geometry, out_dir, config=config, segmenter=segmenter,
-                         resume=resume, progress=progress, inputs=inputs, workers=workers)
+        return _run_clip(clip, geometry, out_dir, config, segmenter, resume, progress, inputs,
+                         workers)
 
 
-def _run_clip(
-    clip: str | Path,
-    geometry: Any,
-    out_dir: str | Path,
-    *,
-    config: PipelineConfig | None = None,
-    segmenter: Any = None,
-    resume: bool = True,
-    progress: Callable[[str, int, int | None], None] | None = None,
-    inputs: dict[str, str] | None = None,
-    workers: int | None = None,
-) -> dict[str, Any]:
+def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
+              config: PipelineConfig | None, segmenter: Any, resume: bool,
+              progress: Callable[[str, int, int | None], None] | None,
+              inputs: dict[str, str] | None, workers: int | None) -> dict[str, Any]:
     """:func:`run_clip` with the output folder locked."""
     from motionstereo.pipeline._workers import BackgroundCalls
     from motionstereo.segment.tracking import InstanceTracker
