@@ -150,3 +150,13 @@ def test_beats_opencv_sgbm_hh_dense_bad2(middlebury_root: Path, scene: str) -> N
         ours_b2, cv_b2 = m_ours[key].bad_dense[2.0], m_cv[key].bad_dense[2.0]
         assert ours_b2 < 0.8 * cv_b2, f"{scene} {key}: ours {ours_b2:.3f} vs SGBM {cv_b2:.3f}"
     assert m_ours["all"].density == 1.0
+
+
+def test_a_pixel_is_lost_when_missing_far_off_or_read_as_belt() -> None:
+    from motionstereo.evaluate.reconstruction import lost_pixels
+
+    truth = np.full(5, 30.0)
+    est = np.array([29.0, np.nan, 55.0, 1.5, 12.0])
+    np.testing.assert_array_equal(lost_pixels(est, truth), [False, True, True, True, False])
+    # a low object read flat is lost though its error is small
+    assert lost_pixels(np.array([0.0]), np.array([6.0]))[0]

@@ -72,6 +72,15 @@ _LOST_ERROR_MM = 20.0
 _LOST_READ_AS_BELT_MM = 2.0
 
 
+def lost_pixels(height_mm: np.ndarray, true_height_mm: np.ndarray) -> np.ndarray:
+    """Pixels whose height is lost: missing (NaN), more than 20 mm off, or read below 2 mm
+    (as belt); any one of the three."""
+    error = np.abs(np.nan_to_num(height_mm - true_height_mm, nan=np.inf))
+    with np.errstate(invalid="ignore"):
+        read_as_belt = ~(height_mm >= _LOST_READ_AS_BELT_MM)
+    return (error > _LOST_ERROR_MM) | read_as_belt
+
+
 def evaluate_run(
     out_dir: str | Path,
     truth_dir: str | Path,
@@ -145,8 +154,7 @@ def evaluate_run(
         visible_den += int(seen.sum())
         # lost: an object pixel (> 5 mm) without a height, more than 20 mm off, or read as belt
         tall = objects & (t_height > _LOST_MIN_TRUE_MM)
-        lost = tall & ~(np.abs(np.nan_to_num(e, nan=np.inf)) <= _LOST_ERROR_MM) & ~(
-            est >= _LOST_READ_AS_BELT_MM)
+        lost = tall & lost_pixels(est, t_height)
         lost_num += int(lost.sum())
         lost_den += int(tall.sum())
         lost_seen_num += int((lost & seen).sum())
