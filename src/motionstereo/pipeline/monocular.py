@@ -50,6 +50,7 @@ from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contac
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
     Reconstruction,
+    disparity_to_height,
     height_to_disparity,
     reproject,
 )
@@ -676,7 +677,7 @@ class MotionStereoPipeline:
         foreground, check, margin = segmented, SegmenterCheck(), self.segmenter_margin_px
         if geometric:
             assert candidates is not None and coarse is not None
-            heights = (z_belt * (1.0 - travel / disparity)).astype(np.float32)
+            heights = disparity_to_height(disparity, self.camera, baseline_mm=baseline_mm)
             ring = candidates & ~cv2.dilate(coarse.astype(np.uint8), np.ones((5, 5), np.uint8),
                                             ).astype(bool)
             noise = height_noise_mm(heights, ring) if ring.sum() > 200 else None
@@ -768,9 +769,8 @@ class MotionStereoPipeline:
             return found, found
         result = self._matcher(coarse=True).match(left[:, x0:], right[:, x0:],
                                                   min_disparity=lo, num_disparities=num)
-        d = travel + 2.0 * result.disparity_px.astype(np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            heights = (self.camera.belt_distance_mm * (1.0 - travel / d)).astype(np.float32)
+        heights = disparity_to_height(travel + 2.0 * result.disparity_px.astype(np.float64),
+                                      self.camera, baseline_mm=travel / self.px_per_mm)
         inside = cv2.resize((~self.outside).astype(np.uint8), size,
                             interpolation=cv2.INTER_NEAREST).astype(bool)[:, x0:]
         coarse, _ = geometric_foreground(heights, inside, px_per_mm=self.px_per_mm / 2,

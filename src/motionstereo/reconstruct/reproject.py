@@ -145,3 +145,14 @@ def height_to_disparity(height_mm: float | np.ndarray, camera: AlignedCamera,
     """Disparity at which a point ``height_mm`` above the belt appears (inverse of the above)."""
     z = camera.belt_distance_mm - np.asarray(height_mm, dtype=np.float64)
     return camera.focal_px * baseline_mm / z
+
+
+def disparity_to_height(disparity_px: np.ndarray, camera: AlignedCamera, *,
+                        baseline_mm: float) -> np.ndarray:
+    """Height above the belt (float32 mm, NaN where the disparity is NaN or not positive) of
+    a disparity map: ``Z_b - f * B / d``, without the rest of :func:`reproject`."""
+    d = np.asarray(disparity_px, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        h = camera.belt_distance_mm - camera.focal_px * baseline_mm / d
+    h[~(d > 0)] = np.nan
+    return h.astype(np.float32)
