@@ -110,13 +110,12 @@ def _run(mccnn: bool) -> dict[str, np.ndarray]:
         m = DenseMatcher(cfg)
         for pname, (left, right, min_d, num_d) in pairs.items():
             for grey in (False, True):
-                lt, rt = (
-                    (cv2.cvtColor(left, cv2.COLOR_BGR2GRAY), cv2.cvtColor(right, cv2.COLOR_BGR2GRAY))
-                    if grey and left.ndim == 3
-                    else (left, right)
-                )
                 if grey and left.ndim == 2:
                     continue
+                lt, rt = left, right
+                if grey:
+                    lt = cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
+                    rt = cv2.cvtColor(right, cv2.COLOR_BGR2GRAY)
                 res = m.match(lt, rt, min_disparity=min_d, num_disparities=num_d)
                 key = f"{cname}|{pname}|{'grey' if grey else 'colour'}"
                 out[f"{key}|disparity"] = res.disparity_px
@@ -149,8 +148,9 @@ def main() -> int:
             fx, fy = np.isfinite(x.astype(np.float64)), np.isfinite(y.astype(np.float64))
             both = fx & fy
             diff = np.abs(x[both].astype(np.float64) - y[both]) if both.any() else np.zeros(1)
-            print(f"DIFF {key}: {int((x != y).sum() if x.dtype == np.uint16 else (~np.isclose(x, y, 0, 0, equal_nan=True)).sum())} px, "
-                  f"finite mismatch {int((fx != fy).sum())}, max |d| {diff.max():.3g}")
+            n = int((~np.isclose(x, y, 0, 0, equal_nan=True)).sum()) if x.shape == y.shape else -1
+            print(f"DIFF {key}: {n} px differ, finite/non-finite mismatch "
+                  f"{int((fx != fy).sum())}, max |difference| {diff.max():.3g}")
             bad += 1
     print(f"{len(ref)} arrays compared, {bad} differ")
     return 1 if bad else 0

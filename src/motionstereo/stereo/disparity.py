@@ -4,12 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_range, check_volume
-from motionstereo.stereo.refine import _mode_code, subpixel_offset
+from motionstereo.stereo._kernels import _wta_buffers as _wta_buffers
+from motionstereo.stereo._kernels import _wta_kernel
+from motionstereo.stereo.refine import _mode_code
 
 
 @dataclass(frozen=True)
@@ -31,100 +32,6 @@ class WTAResult:
     margin: np.ndarray
     unique: np.ndarray
     right_disparity_px: np.ndarray | None = None
-
-
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _wta_pixel(
-    v: np.ndarray,
-    y: int,
-    x: int,
-    min_d: int,
-    uniq: float,
-    mode: int,
-    disp: np.ndarray,
-    idx: np.ndarray,
-    margin: np.ndarray,
-    unique: np.ndarray,
-) -> None:
-    """Winner of one pixel's cost curve ``v`` (D,), written at ``(y, x)`` of the outputs."""
-    D = v.shape[0]
-    b = v[0]
-    for k in range(1, D):  # vectorised min, then the first index holding it
-        b = min(b, v[k])
-    best = 0
-    while v[best] != b:
-        best += 1
-    sc = np.inf
-    for k in range(0, max(best - 1, 0)):
-        sc = min(sc, float(v[k]))
-    for k in range(min(best + 2, D), D):
-        sc = min(sc, float(v[k]))
-    bf = float(b)
-    if best < 2 and best + 2 >= D:  # no competitor (not ``sc == inf``: fastmath assumes finite)
-        margin[y, x] = 1.0
-        unique[y, x] = True
-    else:
-        margin[y, x] = (sc - bf) / sc if sc > 0.0 else 0.0
-        unique[y, x] = sc > bf * (1.0 + uniq)
-    off = 0.0
-    if mode > 0 and best > 0 and best < D - 1:
-        off = subpixel_offset(float(v[best - 1]), bf, float(v[best + 1]), mode)
-    idx[y, x] = best
-    disp[y, x] = np.float32(min_d + best + off)
-
-
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _right_row(row: np.ndarray, min_d: int, rc: np.ndarray, ri: np.ndarray) -> None:
-    """Right-image winners of one row of the volume, ``row`` (W, D): right pixel ``xr`` takes
-    ``argmin_k row[xr + min_d + k, k]``; written to ``ri[xr + D]`` (-1 = none)."""
-    W, D = row.shape
-    for k in range(D):  # disparity-outer: the inner loop has no dependence between pixels
-        d = min_d + k
-        for xr in range(max(0, -d), min(W, W - d)):
-            c = np.float32(row[xr + d, k])
-            j = xr + D
-            better = c < rc[j]
-            ri[j] = k if better else ri[j]
-            rc[j] = min(c, rc[j])
-
-
-@nb.njit(cache=True, nogil=True)
-def _right_row_reset(rc: np.ndarray, ri: np.ndarray) -> None:
-    rc[:] = np.float32(np.inf)
-    ri[:] = -1
-
-
-@nb.njit(cache=True, nogil=True)
-def _right_row_flush(y: int, min_d: int, D: int, ri: np.ndarray, right: np.ndarray) -> None:
-    for xr in range(right.shape[1]):
-        if ri[xr + D] >= 0:
-            right[y, xr] = np.float32(min_d + ri[xr + D])
-
-
-@nb.njit(cache=True, nogil=True)
-def _wta_buffers(H: int, W: int, D: int):
-    disp = np.empty((H, W), dtype=np.float32)
-    idx = np.empty((H, W), dtype=np.int32)
-    margin = np.empty((H, W), dtype=np.float32)
-    unique = np.empty((H, W), dtype=np.bool_)
-    right = np.full((H, W), np.nan, dtype=np.float32)
-    rc = np.empty(W + D, dtype=np.float32)
-    ri = np.empty(W + D, dtype=np.int32)
-    return disp, idx, margin, unique, right, rc, ri
-
-
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _wta_kernel(vol: np.ndarray, min_d: int, uniq: float, mode: int, want_right: bool):
-    H, W, D = vol.shape
-    disp, idx, margin, unique, right, rc, ri = _wta_buffers(H, W, D)
-    for y in range(H):
-        _right_row_reset(rc, ri)
-        for x in range(W):
-            _wta_pixel(vol[y, x], y, x, min_d, uniq, mode, disp, idx, margin, unique)
-        if want_right:
-            _right_row(vol[y], min_d, rc, ri)
-            _right_row_flush(y, min_d, D, ri, right)
-    return disp, idx, margin, unique, right
 
 
 def winner_takes_all(

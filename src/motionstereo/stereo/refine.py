@@ -15,47 +15,11 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_map, check_volume, to_gray
+from motionstereo.stereo._kernels import _subpixel_kernel
+from motionstereo.stereo._kernels import subpixel_offset as subpixel_offset
 
 SUBPIXEL_MODES = ("none", "parabola", "equiangular")
 
-
-@nb.njit(cache=True, nogil=True)
-def subpixel_offset(cm: float, c0: float, cp: float, mode: int) -> float:
-    """Offset (-0.5..0.5 px) of the cost minimum from the fit through three costs.
-
-    ``cm, c0, cp`` are the costs at ``d-1, d, d+1`` with ``c0`` the smallest; ``mode`` 1 fits a
-    parabola, 2 the equiangular (V-shaped) line pair of Shimizu & Okutomi; 0 returns 0.
-    """
-    if mode == 1:
-        den = cm - 2.0 * c0 + cp
-        if den <= 0.0:
-            return 0.0
-        off = 0.5 * (cm - cp) / den
-    elif mode == 2:
-        if cm >= cp:
-            den = cm - c0
-        else:
-            den = cp - c0
-        if den <= 0.0:
-            return 0.0
-        off = 0.5 * (cm - cp) / den
-    else:
-        return 0.0
-    return min(max(off, -0.5), 0.5)
-
-
-@nb.njit(cache=True, nogil=True)
-def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
-    H, W, D = vol.shape
-    out = np.zeros((H, W), dtype=np.float32)
-    for y in range(H):
-        for x in range(W):
-            k = idx[y, x]
-            if k > 0 and k < D - 1:
-                out[y, x] = subpixel_offset(
-                    float(vol[y, x, k - 1]), float(vol[y, x, k]), float(vol[y, x, k + 1]), mode
-                )
-    return out
 
 
 def subpixel_refine(volume: np.ndarray, index: np.ndarray, *, mode: str = "parabola") -> np.ndarray:

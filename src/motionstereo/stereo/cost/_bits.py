@@ -1,19 +1,5 @@
-"""Bit helpers for numba kernels."""
+"""Bit helpers for numba kernels (defined in :mod:`._kernels`, beside their users)."""
 
 from __future__ import annotations
 
-from numba import types
-from numba.extending import intrinsic
-
-
-@intrinsic
-def popcount64(typingctx, x):
-    """Number of set bits of a uint64 (LLVM ``ctpop``), usable inside ``@njit`` code."""
-    if not isinstance(x, types.Integer):
-        return None
-    sig = types.uint64(types.uint64)
-
-    def codegen(context, builder, signature, args):
-        return builder.ctpop(args[0])
-
-    return sig, codegen
+from motionstereo.stereo.cost._kernels import popcount64 as popcount64

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_range
-from motionstereo.stereo.cost._bits import popcount64
+from motionstereo.stereo.cost._kernels import _adcensus_volume
 from motionstereo.stereo.cost.census import _check_window, census_transform
 
 
@@ -25,43 +23,6 @@ class ADCensusFeatures:
 
     bits: np.ndarray
     colour: np.ndarray
-
-
-@nb.njit(cache=True, nogil=True)
-def _adcensus_volume(
-    lb: np.ndarray,
-    rb: np.ndarray,
-    lc: np.ndarray,
-    rc: np.ndarray,
-    min_d: int,
-    num_d: int,
-    lam_ad: float,
-    lam_census: float,
-    invalid: float,
-) -> np.ndarray:
-    H, W = lb.shape
-    C = lc.shape[2]
-    out = np.empty((H, W, num_d), dtype=np.float32)
-    # look-up tables: rho of the census distance (0..64) and of the summed |dI| (0..255*C)
-    tab_c = np.empty(65, dtype=np.float32)
-    for i in range(65):
-        tab_c[i] = np.float32(1.0 - math.exp(-i / lam_census))
-    tab_a = np.empty(255 * C + 1, dtype=np.float32)
-    for i in range(255 * C + 1):
-        tab_a[i] = np.float32(1.0 - math.exp(-(i / C) / lam_ad))
-    for y in range(H):
-        for x in range(W):
-            a = lb[y, x]
-            for k in range(num_d):
-                xr = x - (min_d + k)
-                if xr >= 0 and xr < W:
-                    ad = 0
-                    for c in range(C):
-                        ad += abs(np.int32(lc[y, x, c]) - np.int32(rc[y, xr, c]))
-                    out[y, x, k] = tab_c[popcount64(a ^ rb[y, xr])] + tab_a[ad]
-                else:
-                    out[y, x, k] = np.float32(invalid)
-    return out
 
 
 @dataclass(frozen=True)

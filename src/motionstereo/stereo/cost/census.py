@@ -10,7 +10,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_range, to_gray
-from motionstereo.stereo.cost._bits import popcount64
+from motionstereo.stereo.cost._kernels import _hamming_volume as _hamming_volume
 
 
 @nb.njit(cache=True, nogil=True)
@@ -42,33 +42,6 @@ def _census_kernel(padded: np.ndarray, H: int, W: int, wx: int, wy: int) -> np.n
                         row[x] = (row[x] << width) | np.uint64(group[x])
                         group[x] = 0
                     in_group = 0
-    return out
-
-
-@nb.njit(cache=True, nogil=True)
-def _hamming_volume(
-    lf: np.ndarray, rf: np.ndarray, min_d: int, num_d: int, invalid: int, out: np.ndarray
-) -> np.ndarray:
-    H, W = lf.shape
-    inv = np.uint8(invalid)
-    for y in range(H):
-        lrow = lf[y]
-        rrow = rf[y]
-        orow = out[y]
-        for x in range(W):
-            # the right pixel x - min_d - k lies in the image for k0 <= k < k1: the inner
-            # loop has no branch (1.5x faster than testing each k)
-            k0 = min(num_d, max(0, x - min_d - W + 1))
-            k1 = max(k0, min(num_d, x - min_d + 1))
-            a = lrow[x]
-            o = orow[x]
-            for k in range(k0):
-                o[k] = inv
-            base = x - min_d
-            for k in range(k0, k1):
-                o[k] = np.uint8(popcount64(a ^ rrow[base - k]))
-            for k in range(k1, num_d):
-                o[k] = inv
     return out
 
 
