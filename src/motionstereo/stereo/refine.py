@@ -289,7 +289,7 @@ def bilateral_filter(
     )
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True)  # no fastmath: it tests for NaN (fastmath assumes none)
 def _lk_kernel(
     disp: np.ndarray, left: np.ndarray, right: np.ndarray, r: int, iters: int, max_step: float
 ) -> np.ndarray:
