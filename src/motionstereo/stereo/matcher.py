@@ -1,7 +1,8 @@
 """``DenseMatcher``: cost -> aggregation -> SGM -> WTA -> left-right check -> refinement.
 
-Each stage is a plain function of its own module; this module only composes them according to
-a frozen :class:`MatcherConfig`, and keeps a small LRU cache of per-image features so that in a
+Each stage is a plain function of its own module, and each step of a match one function of
+:mod:`.steps`; this module only composes them according to a frozen :class:`MatcherConfig`,
+and keeps a small LRU cache of per-image features so that in a
 video (frame ``i`` is the right image of one pair and the left image of the next) each frame's
 features are computed once.
 """
@@ -19,22 +20,11 @@ from typing import Any
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.stereo import result as vbits
+from motionstereo.stereo import steps
 from motionstereo.stereo._checks import check_pair, check_range
-from motionstereo.stereo.aggregate import cross_aggregate
 from motionstereo.stereo.cost import make_cost
-from motionstereo.stereo.disparity import winner_takes_all
-from motionstereo.stereo.refine import (
-    SUBPIXEL_MODES,
-    bilateral_filter,
-    fill_invalid,
-    gradient_subpixel,
-    median_filter,
-)
+from motionstereo.stereo.refine import SUBPIXEL_MODES
 from motionstereo.stereo.result import DisparityResult
-from motionstereo.stereo.sgm import sgm, sgm_wta
-from motionstereo.stereo.validate import left_right_check
-from motionstereo.stereo.zbontar import normalized_guide, sgm_zbontar, threshold_blur
 
 #: SGM penalty rules (:attr:`MatcherConfig.sgm_rule`)
 SGM_RULES = ("hirschmuller", "zbontar")
@@ -257,6 +247,17 @@ class DenseMatcher:
                 self._cache.popitem(last=False)
         return feats
 
+    def _volume_buffer(self, shape: tuple[int, ...]) -> np.ndarray | None:
+        """The cost volume buffer for costs with an ``out_dtype`` (None for the others): the
+        volume is consumed within one call, so one buffer serves every pair."""
+        out_dtype = getattr(self.cost, "out_dtype", None)
+        if out_dtype is None:
+            return None
+        buffer = self._cost_buffer
+        if buffer is None or buffer.shape != shape or buffer.dtype != out_dtype:
+            self._cost_buffer = buffer = np.empty(shape, dtype=out_dtype)
+        return buffer
+
     def match(
         self,
         left: np.ndarray,
@@ -268,6 +269,11 @@ class DenseMatcher:
         right_key: Hashable | None = None,
     ) -> DisparityResult:
         """Disparity of the left image of a rectified pair.
+
+        The steps of :mod:`.steps`, in order: features, cost volume, aggregation, SGM
+        (:func:`.steps.regularise`, fused with the winners when nothing sits between them),
+        winners and their flags, left-right validation, refinement and filters, confidence;
+        the seconds each took are ``timings_s`` of the result.
 
         Args:
             left, right: ``(H, W)`` or ``(H, W, 3)`` uint8 images of the same size (BGR).
@@ -283,174 +289,52 @@ class DenseMatcher:
         left, right = check_pair(left, right)
         min_d, num_d = check_range(min_disparity, num_disparities)
         cfg = self.config
-        t: dict[str, float] = {}
-        t0 = time.perf_counter()
+        clock = _Laps()
         lf = self.features(left, left_key)
         rf = self.features(right, right_key)
-        t["features"] = (t1 := time.perf_counter()) - t0
-        out_dtype = getattr(self.cost, "out_dtype", None)
-        if out_dtype is not None:
-            # the volume is consumed within this call: one buffer serves every pair
-            shape = (*left.shape[:2], num_d)
-            buffer = self._cost_buffer
-            if buffer is None or buffer.shape != shape or buffer.dtype != out_dtype:
-                self._cost_buffer = buffer = np.empty(shape, dtype=out_dtype)
-            vol = self.cost.volume(lf, rf, min_d, num_d, out=buffer)
-        else:
-            vol = self.cost.volume(lf, rf, min_d, num_d)
-        if vol.shape != (*left.shape[:2], num_d):
-            raise InputError(
-                f"cost {cfg.cost!r} returned a volume of shape {vol.shape}, expected "
-                f"{(*left.shape[:2], num_d)}"
-            )
-        if cfg.border_cost is not None:
-            vol = _set_border_cost(vol, min_d, cfg.border_cost * float(self.cost.invalid_cost))
-        t["cost"] = (t2 := time.perf_counter()) - t1
+        clock.lap("features")
+        hw = left.shape[:2]
+        vol = steps.cost_volume(
+            self.cost, lf, rf, min_d, num_d, hw, cfg, out=self._volume_buffer((*hw, num_d))
+        )
+        clock.lap("cost")
         if cfg.aggregation:
-            vol = cross_aggregate(
-                vol,
-                left,
-                iterations=cfg.agg_iterations,
-                L1=cfg.agg_l1,
-                L2=cfg.agg_l2,
-                tau1=cfg.agg_tau1,
-                tau2=cfg.agg_tau2,
-            )
-        t["aggregate"] = (t3 := time.perf_counter()) - t2
-        fused = cfg.sgm_rule == "hirschmuller" and cfg.agg_after_iterations == 0
-        if cfg.sgm_paths and cfg.sgm_rule == "zbontar":
-            guide = getattr(self.cost, "guide_image", normalized_guide)
-            vol = sgm_zbontar(
-                vol,
-                guide(left),
-                guide(right),
-                min_d,
-                paths=cfg.sgm_paths,
-                P1=cfg.P1,
-                P2=cfg.P2,
-                tau=cfg.sgm_tau,
-                Q1=cfg.sgm_q1,
-                Q2=cfg.sgm_q2,
-                V=cfg.sgm_v,
-            )
-        elif cfg.sgm_paths and not fused:
-            vol = sgm(
-                vol, left, paths=cfg.sgm_paths, P1=cfg.P1, P2=cfg.P2, gamma=cfg.p2_gamma
-            )
-        if cfg.sgm_paths and cfg.agg_after_iterations > 0:
-            vol = cross_aggregate(
-                vol,
-                left,
-                iterations=cfg.agg_after_iterations,
-                L1=cfg.agg_l1,
-                L2=cfg.agg_l2,
-                tau1=cfg.agg_tau1,
-                tau2=cfg.agg_tau2,
-            )
-        if cfg.sgm_paths and fused:
-            vol, wta = sgm_wta(
-                vol,
-                left,
-                min_d,
-                paths=cfg.sgm_paths,
-                P1=cfg.P1,
-                P2=cfg.P2,
-                gamma=cfg.p2_gamma,
-                uniqueness=cfg.uniqueness,
-                subpixel=cfg.subpixel,
-                with_right=cfg.lr_check,
-                keep_volume=False,
-                workspace=self._workspace(vol.shape),
-            )
-            t["sgm"] = (t4 := time.perf_counter()) - t3
-        else:
-            t["sgm"] = (t4 := time.perf_counter()) - t3
-            wta = winner_takes_all(  # after SGM when not fused, or without SGM
-                vol,
-                min_d,
-                uniqueness=cfg.uniqueness,
-                subpixel=cfg.subpixel,
-                with_right=cfg.lr_check,
-            )
-        disp = wta.disparity_px
-        flags = np.zeros(disp.shape, dtype=np.uint16)
-        flags[~wta.unique] |= vbits.AMBIGUOUS
-        if num_d > 1:
-            edge = (wta.index == 0) | (wta.index == num_d - 1)
-            flags[edge] |= vbits.OUT_OF_RANGE
-        # pixels for which part of the range leaves the right image
-        W = disp.shape[1]
-        border_cols = np.arange(W) - (min_d + num_d - 1) < 0
-        border_cols |= np.arange(W) - min_d >= W
-        flags[:, border_cols] |= vbits.BORDER
-        t["wta"] = (t5 := time.perf_counter()) - t4
-        if cfg.lr_check:
-            lr = left_right_check(
-                disp,
-                wta.right_disparity_px,
-                min_disparity=min_d,
-                num_disparities=num_d,
-                tolerance=cfg.lr_tolerance,
-            )
-            flags |= lr
-        ambiguous = (flags & vbits.AMBIGUOUS) != 0
-        mismatch = ((flags & vbits.MISMATCH) != 0) | (ambiguous & ((flags & vbits.OCCLUDED) == 0))
-        occluded = (flags & vbits.OCCLUDED) != 0
-        flags[mismatch] |= vbits.MISMATCH
-        reliable = ~(mismatch | occluded)
-        t["validate"] = (t6 := time.perf_counter()) - t5
-        if cfg.gradient_iterations > 0:
-            refined = gradient_subpixel(
-                np.where(reliable, disp, np.float32(np.nan)),
-                left,
-                right,
-                radius=cfg.gradient_radius,
-                iterations=cfg.gradient_iterations,
-            )
-            disp = np.where(reliable, refined, disp).astype(np.float32)
-        if cfg.fill:
-            filled = fill_invalid(disp, reliable, mismatch=mismatch, occluded=occluded)
-            out = np.where(reliable, disp, filled).astype(np.float32)
-            got = ~reliable & np.isfinite(filled)
-            flags[got] |= vbits.FILLED
-        else:
-            out = np.where(reliable, disp, np.float32(np.nan)).astype(np.float32)
-        if cfg.median > 1:
-            out = median_filter(out, size=cfg.median)
-        if cfg.bilateral:
-            out = bilateral_filter(
-                out,
-                left,
-                radius=cfg.bilateral_radius,
-                sigma_space=cfg.bilateral_sigma_space,
-                sigma_colour=cfg.bilateral_sigma_colour,
-                sigma_disparity=cfg.bilateral_sigma_disparity,
-            )
-        if cfg.blur_sigma > 0:
-            out = threshold_blur(out, sigma=cfg.blur_sigma, threshold=cfg.blur_threshold)
-        finite = np.isfinite(out)
-        flags[finite] |= vbits.VALID
-        conf = np.clip(wta.margin * np.float32(5.0), 0.0, 1.0).astype(np.float32)
-        conf[(flags & vbits.FILLED) != 0] = np.float32(0.1)
-        conf[~finite] = 0.0
-        t["refine"] = time.perf_counter() - t6
-        return DisparityResult(out, conf, flags, min_d, num_d, t)
+            vol = steps.aggregate(vol, left, cfg, cfg.agg_iterations)
+        clock.lap("aggregate")
+        vol, wta = steps.regularise(
+            vol,
+            left,
+            right,
+            min_d,
+            cfg,
+            guide=getattr(self.cost, "guide_image", None),
+            workspace=self._workspace,
+        )
+        clock.lap("sgm")
+        if wta is None:
+            wta = steps.winners(vol, min_d, cfg)
+        flags = steps.range_flags(wta, min_d, num_d)
+        clock.lap("wta")
+        validity = steps.validate(flags, wta, min_d, num_d, cfg)
+        clock.lap("validate")
+        out = steps.refine_disparity(wta.disparity_px, validity, left, right, cfg)
+        out = steps.filter_disparity(out, left, cfg)
+        conf = steps.confidence_map(wta.margin, out, validity.flags)
+        clock.lap("refine")
+        return DisparityResult(out, conf, validity.flags, min_d, num_d, clock.seconds)
 
 
-def _set_border_cost(vol: np.ndarray, min_d: int, value: float) -> np.ndarray:
-    """Write ``value`` where the right pixel ``x - (min_d + k)`` is outside the image."""
-    W, D = vol.shape[1], vol.shape[2]
-    if not vol.flags.writeable:
-        vol = vol.copy()
-    if np.issubdtype(vol.dtype, np.integer):
-        value = float(np.clip(round(value), np.iinfo(vol.dtype).min, np.iinfo(vol.dtype).max))
-    for k in range(D):  # one slice per disparity, not per pixel
-        d = min_d + k
-        if d > 0:
-            vol[:, : min(d, W), k] = value
-        elif d < 0:
-            vol[:, max(W + d, 0) :, k] = value
-    return vol
+class _Laps:
+    """Seconds between successive :meth:`lap` calls, by name (``perf_counter``)."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = now - self._last
+        self._last = now
 
 
 # ---------------------------------------------------------------------------- presets
