@@ -10,6 +10,7 @@ Usage::
 
     python benchmarks/matcher_identity.py save  /tmp/matcher_ref.npz [--mccnn]
     python benchmarks/matcher_identity.py check /tmp/matcher_ref.npz [--mccnn]
+    python benchmarks/matcher_identity.py save /tmp/mccnn_ref.npz --mccnn --only mccnn
 """
 
 from __future__ import annotations
@@ -102,10 +103,12 @@ def _pairs() -> dict[str, tuple[np.ndarray, np.ndarray, int, int]]:
     }
 
 
-def _run(mccnn: bool) -> dict[str, np.ndarray]:
+def _run(mccnn: bool, only: str | None = None) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     pairs = _pairs()
     for cname, cfg in _configs(mccnn):
+        if only is not None and not cname.startswith(only):
+            continue
         t0 = time.perf_counter()
         m = DenseMatcher(cfg)
         for pname, (left, right, min_d, num_d) in pairs.items():
@@ -130,13 +133,14 @@ def main() -> int:
     ap.add_argument("mode", choices=("save", "check"))
     ap.add_argument("path", type=Path)
     ap.add_argument("--mccnn", action="store_true", help="include the mccnn-fast preset")
+    ap.add_argument("--only", help="only the cases whose name starts with this")
     a = ap.parse_args()
-    got = _run(a.mccnn)
+    got = _run(a.mccnn, a.only)
     if a.mode == "save":
         np.savez_compressed(a.path, **got)
         print(f"saved {len(got)} arrays to {a.path}")
         return 0
-    ref = dict(np.load(a.path))
+    ref = {k: v for k, v in np.load(a.path).items() if a.only is None or k.startswith(a.only)}
     bad = 0
     for key in sorted(set(ref) | set(got)):
         if key not in ref or key not in got:

@@ -10,6 +10,7 @@ a fastmath kernel may not test for them.
 from __future__ import annotations
 
 import ast
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -86,6 +87,7 @@ def parse_module(name: str, path: Path, source: str | None = None) -> Module:
     return mod
 
 
+@functools.cache
 def load_modules(root: Path = SRC) -> dict[str, Module]:
     out = {}
     for path in sorted(root.rglob("*.py")):
