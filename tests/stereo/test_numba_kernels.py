@@ -4,7 +4,7 @@ Numba's on-disk cache of a kernel is keyed on the kernel's own file only: a kern
 jitted function of another file keeps running the callee's old machine code after the callee's
 file is edited. Every numba call chain therefore lives in one module (``stereo/_kernels.py``,
 ``stereo/cost/_kernels.py``). And ``fastmath`` lets LLVM assume that no value is NaN or inf, so
-a fastmath kernel may not test for them.
+a fastmath kernel may not test for them, nor hold them.
 """
 
 from __future__ import annotations
@@ -144,26 +144,25 @@ def _nan_tests(node: ast.AST) -> list[str]:
             fname = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
             if fname in NAN_TESTS:
                 hits.append(f"{fname}() at line {n.lineno}")
-        elif isinstance(n, ast.Compare):
-            operands = [n.left, *n.comparators]
-            for o in operands:
-                oname = o.attr if isinstance(o, ast.Attribute) else getattr(o, "id", None)
-                if oname in NAN_NAMES or (
-                    isinstance(o, ast.Call)
-                    and getattr(o.func, "id", None) == "float"
-                    and o.args
-                    and isinstance(o.args[0], ast.Constant)
-                    and str(o.args[0].value).lower().lstrip("+-") in {"nan", "inf"}
-                ):
-                    hits.append(f"comparison with {oname or 'float(...)'} at line {n.lineno}")
-            dumps = [ast.dump(o) for o in operands]
+        elif isinstance(n, (ast.Name, ast.Attribute)):
+            name = n.attr if isinstance(n, ast.Attribute) else n.id
+            if name in NAN_NAMES:
+                hits.append(f"use of {name} at line {n.lineno}")
+        if isinstance(n, ast.Call) and getattr(n.func, "id", None) == "float" and n.args:
+            arg = n.args[0]
+            if isinstance(arg, ast.Constant) and str(arg.value).lower().lstrip("+-") in {
+                "nan", "inf", "infinity"
+            }:
+                hits.append(f"use of float({arg.value!r}) at line {n.lineno}")
+        if isinstance(n, ast.Compare):
+            dumps = [ast.dump(o) for o in (n.left, *n.comparators)]
             if len(dumps) != len(set(dumps)):
                 hits.append(f"self-comparison (x != x) at line {n.lineno}")
     return hits
 
 
 def fastmath_nan_tests(mods: dict[str, Module]) -> list[str]:
-    """``module.kernel: what`` for every fastmath kernel testing NaN/inf, itself or in a
+    """``module.kernel: what`` for every fastmath kernel testing or using NaN/inf, itself or in a
     same-module ``inline="always"`` helper (inlined code takes the caller's flags)."""
     found = []
     for mod in mods.values():
@@ -253,9 +252,10 @@ def test_same_file_and_python_callers_are_not_flagged(tmp_path: Path) -> None:
     [
         ("if math.isnan(x):\n        return 0.0", "isnan()"),
         ("if np.isfinite(x):\n        return 0.0", "isfinite()"),
-        ("if x == np.inf:\n        return 0.0", "comparison with inf"),
+        ("if x == np.inf:\n        return 0.0", "use of inf"),
+        ("y = math.inf\n    x = min(x, y)", "use of inf"),
         ("if x != x:\n        return 0.0", "self-comparison"),
-        ("if x < float('nan'):\n        return 0.0", "comparison with float(...)"),
+        ("if x < float('nan'):\n        return 0.0", "use of float('nan')"),
         ("return inl(x)", "isnan()"),  # in an inlined helper
     ],
 )

@@ -56,6 +56,11 @@ def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- winner-takes-all
+#: start values of running minima in fastmath kernels (which assume that no value is inf); every
+#: cost is below them, so they never survive where a value is used
+_F64_MAX = 1.7976931348623157e308
+_F32_MAX = np.float32(3.4028235e38)
+
 @nb.njit(cache=True, nogil=True, fastmath=True)
 def _wta_pixel(
     v: np.ndarray,
@@ -77,7 +82,7 @@ def _wta_pixel(
     best = 0
     while v[best] != b:
         best += 1
-    sc = np.inf
+    sc = _F64_MAX  # finite: fastmath assumes no inf
     for k in range(0, max(best - 1, 0)):
         sc = min(sc, float(v[k]))
     for k in range(min(best + 2, D), D):
@@ -113,7 +118,7 @@ def _right_row(row: np.ndarray, min_d: int, rc: np.ndarray, ri: np.ndarray) -> N
 
 @nb.njit(cache=True, nogil=True)
 def _right_row_reset(rc: np.ndarray, ri: np.ndarray) -> None:
-    rc[:] = np.float32(np.inf)
+    rc[:] = _F32_MAX  # finite: _right_row compares with it under fastmath
     ri[:] = -1
 
 
