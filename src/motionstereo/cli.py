@@ -68,8 +68,18 @@ def _add_output_options(parser: argparse.ArgumentParser, *, prefix: str = "",
                        "progress included, with timestamps to PATH")
 
 
-def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """Build the argument parser; with ``only`` just that sub-command's module is imported."""
+def build_parser(only: str | None = None, *, lazy: bool = False) -> argparse.ArgumentParser:
+    """Build the argument parser.
+
+    Every sub-command is listed with its one-line help from :data:`COMMANDS`; its module
+    (its own arguments) is imported only where needed.
+
+    Args:
+        only: import just this sub-command's module.
+        lazy: with ``only`` None, import no sub-command's module (``motionstereo --help``
+            and a bare ``motionstereo`` then load no OpenCV, numba or Open3D); without it
+            every module is imported (the whole parser, e.g. for tests of every option).
+    """
     parser = argparse.ArgumentParser(prog="motionstereo", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"motionstereo {__version__}")
     parser.add_argument("--debug", action="store_true",
@@ -81,7 +91,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, (module_name, help_text) in COMMANDS.items():
         cmd = sub.add_parser(name, help=help_text, description=help_text, parents=[common])
-        if only is None or name == only:
+        if name == only or (only is None and not lazy):
             module = _load(module_name)
             if module is not None:
                 module.add_arguments(cmd)
@@ -113,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = _join_negative_ranges(list(sys.argv[1:] if argv is None else argv))
     only = next((a for i, a in enumerate(argv) if a in COMMANDS
                  and (i == 0 or argv[i - 1] != "--log-file")), None)
-    parser = build_parser(only)
+    parser = build_parser(only, lazy=True)
     args = parser.parse_args(argv)
     _merge_output_options(parser, args)
     if args.command is None:
