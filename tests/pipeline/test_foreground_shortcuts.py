@@ -1,0 +1,112 @@
+"""The foreground's shortcuts (issue 18) give exactly what the plain computations give.
+
+The height noise's medians come from an exact histogram selection instead of ``np.median``;
+``fill_holes`` and ``geometric_foreground`` work on their mask's box instead of the whole
+frame. Each is checked against the plain computation (``np.median``, SciPy's hole filling,
+the whole-frame foreground) on data that exercise their edges: ties, outliers, infinities,
+even and odd counts, masks touching the frame's border.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from motionstereo.pipeline.foreground import (
+    belt_texture_std_dn,
+    fill_holes,
+    geometric_foreground,
+    height_noise_mm,
+)
+
+
+def _noise_by_numpy(height_mm: np.ndarray, region: np.ndarray) -> float:
+    values = height_mm[region & np.isfinite(height_mm)]
+    if values.size < 100:
+        return 0.0
+    med = np.median(values)
+    return float(1.4826 * np.median(np.abs(values - med)))
+
+
+def _heights(kind: str, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    if kind == "normal":
+        out = rng.normal(0.0, 0.8, shape)
+    elif kind == "ties":
+        out = rng.integers(-3, 4, shape).astype(float)
+    elif kind == "outlier":
+        out = np.where(rng.random(shape) < 0.01, 1e30, rng.normal(0.0, 1.0, shape))
+    elif kind == "constant":
+        out = np.full(shape, 2.5)
+    elif kind == "cauchy":
+        out = 5.0 * rng.standard_cauchy(shape)
+    else:
+        out = 3.0 + rng.normal(0.0, 1e-6, shape)
+    return out.astype(np.float32)
+
+
+@pytest.mark.parametrize("kind", ["normal", "ties", "outlier", "constant", "cauchy", "tiny"])
+def test_height_noise_is_numpys_median_of_absolute_deviations(kind: str) -> None:
+    rng = np.random.default_rng(["normal", "ties", "outlier", "constant", "cauchy",
+                                 "tiny"].index(kind))
+    for _ in range(25):
+        shape = tuple(rng.integers(8, 160, 2))
+        heights = _heights(kind, rng, shape)
+        heights[rng.random(shape) < 0.1] = np.nan
+        heights[rng.random(shape) < 0.02] = np.inf
+        region = rng.random(shape) < rng.uniform(0.05, 1.0)
+        assert height_noise_mm(heights, region) == _noise_by_numpy(heights, region)
+
+
+def test_belt_texture_is_numpys_median() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        shape = tuple(rng.integers(6, 200, 2))
+        grey = rng.integers(0, 256, shape).astype(np.uint8)
+        belt = rng.random(shape) < rng.uniform(0.1, 1.0)
+        g = np.ascontiguousarray(grey[::2, ::2], np.float32)
+        m = belt[::2, ::2]
+        mean = cv2.boxFilter(g, -1, (4, 4))
+        sq = cv2.boxFilter(g * g, -1, (4, 4))
+        std = np.sqrt(np.maximum(sq - mean * mean, 0.0))
+        expected = float(np.median(std[m])) if m.any() else 0.0
+        assert belt_texture_std_dn(grey, belt) == expected
+
+
+def test_fill_holes_is_scipys_on_masks_anywhere_in_the_frame() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        shape = tuple(rng.integers(5, 90, 2))
+        mask = ndimage.binary_dilation(rng.random(shape) < 0.04, iterations=2)
+        if rng.random() < 0.3:  # rings, some cut by the frame's border
+            y, x = np.ogrid[: shape[0], : shape[1]]
+            cy, cx = rng.integers(0, shape[0]), rng.integers(0, shape[1])
+            r = np.hypot(y - cy, x - cx)
+            mask |= (r > 4) & (r < 7)
+        assert np.array_equal(fill_holes(mask), ndimage.binary_fill_holes(mask))
+    assert not fill_holes(np.zeros((5, 5), bool)).any()
+
+
+def test_geometric_foreground_of_a_small_region_is_the_whole_frames() -> None:
+    """A region in one corner (the box path) against the same region plus two belt pixels
+    at the far corners (box = whole frame, the plain path): the same objects."""
+    rng = np.random.default_rng(11)
+    h, w = 240, 320
+    heights = rng.normal(0.0, 0.5, (h, w)).astype(np.float32)
+    y, x = np.ogrid[:h, :w]
+    heights += np.where(np.hypot(y - 40, x - 50) < 18, 30.0, 0.0).astype(np.float32)
+    heights += np.where(np.hypot(y - 95, x - 90) < 9, 12.0, 0.0).astype(np.float32)
+    heights[60:63, 20:25] = np.nan
+    region = (y < 130) & (x < 150) & (np.hypot(y - 70, x - 150) > 20)
+    wide = region.copy()
+    wide[h - 1, w - 1] = wide[0, w - 1] = wide[h - 1, 0] = True
+    heights[h - 1, w - 1] = heights[0, w - 1] = heights[h - 1, 0] = 0.0
+    for noise in (None, 0.7):
+        small, n_small = geometric_foreground(heights, region, px_per_mm=1.0, noise_mm=noise)
+        whole, _ = geometric_foreground(heights, wide, px_per_mm=1.0,
+                                        noise_mm=n_small if noise is None else noise)
+        assert small.any() and np.array_equal(small, whole & region)
+        assert not (whole & ~region).any()
+    empty, noise = geometric_foreground(heights, np.zeros((h, w), bool), px_per_mm=1.0)
+    assert not empty.any() and noise == 0.0
