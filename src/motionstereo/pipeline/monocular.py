@@ -952,8 +952,24 @@ class MotionStereoPipeline:
                 for im in (pair.left.image, pair.right.image)]
         left, right = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in grey)
         M = np.array([[1.0, 0.0, travel / 2], [0.0, 1.0, 0.0]])
-        right = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
-                               borderMode=cv2.BORDER_CONSTANT)
+        shifted = None
+        if travel / 2 >= 2 and self.px_per_mm >= 1.2:
+            # the residual shift (_low_broad_objects) warps the same half frame by the same
+            # travel with the edge replicated: the two warps differ only in the first columns,
+            # whose cubic support lies left of the frame (a strip from column 0 gives those
+            # pixels exactly as the whole warp does), so the frame is warped once
+            shifted = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
+                                     borderMode=cv2.BORDER_REPLICATE)
+            edge = min(size[0], math.ceil(travel / 2) + 3)
+            halves = (left, right, shifted)
+            right = shifted.copy()
+            right[:, :edge] = cv2.warpAffine(halves[1], M, (edge, size[1]),
+                                             flags=cv2.INTER_CUBIC,
+                                             borderMode=cv2.BORDER_CONSTANT)
+        else:
+            halves = (left, right, None)
+            right = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
+                                   borderMode=cv2.BORDER_CONSTANT)
         if static.any():
             still = cv2.resize(static.astype(np.uint8), size,
                                interpolation=cv2.INTER_NEAREST).astype(bool)
@@ -982,7 +998,8 @@ class MotionStereoPipeline:
         # the broad low regions the coarse match missed, but not the thin slivers a coarse
         # object leaves of the region it sits in (its low rim): what survives an erosion by
         # _LOW_CORE_MM is broad, and its whole connected part of the region is kept
-        broad = self._low_broad_objects(grey[0], grey[1], travel, usable, found)
+        broad = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
+                                        halves=halves)
         low = broad & ~found
         if low.any():
             core_px = max(1, round(_LOW_CORE_MM * self.px_per_mm))
@@ -1033,7 +1050,8 @@ class MotionStereoPipeline:
         return usable
 
     def _low_broad_objects(self, left: np.ndarray, right: np.ndarray, travel: float,
-                           region: np.ndarray, objects: np.ndarray) -> np.ndarray:
+                           region: np.ndarray, objects: np.ndarray, *,
+                           halves: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
         """Broad objects too low for the coarse match (a 6 mm sheet reads 0.33 px of parallax
         at 640x360, under its half-resolution precision): the residual shift of the earlier
         frame, shifted by the exact travel
@@ -1043,20 +1061,28 @@ class MotionStereoPipeline:
         pixel at 6 mm), at a quarter of the cost. The height noise that raises the low seed is
         taken on the belt away from the ``objects`` the coarse match found: the residual shift
         is meaningless on a tall object (far beyond a pixel), and a tall object filling more of
-        the view must not raise the threshold a low one is held to."""
+        the view must not raise the threshold a low one is held to.
+
+        ``halves``: ``(left, right, shifted)``, the two frames already brought to half size
+        (``cv2.INTER_AREA``) as the coarse match made them, and the right one shifted by the
+        travel (edge replicated) or None, so they are not made twice."""
         scale = 0.5 if self.px_per_mm >= 1.2 else 1.0
         h, w = left.shape
+        shifted = None
         if scale != 1.0:
             size = (w // 2, h // 2)
-            left, right = (cv2.resize(g, size, interpolation=cv2.INTER_AREA)
-                           for g in (left, right))
+            if halves is None:
+                halves = (*(cv2.resize(g, size, interpolation=cv2.INTER_AREA)
+                            for g in (left, right)), None)
+            left, right, shifted = halves
             small = cv2.resize(region.astype(np.uint8), size,
                                interpolation=cv2.INTER_NEAREST).astype(bool)
         else:
             size, small = (w, h), region
-        M = np.array([[1.0, 0.0, travel * scale], [0.0, 1.0, 0.0]])
-        shifted = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
-                                 borderMode=cv2.BORDER_REPLICATE)
+        if shifted is None:
+            M = np.array([[1.0, 0.0, travel * scale], [0.0, 1.0, 0.0]])
+            shifted = cv2.warpAffine(right, M, size, flags=cv2.INTER_CUBIC,
+                                     borderMode=cv2.BORDER_REPLICATE)
         dx = residual_shift_px(left, shifted, iterations=2).astype(np.float64) / scale
         heights = disparity_to_height(travel + dx, self.camera,
                                       baseline_mm=travel / self.px_per_mm)
@@ -1115,7 +1141,11 @@ class MotionStereoPipeline:
         on_belt = foreground & ~self.off_belt
         if not self.off_belt.any() or not on_belt.any():
             return on_belt
-        heights = disparity_to_height(disparity, self.camera, baseline_mm=baseline_mm)
+        # heights on the rows beyond the belt only (the rest is never looked at)
+        heights = np.full(disparity.shape, np.nan, np.float32)
+        for y0, y1 in self._off_belt_bands:
+            heights[y0:y1] = disparity_to_height(disparity[y0:y1], self.camera,
+                                                 baseline_mm=baseline_mm)
         with np.errstate(invalid="ignore"):
             above = self.off_belt & (heights > self.config.foreground_grow_mm)
         above &= ((validity & vbits.VALID) > 0) & ((validity & vbits.FILLED) == 0)
