@@ -17,6 +17,10 @@ prints ``cores free``, the speed-up of two threads doing two equal jobs that sha
 (SHA-256 of a buffer, which releases the GIL) over one thread doing one: about 2 on an idle
 machine with two cores, about 1 where another process takes the second core.
 
+``--profile N`` prints the N largest own times of cProfile over the timed pass with one
+worker (after the warm-up pass: numba's kernels loaded), the profile
+``docs/performance.md`` keeps.
+
 Run: ``.venv/bin/python benchmarks/pipeline_throughput.py [--presets motion,default]``.
 Targets (issue 7): >= 10 pairs/s at 640x360 and >= 3 pairs/s at 1280x720 on 2 cores.
 """
@@ -24,8 +28,10 @@ Targets (issue 7): >= 10 pairs/s at 640x360 and >= 3 pairs/s at 1280x720 on 2 co
 from __future__ import annotations
 
 import argparse
+import cProfile
 import hashlib
 import math
+import pstats
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -119,6 +125,8 @@ def main() -> None:
     parser.add_argument("--sizes", default=",".join(SIZES))
     parser.add_argument("--workers", default="1,auto",
                         help="matching threads to run, comma-separated ('auto': the default)")
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="print the N largest own times (cProfile) of the 1-worker pass")
     args = parser.parse_args()
     worker_counts = [None if w == "auto" else int(w) for w in args.workers.split(",")]
     captured = _capture_matcher_inputs()
@@ -138,8 +146,13 @@ def main() -> None:
                 list(pipe.process(open_source(clip / "clip.mp4")))  # warm-up
                 captured.clear()
                 whole.clear()
+                profile = cProfile.Profile() if args.profile and pipe.workers == 1 else None
                 t0 = time.perf_counter()
+                if profile is not None:
+                    profile.enable()
                 n = sum(1 for _ in pipe.process(open_source(clip / "clip.mp4")))
+                if profile is not None:
+                    profile.disable()
                 elapsed = time.perf_counter() - t0
                 frames = len(pipe._times)
                 match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
@@ -156,6 +169,8 @@ def main() -> None:
                 print(f"{size:<10}{preset:<16}{pipe.workers:>8}{n:>6}{n / elapsed:>9.2f}"
                       f"{1e3 * elapsed / n:>9.0f}{1e3 * match_s:>10.0f}{1e3 * sgbm:>9.0f}"
                       f"{match_s / sgbm:>11.2f}{1e3 * host:>10.0f}  {stages}", flush=True)
+                if profile is not None:
+                    pstats.Stats(profile).sort_stats("tottime").print_stats(args.profile)
 
 if __name__ == "__main__":
     main()
