@@ -20,6 +20,7 @@ from motionstereo.pipeline.foreground import (
     geometric_foreground,
     height_noise_mm,
 )
+from motionstereo.pipeline.preprocess import painted_with
 
 
 def _noise_by_numpy(height_mm: np.ndarray, region: np.ndarray) -> float:
@@ -110,3 +111,17 @@ def test_geometric_foreground_of_a_small_region_is_the_whole_frames() -> None:
         assert not (whole & ~region).any()
     empty, noise = geometric_foreground(heights, np.zeros((h, w), bool), px_per_mm=1.0)
     assert not empty.any() and noise == 0.0
+
+
+def test_painted_with_is_numpys_where_on_windows_of_frames() -> None:
+    rng = np.random.default_rng(5)
+    for channels in ((), (3,)):
+        for _ in range(30):
+            h, w = (int(v) for v in rng.integers(1, 80, 2))
+            frame = rng.integers(0, 256, (100, 100, *channels)).astype(np.uint8)
+            texture = rng.integers(0, 256, (120, 120, *channels)).astype(np.uint8)
+            image, tex = frame[3 : 3 + h, 5 : 5 + w], texture[1 : 1 + h, 2 : 2 + w]
+            mask = (rng.random((200, 200)) < rng.random())[::2, ::2][:h, :w]
+            expected = np.where(mask[:, :, None] if channels else mask, tex, image)
+            out = painted_with(image, tex, mask)
+            assert np.array_equal(out, expected) and not np.shares_memory(out, frame)

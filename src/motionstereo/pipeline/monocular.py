@@ -46,6 +46,7 @@ from motionstereo.pipeline.foreground import (
 )
 from motionstereo.pipeline.preprocess import (
     belt_texture,
+    painted_with,
     prepare_pair,
     shift_right_image,
     without_right_counterpart,
@@ -449,7 +450,11 @@ class MotionStereoPipeline:
         self.matcher = self._matcher()  # fails early on an unknown preset
         self._texture: np.ndarray | None = None
         self._texture_lock = threading.Lock()
-        self._usable_cache: dict[int, np.ndarray] = {}
+        self._usable_cache: dict[Any, np.ndarray] = {}
+        self._inside_cache: np.ndarray | None = None
+        #: (frame image, its grey, that at half size) of the last frames (_grey_and_half)
+        self._grey_cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._grey_lock = threading.Lock()
         # row bands holding the room beyond the belt, widened by _static's window
         rows = np.flatnonzero(self.off_belt.any(axis=1))
         runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1) if rows.size else []
@@ -838,9 +843,13 @@ class MotionStereoPipeline:
         residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
         t2 = time.perf_counter()
         disparity = residual.astype(np.float64) + offset
-        right_has_data = shift_right_image((~self.outside).astype(np.uint8),
-                                           math.ceil(offset)).astype(bool)
-        unseen = without_right_counterpart(residual, right_has_data)
+        right_has_data = self._right_has_data(math.ceil(offset))
+        # only the rows matched hold disparities (the others are NaN: never unseen)
+        rows = (prepared.window[0] if prepared is not None and prepared.window is not None
+                else slice(None))
+        unseen = np.zeros(residual.shape, bool)
+        if prepared is not None:
+            unseen[rows] = without_right_counterpart(residual[rows], right_has_data[rows])
         disparity[unseen] = np.nan
         confidence[unseen] = 0.0
         validity[unseen] = (validity[unseen] | vbits.BORDER) & ~vbits.VALID
@@ -848,8 +857,11 @@ class MotionStereoPipeline:
             # a counterpart within the matching window's reach of the earlier frame's edge
             # was compared with a window partly outside it (on lab-grey such pixels read
             # 15-20 mm RMS): it takes the value of the nearest measured pixel inside, FILLED
-            edge = without_right_counterpart(
-                residual, _eroded_from_left(right_has_data, _WINDOW_EDGE_PX)) & ~unseen
+            edge = np.zeros(residual.shape, bool)
+            if prepared is not None:
+                edge[rows] = without_right_counterpart(
+                    residual[rows], _eroded_from_left(right_has_data[rows], _WINDOW_EDGE_PX))
+            edge &= ~unseen
             _fill_from_the_right(disparity, edge, reach_px=2 * _WINDOW_EDGE_PX + 2)
             confidence[edge] = 0.0
             validity[edge] |= vbits.FILLED
@@ -948,9 +960,9 @@ class MotionStereoPipeline:
         h, w = pair.left.image.shape[:2]
         found = np.zeros((h, w), bool)
         size = (w // 2, h // 2)
-        grey = [im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)
-                for im in (pair.left.image, pair.right.image)]
-        left, right = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in grey)
+        (grey_l, left), (grey_r, right) = (self._grey_and_half(im, size)
+                                           for im in (pair.left.image, pair.right.image))
+        grey = [grey_l, grey_r]
         M = np.array([[1.0, 0.0, travel / 2], [0.0, 1.0, 0.0]])
         shifted = None
         if travel / 2 >= 2 and self.px_per_mm >= 1.2:
@@ -983,8 +995,7 @@ class MotionStereoPipeline:
                                                   min_disparity=lo, num_disparities=num)
         heights = disparity_to_height(travel + 2.0 * result.disparity_px.astype(np.float64),
                                       self.camera, baseline_mm=travel / self.px_per_mm)
-        inside = cv2.resize((~self.outside).astype(np.uint8), size,
-                            interpolation=cv2.INTER_NEAREST).astype(bool)[:, x0:]
+        inside = self._inside_half(size)[:, x0:]
         coarse, _ = geometric_foreground(heights, inside, px_per_mm=self.px_per_mm / 2,
                                          thresholds=self.config.foreground_thresholds)
         half = np.zeros(size[::-1], np.uint8)
@@ -1018,6 +1029,33 @@ class MotionStereoPipeline:
         candidates = dilated(found, disk)
         return candidates & ~self.outside & ~static, found, low
 
+    def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """A frame in grey and that brought to ``size`` (``cv2.INTER_AREA``), kept for the
+        few frames last asked for: every frame is the later frame of one pair and the
+        earlier one of another."""
+        with self._grey_lock:
+            for kept, grey, half in self._grey_cache:
+                if kept is image and half.shape == size[::-1]:
+                    return grey, half
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        half = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+        half.flags.writeable = False  # shared by the frame's two pairs
+        with self._grey_lock:
+            self._grey_cache.append((image, grey, half))
+            del self._grey_cache[:-4]
+        return grey, half
+
+    def _inside_half(self, size: tuple[int, int]) -> np.ndarray:
+        """The camera's view (``~outside``) at ``size`` (nearest), kept."""
+        inside = self._inside_cache
+        if inside is None or inside.shape != size[::-1]:
+            inside = cv2.resize((~self.outside).astype(np.uint8), size,
+                                interpolation=cv2.INTER_NEAREST).astype(bool)
+            inside.flags.writeable = False
+            self._inside_cache = inside
+        return inside
+
     def _static_off_belt(self, pair: StereoPair) -> np.ndarray:
         """The room's pixels beyond the belt that did not change between the pair's frames
         (:func:`_static`, taken on the bands of rows beyond the belt only, with the test's
@@ -1032,6 +1070,19 @@ class MotionStereoPipeline:
         out &= self.off_belt
         self._local.static = (pair, out)
         return out
+
+    def _right_has_data(self, shift_px: int) -> np.ndarray:
+        """The camera's view in the earlier frame shifted by ``shift_px``, kept per shift."""
+        cache = self._usable_cache
+        key = ("right", shift_px)
+        seen = cache.get(key)
+        if seen is None:
+            seen = shift_right_image((~self.outside).astype(np.uint8), shift_px).astype(bool)
+            seen.flags.writeable = False
+            if len(cache) >= 16:
+                cache.clear()
+            cache[key] = seen
+        return seen
 
     def _coarse_usable(self, shift_px: int) -> np.ndarray:
         """Pixels whose coarse matching window lies inside the camera's view in both frames
@@ -1307,9 +1358,8 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
     box = prepared.window if prepared.window is not None else (slice(None), slice(None))
     texture, candidates, right_keep = texture[box], candidates[box], right_keep[box]
     left_paint, right_paint = ~candidates, ~right_keep & prepared.right_valid
-    expand = (lambda m: m[:, :, None]) if prepared.left.ndim == 3 else (lambda m: m)
-    left = np.where(expand(left_paint), texture, prepared.left)
-    right = np.where(expand(right_paint), texture, prepared.right)
+    left = painted_with(prepared.left, texture, left_paint)
+    right = painted_with(prepared.right, texture, right_paint)
     return PreparedPair(left, right, prepared.shift_px, left_paint, prepared.right_valid,
                         offset_px=prepared.offset_px, window=prepared.window)
 
