@@ -21,7 +21,7 @@ import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -65,11 +65,48 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command; returns the exit code."""
-    from motionstereo.belt.rolling_shutter import estimate_line_time
-    from motionstereo.camera.formats import load_camera
-    from motionstereo.motion.bands import band_travels
     from motionstereo.motion.measure import BeltMotion
     from motionstereo.motion.tracker import recover_and_smooth
+
+    geometry, aligner, source, masks_dir = _open_inputs(args)
+    px_per_mm = float(geometry.px_per_mm)
+    motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
+    progress = ProgressReporter("belt-motion")
+    with warnings.catch_warnings(record=True) as caught, progress:
+        warnings.simplefilter("always")
+        times, estimates, bands = _measure(args, source, motion, aligner, geometry.roi,
+                                           masks_dir, progress)
+    if len(times) < 2:
+        raise InputError("need at least two frames", args.clip)
+
+    nominal = 1.0 / source.nominal_fps if source.nominal_fps else None
+    speed_px_s = args.belt_speed_mm_s * px_per_mm if args.belt_speed_mm_s else None
+    timing, states = recover_and_smooth(np.array(times), estimates, px_per_mm=px_per_mm,
+                                        nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
+    out = Path(args.out)
+    _write_motion_csv(out, times, estimates, timing, states, px_per_mm=px_per_mm)
+    plot = Path(args.plot) if args.plot else out.with_suffix(".png")
+    travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
+    img = plot_motion(timing.corrected_t_s, travel, np.array([s.speed_mm_s for s in states]),
+                      timing.dropped_before, px_per_mm=px_per_mm)
+    if not cv2.imwrite(str(plot), img):
+        raise InputError("cannot write the plot", plot)
+    _report(out, motion, timing, source, caught)
+    if args.estimate_line_time:
+        from motionstereo.belt.rolling_shutter import estimate_line_time
+
+        _report_line_time(bands, timing.corrected_t_s, aligner, geometry.roi,
+                          estimate_line_time)
+    unconf = int((~timing.confident).sum())
+    if unconf:
+        _log.info("note: dropped-frame count uncertain at %d frame(s) (belt stopped or not "
+                  "measured)", unconf)
+    return 0
+
+
+def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path | None]:
+    """``(geometry, aligner, source, masks_dir)`` of the command's files, checked."""
+    from motionstereo.camera.formats import load_camera
     from motionstereo.video.source import open_source
 
     try:
@@ -85,7 +122,6 @@ def run(args: argparse.Namespace) -> int:
     if other_camera:
         _log.warning("%s", other_camera)
     aligner = FrameAligner(geometry, crop_to_roi=True)
-    px_per_mm = float(geometry.px_per_mm)
     source = open_source(args.clip, **folder_timing(args).as_kwargs())
     if source.size is None:  # an image folder: the first image of another size is named
         source.expect_size(camera.image_size, "the camera's frames")
@@ -96,67 +132,76 @@ def run(args: argparse.Namespace) -> int:
     masks_dir = Path(args.masks) if args.masks else None
     if masks_dir is not None and not masks_dir.is_dir():
         raise InputError("mask folder not found", masks_dir)
-    motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
+    return geometry, aligner, source, masks_dir
 
-    usable = _roi_crop(aligner.valid_mask, geometry.roi, aligner)
+
+def _measure(
+    args: argparse.Namespace, source: Any, motion: Any, aligner: FrameAligner,
+    roi: tuple[int, int, int, int], masks_dir: Path | None, progress: ProgressReporter,
+) -> tuple[list[float], list, list[tuple[int, np.ndarray, np.ndarray]]]:
+    """The belt-motion loop over the clip (:func:`~motionstereo.motion.loop.measure_clip`).
+
+    Returns:
+        ``(times, estimates, bands)``: recorded times (s), one travel estimate per frame
+        (None at the first), and with ``--estimate-line-time`` the band travels of each
+        measured frame (``(frame, travel_px, sigma_px)``).
+    """
+    from motionstereo.motion.bands import band_travels
+    from motionstereo.motion.loop import MotionRecord, measure_clip, to_gray
+
+    usable = _roi_crop(aligner.valid_mask, roi, aligner)
+
+    def labels(i: int, aligned: np.ndarray, _travel_px: float | None) -> np.ndarray:
+        # label map: 0 belt, 1..254 objects, 255 static (outside the camera's view)
+        fg = np.where(usable, 0, 255).astype(np.uint8)
+        if masks_dir is not None:
+            fg = np.where(fg == 0, _aligned_mask(masks_dir, i, aligner, roi), fg)
+        return fg
+
+    declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ())) or None
+    frames = source
+    if args.max_frames is not None:
+        declared = min(declared or args.max_frames, args.max_frames)
+        frames = itertools.islice(source, args.max_frames)
     times: list[float] = []
     estimates: list = []
     bands: list[tuple[int, np.ndarray, np.ndarray]] = []
-    prev: tuple[np.ndarray, np.ndarray] | None = None
-    declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ())) or None
-    if args.max_frames is not None:
-        declared = min(declared or args.max_frames, args.max_frames)
-    progress = ProgressReporter("belt-motion")
-    with warnings.catch_warnings(record=True) as caught, progress:
-        warnings.simplefilter("always")
-        for i, (t_s, frame) in enumerate(source):
-            if args.max_frames is not None and i >= args.max_frames:
-                break
-            gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) if frame.ndim == 3 else frame
-            aligned = aligner.align(gray)
-            # label map: 0 belt, 1..254 objects, 255 static (outside the camera's view)
-            fg = np.where(usable, 0, 255)
-            fg = fg.astype(np.uint8)
-            if masks_dir is not None:
-                labels = _aligned_mask(masks_dir, i, aligner, geometry.roi)
-                fg = np.where(fg == 0, labels, fg)
-            est = motion.measure(aligned, foreground=fg)
-            estimates.append(est)
-            times.append(float(t_s))
-            if i and est is not None and est.ok:
-                _log.debug("frame %d: t %.4f s, travel %.3f +- %.3f px (%s)", i, t_s,
-                           est.travel_px, est.sigma_px, est.source)
-            elif i:
-                _log.debug("frame %d: t %.4f s, no travel measured (%s)", i, t_s,
-                           est.reason if est is not None else "no estimate")
-            if args.estimate_line_time:
-                if est is not None and est.ok and prev is not None:
-                    travel_b, sigma_b, _ = band_travels(prev[0], aligned, n_bands=8,
-                                                        initial_px=est.travel_px,
-                                                        foreground_prev=prev[1] != 0,
-                                                        foreground_curr=fg != 0)
-                    bands.append((i, travel_b, sigma_b))
-                prev = (aligned, fg)
-            progress("frames", i + 1, declared)
-    if len(times) < 2:
-        raise InputError("need at least two frames", args.clip)
+    prev: MotionRecord | None = None
+    for rec in measure_clip(frames, motion, align=lambda f: aligner.align(to_gray(f)),
+                            labels=labels):
+        i, est = rec.index, rec.estimate
+        estimates.append(est)
+        times.append(rec.t_s)
+        if i and rec.measured:
+            _log.debug("frame %d: t %.4f s, travel %.3f +- %.3f px (%s)", i, rec.t_s,
+                       est.travel_px, est.sigma_px, est.source)
+        elif i:
+            _log.debug("frame %d: t %.4f s, no travel measured (%s)", i, rec.t_s,
+                       est.reason if est is not None else "no estimate")
+        if args.estimate_line_time:
+            if rec.measured and prev is not None:
+                travel_b, sigma_b, _ = band_travels(prev.gray, rec.gray, n_bands=8,
+                                                    initial_px=est.travel_px,
+                                                    foreground_prev=prev.labels != 0,
+                                                    foreground_curr=rec.labels != 0)
+                bands.append((i, travel_b, sigma_b))
+            prev = rec
+        progress("frames", i + 1, declared)
+    return times, estimates, bands
 
-    n = len(times)
-    travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
-    nominal = 1.0 / source.nominal_fps if source.nominal_fps else None
-    speed_px_s = args.belt_speed_mm_s * px_per_mm if args.belt_speed_mm_s else None
-    timing, states = recover_and_smooth(np.array(times), estimates, px_per_mm=px_per_mm,
-                                        nominal_interval_s=nominal, belt_speed_px_s=speed_px_s)
 
-    out = Path(args.out)
+def _write_motion_csv(
+    out: Path, times: list[float], estimates: list, timing: Any, states: list, *,
+    px_per_mm: float,
+) -> None:
+    """Write ``motion.csv`` (atomically: a ``.partial`` file renamed)."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".partial")
     with open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["frame", "t_s", "travel_px", "travel_mm", "sigma_px", "source", "dropped",
                     "t_recorded_s", "position_mm", "speed_mm_s", "note"])
-        for i in range(n):
-            e, s = estimates[i], states[i]
+        for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
             if i == 0:
                 tr, sg, src, note = 0.0, 0.0, "start", ""
             elif e is not None and e.ok:
@@ -169,14 +214,12 @@ def run(args: argparse.Namespace) -> int:
                         int(timing.dropped_before[i]), f"{times[i]:.6f}",
                         f"{s.position_mm:.4f}", f"{s.speed_mm_s:.3f}", note])
     tmp.replace(out)
-    plot = Path(args.plot) if args.plot else out.with_suffix(".png")
-    img = plot_motion(timing.corrected_t_s, travel, np.array([s.speed_mm_s for s in states]),
-                      timing.dropped_before, px_per_mm=px_per_mm)
-    if not cv2.imwrite(str(plot), img):
-        raise InputError("cannot write the plot", plot)
 
+
+def _report(out: Path, motion: Any, timing: Any, source: Any, caught: list) -> None:
+    """Print the run's line; log its notes and the warnings caught (each once)."""
     failed = int(motion.counts.get("failed", 0))
-    print(f"{out}: {n} frames, travel by {dict(motion.counts)}; "
+    print(f"{out}: {len(timing.corrected_t_s)} frames, travel by {dict(motion.counts)}; "
           f"frame interval {timing.frame_interval_s * 1e3:.3f} ms ({timing.method}), "
           f"{timing.n_dropped} dropped frame(s)"
           + (" [timestamps rewritten]" if timing.timestamps_rewritten else ""))
@@ -194,14 +237,6 @@ def run(args: argparse.Namespace) -> int:
             _log.warning("%s", text)
     if failed:
         _log.warning("%d frame(s) without a measured travel (source 'predicted')", failed)
-    if args.estimate_line_time:
-        _report_line_time(bands, timing.corrected_t_s, aligner, geometry.roi,
-                          estimate_line_time)
-    unconf = int((~timing.confident).sum())
-    if unconf:
-        _log.info("note: dropped-frame count uncertain at %d frame(s) (belt stopped or not "
-                  "measured)", unconf)
-    return 0
 
 
 def _report_line_time(

@@ -27,6 +27,7 @@ import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.foreground import (
@@ -379,21 +380,6 @@ def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: in
     return fg | not_belt
 
 
-@dataclass(frozen=True)
-class _Frame:
-    """A frame on its way through the front end (fields filled stage by stage)."""
-
-    index: int
-    t_s: float
-    aligned: np.ndarray
-    foreground: np.ndarray | None
-    seconds: dict[str, float]
-    gray: np.ndarray | None = None
-    labels: np.ndarray | None = None
-    observation: Any = None
-    texture_dn: float = 0.0
-
-
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -573,7 +559,7 @@ class MotionStereoPipeline:
         """
         ahead = self.workers > 1 and (
             self.segmenter is None or not getattr(self.segmenter, "uses_travel", True))
-        stream: Iterator[_Frame] = self._aligned_frames(frames, segment=ahead)
+        stream: Iterator[StagedFrame] = self._aligned_frames(frames, segment=ahead)
         if ahead:
             stream = run_ahead(self._observed_frames(run_ahead(stream, depth=2)), depth=2)
         try:
@@ -583,77 +569,75 @@ class MotionStereoPipeline:
 
     def _measured_pairs(
         self,
-        stream: Iterator[_Frame],
+        stream: Iterator[StagedFrame],
         buffer: FrameBuffer,
         odometry: Any,
         skip_pair: Callable[[int], bool] | None,
         yield_kept: bool = False,
     ) -> Iterator[tuple[int, StereoPair | KeptPair]]:
-        """Segment (unless done ahead), measure the belt travel and buffer each frame."""
+        """Segment (unless done ahead), measure the belt travel (the belt-motion loop,
+        :func:`~motionstereo.motion.loop.measure_frames`) and buffer each frame."""
         cfg = self.config
-        last_travel: float | None = None
-        for frame in stream:
-            i, t_s, aligned, fg = frame.index, frame.t_s, frame.aligned, frame.foreground
-            for stage, dt in frame.seconds.items():
-                self._tick(stage, dt)
-            if fg is None:
-                t_a = time.perf_counter()
-                fg = _segment(self.segmenter, aligned, i, last_travel, self._not_belt,
-                              self._belt_box)
-                self._tick("segment", time.perf_counter() - t_a)
-            t_b = time.perf_counter()
-            if frame.observation is None:
-                frame = self._observe(frame, fg)
-            est = self._motion.measure(frame.gray, foreground=frame.labels,
-                                       observation=frame.observation)
-            last_travel = est.travel_px if est is not None and est.ok else None
-            state = self._tracker.step(float(t_s), est)
-            measured = est is not None and est.ok
-            odo = odometry.step(
-                float(t_s) - (self._times[-1] if self._times else float(t_s)),
-                est.travel_px if measured else state.travel_px,
-                est.sigma_px if measured else state.travel_sigma_px)
-            self._tick("motion", time.perf_counter() - t_b)
-            self._times.append(float(t_s))
-            self._belt_texture_dn.append(frame.texture_dn)
-            self._estimates.append(est)
-            self._states.append(state)
-            if self._row_time is not None:
-                if not odo.speed_known:
-                    # no speed yet to undo this frame's shear: measured, never paired
+        records = measure_frames(stream, self._motion, labels=self._labels,
+                                 tracker=self._tracker, odometry=odometry)
+        try:
+            for record in records:
+                pair = self._buffered(record, buffer)
+                if pair is None:
                     continue
-                from motionstereo.belt.rolling_shutter import correct_rolling_shutter
+                if pair.left.index < cfg.start_frame:  # the lead-in's: recorded, not made
+                    self.lead_in_pairs.append((pair.left.index, pair.right.index))
+                    continue
+                self._completed += 1
+                if (self._completed - 1) % cfg.pair_stride:
+                    continue
+                index = self._emitted
+                self._emitted += 1
+                if cfg.max_pairs is not None and index >= cfg.max_pairs:
+                    break
+                if skip_pair is None or not skip_pair(index):
+                    yield index, pair
+                elif yield_kept:
+                    yield index, KeptPair(index, pair)
+        finally:
+            records.close()
 
-                aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
-                fg = correct_rolling_shutter(
-                    fg.astype(np.uint8), self._row_time, odo.speed_px_s,
-                    interpolation=cv2.INTER_NEAREST).astype(bool)
-            pair = buffer.push(BufferedFrame(i, float(t_s), aligned, fg, odo.position_px,
-                                             odo.position_sigma_px))
-            if self.progress is not None:
-                self.progress("frames", i + 1, None)
-            if pair is None:
-                continue
-            if pair.left.index < cfg.start_frame:  # the lead-in's: recorded, not made
-                self.lead_in_pairs.append((pair.left.index, pair.right.index))
-                continue
-            self._completed += 1
-            if (self._completed - 1) % cfg.pair_stride:
-                continue
-            index = self._emitted
-            self._emitted += 1
-            if cfg.max_pairs is not None and index >= cfg.max_pairs:
-                break
-            if skip_pair is None or not skip_pair(index):
-                yield index, pair
-            elif yield_kept:
-                yield index, KeptPair(index, pair)
+    def _buffered(self, record: MotionRecord, buffer: FrameBuffer) -> StereoPair | None:
+        """Keep a measured frame's motion, correct its rolling shutter and buffer it;
+        returns the pair it completes (None: none, or the frame is not buffered)."""
+        for stage, dt in record.seconds.items():
+            self._tick(stage, dt)
+        t0 = time.perf_counter()
+        i, odo = record.index, record.odometry
+        self._times.append(record.t_s)
+        self._belt_texture_dn.append(belt_texture_std_dn(record.gray, record.labels == 0))
+        self._estimates.append(record.estimate)
+        self._states.append(record.state)
+        self._tick("motion", time.perf_counter() - t0)
+        # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
+        # non-zero is the foreground of _segment (objects and all that is not belt)
+        aligned, fg = record.aligned, record.labels != 0
+        if self._row_time is not None:
+            if not odo.speed_known:
+                # no speed yet to undo this frame's shear: measured, never paired
+                return None
+            from motionstereo.belt.rolling_shutter import correct_rolling_shutter
+
+            aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
+            fg = correct_rolling_shutter(
+                fg.astype(np.uint8), self._row_time, odo.speed_px_s,
+                interpolation=cv2.INTER_NEAREST).astype(bool)
+        pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
+                                         odo.position_sigma_px))
+        if self.progress is not None:
+            self.progress("frames", i + 1, None)
+        return pair
 
     def _aligned_frames(
         self, frames: Iterable[tuple[float, np.ndarray]], *, segment: bool
-    ) -> Iterator[_Frame]:
-        """Decode and align each frame of the span and its lead-in (and segment it, where
-        ``segment``); frames before are decoded and skipped, the rest is not read."""
+    ) -> Iterator[StagedFrame]:
+        """Decode and align each frame of the span and its lead-in (and make its label map,
+        where ``segment``); frames before are decoded and skipped, the rest is not read."""
         first, stop = self.config.first_frame_read, self.config.stop_frame
         clock = time.perf_counter()
         for i, (t_s, raw) in enumerate(frames):
@@ -666,32 +650,28 @@ class MotionStereoPipeline:
             aligned = self.aligner.align(raw)
             t_a = time.perf_counter()
             seconds = {"decode": now - clock, "align": t_a - now}
-            fg = None
+            labels = None
             if segment:
-                fg = _segment(self.segmenter, aligned, i, None, self._not_belt,
-                              self._belt_box)
+                labels = self._labels(i, aligned, None)
                 seconds["segment"] = time.perf_counter() - t_a
-            yield _Frame(i, float(t_s), aligned, fg, seconds)
+            yield StagedFrame(i, float(t_s), aligned, labels, seconds=seconds)
             clock = time.perf_counter()
 
-    def _observed_frames(self, stream: Iterable[_Frame]) -> Iterator[_Frame]:
-        """Detect the belt keypoints (and markers) of segmented frames."""
+    def _observed_frames(self, stream: Iterable[StagedFrame]) -> Iterator[StagedFrame]:
+        """Detect the belt keypoints (and markers) of frames with their label maps."""
         for frame in stream:
             t0 = time.perf_counter()
-            observed = self._observe(frame, frame.foreground)
+            observed = observe_frame(frame, self._motion)
             observed.seconds["detect"] = time.perf_counter() - t0
             yield observed
 
-    def _observe(self, frame: _Frame, foreground: np.ndarray) -> _Frame:
-        """``frame`` with its grey image, motion label map and belt observation."""
-        aligned = frame.aligned
-        gray = cv2.cvtColor(aligned, cv2.COLOR_BGR2GRAY) if aligned.ndim == 3 else aligned
-        # label map for the motion estimators: 0 belt, 1 objects, 255 static
-        labels = np.where(self._not_belt, np.uint8(255), foreground.astype(np.uint8))
-        observation = self._motion.observe(gray, foreground=labels)
-        texture = belt_texture_std_dn(gray, labels == 0)
-        return replace(frame, foreground=foreground, gray=gray, labels=labels,
-                       observation=observation, texture_dn=texture)
+    def _labels(self, index: int, aligned: np.ndarray, travel_px: float | None
+                ) -> np.ndarray:
+        """The label map of an aligned frame for the motion estimators: 255 (static) where
+        it is not belt, the segmenter's 0 (belt) / 1 (object) on the belt."""
+        fg = _segment(self.segmenter, aligned, index, travel_px, self._not_belt,
+                      self._belt_box)
+        return np.where(self._not_belt, np.uint8(255), fg.astype(np.uint8))
 
     @property
     def belt_texture_dn(self) -> list[float]:

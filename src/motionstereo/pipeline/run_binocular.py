@@ -213,25 +213,27 @@ def _pairing_notes(pipe: Any) -> list[str]:
 
 
 def _measure_speed(left: str | Path, belt: Any, timing: FolderTiming) -> float:
-    """Median belt speed (mm/s) of the left clip, from the motion estimator and tracker."""
-    import cv2
+    """Median belt speed (mm/s) of the left clip, from the belt-motion loop
+    (:func:`~motionstereo.motion.loop.measure_clip`) over its first frames: the median of
+    the first 10 measured travels over the median interval between their frames."""
     import numpy as np
 
     from motionstereo.belt.align import FrameAligner
+    from motionstereo.motion.loop import measure_clip
     from motionstereo.motion.measure import BeltMotion
     from motionstereo.video.source import open_source
 
     aligner = FrameAligner(belt, crop_to_roi=True)
-    motion = BeltMotion(cross_check=False)
+    records = measure_clip(open_source(left, **timing.as_kwargs()), BeltMotion(cross_check=False),
+                           align=aligner.align)
     times, travel = [], []
-    for t_s, frame in open_source(left, **timing.as_kwargs()):
-        gray = cv2.cvtColor(aligner.align(frame), cv2.COLOR_BGR2GRAY)
-        est = motion.measure(gray)
-        if est is not None and est.ok:
-            travel.append(est.travel_px)
-            times.append(t_s)
+    for record in records:
+        if record.measured:
+            travel.append(record.estimate.travel_px)
+            times.append(record.t_s)
         if len(travel) >= 10:
             break
+    records.close()
     if not travel:
         raise InputError("cannot measure the belt speed on the left clip; give "
                          "--belt-speed-mm-s", left)
