@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -48,6 +49,8 @@ class StagedFrame:
         gray: ``(H, W)`` uint8 grey version of ``aligned``, None where not made yet.
         observation: the frame's belt keypoints and markers, None where not made yet.
         seconds: wall-clock seconds spent on the frame so far, by stage (for reports only).
+        payload: the caller's own data on the frame (e.g. made ahead with the label map),
+            carried to the :class:`MotionRecord` untouched.
     """
 
     index: int
@@ -57,6 +60,7 @@ class StagedFrame:
     gray: np.ndarray | None = None
     observation: FrameObservation | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+    payload: Any = None
 
 
 @dataclass(frozen=True)
@@ -76,6 +80,7 @@ class MotionRecord:
         seconds: wall-clock seconds by stage: those of the :class:`StagedFrame`, plus
             ``segment`` (the label map, where made here) and ``motion`` (observation,
             measurement, tracker and odometer).
+        payload: the :class:`StagedFrame`'s ``payload``.
     """
 
     index: int
@@ -87,6 +92,7 @@ class MotionRecord:
     state: BeltState | None
     odometry: OdometryState | None
     seconds: dict[str, float]
+    payload: Any = None
 
     @property
     def measured(self) -> bool:
@@ -193,7 +199,7 @@ def measure_frames(
         seconds = dict(staged.seconds)
         seconds["motion"] = seconds.get("motion", 0.0) + time.perf_counter() - t0
         yield MotionRecord(staged.index, t_s, staged.aligned, staged.gray, staged.labels,
-                           est, state, odo, seconds)
+                           est, state, odo, seconds, staged.payload)
 
 
 def measure_clip(

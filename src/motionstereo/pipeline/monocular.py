@@ -607,13 +607,16 @@ class MotionStereoPipeline:
         returns the pair it completes (None: none, or the frame is not buffered)."""
         for stage, dt in record.seconds.items():
             self._tick(stage, dt)
-        t0 = time.perf_counter()
         i, odo = record.index, record.odometry
+        texture = record.payload  # measured ahead, with the observation (see _observed_frames)
+        if texture is None:
+            t0 = time.perf_counter()
+            texture = belt_texture_std_dn(record.gray, record.labels == 0)
+            self._tick("motion", time.perf_counter() - t0)
         self._times.append(record.t_s)
-        self._belt_texture_dn.append(belt_texture_std_dn(record.gray, record.labels == 0))
+        self._belt_texture_dn.append(texture)
         self._estimates.append(record.estimate)
         self._states.append(record.state)
-        self._tick("motion", time.perf_counter() - t0)
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
@@ -658,10 +661,13 @@ class MotionStereoPipeline:
             clock = time.perf_counter()
 
     def _observed_frames(self, stream: Iterable[StagedFrame]) -> Iterator[StagedFrame]:
-        """Detect the belt keypoints (and markers) of frames with their label maps."""
+        """Detect the belt keypoints (and markers) of frames with their label maps, and
+        measure their belt texture (the ``payload``)."""
         for frame in stream:
             t0 = time.perf_counter()
             observed = observe_frame(frame, self._motion)
+            texture = belt_texture_std_dn(observed.gray, observed.labels == 0)
+            observed = replace(observed, payload=texture)
             observed.seconds["detect"] = time.perf_counter() - t0
             yield observed
 
