@@ -65,6 +65,7 @@ def reconstruct(
     allow_other_camera: bool = False,
     report: bool = True,
     inputs: dict[str, str] | None = None,
+    products: str | list[str] | None = None,
     **settings: Any,
 ) -> Reconstruction:
     """Reconstruct a clip of one camera over a moving belt (what ``motionstereo run`` does).
@@ -113,6 +114,10 @@ def reconstruct(
             a report that cannot be made is one warning, never a failed run).
         inputs: what ``summary.json`` records as the run's inputs (default: ``clip``,
             ``camera`` and ``belt`` as given).
+        products: the per-pair products written (``--products``): names of
+            :data:`~motionstereo.io.product_list.PRODUCTS` as a list or comma-separated
+            (default: all). ``summary.json`` lists those written; ``models`` needs
+            ``heights``, ``foreground``, ``colour`` and ``confidence``.
         **settings: fields of :class:`~motionstereo.pipeline.monocular.PipelineConfig`,
             e.g. ``baseline_mm=62``, ``foreground="geometry"``, ``max_pairs=10``,
             ``line_time_s=3e-5``, ``clouds="objects"`` (each pair's PLY cloud holds only
@@ -135,7 +140,7 @@ def reconstruct(
 
     own = ("out", "models", "segmentation", "progress", "masks", "onnx_model", "fps",
            "timestamps_from_names", "timestamps_csv", "workers", "resume",
-           "allow_other_camera", "report", "inputs")
+           "allow_other_camera", "report", "inputs", "products")
     config = _pipeline_config(settings, own)
     timing = _folder_timing(fps, timestamps_from_names, timestamps_csv)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
@@ -157,7 +162,7 @@ def reconstruct(
                   "via": "motionstereo.reconstruct"}
     summary = run_clip(clip, geometry, folder, config=config, segmenter=segmenter,
                        resume=resume, progress=progress, inputs=inputs, workers=workers,
-                       timing=timing, models_follow=models)
+                       timing=timing, models_follow=models, products=products)
     models_stage = None
     if summary.get("models") == "pending":  # summary.json says complete after the models
         from motionstereo.reconstruct.model_files import build_object_models
@@ -211,7 +216,8 @@ def reconstruct_binocular(
             :func:`~motionstereo.pipeline.run_binocular.run_binocular`: ``preset``,
             ``min_height_mm``, ``max_height_mm``, ``time_offset_s``, ``belt_speed_mm_s``,
             ``stride``, ``max_pairs``, ``clouds`` (``"all"``, ``"objects"``, ``"none"``),
-            ``workers``.
+            ``workers``, ``segmentation`` (as in :func:`reconstruct`, but no ``"masks"``),
+            ``products`` (as in :func:`reconstruct`).
 
     Returns:
         The run, as a :class:`Reconstruction`.

@@ -56,6 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pair-stride", type=int_at_least(1), default=1,
                         help="keep every k-th pair")
     add_clouds_arguments(parser)
+    add_products_argument(parser)
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
     parser.add_argument("--workers", type=int_at_least(1),
                         help="threads that match pairs (default: one "
@@ -82,6 +83,17 @@ def add_clouds_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-clouds", action="store_true", help="the same as --clouds none")
 
 
+def add_products_argument(parser: argparse.ArgumentParser) -> None:
+    """``--products heights,depth,...``: the per-pair products written (``run`` and
+    ``run-binocular``)."""
+    from motionstereo.io.product_list import PRODUCTS
+
+    parser.add_argument("--products", metavar="LIST",
+                        help="per-pair products to write, comma-separated, of "
+                        f"{','.join(PRODUCTS)} (default: all; summary.json lists those "
+                        "written; the models need heights,foreground,colour,confidence)")
+
+
 def clouds_from_args(args: argparse.Namespace) -> str:
     """The cloud mode ``--clouds`` / ``--no-clouds`` ask for (default ``all``)."""
     if args.no_clouds:
@@ -95,10 +107,15 @@ def run(args: argparse.Namespace) -> int:
     """Run the pipeline (and the evaluation when the truth is known): the command line over
     :func:`motionstereo.reconstruct`."""
     from motionstereo.api import reconstruct
+    from motionstereo.io.product_list import MODELS_NEED, require_products, resolve_products
     from motionstereo.pipeline.run import load_inputs
 
     out: Path = args.out
     clouds = clouds_from_args(args)  # checked before a default clip is rendered
+    products = resolve_products(args.products, clouds)
+    if not args.no_models:
+        require_products(out, MODELS_NEED, stage="the models stage", written=products,
+                         hint=" or pass --no-models")
     truth = args.truth
     line_time_s = args.line_time_s
     timing = folder_timing(args)
@@ -129,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
             baseline_mm=args.baseline_mm, preset=args.preset,
             min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
             markers=args.markers, line_time_s=line_time_s, max_pairs=args.max_pairs,
-            pair_stride=args.pair_stride, clouds=clouds,
+            pair_stride=args.pair_stride, clouds=clouds, products=args.products,
             target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
             foreground=args.foreground)
     summary = rec.summary

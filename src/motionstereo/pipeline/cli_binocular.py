@@ -42,9 +42,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stride", type=int_at_least(1), default=1,
                         help="use every k-th frame pair")
     parser.add_argument("--max-pairs", type=int_at_least(1))
-    from motionstereo.pipeline.cli import add_clouds_arguments
+    from motionstereo.pipeline.cli import add_clouds_arguments, add_products_argument
 
     add_clouds_arguments(parser)
+    add_products_argument(parser)
     parser.add_argument("--no-report", action="store_true", help="do not write "
                         "OUT/report.html at the end (see `motionstereo report`)")
     parser.add_argument("--workers", type=int_at_least(1),
@@ -83,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
             stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
             workers=args.workers, progress=progress, timing=folder_timing(args),
-            right_timing=_right_timing(args), allow_other_camera=args.allow_other_camera)
+            right_timing=_right_timing(args), allow_other_camera=args.allow_other_camera,
+            products=args.products)
     for note in summary.get("notes", []):
         _log.info("note: %s", note)
     for warning in summary.get("warnings", []):

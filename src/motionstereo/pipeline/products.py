@@ -69,6 +69,7 @@ import io
 import json
 import logging
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,6 +88,7 @@ from motionstereo.io.atomic import (
 )
 from motionstereo.io.ply import PLY_VERTEX_BYTES, ply_header
 from motionstereo.io.png import add_text_chunks, read_text_chunks
+from motionstereo.io.product_list import PRODUCTS
 from motionstereo.pipeline.monocular import CLOUD_MODES, MotionSummary, PairResult
 from motionstereo.reconstruct.measure import ObjectMeasurement
 
@@ -191,6 +193,27 @@ def read_png_encoding(path: str | Path) -> PngEncoding | None:
     return PngEncoding.from_text(read_text_chunks(path), path)
 
 
+def pair_record(result: PairResult) -> dict[str, Any]:
+    """The fields of a motion-stereo pair's record (``pairs/<pair>.json``) its result gives."""
+    return {
+        "left_frame": result.pair.left.index,
+        "right_frame": result.pair.right.index,
+        "baseline_mm": round(result.baseline_mm, 6),
+        "status": result.status,
+        "travel_px": round(result.pair.travel_px, 6),
+        "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
+        "belt_contact_mm": _contact_mm(result),
+        "match_s": round(result.timings_s.get("match", 0.0), 4),
+        "timings_s": result.timings_s,
+        "foreground": result.foreground_mode,
+        "margin_px": result.margin_px,
+        "segmentation_check": result.check.describe(),
+        "segmenter_missed_objects": result.check.missed_objects,
+        "segmentation_disagrees": result.check.disagrees,
+        "low_unconfirmed": result.check.low_unconfirmed,
+    }
+
+
 def pair_name(index: int) -> str:
     """File stem of a pair."""
     return f"{index:06d}"
@@ -202,10 +225,14 @@ class ProductWriter:
     Args:
         out_dir: output folder.
         resume: keep pairs already complete (``pairs/<pair>.json`` present).
+        products: the per-pair products :meth:`write_arrays` writes unless told otherwise
+            (names of :data:`~motionstereo.io.product_list.PRODUCTS`; None: all).
     """
 
-    def __init__(self, out_dir: str | Path, *, resume: bool = True) -> None:
+    def __init__(self, out_dir: str | Path, *, resume: bool = True,
+                 products: tuple[str, ...] | None = None) -> None:
         self.out = Path(out_dir)
+        self.products = PRODUCTS if products is None else tuple(products)
         self._seen: set[int] = set()
         self.out.mkdir(parents=True, exist_ok=True)
         summary = self.out / "summary.json"
@@ -215,9 +242,9 @@ class ProductWriter:
         # nor its scores against a truth (evaluation.json scored the products now redone)
         (self.out / "report.html").unlink(missing_ok=True)
         (self.out / "evaluation.json").unlink(missing_ok=True)
-        for sub in ("height_mm", "depth_mm", "confidence", "colour", "foreground", "validity",
-                    "pairs"):  # clouds/ when a cloud is written
-            (self.out / sub).mkdir(exist_ok=True)
+        folders = {"heights": "height_mm", "depth": "depth_mm"}
+        for sub in [*(folders.get(p, p) for p in self.products if p != "clouds"), "pairs"]:
+            (self.out / sub).mkdir(exist_ok=True)  # clouds/ when a cloud is written
         if not resume:  # every pair is redone: none of the old ones may survive
             for f in sorted((self.out / "pairs").glob("*.json")):
                 self._remove_pair(f)
@@ -263,25 +290,7 @@ class ProductWriter:
         return self.write_arrays(
             result.index, result.reconstruction, result.confidence, result.colour_bgr,
             labels, objects, clouds=clouds, cloud_margin_px=cloud_margin_px,
-            validity=result.validity,
-            record={
-                "left_frame": result.pair.left.index,
-                "right_frame": result.pair.right.index,
-                "baseline_mm": round(result.baseline_mm, 6),
-                "status": result.status,
-                "travel_px": round(result.pair.travel_px, 6),
-                "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
-                "belt_contact_mm": _contact_mm(result),
-                "match_s": round(result.timings_s.get("match", 0.0), 4),
-                "timings_s": result.timings_s,
-                "foreground": result.foreground_mode,
-                "margin_px": result.margin_px,
-                "segmentation_check": result.check.describe(),
-                "segmenter_missed_objects": result.check.missed_objects,
-                "segmentation_disagrees": result.check.disagrees,
-                "low_unconfirmed": result.check.low_unconfirmed,
-            },
-        )
+            validity=result.validity, record=pair_record(result))
 
     def write_arrays(
         self,
@@ -296,6 +305,7 @@ class ProductWriter:
         clouds: str = "all",
         cloud_margin_px: int = 0,
         validity: np.ndarray | None = None,
+        products: tuple[str, ...] | None = None,
     ) -> dict[str, Any]:
         """Write the products of one reconstruction (monocular or binocular).
 
@@ -312,6 +322,9 @@ class ProductWriter:
                 earlier run's cloud of this pair is removed).
             cloud_margin_px: the belt kept around the objects with ``"objects"``, px.
             validity: ``(H, W)`` matcher validity bits.
+            products: the products to write (names of
+                :data:`~motionstereo.io.product_list.PRODUCTS`; None: all). The files of
+                those left out are removed (an earlier run's are not this pair's any more).
 
         Returns:
             The pair's record, also written to ``pairs/<pair>.json``.
@@ -320,28 +333,35 @@ class ProductWriter:
             raise InputError(f"clouds must be one of {CLOUD_MODES}, got {clouds!r}")
         name = pair_name(index)
         self._seen.add(int(index))
-        written = [f"height_mm/{name}.npy", f"depth_mm/{name}.npy", f"height_mm/{name}.png",
-                   f"depth_mm/{name}.png", f"confidence/{name}.png", f"colour/{name}.png",
-                   f"foreground/{name}.png"]
+        wanted = set(self.products if products is None else products)
+        if "clouds" not in wanted:
+            clouds = "none"
         # each file's size and CRC-32 for the record, taken from the bytes written
         files: dict[str, list[int]] = {}
+
+        def put(product: str, rel: str, write: Callable[[Path], list[int]]) -> None:
+            path = self.out / rel
+            if product in wanted:
+                path.parent.mkdir(exist_ok=True)
+                files[rel] = write(path)
+            else:
+                path.unlink(missing_ok=True)  # an earlier run's: not this pair's any more
+
         if validity is not None:
-            written.append(f"validity/{name}.png")
-            files[written[-1]] = _write_png(self.out / "validity" / f"{name}.png",
-                                            validity.astype(np.uint16))
-        files[written[0]] = _save_npy(self.out / "height_mm" / f"{name}.npy", rec.height_mm)
-        files[written[1]] = _save_npy(self.out / "depth_mm" / f"{name}.npy", rec.depth_mm)
-        files[written[2]] = _write_png(self.out / "height_mm" / f"{name}.png",
-                                       _png16(rec.height_mm, HEIGHT_PNG_OFFSET_MM),
-                                       encoding=HEIGHT_PNG)
-        files[written[3]] = _write_png(self.out / "depth_mm" / f"{name}.png",
-                                       _png16(rec.depth_mm), encoding=DEPTH_PNG)
-        conf8 = np.clip(np.nan_to_num(confidence) * 255, 0, 255).astype(np.uint8)
-        files[written[4]] = _write_png(self.out / "confidence" / f"{name}.png", conf8,
-                                       encoding=CONFIDENCE_PNG)
-        files[written[5]] = _write_png(self.out / "colour" / f"{name}.png", colour_bgr)
-        files[written[6]] = _write_png(  # long runs: > 255 tracks
-            self.out / "foreground" / f"{name}.png", np.clip(labels, 0, 65535).astype(np.uint16))
+            put("validity", f"validity/{name}.png",
+                lambda p: _write_png(p, validity.astype(np.uint16)))
+        put("heights", f"height_mm/{name}.npy", lambda p: _save_npy(p, rec.height_mm))
+        put("depth", f"depth_mm/{name}.npy", lambda p: _save_npy(p, rec.depth_mm))
+        put("heights", f"height_mm/{name}.png", lambda p: _write_png(
+            p, _png16(rec.height_mm, HEIGHT_PNG_OFFSET_MM), encoding=HEIGHT_PNG))
+        put("depth", f"depth_mm/{name}.png",
+            lambda p: _write_png(p, _png16(rec.depth_mm), encoding=DEPTH_PNG))
+        put("confidence", f"confidence/{name}.png", lambda p: _write_png(
+            p, np.clip(np.nan_to_num(confidence) * 255, 0, 255).astype(np.uint8),
+            encoding=CONFIDENCE_PNG))
+        put("colour", f"colour/{name}.png", lambda p: _write_png(p, colour_bgr))
+        put("foreground", f"foreground/{name}.png", lambda p: _write_png(  # > 255 tracks
+            p, np.clip(labels, 0, 65535).astype(np.uint16)))
         valid = np.isfinite(rec.height_mm)
         cloud = self.out / "clouds" / f"{name}.ply"
         if clouds == "none":
@@ -349,10 +369,11 @@ class ProductWriter:
         else:
             keep = valid if clouds == "all" else valid & object_cloud_mask(labels,
                                                                            cloud_margin_px)
-            written.append(f"clouds/{name}.ply")
             cloud.parent.mkdir(parents=True, exist_ok=True)
-            files[written[-1]] = _put(cloud, _cloud_bytes(keep, rec.xyz_belt_mm, colour_bgr,
-                                                          confidence))
+            files[f"clouds/{name}.ply"] = _put(cloud, _cloud_bytes(keep, rec.xyz_belt_mm,
+                                                                  colour_bgr, confidence))
+        # the record lists the files in this order (as it always has)
+        written = [f"{sub}/{name}{ext}" for sub, ext in _RECORD_ORDER]
         full = {
             "pair": index, "left_frame": index, "right_frame": index, "baseline_mm": 0.0,
             "status": "ok", "travel_px": 0.0, "travel_sigma_px": 0.0, "match_s": 0.0,
@@ -360,7 +381,7 @@ class ProductWriter:
             "valid_fraction": round(float(valid.mean()), 6),
             "clouds": clouds,
             "objects": [o.to_dict() for o in objects],
-            "files": {rel: files[rel] for rel in written},
+            "files": {rel: files[rel] for rel in written if rel in files},
         }
         # the record last: a pair whose products did not all land is redone on resume
         write_json_atomic(self.out / "pairs" / f"{name}.json", full)
@@ -535,6 +556,10 @@ def _png16_kernel(values, offset, steps):  # pragma: no cover - numba
     return out
 
 
+#: the order a pair's record lists its files in
+_RECORD_ORDER = (("height_mm", ".npy"), ("depth_mm", ".npy"), ("height_mm", ".png"),
+                 ("depth_mm", ".png"), ("confidence", ".png"), ("colour", ".png"),
+                 ("foreground", ".png"), ("validity", ".png"), ("clouds", ".ply"))
 #: every per-pair product: (folder, extension)
 _PAIR_PRODUCTS = (("height_mm", ".npy"), ("height_mm", ".png"), ("depth_mm", ".npy"),
                   ("depth_mm", ".png"), ("confidence", ".png"), ("colour", ".png"),

@@ -5,8 +5,9 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,6 +15,12 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_json_atomic
+from motionstereo.io.product_list import (
+    MODELS_NEED,
+    PRODUCTS,
+    require_products,
+    resolve_products,
+)
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
 from motionstereo.pipeline.monocular import (
@@ -22,14 +29,9 @@ from motionstereo.pipeline.monocular import (
     PipelineConfig,
     config_to_dict,
 )
-from motionstereo.pipeline.products import (
-    OBJECT_CLOUD_MARGIN_MM,
-    PRODUCTS_VERSION,
-    ProductWriter,
-)
-from motionstereo.reconstruct.measure import measure_objects
-from motionstereo.segment.base import label_cores, segmentation_margin_px
-from motionstereo.stereo.result import without_counterpart
+from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
+from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter
+from motionstereo.segment.base import segmentation_margin_px
 from motionstereo.video.source import FolderTiming
 
 if TYPE_CHECKING:
@@ -122,6 +124,7 @@ def run_clip(
     workers: int | None = None,
     timing: FolderTiming | None = None,
     models_follow: bool = False,
+    products: str | Iterable[str] | None = None,
 ) -> dict[str, Any]:
     """Reconstruct every pair of a clip into ``out_dir``.
 
@@ -145,6 +148,9 @@ def run_clip(
             (:func:`~motionstereo.reconstruct.model_files.build_object_models`) runs next:
             ``summary.json`` says ``"complete": false, "models": "pending"`` (and
             ``"pairs_complete": true``) until that stage rewrites it, last of all.
+        products: the per-pair products written (``--products``, see
+            :func:`~motionstereo.io.product_list.resolve_products`; None: all);
+            ``summary.json`` lists them. A folder made with other products is redone.
 
     Returns:
         The summary written to ``summary.json``.
@@ -157,22 +163,61 @@ def run_clip(
 
     with output_lock(out_dir, command="run"), ProgressReporter("run") as own:
         return _run_clip(clip, geometry, out_dir, config, segmenter, resume, progress or own,
-                         inputs, workers, timing or FolderTiming(), models_follow)
+                         inputs, workers, timing or FolderTiming(), models_follow, products)
 
 
 def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
               config: PipelineConfig | None, segmenter: Any, resume: bool,
               progress: Callable[[str, int, int | None], None] | None,
               inputs: dict[str, str] | None, workers: int | None,
-              timing: FolderTiming, models_follow: bool = False) -> dict[str, Any]:
+              timing: FolderTiming, models_follow: bool = False,
+              products: str | Iterable[str] | None = None) -> dict[str, Any]:
     """:func:`run_clip` with the output folder locked."""
-    from motionstereo.pipeline._workers import BackgroundCalls
-    from motionstereo.segment.tracking import InstanceTracker
+    from motionstereo.belt.geometry import save_belt
     from motionstereo.video.source import open_source
 
     config = config or PipelineConfig()
-    camera = geometry.camera
+    written = resolve_products(products, config.clouds)
+    if "clouds" not in written and config.clouds != "none":
+        config = replace(config, clouds="none", write_clouds=False)
+    if models_follow:
+        require_products(out_dir, MODELS_NEED, stage="the models stage", written=written,
+                         hint=" or run without the models (--no-models, models=False)")
     source = open_source(clip, **timing.as_kwargs())
+    _check_source(source, geometry.camera, config, clip)
+    resume = resume and _same_settings(Path(out_dir), clip, geometry, config, segmenter,
+                                       timing, written)
+    if resume and "foreground" not in written:  # a kept pair's track ids would be unknown
+        resume = False
+        _log.info("note: --products without foreground: every pair is redone")
+    declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ())) or None
+    if progress is not None and declared:
+        progress = _with_total(progress, declared)
+    writer = RunWriter(out_dir, resume=resume, products=written, clouds=config.clouds)
+    save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
+    pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress,
+                                    workers=workers)
+    x, y, w, h = pipeline.geometry.roi  # the belt and the room its tall objects need
+    map_x = pipeline.aligner.map_x[y : y + h, x : x + w]
+    map_y = pipeline.aligner.map_y[y : y + h, x : x + w]
+    K = pipeline.camera
+    Kv = np.array([[K.focal_px, 0, K.principal_point_px[0]], [0, K.focal_px,
+                   K.principal_point_px[1]], [0, 0, 1.0]])
+    writer.files.write_grid(map_x, map_y, np.linalg.inv(Kv), geometry.belt_distance_mm,
+                            raw_size_px=tuple(geometry.camera.image_size))
+    measuring = Measuring(pipeline.px_per_mm, float(geometry.belt_distance_mm),
+                          config.max_height_mm,
+                          in_raw_view(map_x, map_y, geometry.camera.image_size))
+    t1 = time.perf_counter()
+    matched, match_time = _make_pairs(pipeline, source, writer.writing(
+        measuring, background=pipeline.workers > 1), Path(out_dir))
+    t_total = time.perf_counter() - t1
+    return _finish_run(writer, RunTally(clip, inputs, config, segmenter, pipeline, geometry,
+                                        matched, match_time, t_total), models_follow)
+
+
+def _check_source(source: Any, camera: Any, config: PipelineConfig, clip: str | Path) -> None:
+    """Refuse frames of another size than the camera's, or a line time longer than a frame."""
     if source.size is None:  # an image folder: the first image of another size is named
         source.expect_size(camera.image_size, "the camera's frames")
     if source.size is not None and tuple(source.size) != tuple(camera.image_size):
@@ -185,66 +230,32 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                              f"{readout_s * 1e3:.1f} ms of readout, longer than a frame "
                              f"interval ({1e3 / source.nominal_fps:.1f} ms at "
                              f"{source.nominal_fps:g} fps): --line-time-s is wrong", clip)
-    resume = resume and _same_settings(Path(out_dir), clip, geometry, config, segmenter,
-                                       timing)
-    declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ())) or None
-    if progress is not None and declared:
-        progress = _with_total(progress, declared)
-    writer = ProductWriter(out_dir, resume=resume)
-    from motionstereo.belt.geometry import save_belt
 
-    save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
-    pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress,
-                                    workers=workers)
-    x, y, w, h = pipeline.geometry.roi  # the belt and the room its tall objects need
-    K = pipeline.camera
-    Kv = np.array([[K.focal_px, 0, K.principal_point_px[0]], [0, K.focal_px,
-                   K.principal_point_px[1]], [0, 0, 1.0]])
-    writer.write_grid(pipeline.aligner.map_x[y : y + h, x : x + w],
-                      pipeline.aligner.map_y[y : y + h, x : x + w], np.linalg.inv(Kv),
-                      geometry.belt_distance_mm,
-                      raw_size_px=tuple(geometry.camera.image_size))
-    in_view = in_raw_view(pipeline.aligner.map_x[y : y + h, x : x + w],
-                          pipeline.aligner.map_y[y : y + h, x : x + w],
-                          geometry.camera.image_size)
+
+def _make_pairs(pipeline: MotionStereoPipeline, source: Any, writer: RunWriter, out: Path
+                ) -> tuple[int, float]:
+    """Make every pair the run does not keep and hand it to ``writer``; the pairs matched
+    and their matching time (s).
+
+    The tracker stays here, in pair order; the products of a pair (PNG compression, PLY,
+    NPY: they release the GIL) are written in the writer's thread while the next pairs are
+    made.
+    """
+    from motionstereo.segment.tracking import InstanceTracker
+
     tracker = InstanceTracker()
-    matched = 0
-    modes: dict[str, int] = {}
-    disagreeing: list[int] = []
-    low_unconfirmed: list[int] = []
-    at_height_limit: dict[int, set[int]] = {}  # pair -> its objects whose top reads the limit
-    missed_objects = 0
-    statuses: dict[str, int] = {}
-    match_time = 0.0
+    matched, match_time = 0, 0.0
     last_left_position: float | None = None
-    t1 = time.perf_counter()
-
-    margin_px = segmentation_margin_px(segmenter)
-    cloud_margin_px = round(OBJECT_CLOUD_MARGIN_MM * pipeline.px_per_mm)
-
-    def measure_and_write(result: Any, labels: np.ndarray) -> None:
-        objects = measure_objects(result.reconstruction.height_mm,
-                                  label_cores(labels, result.margin_px),
-                                  result.reconstruction.xyz_belt_mm,
-                                  px_per_mm=pipeline.px_per_mm,
-                                  belt_distance_mm=float(geometry.belt_distance_mm),
-                                  in_view=in_view & ~without_counterpart(result.validity),
-                                  height_limit_mm=config.max_height_mm)
-        writer.write_pair(result, labels, objects, clouds=config.clouds,
-                          cloud_margin_px=cloud_margin_px)
-
-    # the products of a pair (PNG compression, PLY, NPY: they release the GIL) are written
-    # in a thread while the next pairs are made; the tracker stays here, in pair order
-    with BackgroundCalls(enabled=pipeline.workers > 1) as io:
+    with writer:
         for result in pipeline.process(source, skip_pair=writer.is_done, yield_kept=True):
             shift = (0.0 if last_left_position is None
                      else result.pair.left.position_px - last_left_position)
             last_left_position = result.pair.left.position_px
             if isinstance(result, KeptPair):  # an earlier run's: its objects carry on
-                tracker.update(_kept_labels(Path(out_dir), result.index) > 0, travel_px=shift)
+                tracker.update(_kept_labels(out, result.index) > 0, travel_px=shift)
                 continue
             labels, _ = tracker.update(result.foreground, travel_px=shift)
-            io.submit(measure_and_write, result, labels)
+            writer.submit(partial(_pair_products, result, labels))
             matched += 1
             match_time += result.timings_s["match"]
             if _log.isEnabledFor(logging.DEBUG):
@@ -253,9 +264,54 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                            result.pair.left.index, result.baseline_mm, result.foreground_mode,
                            result.status, 100 * np.isfinite(result.disparity_px).mean(),
                            result.timings_s["match"])
-    t_total = time.perf_counter() - t1
-    # what the folder holds: the pairs made now and those an earlier run made and this one kept
-    for record in writer.kept_records():
+    return matched, match_time
+
+
+def _pair_products(result: Any, labels: np.ndarray) -> PairProducts:
+    """What the writer measures and writes of a motion-stereo pair."""
+    return PairProducts(result.index, result.reconstruction, result.confidence,
+                        result.colour_bgr, result.validity, labels, result.margin_px,
+                        pair_record(result))
+
+
+@dataclass
+class RunTally:
+    """What a monocular run made, for its summary (:func:`run_summary`)."""
+
+    clip: str | Path
+    inputs: dict[str, str] | None
+    config: PipelineConfig
+    segmenter: Any
+    pipeline: MotionStereoPipeline
+    geometry: Any
+    matched: int
+    match_time_s: float
+    total_s: float
+
+
+def _finish_run(writer: RunWriter, tally: RunTally, models_follow: bool) -> dict[str, Any]:
+    """``frames.csv``, the tables and ``summary.json`` of a finished monocular run."""
+    motion = tally.pipeline.motion_summary()
+    writer.files.write_frames(motion, tally.pipeline.px_per_mm)
+    summary, foreground = run_summary(tally, motion, writer.files.kept_records(),
+                                      has_first_pair=writer.files.has_record(0))
+    summary = writer.finish(summary, models_follow=models_follow)
+    if summary["pairs"] and not summary["objects_found"]:
+        summary["notes"].append(f"no object found in any of the {summary['pairs']} pair(s): "
+                                f"{foreground['reason']}")
+        writer.files.write_summary(summary)
+    return summary
+
+
+def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """What the folder's pair records say (the pairs made now and those kept)."""
+    modes: dict[str, int] = {}
+    statuses: dict[str, int] = {}
+    disagreeing: list[int] = []
+    low_unconfirmed: list[int] = []
+    at_height_limit: dict[int, set[int]] = {}  # pair -> its objects whose top reads the limit
+    missed_objects = 0
+    for record in records:
         modes[record["foreground"]] = modes.get(record["foreground"], 0) + 1
         statuses[record["status"]] = statuses.get(record["status"], 0) + 1
         if record.get("segmentation_disagrees"):
@@ -267,84 +323,104 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                    if o.get("at_height_limit")}
         if limited:
             at_height_limit[int(record["pair"])] = limited
-    motion = pipeline.motion_summary()
-    writer.write_frames(motion, pipeline.px_per_mm)
-    positions = np.array([f.position_px for f in motion.frames])
-    travel_total_mm = float((positions.max() - positions.min()) / pipeline.px_per_mm)
-    notes = []
-    if not writer.has_record(0):
-        notes.append(no_pair_note(positions / pipeline.px_per_mm,
-                                  config.target_baseline_mm(pipeline.px_per_mm),
-                                  target_disparity_px=config.target_disparity_px))
-    stopped = int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05))
-    foreground = _foreground_record(config, pipeline, modes, disagreeing, missed_objects)
-    if low_unconfirmed:
-        motion.warnings.append(
-            f"in {len(low_unconfirmed)} pair(s) a broad region shifts like a low object "
+    return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
+            "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
+            "missed_objects": missed_objects}
+
+
+def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
+    """The run's warnings: the motion's, then what the pair records and inputs say."""
+    from motionstereo.belt.geometry import check_belt_camera
+
+    config, warnings = tally.config, motion.warnings
+    if t["low_unconfirmed"]:
+        warnings.append(
+            f"in {len(t['low_unconfirmed'])} pair(s) a broad region shifts like a low object "
             "(residual parallax after the belt's travel) but the match reads it below the "
             f"{config.foreground_seed_mm:g} mm seed: a flat object may be missing there (see "
             "the segmentation_check column of pairs.csv)")
-    if at_height_limit:
-        tracks = sorted(set().union(*at_height_limit.values()))
-        motion.warnings.append(
+    if t["at_height_limit"]:
+        tracks = sorted(set().union(*t["at_height_limit"].values()))
+        warnings.append(
             f"{len(tracks)} object(s) (track {', '.join(map(str, tracks[:8]))}"
             f"{', ...' if len(tracks) > 8 else ''}) reach the top of the heights searched "
-            f"({config.max_height_mm:g} mm) in {len(at_height_limit)} pair(s): they may be "
-            "taller than measured; rerun with a larger --max-height-mm (see the "
+            f"({config.max_height_mm:g} mm) in {len(t['at_height_limit'])} pair(s): they may "
+            "be taller than measured; rerun with a larger --max-height-mm (see the "
             "at_height_limit column of objects.csv)")
-    from motionstereo.belt.geometry import check_belt_camera
-
-    other_camera = check_belt_camera(geometry, belt=(inputs or {}).get("belt"),
-                                     camera=(inputs or {}).get("camera"),
+    other_camera = check_belt_camera(tally.geometry, belt=(tally.inputs or {}).get("belt"),
+                                     camera=(tally.inputs or {}).get("camera"),
                                      allow_other_camera=True)
     if other_camera:  # allowed by the caller (load_inputs refuses it otherwise)
-        motion.warnings.insert(0, other_camera)
-    if disagreeing:
-        warning = (f"segmentation and geometry disagree in {len(disagreeing)} of "
-                   f"{sum(statuses.values())} pair(s) ({missed_objects} object(s) the segmenter "
-                   "called belt were kept by their height); see the segmentation_check column "
-                   "of pairs.csv")
-        motion.warnings.append(warning)
+        warnings.insert(0, other_camera)
+    if t["disagreeing"]:
+        warnings.append(
+            f"segmentation and geometry disagree in {len(t['disagreeing'])} of "
+            f"{sum(t['statuses'].values())} pair(s) ({t['missed_objects']} object(s) the "
+            "segmenter called belt were kept by their height); see the segmentation_check "
+            "column of pairs.csv")
+    return warnings
+
+
+def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
+                has_first_pair: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The summary of a monocular run (before :meth:`RunWriter.finish` adds the counts and
+    products) and its ``foreground`` record.
+
+    Args:
+        tally: what the run made.
+        motion: the pipeline's :class:`~motionstereo.pipeline.monocular.MotionSummary`.
+        records: the records of the pairs the folder holds for this run.
+        has_first_pair: whether pair 0 exists (else a note says why there is no pair).
+    """
+    config, pipeline = tally.config, tally.pipeline
+    t = _record_tallies(records)
+    positions = np.array([f.position_px for f in motion.frames])
+    notes = []
+    if not has_first_pair:
+        notes.append(no_pair_note(positions / pipeline.px_per_mm,
+                                  config.target_baseline_mm(pipeline.px_per_mm),
+                                  target_disparity_px=config.target_disparity_px))
+    foreground = _foreground_record(config, pipeline, t["modes"], t["disagreeing"],
+                                    t["missed_objects"])
+    warnings = _run_warnings(tally, motion, t)
+    n_frames = len(motion.frames)
     summary = {
-        "clip": str(clip),
-        "inputs": inputs or {},
+        "clip": str(tally.clip),
+        "inputs": tally.inputs or {},
         "config": config_to_dict(config),
         "target_baseline_mm": config.target_baseline_mm(pipeline.px_per_mm),
-        "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
-        "segmentation_margin_px": margin_px,
+        "segmentation": (type(tally.segmenter).__name__ if tally.segmenter is not None
+                         else "none"),
+        "segmentation_margin_px": segmentation_margin_px(tally.segmenter),
         "clouds": {"mode": config.clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM},
         "foreground": foreground,
         "workers": pipeline.workers,
-        "frames": len(motion.frames),
+        "frames": n_frames,
         "lead_in_pairs": [list(pair) for pair in pipeline.lead_in_pairs],
-        "pairs_matched_this_run": matched,
-        "status_counts": statuses,
+        "pairs_matched_this_run": tally.matched,
+        "status_counts": t["statuses"],
         "frame_interval_s": motion.frame_interval_s,
         "dropped_frames": motion.n_dropped,
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
-        "stopped_frames": stopped,
-        "belt_travel_total_mm": travel_total_mm,
+        "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),
+        "belt_travel_total_mm": float((positions.max() - positions.min()) / pipeline.px_per_mm),
         "px_per_mm": pipeline.px_per_mm,
-        "belt_distance_mm": float(geometry.belt_distance_mm),
+        "belt_distance_mm": float(tally.geometry.belt_distance_mm),
         "aligned_roi": list(pipeline.geometry.roi),
-        "belt_roi": list(geometry.roi),
+        "belt_roi": list(tally.geometry.roi),
         "timings_s": {
-            "total": t_total,
-            "matching": match_time,
-            "per_frame": t_total / max(1, len(motion.frames)),
-            "pairs_per_s": matched / t_total if t_total > 0 and matched else 0.0,
+            "total": tally.total_s,
+            "matching": tally.match_time_s,
+            "per_frame": tally.total_s / max(1, n_frames),
+            "pairs_per_s": (tally.matched / tally.total_s if tally.total_s > 0 and tally.matched
+                            else 0.0),
             "stages": pipeline.stage_seconds,
         },
-        "warnings": motion.warnings,
+        "warnings": warnings,
         "notes": notes,
     }
-    summary = writer.finish(summary, models_follow=models_follow)
-    if summary["pairs"] and not summary["objects_found"]:
-        summary["notes"].append(f"no object found in any of the {summary['pairs']} pair(s): "
-                                f"{foreground['reason']}")
-        writer.write_summary(summary)
-    return summary
+    return summary, foreground
 
 
 def _kept_labels(out: Path, index: int) -> np.ndarray:
@@ -437,7 +513,8 @@ _SETTINGS_FILE = "run_settings.json"
 
 
 def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmenter: Any,
-                 timing: FolderTiming | None = None) -> dict[str, Any]:
+                 timing: FolderTiming | None = None,
+                 products: Iterable[str] | None = None) -> dict[str, Any]:
     """What ``OUT/run_settings.json`` records for a run of ``clip`` with these inputs: a folder
     whose file holds the same and whose ``summary.json`` says ``complete`` holds that run
     (``motionstereo batch`` skips it).
@@ -448,6 +525,8 @@ def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmen
         config: pipeline configuration.
         segmenter: foreground segmenter (None: no segmentation).
         timing: how an image folder's frames are timed (default: its ``timestamps.csv``).
+        products: the per-pair products written (None: all); recorded only when not all
+            (what every run wrote before ``--products``), so a run with others is redone.
 
     Returns:
         The record, as it reads back from JSON (lists, not tuples).
@@ -472,15 +551,18 @@ def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmen
         "segmentation_margin_px": segmentation_margin_px(segmenter),
         "products_version": PRODUCTS_VERSION,
     }
+    written = tuple(p for p in PRODUCTS if p in set(PRODUCTS if products is None else products))
+    if written != tuple(p for p in PRODUCTS if p != "clouds" or config.clouds != "none"):
+        settings["products"] = list(written)
     return json.loads(json.dumps(settings))  # tuples -> lists, as read back
 
 
 def _same_settings(out: Path, clip: str | Path, geometry: Any, config: PipelineConfig,
-                   segmenter: Any, timing: FolderTiming) -> bool:
+                   segmenter: Any, timing: FolderTiming, products: Iterable[str]) -> bool:
     """Record this run's settings in ``OUT``; False when an earlier run there used others."""
     import json
 
-    settings = run_settings(clip, geometry, config, segmenter, timing)
+    settings = run_settings(clip, geometry, config, segmenter, timing, products)
     path = out / _SETTINGS_FILE
     previous = None
     if path.is_file():

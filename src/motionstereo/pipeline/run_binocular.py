@@ -12,14 +12,33 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from motionstereo.belt.geometry import check_belt_camera, save_belt
+from motionstereo.camera.rig import compensate_time_offset
 from motionstereo.errors import InputError
+from motionstereo.io.product_list import PRODUCTS, resolve_products
+from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.pipeline.binocular import BinocularPipeline
+from motionstereo.pipeline.foreground import (
+    ForegroundThresholds,
+    SegmenterCheck,
+    geometric_foreground,
+    refine_with_segmenter,
+)
+from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter
+from motionstereo.segment.base import segmentation_margin_px
+from motionstereo.segment.tracking import InstanceTracker
+from motionstereo.video.fingerprint import clip_fingerprint
 from motionstereo.video.pairing import pairing_tolerance_s
-from motionstereo.video.source import FolderTiming
+from motionstereo.video.source import FolderTiming, open_source
 
 _log = logging.getLogger(__name__)
 
@@ -32,7 +51,8 @@ def run_binocular(
     workers: int | None = None,
     progress: Callable[[str, int, int | None], None] | None = None,
     timing: FolderTiming | None = None, right_timing: FolderTiming | None = None,
-    allow_other_camera: bool = False,
+    allow_other_camera: bool = False, segmentation: str | Any | None = "auto",
+    products: str | Iterable[str] | None = None,
 ) -> dict[str, Any]:
     """Binocular reconstruction of a pair of clips into ``out`` (library entry point).
 
@@ -65,6 +85,18 @@ def run_binocular(
         right_timing: the right folder's timing when it differs (default: ``timing``).
         allow_other_camera: use a belt made for another camera than the rig's left one
             (recorded as a warning in the summary); otherwise that is an error.
+        segmentation: the segmenter that refines the objects, as in the monocular run
+            (:func:`~motionstereo.pipeline.run.make_segmenter_for`: ``"auto"`` is
+            ``"threshold"``; ``"belt-model"``, ``"onnx"`` need nothing more, ``"masks"``
+            is for aligned monocular frames and refused; ``"none"``/None, or a
+            :class:`~motionstereo.segment.base.Segmenter`). Each pair's objects are what
+            stands above the belt (:func:`~motionstereo.pipeline.foreground.
+            geometric_foreground`, the monocular geometric foreground) refined by the
+            segmenter's mask of the rectified left frame
+            (:func:`~motionstereo.pipeline.foreground.refine_with_segmenter`), labelled
+            per pair (ids 1, 2, ... in each pair: a binocular run has no tracks).
+        products: the per-pair products written (``--products``, see
+            :func:`~motionstereo.io.product_list.resolve_products`; None: all).
 
     Returns:
         The summary written to ``out/summary.json``.
@@ -79,13 +111,29 @@ def run_binocular(
     from motionstereo.pipeline.products import resolve_cloud_mode
 
     mode = resolve_cloud_mode(clouds, write_clouds)
+    written = resolve_products(products, mode)
+    segmenter = _segmenter(segmentation, belt)
     with output_lock(out, command="run-binocular"), ProgressReporter("run-binocular") as own:
         return _run_binocular(
             left, right, rig, belt, out, preset=preset, min_height_mm=min_height_mm,
             max_height_mm=max_height_mm, time_offset_s=time_offset_s,
             belt_speed_mm_s=belt_speed_mm_s, stride=stride, max_pairs=max_pairs,
-            clouds=mode, workers=workers, progress=progress or own,
-            timing=timing, right_timing=right_timing, allow_other_camera=allow_other_camera)
+            clouds=mode if "clouds" in written else "none", workers=workers,
+            progress=progress or own, timing=timing, right_timing=right_timing,
+            allow_other_camera=allow_other_camera, segmenter=segmenter, products=written)
+
+
+def _segmenter(segmentation: str | Any | None, belt: Any) -> Any:
+    """The segmenter ``segmentation`` names (a segmenter object as it is)."""
+    if segmentation is not None and not isinstance(segmentation, str):
+        return segmentation
+    name = "none" if segmentation is None else segmentation
+    if name == "masks":
+        raise InputError("segmentation 'masks' reads masks of the aligned monocular frames; "
+                         "a binocular run's products are on the rectified left grid")
+    from motionstereo.pipeline.run import make_segmenter_for
+
+    return make_segmenter_for("threshold" if name == "auto" else name, belt)
 
 
 def _run_binocular(
@@ -94,30 +142,13 @@ def _run_binocular(
     belt_speed_mm_s: float | None, stride: int, max_pairs: int | None, clouds: str,
     workers: int | None, progress: Callable[[str, int, int | None], None] | None,
     timing: FolderTiming | None, right_timing: FolderTiming | None,
-    allow_other_camera: bool = False,
+    allow_other_camera: bool = False, segmenter: Any = None,
+    products: tuple[str, ...] = PRODUCTS,
 ) -> dict[str, Any]:
     """:func:`run_binocular` with the output folder locked."""
-    from dataclasses import replace
-
-    from motionstereo.belt.geometry import check_belt_camera
-
     other_camera = check_belt_camera(replace(belt, camera=rig.left), belt="the belt geometry",
                                      camera="the rig's left camera",
                                      allow_other_camera=allow_other_camera)
-    import numpy as np
-    from scipy import ndimage
-
-    from motionstereo.belt.geometry import save_belt
-    from motionstereo.camera.rig import compensate_time_offset
-    from motionstereo.io.products import in_raw_view
-    from motionstereo.pipeline._workers import BackgroundCalls
-    from motionstereo.pipeline.binocular import BinocularPipeline
-    from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, ProductWriter
-    from motionstereo.reconstruct.measure import measure_objects
-    from motionstereo.stereo.result import without_counterpart
-    from motionstereo.video.fingerprint import clip_fingerprint
-    from motionstereo.video.source import open_source
-
     timing = timing or FolderTiming()
     right_timing = right_timing or timing
     if time_offset_s and belt_speed_mm_s is None:
@@ -135,40 +166,22 @@ def _run_binocular(
             raise InputError(f"frames are {source.size[0]}x{source.size[1]} px, the rig's "
                              f"{side} camera is {camera.image_size[0]}x{camera.image_size[1]} px",
                              source.path)
-    writer = ProductWriter(out)
+    writer = RunWriter(out, resume=True, products=products, clouds=clouds)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
     (lx, ly), _ = pipe._maps
-    writer.write_grid(lx, ly, pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
-                      belt.belt_distance_mm, raw_size_px=tuple(rig.left.image_size))
-    in_view = in_raw_view(lx, ly, rig.left.image_size)
-    px_per_mm = pipe.rig.focal_px / belt.belt_distance_mm
-    cloud_margin_px = round(OBJECT_CLOUD_MARGIN_MM * px_per_mm)
-
-    def measure_and_write(res: Any) -> None:
-        fg = np.nan_to_num(res.reconstruction.height_mm, nan=0.0) > 5.0  # objects: > 5 mm
-        labels, _ = ndimage.label(fg, structure=np.ones((3, 3)))  # one id per object, per pair
-        objects = measure_objects(res.reconstruction.height_mm, labels,
-                                  res.reconstruction.xyz_belt_mm, px_per_mm=px_per_mm,
-                                  belt_distance_mm=belt.belt_distance_mm,
-                                  in_view=in_view & ~without_counterpart(res.validity),
-                                  height_limit_mm=pipe.max_height_mm)
-        writer.write_arrays(res.index, res.reconstruction, res.confidence, res.colour_bgr,
-                            labels, objects, clouds=clouds, cloud_margin_px=cloud_margin_px,
-                            validity=res.validity, record={
-                                "left_frame": res.frame, "right_frame": res.frame,
-                                "baseline_mm": round(pipe.rig.baseline_mm, 6),
-                                "match_s": round(res.timings_s["match"], 4),
-                                "timings_s": res.timings_s})
-
+    writer.files.write_grid(lx, ly,
+                            pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
+                            belt.belt_distance_mm, raw_size_px=tuple(rig.left.image_size))
+    measuring = Measuring(pipe.rig.focal_px / belt.belt_distance_mm, belt.belt_distance_mm,
+                          pipe.max_height_mm, in_raw_view(lx, ly, rig.left.image_size))
+    objects = BinocularObjects(segmenter, measuring)
     t0 = time.perf_counter()
     n = 0
     total = _expected_pairs(sources, stride, max_pairs)
-    # products (PNG, NPY, PLY: their writers release the GIL) are written in a thread while
-    # the next pairs are matched; the files are the same as with one thread
-    with BackgroundCalls(enabled=pipe.workers > 1) as io:
+    with writer.writing(measuring, background=pipe.workers > 1):
         for res in pipe.run(*sources, stride=stride, max_pairs=max_pairs,
                             pair_tolerance_s=pair_tolerance_s):
-            io.submit(measure_and_write, res)
+            writer.submit(partial(objects.pair_products, res, round(pipe.rig.baseline_mm, 6)))
             n += 1
             if progress is not None:
                 progress("pairs", n, total if total is None or n <= total else None)
@@ -181,14 +194,92 @@ def _run_binocular(
         "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
         "disparity_range": list(pipe._range),
         "workers": pipe.workers,
-        "clouds": {"mode": clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM},
+        "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
+        "segmentation_margin_px": segmentation_margin_px(segmenter),
+        "foreground": objects.record(),
         "pairing": ("by frame index" if pipe.pairing is None else
                     f"by time stamp within {pair_tolerance_s * 1e3:.1f} ms"),
         "notes": _pairing_notes(pipe),
-        "warnings": [other_camera] if other_camera else [],
+        "warnings": ([other_camera] if other_camera else []) + objects.warnings(n),
         "clip_fingerprints": {"left": clip_fingerprint(left), "right": clip_fingerprint(right)},
         "timings_s": {"total": elapsed, "pairs_per_s": n / elapsed if elapsed > 0 else 0.0},
     })
+
+
+class BinocularObjects:
+    """A binocular pair's objects, found as the monocular geometric foreground finds them.
+
+    What stands above the belt (:func:`~motionstereo.pipeline.foreground.
+    geometric_foreground`, its default thresholds) refined by the segmenter's mask of the
+    rectified left frame (:func:`~motionstereo.pipeline.foreground.refine_with_segmenter`),
+    then labelled (:class:`~motionstereo.segment.tracking.InstanceTracker` on the pair alone:
+    ids 1, 2, ... per pair). Called in pair order (a segmenter may learn the belt).
+
+    Args:
+        segmenter: the segmenter (None: the heights alone).
+        measuring: the run's :class:`~motionstereo.pipeline.writer.Measuring`.
+    """
+
+    def __init__(self, segmenter: Any, measuring: Measuring) -> None:
+        self.segmenter = segmenter
+        self.measuring = measuring
+        self.thresholds = ForegroundThresholds()
+        self.margin_px = segmentation_margin_px(segmenter)
+        self.min_object_px = round(self.thresholds.min_seed_area_mm2 * measuring.px_per_mm ** 2)
+        self.disagreeing: list[int] = []
+        self.missed_objects = 0
+
+    def labels(self, index: int, height_mm: np.ndarray, colour_bgr: np.ndarray
+               ) -> tuple[np.ndarray, SegmenterCheck]:
+        """``(H, W)`` object ids of a pair (0 = belt) and how far the segmenter agreed."""
+        region = self.measuring.in_view
+        found, _ = geometric_foreground(height_mm, region, px_per_mm=self.measuring.px_per_mm,
+                                        thresholds=self.thresholds)
+        if self.segmenter is None:
+            foreground, check = found, SegmenterCheck()
+        else:
+            segmented = np.asarray(self.segmenter.segment(colour_bgr, frame_index=index,
+                                                          travel_px=None), bool) & region
+            foreground, check = refine_with_segmenter(found, segmented,
+                                                      margin_px=self.margin_px,
+                                                      min_missed_px=self.min_object_px)
+        if check.disagrees:
+            self.disagreeing.append(index)
+            self.missed_objects += check.missed_objects
+        labels, _ = InstanceTracker().update(foreground)
+        return labels, check
+
+    def pair_products(self, res: Any, baseline_mm: float) -> PairProducts:
+        """What the writer measures and writes of a binocular pair."""
+        labels, check = self.labels(res.index, res.reconstruction.height_mm, res.colour_bgr)
+        mode = "geometry" if self.segmenter is None else "geometry+colour"
+        return PairProducts(res.index, res.reconstruction, res.confidence, res.colour_bgr,
+                            res.validity, labels, 0, {
+                                "left_frame": res.frame, "right_frame": res.frame,
+                                "baseline_mm": baseline_mm,
+                                "match_s": round(res.timings_s["match"], 4),
+                                "timings_s": res.timings_s, "foreground": mode,
+                                "segmentation_check": check.describe(),
+                                "segmenter_missed_objects": check.missed_objects,
+                                "segmentation_disagrees": check.disagrees})
+
+    def record(self) -> dict[str, Any]:
+        """How the objects were found (``summary.json``'s ``foreground``)."""
+        return {"mode": "geometry",
+                "reason": "binocular: objects are what stands above the belt"
+                          + (", refined by the segmenter" if self.segmenter is not None
+                             else ""),
+                "seed_mm": self.thresholds.seed_mm, "grow_mm": self.thresholds.grow_mm,
+                "pairs_disagreeing": self.disagreeing,
+                "objects_missed_by_segmenter": self.missed_objects}
+
+    def warnings(self, pairs: int) -> list[str]:
+        """The warning of pairs where segmenter and heights disagreed (none: [])."""
+        if not self.disagreeing:
+            return []
+        return [f"segmentation and geometry disagree in {len(self.disagreeing)} of {pairs} "
+                f"pair(s) ({self.missed_objects} object(s) the segmenter called belt were kept "
+                "by their height); see the segmentation_check column of pairs.csv"]
 
 
 def _expected_pairs(sources: tuple[Any, Any], stride: int, max_pairs: int | None

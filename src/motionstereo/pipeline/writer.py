@@ -1,0 +1,159 @@
+"""The run writer: one measure-and-write step for the monocular and the binocular runs.
+
+A run hands each pair's arrays and object labels to a :class:`RunWriter`; the writer
+measures the objects (:func:`~motionstereo.reconstruct.measure.measure_objects`, on the
+labels' cores), writes the products asked for (:class:`~motionstereo.pipeline.products.
+ProductWriter`), in a background thread when the run has more than one worker, and at the
+end writes ``pairs.csv``, ``objects.csv`` and ``summary.json`` (listing the products
+written). ``grid.npz`` and the resume records (``pairs/<pair>.json``) are the product
+writer's.
+
+Which per-pair products a run writes is ``products`` (``--products``): a subset of
+:data:`~motionstereo.io.product_list.PRODUCTS`, all by default. A product left out is not
+written (nor kept from an earlier run), and a later stage that needs it says so naming the
+product and the flag (:func:`~motionstereo.io.product_list.require_products`; the list and
+its readers are in :mod:`motionstereo.io.product_list`, below every stage that reads a run).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from motionstereo.pipeline._workers import BackgroundCalls
+from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, ProductWriter
+from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.segment.base import label_cores
+from motionstereo.stereo.result import without_counterpart
+
+
+@dataclass(frozen=True)
+class Measuring:
+    """How a run measures its objects (:func:`~motionstereo.reconstruct.measure.
+    measure_objects`).
+
+    Attributes:
+        px_per_mm: output pixels per mm on the belt plane.
+        belt_distance_mm: camera centre to belt plane, mm.
+        height_limit_mm: the top of the heights searched (objects reaching it are flagged).
+        in_view: ``(H, W)`` bool, the output pixels the (left) camera sees.
+    """
+
+    px_per_mm: float
+    belt_distance_mm: float
+    height_limit_mm: float
+    in_view: np.ndarray
+
+
+@dataclass
+class PairProducts:
+    """What a run hands the writer for one pair.
+
+    Attributes:
+        index: the pair.
+        reconstruction: heights, depth and belt-frame xyz (``height_mm``, ``depth_mm``,
+            ``xyz_belt_mm``).
+        confidence: ``(H, W)`` matcher confidence, 0..1.
+        colour_bgr: the left frame on the products' grid.
+        validity: ``(H, W)`` matcher validity bits (None: none).
+        labels: ``(H, W)`` object ids (0 = belt), as written to ``foreground/``.
+        margin_px: the segmenter's safety margin still around the labels (their cores are
+            measured, :func:`~motionstereo.segment.base.label_cores`).
+        record: the pair's fields of ``pairs/<pair>.json``.
+    """
+
+    index: int
+    reconstruction: Any
+    confidence: np.ndarray
+    colour_bgr: np.ndarray
+    validity: np.ndarray | None
+    labels: np.ndarray
+    margin_px: int
+    record: dict[str, Any]
+
+
+class RunWriter:
+    """Measures each pair's objects and writes its products, then the run's tables and summary.
+
+    Use as a context manager around the loop over pairs: :meth:`submit` runs the
+    measure-and-write step in a thread of its own when ``background`` (the products of a pair
+    are written while the next pairs are made; the files do not depend on it), and leaving the
+    block waits for every pair.
+
+    Making one removes the folder's ``summary.json`` (and report, evaluation) at once: a run
+    stopped from then on does not look finished.
+
+    Args:
+        out_dir: the run folder.
+        resume: keep the pairs an earlier run completed (see :class:`ProductWriter`).
+        products: the per-pair products to write
+            (:func:`~motionstereo.io.product_list.resolve_products`).
+        clouds: the cloud mode (``"all"``, ``"objects"``, ``"none"``).
+    """
+
+    def __init__(self, out_dir: str | Path, *, resume: bool, products: Iterable[str],
+                 clouds: str) -> None:
+        self.out = Path(out_dir)
+        self.products = tuple(products)
+        self.clouds = clouds if "clouds" in self.products else "none"
+        self.files = ProductWriter(out_dir, resume=resume, products=self.products)
+        self._measuring: Measuring | None = None
+        self._calls: BackgroundCalls | None = None
+
+    def writing(self, measuring: Measuring, *, background: bool) -> RunWriter:
+        """Set how objects are measured, and whether in a background thread; returns self,
+        the context manager of the loop over pairs."""
+        self._measuring = measuring
+        self._calls = BackgroundCalls(enabled=background)
+        return self
+
+    def __enter__(self) -> RunWriter:
+        if self._calls is None:
+            raise RuntimeError("RunWriter: call writing() before entering")
+        self._calls.__enter__()
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        assert self._calls is not None
+        self._calls.__exit__(exc_type, exc, tb)
+
+    def is_done(self, index: int) -> bool:
+        """Whether pair ``index`` is kept from an earlier run (:meth:`ProductWriter.is_done`)."""
+        return self.files.is_done(index)
+
+    def submit(self, make: Callable[[], PairProducts]) -> None:
+        """Measure and write the pair ``make()`` gives (called in the writer's thread, in
+        submission order: ``make`` may hold state that goes from pair to pair)."""
+        if self._calls is None:
+            raise RuntimeError("RunWriter: submit() outside a writing() block")
+        self._calls.submit(self._measure_and_write, make)
+
+    def _measure_and_write(self, make: Callable[[], PairProducts]) -> None:
+        m = self._measuring
+        assert m is not None
+        pair = make()
+        rec = pair.reconstruction
+        seen = m.in_view if pair.validity is None else (
+            m.in_view & ~without_counterpart(pair.validity))
+        objects = measure_objects(rec.height_mm, label_cores(pair.labels, pair.margin_px),
+                                  rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
+                                  belt_distance_mm=m.belt_distance_mm, in_view=seen,
+                                  height_limit_mm=m.height_limit_mm)
+        self.files.write_arrays(pair.index, rec, pair.confidence, pair.colour_bgr, pair.labels,
+                                objects, record=pair.record, clouds=self.clouds,
+                                cloud_margin_px=round(OBJECT_CLOUD_MARGIN_MM * m.px_per_mm),
+                                validity=pair.validity)
+
+    def finish(self, summary: dict[str, Any], *, models_follow: bool = False
+               ) -> dict[str, Any]:
+        """Write ``pairs.csv``, ``objects.csv/json`` and ``summary.json`` (which lists the
+        products written and the cloud mode); see :meth:`ProductWriter.finish`."""
+        summary = {**summary, "products": list(self.products),
+                   "clouds": {"mode": self.clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM}}
+        return self.files.finish(summary, models_follow=models_follow)
