@@ -548,7 +548,8 @@ class PairView:
     @cached_property
     def validity(self) -> np.ndarray | None:
         """``(H, W)`` uint16 matcher validity bits (:mod:`motionstereo.stereo.result`); None
-        for runs that wrote no validity maps."""
+        for runs that wrote no validity maps (older runs, or ``--products`` without
+        ``validity``)."""
         if not (self.run.out / "validity" / f"{self.name}.png").is_file():
             return None
         return self._png("validity")
@@ -576,9 +577,18 @@ class PairView:
         return (f"PairView(pair {self.index}: frames {self.left_frame} <- {self.right_frame}, "
                 f"baseline {self.baseline_mm:.1f} mm, {self.status})")
 
+    def _written(self, folder: str) -> None:
+        """Refuse, naming ``--products``, a map the run did not write (``validity``, which
+        older runs did not write either, is the caller's)."""
+        from motionstereo.io.product_list import require_products
+
+        product = {"height_mm": "heights", "depth_mm": "depth"}.get(folder, folder)
+        require_products(self.run.out, (product,), stage=f"reading {folder}/{self.name}")
+
     def _npy(self, folder: str) -> np.ndarray:
         import numpy as np
 
+        self._written(folder)
         path = self.run.out / folder / f"{self.name}.npy"
         try:
             return np.load(path, allow_pickle=False)
@@ -588,6 +598,8 @@ class PairView:
     def _png(self, folder: str, *, colour: bool = False) -> np.ndarray:
         import cv2
 
+        if folder != "validity":
+            self._written(folder)
         path = self.run.out / folder / f"{self.name}.png"
         image = cv2.imread(str(path), cv2.IMREAD_COLOR if colour else cv2.IMREAD_UNCHANGED)
         if image is None:

@@ -37,6 +37,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
+from motionstereo.io.product_list import products_written, require_products
 
 __all__ = ["FORMATS", "export_coco", "export_ply_objects", "export_run", "export_viame_csv"]
 
@@ -115,6 +116,7 @@ def export_viame_csv(out: str | Path, path: str | Path | None = None, *,
     if image not in IMAGES:
         raise InputError(f"image must be one of {', '.join(IMAGES)}, got {image!r}")
     run = _Run(out)
+    run.need(("foreground",) if image == "camera" else ("foreground", "colour"), "viame-csv")
     path = Path(path) if path is not None else run.out / FORMATS["viame-csv"]
     camera = image == "camera"
     frames = run.camera_frames() if camera else None
@@ -207,6 +209,7 @@ def export_coco(out: str | Path, path: str | Path | None = None) -> Path:
         InputError: an unfinished run or a missing product.
     """
     run = _Run(out)
+    run.need(("colour", "foreground"), "coco")
     path = Path(path) if path is not None else run.out / FORMATS["coco"]
     images, annotations = [], []
     for pair in run.pairs:
@@ -331,14 +334,19 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
     else:
         source = "clouds"
         frame = "belt frame of the pair's left frame: x along the travel, y across, z up, mm"
+        if "clouds" in run.products:  # without: the message below says what to do
+            run.need(("foreground",), "ply-objects from the clouds")
         have = [p for p in run.pairs if (run.out / "clouds" / f"{p:06d}.ply").is_file()]
         wanted = [p for p in run.pairs if run.objects_of(p)]
         if not have:
             mode = run.rec.summary.get("clouds", {}).get("mode", "none")
+            made = (f"--clouds {mode}" if "clouds" in run.products or mode == "none"
+                    else f"--products {','.join(run.products)}")
             raise InputError(
                 f"no per-object models ({models_note}) and no clouds (the run was made with "
-                f"--clouds {mode}): run `motionstereo models {run.out}`, or rerun "
-                "`motionstereo run` into this folder with --clouds objects", run.out)
+                f"{made}): run `motionstereo models {run.out}`, or rerun "
+                "`motionstereo run` into this folder with --clouds objects (and clouds in "
+                "--products)", run.out)
         lacking = [p for p in wanted if p not in have]
         if lacking:
             raise InputError(f"clouds/{lacking[0]:06d}.ply is missing ({len(lacking)} pair(s) "
@@ -423,6 +431,16 @@ class _Run:
                 raise InputError("missing or unreadable pair record: run `motionstereo run` "
                                  "into this folder again with the same settings", path)
             self.records[pair] = record
+
+    @property
+    def products(self) -> tuple[str, ...]:
+        """The per-pair products the run wrote (``--products``)."""
+        return products_written(self.out)
+
+    def need(self, products: tuple[str, ...], fmt: str) -> None:
+        """Refuse, in one line naming them and ``--products``, an export whose products the
+        run did not write."""
+        require_products(self.out, products, stage=f"export {fmt}", written=self.products)
 
     def objects_of(self, pair: int) -> list[dict[str, Any]]:
         """The pair's rows of ``objects.csv``."""

@@ -40,6 +40,7 @@ from motionstereo.io.atomic import (
 )
 from motionstereo.io.lock import output_lock
 from motionstereo.io.ply import write_ply
+from motionstereo.io.product_list import MODELS_NEED, require_products
 from motionstereo.log import ProgressReporter
 from motionstereo.reconstruct.measure import labels_cut_by_view
 from motionstereo.reconstruct.models import (
@@ -111,6 +112,8 @@ def build_object_models(
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("run folder not found", out)
+    if (out / "summary.json").is_file():  # (no summary: the stage below says what is wrong)
+        require_products(out, MODELS_NEED, stage="the models stage")
     # no callback: progress as log records (shown where logging is configured)
     with output_lock(out, command="models"), ProgressReporter("models") as own:
         return _build_object_models(

@@ -215,6 +215,12 @@ def _summary_section(run: RunFiles) -> str:
             modes = ", ".join(f"{k}: {v}" for k, v in (fg.get("pairs_by_mode") or {}).items())
             rows.append(("foreground", f"{fg.get('mode', '')} ({modes}): {fg.get('reason', '')}"))
         rows.append(("segmentation", str(s.get("segmentation", ""))))
+    if isinstance(s.get("products"), list):  # --products: what the maps below can show
+        from motionstereo.io.product_list import PRODUCTS
+
+        left_out = [p for p in PRODUCTS if p not in s["products"]]
+        rows.append(("products written", ", ".join(s["products"]) + (
+            f" (not written, by --products: {', '.join(left_out)})" if left_out else "")))
     rows.append(("objects measured in the pairs", _fmt(s.get("objects_found"))))
     if run.tracks is not None:
         with_model = sum(1 for r in run.tracks if (number(r.get("model_points")) or 0) > 0)
