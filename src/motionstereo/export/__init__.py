@@ -37,7 +37,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
-from motionstereo.io.product_list import products_written, require_products
+from motionstereo.io.product_list import PRODUCTS, products_written, require_products
 
 __all__ = ["FORMATS", "export_coco", "export_ply_objects", "export_run", "export_viame_csv"]
 
@@ -340,7 +340,8 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
         wanted = [p for p in run.pairs if run.objects_of(p)]
         if not have:
             mode = run.rec.summary.get("clouds", {}).get("mode", "none")
-            made = (f"--clouds {mode}" if "clouds" in run.products or mode == "none"
+            others = [p for p in PRODUCTS if p != "clouds"]
+            made = (f"--clouds {mode}" if list(run.products) == others
                     else f"--products {','.join(run.products)}")
             raise InputError(
                 f"no per-object models ({models_note}) and no clouds (the run was made with "

@@ -161,9 +161,13 @@ def run_clip(
     """
     from motionstereo.io.lock import output_lock
 
+    written = resolve_products(products, (config or PipelineConfig()).clouds)
+    if models_follow:  # refused before the folder is touched
+        require_products(out_dir, MODELS_NEED, stage="the models stage", written=written,
+                         hint=" or run without the models (--no-models, models=False)")
     with output_lock(out_dir, command="run"), ProgressReporter("run") as own:
         return _run_clip(clip, geometry, out_dir, config, segmenter, resume, progress or own,
-                         inputs, workers, timing or FolderTiming(), models_follow, products)
+                         inputs, workers, timing or FolderTiming(), models_follow, written)
 
 
 def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
@@ -171,18 +175,14 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
               progress: Callable[[str, int, int | None], None] | None,
               inputs: dict[str, str] | None, workers: int | None,
               timing: FolderTiming, models_follow: bool = False,
-              products: str | Iterable[str] | None = None) -> dict[str, Any]:
-    """:func:`run_clip` with the output folder locked."""
+              written: tuple[str, ...] = PRODUCTS) -> dict[str, Any]:
+    """:func:`run_clip` with the output folder locked (``written``: the products)."""
     from motionstereo.belt.geometry import save_belt
     from motionstereo.video.source import open_source
 
     config = config or PipelineConfig()
-    written = resolve_products(products, config.clouds)
     if "clouds" not in written and config.clouds != "none":
         config = replace(config, clouds="none", write_clouds=False)
-    if models_follow:
-        require_products(out_dir, MODELS_NEED, stage="the models stage", written=written,
-                         hint=" or run without the models (--no-models, models=False)")
     source = open_source(clip, **timing.as_kwargs())
     _check_source(source, geometry.camera, config, clip)
     resume = resume and _same_settings(Path(out_dir), clip, geometry, config, segmenter,
