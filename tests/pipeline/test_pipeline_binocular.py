@@ -66,6 +66,12 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
             largest[r["pair"]] = r
     lengths = [float(r["length_mm"]) for r in largest.values()]
     assert len(lengths) >= 3 and abs(np.median(lengths) - 190.0) < 12.0
+    # found as the monocular run finds objects (heights refined by the segmenter): the one
+    # pyramid, no stray blobs of matcher noise (found as "height > 5 mm": 9 to 23 per pair)
+    assert len(rows) == len(largest)
+    whole = [r for r in rows if r["whole_in_view"] == "True"]
+    assert whole and all(abs(float(r["length_mm"]) - 190.0) < 3.0
+                         and abs(float(r["width_mm"]) - 190.0) < 3.0 for r in whole)
     both = compare_runs(mono, bino, min_height_mm=10.0)
     assert both["pairs"] >= 3
     # at 640x360 one disparity step is ~18 mm of depth, so 2.5 mm is a tight tolerance

@@ -39,6 +39,17 @@ def _pair_files(out: Path) -> set[str]:
             if p.parent.name != "pairs"}
 
 
+def _only(tmp_path: Path, full: Path, product: str) -> Path:
+    """A copy of ``full`` whose summary says only ``product`` was written."""
+    import shutil
+
+    copy = tmp_path / f"only_{product}"
+    shutil.copytree(full, copy)
+    summary = json.loads((copy / "summary.json").read_text())
+    (copy / "summary.json").write_text(json.dumps({**summary, "products": [product]}))
+    return copy
+
+
 def test_resolve_products() -> None:
     assert resolve_products(None) == PRODUCTS
     assert resolve_products("all") == PRODUCTS
@@ -99,6 +110,12 @@ def test_a_run_writes_only_the_products_asked_for_and_says_so(clip: Path, full: 
     with pytest.raises(InputError, match=r"colour/000000 needs the product\(s\) colour.*"
                        "--products"):
         rec.pair(0).colour_rgb  # noqa: B018
+    from motionstereo.evaluate.reconstruction import evaluate_run
+
+    only_colour = _only(tmp_path, full, "colour")
+    with pytest.raises(InputError, match=r"evaluate needs the product\(s\) heights,"
+                       "foreground, which --products colour leaves out"):
+        evaluate_run(only_colour, clip)
     page = write_report(out).read_text()
     assert "products written" in page and "not written, by --products: depth" in page
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_json_atomic
+from motionstereo.io.product_list import require_products
 from motionstereo.io.products import OutputGrid, load_grid, read_validity
 
 
@@ -137,6 +138,8 @@ def evaluate_run(
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("run folder not found", out)
+    if (out / "summary.json").is_file():  # what it scores: the heights and the objects
+        require_products(out, ("heights", "foreground"), stage="evaluate")
     with output_lock(out, command="evaluate"):  # no run may rewrite it meanwhile
         return _evaluate_run(out, truth_dir, cloud_pairs=cloud_pairs,
                              centre_radius_frac=centre_radius_frac,

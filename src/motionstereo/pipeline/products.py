@@ -23,7 +23,9 @@ Layout of ``OUT``::
                               "models": "pending" until the models are written)
     run_settings.json         what the pairs present were made with (see ``run.run_clip``)
 
-The PNGs keep 0.1 mm steps in 16 bits; the NPY files are exact. Every map is on the left
+Each per-pair folder holds files only when the run wrote that product: ``--products``
+(:data:`motionstereo.io.product_list.PRODUCTS`, default all; ``summary.json`` lists those
+written). The PNGs keep 0.1 mm steps in 16 bits; the NPY files are exact. Every map is on the left
 (later) frame's aligned grid, ``(H, W)``, the same for every pair of a run.
 
 **Encodings in the PNGs.** ``height_mm``, ``depth_mm`` and ``confidence`` PNGs carry their

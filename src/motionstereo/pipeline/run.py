@@ -551,8 +551,8 @@ def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmen
         "segmentation_margin_px": segmentation_margin_px(segmenter),
         "products_version": PRODUCTS_VERSION,
     }
-    written = tuple(p for p in PRODUCTS if p in set(PRODUCTS if products is None else products))
-    if written != tuple(p for p in PRODUCTS if p != "clouds" or config.clouds != "none"):
+    written = resolve_products(products, config.clouds)
+    if written != resolve_products(None, config.clouds):
         settings["products"] = list(written)
     return json.loads(json.dumps(settings))  # tuples -> lists, as read back
 
