@@ -19,7 +19,7 @@ import itertools
 import math
 import threading
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +48,16 @@ class BinocularResult:
     reconstruction: Reconstruction
     colour_bgr: np.ndarray
     timings_s: dict[str, float]
+
+
+@dataclass
+class KeptBinocularPair:
+    """A pair an earlier run completed (``skip_pair`` said so): not matched; its rectified
+    left frame, for a segmenter that learns the belt frame by frame."""
+
+    index: int
+    frame: int
+    colour_bgr: np.ndarray
 
 
 class BinocularPipeline:
@@ -225,7 +235,8 @@ class BinocularPipeline:
     def run(self, left_frames: Iterable[tuple[float, np.ndarray]],
             right_frames: Iterable[tuple[float, np.ndarray]], *, stride: int = 1,
             max_pairs: int | None = None, pair_tolerance_s: float | None = None,
-            ) -> Iterator[BinocularResult]:
+            skip_pair: Callable[[int], bool] | None = None,
+            ) -> Iterator[BinocularResult | KeptBinocularPair]:
         """Match frame ``i`` of the left stream with frame ``i`` of the right stream.
 
         With ``pair_tolerance_s`` frames are paired by time stamp instead (see
@@ -236,17 +247,32 @@ class BinocularPipeline:
         matched in a pool, at most ``workers`` in flight; results come out in frame order and
         are the same as with one thread.
 
+        ``skip_pair(pair_index)`` True (resume: an earlier run wrote the pair): the pair is
+        not matched, a :class:`KeptBinocularPair` stands in its place.
+
         Yields:
-            One :class:`BinocularResult` per pair, in order.
+            One :class:`BinocularResult` (or :class:`KeptBinocularPair`) per pair, in order.
         """
         pairs: Iterator[Any] = self._frame_pairs(left_frames, right_frames, stride, max_pairs,
                                                  pair_tolerance_s)
         if self.workers > 1:
             pairs = run_ahead(pairs, depth=2)
+        items = pairs if skip_pair is None else (
+            (*pair, skip_pair(pair[0])) for pair in pairs)  # asked in the calling thread
+        function = self.match_frames if skip_pair is None else self._match_or_keep
         try:
-            yield from map_in_order(self.match_frames, pairs, workers=self.workers)
+            yield from map_in_order(function, items, workers=self.workers)
         finally:
             pairs.close()  # stops the read-ahead thread when the caller stops early
+
+    def _match_or_keep(self, index: int, frame: int, left: np.ndarray, right: np.ndarray,
+                       keep: bool) -> BinocularResult | KeptBinocularPair:
+        """:meth:`match_frames`, or only the rectified left frame of a kept pair."""
+        if not keep:
+            return self.match_frames(index, frame, left, right)
+        self._check_frame("left", frame, left, self.rig.left)
+        (lx, ly), _ = self._maps
+        return KeptBinocularPair(index, frame, cv2.remap(left, lx, ly, cv2.INTER_LINEAR))
 
 
 @numba.njit(cache=True, nogil=True)

@@ -46,6 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_clouds_arguments(parser)
     add_products_argument(parser)
+    parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
     parser.add_argument("--no-report", action="store_true", help="do not write "
                         "OUT/report.html at the end (see `motionstereo report`)")
     parser.add_argument("--workers", type=int_at_least(1),
@@ -85,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
             stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
             workers=args.workers, progress=progress, timing=folder_timing(args),
             right_timing=_right_timing(args), allow_other_camera=args.allow_other_camera,
-            products=args.products)
+            products=args.products, resume=not args.no_resume)
     for note in summary.get("notes", []):
         _log.info("note: %s", note)
     for warning in summary.get("warnings", []):

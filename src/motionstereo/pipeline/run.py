@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.io.atomic import write_json_atomic
 from motionstereo.io.product_list import (
     MODELS_NEED,
     PRODUCTS,
@@ -30,7 +29,7 @@ from motionstereo.pipeline.monocular import (
     config_to_dict,
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
-from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter
+from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
 from motionstereo.segment.base import segmentation_margin_px
 from motionstereo.video.source import FolderTiming
 
@@ -509,9 +508,6 @@ def _with_total(progress: Callable[[str, int, int | None], None], total: int
     return report
 
 
-_SETTINGS_FILE = "run_settings.json"
-
-
 def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmenter: Any,
                  timing: FolderTiming | None = None,
                  products: Iterable[str] | None = None) -> dict[str, Any]:
@@ -560,24 +556,12 @@ def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmen
 def _same_settings(out: Path, clip: str | Path, geometry: Any, config: PipelineConfig,
                    segmenter: Any, timing: FolderTiming, products: Iterable[str]) -> bool:
     """Record this run's settings in ``OUT``; False when an earlier run there used others."""
-    import json
-
     settings = run_settings(clip, geometry, config, segmenter, timing, products)
-    path = out / _SETTINGS_FILE
-    previous = None
-    if path.is_file():
-        try:
-            previous = json.loads(path.read_text())
-        except (OSError, ValueError):
-            previous = None
-    old = previous.get("config") if isinstance(previous, dict) else None
+    return same_settings(out, settings, upgrade=_upgrade_settings)
+
+
+def _upgrade_settings(previous: dict[str, Any]) -> None:
+    """An older settings record as it reads now."""
+    old = previous.get("config")
     if isinstance(old, dict) and "clouds" not in old:  # made before --clouds: all or none
         old["clouds"] = "all" if old.get("write_clouds", True) else "none"
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(path, settings, indent=1)  # whole or not at all
-    same = previous == settings
-    if previous is not None and not same and any((out / "pairs").glob("*.json")):
-        changed = sorted(k for k in settings if settings.get(k) != previous.get(k))
-        _log.info("note: %s holds a run with other settings (%s); redoing every pair", out,
-                  ", ".join(changed))
-    return same

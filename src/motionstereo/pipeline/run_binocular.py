@@ -9,6 +9,7 @@ from ``belt_speed_mm_s`` or is measured on the left clip.
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import time
@@ -26,14 +27,14 @@ from motionstereo.errors import InputError
 from motionstereo.io.product_list import PRODUCTS, resolve_products
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
-from motionstereo.pipeline.binocular import BinocularPipeline
+from motionstereo.pipeline.binocular import BinocularPipeline, KeptBinocularPair
 from motionstereo.pipeline.foreground import (
     ForegroundThresholds,
     SegmenterCheck,
     geometric_foreground,
     refine_with_segmenter,
 )
-from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter
+from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
 from motionstereo.segment.base import segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -52,7 +53,7 @@ def run_binocular(
     progress: Callable[[str, int, int | None], None] | None = None,
     timing: FolderTiming | None = None, right_timing: FolderTiming | None = None,
     allow_other_camera: bool = False, segmentation: str | Any | None = "auto",
-    products: str | Iterable[str] | None = None,
+    products: str | Iterable[str] | None = None, resume: bool = True,
 ) -> dict[str, Any]:
     """Binocular reconstruction of a pair of clips into ``out`` (library entry point).
 
@@ -97,6 +98,10 @@ def run_binocular(
             per pair (ids 1, 2, ... in each pair: a binocular run has no tracks).
         products: the per-pair products written (``--products``, see
             :func:`~motionstereo.io.product_list.resolve_products`; None: all).
+        resume: keep the pairs an earlier run into ``out`` completed with the same clips,
+            rig, belt and settings (``run_settings.json``; anything else changed: every pair
+            is redone, with a note). A kept pair is not matched; its left frame is still
+            shown to the segmenter, so the products are those of a run from scratch.
 
     Returns:
         The summary written to ``out/summary.json``.
@@ -120,7 +125,8 @@ def run_binocular(
             belt_speed_mm_s=belt_speed_mm_s, stride=stride, max_pairs=max_pairs,
             clouds=mode if "clouds" in written else "none", workers=workers,
             progress=progress or own, timing=timing, right_timing=right_timing,
-            allow_other_camera=allow_other_camera, segmenter=segmenter, products=written)
+            allow_other_camera=allow_other_camera, segmenter=segmenter, products=written,
+            resume=resume)
 
 
 def _segmenter(segmentation: str | Any | None, belt: Any) -> Any:
@@ -143,7 +149,7 @@ def _run_binocular(
     workers: int | None, progress: Callable[[str, int, int | None], None] | None,
     timing: FolderTiming | None, right_timing: FolderTiming | None,
     allow_other_camera: bool = False, segmenter: Any = None,
-    products: tuple[str, ...] = PRODUCTS,
+    products: tuple[str, ...] = PRODUCTS, resume: bool = True,
 ) -> dict[str, Any]:
     """:func:`run_binocular` with the output folder locked."""
     other_camera = check_belt_camera(replace(belt, camera=rig.left), belt="the belt geometry",
@@ -166,7 +172,12 @@ def _run_binocular(
             raise InputError(f"frames are {source.size[0]}x{source.size[1]} px, the rig's "
                              f"{side} camera is {camera.image_size[0]}x{camera.image_size[1]} px",
                              source.path)
-    writer = RunWriter(out, resume=True, products=products, clouds=clouds)
+    settings = binocular_settings(
+        (left, right), (timing, right_timing), pipe, belt, stride=stride, max_pairs=max_pairs,
+        time_offset_s=time_offset_s, belt_speed_mm_s=belt_speed_mm_s, clouds=clouds,
+        segmenter=segmenter, products=products)
+    resume = resume and same_settings(Path(out), settings)
+    writer = RunWriter(out, resume=resume, products=products, clouds=clouds)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
     (lx, ly), _ = pipe._maps
     writer.files.write_grid(lx, ly,
@@ -176,34 +187,87 @@ def _run_binocular(
                           pipe.max_height_mm, in_raw_view(lx, ly, rig.left.image_size))
     objects = BinocularObjects(segmenter, measuring)
     t0 = time.perf_counter()
-    n = 0
+    n = matched = 0
     total = _expected_pairs(sources, stride, max_pairs)
     with writer.writing(measuring, background=pipe.workers > 1):
         for res in pipe.run(*sources, stride=stride, max_pairs=max_pairs,
-                            pair_tolerance_s=pair_tolerance_s):
-            writer.submit(partial(objects.pair_products, res, round(pipe.rig.baseline_mm, 6)))
+                            pair_tolerance_s=pair_tolerance_s, skip_pair=writer.is_done):
             n += 1
+            if isinstance(res, KeptBinocularPair):  # the segmenter still sees its frame
+                writer.call(objects.keep, res)
+            else:
+                writer.submit(partial(objects.pair_products, res,
+                                      round(pipe.rig.baseline_mm, 6)))
+                matched += 1
             if progress is not None:
                 progress("pairs", n, total if total is None or n <= total else None)
     elapsed = time.perf_counter() - t0
     if n == 0:
         raise InputError("no frame pairs could be read", left)
+    foreground, disagreement = objects.record(writer.files.kept_records())
     return writer.finish({
         "mode": "binocular", "left": str(left), "right": str(right),
         "baseline_mm": pipe.rig.baseline_mm, "rectified_focal_px": pipe.rig.focal_px,
         "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
         "disparity_range": list(pipe._range),
         "workers": pipe.workers,
+        "pairs_matched_this_run": matched,
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
         "segmentation_margin_px": segmentation_margin_px(segmenter),
-        "foreground": objects.record(),
+        "foreground": foreground,
         "pairing": ("by frame index" if pipe.pairing is None else
                     f"by time stamp within {pair_tolerance_s * 1e3:.1f} ms"),
         "notes": _pairing_notes(pipe),
-        "warnings": ([other_camera] if other_camera else []) + objects.warnings(n),
+        "warnings": ([other_camera] if other_camera else []) + disagreement,
         "clip_fingerprints": {"left": clip_fingerprint(left), "right": clip_fingerprint(right)},
-        "timings_s": {"total": elapsed, "pairs_per_s": n / elapsed if elapsed > 0 else 0.0},
+        "timings_s": {"total": elapsed,
+                      "pairs_per_s": matched / elapsed if elapsed > 0 else 0.0},
     })
+
+
+def binocular_settings(clips: tuple[str | Path, str | Path],
+                       timings: tuple[FolderTiming, FolderTiming], pipe: BinocularPipeline,
+                       belt: Any, *, stride: int, max_pairs: int | None,
+                       time_offset_s: float, belt_speed_mm_s: float | None, clouds: str,
+                       segmenter: Any, products: tuple[str, ...]) -> dict[str, Any]:
+    """What ``OUT/run_settings.json`` records for a binocular run (a rerun with the same
+    keeps the pairs made; see :func:`~motionstereo.pipeline.writer.same_settings`).
+
+    The rig is recorded as a digest of its rectification maps and its rectified projections
+    (intrinsics, distortion, extrinsics and the time-offset compensation all end up there).
+    """
+    import hashlib
+    from dataclasses import asdict
+
+    from motionstereo.pipeline.products import PRODUCTS_VERSION
+
+    digest = hashlib.sha256()
+    for xy in pipe._maps:
+        for m in xy:
+            digest.update(np.ascontiguousarray(m).tobytes())
+    digest.update(np.ascontiguousarray(pipe.rig.P1, np.float64).tobytes())
+    digest.update(np.ascontiguousarray(pipe.rig.P2, np.float64).tobytes())
+    settings = {
+        "mode": "binocular",
+        "clip": str(Path(clips[0]).resolve()),
+        "right_clip": str(Path(clips[1]).resolve()),
+        "clip_fingerprint": clip_fingerprint(clips[0]),
+        "right_clip_fingerprint": clip_fingerprint(clips[1]),
+        "folder_timing": asdict(timings[0]),
+        "right_folder_timing": asdict(timings[1]),
+        "rig_sha256": digest.hexdigest(),
+        "homography": np.round(np.asarray(belt.homography, float), 9).tolist(),
+        "belt_distance_mm": round(float(belt.belt_distance_mm), 6),
+        "preset": pipe.preset,
+        "min_height_mm": pipe.min_height_mm, "max_height_mm": pipe.max_height_mm,
+        "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
+        "stride": stride, "max_pairs": max_pairs, "clouds": clouds,
+        "segmenter": type(segmenter).__name__ if segmenter is not None else None,
+        "segmentation_margin_px": segmentation_margin_px(segmenter),
+        "products": list(products),
+        "products_version": PRODUCTS_VERSION,
+    }
+    return json.loads(json.dumps(settings))  # tuples -> lists, as read back
 
 
 class BinocularObjects:
@@ -226,8 +290,6 @@ class BinocularObjects:
         self.thresholds = ForegroundThresholds()
         self.margin_px = segmentation_margin_px(segmenter)
         self.min_object_px = round(self.thresholds.min_seed_area_mm2 * measuring.px_per_mm ** 2)
-        self.disagreeing: list[int] = []
-        self.missed_objects = 0
 
     def labels(self, index: int, height_mm: np.ndarray, colour_bgr: np.ndarray
                ) -> tuple[np.ndarray, SegmenterCheck]:
@@ -243,11 +305,14 @@ class BinocularObjects:
             foreground, check = refine_with_segmenter(found, segmented,
                                                       margin_px=self.margin_px,
                                                       min_missed_px=self.min_object_px)
-        if check.disagrees:
-            self.disagreeing.append(index)
-            self.missed_objects += check.missed_objects
         labels, _ = InstanceTracker().update(foreground)
         return labels, check
+
+    def keep(self, kept: KeptBinocularPair) -> None:
+        """A kept pair: its frame goes through the segmenter as it did in the run that made
+        it (a segmenter may learn the belt from every frame)."""
+        if self.segmenter is not None:
+            self.segmenter.segment(kept.colour_bgr, frame_index=kept.index, travel_px=None)
 
     def pair_products(self, res: Any, baseline_mm: float) -> PairProducts:
         """What the writer measures and writes of a binocular pair."""
@@ -263,23 +328,24 @@ class BinocularObjects:
                                 "segmenter_missed_objects": check.missed_objects,
                                 "segmentation_disagrees": check.disagrees})
 
-    def record(self) -> dict[str, Any]:
-        """How the objects were found (``summary.json``'s ``foreground``)."""
-        return {"mode": "geometry",
-                "reason": "binocular: objects are what stands above the belt"
-                          + (", refined by the segmenter" if self.segmenter is not None
-                             else ""),
-                "seed_mm": self.thresholds.seed_mm, "grow_mm": self.thresholds.grow_mm,
-                "pairs_disagreeing": self.disagreeing,
-                "objects_missed_by_segmenter": self.missed_objects}
-
-    def warnings(self, pairs: int) -> list[str]:
-        """The warning of pairs where segmenter and heights disagreed (none: [])."""
-        if not self.disagreeing:
-            return []
-        return [f"segmentation and geometry disagree in {len(self.disagreeing)} of {pairs} "
-                f"pair(s) ({self.missed_objects} object(s) the segmenter called belt were kept "
-                "by their height); see the segmentation_check column of pairs.csv"]
+    def record(self, records: list[dict[str, Any]]) -> tuple[dict[str, Any], list[str]]:
+        """How the objects were found (``summary.json``'s ``foreground``) and the warning of
+        pairs where segmenter and heights disagreed, from the folder's pair records (those
+        made now and those kept)."""
+        disagreeing = [int(r["pair"]) for r in records if r.get("segmentation_disagrees")]
+        missed = sum(int(r.get("segmenter_missed_objects", 0)) for r in records
+                     if r.get("segmentation_disagrees"))
+        record = {"mode": "geometry",
+                  "reason": "binocular: objects are what stands above the belt"
+                            + (", refined by the segmenter" if self.segmenter is not None
+                               else ""),
+                  "seed_mm": self.thresholds.seed_mm, "grow_mm": self.thresholds.grow_mm,
+                  "pairs_disagreeing": disagreeing, "objects_missed_by_segmenter": missed}
+        warnings = [] if not disagreeing else [
+            f"segmentation and geometry disagree in {len(disagreeing)} of {len(records)} "
+            f"pair(s) ({missed} object(s) the segmenter called belt were kept by their "
+            "height); see the segmentation_check column of pairs.csv"]
+        return record, warnings
 
 
 def _expected_pairs(sources: tuple[Any, Any], stride: int, max_pairs: int | None

@@ -17,6 +17,8 @@ its readers are in :mod:`motionstereo.io.product_list`, below every stage that r
 
 from __future__ import annotations
 
+import json
+import logging
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,11 +27,49 @@ from typing import Any
 
 import numpy as np
 
+from motionstereo.io.atomic import write_json_atomic
 from motionstereo.pipeline._workers import BackgroundCalls
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, ProductWriter
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores
 from motionstereo.stereo.result import without_counterpart
+
+_log = logging.getLogger(__name__)
+
+
+#: what the pairs present were made with (see :func:`same_settings`)
+SETTINGS_FILE = "run_settings.json"
+
+
+def same_settings(out: Path, settings: dict[str, Any], *,
+                  upgrade: Callable[[dict[str, Any]], None] | None = None) -> bool:
+    """Record a run's settings in ``OUT/run_settings.json``; False when an earlier run there
+    used others (its pairs are then redone, with a note).
+
+    Args:
+        out: the run folder.
+        settings: the run's settings, as they read back from JSON.
+        upgrade: brings an older record up to date in place before it is compared (a setting
+            added since, with the value those runs had).
+    """
+    path = out / SETTINGS_FILE
+    previous = None
+    if path.is_file():
+        try:
+            previous = json.loads(path.read_text())
+        except (OSError, ValueError):
+            previous = None
+    if upgrade is not None and isinstance(previous, dict):
+        upgrade(previous)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, settings, indent=1)  # whole or not at all
+    same = previous == settings
+    if previous is not None and not same and any((out / "pairs").glob("*.json")):
+        old = previous if isinstance(previous, dict) else {}
+        changed = sorted(k for k in {*settings, *old} if settings.get(k) != old.get(k))
+        _log.info("note: %s holds a run with other settings (%s); redoing every pair", out,
+                  ", ".join(changed))
+    return same
 
 
 @dataclass(frozen=True)
@@ -126,6 +166,13 @@ class RunWriter:
     def is_done(self, index: int) -> bool:
         """Whether pair ``index`` is kept from an earlier run (:meth:`ProductWriter.is_done`)."""
         return self.files.is_done(index)
+
+    def call(self, function: Callable[..., Any], *args: Any) -> None:
+        """``function(*args)`` in the writer's thread, in order with the pairs submitted
+        (e.g. a kept pair's frame shown to a segmenter that learns the belt)."""
+        if self._calls is None:
+            raise RuntimeError("RunWriter: call() outside a writing() block")
+        self._calls.submit(function, *args)
 
     def submit(self, make: Callable[[], PairProducts]) -> None:
         """Measure and write the pair ``make()`` gives (called in the writer's thread, in
