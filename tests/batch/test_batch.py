@@ -11,11 +11,11 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
-from batch_manifests import write_manifest
 
 from motionstereo.batch import run_batch
 from motionstereo.batch.tasks import reset_peak_rss, rss_mb
 from motionstereo.errors import InputError
+from tests.helpers.batch_manifests import write_manifest
 
 #: fast runs: three pairs a clip, no clouds
 SETTINGS = {"max_pairs": 3, "clouds": "none"}

@@ -16,10 +16,10 @@ import time
 from pathlib import Path
 
 import pytest
-from batch_manifests import write_manifest
 
 from motionstereo.batch import run_batch
 from motionstereo.batch.executors import LocalExecutor
+from tests.helpers.batch_manifests import write_manifest
 
 SETTINGS = {"max_pairs": 3, "clouds": "none"}
 TABLES = ("tracks.csv", "objects.csv")

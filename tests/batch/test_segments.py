@@ -9,12 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from batch_manifests import write_manifest
 
 from motionstereo.batch import run_batch
 from motionstereo.batch.segments import plan_segments
 from motionstereo.errors import InputError
 from motionstereo.pipeline.monocular import PipelineConfig
+from tests.helpers.batch_manifests import write_manifest
 
 #: no segmenter: its running belt model (learn rate 0.5) needs a lead-in of tens of frames
 #: to forget where it started; these clips are 14 frames long (see batch/segments.py)

@@ -7,7 +7,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from synthetic import belt_scene, board_views, make_camera
 
 from motionstereo.belt.align import FrameAligner
 from motionstereo.belt.estimate import estimate_belt_geometry, largest_rectangle
@@ -21,6 +20,7 @@ from motionstereo.belt.geometry import (
 from motionstereo.camera.calibrate import BoardSpec
 from motionstereo.camera.formats import save_camera
 from motionstereo.errors import InputError
+from tests.helpers.belt_scenes import belt_scene, board_views, make_camera
 
 BOARD = BoardSpec(9, 6, 25.0)
 

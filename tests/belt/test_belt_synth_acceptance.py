@@ -10,13 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from truth_check import score_against_truth
 
 from motionstereo.belt.estimate import estimate_from_board_clip
 from motionstereo.belt.geometry import load_belt
 from motionstereo.camera.calibrate import BoardSpec
 from motionstereo.camera.formats import load_camera
 from motionstereo.cli import main
+from tests.helpers.belt_truth_check import score_against_truth
 
 synth_scene = pytest.importorskip("motionstereo.synth.scene")
 synth_clip = pytest.importorskip("motionstereo.synth.clip")

@@ -8,7 +8,6 @@ import av
 import cv2
 import numpy as np
 import pytest
-from render import ChessboardRenderer, rot, spread_poses
 
 from motionstereo.camera.calibrate import (
     BoardDetector,
@@ -22,6 +21,7 @@ from motionstereo.camera.calibrate import (
 from motionstereo.camera.formats import load_camera
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
+from tests.helpers.camera_render import ChessboardRenderer, rot, spread_poses
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 SAMPLES = DATA / "opencv-samples"

@@ -7,13 +7,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from render import rot
 
 from motionstereo.camera.calibrate import BoardDetector, BoardSpec, BoardView
 from motionstereo.camera.model import CameraModel
 from motionstereo.camera.rig import calibrate_rig, calibrate_rig_from_images, load_rig, save_rig
 from motionstereo.cli import main
 from motionstereo.errors import InputError
+from tests.helpers.camera_render import rot
 
 SAMPLES = Path(__file__).resolve().parents[3] / "shared" / "data" / "opencv-samples"
 needs_data = pytest.mark.skipif(not SAMPLES.is_dir(), reason="shared data not present")

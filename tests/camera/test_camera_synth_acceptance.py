@@ -9,10 +9,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from synth_truth import truth_projected_error_px
 
 from motionstereo.camera.calibrate import BoardSpec, calibrate_camera
 from motionstereo.camera.formats import load_camera
+from tests.helpers.camera_synth_truth import truth_projected_error_px
 
 synth_scene = pytest.importorskip("motionstereo.synth.scene")
 synth_clip = pytest.importorskip("motionstereo.synth.clip")

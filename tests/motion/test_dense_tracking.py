@@ -7,12 +7,18 @@ import warnings
 
 import numpy as np
 import pytest
-from motion_synth import blobs_mask, pair_with_objects, periodic_texture, quantize, render_shift
 from scipy import ndimage
 
 from motionstereo.motion.dense_track import DenseTravelTracker, bspline_coefficients
 from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.measure import BeltMotion
+from tests.helpers.motion_synth import (
+    blobs_mask,
+    pair_with_objects,
+    periodic_texture,
+    quantize,
+    render_shift,
+)
 
 SHAPE = (240, 320)
 SHIFTS = (2.0, 3.37, 5.81, 8.5, 11.13, 17.96)

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
 
 from motionstereo.motion.keypoints import KeypointTravelEstimator, travel_from_displacements
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.motion.phase import PhaseTravelEstimator
+from tests.helpers.motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
 
 SHAPE = (240, 320)
 SHIFTS = (2.0, 3.37, 5.81, 8.5, 11.13, 17.96)

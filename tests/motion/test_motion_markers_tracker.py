@@ -7,7 +7,6 @@ import math
 import cv2
 import numpy as np
 import pytest
-from motion_synth import render_shift
 
 from motionstereo.motion.estimate import TravelEstimate
 from motionstereo.motion.markers import (
@@ -17,6 +16,7 @@ from motionstereo.motion.markers import (
     travel_from_markers,
 )
 from motionstereo.motion.tracker import BeltTracker, track
+from tests.helpers.motion_synth import render_shift
 
 
 def _marker_belt() -> np.ndarray:

@@ -13,7 +13,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from synth_clips import read_frames_csv, render, truth_geometry
 
 from motionstereo.belt.align import FrameAligner
 from motionstereo.belt.geometry import save_belt
@@ -21,6 +20,7 @@ from motionstereo.camera.formats import load_camera
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.motion.tracker import BeltTracker
 from motionstereo.video.source import open_source
+from tests.helpers.motion_clips import read_frames_csv, render, truth_geometry
 
 # six boxes over a 440 mm belt: ~40 % of the belt in view is covered at mid-clip
 BOXES = [

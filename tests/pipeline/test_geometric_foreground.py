@@ -14,7 +14,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
 from motionstereo.pipeline.foreground import (
     belt_is_textured,
@@ -26,6 +25,7 @@ from motionstereo.pipeline.foreground import (
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
 PX_PER_MM = 1.0
 

@@ -8,13 +8,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from pipeline_runs import read_pairs_csv
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
+from tests.helpers.pipeline_runs import read_pairs_csv
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import cv2
 import pytest
-from reliability_clips import calibrated_clip
+
+from tests.helpers.reliability_clips import calibrated_clip
 
 #: fields that hold durations (or what is made from them), left out of the comparison
 _TIMING_KEYS = {"match_s", "timings_s", "elapsed_s"}

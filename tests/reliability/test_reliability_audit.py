@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reliability_clips import calibrated_clip
 
 from motionstereo.belt.geometry import load_belt, save_belt
 from motionstereo.camera.formats import load_camera, save_camera
@@ -34,6 +33,7 @@ from motionstereo.cli import main
 from motionstereo.errors import InputError
 from motionstereo.io.lock import LOCK_NAME
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.reliability_clips import calibrated_clip
 
 
 @pytest.fixture(scope="module")

@@ -10,13 +10,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from reliability_clips import calibrated_clip
 
 from motionstereo.cli import main
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.reliability_clips import calibrated_clip
 
 
 @pytest.fixture(scope="module")

@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from reliability_clips import calibrated_clip
 
 from motionstereo.cli import main
 from motionstereo.errors import InputError
@@ -25,6 +24,7 @@ from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.reliability_clips import calibrated_clip
 
 
 @pytest.fixture(scope="module")

@@ -4,18 +4,12 @@ is hostile HTML."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parent))
-
-from report_runs import HOSTILE_NAME, ReportRun
 
 from motionstereo.belt.geometry import save_belt
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.report_runs import HOSTILE_NAME, ReportRun
 
 _OBJECTS = [
     {"kind": "box", "size_mm": [120.0, 70.0, 40.0], "position_mm": [-330.0, -80.0],

@@ -16,8 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from report_page import Page
-from report_runs import HOSTILE_NAME, ReportRun, linked_copy, read_csv, rewrite
 
 from motionstereo.cli import main
 from motionstereo.errors import InputError
@@ -25,6 +23,8 @@ from motionstereo.io.ply import read_ply
 from motionstereo.report import ReportLimits, report_after_run, write_report
 from motionstereo.report.html import EMPTY_CELL
 from motionstereo.report.viewer import subsample
+from tests.helpers.report_page import Page
+from tests.helpers.report_runs import HOSTILE_NAME, ReportRun, linked_copy, read_csv, rewrite
 
 pytestmark = pytest.mark.slow  # the session's run (~30 s on 2 CPUs) comes with the first
 

@@ -12,11 +12,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from report_page import Page
-from report_runs import HOSTILE_NAME, ReportRun, linked_copy, rewrite
 
 from motionstereo.report import write_report
 from motionstereo.report.viewer import BACKGROUND_RGB
+from tests.helpers.report_page import Page
+from tests.helpers.report_runs import HOSTILE_NAME, ReportRun, linked_copy, rewrite
 
 pytestmark = pytest.mark.slow  # the session's run comes with the first test
 

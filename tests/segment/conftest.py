@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from segment_truth import Frame, render_clip
 
 from motionstereo.synth import load_scene
+from tests.helpers.segment_truth import Frame, render_clip
 
 
 @pytest.fixture(scope="session")

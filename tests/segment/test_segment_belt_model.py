@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from segment_truth import iou, recall
 
 from motionstereo.errors import InputError
 from motionstereo.segment import BeltModelSegmenter, ThresholdSegmenter
+from tests.helpers.segment_truth import iou, recall
 
 
 def run(seg, clip, *, travel_error_px: float = 0.0):

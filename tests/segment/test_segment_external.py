@@ -5,10 +5,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from segment_truth import iou
 
 from motionstereo.errors import InputError
 from motionstereo.segment import ExternalMaskSegmenter, make_segmenter
+from tests.helpers.segment_truth import iou
 
 
 def write_raw_masks(folder, clip, *, labels: bool = False, name="{:06d}.png"):

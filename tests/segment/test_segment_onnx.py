@@ -7,10 +7,10 @@ import warnings
 
 import numpy as np
 import pytest
-from segment_truth import iou, recall
 
 from motionstereo.errors import InputError
 from motionstereo.segment import OnnxSegmenter, make_segmenter
+from tests.helpers.segment_truth import iou, recall
 
 torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")

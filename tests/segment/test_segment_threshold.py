@@ -5,10 +5,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from segment_truth import iou, recall
 
 from motionstereo.errors import InputError
 from motionstereo.segment import ThresholdSegmenter
+from tests.helpers.segment_truth import iou, recall
 
 
 def test_lab_pyramid_iou_and_recall(lab_clip):

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from stereo_pairs import synthetic_pair
 
 from motionstereo.cli import main
 from motionstereo.io.pfm import read_pfm
 from motionstereo.stereo.result import VALID
+from tests.helpers.stereo_pairs import synthetic_pair
 
 
 def test_match_cli_writes_outputs(tmp_path: Path, capsys) -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from stereo_pairs import sample, synthetic_pair, texture
 
 from motionstereo.errors import InputError
 from motionstereo.stereo import (
@@ -18,6 +17,7 @@ from motionstereo.stereo import (
 )
 from motionstereo.stereo import matcher as matcher_module
 from motionstereo.stereo.result import BORDER, FILLED, MISMATCH, OCCLUDED, VALID
+from tests.helpers.stereo_pairs import sample, synthetic_pair, texture
 
 
 def _rms(d: np.ndarray, gt: np.ndarray, margin_x: int) -> float:

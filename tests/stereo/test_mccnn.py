@@ -286,11 +286,8 @@ def test_mccnn_fast_beats_sgbm_hh_on_middlebury() -> None:
 # ------------------------------------------------------------------------ devices
 def test_device_check_cpu_path() -> None:
     """The Python entry point that benchmarks/gpu_check.sh runs, on the CPU."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import mccnn_check
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    from benchmarks import mccnn_check
+
     info = mccnn_check.run_check(device="cpu", quick=True, data=None)  # synthetic pair
     assert info["device"] == "cpu" and info["scenes"][0]["scene"] == "synthetic"
     row = info["scenes"][0]

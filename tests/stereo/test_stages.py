@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from stereo_pairs import synthetic_pair
 
 from motionstereo.errors import InputError
 from motionstereo.stereo import match
@@ -23,6 +22,7 @@ from motionstereo.stereo.refine import (
 from motionstereo.stereo.result import MISMATCH, OCCLUDED, DisparityResult
 from motionstereo.stereo.sgm import sgm, sgm_wta
 from motionstereo.stereo.validate import left_right_check
+from tests.helpers.stereo_pairs import synthetic_pair
 
 RNG = np.random.default_rng(42)
 IMG = RNG.integers(0, 256, (24, 40), dtype=np.uint8)

@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from stereo_pairs import synthetic_pair
 
 from motionstereo.errors import InputError
 from motionstereo.stereo import DenseMatcher, MatcherConfig
 from motionstereo.stereo.cost import make_cost
 from motionstereo.stereo.sgm import sgm
 from motionstereo.stereo.zbontar import normalized_guide, sgm_zbontar, threshold_blur
+from tests.helpers.stereo_pairs import synthetic_pair
 
 
 def _reference(C, gl, gr, min_d, paths, P1, P2, tau, Q1, Q2, V) -> np.ndarray:

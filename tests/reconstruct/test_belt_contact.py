@@ -71,12 +71,11 @@ def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
 def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
     """The lab pyramid on a belt without texture: its travel, measured on the pyramid, reads
     it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights."""
-    from pipeline_runs import PLAIN_BELT, render_preset
-
     from motionstereo.evaluate.reconstruction import evaluate_run
     from motionstereo.pipeline.monocular import PipelineConfig
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
     from motionstereo.synth.truth import true_belt_geometry
+    from tests.helpers.pipeline_runs import PLAIN_BELT, render_preset
 
     clip = render_preset(tmp_path / "clip", "lab-sd", frames=12, belt=PLAIN_BELT)
     geometry = true_belt_geometry(clip)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from motion_synth import periodic_texture, quantize
 
 from motionstereo.belt.rolling_shutter import (
     correct_rolling_shutter,
@@ -14,6 +13,7 @@ from motionstereo.belt.rolling_shutter import (
     row_exposure_times,
 )
 from motionstereo.motion.bands import band_travels
+from tests.helpers.motion_synth import periodic_texture, quantize
 
 H, W, PAD = 180, 320, 48
 

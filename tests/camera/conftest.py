@@ -1,6 +1,0 @@
-"""Make the test helpers in this folder importable."""
-
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).parent))
