@@ -15,6 +15,7 @@ function, delete its entry (the failure names it).
 from __future__ import annotations
 
 import ast
+import functools
 import json
 import subprocess
 import tomllib
@@ -120,6 +121,7 @@ def _key(path: Path, qualname: str) -> str:
     return f"{path.relative_to(ROOT).as_posix()}::{qualname}"
 
 
+@functools.cache
 def long_functions() -> dict[str, int]:
     """``path::qualname`` -> lines, of each function over the limit outside numba kernels."""
     return {_key(path, name): func.end_lineno - func.lineno + 1
