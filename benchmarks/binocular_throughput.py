@@ -24,9 +24,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from motionstereo.pipeline.binocular import BinocularPipeline, true_rig
+from motionstereo.pipeline.binocular import BinocularPipeline
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import true_belt_geometry
+from motionstereo.synth.truth import true_belt_geometry, true_rig
 from motionstereo.video.source import open_source
 
 SIZES = {

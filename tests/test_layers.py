@@ -38,11 +38,7 @@ CLI_HELPERS = {"motionstereo.cli_types", "motionstereo.video.cli_options", "moti
 MAY_USE_SYNTH = {"evaluate", "synth"}
 
 #: (importing file, imported module) edges that break the rules today; may only shrink
-KNOWN_BACK_EDGES: set[tuple[str, str]] = {
-    ("pipeline/binocular.py", "motionstereo.synth.truth"),
-    ("evaluate/cli.py", "motionstereo.reconstruct.cli"),
-    ("pipeline/cli.py", "motionstereo.reconstruct.cli"),
-}
+KNOWN_BACK_EDGES: set[tuple[str, str]] = set()
 
 
 def _is_cli(rel: Path) -> bool:

@@ -220,7 +220,7 @@ def test_image_folder_timing_reaches_the_pipeline(clip: Path, monkeypatch) -> No
 
 
 def test_binocular(tmp_path_factory) -> None:
-    from motionstereo.pipeline.binocular import true_rig
+    from motionstereo.synth.truth import true_rig
 
     folder = tmp_path_factory.mktemp("binocular")
     render_clip(load_scene("binocular", {"frames": 2, "camera": {

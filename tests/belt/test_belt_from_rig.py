@@ -29,9 +29,8 @@ from motionstereo.camera.formats import load_camera
 from motionstereo.camera.rig import save_rig
 from motionstereo.cli import main
 from motionstereo.errors import InputError
-from motionstereo.pipeline.binocular import true_rig
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import load_truth, true_belt_geometry
+from motionstereo.synth.truth import load_truth, true_belt_geometry, true_rig
 from motionstereo.video.source import open_source
 
 SMALL = {"image_size": [640, 360], "focal_px": [500.0, 500.0],

@@ -38,11 +38,10 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     binocular_clip: Path, tmp_path: Path
 ) -> None:
     from motionstereo.evaluate.reconstruction import compare_runs, evaluate_run
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.monocular import PipelineConfig
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
     from motionstereo.pipeline.run_binocular import run_binocular
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     geometry = true_belt_geometry(binocular_clip)
     bino, mono = tmp_path / "bino", tmp_path / "mono"
@@ -84,8 +83,8 @@ def _frames(path: Path, n: int) -> list[tuple[float, np.ndarray]]:
 def test_binocular_threads_give_the_same_pairs_and_reprojection_is_exact(
     binocular_clip: Path,
 ) -> None:
-    from motionstereo.pipeline.binocular import BinocularPipeline, true_rig
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.pipeline.binocular import BinocularPipeline
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
     left, right = _frames(binocular_clip / "left.mp4", 4), _frames(binocular_clip / "right.mp4", 4)
@@ -122,9 +121,9 @@ def test_binocular_bad_frames_and_unequal_clips(binocular_clip: Path, tmp_path: 
     import cv2
 
     from motionstereo.errors import InputError
-    from motionstereo.pipeline.binocular import BinocularPipeline, true_rig
+    from motionstereo.pipeline.binocular import BinocularPipeline
     from motionstereo.pipeline.run_binocular import run_binocular
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
     left, right = _frames(binocular_clip / "left.mp4", 3), _frames(binocular_clip / "right.mp4", 2)
@@ -163,8 +162,7 @@ def test_run_binocular_command(binocular_clip: Path, tmp_path: Path,
     from motionstereo.belt.geometry import save_belt
     from motionstereo.camera.rig import save_rig
     from motionstereo.cli import main
-    from motionstereo.pipeline.binocular import true_rig
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     rig_path = save_rig(true_rig(binocular_clip), tmp_path / "rig.yaml")
     belt_path = save_belt(true_belt_geometry(binocular_clip), tmp_path / "belt.yaml")
@@ -196,9 +194,8 @@ def test_image_folders_pair_by_their_time_stamps(binocular_clip: Path, tmp_path:
     camera dropped a frame: pairs are made by time, so no later pair is shifted."""
     import cv2
 
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.run_binocular import run_binocular
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
     from motionstereo.video.source import FolderTiming
 
     rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)

@@ -306,9 +306,9 @@ def test_evaluate_trusts_the_fingerprints_the_renderer_recorded(
 def test_a_binocular_run_is_checked_against_its_truth(clip: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.run_binocular import run_binocular
     from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_rig
 
     bino = render_clip(load_scene("binocular", {"frames": 2, "camera": {
         "image_size": [320, 180], "focal_px": [250.0, 250.0],

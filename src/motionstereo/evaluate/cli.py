@@ -10,15 +10,25 @@ and the accuracy are printed, with the monocular/binocular cloud coincidence.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import logging
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from motionstereo.cli_types import int_at_least
 from motionstereo.errors import InputError
+from motionstereo.evaluate.reconstruction import (
+    compare_runs,
+    evaluate_models,
+    evaluate_run,
+    format_report,
+)
+from motionstereo.reconstruct.tables import format_model_scores
+from motionstereo.stereo.result import MISMATCH, OCCLUDED
 
 _log = logging.getLogger(__name__)
 
@@ -40,8 +50,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command."""
-    from motionstereo.evaluate.reconstruction import compare_runs, evaluate_run, format_report
-
     if args.table1 is not None:
         rows = table1(args.table1, frames=args.frames)
         print(json.dumps(rows, indent=1) if args.json else format_table1(rows))
@@ -52,16 +60,12 @@ def run(args: argparse.Namespace) -> int:
     if args.compare is not None:
         result["coincidence"] = compare_runs(args.out, args.compare)
     if (Path(args.out) / "tracks.json").is_file():
-        from motionstereo.evaluate.reconstruction import evaluate_models
-
         result["models"] = evaluate_models(args.out, args.truth)
     if args.json:
         print(json.dumps(result, indent=1, default=float))
     else:
         print(format_report(result))
         if "models" in result:
-            from motionstereo.reconstruct.cli import format_model_scores
-
             print(format_model_scores(result["models"]))
         if "coincidence" in result:
             c = result["coincidence"]
@@ -73,10 +77,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _mismatch_fraction(out: Path) -> float:
     """Share of object pixels the matcher flagged occluded or mismatched (before filling)."""
-    import cv2
-
-    from motionstereo.stereo.result import MISMATCH, OCCLUDED
-
     flagged = total = 0
     for path in sorted((out / "validity").glob("*.png")):
         v = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
@@ -89,12 +89,13 @@ def _mismatch_fraction(out: Path) -> float:
 
 def table1(work: str | Path, *, frames: int = 14) -> list[dict[str, Any]]:
     """Render, reconstruct and score the binocular scene at SD and HD, both modes."""
-    from motionstereo.evaluate.reconstruction import compare_runs, evaluate_run
-    from motionstereo.pipeline.binocular import true_rig
+    # only --table1 runs the pipelines: importing them (numba, scipy) tripled this module's
+    # import time (1.3 -> 3.6 s on the loaded 2-core machine); the renderer (Open3D) is the
+    # optional ``synth`` extra, which ``evaluate --help`` does not need
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
     from motionstereo.pipeline.run_binocular import run_binocular
     from motionstereo.synth import load_scene, render_clip
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     work = Path(work)
     rows = []
@@ -143,8 +144,6 @@ def table1(work: str | Path, *, frames: int = 14) -> list[dict[str, Any]]:
 
 
 def _baselines(out: Path) -> list[float]:
-    import csv
-
     with open(out / "pairs.csv", newline="") as fh:
         return [float(r["baseline_mm"]) for r in csv.DictReader(fh)] or [float("nan")]
 

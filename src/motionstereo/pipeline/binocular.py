@@ -27,7 +27,6 @@ import cv2
 import numba
 import numpy as np
 
-from motionstereo.camera.rig import rectified_rig
 from motionstereo.errors import InputError
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.reconstruct.reproject import Reconstruction, write_invalid_point
@@ -267,21 +266,3 @@ def _reproject_rays(d, f_times_b, cx_offset, rays_virtual, ray_depth, z_belt, he
             xyz[v, u, 0] = z * rays_virtual[v, u, 0]
             xyz[v, u, 1] = -z * rays_virtual[v, u, 1]
             xyz[v, u, 2] = hz
-
-
-def true_rig(folder: Any) -> Any:
-    """The exact rig of a rendered binocular clip (from ``truth/rig.json``)."""
-    from pathlib import Path
-
-    from motionstereo.camera.formats import load_camera
-    from motionstereo.synth.truth import load_truth
-
-    folder = Path(folder)
-    truth = load_truth(folder)
-    if "stereo" not in truth.rig:
-        raise InputError("not a binocular clip (no stereo section in truth/rig.json)", folder)
-    st = truth.rig["stereo"]
-    left = load_camera(folder / "camera.yaml")
-    right = load_camera(folder / "camera_right.yaml")
-    return rectified_rig(left, right, np.asarray(st["R"]), np.asarray(st["T_mm"]))
-

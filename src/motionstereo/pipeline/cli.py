@@ -15,6 +15,7 @@ from pathlib import Path
 from motionstereo.cli_types import finite_float, int_at_least, non_negative_float, positive_float
 from motionstereo.errors import InputError
 from motionstereo.log import ProgressReporter
+from motionstereo.reconstruct.tables import format_model_scores, format_tracks
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
 
 _log = logging.getLogger(__name__)
@@ -144,8 +145,6 @@ def run(args: argparse.Namespace) -> int:
     for warning in summary["warnings"]:
         _log.warning("%s", warning)
     if rec.models_stage is not None:
-        from motionstereo.reconstruct.cli import format_tracks
-
         print(format_tracks(rec.models_stage["tracks"], skipped=rec.models_stage["skipped"],
                             out=out))
     if truth is not None and summary["pairs"]:
@@ -156,7 +155,6 @@ def run(args: argparse.Namespace) -> int:
         print(format_report(result))
         if models:
             from motionstereo.evaluate.reconstruction import evaluate_models
-            from motionstereo.reconstruct.cli import format_model_scores
 
             print(format_model_scores(evaluate_models(out, truth)))
     if truth is not None and not args.no_report:  # after the scores, which it shows

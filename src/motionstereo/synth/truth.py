@@ -8,13 +8,17 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from motionstereo.belt.align import FrameAligner
+from motionstereo.belt.estimate import largest_rectangle
+from motionstereo.belt.geometry import geometry_from_plane
 from motionstereo.camera.formats import load_camera
+from motionstereo.camera.rig import StereoRig, rectified_rig
 from motionstereo.errors import InputError
 
 
@@ -107,16 +111,28 @@ def _read_json_object(path: Path) -> dict:
     return data
 
 
+def true_rig(folder: str | Path) -> StereoRig:
+    """The exact rectified rig of a rendered binocular clip (from ``truth/rig.json``).
+
+    Raises:
+        InputError: ``folder`` is not a binocular clip (no stereo section in its truth).
+    """
+    folder = Path(folder)
+    truth = load_truth(folder)
+    if "stereo" not in truth.rig:
+        raise InputError("not a binocular clip (no stereo section in truth/rig.json)", folder)
+    st = truth.rig["stereo"]
+    left = load_camera(folder / "camera.yaml")
+    right = load_camera(folder / "camera_right.yaml")
+    return rectified_rig(left, right, np.asarray(st["R"]), np.asarray(st["T_mm"]))
+
+
 def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: float = 15.0):
     """The exact :class:`~motionstereo.belt.geometry.BeltGeometry` of a rendered clip.
 
     The ROI is the part of the aligned image that sees the belt (inset by ``margin_mm`` from
     the belt edges) and lies inside the raw frame.
     """
-    from motionstereo.belt.align import FrameAligner
-    from motionstereo.belt.estimate import largest_rectangle
-    from motionstereo.belt.geometry import geometry_from_plane
-
     folder = Path(folder)
     tr = load_truth(folder)
     camera = load_camera(folder / ("camera.yaml" if view == "left" else "camera_right.yaml"))
@@ -142,6 +158,4 @@ def true_belt_geometry(folder: str | Path, *, view: str = "left", margin_mm: flo
 
 
 def _with_roi(geom, roi):
-    from dataclasses import replace
-
     return replace(geom, roi=tuple(int(v) for v in roi))
