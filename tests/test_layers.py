@@ -114,6 +114,18 @@ def test_no_test_imports_a_conftest_by_name() -> None:
     assert not offenders, offenders
 
 
+def test_no_test_edits_sys_path() -> None:
+    """Helpers are ``tests.helpers.*`` modules (``pythonpath`` in ``pyproject.toml``): a test
+    folder that puts itself on ``sys.path`` makes its module names collide with another's."""
+    tests = Path(__file__).parent
+    offenders = sorted(
+        f"{p.relative_to(tests)}:{node.lineno}" for p in tests.rglob("*.py")
+        for node in ast.walk(ast.parse(p.read_text(), str(p)))
+        if isinstance(node, ast.Attribute) and node.attr == "path"
+        and isinstance(node.value, ast.Name) and node.value.id == "sys")
+    assert not offenders, offenders
+
+
 def _imported_names(path: Path) -> set[str]:
     names: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
