@@ -55,6 +55,7 @@ def notebook(clip: Path) -> dict:
     return namespace
 
 
+@pytest.mark.slow
 def test_readme_use_is_three_lines_and_runs(notebook: dict, clip: Path) -> None:
     lines = [line for line in readme_python().splitlines() if line.strip()]
     assert len(lines) <= 3, lines
@@ -219,6 +220,7 @@ def test_image_folder_timing_reaches_the_pipeline(clip: Path, monkeypatch) -> No
     assert seen["timing"] == FolderTiming(timestamps_from_names=r"(\d+)_(\d+)")
 
 
+@pytest.mark.slow
 def test_binocular(tmp_path_factory) -> None:
     from motionstereo.synth.truth import true_rig
 

@@ -44,6 +44,7 @@ def local_root(manifest: Path, tmp_path_factory: pytest.TempPathFactory) -> Path
     return root
 
 
+@pytest.mark.slow
 def test_the_batch_status_says_what_each_clip_made(local_root: Path) -> None:
     status = _status(local_root)
     assert list(status) == ["a", "b", "c"]
@@ -91,6 +92,7 @@ def test_pooled_tables_hold_each_clips_rows_with_its_id_metadata_and_times(
     assert not (local_root / "objects.parquet").exists()  # pyarrow is not installed here
 
 
+@pytest.mark.slow
 def test_a_dask_local_cluster_gives_the_same_pooled_tables(manifest: Path, local_root: Path,
                                                            tmp_path: Path) -> None:
     import distributed  # the batch extra
@@ -117,6 +119,7 @@ def test_a_rerun_skips_the_finished_clips(manifest: Path, local_root: Path) -> N
                for r in _status(local_root).values())
 
 
+@pytest.mark.slow
 def test_a_failed_clip_is_reported_with_its_reason_and_retried_only_when_asked(
         clips: dict[str, Path], tmp_path: Path) -> None:
     broken = tmp_path / "broken"

@@ -66,6 +66,7 @@ def whole_and_segmented(clips: dict[str, Path], tmp_path_factory: pytest.TempPat
     return tmp / "whole", tmp / "split"
 
 
+@pytest.mark.slow
 def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
         whole_and_segmented: tuple[Path, Path]) -> None:
     whole, split = whole_and_segmented
@@ -115,6 +116,7 @@ def test_a_rerun_of_a_segmented_clip_runs_nothing(clips: dict[str, Path],
     assert (split / "objects.csv").read_text() == before
 
 
+@pytest.mark.slow
 def test_a_seam_without_a_pair_in_its_lead_in_fails_the_clip(clips: dict[str, Path],
                                                              tmp_path: Path) -> None:
     manifest = write_manifest(tmp_path / "m.csv", {"b": clips["b"]})

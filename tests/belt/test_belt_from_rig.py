@@ -51,6 +51,7 @@ def tilted(tmp_path_factory) -> tuple[Path, Path]:
     return folder, save_rig(true_rig(folder), folder / "rig.yaml")
 
 
+@pytest.mark.slow
 def test_calibrate_belt_from_rig_matches_truth(tilted, tmp_path: Path, capsys) -> None:
     folder, rig_path = tilted
     out = tmp_path / "belt.yaml"
@@ -70,6 +71,7 @@ def test_calibrate_belt_from_rig_matches_truth(tilted, tmp_path: Path, capsys) -
     assert overlap > 0.85 * tw * th and w * h < 1.2 * tw * th
 
 
+@pytest.mark.slow
 def test_rig_diagnostics_and_explicit_right_clip(tilted) -> None:
     from motionstereo.belt.from_rig import estimate_from_rig_clip
     from motionstereo.camera.rig import load_rig
@@ -86,6 +88,7 @@ def test_rig_diagnostics_and_explicit_right_clip(tilted) -> None:
                ) < 0.2
 
 
+@pytest.mark.slow
 def test_image_folders_timed_by_fps(tilted, tmp_path: Path, capsys) -> None:
     """A binocular recording as two image folders (left/, right/), timed by --fps."""
     folder, rig_path = tilted
@@ -106,6 +109,7 @@ def test_image_folders_timed_by_fps(tilted, tmp_path: Path, capsys) -> None:
     assert "--fps" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_unsynchronised_right_camera_is_compensated(tmp_path: Path) -> None:
     from motionstereo.belt.from_rig import estimate_from_rig_clip
 
@@ -124,6 +128,7 @@ def test_unsynchronised_right_camera_is_compensated(tmp_path: Path) -> None:
     assert geo.extra["time_offset_s"] == 0.005 and geo.extra["offset_passes"] >= 2
 
 
+@pytest.mark.slow
 def test_belt_standing_still_is_refused(tmp_path: Path, capsys) -> None:
     folder = tmp_path / "still"
     render_clip(load_scene("binocular", {
@@ -151,6 +156,7 @@ def _truth_corners(folder: Path, length_mm: float = 500.0, width_mm: float = 200
     return uv
 
 
+@pytest.mark.slow
 def test_plain_belt_is_refused_by_name(tmp_path: Path, capsys) -> None:
     """A belt without texture: no stereo points on it, no travel to scale corners by."""
     folder = tmp_path / "plain"
@@ -173,6 +179,7 @@ def test_plain_belt_is_refused_by_name(tmp_path: Path, capsys) -> None:
     assert not out.exists()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scale", ["--travel-mm", "--belt-speed-mm-s"])
 def test_corners_scaled_by_belt_travel(tilted, tmp_path: Path, scale: str, capsys) -> None:
     folder, _ = tilted

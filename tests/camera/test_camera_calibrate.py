@@ -88,6 +88,7 @@ def test_opencv_left_default() -> None:
     assert "per-view RMS" in res.report()
 
 
+@pytest.mark.slow
 @needs_data
 def test_fisheye_ros() -> None:
     ref = load_camera(DATA / "fisheye-ros" / "ost.yaml")
@@ -114,6 +115,7 @@ def rendered(request) -> tuple[CameraModel, list[np.ndarray], list]:
     return cam, [renderer.render(R, t, seed=i) for i, (R, t) in enumerate(poses)], poses
 
 
+@pytest.mark.slow
 def test_rendered_calibration_accuracy(rendered) -> None:
     truth, images, poses = rendered
     det = BoardDetector(BOARD)
@@ -126,6 +128,7 @@ def test_rendered_calibration_accuracy(rendered) -> None:
     assert res.rms_px < 0.2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rendered", ["pinhole"], indirect=True)
 def test_video_frame_selection(tmp_path: Path, rendered) -> None:
     """Sharp frames are preferred over blurred ones, and a video calibrates like images."""

@@ -128,6 +128,7 @@ def test_synth_progress_is_plain_increasing_lines(scene_file: Path, tmp_path: Pa
     assert len(_csv_rows(out / "truth" / "frames.csv")) == 10 == lines[-1][0]
 
 
+@pytest.mark.slow
 def test_belt_motion_through_a_pipe_and_its_log_file(clip: Path, tmp_path: Path) -> None:
     """A real process whose stderr is a pipe: plain lines, no carriage return, and the same
     lines, with timestamps, in the log file."""
@@ -240,6 +241,7 @@ def test_verbose_adds_debug_lines(clip: Path, tmp_path: Path,
     assert _progress(err, "belt-motion")  # -v keeps the progress
 
 
+@pytest.mark.slow
 def test_run_reports_frames_pairs_and_models(clip: Path, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:
     import json
@@ -270,6 +272,7 @@ def test_run_reports_frames_pairs_and_models(clip: Path, tmp_path: Path,
 
 # -- a terminal ----------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_terminal_gets_one_refreshing_line(scene_file: Path, tmp_path: Path) -> None:
     frames = 30
     argv = [sys.executable, "-m", "motionstereo", "synth", str(scene_file),

@@ -89,6 +89,7 @@ def _stream(travels: list[float], *, seed: int = 7) -> tuple[list[np.ndarray], l
     return frames, labels
 
 
+@pytest.mark.slow
 def test_belt_motion_tracks_densely_and_checks_with_keypoints() -> None:
     # steady travel, a dropped frame (twice the travel: the tracking fails, keypoints take over)
     travels = [6.3] * 9 + [12.6] + [6.3] * 9
@@ -115,6 +116,7 @@ def test_belt_motion_tracks_densely_and_checks_with_keypoints() -> None:
     assert dict(tracked.counts) == {"keypoints": 3, "phase": len(travels) - 3}
 
 
+@pytest.mark.slow
 def test_belt_motion_tracking_with_frames_observed_ahead_equals_streamed() -> None:
     """observe() ahead (as the pipeline's read-ahead thread does) gives the same travels."""
     travels = [5.2] * 5 + [10.4] + [5.2] * 6

@@ -29,6 +29,7 @@ def test_keypoints_subpixel_with_objects(index: str) -> None:
     assert rms < 0.02, f"{index}: RMS {rms:.4f} px"
 
 
+@pytest.mark.slow
 def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None:
     """Odd frame sizes too: positions map back through the resize's exact ratio."""
     est = KeypointTravelEstimator(detect_scale=0.5)
@@ -44,6 +45,7 @@ def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None
         KeypointTravelEstimator(detect_scale=1.5)
 
 
+@pytest.mark.slow
 def test_keypoints_do_not_depend_on_opencv_rng_state() -> None:
     """The same frames give the same travel whatever drew from OpenCV's RNG before."""
     import cv2

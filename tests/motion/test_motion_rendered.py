@@ -63,6 +63,7 @@ def loaded_clip(tmp_path_factory) -> Path:
                                   "camera": {"motion_blur_samples": 1}})
 
 
+@pytest.mark.slow
 def test_textured_belt_with_objects(loaded_clip: Path) -> None:
     masks = [cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
              for p in sorted((loaded_clip / "truth" / "mask").glob("*.png"))]
@@ -87,6 +88,7 @@ def test_textured_belt_with_objects(loaded_clip: Path) -> None:
     assert np.all(np.abs(speed - true_speed) < 3.0)
 
 
+@pytest.mark.slow
 def test_dense_tracking_on_a_loaded_belt_beats_keypoints_on_every_frame(loaded_clip: Path
                                                                          ) -> None:
     """The pipeline's belt motion (dense tracking, keypoints every 6th frame pair here) on
@@ -104,6 +106,7 @@ def test_dense_tracking_on_a_loaded_belt_beats_keypoints_on_every_frame(loaded_c
     assert abs(errors[6].sum()) < 0.1  # accumulated over the clip
 
 
+@pytest.mark.slow
 def test_white_belt_with_markers(tmp_path_factory) -> None:
     out = render("markers", tmp_path_factory.mktemp("synth") / "markers",
                  {"frames": 8, "objects": [], "camera": {
@@ -115,6 +118,7 @@ def test_white_belt_with_markers(tmp_path_factory) -> None:
     assert float(np.sqrt(np.mean(err**2))) < 0.1
 
 
+@pytest.mark.slow
 def test_plain_belt_without_markers_warns(tmp_path_factory) -> None:
     out = render("markers", tmp_path_factory.mktemp("synth") / "plain",
                  {"frames": 10, "objects": [], "belt": {"markers": None}, "camera": {
@@ -174,6 +178,7 @@ def test_cli_writes_csv_and_plot(loaded_clip: Path, tmp_path: Path, capsys) -> N
     assert capsys.readouterr().err.strip()
 
 
+@pytest.mark.slow
 def test_rolling_shutter_correction_on_rendered_frames() -> None:
     from motionstereo.belt.rolling_shutter import correct_rolling_shutter, exposure_time_offsets
     from motionstereo.motion.bands import band_travels
@@ -217,6 +222,7 @@ def test_rolling_shutter_correction_on_rendered_frames() -> None:
                                rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_dropped_frames_found_through_the_cli(tmp_path_factory, tmp_path: Path) -> None:
     """A recorder that drops frames and rewrites timestamps, belt speed varying (no stop)."""
     from motionstereo.cli import main
@@ -248,6 +254,7 @@ def test_dropped_frames_found_through_the_cli(tmp_path_factory, tmp_path: Path) 
     np.testing.assert_allclose(mm, np.diff(truth["belt_mid_mm"]), atol=0.3)  # 0.1 px
 
 
+@pytest.mark.slow
 def test_line_time_estimated_through_the_cli(tmp_path_factory, tmp_path: Path, capsys) -> None:
     from motionstereo.cli import main
 
@@ -274,6 +281,7 @@ def test_line_time_estimated_through_the_cli(tmp_path_factory, tmp_path: Path, c
     assert all(r["dropped"] == "0" for r in rows)  # speed changes are not drops
 
 
+@pytest.mark.slow
 def test_cli_times_image_folders_by_fps_and_by_names(loaded_clip: Path, tmp_path: Path) -> None:
     """An image sequence with nanosecond time stamps in its names, as stereo recorders write
     them: the times read from the names, and --fps, give the clip's true belt travel."""

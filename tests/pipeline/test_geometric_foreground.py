@@ -225,6 +225,7 @@ def test_a_plain_belt_keeps_painting(tmp_path: Path) -> None:
         assert belt.mean() > 0.5 and np.all(a[belt] == 0.0)  # painted: exactly the belt
 
 
+@pytest.mark.slow
 def test_a_run_without_objects_says_so_in_one_line(tmp_path: Path, capsys) -> None:
     from motionstereo.cli import main
 

@@ -34,6 +34,7 @@ def binocular_clip(tmp_path_factory) -> Path:
     return folder
 
 
+@pytest.mark.slow
 def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
     binocular_clip: Path, tmp_path: Path
 ) -> None:
@@ -155,6 +156,7 @@ def test_binocular_bad_frames_and_unequal_clips(binocular_clip: Path, tmp_path: 
                                 "frames were not used"]
 
 
+@pytest.mark.slow
 def test_run_binocular_command(binocular_clip: Path, tmp_path: Path,
                                capsys: pytest.CaptureFixture[str]) -> None:
     import json
@@ -189,6 +191,7 @@ def test_run_binocular_command(binocular_clip: Path, tmp_path: Path,
     assert (out / "objects.csv").read_text() == (serial / "objects.csv").read_text()
 
 
+@pytest.mark.slow
 def test_image_folders_pair_by_their_time_stamps(binocular_clip: Path, tmp_path: Path) -> None:
     """Left and right frames in one folder, named by a recorder's epoch time stamps; the right
     camera dropped a frame: pairs are made by time, so no later pair is shifted."""

@@ -35,6 +35,7 @@ def lab_sd_run(lab_sd_clip: Path, tmp_path_factory) -> tuple[Path, dict]:
     return out, summary
 
 
+@pytest.mark.slow
 def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> None:
     from motionstereo.evaluate.reconstruction import evaluate_run
 
@@ -84,6 +85,7 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> Non
     assert np.median([float(r["max_height_mm"]) for r in rows]) == pytest.approx(140, abs=10)
 
 
+@pytest.mark.slow
 def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
                                                            lab_sd_run) -> None:
     from motionstereo.evaluate.reconstruction import (
@@ -174,6 +176,7 @@ def test_object_models_need_a_finished_monocular_run(lab_sd_run, tmp_path: Path)
     assert sorted(p.name for p in (out / "models").glob("*")) == models_before
 
 
+@pytest.mark.slow
 def test_resume_skips_finishedread_pairs_csv(lab_sd_clip: Path, tmp_path: Path) -> None:
     geometry = true_belt_geometry(lab_sd_clip)
     out = tmp_path / "run"
@@ -199,6 +202,7 @@ def test_resume_skips_finishedread_pairs_csv(lab_sd_clip: Path, tmp_path: Path) 
     assert older["pairs_matched_this_run"] == 2
 
 
+@pytest.mark.slow
 def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path) -> None:
     scene = load_scene("lab-sd", {"frames": 10, "seed": 3, "recorder": {
         "drop_probability": 0.3, "rewrite_timestamps": True, "max_burst": 1}})
@@ -222,6 +226,7 @@ def test_pair_straddling_a_dropped_frame_uses_the_measured_travel(tmp_path: Path
     assert summary["dropped_frames"] == int(truth.frames["dropped_before"].sum())
 
 
+@pytest.mark.slow
 def test_stopped_belt_emits_no_pair_and_says_why(tmp_path: Path) -> None:
     scene = load_scene("lab-sd", {"frames": 6, "belt": {"speed": {
         "profile": "constant", "speed_mm_s": 0.0}}})
@@ -233,6 +238,7 @@ def test_stopped_belt_emits_no_pair_and_says_why(tmp_path: Path) -> None:
     assert summary["stopped_frames"] == 5
 
 
+@pytest.mark.slow
 def test_bad_inputs_fail_clearly(lab_sd_clip: Path, tmp_path: Path) -> None:
     from motionstereo.belt.geometry import load_belt, save_belt
     from motionstereo.camera.formats import load_camera

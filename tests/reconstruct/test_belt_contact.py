@@ -68,6 +68,7 @@ def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
         belt_contact_travel(seen, mask, 0.0, Z_B)
 
 
+@pytest.mark.slow
 def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
     """The lab pyramid on a belt without texture: its travel, measured on the pyramid, reads
     it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights."""

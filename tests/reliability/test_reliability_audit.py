@@ -303,6 +303,7 @@ def test_evaluate_trusts_the_fingerprints_the_renderer_recorded(
         check_truth_belongs(out, other)
 
 
+@pytest.mark.slow
 def test_a_binocular_run_is_checked_against_its_truth(clip: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]
                                                       ) -> None:

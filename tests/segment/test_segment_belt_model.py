@@ -20,6 +20,7 @@ def run(seg, clip, *, travel_error_px: float = 0.0):
     return masks, motions
 
 
+@pytest.mark.slow
 def test_lab_clip_iou_and_recall(lab_clip):
     masks, motions = run(BeltModelSegmenter(margin_px=0), lab_clip)
     assert motions[0] is None  # first frame: colour model only
@@ -36,6 +37,7 @@ def test_lab_clip_iou_and_recall(lab_clip):
     assert (motion & ~fr.objects).sum() < 0.05 * fr.objects.sum()
 
 
+@pytest.mark.slow
 def test_finds_a_belt_coloured_object_by_parallax(camo_clip):
     fr = camo_clip[-1]
     colour = ThresholdSegmenter(margin_px=0).segment(fr.image, frame_index=fr.index)

@@ -21,6 +21,7 @@ def write_raw_masks(folder, clip, *, labels: bool = False, name="{:06d}.png"):
         cv2.imwrite(str(folder / name.format(fr.index)), raw)
 
 
+@pytest.mark.slow
 def test_raw_masks_mapped_to_aligned(tmp_path, sea_clip):
     write_raw_masks(tmp_path / "m", sea_clip)
     r0, r1 = sea_clip[0].crop

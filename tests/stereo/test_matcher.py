@@ -171,6 +171,7 @@ def test_feature_cache_gives_same_result() -> None:
     np.testing.assert_array_equal(a.disparity_px, c.disparity_px)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("preset", ["default", "accurate", "motion"])
 def test_match_api_colour_and_grey(preset: str) -> None:
     left, right, gt = synthetic_pair(64, 128, 7.2, 0.0, seed=9)
@@ -187,6 +188,7 @@ def test_match_api_colour_and_grey(preset: str) -> None:
     assert np.mean(np.abs(grey.disparity_px - gt)[:, 20:] < 0.5) > 0.95
 
 
+@pytest.mark.slow
 def test_adcensus_and_aggregation_config() -> None:
     left, right, gt = synthetic_pair(64, 128, 7.2, 0.0, seed=9)
     cfg = MatcherConfig(
@@ -204,6 +206,7 @@ def test_adcensus_and_aggregation_config() -> None:
     assert np.mean(np.abs(res.disparity_px - gt)[:, 20:] < 0.5) > 0.95
 
 
+@pytest.mark.slow
 def test_no_sgm_still_matches() -> None:
     left, right, gt = synthetic_pair(64, 128, 7.2, 0.0, seed=9)
     res = DenseMatcher(MatcherConfig(sgm_paths=0, lr_check=False, fill=False)).match(

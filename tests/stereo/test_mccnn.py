@@ -150,6 +150,7 @@ def test_fast_volume_is_exact_and_finite(dmin: int, nd: int) -> None:
         assert (vol[:, -7:, :] < cost.invalid_cost).all()
 
 
+@pytest.mark.slow
 def test_accurate_volume_matches_the_networks_head() -> None:
     cost = M.MCCNNCost(architecture="accurate", device="cpu", max_chunk_elements=1 << 16,
                        disparity_bias=0.0)

@@ -75,6 +75,7 @@ def test_oblique_camera_stands_beside_the_belt_45_degrees_off_vertical(name: str
     assert full["camera"]["focal_px"][0] / 1280 == sd["camera"]["focal_px"][0] / 640
 
 
+@pytest.mark.slow
 def test_oblique_sd_shows_the_whole_belt_and_each_object_wholly_with_its_top() -> None:
     scene = load_scene("oblique-sd", {"camera": {"motion_blur_samples": 1, **QUIET}})
     renderer = Renderer(scene)
@@ -119,6 +120,7 @@ def _small(name: str, **belt: object) -> dict:
     })
 
 
+@pytest.mark.slow
 def test_belt_specular_zero_or_absent_renders_identically() -> None:
     explicit = _small("oblique-sd", specular=0.0, shininess=300.0)
     absent = _small("oblique-sd")
@@ -130,6 +132,7 @@ def test_belt_specular_zero_or_absent_renders_identically() -> None:
     assert np.abs(images[2].astype(int) - images[0]).max() > 40, "the streak must show"
 
 
+@pytest.mark.slow
 def test_belt_specular_streak_lies_where_the_tube_light_is_mirrored() -> None:
     # an untextured belt: the brightest belt pixel of a column is the streak's centre
     plain = {"kind": "plain", "mean": 0.62, "contrast": 0.0, "feature_mm": 4.0}
@@ -216,6 +219,7 @@ def test_round_fish_is_built_by_kind_and_refuses_an_overhang_or_flat_sides() -> 
         shapes.round_fish(300.0, 78.0, 40.0, contact_angle_deg=60.0)
 
 
+@pytest.mark.slow
 def test_sea_fish_round_renders_each_fish_at_its_height() -> None:
     scene = load_scene("sea-fish-round", {
         "frames": 1,
@@ -236,6 +240,7 @@ def test_sea_fish_round_renders_each_fish_at_its_height() -> None:
     assert seen >= 4
 
 
+@pytest.mark.slow
 def test_true_belt_geometry_of_a_camera_beside_the_belt(tmp_path) -> None:
     scene = load_scene("oblique-binocular-sd", {
         "frames": 1,

@@ -54,6 +54,7 @@ def _match_order(detected: np.ndarray, expected: np.ndarray) -> np.ndarray:
     return forward if forward.mean() < backward.mean() else backward
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("lens", ["pinhole", "fisheye"])
 def test_board_corners_land_where_opencv_projects_them(lens: str) -> None:
     preset = "chessboard-intrinsics" if lens == "pinhole" else "chessboard-intrinsics-fisheye"
@@ -86,6 +87,7 @@ def _expected_belt_corners(renderer: Renderer, t_start_s: float) -> np.ndarray:
     return uv
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("line_time_s", [0.0, 4.0e-5])
 def test_belt_points_move_exactly_the_commanded_travel(line_time_s: float) -> None:
     """Tilted, distorted lab camera; rolling shutter shears the board by row."""
@@ -120,6 +122,7 @@ def test_belt_points_move_exactly_the_commanded_travel(line_time_s: float) -> No
         assert slope == pytest.approx(speed_px_s * line_time_s, rel=0.05)
 
 
+@pytest.mark.slow
 def test_heights_depths_and_rig_geometry_agree() -> None:
     scene = load_scene("lab-sd", {"frames": 1})
     renderer = Renderer(scene)
@@ -148,6 +151,7 @@ def test_heights_depths_and_rig_geometry_agree() -> None:
     assert 138.0 < np.nanmax(height[mask == 1]) <= 140.0 + 1e-3
 
 
+@pytest.mark.slow
 def test_masks_depth_and_meshes_agree() -> None:
     import open3d as o3d
 
@@ -182,6 +186,7 @@ def test_masks_depth_and_meshes_agree() -> None:
         assert np.percentile(dist, 99.5) < 0.02, (obj.index, dist.max())
 
 
+@pytest.mark.slow
 def test_chessboard_intrinsics_clip_calibrates_to_the_truth() -> None:
     scene = load_scene("chessboard-intrinsics", {"frames": 14})
     renderer = Renderer(scene)
@@ -241,6 +246,7 @@ def test_belt_profile_integrates_exactly() -> None:
     np.testing.assert_allclose(sine.travel_mm(t), numeric, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_scene_errors_name_the_key(tmp_path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("base: lab\ncamera: {focal: 3}\n")
@@ -256,6 +262,7 @@ def test_scene_errors_name_the_key(tmp_path) -> None:
             "distortion": [-0.30, 0.09, 0.0, 0.0, -0.012]}}))
 
 
+@pytest.mark.slow
 def test_render_clip_writes_the_documented_layout(tmp_path) -> None:
     import av
 
