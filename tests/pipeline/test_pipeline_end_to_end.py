@@ -287,6 +287,7 @@ def test_bad_pipeline_settings_fail_clearly() -> None:
     assert PipelineConfig(baseline_mm=62.0).target_baseline_mm(0.5) == 62.0
 
 
+@pytest.mark.slow
 def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
     # the fisheries case on the published rig: a 300 mm fish (33 mm high, a tail fan 1.6-3.4
     # mm thick) entering the view and crossing it
@@ -314,6 +315,7 @@ def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
         assert float(r["max_height_mm"]) == pytest.approx(33.0, abs=3.0), r  # 0.11 x 300 mm
 
 
+@pytest.mark.slow
 def test_models_of_a_run_made_before_the_margin_was_recorded_say_so(lab_sd_run,
                                                                      tmp_path: Path) -> None:
     import json
@@ -333,6 +335,7 @@ def test_models_of_a_run_made_before_the_margin_was_recorded_say_so(lab_sd_run,
     assert current["notes"] == []
 
 
+@pytest.mark.slow
 def test_a_tall_box_by_the_belts_edge_is_whole_and_the_surroundings_stay_out(
     tmp_path: Path,
 ) -> None:

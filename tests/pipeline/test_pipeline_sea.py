@@ -41,6 +41,7 @@ def _run(clip: Path, out: Path) -> dict:
     return evaluate_run(out, clip, cloud_pairs=0)
 
 
+@pytest.mark.slow
 def test_sea_fish_heights_with_belt_contact(sea_clip: Path, tmp_path: Path) -> None:
     result = _run(sea_clip, tmp_path / "contact")
     fish = result["height_error_objects"]

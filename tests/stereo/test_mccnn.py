@@ -205,6 +205,7 @@ def test_fast_cost_finds_a_known_shift() -> None:
 
 
 # ------------------------------------------------------------------------ feature cache
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["torch", "onnx"])
 def test_video_frames_compute_features_once_each(backend: str) -> None:
     if backend == "onnx" and importlib.util.find_spec("onnxruntime") is None:
@@ -285,6 +286,7 @@ def test_mccnn_fast_beats_sgbm_hh_on_middlebury() -> None:
 
 
 # ------------------------------------------------------------------------ devices
+@pytest.mark.slow
 def test_device_check_cpu_path() -> None:
     """The Python entry point that benchmarks/gpu_check.sh runs, on the CPU."""
     from benchmarks import mccnn_check

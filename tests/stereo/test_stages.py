@@ -362,6 +362,7 @@ def _sgm_reference(
     return S
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("paths", [4, 8])
 @pytest.mark.parametrize("gamma", [0.0, 12.0])
 def test_sgm_equals_reference(paths: int, gamma: float) -> None:
@@ -401,6 +402,7 @@ def test_integer_sgm_wta_equals_float_kernels(paths: int, subpixel: str) -> None
             assert (wi.margin == 1.0).all() and wi.unique.all()
 
 
+@pytest.mark.slow
 def test_integer_sgm_workspace_and_fallbacks() -> None:
     rng = np.random.default_rng(3)
     vol = rng.integers(0, 30, (9, 30, 8)).astype(np.uint8)

@@ -122,6 +122,7 @@ def _census(**kw: object) -> MatcherConfig:
     return MatcherConfig(cost="census", cost_params={"window": (7, 5)}, **params)
 
 
+@pytest.mark.slow
 def test_matcher_options_default_off_and_equivalences() -> None:
     cfg = MatcherConfig()
     assert cfg.sgm_rule == "hirschmuller" and cfg.agg_after_iterations == 0
