@@ -105,6 +105,7 @@ def _whole_fish_lengths(clip: Path, out: Path) -> dict[int, tuple[list[float], f
     return found
 
 
+@pytest.mark.slow
 def test_sea_through_a_fisheye_lens(tmp_path: Path) -> None:
     # the same footage through an equidistant fisheye: undistortion, belt alignment and
     # rolling-shutter rows all go through the fisheye model

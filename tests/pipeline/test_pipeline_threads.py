@@ -43,6 +43,7 @@ def _run(clip: Path, workers: int) -> tuple[list, MotionStereoPipeline]:
     return list(pipe.process(open_source(clip / "clip.mp4"))), pipe
 
 
+@pytest.mark.slow
 def test_threads_give_the_same_pairs_in_order(short_clip: Path) -> None:
     serial, pipe1 = _run(short_clip, 1)
     threaded, pipe2 = _run(short_clip, 2)

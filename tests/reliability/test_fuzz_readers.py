@@ -233,6 +233,7 @@ CAMERA_FILES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(CAMERA_FILES))
 def test_fuzz_camera_file(work: Path, name: str) -> None:
     valid = _valid(work, name, CAMERA_FILES[name])

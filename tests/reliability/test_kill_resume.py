@@ -114,6 +114,7 @@ def test_killed_at_ten_random_moments_then_rerun_gives_the_clean_products(
     assert killed == 10
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_run_in_one_line_and_leaves_no_half_file(
     clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,

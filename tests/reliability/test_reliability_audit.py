@@ -109,6 +109,7 @@ def test_the_summary_is_complete_only_after_the_models_stage(
     assert (out / "models" / "manifest.json").is_file() and (out / "tracks.csv").is_file()
 
 
+@pytest.mark.slow
 def test_a_run_without_models_is_complete_at_once(finished: Path, clip: Path,
                                                   tmp_path: Path) -> None:
     out = tmp_path / "out"

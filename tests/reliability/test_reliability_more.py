@@ -30,6 +30,7 @@ def _one_error_line(err: str) -> str:
     return lines[0]
 
 
+@pytest.mark.slow
 def test_a_belt_file_whose_grid_needs_terabytes_ends_in_one_line(clip: Path, tmp_path: Path,
                                                                  capsys) -> None:
     text = (clip / "belt.yaml").read_text()
@@ -45,6 +46,7 @@ def test_a_belt_file_whose_grid_needs_terabytes_ends_in_one_line(clip: Path, tmp
     assert "huge.yaml" in line or "memory" in line
 
 
+@pytest.mark.slow
 def test_an_evaluation_forced_onto_a_shorter_truth_ends_in_one_line(clip: Path,
                                                                     tmp_path: Path,
                                                                     capsys) -> None:
@@ -77,6 +79,7 @@ def test_outputs_of_belt_motion_and_match_in_impossible_places(clip: Path, tmp_p
     assert str(a_file) in _one_error_line(capsys.readouterr().err)
 
 
+@pytest.mark.slow
 def test_a_still_belt_says_so_without_numpy_warnings(tmp_path: Path) -> None:
     scene = load_scene("lab-sd", {"frames": 5, "belt": {"speed": {
         "profile": "constant", "speed_mm_s": 0.0}}})

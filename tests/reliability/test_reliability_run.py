@@ -44,6 +44,7 @@ def _lock(out: Path, pid: int, host: str | None = None) -> None:
                                              "command": "run", "started": "earlier"}))
 
 
+@pytest.mark.slow
 def test_a_second_run_into_a_busy_folder_is_refused(clip: Path, tmp_path: Path, capsys) -> None:
     out = tmp_path / "out"
     _lock(out, os.getpid())  # a live process holds it
@@ -141,6 +142,7 @@ def test_outputs_in_impossible_places_give_one_line(clip: Path, tmp_path: Path,
         main(["--debug", "synth", "lab-sd", str(a_file / "clip"), "--frames", "2"])
 
 
+@pytest.mark.slow
 def test_evaluate_refuses_the_truth_of_another_clip(clip: Path, tmp_path: Path,
                                                     capsys) -> None:
     from motionstereo.evaluate.reconstruction import evaluate_run
@@ -296,6 +298,7 @@ def test_an_image_of_another_size_in_a_folder_is_named(tmp_path: Path) -> None:
         list(open_source(tmp_path, fps=10.0))
 
 
+@pytest.mark.slow
 def test_run_reads_an_image_folder_timed_by_fps(clip: Path, tmp_path: Path, capsys) -> None:
     """The same clip as PNG frames: without a timing the error says what to give; with
     ``--fps`` the run's products equal the video's."""
