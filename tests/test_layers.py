@@ -38,11 +38,7 @@ CLI_HELPERS = {"motionstereo.cli_types", "motionstereo.video.cli_options", "moti
 MAY_USE_SYNTH = {"evaluate", "synth"}
 
 #: (importing file, imported module) edges that break the rules today; may only shrink
-KNOWN_BACK_EDGES: set[tuple[str, str]] = {
-    ("pipeline/binocular.py", "motionstereo.synth.truth"),
-    ("evaluate/cli.py", "motionstereo.reconstruct.cli"),
-    ("pipeline/cli.py", "motionstereo.reconstruct.cli"),
-}
+KNOWN_BACK_EDGES: set[tuple[str, str]] = set()
 
 
 def _is_cli(rel: Path) -> bool:
@@ -115,6 +111,18 @@ def test_no_test_imports_a_conftest_by_name() -> None:
     tests = Path(__file__).parent
     offenders = [str(p.relative_to(tests)) for p in tests.rglob("*.py")
                  if "conftest" in _imported_names(p)]
+    assert not offenders, offenders
+
+
+def test_no_test_edits_sys_path() -> None:
+    """Helpers are ``tests.helpers.*`` modules (``pythonpath`` in ``pyproject.toml``): a test
+    folder that puts itself on ``sys.path`` makes its module names collide with another's."""
+    tests = Path(__file__).parent
+    offenders = sorted(
+        f"{p.relative_to(tests)}:{node.lineno}" for p in tests.rglob("*.py")
+        for node in ast.walk(ast.parse(p.read_text(), str(p)))
+        if isinstance(node, ast.Attribute) and node.attr == "path"
+        and isinstance(node.value, ast.Name) and node.value.id == "sys")
     assert not offenders, offenders
 
 

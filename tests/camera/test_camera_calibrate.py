@@ -8,7 +8,6 @@ import av
 import cv2
 import numpy as np
 import pytest
-from render import ChessboardRenderer, rot, spread_poses
 
 from motionstereo.camera.calibrate import (
     BoardDetector,
@@ -22,6 +21,7 @@ from motionstereo.camera.calibrate import (
 from motionstereo.camera.formats import load_camera
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
+from tests.helpers.camera_render import ChessboardRenderer, rot, spread_poses
 
 DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 SAMPLES = DATA / "opencv-samples"
@@ -88,6 +88,7 @@ def test_opencv_left_default() -> None:
     assert "per-view RMS" in res.report()
 
 
+@pytest.mark.slow
 @needs_data
 def test_fisheye_ros() -> None:
     ref = load_camera(DATA / "fisheye-ros" / "ost.yaml")
@@ -114,6 +115,7 @@ def rendered(request) -> tuple[CameraModel, list[np.ndarray], list]:
     return cam, [renderer.render(R, t, seed=i) for i, (R, t) in enumerate(poses)], poses
 
 
+@pytest.mark.slow
 def test_rendered_calibration_accuracy(rendered) -> None:
     truth, images, poses = rendered
     det = BoardDetector(BOARD)
@@ -126,6 +128,7 @@ def test_rendered_calibration_accuracy(rendered) -> None:
     assert res.rms_px < 0.2
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rendered", ["pinhole"], indirect=True)
 def test_video_frame_selection(tmp_path: Path, rendered) -> None:
     """Sharp frames are preferred over blurred ones, and a video calibrates like images."""

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
 
 from motionstereo.motion.keypoints import KeypointTravelEstimator, travel_from_displacements
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.motion.phase import PhaseTravelEstimator
+from tests.helpers.motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
 
 SHAPE = (240, 320)
 SHIFTS = (2.0, 3.37, 5.81, 8.5, 11.13, 17.96)
@@ -29,6 +29,7 @@ def test_keypoints_subpixel_with_objects(index: str) -> None:
     assert rms < 0.02, f"{index}: RMS {rms:.4f} px"
 
 
+@pytest.mark.slow
 def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None:
     """Odd frame sizes too: positions map back through the resize's exact ratio."""
     est = KeypointTravelEstimator(detect_scale=0.5)
@@ -44,6 +45,7 @@ def test_keypoints_detected_at_half_size_keep_full_resolution_accuracy() -> None
         KeypointTravelEstimator(detect_scale=1.5)
 
 
+@pytest.mark.slow
 def test_keypoints_do_not_depend_on_opencv_rng_state() -> None:
     """The same frames give the same travel whatever drew from OpenCV's RNG before."""
     import cv2

@@ -14,7 +14,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
 from motionstereo.pipeline.foreground import (
     belt_is_textured,
@@ -26,6 +25,7 @@ from motionstereo.pipeline.foreground import (
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
 PX_PER_MM = 1.0
 
@@ -225,6 +225,7 @@ def test_a_plain_belt_keeps_painting(tmp_path: Path) -> None:
         assert belt.mean() > 0.5 and np.all(a[belt] == 0.0)  # painted: exactly the belt
 
 
+@pytest.mark.slow
 def test_a_run_without_objects_says_so_in_one_line(tmp_path: Path, capsys) -> None:
     from motionstereo.cli import main
 

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import cv2
 import pytest
-from reliability_clips import calibrated_clip
+
+from tests.helpers.reliability_clips import calibrated_clip
 
 #: fields that hold durations (or what is made from them), left out of the comparison
 _TIMING_KEYS = {"match_s", "timings_s", "elapsed_s"}
@@ -113,6 +114,7 @@ def test_killed_at_ten_random_moments_then_rerun_gives_the_clean_products(
     assert killed == 10
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_run_in_one_line_and_leaves_no_half_file(
     clip: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str],
     monkeypatch: pytest.MonkeyPatch,

@@ -26,7 +26,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reliability_clips import calibrated_clip
 
 from motionstereo.belt.geometry import load_belt, save_belt
 from motionstereo.camera.formats import load_camera, save_camera
@@ -34,6 +33,7 @@ from motionstereo.cli import main
 from motionstereo.errors import InputError
 from motionstereo.io.lock import LOCK_NAME
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.reliability_clips import calibrated_clip
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +109,7 @@ def test_the_summary_is_complete_only_after_the_models_stage(
     assert (out / "models" / "manifest.json").is_file() and (out / "tracks.csv").is_file()
 
 
+@pytest.mark.slow
 def test_a_run_without_models_is_complete_at_once(finished: Path, clip: Path,
                                                   tmp_path: Path) -> None:
     out = tmp_path / "out"
@@ -303,12 +304,13 @@ def test_evaluate_trusts_the_fingerprints_the_renderer_recorded(
         check_truth_belongs(out, other)
 
 
+@pytest.mark.slow
 def test_a_binocular_run_is_checked_against_its_truth(clip: Path, tmp_path: Path,
                                                       capsys: pytest.CaptureFixture[str]
                                                       ) -> None:
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.run_binocular import run_binocular
     from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_rig
 
     bino = render_clip(load_scene("binocular", {"frames": 2, "camera": {
         "image_size": [320, 180], "focal_px": [250.0, 250.0],

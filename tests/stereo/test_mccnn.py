@@ -150,6 +150,7 @@ def test_fast_volume_is_exact_and_finite(dmin: int, nd: int) -> None:
         assert (vol[:, -7:, :] < cost.invalid_cost).all()
 
 
+@pytest.mark.slow
 def test_accurate_volume_matches_the_networks_head() -> None:
     cost = M.MCCNNCost(architecture="accurate", device="cpu", max_chunk_elements=1 << 16,
                        disparity_bias=0.0)
@@ -204,6 +205,7 @@ def test_fast_cost_finds_a_known_shift() -> None:
 
 
 # ------------------------------------------------------------------------ feature cache
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["torch", "onnx"])
 def test_video_frames_compute_features_once_each(backend: str) -> None:
     if backend == "onnx" and importlib.util.find_spec("onnxruntime") is None:
@@ -284,13 +286,11 @@ def test_mccnn_fast_beats_sgbm_hh_on_middlebury() -> None:
 
 
 # ------------------------------------------------------------------------ devices
+@pytest.mark.slow
 def test_device_check_cpu_path() -> None:
     """The Python entry point that benchmarks/gpu_check.sh runs, on the CPU."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        import mccnn_check
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
+    from benchmarks import mccnn_check
+
     info = mccnn_check.run_check(device="cpu", quick=True, data=None)  # synthetic pair
     assert info["device"] == "cpu" and info["scenes"][0]["scene"] == "synthetic"
     row = info["scenes"][0]
