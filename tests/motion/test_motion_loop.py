@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from motion_synth import periodic_texture, quantize, render_shift
 
 from motionstereo.motion.loop import StagedFrame, measure_clip, measure_frames, observe_frame
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.motion.odometry import BeltOdometry
 from motionstereo.motion.tracker import BeltTracker
+from tests.helpers.motion_synth import periodic_texture, quantize, render_shift
 
 #: true belt travel before each frame, px (frame 0 has none)
 TRAVEL_PX = [0.0, 6.3, 6.55, 6.1, 6.8, 6.4]

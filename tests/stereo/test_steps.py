@@ -7,12 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from stereo_pairs import synthetic_pair
 
 from motionstereo.stereo import result as vbits
 from motionstereo.stereo import steps
 from motionstereo.stereo.cost import make_cost
 from motionstereo.stereo.matcher import DenseMatcher, MatcherConfig, get_preset
+from tests.helpers.stereo_pairs import synthetic_pair
 
 STEREO = Path(__file__).resolve().parents[2] / "src/motionstereo/stereo"
 

@@ -309,7 +309,7 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
         InputError: an unfinished run, or neither current models nor clouds (how to make
             either is in the message).
     """
-    from motionstereo.io.ply import read_ply, write_ply
+    from motionstereo.io.ply import write_ply
 
     run = _Run(out)
     dest = Path(folder) if folder is not None else run.out / FORMATS["ply-objects"]
@@ -319,58 +319,11 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
     if models_note is None:
         source = "models"
         frame = "object frame: origin on the belt below the object's footprint centre, mm"
-        tracks = _read_json(run.out / "tracks.json")
-        rows = tracks.get("tracks", []) if isinstance(tracks, dict) else []
-        planned = []
-        for row in rows:
-            if not row.get("model"):
-                skipped.append({"track_id": row.get("track_id"),
-                                "reason": "its model has too few points"})
-                continue
-            cloud = read_ply(run.out / row["model"])  # checks it before anything is replaced
-            planned.append((f"track_{int(row['track_id']):06d}.ply",
-                            (run.out / row["model"]).read_bytes(), int(row["track_id"]), None,
-                            len(cloud["xyz_mm"])))
+        planned = _planned_from_models(run, skipped)
     else:
         source = "clouds"
         frame = "belt frame of the pair's left frame: x along the travel, y across, z up, mm"
-        if "clouds" in run.products:  # without: the message below says what to do
-            run.need(("foreground",), "ply-objects from the clouds")
-        have = [p for p in run.pairs if (run.out / "clouds" / f"{p:06d}.ply").is_file()]
-        wanted = [p for p in run.pairs if run.objects_of(p)]
-        if not have:
-            mode = run.rec.summary.get("clouds", {}).get("mode", "none")
-            others = [p for p in PRODUCTS if p != "clouds"]
-            made = (f"--clouds {mode}" if list(run.products) == others
-                    else f"--products {','.join(run.products)}")
-            raise InputError(
-                f"no per-object models ({models_note}) and no clouds (the run was made with "
-                f"{made}): run `motionstereo models {run.out}`, or rerun "
-                "`motionstereo run` into this folder with --clouds objects (and clouds in "
-                "--products)", run.out)
-        lacking = [p for p in wanted if p not in have]
-        if lacking:
-            raise InputError(f"clouds/{lacking[0]:06d}.ply is missing ({len(lacking)} pair(s) "
-                             "with objects have no cloud): rerun `motionstereo run` into this "
-                             f"folder, or run `motionstereo models {run.out}`", run.out)
-        planned = []
-        inv = np.linalg.inv(run.grid.pixel_to_ray)
-        for pair in wanted:
-            cloud = read_ply(run.out / "clouds" / f"{pair:06d}.ply")
-            labels = run.raw_labels(pair)
-            u, v = _pixels_of(cloud["xyz_mm"], inv, run.grid.belt_distance_mm)
-            inside = (u >= 0) & (u < labels.shape[1]) & (v >= 0) & (v < labels.shape[0])
-            ids = np.zeros(len(u), np.int64)
-            ids[inside] = labels[v[inside], u[inside]]
-            for obj in run.objects_of(pair):
-                tid = int(obj["track_id"])
-                keep = ids == tid
-                if not keep.any():
-                    skipped.append({"track_id": tid, "pair": pair,
-                                    "reason": "no cloud point on its pixels"})
-                    continue
-                name = f"track_{tid:06d}_pair_{pair:06d}.ply"
-                planned.append((name, None, tid, pair, (cloud, keep)))
+        planned = _planned_from_clouds(run, models_note, skipped)
     dest.mkdir(parents=True, exist_ok=True)
     for stale in dest.glob("track_*.ply"):
         stale.unlink()
@@ -390,6 +343,71 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
                 **({} if models_note is None else {"why_not_models": models_note})}
     write_json_atomic(dest / "manifest.json", manifest, indent=1)
     return {**manifest, "folder": dest}
+
+
+def _planned_from_models(run: _Run, skipped: list[dict[str, Any]]) -> list[tuple]:
+    """The files of each track's fused model: (name, bytes, track id, None, points)."""
+    from motionstereo.io.ply import read_ply
+
+    tracks = _read_json(run.out / "tracks.json")
+    rows = tracks.get("tracks", []) if isinstance(tracks, dict) else []
+    planned = []
+    for row in rows:
+        if not row.get("model"):
+            skipped.append({"track_id": row.get("track_id"),
+                            "reason": "its model has too few points"})
+            continue
+        cloud = read_ply(run.out / row["model"])  # checks it before anything is replaced
+        planned.append((f"track_{int(row['track_id']):06d}.ply",
+                        (run.out / row["model"]).read_bytes(), int(row["track_id"]), None,
+                        len(cloud["xyz_mm"])))
+    return planned
+
+
+def _planned_from_clouds(run: _Run, models_note: str, skipped: list[dict[str, Any]]
+                         ) -> list[tuple]:
+    """Each object of each pair cut from its cloud: (name, None, track id, pair,
+    (cloud, point mask))."""
+    from motionstereo.io.ply import read_ply
+
+    if "clouds" in run.products:  # without: the message below says what to do
+        run.need(("foreground",), "ply-objects from the clouds")
+    have = [p for p in run.pairs if (run.out / "clouds" / f"{p:06d}.ply").is_file()]
+    wanted = [p for p in run.pairs if run.objects_of(p)]
+    if not have:
+        mode = run.rec.summary.get("clouds", {}).get("mode", "none")
+        others = [p for p in PRODUCTS if p != "clouds"]
+        made = (f"--clouds {mode}" if list(run.products) == others
+                else f"--products {','.join(run.products)}")
+        raise InputError(
+            f"no per-object models ({models_note}) and no clouds (the run was made with "
+            f"{made}): run `motionstereo models {run.out}`, or rerun "
+            "`motionstereo run` into this folder with --clouds objects (and clouds in "
+            "--products)", run.out)
+    lacking = [p for p in wanted if p not in have]
+    if lacking:
+        raise InputError(f"clouds/{lacking[0]:06d}.ply is missing ({len(lacking)} pair(s) "
+                         "with objects have no cloud): rerun `motionstereo run` into this "
+                         f"folder, or run `motionstereo models {run.out}`", run.out)
+    planned = []
+    inv = np.linalg.inv(run.grid.pixel_to_ray)
+    for pair in wanted:
+        cloud = read_ply(run.out / "clouds" / f"{pair:06d}.ply")
+        labels = run.raw_labels(pair)
+        u, v = _pixels_of(cloud["xyz_mm"], inv, run.grid.belt_distance_mm)
+        inside = (u >= 0) & (u < labels.shape[1]) & (v >= 0) & (v < labels.shape[0])
+        ids = np.zeros(len(u), np.int64)
+        ids[inside] = labels[v[inside], u[inside]]
+        for obj in run.objects_of(pair):
+            tid = int(obj["track_id"])
+            keep = ids == tid
+            if not keep.any():
+                skipped.append({"track_id": tid, "pair": pair,
+                                "reason": "no cloud point on its pixels"})
+                continue
+            name = f"track_{tid:06d}_pair_{pair:06d}.ply"
+            planned.append((name, None, tid, pair, (cloud, keep)))
+    return planned
 
 
 def _pixels_of(xyz_mm: np.ndarray, ray_to_pixel: np.ndarray, belt_distance_mm: float
