@@ -118,9 +118,8 @@ def _run_sea(clip: Path, out: Path) -> None:
 
 
 def _run_binocular(clip: Path, out: Path) -> None:
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.run_binocular import run_binocular
-    from motionstereo.synth.truth import true_belt_geometry
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     run_binocular(clip / "left.mp4", clip / "right.mp4", true_rig(clip),
                   true_belt_geometry(clip), out, max_pairs=3, time_offset_s=0.002,

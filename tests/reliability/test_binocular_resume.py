@@ -10,10 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from motionstereo.pipeline.binocular import true_rig
 from motionstereo.pipeline.run_binocular import run_binocular
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import true_belt_geometry
+from motionstereo.synth.truth import true_belt_geometry, true_rig
 
 
 @pytest.fixture(scope="module")

@@ -9,13 +9,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from reliability_clips import calibrated_clip
 
 from motionstereo.cli import main
 from motionstereo.errors import InputError
 from motionstereo.io.product_list import PRODUCTS, products_written, resolve_products
 from motionstereo.pipeline.run import run_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.reliability_clips import calibrated_clip
 
 #: what a run with ``--products heights,foreground`` may write per pair
 _SUBSET = ("heights", "foreground")
@@ -165,9 +165,9 @@ def test_the_models_need_their_products_before_the_run_starts(clip: Path,
 
 @pytest.mark.slow
 def test_a_binocular_run_takes_products_too(tmp_path: Path) -> None:
-    from motionstereo.pipeline.binocular import true_rig
     from motionstereo.pipeline.run_binocular import run_binocular
     from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_rig
 
     folder = tmp_path / "bino"
     render_clip(load_scene("binocular", {"frames": 2, "camera": {
