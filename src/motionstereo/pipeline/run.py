@@ -229,7 +229,8 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                                   px_per_mm=pipeline.px_per_mm,
                                   belt_distance_mm=float(geometry.belt_distance_mm),
                                   in_view=in_view & ~without_counterpart(result.validity),
-                                  height_limit_mm=config.max_height_mm)
+                                  height_limit_mm=config.max_height_mm,
+                                  validity=result.validity, camera=pipeline.camera)
         writer.write_pair(result, labels, objects, clouds=config.clouds,
                           cloud_margin_px=cloud_margin_px)
 
