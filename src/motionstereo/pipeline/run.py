@@ -230,7 +230,7 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                                   belt_distance_mm=float(geometry.belt_distance_mm),
                                   in_view=in_view & ~without_counterpart(result.validity),
                                   height_limit_mm=config.max_height_mm,
-                                  validity=result.validity, camera=pipeline.camera)
+                                  validity=result.validity)
         writer.write_pair(result, labels, objects, clouds=config.clouds,
                           cloud_margin_px=cloud_margin_px)
 

@@ -10,8 +10,7 @@ import numpy as np
 from scipy import ndimage
 
 from motionstereo.errors import InputError
-from motionstereo.reconstruct.reproject import AlignedCamera
-from motionstereo.stereo.result import FILLED, MISMATCH, OCCLUDED, OUT_OF_RANGE, VALID
+from motionstereo.stereo.result import OUT_OF_RANGE
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
 HEIGHT_LIMIT_MARGIN_MM = 2.0
@@ -20,12 +19,6 @@ HEIGHT_LIMIT_MARGIN_MM = 2.0
 #: reach and reads whatever fitted best below the limit (a 260 mm cylinder searched to 200 mm:
 #: 2.8-9 % of its pixels, its top read 183-197 mm; searched to 300 mm: 0-0.3 %)
 OUT_OF_RANGE_SHARE = 0.015
-#: the outline lifted is that of the object's points at least this share of its top high
-LIFT_FLOOR_SHARE = 0.25
-#: validity bits of a height that was not measured where it stands
-_GUESSED = FILLED | OCCLUDED | MISMATCH
-#: the heights near a point of an object's outline that lift it (see ``lifted_outside_view``)
-LIFT_RADIUS_MM = 15.0
 
 
 @dataclass(frozen=True)
@@ -46,9 +39,7 @@ class ObjectMeasurement:
         valid_fraction: fraction of the object's labelled pixels with a measured height.
         whole_in_view: the object touches neither the grid's border nor pixels outside
             ``in_view`` (the camera's field of view, and pixels without a counterpart in the
-            pair's other frame), and, given the aligned camera, its outline lifted to the
-            heights measured near it (to ``height_limit_mm`` when ``at_height_limit``) stays
-            in view in both frames: its size is not cut short, its top included.
+            pair's other frame): its size is not cut short.
         at_height_limit: its highest point reads at the top of the heights searched (the
             matcher's disparity range, ``height_limit_mm``), or, given the validity bits,
             :data:`OUT_OF_RANGE_SHARE` of its pixels matched on an edge of that range: it
@@ -86,7 +77,6 @@ def measure_objects(
     in_view: np.ndarray | None = None,
     height_limit_mm: float | None = None,
     validity: np.ndarray | None = None,
-    camera: AlignedCamera | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -119,11 +109,6 @@ def measure_objects(
         validity: ``(H, W)`` validity bits of the pair (:mod:`motionstereo.stereo.result`);
             an object with :data:`OUT_OF_RANGE_SHARE` of its pixels ``OUT_OF_RANGE`` is
             ``at_height_limit`` (None: not checked).
-        camera: the aligned camera of the grid (its principal point in this grid): the
-            object's outline is lifted to its heights and must project inside ``in_view``
-            (and the grid) for ``whole_in_view`` (None: not checked). A top cut off by the
-            frame's edge leaves no labelled pixel there to touch it: the matcher's window
-            and the earlier frame's edge keep the measured object a few pixels inside it.
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -184,20 +169,6 @@ def measure_objects(
             bits = np.asarray(validity)[sub][region]
             limited = bool(np.mean((bits & OUT_OF_RANGE) != 0) >= OUT_OF_RANGE_SHARE)
         whole = int(track_id) not in cut
-        if whole and camera is not None:
-            lift_to = height_limit_mm if limited and height_limit_mm is not None else None
-            outline = foot
-            if validity is not None:
-                # measured pixels only: the belt an object hid in the earlier frame is filled
-                # with its heights and would widen the outline (and lift it) by far
-                bits = np.asarray(validity)[sub]
-                outline = foot & ((bits & VALID) != 0) & ((bits & _GUESSED) == 0)
-            # its upper part: belt the matcher fattened next to a tall object reads a few mm
-            # (a 260 mm cylinder on mixed-grey-sd: 3-95 mm, median 9, over 160 mm of belt)
-            outline &= h_sub >= LIFT_FLOOR_SHARE * top_mm
-            whole = not lifted_outside_view(xyz[sub][outline][:, :2], height_sub[outline],
-                                            camera, labels.shape,
-                                            in_view=in_view, top_mm=lift_to)
         out.append(ObjectMeasurement(
             track_id=int(track_id),
             length_mm=float(max(a, b)),
@@ -213,79 +184,6 @@ def measure_objects(
             at_height_limit=bool(limited),
         ))
     return out
-
-
-def lifted_outside_view(
-    xy_mm: np.ndarray,
-    heights_mm: np.ndarray,
-    camera: AlignedCamera,
-    shape: tuple[int, int],
-    *,
-    in_view: np.ndarray | None = None,
-    top_mm: float | None = None,
-    radius_mm: float = LIFT_RADIUS_MM,
-) -> bool:
-    """Whether an object's outline, lifted to its heights, leaves the camera's view.
-
-    The aligned image is the belt plane seen from the camera centre: a point ``h`` above the
-    belt at ``(x, y)`` shows at ``u = cx + f x / (Z_b - h)``, ``v = cy - f y / (Z_b - h)``.
-    The object's outline seen from above is the convex hull of its footprint points'
-    ``(x, y)``; each point along it is lifted to the highest height measured within
-    ``radius_mm`` of it (``top_mm`` everywhere, when given: an object that may be taller than
-    measured) and projected. An object is in view when every lifted point lands on a grid
-    pixel of ``in_view`` (for a pair: the view less the pixels without a counterpart in the
-    earlier frame). The outline's low parts are the
-    footprint's own pixels; the lift finds the top that a frame's edge cut off while its
-    footprint stays inside (the top of a tall object leans out of view first).
-
-    Args:
-        xy_mm: ``(N, 2)`` belt-frame ``x, y`` of the footprint's points.
-        heights_mm: ``(N,)`` their heights (NaN ignored).
-        camera: the aligned camera of the grid.
-        shape: ``(H, W)`` of the grid.
-        in_view: ``(H, W)`` bool, pixels the camera sees (default: all of the grid).
-        top_mm: lift every point to this height instead of the heights near it.
-        radius_mm: the neighbourhood whose highest height lifts a point of the outline.
-
-    Returns:
-        True when a lifted point of the outline leaves the view.
-    """
-    from scipy.spatial import cKDTree
-
-    xy = np.asarray(xy_mm, dtype=np.float64)
-    h = np.asarray(heights_mm, dtype=np.float64)
-    keep = np.isfinite(xy).all(axis=1) & np.isfinite(h)
-    xy, h = xy[keep], h[keep]
-    if len(xy) < 3:
-        return False
-    hull = cv2.convexHull(xy.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-    # the outline sampled about every millimetre
-    nxt = np.roll(hull, -1, axis=0)
-    samples = [hull]
-    for a, b in zip(hull, nxt, strict=True):
-        n = int(np.ceil(np.hypot(*(b - a))))
-        if n > 1:
-            t = np.arange(1, n)[:, None] / n
-            samples.append(a + t * (b - a))
-    points = np.concatenate(samples)
-    z_b = float(camera.belt_distance_mm)
-    if top_mm is not None:
-        lift = np.full(len(points), float(top_mm))
-    else:
-        tree = cKDTree(xy)
-        near = tree.query_ball_point(points, r=radius_mm)
-        lift = np.array([h[i].max() if len(i) else 0.0 for i in near])
-    lift = np.clip(lift, 0.0, 0.95 * z_b)
-    f = float(camera.focal_px)
-    cx, cy = camera.principal_point_px
-    scale = f / (z_b - lift)
-    u = np.rint(cx + points[:, 0] * scale).astype(np.int64)
-    v = np.rint(cy - points[:, 1] * scale).astype(np.int64)
-    H, W = shape
-    inside = (u >= 0) & (u < W) & (v >= 0) & (v < H)
-    if not inside.all():
-        return True
-    return in_view is not None and not bool(np.asarray(in_view, bool)[v, u].all())
 
 
 def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:
