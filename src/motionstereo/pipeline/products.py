@@ -98,8 +98,8 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 PRODUCTS_VERSION = 3
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
-                "travel_sigma_px", "belt_contact_mm", "valid_fraction", "objects", "match_s",
-                "foreground", "segmentation_check"]
+                "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
+                "objects", "match_s", "foreground", "segmentation_check"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit"]
@@ -272,6 +272,7 @@ class ProductWriter:
                 "travel_px": round(result.pair.travel_px, 6),
                 "travel_sigma_px": round(result.pair.travel_sigma_px, 6),
                 "belt_contact_mm": _contact_mm(result),
+                "baseline_sigma_px": _baseline_sigma_px(result),
                 "match_s": round(result.timings_s.get("match", 0.0), 4),
                 "timings_s": result.timings_s,
                 "foreground": result.foreground_mode,
@@ -419,7 +420,8 @@ class ProductWriter:
         for r in records:
             w.writerow([r["pair"], r["left_frame"], r["right_frame"], r["baseline_mm"],
                         r["status"], r["travel_px"], r["travel_sigma_px"],
-                        r.get("belt_contact_mm", ""), r["valid_fraction"],
+                        r.get("belt_contact_mm", ""), r.get("baseline_sigma_px", ""),
+                        r["valid_fraction"],
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
                         r.get("segmentation_check", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
@@ -692,6 +694,16 @@ def decode_height_png(path: str | Path) -> np.ndarray:
     """Height (mm, NaN invalid) from a ``height_mm/<pair>.png``, by the encoding its text
     chunks state (:data:`HEIGHT_PNG` for one written before they were)."""
     return decode_product_png(path, expect=HEIGHT_PNG)[0]
+
+
+def _baseline_sigma_px(result: Any) -> float:
+    """Uncertainty of the travel the pair's heights were computed with, aligned px: the
+    belt-contact correction's (its floor's) where it rescaled the travel, else the measured
+    travel's (``travel_sigma_px``, which on a plain belt covers the objects' height bias)."""
+    contact = getattr(result, "belt_contact", None)
+    if contact is not None and contact.applied and np.isfinite(contact.travel_sigma_px):
+        return round(float(contact.travel_sigma_px), 6)
+    return round(float(result.pair.travel_sigma_px), 6)
 
 
 def _contact_mm(result: Any) -> float | str:

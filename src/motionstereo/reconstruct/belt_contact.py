@@ -16,6 +16,15 @@ and reads ``h' = Z_b (1 - T / T_true)``; so if the floor reads ``h_f``,
 The correction only ever lowers the travel (object points cannot move slower than the belt
 they ride on); a floor that reads above the belt (an object whose contact with the belt is
 hidden, e.g. a box seen from straight above) leaves the travel unchanged and says so.
+
+Its uncertainty is that of the floor: which percentile of the heights truly touches the belt
+depends on the shapes (fins and tails, sloping sides, steep round sides) and on the height
+noise, so the floor is taken as uncertain by half the spread between the percentiles at half
+and twice the one used, combined with :data:`CONTACT_ALLOWANCE_MM` (the parts touching the
+belt have a thickness of their own: a tail fan 2 mm thick makes a flat floor that the spread
+cannot see); through ``dT/dh_f = T / (Z_b - h_f)`` that gives the travel's sigma
+(on the rendered `sea-fish-round` clip the corrected travel was 0.2 % or less from the truth,
+the objects' own travel 1.7-2.2 % long).
 """
 
 from __future__ import annotations
@@ -25,6 +34,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from motionstereo.errors import InputError
+
+#: how far above the belt the parts taken as touching it may be (a tail fan, a rim), mm
+CONTACT_ALLOWANCE_MM = 2.0
 
 
 @dataclass(frozen=True)
@@ -39,6 +51,11 @@ class ContactCorrection:
         n_pixels: object pixels used.
         applied: whether the travel was changed.
         reason: why not, when not applied.
+        floor_sigma_mm: uncertainty of the floor: half the spread between the percentiles at
+            half and twice ``percentile`` and :data:`CONTACT_ALLOWANCE_MM`, in quadrature
+            (NaN when too few object pixels).
+        travel_sigma_px: uncertainty of ``travel_px`` the floor's gives (NaN when not
+            ``applied``: the input travel's own uncertainty stands).
     """
 
     travel_px: float
@@ -47,6 +64,8 @@ class ContactCorrection:
     n_pixels: int
     applied: bool
     reason: str = ""
+    floor_sigma_mm: float = float("nan")
+    travel_sigma_px: float = float("nan")
 
 
 def belt_contact_travel(
@@ -89,10 +108,14 @@ def belt_contact_travel(
     if n < min_pixels:
         return ContactCorrection(float(travel_px), float(travel_px), float("nan"), n, False,
                                  f"{n} object pixels (< {min_pixels})")
-    floor = float(np.percentile(values, percentile))
+    low, floor, high = (float(v) for v in np.percentile(
+        values, [percentile / 2, percentile, min(2 * percentile, 50.0)]))
+    floor_sigma = float(np.hypot((high - low) / 2, CONTACT_ALLOWANCE_MM))
     if floor >= 0:
         return ContactCorrection(float(travel_px), float(travel_px), floor, n, False,
                                  f"the objects' floor reads {floor:+.1f} mm, above the belt "
-                                 "(contact hidden); travel kept")
+                                 "(contact hidden); travel kept", floor_sigma_mm=floor_sigma)
     corrected = belt_distance_mm * float(travel_px) / (belt_distance_mm - floor)
-    return ContactCorrection(corrected, float(travel_px), floor, n, True)
+    sigma = corrected * floor_sigma / (belt_distance_mm - floor)
+    return ContactCorrection(corrected, float(travel_px), floor, n, True,
+                             floor_sigma_mm=floor_sigma, travel_sigma_px=sigma)
