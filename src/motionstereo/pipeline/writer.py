@@ -191,7 +191,7 @@ class RunWriter:
         objects = measure_objects(rec.height_mm, label_cores(pair.labels, pair.margin_px),
                                   rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
-                                  height_limit_mm=m.height_limit_mm)
+                                  height_limit_mm=m.height_limit_mm, validity=pair.validity)
         self.files.write_arrays(pair.index, rec, pair.confidence, pair.colour_bgr, pair.labels,
                                 objects, record=pair.record, clouds=self.clouds,
                                 cloud_margin_px=round(OBJECT_CLOUD_MARGIN_MM * m.px_per_mm),

@@ -10,9 +10,15 @@ import numpy as np
 from scipy import ndimage
 
 from motionstereo.errors import InputError
+from motionstereo.stereo.result import OUT_OF_RANGE
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
 HEIGHT_LIMIT_MARGIN_MM = 2.0
+#: an object this share of whose pixels matched on an edge of the searched disparities
+#: (``OUT_OF_RANGE``) is taller than the heights searched: its top matched nothing it could
+#: reach and reads whatever fitted best below the limit (a 260 mm cylinder searched to 200 mm:
+#: 2.8-9 % of its pixels, its top read 183-197 mm; searched to 300 mm: 0-0.3 %)
+OUT_OF_RANGE_SHARE = 0.015
 
 
 @dataclass(frozen=True)
@@ -35,8 +41,9 @@ class ObjectMeasurement:
             ``in_view`` (the camera's field of view, and pixels without a counterpart in the
             pair's other frame): its size is not cut short.
         at_height_limit: its highest point reads at the top of the heights searched (the
-            matcher's disparity range, ``height_limit_mm``): it may be taller than measured,
-            and its height and volume are then lower bounds.
+            matcher's disparity range, ``height_limit_mm``), or, given the validity bits,
+            :data:`OUT_OF_RANGE_SHARE` of its pixels matched on an edge of that range: it
+            may be taller than measured, and its height and volume are then lower bounds.
     """
 
     track_id: int
@@ -69,6 +76,7 @@ def measure_objects(
     peak_window_px: int = 5,
     in_view: np.ndarray | None = None,
     height_limit_mm: float | None = None,
+    validity: np.ndarray | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -98,6 +106,9 @@ def measure_objects(
         height_limit_mm: the highest height the match searched (None: no limit); an object
             whose highest point reads within :data:`HEIGHT_LIMIT_MARGIN_MM` of it, or above,
             is ``at_height_limit`` (the matcher clamps what it cannot reach there).
+        validity: ``(H, W)`` validity bits of the pair (:mod:`motionstereo.stereo.result`);
+            an object with :data:`OUT_OF_RANGE_SHARE` of its pixels ``OUT_OF_RANGE`` is
+            ``at_height_limit`` (None: not checked).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -119,6 +130,8 @@ def measure_objects(
         raise InputError(f"height_limit_mm must be finite, got {height_limit_mm}")
     if peak_window_px not in (3, 5):
         raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
+    if validity is not None and np.shape(validity) != height_mm.shape:
+        raise InputError(f"validity has shape {np.shape(validity)}, expected {height_mm.shape}")
     labels = np.asarray(labels)
     if not np.issubdtype(labels.dtype, np.integer) or (labels.size and labels.min() < 0):
         raise InputError(f"labels must be non-negative integers, got {labels.dtype}")
@@ -151,6 +164,11 @@ def measure_objects(
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
         top_mm = float(peak[foot].max())
+        limited = height_limit_mm is not None and top_mm >= height_limit_mm - HEIGHT_LIMIT_MARGIN_MM
+        if validity is not None and not limited:
+            bits = np.asarray(validity)[sub][region]
+            limited = bool(np.mean((bits & OUT_OF_RANGE) != 0) >= OUT_OF_RANGE_SHARE)
+        whole = int(track_id) not in cut
         out.append(ObjectMeasurement(
             track_id=int(track_id),
             length_mm=float(max(a, b)),
@@ -162,9 +180,8 @@ def measure_objects(
             centroid_x_mm=float(np.mean(xy[:, 0])),
             centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
-            whole_in_view=int(track_id) not in cut,
-            at_height_limit=(height_limit_mm is not None
-                             and top_mm >= height_limit_mm - HEIGHT_LIMIT_MARGIN_MM),
+            whole_in_view=whole,
+            at_height_limit=bool(limited),
         ))
     return out
 
