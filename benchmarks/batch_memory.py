@@ -107,6 +107,58 @@ def render_long_clip(folder: Path, frames: int, *, spacing_mm: float, chunk: int
     return folder
 
 
+def loop_clip(source: Path, folder: Path, frames: int) -> Path:
+    """``folder/clip.mp4``: ``source``'s clip played over and over until ``frames`` frames, with
+    time stamps that keep increasing (frame ``i`` at ``i / fps``), unless already there.
+
+    Rendering 10 000 frames takes hours on a busy 2-core machine; decoding and re-encoding a
+    rendered loop takes a minute. At every replay the scene jumps back to the loop's first
+    frame (the belt's pattern and the objects jump, not its time): the odometry sees one bad
+    frame there and recovers, like a cut in a real recording. What the memory check needs (a
+    run over ``frames`` frames, every one decoded, paired and measured) is the same.
+    """
+    spec = {"frames": frames, "loop_of": str(source.resolve()), "version": 1}
+    done = folder / "DONE.json"
+    if done.is_file() and json.loads(done.read_text()) == spec:
+        return folder
+    import av
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("camera.yaml", "belt.yaml"):
+        shutil.copyfile(source / name, folder / name)
+    tmp = folder / "clip.mp4.part"
+    out = av.open(str(tmp), "w", format="mp4")
+    stream = None
+    written = 0
+    t0 = time.perf_counter()
+    while written < frames:
+        with av.open(str(source / "clip.mp4")) as src:
+            video = src.streams.video[0]
+            if stream is None:
+                stream = out.add_stream("libx264", rate=video.average_rate)
+                stream.width, stream.height = video.width, video.height
+                stream.pix_fmt = "yuv420p"
+                stream.options = {"crf": "14", "preset": "fast"}
+            for frame in src.decode(video):
+                if written >= frames:
+                    break
+                copy = av.VideoFrame.from_ndarray(frame.to_ndarray(format="rgb24"),
+                                                  format="rgb24")
+                copy.pts = written
+                for packet in stream.encode(copy):
+                    out.mux(packet)
+                written += 1
+        print(f"  looped {written}/{frames} frames ({written / (time.perf_counter() - t0):.0f}"
+              " frames/s)", flush=True)
+    assert stream is not None
+    for packet in stream.encode():
+        out.mux(packet)
+    out.close()
+    tmp.replace(folder / "clip.mp4")
+    done.write_text(json.dumps(spec))
+    return folder
+
+
 def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[str, Any]:
     """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames."""
     import motionstereo
@@ -116,6 +168,8 @@ def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[s
     def progress(stage: str, done: int, total: int | None) -> None:
         if stage == "frames" and done % every == 0:
             samples.append((done, rss_mb() or 0.0))
+            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB at "
+                  f"{time.perf_counter() - t0:.0f} s", flush=True)  # a run cut short tells
 
     reset_peak_rss()
     t0 = time.perf_counter()
@@ -142,10 +196,20 @@ def main() -> None:
     parser.add_argument("--no-models", action="store_true")
     parser.add_argument("--workers", type=int, default=None, help="matching threads")
     parser.add_argument("--out", type=Path, help="keep the products here")
+    parser.add_argument("--loop-frames", type=int, default=None,
+                        help="render only this many frames and replay them, time stamps "
+                        "increasing, up to --frames (see loop_clip)")
     args = parser.parse_args()
 
-    clip = render_long_clip(args.cache / f"long-{args.frames}", args.frames,
-                            spacing_mm=args.spacing_mm)
+    if args.loop_frames is not None and args.loop_frames < args.frames:
+        loop = render_long_clip(args.cache / f"long-{args.loop_frames}", args.loop_frames,
+                                spacing_mm=args.spacing_mm)
+        clip = loop_clip(loop, args.cache / f"long-{args.frames}-loop{args.loop_frames}",
+                         args.frames)
+        print(f"clip: the {args.loop_frames} rendered frames replayed up to {args.frames}")
+    else:
+        clip = render_long_clip(args.cache / f"long-{args.frames}", args.frames,
+                                spacing_mm=args.spacing_mm)
     settings = {"clouds": args.clouds, "models": not args.no_models, "workers": args.workers}
     work = Path(tempfile.mkdtemp(prefix="batch-memory-"))
     try:
