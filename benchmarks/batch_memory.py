@@ -216,6 +216,9 @@ def main() -> None:
         short = run_sampled(clip, work / "short", every=args.every, stop_frame=args.short_frames,
                             **settings)
         shutil.rmtree(work / "short")
+        print(f"short run: {short['pairs']} pairs in {short['seconds']:.1f} s "
+              f"({short['pairs_per_s']:.2f} pairs/s end to end, "
+              f"{short['pipeline_pairs_per_s']:.2f} in the pipeline's pass)", flush=True)
         long = run_sampled(clip, args.out or work / "long", every=args.every, **settings)
     finally:
         shutil.rmtree(work, ignore_errors=True)

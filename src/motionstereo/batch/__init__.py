@@ -81,6 +81,7 @@ class BatchResult:
         tables: the pooled tables written, by name.
         executor: what ran the tasks ("" when nothing had to run).
         wall_s: the batch's wall-clock time, s.
+        report: ``ROOT/report.html`` (None: it could not be written; a warning says why).
     """
 
     root: Path
@@ -88,6 +89,7 @@ class BatchResult:
     tables: dict[str, Path] = field(default_factory=dict)
     executor: str = ""
     wall_s: float = 0.0
+    report: Path | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -225,10 +227,27 @@ def run_batch(
             finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
         tables = _pool(root, finished, plans)
         write_status(root, statuses)
-    result = BatchResult(root, statuses, tables, described, time.perf_counter() - t0)
+        page = _batch_report(root)
+    result = BatchResult(root, statuses, tables, described, time.perf_counter() - t0, page)
     _log.info("batch: %s -> %s", ", ".join(f"{n} {k}" for k, n in result.counts.items()),
               root / STATUS_FILE)
     return result
+
+
+def _batch_report(root: Path) -> Path | None:
+    """``ROOT/report.html`` at the end of the batch; a failure is one warning line (the
+    batch's own files are written)."""
+    from motionstereo.report import INSTALL_HINT, ReportUnavailableError
+    from motionstereo.report.batch import write_batch_report
+
+    try:
+        return write_batch_report(root)
+    except ReportUnavailableError:
+        _log.warning("batch report skipped: matplotlib is not installed (%s)", INSTALL_HINT)
+    except (InputError, OSError, ValueError) as exc:
+        _log.warning("batch report not written: %s", str(exc).splitlines()[0] if str(exc)
+                     else type(exc).__name__)
+    return None
 
 
 def _check_segmentable(entries: list[ClipEntry]) -> None:

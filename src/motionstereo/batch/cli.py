@@ -27,7 +27,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "a manifest's own win")
     parser.add_argument("--no-models", action="store_true", help="do not fuse per-object "
                         "models (tracks.csv then comes from `motionstereo models` later)")
-    parser.add_argument("--report", action="store_true", help="write each clip's report.html")
+    parser.add_argument("--report", action="store_true", help="write each clip's report.html "
+                        "(ROOT/report.html, the batch's, is written every time)")
     parser.add_argument("--retry-failed", action="store_true",
                         help="run the clips that failed in an earlier batch again")
     where = parser.add_argument_group("where the clips run (default: local worker processes)")
@@ -91,4 +92,6 @@ def run(args: argparse.Namespace) -> int:
         if name in result.tables:
             print(f"pooled: {result.tables[name]}")
     print(f"status: {Path(args.out) / 'batch.csv'}")
+    if result.report is not None:
+        print(f"report: {result.report}")
     return 1 if result.failed else 0

@@ -34,8 +34,11 @@ def write_report(out_dir: str | Path, *, path: str | Path | None = None,
                  limits: ReportLimits | None = None) -> Path:
     """Write the report of a finished run.
 
+    A batch root (``motionstereo batch --out ROOT``: ``batch.csv``, no run of its own) gets
+    the batch's report (:func:`motionstereo.report.batch.write_batch_report`).
+
     Args:
-        out_dir: the run's output folder.
+        out_dir: the run's output folder, or a batch root.
         path: where to write it (default ``OUT/report.html``).
         limits: how many points, pairs and rows go into the page (default: a few MB for a
             1280x720 run).
@@ -60,6 +63,11 @@ def write_report(out_dir: str | Path, *, path: str | Path | None = None,
     if not out.is_dir():
         raise InputError("run folder not found", out)
     target = Path(path) if path is not None else out / REPORT_NAME
+    from motionstereo.report.batch import is_batch_root, write_batch_report
+
+    if is_batch_root(out):  # a batch root: the batch's report (a batch running there refuses)
+        with output_lock(out, command="report"):
+            return write_batch_report(out, path=target)
     if limits is not None and not isinstance(limits, ReportLimits):
         raise InputError(f"limits must be a ReportLimits, got {type(limits).__name__}")
     with output_lock(out, command="report"):

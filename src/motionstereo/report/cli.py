@@ -10,7 +10,8 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``report``."""
     parser.add_argument("out", type=Path, help="output folder of a finished `motionstereo run` "
-                        "or `run-binocular`")
+                        "or `run-binocular`, or a `motionstereo batch` root (ROOT/report.html: "
+                        "the batch's report)")
     parser.add_argument("--output", type=Path, metavar="FILE",
                         help="write the page here instead of OUT/report.html")
 
