@@ -80,10 +80,25 @@ def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
     per_pair = [c for c in expected[0] if not c.startswith("model_")]
     assert [{c: r[c] for c in per_pair} for r in got] == \
         [{c: r[c] for c in per_pair} for r in expected]
-    assert all(r["model_points"] == "0" and r["model_length_mm"] == "" for r in got)
+    # one fused model per track, across the seams: those of the whole clip (the belt
+    # positions are joined at the seams, equal to 1e-4 mm: a voxel may fall the other way)
+    spans = [(int(r["first_frame"]), int(r["last_frame"])) for r in got]
+    assert any(first < 5 <= last for first, last in spans)  # a track crosses a seam
+    assert any(first < 10 <= last for first, last in spans)
+    for mine, theirs in zip(got, expected, strict=True):
+        assert int(theirs["model_points"]) > 200
+        assert abs(int(mine["model_points"]) - int(theirs["model_points"])) <= \
+            0.01 * int(theirs["model_points"])
+        for col in ("model_length_mm", "model_width_mm", "model_height_mm"):
+            assert float(mine[col]) == pytest.approx(float(theirs[col]), abs=0.5), col
+        assert float(mine["model_volume_mm3"]) == pytest.approx(
+            float(theirs["model_volume_mm3"]), rel=0.02)
+    merged = split / "a" / "whole"
+    assert len(list((merged / "models").glob("*.ply"))) == len(list(
+        (whole / "a" / "models").glob("*.ply"))) == 3
     status = _rows(split / "batch.csv")[0]
     assert status["segments"] == "3" and status["pairs"] == str(len(want))
-    assert status["tracks"] == "3" and "no fused-model columns" in status["note"]
+    assert status["tracks"] == "3" and "models fused over the whole clip" in status["note"]
 
 
 def test_every_pair_of_a_segment_has_the_whole_clips_heights(

@@ -56,6 +56,7 @@ from motionstereo.batch.segments import (
     Segment,
     check_seams,
     count_frames,
+    merge_segments,
     plan_segments,
     retrack,
     track_rows,
@@ -113,6 +114,8 @@ class _Plan:
     tasks: list[Task]
     segments: list[Segment] | None
     status: ClipStatus
+    #: a segmented clip's pairs as one run with its fused models (``<clip>/whole/``)
+    whole: Path | None = None
 
     @property
     def folders(self) -> list[Path]:
@@ -224,7 +227,10 @@ def run_batch(
         for plan in plans:
             if plan.status.status != "done":
                 continue
-            finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
+            if plan.whole is not None:  # one run folder of the whole clip, models fused
+                finished.append(FinishedClip(plan.entry, [plan.whole]))
+            else:
+                finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
         tables = _pool(root, finished, plans)
         write_status(root, statuses)
         page = _batch_report(root)
@@ -291,7 +297,8 @@ def _plan(entry: ClipEntry, root: Path, previous: dict[str, dict[str, str]], *,
                       {**settings, **seg.settings()}, report=report, segment=seg.index)
                  for seg in segments]
         status.segments = len(segments)
-        status.note = "segmented: pooled tracks have no fused-model columns"
+        status.note = ("segmented: models fused over the whole clip (whole/)"
+                       if entry.settings.get("models", True) else "segmented")
     plan = _Plan(entry, tasks, segments, status)
     done = {t.key: s for t in tasks if (s := finished_run(t)) is not None}
     for key, summary in done.items():
@@ -511,7 +518,12 @@ def _finish(plan: _Plan) -> None:
     try:
         if plan.segments is not None:
             check_seams(plan.folders, plan.segments)
-            status.tracks = len(track_rows(retrack(plan.folders, plan.segments)))
+            pairs = retrack(plan.folders, plan.segments)
+            if plan.entry.settings.get("models", True):
+                plan.whole = _fuse_models(plan, pairs)
+                status.tracks = _rows(plan.whole / "tracks.csv")
+            else:
+                status.tracks = len(track_rows(pairs))
         else:
             result = status.results.get(plan.tasks[0].key, {})
             status.tracks = result.get("tracks") if not result.get("earlier") else \
@@ -520,6 +532,22 @@ def _finish(plan: _Plan) -> None:
         status.status, status.reason = "failed", str(exc).splitlines()[0]
         return
     status.status, status.reason = "done", ""
+
+
+def _fuse_models(plan: _Plan, pairs: list[Any]) -> Path:
+    """A segmented clip's models: its segments joined into ``<clip>/whole/`` (one run of the
+    whole clip) and the models stage run there, in the batch process, after its last
+    segment (a rerun with the same segments skips both)."""
+    from motionstereo.reconstruct.model_files import build_object_models
+
+    assert plan.segments is not None
+    whole = merge_segments(plan.folders[0].parent.parent, plan.folders, plan.segments, pairs)
+    build_object_models(whole, progress=lambda *_: None)
+    if any(t.report for t in plan.tasks):
+        from motionstereo.report import report_after_run
+
+        report_after_run(whole)
+    return whole
 
 
 def _rows(path: Path) -> int:

@@ -298,3 +298,155 @@ def read_rows(path: Path) -> list[dict[str, str]]:
             return list(csv.DictReader(fh))
     except OSError as exc:
         raise InputError(f"unreadable table ({exc.strerror or exc})", path) from exc
+
+
+# --------------------------------------------------------------------------- fused models
+#: the segmented clip's pairs as one run folder: ``<clip>/whole/``
+WHOLE_DIR = "whole"
+#: what ``whole/`` was made from (the segments' summaries and pair tables)
+_MERGED_FILE = "merged.json"
+#: a run folder's per-pair product folders that ``whole/`` links (foreground and pairs are
+#: rewritten with the clip's track ids and pair numbers)
+_SKIP_DIRS = {"models", "views", "pairs", "foreground"}
+
+
+def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segment],
+                   pairs: list[RetrackedPair] | None = None) -> Path:
+    """``<clip>/whole/``: the segments' pairs as one run over the whole clip.
+
+    Pairs numbered through the clip, their records and foreground labels with the clip's
+    track ids (:func:`retrack`), their other products linked (hard links: no copy), and one
+    ``frames.csv`` whose belt positions continue across the seams (each segment's positions
+    shifted to the one before at the last frame both read). The models stage
+    (:func:`~motionstereo.reconstruct.model_files.build_object_models`) then runs on it as on
+    any run: a track that crosses a seam is one track with one fused model. Made again only
+    when a segment's run changed (``whole/merged.json``).
+
+    Args:
+        clip_folder: the clip's folder under the batch root.
+        folders: the finished segment runs, in order.
+        segments: their plan.
+        pairs: :func:`retrack`'s pairs (made here when not given).
+
+    Returns:
+        The ``whole/`` folder (its ``summary.json`` says ``pairs_complete``; the models stage
+        marks it complete).
+    """
+    import hashlib
+    import os
+    import shutil
+
+    import cv2
+
+    from motionstereo.io.atomic import write_image_atomic, write_json_atomic, write_text_atomic
+
+    whole = clip_folder / WHOLE_DIR
+    digest = hashlib.sha256()
+    for folder in folders:
+        for name in ("summary.json", "pairs.csv", "frames.csv"):
+            digest.update((folder / name).read_bytes())
+    made_from = {"segments": [str(f.relative_to(clip_folder)) for f in folders],
+                 "sha256": digest.hexdigest()}
+    try:
+        if json.loads((whole / _MERGED_FILE).read_text()) == made_from:
+            return whole  # the models stage checks its own files
+    except (OSError, ValueError):
+        pass
+    if pairs is None:
+        pairs = retrack(folders, segments)
+    shutil.rmtree(whole, ignore_errors=True)
+    whole.mkdir(parents=True)
+    for sub in ("pairs", "foreground"):
+        (whole / sub).mkdir()
+
+    def link(src: Path, dst: Path) -> None:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(src, dst)
+        except OSError:  # another file system
+            shutil.copyfile(src, dst)
+
+    link(folders[0] / "grid.npz", whole / "grid.npz")
+    # frames: each from its owner, positions continued across the seams
+    header: list[str] = []
+    frame_rows: list[dict[str, str]] = []
+    offset_mm = 0.0
+    previous: dict[int, float] = {}
+    for folder, seg in zip(folders, segments, strict=True):
+        rows = read_rows(folder / "frames.csv")
+        header = header or _csv_header(folder / "frames.csv")
+        mine = {int(r["frame"]): float(r["position_mm"]) for r in rows}
+        shared = seg.start_frame - 1
+        if seg.index > 0:
+            if shared not in mine or shared not in previous:
+                raise InputError(f"{seg.describe()}: frame {shared} is not in both segments' "
+                                 "frames.csv: its belt positions cannot be joined", folder)
+            offset_mm = previous[shared] - mine[shared]
+        previous = {f: p + offset_mm for f, p in mine.items()}
+        for r in rows:
+            frame = int(r["frame"])
+            if frame >= seg.start_frame and (seg.stop_frame is None or frame < seg.stop_frame):
+                frame_rows.append(dict(r, position_mm=f"{previous[frame]:.4f}"))
+    write_text_atomic(whole / "frames.csv", _csv_text(header, frame_rows))
+    pair_rows, object_rows = [], []
+    by_folder: dict[Path, dict[int, RetrackedPair]] = {}
+    for p in pairs:
+        by_folder.setdefault(p.folder, {})[p.local_pair] = p
+    for folder in folders:
+        local_rows = {int(r["pair"]): r for r in read_rows(folder / "pairs.csv")}
+        for local, p in sorted(by_folder.get(folder, {}).items()):
+            name, new = f"{local:06d}", f"{p.pair:06d}"
+            pair_rows.append(dict(local_rows[local], pair=str(p.pair)))
+            record = json.loads((folder / "pairs" / f"{name}.json").read_text())
+            record.update(pair=p.pair, objects=p.objects)
+            write_json_atomic(whole / "pairs" / f"{new}.json", record, indent=1)
+            labels = cv2.imread(str(folder / "foreground" / f"{name}.png"),
+                                cv2.IMREAD_UNCHANGED)
+            if labels is None:
+                raise InputError("missing or unreadable foreground labels",
+                                 folder / "foreground" / f"{name}.png")
+            top = max(p.ids.values(), default=0)
+            relabelled = np.zeros(labels.shape, np.uint16 if top > 255 else labels.dtype)
+            for lid, tid in p.ids.items():
+                relabelled[labels == lid] = tid
+            write_image_atomic(whole / "foreground" / f"{new}.png", relabelled)
+            for sub in folder.iterdir():
+                if sub.is_dir() and sub.name not in _SKIP_DIRS:
+                    for src in sub.glob(f"{name}.*"):
+                        link(src, whole / sub.name / f"{new}{src.suffix}")
+        for r in read_rows(folder / "objects.csv"):
+            p = by_folder[folder][int(r["pair"])]
+            object_rows.append(dict(r, pair=str(p.pair), track_id=str(
+                p.ids.get(int(r["track_id"]), r["track_id"]))))
+    for name, rows in (("pairs.csv", pair_rows), ("objects.csv", object_rows)):
+        columns = _csv_header(folders[0] / name)
+        write_text_atomic(whole / name, _csv_text(columns, rows))
+    summary = json.loads((folders[0] / "summary.json").read_text())
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    summary.update(
+        pairs=len(pair_rows), objects_found=sum(int(s.get("objects_found", 0))
+                                                for s in summaries),
+        frames=len(frame_rows), complete=False, pairs_complete=True, models="pending",
+        segmented={"segments": [s.describe() for s in segments],
+                   "note": "made by motionstereo batch from the segment runs in "
+                           "../segments/: pairs and track ids of the whole clip"})
+    for key in ("lead_in_pairs", "start_frame", "stop_frame"):
+        summary.pop(key, None)
+    write_json_atomic(whole / "summary.json", summary, indent=1)
+    write_json_atomic(whole / _MERGED_FILE, made_from, indent=1)
+    return whole
+
+
+def _csv_header(path: Path) -> list[str]:
+    with open(path, newline="") as fh:
+        return next(csv.reader(fh), [])
+
+
+def _csv_text(columns: list[str], rows: list[dict[str, str]]) -> str:
+    import io
+
+    fh = io.StringIO(newline="")
+    w = csv.DictWriter(fh, columns, restval="", extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    return fh.getvalue()

@@ -273,8 +273,9 @@ def _clips(batch: BatchFiles, attention: list[tuple[str, str]]) -> str:
     for r in batch.status:
         clip_id = r.get("clip_id", "")
         folder = batch.root / clip_id
-        reports = [folder / "report.html"] if (folder / "report.html").is_file() else \
-            sorted((folder / "segments").glob("*/report.html"))
+        # a segmented clip's own report is its whole/ run's (else its segments')
+        reports = next(([p] for p in (folder / "report.html", folder / "whole" / "report.html")
+                        if p.is_file()), sorted((folder / "segments").glob("*/report.html")))
         if not clip_id or not reports:
             without += 1
             links.append(f'<span title="no report.html in its folder">{EMPTY_CELL}</span>')
