@@ -81,18 +81,19 @@ def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
     assert [{c: r[c] for c in per_pair} for r in got] == \
         [{c: r[c] for c in per_pair} for r in expected]
     # one fused model per track, across the seams: those of the whole clip (the belt
-    # positions are joined at the seams, equal to 1e-4 mm: a voxel may fall the other way)
+    # positions are joined at the seams, equal to 1e-4 mm: a point may fall into another
+    # voxel; measured: one point of 28 919 and 0.004 % of a volume)
     spans = [(int(r["first_frame"]), int(r["last_frame"])) for r in got]
     assert any(first < 5 <= last for first, last in spans)  # a track crosses a seam
     assert any(first < 10 <= last for first, last in spans)
     for mine, theirs in zip(got, expected, strict=True):
         assert int(theirs["model_points"]) > 200
         assert abs(int(mine["model_points"]) - int(theirs["model_points"])) <= \
-            0.01 * int(theirs["model_points"])
+            0.001 * int(theirs["model_points"])
         for col in ("model_length_mm", "model_width_mm", "model_height_mm"):
-            assert float(mine[col]) == pytest.approx(float(theirs[col]), abs=0.5), col
+            assert float(mine[col]) == pytest.approx(float(theirs[col]), abs=0.05), col
         assert float(mine["model_volume_mm3"]) == pytest.approx(
-            float(theirs["model_volume_mm3"]), rel=0.02)
+            float(theirs["model_volume_mm3"]), rel=1e-3)
     merged = split / "a" / "whole"
     assert len(list((merged / "models").glob("*.ply"))) == len(list(
         (whole / "a" / "models").glob("*.ply"))) == 3

@@ -24,10 +24,14 @@ overlap) fails the clip with a message that says to raise ``--segment-overlap-fr
 Track ids are per segment run; :func:`retrack` runs the pipeline's own
 :class:`~motionstereo.segment.tracking.InstanceTracker` over the segments' stored
 foreground labels in pair order, with the belt travel of ``frames.csv``, which gives the
-track ids a run over the whole clip gives. The per-pair columns of the clip's tracks (pairs,
-frames, medians and spreads over the whole views) are taken from the re-tracked pairs the
-way the models stage takes them; the fused models themselves are per run folder, so a
-segmented clip's pooled tracks have no model columns (run it unsegmented for those).
+track ids a run over the whole clip gives. With models (the default), :func:`merge_segments`
+then joins the segments into ``<clip>/whole/``, one run folder of the whole clip (pairs
+numbered through the clip, labels and records with the clip's track ids, belt positions
+continued across the seams), and the models stage runs there: a track that crosses a seam
+is one track with one fused model, as in a run over the whole clip (measured on the test
+clip: the same per-pair columns, one model point of 28 919 and 0.004 % of a volume apart).
+Without models, :func:`track_rows` gives the tracks' per-pair columns from the re-tracked
+pairs, model columns empty.
 """
 
 from __future__ import annotations
