@@ -111,7 +111,7 @@ def test_the_batch_report_holds_the_numbers_of_batch_csv_and_the_pooled_tracks(
             q1, q3 = np.percentile(lengths, [25, 75])
             assert g["length_iqr_mm"] == f"{q3 - q1:.1f}"
             heights = [float(r["max_height_mm"]) for r in members if r["max_height_mm"]]
-            assert g["max_height_mm_median"] == (f"{np.median(heights):.1f}" if heights
+            assert g["max_height_median_mm"] == (f"{np.median(heights):.1f}" if heights
                                                  else "\u2013")
     assert {g.key for g in group_sizes(tracks, "vessel")} == {HOSTILE, "Northern Star"}
     assert page.by_id("fig-lengths-vessel") is not None

@@ -13,7 +13,7 @@
 | ``segments`` | the clip's segments (1: not split) |
 | ``tries`` | attempts in this batch (a worker that died is tried again) |
 | ``worker`` | where it ran last (``pid 1234``, a Dask worker's address) |
-| ``note`` | e.g. "finished by an earlier batch", "segmented: models fused over the whole clip (whole/)" |
+| ``note`` | e.g. "finished by an earlier batch", "segmented: models fused over the whole clip" |
 | ``clip`` | the clip's path |
 
 The pooled tables put every finished clip's rows together, in the manifest's order:

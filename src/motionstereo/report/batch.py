@@ -328,7 +328,7 @@ def _sizes(batch: BatchFiles, attention: list[tuple[str, str]]) -> str:
 def _group_table(groups: list[GroupSizes], by: str) -> str:
     head = ["group", "tracks", "with_length", "length_median_mm", "length_iqr_mm"]
     for col, _ in SIZE_COLUMNS:
-        head += [f"{col}_median"]
+        head += [_median_name(col)]
     rows = []
     for g in groups:
         length = median_iqr(g.lengths_mm)
@@ -337,9 +337,15 @@ def _group_table(groups: list[GroupSizes], by: str) -> str:
                "length_iqr_mm": "" if length is None else fmt_mm(length[1])}
         for col, _ in SIZE_COLUMNS:
             got = median_iqr(g.sizes[col])
-            row[f"{col}_median"] = "" if got is None else fmt_mm(got[0])
+            row[_median_name(col)] = "" if got is None else fmt_mm(got[0])
         rows.append(row)
     return table_html(rows, table_id=f"sizes-{by}", columns=head)
+
+
+def _median_name(column: str) -> str:
+    """``width_mm`` -> ``width_median_mm`` (the unit stays last)."""
+    stem, unit = column.rsplit("_", 1)
+    return f"{stem}_median_{unit}"
 
 
 def _length_boxes(groups: list[GroupSizes], by: str) -> plots.Picture | None:
