@@ -125,10 +125,17 @@ def test_a_rerun_of_a_segmented_clip_runs_nothing(clips: dict[str, Path],
     _, split = whole_and_segmented
     manifest = write_manifest(split.parent / "m.csv", {"a": clips["a"]})
     before = (split / "objects.csv").read_text()
+    tracks = (split / "tracks.csv").read_text()
+    merged = sorted((split / "a" / "whole").rglob("*"))
+    stamps = {p: p.stat().st_mtime_ns for p in merged if p.is_file()}
     again = run_batch(manifest, split, workers=2, settings=SETTINGS, segment_frames=5,
                       segment_overlap_frames=4)
     assert again.counts == {"done": 1} and again.executor == ""
     assert (split / "objects.csv").read_text() == before
+    assert (split / "tracks.csv").read_text() == tracks
+    # the join and the models stage were not redone: whole/ is as it was
+    assert sorted((split / "a" / "whole").rglob("*")) == merged
+    assert {p: p.stat().st_mtime_ns for p in merged if p.is_file()} == stamps
 
 
 def test_a_seam_without_a_pair_in_its_lead_in_fails_the_clip(clips: dict[str, Path],
