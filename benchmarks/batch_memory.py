@@ -12,7 +12,12 @@ every 100 frames (from the run's progress callback). Printed: RSS at the end of 
 and the pairs/s of the long run against a run of the first ``--short-frames`` (100) frames of
 the same clip in the same process (target: within 10 %).
 
-Run: ``.venv/bin/python benchmarks/batch_memory.py [--frames 10000] [--cache DIR]``. The
+Each sample's line also gives the process's CPU time (all threads) and the CPU seconds a
+frame took since the last sample: on a shared machine whose load changes by the minute, the
+CPU per frame, not the wall time, says whether a long run slows down.
+
+Run: ``.venv/bin/python benchmarks/batch_memory.py [--frames 10000] [--cache DIR]``
+(``--loop-frames 2000``: render 2000 frames and replay them up to ``--frames``). The
 render takes about a second per frame on a busy 2-core machine (``--frames 2000`` for a
 quicker check); the products go to a temporary folder (about 1.5 MB a pair without clouds)
 removed at the end unless ``--out`` names one.
@@ -164,21 +169,32 @@ def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[s
     import motionstereo
 
     samples: list[tuple[int, float]] = []
+    cpu: list[tuple[int, float, float]] = []  # frame, wall s, process CPU s (all threads)
 
     def progress(stage: str, done: int, total: int | None) -> None:
         if stage == "frames" and done % every == 0:
             samples.append((done, rss_mb() or 0.0))
-            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB at "
-                  f"{time.perf_counter() - t0:.0f} s", flush=True)  # a run cut short tells
+            cpu.append((done, time.perf_counter() - t0, time.process_time() - c0))
+            rate = ""
+            if len(cpu) > 1:
+                (f0, w0, p0), (f1, w1, p1) = cpu[-2], cpu[-1]
+                rate = (f", last {f1 - f0} frames: {(p1 - p0) / (f1 - f0):.3f} CPU s/frame, "
+                        f"{(f1 - f0) / max(w1 - w0, 1e-9):.2f} frames/s")
+            # printed as taken: a run cut short still tells its curve
+            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB at {cpu[-1][1]:.0f} s wall, "
+                  f"{cpu[-1][2]:.0f} s CPU{rate}", flush=True)
 
     reset_peak_rss()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rec = motionstereo.reconstruct(clip / "clip.mp4", camera=clip / "camera.yaml",
                                    belt=clip / "belt.yaml", out=out, progress=progress,
                                    resume=False, **settings)
     seconds = time.perf_counter() - t0
+    cpu_s = time.process_time() - c0
     pairs = int(rec.summary["pairs"])
-    return {"samples": samples, "pairs": pairs, "seconds": seconds,
+    return {"samples": samples, "pairs": pairs, "seconds": seconds, "cpu_s": cpu_s,
+            "cpu_s_per_pair": cpu_s / pairs if pairs else float("nan"),
             "pairs_per_s": pairs / seconds if seconds else 0.0,
             "pipeline_pairs_per_s": rec.summary["timings_s"]["pairs_per_s"],
             "peak_mb": rss_mb(peak=True)}
@@ -216,9 +232,10 @@ def main() -> None:
         short = run_sampled(clip, work / "short", every=args.every, stop_frame=args.short_frames,
                             **settings)
         shutil.rmtree(work / "short")
-        print(f"short run: {short['pairs']} pairs in {short['seconds']:.1f} s "
-              f"({short['pairs_per_s']:.2f} pairs/s end to end, "
-              f"{short['pipeline_pairs_per_s']:.2f} in the pipeline's pass)", flush=True)
+        print(f"short run: {short['pairs']} pairs in {short['seconds']:.1f} s, "
+              f"{short['cpu_s']:.1f} CPU s ({short['pairs_per_s']:.2f} pairs/s end to end, "
+              f"{short['pipeline_pairs_per_s']:.2f} in the pipeline's pass, "
+              f"{short['cpu_s_per_pair']:.3f} CPU s a pair)", flush=True)
         long = run_sampled(clip, args.out or work / "long", every=args.every, **settings)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -242,6 +259,10 @@ def main() -> None:
         print(f"throughput, {what}: {long[key]:.2f} pairs/s over {args.frames} frames, "
               f"{short[key]:.2f} over the first {args.short_frames}: ratio {ratio:.3f} "
               "(target >= 0.9)")
+    ratio = short["cpu_s_per_pair"] / long["cpu_s_per_pair"]
+    print(f"CPU per pair, end to end: {long['cpu_s_per_pair']:.3f} s over {args.frames} frames, "
+          f"{short['cpu_s_per_pair']:.3f} over the first {args.short_frames}: throughput ratio "
+          f"{ratio:.3f} (the measure that a loaded machine disturbs least)")
 
 
 if __name__ == "__main__":
