@@ -12,7 +12,12 @@ every 100 frames (from the run's progress callback). Printed: RSS at the end of 
 and the pairs/s of the long run against a run of the first ``--short-frames`` (100) frames of
 the same clip in the same process (target: within 10 %).
 
-Run: ``.venv/bin/python benchmarks/batch_memory.py [--frames 10000] [--cache DIR]``. The
+Each sample's line also gives the process's CPU time (all threads) and the CPU seconds a
+frame took since the last sample: on a shared machine whose load changes by the minute, the
+CPU per frame, not the wall time, says whether a long run slows down.
+
+Run: ``.venv/bin/python benchmarks/batch_memory.py [--frames 10000] [--cache DIR]``
+(``--loop-frames 2000``: render 2000 frames and replay them up to ``--frames``). The
 render takes about a second per frame on a busy 2-core machine (``--frames 2000`` for a
 quicker check); the products go to a temporary folder (about 1.5 MB a pair without clouds)
 removed at the end unless ``--out`` names one.
@@ -107,24 +112,89 @@ def render_long_clip(folder: Path, frames: int, *, spacing_mm: float, chunk: int
     return folder
 
 
+def loop_clip(source: Path, folder: Path, frames: int) -> Path:
+    """``folder/clip.mp4``: ``source``'s clip played over and over until ``frames`` frames, with
+    time stamps that keep increasing (frame ``i`` at ``i / fps``), unless already there.
+
+    Rendering 10 000 frames takes hours on a busy 2-core machine; decoding and re-encoding a
+    rendered loop takes a minute. At every replay the scene jumps back to the loop's first
+    frame (the belt's pattern and the objects jump, not its time): the odometry sees one bad
+    frame there and recovers, like a cut in a real recording. What the memory check needs (a
+    run over ``frames`` frames, every one decoded, paired and measured) is the same.
+    """
+    spec = {"frames": frames, "loop_of": str(source.resolve()), "version": 1}
+    done = folder / "DONE.json"
+    if done.is_file() and json.loads(done.read_text()) == spec:
+        return folder
+    import av
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("camera.yaml", "belt.yaml"):
+        shutil.copyfile(source / name, folder / name)
+    tmp = folder / "clip.mp4.part"
+    out = av.open(str(tmp), "w", format="mp4")
+    stream = None
+    written = 0
+    t0 = time.perf_counter()
+    while written < frames:
+        with av.open(str(source / "clip.mp4")) as src:
+            video = src.streams.video[0]
+            if stream is None:
+                stream = out.add_stream("libx264", rate=video.average_rate)
+                stream.width, stream.height = video.width, video.height
+                stream.pix_fmt = "yuv420p"
+                stream.options = {"crf": "14", "preset": "fast"}
+            for frame in src.decode(video):
+                if written >= frames:
+                    break
+                copy = av.VideoFrame.from_ndarray(frame.to_ndarray(format="rgb24"),
+                                                  format="rgb24")
+                copy.pts = written
+                for packet in stream.encode(copy):
+                    out.mux(packet)
+                written += 1
+        print(f"  looped {written}/{frames} frames ({written / (time.perf_counter() - t0):.0f}"
+              " frames/s)", flush=True)
+    assert stream is not None
+    for packet in stream.encode():
+        out.mux(packet)
+    out.close()
+    tmp.replace(folder / "clip.mp4")
+    done.write_text(json.dumps(spec))
+    return folder
+
+
 def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[str, Any]:
     """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames."""
     import motionstereo
 
     samples: list[tuple[int, float]] = []
+    cpu: list[tuple[int, float, float]] = []  # frame, wall s, process CPU s (all threads)
 
     def progress(stage: str, done: int, total: int | None) -> None:
         if stage == "frames" and done % every == 0:
             samples.append((done, rss_mb() or 0.0))
+            cpu.append((done, time.perf_counter() - t0, time.process_time() - c0))
+            rate = ""
+            if len(cpu) > 1:
+                (f0, w0, p0), (f1, w1, p1) = cpu[-2], cpu[-1]
+                rate = (f", last {f1 - f0} frames: {(p1 - p0) / (f1 - f0):.3f} CPU s/frame, "
+                        f"{(f1 - f0) / max(w1 - w0, 1e-9):.2f} frames/s")
+            # printed as taken: a run cut short still tells its curve
+            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB at {cpu[-1][1]:.0f} s wall, "
+                  f"{cpu[-1][2]:.0f} s CPU{rate}", flush=True)
 
     reset_peak_rss()
     t0 = time.perf_counter()
+    c0 = time.process_time()
     rec = motionstereo.reconstruct(clip / "clip.mp4", camera=clip / "camera.yaml",
                                    belt=clip / "belt.yaml", out=out, progress=progress,
                                    resume=False, **settings)
     seconds = time.perf_counter() - t0
+    cpu_s = time.process_time() - c0
     pairs = int(rec.summary["pairs"])
-    return {"samples": samples, "pairs": pairs, "seconds": seconds,
+    return {"samples": samples, "pairs": pairs, "seconds": seconds, "cpu_s": cpu_s,
+            "cpu_s_per_pair": cpu_s / pairs if pairs else float("nan"),
             "pairs_per_s": pairs / seconds if seconds else 0.0,
             "pipeline_pairs_per_s": rec.summary["timings_s"]["pairs_per_s"],
             "peak_mb": rss_mb(peak=True)}
@@ -142,16 +212,30 @@ def main() -> None:
     parser.add_argument("--no-models", action="store_true")
     parser.add_argument("--workers", type=int, default=None, help="matching threads")
     parser.add_argument("--out", type=Path, help="keep the products here")
+    parser.add_argument("--loop-frames", type=int, default=None,
+                        help="render only this many frames and replay them, time stamps "
+                        "increasing, up to --frames (see loop_clip)")
     args = parser.parse_args()
 
-    clip = render_long_clip(args.cache / f"long-{args.frames}", args.frames,
-                            spacing_mm=args.spacing_mm)
+    if args.loop_frames is not None and args.loop_frames < args.frames:
+        loop = render_long_clip(args.cache / f"long-{args.loop_frames}", args.loop_frames,
+                                spacing_mm=args.spacing_mm)
+        clip = loop_clip(loop, args.cache / f"long-{args.frames}-loop{args.loop_frames}",
+                         args.frames)
+        print(f"clip: the {args.loop_frames} rendered frames replayed up to {args.frames}")
+    else:
+        clip = render_long_clip(args.cache / f"long-{args.frames}", args.frames,
+                                spacing_mm=args.spacing_mm)
     settings = {"clouds": args.clouds, "models": not args.no_models, "workers": args.workers}
     work = Path(tempfile.mkdtemp(prefix="batch-memory-"))
     try:
         short = run_sampled(clip, work / "short", every=args.every, stop_frame=args.short_frames,
                             **settings)
         shutil.rmtree(work / "short")
+        print(f"short run: {short['pairs']} pairs in {short['seconds']:.1f} s, "
+              f"{short['cpu_s']:.1f} CPU s ({short['pairs_per_s']:.2f} pairs/s end to end, "
+              f"{short['pipeline_pairs_per_s']:.2f} in the pipeline's pass, "
+              f"{short['cpu_s_per_pair']:.3f} CPU s a pair)", flush=True)
         long = run_sampled(clip, args.out or work / "long", every=args.every, **settings)
     finally:
         shutil.rmtree(work, ignore_errors=True)
@@ -175,6 +259,10 @@ def main() -> None:
         print(f"throughput, {what}: {long[key]:.2f} pairs/s over {args.frames} frames, "
               f"{short[key]:.2f} over the first {args.short_frames}: ratio {ratio:.3f} "
               "(target >= 0.9)")
+    ratio = short["cpu_s_per_pair"] / long["cpu_s_per_pair"]
+    print(f"CPU per pair, end to end: {long['cpu_s_per_pair']:.3f} s over {args.frames} frames, "
+          f"{short['cpu_s_per_pair']:.3f} over the first {args.short_frames}: throughput ratio "
+          f"{ratio:.3f} (the measure that a loaded machine disturbs least)")
 
 
 if __name__ == "__main__":

@@ -81,10 +81,26 @@ def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
     per_pair = [c for c in expected[0] if not c.startswith("model_")]
     assert [{c: r[c] for c in per_pair} for r in got] == \
         [{c: r[c] for c in per_pair} for r in expected]
-    assert all(r["model_points"] == "0" and r["model_length_mm"] == "" for r in got)
+    # one fused model per track, across the seams: those of the whole clip (the belt
+    # positions are joined at the seams, equal to 1e-4 mm: a point may fall into another
+    # voxel; measured: one point of 28 919 and 0.004 % of a volume)
+    spans = [(int(r["first_frame"]), int(r["last_frame"])) for r in got]
+    assert any(first < 5 <= last for first, last in spans)  # a track crosses a seam
+    assert any(first < 10 <= last for first, last in spans)
+    for mine, theirs in zip(got, expected, strict=True):
+        assert int(theirs["model_points"]) > 200
+        assert abs(int(mine["model_points"]) - int(theirs["model_points"])) <= \
+            0.001 * int(theirs["model_points"])
+        for col in ("model_length_mm", "model_width_mm", "model_height_mm"):
+            assert float(mine[col]) == pytest.approx(float(theirs[col]), abs=0.05), col
+        assert float(mine["model_volume_mm3"]) == pytest.approx(
+            float(theirs["model_volume_mm3"]), rel=1e-3)
+    merged = split / "a" / "whole"
+    assert len(list((merged / "models").glob("*.ply"))) == len(list(
+        (whole / "a" / "models").glob("*.ply"))) == 3
     status = _rows(split / "batch.csv")[0]
     assert status["segments"] == "3" and status["pairs"] == str(len(want))
-    assert status["tracks"] == "3" and "no fused-model columns" in status["note"]
+    assert status["tracks"] == "3" and "models fused over the whole clip" in status["note"]
 
 
 def test_every_pair_of_a_segment_has_the_whole_clips_heights(
@@ -110,10 +126,17 @@ def test_a_rerun_of_a_segmented_clip_runs_nothing(clips: dict[str, Path],
     _, split = whole_and_segmented
     manifest = write_manifest(split.parent / "m.csv", {"a": clips["a"]})
     before = (split / "objects.csv").read_text()
+    tracks = (split / "tracks.csv").read_text()
+    merged = sorted((split / "a" / "whole").rglob("*"))
+    stamps = {p: p.stat().st_mtime_ns for p in merged if p.is_file()}
     again = run_batch(manifest, split, workers=2, settings=SETTINGS, segment_frames=5,
                       segment_overlap_frames=4)
     assert again.counts == {"done": 1} and again.executor == ""
     assert (split / "objects.csv").read_text() == before
+    assert (split / "tracks.csv").read_text() == tracks
+    # the join and the models stage were not redone: whole/ is as it was
+    assert sorted((split / "a" / "whole").rglob("*")) == merged
+    assert {p: p.stat().st_mtime_ns for p in merged if p.is_file()} == stamps
 
 
 @pytest.mark.slow

@@ -56,6 +56,7 @@ from motionstereo.batch.segments import (
     Segment,
     check_seams,
     count_frames,
+    merge_segments,
     plan_segments,
     retrack,
     track_rows,
@@ -81,6 +82,7 @@ class BatchResult:
         tables: the pooled tables written, by name.
         executor: what ran the tasks ("" when nothing had to run).
         wall_s: the batch's wall-clock time, s.
+        report: ``ROOT/report.html`` (None: it could not be written; a warning says why).
     """
 
     root: Path
@@ -88,6 +90,7 @@ class BatchResult:
     tables: dict[str, Path] = field(default_factory=dict)
     executor: str = ""
     wall_s: float = 0.0
+    report: Path | None = None
 
     @property
     def counts(self) -> dict[str, int]:
@@ -111,6 +114,8 @@ class _Plan:
     tasks: list[Task]
     segments: list[Segment] | None
     status: ClipStatus
+    #: a segmented clip's pairs as one run with its fused models (``<clip>/whole/``)
+    whole: Path | None = None
 
     @property
     def folders(self) -> list[Path]:
@@ -222,13 +227,33 @@ def run_batch(
         for plan in plans:
             if plan.status.status != "done":
                 continue
-            finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
+            if plan.whole is not None:  # one run folder of the whole clip, models fused
+                finished.append(FinishedClip(plan.entry, [plan.whole]))
+            else:
+                finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
         tables = _pool(root, finished, plans)
         write_status(root, statuses)
-    result = BatchResult(root, statuses, tables, described, time.perf_counter() - t0)
+        page = _batch_report(root)
+    result = BatchResult(root, statuses, tables, described, time.perf_counter() - t0, page)
     _log.info("batch: %s -> %s", ", ".join(f"{n} {k}" for k, n in result.counts.items()),
               root / STATUS_FILE)
     return result
+
+
+def _batch_report(root: Path) -> Path | None:
+    """``ROOT/report.html`` at the end of the batch; a failure is one warning line (the
+    batch's own files are written)."""
+    from motionstereo.report import INSTALL_HINT, ReportUnavailableError
+    from motionstereo.report.batch import write_batch_report
+
+    try:
+        return write_batch_report(root)
+    except ReportUnavailableError:
+        _log.warning("batch report skipped: matplotlib is not installed (%s)", INSTALL_HINT)
+    except (InputError, OSError, ValueError) as exc:
+        _log.warning("batch report not written: %s", str(exc).splitlines()[0] if str(exc)
+                     else type(exc).__name__)
+    return None
 
 
 def _check_segmentable(entries: list[ClipEntry]) -> None:
@@ -272,7 +297,8 @@ def _plan(entry: ClipEntry, root: Path, previous: dict[str, dict[str, str]], *,
                       {**settings, **seg.settings()}, report=report, segment=seg.index)
                  for seg in segments]
         status.segments = len(segments)
-        status.note = "segmented: pooled tracks have no fused-model columns"
+        status.note = ("segmented: models fused over the whole clip (whole/)"
+                       if entry.settings.get("models", True) else "segmented")
     plan = _Plan(entry, tasks, segments, status)
     done = {t.key: s for t in tasks if (s := finished_run(t)) is not None}
     for key, summary in done.items():
@@ -492,7 +518,12 @@ def _finish(plan: _Plan) -> None:
     try:
         if plan.segments is not None:
             check_seams(plan.folders, plan.segments)
-            status.tracks = len(track_rows(retrack(plan.folders, plan.segments)))
+            pairs = retrack(plan.folders, plan.segments)
+            if plan.entry.settings.get("models", True):
+                plan.whole = _fuse_models(plan, pairs)
+                status.tracks = _rows(plan.whole / "tracks.csv")
+            else:
+                status.tracks = len(track_rows(pairs))
         else:
             result = status.results.get(plan.tasks[0].key, {})
             status.tracks = result.get("tracks") if not result.get("earlier") else \
@@ -501,6 +532,22 @@ def _finish(plan: _Plan) -> None:
         status.status, status.reason = "failed", str(exc).splitlines()[0]
         return
     status.status, status.reason = "done", ""
+
+
+def _fuse_models(plan: _Plan, pairs: list[Any]) -> Path:
+    """A segmented clip's models: its segments joined into ``<clip>/whole/`` (one run of the
+    whole clip) and the models stage run there, in the batch process, after its last
+    segment (a rerun with the same segments skips both)."""
+    from motionstereo.reconstruct.model_files import build_object_models
+
+    assert plan.segments is not None
+    whole = merge_segments(plan.folders[0].parent.parent, plan.folders, plan.segments, pairs)
+    build_object_models(whole, progress=lambda *_: None)
+    if any(t.report for t in plan.tasks):
+        from motionstereo.report import report_after_run
+
+        report_after_run(whole)
+    return whole
 
 
 def _rows(path: Path) -> int:
