@@ -7,15 +7,10 @@ from __future__ import annotations
 import csv
 import os
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "report"))
-
-from report_page import Page
 
 from motionstereo.batch import run_batch
 from motionstereo.report.batch import (
@@ -24,6 +19,8 @@ from motionstereo.report.batch import (
     track_length_mm,
     write_batch_report,
 )
+from tests.helpers.browser import browse, console_lines
+from tests.helpers.report_page import Page
 
 pytestmark = pytest.mark.slow  # one batch of three clips, for the module
 
@@ -163,8 +160,6 @@ def test_a_folder_without_batch_csv_is_refused_by_name(tmp_path: Path) -> None:
 
 def test_the_batch_report_loads_in_chromium_without_errors(batch_root: Path,
                                                            tmp_path: Path) -> None:
-    from test_report_browser import browse, console_lines
-
     done = browse((batch_root / "report.html").as_uri(), tmp_path / "profile", "--dump-dom")
     assert console_lines(done.stderr) == []
     dom = Page.parse(done.stdout)

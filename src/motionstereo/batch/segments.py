@@ -337,12 +337,9 @@ def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segmen
         marks it complete).
     """
     import hashlib
-    import os
     import shutil
 
-    import cv2
-
-    from motionstereo.io.atomic import write_image_atomic, write_json_atomic, write_text_atomic
+    from motionstereo.io.atomic import write_json_atomic, write_text_atomic
 
     whole = clip_folder / WHOLE_DIR
     digest = hashlib.sha256()
@@ -362,16 +359,47 @@ def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segmen
     whole.mkdir(parents=True)
     for sub in ("pairs", "foreground"):
         (whole / sub).mkdir()
+    _link(folders[0] / "grid.npz", whole / "grid.npz")
+    header, frame_rows = _joined_frames(folders, segments)
+    write_text_atomic(whole / "frames.csv", _csv_text(header, frame_rows))
+    pair_rows, object_rows = [], []
+    by_folder: dict[Path, dict[int, RetrackedPair]] = {}
+    for p in pairs:
+        by_folder.setdefault(p.folder, {})[p.local_pair] = p
+    for folder in folders:
+        local_rows = {int(r["pair"]): r for r in read_rows(folder / "pairs.csv")}
+        for local, p in sorted(by_folder.get(folder, {}).items()):
+            pair_rows.append(dict(local_rows[local], pair=str(p.pair)))
+            _write_whole_pair(whole, folder, local, p)
+        for r in read_rows(folder / "objects.csv"):
+            p = by_folder[folder][int(r["pair"])]
+            object_rows.append(dict(r, pair=str(p.pair), track_id=str(
+                p.ids.get(int(r["track_id"]), r["track_id"]))))
+    for name, rows in (("pairs.csv", pair_rows), ("objects.csv", object_rows)):
+        columns = _csv_header(folders[0] / name)
+        write_text_atomic(whole / name, _csv_text(columns, rows))
+    summary = _whole_summary(folders, segments, pairs=len(pair_rows), frames=len(frame_rows))
+    write_json_atomic(whole / "summary.json", summary, indent=1)
+    write_json_atomic(whole / _MERGED_FILE, made_from, indent=1)
+    return whole
 
-    def link(src: Path, dst: Path) -> None:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        try:
-            os.link(src, dst)
-        except OSError:  # another file system
-            shutil.copyfile(src, dst)
 
-    link(folders[0] / "grid.npz", whole / "grid.npz")
-    # frames: each from its owner, positions continued across the seams
+def _link(src: Path, dst: Path) -> None:
+    """Hard-link ``src`` to ``dst`` (a copy across file systems)."""
+    import os
+    import shutil
+
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst)
+    except OSError:  # another file system
+        shutil.copyfile(src, dst)
+
+
+def _joined_frames(folders: list[Path], segments: list[Segment]
+                   ) -> tuple[list[str], list[dict[str, str]]]:
+    """The header and rows of the whole clip's ``frames.csv``: each frame from the segment
+    that owns it, belt positions continued across the seams."""
     header: list[str] = []
     frame_rows: list[dict[str, str]] = []
     offset_mm = 0.0
@@ -391,54 +419,49 @@ def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segmen
             frame = int(r["frame"])
             if frame >= seg.start_frame and (seg.stop_frame is None or frame < seg.stop_frame):
                 frame_rows.append(dict(r, position_mm=f"{previous[frame]:.4f}"))
-    write_text_atomic(whole / "frames.csv", _csv_text(header, frame_rows))
-    pair_rows, object_rows = [], []
-    by_folder: dict[Path, dict[int, RetrackedPair]] = {}
-    for p in pairs:
-        by_folder.setdefault(p.folder, {})[p.local_pair] = p
-    for folder in folders:
-        local_rows = {int(r["pair"]): r for r in read_rows(folder / "pairs.csv")}
-        for local, p in sorted(by_folder.get(folder, {}).items()):
-            name, new = f"{local:06d}", f"{p.pair:06d}"
-            pair_rows.append(dict(local_rows[local], pair=str(p.pair)))
-            record = json.loads((folder / "pairs" / f"{name}.json").read_text())
-            record.update(pair=p.pair, objects=p.objects)
-            write_json_atomic(whole / "pairs" / f"{new}.json", record, indent=1)
-            labels = cv2.imread(str(folder / "foreground" / f"{name}.png"),
-                                cv2.IMREAD_UNCHANGED)
-            if labels is None:
-                raise InputError("missing or unreadable foreground labels",
-                                 folder / "foreground" / f"{name}.png")
-            top = max(p.ids.values(), default=0)
-            relabelled = np.zeros(labels.shape, np.uint16 if top > 255 else labels.dtype)
-            for lid, tid in p.ids.items():
-                relabelled[labels == lid] = tid
-            write_image_atomic(whole / "foreground" / f"{new}.png", relabelled)
-            for sub in folder.iterdir():
-                if sub.is_dir() and sub.name not in _SKIP_DIRS:
-                    for src in sub.glob(f"{name}.*"):
-                        link(src, whole / sub.name / f"{new}{src.suffix}")
-        for r in read_rows(folder / "objects.csv"):
-            p = by_folder[folder][int(r["pair"])]
-            object_rows.append(dict(r, pair=str(p.pair), track_id=str(
-                p.ids.get(int(r["track_id"]), r["track_id"]))))
-    for name, rows in (("pairs.csv", pair_rows), ("objects.csv", object_rows)):
-        columns = _csv_header(folders[0] / name)
-        write_text_atomic(whole / name, _csv_text(columns, rows))
+    return header, frame_rows
+
+
+def _write_whole_pair(whole: Path, folder: Path, local: int, p: RetrackedPair) -> None:
+    """Pair ``local`` of the segment run ``folder`` as pair ``p.pair`` of ``whole/``: its
+    record and labels with the clip's track ids, its other products linked."""
+    import cv2
+
+    from motionstereo.io.atomic import write_image_atomic, write_json_atomic
+
+    name, new = f"{local:06d}", f"{p.pair:06d}"
+    record = json.loads((folder / "pairs" / f"{name}.json").read_text())
+    record.update(pair=p.pair, objects=p.objects)
+    write_json_atomic(whole / "pairs" / f"{new}.json", record, indent=1)
+    labels = cv2.imread(str(folder / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
+    if labels is None:
+        raise InputError("missing or unreadable foreground labels",
+                         folder / "foreground" / f"{name}.png")
+    top = max(p.ids.values(), default=0)
+    relabelled = np.zeros(labels.shape, np.uint16 if top > 255 else labels.dtype)
+    for lid, tid in p.ids.items():
+        relabelled[labels == lid] = tid
+    write_image_atomic(whole / "foreground" / f"{new}.png", relabelled)
+    for sub in folder.iterdir():
+        if sub.is_dir() and sub.name not in _SKIP_DIRS:
+            for src in sub.glob(f"{name}.*"):
+                _link(src, whole / sub.name / f"{new}{src.suffix}")
+
+
+def _whole_summary(folders: list[Path], segments: list[Segment], *, pairs: int, frames: int
+                   ) -> dict[str, Any]:
+    """``whole/summary.json``: the first segment's, with the clip's counts."""
     summary = json.loads((folders[0] / "summary.json").read_text())
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
     summary.update(
-        pairs=len(pair_rows), objects_found=sum(int(s.get("objects_found", 0))
-                                                for s in summaries),
-        frames=len(frame_rows), complete=False, pairs_complete=True, models="pending",
+        pairs=pairs, objects_found=sum(int(s.get("objects_found", 0)) for s in summaries),
+        frames=frames, complete=False, pairs_complete=True, models="pending",
         segmented={"segments": [s.describe() for s in segments],
                    "note": "made by motionstereo batch from the segment runs in "
                            "../segments/: pairs and track ids of the whole clip"})
     for key in ("lead_in_pairs", "start_frame", "stop_frame"):
         summary.pop(key, None)
-    write_json_atomic(whole / "summary.json", summary, indent=1)
-    write_json_atomic(whole / _MERGED_FILE, made_from, indent=1)
-    return whole
+    return summary
 
 
 def _csv_header(path: Path) -> list[str]:
