@@ -17,10 +17,11 @@ from motionstereo.stereo.refine import (
     fill_invalid,
     gradient_subpixel,
     median_filter,
+    occluded_islands,
     subpixel_offset,
     subpixel_refine,
 )
-from motionstereo.stereo.result import MISMATCH, OCCLUDED, DisparityResult
+from motionstereo.stereo.result import FILLED, MISMATCH, OCCLUDED, VALID, DisparityResult
 from motionstereo.stereo.sgm import sgm, sgm_wta
 from motionstereo.stereo.validate import left_right_check
 
@@ -193,6 +194,54 @@ def test_fill_mismatch_median_and_occlusion_background() -> None:
     out = fill_invalid(np.where(reliable, d, np.nan), reliable, mismatch=mism, occluded=occ)
     assert out[4, 4] == 5.0  # median of 16 rays, mostly 5
     assert out[2, 5] == 5.0  # background (smaller) of the row neighbours 5 and 9
+
+
+def _tall_edge_row() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One row as the matcher leaves it left of a tall object (mixed-grey-sd, issue 19): the
+    belt at 0 px, a 6 px ramp of reliable values smoothed towards the object (0.4-2.5 px),
+    an 18 px occluded band and the object at 22 px."""
+    d = np.zeros((3, 60), np.float32)
+    d[:, 14:20] = [0.4, 0.6, 1.4, 1.9, 2.3, 2.5]
+    d[:, 38:] = 22.0
+    occluded = np.zeros(d.shape, bool)
+    occluded[:, 20:38] = True
+    return d, ~occluded, occluded
+
+
+def test_an_occluded_band_takes_the_belt_beyond_the_ramp_beside_it() -> None:
+    """Before: the band took the ramp's top, 2.5 px (43 mm on mixed-grey-sd)."""
+    d, reliable, occluded = _tall_edge_row()
+    out = fill_invalid(np.where(reliable, d, np.nan), reliable, mismatch=~reliable & ~occluded,
+                       occluded=occluded)
+    np.testing.assert_array_equal(out[:, 20:38], 0.0)  # the lowest within the band's width
+    np.testing.assert_array_equal(out[reliable], d[reliable])
+    # a background wider than the band keeps a foreground object's own value on its side
+    near = d.copy()
+    near[:, :20] = 5.0
+    out = fill_invalid(near, reliable, mismatch=~reliable & ~occluded, occluded=occluded)
+    np.testing.assert_array_equal(out[:, 20:38], 5.0)
+
+
+def test_a_chance_agreement_inside_an_occluded_band_is_part_of_it() -> None:
+    from motionstereo.stereo import steps
+    from motionstereo.stereo.matcher import get_preset
+
+    d, reliable, occluded = _tall_edge_row()
+    d[:, 30:32] = 21.5  # two pixels inside the band agreed with the object by chance
+    reliable[:, 30:32] = True
+    occluded[:, 30:32] = False
+    islands = occluded_islands(reliable, occluded)
+    assert islands[:, 30:32].all() and islands.sum() == 6
+    lone = reliable.copy()
+    lone[:, 5] = False  # a reliable pixel beside a mismatch alone is no island
+    lone[:, 6] = True
+    assert not occluded_islands(lone, occluded)[:, :20].any()
+    flags = np.where(reliable, VALID, OCCLUDED).astype(np.uint16)
+    validity = steps.Validity(flags, np.zeros_like(reliable), occluded, reliable)
+    cfg = get_preset("motion")
+    out = steps.refine_disparity(d, validity, d.astype(np.uint8), d.astype(np.uint8), cfg)
+    np.testing.assert_array_equal(out[:, 20:38], 0.0)
+    assert (validity.flags[:, 30:32] & OCCLUDED).all() and (validity.flags[:, 30:32] & FILLED).all()
 
 
 def test_median_and_bilateral_filters() -> None:
