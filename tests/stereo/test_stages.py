@@ -215,6 +215,13 @@ def test_an_occluded_band_takes_the_belt_beyond_the_ramp_beside_it() -> None:
                        occluded=occluded)
     np.testing.assert_array_equal(out[:, 20:38], 0.0)  # the lowest within the band's width
     np.testing.assert_array_equal(out[reliable], d[reliable])
+    # chance left-right maps inside the band (MISMATCH, not OCCLUDED) are part of it: their
+    # 16 rays would bring the object's 22 px
+    mism = np.zeros(d.shape, bool)
+    mism[:, 21:37:3] = True
+    out = fill_invalid(np.where(reliable, d, np.nan), reliable, mismatch=mism,
+                       occluded=occluded & ~mism)
+    np.testing.assert_array_equal(out[:, 20:38], 0.0)
     # a background wider than the band keeps a foreground object's own value on its side
     near = d.copy()
     near[:, :20] = 5.0

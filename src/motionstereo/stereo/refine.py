@@ -11,7 +11,9 @@ band with values that ramp from the background to the foreground, and those ramp
 the left-right check. A tall object beside a belt showed it: its occluded band took the top of
 that ramp (1-3 px, 13-43 mm on mixed-grey-sd) instead of the belt (0 px) beyond it. A
 foreground wider than the gap it occludes keeps its value on its side; the background's slope
-over one gap width is the cost.
+over one gap width is the cost. A row's run of unreliable pixels at least half occluded is such
+a band as a whole: its mismatched pixels take the background too (their 16 rays reach into the
+object beside the band).
 """
 
 from __future__ import annotations
@@ -94,6 +96,10 @@ def _fill_kernel(
     # width beyond its left / right end (NaN where the row has none on that side)
     left = np.full((H, W), np.nan, dtype=np.float32)
     right = np.full((H, W), np.nan, dtype=np.float32)
+    # a run at least half occluded is an occluded band: its mismatched pixels (chance
+    # left-right maps inside the band) take the row's background too, not the 16-ray median
+    # (whose rays into the object beside the band bring its disparity)
+    band = np.zeros((H, W), dtype=np.bool_)
     for y in range(H):
         x = 0
         while x < W:
@@ -112,15 +118,21 @@ def _fill_kernel(
             for k in range(x1, min(x1 + gap, W)):
                 if reliable[y, k] and (math.isnan(b) or disp[y, k] < b):
                     b = disp[y, k]
+            n_occ = 0
             for k in range(x, x1):
                 left[y, k] = a
                 right[y, k] = b
+                if occluded[y, k]:
+                    n_occ += 1
+            if 2 * n_occ >= gap:
+                for k in range(x, x1):
+                    band[y, k] = True
             x = x1
     for y in range(H):
         for x in range(W):
             if reliable[y, x]:
                 continue
-            if mismatch[y, x]:
+            if mismatch[y, x] and not band[y, x]:
                 n = 0
                 for j in range(16):
                     dx = dirs[j, 0]
@@ -154,7 +166,7 @@ def _fill_kernel(
     return out
 
 
-def occluded_islands(reliable: np.ndarray, occluded: np.ndarray, *, max_px: int = 2
+def occluded_islands(reliable: np.ndarray, occluded: np.ndarray, *, max_px: int = 3
                      ) -> np.ndarray:
     """Runs of at most ``max_px`` reliable pixels on a row between unreliable pixels, one of
     them within ``_ISLAND_REACH_PX`` of an occluded pixel.
@@ -208,7 +220,8 @@ def fill_invalid(
     Args:
         disparity: ``(H, W)`` float32 disparity, pixels (values under unreliable pixels ignored).
         reliable: ``(H, W)`` bool, pixels whose disparity is trusted.
-        mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median.
+        mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median (those in a
+            row's unreliable run at least half occluded are filled as occluded).
         occluded: ``(H, W)`` bool, pixels to fill from the background side along the row.
         max_steps: how far (steps) each of the 16 rays looks.
 
