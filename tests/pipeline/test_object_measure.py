@@ -61,6 +61,40 @@ def test_a_box_off_the_nadir_measures_its_true_size() -> None:
     assert m.valid_fraction == 1.0
 
 
+def test_belt_fattened_onto_beside_a_tall_object_is_not_its_outline() -> None:
+    """A 60 x 60 x 200 mm box whose top the matcher fattened 2 px onto the belt, read 5 mm
+    high there (mixed-grey-sd showed 3-60 mm beside a 260 mm cylinder): those belt points lie
+    up to 1.4x as far from the nadir as the top's edge; without the occluding-edge rule they
+    stretched the box to 97 x 82 mm here. The ring beside the wall's foot stays (it is not
+    below an edge): 1.6 mm more."""
+    box = (40.0, 100.0, -30.0, 30.0, 200.0)
+    height, xyz = trace_box(box)
+    obj = height > 0
+    ring = cv2_dilate(obj, 2) & ~obj
+    height = np.where(ring, 5.0, height)
+    # the belt point a 5 mm height puts each ring pixel at (its ray at 5 mm)
+    z = BELT_DISTANCE_MM
+    s = 1.0 - 5.0 / z
+    vv, uu = np.nonzero(ring)
+    xyz[vv, uu, 0] = (uu - 160.0) / PX_PER_MM * s
+    xyz[vv, uu, 1] = (120.0 - vv) / PX_PER_MM * s
+    xyz[vv, uu, 2] = 5.0
+    labels = (obj | ring).astype(np.int32)
+    (m,) = measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM, belt_distance_mm=z)
+    assert m.length_mm == pytest.approx(60.0, abs=2.0)
+    assert m.width_mm == pytest.approx(60.0, abs=2.0)
+    assert m.max_height_mm == pytest.approx(200.0)
+    # a low object's rim is no occluding edge: a 20 mm box keeps its 2 px ring of 5 mm (what
+    # the rule leaves to the foreground's own thresholds)
+    low, xyz_low = trace_box((40.0, 100.0, -30.0, 30.0, 20.0))
+    lo = low > 0
+    ring_low = cv2_dilate(lo, 2) & ~lo
+    low = np.where(ring_low, 5.0, low)
+    (m_low,) = measure_objects(low, (lo | ring_low).astype(np.int32), xyz_low,
+                               px_per_mm=PX_PER_MM, belt_distance_mm=z)
+    assert m_low.length_mm > 60.5
+
+
 def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
     box = (-40.0, 60.0, -15.0, 15.0, 25.0)
     height, xyz = trace_box(box)

@@ -17,11 +17,10 @@ from motionstereo.stereo.refine import (
     fill_invalid,
     gradient_subpixel,
     median_filter,
-    occluded_islands,
     subpixel_offset,
     subpixel_refine,
 )
-from motionstereo.stereo.result import FILLED, MISMATCH, OCCLUDED, VALID, DisparityResult
+from motionstereo.stereo.result import MISMATCH, OCCLUDED, DisparityResult
 from motionstereo.stereo.sgm import sgm, sgm_wta
 from motionstereo.stereo.validate import left_right_check
 
@@ -215,40 +214,23 @@ def test_an_occluded_band_takes_the_belt_beyond_the_ramp_beside_it() -> None:
                        occluded=occluded)
     np.testing.assert_array_equal(out[:, 20:38], 0.0)  # the lowest within the band's width
     np.testing.assert_array_equal(out[reliable], d[reliable])
-    # chance left-right maps inside the band (MISMATCH, not OCCLUDED) are part of it: their
-    # 16 rays would bring the object's 22 px
-    mism = np.zeros(d.shape, bool)
-    mism[:, 21:37:3] = True
-    out = fill_invalid(np.where(reliable, d, np.nan), reliable, mismatch=mism,
-                       occluded=occluded & ~mism)
-    np.testing.assert_array_equal(out[:, 20:38], 0.0)
+    # the side is still the nearest pixels' smaller: beside an outlier above the object (a
+    # steep slope's occluded pixels), the object's side
+    spike = d.copy()
+    spike[:, 18:20] = 30.0
+    out = fill_invalid(spike, reliable, mismatch=~reliable & ~occluded, occluded=occluded)
+    np.testing.assert_array_equal(out[:, 20:38], 22.0)
+    # a run with reliable pixels on one side only takes the nearest, as before
+    edge = np.where(np.arange(60)[None, :] < 20, np.nan, d).astype(np.float32)
+    edge_ok = reliable & (np.arange(60)[None, :] >= 20)
+    out = fill_invalid(edge, edge_ok, mismatch=np.zeros_like(edge_ok),
+                       occluded=~edge_ok)
+    np.testing.assert_array_equal(out[:, :38], 22.0)
     # a background wider than the band keeps a foreground object's own value on its side
     near = d.copy()
     near[:, :20] = 5.0
     out = fill_invalid(near, reliable, mismatch=~reliable & ~occluded, occluded=occluded)
     np.testing.assert_array_equal(out[:, 20:38], 5.0)
-
-
-def test_a_chance_agreement_inside_an_occluded_band_is_part_of_it() -> None:
-    from motionstereo.stereo import steps
-    from motionstereo.stereo.matcher import get_preset
-
-    d, reliable, occluded = _tall_edge_row()
-    d[:, 30:32] = 21.5  # two pixels inside the band agreed with the object by chance
-    reliable[:, 30:32] = True
-    occluded[:, 30:32] = False
-    islands = occluded_islands(reliable, occluded)
-    assert islands[:, 30:32].all() and islands.sum() == 6
-    lone = reliable.copy()
-    lone[:, 5] = False  # a reliable pixel beside a mismatch alone is no island
-    lone[:, 6] = True
-    assert not occluded_islands(lone, occluded)[:, :20].any()
-    flags = np.where(reliable, VALID, OCCLUDED).astype(np.uint16)
-    validity = steps.Validity(flags, np.zeros_like(reliable), occluded, reliable)
-    cfg = get_preset("motion")
-    out = steps.refine_disparity(d, validity, d.astype(np.uint8), d.astype(np.uint8), cfg)
-    np.testing.assert_array_equal(out[:, 20:38], 0.0)
-    assert (validity.flags[:, 30:32] & OCCLUDED).all() and (validity.flags[:, 30:32] & FILLED).all()
 
 
 def test_median_and_bilateral_filters() -> None:

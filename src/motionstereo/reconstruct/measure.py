@@ -13,6 +13,10 @@ from motionstereo.errors import InputError
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
 HEIGHT_LIMIT_MARGIN_MM = 2.0
+#: a footprint pixel this much below a pixel of its object within EDGE_REACH_PX is the far
+#: side of an occluding edge: it is left out of the length and width
+EDGE_JUMP_MM = 30.0
+EDGE_REACH_PX = 3
 
 
 @dataclass(frozen=True)
@@ -78,9 +82,11 @@ def measure_objects(
     belt pixels, whose heights are noise and fattening, count as object.
 
     Sizes are taken from above, in the belt frame: the length and width come from the
-    reconstructed ``x, y`` of the footprint's points, not from their pixels. A pixel sees the
-    point where its ray meets the object, so counting pixels would measure the object's
-    outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
+    reconstructed ``x, y`` of the footprint's points, not from their pixels, less those on
+    the far side of an occluding edge (more than :data:`EDGE_JUMP_MM` below a pixel of the
+    object within :data:`EDGE_REACH_PX`: belt the matcher fattened the object onto). A pixel
+    sees the point where its ray meets the object, so counting pixels would measure the
+    object's outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -147,7 +153,11 @@ def measure_objects(
             continue
         hv = height_sub[foot]
         xy = xyz[sub][foot][:, :2].astype(np.float64)
-        (_, _), (a, b), _ = cv2.minAreaRect(xy.astype(np.float32))
+        outline = foot & ~_below_an_occluding_edge(np.where(region, h_sub, 0.0))
+        if outline.sum() < min_area_px:
+            outline = foot
+        (_, _), (a, b), _ = cv2.minAreaRect(
+            xyz[sub][outline][:, :2].astype(np.float32))
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
         top_mm = float(peak[foot].max())
@@ -167,6 +177,22 @@ def measure_objects(
                              and top_mm >= height_limit_mm - HEIGHT_LIMIT_MARGIN_MM),
         ))
     return out
+
+
+def _below_an_occluding_edge(height_mm: np.ndarray) -> np.ndarray:
+    """Pixels more than :data:`EDGE_JUMP_MM` below a pixel of the object within
+    :data:`EDGE_REACH_PX`: the far side of an occluding edge.
+
+    The matcher fattens a tall object's top a few pixels onto the belt beside it and reads
+    the belt there a few mm high (3-60 mm beside a 260 mm cylinder on mixed-grey-sd); the
+    belt point such a pixel's height gives lies far outside the object (up to ``Z / (Z - h)``
+    of the top's distance from the nadir), and 1 % of them stretched the cylinder's
+    minimum-area rectangle from 100 mm to 160 mm. A true point of the object that low next to
+    its top lies on a wall under that top, inside the outline the top's points draw.
+    """
+    k = 2 * EDGE_REACH_PX + 1
+    highest = cv2.dilate(height_mm.astype(np.float32), np.ones((k, k), np.uint8))
+    return height_mm < highest - EDGE_JUMP_MM
 
 
 def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:

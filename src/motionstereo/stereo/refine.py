@@ -2,18 +2,17 @@
 
 Filling follows Zbontar & LeCun (2016) / Mei et al. (2011): a pixel that failed the left-right
 check as a *mismatch* takes the median of the first reliable disparity met along 16 directions;
-an *occluded* pixel takes the background (the smaller) of the reliable disparities to its left
-and right on the same row, since occluded pixels belong to the farther surface.
+an *occluded* pixel takes the background (the smaller) of the nearest reliable disparities to
+its left and right on the same row, since occluded pixels belong to the farther surface.
 
-Each side's value is the lowest reliable disparity within the gap's width beyond its end, not
-the nearest one: the matcher's smoothing fattens the foreground a few pixels past the occluded
-band with values that ramp from the background to the foreground, and those ramp pixels pass
-the left-right check. A tall object beside a belt showed it: its occluded band took the top of
-that ramp (1-3 px, 13-43 mm on mixed-grey-sd) instead of the belt (0 px) beyond it. A
-foreground wider than the gap it occludes keeps its value on its side; the background's slope
-over one gap width is the cost. A row's run of unreliable pixels at least half occluded is such
-a band as a whole: its mismatched pixels take the background too (their 16 rays reach into the
-object beside the band).
+On the background side the value is the lowest of the reliable pixels that follow the nearest
+one without a break, up to the run's width beyond it: the matcher's smoothing fattens a
+foreground a few pixels past the band it occludes, with values that ramp from the background
+to the foreground and pass the left-right check. Beside a 260 mm cylinder on mixed-grey-sd
+the band took the top of that ramp (1-3 px, 13-43 mm) instead of the belt (0 px) beyond it.
+Which side is the background is still decided by the nearest pixels (a steep slope's occluded
+pixels next to an outlier keep the other side's value), and a run with reliable pixels on one
+side only takes its nearest value, as before.
 """
 
 from __future__ import annotations
@@ -29,8 +28,6 @@ from motionstereo.stereo._kernels import _subpixel_kernel
 from motionstereo.stereo._kernels import subpixel_offset as subpixel_offset
 
 SUBPIXEL_MODES = ("none", "parabola", "equiangular")
-#: an island's unreliable neighbour this close to an occluded pixel is in an occluded band
-_ISLAND_REACH_PX = 3
 
 
 
@@ -92,14 +89,24 @@ def _fill_kernel(
     H, W = disp.shape
     out = disp.copy()
     vals = np.empty(16, dtype=np.float32)
-    # per run of unreliable pixels on a row: the lowest reliable disparity within the run's
-    # width beyond its left / right end (NaN where the row has none on that side)
-    left = np.full((H, W), np.nan, dtype=np.float32)
-    right = np.full((H, W), np.nan, dtype=np.float32)
-    # a run at least half occluded is an occluded band: its mismatched pixels (chance
-    # left-right maps inside the band) take the row's background too, not the 16-ray median
-    # (whose rays into the object beside the band bring its disparity)
-    band = np.zeros((H, W), dtype=np.bool_)
+    # nearest reliable to the left / right on each row
+    left = np.empty((H, W), dtype=np.float32)
+    right = np.empty((H, W), dtype=np.float32)
+    for y in range(H):
+        last = np.float32(np.nan)
+        for x in range(W):
+            if reliable[y, x]:
+                last = disp[y, x]
+            left[y, x] = last
+        last = np.float32(np.nan)
+        for x in range(W - 1, -1, -1):
+            if reliable[y, x]:
+                last = disp[y, x]
+            right[y, x] = last
+    # per run of unreliable pixels: the lowest of the unbroken reliable pixels within the
+    # run's width beyond each end (the foot of the ramp the smoothing left beside it)
+    left_low = left.copy()
+    right_low = right.copy()
     for y in range(H):
         x = 0
         while x < W:
@@ -110,29 +117,27 @@ def _fill_kernel(
             while x1 < W and not reliable[y, x1]:
                 x1 += 1
             gap = x1 - x  # the run is x .. x1 - 1
-            a = np.float32(np.nan)
+            a = left[y, x]
             for k in range(x - 1, max(x - 1 - gap, -1), -1):
-                if reliable[y, k] and (math.isnan(a) or disp[y, k] < a):
+                if not reliable[y, k]:
+                    break
+                if disp[y, k] < a:
                     a = disp[y, k]
-            b = np.float32(np.nan)
+            b = right[y, x]
             for k in range(x1, min(x1 + gap, W)):
-                if reliable[y, k] and (math.isnan(b) or disp[y, k] < b):
+                if not reliable[y, k]:
+                    break
+                if disp[y, k] < b:
                     b = disp[y, k]
-            n_occ = 0
             for k in range(x, x1):
-                left[y, k] = a
-                right[y, k] = b
-                if occluded[y, k]:
-                    n_occ += 1
-            if 2 * n_occ >= gap:
-                for k in range(x, x1):
-                    band[y, k] = True
+                left_low[y, k] = a
+                right_low[y, k] = b
             x = x1
     for y in range(H):
         for x in range(W):
             if reliable[y, x]:
                 continue
-            if mismatch[y, x] and not band[y, x]:
+            if mismatch[y, x]:
                 n = 0
                 for j in range(16):
                     dx = dirs[j, 0]
@@ -161,49 +166,10 @@ def _fill_kernel(
                     out[y, x] = b
                 elif math.isnan(b):
                     out[y, x] = a
+                elif a <= b:
+                    out[y, x] = left_low[y, x]
                 else:
-                    out[y, x] = min(a, b)
-    return out
-
-
-def occluded_islands(reliable: np.ndarray, occluded: np.ndarray, *, max_px: int = 3
-                     ) -> np.ndarray:
-    """Runs of at most ``max_px`` reliable pixels on a row between unreliable pixels, one of
-    them within ``_ISLAND_REACH_PX`` of an occluded pixel.
-
-    Such an island inside an occluded band is a chance left-right agreement (a tall object's
-    band on mixed-grey-sd held 2 px islands at the object's disparity): it splits the band,
-    and the part beside the object would take the island's value as its background.
-
-    Args:
-        reliable, occluded: ``(H, W)`` bool masks.
-        max_px: longest island.
-
-    Returns:
-        ``(H, W)`` bool, the islands' pixels.
-    """
-    shape = reliable.shape
-    check_map(occluded, shape, "occluded mask", np.bool_)
-    out = np.zeros(shape, bool)
-    lone = ~reliable
-    # an occluded pixel within a few pixels of an island's side (the band mixes occluded and
-    # mismatched pixels): the unreliable neighbour is part of an occluded band
-    occ = occluded & lone
-    near = occ.copy()
-    for k in range(1, _ISLAND_REACH_PX + 1):
-        near[:, :-k] |= occ[:, k:]
-        near[:, k:] |= occ[:, :-k]
-    occ = near & lone
-    for n in range(1, max(int(max_px), 0) + 1):
-        # pixels x .. x + n - 1 reliable, x - 1 and x + n unreliable, one of them by an
-        # occluded pixel
-        run = reliable[:, 1 : shape[1] - n].copy()
-        for k in range(1, n):
-            run &= reliable[:, 1 + k : shape[1] - n + k]
-        run &= lone[:, : shape[1] - n - 1] & lone[:, n + 1 :]
-        run &= occ[:, : shape[1] - n - 1] | occ[:, n + 1 :]
-        for k in range(n):
-            out[:, 1 + k : shape[1] - n + k] |= run
+                    out[y, x] = right_low[y, x]
     return out
 
 
@@ -220,8 +186,7 @@ def fill_invalid(
     Args:
         disparity: ``(H, W)`` float32 disparity, pixels (values under unreliable pixels ignored).
         reliable: ``(H, W)`` bool, pixels whose disparity is trusted.
-        mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median (those in a
-            row's unreliable run at least half occluded are filled as occluded).
+        mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median.
         occluded: ``(H, W)`` bool, pixels to fill from the background side along the row.
         max_steps: how far (steps) each of the 16 rays looks.
 

@@ -34,7 +34,6 @@ from motionstereo.stereo.refine import (
     fill_invalid,
     gradient_subpixel,
     median_filter,
-    occluded_islands,
 )
 from motionstereo.stereo.sgm import sgm, sgm_wta
 from motionstereo.stereo.validate import left_right_check
@@ -278,13 +277,7 @@ def refine_disparity(
         disp = np.where(reliable, refined, disp).astype(np.float32)
     if not cfg.fill:
         return np.where(reliable, disp, np.float32(np.nan)).astype(np.float32)
-    occluded = validity.occluded
-    islands = occluded_islands(reliable, occluded)
-    if islands.any():  # chance agreements inside an occluded band are part of it
-        reliable = reliable & ~islands
-        occluded = occluded | islands
-        validity.flags[islands] |= vbits.OCCLUDED
-    filled = fill_invalid(disp, reliable, mismatch=validity.mismatch, occluded=occluded)
+    filled = fill_invalid(disp, reliable, mismatch=validity.mismatch, occluded=validity.occluded)
     validity.flags[~reliable & np.isfinite(filled)] |= vbits.FILLED
     return np.where(reliable, disp, filled).astype(np.float32)
 
