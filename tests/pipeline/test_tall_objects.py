@@ -1,11 +1,11 @@
-"""A tall object beside the belt (issues 19 and 13): the belt next to it stays the belt.
+"""A tall object beside the belt (issues 19 and 13): what the belt next to it reads.
 
 mixed-grey-sd with its objects replaced by a 100 mm-diameter x 260 mm cylinder textured like
 the belt, searched to 300 mm. Left of the cylinder (in the later frame) lies the belt the
 cylinder hid in the earlier frame: an occluded band as wide as the top's parallax (about 22 px
 here). The matcher's smoothing ramps the belt beside it up towards the top over a few pixels,
-and those pixels pass the left-right check; the band used to be filled from the nearest of
-them (13-43 mm), so the belt beside the cylinder read 3-95 mm and became part of it.
+and those pixels pass the left-right check; the band is filled from the nearest of them
+(13-43 mm), so the belt beside the cylinder reads 3-95 mm and becomes part of it.
 """
 
 from __future__ import annotations
@@ -28,14 +28,14 @@ BESIDE_PX = 30  # "beside": within this many pixels of the cylinder
 
 
 @pytest.mark.slow
-def test_the_belt_beside_a_tall_cylinder_stays_the_belt(tmp_path: Path) -> None:
-    """Ten frames (seven pairs) searched to 300 mm. Belt within 30 px of the cylinder reading
-    above 5 mm: 9.8 % before the occlusion fill took the ramp's foot, 6.2 % now (its
-    remaining part: reliable pixels the smoothing fattened the top onto, and filled
-    mismatches). The footprint is still too long along the belt: the cylinder (100 mm
-    diameter) measures 178-246 mm long (before 189-239) and 100-137 mm wide (before
-    155-165); the length is pinned here, not fixed (the fattened pixels left of the top read
-    30-260 mm, far above any threshold that would tell them from the object)."""
+def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> None:
+    """Ten frames (seven pairs) searched to 300 mm. Pins today's behaviour (not fixed):
+    belt within 30 px of the cylinder reads above 5 mm in 9.8 % of its pixels (an occluded
+    band filled from the top of the matcher's smoothing ramp beside it, 13-43 mm; a fill from
+    the ramp's foot brought it to 6.2 % but split a 15 mm fragment off as a phantom object in
+    test_an_object_taller_than_the_heights_searched_is_said_so, so it is not in). The
+    footprint of the 100 mm cylinder reads 126-140 mm wide (155-165 before the occluding-edge
+    rule of measure_objects) and 185-241 mm long (189-239 before)."""
     scene = load_scene("mixed-grey-sd", {"frames": 10, "objects": [
         {"kind": "cylinder", "size_mm": [100.0, 260.0], "position_mm": [-200.0, 60.0],
          "texture": TEXTURE, "tint": [0.8, 0.8, 0.8]}]})
@@ -62,7 +62,7 @@ def test_the_belt_beside_a_tall_cylinder_stays_the_belt(tmp_path: Path) -> None:
         beside += int(belt.sum())
         wrong += int((belt & (height > 5.0)).sum())
     assert beside > 10000
-    assert wrong / beside < 0.08  # 0.098 before, 0.062 now
+    assert 0.08 < wrong / beside < 0.11  # pinned: 0.098
     with open(out / "objects.csv", newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
     cylinder_rows = [r for r in rows if float(r["max_height_mm"]) > 200.0]
@@ -71,9 +71,7 @@ def test_the_belt_beside_a_tall_cylinder_stays_the_belt(tmp_path: Path) -> None:
     assert np.median(heights) == pytest.approx(260.0, abs=5.0)
     lengths = np.array([float(r["length_mm"]) for r in cylinder_rows])
     widths = np.array([float(r["width_mm"]) for r in cylinder_rows])
-    # width: 100-137 mm (median 112), before 155-165
-    assert np.median(widths) == pytest.approx(100.0, abs=20.0)
-    assert widths.min() > 90.0
-    # length: pinned, not fixed (178-246 mm, median 220, before 189-239): fattening left of
-    # the top in the later frame
+    # width: 126-140 mm (median 133), 155-165 before the occluding-edge rule; true 100
+    assert 100.0 < np.median(widths) < 145.0 and widths.min() > 95.0
+    # length: pinned, not fixed (185-241 mm, median 216): the fattening left of the top
     assert 150.0 < np.median(lengths) < 260.0

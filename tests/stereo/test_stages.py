@@ -195,44 +195,6 @@ def test_fill_mismatch_median_and_occlusion_background() -> None:
     assert out[2, 5] == 5.0  # background (smaller) of the row neighbours 5 and 9
 
 
-def _tall_edge_row() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One row as the matcher leaves it left of a tall object (mixed-grey-sd, issue 19): the
-    belt at 0 px, a 6 px ramp of reliable values smoothed towards the object (0.4-2.5 px),
-    an 18 px occluded band and the object at 22 px."""
-    d = np.zeros((3, 60), np.float32)
-    d[:, 14:20] = [0.4, 0.6, 1.4, 1.9, 2.3, 2.5]
-    d[:, 38:] = 22.0
-    occluded = np.zeros(d.shape, bool)
-    occluded[:, 20:38] = True
-    return d, ~occluded, occluded
-
-
-def test_an_occluded_band_takes_the_belt_beyond_the_ramp_beside_it() -> None:
-    """Before: the band took the ramp's top, 2.5 px (43 mm on mixed-grey-sd)."""
-    d, reliable, occluded = _tall_edge_row()
-    out = fill_invalid(np.where(reliable, d, np.nan), reliable, mismatch=~reliable & ~occluded,
-                       occluded=occluded)
-    np.testing.assert_array_equal(out[:, 20:38], 0.0)  # the lowest within the band's width
-    np.testing.assert_array_equal(out[reliable], d[reliable])
-    # the side is still the nearest pixels' smaller: beside an outlier above the object (a
-    # steep slope's occluded pixels), the object's side
-    spike = d.copy()
-    spike[:, 18:20] = 30.0
-    out = fill_invalid(spike, reliable, mismatch=~reliable & ~occluded, occluded=occluded)
-    np.testing.assert_array_equal(out[:, 20:38], 22.0)
-    # a run with reliable pixels on one side only takes the nearest, as before
-    edge = np.where(np.arange(60)[None, :] < 20, np.nan, d).astype(np.float32)
-    edge_ok = reliable & (np.arange(60)[None, :] >= 20)
-    out = fill_invalid(edge, edge_ok, mismatch=np.zeros_like(edge_ok),
-                       occluded=~edge_ok)
-    np.testing.assert_array_equal(out[:, :38], 22.0)
-    # a background wider than the band keeps a foreground object's own value on its side
-    near = d.copy()
-    near[:, :20] = 5.0
-    out = fill_invalid(near, reliable, mismatch=~reliable & ~occluded, occluded=occluded)
-    np.testing.assert_array_equal(out[:, 20:38], 5.0)
-
-
 def test_median_and_bilateral_filters() -> None:
     d = np.full((12, 12), 4.0, np.float32)
     d[6, 6] = 40.0

@@ -4,15 +4,6 @@ Filling follows Zbontar & LeCun (2016) / Mei et al. (2011): a pixel that failed 
 check as a *mismatch* takes the median of the first reliable disparity met along 16 directions;
 an *occluded* pixel takes the background (the smaller) of the nearest reliable disparities to
 its left and right on the same row, since occluded pixels belong to the farther surface.
-
-On the background side the value is the lowest of the reliable pixels that follow the nearest
-one without a break, up to the run's width beyond it: the matcher's smoothing fattens a
-foreground a few pixels past the band it occludes, with values that ramp from the background
-to the foreground and pass the left-right check. Beside a 260 mm cylinder on mixed-grey-sd
-the band took the top of that ramp (1-3 px, 13-43 mm) instead of the belt (0 px) beyond it.
-Which side is the background is still decided by the nearest pixels (a steep slope's occluded
-pixels next to an outlier keep the other side's value), and a run with reliable pixels on one
-side only takes its nearest value, as before.
 """
 
 from __future__ import annotations
@@ -103,36 +94,6 @@ def _fill_kernel(
             if reliable[y, x]:
                 last = disp[y, x]
             right[y, x] = last
-    # per run of unreliable pixels: the lowest of the unbroken reliable pixels within the
-    # run's width beyond each end (the foot of the ramp the smoothing left beside it)
-    left_low = left.copy()
-    right_low = right.copy()
-    for y in range(H):
-        x = 0
-        while x < W:
-            if reliable[y, x]:
-                x += 1
-                continue
-            x1 = x
-            while x1 < W and not reliable[y, x1]:
-                x1 += 1
-            gap = x1 - x  # the run is x .. x1 - 1
-            a = left[y, x]
-            for k in range(x - 1, max(x - 1 - gap, -1), -1):
-                if not reliable[y, k]:
-                    break
-                if disp[y, k] < a:
-                    a = disp[y, k]
-            b = right[y, x]
-            for k in range(x1, min(x1 + gap, W)):
-                if not reliable[y, k]:
-                    break
-                if disp[y, k] < b:
-                    b = disp[y, k]
-            for k in range(x, x1):
-                left_low[y, k] = a
-                right_low[y, k] = b
-            x = x1
     for y in range(H):
         for x in range(W):
             if reliable[y, x]:
@@ -166,10 +127,8 @@ def _fill_kernel(
                     out[y, x] = b
                 elif math.isnan(b):
                     out[y, x] = a
-                elif a <= b:
-                    out[y, x] = left_low[y, x]
                 else:
-                    out[y, x] = right_low[y, x]
+                    out[y, x] = min(a, b)
     return out
 
 
