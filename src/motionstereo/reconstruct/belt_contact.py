@@ -108,8 +108,9 @@ def belt_contact_travel(
     if n < min_pixels:
         return ContactCorrection(float(travel_px), float(travel_px), float("nan"), n, False,
                                  f"{n} object pixels (< {min_pixels})")
-    low, floor, high = (float(v) for v in np.percentile(
-        values, [percentile / 2, percentile, min(2 * percentile, 50.0)]))
+    floor = float(np.percentile(values, percentile))  # alone: a list of q rounds otherwise
+    low, high = (float(v) for v in np.percentile(
+        values, [percentile / 2, min(2 * percentile, 50.0)]))
     floor_sigma = float(np.hypot((high - low) / 2, CONTACT_ALLOWANCE_MM))
     if floor >= 0:
         return ContactCorrection(float(travel_px), float(travel_px), floor, n, False,
