@@ -8,25 +8,9 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.reconstruct.belt_contact import belt_contact_travel
+from tests.helpers.fish_bodies import fish_body_heights
 
 Z_B = 1290.0
-
-
-def _fish_heights(shape=(200, 400)) -> tuple[np.ndarray, np.ndarray]:
-    """True heights (mm) of two fish-like bodies lying on the belt: a rounded body whose
-    rim touches the belt and a thin tail fan, plus their mask."""
-    h, w = shape
-    vv, uu = np.mgrid[0:h, 0:w].astype(float)
-    heights = np.zeros(shape)
-    for cx, cy, length, thick in [(120, 70, 160, 45.0), (280, 140, 120, 30.0)]:
-        x = (uu - cx) / (length / 2)
-        y = (vv - cy) / (0.12 * length)
-        r2 = x**2 + y**2
-        body = r2 < 1
-        heights[body] = np.maximum(heights[body], thick * (1 - r2[body]) ** 0.45)
-        tail = (x < -1) & (x > -1.45) & (np.abs(y) < 0.3 + 1.2 * (-1 - x))
-        heights[tail] = np.maximum(heights[tail], 2.0)
-    return heights, heights > 0
 
 
 def _heights_seen_with(travel_used: float, travel_true: float, heights: np.ndarray,
@@ -39,7 +23,8 @@ def _heights_seen_with(travel_used: float, travel_true: float, heights: np.ndarr
 
 @pytest.mark.parametrize("bias", [0.008, 0.015, 0.03])
 def test_objects_travel_bias_is_removed(bias: float) -> None:
-    heights, mask = _fish_heights()
+    heights = fish_body_heights()
+    mask = heights > 0
     travel_true = 130.0
     seen = _heights_seen_with(travel_true * (1 + bias), travel_true, heights, noise_px=0.15)
     before = np.median((seen - heights)[mask])

@@ -8,29 +8,9 @@ import numpy as np
 import pytest
 
 from motionstereo.reconstruct.belt_contact import belt_contact_travel
+from tests.helpers.fish_bodies import fish_body_heights
 
 Z_B = 1290.0
-
-
-def _bodies(shape: tuple[int, int], *, steep: bool) -> np.ndarray:
-    """True heights (mm) of two fish-like bodies: with thin tails on the belt and sloping
-    sides, or round bodies cut by the belt whose sides rise steeply from it."""
-    h, w = shape
-    vv, uu = np.mgrid[0:h, 0:w].astype(float)
-    heights = np.zeros(shape)
-    for cx, cy, length, thick in [(120, 70, 160, 45.0), (280, 140, 120, 30.0)]:
-        x = (uu - cx) / (length / 2)
-        y = (vv - cy) / (0.12 * length)
-        r2 = x**2 + y**2
-        body = r2 < 1
-        if steep:
-            # an ellipse cut near its equator: the sides stand almost vertical at the rim
-            heights[body] = np.maximum(heights[body], thick * np.sqrt(1 - r2[body]))
-        else:
-            heights[body] = np.maximum(heights[body], thick * (1 - r2[body]) ** 0.45)
-            tail = (x < -1) & (x > -1.45) & (np.abs(y) < 0.3 + 1.2 * (-1 - x))
-            heights[tail] = np.maximum(heights[tail], 2.0)
-    return heights
 
 
 #: How many sigma the real error may reach. Honest cases: 2. The known limit (steep round
@@ -44,7 +24,7 @@ _COVER = {(False, 0.05): 2.0, (False, 0.3): 2.0, (True, 0.3): 2.0, (True, 0.05):
 @pytest.mark.parametrize("bias", [0.01, 0.02])
 def test_contact_travel_sigma_covers_its_error(steep: bool, bias: float,
                                                noise_px: float) -> None:
-    heights = _bodies((200, 400), steep=steep)
+    heights = fish_body_heights((200, 400), steep=steep)
     mask = heights > 0
     travel_true = 128.0
     used = travel_true * (1 + bias)  # measured on the objects: too long
