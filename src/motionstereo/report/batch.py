@@ -24,8 +24,7 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.report import plots
 from motionstereo.report.data import Rows, number, read_rows
-from motionstereo.report.html import _CSS, EMPTY_CELL, _code, _figure, e, table_html
-from motionstereo.report.viewer import ERRORS_JS
+from motionstereo.report.html import EMPTY_CELL, _code, _figure, e, page_start, table_html
 
 #: the batch's status table and the pooled tables (as :mod:`motionstereo.batch.results`
 #: names them)
@@ -157,28 +156,12 @@ def render_batch_page(batch: BatchFiles, *, version: str) -> str:
     nav = "".join(f'<a href="#{k}">{e(v)}</a>' for k, v in (
         ("summary", "Summary"), ("clips", "Clips"), ("sizes", "Sizes by group")))
     folder = str(batch.root.resolve())
-    return f"""<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta name="generator" content="motionstereo {e(version)}">
-<title>motionstereo batch report &ndash; {e(folder)}</title>
-<script>{ERRORS_JS}</script>
-<style>{_CSS}</style>
-</head>
-<body>
-<header>
-<h1>motionstereo batch report</h1>
-<p class="sub">{len(batch.status)} clip(s) · <span class="path">{e(folder)}</span></p>
-<p class="sub">made by motionstereo {e(version)} from the batch's files (batch.csv, tracks.csv,
-objects.csv); this page is self-contained and works offline</p>
-<nav>{nav}</nav>
-</header>
-<main>
-<pre id="js-errors" class="box error" data-count="not run" data-resources="not measured"
- hidden></pre>
-{_attention_box(attention)}{summary}{clips}{sizes}
+    return page_start(
+        title=f"motionstereo batch report &ndash; {e(folder)}",
+        heading="motionstereo batch report",
+        subtitle_html=f'{len(batch.status)} clip(s) · <span class="path">{e(folder)}</span>',
+        made_from="the batch's files (batch.csv, tracks.csv, objects.csv)", nav_html=nav,
+        version=version) + f"""{_attention_box(attention)}{summary}{clips}{sizes}
 </main>
 <footer>The clip table shows batch.csv's cells unchanged; the sizes are computed from the
 pooled tracks.csv. {EMPTY_CELL} = empty in the file (not measured).</footer>

@@ -69,6 +69,34 @@ class ReportLimits:
     view_thumbnail_px: int = 64
 
 
+def page_start(*, title: str, heading: str, subtitle_html: str, made_from: str, nav_html: str,
+               version: str) -> str:
+    """The start of a report page, up to and with its error box (the caller escapes
+    ``title``, ``subtitle_html`` and ``nav_html``; ``made_from`` is the code's own text)."""
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<meta name="generator" content="motionstereo {e(version)}">
+<title>{title}</title>
+<script>{ERRORS_JS}</script>
+<style>{_CSS}</style>
+</head>
+<body>
+<header>
+<h1>{e(heading)}</h1>
+<p class="sub">{subtitle_html}</p>
+<p class="sub">made by motionstereo {e(version)} from {made_from}; this page is
+self-contained and works offline</p>
+<nav>{nav_html}</nav>
+</header>
+<main>
+<pre id="js-errors" class="box error" data-count="not run" data-resources="not measured"
+ hidden></pre>
+"""
+
+
 def e(value: Any) -> str:
     """HTML-escaped text of any value."""
     return html.escape(str(value), quote=True)
@@ -99,28 +127,10 @@ def render_page(run: RunFiles, *, limits: ReportLimits, version: str) -> str:
         ("motion", "Belt motion"), ("pairs", "Pairs"), ("maps", "Maps"),
         ("settings", "Settings")))
     kind = "binocular" if run.binocular else "motion stereo (one camera)"
-    return f"""<!DOCTYPE html>
-<html lang="en">
-<head>
-<meta charset="utf-8">
-<meta name="viewport" content="width=device-width, initial-scale=1">
-<meta name="generator" content="motionstereo {e(version)}">
-<title>motionstereo report &ndash; {e(folder)}</title>
-<script>{ERRORS_JS}</script>
-<style>{_CSS}</style>
-</head>
-<body>
-<header>
-<h1>motionstereo report</h1>
-<p class="sub">{e(kind)} · <span class="path">{e(folder)}</span></p>
-<p class="sub">made by motionstereo {e(version)} from the run's files; this page is
-self-contained and works offline</p>
-<nav>{nav}</nav>
-</header>
-<main>
-<pre id="js-errors" class="box error" data-count="not run" data-resources="not measured"
- hidden></pre>
-{"".join(body)}
+    return page_start(
+        title=f"motionstereo report &ndash; {e(folder)}", heading="motionstereo report",
+        subtitle_html=f'{e(kind)} · <span class="path">{e(folder)}</span>',
+        made_from="the run's files", nav_html=nav, version=version) + f"""{"".join(body)}
 </main>
 <footer>Every table shows the values of the run's files (<code>tracks.csv</code>,
 <code>pairs.csv</code>, <code>objects.csv</code>) unchanged; figures are drawn from the same
