@@ -179,13 +179,9 @@ def fastmath_nan_tests(mods: dict[str, Module]) -> list[str]:
     return sorted(set(found))
 
 
-#: cross-file chains outside the stereo and reconstruct packages, left to their owners (issue
-#: 14 item 3 moves ``_reproject_rays`` into ``reconstruct/reproject.py``); this list may only
-#: shrink: an entry that no longer occurs fails the test too
-KNOWN_CROSS_FILE = [
-    "motionstereo.pipeline.binocular._reproject_rays"
-    " -> motionstereo.reconstruct.reproject.write_invalid_point",
-]
+#: known cross-file chains (none since ``reproject_rays`` moved into ``reconstruct/reproject``
+#: beside the helper it inlines); a new one fails the test
+KNOWN_CROSS_FILE: list[str] = []
 
 
 # ---------------------------------------------------------------------------- the checks

@@ -24,12 +24,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import cv2
-import numba
 import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
-from motionstereo.reconstruct.reproject import Reconstruction, write_invalid_point
+from motionstereo.reconstruct.reproject import Reconstruction, reproject_rays
 from motionstereo.video.pairing import PairingStats, pair_by_time
 
 _END = object()
@@ -194,10 +193,10 @@ class BinocularPipeline:
         height = np.empty((h, w), np.float32)
         depth = np.empty((h, w), np.float32)
         xyz = np.empty((h, w, 3), np.float32)
-        _reproject_rays(d, float(self.rig.focal_px * self.rig.baseline_mm),
-                        float(self.rig.P1[0, 2] - self.rig.P2[0, 2]), self._rays_virtual,
-                        self._ray_depth_cam, float(self.belt.belt_distance_mm), height, depth,
-                        xyz)
+        reproject_rays(d, float(self.rig.focal_px * self.rig.baseline_mm),
+                       float(self.rig.P1[0, 2] - self.rig.P2[0, 2]), self._rays_virtual,
+                       self._ray_depth_cam, float(self.belt.belt_distance_mm), height, depth,
+                       xyz)
         return Reconstruction(height, depth, xyz)
 
     def _frame_pairs(self, left_frames: Iterable[tuple[float, np.ndarray]],
@@ -272,23 +271,3 @@ class BinocularPipeline:
         self._check_frame("left", frame, left, self.rig.left)
         (lx, ly), _ = self._maps
         return KeptBinocularPair(index, frame, cv2.remap(left, lx, ly, cv2.INTER_LINEAR))
-
-
-@numba.njit(cache=True, nogil=True)
-def _reproject_rays(d, f_times_b, cx_offset, rays_virtual, ray_depth, z_belt, height, depth, xyz
-                    ):  # pragma: no cover - numba
-    # rectified depth Z = f B / (d - cx_offset); a point is Z times its unit-depth ray
-    h, w = d.shape
-    for v in range(h):
-        for u in range(w):
-            disparity = np.float64(d[v, u]) - cx_offset
-            if not (disparity > 0.0 and disparity < np.inf):
-                write_invalid_point(height, depth, xyz, v, u)
-                continue
-            z = f_times_b / disparity
-            hz = z_belt - z * rays_virtual[v, u, 2]
-            height[v, u] = hz
-            depth[v, u] = z * ray_depth[v, u]
-            xyz[v, u, 0] = z * rays_virtual[v, u, 0]
-            xyz[v, u, 1] = -z * rays_virtual[v, u, 1]
-            xyz[v, u, 2] = hz

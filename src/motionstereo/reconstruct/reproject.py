@@ -140,6 +140,29 @@ def _reproject_kernel(d, cx, cy, f, baseline, z_belt, r_depth, height, depth, xy
             xyz[v, u, 2] = hz
 
 
+@numba.njit(cache=True, nogil=True)
+def reproject_rays(d, f_times_b, cx_offset, rays_virtual, ray_depth, z_belt, height, depth, xyz
+                   ):  # pragma: no cover - numba
+    """Binocular reprojection on a rectified grid: ``d`` (H, W) float32 disparity (px), the
+    unit-depth rays of the belt frame ``rays_virtual`` (H, W, 3) and the rays' camera depth
+    ``ray_depth`` (H, W); writes ``height``/``depth`` (H, W) and ``xyz`` (H, W, 3), mm."""
+    # rectified depth Z = f B / (d - cx_offset); a point is Z times its unit-depth ray
+    h, w = d.shape
+    for v in range(h):
+        for u in range(w):
+            disparity = np.float64(d[v, u]) - cx_offset
+            if not (disparity > 0.0 and disparity < np.inf):
+                write_invalid_point(height, depth, xyz, v, u)
+                continue
+            z = f_times_b / disparity
+            hz = z_belt - z * rays_virtual[v, u, 2]
+            height[v, u] = hz
+            depth[v, u] = z * ray_depth[v, u]
+            xyz[v, u, 0] = z * rays_virtual[v, u, 0]
+            xyz[v, u, 1] = -z * rays_virtual[v, u, 1]
+            xyz[v, u, 2] = hz
+
+
 def height_to_disparity(height_mm: float | np.ndarray, camera: AlignedCamera,
                         *, baseline_mm: float) -> np.ndarray:
     """Disparity at which a point ``height_mm`` above the belt appears (inverse of the above)."""
