@@ -235,3 +235,33 @@ def test_image_folders_pair_by_their_time_stamps(binocular_clip: Path, tmp_path:
         a = np.load(tmp_path / "folders" / "height_mm" / f"{pair:06d}.npy")
         b = np.load(tmp_path / "videos" / "height_mm" / f"{frame:06d}.npy")
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.slow
+def test_a_belt_off_its_plane_is_said_loudly(binocular_clip: Path, tmp_path: Path) -> None:
+    """A wrong time offset (the clips are synchronised; 2 ms at the belt's 620 mm/s moves the
+    right view by 1.2 mm along the baseline) lifts the whole belt off its plane: the run says
+    so, per pair and in the summary's warnings; the true offset gives a belt at 0."""
+    from motionstereo.pipeline.run_binocular import BELT_LEVEL_LIMIT_MM, run_binocular
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
+
+    def run(offset_s: float, out: Path) -> dict:
+        return run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4",
+                             true_rig(binocular_clip), true_belt_geometry(binocular_clip), out,
+                             max_pairs=2, workers=1, time_offset_s=offset_s,
+                             belt_speed_mm_s=620.0, clouds="none")
+
+    right = run(0.0, tmp_path / "right")
+    levels = [json.loads((tmp_path / "right" / "pairs" / f"{p:06d}.json").read_text())
+              ["belt_level_mm"] for p in range(2)]
+    assert all(abs(v) < 1.0 for v in levels), levels
+    assert right["foreground"]["pairs_belt_off_plane"] == []
+    assert not any("off its plane" in w for w in right["warnings"])
+
+    wrong = run(0.002, tmp_path / "wrong")
+    levels = [json.loads((tmp_path / "wrong" / "pairs" / f"{p:06d}.json").read_text())
+              ["belt_level_mm"] for p in range(2)]
+    assert all(v > BELT_LEVEL_LIMIT_MM for v in levels), levels
+    assert wrong["foreground"]["pairs_belt_off_plane"] == [0, 1]
+    (said,) = [w for w in wrong["warnings"] if "off its plane" in w]
+    assert "2 of 2 pair(s)" in said and "--time-offset-s" in said

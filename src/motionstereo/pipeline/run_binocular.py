@@ -41,6 +41,12 @@ from motionstereo.video.fingerprint import clip_fingerprint
 from motionstereo.video.pairing import pairing_tolerance_s
 from motionstereo.video.source import FolderTiming, open_source
 
+#: a pair whose belt (the median of its heights in view: the belt wherever objects cover
+#: less than half the view) reads further than this from its plane has a wrong rig, belt
+#: plane or time offset, and is said loudly (matching noise on the belt: IQR about 4 mm on
+#: the rendered SD rig; a 2 ms offset at 620 mm/s: 15 mm)
+BELT_LEVEL_LIMIT_MM = 4.0
+
 _log = logging.getLogger(__name__)
 
 
@@ -318,6 +324,7 @@ class BinocularObjects:
         """What the writer measures and writes of a binocular pair."""
         labels, check = self.labels(res.index, res.reconstruction.height_mm, res.colour_bgr)
         mode = "geometry" if self.segmenter is None else "geometry+colour"
+        level = belt_level_mm(res.reconstruction.height_mm, self.measuring.in_view)
         return PairProducts(res.index, res.reconstruction, res.confidence, res.colour_bgr,
                             res.validity, labels, 0, {
                                 "left_frame": res.frame, "right_frame": res.frame,
@@ -326,7 +333,8 @@ class BinocularObjects:
                                 "timings_s": res.timings_s, "foreground": mode,
                                 "segmentation_check": check.describe(),
                                 "segmenter_missed_objects": check.missed_objects,
-                                "segmentation_disagrees": check.disagrees})
+                                "segmentation_disagrees": check.disagrees,
+                                "belt_level_mm": level})
 
     def record(self, records: list[dict[str, Any]]) -> tuple[dict[str, Any], list[str]]:
         """How the objects were found (``summary.json``'s ``foreground``) and the warning of
@@ -345,6 +353,19 @@ class BinocularObjects:
             f"segmentation and geometry disagree in {len(disagreeing)} of {len(records)} "
             f"pair(s) ({missed} object(s) the segmenter called belt were kept by their "
             "height); see the segmentation_check column of pairs.csv"]
+        levels = {int(r["pair"]): float(r["belt_level_mm"]) for r in records
+                  if isinstance(r.get("belt_level_mm"), (int, float))}
+        off = sorted(p for p, v in levels.items() if abs(v) > BELT_LEVEL_LIMIT_MM)
+        record["pairs_belt_off_plane"] = off
+        if off:
+            worst = max((levels[p] for p in off), key=abs)
+            warnings.append(
+                f"the belt reads {worst:+.1f} mm off its plane in {len(off)} of "
+                f"{len(records)} pair(s) (limit {BELT_LEVEL_LIMIT_MM:g} mm; belt_level_mm in "
+                "pairs/*.json): the rig, the belt plane (belt.yaml) or --time-offset-s is "
+                "wrong (a time offset dt moves the belt by its speed times dt), or objects "
+                "cover most of the view; the heights and objects of those pairs are not to "
+                "be trusted")
         return record, warnings
 
 
@@ -396,3 +417,18 @@ def _measure_speed(left: str | Path, belt: Any, timing: FolderTiming) -> float:
                          "--belt-speed-mm-s", left)
     dt = np.median(np.diff(times)) if len(times) > 1 else 1.0 / 30
     return float(np.median(travel) / belt.px_per_mm / dt)
+
+
+def belt_level_mm(height_mm: np.ndarray, in_view: np.ndarray) -> float | None:
+    """Where a binocular pair puts the belt: the median of its finite heights in view (mm
+    above the belt plane; about 0 for a right rig, belt and time offset, unless objects
+    cover more than half the view; None without heights).
+
+    Args:
+        height_mm: ``(H, W)`` heights of the pair, NaN where unmatched.
+        in_view: ``(H, W)`` bool, the pixels the camera sees.
+    """
+    values = height_mm[in_view & np.isfinite(height_mm)]
+    if values.size == 0:
+        return None
+    return round(float(np.median(values)), 3)
