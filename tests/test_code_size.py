@@ -41,7 +41,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
-    "src/motionstereo/reconstruct/measure.py::measure_objects",
     "src/motionstereo/reconstruct/model_files.py::_build_object_models",
     "src/motionstereo/synth/renderer.py::Renderer._trace",
     "src/motionstereo/video/timing.py::detect_dropped_frames",

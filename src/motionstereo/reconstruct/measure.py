@@ -122,6 +122,81 @@ def measure_objects(
     Raises:
         InputError: shapes that disagree or settings out of range.
     """
+    height_mm, labels = _checked_inputs(height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm,
+                                        belt_distance_mm=belt_distance_mm,
+                                        height_limit_mm=height_limit_mm,
+                                        peak_window_px=peak_window_px, validity=validity)
+    cut = labels_cut_by_view(labels, in_view)
+    pixel_area = 1.0 / px_per_mm**2
+    xyz = np.asarray(xyz_belt_mm)
+    out = []
+    reach = peak_window_px // 2  # each box grown by it: the median sees what it would whole
+    for index, box in enumerate(ndimage.find_objects(labels)):
+        if box is None:
+            continue
+        track_id = index + 1
+        sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
+        region = labels[sub] == track_id
+        height_sub = np.asarray(height_mm[sub], dtype=np.float64)
+        h_sub = np.nan_to_num(height_sub, nan=0.0)
+        above = np.clip(h_sub, 0.0, belt_distance_mm)
+        # the horizontal area a pixel's patch covers at its height (less nearer the camera)
+        area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
+        valid = np.isfinite(height_sub[region])
+        foot = region & (h_sub >= min_height_mm)
+        if foot.sum() < min_area_px:
+            continue
+        xy = xyz[sub][foot][:, :2].astype(np.float64)
+        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px)
+        # only the object's own heights enter the filter (the belt around it reads 0)
+        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
+        top_mm = float(peak[foot].max())
+        limited = _at_height_limit(top_mm, height_limit_mm,
+                                   None if validity is None else np.asarray(validity)[sub][region])
+        out.append(ObjectMeasurement(
+            track_id=int(track_id),
+            length_mm=float(max(a, b)),
+            width_mm=float(min(a, b)),
+            max_height_mm=top_mm,
+            mean_height_mm=float(np.mean(height_sub[foot])),
+            volume_mm3=float(np.sum((above * area_mm2)[region])),
+            footprint_area_mm2=float(np.sum(area_mm2[foot])),
+            centroid_x_mm=float(np.mean(xy[:, 0])),
+            centroid_y_mm=float(np.mean(xy[:, 1])),
+            valid_fraction=float(valid.mean()) if valid.size else 0.0,
+            whole_in_view=int(track_id) not in cut,
+            at_height_limit=bool(limited),
+        ))
+    return out
+
+
+def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,
+                      min_area_px: int) -> tuple[float, float]:
+    """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
+    footprint ``foot`` (its box's ``(h, w)`` bool), less the pixels on the far side of an
+    occluding edge (unless too few are left); ``own_height_mm`` is its heights, 0 elsewhere."""
+    outline = foot & ~_below_an_occluding_edge(own_height_mm)
+    if outline.sum() < min_area_px:
+        outline = foot
+    (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
+    return float(a), float(b)
+
+
+def _at_height_limit(top_mm: float, height_limit_mm: float | None,
+                     bits: np.ndarray | None) -> bool:
+    """Whether an object may be taller than the heights searched: its top reads within
+    :data:`HEIGHT_LIMIT_MARGIN_MM` of the limit, or :data:`OUT_OF_RANGE_SHARE` of its
+    pixels' validity ``bits`` are ``OUT_OF_RANGE``."""
+    if height_limit_mm is not None and top_mm >= height_limit_mm - HEIGHT_LIMIT_MARGIN_MM:
+        return True
+    return bits is not None and bool(np.mean((bits & OUT_OF_RANGE) != 0) >= OUT_OF_RANGE_SHARE)
+
+
+def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.ndarray, *,
+                    px_per_mm: float, belt_distance_mm: float, height_limit_mm: float | None,
+                    peak_window_px: int, validity: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`measure_objects`' arrays, checked (``InputError`` naming the problem)."""
     height_mm = np.asarray(height_mm)  # float64 box by box (below)
     if height_mm.ndim != 2 or height_mm.shape != np.shape(labels):
         raise InputError(f"height {height_mm.shape} and labels {np.shape(labels)} differ")
@@ -141,59 +216,7 @@ def measure_objects(
     labels = np.asarray(labels)
     if not np.issubdtype(labels.dtype, np.integer) or (labels.size and labels.min() < 0):
         raise InputError(f"labels must be non-negative integers, got {labels.dtype}")
-    cut = labels_cut_by_view(labels, in_view)
-    pixel_area = 1.0 / px_per_mm**2
-    xyz = np.asarray(xyz_belt_mm)
-    out = []
-    # each object's work stays inside its box (grown by the median's reach, so the filter sees
-    # what it would see on the whole image)
-    reach = peak_window_px // 2
-    for index, box in enumerate(ndimage.find_objects(labels)):
-        if box is None:
-            continue
-        track_id = index + 1
-        sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
-        region = labels[sub] == track_id
-        height_sub = np.asarray(height_mm[sub], dtype=np.float64)
-        h_sub = np.nan_to_num(height_sub, nan=0.0)
-        above = np.clip(h_sub, 0.0, belt_distance_mm)
-        # horizontal area each pixel's patch covers at its height (a pinhole's footprint
-        # shrinks towards the camera)
-        area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
-        valid = np.isfinite(height_sub[region])
-        foot = region & (h_sub >= min_height_mm)
-        if foot.sum() < min_area_px:
-            continue
-        hv = height_sub[foot]
-        xy = xyz[sub][foot][:, :2].astype(np.float64)
-        outline = foot & ~_below_an_occluding_edge(np.where(region, h_sub, 0.0))
-        if outline.sum() < min_area_px:
-            outline = foot
-        (_, _), (a, b), _ = cv2.minAreaRect(
-            xyz[sub][outline][:, :2].astype(np.float32))
-        # only the object's own heights enter the filter (the belt around it reads 0)
-        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
-        top_mm = float(peak[foot].max())
-        limited = height_limit_mm is not None and top_mm >= height_limit_mm - HEIGHT_LIMIT_MARGIN_MM
-        if validity is not None and not limited:
-            bits = np.asarray(validity)[sub][region]
-            limited = bool(np.mean((bits & OUT_OF_RANGE) != 0) >= OUT_OF_RANGE_SHARE)
-        whole = int(track_id) not in cut
-        out.append(ObjectMeasurement(
-            track_id=int(track_id),
-            length_mm=float(max(a, b)),
-            width_mm=float(min(a, b)),
-            max_height_mm=top_mm,
-            mean_height_mm=float(np.mean(hv)),
-            volume_mm3=float(np.sum((above * area_mm2)[region])),
-            footprint_area_mm2=float(np.sum(area_mm2[foot])),
-            centroid_x_mm=float(np.mean(xy[:, 0])),
-            centroid_y_mm=float(np.mean(xy[:, 1])),
-            valid_fraction=float(valid.mean()) if valid.size else 0.0,
-            whole_in_view=whole,
-            at_height_limit=bool(limited),
-        ))
-    return out
+    return height_mm, labels
 
 
 def _below_an_occluding_edge(height_mm: np.ndarray) -> np.ndarray:
