@@ -41,7 +41,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
-    "src/motionstereo/reconstruct/model_files.py::_build_object_models",
     "src/motionstereo/synth/renderer.py::Renderer._trace",
     "src/motionstereo/video/timing.py::detect_dropped_frames",
 }
@@ -64,7 +63,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/pipeline/run_binocular.py::run_binocular: PLR0913",
     "src/motionstereo/pipeline/run_binocular.py::_run_binocular: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::build_object_models: PLR0913",
-    "src/motionstereo/reconstruct/model_files.py::_build_object_models: C901",
     "src/motionstereo/reconstruct/model_files.py::_build_object_models: PLR0913",
     "src/motionstereo/segment/onnx.py::OnnxSegmenter.__init__: PLR0913",
     "src/motionstereo/segment/threshold.py::ThresholdSegmenter.__init__: PLR0913",

@@ -164,22 +164,8 @@ def _build_object_models(
             return result
         if damaged:
             _log.info("note: %s; redoing the models", damaged)
-    # a run stopped from here on must not look finished with its models
-    _set_summary(out, models="pending", complete=False)
-    if manifest.exists():
-        manifest.unlink()  # an interrupted redo must not look finished
-    for stale in (out / "models").glob("*.ply"):  # a redo may find other tracks
-        stale.unlink()
-    shutil.rmtree(out / "views", ignore_errors=True)
-    (out / "models").mkdir(exist_ok=True)
-
-    last_pair = {}  # a track's observations are fused after its last pair and then freed
-    for rec in records:
-        for obj in rec["objects"]:
-            last_pair[int(obj["track_id"])] = int(rec["pair"])
-    ending: dict[int, list[int]] = {}
-    for tid, pair in last_pair.items():
-        ending.setdefault(pair, []).append(tid)
+    _clear_models(out, manifest)
+    ending = _tracks_ending(records)  # a track is fused after its last pair, then freed
     pending: dict[int, list[Observation]] = {}
     whole: dict[int, list[dict[str, Any]]] = {}
     frames: dict[int, list[int]] = {}
@@ -225,6 +211,30 @@ def _build_object_models(
         str(f.relative_to(out)): size_and_crc32(f) for f in files if f.is_file()}})
     _set_summary(out, models="done", complete=True)  # last of all: the run is finished
     return result
+
+
+def _clear_models(out: Path, manifest: Path) -> None:
+    """Mark the run unfinished and remove an earlier models stage's files (a run stopped
+    from here on must not look finished with its models; a redo may find other tracks)."""
+    _set_summary(out, models="pending", complete=False)
+    if manifest.exists():
+        manifest.unlink()  # an interrupted redo must not look finished
+    for stale in (out / "models").glob("*.ply"):
+        stale.unlink()
+    shutil.rmtree(out / "views", ignore_errors=True)
+    (out / "models").mkdir(exist_ok=True)
+
+
+def _tracks_ending(records: list[dict[str, Any]]) -> dict[int, list[int]]:
+    """The tracks whose last pair each pair is: ``{pair: [track id, ...]}``."""
+    last_pair = {}
+    for rec in records:
+        for obj in rec["objects"]:
+            last_pair[int(obj["track_id"])] = int(rec["pair"])
+    ending: dict[int, list[int]] = {}
+    for tid, pair in last_pair.items():
+        ending.setdefault(pair, []).append(tid)
+    return ending
 
 
 def _models_damaged(out: Path, manifest: Path, identity: dict[str, Any]) -> str | None:
