@@ -118,3 +118,22 @@ def test_tracker_rejects_time_going_backwards_and_track_helper() -> None:
     states = track(t, est)
     assert math.isclose(states[-1].position_px, 36.0, abs_tol=0.05)
     assert abs(states[-1].speed_px_s - 100.0) < 2.0
+
+
+def test_a_live_tracker_keeps_no_history_and_the_same_states() -> None:
+    """keep_history=False (the pipeline's live tracker over a long clip): the same states
+    frame by frame, a speed change and a dropped measurement included, and nothing kept."""
+    rng = np.random.default_rng(3)
+    speeds = [300.0] * 40 + [150.0] * 40  # px/s, a sudden slow-down half way
+    estimates = [None] + [
+        None if i % 17 == 0 else TravelEstimate(v / 30 + rng.normal(0, 0.02), 0.0, 0.02, 50,
+                                                "phase", True)
+        for i, v in enumerate(speeds[1:], start=1)]
+    kept, live = BeltTracker(px_per_mm=2.0), BeltTracker(px_per_mm=2.0, keep_history=False)
+    for i, est in enumerate(estimates):
+        assert live.step(i / 30, est) == kept.step(i / 30, est)
+    assert len(kept.history) == len(estimates) and len(kept.smoothed()) == len(estimates)
+    assert live.history == [] and live._steps == []
+    assert live.x is not None and abs(live.x[1] - 150.0) < 5.0  # it still tracks the belt
+    with pytest.raises(RuntimeError, match="keep_history=False"):
+        live.smoothed()

@@ -86,6 +86,9 @@ class BeltTracker:
         max_boost: cap on the process-noise inflation factor of one step.
         min_sigma_px: floor on a measurement's standard deviation (estimators can be
             over-confident).
+        keep_history: keep every frame's state (:attr:`history`) and the smoother's record
+            (:meth:`smoothed`); False for a live tracker over a long clip, whose memory then
+            stays flat (about 0.7 KB a frame otherwise).
 
     Example::
 
@@ -104,8 +107,10 @@ class BeltTracker:
         gate_sigmas: float = 4.0,
         max_boost: float = 1e8,
         min_sigma_px: float = 0.005,
+        keep_history: bool = True,
     ) -> None:
         self.px_per_mm = float(px_per_mm)
+        self.keep_history = bool(keep_history)
         self.q = float(accel_noise_px_s2) ** 2
         self.gate_sigmas = float(gate_sigmas)
         self.max_boost = float(max_boost)
@@ -163,8 +168,9 @@ class BeltTracker:
             if position_px is not None and position_sigma_px is not None:
                 self.x[0] = self.x[2] = float(position_px)
             state = self._state(t_s, 0.0, measured=False, source="start")
-            self.history.append(state)
-            self._steps.append((None, None, None, self.x.copy(), self.P.copy()))
+            if self.keep_history:
+                self.history.append(state)
+                self._steps.append((None, None, None, self.x.copy(), self.P.copy()))
             return state
         assert self.t_s is not None
         dt = t_s - self.t_s
@@ -217,12 +223,14 @@ class BeltTracker:
                 P[:, 1] = 0.0
                 P[1, 1] = var_v
         F = np.array([[1.0, dt, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
-        x_pred, P_pred = self._predict(dt, boost=boost_used)
-        self._steps.append((F, x_pred, P_pred, x.copy(), P.copy()))
+        if self.keep_history:
+            x_pred, P_pred = self._predict(dt, boost=boost_used)
+            self._steps.append((F, x_pred, P_pred, x.copy(), P.copy()))
         self.x, self.P, self.t_s = x, P, t_s
         state = self._state(t_s, dt, measured=bool(measurements), source=source,
                             manoeuvre=manoeuvre)
-        self.history.append(state)
+        if self.keep_history:
+            self.history.append(state)
         return state
 
     def _state(self, t_s: float, dt: float, *, measured: bool, source: str,
@@ -252,7 +260,12 @@ class BeltTracker:
 
         Returns:
             One :class:`BeltState` per frame, like :attr:`history`.
+
+        Raises:
+            RuntimeError: a tracker made with ``keep_history=False``.
         """
+        if not self.keep_history:
+            raise RuntimeError("BeltTracker(keep_history=False) keeps nothing to smooth")
         n = len(self._steps)
         if n == 0:
             return []

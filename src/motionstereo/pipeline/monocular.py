@@ -522,9 +522,10 @@ class MotionStereoPipeline:
         self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
                                   cross_check=cfg.motion_cross_check,
                                   keypoint_interval=cfg.motion_keypoint_interval)
-        self._tracker = BeltTracker(px_per_mm=self.px_per_mm)
+        # live: the run's smoothed track is made again at its end (motion_summary)
+        self._tracker = BeltTracker(px_per_mm=self.px_per_mm, keep_history=False)
         odometry = BeltOdometry()
-        self._times, self._estimates, self._states = [], [], []
+        self._times, self._estimates = [], []
         self._belt_texture_dn: list[float] = []
         self._frame0 = cfg.first_frame_read  # the clip's number of the first frame processed
         self.lead_in_pairs: list[tuple[int, int]] = []
@@ -621,7 +622,6 @@ class MotionStereoPipeline:
         self._times.append(record.t_s)
         self._belt_texture_dn.append(texture)
         self._estimates.append(record.estimate)
-        self._states.append(record.state)
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
