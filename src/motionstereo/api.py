@@ -395,14 +395,18 @@ class Reconstruction:
                     "to rebuild them")
         return None
 
-    def models(self, *, progress: Progress | None = None, **options: Any) -> pd.DataFrame:
+    def models(self, *, progress: Progress | None = None, report: bool = True,
+               **options: Any) -> pd.DataFrame:
         """Fuse, measure and render one model per tracked object (``motionstereo models``).
 
         Skipped when the folder already holds models made with the same options from this
-        run (``force=True`` redoes them).
+        run (``force=True`` redoes them). Like the command, it then writes ``report.html``
+        again, with the tracks and models (``report=False``: not).
 
         Args:
             progress: ``progress("models", done, total)`` callback.
+            report: write ``report.html`` again (a report that cannot be made is one
+                warning, never a failure).
             **options: keyword options of
                 :func:`~motionstereo.reconstruct.model_files.build_object_models`:
                 ``voxel_mm``, ``min_views``, ``support_mm``, ``min_height_mm``,
@@ -432,6 +436,10 @@ class Reconstruction:
         build_object_models(self.out, progress=progress, **options)
         self._summary = _read_summary(self.out)
         self._tables.pop("tracks.csv", None)
+        if report:
+            from motionstereo.report import report_after_run
+
+            report_after_run(self.out)
         return self.tracks
 
     # ------------------------------------------------------------------ pairs

@@ -168,8 +168,12 @@ def test_loaded_calibration_and_a_temporary_folder(notebook: dict, clip: Path) -
         tracks = rec.tracks
     assert tracks.empty and list(tracks.columns) == TRACK_COLUMNS
     assert "call .models()" in tracks.attrs["note"]
+    page = (out / "report.html").read_text()
+    assert 'id="no-tracks"' in page  # the run's report: no models yet
     tracks = rec.models(min_views=1, render=False)
     assert len(tracks) == 1 and tracks["whole_views"].tolist() == [1]
+    page = (out / "report.html").read_text()  # made again, with the track
+    assert 'id="no-tracks"' not in page and "1 (1 with a fused model)" in page
     view = rec.pair(0)
     del rec
     gc.collect()
