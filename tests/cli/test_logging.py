@@ -30,6 +30,7 @@ from motionstereo.cli import main
 from motionstereo.log import ProgressReporter, configure_logging, reset_logging
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.video_cuts import truncated_copy
 
 #: the lab-sd rig at a quarter of its pixels, one blur sample: a clip renders in ~1 s
 TINY_SCENE = {"base": "lab-sd", "name": "tiny", "camera": {
@@ -81,19 +82,7 @@ def clip(tmp_path_factory: pytest.TempPathFactory, scene_file: Path) -> Path:
 def truncated(clip: Path) -> Path:
     """The clip with its index first and its last quarter cut off: it declares more frames
     than it holds, which the video source warns about."""
-    import av
-
-    fast, cut = clip / "fast.mp4", clip / "cut.mp4"
-    with av.open(str(clip / "clip.mp4")) as src, \
-            av.open(str(fast), "w", options={"movflags": "faststart"}) as dst:
-        stream = dst.add_stream_from_template(src.streams.video[0])
-        for packet in src.demux(src.streams.video[0]):
-            if packet.dts is not None:
-                packet.stream = stream
-                dst.mux(packet)
-    data = fast.read_bytes()
-    cut.write_bytes(data[: int(len(data) * 0.75)])
-    return cut
+    return truncated_copy(clip / "clip.mp4", clip)
 
 
 def _belt_motion(video: Path, clip: Path, out: Path, *extra: str) -> list[str]:

@@ -25,6 +25,7 @@ from motionstereo.pipeline.run import run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 from tests.helpers.reliability_clips import calibrated_clip
+from tests.helpers.video_cuts import truncated_copy
 
 
 @pytest.fixture(scope="module")
@@ -217,18 +218,7 @@ def test_a_belt_file_for_another_camera_is_refused(clip: Path, tmp_path: Path,
 def test_a_truncated_clip_says_which_frames_are_missing(clip: Path, tmp_path: Path) -> None:
     """A clip cut short whose index survives (moov atom first) decodes fewer frames than it
     declares: the run says so, it does not just look complete."""
-    import av
-
-    fast, cut = tmp_path / "fast.mp4", tmp_path / "cut.mp4"
-    with av.open(str(clip / "clip.mp4")) as src, \
-            av.open(str(fast), "w", options={"movflags": "faststart"}) as dst:
-        stream = dst.add_stream_from_template(src.streams.video[0])
-        for packet in src.demux(src.streams.video[0]):
-            if packet.dts is not None:
-                packet.stream = stream
-                dst.mux(packet)
-    data = fast.read_bytes()
-    cut.write_bytes(data[: int(len(data) * 0.75)])
+    cut = truncated_copy(clip / "clip.mp4", tmp_path)
     summary = run_clip(cut, true_belt_geometry(clip), tmp_path / "out",
                        config=PipelineConfig(write_clouds=False))
     assert summary["frames"] < 5
