@@ -19,6 +19,7 @@ import math
 import sys
 import threading
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -30,6 +31,9 @@ from motionstereo.evaluate.middlebury import evaluate_disparity, list_scenes, lo
 from motionstereo.stereo import DenseMatcher, available_presets, preset_available
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: ``fn(left, right, min_disparity, num_disparities) -> disparity_px``
+Method = Callable[[np.ndarray, np.ndarray, int, int], np.ndarray]
 
 
 def sgbm(left: np.ndarray, right: np.ndarray, min_d: int, num_d: int, mode: int) -> np.ndarray:
@@ -102,7 +106,8 @@ def motion_throughput(preset: str = "motion", n_pairs: int = 40) -> dict[str, fl
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The command line (``--help`` lists it)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--data", default=str(ROOT / "../shared/data/middlebury"))
     p.add_argument(
@@ -117,21 +122,34 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenes", default="", help="comma-separated scene names (default: all)")
     p.add_argument("--repeat", type=int, default=1, help="timing runs per method (best kept)")
     p.add_argument("--no-throughput", action="store_true")
-    args = p.parse_args(argv)
+    return p.parse_args(argv)
 
+
+def _available_presets(names: str) -> list[str]:
+    """The comma-separated presets that this install can run (the others named on stderr)."""
     presets = []
-    for name in [s for s in args.presets.split(",") if s]:
+    for name in [s for s in names.split(",") if s]:
         if preset_available(name):
             presets.append(name)
         else:
             print(f"# preset {name!r} not available, skipped", file=sys.stderr)
-    wanted = {s for s in args.scenes.split(",") if s}
-    paths = [
+    return presets
+
+
+def _scene_paths(data: str, scenes: str) -> list[Path]:
+    """The scenes under ``data``: all, or those named (``Teddy`` or ``2003/Teddy``)."""
+    wanted = {s for s in scenes.split(",") if s}
+    return [
         q
-        for q in list_scenes(args.data)
+        for q in list_scenes(data)
         if not wanted or q.name in wanted or f"{q.parent.name}/{q.name}" in wanted
     ]
-    methods: dict[str, object] = {
+
+
+def _methods(presets: list[str]) -> dict[str, Method]:
+    """``name -> fn(left, right, min_d, num_d) -> disparity_px``: SGBM HH and 3-way, then
+    each preset that can be built here (the others named on stderr)."""
+    methods: dict[str, Method] = {
         "sgbm-hh": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_HH),
         "sgbm-3way": lambda L, R, a, b: sgbm(L, R, a, b, cv2.STEREO_SGBM_MODE_SGBM_3WAY),
     }
@@ -146,12 +164,13 @@ def main(argv: list[str] | None = None) -> int:
                 lambda L, R, a, b: m.match(L, R, min_disparity=a, num_disparities=b).disparity_px
             )
         )(matcher)
-    # warm-up: compile every kernel once on a small pair
-    if paths:
-        s0 = load_scene(paths[0])
-        for fn in methods.values():
-            fn(s0.left[:64, :160], s0.right[:64, :160], 0, 32)
+    return methods
 
+
+def _score_scenes(paths: list[Path], methods: dict[str, Method], repeat: int
+                  ) -> dict[str, list[tuple[float, ...]]]:
+    """Every method on every scene, one printed row each; ``method -> rows`` of
+    ``(bad2.0, bad1.0, avgerr, time_s, cpu_s, weight)``."""
     rows: dict[str, list[tuple[float, ...]]] = {m: [] for m in methods}
     print(
         f"{'scene':24s} {'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} "
@@ -161,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         sc = load_scene(path)
         num_d = int(math.ceil(sc.ndisp / 16.0) * 16)
         for mname, fn in methods.items():
-            disp, t, tc = timed(lambda: fn(sc.left, sc.right, 0, num_d), args.repeat)  # noqa: B023
+            disp, t, tc = timed(lambda: fn(sc.left, sc.right, 0, num_d), repeat)  # noqa: B023
             met = evaluate_disparity(disp, sc.gt_disparity, max_disparity=float(sc.ndisp))
             rows[mname].append(
                 (met.bad_dense[2.0], met.bad_dense[1.0], met.avgerr, t, tc, sc.weight)
@@ -172,10 +191,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{sc.left.shape[0] * sc.left.shape[1] * num_d / 1e6:7.1f}",
                 flush=True,
             )
-    if not paths:
-        print("no scenes found", file=sys.stderr)
-        return 1
-    print("\naverage over", len(paths), "scenes (MiddEval3 training weights; others 1.0)")
+    return rows
+
+
+def _print_averages(rows: dict[str, list[tuple[float, ...]]], n_scenes: int) -> None:
+    """The weighted averages of each method and its ratios to SGBM HH."""
+    print("\naverage over", n_scenes, "scenes (MiddEval3 training weights; others 1.0)")
     print(
         f"{'method':16s} {'bad2.0':>7s} {'bad1.0':>7s} {'avgerr':>7s} {'time_s':>7s} "
         f"{'cpu_s':>7s} {'bad2/HH':>8s} {'time/HH':>8s} {'cpu/HH':>8s}"
@@ -192,8 +213,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{t / hh[3]:8.3f} {tc / hh[4]:8.3f}"
         )
     print("(time = wall clock, cpu = CPU seconds of this process; SGBM may use 2 threads)")
+
+
+def _print_throughput(presets: list[str]) -> None:
+    """The motion presets' pairs/s (:func:`motion_throughput`), those asked for."""
     for name in ("motion", "motion-precise"):
-        if not args.no_throughput and name in presets:
+        if name in presets:
             r = motion_throughput(name)
             print(
                 f"\n{name} preset, 640x360, 32 disparities, pairs/s: video (per-frame feature "
@@ -202,6 +227,33 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['independent_cpu']:.1f} per CPU-s; two threads "
                 f"{r['two_threads_wall']:.1f} wall"
             )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Score and time every method on the scenes, then the averages and throughput.
+
+    Args:
+        argv: the command line (default: ``sys.argv[1:]``).
+
+    Returns:
+        0, or 1 when no scene was found.
+    """
+    args = _parse_args(argv)
+    presets = _available_presets(args.presets)
+    paths = _scene_paths(args.data, args.scenes)
+    methods = _methods(presets)
+    # warm-up: compile every kernel once on a small pair
+    if paths:
+        s0 = load_scene(paths[0])
+        for fn in methods.values():
+            fn(s0.left[:64, :160], s0.right[:64, :160], 0, 32)
+    rows = _score_scenes(paths, methods, args.repeat)
+    if not paths:
+        print("no scenes found", file=sys.stderr)
+        return 1
+    _print_averages(rows, len(paths))
+    if not args.no_throughput:
+        _print_throughput(presets)
     return 0
 
 
