@@ -32,12 +32,10 @@ NUMBA_DECORATORS = {"njit", "jit"}
 #: "path::qualified name" of the functions over MAX_FUNCTION_LINES today (issue 14); may only
 #: shrink (others are shortening several of these: delete an entry once it fits)
 KNOWN_LONG_FUNCTIONS: set[str] = {
-    "benchmarks/middlebury.py::main",
     "src/motionstereo/api.py::reconstruct",
     "src/motionstereo/batch/__init__.py::run_batch",
     "src/motionstereo/belt/from_rig.py::_estimate_once",
     "src/motionstereo/camera/calibrate.py::calibrate_views",
-    "src/motionstereo/camera/rig.py::calibrate_rig",
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",

@@ -235,94 +235,152 @@ def calibrate_rig(
     obj = [v.object_points.reshape(-1, 1, 3).astype(np.float64) for v in lv]
     il = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in lv]
     ir = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in rv]
-    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
     try:
         if model == "fisheye":
-            flags = (
-                cv2.fisheye.CALIB_FIX_INTRINSIC
-                if fix_intrinsics
-                else (
-                    cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
-                    | cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
-                    | cv2.fisheye.CALIB_FIX_SKEW
-                )
-            )
-            res = cv2.fisheye.stereoCalibrate(
-                obj,
-                il,
-                ir,
-                left.camera_matrix,
-                left.dist_coeffs.reshape(4, 1),
-                right.camera_matrix,
-                right.dist_coeffs.reshape(4, 1),
-                image_size,
-                flags=flags,
-                criteria=crit,
-            )
-            rms, K1, D1, K2, D2, R, T = res[:7]
-            E = F = None
-            R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
-                K1,
-                D1,
-                K2,
-                D2,
-                image_size,
-                R,
-                T,
-                cv2.CALIB_ZERO_DISPARITY,
-                newImageSize=image_size,
-                balance=alpha,
-            )
+            solved = _stereo_fisheye(obj, il, ir, left, right, image_size,
+                                     fix_intrinsics=fix_intrinsics, alpha=alpha)
         else:
-            flags = cv2.CALIB_FIX_INTRINSIC if fix_intrinsics else cv2.CALIB_USE_INTRINSIC_GUESS
-            if same_focal and not fix_intrinsics:
-                flags |= cv2.CALIB_SAME_FOCAL_LENGTH
-            rms, K1, D1, K2, D2, R, T, E, F = cv2.stereoCalibrate(
-                obj,
-                il,
-                ir,
-                left.camera_matrix,
-                left.dist_coeffs,
-                right.camera_matrix,
-                right.dist_coeffs,
-                image_size,
-                flags=flags,
-                criteria=crit,
-            )
-            R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
-                K1, D1, K2, D2, image_size, R, T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=alpha
-            )
+            solved = _stereo_pinhole(obj, il, ir, left, right, image_size,
+                                     fix_intrinsics=fix_intrinsics, alpha=alpha,
+                                     same_focal=same_focal)
     except cv2.error as exc:
         raise InputError(f"OpenCV stereo calibration failed: {exc.msg.strip()}") from exc
-    T = np.asarray(T, dtype=np.float64).ravel()
-    P1, P2 = np.asarray(P1, float), np.asarray(P2, float)
+    rig = _rig_of(solved, left, right, image_size, model)
+    if rig.P2[0, 3] > 0:
+        rig.extra["warning"] = (
+            "the 'left' camera is to the right of the 'right' one: disparities would be "
+            "negative; swap the LEFT and RIGHT inputs"
+        )
+    _record_epipolar_error(rig, pairs)
+    return rig
+
+
+#: ``cv2.stereoCalibrate``'s stopping rule
+_STEREO_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
+
+
+@dataclass
+class _StereoSolution:
+    """What the stereo calibration and rectification found (OpenCV's arrays as returned)."""
+
+    rms: float
+    K1: np.ndarray
+    D1: np.ndarray
+    K2: np.ndarray
+    D2: np.ndarray
+    R: np.ndarray
+    T: np.ndarray
+    E: np.ndarray | None
+    F: np.ndarray | None
+    R1: np.ndarray
+    R2: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+    Q: np.ndarray
+
+
+def _stereo_fisheye(obj: list[np.ndarray], il: list[np.ndarray], ir: list[np.ndarray],
+                    left: CameraModel, right: CameraModel, image_size: tuple[int, int], *,
+                    fix_intrinsics: bool, alpha: float) -> _StereoSolution:
+    """``cv2.fisheye.stereoCalibrate`` and ``stereoRectify`` (no E, F).
+
+    Args:
+        obj: each view's board points, ``(N, 1, 3)``.
+        il, ir: each view's left and right image points, ``(N, 1, 2)``.
+        left, right: the cameras' intrinsics (the guess, or kept with ``fix_intrinsics``).
+        image_size: ``(width, height)``.
+        fix_intrinsics: keep the intrinsics; else refine them.
+        alpha: the rectification's balance.
+
+    Returns:
+        The solution.
+    """
+    flags = (
+        cv2.fisheye.CALIB_FIX_INTRINSIC
+        if fix_intrinsics
+        else (
+            cv2.fisheye.CALIB_USE_INTRINSIC_GUESS
+            | cv2.fisheye.CALIB_RECOMPUTE_EXTRINSIC
+            | cv2.fisheye.CALIB_FIX_SKEW
+        )
+    )
+    res = cv2.fisheye.stereoCalibrate(
+        obj, il, ir, left.camera_matrix, left.dist_coeffs.reshape(4, 1), right.camera_matrix,
+        right.dist_coeffs.reshape(4, 1), image_size, flags=flags, criteria=_STEREO_CRITERIA,
+    )
+    rms, K1, D1, K2, D2, R, T = res[:7]
+    R1, R2, P1, P2, Q = cv2.fisheye.stereoRectify(
+        K1, D1, K2, D2, image_size, R, T, cv2.CALIB_ZERO_DISPARITY, newImageSize=image_size,
+        balance=alpha,
+    )
+    return _StereoSolution(rms, K1, D1, K2, D2, R, T, None, None, R1, R2, P1, P2, Q)
+
+
+def _stereo_pinhole(obj: list[np.ndarray], il: list[np.ndarray], ir: list[np.ndarray],
+                    left: CameraModel, right: CameraModel, image_size: tuple[int, int], *,
+                    fix_intrinsics: bool, alpha: float, same_focal: bool) -> _StereoSolution:
+    """``cv2.stereoCalibrate`` and ``stereoRectify`` of pinhole cameras.
+
+    Args:
+        obj, il, ir, left, right, image_size, fix_intrinsics, alpha: as in
+            :func:`_stereo_fisheye` (``alpha``: the rectification's free scaling).
+        same_focal: with ``fix_intrinsics`` false, ``CALIB_SAME_FOCAL_LENGTH``.
+
+    Returns:
+        The solution.
+    """
+    flags = cv2.CALIB_FIX_INTRINSIC if fix_intrinsics else cv2.CALIB_USE_INTRINSIC_GUESS
+    if same_focal and not fix_intrinsics:
+        flags |= cv2.CALIB_SAME_FOCAL_LENGTH
+    rms, K1, D1, K2, D2, R, T, E, F = cv2.stereoCalibrate(
+        obj, il, ir, left.camera_matrix, left.dist_coeffs, right.camera_matrix,
+        right.dist_coeffs, image_size, flags=flags, criteria=_STEREO_CRITERIA,
+    )
+    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
+        K1, D1, K2, D2, image_size, R, T, flags=cv2.CALIB_ZERO_DISPARITY, alpha=alpha
+    )
+    return _StereoSolution(rms, K1, D1, K2, D2, R, T, E, F, R1, R2, P1, P2, Q)
+
+
+def _rig_of(solved: _StereoSolution, left: CameraModel, right: CameraModel,
+            image_size: tuple[int, int], model: LensModel) -> StereoRig:
+    """The :class:`StereoRig` of a solution (the cameras keep their own RMS).
+
+    Raises:
+        InputError: the cameras are stacked vertically (the baseline runs along the columns).
+    """
+    T = np.asarray(solved.T, dtype=np.float64).ravel()
+    P1, P2 = np.asarray(solved.P1, float), np.asarray(solved.P2, float)
     if abs(P2[1, 3]) > abs(P2[0, 3]):
         raise InputError(
             "the cameras are stacked vertically: rotate both image sets by 90 degrees so "
             "that the baseline runs along the image rows"
         )
-    left_cam = CameraModel(K1, np.asarray(D1).ravel(), image_size, model, left.rms_px)
-    right_cam = CameraModel(K2, np.asarray(D2).ravel(), image_size, model, right.rms_px)
-    rig = StereoRig(
+    left_cam = CameraModel(solved.K1, np.asarray(solved.D1).ravel(), image_size, model,
+                           left.rms_px)
+    right_cam = CameraModel(solved.K2, np.asarray(solved.D2).ravel(), image_size, model,
+                            right.rms_px)
+    return StereoRig(
         left=left_cam,
         right=right_cam,
-        R=np.asarray(R, float),
+        R=np.asarray(solved.R, float),
         T=T,
-        R1=np.asarray(R1, float),
-        R2=np.asarray(R2, float),
+        R1=np.asarray(solved.R1, float),
+        R2=np.asarray(solved.R2, float),
         P1=P1,
         P2=P2,
-        Q=np.asarray(Q, float),
+        Q=np.asarray(solved.Q, float),
         rectified_size=tuple(image_size),
-        rms_px=float(rms),
-        E=None if E is None else np.asarray(E, float),
-        F=None if F is None else np.asarray(F, float),
+        rms_px=float(solved.rms),
+        E=None if solved.E is None else np.asarray(solved.E, float),
+        F=None if solved.F is None else np.asarray(solved.F, float),
     )
-    if P2[0, 3] > 0:
-        rig.extra["warning"] = (
-            "the 'left' camera is to the right of the 'right' one: disparities would be "
-            "negative; swap the LEFT and RIGHT inputs"
-        )
+
+
+def _record_epipolar_error(rig: StereoRig, pairs: Sequence[tuple[BoardView, BoardView]]
+                           ) -> None:
+    """``rig.extra``'s ``epipolar_rms_px``/``epipolar_max_px`` (the row differences of the
+    calibration corners after rectification) and ``n_pairs``."""
     dy = np.concatenate(
         [
             rig.rectify_points(a.image_points, "left")[:, 1]
@@ -333,7 +391,6 @@ def calibrate_rig(
     rig.extra["epipolar_rms_px"] = float(np.sqrt(np.mean(dy**2)))
     rig.extra["epipolar_max_px"] = float(np.max(np.abs(dy)))
     rig.extra["n_pairs"] = len(pairs)
-    return rig
 
 
 def calibrate_rig_from_images(
