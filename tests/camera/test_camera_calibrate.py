@@ -13,6 +13,7 @@ from motionstereo.camera.calibrate import (
     BoardDetector,
     BoardSpec,
     BoardView,
+    OutlierRule,
     calibrate_camera,
     calibrate_views,
     collect_views,
@@ -192,7 +193,8 @@ def test_outlier_view_rejected() -> None:
 def test_corner_warning_and_coverage() -> None:
     cam = CAMERAS["pinhole"]
     central = calibrate_views(
-        _projected_views(cam, 10, noise=0.05, centred=True), cam.image_size, max_rejections=0
+        _projected_views(cam, 10, noise=0.05, centred=True), cam.image_size,
+        outliers=OutlierRule(max_rejections=0),
     )
     assert not any(central.corners_reached.values())
     assert any("never reached" in w for w in central.warnings)

@@ -561,6 +561,25 @@ class CalibrationResult:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class OutlierRule:
+    """When :func:`calibrate_views` drops a view as an outlier.
+
+    A view is an outlier when its RMS exceeds both ``factor`` times the median view RMS and
+    ``floor_px``; the worst such view is dropped and the camera recalibrated until none is
+    left, or ``max_rejections`` views were dropped.
+
+    Attributes:
+        factor: times the median view RMS.
+        floor_px: an RMS at or under this is never an outlier, px.
+        max_rejections: at most this many views are dropped (None: a third of them; 0: none).
+    """
+
+    factor: float = 4.0
+    floor_px: float = 1.5
+    max_rejections: int | None = None
+
+
 def calibrate_views(
     views: Sequence[BoardView],
     image_size: tuple[int, int],
@@ -571,18 +590,16 @@ def calibrate_views(
     fix_k3: bool = False,
     rational: bool = False,
     fix_principal_point: bool = False,
-    outlier_factor: float = 4.0,
-    outlier_floor_px: float = 1.5,
-    max_rejections: int | None = None,
+    outliers: OutlierRule | None = None,
     min_views: int = 4,
     corner_fraction: float = 0.15,
     initial: CameraModel | None = None,
 ) -> CalibrationResult:
     """Calibrate from board views, rejecting outlier views one at a time.
 
-    A view is an outlier when its RMS exceeds both ``outlier_factor`` times the median view
-    RMS and ``outlier_floor_px``; the worst such view is dropped and the camera recalibrated
-    until none is left (or ``max_rejections`` views were dropped, or ``min_views`` remain).
+    The worst view that is an outlier by ``outliers`` is dropped and the camera recalibrated
+    until none is left (or ``outliers.max_rejections`` views were dropped, or ``min_views``
+    remain).
 
     Args:
         views: detections (at least ``min_views``).
@@ -593,9 +610,7 @@ def calibrate_views(
         fix_k3: pinhole: k3 = 0.
         rational: pinhole: the rational model k4 k5 k6 as well.
         fix_principal_point: keep the principal point at the image centre (or ``initial``).
-        outlier_factor: see above.
-        outlier_floor_px: see above.
-        max_rejections: at most this many views are dropped (default: a third of them).
+        outliers: which views are dropped (default: :class:`OutlierRule`'s defaults).
         min_views: fewest views to calibrate from.
         corner_fraction: size of the image-corner regions checked for board coverage.
         initial: starting intrinsics (used as a guess).
@@ -609,8 +624,9 @@ def calibrate_views(
     views = list(views)
     if len(views) < min_views:
         raise InputError(f"calibration needs at least {min_views} board views, got {len(views)}")
-    if max_rejections is None:
-        max_rejections = len(views) // 3
+    outliers = outliers or OutlierRule()
+    max_rejections = (len(views) // 3 if outliers.max_rejections is None
+                      else outliers.max_rejections)
     rejected: list[tuple[str, float]] = []
     rejected_views: list[BoardView] = []
     while True:
@@ -626,29 +642,13 @@ def calibrate_views(
             initial=initial,
         )
         worst = int(np.argmax(errs))
-        limit = max(outlier_factor * float(np.median(errs)), outlier_floor_px)
+        limit = max(outliers.factor * float(np.median(errs)), outliers.floor_px)
         if errs[worst] <= limit or len(rejected) >= max_rejections or len(views) <= min_views:
             break
         rejected.append((views[worst].name, float(errs[worst])))
         rejected_views.append(views.pop(worst))
     cov, counts = coverage(views, image_size)
     reached = corners_reached(views, image_size, corner_fraction=corner_fraction)
-    warnings: list[str] = []
-    missing = [k for k, v in reached.items() if not v]
-    if missing:
-        warnings.append(
-            "the board never reached the image corner(s) "
-            + ", ".join(missing)
-            + ": distortion there is extrapolated; add views with the board in the corners"
-        )
-    if cov < 0.5:
-        warnings.append(f"the board covered only {100 * cov:.0f} % of the image")
-    if len(views) < 10:
-        warnings.append(f"only {len(views)} views were used; 15 or more are recommended")
-    if cam.rms_px is not None and cam.rms_px > 1.0:
-        warnings.append(f"high reprojection RMS {cam.rms_px:.2f} px (blur, wrong board size?)")
-    if rejected:
-        warnings.append(f"{len(rejected)} outlier view(s) rejected")
     return CalibrationResult(
         camera=cam,
         views=views,
@@ -659,9 +659,43 @@ def calibrate_views(
         coverage=cov,
         coverage_counts=counts,
         corners_reached=reached,
-        warnings=warnings,
+        warnings=_calibration_warnings(cam, len(views), cov, reached, len(rejected)),
         rejected_views=rejected_views,
     )
+
+
+def _calibration_warnings(cam: CameraModel, n_views: int, cov: float,
+                          reached: dict[str, bool], n_rejected: int) -> list[str]:
+    """What a user should know about a calibration: corners the board never reached, little
+    coverage, few views, a high RMS, rejected views.
+
+    Args:
+        cam: the calibrated camera (``rms_px`` set).
+        n_views: the views used.
+        cov: the fraction of the image the board covered.
+        reached: per image corner, whether the board got there.
+        n_rejected: the views dropped as outliers.
+
+    Returns:
+        The warnings, in that order (empty: none).
+    """
+    warnings: list[str] = []
+    missing = [k for k, v in reached.items() if not v]
+    if missing:
+        warnings.append(
+            "the board never reached the image corner(s) "
+            + ", ".join(missing)
+            + ": distortion there is extrapolated; add views with the board in the corners"
+        )
+    if cov < 0.5:
+        warnings.append(f"the board covered only {100 * cov:.0f} % of the image")
+    if n_views < 10:
+        warnings.append(f"only {n_views} views were used; 15 or more are recommended")
+    if cam.rms_px is not None and cam.rms_px > 1.0:
+        warnings.append(f"high reprojection RMS {cam.rms_px:.2f} px (blur, wrong board size?)")
+    if n_rejected:
+        warnings.append(f"{n_rejected} outlier view(s) rejected")
+    return warnings
 
 
 def _calibrate_once(

@@ -16,7 +16,12 @@ from pathlib import Path
 
 import cv2
 
-from motionstereo.camera.calibrate import BoardSpec, calibrate_camera, parse_board_size
+from motionstereo.camera.calibrate import (
+    BoardSpec,
+    OutlierRule,
+    calibrate_camera,
+    parse_board_size,
+)
 from motionstereo.camera.formats import camera_to_dict, save_camera
 from motionstereo.cli_types import int_at_least, positive_float
 
@@ -89,8 +94,7 @@ def run(args: argparse.Namespace) -> int:
         zero_tangent=args.zero_tangent,
         fix_k3=args.fix_k3,
         rational=args.rational,
-        outlier_factor=args.outlier_factor,
-        outlier_floor_px=args.outlier_floor_px,
+        outliers=OutlierRule(args.outlier_factor, args.outlier_floor_px),
     )
     print(
         f"searched {result.frames_searched} frames, board found in "

@@ -25,6 +25,7 @@ from motionstereo.camera.calibrate import (
     BoardDetector,
     BoardSpec,
     BoardView,
+    OutlierRule,
     calibrate_views,
 )
 from motionstereo.camera.formats import (
@@ -227,11 +228,11 @@ def calibrate_rig(
     lv = [p[0] for p in pairs]
     rv = [p[1] for p in pairs]
     if left is None:
-        left = calibrate_views(lv, image_size, model=model, max_rejections=0, **calib_kwargs).camera  # type: ignore[arg-type]
+        left = calibrate_views(lv, image_size, model=model, outliers=_NO_REJECTIONS,
+                               **calib_kwargs).camera  # type: ignore[arg-type]
     if right is None:
-        right = calibrate_views(
-            rv, image_size, model=model, max_rejections=0, **calib_kwargs
-        ).camera  # type: ignore[arg-type]
+        right = calibrate_views(rv, image_size, model=model, outliers=_NO_REJECTIONS,
+                                **calib_kwargs).camera  # type: ignore[arg-type]
     obj = [v.object_points.reshape(-1, 1, 3).astype(np.float64) for v in lv]
     il = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in lv]
     ir = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in rv]
@@ -255,6 +256,8 @@ def calibrate_rig(
     return rig
 
 
+#: each camera of a rig is calibrated on all its views (the pairs share them)
+_NO_REJECTIONS = OutlierRule(max_rejections=0)
 #: ``cv2.stereoCalibrate``'s stopping rule
 _STEREO_CRITERIA = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-12)
 
