@@ -35,7 +35,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/api.py::reconstruct",
     "src/motionstereo/batch/__init__.py::run_batch",
     "src/motionstereo/belt/from_rig.py::_estimate_once",
-    "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
     "src/motionstereo/synth/renderer.py::Renderer._trace",

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import csv
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +26,14 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_json_atomic
+from motionstereo.io.lock import output_lock
+from motionstereo.io.ply import read_ply
 from motionstereo.io.product_list import require_products
 from motionstereo.io.products import OutputGrid, load_grid, read_validity
+from motionstereo.stereo.result import FILLED
+from motionstereo.synth.scene import BeltProfile
+from motionstereo.synth.truth import load_truth
+from motionstereo.video.fingerprint import clip_fingerprint
 
 
 @dataclass(frozen=True)
@@ -133,8 +139,6 @@ def evaluate_run(
     Returns:
         Nested dictionary of metrics (also written to ``OUT/evaluation.json``).
     """
-    from motionstereo.io.lock import output_lock
-
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("run folder not found", out)
@@ -150,81 +154,141 @@ def _evaluate_run(out: Path, truth_dir: str | Path, *, cloud_pairs: int,
                   centre_radius_frac: float, min_object_height_mm: float, force: bool
                   ) -> dict[str, Any]:
     """:func:`evaluate_run` with the run's folder locked."""
-    from motionstereo.synth.truth import load_truth
-
     pairs = _read_pairs(out)
     truth_record = check_truth_belongs(out, truth_dir, force=force)
     truth = load_truth(truth_dir)
     grid = load_grid(out)
-    h, w = grid.map_x.shape
-    exposure = float(truth.rig["exposure_s"])
-    centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
-    to_aligned = grid.resample
-
+    heights = _HeightScores.of_run(out, pairs, truth, grid, centre_radius_frac=centre_radius_frac,
+                                   min_object_height_mm=min_object_height_mm)
+    result: dict[str, Any] = {"truth": truth_record, "pairs": len(pairs), **heights.summary()}
     meshes = {o["id"]: o for o in truth.objects["objects"]}
-    obj_err, belt_err, centre_err = [], [], []
-    coverage_num = coverage_den = 0
-    visible_num = visible_den = 0
-    lost_num = lost_den = lost_seen_num = lost_seen_den = 0
-    f_px = 1.0 / float(grid.pixel_to_ray[0, 0])
-    per_pair = []
-    vv, uu = np.mgrid[0:h, 0:w]
-    cx, cy = grid.principal_point_px
-    near_centre = np.hypot(uu - cx, vv - cy) <= centre_radius_frac * w
-    for row in pairs:
-        name = f"{int(row['pair']):06d}"
-        left = int(row["left_frame"])
-        est = np.load(out / "height_mm" / f"{name}.npy")
-        t_height = to_aligned(truth.height_mm(left))
-        t_mask = to_aligned(truth.mask(left))
-        objects = (t_mask > 0) & (t_mask < 255) & (t_height > min_object_height_mm)
-        belt = t_mask == 0
+    by_object = _clouds_against_cad(out, truth_dir, pairs, truth, grid, meshes,
+                                    cloud_pairs=cloud_pairs,
+                                    min_object_height_mm=min_object_height_mm)
+    result["objects"] = {str(oid): _object_summary(meshes[oid], rows)
+                         for oid, rows in by_object.items()}
+    result["per_pair"] = heights.per_pair
+    write_json_atomic(out / "evaluation.json", result, indent=1)
+    return result
+
+
+@dataclass
+class _HeightScores:
+    """The heights of a run against the true heights, pooled over its pairs.
+
+    Attributes:
+        object_errors, belt_errors, centre_errors: each pair's height errors (estimate minus
+            truth, mm) on the object pixels, the belt pixels and the object pixels near the
+            optical centre.
+        coverage, visible, lost, lost_seen: ``[hits, of]`` counts: object pixels with a height;
+            those seen in both frames with a height; object pixels over 5 mm that are lost
+            (:func:`lost_pixels`); those seen in both frames that are lost.
+        per_pair: one row per pair (its object median error).
+    """
+
+    object_errors: list[np.ndarray] = field(default_factory=list)
+    belt_errors: list[np.ndarray] = field(default_factory=list)
+    centre_errors: list[np.ndarray] = field(default_factory=list)
+    coverage: list[int] = field(default_factory=lambda: [0, 0])
+    visible: list[int] = field(default_factory=lambda: [0, 0])
+    lost: list[int] = field(default_factory=lambda: [0, 0])
+    lost_seen: list[int] = field(default_factory=lambda: [0, 0])
+    per_pair: list[dict[str, Any]] = field(default_factory=list)
+
+    @classmethod
+    def of_run(cls, out: Path, pairs: list[dict[str, str]], truth: Any, grid: OutputGrid, *,
+               centre_radius_frac: float, min_object_height_mm: float) -> _HeightScores:
+        """Score every pair's ``height_mm`` (see :func:`evaluate_run` for the arguments)."""
+        scores = cls()
+        h, w = grid.map_x.shape
+        vv, uu = np.mgrid[0:h, 0:w]
+        cx, cy = grid.principal_point_px
+        near_centre = np.hypot(uu - cx, vv - cy) <= centre_radius_frac * w
+        f_px = 1.0 / float(grid.pixel_to_ray[0, 0])
+        for row in pairs:
+            left = int(row["left_frame"])
+            est = np.load(out / "height_mm" / f"{int(row['pair']):06d}.npy")
+            t_height = grid.resample(truth.height_mm(left))
+            t_mask = grid.resample(truth.mask(left))
+            objects = (t_mask > 0) & (t_mask < 255) & (t_height > min_object_height_mm)
+            # visible in both frames: the true match x - d lies inside the right frame
+            d_true = f_px * float(row["baseline_mm"]) / (
+                grid.belt_distance_mm - np.nan_to_num(t_height))
+            src = uu - d_true
+            seen = objects & (src >= 0) & (src <= w - 1)
+            scores.add_pair(row, est, t_height, objects=objects, belt=t_mask == 0,
+                            near_centre=near_centre, seen=seen)
+        return scores
+
+    def add_pair(self, row: dict[str, str], est: np.ndarray, t_height: np.ndarray, *,
+                 objects: np.ndarray, belt: np.ndarray, near_centre: np.ndarray,
+                 seen: np.ndarray) -> None:
+        """Add one pair: its estimated and true heights and its pixel classes (masks)."""
         e = est - t_height
-        obj_err.append(e[objects])
-        belt_err.append(e[belt])
-        centre_err.append(e[objects & near_centre])
-        coverage_num += int(np.isfinite(est[objects]).sum())
-        coverage_den += int(objects.sum())
-        # visible in both frames: the true match x - d lies inside the right frame
-        d_true = f_px * float(row["baseline_mm"]) / (
-            grid.belt_distance_mm - np.nan_to_num(t_height))
-        src = uu - d_true
-        seen = objects & (src >= 0) & (src <= w - 1)
-        visible_num += int(np.isfinite(est[seen]).sum())
-        visible_den += int(seen.sum())
+        self.object_errors.append(e[objects])
+        self.belt_errors.append(e[belt])
+        self.centre_errors.append(e[objects & near_centre])
+        _count(self.coverage, int(np.isfinite(est[objects]).sum()), int(objects.sum()))
+        _count(self.visible, int(np.isfinite(est[seen]).sum()), int(seen.sum()))
         # lost: an object pixel (> 5 mm) without a height, more than 20 mm off, or read as belt
         tall = objects & (t_height > _LOST_MIN_TRUE_MM)
         lost = tall & lost_pixels(est, t_height)
-        lost_num += int(lost.sum())
-        lost_den += int(tall.sum())
-        lost_seen_num += int((lost & seen).sum())
-        lost_seen_den += int((tall & seen).sum())
-        per_pair.append({"pair": int(row["pair"]), "left_frame": left,
-                         "object_median_mm": float(np.nanmedian(e[objects]))
-                         if objects.any() else None})
-    result: dict[str, Any] = {
-        "truth": truth_record,
-        "pairs": len(pairs),
-        "height_error_objects": ErrorStats.of(np.concatenate(obj_err)).to_dict()
-        if obj_err else None,
-        "height_error_belt": ErrorStats.of(np.concatenate(belt_err)).to_dict()
-        if belt_err else None,
-        "object_coverage": coverage_num / coverage_den if coverage_den else 0.0,
-        "object_coverage_visible": visible_num / visible_den if visible_den else 0.0,
-        "object_lost": lost_num / lost_den if lost_den else 0.0,
-        "object_lost_visible": lost_seen_num / lost_seen_den if lost_seen_den else 0.0,
-    }
-    centre_all = np.concatenate(centre_err) if centre_err else np.array([])
-    stats = ErrorStats.of(centre_all)
-    result["precision_near_centre"] = {"z_iqr_mm": stats.iqr, "z_iqr_half_mm": stats.iqr / 2,
-                                       "n": stats.n, "pairs": len(pairs)}
+        _count(self.lost, int(lost.sum()), int(tall.sum()))
+        _count(self.lost_seen, int((lost & seen).sum()), int((tall & seen).sum()))
+        self.per_pair.append({"pair": int(row["pair"]), "left_frame": int(row["left_frame"]),
+                              "object_median_mm": float(np.nanmedian(e[objects]))
+                              if objects.any() else None})
 
-    # clouds against CAD: the pairs whose object is nearest the optical centre
+    def summary(self) -> dict[str, Any]:
+        """``evaluation.json``'s height entries, from ``height_error_objects`` to
+        ``precision_near_centre``."""
+        def fraction(counts: list[int]) -> float:
+            return counts[0] / counts[1] if counts[1] else 0.0
+
+        result: dict[str, Any] = {
+            "height_error_objects": ErrorStats.of(np.concatenate(self.object_errors)).to_dict()
+            if self.object_errors else None,
+            "height_error_belt": ErrorStats.of(np.concatenate(self.belt_errors)).to_dict()
+            if self.belt_errors else None,
+            "object_coverage": fraction(self.coverage),
+            "object_coverage_visible": fraction(self.visible),
+            "object_lost": fraction(self.lost),
+            "object_lost_visible": fraction(self.lost_seen),
+        }
+        centre_all = np.concatenate(self.centre_errors) if self.centre_errors else np.array([])
+        stats = ErrorStats.of(centre_all)
+        result["precision_near_centre"] = {"z_iqr_mm": stats.iqr, "z_iqr_half_mm": stats.iqr / 2,
+                                           "n": stats.n, "pairs": len(self.per_pair)}
+        return result
+
+
+def _count(counts: list[int], hits: int, of: int) -> None:
+    """Add ``hits`` of ``of`` to ``counts`` (``[hits, of]``)."""
+    counts[0] += hits
+    counts[1] += of
+
+
+def _clouds_against_cad(out: Path, truth_dir: str | Path, pairs: list[dict[str, str]],
+                        truth: Any, grid: OutputGrid, meshes: dict[int, dict], *,
+                        cloud_pairs: int, min_object_height_mm: float
+                        ) -> dict[int, list[dict]]:
+    """Each object's clouds scored against its CAD mesh, in the ``cloud_pairs`` pairs where
+    the object is nearest the optical centre (columns; pairs where fewer than 200 of its
+    pixels are seen, or whose cloud cannot be scored, are left out).
+
+    Returns:
+        ``object id -> rows`` of :func:`_cloud_to_cad`, most central first.
+    """
+    exposure = float(truth.rig["exposure_s"])
+    centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
+    h, w = grid.map_x.shape
+    _, uu = np.mgrid[0:h, 0:w]
+    cx, _ = grid.principal_point_px
     cloud_rows = []
     for row in pairs:
         name = f"{int(row['pair']):06d}"
         left = int(row["left_frame"])
-        t_mask = to_aligned(truth.mask(left))
+        t_mask = grid.resample(truth.mask(left))
         for oid in meshes:
             sel = t_mask == oid
             if sel.sum() < 200:
@@ -242,29 +306,28 @@ def _evaluate_run(out: Path, truth_dir: str | Path, *, cloud_pairs: int,
                             grid, min_object_height_mm)
         if res is not None:
             by_object.setdefault(oid, []).append(res)
-    objects_summary = {}
-    for oid, rows in by_object.items():
-        meta = meshes[oid]
-        dims = np.array([[r["bbox_length_mm"], r["bbox_width_mm"], r["bbox_height_mm"]]
-                         for r in rows])
-        true_dims = _true_dims(meta)
-        objects_summary[str(oid)] = {
-            "kind": meta["kind"],
-            "pairs": len(rows),
-            "cloud_to_cad_median_mm": float(np.median([r["median_mm"] for r in rows])),
-            "cloud_to_cad_iqr_mm": float(np.median([r["iqr_mm"] for r in rows])),
-            "cloud_to_cad_max_mm": float(np.median([r["max_mm"] for r in rows])),
-            "bbox_mm": np.median(dims, axis=0).tolist(),
-            "bbox_truth_mm": true_dims,
-            "bbox_error_mm": (np.median(dims, axis=0) - np.asarray(true_dims)).tolist(),
-            "bbox_spread_mm": np.std(dims, axis=0).tolist(),
-            **_box_against_truth(rows),
-            "per_pair": rows,
-        }
-    result["objects"] = objects_summary
-    result["per_pair"] = per_pair
-    write_json_atomic(out / "evaluation.json", result, indent=1)
-    return result
+    return by_object
+
+
+def _object_summary(meta: dict, rows: list[dict]) -> dict[str, Any]:
+    """One object's ``evaluation.json`` entry: the medians of its pairs' cloud-to-CAD
+    scores and boxes against its true box, and the pairs' rows."""
+    dims = np.array([[r["bbox_length_mm"], r["bbox_width_mm"], r["bbox_height_mm"]]
+                     for r in rows])
+    true_dims = _true_dims(meta)
+    return {
+        "kind": meta["kind"],
+        "pairs": len(rows),
+        "cloud_to_cad_median_mm": float(np.median([r["median_mm"] for r in rows])),
+        "cloud_to_cad_iqr_mm": float(np.median([r["iqr_mm"] for r in rows])),
+        "cloud_to_cad_max_mm": float(np.median([r["max_mm"] for r in rows])),
+        "bbox_mm": np.median(dims, axis=0).tolist(),
+        "bbox_truth_mm": true_dims,
+        "bbox_error_mm": (np.median(dims, axis=0) - np.asarray(true_dims)).tolist(),
+        "bbox_spread_mm": np.std(dims, axis=0).tolist(),
+        **_box_against_truth(rows),
+        "per_pair": rows,
+    }
 
 
 def _box_against_truth(rows: list[dict]) -> dict[str, Any]:
@@ -338,8 +401,6 @@ def _run_clip_fingerprint(out: Path) -> str | None:
 
 def _truth_fingerprints(truth_dir: Path) -> tuple[dict[str, str], str]:
     """``({video name: fingerprint}, where they come from)`` of a rendered clip folder."""
-    from motionstereo.video.fingerprint import clip_fingerprint
-
     path = truth_dir / "truth" / "clips.json"
     if path.is_file():
         try:
@@ -365,8 +426,6 @@ def _true_dims(meta: dict) -> list[float]:
 def _cloud_to_cad(out: Path, name: str, left: int, meta: dict, mesh_path: Path,
                   truth: Any, exposure: float, centre: np.ndarray, grid: OutputGrid,
                   min_height: float) -> dict | None:
-    from motionstereo.synth.scene import BeltProfile
-
     est_h = np.load(out / "height_mm" / f"{name}.npy")
     fg = cv2.imread(str(out / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
     t_mask = grid.resample(truth.mask(left))
@@ -429,7 +488,7 @@ def _score_against_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
         The scores (completeness only when ``complete_within_mm`` is given) and the
         registered inlier points ``(N, 3)`` float32.
     """
-    import open3d as o3d
+    import open3d as o3d  # an optional extra, as is the renderer that imports it
 
     from motionstereo.synth.renderer import rotation_z
 
@@ -475,9 +534,6 @@ def model_offset_to_belt0_mm(out_dir: str | Path, truth_dir: str | Path) -> np.n
     frame); the truth's world frame is centred elsewhere (the camera centre's offset) and at
     belt travel 0.
     """
-    from motionstereo.synth.scene import BeltProfile
-    from motionstereo.synth.truth import load_truth
-
     truth = load_truth(truth_dir)
     centre = np.asarray(truth.rig["cameras"]["left"]["centre_world_mm"], float)
     frames_csv = Path(out_dir) / "frames.csv"
@@ -510,9 +566,6 @@ def evaluate_models(out_dir: str | Path, truth_dir: str | Path) -> dict[str, Any
         ``{"<track_id>": {"object": id, "median_mm", "iqr_mm", "max_mm", "completeness",
         "bbox_mm", "bbox_truth_mm", ...}}``.
     """
-    from motionstereo.io.ply import read_ply
-    from motionstereo.synth.truth import load_truth
-
     out = Path(out_dir)
     tracks_json = out / "tracks.json"
     if not tracks_json.is_file():
@@ -614,8 +667,6 @@ def measured_pixels(out: str | Path, pair: int, shape: tuple[int, ...]) -> np.nd
 
     All True when the run wrote no validity maps.
     """
-    from motionstereo.stereo.result import FILLED
-
     validity = read_validity(out, pair, shape)
     if validity is None:
         return np.ones(shape, bool)
