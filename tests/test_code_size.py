@@ -33,7 +33,6 @@ NUMBA_DECORATORS = {"njit", "jit"}
 #: shrink (others are shortening several of these: delete an entry once it fits)
 KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/api.py::reconstruct",
-    "src/motionstereo/batch/__init__.py::run_batch",
     "src/motionstereo/belt/from_rig.py::_estimate_once",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
@@ -44,7 +43,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
 #: "path::qualified name: rule" of today's C901/PLR0913 offenders (issue 14); may only shrink
 KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/api.py::reconstruct: PLR0913",
-    "src/motionstereo/batch/__init__.py::_drive: C901",
     "src/motionstereo/batch/__init__.py::run_batch: PLR0913",
     "src/motionstereo/batch/manifest.py::_csv_clips: C901",
     "src/motionstereo/belt/from_rig.py::_estimate_once: C901",

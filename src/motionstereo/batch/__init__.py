@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import shutil
 import time
 from collections import deque
 from collections.abc import Callable
@@ -39,9 +40,11 @@ from motionstereo.batch.executors import (
     Executor,
     LocalExecutor,
     default_workers,
+    import_distributed,
     jobqueue_cluster,
 )
 from motionstereo.batch.manifest import ClipEntry, load_clips
+from motionstereo.batch.pool import PoolEvent
 from motionstereo.batch.results import (
     STATUS_FILE,
     ClipStatus,
@@ -63,6 +66,12 @@ from motionstereo.batch.segments import (
 )
 from motionstereo.batch.tasks import Task
 from motionstereo.errors import InputError
+from motionstereo.io.atomic import write_json_atomic
+from motionstereo.io.lock import output_lock
+from motionstereo.pipeline._workers import available_cpus
+from motionstereo.report import INSTALL_HINT, ReportUnavailableError, report_after_run
+from motionstereo.report.batch import write_batch_report
+from motionstereo.video.source import FolderTiming
 
 __all__ = ["BatchResult", "ClipEntry", "load_clips", "run_batch"]
 
@@ -184,16 +193,8 @@ def run_batch(
             executor that cannot start (a missing package names its install). A clip that
             fails does not raise: it is ``failed`` in ``batch.csv``, with its reason.
     """
-    from motionstereo.io.lock import output_lock
-
     t0 = time.perf_counter()
-    given = [name for name, value in (("scheduler", scheduler), ("cluster", cluster))
-             if value is not None]
-    if len(given) > 1 or (given and workers is not None):
-        both = [*(["workers"] if workers is not None else []), *given]
-        raise InputError(f"choose one executor: {' and '.join(both)} were both given")
-    if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 1:
-        raise InputError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+    _check_batch_options(workers, scheduler, cluster, max_tries)
     entries = load_clips(source, camera=camera, belt=belt, pattern=pattern, settings=settings)
     if segment_frames is not None:
         _check_segmentable(entries)
@@ -206,32 +207,10 @@ def run_batch(
                        retry_failed=retry_failed) for entry in entries]
         statuses = [p.status for p in plans]
         write_status(root, statuses)
-        todo = [t for p in plans if p.status.status == "queued" for t in p.tasks
-                if t.key not in p.status.results]
-        described = ""
-        if todo:
-            runner = executor or _make_executor(workers, threads_per_worker, scheduler, cluster,
-                                                cluster_options)
-            described = runner.describe()
-            _log.info("batch: %d clip(s), %d task(s) to run on %s", len(
-                [p for p in plans if p.status.status == "queued"]), len(todo), described)
-            threads = runner.threads
-            todo = [dataclasses.replace(t, threads=threads) for t in todo]
-            try:
-                _drive(runner, todo, plans, root, max_tries=max_tries, progress=progress,
-                       poll_s=poll_s)
-            finally:
-                if executor is None:
-                    runner.close()
-        finished = []
-        for plan in plans:
-            if plan.status.status != "done":
-                continue
-            if plan.whole is not None:  # one run folder of the whole clip, models fused
-                finished.append(FinishedClip(plan.entry, [plan.whole]))
-            else:
-                finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
-        tables = _pool(root, finished, plans)
+        described = _run_tasks(plans, root, executor, lambda: _make_executor(
+            workers, threads_per_worker, scheduler, cluster, cluster_options),
+            max_tries=max_tries, progress=progress, poll_s=poll_s)
+        tables = _pool(root, _finished_clips(plans), plans)
         write_status(root, statuses)
         page = _batch_report(root)
     result = BatchResult(root, statuses, tables, described, time.perf_counter() - t0, page)
@@ -240,12 +219,75 @@ def run_batch(
     return result
 
 
+def _check_batch_options(workers: int | None, scheduler: Any, cluster: str | None,
+                         max_tries: int) -> None:
+    """Refuse two executors at once (``workers``, ``scheduler``, ``cluster``) and a bad
+    ``max_tries``.
+
+    Raises:
+        InputError: which options clash, or the bad value.
+    """
+    given = [name for name, value in (("scheduler", scheduler), ("cluster", cluster))
+             if value is not None]
+    if len(given) > 1 or (given and workers is not None):
+        both = [*(["workers"] if workers is not None else []), *given]
+        raise InputError(f"choose one executor: {' and '.join(both)} were both given")
+    if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 1:
+        raise InputError(f"max_tries must be an integer >= 1, got {max_tries!r}")
+
+
+def _run_tasks(plans: list[_Plan], root: Path, executor: Executor | None,
+               make_executor: Callable[[], Executor], *, max_tries: int,
+               progress: Progress | None, poll_s: float) -> str:
+    """Run the queued clips' tasks that are not done yet.
+
+    Args:
+        plans: every clip's plan (their statuses are updated).
+        root: the batch root (``batch.csv`` kept up to date).
+        executor: the caller's executor (left open), or None.
+        make_executor: without ``executor``, makes the one used (closed at the end); not
+            called when there is nothing to run.
+        max_tries, progress, poll_s: as in :func:`run_batch`.
+
+    Returns:
+        What ran the tasks (``Executor.describe``; "" when nothing had to run).
+    """
+    todo = [t for p in plans if p.status.status == "queued" for t in p.tasks
+            if t.key not in p.status.results]
+    if not todo:
+        return ""
+    runner = executor or make_executor()
+    described = runner.describe()
+    _log.info("batch: %d clip(s), %d task(s) to run on %s", len(
+        [p for p in plans if p.status.status == "queued"]), len(todo), described)
+    threads = runner.threads
+    todo = [dataclasses.replace(t, threads=threads) for t in todo]
+    try:
+        _drive(runner, todo, plans, root, max_tries=max_tries, progress=progress,
+               poll_s=poll_s)
+    finally:
+        if executor is None:
+            runner.close()
+    return described
+
+
+def _finished_clips(plans: list[_Plan]) -> list[FinishedClip]:
+    """The done clips' run folders to pool: a segmented clip's ``whole/`` when its models
+    were fused there, else its task folders."""
+    finished = []
+    for plan in plans:
+        if plan.status.status != "done":
+            continue
+        if plan.whole is not None:  # one run folder of the whole clip, models fused
+            finished.append(FinishedClip(plan.entry, [plan.whole]))
+        else:
+            finished.append(FinishedClip(plan.entry, plan.folders, plan.segments))
+    return finished
+
+
 def _batch_report(root: Path) -> Path | None:
     """``ROOT/report.html`` at the end of the batch; a failure is one warning line (the
     batch's own files are written)."""
-    from motionstereo.report import INSTALL_HINT, ReportUnavailableError
-    from motionstereo.report.batch import write_batch_report
-
     try:
         return write_batch_report(root)
     except ReportUnavailableError:
@@ -327,10 +369,6 @@ def _plan(entry: ClipEntry, root: Path, previous: dict[str, dict[str, str]], *,
 def _write_plan(folder: Path, segments: list[Segment], segment_frames: int,
                 overlap: int) -> None:
     """``<clip>/segments.json``; segment folders of another plan are removed."""
-    import shutil
-
-    from motionstereo.io.atomic import write_json_atomic
-
     folder.mkdir(parents=True, exist_ok=True)
     names = {s.name for s in segments}
     for old in sorted((folder / "segments").glob("*")) if (folder / "segments").is_dir() else []:
@@ -344,8 +382,6 @@ def _write_plan(folder: Path, segments: list[Segment], segment_frames: int,
 def _timing(settings: dict[str, Any]) -> Any:
     """The :class:`~motionstereo.video.source.FolderTiming` a clip's settings ask for (as
     :func:`motionstereo.reconstruct` makes it)."""
-    from motionstereo.video.source import FolderTiming
-
     fps = settings.get("fps")
     csv_path = settings.get("timestamps_csv")
     return FolderTiming(fps=None if fps is None else float(fps),
@@ -358,6 +394,8 @@ def finished_run(task: Task) -> dict[str, Any] | None:
     ``summary.json`` says complete, its ``run_settings.json`` and configuration are what this
     task's inputs and settings give, and its models are done when asked for. None otherwise
     (or when anything cannot be read: the run then says why)."""
+    # the pipeline (numba) costs ~3 s to import: `import motionstereo.batch` (and so
+    # `motionstereo batch --help`, load_clips) does without it
     from motionstereo.pipeline.monocular import PipelineConfig, config_to_dict
     from motionstereo.pipeline.run import load_inputs, make_segmenter_for, run_settings
 
@@ -400,8 +438,6 @@ def _make_executor(workers: int | None, threads: int | None, scheduler: Any,
         if threads is not None:
             options.setdefault("threads_per_worker", threads)
         made = jobqueue_cluster(cluster, **options)
-        from motionstereo.batch.executors import import_distributed
-
         client = import_distributed().Client(made)
         return DaskExecutor(client, threads=threads, owned=(client, made))
     if scheduler is not None:
@@ -410,92 +446,120 @@ def _make_executor(workers: int | None, threads: int | None, scheduler: Any,
         if hasattr(scheduler, "submit"):  # a Client
             return DaskExecutor(scheduler, threads=threads)
         if hasattr(scheduler, "scheduler_address"):  # a cluster object
-            from motionstereo.batch.executors import import_distributed
-
             client = import_distributed().Client(scheduler)
             return DaskExecutor(client, threads=threads, owned=(client,))
         raise InputError(f"scheduler must be an address, a Client or a cluster, got "
                          f"{type(scheduler).__name__}")
-    from motionstereo.pipeline._workers import available_cpus
-
     return LocalExecutor(workers or default_workers(available_cpus()), threads=threads)
 
 
 def _drive(runner: Executor, todo: list[Task], plans: list[_Plan], root: Path, *,
            max_tries: int, progress: Progress | None, poll_s: float) -> None:
     """Run the tasks, keeping ``batch.csv`` up to date."""
-    by_key = {t.key: t for t in todo}
-    plan_of = {t.key: p for p in plans for t in p.tasks}
-    pending: deque[Task] = deque(todo)
-    running: dict[str, Task] = {}
-    tries: dict[str, int] = {}
+    drive = _Drive(runner, todo, plans, max_tries=max_tries, progress=progress)
     statuses = [p.status for p in plans]
-    total = len(plans)
-    ended = sum(1 for p in plans if p.status.status in ("done", "failed"))
     try:
-        while pending or running:
+        while drive.pending or drive.running:
+            drive.submit_ready()
             changed = False
-            while pending and len(running) < runner.slots():
-                task = pending.popleft()
-                runner.submit(task)
-                running[task.key] = task
-                tries[task.key] = tries.get(task.key, 0) + 1
-                plan_of[task.key].status.tries = max(plan_of[task.key].status.tries,
-                                                     tries[task.key])
             for event in runner.poll(poll_s):
-                plan = plan_of.get(event.key)
-                if plan is None or event.key not in running:
-                    continue
-                status = plan.status
-                changed = True
-                if event.kind == "started":
-                    if status.status == "queued":
-                        status.status = "running"
-                    status.worker = event.worker or status.worker
-                    continue
-                running.pop(event.key)
-                if event.kind == "died":
-                    if tries[event.key] < max_tries:
-                        _log.info("batch: %s: %s; trying it again", event.key, event.reason)
-                        pending.appendleft(by_key[event.key])
-                        continue
-                    result = {"status": "failed", "reason": f"{event.reason} ({tries[event.key]}"
-                              " tries)", "duration_s": None, "peak_rss_mb": None}
-                else:
-                    result = event.result or {}
-                status.results[event.key] = result
-                if status.status in ("done", "failed"):
-                    continue  # an earlier segment failed it already
-                if result.get("status") != "done":
-                    task = by_key[event.key]
-                    where = "" if task.segment is None else \
-                        f"{plan.segments[task.segment].describe()}: "  # type: ignore[index]
-                    status.status = "failed"
-                    status.reason = where + (result.get("reason") or "failed")
-                    _aggregate(plan)
-                    _log.warning("batch: %s failed: %s", plan.entry.clip_id, status.reason)
-                elif all(t.key in status.results for t in plan.tasks):
-                    _finish(plan)
-                    if status.status == "failed":
-                        _log.warning("batch: %s failed: %s", plan.entry.clip_id, status.reason)
-                    else:
-                        _log.info("batch: %s done: %s pair(s) in %.1f s", plan.entry.clip_id,
-                                  status.pairs, status.duration_s or 0.0)
-                else:
-                    continue
-                ended += 1
-                if progress is not None:
-                    progress("clips", ended, total)
+                changed = drive.handle(event) or changed
             if changed:
                 write_status(root, statuses)
     except BaseException:
-        for key in running:  # abandoned: the next batch resumes them
-            status = plan_of[key].status
+        drive.abandon_running()
+        write_status(root, statuses)
+        raise
+
+
+class _Drive:
+    """The state of :func:`_drive`: the tasks waiting, running and tried, and the clips
+    ended."""
+
+    def __init__(self, runner: Executor, todo: list[Task], plans: list[_Plan], *,
+                 max_tries: int, progress: Progress | None) -> None:
+        self.runner = runner
+        self.max_tries = max_tries
+        self.progress = progress
+        self.by_key = {t.key: t for t in todo}
+        self.plan_of = {t.key: p for p in plans for t in p.tasks}
+        self.pending: deque[Task] = deque(todo)
+        self.running: dict[str, Task] = {}
+        self.tries: dict[str, int] = {}
+        self.total = len(plans)
+        self.ended = sum(1 for p in plans if p.status.status in ("done", "failed"))
+
+    def submit_ready(self) -> None:
+        """Submit waiting tasks while the executor has free slots."""
+        while self.pending and len(self.running) < self.runner.slots():
+            task = self.pending.popleft()
+            self.runner.submit(task)
+            self.running[task.key] = task
+            self.tries[task.key] = self.tries.get(task.key, 0) + 1
+            status = self.plan_of[task.key].status
+            status.tries = max(status.tries, self.tries[task.key])
+
+    def handle(self, event: PoolEvent) -> bool:
+        """Take one event of the executor; whether a clip's status may have changed."""
+        plan = self.plan_of.get(event.key)
+        if plan is None or event.key not in self.running:
+            return False
+        status = plan.status
+        if event.kind == "started":
+            if status.status == "queued":
+                status.status = "running"
+            status.worker = event.worker or status.worker
+            return True
+        self.running.pop(event.key)
+        if event.kind == "died":
+            if self.tries[event.key] < self.max_tries:
+                _log.info("batch: %s: %s; trying it again", event.key, event.reason)
+                self.pending.appendleft(self.by_key[event.key])
+                return True
+            result = {"status": "failed", "reason": f"{event.reason} ({self.tries[event.key]}"
+                      " tries)", "duration_s": None, "peak_rss_mb": None}
+        else:
+            result = event.result or {}
+        status.results[event.key] = result
+        if status.status in ("done", "failed"):
+            return True  # an earlier segment failed it already
+        if self._task_done(plan, event.key, result):
+            self.ended += 1
+            if self.progress is not None:
+                self.progress("clips", self.ended, self.total)
+        return True
+
+    def _task_done(self, plan: _Plan, key: str, result: dict[str, Any]) -> bool:
+        """A task of a clip still open ended with ``result``; whether the clip ended (a task
+        that failed fails it; the last task done finishes it)."""
+        status = plan.status
+        if result.get("status") != "done":
+            task = self.by_key[key]
+            where = "" if task.segment is None else \
+                f"{plan.segments[task.segment].describe()}: "  # type: ignore[index]
+            status.status = "failed"
+            status.reason = where + (result.get("reason") or "failed")
+            _aggregate(plan)
+            _log.warning("batch: %s failed: %s", plan.entry.clip_id, status.reason)
+            return True
+        if not all(t.key in status.results for t in plan.tasks):
+            return False
+        _finish(plan)
+        if status.status == "failed":
+            _log.warning("batch: %s failed: %s", plan.entry.clip_id, status.reason)
+        else:
+            _log.info("batch: %s done: %s pair(s) in %.1f s", plan.entry.clip_id,
+                      status.pairs, status.duration_s or 0.0)
+        return True
+
+    def abandon_running(self) -> None:
+        """The batch stops: the running clips go back to ``queued`` (the next batch resumes
+        them)."""
+        for key in self.running:
+            status = self.plan_of[key].status
             if status.status == "running":
                 status.status = "queued"
                 status.note = "interrupted; the next batch resumes it"
-        write_status(root, statuses)
-        raise
 
 
 def _aggregate(plan: _Plan) -> None:
@@ -538,14 +602,12 @@ def _fuse_models(plan: _Plan, pairs: list[Any]) -> Path:
     """A segmented clip's models: its segments joined into ``<clip>/whole/`` (one run of the
     whole clip) and the models stage run there, in the batch process, after its last
     segment (a rerun with the same segments skips both)."""
-    from motionstereo.reconstruct.model_files import build_object_models
+    from motionstereo.reconstruct.model_files import build_object_models  # numba: see above
 
     assert plan.segments is not None
     whole = merge_segments(plan.folders[0].parent.parent, plan.folders, plan.segments, pairs)
     build_object_models(whole, progress=lambda *_: None)
     if any(t.report for t in plan.tasks):
-        from motionstereo.report import report_after_run
-
         report_after_run(whole)
     return whole
 
