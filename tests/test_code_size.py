@@ -32,7 +32,6 @@ NUMBA_DECORATORS = {"njit", "jit"}
 #: "path::qualified name" of the functions over MAX_FUNCTION_LINES today (issue 14); may only
 #: shrink (others are shortening several of these: delete an entry once it fits)
 KNOWN_LONG_FUNCTIONS: set[str] = {
-    "src/motionstereo/api.py::reconstruct",
     "src/motionstereo/belt/from_rig.py::_estimate_once",
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",

@@ -49,23 +49,19 @@ _SEGMENTATIONS = ("auto", "threshold", "belt-model", "masks", "onnx", "none")
 def reconstruct(
     clip: str | Path,
     *,
-    camera: str | Path | CameraModel,
-    belt: str | Path | BeltGeometry,
-    out: str | Path | None = None,
-    models: bool = True,
-    segmentation: str | Segmenter | None = "auto",
-    progress: Progress | None = None,
-    masks: str | Path | None = None,
+    # the inputs and where the run goes
+    camera: str | Path | CameraModel, belt: str | Path | BeltGeometry,
+    out: str | Path | None = None, allow_other_camera: bool = False,
+    # what is made
+    models: bool = True, report: bool = True, products: str | list[str] | None = None,
+    segmentation: str | Segmenter | None = "auto", masks: str | Path | None = None,
     onnx_model: str | Path | None = None,
-    fps: float | None = None,
-    timestamps_from_names: str | None = None,
+    # how an image folder is timed
+    fps: float | None = None, timestamps_from_names: str | None = None,
     timestamps_csv: str | Path | None = None,
-    workers: int | None = None,
-    resume: bool = True,
-    allow_other_camera: bool = False,
-    report: bool = True,
+    # how the run goes
+    progress: Progress | None = None, workers: int | None = None, resume: bool = True,
     inputs: dict[str, str] | None = None,
-    products: str | list[str] | None = None,
     **settings: Any,
 ) -> Reconstruction:
     """Reconstruct a clip of one camera over a moving belt (what ``motionstereo run`` does).
@@ -88,36 +84,36 @@ def reconstruct(
             :class:`Reconstruction` (or a :class:`PairView` of it) exists and deleted when it
             is garbage-collected or the interpreter exits; pass a folder to keep the results
             (or copy ``rec.out`` with :func:`shutil.copytree`).
+        allow_other_camera: use a belt file made for another camera than ``camera``.
         models: fuse the per-object models at the end (``tracks``); ``False`` leaves that to
             :meth:`Reconstruction.models`.
+        report: write ``report.html`` at the end (:func:`motionstereo.report.report_after_run`:
+            a report that cannot be made is one warning, never a failed run).
+        products: the per-pair products written (``--products``): names of
+            :data:`~motionstereo.io.product_list.PRODUCTS` as a list or comma-separated
+            (default: all). ``summary.json`` lists those written; ``models`` needs
+            ``heights``, ``foreground``, ``colour`` and ``confidence``.
         segmentation: the segmenter that refines the objects: ``"auto"`` (the colour
             threshold segmenter, as ``--segmentation auto``), ``"threshold"``,
             ``"belt-model"``, ``"masks"`` (with ``masks``), ``"onnx"`` (with
             ``onnx_model``), ``"none"``/``None``, or a
             :class:`~motionstereo.segment.base.Segmenter` of your own.
-        progress: ``progress(stage, done, total)`` callback, e.g. a
-            :class:`motionstereo.log.ProgressReporter` (``console=True`` shows it on
-            stderr). None: progress lines are INFO records of ``motionstereo.progress``,
-            shown where logging is configured (``logging.basicConfig(level=logging.INFO)``).
         masks: folder of external masks ``NNNNNN.png`` (``segmentation="masks"``).
         onnx_model: ONNX segmentation model (``segmentation="onnx"``).
         fps: image folders: ``t_s = index / fps``, images in name order.
         timestamps_from_names: image folders: a pattern giving each image's time from its
             name (one group = seconds, two = seconds and nanoseconds).
         timestamps_csv: image folders: a CSV with columns ``t_s`` and ``file`` (or ``frame``).
+        progress: ``progress(stage, done, total)`` callback, e.g. a
+            :class:`motionstereo.log.ProgressReporter` (``console=True`` shows it on
+            stderr). None: progress lines are INFO records of ``motionstereo.progress``,
+            shown where logging is configured (``logging.basicConfig(level=logging.INFO)``).
         workers: threads that match pairs (default: one per CPU, at most 2); the products do
             not depend on it.
         resume: keep the pairs an earlier run into ``out`` completed with the same clip,
             geometry and settings.
-        allow_other_camera: use a belt file made for another camera than ``camera``.
-        report: write ``report.html`` at the end (:func:`motionstereo.report.report_after_run`:
-            a report that cannot be made is one warning, never a failed run).
         inputs: what ``summary.json`` records as the run's inputs (default: ``clip``,
             ``camera`` and ``belt`` as given).
-        products: the per-pair products written (``--products``): names of
-            :data:`~motionstereo.io.product_list.PRODUCTS` as a list or comma-separated
-            (default: all). ``summary.json`` lists those written; ``models`` needs
-            ``heights``, ``foreground``, ``colour`` and ``confidence``.
         **settings: fields of :class:`~motionstereo.pipeline.monocular.PipelineConfig`,
             e.g. ``baseline_mm=62``, ``foreground="geometry"``, ``max_pairs=10``,
             ``line_time_s=3e-5``, ``clouds="objects"`` (each pair's PLY cloud holds only
@@ -136,33 +132,70 @@ def reconstruct(
         >>> rec.summary["objects_found"], len(rec)
         (11, 11)
     """
-    from motionstereo.pipeline.run import make_segmenter_for, run_clip
+    from motionstereo.pipeline.run import run_clip
 
-    own = ("out", "models", "segmentation", "progress", "masks", "onnx_model", "fps",
-           "timestamps_from_names", "timestamps_csv", "workers", "resume",
-           "allow_other_camera", "report", "inputs", "products")
-    config = _pipeline_config(settings, own)
+    config = _pipeline_config(settings, _RECONSTRUCT_KEYWORDS)
     timing = _folder_timing(fps, timestamps_from_names, timestamps_csv)
+    _check_workers(workers)
+    geometry = _belt_geometry(camera, belt, allow_other_camera=allow_other_camera)
+    segmenter = _segmenter(segmentation, geometry, masks=masks, onnx_model=onnx_model)
+    folder, temporary = _output_folder(out)
+    summary = run_clip(clip, geometry, folder, config=config, segmenter=segmenter,
+                       resume=resume, progress=progress, workers=workers, timing=timing,
+                       inputs=_run_inputs(inputs, clip, camera, belt), models_follow=models,
+                       products=products)
+    return _after_run(folder, temporary, summary, progress=progress, report=report)
+
+
+#: :func:`reconstruct`'s own keywords (the rest are :class:`PipelineConfig` fields)
+_RECONSTRUCT_KEYWORDS = ("out", "models", "segmentation", "progress", "masks", "onnx_model",
+                         "fps", "timestamps_from_names", "timestamps_csv", "workers", "resume",
+                         "allow_other_camera", "report", "inputs", "products")
+
+
+def _check_workers(workers: int | None) -> None:
+    """Refuse a ``workers`` that is not an integer >= 1 (None: the default)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise InputError(f"workers must be an integer >= 1, got {workers!r}")
-    geometry = _belt_geometry(camera, belt, allow_other_camera=allow_other_camera)
-    if segmentation is None or isinstance(segmentation, str):
-        name = "none" if segmentation is None else segmentation
-        if name not in _SEGMENTATIONS:
-            raise InputError(f"segmentation must be one of {', '.join(_SEGMENTATIONS)} or a "
-                             f"Segmenter, got {segmentation!r}")
-        segmenter = make_segmenter_for("threshold" if name == "auto" else name, geometry,
-                                       masks_dir=masks, onnx_model=onnx_model)
-    else:
-        segmenter = segmentation
-    folder, temporary = _output_folder(out)
-    if inputs is None:
-        inputs = {"clip": str(clip), "camera": _describe(camera), "belt": _describe(belt),
-                  "via": "motionstereo.reconstruct"}
-    summary = run_clip(clip, geometry, folder, config=config, segmenter=segmenter,
-                       resume=resume, progress=progress, inputs=inputs, workers=workers,
-                       timing=timing, models_follow=models, products=products)
+
+
+def _run_inputs(inputs: dict[str, str] | None, clip: str | Path,
+                camera: str | Path | CameraModel, belt: str | Path | BeltGeometry
+                ) -> dict[str, str]:
+    """What ``summary.json`` records as the run's inputs: ``inputs``, or by default ``clip``,
+    ``camera`` and ``belt`` as given."""
+    if inputs is not None:
+        return inputs
+    return {"clip": str(clip), "camera": _describe(camera), "belt": _describe(belt),
+            "via": "motionstereo.reconstruct"}
+
+
+def _segmenter(segmentation: str | Segmenter | None, geometry: BeltGeometry, *,
+               masks: str | Path | None, onnx_model: str | Path | None) -> Segmenter | None:
+    """The segmenter :func:`reconstruct`'s ``segmentation`` names (``"auto"``: the
+    threshold segmenter), or the caller's own.
+
+    Raises:
+        InputError: an unknown name, or what the named segmenter refuses.
+    """
+    from motionstereo.pipeline.run import make_segmenter_for
+
+    if segmentation is not None and not isinstance(segmentation, str):
+        return segmentation
+    name = "none" if segmentation is None else segmentation
+    if name not in _SEGMENTATIONS:
+        raise InputError(f"segmentation must be one of {', '.join(_SEGMENTATIONS)} or a "
+                         f"Segmenter, got {segmentation!r}")
+    return make_segmenter_for("threshold" if name == "auto" else name, geometry,
+                              masks_dir=masks, onnx_model=onnx_model)
+
+
+def _after_run(folder: Path, temporary: tempfile.TemporaryDirectory[str] | None,
+               summary: dict[str, Any], *, progress: Progress | None,
+               report: bool) -> Reconstruction:
+    """The end of :func:`reconstruct`: the models stage when the run left it pending, the
+    report, and the :class:`Reconstruction` (keeping a temporary ``folder`` alive)."""
     models_stage = None
     if summary.get("models") == "pending":  # summary.json says complete after the models
         from motionstereo.reconstruct.model_files import build_object_models
