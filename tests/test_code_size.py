@@ -60,8 +60,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/motion/measure.py::BeltMotion.__init__: PLR0913",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair: C901",
-    "src/motionstereo/pipeline/run_binocular.py::run_binocular: PLR0913",
-    "src/motionstereo/pipeline/run_binocular.py::_run_binocular: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::build_object_models: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::_build_object_models: PLR0913",
     "src/motionstereo/segment/onnx.py::OnnxSegmenter.__init__: PLR0913",

@@ -212,12 +212,13 @@ def reconstruct_binocular(
         right_timestamps_from_names: the right folder's name pattern (default:
             ``timestamps_from_names``).
         right_timestamps_csv: the right folder's timestamps CSV.
-        **settings: keyword options of
-            :func:`~motionstereo.pipeline.run_binocular.run_binocular`: ``preset``,
+        **settings: the fields of :class:`~motionstereo.pipeline.run_binocular.
+            BinocularConfig` and ``resume`` (see :func:`~motionstereo.pipeline.
+            run_binocular.run_binocular`): ``preset``,
             ``min_height_mm``, ``max_height_mm``, ``time_offset_s``, ``belt_speed_mm_s``,
             ``stride``, ``max_pairs``, ``clouds`` (``"all"``, ``"objects"``, ``"none"``),
-            ``workers``, ``segmentation`` (as in :func:`reconstruct`, but no ``"masks"``),
-            ``products`` (as in :func:`reconstruct`).
+            ``workers``, ``segmentation`` (as in :func:`reconstruct`, but no ``"masks"``;
+            ``"onnx"`` with ``onnx_model``), ``products`` (as in :func:`reconstruct`).
 
     Returns:
         The run, as a :class:`Reconstruction`.
@@ -234,10 +235,9 @@ def reconstruct_binocular(
     """
     from motionstereo.belt.geometry import BeltGeometry, load_belt
     from motionstereo.camera.rig import StereoRig, load_rig
-    from motionstereo.pipeline.run_binocular import run_binocular
+    from motionstereo.pipeline.run_binocular import BinocularConfig, run_binocular
 
-    skip = {"left", "right", "rig", "belt", "out", "progress", "timing", "right_timing"}
-    valid = [p for p in inspect.signature(run_binocular).parameters if p not in skip]
+    valid = [f.name for f in dataclasses.fields(BinocularConfig)] + ["resume"]
     own = ("out", "progress", "fps", "timestamps_from_names", "timestamps_csv",
            "right_timestamps_from_names", "right_timestamps_csv")
     _check_names(settings, valid, own, what="run_binocular's options")

@@ -29,6 +29,7 @@ import numpy as np
 from motionstereo.errors import InputError
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.reconstruct.reproject import Reconstruction, reproject_rays
+from motionstereo.stereo.matcher import DenseMatcher
 from motionstereo.video.pairing import PairingStats, pair_by_time
 
 _END = object()
@@ -102,8 +103,6 @@ class BinocularPipeline:
         """The calling thread's matcher (a matcher keeps per-call work buffers)."""
         matcher = getattr(self._local, "matcher", None)
         if matcher is None:
-            from motionstereo.stereo.matcher import DenseMatcher
-
             matcher = self._local.matcher = DenseMatcher(self.preset)
         return matcher
 

@@ -2,31 +2,43 @@
 ``motionstereo run-binocular`` and :func:`motionstereo.reconstruct_binocular`).
 
 The products have the monocular layout (height/depth maps, clouds in the belt frame of the
-left camera, objects), on the rectified left grid. ``time_offset_s`` compensates a right
-camera that exposes later than the left one (unsynchronised USB cameras); the belt speed comes
-from ``belt_speed_mm_s`` or is measured on the left clip.
+left camera, objects), on the rectified left grid. A run's tuning is a
+:class:`BinocularConfig`; its ``time_offset_s`` compensates a right camera that exposes later
+than the left one (unsynchronised USB cameras); the belt speed comes from ``belt_speed_mm_s``
+or is measured on the left clip.
+
+This module is the run (clips in, run folder out: settings, segmenter, writer, summary), as
+:mod:`motionstereo.pipeline.run` is the monocular one; :mod:`motionstereo.pipeline.binocular`
+is the pipeline it drives (rectify, match and reproject one pair), as
+:mod:`motionstereo.pipeline.monocular` is the monocular one.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import json
 import logging
 import math
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from motionstereo.belt.align import FrameAligner
 from motionstereo.belt.geometry import check_belt_camera, save_belt
 from motionstereo.camera.rig import compensate_time_offset
 from motionstereo.errors import InputError
-from motionstereo.io.product_list import PRODUCTS, resolve_products
+from motionstereo.io.lock import output_lock
+from motionstereo.io.product_list import resolve_products
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.motion.loop import measure_clip
+from motionstereo.motion.measure import BeltMotion
 from motionstereo.pipeline.binocular import BinocularPipeline, KeptBinocularPair
 from motionstereo.pipeline.foreground import (
     ForegroundThresholds,
@@ -34,8 +46,10 @@ from motionstereo.pipeline.foreground import (
     geometric_foreground,
     refine_with_segmenter,
 )
+from motionstereo.pipeline.products import PRODUCTS_VERSION, resolve_cloud_mode
+from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.segment.base import segmentation_margin_px
+from motionstereo.segment.base import Segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
 from motionstereo.video.pairing import pairing_tolerance_s
@@ -50,64 +64,184 @@ BELT_LEVEL_LIMIT_MM = 4.0
 _log = logging.getLogger(__name__)
 
 
+#: the segmenters a binocular run takes by name (``"masks"`` reads masks of the aligned
+#: monocular frames, not of the rectified left grid, and is refused)
+SEGMENTATIONS = ("auto", "threshold", "belt-model", "onnx", "none")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BinocularConfig:
+    """Tuning of a binocular run (:func:`run_binocular`); checked when made.
+
+    Attributes:
+        preset: matcher preset (:class:`~motionstereo.stereo.matcher.DenseMatcher`).
+        min_height_mm, max_height_mm: heights searched, mm above the belt plane (they set
+            the disparity range); ``min_height_mm < max_height_mm``.
+        time_offset_s: right exposure minus left exposure, s (0: synchronised cameras).
+        belt_speed_mm_s: belt speed for the offset, mm/s (None: measured on the left clip
+            when ``time_offset_s`` is not 0).
+        stride: use every ``stride``-th frame pair (>= 1).
+        max_pairs: stop after this many pairs (None: every pair).
+        clouds: what each pair's PLY holds: ``"all"`` (None: the default) every valid
+            point, ``"objects"`` the objects' points and the belt within
+            :data:`~motionstereo.pipeline.products.OBJECT_CLOUD_MARGIN_MM` of them,
+            ``"none"`` no cloud.
+        write_clouds: write the PLY clouds (False is ``clouds="none"``).
+        products: the per-pair products written (``--products``, comma-separated or a list,
+            see :func:`~motionstereo.io.product_list.resolve_products`; None: all); a list is
+            kept as a tuple.
+        workers: matching threads (>= 1; None: one per CPU, at most two; see
+            :class:`~motionstereo.pipeline.binocular.BinocularPipeline`); the products are
+            then written in a thread of their own. The results do not depend on it.
+        segmentation: the segmenter that refines the objects, by name (:data:`SEGMENTATIONS`:
+            ``"auto"`` is ``"threshold"``; ``"belt-model"``; ``"onnx"`` with ``onnx_model``;
+            ``"none"`` or None: the heights alone), or a
+            :class:`~motionstereo.segment.base.Segmenter`, used as it is (it learns from
+            this run's frames: give each run its own). ``"masks"`` is refused: it reads
+            masks of the aligned monocular frames, a binocular run's products are on the
+            rectified left grid.
+        onnx_model: the ONNX model file of ``segmentation="onnx"`` (only then).
+        allow_other_camera: use a belt made for another camera than the rig's left one
+            (recorded as a warning in the summary); otherwise that is an error.
+
+    Raises:
+        InputError: a value of the wrong type or out of range, an unknown or refused
+            segmentation, ``"onnx"`` without ``onnx_model`` (or a model without ``"onnx"``),
+            or clouds and products that contradict each other.
+    """
+
+    preset: str = "default"
+    min_height_mm: float = -15.0
+    max_height_mm: float = 200.0
+    time_offset_s: float = 0.0
+    belt_speed_mm_s: float | None = None
+    stride: int = 1
+    max_pairs: int | None = None
+    clouds: str | None = None
+    write_clouds: bool = True
+    products: str | tuple[str, ...] | None = None
+    workers: int | None = None
+    segmentation: str | Segmenter | None = "auto"
+    onnx_model: str | Path | None = None
+    allow_other_camera: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.preset, str) or not self.preset:
+            raise InputError(f"preset must be a matcher preset's name, got {self.preset!r}")
+        for name in ("min_height_mm", "max_height_mm", "time_offset_s"):
+            _check_number(name, getattr(self, name))
+        if not self.min_height_mm < self.max_height_mm:
+            raise InputError(f"min_height_mm ({self.min_height_mm}) must be below "
+                             f"max_height_mm ({self.max_height_mm})")
+        if self.belt_speed_mm_s is not None:
+            _check_number("belt_speed_mm_s", self.belt_speed_mm_s)
+            if not self.belt_speed_mm_s > 0:
+                raise InputError(f"belt_speed_mm_s must be > 0 mm/s, got {self.belt_speed_mm_s}")
+        for name, lowest, optional in (("stride", 1, False), ("max_pairs", 1, True),
+                                       ("workers", 1, True)):
+            _check_count(name, getattr(self, name), lowest, optional=optional)
+        for name in ("write_clouds", "allow_other_camera"):
+            if not isinstance(getattr(self, name), bool):
+                raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        if self.products is not None and not isinstance(self.products, str):
+            object.__setattr__(self, "products", tuple(self.products))
+        _ = self.written_products  # the clouds and products agree
+        self._check_segmentation()
+
+    def _check_segmentation(self) -> None:
+        """Refuse a segmentation a binocular run cannot use, and a stray ONNX model."""
+        name = self.segmentation
+        if name is not None and not isinstance(name, str):
+            if not callable(getattr(name, "segment", None)):
+                raise InputError(f"segmentation must be one of {', '.join(SEGMENTATIONS)} or a "
+                                 f"segmenter (with a segment method), got {name!r}")
+        elif name == "masks":
+            raise InputError("segmentation 'masks' reads masks of the aligned monocular "
+                             "frames; a binocular run's products are on the rectified left "
+                             "grid")
+        elif name is not None and name not in SEGMENTATIONS:
+            raise InputError(f"unknown segmentation {name!r}; choose one of "
+                             f"{', '.join(SEGMENTATIONS)}")
+        if name == "onnx" and self.onnx_model is None:
+            raise InputError("segmentation 'onnx' needs onnx_model (--onnx-model FILE)")
+        if name != "onnx" and self.onnx_model is not None:
+            raise InputError(f"onnx_model (--onnx-model) is read by segmentation 'onnx' "
+                             f"only, not {name!r}")
+
+    @property
+    def written_products(self) -> tuple[str, ...]:
+        """The per-pair products the run writes, in :data:`~motionstereo.io.product_list.
+        PRODUCTS` order (without ``clouds`` when the cloud mode is ``"none"``)."""
+        return resolve_products(self.products,
+                                resolve_cloud_mode(self.clouds, self.write_clouds))
+
+    @property
+    def cloud_mode(self) -> str:
+        """What each pair's PLY holds (``"none"`` also when ``products`` leaves them out)."""
+        mode = resolve_cloud_mode(self.clouds, self.write_clouds)
+        return mode if "clouds" in self.written_products else "none"
+
+    def segmenter(self, belt: Any) -> Segmenter | None:
+        """The segmenter ``segmentation`` names for the belt ``belt`` (an object as it is)."""
+        name = self.segmentation
+        if name is not None and not isinstance(name, str):
+            return name
+        name = "none" if name is None else name
+        return make_segmenter_for("threshold" if name == "auto" else name, belt,
+                                  onnx_model=self.onnx_model)
+
+
+def _check_number(name: str, value: Any) -> None:
+    """Refuse a ``value`` that is not a finite number (a bool is not one)."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InputError(f"{name} must be a finite number, got {value!r}")
+
+
+def _check_count(name: str, value: Any, lowest: int, *, optional: bool) -> None:
+    """Refuse a ``value`` that is not an integer >= ``lowest`` (None where ``optional``)."""
+    if value is None and optional:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lowest:
+        raise InputError(f"{name} must be an integer >= {lowest}"
+                         + (" or None" if optional else "") + f", got {value!r}")
+
+
 def run_binocular(
     left: str | Path, right: str | Path, rig: Any, belt: Any, out: str | Path, *,
-    preset: str = "default", min_height_mm: float = -15.0, max_height_mm: float = 200.0,
-    time_offset_s: float = 0.0, belt_speed_mm_s: float | None = None, stride: int = 1,
-    max_pairs: int | None = None, write_clouds: bool = True, clouds: str | None = None,
-    workers: int | None = None,
+    config: BinocularConfig | None = None,
     progress: Callable[[str, int, int | None], None] | None = None,
     timing: FolderTiming | None = None, right_timing: FolderTiming | None = None,
-    allow_other_camera: bool = False, segmentation: str | Any | None = "auto",
-    products: str | Iterable[str] | None = None, resume: bool = True,
+    resume: bool = True, **settings: Any,
 ) -> dict[str, Any]:
     """Binocular reconstruction of a pair of clips into ``out`` (library entry point).
 
     Two videos are paired frame by frame; two image folders by time stamp (within half a
     frame interval), so a frame one recorder dropped does not shift every later pair.
 
+    Each pair's objects are what stands above the belt (:func:`~motionstereo.pipeline.
+    foreground.geometric_foreground`, the monocular geometric foreground) refined by the
+    segmenter's mask of the rectified left frame (:func:`~motionstereo.pipeline.foreground.
+    refine_with_segmenter`), labelled per pair (ids 1, 2, ... in each pair: a binocular run
+    has no tracks).
+
     Args:
         left, right: the synchronised clips (videos or image folders) of the rig's cameras.
         rig: the calibrated :class:`~motionstereo.camera.rig.StereoRig`.
         belt: the left camera's belt geometry.
         out: output folder (the monocular layout).
-        preset: matcher preset.
-        min_height_mm, max_height_mm: heights searched.
-        time_offset_s: right exposure minus left exposure, s.
-        belt_speed_mm_s: belt speed for the offset (None: measured on the left clip).
-        stride: use every ``stride``-th frame pair.
-        max_pairs: stop after this many pairs.
-        write_clouds: write the PLY clouds (False is ``clouds="none"``).
-        clouds: what each pair's PLY holds: ``"all"`` (default) every valid point,
-            ``"objects"`` the objects' points and the belt within
-            :data:`~motionstereo.pipeline.products.OBJECT_CLOUD_MARGIN_MM` of them, ``"none"``
-            no cloud.
-        workers: matching threads (see :class:`~motionstereo.pipeline.binocular.
-            BinocularPipeline`); the products are then written in a thread of their own.
+        config: the run's tuning (None: the defaults of :class:`BinocularConfig`).
         progress: ``progress("pairs", done, total)`` after each pair, ``total`` from the
             frames the clips declare (None when unknown). None: a
             :class:`~motionstereo.log.ProgressReporter`, whose lines are INFO records of
             ``motionstereo.progress`` (shown where logging is configured).
         timing: how image folders are timed (default: their ``timestamps.csv``).
         right_timing: the right folder's timing when it differs (default: ``timing``).
-        allow_other_camera: use a belt made for another camera than the rig's left one
-            (recorded as a warning in the summary); otherwise that is an error.
-        segmentation: the segmenter that refines the objects, as in the monocular run
-            (:func:`~motionstereo.pipeline.run.make_segmenter_for`: ``"auto"`` is
-            ``"threshold"``; ``"belt-model"``, ``"onnx"`` need nothing more, ``"masks"``
-            is for aligned monocular frames and refused; ``"none"``/None, or a
-            :class:`~motionstereo.segment.base.Segmenter`). Each pair's objects are what
-            stands above the belt (:func:`~motionstereo.pipeline.foreground.
-            geometric_foreground`, the monocular geometric foreground) refined by the
-            segmenter's mask of the rectified left frame
-            (:func:`~motionstereo.pipeline.foreground.refine_with_segmenter`), labelled
-            per pair (ids 1, 2, ... in each pair: a binocular run has no tracks).
-        products: the per-pair products written (``--products``, see
-            :func:`~motionstereo.io.product_list.resolve_products`; None: all).
         resume: keep the pairs an earlier run into ``out`` completed with the same clips,
             rig, belt and settings (``run_settings.json``; anything else changed: every pair
             is redone, with a note). A kept pair is not matched; its left frame is still
             shown to the segmenter, so the products are those of a run from scratch.
+        **settings: fields of :class:`BinocularConfig` by name (``max_pairs=3``), over
+            those of ``config``.
 
     Returns:
         The summary written to ``out/summary.json``.
@@ -115,60 +249,49 @@ def run_binocular(
     The output folder is locked meanwhile (:func:`~motionstereo.io.lock.output_lock`).
 
     Raises:
-        InputError: unreadable clips, frames of another size than the rig's cameras, a belt
-            made for another camera than the rig's left one, or no frame pair at all.
+        InputError: a setting that is no field of :class:`BinocularConfig` or a bad value,
+            unreadable clips, frames of another size than the rig's cameras, a belt made for
+            another camera than the rig's left one, or no frame pair at all.
     """
-    from motionstereo.io.lock import output_lock
-    from motionstereo.pipeline.products import resolve_cloud_mode
-
-    mode = resolve_cloud_mode(clouds, write_clouds)
-    written = resolve_products(products, mode)
-    segmenter = _segmenter(segmentation, belt)
+    config = _config(config, settings)
+    segmenter = config.segmenter(belt)
     with output_lock(out, command="run-binocular"), ProgressReporter("run-binocular") as own:
-        return _run_binocular(
-            left, right, rig, belt, out, preset=preset, min_height_mm=min_height_mm,
-            max_height_mm=max_height_mm, time_offset_s=time_offset_s,
-            belt_speed_mm_s=belt_speed_mm_s, stride=stride, max_pairs=max_pairs,
-            clouds=mode if "clouds" in written else "none", workers=workers,
-            progress=progress or own, timing=timing, right_timing=right_timing,
-            allow_other_camera=allow_other_camera, segmenter=segmenter, products=written,
-            resume=resume)
+        return _run_binocular((left, right), (timing, right_timing), rig, belt, out, config,
+                              segmenter=segmenter, progress=progress or own, resume=resume)
 
 
-def _segmenter(segmentation: str | Any | None, belt: Any) -> Any:
-    """The segmenter ``segmentation`` names (a segmenter object as it is)."""
-    if segmentation is not None and not isinstance(segmentation, str):
-        return segmentation
-    name = "none" if segmentation is None else segmentation
-    if name == "masks":
-        raise InputError("segmentation 'masks' reads masks of the aligned monocular frames; "
-                         "a binocular run's products are on the rectified left grid")
-    from motionstereo.pipeline.run import make_segmenter_for
-
-    return make_segmenter_for("threshold" if name == "auto" else name, belt)
+def _config(config: BinocularConfig | None, settings: dict[str, Any]) -> BinocularConfig:
+    """``config`` (None: the defaults) with the fields ``settings`` names replaced."""
+    config = config or BinocularConfig()
+    fields = [f.name for f in dataclasses.fields(BinocularConfig)]
+    unknown = sorted(set(settings) - set(fields))
+    if unknown:
+        raise InputError(f"unknown setting(s) {', '.join(map(repr, unknown))} of "
+                         f"run_binocular; BinocularConfig's fields are {', '.join(fields)}")
+    return dataclasses.replace(config, **settings) if settings else config
 
 
 def _run_binocular(
-    left: str | Path, right: str | Path, rig: Any, belt: Any, out: str | Path, *,
-    preset: str, min_height_mm: float, max_height_mm: float, time_offset_s: float,
-    belt_speed_mm_s: float | None, stride: int, max_pairs: int | None, clouds: str,
-    workers: int | None, progress: Callable[[str, int, int | None], None] | None,
-    timing: FolderTiming | None, right_timing: FolderTiming | None,
-    allow_other_camera: bool = False, segmenter: Any = None,
-    products: tuple[str, ...] = PRODUCTS, resume: bool = True,
+    clips: tuple[str | Path, str | Path],
+    timings: tuple[FolderTiming | None, FolderTiming | None], rig: Any, belt: Any,
+    out: str | Path, config: BinocularConfig, *, segmenter: Segmenter | None,
+    progress: Callable[[str, int, int | None], None] | None, resume: bool,
 ) -> dict[str, Any]:
     """:func:`run_binocular` with the output folder locked."""
+    left, right = clips
     other_camera = check_belt_camera(replace(belt, camera=rig.left), belt="the belt geometry",
                                      camera="the rig's left camera",
-                                     allow_other_camera=allow_other_camera)
-    timing = timing or FolderTiming()
-    right_timing = right_timing or timing
+                                     allow_other_camera=config.allow_other_camera)
+    timing = timings[0] or FolderTiming()
+    right_timing = timings[1] or timing
+    time_offset_s, belt_speed_mm_s = config.time_offset_s, config.belt_speed_mm_s
     if time_offset_s and belt_speed_mm_s is None:
         belt_speed_mm_s = _measure_speed(left, belt, timing)
     rig_eff = compensate_time_offset(rig, belt.belt_direction, belt_speed_mm_s or 0.0,
                                      time_offset_s)
-    pipe = BinocularPipeline(rig_eff, belt, preset=preset, min_height_mm=min_height_mm,
-                             max_height_mm=max_height_mm, workers=workers)
+    pipe = BinocularPipeline(rig_eff, belt, preset=config.preset,
+                             min_height_mm=config.min_height_mm,
+                             max_height_mm=config.max_height_mm, workers=config.workers)
     sources = (open_source(left, **timing.as_kwargs()),
                open_source(right, **right_timing.as_kwargs()))
     pair_tolerance_s = pairing_tolerance_s(*sources)
@@ -178,10 +301,9 @@ def _run_binocular(
             raise InputError(f"frames are {source.size[0]}x{source.size[1]} px, the rig's "
                              f"{side} camera is {camera.image_size[0]}x{camera.image_size[1]} px",
                              source.path)
-    settings = binocular_settings(
-        (left, right), (timing, right_timing), pipe, belt, stride=stride, max_pairs=max_pairs,
-        time_offset_s=time_offset_s, belt_speed_mm_s=belt_speed_mm_s, clouds=clouds,
-        segmenter=segmenter, products=products)
+    clouds, products = config.cloud_mode, config.written_products
+    settings = binocular_settings((left, right), (timing, right_timing), pipe, belt, config,
+                                  belt_speed_mm_s=belt_speed_mm_s, segmenter=segmenter)
     resume = resume and same_settings(Path(out), settings)
     writer = RunWriter(out, resume=resume, products=products, clouds=clouds)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
@@ -194,6 +316,7 @@ def _run_binocular(
     objects = BinocularObjects(segmenter, measuring)
     t0 = time.perf_counter()
     n = matched = 0
+    stride, max_pairs = config.stride, config.max_pairs
     total = _expected_pairs(sources, stride, max_pairs)
     with writer.writing(measuring, background=pipe.workers > 1):
         for res in pipe.run(*sources, stride=stride, max_pairs=max_pairs,
@@ -233,20 +356,24 @@ def _run_binocular(
 
 def binocular_settings(clips: tuple[str | Path, str | Path],
                        timings: tuple[FolderTiming, FolderTiming], pipe: BinocularPipeline,
-                       belt: Any, *, stride: int, max_pairs: int | None,
-                       time_offset_s: float, belt_speed_mm_s: float | None, clouds: str,
-                       segmenter: Any, products: tuple[str, ...]) -> dict[str, Any]:
+                       belt: Any, config: BinocularConfig, *, belt_speed_mm_s: float | None,
+                       segmenter: Segmenter | None) -> dict[str, Any]:
     """What ``OUT/run_settings.json`` records for a binocular run (a rerun with the same
     keeps the pairs made; see :func:`~motionstereo.pipeline.writer.same_settings`).
 
     The rig is recorded as a digest of its rectification maps and its rectified projections
-    (intrinsics, distortion, extrinsics and the time-offset compensation all end up there).
+    (intrinsics, distortion, extrinsics and the time-offset compensation all end up there);
+    an ONNX segmenter's model as its path and the digest of its bytes.
+
+    Args:
+        clips: the left and right clips.
+        timings: how the left and right image folders are timed.
+        pipe: the run's pipeline (its rig has the time offset compensated).
+        belt: the left camera's belt geometry.
+        config: the run's tuning.
+        belt_speed_mm_s: the belt speed the offset was compensated with (given or measured).
+        segmenter: the run's segmenter (None: none).
     """
-    import hashlib
-    from dataclasses import asdict
-
-    from motionstereo.pipeline.products import PRODUCTS_VERSION
-
     digest = hashlib.sha256()
     for xy in pipe._maps:
         for m in xy:
@@ -266,13 +393,17 @@ def binocular_settings(clips: tuple[str | Path, str | Path],
         "belt_distance_mm": round(float(belt.belt_distance_mm), 6),
         "preset": pipe.preset,
         "min_height_mm": pipe.min_height_mm, "max_height_mm": pipe.max_height_mm,
-        "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
-        "stride": stride, "max_pairs": max_pairs, "clouds": clouds,
+        "time_offset_s": config.time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
+        "stride": config.stride, "max_pairs": config.max_pairs, "clouds": config.cloud_mode,
         "segmenter": type(segmenter).__name__ if segmenter is not None else None,
         "segmentation_margin_px": segmentation_margin_px(segmenter),
-        "products": list(products),
+        "products": list(config.written_products),
         "products_version": PRODUCTS_VERSION,
     }
+    if config.onnx_model is not None:  # absent otherwise: earlier records stay the same
+        model = Path(config.onnx_model)
+        settings["onnx_model"] = {"path": str(model.resolve()),
+                                  "sha256": _file_sha256(model)}
     return json.loads(json.dumps(settings))  # tuples -> lists, as read back
 
 
@@ -394,13 +525,6 @@ def _measure_speed(left: str | Path, belt: Any, timing: FolderTiming) -> float:
     """Median belt speed (mm/s) of the left clip, from the belt-motion loop
     (:func:`~motionstereo.motion.loop.measure_clip`) over its first frames: the median of
     the first 10 measured travels over the median interval between their frames."""
-    import numpy as np
-
-    from motionstereo.belt.align import FrameAligner
-    from motionstereo.motion.loop import measure_clip
-    from motionstereo.motion.measure import BeltMotion
-    from motionstereo.video.source import open_source
-
     aligner = FrameAligner(belt, crop_to_roi=True)
     records = measure_clip(open_source(left, **timing.as_kwargs()), BeltMotion(cross_check=False),
                            align=aligner.align)
@@ -432,3 +556,19 @@ def belt_level_mm(height_mm: np.ndarray, in_view: np.ndarray) -> float | None:
     if values.size == 0:
         return None
     return round(float(np.median(values)), 3)
+
+
+def _file_sha256(path: Path) -> str:
+    """The SHA-256 of a file's bytes (read in 1 MiB blocks).
+
+    Raises:
+        InputError: the file cannot be read.
+    """
+    digest = hashlib.sha256()
+    try:
+        with open(path, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                digest.update(block)
+    except OSError as exc:
+        raise InputError(f"cannot read the ONNX model: {exc.strerror or exc}", path) from exc
+    return digest.hexdigest()
