@@ -265,3 +265,79 @@ def test_a_belt_off_its_plane_is_said_loudly(binocular_clip: Path, tmp_path: Pat
     assert wrong["foreground"]["pairs_belt_off_plane"] == [0, 1]
     (said,) = [w for w in wrong["warnings"] if "off its plane" in w]
     assert "2 of 2 pair(s)" in said and "--time-offset-s" in said
+
+
+@pytest.mark.slow
+def test_run_binocular_segmentation_flag(binocular_clip: Path, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """``run-binocular --segmentation``: the heights alone (``none``) miss the pyramid's low
+    flanks, the threshold segmenter's mask of the rectified left frame gives them back (its
+    outline against the true mask); a rerun with another segmenter redoes every pair; a
+    segmentation the run cannot use is refused naming the missing option."""
+    import cv2
+
+    from motionstereo.belt.geometry import save_belt
+    from motionstereo.camera.rig import save_rig
+    from motionstereo.cli import main
+    from motionstereo.pipeline.run_binocular import BinocularConfig, run_binocular
+    from motionstereo.synth.truth import load_truth, true_belt_geometry, true_rig
+    from tests.helpers.segment_truth import iou
+
+    rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
+    rig_path, belt_path = save_rig(rig, tmp_path / "rig.yaml"), save_belt(belt,
+                                                                           tmp_path / "belt.yaml")
+    out = tmp_path / "out"
+
+    def command(*extra: str) -> int:
+        return main(["run-binocular", str(binocular_clip / "left.mp4"),
+                     str(binocular_clip / "right.mp4"), "--rig", str(rig_path), "--belt",
+                     str(belt_path), "--out", str(out), "--max-pairs", "2", "--workers", "1",
+                     "--no-clouds", "--no-report", *extra])
+
+    truth, ((lx, ly), _) = load_truth(binocular_clip), rig.rectify_maps()
+
+    def outline_iou(folder: Path) -> list[float]:
+        """Per pair: the objects found against the true object mask, on the rectified grid."""
+        scores = []
+        for pair in range(2):
+            mask = truth.mask(pair)
+            objects = cv2.remap(((mask > 0) & (mask < 255)).astype(np.uint8), lx, ly,
+                                cv2.INTER_NEAREST) > 0
+            found = cv2.imread(str(folder / "foreground" / f"{pair:06d}.png"),
+                               cv2.IMREAD_UNCHANGED) > 0
+            scores.append(iou(found, objects))
+        return scores
+
+    def records(folder: Path) -> list[dict]:
+        return [json.loads((folder / "pairs" / f"{p:06d}.json").read_text()) for p in range(2)]
+
+    assert command("--segmentation", "none") == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["segmentation"] == "none" and summary["segmentation_margin_px"] == 0
+    assert [r["foreground"] for r in records(out)] == ["geometry", "geometry"]
+    assert [len(r["objects"]) for r in records(out)] == [1, 1]  # the scene's one pyramid
+    heights_alone = outline_iou(out)
+    assert all(0.8 < s < 0.95 for s in heights_alone), heights_alone  # flanks below 2 mm
+    objects_csv = (out / "objects.csv").read_text()
+    # the library with the same config writes the same
+    library = tmp_path / "library"
+    run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4", rig, belt, library,
+                  config=BinocularConfig(segmentation="none", max_pairs=2, workers=1,
+                                         clouds="none"))
+    assert (library / "objects.csv").read_text() == objects_csv
+    assert outline_iou(library) == heights_alone
+
+    assert command("--segmentation", "threshold") == 0  # into the same folder
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["segmentation"] == "ThresholdSegmenter"
+    assert summary["pairs_matched_this_run"] == 2  # nothing kept from the other segmenter
+    assert [r["foreground"] for r in records(out)] == ["geometry+colour"] * 2
+    refined = outline_iou(out)
+    assert all(s > 0.97 for s in refined) and refined > heights_alone, (refined, heights_alone)
+    capsys.readouterr()
+
+    assert command("--segmentation", "onnx") == 1
+    assert "segmentation 'onnx' needs onnx_model (--onnx-model FILE)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # masks are of aligned monocular frames: not offered
+        command("--segmentation", "masks")
+    assert "invalid choice: 'masks'" in capsys.readouterr().err

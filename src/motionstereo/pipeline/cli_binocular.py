@@ -12,9 +12,17 @@ import argparse
 import logging
 from pathlib import Path
 
+from motionstereo.belt.geometry import check_belt_camera, load_belt
+from motionstereo.camera.rig import load_rig
 from motionstereo.cli_types import finite_float, int_at_least, positive_float
 from motionstereo.log import ProgressReporter
-from motionstereo.pipeline.run_binocular import run_binocular
+from motionstereo.pipeline.cli import (
+    add_clouds_arguments,
+    add_products_argument,
+    clouds_from_args,
+)
+from motionstereo.pipeline.run_binocular import SEGMENTATIONS, BinocularConfig, run_binocular
+from motionstereo.report import report_after_run
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
 from motionstereo.video.source import FolderTiming
 
@@ -42,8 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--stride", type=int_at_least(1), default=1,
                         help="use every k-th frame pair")
     parser.add_argument("--max-pairs", type=int_at_least(1))
-    from motionstereo.pipeline.cli import add_clouds_arguments, add_products_argument
-
+    parser.add_argument("--segmentation", default="auto", choices=SEGMENTATIONS,
+                        help="segmenter that refines the objects found by their heights, on "
+                        "the rectified left frame (auto: the colour threshold segmenter; "
+                        "none: the heights alone; masks, which are of aligned monocular "
+                        "frames, are not offered)")
+    parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
     add_clouds_arguments(parser)
     add_products_argument(parser)
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
@@ -67,26 +79,29 @@ def _right_timing(args: argparse.Namespace) -> FolderTiming:
                                             timestamps_csv=args.right_timestamps_csv))
 
 
+def config_from_args(args: argparse.Namespace) -> BinocularConfig:
+    """The run's :class:`~motionstereo.pipeline.run_binocular.BinocularConfig` from the
+    command line."""
+    return BinocularConfig(
+        preset=args.preset, min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
+        time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
+        stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
+        products=args.products, workers=args.workers, segmentation=args.segmentation,
+        onnx_model=args.onnx_model, allow_other_camera=args.allow_other_camera)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command."""
-    from motionstereo.belt.geometry import check_belt_camera, load_belt
-    from motionstereo.camera.rig import load_rig
-    from motionstereo.pipeline.cli import clouds_from_args
-
+    config = config_from_args(args)  # a bad setting is refused before the inputs are read
     rig = load_rig(args.rig)
     belt = load_belt(args.belt, camera=rig.left)
     # refused here to name the files; allowed, run_binocular records the warning
     check_belt_camera(belt, belt=args.belt, camera=f"the left camera of {args.rig}",
                       allow_other_camera=args.allow_other_camera)
     with ProgressReporter("run-binocular") as progress:
-        summary = run_binocular(
-            args.left, args.right, rig, belt, args.out, preset=args.preset,
-            min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
-            time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
-            stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
-            workers=args.workers, progress=progress, timing=folder_timing(args),
-            right_timing=_right_timing(args), allow_other_camera=args.allow_other_camera,
-            products=args.products, resume=not args.no_resume)
+        summary = run_binocular(args.left, args.right, rig, belt, args.out, config=config,
+                                progress=progress, timing=folder_timing(args),
+                                right_timing=_right_timing(args), resume=not args.no_resume)
     for note in summary.get("notes", []):
         _log.info("note: %s", note)
     for warning in summary.get("warnings", []):
@@ -94,7 +109,5 @@ def run(args: argparse.Namespace) -> int:
     _log.info("%d binocular pair(s), baseline %.2f mm, %.2f pairs/s -> %s", summary["pairs"],
               summary["baseline_mm"], summary["timings_s"]["pairs_per_s"], args.out)
     if not args.no_report:  # a report that cannot be made is one warning, not a failure
-        from motionstereo.report import report_after_run
-
         report_after_run(args.out)
     return 0
