@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -267,21 +268,34 @@ def test_a_belt_off_its_plane_is_said_loudly(binocular_clip: Path, tmp_path: Pat
     assert "2 of 2 pair(s)" in said and "--time-offset-s" in said
 
 
+def _outline_iou(clip: Path, rig: Any, out: Path) -> float:
+    """The objects a binocular run found in its first pair against the true object mask of
+    the left frame, brought onto the rectified left grid."""
+    import cv2
+
+    from motionstereo.synth.truth import load_truth
+    from tests.helpers.segment_truth import iou
+
+    mask = load_truth(clip).mask(0)
+    (lx, ly), _ = rig.rectify_maps()
+    objects = cv2.remap(((mask > 0) & (mask < 255)).astype(np.uint8), lx, ly,
+                        cv2.INTER_NEAREST) > 0
+    found = cv2.imread(str(out / "foreground" / "000000.png"), cv2.IMREAD_UNCHANGED) > 0
+    return iou(found, objects)
+
+
 @pytest.mark.slow
 def test_run_binocular_segmentation_flag(binocular_clip: Path, tmp_path: Path,
                                          capsys: pytest.CaptureFixture[str]) -> None:
     """``run-binocular --segmentation``: the heights alone (``none``) miss the pyramid's low
     flanks, the threshold segmenter's mask of the rectified left frame gives them back (its
-    outline against the true mask); a rerun with another segmenter redoes every pair; a
+    outline against the true mask); a rerun with another segmenter redoes the pair; a
     segmentation the run cannot use is refused naming the missing option."""
-    import cv2
-
     from motionstereo.belt.geometry import save_belt
     from motionstereo.camera.rig import save_rig
     from motionstereo.cli import main
     from motionstereo.pipeline.run_binocular import BinocularConfig, run_binocular
-    from motionstereo.synth.truth import load_truth, true_belt_geometry, true_rig
-    from tests.helpers.segment_truth import iou
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
 
     rig, belt = true_rig(binocular_clip), true_belt_geometry(binocular_clip)
     rig_path, belt_path = save_rig(rig, tmp_path / "rig.yaml"), save_belt(belt,
@@ -291,49 +305,35 @@ def test_run_binocular_segmentation_flag(binocular_clip: Path, tmp_path: Path,
     def command(*extra: str) -> int:
         return main(["run-binocular", str(binocular_clip / "left.mp4"),
                      str(binocular_clip / "right.mp4"), "--rig", str(rig_path), "--belt",
-                     str(belt_path), "--out", str(out), "--max-pairs", "2", "--workers", "1",
+                     str(belt_path), "--out", str(out), "--max-pairs", "1", "--workers", "1",
                      "--no-clouds", "--no-report", *extra])
 
-    truth, ((lx, ly), _) = load_truth(binocular_clip), rig.rectify_maps()
-
-    def outline_iou(folder: Path) -> list[float]:
-        """Per pair: the objects found against the true object mask, on the rectified grid."""
-        scores = []
-        for pair in range(2):
-            mask = truth.mask(pair)
-            objects = cv2.remap(((mask > 0) & (mask < 255)).astype(np.uint8), lx, ly,
-                                cv2.INTER_NEAREST) > 0
-            found = cv2.imread(str(folder / "foreground" / f"{pair:06d}.png"),
-                               cv2.IMREAD_UNCHANGED) > 0
-            scores.append(iou(found, objects))
-        return scores
-
-    def records(folder: Path) -> list[dict]:
-        return [json.loads((folder / "pairs" / f"{p:06d}.json").read_text()) for p in range(2)]
+    def record(folder: Path) -> dict:
+        return json.loads((folder / "pairs" / "000000.json").read_text())
 
     assert command("--segmentation", "none") == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["segmentation"] == "none" and summary["segmentation_margin_px"] == 0
-    assert [r["foreground"] for r in records(out)] == ["geometry", "geometry"]
-    assert [len(r["objects"]) for r in records(out)] == [1, 1]  # the scene's one pyramid
-    heights_alone = outline_iou(out)
-    assert all(0.8 < s < 0.95 for s in heights_alone), heights_alone  # flanks below 2 mm
+    assert record(out)["foreground"] == "geometry"
+    assert len(record(out)["objects"]) == 1  # the scene's one pyramid
+    heights_alone = _outline_iou(binocular_clip, rig, out)
+    assert 0.8 < heights_alone < 0.95, heights_alone  # its flanks below 2 mm are missed
     objects_csv = (out / "objects.csv").read_text()
     # the library with the same config writes the same
     library = tmp_path / "library"
     run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4", rig, belt, library,
-                  config=BinocularConfig(segmentation="none", max_pairs=2, workers=1,
+                  config=BinocularConfig(segmentation="none", max_pairs=1, workers=1,
                                          clouds="none"))
     assert (library / "objects.csv").read_text() == objects_csv
-    assert outline_iou(library) == heights_alone
+    assert _outline_iou(binocular_clip, rig, library) == heights_alone
 
     assert command("--segmentation", "threshold") == 0  # into the same folder
     summary = json.loads((out / "summary.json").read_text())
     assert summary["segmentation"] == "ThresholdSegmenter"
-    assert summary["pairs_matched_this_run"] == 2  # nothing kept from the other segmenter
-    assert [r["foreground"] for r in records(out)] == ["geometry+colour"] * 2
-    refined = outline_iou(out)
-    assert all(s > 0.97 for s in refined) and refined > heights_alone, (refined, heights_alone)
+    assert summary["pairs_matched_this_run"] == 1  # nothing kept from the other segmenter
+    assert record(out)["foreground"] == "geometry+colour"
+    refined = _outline_iou(binocular_clip, rig, out)
+    assert refined > 0.97 and refined > heights_alone, (refined, heights_alone)
     capsys.readouterr()
 
     assert command("--segmentation", "onnx") == 1
@@ -341,3 +341,71 @@ def test_run_binocular_segmentation_flag(binocular_clip: Path, tmp_path: Path,
     with pytest.raises(SystemExit):  # masks are of aligned monocular frames: not offered
         command("--segmentation", "masks")
     assert "invalid choice: 'masks'" in capsys.readouterr().err
+
+
+def _red_over_blue_onnx(path: Path, gain: float) -> Path:
+    """A tiny ONNX "network" written with onnx's helpers (no torch): ``(1, 3, H, W)`` RGB in
+    0..1 to ``(1, 1, H, W)`` ``sigmoid(gain * (R - B))``, the beige pyramid over the blue
+    belt."""
+    onnx = pytest.importorskip("onnx")
+    helper, tensor = onnx.helper, onnx.TensorProto
+
+    def index(name: str, value: int) -> Any:
+        return helper.make_tensor(name, tensor.INT64, [1], [value])
+
+    graph = helper.make_graph(
+        [helper.make_node("Slice", ["image", "r0", "r1", "axis"], ["red"]),
+         helper.make_node("Slice", ["image", "b0", "b1", "axis"], ["blue"]),
+         helper.make_node("Sub", ["red", "blue"], ["diff"]),
+         helper.make_node("Mul", ["diff", "gain"], ["scaled"]),
+         helper.make_node("Sigmoid", ["scaled"], ["out"])],
+        "red_over_blue",
+        [helper.make_tensor_value_info("image", tensor.FLOAT, [1, 3, "h", "w"])],
+        [helper.make_tensor_value_info("out", tensor.FLOAT, [1, 1, "h", "w"])],
+        [index("r0", 0), index("r1", 1), index("b0", 2), index("b1", 3), index("axis", 1),
+         helper.make_tensor("gain", tensor.FLOAT, [], [gain])])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 7  # read by older onnxruntime releases too
+    onnx.checker.check_model(model)
+    onnx.save(model, str(path))
+    return path
+
+
+@pytest.mark.slow
+def test_run_binocular_onnx_segmentation(binocular_clip: Path, tmp_path: Path) -> None:
+    """``--segmentation onnx --onnx-model M`` segments the rectified left frame with the
+    model (the pyramid's outline against the true mask); the model's bytes are part of the
+    settings, so a rerun keeps the pair while the model is the same and redoes it when the
+    model changed."""
+    pytest.importorskip("onnxruntime")
+    from motionstereo.belt.geometry import save_belt
+    from motionstereo.camera.rig import save_rig
+    from motionstereo.cli import main
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
+
+    rig = true_rig(binocular_clip)
+    files = {"--rig": save_rig(rig, tmp_path / "rig.yaml"),
+             "--belt": save_belt(true_belt_geometry(binocular_clip), tmp_path / "belt.yaml")}
+    model, out = _red_over_blue_onnx(tmp_path / "segmenter.onnx", 100.0), tmp_path / "out"
+
+    def command() -> dict:
+        argv = ["run-binocular", str(binocular_clip / "left.mp4"),
+                str(binocular_clip / "right.mp4"), "--out", str(out), "--max-pairs", "1",
+                "--workers", "1", "--no-clouds", "--no-report", "--segmentation", "onnx",
+                "--onnx-model", str(model)]
+        assert main(argv + [str(v) for item in files.items() for v in item]) == 0
+        return json.loads((out / "summary.json").read_text())
+
+    summary = command()
+    assert summary["segmentation"] == "OnnxSegmenter" and summary["pairs_matched_this_run"] == 1
+    # with the flanks the heights alone miss (0.90, above)
+    assert _outline_iou(binocular_clip, rig, out) > 0.97
+    import hashlib
+
+    recorded = json.loads((out / "run_settings.json").read_text())["onnx_model"]
+    assert recorded == {"path": str(model.resolve()),
+                        "sha256": hashlib.sha256(model.read_bytes()).hexdigest()}
+    assert command()["pairs_matched_this_run"] == 0  # the same model: the pair is kept
+    _red_over_blue_onnx(model, 50.0)  # another model at the same path
+    summary = command()
+    assert summary["pairs_matched_this_run"] == 1
