@@ -111,7 +111,7 @@ def test_binocular_threads_give_the_same_pairs_and_reprojection_is_exact(
     vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
     K = rig.P1
     P = np.stack([(uu - K[0, 2]) * Z / K[0, 0], (vv - K[1, 2]) * Z / K[1, 1], Z], axis=-1)
-    P_v = P @ pipe._R_virtual_from_rect.T
+    P_v = P @ pipe.rotation_virtual_from_rectified.T
     rec = serial[1].reconstruction
     ok = np.isfinite(rec.height_mm)
     assert ok.mean() > 0.5 and np.array_equal(ok, np.isfinite(d) & (Z > 0))
@@ -123,6 +123,10 @@ def test_binocular_threads_give_the_same_pairs_and_reprojection_is_exact(
     # and against the truth: the belt around the pyramid lies at height 0
     belt_px = np.abs(rec.height_mm) < 5.0
     assert belt_px.mean() > 0.3 and abs(float(np.median(rec.height_mm[belt_px]))) < 0.5
+    # the disparities found lie in the range searched, the belt's near its low end
+    low, count = pipe.disparity_range
+    assert low <= np.nanmin(d) and np.nanmax(d) < low + count
+    assert float(np.median(d[belt_px])) - low < 0.2 * count
 
 
 def test_binocular_bad_frames_and_unequal_clips(binocular_clip: Path, tmp_path: Path) -> None:

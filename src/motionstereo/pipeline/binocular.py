@@ -99,6 +99,25 @@ class BinocularPipeline:
         self.pairing: PairingStats | None = None
         self.frames_in_shorter: int | None = None
 
+    @property
+    def rectification_maps(self) -> tuple[tuple[np.ndarray, np.ndarray],
+                                          tuple[np.ndarray, np.ndarray]]:
+        """``((left_x, left_y), (right_x, right_y))``: the ``cv2.remap`` maps from the raw
+        frames to the rectified grids (``(H, W)`` each, as the rig's
+        :meth:`~motionstereo.camera.rig.StereoRig.rectify_maps`)."""
+        return self._maps
+
+    @property
+    def disparity_range(self) -> tuple[int, int]:
+        """``(min_disparity, num_disparities)`` (px) searched: the belt plane and the top of
+        the height range in view, two px of margin either side."""
+        return self._range
+
+    @property
+    def rotation_virtual_from_rectified(self) -> np.ndarray:
+        """``(3, 3)``: rectified left camera frame -> the belt's virtual camera frame."""
+        return self._R_virtual_from_rect
+
     def _matcher(self) -> Any:
         """The calling thread's matcher (a matcher keeps per-call work buffers)."""
         matcher = getattr(self._local, "matcher", None)

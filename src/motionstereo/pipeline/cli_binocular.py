@@ -3,7 +3,10 @@
 The products have the monocular layout (height/depth maps, clouds in the belt frame of the
 left camera, objects), on the rectified left grid. ``--time-offset-s`` compensates a right
 camera that exposes later than the left one (unsynchronised USB cameras); the belt speed comes
-from ``--belt-speed-mm-s`` or is measured on the left clip.
+from ``--belt-speed-mm-s`` or is measured on the left clip. The flags become a
+:class:`~motionstereo.pipeline.run_binocular.BinocularConfig`, checked before the inputs are
+read; ``--segmentation`` picks the segmenter that refines the objects (``run``'s, without
+``masks``).
 """
 
 from __future__ import annotations

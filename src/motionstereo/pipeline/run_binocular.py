@@ -307,10 +307,10 @@ def _run_binocular(
     resume = resume and same_settings(Path(out), settings)
     writer = RunWriter(out, resume=resume, products=products, clouds=clouds)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
-    (lx, ly), _ = pipe._maps
-    writer.files.write_grid(lx, ly,
-                            pipe._R_virtual_from_rect @ np.linalg.inv(pipe.rig.P1[:, :3]),
-                            belt.belt_distance_mm, raw_size_px=tuple(rig.left.image_size))
+    (lx, ly), _ = pipe.rectification_maps
+    rays_to_virtual = pipe.rotation_virtual_from_rectified @ np.linalg.inv(pipe.rig.P1[:, :3])
+    writer.files.write_grid(lx, ly, rays_to_virtual, belt.belt_distance_mm,
+                            raw_size_px=tuple(rig.left.image_size))
     measuring = Measuring(pipe.rig.focal_px / belt.belt_distance_mm, belt.belt_distance_mm,
                           pipe.max_height_mm, in_raw_view(lx, ly, rig.left.image_size))
     objects = BinocularObjects(segmenter, measuring)
@@ -338,7 +338,7 @@ def _run_binocular(
         "mode": "binocular", "left": str(left), "right": str(right),
         "baseline_mm": pipe.rig.baseline_mm, "rectified_focal_px": pipe.rig.focal_px,
         "time_offset_s": time_offset_s, "belt_speed_mm_s": belt_speed_mm_s,
-        "disparity_range": list(pipe._range),
+        "disparity_range": list(pipe.disparity_range),
         "workers": pipe.workers,
         "pairs_matched_this_run": matched,
         "segmentation": type(segmenter).__name__ if segmenter is not None else "none",
@@ -375,7 +375,7 @@ def binocular_settings(clips: tuple[str | Path, str | Path],
         segmenter: the run's segmenter (None: none).
     """
     digest = hashlib.sha256()
-    for xy in pipe._maps:
+    for xy in pipe.rectification_maps:
         for m in xy:
             digest.update(np.ascontiguousarray(m).tobytes())
     digest.update(np.ascontiguousarray(pipe.rig.P1, np.float64).tobytes())
