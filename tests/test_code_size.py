@@ -42,7 +42,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
     "src/motionstereo/synth/renderer.py::Renderer._trace",
-    "src/motionstereo/video/timing.py::detect_dropped_frames",
 }
 
 #: "path::qualified name: rule" of today's C901/PLR0913 offenders (issue 14); may only shrink

@@ -182,50 +182,16 @@ def detect_dropped_frames(
     Returns:
         A :class:`DropDetection`.
     """
-    d = np.asarray(travel_px, dtype=np.float64).ravel()
+    d, ok, sig = _travel_inputs(travel_px, valid, sigma_px)
     n = len(d)
-    if n < 2:
-        raise InputError("need at least two frames to detect dropped frames")
-    ok = np.isfinite(d) if valid is None else (np.asarray(valid, bool).ravel() & np.isfinite(d))
-    ok[0] = False
-    if ok.any() and np.median(d[ok]) < 0:  # a belt running towards -u: same analysis
-        d = -d
-    sig = (
-        np.zeros(n)
-        if sigma_px is None
-        else np.nan_to_num(
-            np.asarray(sigma_px, dtype=np.float64).ravel(), nan=np.inf, posinf=np.inf
-        )
-    )
     counts = np.ones(n, dtype=np.int64)
     counts[0] = 0
     expected = np.full(n, np.nan)
     disagree = np.zeros(n, dtype=bool)
     veto = False
     for _ in range(2 * iterations):
-        # travel per interval sits at the middle of the intervals it spans
-        k = np.cumsum(counts).astype(np.float64) - 0.5 * counts
-        per = np.where(ok, d / np.maximum(counts, 1), np.nan)
-        # robust weights: a travel per interval far from the local (leave-one-out) median is a
-        # miscounted interval (a drop not yet found) and must not pull the model
-        med = _local_median(k, per, half_window)
-        with np.errstate(invalid="ignore"):
-            rel = per / med
-            close = ((rel >= 0.65) & (rel <= 1.5)) | (np.abs(per - med) <= 3 * sig + 1e-3)
-        w = (ok & np.isfinite(med) & close).astype(np.float64)
-        expected = _local_linear(k, np.nan_to_num(per), w, half_window, leave_one_out=True)
-        # fall back on the median where the weighted fit has no support
-        expected = np.where(np.isfinite(expected), expected, med)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ratio = d / expected
-        new = counts.copy()
-        moving = ok & np.isfinite(ratio) & (expected > min_travel_px)
-        # round with a bias towards fewer drops: a speed change the model lags behind (a
-        # restart) must not read as a dropped frame
-        new[moving] = np.clip(np.floor(ratio[moving] + 0.5 - drop_bias), 1,
-                              max_drop + 1).astype(np.int64)
-        new[~moving] = 1
-        new[0] = 0
+        expected, new = _long_model_counts(d, ok, sig, counts, half_window, min_travel_px,
+                                           drop_bias, max_drop)
         # second opinion from the nearest neighbours only (adapts to kinks: a restart after a
         # stop, a reversal of the acceleration); where the two disagree the smaller count is
         # kept and flagged
@@ -243,6 +209,102 @@ def detect_dropped_frames(
         counts = new
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(ok, d / expected, np.nan)
+    confident = _confident_counts(ratio, ok, expected, sig, disagree, min_travel_px=min_travel_px,
+                                  min_snr=min_snr, tolerance=tolerance)
+    return DropDetection(counts, expected, ratio, confident)
+
+
+def _travel_inputs(travel_px: np.ndarray, valid: np.ndarray | None,
+                   sigma_px: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The travels of :func:`detect_dropped_frames` made ready for the model.
+
+    Args:
+        travel_px: ``(N,)`` travel from frame ``i-1`` to ``i`` (entry 0 ignored), px.
+        valid: ``(N,)`` bool, which travels were measured (None: the finite ones).
+        sigma_px: ``(N,)`` travel standard errors (None: zeros; NaN reads as infinite).
+
+    Returns:
+        ``(travel px, measured mask, sigma px)``, each ``(N,)`` float64 / bool; the travels
+        negated for a belt running towards -u (the same analysis), entry 0 never measured.
+
+    Raises:
+        InputError: fewer than two frames.
+    """
+    d = np.asarray(travel_px, dtype=np.float64).ravel()
+    n = len(d)
+    if n < 2:
+        raise InputError("need at least two frames to detect dropped frames")
+    ok = np.isfinite(d) if valid is None else (np.asarray(valid, bool).ravel() & np.isfinite(d))
+    ok[0] = False
+    if ok.any() and np.median(d[ok]) < 0:  # a belt running towards -u: same analysis
+        d = -d
+    sig = (
+        np.zeros(n)
+        if sigma_px is None
+        else np.nan_to_num(
+            np.asarray(sigma_px, dtype=np.float64).ravel(), nan=np.inf, posinf=np.inf
+        )
+    )
+    return d, ok, sig
+
+
+def _long_model_counts(
+    d: np.ndarray, ok: np.ndarray, sig: np.ndarray, counts: np.ndarray, half_window: float,
+    min_travel_px: float, drop_bias: float, max_drop: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One round of the long (``half_window``) model: the travel per camera interval expected
+    at each frame under the current ``counts``, and the counts it implies.
+
+    Args:
+        d: ``(N,)`` travels, px (see :func:`_travel_inputs`).
+        ok: ``(N,)`` which travels were measured.
+        sig: ``(N,)`` their standard errors, px.
+        counts: ``(N,)`` the current camera intervals per delivered frame.
+        half_window: half-width of the local model, camera frames.
+        min_travel_px: a belt moving less than this per interval shows no drops (count 1).
+        drop_bias: rounding bias towards fewer drops.
+        max_drop: largest run of consecutive drops considered.
+
+    Returns:
+        ``(expected travel per interval px, new counts)``, each ``(N,)``.
+    """
+    # travel per interval sits at the middle of the intervals it spans
+    k = np.cumsum(counts).astype(np.float64) - 0.5 * counts
+    per = np.where(ok, d / np.maximum(counts, 1), np.nan)
+    # robust weights: a travel per interval far from the local (leave-one-out) median is a
+    # miscounted interval (a drop not yet found) and must not pull the model
+    med = _local_median(k, per, half_window)
+    with np.errstate(invalid="ignore"):
+        rel = per / med
+        close = ((rel >= 0.65) & (rel <= 1.5)) | (np.abs(per - med) <= 3 * sig + 1e-3)
+    w = (ok & np.isfinite(med) & close).astype(np.float64)
+    expected = _local_linear(k, np.nan_to_num(per), w, half_window, leave_one_out=True)
+    # fall back on the median where the weighted fit has no support
+    expected = np.where(np.isfinite(expected), expected, med)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = d / expected
+    new = counts.copy()
+    moving = ok & np.isfinite(ratio) & (expected > min_travel_px)
+    # round with a bias towards fewer drops: a speed change the model lags behind (a
+    # restart) must not read as a dropped frame
+    new[moving] = np.clip(np.floor(ratio[moving] + 0.5 - drop_bias), 1,
+                          max_drop + 1).astype(np.int64)
+    new[~moving] = 1
+    new[0] = 0
+    return expected, new
+
+
+def _confident_counts(
+    ratio: np.ndarray, ok: np.ndarray, expected: np.ndarray, sig: np.ndarray,
+    disagree: np.ndarray, *, min_travel_px: float, min_snr: float, tolerance: float,
+) -> np.ndarray:
+    """Which counts a clear measurement backs: a measured travel on a moving belt (above
+    ``min_travel_px`` and ``min_snr`` sigmas per interval) whose ratio to the model lies within
+    ``tolerance`` of an integer (at least ``1 - tolerance``), where the two models agree.
+
+    Returns:
+        ``(N,)`` bool (entry 0 True).
+    """
     frac = np.abs(ratio - np.rint(ratio))
     confident = (
         ok
@@ -254,7 +316,7 @@ def detect_dropped_frames(
     )
     confident &= ~disagree
     confident[0] = True
-    return DropDetection(counts, expected, ratio, confident)
+    return confident
 
 
 def recover_timing(
