@@ -675,11 +675,71 @@ def _estimate_once(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair]
     """One estimate of :func:`estimate_from_rig_samples` with the rig as it is."""
     if not samples:
         raise InputError("no frame pairs to measure", src)
+    _check_frame_sizes(rig, samples[0][0], src)
+    belt, translations = _common_motion(rig, _moving_samples(rig, samples, settings, src), src)
+    uv = np.concatenate([np.concatenate([s.uv0, s.uv1]) for s in belt])
+    dd = np.concatenate([np.concatenate([s.d0, s.d1]) for s in belt])
+    if len(dd) < settings.min_belt_points:
+        raise InputError(f"too few belt points: {len(dd)} (at least "
+                         f"{settings.min_belt_points} needed)", src)
+    plane = _belt_plane(rig, uv, dd, translations, settings, src)
+    normal, distance, inl = plane.normal, plane.distance_mm, plane.inliers
+    disp_mm, speed = _belt_travel(rig, belt, plane, src)
+    D = np.asarray(disp_mm)
+    travel_mm = np.linalg.norm(D, axis=1)
+    if not np.median(travel_mm) > 0:
+        raise InputError("the belt does not move", src)
+    direction = D.mean(0) - normal * float(normal @ D.mean(0))
+    direction /= np.linalg.norm(direction)
+    spread = max(math.degrees(math.acos(float(np.clip(x @ direction / np.linalg.norm(x), -1, 1))))
+                 for x in D)
+    geo = geometry_from_plane(rig.left, normal, distance, direction, px_per_mm=px_per_mm)
+    if roi is not None:
+        geo.roi = _clip_roi(tuple(int(x) for x in roi), geo.aligned_size)  # type: ignore[arg-type]
+    else:
+        geo.roi = roi_from_belt_points(
+            geo, intersect_plane(rectified_to_left_rays(rig, uv[inl]), normal, distance),
+            margin_mm=settings.roi_margin_mm)
+    geo.extra.update(
+        plane_rms_mm=plane.plane_rms_mm,
+        disparity_rms_px=plane.disparity_rms_px,
+        tilt_deg=math.degrees(math.acos(float(np.clip(normal[2], -1, 1)))),
+        belt_distance_mm=float(distance),
+        inliers=int(inl.sum()),
+        coverage=plane.coverage,
+        motion_off_plane_deg=plane.motion_off_plane_deg,
+        points=len(dd),
+        frames_used=len(disp_mm),
+        frame_pairs=len(samples),
+        travel_per_frame_mm=float(np.median(travel_mm)),
+        speed_mm_s=float(np.median(speed)) if speed else float("nan"),
+        direction_spread_deg=spread,
+    )
+    return geo
+
+
+def _check_frame_sizes(rig: StereoRig, first: FramePair, src: str | None) -> None:
+    """Raise unless both frames of ``first`` have the size of the rig's camera on their side.
+
+    Raises:
+        InputError: naming ``src``, the side and both sizes.
+    """
     for side, cam in (("left", rig.left), ("right", rig.right)):
-        h, w = _gray(samples[0][0].left if side == "left" else samples[0][0].right).shape
+        h, w = _gray(first.left if side == "left" else first.right).shape
         if (w, h) != tuple(cam.image_size):
             raise InputError(f"{side} frames are {w}x{h} px, the rig's {side} camera is "
                              f"{cam.image_size[0]}x{cam.image_size[1]} px", src)
+
+
+def _moving_samples(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair]],
+                    settings: RigBeltSettings, src: str | None) -> list[_Sample]:
+    """The belt corners of every frame pair that gave at least 10 (matched between the
+    cameras at both frames and moving).
+
+    Raises:
+        InputError: naming ``src``: no pair gave 10, saying whether the belt stands still or
+            what was found (corners, matched, moving).
+    """
     valid = _valid_rectified(rig)
     max_disp = int(min(rig.rectified_size[0] // 2, 512))
     kept: list[_Sample] = []
@@ -689,23 +749,36 @@ def _estimate_once(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair]
         stats.append(st)
         if len(s.d0) >= 10:
             kept.append(s)
+    if kept:
+        return kept
     moving = sum(st["moving"] for st in stats)
-    if not kept:
-        static = sum(st["static"] for st in stats)
-        hint = ("a plain belt needs a board lying on it (--board, --square-mm) or --corners "
-                "with --belt-width-mm, on the left clip")
-        if static > 0 and moving < 10:
-            raise InputError(
-                f"the belt does not move, or shows no texture to follow: all {static} "
-                f"corner(s) tracked over {len(samples)} frame pair(s) stand still (give a "
-                f"clip of the running belt; {hint})", src)
+    static = sum(st["static"] for st in stats)
+    hint = ("a plain belt needs a board lying on it (--board, --square-mm) or --corners "
+            "with --belt-width-mm, on the left clip")
+    if static > 0 and moving < 10:
         raise InputError(
-            f"too few belt points: of {sum(st['corners'] for st in stats)} corners in "
-            f"{len(samples)} frame pair(s), {sum(st['matched'] for st in stats)} matched "
-            f"between the cameras and {moving} moved; {sum(st['kept'] for st in stats)} did "
-            f"both, fewer than 10 in every pair (a belt without texture that the video keeps? "
-            f"{hint})", src)
-    # belt points move by one common 3D translation per sample
+            f"the belt does not move, or shows no texture to follow: all {static} "
+            f"corner(s) tracked over {len(samples)} frame pair(s) stand still (give a "
+            f"clip of the running belt; {hint})", src)
+    raise InputError(
+        f"too few belt points: of {sum(st['corners'] for st in stats)} corners in "
+        f"{len(samples)} frame pair(s), {sum(st['matched'] for st in stats)} matched "
+        f"between the cameras and {moving} moved; {sum(st['kept'] for st in stats)} did "
+        f"both, fewer than 10 in every pair (a belt without texture that the video keeps? "
+        f"{hint})", src)
+
+
+def _common_motion(rig: StereoRig, kept: list[_Sample], src: str | None
+                   ) -> tuple[list[_Sample], list[np.ndarray]]:
+    """Belt points move by one common 3D translation per sample: the points of each sample
+    that do (samples with fewer than 10 such are dropped).
+
+    Returns:
+        ``(samples with only those points, unit common translation of each)``.
+
+    Raises:
+        InputError: naming ``src`` when no sample keeps 10 points.
+    """
     belt: list[_Sample] = []
     translations = []
     for s in kept:
@@ -717,11 +790,39 @@ def _estimate_once(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair]
             translations.append(T / np.linalg.norm(T))
     if not belt:
         raise InputError("too few belt points: the moving points share no common motion", src)
-    uv = np.concatenate([np.concatenate([s.uv0, s.uv1]) for s in belt])
-    dd = np.concatenate([np.concatenate([s.d0, s.d1]) for s in belt])
-    if len(dd) < settings.min_belt_points:
-        raise InputError(f"too few belt points: {len(dd)} (at least "
-                         f"{settings.min_belt_points} needed)", src)
+    return belt, translations
+
+
+@dataclass(frozen=True)
+class _BeltPlane:
+    """The belt plane fitted to the belt points' disparities (see :func:`_belt_plane`)."""
+
+    inliers: np.ndarray  # (2 N,) bool: the belt points on the plane
+    normal: np.ndarray  # (3,) LEFT camera frame, pointing away from it
+    distance_mm: float
+    motion_off_plane_deg: float
+    coverage: float
+    plane_rms_mm: float
+    disparity_rms_px: float
+
+
+def _belt_plane(rig: StereoRig, uv: np.ndarray, dd: np.ndarray,
+                translations: list[np.ndarray], settings: RigBeltSettings,
+                src: str | None) -> _BeltPlane:
+    """The dominant plane of the belt points, checked to be the belt.
+
+    Args:
+        rig: the rig.
+        uv: ``(2 N, 2)`` rectified left positions of the belt points (both frames).
+        dd: ``(2 N,)`` their disparities, px.
+        translations: unit common 3D motion of each sample.
+        settings: the tuning.
+        src: named in errors.
+
+    Raises:
+        InputError: naming ``src``: no plane, too few points on it, a plane parallel to the
+            optical axis, one the common motion leaves, or one the points barely cover.
+    """
     try:
         coef, inl = fit_disparity_plane(uv, dd, threshold_px=settings.plane_threshold_px,
                                         min_band_px=settings.min_band_px,
@@ -751,55 +852,43 @@ def _estimate_once(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair]
                          "belt without texture, only objects?)", src)
     r = np.column_stack([uv, np.ones(len(uv))]) @ coef - dd
     X = rectified_to_left_points(rig, uv[inl], dd[inl])
-    plane_rms = float(np.sqrt(np.mean((X @ normal - distance) ** 2)))
-    # travel: the belt points' displacements on the fitted plane (left rays meet it)
+    return _BeltPlane(inl, normal, distance, off_plane, coverage,
+                      plane_rms_mm=float(np.sqrt(np.mean((X @ normal - distance) ** 2))),
+                      disparity_rms_px=float(np.sqrt(np.mean(r[inl] ** 2))))
+
+
+def _belt_travel(rig: StereoRig, belt: list[_Sample], plane: _BeltPlane, src: str | None
+                 ) -> tuple[list[np.ndarray], list[float]]:
+    """Travel: the belt points' displacements on the fitted plane (their left rays meet it),
+    robustly averaged per sample, of the samples with at least 3 points whose both ends lie
+    on the plane.
+
+    Returns:
+        ``(displacement per frame mm (3,) of each such sample, speed mm/s of those timed)``.
+
+    Raises:
+        InputError: naming ``src`` when no sample has 3 such points.
+    """
     disp_mm, speed = [], []
     offset = 0
+    inl = plane.inliers
     for s in belt:
         m = len(s.d0)
         on = inl[offset:offset + m] & inl[offset + m:offset + 2 * m]  # both ends on the belt
         offset += 2 * m
         if on.sum() < 3:
             continue
-        P0 = intersect_plane(rectified_to_left_rays(rig, s.uv0[on]), normal, distance)
-        P1 = intersect_plane(rectified_to_left_rays(rig, s.uv1[on]), normal, distance)
+        P0 = intersect_plane(rectified_to_left_rays(rig, s.uv0[on]), plane.normal,
+                             plane.distance_mm)
+        P1 = intersect_plane(rectified_to_left_rays(rig, s.uv1[on]), plane.normal,
+                             plane.distance_mm)
         per_frame = robust_mean(P1 - P0) / s.frames
         disp_mm.append(per_frame)
         if s.dt_s > 0:
             speed.append(float(np.linalg.norm(per_frame)) * s.frames / s.dt_s)
     if not disp_mm:
         raise InputError("too few belt points on the plane to measure the travel", src)
-    D = np.asarray(disp_mm)
-    travel_mm = np.linalg.norm(D, axis=1)
-    if not np.median(travel_mm) > 0:
-        raise InputError("the belt does not move", src)
-    direction = D.mean(0) - normal * float(normal @ D.mean(0))
-    direction /= np.linalg.norm(direction)
-    spread = max(math.degrees(math.acos(float(np.clip(x @ direction / np.linalg.norm(x), -1, 1))))
-                 for x in D)
-    geo = geometry_from_plane(rig.left, normal, distance, direction, px_per_mm=px_per_mm)
-    if roi is not None:
-        geo.roi = _clip_roi(tuple(int(x) for x in roi), geo.aligned_size)  # type: ignore[arg-type]
-    else:
-        geo.roi = roi_from_belt_points(
-            geo, intersect_plane(rectified_to_left_rays(rig, uv[inl]), normal, distance),
-            margin_mm=settings.roi_margin_mm)
-    geo.extra.update(
-        plane_rms_mm=plane_rms,
-        disparity_rms_px=float(np.sqrt(np.mean(r[inl] ** 2))),
-        tilt_deg=math.degrees(math.acos(float(np.clip(normal[2], -1, 1)))),
-        belt_distance_mm=float(distance),
-        inliers=int(inl.sum()),
-        coverage=coverage,
-        motion_off_plane_deg=off_plane,
-        points=len(dd),
-        frames_used=len(disp_mm),
-        frame_pairs=len(samples),
-        travel_per_frame_mm=float(np.median(travel_mm)),
-        speed_mm_s=float(np.median(speed)) if speed else float("nan"),
-        direction_spread_deg=spread,
-    )
-    return geo
+    return disp_mm, speed
 
 
 def estimate_from_rig_clip(
