@@ -38,7 +38,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/camera/calibrate.py::calibrate_views",
     "src/motionstereo/camera/rig.py::calibrate_rig",
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
-    "src/motionstereo/motion/measure.py::BeltMotion._estimate",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
     "src/motionstereo/synth/renderer.py::Renderer._trace",
 }
@@ -53,7 +52,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/camera/calibrate.py::calibrate_views: PLR0913",
     "src/motionstereo/io/ply.py::_parse_header: C901",
     "src/motionstereo/motion/dense_track.py::DenseTravelTracker.estimate_frames: C901",
-    "src/motionstereo/motion/measure.py::BeltMotion._estimate: C901",
     "src/motionstereo/motion/measure.py::BeltMotion.__init__: PLR0913",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair: C901",

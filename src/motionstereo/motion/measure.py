@@ -287,75 +287,98 @@ class BeltMotion:
         *,
         tracked: TravelEstimate | None = None,
     ) -> TravelEstimate:
+        """The travel between two frames: markers, keypoints (cross-checked), then the
+        fallbacks of :meth:`_fallback_travel`; ``tracked`` is the dense tracking's estimate
+        of this frame, which the keypoints check."""
         notes: list[str] = []
         if marks is not None and p_marks is not None:
-            coarse = travel_from_markers(p_marks, marks)
-            if coarse.ok:
-                return refine_travel_on_markers(p_frame, frame, p_marks, marks, coarse)
-            notes.append(f"markers: {coarse.reason}")
-            self._warn("markers", f"belt markers not usable in some frames ({coarse.reason})")
+            est = self._marker_travel(p_frame, frame, p_marks, marks, notes)
+            if est is not None:
+                return est
         if feats is not None and p_feats is not None:
-            kp = self.keypoints.estimate(p_feats, feats)
-            if kp.ok and tracked is not None and tracked.ok:
-                # the check of the dense tracking, every keypoint_interval frames
-                diff = tracked.travel_px - kp.travel_px
-                if abs(diff) > self.cross_check_px:
-                    best = tracked if tracked.sigma_px < kp.sigma_px else kp
-                    self._warn("tracking", "dense belt tracking and keypoints disagree in some "
-                               "frames (see the notes in frames.csv)")
-                    return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
-                                          best.n_inliers, best.source, True,
-                                          f"dense tracking and keypoints disagree by "
-                                          f"{diff:+.3f} px (kept {best.source})")
-                return tracked
-            if kp.ok and tracked is not None:
-                kp = TravelEstimate(kp.travel_px, kp.dv_px, kp.sigma_px, kp.n_inliers, kp.source,
-                                    True, f"dense tracking: {tracked.reason}")
-            if kp.ok:
-                if not self.cross_check:
-                    return kp
-                dense = self.phase.estimate_frames(
-                    p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
-                    initial_px=kp.travel_px,
-                )
-                if not dense.ok:
-                    return kp
-                diff = dense.travel_px - kp.travel_px
-                best = dense if dense.sigma_px < kp.sigma_px else kp
-                if abs(diff) > self.cross_check_px:
-                    note = (f"keypoints and dense disagree by {diff:+.3f} px "
-                            f"(kept {best.source})")
-                    return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
-                                          best.n_inliers, best.source, True, note)
-                return kp
-            notes.append(f"keypoints: {kp.reason}")
-            self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
-                       "falling back to dense correlation (plain belt? consider markers)")
-        obj: TravelEstimate | None = None
-        expected: tuple[float, float] | None = None
-        if notes:
-            # a belt too plain for keypoints, in compressed video, correlates with static
-            # content (skipped blocks copy the previous frame) and reads (nearly) zero: with
-            # objects on the belt the dense travel must agree with theirs, without them a zero
-            # is not believed. The objects go first, so that a dense search that cannot agree
-            # stops before its costly fine alignment.
-            obj = self._objects_or_fail(p_frame, frame, p_fg, fg, scenes)
-            if obj.ok:
-                expected = (obj.travel_px, max(3 * obj.sigma_px, 0.1))
+            est = self._keypoint_travel(p_frame, frame, p_fg, fg, p_feats, feats, notes,
+                                        tracked=tracked)
+            if est is not None:
+                return est
+        return self._fallback_travel(p_frame, frame, p_fg, fg, scenes, notes)
+
+    def _marker_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_marks: MarkerObservation,
+        marks: MarkerObservation, notes: list[str],
+    ) -> TravelEstimate | None:
+        """The travel of the markers seen in both frames (refined on their patches), or None
+        with the reason appended to ``notes`` (and warned once)."""
+        coarse = travel_from_markers(p_marks, marks)
+        if coarse.ok:
+            return refine_travel_on_markers(p_frame, frame, p_marks, marks, coarse)
+        notes.append(f"markers: {coarse.reason}")
+        self._warn("markers", f"belt markers not usable in some frames ({coarse.reason})")
+        return None
+
+    def _keypoint_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None, p_feats: Features, feats: Features, notes: list[str],
+        *, tracked: TravelEstimate | None = None,
+    ) -> TravelEstimate | None:
+        """The keypoints' travel, checking the dense tracking's (``tracked``) or, without it,
+        cross-checked by the dense estimator started from it; None when the keypoints fail
+        (the reason appended to ``notes`` and warned once)."""
+        kp = self.keypoints.estimate(p_feats, feats)
+        if kp.ok and tracked is not None and tracked.ok:
+            # the check of the dense tracking, every keypoint_interval frames
+            diff = tracked.travel_px - kp.travel_px
+            if abs(diff) > self.cross_check_px:
+                best = tracked if tracked.sigma_px < kp.sigma_px else kp
+                self._warn("tracking", "dense belt tracking and keypoints disagree in some "
+                           "frames (see the notes in frames.csv)")
+                return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
+                                      best.n_inliers, best.source, True,
+                                      f"dense tracking and keypoints disagree by "
+                                      f"{diff:+.3f} px (kept {best.source})")
+            return tracked
+        if kp.ok and tracked is not None:
+            kp = TravelEstimate(kp.travel_px, kp.dv_px, kp.sigma_px, kp.n_inliers, kp.source,
+                                True, f"dense tracking: {tracked.reason}")
+        if kp.ok:
+            return kp if not self.cross_check else self._cross_checked(p_frame, frame, p_fg,
+                                                                       fg, kp)
+        notes.append(f"keypoints: {kp.reason}")
+        self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
+                   "falling back to dense correlation (plain belt? consider markers)")
+        return None
+
+    def _cross_checked(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None, kp: TravelEstimate,
+    ) -> TravelEstimate:
+        """The keypoints' travel ``kp`` cross-checked by the dense estimator started from it:
+        a disagreement beyond ``cross_check_px`` is noted and the estimate with the smaller
+        uncertainty kept."""
         dense = self.phase.estimate_frames(
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
-            expected_px=expected,
+            initial_px=kp.travel_px,
         )
-        if dense.ok and notes:
-            if expected is not None:
-                if abs(dense.travel_px - expected[0]) > expected[1]:
-                    dense = TravelEstimate.failed(
-                        SOURCE_DENSE, f"dense travel {dense.travel_px:+.2f} px on a plain belt "
-                        f"disagrees with the objects' {expected[0]:+.2f} px (static lock?)")
-            elif abs(dense.travel_px) < self.static_px:
-                dense = TravelEstimate.failed(
-                    SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
-                    "a stop or a compression artefact; nothing confirms a stop")
+        if not dense.ok:
+            return kp
+        diff = dense.travel_px - kp.travel_px
+        best = dense if dense.sigma_px < kp.sigma_px else kp
+        if abs(diff) > self.cross_check_px:
+            note = (f"keypoints and dense disagree by {diff:+.3f} px "
+                    f"(kept {best.source})")
+            return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
+                                  best.n_inliers, best.source, True, note)
+        return kp
+
+    def _fallback_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None, scenes: tuple[Features | None, Features | None],
+        notes: list[str],
+    ) -> TravelEstimate:
+        """The travel when markers and keypoints gave none (``notes`` says why; empty: they
+        were not used): the dense estimator (checked against the objects on a plain belt),
+        then the objects, then the belt with its static background removed; a failed
+        estimate (every reason in it) when all fail."""
+        dense, obj = self._dense_travel(p_frame, frame, p_fg, fg, scenes, notes)
         if dense.ok:
             if notes:
                 return TravelEstimate(dense.travel_px, dense.dv_px, dense.sigma_px,
@@ -386,6 +409,44 @@ class BeltMotion:
         self._warn("failed", "belt travel could not be measured in some frames "
                    f"({'; '.join(notes)}); the tracker predicts through them")
         return TravelEstimate.failed("none", "; ".join(notes))
+
+    def _dense_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None, scenes: tuple[Features | None, Features | None],
+        notes: list[str],
+    ) -> tuple[TravelEstimate, TravelEstimate | None]:
+        """The dense estimator's travel; after failed markers or keypoints (``notes``) it
+        must agree with the objects' travel, or without objects not be a zero shift.
+
+        Returns:
+            ``(dense estimate, the objects' estimate when it was made, else None)``.
+        """
+        obj: TravelEstimate | None = None
+        expected: tuple[float, float] | None = None
+        if notes:
+            # a belt too plain for keypoints, in compressed video, correlates with static
+            # content (skipped blocks copy the previous frame) and reads (nearly) zero: with
+            # objects on the belt the dense travel must agree with theirs, without them a zero
+            # is not believed. The objects go first, so that a dense search that cannot agree
+            # stops before its costly fine alignment.
+            obj = self._objects_or_fail(p_frame, frame, p_fg, fg, scenes)
+            if obj.ok:
+                expected = (obj.travel_px, max(3 * obj.sigma_px, 0.1))
+        dense = self.phase.estimate_frames(
+            p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
+            expected_px=expected,
+        )
+        if dense.ok and notes:
+            if expected is not None:
+                if abs(dense.travel_px - expected[0]) > expected[1]:
+                    dense = TravelEstimate.failed(
+                        SOURCE_DENSE, f"dense travel {dense.travel_px:+.2f} px on a plain belt "
+                        f"disagrees with the objects' {expected[0]:+.2f} px (static lock?)")
+            elif abs(dense.travel_px) < self.static_px:
+                dense = TravelEstimate.failed(
+                    SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
+                    "a stop or a compression artefact; nothing confirms a stop")
+        return dense, obj
 
     def _objects_or_fail(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
