@@ -39,7 +39,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/camera/rig.py::calibrate_rig",
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
     "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
-    "src/motionstereo/synth/renderer.py::Renderer._trace",
 }
 
 #: "path::qualified name: rule" of today's C901/PLR0913 offenders (issue 14); may only shrink

@@ -112,6 +112,33 @@ class _Object:
         return rotation_z(self.yaw_deg)
 
 
+#: what a ray hit (``_Hits.kind``)
+_HIT_PLANE, _HIT_MESH, _HIT_BOARD = 0, 1, 2
+
+
+@dataclass
+class _Hits:
+    """The nearest surface along each of ``N`` rays (filled in by :meth:`Renderer._trace`)."""
+
+    t: np.ndarray  # (N,) distance along the ray (inf: nothing)
+    kind: np.ndarray  # (N,) int16: _HIT_PLANE, _HIT_MESH or _HIT_BOARD
+    normal: np.ndarray  # (N, 3) surface normal, world
+    ids: np.ndarray  # (N,) int32 label: belt 0, surroundings, object or board index
+    mesh_gid: np.ndarray  # (N,) int64 open3d geometry id of a mesh hit (-1: none)
+
+
+@dataclass
+class _Surface:
+    """Material of each hit point (see :meth:`Renderer._surface_at`)."""
+
+    lum: np.ndarray  # (N,) float32 texture luminance
+    tint: np.ndarray  # (N, 3) float32 colour
+    spec_k: np.ndarray  # (N,) float32 specular weight
+    shin: np.ndarray  # (N,) float32 shininess
+    on_plane: np.ndarray  # (N,) bool: the belt / surroundings plane
+    on_belt: np.ndarray  # (N,) bool: the belt on it
+
+
 @dataclass
 class _Board:
     index: int
@@ -507,34 +534,58 @@ class Renderer:
     ) -> tuple[np.ndarray, ...]:
         """Trace ``(N, 3)`` camera rays (Z = 1) at instants ``t_ray``; flat outputs."""
         d = rays_cam @ pose.rotation_world_from_cam.T  # t along d = camera Z
-        n = d.shape[0]
         belt_mm = self.profile.travel_mm(t_ray)
         c = pose.centre_world_mm
+        hits = self._nearest_hits(c, d, belt_mm, frame_index)
+        point = c + np.where(np.isfinite(hits.t), hits.t, 0.0)[:, None] * d
+        valid = np.isfinite(hits.t) & np.all(np.isfinite(d), axis=1)
+        surface = self._surface_at(point, valid, hits, belt_mm, frame_index)
+        radiance = self._shade(d, point, hits.normal, surface)
+        radiance[~valid] = 0.0
+        depth = np.where(valid, hits.t, np.nan)
+        height = np.where(valid, point[:, 2], np.nan)
+        height[surface.on_plane] = 0.0
+        return radiance.astype(np.float32), depth, height, hits.ids
+
+    def _nearest_hits(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
+                      frame_index: int) -> _Hits:
+        """The nearest surface along each ray from ``c`` along ``d`` (world): the belt /
+        surroundings plane ``z = 0``, the objects (moved by ``belt_mm``), the boards."""
+        n = d.shape[0]
         # belt / surroundings plane z = 0 (world)
         with np.errstate(divide="ignore", invalid="ignore"):
             t_plane = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
-        t_best = t_plane.copy()
-        kind = np.zeros(n, np.int16)  # 0 plane, 1 mesh, 2 board
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
-        ids = np.zeros(n, np.int32)
-        mesh_gid = np.full(n, -1, np.int64)
+        hits = _Hits(t=t_plane.copy(), kind=np.zeros(n, np.int16), normal=normal,
+                     ids=np.zeros(n, np.int32), mesh_gid=np.full(n, -1, np.int64))
         if self._objects:
-            cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm))
-            if cand.size:
-                rays = np.empty((cand.size, 6), np.float32)
-                rays[:, :3] = c
-                rays[:, 0] -= belt_mm[cand]
-                rays[:, 3:] = d[cand]
-                hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
-                t_hit = hit["t_hit"].numpy().astype(np.float64)
-                ok = np.isfinite(t_hit) & (t_hit < t_best[cand])
-                idx = cand[ok]
-                t_best[idx] = t_hit[ok]
-                kind[idx] = 1
-                normal[idx] = hit["primitive_normals"].numpy()[ok]
-                mesh_gid[idx] = hit["geometry_ids"].numpy()[ok].astype(np.int64)
-        board_local = None
+            self._hit_objects(c, d, belt_mm, hits)
+        self._hit_boards(c, d, frame_index, hits)
+        return hits
+
+    def _hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
+                     hits: _Hits) -> None:
+        """Record in ``hits`` where a ray meets an object's mesh before what it met so far."""
+        cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm))
+        if not cand.size:
+            return
+        rays = np.empty((cand.size, 6), np.float32)
+        rays[:, :3] = c
+        rays[:, 0] -= belt_mm[cand]
+        rays[:, 3:] = d[cand]
+        hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
+        t_hit = hit["t_hit"].numpy().astype(np.float64)
+        ok = np.isfinite(t_hit) & (t_hit < hits.t[cand])
+        idx = cand[ok]
+        hits.t[idx] = t_hit[ok]
+        hits.kind[idx] = _HIT_MESH
+        hits.normal[idx] = hit["primitive_normals"].numpy()[ok]
+        hits.mesh_gid[idx] = hit["geometry_ids"].numpy()[ok].astype(np.int64)
+
+    def _hit_boards(self, c: np.ndarray, d: np.ndarray, frame_index: int, hits: _Hits) -> None:
+        """Record in ``hits`` where a ray meets a board (at its pose of ``frame_index``)
+        before what it met so far."""
         for board in self._boards:
             R_wb, t_wb = board.poses[frame_index % len(board.poses)]
             nb = R_wb[:, 2]
@@ -546,23 +597,27 @@ class Renderer:
                 (np.abs(p_local[:, 0]) <= board.size_mm[0] / 2)
                 & (np.abs(p_local[:, 1]) <= board.size_mm[1] / 2)
                 & (t_b > 0)
-                & (t_b < t_best)
+                & (t_b < hits.t)
             )
-            t_best[inside] = t_b[inside]
-            kind[inside] = 2
-            normal[inside] = nb
-            ids[inside] = board.index
-            board_local = (board, inside, p_local) if board_local is None else board_local
-        point = c + np.where(np.isfinite(t_best), t_best, 0.0)[:, None] * d
-        valid = np.isfinite(t_best) & np.all(np.isfinite(d), axis=1)
-        lum = np.zeros(n, np.float32)
-        tint = np.zeros((n, 3), np.float32)
-        spec_k = np.zeros(n, np.float32)
-        shin = np.ones(n, np.float32)
+            hits.t[inside] = t_b[inside]
+            hits.kind[inside] = _HIT_BOARD
+            hits.normal[inside] = nb
+            hits.ids[inside] = board.index
+
+    def _surface_at(self, point: np.ndarray, valid: np.ndarray, hits: _Hits,
+                    belt_mm: np.ndarray, frame_index: int) -> _Surface:
+        """Texture luminance, tint and specularity at the hit points (world ``point``); the
+        surroundings' and objects' ids set in ``hits.ids``."""
+        n = len(point)
+        kind, ids = hits.kind, hits.ids
         width = float(self.scene["belt"]["width_mm"])
-        on_plane = valid & (kind == 0)
+        on_plane = valid & (kind == _HIT_PLANE)
         on_belt = on_plane & (np.abs(point[:, 1]) <= width / 2)
         surround = on_plane & ~on_belt
+        surface = _Surface(lum=np.zeros(n, np.float32), tint=np.zeros((n, 3), np.float32),
+                           spec_k=np.zeros(n, np.float32), shin=np.ones(n, np.float32),
+                           on_plane=on_plane, on_belt=on_belt)
+        lum, tint, spec_k, shin = surface.lum, surface.tint, surface.spec_k, surface.shin
         if np.any(on_belt):
             bx = point[on_belt, 0] - belt_mm[on_belt]
             lum[on_belt] = self._belt_texture.sample(bx, point[on_belt, 1])
@@ -575,27 +630,32 @@ class Renderer:
             tint[surround] = self._surround_texture.tint
             ids[surround] = SURROUNDINGS_ID
         for gid, obj in self._geometry_to_object.items():
-            sel = (kind == 1) & (mesh_gid == gid)
+            sel = (kind == _HIT_MESH) & (hits.mesh_gid == gid)
             if not np.any(sel):
                 continue
             ids[sel] = obj.index
             p_belt = point[sel].copy()
             p_belt[:, 0] -= belt_mm[sel]
             p_obj = (p_belt - np.array([*obj.position_mm, 0.0])) @ obj.rotation
-            n_obj = normal[sel] @ obj.rotation
+            n_obj = hits.normal[sel] @ obj.rotation
             lum[sel] = _triplanar(obj.texture, p_obj, n_obj)
             tint[sel] = obj.texture.tint
             spec_k[sel] = obj.specular
             shin[sel] = obj.shininess
         for board in self._boards:
             R_wb, t_wb = board.poses[frame_index % len(board.poses)]
-            sel = kind == 2
+            sel = kind == _HIT_BOARD
             sel &= ids == board.index
             if np.any(sel):
                 p_local = (point[sel] - t_wb) @ R_wb
                 lum[sel] = board.texture.sample(p_local[:, 0], p_local[:, 1])
                 tint[sel] = (1.0, 1.0, 1.0)
-        # shading: Lambert + Blinn-Phong, normals facing the camera
+        return surface
+
+    def _shade(self, d: np.ndarray, point: np.ndarray, normal: np.ndarray,
+               surface: _Surface) -> np.ndarray:
+        """Radiance ``(N, 3)`` of the hit points: Lambert + Blinn-Phong, with the normals
+        turned to face the camera (in place)."""
         d_unit = d / np.linalg.norm(d, axis=1, keepdims=True)
         facing = np.einsum("ij,ij->i", normal, d_unit) > 0
         normal[facing] *= -1
@@ -603,7 +663,8 @@ class Renderer:
         ndotl = np.clip(normal @ light, 0.0, 1.0).astype(np.float32)
         lighting = self.scene["lighting"]
         shade = float(lighting["ambient"]) + float(lighting["diffuse"]) * ndotl
-        radiance = tint * (lum * shade)[:, None]
+        radiance = surface.tint * (surface.lum * shade)[:, None]
+        spec_k, on_belt = surface.spec_k, surface.on_belt
         if np.any(spec_k > 0):
             half = light[None, :] - d_unit
             if self._belt_specular > 0 and self._belt_light_line_mm is not None:
@@ -612,12 +673,8 @@ class Renderer:
                 ) - d_unit[on_belt]
             half /= np.linalg.norm(half, axis=1, keepdims=True)
             ndoth = np.clip(np.einsum("ij,ij->i", normal, half), 0.0, 1.0)
-            radiance += (spec_k * ndoth**shin)[:, None].astype(np.float32)
-        radiance[~valid] = 0.0
-        depth = np.where(valid, t_best, np.nan)
-        height = np.where(valid, point[:, 2], np.nan)
-        height[on_plane] = 0.0
-        return radiance.astype(np.float32), depth, height, ids
+            radiance += (spec_k * ndoth**surface.shin)[:, None].astype(np.float32)
+        return radiance
 
     def _may_hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray) -> np.ndarray:
         """Rays whose path through the objects' height range crosses an object's box.
