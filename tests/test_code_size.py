@@ -38,7 +38,6 @@ KNOWN_LONG_FUNCTIONS: set[str] = {
     "src/motionstereo/camera/calibrate.py::calibrate_views",
     "src/motionstereo/camera/rig.py::calibrate_rig",
     "src/motionstereo/evaluate/reconstruction.py::_evaluate_run",
-    "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
 }
 
 #: "path::qualified name: rule" of today's C901/PLR0913 offenders (issue 14); may only shrink
@@ -53,7 +52,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/motion/dense_track.py::DenseTravelTracker.estimate_frames: C901",
     "src/motionstereo/motion/measure.py::BeltMotion.__init__: PLR0913",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
-    "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair: C901",
     "src/motionstereo/pipeline/run_binocular.py::run_binocular: PLR0913",
     "src/motionstereo/pipeline/run_binocular.py::_run_binocular: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::build_object_models: PLR0913",

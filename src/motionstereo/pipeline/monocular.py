@@ -381,6 +381,36 @@ def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: in
     return fg | not_belt
 
 
+@dataclass(frozen=True)
+class _PairSetup:
+    """What :meth:`MotionStereoPipeline.match_pair` decides about a pair before matching it.
+
+    Attributes:
+        travel: the pair's belt travel, px.
+        mode: the foreground mode (``"geometry"``, ``"colour"`` or ``"colour+checked"``).
+        geometric: the objects are what stands above the belt (matched without painting).
+        paint: the belt is painted (colour foreground with ``paint_belt``).
+        checked: a colour match of a pair whose heights the segmenter saw all objects of.
+        segmented: the segmenter's foreground on the belt.
+        static_off_belt: the static surroundings beyond the belt (painted like the belt).
+        baseline_mm: the travel in mm.
+        use_contact: the belt-contact correction applies.
+        d_lo_px, d_hi_px: disparities of the lowest and highest heights measured.
+    """
+
+    travel: float
+    mode: str
+    geometric: bool
+    paint: bool
+    checked: bool
+    segmented: np.ndarray
+    static_off_belt: np.ndarray
+    baseline_mm: float
+    use_contact: bool
+    d_lo_px: float
+    d_hi_px: float
+
+
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -761,13 +791,54 @@ class MotionStereoPipeline:
         tails, that an unpainted match smooths into the belt); one where the segmenter missed
         an object keeps the geometric foreground.
         """
-        cfg = self.config
         t0 = time.perf_counter()
+        setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair))
+        candidates = coarse = low_broad = None
+        if setup.geometric:
+            candidates, coarse, low_broad, saw_all = self._height_candidates(pair, setup)
+            if saw_all:
+                # the segmenter saw every object the heights show: its painted match keeps
+                # thin low parts (tails) that an unpainted match smooths into the belt
+                # the check's coarse match and residual shift are part of this pair's work
+                check_s = time.perf_counter() - t0
+                checked_result = self.match_pair(index, pair, mode="colour+checked")
+                checked_result.timings_s["prepare"] += check_s
+                return checked_result
+        # (a pair the heights checked needs no test of what moves like the belt)
+        unpainted = (self._moving_on_their_own(pair, setup.segmented)
+                     if setup.paint and not setup.checked else None)
+        prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, candidates,
+                                                                  unpainted)
+        t1 = time.perf_counter()
+        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        t2 = time.perf_counter()
+        disparity, right_has_data = self._without_unseen(residual, confidence, validity,
+                                                         prepared, offset,
+                                                         geometric=setup.geometric)
+        foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
+                                                       coarse, low_broad, unpainted)
+        belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
+                                    right_has_data, reach_px=min_d + num_d)
+        self._without_surroundings(disparity, confidence, validity, foreground)
+        recon, contact, baseline_mm = self._reprojected(setup, disparity, validity, foreground,
+                                                        belt)
+        t3 = time.perf_counter()
+        return PairResult(
+            index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
+            disparity_px=disparity.astype(np.float32), confidence=confidence,
+            validity=validity, reconstruction=recon,
+            foreground=foreground, colour_bgr=pair.left.image,
+            timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
+            foreground_mode="geometry+colour" if setup.checked else setup.mode, check=check,
+            margin_px=margin,
+        )
+
+    def _pair_setup(self, pair: StereoPair, mode: str) -> _PairSetup:
+        """What :meth:`match_pair` decides about ``pair`` before matching it in ``mode``
+        (the belt texture made for its size if not yet)."""
+        cfg = self.config
         travel = pair.travel_px
-        mode = mode or self.pair_foreground_mode(pair)
         geometric = mode == "geometry"
-        paint = cfg.paint_belt and not geometric
-        checked = mode == "colour+checked"
         segmented = pair.left.foreground & ~self._not_belt
         # the static surroundings beyond the belt are painted like the belt (their noise
         # would otherwise run along the matcher's paths into the belt beside them)
@@ -782,31 +853,53 @@ class MotionStereoPipeline:
         min_height = cfg.min_height_mm - (_CONTACT_MARGIN * z_belt if use_contact else 0.0)
         d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
-        candidates = coarse = low_broad = None
-        if geometric:
-            candidates, coarse, low_broad = self._candidates(pair, d_lo - travel, d_hi - travel,
-                                                             static_off_belt)
-            _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, segmented,
-                                                    margin_px=self.segmenter_margin_px,
-                                                    min_missed_px=self._min_object_px)
-            if (cfg.foreground == "auto" and cfg.paint_belt and segmented.any()
-                    and coarse_check.missed_objects == 0):
-                # the segmenter saw every object the heights show: its painted match keeps
-                # thin low parts (tails) that an unpainted match smooths into the belt
-                # the check's coarse match and residual shift are part of this pair's work
-                check_s = time.perf_counter() - t0
-                checked_result = self.match_pair(index, pair, mode="colour+checked")
-                checked_result.timings_s["prepare"] += check_s
-                return checked_result
-        # (a pair the heights checked needs no test of what moves like the belt)
-        unpainted = self._moving_on_their_own(pair, segmented) if paint and not checked else None
+        return _PairSetup(travel=travel, mode=mode, geometric=geometric,
+                          paint=cfg.paint_belt and not geometric,
+                          checked=mode == "colour+checked", segmented=segmented,
+                          static_off_belt=static_off_belt, baseline_mm=baseline_mm,
+                          use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
+
+    def _height_candidates(self, pair: StereoPair, setup: _PairSetup
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool]:
+        """The geometric foreground's coarse candidates (:meth:`_candidates`), and whether the
+        pair is to be matched the colour way instead (``auto``: the segmenter saw every object
+        the coarse heights show).
+
+        Returns:
+            ``(candidates, coarse objects, low broad objects, segmenter saw them all)``.
+        """
+        cfg = self.config
+        travel = setup.travel
+        candidates, coarse, low_broad = self._candidates(pair, setup.d_lo_px - travel,
+                                                         setup.d_hi_px - travel,
+                                                         setup.static_off_belt)
+        _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, setup.segmented,
+                                                margin_px=self.segmenter_margin_px,
+                                                min_missed_px=self._min_object_px)
+        saw_all = bool(cfg.foreground == "auto" and cfg.paint_belt and setup.segmented.any()
+                       and coarse_check.missed_objects == 0)
+        return candidates, coarse, low_broad, saw_all
+
+    def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
+                            candidates: np.ndarray | None, unpainted: np.ndarray | None
+                            ) -> tuple[Any, float, int, int]:
+        """The part of the pair to match, prepared (:func:`prepare_pair`; None: nothing to
+        match), and its disparity search.
+
+        Returns:
+            ``(prepared pair or None, disparity offset px, min_d, num_d)``: the matched
+            residual plus the offset is the disparity.
+        """
+        cfg = self.config
+        travel, geometric, paint = setup.travel, setup.geometric, setup.paint
         # the right (earlier) frame is shifted by the travel's integer part, or by the exact
         # travel (geometry: the belt at a residual of exactly 0)
         shift_px = math.floor(travel)
         offset = float(travel) if geometric else float(shift_px)
-        min_d = math.floor(d_lo - offset) - 1
-        num_d = max(4, math.ceil(d_hi - offset) + 2 - min_d)
-        to_match = segmented if unpainted is None else segmented | (unpainted & ~self.outside)
+        min_d = math.floor(setup.d_lo_px - offset) - 1
+        num_d = max(4, math.ceil(setup.d_hi_px - offset) + 2 - min_d)
+        to_match = (setup.segmented if unpainted is None
+                    else setup.segmented | (unpainted & ~self.outside))
         crop = paint
         if geometric:
             assert candidates is not None
@@ -814,20 +907,30 @@ class MotionStereoPipeline:
         to_match = to_match | self._room_near(to_match)
         # only the part that is matched is prepared (the same pixels as preparing the whole)
         box = self._match_box(to_match, shift_px, min_d, num_d, crop_to_objects=crop)
-        prepared = None
-        if box is not None:
-            prepared = prepare_pair(pair.left.image, pair.right.image,
-                                    pair.left.foreground & ~static_off_belt,
-                                    pair.right.foreground & ~static_off_belt, travel,
-                                    paint_belt=paint, texture=self._texture,
-                                    never_paint=unpainted, subpixel=geometric, window=box)
-            if geometric and cfg.paint_belt:
-                assert candidates is not None
-                prepared = _paint_proven_belt(prepared, candidates, self._texture,
-                                              reach_px=min_d + num_d)
-        t1 = time.perf_counter()
-        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
-        t2 = time.perf_counter()
+        if box is None:
+            return None, offset, min_d, num_d
+        prepared = prepare_pair(pair.left.image, pair.right.image,
+                                pair.left.foreground & ~setup.static_off_belt,
+                                pair.right.foreground & ~setup.static_off_belt, travel,
+                                paint_belt=paint, texture=self._texture,
+                                never_paint=unpainted, subpixel=geometric, window=box)
+        if geometric and cfg.paint_belt:
+            assert candidates is not None
+            prepared = _paint_proven_belt(prepared, candidates, self._texture,
+                                          reach_px=min_d + num_d)
+        return prepared, offset, min_d, num_d
+
+    def _without_unseen(self, residual: np.ndarray, confidence: np.ndarray,
+                        validity: np.ndarray, prepared: Any, offset: float, *,
+                        geometric: bool) -> tuple[np.ndarray, np.ndarray]:
+        """The disparity of a matched residual, without the pixels whose counterpart the
+        earlier frame does not show (NaN, BORDER) and, with the geometric foreground, those
+        whose counterpart lies within the window's reach of its edge (FILLED from inside);
+        ``confidence`` and ``validity`` marked in place.
+
+        Returns:
+            ``(disparity px float64, the shifted earlier frame's pixels with data)``.
+        """
         disparity = residual.astype(np.float64) + offset
         right_has_data = self._right_has_data(math.ceil(offset))
         # only the rows matched hold disparities (the others are NaN: never unseen)
@@ -851,75 +954,109 @@ class MotionStereoPipeline:
             _fill_from_the_right(disparity, edge, reach_px=2 * _WINDOW_EDGE_PX + 2)
             confidence[edge] = 0.0
             validity[edge] |= vbits.FILLED
-        foreground, check, margin = segmented, SegmenterCheck(), self.segmenter_margin_px
-        if geometric:
+        return disparity, right_has_data
+
+    def _pair_objects(self, setup: _PairSetup, disparity: np.ndarray, validity: np.ndarray,
+                      candidates: np.ndarray | None, coarse: np.ndarray | None,
+                      low_broad: np.ndarray | None, unpainted: np.ndarray | None
+                      ) -> tuple[np.ndarray, SegmenterCheck, int]:
+        """The pair's objects: what stands above the belt refined by the segmenter
+        (geometric), the segmented pixels plus what did not move like the belt and stands
+        above it (colour), or the segmented pixels; with their parts off the belt.
+
+        Returns:
+            ``(foreground, segmenter check, margin px of the outlines)``.
+        """
+        cfg = self.config
+        foreground, check, margin = setup.segmented, SegmenterCheck(), self.segmenter_margin_px
+        if setup.geometric:
             assert candidates is not None and coarse is not None
-            heights = disparity_to_height(disparity, self.camera, baseline_mm=baseline_mm)
+            heights = disparity_to_height(disparity, self.camera, baseline_mm=setup.baseline_mm)
             ring = candidates & ~dilated(coarse, np.ones((5, 5), np.uint8))
             noise = height_noise_mm(heights, ring) if ring.sum() > 200 else None
             found, _ = geometric_foreground(heights, candidates, px_per_mm=self.px_per_mm,
                                             thresholds=cfg.foreground_thresholds,
                                             noise_mm=noise)
-            foreground, check = refine_with_segmenter(found & ~self.off_belt, segmented,
+            foreground, check = refine_with_segmenter(found & ~self.off_belt, setup.segmented,
                                                       margin_px=margin,
                                                       min_missed_px=self._min_object_px)
             check = replace(check, **unconfirmed_low_objects(low_broad, foreground))
             margin = 0  # the outlines are the heights', the segmenter's margin is taken off
         elif unpainted is not None and unpainted.any():
             foreground, check = self._objects_among_unpainted(
-                disparity, baseline_mm, segmented, unpainted & ~self._not_belt)
-        foreground = self._with_parts_off_belt(foreground, static_off_belt, disparity,
-                                               validity, baseline_mm)
-        if geometric or paint:
-            belt = ~foreground & ~self._not_belt
-            if geometric:
-                # proven belt only: a pixel whose belt match lies outside the earlier frame
-                # was never compared with it, and may be an object entering the view
-                # the shifted earlier frame's columns with data (a whole cubic support)
-                seen = right_has_data & (np.arange(right_has_data.shape[1])
-                                         >= math.ceil(travel) + 1)
-                seen[:, 1:] &= seen[:, :-1]  # the sub-pixel part of the travel
-                seen &= ~_entering_band(foreground, seen, min_d + num_d)
-                never_compared = belt & ~seen
-                disparity[never_compared] = np.nan
-                confidence[never_compared] = 0.0
-                validity[never_compared] = ((validity[never_compared] | vbits.BORDER)
-                                            & ~vbits.VALID)
-                belt &= seen
-            disparity[belt] = travel  # the belt is exactly at the travel
-            confidence[belt] = 1.0
-            validity[belt] |= vbits.VALID
+                disparity, setup.baseline_mm, setup.segmented, unpainted & ~self._not_belt)
+        foreground = self._with_parts_off_belt(foreground, setup.static_off_belt, disparity,
+                                               validity, setup.baseline_mm)
+        return foreground, check, margin
+
+    def _belt_at_travel(self, setup: _PairSetup, disparity: np.ndarray,
+                        confidence: np.ndarray, validity: np.ndarray, foreground: np.ndarray,
+                        right_has_data: np.ndarray, *, reach_px: int) -> np.ndarray | None:
+        """Set every belt pixel outside the objects at exactly the travel (in place), with the
+        geometric foreground only the proven belt (compared with the earlier frame).
+
+        Returns:
+            The belt pixels set, None when the belt is matched as it is (colour, unpainted).
+        """
+        if not (setup.geometric or setup.paint):
+            return None
+        belt = ~foreground & ~self._not_belt
+        if setup.geometric:
+            # proven belt only: a pixel whose belt match lies outside the earlier frame
+            # was never compared with it, and may be an object entering the view
+            # the shifted earlier frame's columns with data (a whole cubic support)
+            seen = right_has_data & (np.arange(right_has_data.shape[1])
+                                     >= math.ceil(setup.travel) + 1)
+            seen[:, 1:] &= seen[:, :-1]  # the sub-pixel part of the travel
+            seen &= ~_entering_band(foreground, seen, reach_px)
+            never_compared = belt & ~seen
+            disparity[never_compared] = np.nan
+            confidence[never_compared] = 0.0
+            validity[never_compared] = ((validity[never_compared] | vbits.BORDER)
+                                        & ~vbits.VALID)
+            belt &= seen
+        disparity[belt] = setup.travel  # the belt is exactly at the travel
+        confidence[belt] = 1.0
+        validity[belt] |= vbits.VALID
+        return belt
+
+    def _without_surroundings(self, disparity: np.ndarray, confidence: np.ndarray,
+                              validity: np.ndarray, foreground: np.ndarray) -> None:
+        """Blank (in place) what lies outside the image, the surroundings off the belt
+        (OFF_BELT) and, with ``min_confidence``, the pixels matched less confidently."""
         disparity[self.outside] = np.nan
         # off the belt only the objects' parts are measured: the rest is the surroundings
         surroundings = self.off_belt & ~foreground
         disparity[surroundings] = np.nan
         confidence[surroundings] = 0.0
         validity[surroundings] = (validity[surroundings] | vbits.OFF_BELT) & ~vbits.VALID
-        if cfg.min_confidence > 0:
-            disparity[confidence < cfg.min_confidence] = np.nan
+        if self.config.min_confidence > 0:
+            disparity[confidence < self.config.min_confidence] = np.nan
+
+    def _reprojected(self, setup: _PairSetup, disparity: np.ndarray, validity: np.ndarray,
+                     foreground: np.ndarray, belt: np.ndarray | None
+                     ) -> tuple[Reconstruction, ContactCorrection | None, float]:
+        """Reproject the disparity; with the belt-contact correction the objects' feet set
+        the travel (the belt pixels ``belt`` moved to it in place) and it is reprojected again.
+
+        Returns:
+            ``(reconstruction, belt-contact correction or None, baseline mm)``.
+        """
+        cfg = self.config
+        baseline_mm = setup.baseline_mm
         recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         contact = None
-        if use_contact:
-            bits = validity
-            measured = ((bits & vbits.VALID) > 0) & ((bits & vbits.FILLED) == 0)
+        if setup.use_contact:
+            measured = ((validity & vbits.VALID) > 0) & ((validity & vbits.FILLED) == 0)
             contact = belt_contact_travel(
-                recon.height_mm, foreground & measured, travel,
-                z_belt, percentile=cfg.belt_contact_percentile)
+                recon.height_mm, foreground & measured, setup.travel,
+                self.camera.belt_distance_mm, percentile=cfg.belt_contact_percentile)
             if contact.applied:
                 baseline_mm = contact.travel_px / self.px_per_mm
-                if geometric or paint:
+                if belt is not None:
                     disparity[belt] = contact.travel_px
                 recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
-        t3 = time.perf_counter()
-        return PairResult(
-            index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
-            disparity_px=disparity.astype(np.float32), confidence=confidence,
-            validity=validity, reconstruction=recon,
-            foreground=foreground, colour_bgr=pair.left.image,
-            timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
-            foreground_mode="geometry+colour" if checked else mode, check=check,
-            margin_px=margin,
-        )
+        return recon, contact, baseline_mm
 
     def _candidates(self, pair: StereoPair, residual_lo_px: float, residual_hi_px: float,
                     static: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
