@@ -50,7 +50,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/camera/calibrate.py::calibrate_views: PLR0913",
     "src/motionstereo/io/ply.py::_parse_header: C901",
     "src/motionstereo/motion/dense_track.py::DenseTravelTracker.estimate_frames: C901",
-    "src/motionstereo/motion/measure.py::BeltMotion.__init__: PLR0913",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
     "src/motionstereo/pipeline/run_binocular.py::run_binocular: PLR0913",
     "src/motionstereo/pipeline/run_binocular.py::_run_binocular: PLR0913",

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
 from motionstereo.motion.keypoints import KeypointTravelEstimator, travel_from_displacements
-from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.measure import BeltMotion, FallbackSettings
 from motionstereo.motion.phase import PhaseTravelEstimator
 from tests.helpers.motion_synth import pair_with_objects, periodic_texture, quantize, render_shift
 
@@ -209,6 +211,23 @@ def test_dense_estimator_does_not_lock_onto_object_edges_on_a_plain_belt() -> No
     assert all(r.source == "objects" for r in results[1:])
     errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
     assert np.max(np.abs(errors)) < 0.05, errors
+
+
+def test_fallback_settings_reach_the_object_fallback() -> None:
+    # the plain belt above is measured on its object: a larger object_bias widens that
+    # uncertainty, object_fallback=False leaves the objects alone
+    frames, labels = _plain_belt_with_an_object(static_shading=False)
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for name, settings in {"biased": FallbackSettings(object_bias=0.5),
+                               "off": FallbackSettings(object_fallback=False)}.items():
+            motion = BeltMotion(fallbacks=settings)
+            runs[name] = [motion.measure(f, foreground=m)
+                          for f, m in zip(frames, labels, strict=True)][1:]
+    assert all(r.ok and r.source == "objects" and r.sigma_px >= 0.5 * abs(r.travel_px) > 1.0
+               for r in runs["biased"]), runs["biased"]
+    assert not any(r.source == "objects" for r in runs["off"]), runs["off"]
 
 
 def test_plain_belt_travel_from_the_objects_streamed_equals_pair_by_pair() -> None:

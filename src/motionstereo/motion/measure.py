@@ -71,8 +71,34 @@ class FrameObservation:
     scene_features: Features | None = None
 
 
+@dataclass(frozen=True)
+class FallbackSettings:
+    """Tuning of :class:`BeltMotion`'s fallbacks when the belt shows too little texture.
+
+    Attributes:
+        object_fallback: when the belt cannot be measured, measure the objects on it (needs
+            label maps as foreground: 0 belt, ``STATIC_LABEL`` static surroundings, any other
+            value an object; boolean and 0/1 masks cannot tell objects from surroundings, so
+            they disable this fallback).
+        object_bias: relative uncertainty given to object-based travel (height bias).
+        static_px: a dense fallback travel below this (the belt too plain for keypoints) is
+            rejected unless the objects on the belt confirm the stop: it may be a lock onto
+            static compression artefacts.
+        background_frames: the static background (median of the latest frames) removed
+            before the plain-belt fallback; 0 disables it.
+        background_min_ncc: NCC threshold of that fallback (faint textures correlate weakly).
+    """
+
+    object_fallback: bool = True
+    object_bias: float = 0.05
+    static_px: float = 0.3
+    background_frames: int = 9
+    background_min_ncc: float = 0.05
+
+
 def _is_label_map(foreground: np.ndarray | None) -> bool:
-    """Whether a foreground can tell objects from static surroundings (see ``object_fallback``)."""
+    """Whether a foreground can tell objects from static surroundings (see
+    :attr:`FallbackSettings.object_fallback`)."""
     return foreground is not None and np.asarray(foreground).dtype != bool
 
 
@@ -89,17 +115,9 @@ class BeltMotion:
         travel_range_px: ``(min, max)`` plausible travel per frame, px.
         keypoints: a configured :class:`KeypointTravelEstimator` (default settings if None).
         phase: a configured :class:`PhaseTravelEstimator` (default settings if None).
-        object_fallback: when the belt cannot be measured, measure the objects on it (needs
-            label maps as foreground: 0 belt, ``STATIC_LABEL`` static surroundings, any other
-            value an object; boolean and 0/1 masks cannot tell objects from surroundings, so
-            they disable this fallback).
-        object_bias: relative uncertainty given to object-based travel (height bias).
-        static_px: a dense fallback travel below this (the belt too plain for keypoints) is
-            rejected unless the objects on the belt confirm the stop: it may be a lock onto
-            static compression artefacts.
-        background_frames: the static background (median of the latest frames) removed
-            before the plain-belt fallback; 0 disables it.
-        background_min_ncc: NCC threshold of that fallback (faint textures correlate weakly).
+        fallbacks: the tuning of the fallbacks on a plain belt (:class:`FallbackSettings`;
+            its defaults if None): the objects' travel, the zero-shift test, the static
+            background removed.
         keypoint_interval: 0 (default): keypoints on every frame. N > 0: track the belt
             densely from the previous frame's travel wherever it was measured on the belt,
             with keypoints on two consecutive frames every N frames (a check) and wherever
@@ -118,11 +136,7 @@ class BeltMotion:
         travel_range_px: tuple[float, float] = (-1e9, 1e9),
         keypoints: KeypointTravelEstimator | None = None,
         phase: PhaseTravelEstimator | None = None,
-        object_fallback: bool = True,
-        object_bias: float = 0.05,
-        static_px: float = 0.3,
-        background_frames: int = 9,
-        background_min_ncc: float = 0.05,
+        fallbacks: FallbackSettings | None = None,
         keypoint_interval: int = 0,
         dense_tracker: DenseTravelTracker | None = None,
     ) -> None:
@@ -132,10 +146,11 @@ class BeltMotion:
                              f"{keypoint_interval!r}")
         self.keypoint_interval = keypoint_interval
         self.dense_tracker = dense_tracker or DenseTravelTracker()
-        self.background_min_ncc = float(background_min_ncc)
-        self.static_px = float(static_px)
-        self.object_fallback = bool(object_fallback)
-        self.object_bias = float(object_bias)
+        self.fallbacks = fallbacks = fallbacks or FallbackSettings()
+        self.background_min_ncc = float(fallbacks.background_min_ncc)
+        self.static_px = float(fallbacks.static_px)
+        self.object_fallback = bool(fallbacks.object_fallback)
+        self.object_bias = float(fallbacks.object_bias)
         self.roi = roi
         self.markers = MarkerDetector(marker_dictionary) if marker_dictionary else None
         self.use_keypoints = bool(use_keypoints)
@@ -143,7 +158,7 @@ class BeltMotion:
         self.cross_check_px = float(cross_check_px)
         self.keypoints = keypoints or KeypointTravelEstimator(travel_range_px=travel_range_px)
         self.phase = phase or PhaseTravelEstimator(travel_range_px=travel_range_px)
-        self.background_frames = int(background_frames)
+        self.background_frames = int(fallbacks.background_frames)
         self._recent: deque[np.ndarray] = deque(maxlen=max(self.background_frames, 1))
         self.counts: Counter[str] = Counter()
         self._warned: set[str] = set()
