@@ -29,29 +29,19 @@ CHECKED = ("src", "benchmarks", "tests")
 MAX_FUNCTION_LINES = 100
 NUMBA_DECORATORS = {"njit", "jit"}
 
-#: "path::qualified name" of the functions over MAX_FUNCTION_LINES today (issue 14); may only
-#: shrink (others are shortening several of these: delete an entry once it fits)
-KNOWN_LONG_FUNCTIONS: set[str] = {
-    "src/motionstereo/belt/from_rig.py::_estimate_once",
-    "src/motionstereo/motion/measure.py::BeltMotion._estimate",
-    "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair",
-    "src/motionstereo/synth/renderer.py::Renderer._trace",
-    "src/motionstereo/video/timing.py::detect_dropped_frames",
-}
+#: "path::qualified name" of the functions over MAX_FUNCTION_LINES; empty since 2026-12-20
+#: (issue 14), and it may only stay so
+KNOWN_LONG_FUNCTIONS: set[str] = set()
 
 #: "path::qualified name: rule" of today's C901/PLR0913 offenders (issue 14); may only shrink
 KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/api.py::reconstruct: PLR0913",
     "src/motionstereo/batch/__init__.py::run_batch: PLR0913",
     "src/motionstereo/batch/manifest.py::_csv_clips: C901",
-    "src/motionstereo/belt/from_rig.py::_estimate_once: C901",
     "src/motionstereo/belt/geometry.py::load_belt: C901",
     "src/motionstereo/io/ply.py::_parse_header: C901",
     "src/motionstereo/motion/dense_track.py::DenseTravelTracker.estimate_frames: C901",
-    "src/motionstereo/motion/measure.py::BeltMotion._estimate: C901",
-    "src/motionstereo/motion/measure.py::BeltMotion.__init__: PLR0913",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
-    "src/motionstereo/pipeline/monocular.py::MotionStereoPipeline.match_pair: C901",
     "src/motionstereo/reconstruct/model_files.py::build_object_models: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::_build_object_models: PLR0913",
     "src/motionstereo/segment/onnx.py::OnnxSegmenter.__init__: PLR0913",
