@@ -33,6 +33,7 @@ and :func:`check_belt_camera` compares it with the camera given to a command.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -50,6 +51,7 @@ from motionstereo.camera.formats import (
 )
 from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
+from motionstereo.io.atomic import write_text_atomic
 
 Roi = tuple[int, int, int, int]
 
@@ -484,8 +486,6 @@ def save_belt(
     Returns:
         The path written.
     """
-    from motionstereo.io.atomic import write_text_atomic
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     # encoded in memory and written whole (a full disk or a kill leaves no half file)
@@ -529,8 +529,6 @@ def save_belt(
 
 
 def _relpath(target: Path, start: Path) -> str:
-    import os
-
     return os.path.relpath(target, start)
 
 

@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixels
+from motionstereo.motion.estimate import Roi, TravelEstimate, as_float_gray, as_gray, belt_pixels
+from motionstereo.motion.phase import refine_translation
 
 SOURCE = "markers"
 
@@ -273,9 +274,6 @@ def refine_travel_on_markers(
     Returns:
         The refined :class:`TravelEstimate` (``source="markers"``).
     """
-    from motionstereo.motion.estimate import as_float_gray
-    from motionstereo.motion.phase import refine_translation
-
     if not coarse.ok:
         return coarse
     common = sorted(set(prev.as_dict()) & set(curr.as_dict()))

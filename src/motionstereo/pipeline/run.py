@@ -3,17 +3,25 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import cv2
 import numpy as np
 
+from motionstereo.belt.align import FrameAligner
+from motionstereo.belt.geometry import BeltGeometry, check_belt_camera, load_belt, save_belt
+from motionstereo.belt.geometry import camera_difference as difference
+from motionstereo.camera.formats import load_camera
+from motionstereo.camera.model import CameraModel
 from motionstereo.errors import InputError
+from motionstereo.io.lock import output_lock
 from motionstereo.io.product_list import (
     MODELS_NEED,
     PRODUCTS,
@@ -22,6 +30,7 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
 from motionstereo.pipeline.monocular import (
     KeptPair,
     MotionStereoPipeline,
@@ -30,12 +39,10 @@ from motionstereo.pipeline.monocular import (
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.segment.base import segmentation_margin_px
-from motionstereo.video.source import FolderTiming
-
-if TYPE_CHECKING:
-    from motionstereo.belt.geometry import BeltGeometry
-    from motionstereo.camera.model import CameraModel
+from motionstereo.segment.base import make_segmenter, segmentation_margin_px
+from motionstereo.segment.tracking import InstanceTracker
+from motionstereo.video.fingerprint import clip_fingerprint
+from motionstereo.video.source import FolderTiming, open_source
 
 _log = logging.getLogger(__name__)
 
@@ -61,10 +68,6 @@ def load_inputs(camera: str | Path | CameraModel, belt: str | Path | BeltGeometr
     Raises:
         InputError: a file cannot be read, or the belt is for another camera.
     """
-    from motionstereo.belt.geometry import BeltGeometry, check_belt_camera, load_belt
-    from motionstereo.camera.formats import load_camera
-    from motionstereo.camera.model import CameraModel
-
     cam = camera if isinstance(camera, CameraModel) else load_camera(camera)
     geometry = (replace(belt, camera=cam) if isinstance(belt, BeltGeometry)
                 else load_belt(belt, camera=cam))
@@ -81,8 +84,6 @@ def _named(thing: object) -> str:
 def camera_difference(a: Any, b: Any) -> str:
     """How two camera models differ, in words ("" when they are the same camera); see
     :func:`motionstereo.belt.geometry.camera_difference`."""
-    from motionstereo.belt.geometry import camera_difference as difference
-
     return difference(a, b)
 
 
@@ -94,12 +95,10 @@ def make_segmenter_for(
     belt ROI)."""
     if name == "none":
         return None
-    from motionstereo.segment.base import make_segmenter
 
     if name == "masks":
         if masks_dir is None:
             raise InputError("segmentation 'masks' needs --masks DIR")
-        from motionstereo.belt.align import FrameAligner
 
         aligner = FrameAligner(geometry, crop_to_roi=True, interpolation=0)  # nearest
         return make_segmenter("masks", folder=masks_dir, to_aligned=aligner.align)
@@ -158,8 +157,6 @@ def run_clip(
         InputError: bad inputs, or another run is writing into ``out_dir`` (its lock,
             :func:`~motionstereo.io.lock.output_lock`, names the holder).
     """
-    from motionstereo.io.lock import output_lock
-
     written = resolve_products(products, (config or PipelineConfig()).clouds)
     if models_follow:  # refused before the folder is touched
         require_products(out_dir, MODELS_NEED, stage="the models stage", written=written,
@@ -176,9 +173,6 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
               timing: FolderTiming, models_follow: bool = False,
               written: tuple[str, ...] = PRODUCTS) -> dict[str, Any]:
     """:func:`run_clip` with the output folder locked (``written``: the products)."""
-    from motionstereo.belt.geometry import save_belt
-    from motionstereo.video.source import open_source
-
     config = config or PipelineConfig()
     if "clouds" not in written and config.clouds != "none":
         config = replace(config, clouds="none", write_clouds=False)
@@ -240,8 +234,6 @@ def _make_pairs(pipeline: MotionStereoPipeline, source: Any, writer: RunWriter, 
     NPY: they release the GIL) are written in the writer's thread while the next pairs are
     made.
     """
-    from motionstereo.segment.tracking import InstanceTracker
-
     tracker = InstanceTracker()
     matched, match_time = 0, 0.0
     last_left_position: float | None = None
@@ -329,8 +321,6 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
 
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
-    from motionstereo.belt.geometry import check_belt_camera
-
     config, warnings = tally.config, motion.warnings
     if t["low_unconfirmed"]:
         warnings.append(
@@ -425,8 +415,6 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
 def _kept_labels(out: Path, index: int) -> np.ndarray:
     """The track ids an earlier run wrote for pair ``index`` (``foreground/<pair>.png``), so
     a resumed run's tracker goes on as the run that wrote them did."""
-    import cv2
-
     path = out / "foreground" / f"{index:06d}.png"
     labels = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if labels is None or labels.ndim != 2:
@@ -464,8 +452,6 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
                        modes: dict[str, int], disagreeing: list[int], missed: int
                        ) -> dict[str, Any]:
     """How the objects were found, and why (for ``summary.json``)."""
-    from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
-
     texture = np.asarray(pipeline.belt_texture_dn, float)
     median = float(np.median(texture)) if texture.size else 0.0
     if config.foreground != "auto":
@@ -527,10 +513,6 @@ def run_settings(clip: str | Path, geometry: Any, config: PipelineConfig, segmen
     Returns:
         The record, as it reads back from JSON (lists, not tuples).
     """
-    import json
-
-    from motionstereo.video.fingerprint import clip_fingerprint
-
     clip_path = Path(clip)
     stat = clip_path.stat() if clip_path.is_file() else None
     settings = {

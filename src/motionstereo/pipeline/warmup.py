@@ -21,6 +21,15 @@ import time
 import cv2
 import numpy as np
 
+from motionstereo.belt.geometry import geometry_from_plane
+from motionstereo.camera.model import CameraModel
+from motionstereo.io.products import in_raw_view
+from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
+from motionstereo.pipeline.products import ProductWriter
+from motionstereo.pipeline.run import make_segmenter_for
+from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.segment.base import label_cores
+
 #: synthetic rig: a camera straight above the belt
 _SIZE_PX = (320, 240)
 _FOCAL_PX = 300.0
@@ -58,15 +67,6 @@ def warm_up() -> tuple[float, int]:
         ``(seconds, pairs)``: how long it took (the compile time on a fresh install, the
         cache's load time after) and how many pairs it made and wrote.
     """
-    from motionstereo.belt.geometry import geometry_from_plane
-    from motionstereo.camera.model import CameraModel
-    from motionstereo.io.products import in_raw_view
-    from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
-    from motionstereo.pipeline.products import ProductWriter
-    from motionstereo.pipeline.run import make_segmenter_for
-    from motionstereo.reconstruct.measure import measure_objects
-    from motionstereo.segment.base import label_cores
-
     t0 = time.perf_counter()
     w, h = _SIZE_PX
     camera = CameraModel(np.array([[_FOCAL_PX, 0, w / 2], [0, _FOCAL_PX, h / 2], [0, 0, 1]]),

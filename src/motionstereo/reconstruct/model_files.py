@@ -41,6 +41,7 @@ from motionstereo.io.atomic import (
 from motionstereo.io.lock import output_lock
 from motionstereo.io.ply import write_ply
 from motionstereo.io.product_list import MODELS_NEED, require_products
+from motionstereo.io.products import load_grid, read_validity
 from motionstereo.log import ProgressReporter
 from motionstereo.reconstruct.measure import labels_cut_by_view
 from motionstereo.reconstruct.models import (
@@ -51,7 +52,7 @@ from motionstereo.reconstruct.models import (
 )
 from motionstereo.reconstruct.render import orbit_views, render_points
 from motionstereo.segment.base import label_cores
-from motionstereo.stereo.result import without_counterpart
+from motionstereo.stereo.result import FILLED, without_counterpart
 
 _log = logging.getLogger(__name__)
 
@@ -273,8 +274,6 @@ def _set_summary(out: Path, **fields: Any) -> None:
 def _read_run(out: Path) -> tuple[list[dict[str, Any]], dict[int, float], Any, int | None]:
     """Pair records (status ok, in order), belt position per frame, the output grid, and the
     segmenter's margin (None for runs written before it was recorded)."""
-    from motionstereo.io.products import load_grid
-
     summary_path = out / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     if not (summary.get("complete") or summary.get("pairs_complete")):
@@ -321,9 +320,6 @@ def _run_identity(out: Path) -> str:
 
 
 def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str, np.ndarray]:
-    from motionstereo.io.products import read_validity
-    from motionstereo.stereo.result import FILLED
-
     name = f"{pair:06d}"
     height = np.load(out / "height_mm" / f"{name}.npy")
     images = {}

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from motionstereo.errors import InputError
 
@@ -184,8 +185,6 @@ def _median_by_group(group: np.ndarray, n_groups: int, values: np.ndarray) -> np
 def _ball_mean(centres: np.ndarray, points: np.ndarray, weight: np.ndarray, radius_mm: float,
                *, max_neighbours: int = 24) -> np.ndarray:
     """Weighted mean of the ``points`` within ``radius_mm`` of each centre (itself if none)."""
-    from scipy.spatial import cKDTree
-
     k = min(max_neighbours, len(points))
     dist, idx = cKDTree(points).query(centres, k=k, distance_upper_bound=radius_mm)
     dist, idx = dist.reshape(len(centres), k), idx.reshape(len(centres), k)

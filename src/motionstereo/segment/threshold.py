@@ -19,6 +19,7 @@ import cv2
 import numba
 import numpy as np
 from scipy import ndimage
+from scipy.special import gammainc
 
 from motionstereo.errors import InputError
 from motionstereo.segment.base import (
@@ -404,8 +405,6 @@ def _within(r, precision, usable, limit2):  # pragma: no cover - numba
 
 def _trunc_var_factor(gate: float) -> float:
     """Variance of a 3-D standard normal truncated to ``|x| < gate`` (per axis, relative)."""
-    from scipy.special import gammainc
-
     # E[|x|^2 ; |x|^2 < g^2] / P(|x|^2 < g^2) / 3  ==  P(chi2_5 < g^2) / P(chi2_3 < g^2)
     g2 = gate * gate
     return float(gammainc(2.5, g2 / 2) / gammainc(1.5, g2 / 2))

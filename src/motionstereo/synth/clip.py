@@ -41,6 +41,7 @@ from motionstereo.camera.formats import save_camera
 from motionstereo.errors import InputError
 from motionstereo.synth import shapes
 from motionstereo.synth.renderer import Renderer, camera_pose_from_scene
+from motionstereo.video.fingerprint import clip_fingerprint
 
 TIME_BASE = Fraction(1, 90000)
 
@@ -164,7 +165,6 @@ def render_clip(
     _write_belt_track(truth / "belt_track.csv", rows, renderer)
     _write_objects(truth / "objects", rows, renderer)
     _write_rig(truth / "rig.json", scene, renderer)
-    from motionstereo.video.fingerprint import clip_fingerprint
 
     (truth / "clips.json").write_text(json.dumps(
         {name: clip_fingerprint(out / name) for name in sorted(
