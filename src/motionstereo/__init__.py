@@ -24,6 +24,7 @@ from typing import Any
 from motionstereo import log as _log  # the package logger's NullHandler  # noqa: F401
 from motionstereo import reconstruct as _reconstruct_package  # an empty __init__: cheap
 from motionstereo.api import PairView, Reconstruction, reconstruct_binocular
+from motionstereo.api import reconstruct as _reconstruct
 from motionstereo.errors import InputError
 
 __version__ = "0.1.0"
@@ -36,9 +37,7 @@ class _CallablePackage(types.ModuleType):
     :func:`motionstereo.api.reconstruct`."""
 
     def __call__(self, *args: Any, **kwargs: Any) -> Reconstruction:
-        from motionstereo.api import reconstruct as run
-
-        return run(*args, **kwargs)
+        return _reconstruct(*args, **kwargs)
 
 
 _reconstruct_package.__class__ = _CallablePackage

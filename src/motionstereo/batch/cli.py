@@ -5,7 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from motionstereo.batch import run_batch
+from motionstereo.batch.manifest import parse_setting
+from motionstereo.batch.segments import DEFAULT_OVERLAP_FRAMES
 from motionstereo.cli_types import int_at_least
+from motionstereo.errors import InputError
 from motionstereo.log import ProgressReporter
 
 
@@ -59,11 +63,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the batch; exit code 1 when a clip failed."""
-    from motionstereo.batch import run_batch
-    from motionstereo.batch.manifest import parse_setting
-    from motionstereo.batch.segments import DEFAULT_OVERLAP_FRAMES
-    from motionstereo.errors import InputError
-
     settings = dict(parse_setting(text) for text in args.settings)
     if args.no_models:
         settings["models"] = False

@@ -22,13 +22,16 @@ and its peak memory is its process's.
 from __future__ import annotations
 
 import contextlib
+import socket
 import uuid
 from collections.abc import Callable
 from typing import Any, Protocol
+from urllib.parse import urlsplit
 
 from motionstereo.batch.pool import PoolEvent, ProcessPool
 from motionstereo.batch.tasks import Task, run_task
 from motionstereo.errors import InputError
+from motionstereo.pipeline._workers import DEFAULT_MAX_WORKERS, available_cpus
 
 #: what to install for the Dask executors
 DASK_HINT = "pip install 'motionstereo[batch]' (dask[distributed])"
@@ -67,8 +70,6 @@ class LocalExecutor:
     """
 
     def __init__(self, workers: int, *, threads: int | None = None) -> None:
-        from motionstereo.pipeline._workers import available_cpus
-
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise InputError(f"workers must be an integer >= 1, got {workers!r}")
         cpus = available_cpus()
@@ -97,16 +98,12 @@ class LocalExecutor:
 def default_threads(cpus: int, workers: int) -> int:
     """Threads per worker that share ``cpus`` among ``workers`` without oversubscribing, at
     most the two matching threads a single ``run`` uses by default."""
-    from motionstereo.pipeline._workers import DEFAULT_MAX_WORKERS
-
     return max(1, min(DEFAULT_MAX_WORKERS, cpus // max(1, workers)))
 
 
 def default_workers(cpus: int) -> int:
     """Worker processes for a machine of ``cpus`` CPUs: one per two CPUs (each with the two
     matching threads of a single ``run``)."""
-    from motionstereo.pipeline._workers import DEFAULT_MAX_WORKERS
-
     return max(1, cpus // DEFAULT_MAX_WORKERS)
 
 
@@ -147,8 +144,6 @@ class DaskExecutor:
         self._started: set[str] = set()
 
     def _threads_per_task(self) -> int:
-        from motionstereo.pipeline._workers import available_cpus
-
         nthreads = self.client.nthreads()
         cpus = self.client.run(available_cpus)
         info = self.client.scheduler_info(n_workers=-1)["workers"]
@@ -217,9 +212,6 @@ class DaskExecutor:
 
 def _reachable(address: str, timeout_s: float = 10.0) -> None:
     """Fail at once, in one line, when nothing listens at a ``tcp://HOST:PORT`` address."""
-    import socket
-    from urllib.parse import urlsplit
-
     parts = urlsplit(address if "://" in address else f"tcp://{address}")
     if parts.scheme != "tcp" or parts.hostname is None or parts.port is None:
         return  # another protocol (tls://, inproc://): the client says what is wrong

@@ -13,6 +13,7 @@ before anything heavy is imported, and end when the batch process ends, however 
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
 import signal
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
-from motionstereo.batch.tasks import THREAD_VARIABLES, Task
+from motionstereo.batch.tasks import THREAD_VARIABLES, Task, run_task
 
 
 @dataclass
@@ -50,7 +51,6 @@ def _worker_main(conn: Connection, threads: int, parent_pid: int) -> None:
     for name in THREAD_VARIABLES:  # before numpy, OpenCV or numba is imported
         os.environ[name] = str(max(1, threads))
     _die_with_parent(parent_pid)
-    from motionstereo.batch.tasks import run_task
 
     while True:
         try:
@@ -70,8 +70,6 @@ def _worker_main(conn: Connection, threads: int, parent_pid: int) -> None:
 def _die_with_parent(parent_pid: int) -> None:
     """End this process when the batch process ends (so no orphan keeps a clip's lock)."""
     try:
-        import ctypes
-
         libc = ctypes.CDLL(None, use_errno=True)
         pr_set_pdeathsig = 1
         libc.prctl(pr_set_pdeathsig, signal.SIGKILL)

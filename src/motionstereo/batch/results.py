@@ -38,7 +38,7 @@ from typing import Any
 from motionstereo.batch.manifest import ClipEntry
 from motionstereo.batch.segments import RetrackedPair, Segment, read_rows, retrack, track_rows
 from motionstereo.errors import InputError
-from motionstereo.io.atomic import write_text_atomic
+from motionstereo.io.atomic import write_bytes_atomic, write_text_atomic
 
 STATUS_FILE = "batch.csv"
 STATUS_COLUMNS = ["clip_id", "status", "reason", "duration_s", "pairs", "objects", "tracks",
@@ -259,8 +259,6 @@ def write_parquet(csv_path: Path, path: Path, *, text_columns: list[str]) -> Pat
     """The pooled objects as Parquet: ``text_columns`` as text, ``True``/``False`` columns as
     booleans, columns of numbers as numbers (empty cells: null)."""
     import pandas as pd
-
-    from motionstereo.io.atomic import write_bytes_atomic
 
     raw = pd.read_csv(csv_path, dtype=str, keep_default_na=False)
     table = pd.DataFrame(index=raw.index)

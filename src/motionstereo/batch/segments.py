@@ -37,14 +37,22 @@ pairs, model columns empty.
 from __future__ import annotations
 
 import csv
+import hashlib
+import io
 import json
+import os
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.io.atomic import write_image_atomic, write_json_atomic, write_text_atomic
+from motionstereo.io.products import load_grid, read_validity
+from motionstereo.video.source import open_source
 
 #: the default overlap: the pair buffer's reach (FrameBuffer's max_frames)
 DEFAULT_OVERLAP_FRAMES = 64
@@ -115,8 +123,6 @@ def plan_segments(frames: int, segment_frames: int, overlap_frames: int) -> list
 def count_frames(clip: str | Path, timing_kwargs: dict[str, Any] | None = None) -> int | None:
     """The frames a clip declares (a video's frame count, a folder's images); None when the
     container does not say (then counted from its packets, without decoding)."""
-    from motionstereo.video.source import open_source
-
     source = open_source(clip, **(timing_kwargs or {}))
     declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ()))
     if declared:
@@ -200,9 +206,6 @@ def retrack(folders: list[Path], segments: list[Segment]) -> list[RetrackedPair]
     Returns:
         Every pair, in order.
     """
-    import cv2
-
-    from motionstereo.io.products import load_grid, read_validity
     from motionstereo.reconstruct.measure import labels_cut_by_view
     from motionstereo.segment.tracking import InstanceTracker
     from motionstereo.stereo.result import without_counterpart
@@ -336,11 +339,6 @@ def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segmen
         The ``whole/`` folder (its ``summary.json`` says ``pairs_complete``; the models stage
         marks it complete).
     """
-    import hashlib
-    import shutil
-
-    from motionstereo.io.atomic import write_json_atomic, write_text_atomic
-
     whole = clip_folder / WHOLE_DIR
     digest = hashlib.sha256()
     for folder in folders:
@@ -386,9 +384,6 @@ def merge_segments(clip_folder: Path, folders: list[Path], segments: list[Segmen
 
 def _link(src: Path, dst: Path) -> None:
     """Hard-link ``src`` to ``dst`` (a copy across file systems)."""
-    import os
-    import shutil
-
     dst.parent.mkdir(parents=True, exist_ok=True)
     try:
         os.link(src, dst)
@@ -425,10 +420,6 @@ def _joined_frames(folders: list[Path], segments: list[Segment]
 def _write_whole_pair(whole: Path, folder: Path, local: int, p: RetrackedPair) -> None:
     """Pair ``local`` of the segment run ``folder`` as pair ``p.pair`` of ``whole/``: its
     record and labels with the clip's track ids, its other products linked."""
-    import cv2
-
-    from motionstereo.io.atomic import write_image_atomic, write_json_atomic
-
     name, new = f"{local:06d}", f"{p.pair:06d}"
     record = json.loads((folder / "pairs" / f"{name}.json").read_text())
     record.update(pair=p.pair, objects=p.objects)
@@ -470,8 +461,6 @@ def _csv_header(path: Path) -> list[str]:
 
 
 def _csv_text(columns: list[str], rows: list[dict[str, str]]) -> str:
-    import io
-
     fh = io.StringIO(newline="")
     w = csv.DictWriter(fh, columns, restval="", extrasaction="ignore")
     w.writeheader()

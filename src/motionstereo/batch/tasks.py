@@ -14,12 +14,19 @@ before it has set its thread limits.
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import cv2
+
+import motionstereo
+from motionstereo.errors import InputError, describe_os_error, missing_extra
+from motionstereo.report import report_after_run
 
 #: environment variables that size the thread pools of OpenMP, BLAS and numba at import
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -63,7 +70,6 @@ def limit_threads(threads: int) -> None:
     n = max(1, int(threads))
     for name in THREAD_VARIABLES:
         os.environ[name] = str(n)
-    import cv2
     import numba
 
     cv2.setNumThreads(n)
@@ -117,8 +123,6 @@ def run_task(task: Task) -> dict[str, Any]:
         ``duration_s``, ``pairs``, ``objects``, ``tracks``, ``peak_rss_mb``, ``host``,
         ``pid`` and ``key``.
     """
-    import socket
-
     t0 = time.perf_counter()
     result: dict[str, Any] = {"key": task.key, "status": "failed", "reason": "",
                               "pairs": 0, "objects": 0, "tracks": 0, "host": socket.gethostname(),
@@ -127,13 +131,9 @@ def run_task(task: Task) -> dict[str, Any]:
     out = Path(task.out)
     try:
         limit_threads(task.threads)
-        import motionstereo
-
         rec = motionstereo.reconstruct(task.clip, camera=task.camera, belt=task.belt, out=out,
                                        workers=task.threads, **task.settings)
         if task.report:
-            from motionstereo.report import report_after_run
-
             report_after_run(out)
         result.update(status="done", pairs=int(rec.summary.get("pairs", 0)),
                       objects=int(rec.summary.get("objects_found", 0)),
@@ -152,8 +152,6 @@ def run_task(task: Task) -> dict[str, Any]:
 
 def one_line_reason(exc: BaseException) -> str:
     """The first line of an error, as batch.csv shows it."""
-    from motionstereo.errors import InputError, missing_extra
-
     if isinstance(exc, MemoryError):
         return "out of memory"
     advice = missing_extra(exc) if isinstance(exc, ImportError) else None
@@ -164,8 +162,6 @@ def one_line_reason(exc: BaseException) -> str:
     if isinstance(exc, InputError):
         return first or "bad input"
     if isinstance(exc, OSError):
-        from motionstereo.errors import describe_os_error
-
         return describe_os_error(exc)
     return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
 

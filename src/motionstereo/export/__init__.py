@@ -27,6 +27,7 @@ import csv
 import io
 import json
 import math
+import time
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -35,9 +36,14 @@ from typing import Any
 import cv2
 import numpy as np
 
+from motionstereo import __version__
+from motionstereo.api import Reconstruction
 from motionstereo.errors import InputError
 from motionstereo.io.atomic import write_bytes_atomic, write_json_atomic, write_text_atomic
+from motionstereo.io.ply import read_ply, write_ply
 from motionstereo.io.product_list import PRODUCTS, products_written, require_products
+from motionstereo.io.products import load_grid
+from motionstereo.video.source import ImageFolderSource
 
 __all__ = ["FORMATS", "export_coco", "export_ply_objects", "export_run", "export_viame_csv"]
 
@@ -309,8 +315,6 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
         InputError: an unfinished run, or neither current models nor clouds (how to make
             either is in the message).
     """
-    from motionstereo.io.ply import write_ply
-
     run = _Run(out)
     dest = Path(folder) if folder is not None else run.out / FORMATS["ply-objects"]
     models_note = run.rec.models_missing()
@@ -347,8 +351,6 @@ def export_ply_objects(out: str | Path, folder: str | Path | None = None) -> dic
 
 def _planned_from_models(run: _Run, skipped: list[dict[str, Any]]) -> list[tuple]:
     """The files of each track's fused model: (name, bytes, track id, None, points)."""
-    from motionstereo.io.ply import read_ply
-
     tracks = _read_json(run.out / "tracks.json")
     rows = tracks.get("tracks", []) if isinstance(tracks, dict) else []
     planned = []
@@ -368,8 +370,6 @@ def _planned_from_clouds(run: _Run, models_note: str, skipped: list[dict[str, An
                          ) -> list[tuple]:
     """Each object of each pair cut from its cloud: (name, None, track id, pair,
     (cloud, point mask))."""
-    from motionstereo.io.ply import read_ply
-
     if "clouds" in run.products:  # without: the message below says what to do
         run.need(("foreground",), "ply-objects from the clouds")
     have = [p for p in run.pairs if (run.out / "clouds" / f"{p:06d}.ply").is_file()]
@@ -431,8 +431,6 @@ class _Run:
     """What the exports read of a finished run."""
 
     def __init__(self, out: str | Path) -> None:
-        from motionstereo.api import Reconstruction
-
         self.rec = Reconstruction.open(out)  # refuses an unfinished run, saying why
         self.out = self.rec.out
         #: whether track ids follow an object across pairs (a binocular run labels each pair)
@@ -499,8 +497,6 @@ class _Run:
 
     @cached_property
     def grid(self) -> Any:
-        from motionstereo.io.products import load_grid
-
         if not self.has_grid:
             raise InputError("grid.npz is missing (it maps the run's pixels to the camera's): "
                              "rerun `motionstereo run` into this folder, or export with "
@@ -519,8 +515,6 @@ class _Run:
             return None
 
     def summary_time(self) -> str:
-        import time
-
         return time.strftime("%Y-%m-%dT%H:%M:%S", time.localtime(
             (self.out / "summary.json").stat().st_mtime))
 
@@ -567,8 +561,6 @@ class _CameraFrames:
                   out: Path) -> _CameraFrames:
         """An image folder's frames: each frame's image, matched by its time stamp (or, for
         a run without frame times, counted in the folder's time order)."""
-        from motionstereo.video.source import ImageFolderSource
-
         try:
             source = ImageFolderSource(folder, **{k: timing.get(k) for k in
                                                   ("fps", "timestamps_csv",
@@ -704,6 +696,4 @@ def _num(value: Any, digits: int) -> float | int:
 
 
 def _version() -> str:
-    from motionstereo import __version__
-
     return __version__

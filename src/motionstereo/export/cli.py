@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from motionstereo.export import FORMATS, IMAGES, export_run
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``export``."""
-    from motionstereo.export import FORMATS, IMAGES
-
     parser.add_argument("out", type=Path, help="output folder of a finished run")
     parser.add_argument("--format", required=True, choices=list(FORMATS),
                         help="viame-csv: VIAME/DIVE detection CSV with lengths; coco: COCO "
@@ -25,8 +25,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command."""
-    from motionstereo.export import export_run
-
     written = export_run(args.out, args.format, args.output, image=args.image)
     print(f"{args.format} -> {written}")
     return 0

@@ -21,18 +21,24 @@ import math
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 
+from motionstereo.belt.align import FrameAligner
+from motionstereo.belt.geometry import check_belt_camera, load_belt
+from motionstereo.belt.rolling_shutter import estimate_line_time
+from motionstereo.camera.formats import load_camera
 from motionstereo.cli_types import int_at_least, positive_float
 from motionstereo.errors import InputError
 from motionstereo.log import ProgressReporter
+from motionstereo.motion.bands import band_travels
+from motionstereo.motion.loop import MotionRecord, measure_clip, to_gray
+from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.tracker import recover_and_smooth
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
-
-if TYPE_CHECKING:
-    from motionstereo.belt.align import FrameAligner
+from motionstereo.video.source import open_source
 
 _log = logging.getLogger(__name__)
 
@@ -65,9 +71,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the sub-command; returns the exit code."""
-    from motionstereo.motion.measure import BeltMotion
-    from motionstereo.motion.tracker import recover_and_smooth
-
     geometry, aligner, source, masks_dir = _open_inputs(args)
     px_per_mm = float(geometry.px_per_mm)
     motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
@@ -93,8 +96,6 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("cannot write the plot", plot)
     _report(out, motion, timing, source, caught)
     if args.estimate_line_time:
-        from motionstereo.belt.rolling_shutter import estimate_line_time
-
         _report_line_time(bands, timing.corrected_t_s, aligner, geometry.roi,
                           estimate_line_time)
     unconf = int((~timing.confident).sum())
@@ -106,15 +107,6 @@ def run(args: argparse.Namespace) -> int:
 
 def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path | None]:
     """``(geometry, aligner, source, masks_dir)`` of the command's files, checked."""
-    from motionstereo.camera.formats import load_camera
-    from motionstereo.video.source import open_source
-
-    try:
-        from motionstereo.belt.align import FrameAligner
-        from motionstereo.belt.geometry import check_belt_camera, load_belt
-    except ImportError as exc:  # pragma: no cover - the belt package ships with motionstereo
-        raise InputError(f"belt geometry support unavailable ({exc})", args.belt) from exc
-
     camera = load_camera(args.camera)
     geometry = load_belt(args.belt, camera=camera)
     other_camera = check_belt_camera(geometry, belt=args.belt, camera=args.camera,
@@ -146,9 +138,6 @@ def _measure(
         (None at the first), and with ``--estimate-line-time`` the band travels of each
         measured frame (``(frame, travel_px, sigma_px)``).
     """
-    from motionstereo.motion.bands import band_travels
-    from motionstereo.motion.loop import MotionRecord, measure_clip, to_gray
-
     usable = _roi_crop(aligner.valid_mask, roi, aligner)
 
     def labels(i: int, aligned: np.ndarray, _travel_px: float | None) -> np.ndarray:

@@ -12,8 +12,11 @@ import json
 import logging
 from pathlib import Path
 
+import yaml
+
 from motionstereo.cli_types import finite_float, int_at_least, non_negative_float, positive_float
 from motionstereo.errors import InputError
+from motionstereo.io.product_list import PRODUCTS
 from motionstereo.log import ProgressReporter
 from motionstereo.reconstruct.tables import format_model_scores, format_tracks
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
@@ -87,8 +90,6 @@ def add_clouds_arguments(parser: argparse.ArgumentParser) -> None:
 def add_products_argument(parser: argparse.ArgumentParser) -> None:
     """``--products heights,depth,...``: the per-pair products written (``run`` and
     ``run-binocular``)."""
-    from motionstereo.io.product_list import PRODUCTS
-
     parser.add_argument("--products", metavar="LIST",
                         help="per-pair products to write, comma-separated, of "
                         f"{','.join(PRODUCTS)} (default: all; summary.json lists those "
@@ -206,6 +207,4 @@ def _default_input(out: Path, scene_name: str, frames: int | None):
 
 
 def _read_yaml(path: Path) -> dict:
-    import yaml
-
     return yaml.safe_load(path.read_text())

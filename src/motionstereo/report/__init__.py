@@ -18,9 +18,14 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from motionstereo import __version__
 from motionstereo.errors import InputError
-from motionstereo.report.html import ReportLimits
-from motionstereo.report.plots import INSTALL_HINT, ReportUnavailableError
+from motionstereo.io.atomic import write_text_atomic
+from motionstereo.io.lock import output_lock
+from motionstereo.report.batch import is_batch_root, write_batch_report
+from motionstereo.report.data import read_run
+from motionstereo.report.html import ReportLimits, render_page
+from motionstereo.report.plots import INSTALL_HINT, ReportUnavailableError, require_matplotlib
 
 __all__ = ["INSTALL_HINT", "REPORT_NAME", "ReportLimits", "ReportUnavailableError",
            "report_after_run", "write_report"]
@@ -51,19 +56,11 @@ def write_report(out_dir: str | Path, *, path: str | Path | None = None,
         InputError: no finished run in ``out_dir``, a damaged product, or another process
             writes into the folder (its lock names it).
     """
-    from motionstereo import __version__
-    from motionstereo.io.atomic import write_text_atomic
-    from motionstereo.io.lock import output_lock
-    from motionstereo.report.data import read_run
-    from motionstereo.report.html import render_page
-    from motionstereo.report.plots import require_matplotlib
-
     require_matplotlib()
     out = Path(out_dir)
     if not out.is_dir():
         raise InputError("run folder not found", out)
     target = Path(path) if path is not None else out / REPORT_NAME
-    from motionstereo.report.batch import is_batch_root, write_batch_report
 
     if is_batch_root(out):  # a batch root: the batch's report (a batch running there refuses)
         with output_lock(out, command="report"):

@@ -15,13 +15,16 @@ text from a file is escaped (:func:`~motionstereo.report.html.e`).
 
 from __future__ import annotations
 
+import csv
 from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
 import numpy as np
 
+from motionstereo import __version__
 from motionstereo.errors import InputError
+from motionstereo.io.atomic import write_text_atomic
 from motionstereo.report import plots
 from motionstereo.report.data import Rows, number, read_rows
 from motionstereo.report.html import EMPTY_CELL, _code, _figure, e, page_start, table_html
@@ -88,8 +91,6 @@ def _header(path: Path) -> list[str]:
     if not path.is_file():
         return []
     with open(path, encoding="utf-8") as fh:
-        import csv
-
         return next(csv.reader(fh), [])
 
 
@@ -365,9 +366,6 @@ def write_batch_report(root: str | Path, *, path: str | Path | None = None) -> P
         ReportUnavailableError: matplotlib is not installed.
         InputError: not a batch root, or a table that cannot be read.
     """
-    from motionstereo import __version__
-    from motionstereo.io.atomic import write_text_atomic
-
     plots.require_matplotlib()
     batch = read_batch(root)
     target = Path(path) if path is not None else Path(root) / "report.html"

@@ -6,6 +6,9 @@ import argparse
 import sys
 from pathlib import Path
 
+from motionstereo.report import write_report
+from motionstereo.report.html import report_size_note
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``report``."""
@@ -18,9 +21,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write the report; a missing matplotlib is an error naming the extra to install."""
-    from motionstereo.report import write_report
-    from motionstereo.report.html import report_size_note
-
     path = write_report(args.out, path=args.output)
     print(f"report -> {path} ({report_size_note(path)})", file=sys.stderr)
     return 0

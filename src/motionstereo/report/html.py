@@ -13,6 +13,7 @@ so a number on the page is the number in the file.
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import re
@@ -24,6 +25,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from motionstereo.io.ply import read_ply
+from motionstereo.io.product_list import PRODUCTS
 from motionstereo.report import plots
 from motionstereo.report.data import RunFiles, number, read_height, read_image
 from motionstereo.report.viewer import (
@@ -226,7 +229,6 @@ def _summary_section(run: RunFiles) -> str:
             rows.append(("foreground", f"{fg.get('mode', '')} ({modes}): {fg.get('reason', '')}"))
         rows.append(("segmentation", str(s.get("segmentation", ""))))
     if isinstance(s.get("products"), list):  # --products: what the maps below can show
-        from motionstereo.io.product_list import PRODUCTS
 
         left_out = [p for p in PRODUCTS if p not in s["products"]]
         rows.append(("products written", ", ".join(s["products"]) + (
@@ -332,7 +334,6 @@ def _view_thumbnail(run: RunFiles, track_id: int, size_px: int) -> str:
     ok, png = cv2.imencode(".png", small)
     if not ok:
         return ""
-    import base64
 
     uri = "data:image/png;base64," + base64.b64encode(png.tobytes()).decode("ascii")
     return (f'<img src="{uri}" width="{small.shape[1]}" height="{small.shape[0]}" '
@@ -430,8 +431,6 @@ def _figure(picture: plots.Picture, title: str, caption: str, fig_id: str) -> st
 
 def _viewer_section(run: RunFiles, limits: ReportLimits,
                     attention: list[tuple[str, str]]) -> str:
-    from motionstereo.io.ply import read_ply
-
     datasets = []
     models = []
     for r in run.tracks or []:

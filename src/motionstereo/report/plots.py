@@ -12,6 +12,7 @@ import io
 from dataclasses import dataclass
 from typing import Any
 
+import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
@@ -188,8 +189,6 @@ def _lut(name: str) -> np.ndarray:
 
 
 def _jpeg(rgb: np.ndarray) -> Picture:
-    import cv2
-
     height, width = rgb.shape[:2]
     if width > MAP_WIDTH_PX:
         size = (MAP_WIDTH_PX, max(1, round(height * MAP_WIDTH_PX / width)))
