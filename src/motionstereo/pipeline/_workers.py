@@ -12,6 +12,8 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from types import TracebackType
 from typing import Any, TypeVar
 
+import numpy as np
+
 from motionstereo.errors import InputError
 
 T = TypeVar("T")
@@ -51,8 +53,7 @@ def resolve_workers(workers: int | None) -> int:
 
 def _threadsafe_numba() -> bool:
     """Whether numba's parallel kernels may be entered from several threads at once."""
-    import numba
-    import numpy as np
+    import numba  # not at the top: import motionstereo.batch (batch.executors) loads no numba
 
     try:
         layer = numba.threading_layer()

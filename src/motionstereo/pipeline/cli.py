@@ -12,8 +12,6 @@ import json
 import logging
 from pathlib import Path
 
-import yaml
-
 from motionstereo.cli_types import finite_float, int_at_least, non_negative_float, positive_float
 from motionstereo.errors import InputError
 from motionstereo.io.product_list import PRODUCTS
@@ -207,4 +205,6 @@ def _default_input(out: Path, scene_name: str, frames: int | None):
 
 
 def _read_yaml(path: Path) -> dict:
+    import yaml
+
     return yaml.safe_load(path.read_text())
