@@ -99,6 +99,8 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "batch/segments.py::retrack: motionstereo.stereo.result": _NO_NUMBA,
     "batch/segments.py::track_rows: motionstereo.reconstruct.model_files": _NO_NUMBA,
     "batch/tasks.py::limit_threads: numba": _NO_NUMBA,
+    "belt/estimate.py::refine_rigid_travel: scipy.optimize":
+        "SciPy's optimizer (240 modules, 0.6 s here) only to refine: synth.truth imports this",
     "camera/media.py::count_video_frames: av":
         "PyAV (0.5-0.6 s here) only to decode: calibrate-camera --help loads this module",
     "camera/media.py::iter_video_gray: av":

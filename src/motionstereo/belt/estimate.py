@@ -22,7 +22,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from scipy.optimize import least_squares
 
 from motionstereo.belt.align import FrameAligner
 from motionstereo.belt.geometry import (
@@ -281,6 +280,8 @@ def refine_rigid_travel(
     Returns:
         ``(normal, distance_mm, direction, rms_px)``.
     """
+    from scipy.optimize import least_squares
+
     n0 = normal / np.linalg.norm(normal)
     d0 = direction - n0 * (n0 @ direction)
     d0 /= np.linalg.norm(d0)
