@@ -45,6 +45,7 @@ OTHER_OPTIONAL: dict[str, str] = {
 }
 
 _NO_NUMBA = "import motionstereo.batch loads no numba: a worker sets NUMBA_NUM_THREADS first"
+_WORKER = "batch.tasks imports the standard library only: a worker imports it before sizing threads"
 _OTHERS = "not moved yet: another branch owns this file (issue 14.3)"
 _LIGHT = "import motionstereo loads no OpenCV, NumPy or pandas (tests/cli/test_lazy_commands.py)"
 
@@ -98,7 +99,9 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "batch/segments.py::retrack: motionstereo.segment.tracking": _NO_NUMBA,
     "batch/segments.py::retrack: motionstereo.stereo.result": _NO_NUMBA,
     "batch/segments.py::track_rows: motionstereo.reconstruct.model_files": _NO_NUMBA,
+    "batch/tasks.py::limit_threads: cv2": _WORKER,
     "batch/tasks.py::limit_threads: numba": _NO_NUMBA,
+    "batch/tasks.py::run_task: motionstereo.report": _WORKER,
     "belt/estimate.py::refine_rigid_travel: scipy.optimize":
         "SciPy's optimizer (240 modules, 0.6 s here) only to refine: synth.truth imports this",
     "camera/media.py::count_video_frames: av":

@@ -22,11 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
-
-import motionstereo
+import motionstereo  # the package: the standard library only
 from motionstereo.errors import InputError, describe_os_error, missing_extra
-from motionstereo.report import report_after_run
 
 #: environment variables that size the thread pools of OpenMP, BLAS and numba at import
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
@@ -70,6 +67,7 @@ def limit_threads(threads: int) -> None:
     n = max(1, int(threads))
     for name in THREAD_VARIABLES:
         os.environ[name] = str(n)
+    import cv2
     import numba
 
     cv2.setNumThreads(n)
@@ -134,6 +132,8 @@ def run_task(task: Task) -> dict[str, Any]:
         rec = motionstereo.reconstruct(task.clip, camera=task.camera, belt=task.belt, out=out,
                                        workers=task.threads, **task.settings)
         if task.report:
+            from motionstereo.report import report_after_run
+
             report_after_run(out)
         result.update(status="done", pairs=int(rec.summary.get("pairs", 0)),
                       objects=int(rec.summary.get("objects_found", 0)),
