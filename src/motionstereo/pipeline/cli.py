@@ -14,6 +14,7 @@ from pathlib import Path
 
 from motionstereo.cli_types import finite_float, int_at_least, non_negative_float, positive_float
 from motionstereo.errors import InputError
+from motionstereo.io.product_list import PRODUCTS
 from motionstereo.log import ProgressReporter
 from motionstereo.reconstruct.tables import format_model_scores, format_tracks
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
@@ -87,8 +88,6 @@ def add_clouds_arguments(parser: argparse.ArgumentParser) -> None:
 def add_products_argument(parser: argparse.ArgumentParser) -> None:
     """``--products heights,depth,...``: the per-pair products written (``run`` and
     ``run-binocular``)."""
-    from motionstereo.io.product_list import PRODUCTS
-
     parser.add_argument("--products", metavar="LIST",
                         help="per-pair products to write, comma-separated, of "
                         f"{','.join(PRODUCTS)} (default: all; summary.json lists those "
