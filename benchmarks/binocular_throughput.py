@@ -92,12 +92,12 @@ def main() -> None:
                           else float("nan"))
                 mean = {k: 1e3 * np.mean([r.timings_s[k] for r in results])
                         for k in ("rectify", "match", "reproject")}
-                (lx, ly), (rx, ry) = pipe._maps
+                (lx, ly), (rx, ry) = pipe.rectification_maps
                 rectified = [(cv2.remap(fl, lx, ly, cv2.INTER_LINEAR),
                               cv2.remap(fr, rx, ry, cv2.INTER_LINEAR))
                              for (_, fl), (_, fr) in zip(left, right, strict=True)]
-                sgbm = 1e3 * sgbm_seconds(rectified, *pipe._range)
-                print(f"{size:<10}{preset:<10}{pipe.workers:>8}{n:>6}{pipe._range[1]:>6}"
+                sgbm = 1e3 * sgbm_seconds(rectified, *pipe.disparity_range)
+                print(f"{size:<10}{preset:<10}{pipe.workers:>8}{n:>6}{pipe.disparity_range[1]:>6}"
                       f"{n / elapsed:>9.2f}{steady:>8.2f}{mean['match']:>10.0f}{sgbm:>9.0f}"
                       f"{mean['match'] / sgbm:>11.2f}{mean['rectify']:>11.1f}"
                       f"{mean['reproject']:>13.1f}", flush=True)
