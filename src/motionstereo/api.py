@@ -634,7 +634,7 @@ _TABLE_TYPES: dict[str, dict[str, str]] = {
                     "mean_height_mm": "float64", "volume_mm3": "float64",
                     "footprint_area_mm2": "float64", "centroid_x_mm": "float64",
                     "centroid_y_mm": "float64", "valid_fraction": "float64",
-                    "whole_in_view": "bool"},
+                    "whole_in_view": "bool", "peaks": "int64"},
 }
 
 

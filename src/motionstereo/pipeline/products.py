@@ -98,15 +98,17 @@ _log = logging.getLogger(__name__)
 
 HEIGHT_PNG_OFFSET_MM = 1000.0
 #: raised whenever what a finished pair's products hold changes (a run made by another
-#: version is redone, not resumed): 2 = objects measured on their own outlines, from above
-PRODUCTS_VERSION = 3
+#: version is redone, not resumed): 2 = objects measured on their own outlines, from above;
+#: 4 = the objects' separate tops counted (``peaks``)
+PRODUCTS_VERSION = 4
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
                 "objects", "match_s", "foreground", "segmentation_check"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
-                  "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit"]
+                  "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
+                  "peaks"]
 
 
 #: belt kept around the objects in ``clouds="objects"``: their low rims and the belt they

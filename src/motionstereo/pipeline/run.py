@@ -324,12 +324,13 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
             at_height_limit[int(record["pair"])] = limited
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
-            "missed_objects": missed_objects}
+            "missed_objects": missed_objects, "records": records}
 
 
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     from motionstereo.belt.geometry import check_belt_camera
+    from motionstereo.reconstruct.measure import merged_objects_warning
 
     config, warnings = tally.config, motion.warnings
     if t["low_unconfirmed"]:
@@ -338,6 +339,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             "(residual parallax after the belt's travel) but the match reads it below the "
             f"{config.foreground_seed_mm:g} mm seed: a flat object may be missing there (see "
             "the segmentation_check column of pairs.csv)")
+    merged = merged_objects_warning(t["records"])
+    if merged:
+        warnings.append(merged)
     if t["at_height_limit"]:
         tracks = sorted(set().union(*t["at_height_limit"].values()))
         warnings.append(

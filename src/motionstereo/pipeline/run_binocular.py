@@ -35,6 +35,7 @@ from motionstereo.pipeline.foreground import (
     refine_with_segmenter,
 )
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
+from motionstereo.reconstruct.measure import merged_objects_warning
 from motionstereo.segment.base import segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -357,6 +358,9 @@ class BinocularObjects:
                   if isinstance(r.get("belt_level_mm"), (int, float))}
         off = sorted(p for p, v in levels.items() if abs(v) > BELT_LEVEL_LIMIT_MM)
         record["pairs_belt_off_plane"] = off
+        merged = merged_objects_warning(records)
+        if merged:
+            warnings.append(merged)
         if off:
             worst = max((levels[p] for p in off), key=abs)
             warnings.append(

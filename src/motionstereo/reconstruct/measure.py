@@ -23,6 +23,20 @@ OUT_OF_RANGE_SHARE = 0.015
 #: side of an occluding edge: it is left out of the length and width
 EDGE_JUMP_MM = 30.0
 EDGE_REACH_PX = 3
+#: another top of an object's heights counts as a second object (two objects read as one)
+#: when the highest saddle joining it to the rest lies below this share of its own height...
+SADDLE_SHARE = 0.5
+#: ... and at least this far below it, mm ...
+PEAK_PROMINENCE_MM = 10.0
+#: ... and the part of it above that saddle covers at least this horizontal area, mm² (a
+#: 20 mm square: a fish's head and hump, 10-20 % apart in height, never qualify; nor do a few
+#: mismatched pixels)
+PEAK_AREA_MM2 = 400.0
+#: invalid pixels inside an object join what surrounds them unless they cover a square this
+#: wide, mm (a gap that wide is no evidence that its sides are one object)
+PEAK_HOLE_MM = 10.0
+#: the levels at which the tops are looked for: a geometric series with this ratio
+PEAK_LEVEL_RATIO = 1.1
 
 
 @dataclass(frozen=True)
@@ -48,6 +62,9 @@ class ObjectMeasurement:
             matcher's disparity range, ``height_limit_mm``), or, given the validity bits,
             :data:`OUT_OF_RANGE_SHARE` of its pixels matched on an edge of that range: it
             may be taller than measured, and its height and volume are then lower bounds.
+        peaks: the separate tops of its heights (:func:`count_height_peaks`); 2 or more:
+            two or more objects touching, read as one (their sizes are the union's), or
+            heights broken by wrong matches or a wrong belt travel.
     """
 
     track_id: int
@@ -62,6 +79,7 @@ class ObjectMeasurement:
     valid_fraction: float
     whole_in_view: bool = True
     at_height_limit: bool = False
+    peaks: int = 1
 
     def to_dict(self) -> dict:
         """Plain dictionary (for CSV / JSON)."""
@@ -166,8 +184,88 @@ def measure_objects(
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
             whole_in_view=int(track_id) not in cut,
             at_height_limit=bool(limited),
+            peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
+                                     min_height_mm=min_height_mm),
         ))
     return out
+
+
+def count_height_peaks(height_mm: np.ndarray, region: np.ndarray, *, px_per_mm: float,
+                       min_height_mm: float = 3.0) -> int:
+    """How many separate tops one object's heights hold: 2 or more says two or more objects
+    touching (or joined by a band of wrong heights) were labelled as one.
+
+    A top counts when, at some level ``t``, the pixels of the object at least ``t`` high
+    (8-connected) hold it in a part of its own that covers :data:`PEAK_AREA_MM2`, whose
+    highest point ``m`` is at least :data:`PEAK_PROMINENCE_MM` above ``t`` and with ``t`` at
+    most :data:`SADDLE_SHARE` of ``m``: a saddle much lower than both tops, in mm and relative
+    to each top's own height, so a 40 mm fish's head and hump, a pyramid or a cylinder stay
+    one, and a 150 mm box and a 250 mm cylinder touching by a 60 mm ramp are two. The levels
+    are a geometric series (ratio :data:`PEAK_LEVEL_RATIO`) from ``min_height_mm`` to half the
+    highest point; the heights are median-filtered (5 px) first, and invalid pixels join what
+    surrounds them unless they hold a square :data:`PEAK_HOLE_MM` wide.
+
+    Args:
+        height_mm: ``(h, w)`` heights around the object, NaN invalid.
+        region: ``(h, w)`` bool, the object's labelled pixels.
+        px_per_mm: aligned pixels per mm on the belt (for the area).
+        min_height_mm: the lowest level looked at (the footprint's threshold).
+
+    Returns:
+        The number of tops (1 for an object with one, or too small or low to have two).
+    """
+    region = np.asarray(region, bool)
+    raw = np.asarray(height_mm, dtype=np.float64)
+    own = np.where(region, np.nan_to_num(raw, nan=0.0), 0.0).astype(np.float32)
+    h = cv2.medianBlur(own, 5)
+    top = float(h[region].max()) if region.any() else 0.0
+    start = max(float(min_height_mm), 1.0)
+    if SADDLE_SHARE * top < start or top - start < PEAK_PROMINENCE_MM:
+        return 1
+    min_area_px = PEAK_AREA_MM2 * px_per_mm**2
+    hole = region & ~np.isfinite(raw)
+    if hole.any():  # narrow holes bridge, wide ones do not
+        side = max(3, round(PEAK_HOLE_MM * px_per_mm))
+        wide = cv2.morphologyEx(hole.astype(np.uint8), cv2.MORPH_OPEN,
+                                np.ones((side, side), np.uint8)).astype(bool)
+        hole &= ~wide
+    n_levels = int(math.log(SADDLE_SHARE * top / start) / math.log(PEAK_LEVEL_RATIO)) + 1
+    best = 1
+    for level in start * PEAK_LEVEL_RATIO ** np.arange(n_levels):
+        above = region & (h >= level)
+        parts, n = ndimage.label(above | hole, structure=np.ones((3, 3), bool))
+        if n < 2:
+            continue
+        index = np.arange(1, n + 1)
+        area = np.bincount(parts[above], minlength=n + 1)[1:]
+        highest = np.asarray(ndimage.maximum(np.where(above, h, 0.0), parts, index))
+        tops = ((area >= min_area_px) & (highest - level >= PEAK_PROMINENCE_MM)
+                & (level <= SADDLE_SHARE * highest))
+        best = max(best, int(tops.sum()))
+    return best
+
+
+def merged_objects_warning(records: list[dict]) -> str | None:
+    """The run's warning about objects whose heights hold two or more tops
+    (:func:`count_height_peaks`: objects touching, read as one, or heights broken), from its
+    pair records (``pairs/<pair>.json``); None when there is none."""
+    merged: dict[int, int] = {}  # track -> its pairs with two or more tops
+    pairs = 0
+    for record in records:
+        found = {int(o["track_id"]) for o in record.get("objects", [])
+                 if int(o.get("peaks", 1)) >= 2}
+        pairs += bool(found)
+        for tid in found:
+            merged[tid] = merged.get(tid, 0) + 1
+    if not merged:
+        return None
+    tracks = sorted(merged)
+    return (f"{len(tracks)} object(s) (track {', '.join(map(str, tracks[:8]))}"
+            f"{', ...' if len(tracks) > 8 else ''}) hold two or more separate tops in "
+            f"{pairs} pair(s): objects touching, or joined by a band of wrong heights, "
+            "measured as one (their sizes are those of the union), or an object whose "
+            "heights are broken (a wrong belt travel, mismatches); its sizes are not to be "
+            "trusted there (see the peaks column of objects.csv, merged_pairs of tracks.csv)")
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,

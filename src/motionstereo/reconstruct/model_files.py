@@ -6,7 +6,10 @@ Reads a finished monocular run (``OUT``) and writes::
                                confidence (see :mod:`motionstereo.reconstruct.models`)
     views/<track>/<view>.png   RGBA renderings of the model (transparent background)
     tracks.csv, tracks.json    per object: the per-pair measurements' median and IQR over
-                               the pairs where the object is wholly in view, and the model's
+                               the pairs where the object is wholly in view, the model's,
+                               and ``merged_pairs``: its pairs whose heights hold two or more
+                               tops (objects touching, read as one; 0: none, "": a run made
+                               before they were counted)
     models/manifest.json       settings, the run it was made from and the size and CRC-32
                                of every file above; a rerun with the same settings on the
                                same run skips the work when those files are intact
@@ -59,7 +62,7 @@ TRACK_COLUMNS = [
     "track_id", "pairs", "first_frame", "last_frame", "whole_views", "length_mm",
     "length_iqr_mm", "width_mm", "width_iqr_mm", "max_height_mm", "max_height_iqr_mm",
     "volume_mm3", "volume_iqr_mm3", "model_points", "model_length_mm", "model_width_mm",
-    "model_height_mm", "model_volume_mm3",
+    "model_height_mm", "model_volume_mm3", "merged_pairs",
 ]
 #: per-pair measurement -> the column of its spread over the track's whole views
 _MEASURES = {"length_mm": "length_iqr_mm", "width_mm": "width_iqr_mm",
@@ -169,6 +172,7 @@ def _build_object_models(
     pending: dict[int, list[Observation]] = {}
     whole: dict[int, list[dict[str, Any]]] = {}
     frames: dict[int, list[int]] = {}
+    merged: dict[int, int | None] = {}  # track -> its pairs with two or more tops
     tracks = []
     for done_pairs, rec in enumerate(records, start=1):
         pair, left = int(rec["pair"]), int(rec["left_frame"])
@@ -182,6 +186,8 @@ def _build_object_models(
         for obj in rec["objects"]:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(left)
+            merged[tid] = (None if "peaks" not in obj or merged.get(tid, 0) is None
+                           else merged.get(tid, 0) + (int(obj["peaks"]) >= 2))
             if tid not in border:
                 whole.setdefault(tid, []).append(obj)
             sel = (cores == tid) & arrays["valid"]
@@ -197,6 +203,7 @@ def _build_object_models(
                                         azimuths_deg=azimuths_deg,
                                         elevations_deg=elevations_deg,
                                         view_size_px=view_size_px))
+            tracks[-1]["merged_pairs"] = merged[tid]
             _log.debug("track %d: %d pair(s), %d model point(s)", tid, tracks[-1]["pairs"],
                        tracks[-1]["model_points"])
         if progress is not None:
