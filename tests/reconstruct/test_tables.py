@@ -24,6 +24,18 @@ def test_tracks_table_has_a_row_per_track_and_dashes_for_unknowns() -> None:
     assert len(lines) == 5
 
 
+def test_tracks_table_says_which_tracks_may_be_objects_read_as_one() -> None:
+    row = {"track_id": 7, "pairs": 21, "length_mm": 528.2, "width_mm": 265.5,
+           "max_height_mm": 277.1, "model_length_mm": None, "model_width_mm": None,
+           "model_height_mm": None, "model_volume_mm3": None, "model_points": 0}
+    lines = format_tracks([{**row, "merged_pairs": 14}, {**row, "track_id": 8,
+                                                         "merged_pairs": 0}],
+                          skipped=False, out=Path("out")).splitlines()
+    assert lines[-1].startswith("not one object? track 7: two or more separate tops in 14 of "
+                                "21 pair(s) (")
+    assert "track 8" not in lines[-1]
+
+
 def test_model_scores_one_line_per_track() -> None:
     scores = {"1": {"kind": "pyramid", "object": 0, "points": 812, "median_mm": 0.734,
                     "iqr_mm": 0.5, "max_mm": 3.21, "completeness": 0.9234}}

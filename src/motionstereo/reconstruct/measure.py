@@ -6,6 +6,7 @@ import math
 from dataclasses import asdict, dataclass
 
 import cv2
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -35,8 +36,6 @@ PEAK_AREA_MM2 = 400.0
 #: invalid pixels inside an object join what surrounds them unless they cover a square this
 #: wide, mm (a gap that wide is no evidence that its sides are one object)
 PEAK_HOLE_MM = 10.0
-#: the levels at which the tops are looked for: a geometric series with this ratio
-PEAK_LEVEL_RATIO = 1.1
 
 
 @dataclass(frozen=True)
@@ -173,14 +172,12 @@ def measure_objects(
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
             track_id=int(track_id),
-            length_mm=float(max(a, b)),
-            width_mm=float(min(a, b)),
+            length_mm=float(max(a, b)), width_mm=float(min(a, b)),
             max_height_mm=top_mm,
             mean_height_mm=float(np.mean(height_sub[foot])),
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
-            centroid_x_mm=float(np.mean(xy[:, 0])),
-            centroid_y_mm=float(np.mean(xy[:, 1])),
+            centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
             whole_in_view=int(track_id) not in cut,
             at_height_limit=bool(limited),
@@ -193,56 +190,96 @@ def measure_objects(
 def count_height_peaks(height_mm: np.ndarray, region: np.ndarray, *, px_per_mm: float,
                        min_height_mm: float = 3.0) -> int:
     """How many separate tops one object's heights hold: 2 or more says two or more objects
-    touching (or joined by a band of wrong heights) were labelled as one.
+    touching (or joined by a band of wrong heights) were labelled as one, or its heights are
+    broken.
 
-    A top counts when, at some level ``t``, the pixels of the object at least ``t`` high
-    (8-connected) hold it in a part of its own that covers :data:`PEAK_AREA_MM2`, whose
-    highest point ``m`` is at least :data:`PEAK_PROMINENCE_MM` above ``t`` and with ``t`` at
-    most :data:`SADDLE_SHARE` of ``m``: a saddle much lower than both tops, in mm and relative
-    to each top's own height, so a 40 mm fish's head and hump, a pyramid or a cylinder stay
-    one, and a 150 mm box and a 250 mm cylinder touching by a 60 mm ramp are two. The levels
-    are a geometric series (ratio :data:`PEAK_LEVEL_RATIO`) from ``min_height_mm`` to half the
-    highest point; the heights are median-filtered (5 px) first, and invalid pixels join what
-    surrounds them unless they hold a square :data:`PEAK_HOLE_MM` wide.
+    A top counts when the pixels of the object above the highest saddle ``s`` that joins it
+    to a higher top (8-connected; for the highest top, or one that never joins, ``s`` is
+    ``min_height_mm``) cover :data:`PEAK_AREA_MM2`, its highest point ``m`` stands at least
+    :data:`PEAK_PROMINENCE_MM` above ``s``, and ``s`` is at most :data:`SADDLE_SHARE` of
+    ``m``: a saddle much lower than both tops, in mm and relative to each top's own height,
+    so a 40 mm fish's head and hump, a pyramid or a cylinder stay one, and a 150 mm box and a
+    250 mm cylinder touching by a 60 mm ramp are two. The heights are median-filtered (5 px)
+    first; invalid pixels take the highest height around them unless they hold a square
+    :data:`PEAK_HOLE_MM` wide (a gap that wide is no evidence of one object).
 
     Args:
         height_mm: ``(h, w)`` heights around the object, NaN invalid.
         region: ``(h, w)`` bool, the object's labelled pixels.
-        px_per_mm: aligned pixels per mm on the belt (for the area).
-        min_height_mm: the lowest level looked at (the footprint's threshold).
+        px_per_mm: aligned pixels per mm on the belt (for the areas).
+        min_height_mm: the lowest height looked at (the footprint's threshold).
 
     Returns:
         The number of tops (1 for an object with one, or too small or low to have two).
     """
     region = np.asarray(region, bool)
     raw = np.asarray(height_mm, dtype=np.float64)
-    own = np.where(region, np.nan_to_num(raw, nan=0.0), 0.0).astype(np.float32)
-    h = cv2.medianBlur(own, 5)
+    h = cv2.medianBlur(np.where(region, np.nan_to_num(raw, nan=0.0), 0.0).astype(np.float32), 5)
     top = float(h[region].max()) if region.any() else 0.0
     start = max(float(min_height_mm), 1.0)
     if SADDLE_SHARE * top < start or top - start < PEAK_PROMINENCE_MM:
         return 1
-    min_area_px = PEAK_AREA_MM2 * px_per_mm**2
     hole = region & ~np.isfinite(raw)
-    if hole.any():  # narrow holes bridge, wide ones do not
+    if hole.any():  # narrow holes take the heights around them, wide ones stay low
         side = max(3, round(PEAK_HOLE_MM * px_per_mm))
-        wide = cv2.morphologyEx(hole.astype(np.uint8), cv2.MORPH_OPEN,
-                                np.ones((side, side), np.uint8)).astype(bool)
-        hole &= ~wide
-    n_levels = int(math.log(SADDLE_SHARE * top / start) / math.log(PEAK_LEVEL_RATIO)) + 1
-    best = 1
-    for level in start * PEAK_LEVEL_RATIO ** np.arange(n_levels):
-        above = region & (h >= level)
-        parts, n = ndimage.label(above | hole, structure=np.ones((3, 3), bool))
-        if n < 2:
-            continue
-        index = np.arange(1, n + 1)
-        area = np.bincount(parts[above], minlength=n + 1)[1:]
-        highest = np.asarray(ndimage.maximum(np.where(above, h, 0.0), parts, index))
-        tops = ((area >= min_area_px) & (highest - level >= PEAK_PROMINENCE_MM)
-                & (level <= SADDLE_SHARE * highest))
-        best = max(best, int(tops.sum()))
-    return best
+        hole &= ~cv2.morphologyEx(hole.astype(np.uint8), cv2.MORPH_OPEN,
+                                  np.ones((side, side), np.uint8)).astype(bool)
+        grown = np.where(hole, 0.0, h).astype(np.float32)
+        for _ in range(side):
+            grown = np.where(hole, np.maximum(grown, cv2.dilate(grown, np.ones((3, 3)))), h)
+        h = np.where(hole, grown, h).astype(np.float32)
+    inside = region & (h >= start)
+    pixels = np.flatnonzero(inside)
+    order = pixels[np.argsort(-h.ravel()[pixels], kind="stable")]
+    return max(1, int(_significant_tops(h, inside, order, start,
+                                        PEAK_AREA_MM2 * px_per_mm**2, PEAK_PROMINENCE_MM,
+                                        SADDLE_SHARE)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _significant_tops(h: np.ndarray, inside: np.ndarray, order: np.ndarray, start: float,
+                      min_area_px: float, prominence: float, share: float) -> int:
+    """The tops of :func:`count_height_peaks`: pixels joined highest first (union-find);
+    where two parts meet, the one with the lower top ends there, counted if significant."""
+    rows, cols = h.shape
+    parent = np.full(rows * cols, -1, np.int64)  # -1: not reached yet
+    size = np.zeros(rows * cols, np.int64)
+    peak = np.zeros(rows * cols, np.float64)
+    count = 0
+    for p in order:
+        r, c = p // cols, p % cols
+        level = h[r, c]
+        parent[p], size[p], peak[p] = p, 1, level
+        for dr in range(-1, 2):
+            for dc in range(-1, 2):
+                rr, cc = r + dr, c + dc
+                if (dr == 0 and dc == 0) or rr < 0 or cc < 0 or rr >= rows or cc >= cols:
+                    continue
+                q = rr * cols + cc
+                if parent[q] < 0 or not inside[rr, cc]:
+                    continue
+                a, b = _root(parent, p), _root(parent, q)
+                if a == b:
+                    continue
+                low, high = (a, b) if peak[a] < peak[b] else (b, a)
+                if (size[low] >= min_area_px and peak[low] - level >= prominence
+                        and level <= share * peak[low]):
+                    count += 1
+                parent[low] = high
+                size[high] += size[low]
+    for p in order:  # the parts that never joined another, seen from the lowest level
+        if parent[p] == p and size[p] >= min_area_px and peak[p] - start >= prominence \
+                and start <= share * peak[p]:
+            count += 1
+    return count
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _root(parent: np.ndarray, p: int) -> int:
+    while parent[p] != p:
+        parent[p] = parent[parent[p]]
+        p = parent[p]
+    return p
 
 
 def merged_objects_warning(records: list[dict]) -> str | None:

@@ -28,6 +28,12 @@ def format_tracks(tracks: list[dict[str, Any]], *, skipped: bool, out: Path) -> 
                      f"{t['model_points']:>7}")
     lines.append("(mm; length, width, height: median over the pairs that see the whole "
                  "object; model: the object fused over all its pairs)")
+    merged = [t for t in tracks if (t.get("merged_pairs") or 0) > 0]
+    if merged:
+        lines.append("not one object? " + "; ".join(
+            f"track {t['track_id']}: two or more separate tops in {t['merged_pairs']} of "
+            f"{t['pairs']} pair(s)" for t in merged)
+            + " (objects touching read as one, or broken heights: merged_pairs of tracks.csv)")
     return "\n".join(lines)
 
 

@@ -374,7 +374,9 @@ def _objects_section(run: RunFiles, limits: ReportLimits,
         parts.append('<p class="caption">One row per object followed along the belt '
                      "(<code>tracks.csv</code>): length, width, height and volume are medians "
                      "over the pairs that see the whole object, with their IQR; "
-                     "<i>model</i> columns measure the object fused over all its pairs.</p>")
+                     "<i>model</i> columns measure the object fused over all its pairs; "
+                     "<i>merged pairs</i>: the pairs whose heights hold two or more separate "
+                     "tops (objects touching read as one, or broken heights).</p>")
         parts.append(table_html(run.tracks, table_id="tracks-table", lead=lead))
         lf = plots.length_frequency_plot(run.tracks)
         if lf is not None:
