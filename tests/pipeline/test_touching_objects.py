@@ -10,6 +10,7 @@ import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import run_clip
+from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 
@@ -51,3 +52,9 @@ def test_a_box_and_a_cylinder_close_together_are_two_objects_or_flagged(tmp_path
         assert abs(tops[0] - 100.0) < 8.0 and abs(tops[1] - 160.0) < 8.0, tops
     warned = [w for w in summary["warnings"] if "separate tops" in w]
     assert bool(warned) == (merged_pairs > 0), (merged_pairs, summary["warnings"])
+    # tracks.csv carries it: each track's pairs with two or more tops
+    build_object_models(out, render=False)
+    with open(out / "tracks.csv", newline="") as fh:
+        tracks = {t["track_id"]: int(t["merged_pairs"]) for t in csv.DictReader(fh)}
+    for tid, n in tracks.items():
+        assert n == sum(int(r["peaks"]) >= 2 for r in rows if r["track_id"] == tid)
