@@ -39,6 +39,7 @@ from motionstereo.pipeline.monocular import (
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
+from motionstereo.reconstruct.measure import merged_objects_warning
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -316,7 +317,7 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
             at_height_limit[int(record["pair"])] = limited
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
-            "missed_objects": missed_objects}
+            "missed_objects": missed_objects, "records": records}
 
 
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
@@ -328,6 +329,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             "(residual parallax after the belt's travel) but the match reads it below the "
             f"{config.foreground_seed_mm:g} mm seed: a flat object may be missing there (see "
             "the segmentation_check column of pairs.csv)")
+    merged = merged_objects_warning(t["records"])
+    if merged:
+        warnings.append(merged)
     if t["at_height_limit"]:
         tracks = sorted(set().union(*t["at_height_limit"].values()))
         warnings.append(
