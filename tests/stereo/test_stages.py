@@ -439,12 +439,17 @@ def test_wta_without_competitor_has_margin_one() -> None:
 
 def test_specialised_4path_sweeps_equal_general_sweep() -> None:
     """The 4-path integer sweeps with the direction fixed in the code equal the general
-    integer sweep (runtime direction) on sums, winners and right winners."""
+    integer sweep (runtime direction) on sums, winners and right winners: also where their
+    path costs are padded to whole vectors (20 and 35 disparities, as the pipeline's coarse
+    and full matches; 7 and 13), not padded (3: the padding would exceed a pixel's next
+    neighbour), and one column or row wide."""
     from motionstereo.stereo import sgm as sgm_module
     from motionstereo.stereo.disparity import _wta_buffers
 
     rng = np.random.default_rng(11)
-    for H, W, D, min_d in ((1, 1, 1, 0), (5, 17, 7, -3), (13, 40, 32, 2), (6, 9, 40, -20)):
+    for H, W, D, min_d in ((1, 1, 1, 0), (5, 17, 7, -3), (13, 40, 32, 2), (6, 9, 40, -20),
+                           (7, 23, 20, -4), (4, 11, 35, 3), (1, 6, 3, 0), (5, 1, 13, 0),
+                           (1, 9, 20, 1), (3, 2, 13, -2)):
         vol = rng.integers(0, 50, (H, W, D)).astype(np.uint8)
         outs, sums = [], []
         for special in (False, True):

@@ -480,6 +480,44 @@ def _istart(c: np.ndarray, lc: np.ndarray) -> int:
     return nm
 
 
+#: lanes of the 4-path sweeps' path costs: the disparities rounded up to this multiple, so that
+#: LLVM's vector loops over them have no scalar remainder (a scalar tail in the horizontal
+#: path's pixel-to-pixel dependence chain doubled a sweep's time at 20 disparities)
+_LANES = 8
+
+
+@nb.njit(cache=True, nogil=True)
+def _padded_lanes(D: int) -> int:
+    """Lanes of the padded path costs for ``D`` disparities: ``D`` rounded up to a multiple of
+    :data:`_LANES`, or ``D`` itself where that exceeds ``2 D`` (a pixel's padded read and write
+    of ``Dq`` cells must stay within its own and the next pixel's ``2 D``)."""
+    Dq = -(-D // _LANES) * _LANES
+    return Dq if Dq <= 2 * D else D
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _istep_padded(
+    c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray, D: int
+) -> int:
+    """:func:`_istep` over all ``Dq = lc.shape[0] - 2`` lanes of padded path costs: ``c`` holds
+    ``Dq >= D`` costs (those past ``D`` belong to the next pixel and are not used), the lanes
+    past ``D`` are written ``_IBIG``, as the unpadded sentinel, so the results are the same."""
+    Dq = lc.shape[0] - 2
+    P1 = np.int16(p1)
+    base = np.int16(mp + p2)
+    m0 = np.int16(mp)
+    big = np.int16(_IBIG)
+    nm = big
+    for d in range(Dq):  # a whole number of vectors; lanes past D selected away
+        a = np.int16(min(lp[d], lp[d + 2]) + P1)
+        m = min(min(lp[d + 1], a), base)
+        v = np.int16(np.int16(c[d]) + np.int16(m - m0))
+        v = v if d < D else big
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
 @nb.njit(cache=True, nogil=True)
 def _isweep(
     C: np.ndarray,
@@ -599,13 +637,21 @@ def _isweep(
 def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
     """:func:`_isweep` for 4 paths, first sweep (top-left to bottom-right): the horizontal
     and vertical path sums into ``S``. The direction and settings are fixed in the code: the
-    general kernel's runtime direction and tests cost it 40 % more time here."""
+    general kernel's runtime direction and tests cost it 40 % more time here.
+
+    The path costs have :func:`_padded_lanes` lanes: each pixel reads ``Dq`` costs from the
+    flat volume and writes ``Dq`` sums into the flat ``S``, the cells past its ``D`` being the
+    next pixel's, which are written after (in sweep order); the volume's last pixel, whose
+    padding would lie past the arrays' end, takes the unpadded steps."""
     H, W, D = C.shape
-    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
-    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Dq = _padded_lanes(D)
+    A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
     Bm = np.zeros(W, dtype=np.int16)
-    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    Lh = np.full((2, Dq + 2), _IBIG, dtype=np.int16)
+    cf = C.reshape(-1)
+    sf = S.reshape(-1)
     for y in range(H):
         crow = C[y]
         srow = S[y]
@@ -618,7 +664,20 @@ def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
         s = srow[0]
         for d in range(D):
             s[d] = np.uint16(np.uint16(Lh[0, d + 1]) + np.uint16(B[0, d + 1]))
-        for x in range(1, W):
+        x_end = W if y < H - 1 else W - 1  # the last pixel unpadded
+        for x in range(1, x_end):
+            i = (y * W + x) * D
+            c = cf[i : i + Dq]  # 1-D slices: contiguous loads (an offset index is not)
+            if y > 0:
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], D)
+            cur = Lh[x & 1]
+            hm = _istep_padded(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur, D)
+            s = sf[i : i + Dq]
+            b0 = B[x]
+            for d in range(Dq):
+                s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+        if x_end < W and W > 1:
+            x = W - 1
             c = crow[x]
             if y > 0:
                 Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
@@ -650,11 +709,15 @@ def _isweep4_last(
     there), with the direction fixed in the code."""
     H, W, D = C.shape
     disp, idx, margin, unique, right, _, _ = out
-    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
-    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Dq = _padded_lanes(D)
+    A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
     Bm = np.zeros(W, dtype=np.int16)
-    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    Lh = np.full((2, Dq + 2), _IBIG, dtype=np.int16)
+    cf = C.reshape(-1)
+    sf = S.reshape(-1)
+    big = _KBIG
     sh = key_shift(D)
     Dp = -(-D // _RCHUNK) * _RCHUNK
     K = np.full((W, Dp), _KBIG, dtype=np.int32)
@@ -677,19 +740,20 @@ def _isweep4_last(
         for d in range(D):
             t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
             kx[d] = np.int32(t << sh) | np.int32(d)
-        for ix in range(1, W):
+        for ix in range(1, W):  # x < W - 1: the padded reads stay inside the arrays
             x = W - 1 - ix
-            c = crow[x]
+            i = (y * W + x) * D
+            c = cf[i : i + Dq]
             if iy > 0:
-                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], D)
             cur = Lh[ix & 1]
-            hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
-            s = srow[x]
+            hm = _istep_padded(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur, D)
+            s = sf[i : i + Dq]  # past D: the next pixel's sums, read and not used
             kx = K[x]
             b0 = B[x]
-            for d in range(D):
+            for d in range(Dq):
                 t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
-                kx[d] = np.int32(t << sh) | np.int32(d)
+                kx[d] = (np.int32(t << sh) | np.int32(d)) if d < D else big
         if keep:
             for x in range(W):
                 s = srow[x]
