@@ -495,24 +495,36 @@ def _padded_lanes(D: int) -> int:
     return Dq if Dq <= 2 * D else D
 
 
+@nb.njit(cache=True, nogil=True)
+def _lane_floors(D: int, Dq: int) -> np.ndarray:
+    """``(Dq,)`` int16 lower bounds of the padded path costs: the int16 minimum for the ``D``
+    disparities (no bound), ``_IBIG`` past them (every path cost is below it: see
+    :func:`_istep_padded`)."""
+    floors = np.full(Dq, _IBIG, dtype=np.int16)
+    floors[:D] = np.iinfo(np.int16).min
+    return floors
+
+
 @nb.njit(cache=True, nogil=True, inline="always")
 def _istep_padded(
-    c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray, D: int
+    c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray, floors: np.ndarray
 ) -> int:
-    """:func:`_istep` over all ``Dq = lc.shape[0] - 2`` lanes of padded path costs: ``c`` holds
-    ``Dq >= D`` costs (those past ``D`` belong to the next pixel and are not used), the lanes
-    past ``D`` are written ``_IBIG``, as the unpadded sentinel, so the results are the same."""
+    """:func:`_istep` over all ``Dq = lc.shape[0] - 2`` lanes of padded path costs, the same
+    results: ``c`` holds ``Dq >= D`` costs (those past ``D`` belong to the next pixel), and
+    the lanes past ``D`` are written ``_IBIG`` as the unpadded sentinel, by taking the maximum
+    with ``floors`` (:func:`_lane_floors`): every lane's ``c + m - mp`` lies in ``[0, max cost
+    + p2]``, below ``_IBIG`` (``m`` is at least ``mp``, every earlier lane being at least
+    ``mp``, and at most ``mp + p2``), so the maximum keeps it for ``d < D`` and gives
+    ``_IBIG`` past them. (A select on ``d < D`` compiled to int64 compares of the index.)"""
     Dq = lc.shape[0] - 2
     P1 = np.int16(p1)
     base = np.int16(mp + p2)
     m0 = np.int16(mp)
-    big = np.int16(_IBIG)
-    nm = big
-    for d in range(Dq):  # a whole number of vectors; lanes past D selected away
+    nm = np.int16(_IBIG)
+    for d in range(Dq):  # a whole number of vectors
         a = np.int16(min(lp[d], lp[d + 2]) + P1)
         m = min(min(lp[d + 1], a), base)
-        v = np.int16(np.int16(c[d]) + np.int16(m - m0))
-        v = v if d < D else big
+        v = max(np.int16(np.int16(c[d]) + np.int16(m - m0)), floors[d])
         lc[d + 1] = v
         nm = min(nm, v)
     return nm
@@ -645,6 +657,7 @@ def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
     padding would lie past the arrays' end, takes the unpadded steps."""
     H, W, D = C.shape
     Dq = _padded_lanes(D)
+    floors = _lane_floors(D, Dq)
     A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
@@ -669,9 +682,9 @@ def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
             i = (y * W + x) * D
             c = cf[i : i + Dq]  # 1-D slices: contiguous loads (an offset index is not)
             if y > 0:
-                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], D)
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], floors)
             cur = Lh[x & 1]
-            hm = _istep_padded(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur, D)
+            hm = _istep_padded(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur, floors)
             s = sf[i : i + Dq]
             b0 = B[x]
             for d in range(Dq):
@@ -710,6 +723,7 @@ def _isweep4_last(
     H, W, D = C.shape
     disp, idx, margin, unique, right, _, _ = out
     Dq = _padded_lanes(D)
+    floors = _lane_floors(D, Dq)
     A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
@@ -717,7 +731,9 @@ def _isweep4_last(
     Lh = np.full((2, Dq + 2), _IBIG, dtype=np.int16)
     cf = C.reshape(-1)
     sf = S.reshape(-1)
-    big = _KBIG
+    lanes = np.arange(Dq).astype(np.int32)  # the keys' index bits (no int64 index vectors)
+    kfloors = np.full(Dq, _KBIG, dtype=np.int32)
+    kfloors[:D] = np.iinfo(np.int32).min
     sh = key_shift(D)
     Dp = -(-D // _RCHUNK) * _RCHUNK
     K = np.full((W, Dp), _KBIG, dtype=np.int32)
@@ -745,23 +761,23 @@ def _isweep4_last(
             i = (y * W + x) * D
             c = cf[i : i + Dq]
             if iy > 0:
-                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], D)
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], floors)
             cur = Lh[ix & 1]
-            hm = _istep_padded(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur, D)
+            hm = _istep_padded(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur, floors)
             s = sf[i : i + Dq]  # past D: the next pixel's sums, read and not used
             kx = K[x]
             b0 = B[x]
-            for d in range(Dq):
+            for d in range(Dq):  # past D: _KBIG (kfloors), as K's own padding
                 t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
-                kx[d] = (np.int32(t << sh) | np.int32(d)) if d < D else big
+                kx[d] = max(np.int32(t << sh) | lanes[d], kfloors[d])
         if keep:
             for x in range(W):
                 s = srow[x]
                 kx = K[x]
                 for d in range(D):
                     s[d] = np.uint16(kx[d] >> sh)
-        for x in range(W):
-            _wta_key_pixel(K[x], sh, x, row)
+        for x in range(W):  # over the Dq lanes: those past them hold _KBIG too
+            _wta_key_pixel(K[x][:Dq], sh, x, row)
         _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
         if want_right:
             _right_key_row(K, D, min_d, sh, rk, y, right)
