@@ -17,6 +17,11 @@ prints ``cores free``, the speed-up of two threads doing two equal jobs that sha
 (SHA-256 of a buffer, which releases the GIL) over one thread doing one: about 2 on an idle
 machine with two cores, about 1 where another process takes the second core.
 
+``cpu ms`` is the process's CPU time per pair over the timed pass (every thread's, OpenCV's
+and numba's included): on a machine shared with other work the wall-clock figures swing with
+the load, the CPU time much less, so two versions of the code compare better by it (run them
+alternately; it still grows somewhat with the load, through shared caches and cores).
+
 ``--profile N`` prints the N largest own times of cProfile over the timed pass with one
 worker (after the warm-up pass: numba's kernels loaded), the profile
 ``docs/performance.md`` keeps.
@@ -132,7 +137,8 @@ def main() -> None:
     captured = _capture_matcher_inputs()
     whole = _capture_prepared_pairs(captured)
     print(f"{'size':<10}{'preset':<16}{'workers':>8}{'pairs':>6}{'pairs/s':>9}{'ms/pair':>9}"
-          f"{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'host ms':>10}  stages (ms/frame)")
+          f"{'cpu ms':>8}{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'host ms':>10}"
+          "  stages (ms/frame)")
     for size in args.sizes.split(","):
         clip = args.work / SIZES[size]
         render_clip(load_scene(SIZES[size], {"frames": args.frames}), clip, overwrite=False)
@@ -148,12 +154,14 @@ def main() -> None:
                 whole.clear()
                 profile = cProfile.Profile() if args.profile and pipe.workers == 1 else None
                 t0 = time.perf_counter()
+                c0 = time.process_time()
                 if profile is not None:
                     profile.enable()
                 n = sum(1 for _ in pipe.process(open_source(clip / "clip.mp4")))
                 if profile is not None:
                     profile.disable()
                 elapsed = time.perf_counter() - t0
+                cpu = time.process_time() - c0
                 frames = len(pipe._times)
                 match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
                 pairs = list(captured)
@@ -167,7 +175,8 @@ def main() -> None:
                 stages = " ".join(f"{k} {1e3 * v / frames:.0f}" for k, v in
                                   pipe.stage_seconds.items() if k != "match")
                 print(f"{size:<10}{preset:<16}{pipe.workers:>8}{n:>6}{n / elapsed:>9.2f}"
-                      f"{1e3 * elapsed / n:>9.0f}{1e3 * match_s:>10.0f}{1e3 * sgbm:>9.0f}"
+                      f"{1e3 * elapsed / n:>9.0f}{1e3 * cpu / n:>8.0f}{1e3 * match_s:>10.0f}"
+                      f"{1e3 * sgbm:>9.0f}"
                       f"{match_s / sgbm:>11.2f}{1e3 * host:>10.0f}  {stages}", flush=True)
                 if profile is not None:
                     pstats.Stats(profile).sort_stats("tottime").print_stats(args.profile)

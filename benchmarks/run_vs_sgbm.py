@@ -7,7 +7,9 @@ as the left image) with ``cv2.StereoSGBM`` in ``MODE_SGBM_3WAY`` at 112 disparit
 on the decoded colour frames. Both are measured in this process's machine, back to back, the
 run as a subprocess (start-up, imports and numba's cache loading included), ``--repeat`` times
 alternately; the ratio of the medians is printed, and the run's own per-stage timings
-(``summary.json``).
+(``summary.json``). Each line also gives the CPU seconds of both (the run's from the
+child's resource usage, the reference's from this process's CPU time, every thread's): on a
+machine shared with other work their ratio swings much less than the wall-clock one.
 
 Run: ``.venv/bin/python benchmarks/run_vs_sgbm.py [--frames 60] [--preset lab] [--workers N]``.
 """
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import resource
 import shutil
 import statistics
 import subprocess
@@ -59,9 +62,14 @@ def sgbm_seconds(frames: list[np.ndarray], pairs: list[tuple[int, int]]) -> floa
     return time.perf_counter() - t0
 
 
-def run_seconds(clip_dir: Path, out: Path, extra: list[str]) -> tuple[float, dict]:
-    """Wall seconds of ``motionstereo run`` on the clip (a fresh output folder) and its
-    summary."""
+def _children_cpu_seconds() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run_seconds(clip_dir: Path, out: Path, extra: list[str]) -> tuple[float, float, dict]:
+    """Wall and CPU seconds of ``motionstereo run`` on the clip (a fresh output folder) and
+    its summary."""
     if out.exists():
         shutil.rmtree(out)
     exe = Path(sys.executable).parent / "motionstereo"
@@ -69,9 +77,11 @@ def run_seconds(clip_dir: Path, out: Path, extra: list[str]) -> tuple[float, dic
            str(clip_dir / "camera.yaml"), "--belt", str(clip_dir / "belt.yaml"), "--out",
            str(out), "--no-models", *extra]
     t0 = time.perf_counter()
+    c0 = _children_cpu_seconds()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     elapsed = time.perf_counter() - t0
-    return elapsed, json.loads((out / "summary.json").read_text())
+    cpu = _children_cpu_seconds() - c0
+    return elapsed, cpu, json.loads((out / "summary.json").read_text())
 
 
 def main() -> None:
@@ -88,21 +98,26 @@ def main() -> None:
     save_belt(true_belt_geometry(clip_dir), clip_dir / "belt.yaml")
     extra = (["--workers", args.workers] if args.workers else []) + (
         ["--no-report"] if args.no_report else [])
-    runs, refs, decodes = [], [], []
+    runs, refs, decodes, cpu_ratios = [], [], [], []
     summary: dict = {}
     for k in range(args.repeat):
-        run_s, summary = run_seconds(clip_dir, args.work / "run", extra)
+        run_s, run_cpu, summary = run_seconds(clip_dir, args.work / "run", extra)
         with open(args.work / "run" / "pairs.csv", newline="") as fh:
             pairs = [(int(r["left_frame"]), int(r["right_frame"])) for r in csv.DictReader(fh)]
+        c0 = time.process_time()
         dec_s, frames = decode_seconds(clip_dir / "clip.mp4")
         ref_s = dec_s + sgbm_seconds(frames, pairs)
+        ref_cpu = time.process_time() - c0
         runs.append(run_s)
         refs.append(ref_s)
         decodes.append(dec_s)
+        cpu_ratios.append(run_cpu / ref_cpu)
         print(f"repeat {k}: run {run_s:.2f} s ({len(pairs)} pairs), decode {dec_s:.2f} s + "
               f"SGBM {ref_s - dec_s:.2f} s = {ref_s:.2f} s; ratio {run_s / ref_s:.2f}; "
-              f"cores free {free_cores():.2f} (of 2)", flush=True)
+              f"CPU run {run_cpu:.2f} s, reference {ref_cpu:.2f} s, ratio "
+              f"{run_cpu / ref_cpu:.2f}; cores free {free_cores():.2f} (of 2)", flush=True)
     run_m, ref_m = statistics.median(runs), statistics.median(refs)
+    print(f"median CPU ratio {statistics.median(cpu_ratios):.2f}")
     stages = summary.get("timings_s", {}).get("stages", {})
     n_frames = max(summary.get("frames", 1), 1)
     print(f"median: run {run_m:.2f} s, decode + SGBM 3WAY {ref_m:.2f} s "

@@ -277,13 +277,14 @@ def residual_shift_px(left: np.ndarray, right: np.ndarray, *, window_px: int = 1
     box = (window_px, window_px)
     dx = np.zeros((h, w), np.float32)
     moved = b
-    for _ in range(iterations):
+    for step in range(iterations):
         ix = cv2.Sobel((a + moved) * 0.5, cv2.CV_32F, 1, 0, ksize=3) / 8.0
         sxx = cv2.boxFilter(ix * ix, -1, box)
         sxt = cv2.boxFilter(ix * (a - moved), -1, box)
         dx -= sxt / np.maximum(sxx, 1e-3)
-        moved = cv2.remap(b, columns - dx, rows, cv2.INTER_CUBIC,
-                          borderMode=cv2.BORDER_REPLICATE)
+        if step < iterations - 1:  # the last step's frame moved by its shift is not used
+            moved = cv2.remap(b, columns - dx, rows, cv2.INTER_CUBIC,
+                              borderMode=cv2.BORDER_REPLICATE)
     return dx
 
 
