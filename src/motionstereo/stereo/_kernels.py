@@ -481,8 +481,8 @@ def _istart(c: np.ndarray, lc: np.ndarray) -> int:
 
 
 #: lanes of the 4-path sweeps' path costs: the disparities rounded up to this multiple, so that
-#: LLVM's vector loops over them have no scalar remainder (a scalar tail in the horizontal
-#: path's pixel-to-pixel dependence chain doubled a sweep's time at 20 disparities)
+#: LLVM's vector loops over them have no scalar remainder (with the scalar tail of 20
+#: disparities, 16 + 4, the first sweep took 1.4x the CPU time it takes padded to 24)
 _LANES = 8
 
 
@@ -512,10 +512,11 @@ def _istep_padded(
     """:func:`_istep` over all ``Dq = lc.shape[0] - 2`` lanes of padded path costs, the same
     results: ``c`` holds ``Dq >= D`` costs (those past ``D`` belong to the next pixel), and
     the lanes past ``D`` are written ``_IBIG`` as the unpadded sentinel, by taking the maximum
-    with ``floors`` (:func:`_lane_floors`): every lane's ``c + m - mp`` lies in ``[0, max cost
-    + p2]``, below ``_IBIG`` (``m`` is at least ``mp``, every earlier lane being at least
-    ``mp``, and at most ``mp + p2``), so the maximum keeps it for ``d < D`` and gives
-    ``_IBIG`` past them. (A select on ``d < D`` compiled to int64 compares of the index.)"""
+    with ``floors`` (:func:`_lane_floors`; the int16 minimum for ``d < D`` leaves those lanes
+    as they are). Past ``D`` the maximum is ``_IBIG`` because every lane's ``c + m - mp`` lies
+    in ``[0, max cost + p2]``, below ``_IBIG``: ``m`` is at most ``mp + p2`` and at least
+    ``mp``, every lane of ``lp`` being at least ``mp`` (its minimum, or ``_IBIG``). (A select
+    on ``d < D`` compiled to int64 compares of the loop index, several times the work.)"""
     Dq = lc.shape[0] - 2
     P1 = np.int16(p1)
     base = np.int16(mp + p2)
@@ -719,7 +720,12 @@ def _isweep4_last(
 ) -> None:
     """:func:`_isweep` for 4 paths, last sweep (bottom-right to top-left): totals with the
     first sweep's ``S``, winners and right-image winners of each row (same arguments as
-    there), with the direction fixed in the code."""
+    there), with the direction fixed in the code.
+
+    The path costs and keys have :func:`_padded_lanes` lanes, as in :func:`_isweep4_first`:
+    each pixel but a row's first (``x = W - 1``, unpadded) reads ``Dq`` costs and first-sweep
+    sums from the flat arrays, those past its ``D`` the next pixel's, which only make padding
+    lanes (path costs ``_IBIG``, keys ``_KBIG``)."""
     H, W, D = C.shape
     disp, idx, margin, unique, right, _, _ = out
     Dq = _padded_lanes(D)

@@ -1,0 +1,76 @@
+"""CPU time of the pipeline's per-pair work (prepare, match, reproject) on the same pairs.
+
+The pairs of a short ``lab`` clip are measured once (one streaming pass, as
+``pipeline_throughput.py`` renders and caches it), then ``MotionStereoPipeline.match_pair``
+runs on each of them ``--repeat`` times in this one thread. Each call is timed by the
+process's CPU time (every thread's: OpenCV's pool included) and by the wall clock, with the
+prepare / match / reproject split of its own timings (wall). On a machine shared with other
+work the wall-clock times swing with the load; the CPU time much less, so two versions of the
+code compare by running this script alternately on each and reading the CPU medians (it still
+grows somewhat with the load, through shared caches and cores).
+
+Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+from motionstereo.pipeline.monocular import MotionStereoPipeline, PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+from motionstereo.video.source import open_source
+
+SIZES = {"640x360": "lab-sd", "1280x720": "lab"}
+
+
+def measured_pairs(pipe: MotionStereoPipeline, clip: Path) -> list[tuple[int, object]]:
+    """``(index, pair)`` of every pair one streaming pass matches (matched as it goes)."""
+    pairs: list[tuple[int, object]] = []
+    original = pipe._match_or_keep
+
+    def spy(index: int, pair: object) -> object:
+        pairs.append((index, pair))
+        return original(index, pair)
+
+    pipe._match_or_keep = spy  # type: ignore[method-assign]
+    list(pipe.process(open_source(clip / "clip.mp4")))
+    pipe._match_or_keep = original  # type: ignore[method-assign]
+    return pairs
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--work", type=Path, default=Path("out/bench-throughput"))
+    parser.add_argument("--frames", type=int, default=16)
+    parser.add_argument("--size", default="1280x720", choices=sorted(SIZES))
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    clip = args.work / SIZES[args.size]
+    render_clip(load_scene(SIZES[args.size], {"frames": args.frames}), clip, overwrite=False)
+    geometry = true_belt_geometry(clip)
+    pipe = MotionStereoPipeline(geometry, PipelineConfig(preset="motion"),
+                                segmenter=make_segmenter_for("threshold", geometry), workers=1)
+    pairs = measured_pairs(pipe, clip)  # also the warm-up: kernels loaded, buffers made
+    cpu, wall, stages = [], [], {"prepare": [], "match": [], "reproject": []}
+    for _ in range(args.repeat):
+        for index, pair in pairs:
+            c0, t0 = time.process_time(), time.perf_counter()
+            result = pipe.match_pair(index, pair)  # type: ignore[arg-type]
+            cpu.append(time.process_time() - c0)
+            wall.append(time.perf_counter() - t0)
+            for key, values in stages.items():
+                values.append(result.timings_s[key])
+    print(f"{args.size}: {len(pairs)} pairs x {args.repeat}: per pair CPU median "
+          f"{1e3 * statistics.median(cpu):.1f} ms (mean {1e3 * statistics.fmean(cpu):.1f}), "
+          f"wall median {1e3 * statistics.median(wall):.1f} ms; wall medians "
+          + " ".join(f"{k} {1e3 * statistics.median(v):.1f}" for k, v in stages.items()),
+          flush=True)
+
+
+if __name__ == "__main__":
+    main()
