@@ -480,6 +480,57 @@ def _istart(c: np.ndarray, lc: np.ndarray) -> int:
     return nm
 
 
+#: lanes of the 4-path sweeps' path costs: the disparities rounded up to this multiple, so that
+#: LLVM's vector loops over them have no scalar remainder (with the scalar tail of 20
+#: disparities, 16 + 4, the first sweep took 1.4x the CPU time it takes padded to 24)
+_LANES = 8
+
+
+@nb.njit(cache=True, nogil=True)
+def _padded_lanes(D: int) -> int:
+    """Lanes of the padded path costs for ``D`` disparities: ``D`` rounded up to a multiple of
+    :data:`_LANES`, or ``D`` itself where that exceeds ``2 D`` (a pixel's padded read and write
+    of ``Dq`` cells must stay within its own and the next pixel's ``2 D``)."""
+    Dq = -(-D // _LANES) * _LANES
+    return Dq if Dq <= 2 * D else D
+
+
+@nb.njit(cache=True, nogil=True)
+def _lane_floors(D: int, Dq: int) -> np.ndarray:
+    """``(Dq,)`` int16 lower bounds of the padded path costs: the int16 minimum for the ``D``
+    disparities (no bound), ``_IBIG`` past them (every path cost is below it: see
+    :func:`_istep_padded`)."""
+    floors = np.full(Dq, _IBIG, dtype=np.int16)
+    floors[:D] = np.iinfo(np.int16).min
+    return floors
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _istep_padded(
+    c: np.ndarray, lp: np.ndarray, mp: int, p1: int, p2: int, lc: np.ndarray, floors: np.ndarray
+) -> int:
+    """:func:`_istep` over all ``Dq = lc.shape[0] - 2`` lanes of padded path costs, the same
+    results: ``c`` holds ``Dq >= D`` costs (those past ``D`` belong to the next pixel), and
+    the lanes past ``D`` are written ``_IBIG`` as the unpadded sentinel, by taking the maximum
+    with ``floors`` (:func:`_lane_floors`; the int16 minimum for ``d < D`` leaves those lanes
+    as they are). Past ``D`` the maximum is ``_IBIG`` because every lane's ``c + m - mp`` lies
+    in ``[0, max cost + p2]``, below ``_IBIG``: ``m`` is at most ``mp + p2`` and at least
+    ``mp``, every lane of ``lp`` being at least ``mp`` (its minimum, or ``_IBIG``). (A select
+    on ``d < D`` compiled to int64 compares of the loop index, several times the work.)"""
+    Dq = lc.shape[0] - 2
+    P1 = np.int16(p1)
+    base = np.int16(mp + p2)
+    m0 = np.int16(mp)
+    nm = np.int16(_IBIG)
+    for d in range(Dq):  # a whole number of vectors
+        a = np.int16(min(lp[d], lp[d + 2]) + P1)
+        m = min(min(lp[d + 1], a), base)
+        v = max(np.int16(np.int16(c[d]) + np.int16(m - m0)), floors[d])
+        lc[d + 1] = v
+        nm = min(nm, v)
+    return nm
+
+
 @nb.njit(cache=True, nogil=True)
 def _isweep(
     C: np.ndarray,
@@ -599,13 +650,22 @@ def _isweep(
 def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
     """:func:`_isweep` for 4 paths, first sweep (top-left to bottom-right): the horizontal
     and vertical path sums into ``S``. The direction and settings are fixed in the code: the
-    general kernel's runtime direction and tests cost it 40 % more time here."""
+    general kernel's runtime direction and tests cost it 40 % more time here.
+
+    The path costs have :func:`_padded_lanes` lanes: each pixel reads ``Dq`` costs from the
+    flat volume and writes ``Dq`` sums into the flat ``S``, the cells past its ``D`` being the
+    next pixel's, which are written after (in sweep order); the volume's last pixel, whose
+    padding would lie past the arrays' end, takes the unpadded steps."""
     H, W, D = C.shape
-    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
-    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Dq = _padded_lanes(D)
+    floors = _lane_floors(D, Dq)
+    A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
     Bm = np.zeros(W, dtype=np.int16)
-    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    Lh = np.full((2, Dq + 2), _IBIG, dtype=np.int16)
+    cf = C.reshape(-1)
+    sf = S.reshape(-1)
     for y in range(H):
         crow = C[y]
         srow = S[y]
@@ -618,7 +678,20 @@ def _isweep4_first(C: np.ndarray, p1: int, p2: int, S: np.ndarray) -> None:
         s = srow[0]
         for d in range(D):
             s[d] = np.uint16(np.uint16(Lh[0, d + 1]) + np.uint16(B[0, d + 1]))
-        for x in range(1, W):
+        x_end = W if y < H - 1 else W - 1  # the last pixel unpadded
+        for x in range(1, x_end):
+            i = (y * W + x) * D
+            c = cf[i : i + Dq]  # 1-D slices: contiguous loads (an offset index is not)
+            if y > 0:
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], floors)
+            cur = Lh[x & 1]
+            hm = _istep_padded(c, Lh[(x & 1) ^ 1], hm, p1, p2, cur, floors)
+            s = sf[i : i + Dq]
+            b0 = B[x]
+            for d in range(Dq):
+                s[d] = np.uint16(np.uint16(cur[d + 1]) + np.uint16(b0[d + 1]))
+        if x_end < W and W > 1:
+            x = W - 1
             c = crow[x]
             if y > 0:
                 Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
@@ -647,14 +720,26 @@ def _isweep4_last(
 ) -> None:
     """:func:`_isweep` for 4 paths, last sweep (bottom-right to top-left): totals with the
     first sweep's ``S``, winners and right-image winners of each row (same arguments as
-    there), with the direction fixed in the code."""
+    there), with the direction fixed in the code.
+
+    The path costs and keys have :func:`_padded_lanes` lanes, as in :func:`_isweep4_first`:
+    each pixel but a row's first (``x = W - 1``, unpadded) reads ``Dq`` costs and first-sweep
+    sums from the flat arrays, those past its ``D`` the next pixel's, which only make padding
+    lanes (path costs ``_IBIG``, keys ``_KBIG``)."""
     H, W, D = C.shape
     disp, idx, margin, unique, right, _, _ = out
-    A = np.full((W, D + 2), _IBIG, dtype=np.int16)
-    B = np.full((W, D + 2), _IBIG, dtype=np.int16)
+    Dq = _padded_lanes(D)
+    floors = _lane_floors(D, Dq)
+    A = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
+    B = np.full((W, Dq + 2), _IBIG, dtype=np.int16)
     Am = np.zeros(W, dtype=np.int16)
     Bm = np.zeros(W, dtype=np.int16)
-    Lh = np.full((2, D + 2), _IBIG, dtype=np.int16)
+    Lh = np.full((2, Dq + 2), _IBIG, dtype=np.int16)
+    cf = C.reshape(-1)
+    sf = S.reshape(-1)
+    lanes = np.arange(Dq).astype(np.int32)  # the keys' index bits (no int64 index vectors)
+    kfloors = np.full(Dq, _KBIG, dtype=np.int32)
+    kfloors[:D] = np.iinfo(np.int32).min
     sh = key_shift(D)
     Dp = -(-D // _RCHUNK) * _RCHUNK
     K = np.full((W, Dp), _KBIG, dtype=np.int32)
@@ -677,27 +762,28 @@ def _isweep4_last(
         for d in range(D):
             t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
             kx[d] = np.int32(t << sh) | np.int32(d)
-        for ix in range(1, W):
+        for ix in range(1, W):  # x < W - 1: the padded reads stay inside the arrays
             x = W - 1 - ix
-            c = crow[x]
+            i = (y * W + x) * D
+            c = cf[i : i + Dq]
             if iy > 0:
-                Bm[x] = _istep(c, A[x], Am[x], p1, p2, B[x])
+                Bm[x] = _istep_padded(c, A[x], Am[x], p1, p2, B[x], floors)
             cur = Lh[ix & 1]
-            hm = _istep(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur)
-            s = srow[x]
+            hm = _istep_padded(c, Lh[(ix & 1) ^ 1], hm, p1, p2, cur, floors)
+            s = sf[i : i + Dq]  # past D: the next pixel's sums, read and not used
             kx = K[x]
             b0 = B[x]
-            for d in range(D):
+            for d in range(Dq):  # past D: _KBIG (kfloors), as K's own padding
                 t = np.int32(s[d]) + np.int32(cur[d + 1]) + np.int32(b0[d + 1])
-                kx[d] = np.int32(t << sh) | np.int32(d)
+                kx[d] = max(np.int32(t << sh) | lanes[d], kfloors[d])
         if keep:
             for x in range(W):
                 s = srow[x]
                 kx = K[x]
                 for d in range(D):
                     s[d] = np.uint16(kx[d] >> sh)
-        for x in range(W):
-            _wta_key_pixel(K[x], sh, x, row)
+        for x in range(W):  # over the Dq lanes: those past them hold _KBIG too
+            _wta_key_pixel(K[x][:Dq], sh, x, row)
         _wta_row_finish(row, y, D, min_d, uniq, mode, disp, idx, margin, unique)
         if want_right:
             _right_key_row(K, D, min_d, sh, rk, y, right)
