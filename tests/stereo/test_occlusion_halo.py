@@ -42,34 +42,38 @@ def _row(values: list[float]) -> np.ndarray:
 
 def test_the_halo_left_of_an_occluded_run_becomes_occlusion() -> None:
     # left: background 0, a ramp (x 4-6) that passed the check, a mismatch (7), the occluded
-    # run (8-9), the occluder (10-13) at 6 px; right: the occluder at x - 6 = 4..7
-    dl = _row([0, 0, 0, 0, 0.4, 1.2, 2.0, 3.0, 0, 0, 6, 6, 6, 6])
-    dr = _row([0, 0, 0, 0, 6, 6, 6, 6, 0, 0, 0, 0, 0, 0])
+    # run (8-10), the occluder (11-14) at 6 px; right: the occluder at x - 6 = 5..8
+    dl = _row([0, 0, 0, 0, 0.4, 1.2, 2.0, 3.0, 0, 0, 0, 6, 6, 6, 6])
+    dr = _row([0, 0, 0, 0, 0, 6, 6, 6, 6, 0, 0, 0, 0, 0, 0])
     flags = np.zeros(dl.shape, np.uint16)
     flags[0, 7] = MISMATCH | AMBIGUOUS
-    flags[0, 8:10] = OCCLUDED
+    flags[0, 8:11] = OCCLUDED
     before = flags.copy()
     added = occlusion_halo(flags, dl, dr, half_width_px=2, tolerance=1.0)
     occluded = (flags[0] & OCCLUDED) != 0
-    # 2-6: their counterpart windows (x - d +/- 2) reach right pixels 4-7, nearer by 6 px;
-    # 1's does not (-1..3), and the walk stops there; the mismatch becomes occluded, its
+    # 3-6: their counterpart windows (x - d +/- 2) reach right pixels 5-8, nearer by 6 px;
+    # 2's does not (0..4), and the walk stops there; the mismatch becomes occluded, its
     # MISMATCH and AMBIGUOUS bits cleared
-    assert occluded.tolist() == [False] * 2 + [True] * 8 + [False] * 4
-    assert added == 6
+    assert occluded.tolist() == [False] * 3 + [True] * 8 + [False] * 4
+    assert added == 5
     assert flags[0, 7] == OCCLUDED
     # nothing happens right of the run (the occluder) or with the halo off
-    assert (flags[0, 10:] == 0).all()
+    assert (flags[0, 11:] == 0).all()
     off = before.copy()
     assert occlusion_halo(off, dl, dr, half_width_px=0) == 0
     np.testing.assert_array_equal(off, before)
 
 
-def test_a_border_run_has_no_halo_and_bad_input_is_refused() -> None:
-    dl = _row([0, 0, 0, 3, 3])
-    dr = _row([3, 3, 3, 3, 3])
+def test_short_and_border_runs_have_no_halo_and_bad_input_is_refused() -> None:
+    dl = _row([0, 0, 0, 3, 3, 3, 3])
+    dr = _row([3, 3, 3, 3, 3, 3, 3])
     flags = np.zeros(dl.shape, np.uint16)
-    flags[0, 3] = OCCLUDED | BORDER
+    flags[0, 3:6] = OCCLUDED | BORDER
     assert occlusion_halo(flags, dl, dr, half_width_px=3) == 0
+    # a run of 2 (< 2 * tolerance + 1) is the check's scatter on a steep slope: no halo
+    flags[0, 3:6] = 0
+    flags[0, 3:5] = OCCLUDED
+    assert occlusion_halo(flags, dl, dr, half_width_px=3, tolerance=1.0) == 0
     with pytest.raises(InputError, match="uint16"):
         occlusion_halo(flags.astype(np.int32), dl, dr, half_width_px=3)
     with pytest.raises(InputError, match="shape"):

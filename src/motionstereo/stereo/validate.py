@@ -95,8 +95,20 @@ def left_right_check(
 
 
 @nb.njit(cache=True, nogil=True)
-def _contaminated(dl: np.ndarray, dr: np.ndarray, y: int, x: int, half: int, tol: float) -> bool:
-    """Whether the counterpart window of left pixel ``x`` holds a nearer right pixel."""
+def _occluder(flags: np.ndarray, dl: np.ndarray, y: int, x: int, reach: int) -> float:
+    """Disparity of the first pixel right of ``x`` (within ``reach``) that no check failed."""
+    W = flags.shape[1]
+    for p in range(x, min(x + reach, W)):
+        if flags[y, p] & (_OCC | _MIS) == 0 and not math.isnan(dl[y, p]):
+            return dl[y, p]
+    return np.nan
+
+
+@nb.njit(cache=True, nogil=True)
+def _holds_nearer(dl: np.ndarray, dr: np.ndarray, y: int, x: int, half: int, tol: float
+                  ) -> bool:
+    """Whether the counterpart window of left pixel ``x`` holds a right pixel more than
+    ``tol`` nearer than ``x`` itself."""
     W = dl.shape[1]
     d = dl[y, x]
     c = math.floor(x - d + 0.5)
@@ -113,6 +125,7 @@ def _halo_kernel(
 ) -> int:
     H, W = flags.shape
     added = 0
+    min_run = int(2.0 * tol) + 1
     for y in range(H):
         x = 0
         while x < W:
@@ -124,6 +137,13 @@ def _halo_kernel(
                 x += 1
             # the occluder is right of the run (x_right = x - d, nearer = larger d): the
             # background, and the halo, lie left of it
+            # a real occluder hides a band as wide as its step (more than 2 tolerances): a
+            # shorter run is the check's scatter on a steep slope, and has no halo
+            if x - s < min_run:
+                continue
+            d_occ = _occluder(flags, dl, y, x, reach)
+            if math.isnan(d_occ):
+                continue
             p = s - 1
             n = 0
             while p >= 0 and n < reach:
@@ -131,7 +151,7 @@ def _halo_kernel(
                 if f & _OCC != 0:
                     break
                 if f & _MIS == 0 and not math.isnan(dl[y, p]):
-                    if not _contaminated(dl, dr, y, p, half, tol):
+                    if not _holds_nearer(dl, dr, y, p, half, tol):
                         break
                 flags[y, p] = (f | _OCC) & ~(_MIS | _AMB)
                 added += 1
@@ -155,11 +175,15 @@ def occlusion_halo(
     other image's disparity ramps the same way there, the pair passes the left-right check
     (the foreground "fattening" at an occluding edge). With ``x_right = x - d`` and nearer
     points at larger ``d``, the left image's occlusions lie left of their occluders, so the
-    halo lies left of each occluded run. A pixel there whose counterpart window, of
-    half-width ``half_width_px`` on the row, holds a right pixel more than ``tolerance`` nearer
-    than the pixel itself is such a halo pixel, and so is a mismatch between it and the run;
-    the walk stops at the first clean pixel. Halo pixels become OCCLUDED (their MISMATCH and
-    AMBIGUOUS bits cleared), so the fill takes the background behind them.
+    halo lies left of each occluded run at least ``2 * tolerance + 1`` pixels long (shorter
+    ones are the check's scatter on steep slopes) with a reliable pixel (the occluder) within
+    reach on its right. A pixel left of the run whose counterpart window, of half-width
+    ``half_width_px`` on the row, holds a right pixel more than ``tolerance`` nearer than the
+    pixel itself is a halo pixel, and so is a mismatch between it and the run; the walk
+    stops at the first pixel that is neither. (On a pyramid's steep face the check's
+    scattered one-pixel occlusions would otherwise eat the face down to the belt.) Halo
+    pixels become OCCLUDED (their MISMATCH and AMBIGUOUS bits cleared), so the fill takes the
+    background behind them.
 
     Args:
         flags: ``(H, W)`` uint16 validity flags after the left-right check; changed in place.
