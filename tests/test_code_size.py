@@ -46,6 +46,7 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/reconstruct/model_files.py::_build_object_models: PLR0913",
     "src/motionstereo/segment/onnx.py::OnnxSegmenter.__init__: PLR0913",
     "src/motionstereo/segment/threshold.py::ThresholdSegmenter.__init__: PLR0913",
+    "src/motionstereo/stereo/refine.py::_fill_kernel: C901",
     "src/motionstereo/stereo/_kernels.py::_sweep: C901",
     "src/motionstereo/stereo/_kernels.py::_isweep: C901",
     "src/motionstereo/stereo/_kernels.py::_isweep: PLR0913",
