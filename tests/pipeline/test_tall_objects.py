@@ -4,10 +4,8 @@ mixed-grey-sd with its objects replaced by a 100 mm-diameter x 260 mm cylinder t
 the belt, searched to 300 mm. Left of the cylinder (in the later frame) lies the belt the
 cylinder hid in the earlier frame: an occluded band as wide as the top's parallax (about 22 px
 here). The matcher's smoothing ramps the belt beside it up towards the top over a few pixels,
-and those pixels pass the left-right check. Until 2026-12-20 the band was filled from the
-nearest of them (13-43 mm), so the belt beside the cylinder read 3-95 mm and became part of
-it; now the ramp is found as the occlusion's halo (:func:`.validate.occlusion_halo`) and the
-band and halo take the belt behind them.
+and those pixels pass the left-right check; the band is filled from the nearest of them
+(13-43 mm), so the belt beside the cylinder reads 3-95 mm and becomes part of it.
 """
 
 from __future__ import annotations
@@ -31,12 +29,13 @@ BESIDE_PX = 30  # "beside": within this many pixels of the cylinder
 
 @pytest.mark.slow
 def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> None:
-    """Ten frames (seven pairs) searched to 300 mm. The belt within 30 px of the cylinder
-    reads above 5 mm in 0.93 % of its pixels (9.8 % before the occlusion halo, the robust
-    background fill and the unpainted band left of the candidates, 2026-12-20); the 100 mm
-    cylinder's footprint reads 98-108 mm wide (126-140 before). Its length is not mended:
-    123-210 mm (185-241 before), set by a few filled belt pixels at 3-5 mm joined to its
-    foot, which the footprint (3 mm up) takes in."""
+    """Ten frames (seven pairs) searched to 300 mm. Pins today's behaviour (not fixed):
+    belt within 30 px of the cylinder reads above 5 mm in 9.8 % of its pixels (an occluded
+    band filled from the top of the matcher's smoothing ramp beside it, 13-43 mm; a fill from
+    the ramp's foot brought it to 6.2 % but split a 15 mm fragment off as a phantom object in
+    test_an_object_taller_than_the_heights_searched_is_said_so, so it is not in). The
+    footprint of the 100 mm cylinder reads 126-140 mm wide (155-165 before the occluding-edge
+    rule of measure_objects) and 185-241 mm long (189-239 before)."""
     scene = load_scene("mixed-grey-sd", {"frames": 10, "objects": [
         {"kind": "cylinder", "size_mm": [100.0, 260.0], "position_mm": [-200.0, 60.0],
          "texture": TEXTURE, "tint": [0.8, 0.8, 0.8]}]})
@@ -63,7 +62,7 @@ def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> No
         beside += int(belt.sum())
         wrong += int((belt & (height > 5.0)).sum())
     assert beside > 10000
-    assert wrong / beside < 0.015  # 0.0093 (0.098 before)
+    assert 0.08 < wrong / beside < 0.11  # pinned: 0.098
     with open(out / "objects.csv", newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
     cylinder_rows = [r for r in rows if float(r["max_height_mm"]) > 200.0]
@@ -72,7 +71,7 @@ def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> No
     assert np.median(heights) == pytest.approx(260.0, abs=5.0)
     lengths = np.array([float(r["length_mm"]) for r in cylinder_rows])
     widths = np.array([float(r["width_mm"]) for r in cylinder_rows])
-    assert np.median(widths) == pytest.approx(100.0, abs=5.0)  # 101.8
-    assert widths.max() < 115.0  # 108
-    # pinned, not mended: 123-210 mm (median 201; 216 before)
-    assert lengths.min() > 95.0 and np.median(lengths) < 215.0
+    # width: 126-140 mm (median 133), 155-165 before the occluding-edge rule; true 100
+    assert 100.0 < np.median(widths) < 145.0 and widths.min() > 95.0
+    # length: pinned, not fixed (185-241 mm, median 216): the fattening left of the top
+    assert 150.0 < np.median(lengths) < 260.0

@@ -1412,11 +1412,9 @@ class MotionStereoPipeline:
           (and their garbage no longer runs along the SGM paths).
         - With the belt painted (``crop_to_objects``), every belt pixel's disparity is the
           travel, whatever the matcher says; only the objects' bounding box needs matching,
-          widened by the disparity range (their matches in the right frame) and by
-          ``_MATCH_MARGIN_PX`` of painted belt on every side, which anchors the SGM paths as
-          the whole frame did. On the left, where the belt an object hides in the earlier
-          frame lies, also by the widest such band (the disparity range) and the matcher's
-          occlusion halo, so that the belt behind them, which fills them, is matched too.
+          widened by the
+          disparity range (their matches in the right frame) and by ``_MATCH_MARGIN_PX`` of
+          painted belt on every side, which anchors the SGM paths as the whole frame did.
 
         Args:
             objects: ``(H, W)`` bool, the left frame's object pixels inside the ROI.
@@ -1433,9 +1431,7 @@ class MotionStereoPipeline:
             cols = np.flatnonzero(objects.any(axis=0))
             m = _MATCH_MARGIN_PX
             y0, y1 = max(0, int(rows[0]) - m), min(h, int(rows[-1]) + 1 + m)
-            max_d = max(min_d + num_d - 1, 0)
-            reach = self.matcher.occlusion_reach_px
-            x0 = max(x0, int(cols[0]) - 2 * max_d - reach - m)
+            x0 = max(x0, int(cols[0]) - max(min_d + num_d - 1, 0) - m)
             x1 = min(w, int(cols[-1]) + 1 + max(-min_d, 0) + m)
         if x1 - x0 < _MIN_MATCH_WIDTH_PX:
             x0, x1 = max(0, x1 - _MIN_MATCH_WIDTH_PX), min(w, max(x1, _MIN_MATCH_WIDTH_PX))
@@ -1470,14 +1466,10 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
                        reach_px: int) -> Any:
     """Paint the belt of a sub-pixel-shifted pair wherever no object can be.
 
-    Both frames are painted outside the candidates and where a candidate's counterpart may
-    lie (up to ``reach_px`` to its left), so every object pixel meets its own image in the
-    other frame and the belt around it anchors the SGM paths at a residual of exactly 0, as
-    painting does for the colour foreground. The left frame is left unpainted over the
-    counterparts' band too: painted there, the candidates' left edge would compare windows
-    half painted in the left frame with whole real ones in the right, and read garbage the
-    SGM carries into the objects (3-40 mm "objects" beside a tall cylinder; the band itself
-    is belt whatever it reads, as it lies outside the candidates). ``candidates`` and
+    The left frame is painted outside the candidates; the right frame also where a
+    candidate's counterpart may lie (up to ``reach_px`` to its left), so every object pixel
+    meets its own image in the other frame and the belt around it anchors the SGM paths at a
+    residual of exactly 0, as painting does for the colour foreground. ``candidates`` and
     ``texture`` are whole frames; the pair may be a window of them (``prepared.window``).
     """
     from motionstereo.pipeline.preprocess import PreparedPair
@@ -1488,7 +1480,7 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
     right_keep = dilated(candidates, kernel, anchor=(reach, 0))
     box = prepared.window if prepared.window is not None else (slice(None), slice(None))
     texture, candidates, right_keep = texture[box], candidates[box], right_keep[box]
-    left_paint, right_paint = ~right_keep, ~right_keep & prepared.right_valid
+    left_paint, right_paint = ~candidates, ~right_keep & prepared.right_valid
     left = painted_with(prepared.left, texture, left_paint)
     right = painted_with(prepared.right, texture, right_paint)
     return PreparedPair(left, right, prepared.shift_px, left_paint, prepared.right_valid,

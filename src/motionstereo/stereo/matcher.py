@@ -53,12 +53,6 @@ class MatcherConfig:
         uniqueness: uniqueness ratio (0.1 = 10 %; 0 = off).
         lr_check: left-right consistency check on/off.
         lr_tolerance: accepted left-right difference, pixels.
-        occlusion_halo_px: half-width (pixels, along the row) of the counterpart window in
-            which :func:`.validate.occlusion_halo` looks for the occluder beyond each occluded
-            run (the background that the window "fattens" towards it becomes occluded too);
-            None = the cost's window width (11 px for costs without a window: the SGM
-            carries the pull about one window beyond the window's own half-width), 0 = off.
-            Needs ``lr_check``.
         subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"`` (fit to the cost curve).
         gradient_iterations: Gauss-Newton intensity refinement of the sub-pixel disparity of
             reliable pixels (:func:`.refine.gradient_subpixel`), 0 = off.
@@ -99,7 +93,6 @@ class MatcherConfig:
     uniqueness: float = 0.0
     lr_check: bool = True
     lr_tolerance: float = 1.0
-    occlusion_halo_px: int | None = None
     subpixel: str = "equiangular"
     gradient_iterations: int = 0
     gradient_radius: int = 2
@@ -130,10 +123,6 @@ class MatcherConfig:
             raise InputError(f"blur_sigma must be >= 0, got {self.blur_sigma}")
         if self.agg_iterations < 1:
             raise InputError(f"agg_iterations must be >= 1, got {self.agg_iterations}")
-        if self.occlusion_halo_px is not None and self.occlusion_halo_px < 0:
-            raise InputError(
-                f"occlusion_halo_px must be >= 0 or None, got {self.occlusion_halo_px}"
-            )
         if self.feature_cache < 0:
             raise InputError(f"feature_cache must be >= 0, got {self.feature_cache}")
 
@@ -231,15 +220,6 @@ class DenseMatcher:
         self._sgm_buffer: np.ndarray | None = None
         self._cost_buffer: np.ndarray | None = None
 
-    @property
-    def occlusion_reach_px(self) -> int:
-        """How far left of an occluder the matcher may change pixels into occlusions, pixels
-        (the occluded band itself not counted): the halo's half-width twice, 0 without the
-        left-right check."""
-        if not self.config.lr_check:
-            return 0
-        return 2 * steps.halo_half_width(self.config, self.cost)
-
     def _workspace(self, shape: tuple[int, ...]) -> np.ndarray:
         """The uint16 SGM sum buffer for volumes of ``shape``, reused from call to call (a
         fresh one costs a page fault per 4 KiB at every pair)."""
@@ -335,7 +315,7 @@ class DenseMatcher:
             wta = steps.winners(vol, min_d, cfg)
         flags = steps.range_flags(wta, min_d, num_d)
         clock.lap("wta")
-        validity = steps.validate(flags, wta, min_d, num_d, cfg, cost=self.cost)
+        validity = steps.validate(flags, wta, min_d, num_d, cfg)
         clock.lap("validate")
         out = steps.refine_disparity(wta.disparity_px, validity, left, right, cfg)
         out = steps.filter_disparity(out, left, cfg)

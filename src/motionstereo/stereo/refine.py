@@ -69,54 +69,6 @@ _DIRS16 = np.array(
 
 
 @nb.njit(cache=True, nogil=True)
-def _side_background(disp: np.ndarray, reliable: np.ndarray, y: int, step: int, k: int,
-                     out: np.ndarray) -> None:
-    """Along row ``y`` in direction ``step``: at each pixel, the median of the last ``k``
-    reliable disparities passed (NaN before the first)."""
-    W = disp.shape[1]
-    buf = np.empty(k, dtype=np.float32)
-    n = 0
-    head = 0
-    med = np.float32(np.nan)
-    x = 0 if step > 0 else W - 1
-    for _ in range(W):
-        if reliable[y, x]:
-            buf[head] = disp[y, x]
-            head = (head + 1) % k
-            n = min(n + 1, k)
-            v = np.sort(buf[:n])
-            med = v[n // 2] if n % 2 == 1 else np.float32(0.5 * (v[n // 2 - 1] + v[n // 2]))
-        out[y, x] = med
-        x += step
-
-
-@nb.njit(cache=True, nogil=True)
-def _ray_median(disp: np.ndarray, reliable: np.ndarray, dirs: np.ndarray, y: int, x: int,
-                max_steps: int, vals: np.ndarray) -> float:
-    """Median of the first reliable disparity along each of the 16 rays (NaN: none)."""
-    H, W = disp.shape
-    n = 0
-    for j in range(dirs.shape[0]):
-        dx = dirs[j, 0]
-        dy = dirs[j, 1]
-        xx = x + dx
-        yy = y + dy
-        s = 0
-        while 0 <= xx < W and 0 <= yy < H and s < max_steps:
-            if reliable[yy, xx]:
-                vals[n] = disp[yy, xx]
-                n += 1
-                break
-            xx += dx
-            yy += dy
-            s += 1
-    if n == 0:
-        return np.nan
-    v = np.sort(vals[:n])
-    return v[n // 2] if n % 2 == 1 else 0.5 * (v[n // 2 - 1] + v[n // 2])
-
-
-@nb.njit(cache=True, nogil=True)
 def _fill_kernel(
     disp: np.ndarray,
     reliable: np.ndarray,
@@ -124,26 +76,49 @@ def _fill_kernel(
     occluded: np.ndarray,
     dirs: np.ndarray,
     max_steps: int,
-    background_samples: int,
 ) -> np.ndarray:
     H, W = disp.shape
     out = disp.copy()
-    vals = np.empty(dirs.shape[0], dtype=np.float32)
-    # the background each side along the row: a median of the nearest reliable pixels, so
-    # that one noisy neighbour does not set a whole occluded band
+    vals = np.empty(16, dtype=np.float32)
+    # nearest reliable to the left / right on each row
     left = np.empty((H, W), dtype=np.float32)
     right = np.empty((H, W), dtype=np.float32)
     for y in range(H):
-        _side_background(disp, reliable, y, 1, background_samples, left)
-        _side_background(disp, reliable, y, -1, background_samples, right)
+        last = np.float32(np.nan)
+        for x in range(W):
+            if reliable[y, x]:
+                last = disp[y, x]
+            left[y, x] = last
+        last = np.float32(np.nan)
+        for x in range(W - 1, -1, -1):
+            if reliable[y, x]:
+                last = disp[y, x]
+            right[y, x] = last
     for y in range(H):
         for x in range(W):
             if reliable[y, x]:
                 continue
             if mismatch[y, x]:
-                m = _ray_median(disp, reliable, dirs, y, x, max_steps, vals)
-                if not math.isnan(m):
-                    out[y, x] = m
+                n = 0
+                for j in range(16):
+                    dx = dirs[j, 0]
+                    dy = dirs[j, 1]
+                    xx = x + dx
+                    yy = y + dy
+                    s = 0
+                    while 0 <= xx < W and 0 <= yy < H and s < max_steps:
+                        if reliable[yy, xx]:
+                            vals[n] = disp[yy, xx]
+                            n += 1
+                            break
+                        xx += dx
+                        yy += dy
+                        s += 1
+                if n > 0:
+                    v = np.sort(vals[:n])
+                    out[y, x] = (
+                        v[n // 2] if n % 2 == 1 else np.float32(0.5 * (v[n // 2 - 1] + v[n // 2]))
+                    )
                     continue
             if occluded[y, x] or mismatch[y, x]:
                 a = left[y, x]
@@ -164,7 +139,6 @@ def fill_invalid(
     mismatch: np.ndarray,
     occluded: np.ndarray,
     max_steps: int = 256,
-    background_samples: int = 5,
 ) -> np.ndarray:
     """Fill unreliable disparities from reliable neighbours.
 
@@ -172,11 +146,8 @@ def fill_invalid(
         disparity: ``(H, W)`` float32 disparity, pixels (values under unreliable pixels ignored).
         reliable: ``(H, W)`` bool, pixels whose disparity is trusted.
         mismatch: ``(H, W)`` bool, pixels to fill by the 16-direction median.
-        occluded: ``(H, W)`` bool, pixels to fill from the background side along the row:
-            the lower of the two sides' values, each the median of the ``background_samples``
-            nearest reliable pixels on that side.
+        occluded: ``(H, W)`` bool, pixels to fill from the background side along the row.
         max_steps: how far (steps) each of the 16 rays looks.
-        background_samples: how many reliable pixels make each side's value (1 = nearest).
 
     Returns:
         ``(H, W)`` float32; pixels that are unreliable and neither mismatch nor occluded, or
@@ -187,8 +158,6 @@ def fill_invalid(
     shape = disparity.shape
     for name, m in (("reliable", reliable), ("mismatch", mismatch), ("occluded", occluded)):
         check_map(m, shape, f"{name} mask", np.bool_)
-    if background_samples < 1:
-        raise InputError(f"background_samples must be >= 1, got {background_samples}")
     return _fill_kernel(
         np.ascontiguousarray(disparity, dtype=np.float32),
         reliable,
@@ -196,7 +165,6 @@ def fill_invalid(
         occluded,
         _DIRS16,
         int(max_steps),
-        int(background_samples),
     )
 
 

@@ -36,7 +36,7 @@ from motionstereo.stereo.refine import (
     median_filter,
 )
 from motionstereo.stereo.sgm import sgm, sgm_wta
-from motionstereo.stereo.validate import left_right_check, occlusion_halo
+from motionstereo.stereo.validate import left_right_check
 from motionstereo.stereo.zbontar import normalized_guide, sgm_zbontar, threshold_blur
 
 if TYPE_CHECKING:
@@ -236,17 +236,10 @@ def range_flags(wta: WTAResult, min_d: int, num_d: int) -> np.ndarray:
 
 
 def validate(
-    flags: np.ndarray,
-    wta: WTAResult,
-    min_d: int,
-    num_d: int,
-    cfg: MatcherConfig,
-    *,
-    cost: Any = None,
+    flags: np.ndarray, wta: WTAResult, min_d: int, num_d: int, cfg: MatcherConfig
 ) -> Validity:
-    """Left-right check (when ``cfg.lr_check``) and the occlusions' halos added to ``flags``
-    (in place), and the mismatched, occluded and reliable pixels; an ambiguous pixel not
-    occluded is a mismatch. ``cost`` (its ``window``) sets the halo's default half-width."""
+    """Left-right check (when ``cfg.lr_check``) added to ``flags`` (in place), and the
+    mismatched, occluded and reliable pixels; an ambiguous pixel not occluded is a mismatch."""
     if cfg.lr_check:
         flags |= left_right_check(
             wta.disparity_px,
@@ -255,29 +248,11 @@ def validate(
             num_disparities=num_d,
             tolerance=cfg.lr_tolerance,
         )
-        occlusion_halo(
-            flags,
-            wta.disparity_px,
-            wta.right_disparity_px,
-            half_width_px=halo_half_width(cfg, cost),
-            tolerance=cfg.lr_tolerance,
-        )
     ambiguous = (flags & vbits.AMBIGUOUS) != 0
     mismatch = ((flags & vbits.MISMATCH) != 0) | (ambiguous & ((flags & vbits.OCCLUDED) == 0))
     occluded = (flags & vbits.OCCLUDED) != 0
     flags[mismatch] |= vbits.MISMATCH
     return Validity(flags, mismatch, occluded, ~(mismatch | occluded))
-
-
-def halo_half_width(cfg: MatcherConfig, cost: Any = None) -> int:
-    """``cfg.occlusion_halo_px``, or the width of ``cost``'s window (11 without one): the
-    smoothing carries the occluder's pull about one window further than the window itself."""
-    if cfg.occlusion_halo_px is not None:
-        return int(cfg.occlusion_halo_px)
-    window = getattr(cost, "window", None)
-    if window is None:
-        window = cfg.cost_params.get("window")
-    return int(window[0]) if window is not None else 11
 
 
 # ---------------------------------------------------------------------------- 4. post-processing
