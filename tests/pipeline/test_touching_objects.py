@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -18,25 +17,6 @@ from motionstereo.synth.truth import true_belt_geometry
 TEXTURE = {"kind": "noise", "feature_mm": 2.0, "contrast": 0.3, "mean": 0.6}
 
 
-def _box_and_cylinder(tmp_path: Path, *, cylinder_tint: tuple[float, float, float],
-                      segmenter: str | None) -> tuple[Path, dict[str, Any]]:
-    """Render a 100 x 90 x 100 mm box and an 80 mm x 160 mm cylinder 20 mm behind it on the
-    lab-sd belt (5 frames) and run it, searched to 250 mm; ``(run folder, summary)``."""
-    clip = render_clip(load_scene("lab-sd", {"frames": 5, "camera": {"motion_blur_samples": 1},
-                                             "objects": [
-        {"kind": "box", "size_mm": [100.0, 90.0, 100.0], "position_mm": [-110.0, 0.0],
-         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE},
-        {"kind": "cylinder", "size_mm": [80.0, 160.0], "position_mm": [0.0, 0.0],
-         "tint": list(cylinder_tint), "texture": TEXTURE}]}), tmp_path / "clip")
-    geometry = true_belt_geometry(clip)
-    out = tmp_path / "run"
-    summary = run_clip(clip / "clip.mp4", geometry, out,
-                       segmenter=None if segmenter is None
-                       else make_segmenter_for(segmenter, geometry),
-                       config=PipelineConfig(write_clouds=False, max_height_mm=250.0))
-    return out, summary
-
-
 @pytest.mark.slow  # a render and a run: 13 s on the shared 2 CPUs
 def test_a_box_and_a_cylinder_close_together_are_two_objects_or_flagged(tmp_path: Path
                                                                          ) -> None:
@@ -47,7 +27,16 @@ def test_a_box_and_a_cylinder_close_together_are_two_objects_or_flagged(tmp_path
     (on a 6-frame clip: 227-268 x 103-121 x 161-209 mm in each of its 3 pairs, each with 2
     tops); with the threshold segmenter they are two, 106-108 and 166-170 mm high (not run
     here: it costs another run)."""
-    out, summary = _box_and_cylinder(tmp_path, cylinder_tint=(0.9, 0.7, 0.5), segmenter=None)
+    clip = render_clip(load_scene("lab-sd", {"frames": 5, "camera": {"motion_blur_samples": 1},
+                                             "objects": [
+        {"kind": "box", "size_mm": [100.0, 90.0, 100.0], "position_mm": [-110.0, 0.0],
+         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE},
+        {"kind": "cylinder", "size_mm": [80.0, 160.0], "position_mm": [0.0, 0.0],
+         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE}]}), tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       config=PipelineConfig(write_clouds=False, max_height_mm=250.0))
     with open(out / "objects.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert summary["pairs"] >= 2
@@ -83,8 +72,17 @@ def test_an_object_the_segmenter_misses_beside_one_it_sees_does_not_vanish(tmp_p
     geometric: the cylinder is measured in every pair (161 mm joined to the box and flagged
     with two tops in one, 214 mm on its own in the other: a mismatch on its top, not
     mended), and the run says the segmenter missed it."""
-    out, summary = _box_and_cylinder(tmp_path, cylinder_tint=(0.8, 0.8, 0.9),
-                                     segmenter="threshold")
+    clip = render_clip(load_scene("lab-sd", {"frames": 5, "camera": {"motion_blur_samples": 1},
+                                             "objects": [
+        {"kind": "box", "size_mm": [100.0, 90.0, 100.0], "position_mm": [-110.0, 0.0],
+         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE},
+        {"kind": "cylinder", "size_mm": [80.0, 160.0], "position_mm": [0.0, 0.0],
+         "tint": [0.8, 0.8, 0.9], "texture": TEXTURE}]}), tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       segmenter=make_segmenter_for("threshold", geometry),
+                       config=PipelineConfig(write_clouds=False, max_height_mm=250.0))
     assert summary["pairs"] >= 2
     with open(out / "pairs.csv", newline="") as fh:
         assert {r["foreground"] for r in csv.DictReader(fh)} == {"geometry"}
