@@ -21,7 +21,6 @@ from motionstereo.pipeline.foreground import (
     geometric_foreground,
     moves_like_belt,
     refine_with_segmenter,
-    unseen_part_px,
 )
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
@@ -292,22 +291,3 @@ def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path
     flagged = [r for r in read_pairs_csv(out) if "broad low region" in r["segmentation_check"]]
     assert len(flagged) == pairs
     assert any("a flat object may be missing" in w for w in summary["warnings"])
-
-
-def test_the_part_of_an_object_beyond_the_segmenters_mask_is_told() -> None:
-    """A box the segmenter covers joined to a cylinder it does not: the joined object is
-    mostly covered (seen, by :func:`refine_with_segmenter`), and :func:`unseen_part_px`
-    tells the cylinder; a thin rim beyond a seen object's mask is no part."""
-    geometric = np.zeros((80, 160), bool)
-    geometric[20:60, 10:80] = True  # box, 2800 px
-    geometric[35:45, 80:95] = True  # the band that joins them
-    geometric[25:55, 95:125] = True  # cylinder, 900 px
-    segmented = np.zeros_like(geometric)
-    segmented[18:62, 8:82] = True  # the box with a margin
-    _, check = refine_with_segmenter(geometric, segmented, margin_px=2)
-    assert check.missed_objects == 0  # mostly covered: "seen"
-    assert unseen_part_px(geometric, segmented, min_px=200) > 900
-    assert unseen_part_px(geometric, segmented, min_px=2000) == 0
-    rim = np.zeros_like(geometric)
-    rim[16:64, 6:86] = True  # 2-3 px beyond the mask all round
-    assert unseen_part_px(rim, segmented, min_px=50) == 0

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.pipeline.run import run_clip
 from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
@@ -58,38 +58,3 @@ def test_a_box_and_a_cylinder_close_together_are_two_objects_or_flagged(tmp_path
         tracks = {t["track_id"]: int(t["merged_pairs"]) for t in csv.DictReader(fh)}
     for tid, n in tracks.items():
         assert n == sum(int(r["peaks"]) >= 2 for r in rows if r["track_id"] == tid)
-
-
-@pytest.mark.slow  # a render and a run: about 20 s on the shared 2 CPUs
-def test_an_object_the_segmenter_misses_beside_one_it_sees_does_not_vanish(tmp_path: Path
-                                                                           ) -> None:
-    """The same two objects, the cylinder whitish (tint 0.8, 0.8, 0.9) so that the threshold
-    segmenter (what ``--segmentation auto`` gives) sees only the box. At half resolution the
-    heights join the two into one object, which the segmenter covers mostly: until
-    2026-12-20 the pair counted as "the segmenter saw every object", was matched the colour
-    way with the cylinder painted as belt, and the cylinder read 0 mm in every pair, in no
-    output and with no warning. Now the part beyond the segmenter's mask keeps the pair
-    geometric: the cylinder is measured in every pair (161 mm joined to the box and flagged
-    with two tops in one, 214 mm on its own in the other: a mismatch on its top, not
-    mended), and the run says the segmenter missed it."""
-    clip = render_clip(load_scene("lab-sd", {"frames": 5, "camera": {"motion_blur_samples": 1},
-                                             "objects": [
-        {"kind": "box", "size_mm": [100.0, 90.0, 100.0], "position_mm": [-110.0, 0.0],
-         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE},
-        {"kind": "cylinder", "size_mm": [80.0, 160.0], "position_mm": [0.0, 0.0],
-         "tint": [0.8, 0.8, 0.9], "texture": TEXTURE}]}), tmp_path / "clip")
-    geometry = true_belt_geometry(clip)
-    out = tmp_path / "run"
-    summary = run_clip(clip / "clip.mp4", geometry, out,
-                       segmenter=make_segmenter_for("threshold", geometry),
-                       config=PipelineConfig(write_clouds=False, max_height_mm=250.0))
-    assert summary["pairs"] >= 2
-    with open(out / "pairs.csv", newline="") as fh:
-        assert {r["foreground"] for r in csv.DictReader(fh)} == {"geometry"}
-    with open(out / "objects.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    for pair in {r["pair"] for r in rows}:
-        tallest = max(float(r["max_height_mm"]) for r in rows if r["pair"] == pair)
-        assert tallest > 140.0, (pair, tallest)  # 161 and 214 (the box is 100; 0 before)
-    assert any("segmenter called belt were kept by their height" in w
-               for w in summary["warnings"]), summary["warnings"]

@@ -441,32 +441,6 @@ def unconfirmed_low_objects(low: np.ndarray, foreground: np.ndarray, *,
             "low_unconfirmed_px": int(area[missing].sum())}
 
 
-def unseen_part_px(geometric: np.ndarray, segmented: np.ndarray, *, min_px: int) -> int:
-    """The largest part of the geometric foreground the segmenter's mask does not cover, px.
-
-    Parts more than 2 px from ``segmented`` (with its margin), opened by a 5 x 5 square (a
-    thin rim beyond a seen object's outline is not a part), count when they hold ``min_px``
-    or more; 0 when none does. :func:`refine_with_segmenter` calls an object seen when most
-    of it is covered: two objects the heights join (a box and a cylinder 20 mm apart, at half
-    resolution) are "seen" when the segmenter sees one of them, and this tells the other.
-
-    Args:
-        geometric: ``(H, W)`` bool, the objects the heights show.
-        segmented: ``(H, W)`` bool, the segmenter's mask (with its margin).
-        min_px: the smallest part that counts, px.
-    """
-    if geometric.shape != segmented.shape:
-        raise InputError(f"masks differ in shape: {geometric.shape} vs {segmented.shape}")
-    near = cv2.dilate(segmented.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-    rest = cv2.morphologyEx((geometric & ~near).astype(np.uint8), cv2.MORPH_OPEN,
-                            np.ones((5, 5), np.uint8))
-    if not rest.any():
-        return 0
-    n, labels = cv2.connectedComponents(rest, connectivity=8)
-    largest = int(np.bincount(labels.ravel(), minlength=n)[1:].max())
-    return largest if largest >= max(int(min_px), 1) else 0
-
-
 def refine_with_segmenter(
     geometric: np.ndarray,
     segmented: np.ndarray,

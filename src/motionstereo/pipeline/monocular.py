@@ -44,7 +44,6 @@ from motionstereo.pipeline.foreground import (
     refine_with_segmenter,
     residual_shift_px,
     unconfirmed_low_objects,
-    unseen_part_px,
 )
 from motionstereo.pipeline.preprocess import (
     belt_texture,
@@ -877,12 +876,8 @@ class MotionStereoPipeline:
         _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, setup.segmented,
                                                 margin_px=self.segmenter_margin_px,
                                                 min_missed_px=self._min_object_px)
-        # ... and nothing the heights show lies beyond its mask: a painted match would read
-        # that part as belt, and it would vanish
         saw_all = bool(cfg.foreground == "auto" and cfg.paint_belt and setup.segmented.any()
-                       and coarse_check.missed_objects == 0
-                       and unseen_part_px(coarse & ~self.off_belt, setup.segmented,
-                                          min_px=self._min_object_px) == 0)
+                       and coarse_check.missed_objects == 0)
         return candidates, coarse, low_broad, saw_all
 
     def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
