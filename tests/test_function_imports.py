@@ -103,19 +103,6 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "export/__init__.py::_Run.labels: motionstereo.segment.base":
         "segment loads numba and SciPy (447 modules, 4-6 s here): export --help does without",
     "pipeline/_workers.py::_threadsafe_numba: numba": _NO_NUMBA,
-    "pipeline/monocular.py::MotionStereoPipeline.__init__: motionstereo.belt.align": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline._buffered: motionstereo.belt.rolling_shutter":
-        _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline._matcher: motionstereo.stereo.matcher": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.motion_summary: motionstereo.motion.tracker":
-        _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.keypoints": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.measure": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.odometry": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.tracker": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.segmenter_margin_px: motionstereo.segment.base":
-        _OTHERS,
-    "pipeline/monocular.py::_paint_proven_belt: motionstereo.pipeline.preprocess": _OTHERS,
     "report/data.py::read_height: motionstereo.pipeline.products":
         "pipeline.products loads numba (489 modules, 3.5-8 s here): report --help does without",
     "segment/base.py::_registry: motionstereo.segment.belt_model":

@@ -26,8 +26,14 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
+from motionstereo.belt.align import FrameAligner, with_object_room
+from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 from motionstereo.errors import InputError
+from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
+from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.odometry import BeltOdometry
+from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.foreground import (
@@ -47,6 +53,7 @@ from motionstereo.pipeline.foreground import (
     unseen_part_px,
 )
 from motionstereo.pipeline.preprocess import (
+    PreparedPair,
     belt_texture,
     painted_with,
     prepare_pair,
@@ -61,7 +68,9 @@ from motionstereo.reconstruct.reproject import (
     height_to_disparity,
     reproject,
 )
+from motionstereo.segment.base import segmentation_margin_px
 from motionstereo.stereo import result as vbits
+from motionstereo.stereo.matcher import DenseMatcher
 
 
 class ForegroundSegmenter(Protocol):
@@ -441,7 +450,6 @@ class MotionStereoPipeline:
         progress: Callable[[str, int, int | None], None] | None = None,
         workers: int | None = None,
     ) -> None:
-        from motionstereo.belt.align import FrameAligner, with_object_room
 
         self.config = config or PipelineConfig()
         self.segmenter = segmenter
@@ -499,7 +507,6 @@ class MotionStereoPipeline:
         name = "coarse_matcher" if coarse else "matcher"
         matcher = getattr(self._local, name, None)
         if matcher is None:
-            from motionstereo.stereo.matcher import DenseMatcher
 
             matcher = DenseMatcher(self.config.preset)
             setattr(self._local, name, matcher)
@@ -539,10 +546,6 @@ class MotionStereoPipeline:
             One :class:`PairResult` per emitted pair (and, with ``yield_kept``, a
             :class:`KeptPair` per kept one).
         """
-        from motionstereo.motion.keypoints import KeypointTravelEstimator
-        from motionstereo.motion.measure import BeltMotion
-        from motionstereo.motion.odometry import BeltOdometry
-        from motionstereo.motion.tracker import BeltTracker
 
         cfg = self.config
         n_features = cfg.motion_features or min(_SIFT_MAX_FEATURES,
@@ -660,7 +663,6 @@ class MotionStereoPipeline:
             if not odo.speed_known:
                 # no speed yet to undo this frame's shear: measured, never paired
                 return None
-            from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 
             aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
             fg = correct_rolling_shutter(
@@ -732,7 +734,6 @@ class MotionStereoPipeline:
 
     def motion_summary(self) -> MotionSummary:
         """Timing recovery and the smoothed belt track of the frames :meth:`process` saw."""
-        from motionstereo.motion.tracker import recover_and_smooth
 
         times, estimates = self._times, self._estimates
         timing, states = recover_and_smooth(np.array(times), estimates,
@@ -1358,7 +1359,6 @@ class MotionStereoPipeline:
     @property
     def segmenter_margin_px(self) -> int:
         """The safety margin the segmenter grows its masks by (px)."""
-        from motionstereo.segment.base import segmentation_margin_px
 
         return segmentation_margin_px(self.segmenter)
 
@@ -1477,7 +1477,6 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
     residual of exactly 0, as painting does for the colour foreground. ``candidates`` and
     ``texture`` are whole frames; the pair may be a window of them (``prepared.window``).
     """
-    from motionstereo.pipeline.preprocess import PreparedPair
 
     reach = max(int(reach_px), 0) + 2
     kernel = np.zeros((1, 2 * reach + 1), np.uint8)
