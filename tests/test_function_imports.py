@@ -47,6 +47,10 @@ OTHER_OPTIONAL: dict[str, str] = {
 _NO_NUMBA = "import motionstereo.batch loads no numba: a worker sets NUMBA_NUM_THREADS first"
 _WORKER = "batch.tasks imports the standard library only: a worker imports it before sizing threads"
 _OTHERS = "not moved yet: another branch owns this file (issue 14.3)"
+_STEREO_CV2 = ("import motionstereo.stereo loads no OpenCV (its kernels are numba): only colour "
+               "input, the NaN-free 3/5 median and the LK refinement use it")
+_PRESET_CYCLE = ("cycle: stereo.matcher registers the MC-CNN presets by name and imports this "
+                 "module when one is asked for")
 _LIGHT = "import motionstereo loads no OpenCV, NumPy or pandas (tests/cli/test_lazy_commands.py)"
 
 #: "path::function: module" -> why it is imported inside the function; may only shrink
@@ -113,12 +117,11 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
         "a cycle: each segmenter module imports segment.base",
     "segment/base.py::_registry: motionstereo.segment.threshold":
         "a cycle: each segmenter module imports segment.base",
-    "stereo/_checks.py::to_gray: cv2": _OTHERS,
-    "stereo/cost/mccnn.py::preset_accurate: motionstereo.stereo.matcher": _OTHERS,
-    "stereo/cost/mccnn.py::preset_fast: motionstereo.stereo.matcher": _OTHERS,
-    "stereo/cost/mccnn.py::weight_path: importlib.resources": _OTHERS,
-    "stereo/refine.py::gradient_subpixel: cv2": _OTHERS,
-    "stereo/refine.py::median_filter: cv2": _OTHERS,
+    "stereo/_checks.py::to_gray: cv2": _STEREO_CV2,
+    "stereo/cost/mccnn.py::preset_accurate: motionstereo.stereo.matcher": _PRESET_CYCLE,
+    "stereo/cost/mccnn.py::preset_fast: motionstereo.stereo.matcher": _PRESET_CYCLE,
+    "stereo/refine.py::gradient_subpixel: cv2": _STEREO_CV2,
+    "stereo/refine.py::median_filter: cv2": _STEREO_CV2,
     "video/source.py::PyAVSource.__init__: av":
         "PyAV (0.5-0.6 s here) only to decode: run --help loads this module",
 }

@@ -42,6 +42,7 @@ import os
 import threading
 import time
 from dataclasses import dataclass, field
+from importlib.resources import files
 from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
@@ -100,8 +101,6 @@ def weight_path(name: str) -> Any:
     if name not in _WEIGHT_FILES:
         raise InputError(f"unknown MC-CNN weights {name!r}; known: {', '.join(_WEIGHT_FILES)}")
     _require("mc_cnn", "mccnn")
-    from importlib.resources import files
-
     path = files("mc_cnn.weights").joinpath(_WEIGHT_FILES[name])
     if not path.is_file():
         raise InputError(f"the installed 'mccnn' package has no weight file {path}", "mccnn")
