@@ -46,7 +46,6 @@ OTHER_OPTIONAL: dict[str, str] = {
 
 _NO_NUMBA = "import motionstereo.batch loads no numba: a worker sets NUMBA_NUM_THREADS first"
 _WORKER = "batch.tasks imports the standard library only: a worker imports it before sizing threads"
-_OTHERS = "not moved yet: another branch owns this file (issue 14.3)"
 _STEREO_CV2 = ("import motionstereo.stereo loads no OpenCV (its kernels are numba): only colour "
                "input, the NaN-free 3/5 median and the LK refinement use it")
 _PRESET_CYCLE = ("cycle: stereo.matcher registers the MC-CNN presets by name and imports this "
@@ -60,7 +59,6 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "api.py::_after_run: motionstereo.report": _LIGHT,
     "api.py::_segmenter: motionstereo.pipeline.run": _LIGHT,
     "api.py::PairView._png: cv2": _LIGHT,
-    "api.py::PairView._written: motionstereo.io.product_list": _OTHERS,
     "api.py::PairView.colour_rgb: numpy": _LIGHT,
     "api.py::PairView.confidence: numpy": _LIGHT,
     "api.py::Reconstruction._table: motionstereo.reconstruct.model_files": _LIGHT,

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from motionstereo.errors import InputError
+from motionstereo.io.product_list import require_products
 
 if TYPE_CHECKING:
     import numpy as np
@@ -621,8 +622,6 @@ class PairView:
     def _written(self, folder: str) -> None:
         """Refuse, naming ``--products``, a map the run did not write (``validity``, which
         older runs did not write either, is the caller's)."""
-        from motionstereo.io.product_list import require_products
-
         product = {"height_mm": "heights", "depth_mm": "depth"}.get(folder, folder)
         require_products(self.run.out, (product,), stage=f"reading {folder}/{self.name}")
 
