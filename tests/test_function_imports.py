@@ -46,7 +46,10 @@ OTHER_OPTIONAL: dict[str, str] = {
 
 _NO_NUMBA = "import motionstereo.batch loads no numba: a worker sets NUMBA_NUM_THREADS first"
 _WORKER = "batch.tasks imports the standard library only: a worker imports it before sizing threads"
-_OTHERS = "not moved yet: another branch owns this file (issue 14.3)"
+_STEREO_CV2 = ("import motionstereo.stereo loads no OpenCV (its kernels are numba): only colour "
+               "input, the NaN-free 3/5 median and the LK refinement use it")
+_PRESET_CYCLE = ("cycle: stereo.matcher registers the MC-CNN presets by name and imports this "
+                 "module when one is asked for")
 _LIGHT = "import motionstereo loads no OpenCV, NumPy or pandas (tests/cli/test_lazy_commands.py)"
 
 #: "path::function: module" -> why it is imported inside the function; may only shrink
@@ -56,7 +59,6 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "api.py::_after_run: motionstereo.report": _LIGHT,
     "api.py::_segmenter: motionstereo.pipeline.run": _LIGHT,
     "api.py::PairView._png: cv2": _LIGHT,
-    "api.py::PairView._written: motionstereo.io.product_list": _OTHERS,
     "api.py::PairView.colour_rgb: numpy": _LIGHT,
     "api.py::PairView.confidence: numpy": _LIGHT,
     "api.py::Reconstruction._table: motionstereo.reconstruct.model_files": _LIGHT,
@@ -103,19 +105,6 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "export/__init__.py::_Run.labels: motionstereo.segment.base":
         "segment loads numba and SciPy (447 modules, 4-6 s here): export --help does without",
     "pipeline/_workers.py::_threadsafe_numba: numba": _NO_NUMBA,
-    "pipeline/monocular.py::MotionStereoPipeline.__init__: motionstereo.belt.align": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline._buffered: motionstereo.belt.rolling_shutter":
-        _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline._matcher: motionstereo.stereo.matcher": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.motion_summary: motionstereo.motion.tracker":
-        _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.keypoints": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.measure": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.odometry": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.process: motionstereo.motion.tracker": _OTHERS,
-    "pipeline/monocular.py::MotionStereoPipeline.segmenter_margin_px: motionstereo.segment.base":
-        _OTHERS,
-    "pipeline/monocular.py::_paint_proven_belt: motionstereo.pipeline.preprocess": _OTHERS,
     "report/data.py::read_height: motionstereo.pipeline.products":
         "pipeline.products loads numba (489 modules, 3.5-8 s here): report --help does without",
     "segment/base.py::_registry: motionstereo.segment.belt_model":
@@ -126,12 +115,11 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
         "a cycle: each segmenter module imports segment.base",
     "segment/base.py::_registry: motionstereo.segment.threshold":
         "a cycle: each segmenter module imports segment.base",
-    "stereo/_checks.py::to_gray: cv2": _OTHERS,
-    "stereo/cost/mccnn.py::preset_accurate: motionstereo.stereo.matcher": _OTHERS,
-    "stereo/cost/mccnn.py::preset_fast: motionstereo.stereo.matcher": _OTHERS,
-    "stereo/cost/mccnn.py::weight_path: importlib.resources": _OTHERS,
-    "stereo/refine.py::gradient_subpixel: cv2": _OTHERS,
-    "stereo/refine.py::median_filter: cv2": _OTHERS,
+    "stereo/_checks.py::to_gray: cv2": _STEREO_CV2,
+    "stereo/cost/mccnn.py::preset_accurate: motionstereo.stereo.matcher": _PRESET_CYCLE,
+    "stereo/cost/mccnn.py::preset_fast: motionstereo.stereo.matcher": _PRESET_CYCLE,
+    "stereo/refine.py::gradient_subpixel: cv2": _STEREO_CV2,
+    "stereo/refine.py::median_filter: cv2": _STEREO_CV2,
     "video/source.py::PyAVSource.__init__: av":
         "PyAV (0.5-0.6 s here) only to decode: run --help loads this module",
 }
