@@ -39,7 +39,7 @@ from motionstereo.pipeline.monocular import (
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.reconstruct.measure import merged_objects_warning
+from motionstereo.reconstruct.measure import merged_objects_warning, objects_of_tracks
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -333,10 +333,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     if merged:
         warnings.append(merged)
     if t["at_height_limit"]:
-        tracks = sorted(set().union(*t["at_height_limit"].values()))
+        tracks = list(set().union(*t["at_height_limit"].values()))
         warnings.append(
-            f"{len(tracks)} object(s) (track {', '.join(map(str, tracks[:8]))}"
-            f"{', ...' if len(tracks) > 8 else ''}) reach the top of the heights searched "
+            f"{objects_of_tracks(tracks)} reach the top of the heights searched "
             f"({config.max_height_mm:g} mm) in {len(t['at_height_limit'])} pair(s): they may "
             "be taller than measured; rerun with a larger --max-height-mm (see the "
             "at_height_limit column of objects.csv)")

@@ -282,6 +282,13 @@ def _root(parent: np.ndarray, p: int) -> int:
     return p
 
 
+def objects_of_tracks(tracks: list[int]) -> str:
+    """``"N object(s) (track a, b, ...)"`` for a warning: the first eight track ids, sorted."""
+    tracks = sorted(tracks)
+    return (f"{len(tracks)} object(s) (track {', '.join(map(str, tracks[:8]))}"
+            f"{', ...' if len(tracks) > 8 else ''})")
+
+
 def merged_objects_warning(records: list[dict]) -> str | None:
     """The run's warning about objects whose heights hold two or more tops
     (:func:`count_height_peaks`: objects touching, read as one, or heights broken), from its
@@ -296,9 +303,7 @@ def merged_objects_warning(records: list[dict]) -> str | None:
             merged[tid] = merged.get(tid, 0) + 1
     if not merged:
         return None
-    tracks = sorted(merged)
-    return (f"{len(tracks)} object(s) (track {', '.join(map(str, tracks[:8]))}"
-            f"{', ...' if len(tracks) > 8 else ''}) hold two or more separate tops in "
+    return (f"{objects_of_tracks(list(merged))} hold two or more separate tops in "
             f"{pairs} pair(s): objects touching, or joined by a band of wrong heights, "
             "measured as one (their sizes are those of the union), or an object whose "
             "heights are broken (a wrong belt travel, mismatches); its sizes are not to be "
