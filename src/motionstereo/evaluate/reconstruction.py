@@ -61,6 +61,9 @@ class ErrorStats:
                 "p95_abs_mm": self.p95_abs, "rms_mm": self.rms}
 
 
+_MESH_SAMPLE_SEED = 20261220
+
+
 def _read_pairs(out: Path) -> list[dict[str, str]]:
     """The rows of a complete run's ``pairs.csv``, each with an integer ``pair`` and
     ``left_frame`` and a numeric ``baseline_mm``."""
@@ -502,6 +505,8 @@ def _score_against_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
     every_point = o3d.geometry.PointCloud(pcd)
     n_in = len(pcd.points)
     pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
+    # the mesh sample is random: seeded, a score is the same every time it is computed
+    o3d.utility.random.seed(_MESH_SAMPLE_SEED)
     target = mesh.sample_points_uniformly(number_of_points=60000)
     reg = o3d.pipelines.registration.registration_icp(
         pcd, target, icp_max_mm, np.eye(4),
