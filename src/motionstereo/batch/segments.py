@@ -208,7 +208,7 @@ def retrack(folders: list[Path], segments: list[Segment]) -> list[RetrackedPair]
     """
     from motionstereo.reconstruct.measure import labels_cut_by_view
     from motionstereo.segment.tracking import InstanceTracker
-    from motionstereo.stereo.result import without_counterpart
+    from motionstereo.stereo.result import unmeasured_parts
 
     positions = np.cumsum(clip_travel_px(folders, segments))  # the odometry's sum
     tracker = InstanceTracker()  # as pipeline.run makes it
@@ -234,7 +234,7 @@ def retrack(folders: list[Path], segments: list[Segment]) -> list[RetrackedPair]
             record = json.loads((folder / "pairs" / f"{name}.json").read_text())
             validity = read_validity(folder, local, labels.shape)
             seen = np.ones(labels.shape, bool) if validity is None else \
-                ~without_counterpart(validity)
+                ~unmeasured_parts(validity)
             border = labels_cut_by_view(labels.astype(np.int64), in_view & seen)
             objects = []
             for obj in record.get("objects", []):

@@ -1339,12 +1339,32 @@ class MotionStereoPipeline:
         over_object = dilated(on_belt, disk)
         iy = np.clip(np.round(by).astype(int), 0, over_object.shape[0] - 1)
         ix = np.clip(np.round(bx).astype(int), 0, over_object.shape[1] - 1)
+        candidates = above.copy()
         above[v, u] = over_object[iy, ix]
         n, labels = cv2.connectedComponents((on_belt | above).astype(np.uint8), connectivity=8)
         joined = np.zeros(n, bool)
         joined[np.unique(labels[on_belt])] = True
         joined[0] = False
-        return on_belt | (above & joined[labels])
+        parts = on_belt | (above & joined[labels])
+        self._mark_cut_off_belt(parts, candidates & ~above, validity)
+        return parts
+
+    @staticmethod
+    def _mark_cut_off_belt(objects: np.ndarray, rejected: np.ndarray, validity: np.ndarray
+                           ) -> None:
+        """Mark (in place, :data:`~motionstereo.stereo.result.CUT_OFF_BELT`) the off-belt
+        pixels that stand above the belt and moved but whose points do not lie over an
+        object, where they join one: a part hanging past the belt's edge, left unmeasured,
+        so that the object is not called whole."""
+        if not rejected.any():
+            return
+        n, labels = cv2.connectedComponents((objects | rejected).astype(np.uint8),
+                                            connectivity=8)
+        joined = np.zeros(n, bool)
+        joined[np.unique(labels[objects])] = True
+        joined[0] = False
+        cut = rejected & joined[labels]
+        validity[cut] |= vbits.CUT_OFF_BELT
 
     @property
     def _min_object_px(self) -> int:

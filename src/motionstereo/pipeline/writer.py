@@ -32,7 +32,7 @@ from motionstereo.pipeline._workers import BackgroundCalls
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, ProductWriter
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores
-from motionstereo.stereo.result import without_counterpart
+from motionstereo.stereo.result import unmeasured_parts
 
 _log = logging.getLogger(__name__)
 
@@ -187,7 +187,7 @@ class RunWriter:
         pair = make()
         rec = pair.reconstruction
         seen = m.in_view if pair.validity is None else (
-            m.in_view & ~without_counterpart(pair.validity))
+            m.in_view & ~unmeasured_parts(pair.validity))
         objects = measure_objects(rec.height_mm, label_cores(pair.labels, pair.margin_px),
                                   rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,

@@ -25,6 +25,10 @@ BORDER = np.uint16(1 << 5)
 AMBIGUOUS = np.uint16(1 << 6)
 #: beyond the belt and no part of an object there: the static surroundings, not measured
 OFF_BELT = np.uint16(1 << 7)
+#: beyond the belt, moved and above it, joined to an object, but its point does not lie over
+#: the belt: a part hanging past the belt's edge (or a mismatch beside a tall top), left
+#: unmeasured; the object it joins is cut there (not whole)
+CUT_OFF_BELT = np.uint16(1 << 8)
 
 BIT_NAMES: dict[str, int] = {
     "VALID": int(VALID),
@@ -35,6 +39,7 @@ BIT_NAMES: dict[str, int] = {
     "BORDER": int(BORDER),
     "AMBIGUOUS": int(AMBIGUOUS),
     "OFF_BELT": int(OFF_BELT),
+    "CUT_OFF_BELT": int(CUT_OFF_BELT),
 }
 
 
@@ -44,6 +49,14 @@ def without_counterpart(validity: np.ndarray) -> np.ndarray:
     cut by the other view's edge."""
     v = np.asarray(validity)
     return ((v & BORDER) != 0) & ((v & VALID) == 0)
+
+
+def unmeasured_parts(validity: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: pixels an object may reach that were left unmeasured: no counterpart
+    in the other image (:func:`without_counterpart`) or a part past the belt's edge
+    (:data:`CUT_OFF_BELT`). An object touching one is not seen whole."""
+    v = np.asarray(validity)
+    return without_counterpart(v) | ((v & CUT_OFF_BELT) != 0)
 
 
 @dataclass(frozen=True)
