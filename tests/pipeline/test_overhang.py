@@ -10,6 +10,7 @@ import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import run_clip
+from motionstereo.reconstruct.measure import never_whole_warning
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 
@@ -43,3 +44,19 @@ def test_an_object_over_the_belts_edge_is_not_whole(tmp_path: Path) -> None:
     for r in on:
         assert r["whole_in_view"] == "True", r
         assert abs(float(r["max_height_mm"]) - 50.0) < 5.0, r
+    (warned,) = [w for w in summary["warnings"] if "seen whole in none" in w]
+    assert "1 object(s)" in warned and f"track {over[0]['track_id']})" in warned
+
+
+def test_never_whole_warning_names_the_objects_cut_in_every_pair() -> None:
+    def obj(track: int, whole: bool) -> dict:
+        return {"track_id": track, "whole_in_view": whole}
+
+    records = [{"objects": [obj(1, False), obj(2, False)]},
+               {"objects": [obj(1, True), obj(2, False), obj(3, False)]},
+               {"objects": []}]
+    warned = never_whole_warning(records)
+    assert warned is not None and warned.startswith("2 object(s) (track 2, 3)")
+    assert never_whole_warning(records[1:2] + [{"objects": [obj(2, True), obj(3, True)]}]) \
+        is None
+    assert never_whole_warning([]) is None

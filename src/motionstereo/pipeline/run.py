@@ -39,7 +39,11 @@ from motionstereo.pipeline.monocular import (
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.reconstruct.measure import merged_objects_warning, objects_of_tracks
+from motionstereo.reconstruct.measure import (
+    merged_objects_warning,
+    never_whole_warning,
+    objects_of_tracks,
+)
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -332,6 +336,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     merged = merged_objects_warning(t["records"])
     if merged:
         warnings.append(merged)
+    cut = never_whole_warning(t["records"])
+    if cut:
+        warnings.append(cut)
     if t["at_height_limit"]:
         tracks = list(set().union(*t["at_height_limit"].values()))
         warnings.append(

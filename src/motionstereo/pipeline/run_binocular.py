@@ -49,7 +49,7 @@ from motionstereo.pipeline.foreground import (
 from motionstereo.pipeline.products import PRODUCTS_VERSION, resolve_cloud_mode
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.reconstruct.measure import merged_objects_warning
+from motionstereo.reconstruct.measure import merged_objects_warning, never_whole_warning
 from motionstereo.segment.base import Segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -492,6 +492,9 @@ class BinocularObjects:
         merged = merged_objects_warning(records)
         if merged:
             warnings.append(merged)
+        cut = never_whole_warning(records)
+        if cut:
+            warnings.append(cut)
         if off:
             worst = max((levels[p] for p in off), key=abs)
             warnings.append(

@@ -310,6 +310,28 @@ def merged_objects_warning(records: list[dict]) -> str | None:
             "trusted there (see the peaks column of objects.csv, merged_pairs of tracks.csv)")
 
 
+def never_whole_warning(records: list[dict]) -> str | None:
+    """The run's warning about objects seen whole in none of their pairs (cut in each by the
+    view's edge, the other frame's edge, the belt's edge or the clip's start or end), from
+    its pair records (``pairs/<pair>.json``); None when every object is whole somewhere.
+
+    Their per-pair sizes are those of a part, ``tracks.csv`` leaves their sizes empty, and a
+    model fused from their parts is only as complete as what was seen."""
+    seen: set[int] = set()
+    whole: set[int] = set()
+    for record in records:
+        for o in record.get("objects", []):
+            seen.add(int(o["track_id"]))
+            if o.get("whole_in_view", True):
+                whole.add(int(o["track_id"]))
+    cut = seen - whole
+    if not cut:
+        return None
+    return (f"{objects_of_tracks(list(cut))} are seen whole in none of their pairs (cut by "
+            "the view's edge, the belt's edge, or the clip's start or end): their sizes are "
+            "those of a part (whole_in_view in objects.csv, whole_views in tracks.csv)")
+
+
 def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,
                       min_area_px: int) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
