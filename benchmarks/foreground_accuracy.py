@@ -5,7 +5,8 @@ auto``, ``--foreground auto``) and, for comparison in the same process, the colo
 was the default before (``--foreground colour``), and prints the figures issue 13 sets
 targets for: object pixels lost (true height > 5 mm and missing, > 20 mm off or read below
 2 mm; over the pixels in view in both frames of their pair), |height error| p95 and RMS,
-cloud-to-CAD median and the per-pair bounding box of each object.
+cloud-to-CAD median and the per-pair bounding box of each object, inside its true outline
+and, as ``own``, as the run outlined it (the object's own label: what a user measures).
 
 Run: ``.venv/bin/python benchmarks/foreground_accuracy.py [--scenes lab-grey,mixed-grey]``
 (about 3 minutes per 1280x720 scene on 2 cores; ``lab-grey-sd`` for a quick look).
@@ -34,6 +35,19 @@ def _clip(work: Path, scene: str) -> Path:
     return folder
 
 
+def _object_figures(o: dict) -> str:
+    """An object's box and cloud-to-CAD inside its true outline, then as the run outlined
+    it (its own label: the box of its points > 5 mm, and the share outside the truth)."""
+    text = (f"{o['kind']} {o['bbox_mm'][0]:.1f}x{o['bbox_mm'][1]:.1f}x{o['bbox_mm'][2]:.1f} "
+            f"(c2c {o['cloud_to_cad_median_mm']:.2f})")
+    if "own_bbox_5mm_mm" in o:
+        b = o["own_bbox_5mm_mm"]
+        text += (f" own {b[0]:.1f}x{b[1]:.1f}x{b[2]:.1f} (c2c "
+                 f"{o['own_cloud_to_cad_median_mm']:.2f}, {100 * o['own_outside_truth']:.0f} %"
+                 " outside)")
+    return text
+
+
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -54,9 +68,7 @@ def main() -> None:
             seconds = time.perf_counter() - t0
             result = evaluate_run(out, clip)
             e = result["height_error_objects"]
-            boxes = "; ".join(
-                f"{o['kind']} {o['bbox_mm'][0]:.1f}x{o['bbox_mm'][1]:.1f}x{o['bbox_mm'][2]:.1f} "
-                f"(c2c {o['cloud_to_cad_median_mm']:.2f})" for o in result["objects"].values())
+            boxes = "; ".join(_object_figures(o) for o in result["objects"].values())
             rows.append((scene, mode, summary["pairs"], 100 * result["object_lost_visible"],
                          e["median_mm"], e["p95_abs_mm"], e["rms_mm"], boxes,
                          summary["pairs"] / seconds))

@@ -43,3 +43,22 @@ def test_points_on_the_mesh_score_near_zero_and_the_same_every_time(tmp_path: Pa
     assert first["completeness"] > 0.6  # top and every wall seen
     # the mesh is sampled at random: seeded, a second score is identical
     assert points_to_cad(pts, meta, mesh_path) == first
+
+
+def test_the_runs_own_outline_is_scored_with_its_fattening(tmp_path: Path) -> None:
+    """Points inside the true outline register the mesh; the object as the run outlined it
+    (here with a 10 mm wide rim at 5-30 mm beyond one end) is scored with that registration,
+    rim and all: its box is longer by the rim and its far points show in the p95."""
+    from motionstereo.evaluate.reconstruction import _score_against_cad
+
+    mesh_path = _box_mesh(tmp_path)
+    meta = {"yaw_deg": 0.0, "position_mm_at_belt_0": [0.0, 0.0]}
+    rng = np.random.default_rng(4)
+    inside = _points_on_box(rng, 4000)
+    rim = np.column_stack([rng.uniform(60.5, 70, 800), rng.uniform(-30, 30, 800),
+                           rng.uniform(5, 30, 800)])
+    score, _ = _score_against_cad(inside, meta, mesh_path, own_points_mm=np.vstack([inside, rim]))
+    assert score["median_mm"] < 0.4
+    length, width, _ = score["own_bbox_5mm"]
+    assert length == pytest.approx(130.0, abs=2.5) and width == pytest.approx(60.0, abs=2.5)
+    assert score["own_p95_mm"] > 4.0 and score["own_points"] > 4000

@@ -329,7 +329,25 @@ def _object_summary(meta: dict, rows: list[dict]) -> dict[str, Any]:
         "bbox_error_mm": (np.median(dims, axis=0) - np.asarray(true_dims)).tolist(),
         "bbox_spread_mm": np.std(dims, axis=0).tolist(),
         **_box_against_truth(rows),
+        **_own_outline_scores(rows),
         "per_pair": rows,
+    }
+
+
+def _own_outline_scores(rows: list[dict]) -> dict[str, Any]:
+    """Medians over the pairs of the scores of the object's points as the run outlined it
+    (its own label, not the true outline): cloud-to-CAD, the share of its points outside the
+    true outline (fattening) and its box of the points > 5 mm against the truth's."""
+    own = [r for r in rows if r.get("own_bbox_5mm") and r.get("bbox_5mm_truth")]
+    if not own:
+        return {}
+    return {
+        "own_cloud_to_cad_median_mm": float(np.median([r["own_median_mm"] for r in own])),
+        "own_cloud_to_cad_p95_mm": float(np.median([r["own_p95_mm"] for r in own])),
+        "own_outside_truth": float(np.median([r["own_outside_truth"] for r in own])),
+        "own_bbox_5mm_mm": np.median([r["own_bbox_5mm"] for r in own], axis=0).tolist(),
+        "own_bbox_5mm_error_mm": np.median(
+            [np.subtract(r["own_bbox_5mm"], r["bbox_5mm_truth"]) for r in own], axis=0).tolist(),
     }
 
 
@@ -432,16 +450,22 @@ def _cloud_to_cad(out: Path, name: str, left: int, meta: dict, mesh_path: Path,
     est_h = np.load(out / "height_mm" / f"{name}.npy")
     fg = cv2.imread(str(out / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
     t_mask = grid.resample(truth.mask(left))
-    sel = (t_mask == meta["id"]) & (fg > 0) & np.isfinite(est_h) & (est_h > min_height)
+    high = np.isfinite(est_h) & (est_h > min_height)
+    sel = (t_mask == meta["id"]) & (fg > 0) & high
     if sel.sum() < 200:
         return None
-    xyz = grid.xyz_belt_mm(est_h)[sel].astype(np.float64)
-    xyz[:, 0] += centre[0]
-    xyz[:, 1] += centre[1]
+    all_xyz = grid.xyz_belt_mm(est_h).astype(np.float64)
+    all_xyz[..., 0] += centre[0]
+    all_xyz[..., 1] += centre[1]
+    # the run's own object: its label that covers most of the true object's pixels
+    labels, counts = np.unique(fg[sel], return_counts=True)
+    own = (fg == labels[np.argmax(counts)]) & high
     profile = BeltProfile(truth.rig["belt_speed"])
     t_mid = float(truth.frames["t_true_s"][left]) + exposure / 2
     s = float(profile.travel_mm(t_mid))
-    score, pts = _score_against_cad(xyz, meta, mesh_path, travel_mm=s)
+    score, pts = _score_against_cad(all_xyz[sel], meta, mesh_path, travel_mm=s,
+                                    own_points_mm=all_xyz[own])
+    score["own_outside_truth"] = float(np.mean(t_mask[own] != meta["id"]))
     (_, _), (a, b), _ = cv2.minAreaRect(pts[:, :2].astype(np.float32))
     # the same measure on the truth: the points the camera sees of the object, > 5 mm
     t_height = grid.resample(truth.height_mm(left))
@@ -483,9 +507,16 @@ def points_to_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
 
 def _score_against_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
                        travel_mm: float = 0.0, icp_max_mm: float = 5.0,
-                       complete_within_mm: float | None = None
+                       complete_within_mm: float | None = None,
+                       own_points_mm: np.ndarray | None = None
                        ) -> tuple[dict[str, Any], np.ndarray]:
     """Outlier removal, ICP to the mesh placed at belt travel ``travel_mm``, distances.
+
+    ``points_mm`` are the object's points inside its true outline (what the registration
+    needs); ``own_points_mm``, when given, are the points of the object as the run found it
+    (its label, fattened outline and all), scored after the same outlier removal and with
+    the same registration: ``own_points``, ``own_median_mm``, ``own_iqr_mm``,
+    ``own_p95_mm`` and ``own_bbox_5mm`` (what a user of the run's own outline gets).
 
     Returns:
         The scores (completeness only when ``complete_within_mm`` is given) and the
@@ -529,6 +560,16 @@ def _score_against_cad(points_mm: np.ndarray, meta: dict, mesh_path: Path, *,
         to_points = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(surface))
                                .compute_point_cloud_distance(every_point))
         score["completeness"] = float(np.mean(to_points <= complete_within_mm))
+    if own_points_mm is not None and len(own_points_mm) >= 20:
+        own = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(own_points_mm))
+        own, _ = own.remove_statistical_outlier(nb_neighbors=20, std_ratio=2.0)
+        own.transform(reg.transformation)
+        own_pts = np.asarray(own.points, dtype=np.float32)
+        own_dist = scene.compute_distance(o3d.core.Tensor(own_pts)).numpy()
+        o1, o3 = np.percentile(own_dist, [25, 75])
+        score.update(own_points=len(own_pts), own_median_mm=float(np.median(own_dist)),
+                     own_iqr_mm=float(o3 - o1), own_p95_mm=float(np.percentile(own_dist, 95)),
+                     own_bbox_5mm=_box(own_pts[own_pts[:, 2] > _BOX_MIN_HEIGHT_MM]))
     return score, pts
 
 
@@ -721,4 +762,13 @@ def format_report(result: dict[str, Any]) -> str:
                 f"  points > 5 mm: {b5[0]:.1f} x {b5[1]:.1f} x {b5[2]:.1f} mm, the truth seen "
                 f"the same way {t5[0]:.1f} x {t5[1]:.1f} x {t5[2]:.1f} (median difference "
                 + " / ".join(f"{v:+.1f}" for v in o["bbox_5mm_error_mm"]) + " mm)")
+        if "own_bbox_5mm_mm" in o:
+            b6 = o["own_bbox_5mm_mm"]
+            lines.append(
+                f"  as the run outlined it: cloud-to-CAD median "
+                f"{o['own_cloud_to_cad_median_mm']:.2f} mm "
+                f"(p95 {o['own_cloud_to_cad_p95_mm']:.2f}),"
+                f" {100 * o['own_outside_truth']:.1f} % of its points outside the true outline, "
+                f"points > 5 mm {b6[0]:.1f} x {b6[1]:.1f} x {b6[2]:.1f} mm (median difference "
+                + " / ".join(f"{v:+.1f}" for v in o["own_bbox_5mm_error_mm"]) + " mm)")
     return "\n".join(lines)
