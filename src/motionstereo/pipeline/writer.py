@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -191,7 +192,8 @@ class RunWriter:
         objects = measure_objects(rec.height_mm, label_cores(pair.labels, pair.margin_px),
                                   rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
-                                  height_limit_mm=m.height_limit_mm, validity=pair.validity)
+                                  height_limit_mm=m.height_limit_mm, validity=pair.validity,
+                                  baseline_mm=_positive(pair.record.get("baseline_mm")))
         self.files.write_arrays(pair.index, rec, pair.confidence, pair.colour_bgr, pair.labels,
                                 objects, record=pair.record, clouds=self.clouds,
                                 cloud_margin_px=round(OBJECT_CLOUD_MARGIN_MM * m.px_per_mm),
@@ -204,3 +206,13 @@ class RunWriter:
         summary = {**summary, "products": list(self.products),
                    "clouds": {"mode": self.clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM}}
         return self.files.finish(summary, models_follow=models_follow)
+
+
+def _positive(value: Any) -> float | None:
+    """``value`` as a float when it is a finite number above 0, else None (a pair's baseline,
+    unknown or 0 for a pair that was not matched)."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) and number > 0 else None

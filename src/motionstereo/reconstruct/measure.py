@@ -24,6 +24,14 @@ OUT_OF_RANGE_SHARE = 0.015
 #: side of an occluding edge: it is left out of the length and width
 EDGE_JUMP_MM = 30.0
 EDGE_REACH_PX = 3
+#: with the pair's baseline known, the far side of an occluding edge reaches further: the
+#: belt an object at height ``h`` hides in the earlier frame (an occluded band as wide as the
+#: parallax of ``h`` above the belt) is filled with heights between the top's and the belt's,
+#: and the matcher's window and smoothing fatten that band by up to this many px more (the
+#: band's foot reached 17-19 px left of a 200 mm top whose parallax was 15 px, lab-sd)
+OCCLUSION_FATTENING_PX = 6
+#: the heights at which that reach is evaluated are this far apart, mm
+OCCLUSION_LEVEL_STEP_MM = 10.0
 #: another top of an object's heights counts as a second object (two objects read as one)
 #: when the highest saddle joining it to the rest lies below this share of its own height...
 SADDLE_SHARE = 0.5
@@ -98,6 +106,7 @@ def measure_objects(
     in_view: np.ndarray | None = None,
     height_limit_mm: float | None = None,
     validity: np.ndarray | None = None,
+    baseline_mm: float | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -109,7 +118,9 @@ def measure_objects(
     Sizes are taken from above, in the belt frame: the length and width come from the
     reconstructed ``x, y`` of the footprint's points, not from their pixels, less those on
     the far side of an occluding edge (more than :data:`EDGE_JUMP_MM` below a pixel of the
-    object within :data:`EDGE_REACH_PX`: belt the matcher fattened the object onto). A pixel
+    object within :data:`EDGE_REACH_PX`, or, given ``baseline_mm``, within the occluded band
+    beside it: belt the matcher fattened the object onto, see
+    :func:`below_an_occluding_edge`). A pixel
     sees the point where its ray meets the object, so counting pixels would measure the
     object's outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
 
@@ -132,6 +143,9 @@ def measure_objects(
         validity: ``(H, W)`` validity bits of the pair (:mod:`motionstereo.stereo.result`);
             an object with :data:`OUT_OF_RANGE_SHARE` of its pixels ``OUT_OF_RANGE`` is
             ``at_height_limit`` (None: not checked).
+        baseline_mm: the pair's baseline (belt travel, or the rig's baseline), mm: the width
+            of the occluded band beside a tall object, whose belt is left out of the length
+            and width (None: only the :data:`EDGE_REACH_PX` rule).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -142,7 +156,9 @@ def measure_objects(
     height_mm, labels = _checked_inputs(height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm,
                                         belt_distance_mm=belt_distance_mm,
                                         height_limit_mm=height_limit_mm,
-                                        peak_window_px=peak_window_px, validity=validity)
+                                        peak_window_px=peak_window_px, validity=validity,
+                                        baseline_mm=baseline_mm)
+    edge = EdgeReach(px_per_mm, belt_distance_mm, baseline_mm)
     cut = labels_cut_by_view(labels, in_view)
     pixel_area = 1.0 / px_per_mm**2
     xyz = np.asarray(xyz_belt_mm)
@@ -164,7 +180,8 @@ def measure_objects(
         if foot.sum() < min_area_px:
             continue
         xy = xyz[sub][foot][:, :2].astype(np.float64)
-        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px)
+        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px,
+                                 edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
         top_mm = float(peak[foot].max())
@@ -311,11 +328,11 @@ def merged_objects_warning(records: list[dict]) -> str | None:
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,
-                      min_area_px: int) -> tuple[float, float]:
+                      min_area_px: int, edge: EdgeReach) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
     footprint ``foot`` (its box's ``(h, w)`` bool), less the pixels on the far side of an
     occluding edge (unless too few are left); ``own_height_mm`` is its heights, 0 elsewhere."""
-    outline = foot & ~_below_an_occluding_edge(own_height_mm)
+    outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
         outline = foot
     (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
@@ -334,8 +351,8 @@ def _at_height_limit(top_mm: float, height_limit_mm: float | None,
 
 def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.ndarray, *,
                     px_per_mm: float, belt_distance_mm: float, height_limit_mm: float | None,
-                    peak_window_px: int, validity: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    peak_window_px: int, validity: np.ndarray | None,
+                    baseline_mm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`measure_objects`' arrays, checked (``InputError`` naming the problem)."""
     height_mm = np.asarray(height_mm)  # float64 box by box (below)
     if height_mm.ndim != 2 or height_mm.shape != np.shape(labels):
@@ -351,6 +368,8 @@ def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.n
         raise InputError(f"height_limit_mm must be finite, got {height_limit_mm}")
     if peak_window_px not in (3, 5):
         raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
+    if baseline_mm is not None and not (math.isfinite(baseline_mm) and baseline_mm > 0):
+        raise InputError(f"baseline_mm must be > 0, got {baseline_mm}")
     if validity is not None and np.shape(validity) != height_mm.shape:
         raise InputError(f"validity has shape {np.shape(validity)}, expected {height_mm.shape}")
     labels = np.asarray(labels)
@@ -359,20 +378,70 @@ def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.n
     return height_mm, labels
 
 
-def _below_an_occluding_edge(height_mm: np.ndarray) -> np.ndarray:
-    """Pixels more than :data:`EDGE_JUMP_MM` below a pixel of the object within
-    :data:`EDGE_REACH_PX`: the far side of an occluding edge.
+@dataclass(frozen=True)
+class EdgeReach:
+    """How far the far side of an occluding edge reaches (:func:`below_an_occluding_edge`):
+    the aligned scale, the camera's distance to the belt and the pair's baseline (None:
+    unknown, :data:`EDGE_REACH_PX` only)."""
+
+    px_per_mm: float
+    belt_distance_mm: float
+    baseline_mm: float | None = None
+
+    def band_px(self, height_mm: float) -> int:
+        """The reach beside a top at ``height_mm``: its parallax above the belt (the width
+        of the belt it hides in the earlier frame), px, and :data:`OCCLUSION_FATTENING_PX`;
+        0 without a baseline."""
+        if self.baseline_mm is None or height_mm <= 0:
+            return 0
+        z = self.belt_distance_mm
+        h = min(float(height_mm), 0.95 * z)
+        parallax_px = self.baseline_mm * h / (z - h) * self.px_per_mm
+        return math.ceil(parallax_px) + OCCLUSION_FATTENING_PX
+
+
+def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
+                            ) -> np.ndarray:
+    """Pixels on the far side of an occluding edge: more than :data:`EDGE_JUMP_MM` below a
+    pixel of the object within :data:`EDGE_REACH_PX`, or (given ``edge`` with a baseline)
+    more than :data:`EDGE_JUMP_MM` below a level ``L`` (every
+    :data:`OCCLUSION_LEVEL_STEP_MM`) within ``edge.band_px(L)`` of a pixel at ``L`` or above.
 
     The matcher fattens a tall object's top a few pixels onto the belt beside it and reads
     the belt there a few mm high (3-60 mm beside a 260 mm cylinder on mixed-grey-sd); the
     belt point such a pixel's height gives lies far outside the object (up to ``Z / (Z - h)``
     of the top's distance from the nadir), and 1 % of them stretched the cylinder's
-    minimum-area rectangle from 100 mm to 160 mm. A true point of the object that low next to
-    its top lies on a wall under that top, inside the outline the top's points draw.
+    minimum-area rectangle from 100 mm to 160 mm. Beside a tall top lies the belt it hid in
+    the earlier frame, as wide as the top's parallax: filled with heights between the top's
+    and the belt's (3-37 mm beside a 60 x 60 x 200 mm box on lab-sd, 4-19 px from its top),
+    it stretched the box to 121-135 x 77-96 mm. A true point of the object that low next to
+    its top lies on a wall under that top, inside the outline the top's points draw. A
+    sloping face loses only pixels well inside that outline: near the foot the reach is
+    short (the parallax of :data:`EDGE_JUMP_MM` and more), so the foot, which sets the
+    outline, stays (a 56-degree pyramid face drops 18 mm within the 12 mm reach of 30 mm on
+    lab-sd).
+
+    Args:
+        height_mm: ``(H, W)`` the object's heights, 0 elsewhere.
+        edge: the reach beside tall tops (None: :data:`EDGE_REACH_PX` only).
+
+    Returns:
+        ``(H, W)`` bool.
     """
+    h = height_mm.astype(np.float32)
     k = 2 * EDGE_REACH_PX + 1
-    highest = cv2.dilate(height_mm.astype(np.float32), np.ones((k, k), np.uint8))
-    return height_mm < highest - EDGE_JUMP_MM
+    out = h < cv2.dilate(h, np.ones((k, k), np.uint8)) - EDGE_JUMP_MM
+    if edge is None or edge.baseline_mm is None:
+        return out
+    top = float(h.max())
+    for level in np.arange(EDGE_JUMP_MM, top + 1e-3, OCCLUSION_LEVEL_STEP_MM):
+        reach = edge.band_px(float(level))
+        if reach <= EDGE_REACH_PX:
+            continue
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1,) * 2)
+        near = cv2.dilate((h >= level).astype(np.uint8), disk).astype(bool)
+        out |= near & (h < level - EDGE_JUMP_MM)
+    return out
 
 
 def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:
