@@ -32,6 +32,11 @@ EDGE_REACH_PX = 3
 OCCLUSION_FATTENING_PX = 6
 #: the heights at which that reach is evaluated are this far apart, mm
 OCCLUSION_LEVEL_STEP_MM = 10.0
+#: ... and within it a pixel is on the far side only when it lies further below the level
+#: than a face this steep (height over horizontal distance: 60 degrees) drops over the whole
+#: reach: a sloping face (a pyramid's 56 degrees, a fish's back) is no occluding edge,
+#: however coarse the pixels (the 6 px are 27 mm on the sea rig's SD grid)
+STEEP_FACE_SLOPE = 1.73
 #: another top of an object's heights counts as a second object (two objects read as one)
 #: when the highest saddle joining it to the rest lies below this share of its own height...
 SADDLE_SHARE = 0.5
@@ -404,8 +409,9 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
                             ) -> np.ndarray:
     """Pixels on the far side of an occluding edge: more than :data:`EDGE_JUMP_MM` below a
     pixel of the object within :data:`EDGE_REACH_PX`, or (given ``edge`` with a baseline)
-    more than :data:`EDGE_JUMP_MM` below a level ``L`` (every
-    :data:`OCCLUSION_LEVEL_STEP_MM`) within ``edge.band_px(L)`` of a pixel at ``L`` or above.
+    within ``R = edge.band_px(L)`` of a pixel at a level ``L`` or above (every
+    :data:`OCCLUSION_LEVEL_STEP_MM`) and further below ``L`` than :data:`EDGE_JUMP_MM` and
+    than a :data:`STEEP_FACE_SLOPE` face drops over ``R``.
 
     The matcher fattens a tall object's top a few pixels onto the belt beside it and reads
     the belt there a few mm high (3-60 mm beside a 260 mm cylinder on mixed-grey-sd); the
@@ -415,11 +421,8 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
     the earlier frame, as wide as the top's parallax: filled with heights between the top's
     and the belt's (3-37 mm beside a 60 x 60 x 200 mm box on lab-sd, 4-19 px from its top),
     it stretched the box to 121-135 x 77-96 mm. A true point of the object that low next to
-    its top lies on a wall under that top, inside the outline the top's points draw. A
-    sloping face loses only pixels well inside that outline: near the foot the reach is
-    short (the parallax of :data:`EDGE_JUMP_MM` and more), so the foot, which sets the
-    outline, stays (a 56-degree pyramid face drops 18 mm within the 12 mm reach of 30 mm on
-    lab-sd).
+    its top lies on a wall under that top, inside the outline the top's points draw. A face
+    less steep than :data:`STEEP_FACE_SLOPE` loses nothing to the wider reach.
 
     Args:
         height_mm: ``(H, W)`` the object's heights, 0 elsewhere.
@@ -438,9 +441,10 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
         reach = edge.band_px(float(level))
         if reach <= EDGE_REACH_PX:
             continue
+        drop_mm = max(EDGE_JUMP_MM, STEEP_FACE_SLOPE * reach / edge.px_per_mm)
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1,) * 2)
         near = cv2.dilate((h >= level).astype(np.uint8), disk).astype(bool)
-        out |= near & (h < level - EDGE_JUMP_MM)
+        out |= near & (h < level - drop_mm)
     return out
 
 
