@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 
 from motionstereo.errors import InputError
-from motionstereo.reconstruct.measure import measure_objects
+from motionstereo.reconstruct.measure import (
+    EdgeReach,
+    below_an_occluding_edge,
+    measure_objects,
+)
 from motionstereo.segment.base import disk, label_cores
 
 BELT_DISTANCE_MM = 750.0
@@ -93,6 +97,79 @@ def test_belt_fattened_onto_beside_a_tall_object_is_not_its_outline() -> None:
     (m_low,) = measure_objects(low, (lo | ring_low).astype(np.int32), xyz_low,
                                px_per_mm=PX_PER_MM, belt_distance_mm=z)
     assert m_low.length_mm > 60.5
+
+
+def _belt_point_at(xyz: np.ndarray, pixels: np.ndarray, height_mm: np.ndarray) -> None:
+    """Put ``pixels`` (bool) of ``xyz`` at the point their ray meets ``height_mm`` (each
+    pixel's ray from a camera ``BELT_DISTANCE_MM`` above the nadir of :func:`trace_box`)."""
+    vv, uu = np.nonzero(pixels)
+    s = 1.0 - height_mm[vv, uu] / BELT_DISTANCE_MM
+    xyz[vv, uu, 0] = (uu - 160.0) / PX_PER_MM * s
+    xyz[vv, uu, 1] = (120.0 - vv) / PX_PER_MM * s
+    xyz[vv, uu, 2] = height_mm[vv, uu]
+
+
+def test_the_occluded_band_beside_a_tall_box_is_not_its_outline() -> None:
+    """A 60 x 60 x 200 mm box with the belt its top hid in the earlier frame (62 mm of travel:
+    a band 46 px wide left of the top) read as a ramp from 37 mm down to 3 mm, 4 px wider than
+    the band (what lab-sd's 60 x 60 x 200 mm box showed: 3-37 mm, 4-19 px from its top, and a
+    footprint of 121-135 x 77-96 mm). Without the pair's baseline the 3 px occluding-edge rule
+    keeps most of the band; with it the box measures its true size."""
+    height, xyz = trace_box((40.0, 100.0, -30.0, 30.0, 200.0))
+    obj = height > 0
+    top = height >= 199.0
+    rows = np.nonzero(top.any(axis=1))[0]
+    first = np.argmax(top, axis=1)  # each row's leftmost top pixel
+    width_px = 46 + 4
+    band = np.zeros_like(obj)
+    ramp = np.zeros_like(height)
+    for v in range(rows.min() - 2, rows.max() + 3):
+        u0 = first[min(max(v, rows.min()), rows.max())]
+        for k in range(1, width_px + 1):
+            if not obj[v, u0 - k]:
+                band[v, u0 - k] = True
+                ramp[v, u0 - k] = 3.0 + 34.0 * (1.0 - (k - 1) / width_px)
+    height = np.where(band, ramp, height)
+    _belt_point_at(xyz, band, height)
+    labels = (obj | band).astype(np.int32)
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    (old,) = measure_objects(height, labels, xyz, **kw)
+    (m,) = measure_objects(height, labels, xyz, baseline_mm=62.0, **kw)
+    assert old.length_mm > 75.0  # the band's far end stretches it
+    assert m.length_mm == pytest.approx(60.0, abs=1.5)
+    assert m.width_mm == pytest.approx(60.0, abs=1.5)
+    # heights, volume and area are the labelled pixels' as before: only the outline changed
+    assert (m.max_height_mm, m.volume_mm3, m.footprint_area_mm2) == (
+        old.max_height_mm, old.volume_mm3, old.footprint_area_mm2)
+    with pytest.raises(InputError, match="baseline_mm"):
+        measure_objects(height, labels, xyz, baseline_mm=0.0, **kw)
+
+
+@pytest.mark.parametrize(("px_per_mm", "slope"), [(0.667, 1.48), (0.22, 1.48), (2.0, 1.0)])
+def test_a_sloping_face_loses_nothing_to_the_occluded_band_rule(px_per_mm: float,
+                                                                 slope: float) -> None:
+    """A 140 mm square pyramid with 56-degree faces (lab's, at lab-sd's scale and at the sea
+    rig's coarse one) and a 45-degree one: the far side of an occluding edge is only what
+    drops faster than STEEP_FACE_SLOPE over the reach, so the outline is the same with the
+    baseline as without."""
+    half_mm = 140.0 / slope
+    n = int(2 * half_mm * px_per_mm) + 20
+    c = (n - 1) / 2.0
+    vv, uu = np.mgrid[0:n, 0:n].astype(np.float64)
+    x, y = (uu - c) / px_per_mm, (c - vv) / px_per_mm
+    height = np.clip(140.0 - slope * np.maximum(abs(x), abs(y)), 0.0, None)
+    xyz = np.stack([x, y, height], axis=-1)
+    labels = (height > 0).astype(np.int32)
+    kw = {"px_per_mm": px_per_mm, "belt_distance_mm": BELT_DISTANCE_MM}
+    (old,) = measure_objects(height, labels, xyz, **kw)
+    (m,) = measure_objects(height, labels, xyz, baseline_mm=62.0, **kw)
+    assert (m.length_mm, m.width_mm) == (old.length_mm, old.width_mm)
+    # no pixel of the faces is on the far side of an edge (without the slope rule: 260 and
+    # 1684 of them on the 56-degree faces, the coarse grid's foot among them)
+    edge = EdgeReach(px_per_mm, BELT_DISTANCE_MM, 62.0)
+    assert not below_an_occluding_edge(height, edge).any()
+    # the footprint starts at min_height_mm (3 mm) up the faces
+    assert m.length_mm == pytest.approx(2 * (140.0 - 3.0) / slope, abs=3.0 / px_per_mm)
 
 
 def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
