@@ -29,13 +29,13 @@ BESIDE_PX = 30  # "beside": within this many pixels of the cylinder
 
 @pytest.mark.slow
 def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> None:
-    """Ten frames (seven pairs) searched to 300 mm. Pins today's behaviour (not fixed):
-    belt within 30 px of the cylinder reads above 5 mm in 9.8 % of its pixels (an occluded
+    """Ten frames (seven pairs) searched to 300 mm. Pins today's heights (not fixed): belt
+    within 30 px of the cylinder reads above 5 mm in 9.8 % of its pixels (an occluded
     band filled from the top of the matcher's smoothing ramp beside it, 13-43 mm; a fill from
     the ramp's foot brought it to 6.2 % but split a 15 mm fragment off as a phantom object in
     test_an_object_taller_than_the_heights_searched_is_said_so, so it is not in). The
-    footprint of the 100 mm cylinder reads 126-140 mm wide (155-165 before the occluding-edge
-    rule of measure_objects) and 185-241 mm long (189-239 before)."""
+    footprint of the 100 mm cylinder, its outline less that band, reads 98-101 mm wide and
+    100-107 mm long (126-140 x 185-241 mm with the band)."""
     scene = load_scene("mixed-grey-sd", {"frames": 10, "objects": [
         {"kind": "cylinder", "size_mm": [100.0, 260.0], "position_mm": [-200.0, 60.0],
          "texture": TEXTURE, "tint": [0.8, 0.8, 0.8]}]})
@@ -71,7 +71,10 @@ def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> No
     assert np.median(heights) == pytest.approx(260.0, abs=5.0)
     lengths = np.array([float(r["length_mm"]) for r in cylinder_rows])
     widths = np.array([float(r["width_mm"]) for r in cylinder_rows])
-    # width: 126-140 mm (median 133), 155-165 before the occluding-edge rule; true 100
-    assert 100.0 < np.median(widths) < 145.0 and widths.min() > 95.0
-    # length: pinned, not fixed (185-241 mm, median 216): the fattening left of the top
-    assert 150.0 < np.median(lengths) < 260.0
+    # true 100 x 100: with the occluded band beside the top left out of the outline (given
+    # the pair's baseline, measure.below_an_occluding_edge) 98-101 x 100-107 mm; without it
+    # 126-140 wide and 185-241 long (the band's fill), 155-165 wide before the 3 px rule
+    assert np.median(widths) == pytest.approx(100.0, abs=3.0)
+    assert 96.0 < widths.min() and widths.max() < 104.0
+    assert np.median(lengths) == pytest.approx(100.0, abs=5.0)
+    assert 96.0 < lengths.min() and lengths.max() < 112.0

@@ -437,11 +437,11 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
     if edge is None or edge.baseline_mm is None:
         return out
     top = float(h.max())
-    for level in np.arange(EDGE_JUMP_MM, top + 1e-3, OCCLUSION_LEVEL_STEP_MM):
+    for level in np.arange(OCCLUSION_LEVEL_STEP_MM, top + 1e-3, OCCLUSION_LEVEL_STEP_MM):
         reach = edge.band_px(float(level))
         if reach <= EDGE_REACH_PX:
             continue
-        drop_mm = max(EDGE_JUMP_MM, STEEP_FACE_SLOPE * reach / edge.px_per_mm)
+        drop_mm = STEEP_FACE_SLOPE * reach / edge.px_per_mm
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1,) * 2)
         near = cv2.dilate((h >= level).astype(np.uint8), disk).astype(bool)
         out |= near & (h < level - drop_mm)
