@@ -410,8 +410,8 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
     """Pixels on the far side of an occluding edge: more than :data:`EDGE_JUMP_MM` below a
     pixel of the object within :data:`EDGE_REACH_PX`, or (given ``edge`` with a baseline)
     within ``R = edge.band_px(L)`` of a pixel at a level ``L`` or above (every
-    :data:`OCCLUSION_LEVEL_STEP_MM`) and further below ``L`` than :data:`EDGE_JUMP_MM` and
-    than a :data:`STEEP_FACE_SLOPE` face drops over ``R``.
+    :data:`OCCLUSION_LEVEL_STEP_MM`) and further below ``L`` than a
+    :data:`STEEP_FACE_SLOPE` face drops over ``R``.
 
     The matcher fattens a tall object's top a few pixels onto the belt beside it and reads
     the belt there a few mm high (3-60 mm beside a 260 mm cylinder on mixed-grey-sd); the
@@ -420,9 +420,13 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
     minimum-area rectangle from 100 mm to 160 mm. Beside a tall top lies the belt it hid in
     the earlier frame, as wide as the top's parallax: filled with heights between the top's
     and the belt's (3-37 mm beside a 60 x 60 x 200 mm box on lab-sd, 4-19 px from its top),
-    it stretched the box to 121-135 x 77-96 mm. A true point of the object that low next to
-    its top lies on a wall under that top, inside the outline the top's points draw. A face
-    less steep than :data:`STEEP_FACE_SLOPE` loses nothing to the wider reach.
+    it stretched the box to 121-135 x 77-96 mm (61-74 x 61-72 without it). The same reach
+    takes the window's ring of fattened belt (3-8 mm, 0-6 px) off a 40 mm cylinder (64-68
+    mm across, 54-60 without; true 50); beside a 25 mm box the ring is no steeper than a
+    face on lab-sd's grid and stays (168-178 x 75-80 mm, true 150 x 60). A true point of the
+    object that low next to its top lies on a wall under that top, inside the outline the
+    top's points draw. A face less steep than :data:`STEEP_FACE_SLOPE` loses nothing to the
+    wider reach.
 
     Args:
         height_mm: ``(H, W)`` the object's heights, 0 elsewhere.
