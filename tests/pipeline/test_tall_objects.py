@@ -5,7 +5,9 @@ the belt, searched to 300 mm. Left of the cylinder (in the later frame) lies the
 cylinder hid in the earlier frame: an occluded band as wide as the top's parallax (about 22 px
 here). The matcher's smoothing ramps the belt beside it up towards the top over a few pixels,
 and those pixels pass the left-right check; the band is filled from the nearest of them
-(13-43 mm), so the belt beside the cylinder reads 3-95 mm and becomes part of it.
+(13-43 mm), so the belt beside the cylinder reads 3-95 mm and becomes part of it. Given the
+pair's baseline, measure_objects leaves that band out of the objects' length and width
+(reconstruct.measure.below_an_occluding_edge); their heights and labels still hold it.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import pytest
 
 from motionstereo.io.products import load_grid
 from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import run_clip
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
@@ -78,3 +80,47 @@ def test_the_belt_beside_a_tall_cylinder_and_its_footprint(tmp_path: Path) -> No
     assert 96.0 < widths.min() and widths.max() < 104.0
     assert np.median(lengths) == pytest.approx(100.0, abs=5.0)
     assert 96.0 < lengths.min() and lengths.max() < 112.0
+
+
+@pytest.mark.slow  # a 5-frame render and a run of 2 pairs
+def test_a_tall_box_beside_low_objects_measures_its_own_footprint(tmp_path: Path) -> None:
+    """lab-sd with a 150 x 60 x 25 mm green box, a 60 x 60 x 200 mm grey box and a 50 mm x
+    40 mm red cylinder, threshold segmenter (it misses the grey box: the heights keep it),
+    searched to 250 mm. The tall box read 121-135 x 77-96 mm (8 frames, 5 pairs), whole in
+    view, with no warning: the belt its top hid in the earlier frame, read 3-37 mm up to
+    19 px from the top, was in its outline. Now 61-74 x 61-72 mm (63-66 in these two pairs);
+    what is left is the top's disparity given to the belt at its corner and to the wall
+    facing the camera (they reproject at the top's height, a few mm outside it). The low
+    objects keep part of the matcher's ring of fattened belt: pinned, not fixed."""
+    texture = {"kind": "noise", "feature_mm": 2.0, "contrast": 0.3, "mean": 0.6}
+    scene = load_scene("lab-sd", {"frames": 5, "objects": [
+        {"kind": "box", "size_mm": [150.0, 60.0, 25.0], "position_mm": [-140.0, -90.0],
+         "tint": [0.3, 0.8, 0.3], "texture": texture},
+        {"kind": "box", "size_mm": [60.0, 60.0, 200.0], "position_mm": [-60.0, 70.0],
+         "tint": [0.6, 0.6, 0.6], "texture": texture},
+        {"kind": "cylinder", "size_mm": [50.0, 40.0], "position_mm": [60.0, -60.0],
+         "tint": [0.9, 0.2, 0.2], "texture": texture}]})
+    clip = render_clip(scene, tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    run_clip(clip / "clip.mp4", geometry, out, segmenter=make_segmenter_for("threshold", geometry),
+             config=PipelineConfig(max_height_mm=250.0, write_clouds=False))
+    with open(out / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    pairs = sorted({r["pair"] for r in rows})
+    assert len(pairs) == 2
+    for pair in pairs:
+        own = sorted((r for r in rows if r["pair"] == pair),
+                     key=lambda r: float(r["max_height_mm"]))
+        assert len(own) == 3 and all(r["whole_in_view"] == "True" for r in own), own
+        green, red, grey = ({k: float(r[k]) for k in ("length_mm", "width_mm", "max_height_mm")}
+                            for r in own)
+        assert grey["max_height_mm"] == pytest.approx(200.0, rel=0.03)
+        assert grey["length_mm"] == pytest.approx(60.0, rel=0.1), grey  # 121-135 before
+        assert grey["width_mm"] == pytest.approx(60.0, rel=0.1), grey  # 77-96 before
+        assert red["max_height_mm"] == pytest.approx(40.0, rel=0.05)
+        assert 50.0 < red["width_mm"] <= red["length_mm"] < 62.0, red  # 64-68 before
+        # 26.9-28.2 mm on this 5-frame clip (25.4-25.7 on 8 frames): not looked into
+        assert green["max_height_mm"] == pytest.approx(25.0, rel=0.15)
+        # pinned, not fixed: the ring of belt read 3-8 mm beside the 25 mm box (true 150 x 60)
+        assert 160.0 < green["length_mm"] < 185.0 and 70.0 < green["width_mm"] < 85.0, green
