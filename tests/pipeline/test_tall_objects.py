@@ -88,7 +88,7 @@ def test_a_tall_box_beside_low_objects_measures_its_own_footprint(tmp_path: Path
     40 mm red cylinder, threshold segmenter (it misses the grey box: the heights keep it),
     searched to 250 mm. The tall box read 121-135 x 77-96 mm (8 frames, 5 pairs), whole in
     view, with no warning: the belt its top hid in the earlier frame, read 3-37 mm up to
-    19 px from the top, was in its outline. Now 61-74 x 61-72 mm (63-66 in these two pairs);
+    19 px from the top, was in its outline. Now 64-74 x 61-72 mm (60-66 in these two pairs);
     what is left is the top's disparity given to the belt at its corner and to the wall
     facing the camera (they reproject at the top's height, a few mm outside it). The low
     objects keep part of the matcher's ring of fattened belt: pinned, not fixed."""

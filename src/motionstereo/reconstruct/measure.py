@@ -420,7 +420,7 @@ def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
     minimum-area rectangle from 100 mm to 160 mm. Beside a tall top lies the belt it hid in
     the earlier frame, as wide as the top's parallax: filled with heights between the top's
     and the belt's (3-37 mm beside a 60 x 60 x 200 mm box on lab-sd, 4-19 px from its top),
-    it stretched the box to 121-135 x 77-96 mm (61-74 x 61-72 without it). The same reach
+    it stretched the box to 121-135 x 77-96 mm (64-74 x 61-72 without it). The same reach
     takes the window's ring of fattened belt (3-8 mm, 0-6 px) off a 40 mm cylinder (64-68
     mm across, 54-60 without; true 50); beside a 25 mm box the ring is no steeper than a
     face on lab-sd's grid and stays (168-178 x 75-80 mm, true 150 x 60). A true point of the
