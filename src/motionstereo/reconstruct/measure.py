@@ -121,13 +121,9 @@ def measure_objects(
     belt pixels, whose heights are noise and fattening, count as object.
 
     Sizes are taken from above, in the belt frame: the length and width come from the
-    reconstructed ``x, y`` of the footprint's points, not from their pixels, less those on
-    the far side of an occluding edge (more than :data:`EDGE_JUMP_MM` below a pixel of the
-    object within :data:`EDGE_REACH_PX`, or, given ``baseline_mm``, within the occluded band
-    beside it: belt the matcher fattened the object onto, see
-    :func:`below_an_occluding_edge`). A pixel
-    sees the point where its ray meets the object, so counting pixels would measure the
-    object's outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
+    reconstructed ``x, y`` of the footprint's points, less those on the far side of an
+    occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
+    onto); counting pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -140,17 +136,15 @@ def measure_objects(
         min_area_px: objects with a smaller footprint are ignored.
         peak_window_px: the maximum height is taken after a median filter of this size
             (3 or 5), so that a few mismatched pixels at an occluding edge do not set it.
-        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all), for
-            ``whole_in_view``.
+        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all).
         height_limit_mm: the highest height the match searched (None: no limit); an object
             whose highest point reads within :data:`HEIGHT_LIMIT_MARGIN_MM` of it, or above,
             is ``at_height_limit`` (the matcher clamps what it cannot reach there).
         validity: ``(H, W)`` validity bits of the pair (:mod:`motionstereo.stereo.result`);
             an object with :data:`OUT_OF_RANGE_SHARE` of its pixels ``OUT_OF_RANGE`` is
             ``at_height_limit`` (None: not checked).
-        baseline_mm: the pair's baseline (belt travel, or the rig's baseline), mm: the width
-            of the occluded band beside a tall object, whose belt is left out of the length
-            and width (None: only the :data:`EDGE_REACH_PX` rule).
+        baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
+            band beside a tall top left out of the length and width (None: no band).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -158,11 +152,10 @@ def measure_objects(
     Raises:
         InputError: shapes that disagree or settings out of range.
     """
-    height_mm, labels = _checked_inputs(height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm,
-                                        belt_distance_mm=belt_distance_mm,
-                                        height_limit_mm=height_limit_mm,
-                                        peak_window_px=peak_window_px, validity=validity,
-                                        baseline_mm=baseline_mm)
+    height_mm, labels = _checked_inputs(
+        height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm,
+        height_limit_mm=height_limit_mm, peak_window_px=peak_window_px, validity=validity,
+        baseline_mm=baseline_mm)
     edge = EdgeReach(px_per_mm, belt_distance_mm, baseline_mm)
     cut = labels_cut_by_view(labels, in_view)
     pixel_area = 1.0 / px_per_mm**2
@@ -195,14 +188,12 @@ def measure_objects(
         out.append(ObjectMeasurement(
             track_id=int(track_id),
             length_mm=float(max(a, b)), width_mm=float(min(a, b)),
-            max_height_mm=top_mm,
-            mean_height_mm=float(np.mean(height_sub[foot])),
+            max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
             centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
-            whole_in_view=int(track_id) not in cut,
-            at_height_limit=bool(limited),
+            whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
         ))
