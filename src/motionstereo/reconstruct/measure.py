@@ -24,6 +24,19 @@ OUT_OF_RANGE_SHARE = 0.015
 #: side of an occluding edge: it is left out of the length and width
 EDGE_JUMP_MM = 30.0
 EDGE_REACH_PX = 3
+#: with the pair's baseline known, the far side of an occluding edge reaches further: the
+#: belt an object at height ``h`` hides in the earlier frame (an occluded band as wide as the
+#: parallax of ``h`` above the belt) is filled with heights between the top's and the belt's,
+#: and the matcher's window and smoothing fatten that band by up to this many px more (the
+#: band's foot reached 17-19 px left of a 200 mm top whose parallax was 15 px, lab-sd)
+OCCLUSION_FATTENING_PX = 6
+#: the heights at which that reach is evaluated are this far apart, mm
+OCCLUSION_LEVEL_STEP_MM = 10.0
+#: ... and within it a pixel is on the far side only when it lies further below the level
+#: than a face this steep (height over horizontal distance: 60 degrees) drops over the whole
+#: reach: a sloping face (a pyramid's 56 degrees, a fish's back) is no occluding edge,
+#: however coarse the pixels (the 6 px are 27 mm on the sea rig's SD grid)
+STEEP_FACE_SLOPE = 1.73
 #: another top of an object's heights counts as a second object (two objects read as one)
 #: when the highest saddle joining it to the rest lies below this share of its own height...
 SADDLE_SHARE = 0.5
@@ -98,6 +111,7 @@ def measure_objects(
     in_view: np.ndarray | None = None,
     height_limit_mm: float | None = None,
     validity: np.ndarray | None = None,
+    baseline_mm: float | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -107,11 +121,9 @@ def measure_objects(
     belt pixels, whose heights are noise and fattening, count as object.
 
     Sizes are taken from above, in the belt frame: the length and width come from the
-    reconstructed ``x, y`` of the footprint's points, not from their pixels, less those on
-    the far side of an occluding edge (more than :data:`EDGE_JUMP_MM` below a pixel of the
-    object within :data:`EDGE_REACH_PX`: belt the matcher fattened the object onto). A pixel
-    sees the point where its ray meets the object, so counting pixels would measure the
-    object's outline magnified by perspective (by ``Z / (Z - h)`` at height ``h``).
+    reconstructed ``x, y`` of the footprint's points, less those on the far side of an
+    occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
+    onto); counting pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -124,14 +136,15 @@ def measure_objects(
         min_area_px: objects with a smaller footprint are ignored.
         peak_window_px: the maximum height is taken after a median filter of this size
             (3 or 5), so that a few mismatched pixels at an occluding edge do not set it.
-        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all), for
-            ``whole_in_view``.
+        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all).
         height_limit_mm: the highest height the match searched (None: no limit); an object
             whose highest point reads within :data:`HEIGHT_LIMIT_MARGIN_MM` of it, or above,
             is ``at_height_limit`` (the matcher clamps what it cannot reach there).
         validity: ``(H, W)`` validity bits of the pair (:mod:`motionstereo.stereo.result`);
             an object with :data:`OUT_OF_RANGE_SHARE` of its pixels ``OUT_OF_RANGE`` is
             ``at_height_limit`` (None: not checked).
+        baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
+            band beside a tall top left out of the length and width (None: no band).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -139,10 +152,11 @@ def measure_objects(
     Raises:
         InputError: shapes that disagree or settings out of range.
     """
-    height_mm, labels = _checked_inputs(height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm,
-                                        belt_distance_mm=belt_distance_mm,
-                                        height_limit_mm=height_limit_mm,
-                                        peak_window_px=peak_window_px, validity=validity)
+    height_mm, labels = _checked_inputs(
+        height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm,
+        height_limit_mm=height_limit_mm, peak_window_px=peak_window_px, validity=validity,
+        baseline_mm=baseline_mm)
+    edge = EdgeReach(px_per_mm, belt_distance_mm, baseline_mm)
     cut = labels_cut_by_view(labels, in_view)
     pixel_area = 1.0 / px_per_mm**2
     xyz = np.asarray(xyz_belt_mm)
@@ -164,7 +178,8 @@ def measure_objects(
         if foot.sum() < min_area_px:
             continue
         xy = xyz[sub][foot][:, :2].astype(np.float64)
-        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px)
+        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px,
+                                 edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
         top_mm = float(peak[foot].max())
@@ -173,14 +188,12 @@ def measure_objects(
         out.append(ObjectMeasurement(
             track_id=int(track_id),
             length_mm=float(max(a, b)), width_mm=float(min(a, b)),
-            max_height_mm=top_mm,
-            mean_height_mm=float(np.mean(height_sub[foot])),
+            max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
             centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
             valid_fraction=float(valid.mean()) if valid.size else 0.0,
-            whole_in_view=int(track_id) not in cut,
-            at_height_limit=bool(limited),
+            whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
         ))
@@ -333,11 +346,11 @@ def never_whole_warning(records: list[dict]) -> str | None:
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,
-                      min_area_px: int) -> tuple[float, float]:
+                      min_area_px: int, edge: EdgeReach) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
     footprint ``foot`` (its box's ``(h, w)`` bool), less the pixels on the far side of an
     occluding edge (unless too few are left); ``own_height_mm`` is its heights, 0 elsewhere."""
-    outline = foot & ~_below_an_occluding_edge(own_height_mm)
+    outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
         outline = foot
     (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
@@ -356,8 +369,8 @@ def _at_height_limit(top_mm: float, height_limit_mm: float | None,
 
 def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.ndarray, *,
                     px_per_mm: float, belt_distance_mm: float, height_limit_mm: float | None,
-                    peak_window_px: int, validity: np.ndarray | None
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    peak_window_px: int, validity: np.ndarray | None,
+                    baseline_mm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """:func:`measure_objects`' arrays, checked (``InputError`` naming the problem)."""
     height_mm = np.asarray(height_mm)  # float64 box by box (below)
     if height_mm.ndim != 2 or height_mm.shape != np.shape(labels):
@@ -373,6 +386,8 @@ def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.n
         raise InputError(f"height_limit_mm must be finite, got {height_limit_mm}")
     if peak_window_px not in (3, 5):
         raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
+    if baseline_mm is not None and not (math.isfinite(baseline_mm) and baseline_mm > 0):
+        raise InputError(f"baseline_mm must be > 0, got {baseline_mm}")
     if validity is not None and np.shape(validity) != height_mm.shape:
         raise InputError(f"validity has shape {np.shape(validity)}, expected {height_mm.shape}")
     labels = np.asarray(labels)
@@ -381,20 +396,73 @@ def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.n
     return height_mm, labels
 
 
-def _below_an_occluding_edge(height_mm: np.ndarray) -> np.ndarray:
-    """Pixels more than :data:`EDGE_JUMP_MM` below a pixel of the object within
-    :data:`EDGE_REACH_PX`: the far side of an occluding edge.
+@dataclass(frozen=True)
+class EdgeReach:
+    """How far the far side of an occluding edge reaches (:func:`below_an_occluding_edge`):
+    the aligned scale, the camera's distance to the belt and the pair's baseline (None:
+    unknown, :data:`EDGE_REACH_PX` only)."""
+
+    px_per_mm: float
+    belt_distance_mm: float
+    baseline_mm: float | None = None
+
+    def band_px(self, height_mm: float) -> int:
+        """The reach beside a top at ``height_mm``: its parallax above the belt (the width
+        of the belt it hides in the earlier frame), px, and :data:`OCCLUSION_FATTENING_PX`;
+        0 without a baseline."""
+        if self.baseline_mm is None or height_mm <= 0:
+            return 0
+        z = self.belt_distance_mm
+        h = min(float(height_mm), 0.95 * z)
+        parallax_px = self.baseline_mm * h / (z - h) * self.px_per_mm
+        return math.ceil(parallax_px) + OCCLUSION_FATTENING_PX
+
+
+def below_an_occluding_edge(height_mm: np.ndarray, edge: EdgeReach | None = None
+                            ) -> np.ndarray:
+    """Pixels on the far side of an occluding edge: more than :data:`EDGE_JUMP_MM` below a
+    pixel of the object within :data:`EDGE_REACH_PX`, or (given ``edge`` with a baseline)
+    within ``R = edge.band_px(L)`` of a pixel at a level ``L`` or above (every
+    :data:`OCCLUSION_LEVEL_STEP_MM`) and further below ``L`` than a
+    :data:`STEEP_FACE_SLOPE` face drops over ``R``.
 
     The matcher fattens a tall object's top a few pixels onto the belt beside it and reads
     the belt there a few mm high (3-60 mm beside a 260 mm cylinder on mixed-grey-sd); the
     belt point such a pixel's height gives lies far outside the object (up to ``Z / (Z - h)``
     of the top's distance from the nadir), and 1 % of them stretched the cylinder's
-    minimum-area rectangle from 100 mm to 160 mm. A true point of the object that low next to
-    its top lies on a wall under that top, inside the outline the top's points draw.
+    minimum-area rectangle from 100 mm to 160 mm. Beside a tall top lies the belt it hid in
+    the earlier frame, as wide as the top's parallax: filled with heights between the top's
+    and the belt's (3-37 mm beside a 60 x 60 x 200 mm box on lab-sd, 4-19 px from its top),
+    it stretched the box to 121-135 x 77-96 mm (64-74 x 61-72 without it). The same reach
+    takes the window's ring of fattened belt (3-8 mm, 0-6 px) off a 40 mm cylinder (64-68
+    mm across, 54-60 without; true 50); beside a 25 mm box the ring is no steeper than a
+    face on lab-sd's grid and stays (168-178 x 75-80 mm, true 150 x 60). A true point of the
+    object that low next to its top lies on a wall under that top, inside the outline the
+    top's points draw. A face less steep than :data:`STEEP_FACE_SLOPE` loses nothing to the
+    wider reach.
+
+    Args:
+        height_mm: ``(H, W)`` the object's heights, 0 elsewhere.
+        edge: the reach beside tall tops (None: :data:`EDGE_REACH_PX` only).
+
+    Returns:
+        ``(H, W)`` bool.
     """
+    h = height_mm.astype(np.float32)
     k = 2 * EDGE_REACH_PX + 1
-    highest = cv2.dilate(height_mm.astype(np.float32), np.ones((k, k), np.uint8))
-    return height_mm < highest - EDGE_JUMP_MM
+    out = h < cv2.dilate(h, np.ones((k, k), np.uint8)) - EDGE_JUMP_MM
+    if edge is None or edge.baseline_mm is None:
+        return out
+    top = float(h.max())
+    for level in np.arange(OCCLUSION_LEVEL_STEP_MM, top + 1e-3, OCCLUSION_LEVEL_STEP_MM):
+        reach = edge.band_px(float(level))
+        if reach <= EDGE_REACH_PX:
+            continue
+        drop_mm = STEEP_FACE_SLOPE * reach / edge.px_per_mm
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1,) * 2)
+        near = cv2.dilate((h >= level).astype(np.uint8), disk).astype(bool)
+        out |= near & (h < level - drop_mm)
+    return out
 
 
 def labels_cut_by_view(labels: np.ndarray, in_view: np.ndarray | None = None) -> set[int]:
