@@ -15,15 +15,18 @@ import cv2
 import numpy as np
 import pytest
 
+from motionstereo.errors import InputError
 from motionstereo.pipeline.foreground import (
     belt_is_textured,
     belt_texture_std_dn,
     geometric_foreground,
     moves_like_belt,
     refine_with_segmenter,
+    tops_beyond_mask,
 )
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.reconstruct.measure import PEAK_AREA_MM2
 from motionstereo.synth.truth import true_belt_geometry
 from tests.helpers.pipeline_runs import PLAIN_BELT, read_pairs_csv, render_preset
 
@@ -291,3 +294,36 @@ def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path
     flagged = [r for r in read_pairs_csv(out) if "broad low region" in r["segmentation_check"]]
     assert len(flagged) == pairs
     assert any("a flat object may be missing" in w for w in summary["warnings"])
+
+
+def test_a_top_beyond_the_segmenters_mask_is_told_and_a_tall_objects_rim_is_not() -> None:
+    """A 100 mm box the segmenter covers joined by a 60 mm band to a 160 mm cylinder it
+    does not: most of the joined object is covered (seen, by :func:`refine_with_segmenter`),
+    and :func:`tops_beyond_mask` tells the cylinder's top. A 180 mm box whose heights fatten
+    15 px beyond the mask on every side (falling from its top) holds no top there; nor does
+    the cylinder when the mask covers it too."""
+    heights = np.zeros((120, 240), np.float32)
+    heights[20:100, 10:110] = 100.0  # the box, 8000 px
+    heights[50:70, 110:140] = 60.0  # the band that joins them
+    vv, uu = np.mgrid[0:120, 0:240]
+    cylinder = (uu - 170) ** 2 + (vv - 60) ** 2 <= 30**2  # 2800 px
+    heights[cylinder] = 160.0
+    geometric = heights > 2.0
+    segmented = np.zeros_like(geometric)
+    segmented[18:102, 8:112] = True  # the box with a margin
+    _, check = refine_with_segmenter(geometric, segmented, margin_px=2)
+    assert check.missed_objects == 0  # mostly covered: "seen"
+    assert tops_beyond_mask(geometric, heights, segmented, px_per_mm=PX_PER_MM,
+                            min_height_mm=2.0) == 1
+    assert tops_beyond_mask(geometric, heights, segmented | cylinder, px_per_mm=PX_PER_MM,
+                            min_height_mm=2.0) == 0
+    vv, uu = np.mgrid[0:160, 0:200]
+    dist = np.maximum(np.abs(uu - 100) - 40, np.abs(vv - 80) - 40)  # outside an 80 px top
+    tall = np.clip(180.0 - 12.0 * np.maximum(dist, 0), 0.0, None).astype(np.float32)
+    on_mask = dist <= 2
+    assert (tall > 2.0).sum() - on_mask.sum() > PEAK_AREA_MM2 * PX_PER_MM**2
+    assert tops_beyond_mask(tall > 2.0, tall, on_mask, px_per_mm=PX_PER_MM,
+                            min_height_mm=2.0) == 0
+    with pytest.raises(InputError, match="differ in shape"):
+        tops_beyond_mask(geometric, heights[:, :10], segmented, px_per_mm=PX_PER_MM,
+                         min_height_mm=2.0)

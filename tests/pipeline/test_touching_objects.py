@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import run_clip
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
@@ -58,3 +58,45 @@ def test_a_box_and_a_cylinder_close_together_are_two_objects_or_flagged(tmp_path
         tracks = {t["track_id"]: int(t["merged_pairs"]) for t in csv.DictReader(fh)}
     for tid, n in tracks.items():
         assert n == sum(int(r["peaks"]) >= 2 for r in rows if r["track_id"] == tid)
+
+
+@pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
+def test_an_object_the_segmenter_misses_beside_one_it_sees_does_not_vanish(tmp_path: Path
+                                                                           ) -> None:
+    """The same two objects, the cylinder whitish (tint 0.8, 0.8, 0.9, like the belt), with
+    the threshold segmenter (what ``--segmentation auto`` gives on this belt), which sees only
+    the box. At half resolution the heights join the two into one object the segmenter
+    mostly covers: until 2026-12-20 the pair counted as "the segmenter saw every object",
+    was matched the colour way with the cylinder painted as belt, and the cylinder read 0 mm
+    in every pair, in no output, with no warning (issue 13). Now the cylinder's part beyond
+    the mask holds a top of its own (:func:`tops_beyond_mask`): every pair stays geometric,
+    and in each the cylinder stands where it is (about 110 mm beyond the box in x) and is not
+    flattened, or is held by an object flagged with two tops; and the run says the segmenter
+    missed an object. (Today: 161 mm joined and flagged in one pair, 214 mm alone in the
+    other: a 4 px strip of mismatches on the cylinder's edge sets its top; not mended.)"""
+    clip = render_clip(load_scene("lab-sd", {"frames": 5, "camera": {"motion_blur_samples": 1},
+                                             "objects": [
+        {"kind": "box", "size_mm": [100.0, 90.0, 100.0], "position_mm": [-110.0, 0.0],
+         "tint": [0.9, 0.7, 0.5], "texture": TEXTURE},
+        {"kind": "cylinder", "size_mm": [80.0, 160.0], "position_mm": [0.0, 0.0],
+         "tint": [0.8, 0.8, 0.9], "texture": TEXTURE}]}), tmp_path / "clip")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       segmenter=make_segmenter_for("threshold", geometry),
+                       config=PipelineConfig(write_clouds=False, max_height_mm=250.0))
+    assert summary["pairs"] >= 2
+    with open(out / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for pair in range(summary["pairs"]):
+        own = [r for r in rows if int(r["pair"]) == pair]
+        boxes = [r for r in own if abs(float(r["max_height_mm"]) - 100.0) < 8.0]
+        box_x = float(boxes[0]["centroid_x_mm"]) if boxes else None
+        cylinders = [r for r in own if float(r["max_height_mm"]) > 152.0
+                     and (box_x is None or abs(float(r["centroid_x_mm"]) - box_x - 110.0) < 25.0)]
+        joined = [r for r in own if int(r["peaks"]) >= 2 and float(r["max_height_mm"]) > 140.0]
+        assert cylinders or joined, (pair, own)
+    with open(out / "pairs.csv", newline="") as fh:
+        assert {r["foreground"] for r in csv.DictReader(fh)} == {"geometry"}
+    assert any("segmenter called belt were kept by their height" in w
+               for w in summary["warnings"]), summary["warnings"]

@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.reconstruct.measure import PEAK_AREA_MM2, PEAK_PROMINENCE_MM
 
 FOREGROUND_MODES = ("auto", "geometry", "colour")
 #: local grey-level spread (DN, 7x7 std, median over the belt) above which the belt has texture
@@ -439,6 +440,82 @@ def unconfirmed_low_objects(low: np.ndarray, foreground: np.ndarray, *,
     missing = np.flatnonzero(kept[1:] < min_overlap * area[1:]) + 1
     return {"low_unconfirmed": int(missing.size),
             "low_unconfirmed_px": int(area[missing].sum())}
+
+
+def tops_beyond_mask(geometric: np.ndarray, height_mm: np.ndarray, segmented: np.ndarray, *,
+                     px_per_mm: float, min_height_mm: float) -> int:
+    """How many objects of the geometric foreground hold a top of their own beyond the
+    segmenter's mask.
+
+    :func:`refine_with_segmenter` calls an object seen when most of it is covered: two
+    objects the heights join (a box and a cylinder 20 mm apart, at half resolution) are
+    "seen" when the segmenter sees one of them, and a painted match would read the other as
+    belt. Such an object counts here when the highest point of its part beyond the mask
+    (more than 2 px from it, opened by a 5 x 5 square) stands :data:`PEAK_PROMINENCE_MM`
+    above the saddle that joins it to the part on the mask, and what stands above that
+    saddle beyond the mask covers :data:`PEAK_AREA_MM2` (the tests of
+    :func:`~motionstereo.reconstruct.measure.count_height_peaks`). A seen object's fattening
+    beyond its outline is a rim of its own top: it joins the top on the mask at about its
+    own height, and counts not. The heights are median-filtered (5 px) first.
+
+    Args:
+        geometric: ``(H, W)`` bool, the objects the heights show.
+        height_mm: ``(H, W)`` their heights, NaN invalid.
+        segmented: ``(H, W)`` bool, the segmenter's mask (with its margin).
+        px_per_mm: aligned pixels per mm on the belt (for the tops' areas).
+        min_height_mm: the lowest height looked at (the foreground's threshold).
+
+    Returns:
+        The number of such objects (0: every top the heights show is on the mask).
+    """
+    if not geometric.shape == segmented.shape == height_mm.shape:
+        raise InputError(f"masks and heights differ in shape: {geometric.shape}, "
+                         f"{segmented.shape}, {height_mm.shape}")
+    near = cv2.dilate(segmented.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    rest = cv2.morphologyEx((geometric & ~near).astype(np.uint8), cv2.MORPH_OPEN,
+                            np.ones((5, 5), np.uint8)).astype(bool)
+    min_px = PEAK_AREA_MM2 * px_per_mm**2  # a part smaller than a top holds none
+    if rest.sum() < min_px:
+        return 0
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(geometric.astype(np.uint8),
+                                                           connectivity=8)
+    beyond = np.bincount(labels[rest], minlength=n)
+    beyond[0] = 0
+    on_mask = np.bincount(labels[near & geometric], minlength=n)
+    found = 0
+    for label in np.flatnonzero((beyond >= min_px) & (on_mask > 0)):
+        x, y, w, h = stats[label, :4]
+        box = np.s_[y:y + h, x:x + w]
+        region = labels[box] == label
+        heights = cv2.medianBlur(np.where(region, np.nan_to_num(height_mm[box], nan=0.0),
+                                          0.0).astype(np.float32), 5)
+        found += int(_stands_on_its_own(heights, region, rest[box] & region, near[box] & region,
+                                        min_px=min_px, min_height_mm=min_height_mm))
+    return found
+
+
+def _stands_on_its_own(heights: np.ndarray, region: np.ndarray, beyond: np.ndarray,
+                       on_mask: np.ndarray, *, min_px: float, min_height_mm: float) -> bool:
+    """Whether the highest point of ``beyond`` is a top of its own (:func:`tops_beyond_mask`):
+    the saddle joining it to ``on_mask`` (found to 0.5 mm by bisection: what stands above a
+    level and holds that point reaches the mask or not) lies :data:`PEAK_PROMINENCE_MM` below
+    it, and what stands above the saddle and holds it covers ``min_px``."""
+    top = float(heights[beyond].max())
+    r, c = np.unravel_index(np.argmax(np.where(beyond, heights, -np.inf)), heights.shape)
+
+    def holding_top(level: float) -> np.ndarray:
+        _, parts = cv2.connectedComponents((region & (heights >= level)).astype(np.uint8),
+                                           connectivity=8)
+        return parts == parts[r, c]
+
+    lo, hi = float(min_height_mm), top  # the saddle lies in [lo, hi] (lo: it may never join)
+    if on_mask[holding_top(lo)].any():
+        while hi - lo > 0.5:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if on_mask[holding_top(mid)].any() else (lo, mid)
+    else:
+        hi = lo
+    return top - lo >= PEAK_PROMINENCE_MM and int(holding_top(hi).sum()) >= min_px
 
 
 def refine_with_segmenter(

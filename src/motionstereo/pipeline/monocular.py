@@ -49,6 +49,7 @@ from motionstereo.pipeline.foreground import (
     moves_like_belt,
     refine_with_segmenter,
     residual_shift_px,
+    tops_beyond_mask,
     unconfirmed_low_objects,
 )
 from motionstereo.pipeline.preprocess import (
@@ -871,14 +872,17 @@ class MotionStereoPipeline:
         """
         cfg = self.config
         travel = setup.travel
-        candidates, coarse, low_broad = self._candidates(pair, setup.d_lo_px - travel,
-                                                         setup.d_hi_px - travel,
-                                                         setup.static_off_belt)
+        candidates, coarse, low_broad, coarse_mm = self._candidates(
+            pair, setup.d_lo_px - travel, setup.d_hi_px - travel, setup.static_off_belt)
         _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, setup.segmented,
                                                 margin_px=self.segmenter_margin_px,
                                                 min_missed_px=self._min_object_px)
         saw_all = bool(cfg.foreground == "auto" and cfg.paint_belt and setup.segmented.any()
                        and coarse_check.missed_objects == 0)
+        if saw_all:
+            saw_all = tops_beyond_mask(coarse & ~self.off_belt, coarse_mm, setup.segmented,
+                                       px_per_mm=self.px_per_mm,
+                                       min_height_mm=cfg.foreground_thresholds.grow_mm) == 0
         return candidates, coarse, low_broad, saw_all
 
     def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
@@ -1060,7 +1064,8 @@ class MotionStereoPipeline:
         return recon, contact, baseline_mm
 
     def _candidates(self, pair: StereoPair, residual_lo_px: float, residual_hi_px: float,
-                    static: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                    static: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where objects may be: a half-resolution unpainted match of the whole pair.
 
         Both frames are taken to grey at half resolution and the earlier one is shifted by
@@ -1078,11 +1083,13 @@ class MotionStereoPipeline:
 
         Returns:
             ``(H, W)`` bool candidates, the coarse objects and, of those, the broad low ones
-            only the residual shift showed (:meth:`_low_broad_objects`), full resolution.
+            only the residual shift showed (:meth:`_low_broad_objects`), and the coarse
+            heights (mm, float32, NaN where not matched), full resolution.
         """
         travel = pair.travel_px
         h, w = pair.left.image.shape[:2]
         found = np.zeros((h, w), bool)
+        found_mm = np.full((h, w), np.nan, np.float32)
         size = (w // 2, h // 2)
         (grey_l, left), (grey_r, right) = (self._grey_and_half(im, size)
                                            for im in (pair.left.image, pair.right.image))
@@ -1114,7 +1121,7 @@ class MotionStereoPipeline:
         num = max(4, math.ceil(residual_hi_px / 2) + 2 - lo)
         x0 = max(0, math.ceil(travel / 2) + 2 + min(lo, 0))  # no data left of it
         if size[0] - x0 < _MIN_MATCH_WIDTH_PX // 2 or size[1] < 8:
-            return found, found, found
+            return found, found, found, found_mm
         result = self._matcher(coarse=True).match(left[:, x0:], right[:, x0:],
                                                   min_disparity=lo, num_disparities=num)
         heights = disparity_to_height(travel + 2.0 * result.disparity_px.astype(np.float64),
@@ -1126,6 +1133,10 @@ class MotionStereoPipeline:
         half[:, x0:] = coarse
         found[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             half, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST).astype(bool)
+        half_mm = np.full(size[::-1], np.nan, np.float32)
+        half_mm[:, x0:] = heights
+        found_mm[: 2 * size[1], : 2 * size[0]] = cv2.resize(
+            half_mm, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST)
         # where either frame's matching window reaches past the camera's view, the coarse
         # heights are noise (the view's edges are slanted: no column bound removes them)
         usable = self._coarse_usable(math.ceil(travel)) & ~static
@@ -1147,11 +1158,11 @@ class MotionStereoPipeline:
             low = broad_part[regions]
         found |= broad
         if not found.any():
-            return found, found, found
+            return found, found, found, found_mm
         r = round(_CANDIDATE_MARGIN_MM * self.px_per_mm) + 4
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         candidates = dilated(found, disk)
-        return candidates & ~self.outside & ~static, found, low
+        return candidates & ~self.outside & ~static, found, low, found_mm
 
     def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
                        ) -> tuple[np.ndarray, np.ndarray]:
