@@ -315,6 +315,8 @@ def test_a_top_beyond_the_segmenters_mask_is_told_and_a_tall_objects_rim_is_not(
     assert check.missed_objects == 0  # mostly covered: "seen"
     assert tops_beyond_mask(geometric, heights, segmented, px_per_mm=PX_PER_MM,
                             min_height_mm=2.0) == 1
+    assert tops_beyond_mask(geometric, heights[::2, ::2], segmented, px_per_mm=PX_PER_MM,
+                            min_height_mm=2.0, height_step_px=2) == 1  # the coarse match's
     assert tops_beyond_mask(geometric, heights, segmented | cylinder, px_per_mm=PX_PER_MM,
                             min_height_mm=2.0) == 0
     vv, uu = np.mgrid[0:160, 0:200]

@@ -443,7 +443,7 @@ def unconfirmed_low_objects(low: np.ndarray, foreground: np.ndarray, *,
 
 
 def tops_beyond_mask(geometric: np.ndarray, height_mm: np.ndarray, segmented: np.ndarray, *,
-                     px_per_mm: float, min_height_mm: float) -> int:
+                     px_per_mm: float, min_height_mm: float, height_step_px: int = 1) -> int:
     """How many objects of the geometric foreground hold a top of their own beyond the
     segmenter's mask.
 
@@ -460,17 +460,24 @@ def tops_beyond_mask(geometric: np.ndarray, height_mm: np.ndarray, segmented: np
 
     Args:
         geometric: ``(H, W)`` bool, the objects the heights show.
-        height_mm: ``(H, W)`` their heights, NaN invalid.
+        height_mm: their heights, NaN invalid: ``(H, W)``, or one per ``height_step_px``
+            square of the masks (``(H // step, W // step)``, give or take one: the coarse
+            match's half resolution is step 2), taken to the masks' pixels only where needed.
         segmented: ``(H, W)`` bool, the segmenter's mask (with its margin).
-        px_per_mm: aligned pixels per mm on the belt (for the tops' areas).
+        px_per_mm: aligned pixels per mm on the belt of the masks (for the tops' areas).
         min_height_mm: the lowest height looked at (the foreground's threshold).
+        height_step_px: the masks' pixels per height, each way.
 
     Returns:
         The number of such objects (0: every top the heights show is on the mask).
     """
-    if not geometric.shape == segmented.shape == height_mm.shape:
+    step = int(height_step_px)
+    if step < 1 or geometric.shape != segmented.shape or height_mm.ndim != 2 or any(
+            abs(n * step - m) >= step
+            for n, m in zip(height_mm.shape, geometric.shape, strict=True)):
         raise InputError(f"masks and heights differ in shape: {geometric.shape}, "
-                         f"{segmented.shape}, {height_mm.shape}")
+                         f"{segmented.shape}, {height_mm.shape} (one height per "
+                         f"{height_step_px} px)")
     near = cv2.dilate(segmented.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     rest = cv2.morphologyEx((geometric & ~near).astype(np.uint8), cv2.MORPH_OPEN,
                             np.ones((5, 5), np.uint8)).astype(bool)
@@ -487,11 +494,25 @@ def tops_beyond_mask(geometric: np.ndarray, height_mm: np.ndarray, segmented: np
         x, y, w, h = stats[label, :4]
         box = np.s_[y:y + h, x:x + w]
         region = labels[box] == label
-        heights = cv2.medianBlur(np.where(region, np.nan_to_num(height_mm[box], nan=0.0),
+        heights = cv2.medianBlur(np.where(region, _heights_in(height_mm, step, x, y, w, h),
                                           0.0).astype(np.float32), 5)
         found += int(_stands_on_its_own(heights, region, rest[box] & region, near[box] & region,
                                         min_px=min_px, min_height_mm=min_height_mm))
     return found
+
+
+def _heights_in(height_mm: np.ndarray, step: int, x: int, y: int, w: int, h: int
+                ) -> np.ndarray:
+    """The heights of the masks' pixels in the box at ``(x, y)``, ``w`` x ``h`` (one height
+    per ``step`` square, repeated; 0 where invalid or beyond the heights)."""
+    sub = np.nan_to_num(height_mm[y // step:(y + h - 1) // step + 1,
+                                  x // step:(x + w - 1) // step + 1], nan=0.0)
+    if step > 1:
+        sub = np.repeat(np.repeat(sub, step, axis=0), step, axis=1)
+    out = np.zeros((h, w), np.float32)
+    part = sub[y % step:y % step + h, x % step:x % step + w]
+    out[:part.shape[0], :part.shape[1]] = part
+    return out
 
 
 def _stands_on_its_own(heights: np.ndarray, region: np.ndarray, beyond: np.ndarray,

@@ -882,7 +882,8 @@ class MotionStereoPipeline:
         if saw_all:
             saw_all = tops_beyond_mask(coarse & ~self.off_belt, coarse_mm, setup.segmented,
                                        px_per_mm=self.px_per_mm,
-                                       min_height_mm=cfg.foreground_thresholds.grow_mm) == 0
+                                       min_height_mm=cfg.foreground_thresholds.grow_mm,
+                                       height_step_px=2) == 0
         return candidates, coarse, low_broad, saw_all
 
     def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
@@ -1084,13 +1085,14 @@ class MotionStereoPipeline:
         Returns:
             ``(H, W)`` bool candidates, the coarse objects and, of those, the broad low ones
             only the residual shift showed (:meth:`_low_broad_objects`), and the coarse
-            heights (mm, float32, NaN where not matched), full resolution.
+            heights (mm, float32, NaN where not matched; at half resolution: pixel
+            ``(r, c)`` of the others lies in ``(r // 2, c // 2)``).
         """
         travel = pair.travel_px
         h, w = pair.left.image.shape[:2]
         found = np.zeros((h, w), bool)
-        found_mm = np.full((h, w), np.nan, np.float32)
         size = (w // 2, h // 2)
+        found_mm = np.full(size[::-1], np.nan, np.float32)
         (grey_l, left), (grey_r, right) = (self._grey_and_half(im, size)
                                            for im in (pair.left.image, pair.right.image))
         grey = [grey_l, grey_r]
@@ -1133,10 +1135,7 @@ class MotionStereoPipeline:
         half[:, x0:] = coarse
         found[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             half, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST).astype(bool)
-        half_mm = np.full(size[::-1], np.nan, np.float32)
-        half_mm[:, x0:] = heights
-        found_mm[: 2 * size[1], : 2 * size[0]] = cv2.resize(
-            half_mm, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST)
+        found_mm[:, x0:] = heights
         # where either frame's matching window reaches past the camera's view, the coarse
         # heights are noise (the view's edges are slanted: no column bound removes them)
         usable = self._coarse_usable(math.ceil(travel)) & ~static
