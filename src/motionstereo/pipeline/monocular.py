@@ -100,6 +100,10 @@ _KEYPOINT_INTERVAL = 30
 #: extra depth searched below the belt when the baseline may be rescaled by belt contact, as a
 #: fraction of the belt distance (objects' travel exceeds the belt's by their height / Z_b)
 _CONTACT_MARGIN = 0.04
+#: a contact floor this close to the bottom of the disparities searched (px) was cut off by
+#: the search: the pair is matched again with the search reaching as low as the objects'
+#: travel can be long (see :meth:`MotionStereoPipeline._widest_contact_margin`)
+_FLOOR_AT_BOTTOM_PX = 1.0
 #: narrowest strip the matcher is given when a pair is cropped to what needs matching
 _MIN_MATCH_WIDTH_PX = 32
 #: painted belt kept around the objects' box when only the box is matched, px
@@ -778,8 +782,8 @@ class MotionStereoPipeline:
         """:meth:`match_pair`, or a kept pair as it is."""
         return pair if isinstance(pair, KeptPair) else self.match_pair(index, pair)
 
-    def match_pair(self, index: int, pair: StereoPair, *, mode: str | None = None
-                   ) -> PairResult:
+    def match_pair(self, index: int, pair: StereoPair, *, mode: str | None = None,
+                   contact_margin: float | None = None) -> PairResult:
         """Pre-process, match and reproject one pair; find its objects.
 
         With the geometric foreground the pair is matched without painting and its objects
@@ -791,9 +795,16 @@ class MotionStereoPipeline:
         is then matched the colour way (its painted match keeps thin low parts, such as fish
         tails, that an unpainted match smooths into the belt); one where the segmenter missed
         an object keeps the geometric foreground.
+
+        With the belt-contact correction the disparities are searched down to
+        ``contact_margin`` x Z_b below the belt (default ``_CONTACT_MARGIN``); a pair whose
+        objects' floor lies at the bottom of that search (cut off: the objects' travel is
+        longer than the margin allows, as with tall objects on a plain belt) is matched again
+        with the widest margin the objects' heights allow.
         """
         t0 = time.perf_counter()
-        setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair))
+        setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
+                                 contact_margin=contact_margin)
         candidates = coarse = low_broad = None
         if setup.geometric:
             candidates, coarse, low_broad, saw_all = self._height_candidates(pair, setup)
@@ -802,7 +813,8 @@ class MotionStereoPipeline:
                 # thin low parts (tails) that an unpainted match smooths into the belt
                 # the check's coarse match and residual shift are part of this pair's work
                 check_s = time.perf_counter() - t0
-                checked_result = self.match_pair(index, pair, mode="colour+checked")
+                checked_result = self.match_pair(index, pair, mode="colour+checked",
+                                                 contact_margin=contact_margin)
                 checked_result.timings_s["prepare"] += check_s
                 return checked_result
         # (a pair the heights checked needs no test of what moves like the belt)
@@ -824,6 +836,11 @@ class MotionStereoPipeline:
         recon, contact, baseline_mm = self._reprojected(setup, disparity, validity, foreground,
                                                         belt)
         t3 = time.perf_counter()
+        if contact_margin is None and self._floor_cut_off(setup, contact, offset + min_d):
+            wider = self.match_pair(index, pair, mode=setup.mode,
+                                    contact_margin=self._widest_contact_margin())
+            wider.timings_s["prepare"] += t3 - t0  # the first match is part of its work
+            return wider
         return PairResult(
             index=index, pair=pair, baseline_mm=baseline_mm, belt_contact=contact,
             disparity_px=disparity.astype(np.float32), confidence=confidence,
@@ -834,9 +851,32 @@ class MotionStereoPipeline:
             margin_px=margin,
         )
 
-    def _pair_setup(self, pair: StereoPair, mode: str) -> _PairSetup:
+    def _floor_cut_off(self, setup: _PairSetup, contact: ContactCorrection | None,
+                       bottom_px: float) -> bool:
+        """Whether the belt-contact floor of a pair lies at the bottom of the disparities
+        searched, ``bottom_px`` (the belt the objects stand on may lie below it)."""
+        if contact is None or not np.isfinite(contact.floor_height_mm) \
+                or contact.floor_height_mm >= 0:
+            return False
+        z_b = self.camera.belt_distance_mm
+        floor_px = setup.travel * z_b / (z_b - contact.floor_height_mm)
+        return bool(floor_px < bottom_px + _FLOOR_AT_BOTTOM_PX)
+
+    def _widest_contact_margin(self) -> float:
+        """The depth below the belt (a fraction of Z_b) that the objects' travel can put
+        the belt at: objects up to ``max_height_mm`` move at most ``Z_b / (Z_b - h_max)``
+        times faster than the belt, so the belt reads down to ``-h_max Z_b / (Z_b - h_max)``
+        (at least ``_CONTACT_MARGIN``; capped at Z_b, objects as tall as the camera)."""
+        z_b = self.camera.belt_distance_mm
+        h_max = min(float(self.config.max_height_mm), 0.5 * z_b)
+        return max(_CONTACT_MARGIN, h_max / (z_b - h_max))
+
+    def _pair_setup(self, pair: StereoPair, mode: str, *,
+                    contact_margin: float | None = None) -> _PairSetup:
         """What :meth:`match_pair` decides about ``pair`` before matching it in ``mode``
-        (the belt texture made for its size if not yet)."""
+        (the belt texture made for its size if not yet); ``contact_margin``: how far below
+        the belt the disparities are searched with the belt-contact correction (a fraction
+        of Z_b; default ``_CONTACT_MARGIN``)."""
         cfg = self.config
         travel = pair.travel_px
         geometric = mode == "geometry"
@@ -851,7 +891,8 @@ class MotionStereoPipeline:
         use_contact = cfg.belt_contact == "always" or (
             cfg.belt_contact == "auto" and self._travel_from_objects(pair))
         z_belt = self.camera.belt_distance_mm
-        min_height = cfg.min_height_mm - (_CONTACT_MARGIN * z_belt if use_contact else 0.0)
+        margin = _CONTACT_MARGIN if contact_margin is None else contact_margin
+        min_height = cfg.min_height_mm - (margin * z_belt if use_contact else 0.0)
         d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
         return _PairSetup(travel=travel, mode=mode, geometric=geometric,
