@@ -320,9 +320,41 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
             "missed_objects": missed_objects, "records": records}
 
 
+#: a pair whose baseline's uncertainty exceeds this share of it has no usable belt travel
+#: (e.g. predicted by the tracker across frames where nothing could be measured)
+UNRELIABLE_BASELINE_SHARE = 0.1
+
+
+def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -> str | None:
+    """The run's warning about pairs whose baseline is uncertain by more than
+    :data:`UNRELIABLE_BASELINE_SHARE` of itself (``baseline_sigma_px`` of ``pairs.csv``):
+    their heights and sizes rest on no measured belt travel. None when there is none."""
+    shares: dict[int, float] = {}
+    for record in records:
+        sigma_px, baseline_mm = record.get("baseline_sigma_px"), record.get("baseline_mm")
+        if not isinstance(sigma_px, int | float) or not isinstance(baseline_mm, int | float) \
+                or not baseline_mm > 0 or record.get("status", "ok") != "ok":
+            continue
+        share = float(sigma_px) / (float(baseline_mm) * px_per_mm)
+        if not share <= UNRELIABLE_BASELINE_SHARE:  # NaN and inf count
+            shares[int(record["pair"])] = share
+    if not shares:
+        return None
+    pairs = sorted(shares)
+    listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+    worst = max(shares.values())
+    return (f"the belt travel of {len(pairs)} pair(s) (pair {listed}) is unreliable: its "
+            f"uncertainty is up to {100 * worst:.3g} % of the travel (baseline_sigma_px of "
+            "pairs.csv; no belt travel was measured between their frames, or only a poor "
+            "one); their heights and sizes are not to be trusted")
+
+
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
+    unreliable = unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm)
+    if unreliable:
+        warnings.append(unreliable)
     if t["low_unconfirmed"]:
         warnings.append(
             f"in {len(t['low_unconfirmed'])} pair(s) a broad region shifts like a low object "

@@ -1,0 +1,115 @@
+"""Tall objects on a plain belt seen obliquely (`oblique-sd`, issue 19): the belt contact's
+search reaches the belt, and a pair with no measured travel is called unreliable.
+
+On `oblique-sd` the belt's texture is about 1 DN after H.264, so its travel is measured on
+the box (150 mm) and the cylinder (220 mm) riding on it: up to 24 % long. The belt-contact
+correction puts the objects' lowest visible parts on the belt, but the disparities were
+searched only 4 % of Z_b below the belt: its floor was cut off at about -68 mm, the
+baseline stayed 13.75 % long and the box's top read 65 mm (2026-12-20). A floor at the bottom
+of the search now has the pair matched again, searched as low as the objects' heights allow.
+Checked against the renderer's truth: the true belt travel of each pair and the box's true
+heights.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionstereo.io.products import load_grid
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import (
+    UNRELIABLE_BASELINE_SHARE,
+    make_segmenter_for,
+    run_clip,
+    unreliable_travel_warning,
+)
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import load_truth, true_belt_geometry
+
+#: frames skipped of the preset (the box and the cylinder move 20 mm a frame): the clip
+#: starts where both are on the belt in view, as the preset's frames 24-31
+SKIPPED_FRAMES = 24
+
+
+def _true_travel_px(clip: Path, left: int, right: int, px_per_mm: float) -> float:
+    """True belt travel between two frames at the sensor's middle row, aligned px."""
+    rig = json.loads((clip / "truth" / "rig.json").read_text())
+    track = np.genfromtxt(clip / "truth" / "belt_track.csv", delimiter=",", names=True)
+    t = {int(r["frame"]): float(r["t_true_s"])
+         for r in csv.DictReader(open(clip / "truth" / "frames.csv", newline=""))}
+    mid_row = load_truth(clip).height_mm(left).shape[0] / 2
+
+    def pos(f: int) -> float:
+        when = t[f] + float(rig["exposure_s"]) / 2 + mid_row * float(rig["line_time_s"])
+        return float(np.interp(when, track["t_s"], track["belt_mm"]))
+
+    return (pos(left) - pos(right)) * px_per_mm
+
+
+def _oblique_scene() -> dict:
+    scene = load_scene("oblique-sd", {"frames": 8, "camera": {"motion_blur_samples": 1}})
+    speed_mm_s = float(scene["belt"]["speed"]["speed_mm_s"])
+    step_mm = speed_mm_s / float(scene["camera"]["fps"]) * SKIPPED_FRAMES
+    for obj in scene["objects"]:
+        obj["position_mm"] = [obj["position_mm"][0] + step_mm, obj["position_mm"][1]]
+    return scene
+
+
+@pytest.mark.slow
+def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: Path) -> None:
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    render_clip(_oblique_scene(), clip)
+    geometry = true_belt_geometry(clip)
+    config = PipelineConfig(max_height_mm=250.0, write_clouds=False)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=config,
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["complete"] and summary["pairs"] >= 4
+    assert not any("is unreliable" in w for w in summary["warnings"])
+    truth, grid = load_truth(clip), load_grid(out)
+    errors, tops = [], []
+    for r in csv.DictReader(open(out / "pairs.csv", newline="")):
+        left, right = int(r["left_frame"]), int(r["right_frame"])
+        true_px = _true_travel_px(clip, left, right, geometry.px_per_mm)
+        # the travel measured on the objects is long by their heights' share ...
+        assert float(r["travel_px"]) / true_px - 1 > 0.1, (r, true_px)
+        # ... the belt contact takes it back (it stayed 13.75 % long, cut off by the search)
+        baseline_px = float(r["baseline_mm"]) * geometry.px_per_mm
+        assert r["belt_contact_mm"] != "" and float(r["belt_contact_mm"]) < -100.0, r
+        assert abs(baseline_px / true_px - 1) < 0.025, (r, true_px)
+        est = np.load(out / "height_mm" / f"{int(r['pair']):06d}.npy")
+        t_height = grid.resample(truth.height_mm(left))
+        box = (grid.resample(truth.mask(left)) == 1) & (t_height > 2.0) & np.isfinite(est)
+        errors.append((est - t_height)[box])
+        tops.append(float(np.median(est[box & (t_height > 148.0)])))
+    e = np.concatenate(errors)
+    p95 = float(np.percentile(np.abs(e), 95))
+    print(f"oblique box: median {np.median(e):+.2f} mm, p95 |e| {p95:.2f} mm, tops {tops}")
+    # the box's top (150 mm) read 65 mm; it now reads 2-6 mm low (the contact's 3rd
+    # percentile sits a few mm up the box's faces: the baselines come out 1-1.5 % long)
+    assert all(138.0 < top < 153.0 for top in tops), tops
+    assert p95 < 20.0  # 100 mm before; the target is 5 mm (issue 19)
+    heights = [float(o["max_height_mm"]) for o in csv.DictReader(open(out / "objects.csv"))
+               if float(o["max_height_mm"]) > 100.0]
+    assert heights and all(abs(h / 150.0 - 1) < 0.04 for h in heights), heights
+
+
+def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:
+    px_per_mm = 0.615
+    ok = {"pair": 1, "status": "ok", "baseline_mm": 60.0, "baseline_sigma_px": 0.2}
+    # the tracker's prediction across frames where nothing was measured (oblique-sd's first
+    # pair: 37 px predicted for a true 234 px, sigma 1333 px)
+    predicted = {"pair": 0, "status": "ok", "baseline_mm": 60.8, "baseline_sigma_px": 1333.3}
+    limit = {"pair": 2, "status": "ok", "baseline_mm": 100.0,
+             "baseline_sigma_px": UNRELIABLE_BASELINE_SHARE * 100.0 * px_per_mm * 0.99}
+    unknown = {"pair": 3, "status": "ok", "baseline_mm": 60.0, "baseline_sigma_px": float("inf")}
+    failed = {"pair": 4, "status": "failed", "baseline_mm": 0.0, "baseline_sigma_px": ""}
+    assert unreliable_travel_warning([ok, limit, failed], px_per_mm) is None
+    warning = unreliable_travel_warning([ok, predicted, limit, unknown, failed], px_per_mm)
+    assert warning is not None
+    assert "2 pair(s) (pair 0, 3) is unreliable" in warning
+    assert "not to be trusted" in warning and "baseline_sigma_px" in warning
