@@ -50,6 +50,23 @@ def test_buffer_uses_the_measured_travel_across_a_drop() -> None:
     assert pairs[3].travel_px == pytest.approx(60.0) and pairs[3].right.index == 1
 
 
+def test_buffer_pair_sigma_is_that_of_the_travels_between_its_frames() -> None:
+    """The positions are running sums: a pair's travel holds only the travels between its
+    frames, so a long unmeasured stretch before them (sigma 1000 px) is not in its sigma."""
+    buf = FrameBuffer(60.0, tolerance=0.05)
+    sigmas = [0.0, 1000.0] + [float(np.hypot(1000.0, 0.5 * np.sqrt(k))) for k in range(1, 6)]
+    pairs = [buf.push(BufferedFrame(i, i / 30, np.zeros((4, 4), np.uint8),
+                                    np.zeros((4, 4), bool), 20.0 * i, sigma))
+             for i, sigma in enumerate(sigmas)]
+    # frames 0 -> 3 span the stretch: 1000 px and one 0.5 px travel
+    assert (pairs[3].left.index, pairs[3].right.index) == (3, 0)
+    assert pairs[3].travel_sigma_px == pytest.approx(float(np.hypot(1000.0, 0.5)))
+    # frames 1 -> 4 and later: three 0.5 px travels
+    for pair in pairs[4:]:
+        assert pair.left.index - pair.right.index == 3
+        assert pair.travel_sigma_px == pytest.approx(0.5 * np.sqrt(3), rel=1e-6)
+
+
 def test_prepare_pair_shifts_and_paints_consistently() -> None:
     rng = np.random.default_rng(0)
     right = rng.integers(0, 255, (40, 120, 3), dtype=np.uint8)

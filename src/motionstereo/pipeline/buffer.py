@@ -7,6 +7,7 @@ as the left image (belt points have moved to larger u, so disparity is positive)
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 
@@ -25,7 +26,8 @@ class BufferedFrame:
         image: ``(H, W[, 3])`` aligned frame.
         foreground: ``(H, W)`` bool, True on objects.
         position_px: tracked belt position (aligned px along +u).
-        position_sigma_px: its standard deviation.
+        position_sigma_px: its standard deviation (a running sum of independent travels:
+            the odometer's, whose variance grows frame by frame).
     """
 
     index: int
@@ -97,7 +99,11 @@ class FrameBuffer:
             return None
         while self._frames and self._frames[0].index < best.index:
             self._frames.popleft()
-        sigma = float(np.hypot(frame.position_sigma_px, best.position_sigma_px))
+        # the positions are running sums of independent travels: the later one's variance
+        # holds the earlier one's, so the travel between them has the difference (adding
+        # the two counted every travel before the earlier frame, twice: on oblique-sd the
+        # 16 unmeasured frames before the box came into view gave each later pair 1885 px)
+        sigma = math.sqrt(max(frame.position_sigma_px ** 2 - best.position_sigma_px ** 2, 0.0))
         return StereoPair(frame, best, frame.position_px - best.position_px, sigma)
 
     @property
