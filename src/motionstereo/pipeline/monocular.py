@@ -866,7 +866,8 @@ class MotionStereoPipeline:
         """The depth below the belt (a fraction of Z_b) that the objects' travel can put
         the belt at: objects up to ``max_height_mm`` move at most ``Z_b / (Z_b - h_max)``
         times faster than the belt, so the belt reads down to ``-h_max Z_b / (Z_b - h_max)``
-        (at least ``_CONTACT_MARGIN``; capped at Z_b, objects as tall as the camera)."""
+        (at least ``_CONTACT_MARGIN``; at most 1, i.e. -Z_b: ``h_max`` counts up to
+        ``Z_b / 2``)."""
         z_b = self.camera.belt_distance_mm
         h_max = min(float(self.config.max_height_mm), 0.5 * z_b)
         return max(_CONTACT_MARGIN, h_max / (z_b - h_max))
