@@ -14,7 +14,6 @@ heights.
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
@@ -38,17 +37,9 @@ SKIPPED_FRAMES = 24
 
 def _true_travel_px(clip: Path, left: int, right: int, px_per_mm: float) -> float:
     """True belt travel between two frames at the sensor's middle row, aligned px."""
-    rig = json.loads((clip / "truth" / "rig.json").read_text())
-    track = np.genfromtxt(clip / "truth" / "belt_track.csv", delimiter=",", names=True)
-    t = {int(r["frame"]): float(r["t_true_s"])
-         for r in csv.DictReader(open(clip / "truth" / "frames.csv", newline=""))}
-    mid_row = load_truth(clip).height_mm(left).shape[0] / 2
-
-    def pos(f: int) -> float:
-        when = t[f] + float(rig["exposure_s"]) / 2 + mid_row * float(rig["line_time_s"])
-        return float(np.interp(when, track["t_s"], track["belt_mm"]))
-
-    return (pos(left) - pos(right)) * px_per_mm
+    truth = load_truth(clip)
+    mid_row = truth.height_mm(left).shape[0] / 2
+    return (truth.belt_mm_at_row(left, mid_row) - truth.belt_mm_at_row(right, mid_row)) * px_per_mm
 
 
 def _oblique_scene() -> dict:

@@ -66,6 +66,18 @@ class ClipTruth:
         """Belt travel at the start of a frame's exposure."""
         return float(self.frames["belt_mm"][frame])
 
+    def belt_mm_at_row(self, frame: int, row: float) -> float:
+        """Belt travel (mm) when sensor row ``row`` of a delivered frame is half exposed: the
+        frame's true start, half the exposure and ``row`` line times later, interpolated in
+        ``belt_track.csv`` (the travel a pipeline measures at that row)."""
+        track_path = self.folder / "truth" / "belt_track.csv"
+        if not track_path.is_file():
+            raise InputError("missing truth/belt_track.csv", self.folder)
+        track = np.genfromtxt(track_path, delimiter=",", names=True)
+        when = (float(self.frames["t_true_s"][frame]) + float(self.rig["exposure_s"]) / 2
+                + row * float(self.rig["line_time_s"]))
+        return float(np.interp(when, track["t_s"], track["belt_mm"]))
+
     def _truth_dir(self, view: str) -> Path:
         return self.folder / "truth" if view == "left" else self.folder / "truth" / view
 
