@@ -6,9 +6,13 @@ says when it starts a task and sends the result when it ends; a worker that dies
 the kernel's out-of-memory killer) is seen by its process sentinel, its task is reported as
 ``died`` and a fresh worker takes its place, so the other workers' clips go on.
 
-Workers are started with ``spawn`` (no state copied from the parent), size their thread pools
-before anything heavy is imported, and end when the batch process ends, however it ends
-(Linux: the parent-death signal; elsewhere a watchdog thread that sees the parent gone).
+Workers are started with ``spawn`` (no state copied from the parent) with their thread
+variables (:data:`~motionstereo.batch.tasks.THREAD_VARIABLES`) already in the environment
+the new interpreter starts with: the worker's first import (of this package, which loads
+numpy and OpenCV) happens before any of its code runs, so setting them there would come too
+late for OpenBLAS and OpenMP, which size their pools when loaded. Workers end when the batch
+process ends, however it ends (Linux: the parent-death signal; elsewhere a watchdog thread
+that sees the parent gone).
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any
@@ -46,9 +52,35 @@ class PoolEvent:
     worker: str = ""
 
 
+#: held while a worker is started with its thread variables in this process's environment
+_SPAWN_LOCK = threading.Lock()
+
+
+@contextmanager
+def _thread_environment(threads: int) -> Iterator[None]:
+    """This process's environment with every thread variable set to ``threads``, for the
+    time a worker is spawned (it inherits the environment as it is then); restored after."""
+    with _SPAWN_LOCK:
+        saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+        try:
+            for name in THREAD_VARIABLES:
+                os.environ[name] = str(max(1, threads))
+            yield
+        finally:
+            for name, value in saved.items():
+                if value is None:
+                    os.environ.pop(name, None)
+                else:
+                    os.environ[name] = value
+
+
 def _worker_main(conn: Connection, threads: int, parent_pid: int) -> None:
-    """A worker: run the tasks sent on ``conn`` until told to stop (None) or orphaned."""
-    for name in THREAD_VARIABLES:  # before numpy, OpenCV or numba is imported
+    """A worker: run the tasks sent on ``conn`` until told to stop (None) or orphaned.
+
+    Its thread variables came with its environment (:func:`_thread_environment`); they are
+    set again here for a process started some other way.
+    """
+    for name in THREAD_VARIABLES:
         os.environ[name] = str(max(1, threads))
     _die_with_parent(parent_pid)
 
@@ -125,7 +157,8 @@ class ProcessPool:
         process = self._context.Process(target=_worker_main, args=(child, self.threads,
                                                                    os.getpid()),
                                         name="motionstereo-batch-worker", daemon=True)
-        process.start()
+        with _thread_environment(self.threads):  # set before the worker imports anything
+            process.start()
         child.close()
         return _Worker(process, parent)
 
