@@ -51,6 +51,7 @@ from motionstereo.pipeline.foreground import (
     residual_shift_px,
     unconfirmed_low_objects,
 )
+from motionstereo.pipeline.frame_records import FrameRecords
 from motionstereo.pipeline.preprocess import (
     PreparedPair,
     belt_texture,
@@ -558,8 +559,7 @@ class MotionStereoPipeline:
         # live: the run's smoothed track is made again at its end (motion_summary)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm, keep_history=False)
         odometry = BeltOdometry()
-        self._times, self._estimates = [], []
-        self._belt_texture_dn: list[float] = []
+        self._frames = FrameRecords()  # each frame's time, travel and texture, compact
         self._frame0 = cfg.first_frame_read  # the clip's number of the first frame processed
         self.lead_in_pairs: list[tuple[int, int]] = []
         self.stage_seconds: dict[str, float] = {}
@@ -574,12 +574,12 @@ class MotionStereoPipeline:
             for result in map_in_order(self._match_or_keep, pairs, workers=self.workers):
                 yield result if isinstance(result, KeptPair) else self._finished(result)
             self._warnings = sorted({str(w.message) for w in caught})
-        if len(self._times) < 2:
+        if len(self._frames) < 2:
             if cfg.first_frame_read:
-                raise InputError(f"the clip has {len(self._times)} frame(s) from frame "
+                raise InputError(f"the clip has {len(self._frames)} frame(s) from frame "
                                  f"{cfg.first_frame_read} on (start_frame - lead_in_frames); "
                                  "motion stereo needs two")
-            raise InputError(f"the clip has {len(self._times)} frame(s); motion stereo needs two")
+            raise InputError(f"the clip has {len(self._frames)} frame(s); motion stereo needs two")
 
     def _front_end(
         self,
@@ -652,9 +652,7 @@ class MotionStereoPipeline:
             t0 = time.perf_counter()
             texture = belt_texture_std_dn(record.gray, record.labels == 0)
             self._tick("motion", time.perf_counter() - t0)
-        self._times.append(record.t_s)
-        self._belt_texture_dn.append(texture)
-        self._estimates.append(record.estimate)
+        self._frames.append(record.t_s, record.estimate, texture)
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
@@ -720,7 +718,7 @@ class MotionStereoPipeline:
     def belt_texture_dn(self) -> list[float]:
         """Belt texture (:func:`~motionstereo.pipeline.foreground.belt_texture_std_dn`) of
         every frame seen so far."""
-        return list(self._belt_texture_dn)
+        return self._frames.textures_dn()
 
     def _finished(self, result: PairResult) -> PairResult:
         """Account a matched pair's stage times (in the consuming thread)."""
@@ -734,8 +732,9 @@ class MotionStereoPipeline:
     def motion_summary(self) -> MotionSummary:
         """Timing recovery and the smoothed belt track of the frames :meth:`process` saw."""
 
-        times, estimates = self._times, self._estimates
-        timing, states = recover_and_smooth(np.array(times), estimates,
+        recorded = self._frames.times_s()
+        times, estimates = recorded.tolist(), list(self._frames.estimates)
+        timing, states = recover_and_smooth(recorded, estimates,
                                             px_per_mm=self.px_per_mm)
         out = []
         for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
@@ -757,7 +756,7 @@ class MotionStereoPipeline:
     def _travel_from_objects(self, pair: StereoPair) -> bool:
         """Whether any travel between the pair's frames was measured on the objects."""
         f0 = self._frame0
-        between = self._estimates[pair.right.index + 1 - f0 : pair.left.index + 1 - f0]
+        between = self._frames.estimates[pair.right.index + 1 - f0 : pair.left.index + 1 - f0]
         return any(e is not None and e.ok and e.source == "objects" for e in between)
 
     def pair_foreground_mode(self, pair: StereoPair) -> str:
@@ -769,9 +768,10 @@ class MotionStereoPipeline:
         mode = self.config.foreground
         if mode != "auto":
             return mode
-        texture = self._belt_texture_dn
+        seen = self._frames
         frames = (pair.right.index - self._frame0, pair.left.index - self._frame0)
-        textured = all(0 <= i < len(texture) and belt_is_textured(texture[i]) for i in frames)
+        textured = all(0 <= i < len(seen) and belt_is_textured(seen.texture_dn(i))
+                       for i in frames)
         return "geometry" if textured else "colour"
 
     def _match_or_keep(self, index: int, pair: StereoPair | KeptPair) -> PairResult | KeptPair:
