@@ -17,7 +17,9 @@ frame took since the last sample: on a shared machine whose load changes by the 
 CPU per frame, not the wall time, says whether a long run slows down.
 
 Run: ``.venv/bin/python benchmarks/batch_memory.py [--frames 10000] [--cache DIR]``
-(``--loop-frames 2000``: render 2000 frames and replay them up to ``--frames``). The
+(``--loop-frames 2000``: render 2000 frames and replay them up to ``--frames``: re-encoded
+into one long clip, or with ``--replay`` decoded again at every replay, see
+:class:`ReplaySource`). The
 render takes about a second per frame on a busy 2-core machine (``--frames 2000`` for a
 quicker check); the products go to a temporary folder (about 1.5 MB a pair without clouds)
 removed at the end unless ``--out`` names one.
@@ -164,6 +166,63 @@ def loop_clip(source: Path, folder: Path, frames: int) -> Path:
     return folder
 
 
+class ReplaySource:
+    """A video source that plays ``source``'s frames over and over up to ``frames`` frames, each
+    replay decoded again from the file, with time stamps that keep increasing (replay ``k``'s
+    frames shifted by ``k`` times the loop's length).
+
+    What :func:`loop_clip` makes without its re-encoding (25 minutes for 10 000 frames on a
+    loaded 2-core machine): every one of the ``frames`` frames is decoded (from the short
+    file), aligned, paired and measured by the same library call; only the decoder's input is
+    the short file again. The scene jumps back at every replay, as in :func:`loop_clip`.
+    """
+
+    def __init__(self, source: Any, frames: int) -> None:
+        self._source = source
+        self.frames = int(frames)
+        self.size = source.size
+        self.nominal_fps = source.nominal_fps
+        self.frame_count = self.frames
+        self.stats = source.stats
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._source, name)
+
+    def __iter__(self) -> Any:
+        written, offset_s = 0, 0.0
+        period_s = 1.0 / float(self.nominal_fps)
+        while written < self.frames:
+            last_s = None
+            for t_s, frame in self._source:
+                if written >= self.frames:
+                    return
+                last_s = float(t_s)
+                yield offset_s + last_s, frame
+                written += 1
+            if last_s is None:
+                raise RuntimeError("ReplaySource: the clip has no frame")
+            offset_s += last_s + period_s
+            self.stats = self._source.stats
+
+
+def replaying(frames: int) -> Any:
+    """Make ``motionstereo``'s runs open every clip as a :class:`ReplaySource` of ``frames``
+    frames (this benchmark's process only); returns what undoes it."""
+    import motionstereo.pipeline.run as run_module
+
+    opened = run_module.open_source
+
+    def open_replayed(path: Any, **kwargs: Any) -> ReplaySource:
+        return ReplaySource(opened(path, **kwargs), frames)
+
+    run_module.open_source = open_replayed
+
+    def undo() -> None:
+        run_module.open_source = opened
+
+    return undo
+
+
 def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[str, Any]:
     """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames."""
     import motionstereo
@@ -215,9 +274,18 @@ def main() -> None:
     parser.add_argument("--loop-frames", type=int, default=None,
                         help="render only this many frames and replay them, time stamps "
                         "increasing, up to --frames (see loop_clip)")
+    parser.add_argument("--replay", action="store_true",
+                        help="with --loop-frames: decode the rendered frames again at each "
+                        "replay instead of re-encoding a long clip (see ReplaySource)")
     args = parser.parse_args()
 
-    if args.loop_frames is not None and args.loop_frames < args.frames:
+    if args.replay and args.loop_frames is not None and args.loop_frames < args.frames:
+        clip = render_long_clip(args.cache / f"long-{args.loop_frames}", args.loop_frames,
+                                spacing_mm=args.spacing_mm)
+        replaying(args.frames)
+        print(f"clip: the {args.loop_frames} rendered frames decoded again and replayed up to "
+              f"{args.frames}")
+    elif args.loop_frames is not None and args.loop_frames < args.frames:
         loop = render_long_clip(args.cache / f"long-{args.loop_frames}", args.loop_frames,
                                 spacing_mm=args.spacing_mm)
         clip = loop_clip(loop, args.cache / f"long-{args.frames}-loop{args.loop_frames}",
