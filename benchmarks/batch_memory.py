@@ -28,6 +28,7 @@ removed at the end unless ``--out`` names one.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import shutil
 import tempfile
@@ -223,6 +224,24 @@ def replaying(frames: int) -> Any:
     return undo
 
 
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in (
+        "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+        "fordblks", "keepcost")]
+
+
+def heap_mb() -> tuple[float, float] | None:
+    """glibc's heap over all its arenas: (MiB in use, MiB free but kept), or None (not
+    glibc). Tells what grows: what the program holds, or the allocator's free holes."""
+    try:
+        call = ctypes.CDLL(None).mallinfo2
+    except (OSError, AttributeError):
+        return None
+    call.restype = _MallInfo2
+    info = call()
+    return (info.uordblks + info.hblkhd) / 2**20, info.fordblks / 2**20
+
+
 def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[str, Any]:
     """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames."""
     import motionstereo
@@ -239,9 +258,12 @@ def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[s
                 (f0, w0, p0), (f1, w1, p1) = cpu[-2], cpu[-1]
                 rate = (f", last {f1 - f0} frames: {(p1 - p0) / (f1 - f0):.3f} CPU s/frame, "
                         f"{(f1 - f0) / max(w1 - w0, 1e-9):.2f} frames/s")
+            heap = heap_mb()
+            held = "" if heap is None else (f" (heap: {heap[0]:.0f} MiB in use, "
+                                            f"{heap[1]:.0f} MiB free in its arenas)")
             # printed as taken: a run cut short still tells its curve
-            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB at {cpu[-1][1]:.0f} s wall, "
-                  f"{cpu[-1][2]:.0f} s CPU{rate}", flush=True)
+            print(f"  frame {done}: rss {samples[-1][1]:.0f} MiB{held} at {cpu[-1][1]:.0f} s "
+                  f"wall, {cpu[-1][2]:.0f} s CPU{rate}", flush=True)
 
     reset_peak_rss()
     t0 = time.perf_counter()
