@@ -162,7 +162,7 @@ def main() -> None:
                     profile.disable()
                 elapsed = time.perf_counter() - t0
                 cpu = time.process_time() - c0
-                frames = len(pipe._times)
+                frames = len(pipe._frames)
                 match_s = pipe.stage_seconds.get("match", 0.0) / max(n, 1)
                 pairs = list(captured)
                 sgbm = sgbm_seconds(pairs)
