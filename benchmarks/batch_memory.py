@@ -242,14 +242,26 @@ def heap_mb() -> tuple[float, float] | None:
     return (info.uordblks + info.hblkhd) / 2**20, info.fordblks / 2**20
 
 
-def run_sampled(clip: Path, out: Path, *, every: int, **settings: Any) -> dict[str, Any]:
-    """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames."""
+def trim_heap() -> bool:
+    """Hand glibc's free heap pages back to the system (``malloc_trim(0)``); False: not glibc."""
+    try:
+        return bool(ctypes.CDLL(None).malloc_trim(0))
+    except (OSError, AttributeError):
+        return False
+
+
+def run_sampled(clip: Path, out: Path, *, every: int, trim_every: int | None = None,
+                **settings: Any) -> dict[str, Any]:
+    """Reconstruct ``clip`` into ``out`` with RSS samples every ``every`` frames (and, with
+    ``trim_every``, the free heap handed back every so many frames, before the sample)."""
     import motionstereo
 
     samples: list[tuple[int, float]] = []
     cpu: list[tuple[int, float, float]] = []  # frame, wall s, process CPU s (all threads)
 
     def progress(stage: str, done: int, total: int | None) -> None:
+        if stage == "frames" and trim_every and done % trim_every == 0:
+            trim_heap()
         if stage == "frames" and done % every == 0:
             samples.append((done, rss_mb() or 0.0))
             cpu.append((done, time.perf_counter() - t0, time.process_time() - c0))
@@ -299,6 +311,9 @@ def main() -> None:
     parser.add_argument("--replay", action="store_true",
                         help="with --loop-frames: decode the rendered frames again at each "
                         "replay instead of re-encoding a long clip (see ReplaySource)")
+    parser.add_argument("--trim-every", type=int, default=None,
+                        help="hand the free heap back to the system (glibc malloc_trim) every "
+                        "so many frames: tells what of the growth is the allocator's holes")
     args = parser.parse_args()
 
     if args.replay and args.loop_frames is not None and args.loop_frames < args.frames:
@@ -316,7 +331,8 @@ def main() -> None:
     else:
         clip = render_long_clip(args.cache / f"long-{args.frames}", args.frames,
                                 spacing_mm=args.spacing_mm)
-    settings = {"clouds": args.clouds, "models": not args.no_models, "workers": args.workers}
+    settings = {"clouds": args.clouds, "models": not args.no_models, "workers": args.workers,
+                "trim_every": args.trim_every}
     work = Path(tempfile.mkdtemp(prefix="batch-memory-"))
     try:
         short = run_sampled(clip, work / "short", every=args.every, stop_frame=args.short_frames,
