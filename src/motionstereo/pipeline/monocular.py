@@ -52,7 +52,6 @@ from motionstereo.pipeline.foreground import (
     unconfirmed_low_objects,
 )
 from motionstereo.pipeline.frame_records import FrameRecords
-from motionstereo.pipeline.heap import TRIM_EVERY_FRAMES, release_free_heap
 from motionstereo.pipeline.preprocess import (
     PreparedPair,
     belt_texture,
@@ -670,8 +669,6 @@ class MotionStereoPipeline:
                                          odo.position_sigma_px))
         if self.progress is not None:
             self.progress("frames", i + 1, None)
-        if (i + 1) % TRIM_EVERY_FRAMES == 0:  # the free holes of the frame-sized arrays
-            release_free_heap()
         return pair
 
     def _aligned_frames(
