@@ -60,7 +60,8 @@ def test_a_pool_worker_starts_with_its_thread_caps_and_the_parent_keeps_its_own(
 
 
 @pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="one CPU: OpenBLAS uses one thread anyway")
-def test_a_process_spawned_with_the_caps_loads_openblas_with_one_thread(tmp_path: Path) -> None:
+def test_a_process_spawned_with_the_caps_loads_openblas_with_one_thread(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     script, out = tmp_path / "probe.py", tmp_path / "threads.txt"
     script.write_text(f"OUT = {str(out)!r}\n" + _PROBE)
     context = multiprocessing.get_context("spawn")
@@ -80,7 +81,7 @@ def test_a_process_spawned_with_the_caps_loads_openblas_with_one_thread(tmp_path
             pytest.skip("numpy's OpenBLAS not found: nothing to count")
         return int(out.read_text())
 
-    if any(os.environ.get(name) for name in THREAD_VARIABLES):
-        pytest.skip("this process already caps the threads: no uncapped baseline")
+    for name in THREAD_VARIABLES:  # an earlier test or the caller may have capped them
+        monkeypatch.delenv(name, raising=False)
     assert openblas_threads(capped=False) >= 2  # the check can tell a cap from none
     assert openblas_threads(capped=True) == 1
