@@ -660,7 +660,7 @@ _TABLE_TYPES: dict[str, dict[str, str]] = {
                   "travel_sigma_px": "float64", "belt_contact_mm": "float64",
                   "baseline_sigma_px": "float64", "valid_fraction": "float64",
                   "objects": "int64", "match_s": "float64", "foreground": "str",
-                  "segmentation_check": "str"},
+                  "segmentation_check": "str", "static_px": "float64"},
     "objects.csv": {"pair": "int64", "left_frame": "int64", "track_id": "int64",
                     "length_mm": "float64", "width_mm": "float64", "max_height_mm": "float64",
                     "mean_height_mm": "float64", "volume_mm3": "float64",

@@ -61,6 +61,7 @@ from motionstereo.pipeline.preprocess import (
     shift_right_image,
     without_right_counterpart,
 )
+from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
 from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
@@ -124,6 +125,9 @@ _COARSE_EDGE_PX = 8
 #: how far beyond the object seen on the belt an off-belt part's footprint may fall (the belt's
 #: ROI margin, where the object also stands, and the height noise)
 _FOOTPRINT_TOLERANCE_MM = 20.0
+#: the widest band of static content over an object bridged across (mm on the belt): a
+#: line of burnt-in text; broader static regions are left unmeasured
+_STATIC_BRIDGE_MM = 30.0
 #: window of the static-surroundings test (px, square)
 _STATIC_WINDOW_PX = 7
 #: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
@@ -408,6 +412,8 @@ class _PairSetup:
         checked: a colour match of a pair whose heights the segmenter saw all objects of.
         segmented: the segmenter's foreground on the belt.
         static_off_belt: the static surroundings beyond the belt (painted like the belt).
+        static_over_belt: textured content over the belt that did not move (a burnt-in
+            overlay, a fixed structure, dirt on the lens): never an object, not measured.
         baseline_mm: the travel in mm.
         use_contact: the belt-contact correction applies.
         d_lo_px, d_hi_px: disparities of the lowest and highest heights measured.
@@ -420,6 +426,7 @@ class _PairSetup:
     checked: bool
     segmented: np.ndarray
     static_off_belt: np.ndarray
+    static_over_belt: np.ndarray
     baseline_mm: float
     use_contact: bool
     d_lo_px: float
@@ -720,6 +727,11 @@ class MotionStereoPipeline:
         return np.where(self._not_belt, np.uint8(255), fg.astype(np.uint8))
 
     @property
+    def belt_area_px(self) -> int:
+        """Pixels of the aligned grid on the belt."""
+        return int(np.count_nonzero(~self._not_belt))
+
+    @property
     def belt_texture_dn(self) -> list[float]:
         """Belt texture (:func:`~motionstereo.pipeline.foreground.belt_texture_std_dn`) of
         every frame seen so far."""
@@ -820,7 +832,7 @@ class MotionStereoPipeline:
                 return checked_result
         # (a pair the heights checked needs no test of what moves like the belt)
         unpainted = (self._moving_on_their_own(pair, setup.segmented)
-                     if setup.paint and not setup.checked else None)
+                     & ~setup.static_over_belt if setup.paint and not setup.checked else None)
         prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, candidates,
                                                                   unpainted)
         t1 = time.perf_counter()
@@ -829,10 +841,14 @@ class MotionStereoPipeline:
         disparity, right_has_data = self._without_unseen(residual, confidence, validity,
                                                          prepared, offset,
                                                          geometric=setup.geometric)
+        unobserved = self._without_static(setup, disparity, confidence, validity)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
+        foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
+                                          unobserved)
         belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
-                                    right_has_data, reach_px=min_d + num_d)
+                                    right_has_data, reach_px=min_d + num_d,
+                                    unobserved=unobserved)
         self._without_surroundings(disparity, confidence, validity, foreground)
         recon, contact, baseline_mm = self._reprojected(setup, disparity, validity, foreground,
                                                         belt)
@@ -882,10 +898,11 @@ class MotionStereoPipeline:
         cfg = self.config
         travel = pair.travel_px
         geometric = mode == "geometry"
-        segmented = pair.left.foreground & ~self._not_belt
         # the static surroundings beyond the belt are painted like the belt (their noise
         # would otherwise run along the matcher's paths into the belt beside them)
         static_off_belt = self._static_off_belt(pair)
+        static_over_belt = self._static_over_belt(pair)
+        segmented = pair.left.foreground & ~self._not_belt & ~static_over_belt
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
                 self._texture = belt_texture(pair.left.image.shape)
@@ -900,7 +917,8 @@ class MotionStereoPipeline:
         return _PairSetup(travel=travel, mode=mode, geometric=geometric,
                           paint=cfg.paint_belt and not geometric,
                           checked=mode == "colour+checked", segmented=segmented,
-                          static_off_belt=static_off_belt, baseline_mm=baseline_mm,
+                          static_off_belt=static_off_belt,
+                          static_over_belt=static_over_belt, baseline_mm=baseline_mm,
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
@@ -915,7 +933,8 @@ class MotionStereoPipeline:
         cfg = self.config
         travel = setup.travel
         candidates, coarse, low_broad, coarse_mm = self._candidates(
-            pair, setup.d_lo_px - travel, setup.d_hi_px - travel, setup.static_off_belt)
+            pair, setup.d_lo_px - travel, setup.d_hi_px - travel,
+            setup.static_off_belt | setup.static_over_belt)
         _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, setup.segmented,
                                                 margin_px=self.segmenter_margin_px,
                                                 min_missed_px=self._min_object_px)
@@ -957,9 +976,10 @@ class MotionStereoPipeline:
         box = self._match_box(to_match, shift_px, min_d, num_d, crop_to_objects=crop)
         if box is None:
             return None, offset, min_d, num_d
+        static = setup.static_off_belt | setup.static_over_belt
         prepared = prepare_pair(pair.left.image, pair.right.image,
-                                pair.left.foreground & ~setup.static_off_belt,
-                                pair.right.foreground & ~setup.static_off_belt, travel,
+                                pair.left.foreground & ~static,
+                                pair.right.foreground & ~static, travel,
                                 paint_belt=paint, texture=self._texture,
                                 never_paint=unpainted, subpixel=geometric, window=box)
         if geometric and cfg.paint_belt:
@@ -1039,9 +1059,11 @@ class MotionStereoPipeline:
 
     def _belt_at_travel(self, setup: _PairSetup, disparity: np.ndarray,
                         confidence: np.ndarray, validity: np.ndarray, foreground: np.ndarray,
-                        right_has_data: np.ndarray, *, reach_px: int) -> np.ndarray | None:
+                        right_has_data: np.ndarray, *, reach_px: int,
+                        unobserved: np.ndarray | None = None) -> np.ndarray | None:
         """Set every belt pixel outside the objects at exactly the travel (in place), with the
-        geometric foreground only the proven belt (compared with the earlier frame).
+        geometric foreground only the proven belt (compared with the earlier frame); never
+        the ``unobserved`` pixels (static content over the belt hides it).
 
         Returns:
             The belt pixels set, None when the belt is matched as it is (colour, unpainted).
@@ -1049,6 +1071,8 @@ class MotionStereoPipeline:
         if not (setup.geometric or setup.paint):
             return None
         belt = ~foreground & ~self._not_belt
+        if unobserved is not None:
+            belt &= ~unobserved
         if setup.geometric:
             # proven belt only: a pixel whose belt match lies outside the earlier frame
             # was never compared with it, and may be an object entering the view
@@ -1246,6 +1270,59 @@ class MotionStereoPipeline:
         out &= self.off_belt
         self._local.static = (pair, out)
         return out
+
+    def _static_over_belt(self, pair: StereoPair) -> np.ndarray:
+        """Textured content over the belt that did not move between the pair's frames
+        (:func:`~motionstereo.pipeline.static_content.static_textured`), and the belt whose
+        counterpart in the earlier frame it hides (the same pixels moved on by the travel,
+        and a pixel for its sub-pixel part); kept for the pair's second pass like
+        :meth:`_static_off_belt`."""
+        cached = getattr(self._local, "static_over", None)
+        if cached is not None and cached[0] is pair:
+            return cached[1]
+        out = static_textured(pair.left.image, pair.right.image, pair.travel_px,
+                              region=~self._not_belt)
+        shift = math.floor(pair.travel_px)
+        if out.any() and 0 < shift < out.shape[1] - 1:
+            found = out.copy()
+            out[:, shift:] |= found[:, :-shift]
+            out[:, shift + 1:] |= found[:, :-shift - 1]
+            out &= ~self._not_belt
+        self._local.static_over = (pair, out)
+        return out
+
+    def _without_static(self, setup: _PairSetup, disparity: np.ndarray,
+                        confidence: np.ndarray, validity: np.ndarray) -> np.ndarray:
+        """Blank (in place) the static content over the belt: NaN, ``STATIC``, not valid.
+
+        Returns:
+            ``(H, W)`` bool, the pixels blanked.
+        """
+        static = setup.static_over_belt
+        if static.any():
+            disparity[static] = np.nan
+            confidence[static] = 0.0
+            validity[static] = (validity[static] | vbits.STATIC) & ~vbits.VALID
+        return static.copy()
+
+    def _bridged_static(self, setup: _PairSetup, disparity: np.ndarray,
+                        confidence: np.ndarray, validity: np.ndarray, foreground: np.ndarray,
+                        unobserved: np.ndarray) -> np.ndarray:
+        """The objects with the thin bands of static content across them bridged
+        (:func:`~motionstereo.pipeline.static_content.bridge_static_gaps`: their disparity
+        interpolated, ``FILLED``), so that a line of text over an object neither splits it
+        nor cuts it short; broader static regions stay unmeasured (an object reaching one
+        is not seen whole)."""
+        if not unobserved.any() or not foreground.any():
+            return foreground
+        max_gap = max(2, round(_STATIC_BRIDGE_MM * self.px_per_mm))
+        bridged = bridge_static_gaps(disparity, unobserved, foreground, max_gap_px=max_gap)
+        if not bridged.any():
+            return foreground
+        confidence[bridged] = 0.0
+        validity[bridged] |= vbits.VALID | vbits.FILLED
+        unobserved &= ~bridged
+        return foreground | bridged
 
     def _right_has_data(self, shift_px: int) -> np.ndarray:
         """The camera's view in the earlier frame shifted by ``shift_px``, kept per shift."""

@@ -93,6 +93,7 @@ from motionstereo.io.png import add_text_chunks, read_text_chunks
 from motionstereo.io.product_list import PRODUCTS
 from motionstereo.pipeline.monocular import CLOUD_MODES, MotionSummary, PairResult
 from motionstereo.reconstruct.measure import ObjectMeasurement
+from motionstereo.stereo.result import STATIC
 
 _log = logging.getLogger(__name__)
 
@@ -104,7 +105,7 @@ PRODUCTS_VERSION = 4
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
-                "objects", "match_s", "foreground", "segmentation_check"]
+                "objects", "match_s", "foreground", "segmentation_check", "static_px"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
@@ -216,6 +217,7 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "segmenter_missed_objects": result.check.missed_objects,
         "segmentation_disagrees": result.check.disagrees,
         "low_unconfirmed": result.check.low_unconfirmed,
+        "static_px": int(np.count_nonzero(result.validity & STATIC)),
     }
 
 
@@ -448,7 +450,7 @@ class ProductWriter:
                         r.get("belt_contact_mm", ""), r.get("baseline_sigma_px", ""),
                         r["valid_fraction"],
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
-                        r.get("segmentation_check", "")])
+                        r.get("segmentation_check", ""), r.get("static_px", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
         objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
                    for r in records for o in r["objects"]]

@@ -353,6 +353,24 @@ def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -
             "one); their heights and sizes are not to be trusted")
 
 
+def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> str | None:
+    """The run's warning about static content over the belt (``static_px`` of
+    ``pairs.csv``: pixels whose view of the belt a burnt-in overlay, a fixed structure or
+    dirt on the lens hid), with the largest share of the belt it hid in a pair. None when
+    no pair had any."""
+    counts = [int(r["static_px"]) for r in records
+              if isinstance(r.get("static_px"), int) and r["static_px"] > 0]
+    if not counts:
+        return None
+    share = 100.0 * max(counts) / max(belt_area_px, 1)
+    return (f"static content over the belt in {len(counts)} of {len(records)} pair(s), up "
+            f"to {share:.2g} % of the belt (a burnt-in overlay, a fixed structure over the "
+            "belt or dirt on the lens: textured, and still while the belt moved): nothing "
+            "under it is measured (validity bit STATIC, static_px in pairs.csv); objects it "
+            "hides in part are not whole, and thin bands of it across an object are "
+            "interpolated")
+
+
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
@@ -365,6 +383,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             "(residual parallax after the belt's travel) but the match reads it below the "
             f"{config.foreground_seed_mm:g} mm seed: a flat object may be missing there (see "
             "the segmentation_check column of pairs.csv)")
+    static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
+    if static:
+        warnings.append(static)
     merged = merged_objects_warning(t["records"])
     if merged:
         warnings.append(merged)

@@ -29,6 +29,10 @@ OFF_BELT = np.uint16(1 << 7)
 #: the belt: a part hanging past the belt's edge (or a mismatch beside a tall top), left
 #: unmeasured; the object it joins is cut there (not whole)
 CUT_OFF_BELT = np.uint16(1 << 8)
+#: textured content over the belt that stayed put while the belt moved (a burnt-in overlay,
+#: a fixed structure, dirt on the lens): not measured, or, across a thin band of it over an
+#: object, interpolated (with FILLED); an object it hides in part is not seen whole
+STATIC = np.uint16(1 << 9)
 
 BIT_NAMES: dict[str, int] = {
     "VALID": int(VALID),
@@ -40,6 +44,7 @@ BIT_NAMES: dict[str, int] = {
     "AMBIGUOUS": int(AMBIGUOUS),
     "OFF_BELT": int(OFF_BELT),
     "CUT_OFF_BELT": int(CUT_OFF_BELT),
+    "STATIC": int(STATIC),
 }
 
 
@@ -53,10 +58,11 @@ def without_counterpart(validity: np.ndarray) -> np.ndarray:
 
 def unmeasured_parts(validity: np.ndarray) -> np.ndarray:
     """``(H, W)`` bool: pixels an object may reach that were left unmeasured: no counterpart
-    in the other image (:func:`without_counterpart`) or a part past the belt's edge
-    (:data:`CUT_OFF_BELT`). An object touching one is not seen whole."""
+    in the other image (:func:`without_counterpart`), a part past the belt's edge
+    (:data:`CUT_OFF_BELT`) or static content hiding what lies under it (:data:`STATIC`,
+    also where interpolated across). An object touching one is not seen whole."""
     v = np.asarray(validity)
-    return without_counterpart(v) | ((v & CUT_OFF_BELT) != 0)
+    return without_counterpart(v) | ((v & (CUT_OFF_BELT | STATIC)) != 0)
 
 
 @dataclass(frozen=True)

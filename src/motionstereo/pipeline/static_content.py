@@ -1,0 +1,202 @@
+"""Static content over the belt: what does not move although the belt under it does.
+
+CCTV footage burns a clock and a camera name into every frame; a guard rail, a chute's edge
+or dirt on the lens can stand between the camera and the belt. Such content has texture but
+stays put in the image while the belt moves, so a motion-stereo pair matches it at a
+disparity of zero: far below the belt's travel, where the search does not reach, and the
+match there is noise that reads as objects of any height (phantom objects along a clock's
+line of text). Its pixels are found per pair (both frames hold the same textured
+neighbourhood at the same place) and left unmeasured; an object seen across a thin band of
+them is bridged (its disparity interpolated across the band, marked filled) so that it is
+neither split nor cut short, and an object that reaches a broad static region is not seen
+whole there.
+
+Only arrays: the pipeline (:mod:`motionstereo.pipeline.monocular`) decides where the belt is.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numba
+import numpy as np
+
+from motionstereo.errors import InputError
+
+#: window of the test, px (square; a 3 px window finds scattered pixels of a moving random
+#: texture, a 7 px one misses thin text over a textured object)
+STATIC_WINDOW_PX = 5
+#: a neighbourhood counts as unchanged when its two frames correlate at least this much
+#: (zero-mean normalised cross-correlation: immune to flicker and automatic exposure)
+MIN_STATIC_ZNCC = 0.9
+#: ... unless the neighbourhood looks the same shifted by the belt's travel along the row
+#: (correlation with itself at least this): it would match whether or not it moved
+MAX_SELF_ZNCC = 0.5
+#: ... and holds texture: a plain neighbourhood (a plain belt, an object's smooth face) is the
+#: same in both frames whether or not it moved (grey levels, std over the window, both frames)
+MIN_STATIC_TEXTURE_DN = 5.0
+#: static pixels this close along a row are one region (the changing digits of a clock
+#: between its fixed characters), px
+STATIC_JOIN_PX = 24
+#: static regions smaller than this (px, as found) are chance agreements of a smooth moving
+#: texture, not content (at 1280x720 such specks on lab's belt and pyramid reach 20 px)
+MIN_STATIC_REGION_PX = 48
+
+
+def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
+                    region: np.ndarray | None = None,
+                    window_px: int = STATIC_WINDOW_PX,
+                    min_zncc: float = MIN_STATIC_ZNCC,
+                    max_self_zncc: float = MAX_SELF_ZNCC,
+                    min_texture_dn: float = MIN_STATIC_TEXTURE_DN,
+                    join_px: int = STATIC_JOIN_PX,
+                    min_region_px: int = MIN_STATIC_REGION_PX) -> np.ndarray:
+    """Pixels whose textured neighbourhood is the same in two frames of a moving belt.
+
+    The test, on grey levels over a ``window_px`` square: the two frames' zero-mean
+    normalised cross-correlation at zero shift is at least ``min_zncc``, both frames vary
+    (std) by at least ``min_texture_dn``, and the later frame's neighbourhood does not look
+    the same shifted by the belt's travel along the row (its correlation with itself
+    ``travel_px`` to either side stays below ``max_self_zncc``: a pattern that does, such as
+    an edge or a groove along the travel, matches whether or not it moved). Of the pixels
+    found, regions under ``min_region_px`` are dropped (chance), the rest joined along rows
+    across gaps of up to ``join_px`` and grown by the window's half-width (the test's
+    support).
+
+    Args:
+        left, right: ``(H, W)`` grey or ``(H, W, 3)`` BGR uint8 frames of the same view
+            (the aligned later and earlier frame of a pair: not shifted).
+        travel_px: the belt's travel between them, px along the rows.
+        region: ``(H, W)`` bool, where to look (the belt; default: everywhere); a window
+            must lie inside it and the frame, a window's width from their edges.
+        window_px: side of the test's window (odd, >= 3).
+        min_zncc: the correlation above which a neighbourhood counts as unchanged.
+        max_self_zncc: the correlation of the neighbourhood with itself shifted by the
+            travel at which it is too self-similar to tell.
+        min_texture_dn: the std (grey levels) both frames need over the window.
+        join_px: gap along a row closed between static regions (0: none).
+        min_region_px: the smallest region kept.
+
+    Returns:
+        ``(H, W)`` bool.
+
+    Raises:
+        InputError: frames or region of different shapes, or a bad window.
+    """
+    if left.shape != right.shape or left.ndim not in (2, 3):
+        raise InputError(f"static_textured: frames of shapes {left.shape} and {right.shape}; "
+                         "expected two images of the same shape")
+    if region is not None and region.shape != left.shape[:2]:
+        raise InputError(f"static_textured: region of shape {region.shape}, frames "
+                         f"{left.shape[:2]}")
+    if window_px < 3 or window_px % 2 == 0:
+        raise InputError(f"static_textured: window_px must be odd and >= 3, got {window_px}")
+    a, b = ((im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)).astype(np.float32)
+            for im in (left, right))
+    k = (window_px, window_px)
+    mean_a, var_a = _window_moments(a, k)
+    mean_b, var_b = _window_moments(b, k)
+    floor = np.float32(min_texture_dn) ** 2
+    found = (var_a >= floor) & (var_b >= floor)
+    found &= cv2.blur(a * b, k) - mean_a * mean_b >= min_zncc * np.sqrt(var_a * var_b)
+    # a window must lie inside the region and the frame, a window's width from their edges
+    # (an aligned frame's edge is the same in every frame: interpolated, or the view's end)
+    inside = np.ones(a.shape, np.uint8) if region is None else region.astype(np.uint8)
+    found &= cv2.erode(inside, np.ones((2 * window_px + 1,) * 2, np.uint8),
+                       borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    shift = round(abs(travel_px))
+    if found.any() and 0 < shift < a.shape[1]:
+        found &= ~_self_similar(a, mean_a, var_a, shift, k, max_self_zncc)
+    if not found.any():
+        return found
+    # chance agreements of a smooth moving texture are specks of a few pixels
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(found.astype(np.uint8),
+                                                           connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
+    keep[0] = False
+    mask = keep[labels].astype(np.uint8)
+    if join_px > 0 and mask.any():
+        mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((1, join_px + 1), np.uint8))
+    out = cv2.dilate(mask, np.ones(k, np.uint8)).astype(bool)
+    return out if region is None else out & region
+
+
+def _window_moments(image: np.ndarray, k: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance of ``image`` over a ``k`` box around each pixel."""
+    mean = cv2.blur(image, k)
+    return mean, np.maximum(cv2.blur(image * image, k) - mean * mean, 0.0)
+
+
+def _self_similar(image: np.ndarray, mean: np.ndarray, var: np.ndarray, shift: int,
+                  k: tuple[int, int], max_zncc: float) -> np.ndarray:
+    """Pixels whose neighbourhood correlates by ``max_zncc`` or more with the one ``shift``
+    px to its left or to its right along the row; pixels with neither in the image count
+    as self-similar (nothing tells)."""
+    best = np.full(image.shape, np.nan, np.float32)
+    later, earlier = np.s_[:, shift:], np.s_[:, :-shift]
+    cov = cv2.blur(image[later] * image[earlier], k) - mean[later] * mean[earlier]
+    zncc = cov / np.sqrt(np.maximum(var[later] * var[earlier], 1e-6))
+    best[later] = np.fmax(best[later], zncc)
+    best[earlier] = np.fmax(best[earlier], zncc)
+    return ~(best < max_zncc)
+
+
+def bridge_static_gaps(disparity_px: np.ndarray, static: np.ndarray,
+                       foreground: np.ndarray, *, max_gap_px: int) -> np.ndarray:
+    """Interpolate (in place) an object's disparity across thin bands of static pixels.
+
+    A run of ``static`` pixels along a column (or, where shorter, along a row) of at most
+    ``max_gap_px`` whose both ends are ``foreground`` pixels with a finite disparity takes
+    the linear interpolation between those ends.
+
+    Args:
+        disparity_px: ``(H, W)`` float64, NaN where not measured; written in place.
+        static: ``(H, W)`` bool, the static pixels (their disparity is ignored).
+        foreground: ``(H, W)`` bool, the objects' pixels.
+        max_gap_px: the longest run bridged.
+
+    Returns:
+        ``(H, W)`` bool, the pixels bridged (they belong to the object).
+
+    Raises:
+        InputError: maps of different shapes.
+    """
+    if not (disparity_px.shape == static.shape == foreground.shape) or disparity_px.ndim != 2:
+        raise InputError("bridge_static_gaps: disparity, static and foreground maps differ "
+                         f"in shape: {disparity_px.shape}, {static.shape}, {foreground.shape}")
+    bridged = np.zeros(static.shape, bool)
+    if not static.any() or not foreground.any() or max_gap_px < 1:
+        return bridged
+    ends = foreground & ~static & np.isfinite(disparity_px)
+    gap_v = np.full(static.shape, np.iinfo(np.int32).max, np.int32)
+    gap_h = np.full(static.shape, np.iinfo(np.int32).max, np.int32)
+    value_v = np.full(static.shape, np.nan)
+    value_h = np.full(static.shape, np.nan)
+    _bridge_columns(disparity_px, static, ends, max_gap_px, gap_v, value_v)
+    _bridge_columns(disparity_px.T, static.T, ends.T, max_gap_px, gap_h.T, value_h.T)
+    use_h = gap_h < gap_v
+    value = np.where(use_h, value_h, value_v)
+    bridged = static & np.isfinite(value)
+    disparity_px[bridged] = value[bridged]
+    return bridged
+
+
+@numba.njit(cache=True, nogil=True)
+def _bridge_columns(disparity, static, ends, max_gap, gap_out, value_out):  # pragma: no cover
+    h, w = static.shape
+    for x in range(w):
+        y = 0
+        while y < h:
+            if not static[y, x]:
+                y += 1
+                continue
+            y0 = y
+            while y < h and static[y, x]:
+                y += 1
+            n = y - y0
+            if n > max_gap or y0 == 0 or y >= h or not ends[y0 - 1, x] or not ends[y, x]:
+                continue
+            a, b = disparity[y0 - 1, x], disparity[y, x]
+            for i in range(n):
+                t = (i + 1) / (n + 1)
+                gap_out[y0 + i, x] = n
+                value_out[y0 + i, x] = a + (b - a) * t

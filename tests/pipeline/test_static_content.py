@@ -1,0 +1,137 @@
+"""Static content over the belt (a burnt-in CCTV clock, a fixed bar, dirt on the lens): it
+stays put while the belt moves, so a pair matches it nowhere in the disparities searched and
+its noise read as objects. It must be found, left unmeasured, and never become an object."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import run_clip, static_content_warning
+from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.pipeline_runs import burn_in_clock, read_pairs_csv
+
+TRAVEL_PX = 23
+
+
+def _belt(shape: tuple[int, int], seed: int = 1) -> np.ndarray:
+    """A random belt texture (features of a few px), uint8."""
+    rng = np.random.default_rng(seed)
+    noise = cv2.GaussianBlur(rng.normal(0, 1, shape).astype(np.float32), (0, 0), 1.2)
+    return np.clip(128 + 40 * noise / noise.std(), 0, 255).astype(np.uint8)
+
+
+def _moving_pair(static: np.ndarray | None, box: tuple[slice, slice], *, gain: float = 1.0
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The later and earlier frame of a belt moved by TRAVEL_PX along the rows, with
+    ``static`` pasted into both at ``box`` and the later frame's brightness scaled."""
+    belt = _belt((120, 300 + TRAVEL_PX))
+    later, earlier = belt[:, :300].copy(), belt[:, TRAVEL_PX:].copy()
+    if static is not None:
+        later[box] = earlier[box] = static
+    later = np.clip(later * gain, 0, 255).astype(np.uint8)
+    return later, earlier
+
+
+def test_text_that_stays_put_over_a_moving_belt_is_found_and_nothing_else() -> None:
+    """A 14 x 120 px block of high-contrast "text" is the same in both frames while the belt
+    under and around it moves by 23 px; the later frame is 8 % brighter (flicker)."""
+    box = (slice(50, 64), slice(90, 210))
+    text = np.where(_belt((14, 120), seed=7) > 128, 230, 20).astype(np.uint8)
+    later, earlier = _moving_pair(text, box, gain=1.08)
+    found = static_textured(later, earlier, TRAVEL_PX)
+    inside = np.zeros(found.shape, bool)
+    inside[52:62, 92:208] = True
+    assert found[inside].mean() > 0.95
+    near = cv2.dilate(inside.astype(np.uint8), np.ones((15, 15), np.uint8)).astype(bool)
+    assert not found[~near].any()
+    # the same belt without the block: nothing is static
+    later, earlier = _moving_pair(None, box, gain=1.08)
+    assert not static_textured(later, earlier, TRAVEL_PX).any()
+
+
+def test_a_pattern_that_runs_along_the_travel_is_not_called_static() -> None:
+    """Grooves along the belt (every row constant) look the same after any travel: the test
+    cannot tell, and must not call them static."""
+    grooves = np.repeat(_belt((120, 1))[:, :1], 300, axis=1)
+    assert not static_textured(grooves, grooves.copy(), TRAVEL_PX).any()
+
+
+def test_a_region_limits_where_static_content_is_looked_for() -> None:
+    box = (slice(50, 64), slice(90, 210))
+    text = np.where(_belt((14, 120), seed=7) > 128, 230, 20).astype(np.uint8)
+    later, earlier = _moving_pair(text, box)
+    region = np.zeros(later.shape, bool)
+    region[:, 150:] = True
+    found = static_textured(later, earlier, TRAVEL_PX, region=region)
+    assert found[:, 165:205].any() and not found[:, :150].any()
+    with pytest.raises(InputError, match="shapes"):
+        static_textured(later, earlier[:, :-1], TRAVEL_PX)
+
+
+def test_a_thin_static_band_across_an_object_is_bridged_a_broad_one_is_not() -> None:
+    rows, cols = np.mgrid[0:60, 0:80].astype(np.float64)
+    plane = 30.0 + 0.2 * rows + 0.1 * cols
+    foreground = np.zeros(plane.shape, bool)
+    foreground[10:50, 20:60] = True
+    static = np.zeros(plane.shape, bool)
+    static[28:33, :] = True  # 5 rows across the object and the belt beside it
+    static[:, 70:] = True  # a broad region on the belt
+    disparity = np.where(static, np.nan, plane)
+    bridged = bridge_static_gaps(disparity, static, foreground, max_gap_px=8)
+    assert (bridged == (static & foreground)).all()
+    np.testing.assert_allclose(disparity[bridged], plane[bridged], atol=1e-9)
+    assert np.isnan(disparity[static & ~foreground]).all()
+    narrow = np.where(static, np.nan, plane)
+    assert not bridge_static_gaps(narrow, static, foreground, max_gap_px=4).any()
+
+
+def test_static_content_warning_counts_the_pairs_and_the_share_of_the_belt() -> None:
+    records = [{"pair": 0, "static_px": 500}, {"pair": 1, "static_px": 0},
+               {"pair": 2, "static_px": 1000}]
+    warned = static_content_warning(records, belt_area_px=10_000)
+    assert warned is not None and warned.startswith("static content over the belt in 2 of 3")
+    assert "up to 10 % of the belt" in warned
+    assert static_content_warning(records[1:2], belt_area_px=10_000) is None
+
+
+@pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
+def test_a_burnt_in_clock_makes_no_objects_and_hides_what_is_under_it(tmp_path: Path) -> None:
+    """lab-sd with two 100 x 80 x 40 mm boxes; a CCTV clock burnt into every frame crosses
+    one box and runs over the belt, and the frames flicker by up to 5 %. Before, the clock's
+    line read as 2-3 extra objects 36-59 mm high, each "whole"; now every pair holds the two
+    boxes only, the crossed one not whole, and the run warns."""
+    texture = {"kind": "noise", "feature_mm": 2.0, "contrast": 0.3, "mean": 0.6}
+    box = {"kind": "box", "size_mm": [100.0, 80.0, 40.0], "tint": [0.9, 0.6, 0.4],
+           "texture": texture}
+    clip = render_clip(load_scene("lab-sd", {
+        "frames": 6, "camera": {"motion_blur_samples": 1},
+        "objects": [{**box, "position_mm": [-150.0, 0.0]},
+                    {**box, "position_mm": [-150.0, -140.0]}]}), tmp_path / "clip")
+    frames = burn_in_clock(clip, tmp_path / "frames", gain_jitter=0.05)
+    out = tmp_path / "run"
+    summary = run_clip(frames, true_belt_geometry(clip), out,
+                       config=PipelineConfig(write_clouds=False, max_height_mm=100.0))
+    assert summary["pairs"] >= 2
+    with open(out / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for pair in range(summary["pairs"]):
+        objects = [r for r in rows if int(r["pair"]) == pair]
+        assert len(objects) == 2, objects  # the boxes, nothing else
+        crossed, free = sorted(objects, key=lambda r: -float(r["centroid_y_mm"]))
+        assert abs(float(crossed["centroid_y_mm"])) < 15.0
+        assert crossed["whole_in_view"] == "False"
+        assert free["whole_in_view"] == "True"
+        for r in objects:
+            assert abs(float(r["max_height_mm"]) - 40.0) < 4.0, r
+    for r in read_pairs_csv(out):
+        assert int(r["static_px"]) > 1000, r
+    assert any(w.startswith("static content over the belt in") for w in summary["warnings"])
