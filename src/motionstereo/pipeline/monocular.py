@@ -413,7 +413,9 @@ class _PairSetup:
         segmented: the segmenter's foreground on the belt.
         static_off_belt: the static surroundings beyond the belt (painted like the belt).
         static_over_belt: textured content over the belt that did not move (a burnt-in
-            overlay, a fixed structure, dirt on the lens): never an object, not measured.
+            overlay, a fixed structure, dirt on the lens), and the belt whose counterpart it
+            hides: never an object, not measured.
+        static_content: of those, the content itself (flattened in both frames).
         baseline_mm: the travel in mm.
         use_contact: the belt-contact correction applies.
         d_lo_px, d_hi_px: disparities of the lowest and highest heights measured.
@@ -427,6 +429,7 @@ class _PairSetup:
     segmented: np.ndarray
     static_off_belt: np.ndarray
     static_over_belt: np.ndarray
+    static_content: np.ndarray
     baseline_mm: float
     use_contact: bool
     d_lo_px: float
@@ -901,7 +904,7 @@ class MotionStereoPipeline:
         # the static surroundings beyond the belt are painted like the belt (their noise
         # would otherwise run along the matcher's paths into the belt beside them)
         static_off_belt = self._static_off_belt(pair)
-        static_over_belt = self._static_over_belt(pair)
+        static_content, static_over_belt = self._static_over_belt(pair)
         segmented = pair.left.foreground & ~self._not_belt & ~static_over_belt
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
@@ -918,7 +921,8 @@ class MotionStereoPipeline:
                           paint=cfg.paint_belt and not geometric,
                           checked=mode == "colour+checked", segmented=segmented,
                           static_off_belt=static_off_belt,
-                          static_over_belt=static_over_belt, baseline_mm=baseline_mm,
+                          static_over_belt=static_over_belt,
+                          static_content=static_content, baseline_mm=baseline_mm,
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
@@ -986,6 +990,8 @@ class MotionStereoPipeline:
             assert candidates is not None
             prepared = _paint_proven_belt(prepared, candidates, self._texture,
                                           reach_px=min_d + num_d)
+        if setup.static_content.any():
+            prepared = _with_static_flattened(prepared, setup.static_content, travel)
         return prepared, offset, min_d, num_d
 
     def _without_unseen(self, residual: np.ndarray, confidence: np.ndarray,
@@ -1271,25 +1277,23 @@ class MotionStereoPipeline:
         self._local.static = (pair, out)
         return out
 
-    def _static_over_belt(self, pair: StereoPair) -> np.ndarray:
+    def _static_over_belt(self, pair: StereoPair) -> tuple[np.ndarray, np.ndarray]:
         """Textured content over the belt that did not move between the pair's frames
-        (:func:`~motionstereo.pipeline.static_content.static_textured`), and the belt whose
-        counterpart in the earlier frame it hides (the same pixels moved on by the travel,
-        and a pixel for its sub-pixel part); kept for the pair's second pass like
-        :meth:`_static_off_belt`."""
+        (:func:`~motionstereo.pipeline.static_content.static_textured`), and that with the
+        belt whose counterpart in the earlier frame it hides (the content moved on by the
+        travel); kept for the pair's second pass like :meth:`_static_off_belt`.
+
+        Returns:
+            ``(content, content and the belt it hides)``, ``(H, W)`` bool each.
+        """
         cached = getattr(self._local, "static_over", None)
         if cached is not None and cached[0] is pair:
             return cached[1]
-        out = static_textured(pair.left.image, pair.right.image, pair.travel_px,
-                              region=~self._not_belt)
-        shift = math.floor(pair.travel_px)
-        if out.any() and 0 < shift < out.shape[1] - 1:
-            found = out.copy()
-            out[:, shift:] |= found[:, :-shift]
-            out[:, shift + 1:] |= found[:, :-shift - 1]
-            out &= ~self._not_belt
-        self._local.static_over = (pair, out)
-        return out
+        content = static_textured(pair.left.image, pair.right.image, pair.travel_px,
+                                  region=~self._not_belt)
+        hidden = content | (_moved_on(content, pair.travel_px) & ~self._not_belt)
+        self._local.static_over = (pair, (content, hidden))
+        return content, hidden
 
     def _without_static(self, setup: _PairSetup, disparity: np.ndarray,
                         confidence: np.ndarray, validity: np.ndarray) -> np.ndarray:
@@ -1633,6 +1637,35 @@ def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarra
     right = painted_with(prepared.right, texture, right_paint)
     return PreparedPair(left, right, prepared.shift_px, left_paint, prepared.right_valid,
                         offset_px=prepared.offset_px, window=prepared.window)
+
+
+def _moved_on(mask: np.ndarray, travel_px: float) -> np.ndarray:
+    """``mask`` moved ``travel_px`` along the rows (its integer part and one more pixel,
+    for the sub-pixel part): where the shifted earlier frame shows what ``mask`` marks."""
+    shift = math.floor(travel_px)
+    out = np.zeros_like(mask)
+    if mask.any() and 0 <= shift < mask.shape[1] - 1:
+        out[:, shift:] = mask[:, : mask.shape[1] - shift]
+        out[:, shift + 1:] |= mask[:, : mask.shape[1] - shift - 1]
+    return out
+
+
+def _with_static_flattened(prepared: Any, content: np.ndarray, travel_px: float) -> Any:
+    """The prepared pair with static content over the belt made one flat grey in both
+    frames (the earlier one shifted as prepared): no texture, so the matcher's paths bridge
+    it from what lies around instead of reading the content's own match (nowhere in the
+    disparities searched) or a painted belt into the objects beside it. ``content`` is a
+    whole frame; the pair may be a window of it."""
+    rows, cols = prepared.window if prepared.window is not None else (slice(None),) * 2
+    in_left = content[rows, cols]
+    in_right = _moved_on(content, travel_px)[rows, cols]
+    if not (in_left.any() or in_right.any()):
+        return prepared
+    left, right = prepared.left.copy(), prepared.right.copy()
+    grey = np.median(left[~in_left], axis=0) if (~in_left).any() else 128
+    left[in_left] = np.asarray(grey, np.uint8)
+    right[in_right] = np.asarray(grey, np.uint8)
+    return replace(prepared, left=left, right=right)
 
 
 def _static(left: np.ndarray, right: np.ndarray, *, window_px: int = _STATIC_WINDOW_PX,
