@@ -58,6 +58,32 @@ def test_drops_found_with_rewritten_timestamps() -> None:
     assert false == 0
 
 
+def test_repeated_captures_are_found_and_given_their_predecessors_time() -> None:
+    """A constant-rate recorder that repeats a capture in place of the next one (a DVR
+    filling its rate): the repeat shows no travel, the next frame two intervals'. The
+    repeats must be named and timed as the capture they repeat, the lost capture counted as
+    dropped, and the clip's stop (the profile halts the belt for 0.7 s) not read as repeats."""
+    for seed in range(4):
+        keep, travel, _, moving = _clip(seed, p_drop=0.0)
+        repeats = [i for i in range(5, len(keep) - 1, 9) if moving[i] and moving[i + 1]
+                   and travel[i] > 2.0]
+        travel = travel.copy()
+        for i in repeats:
+            travel[i + 1] += travel[i]
+            travel[i] = np.random.default_rng(i).normal(0, 0.03)
+        r = recover_timing(np.arange(len(keep)) / 25.0, travel,
+                           sigma_px=np.full(len(keep), 0.03))
+        assert len(repeats) >= 6
+        assert np.flatnonzero(r.repeated).tolist() == repeats, seed
+        assert r.n_repeated == len(repeats)
+        for i in repeats:
+            assert r.corrected_t_s[i] == pytest.approx(r.corrected_t_s[i - 1], abs=1e-9)
+            assert r.dropped_before[i + 1] == 1 and r.dropped_before[i] == 0
+        # every other frame keeps its capture time: the repeats do not shift the clock
+        others = ~r.repeated
+        np.testing.assert_allclose(r.corrected_t_s[others], keep[others] / 25.0, atol=1e-9)
+
+
 def test_no_drops_reported_on_a_clean_clip() -> None:
     for seed in range(4):
         keep, travel, _, _ = _clip(seed, p_drop=0.0)

@@ -331,7 +331,7 @@ def recover_and_smooth(
 
     Returns:
         ``(timing, states)``: the :class:`~motionstereo.video.timing.TimingResult` and one
-        smoothed :class:`BeltState` per frame.
+        smoothed :class:`BeltState` per frame (a repeated capture's is its predecessor's).
     """
     travel = np.array([e.travel_px if e is not None and e.ok else np.nan for e in estimates])
     sigma = np.array([e.sigma_px if e is not None and e.ok else np.inf for e in estimates])
@@ -339,7 +339,14 @@ def recover_and_smooth(
                             valid=np.isfinite(travel), sigma_px=sigma,
                             nominal_interval_s=nominal_interval_s,
                             belt_speed_px_s=belt_speed_px_s)
+    repeated = (np.zeros(len(estimates), bool) if timing.repeated is None
+                else np.asarray(timing.repeated, bool))
     tracker = BeltTracker(px_per_mm=px_per_mm)
-    for t, e in zip(timing.corrected_t_s, estimates, strict=True):
-        tracker.step(float(t), e)
-    return timing, tracker.smoothed()
+    for t, e, again in zip(timing.corrected_t_s, estimates, repeated, strict=True):
+        if not again:  # a repeated capture is its predecessor: no step of its own
+            tracker.step(float(t), e)
+    states = iter(tracker.smoothed())
+    out: list[BeltState] = []
+    for again in repeated:
+        out.append(out[-1] if again and out else next(states))
+    return timing, out

@@ -380,6 +380,7 @@ class MotionSummary:
     timestamps_rewritten: bool
     counts: dict[str, int]
     warnings: list[str] = field(default_factory=list)
+    repeated_frames: list[int] = field(default_factory=list)
 
 
 def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: int,
@@ -757,8 +758,13 @@ class MotionStereoPipeline:
         timing, states = recover_and_smooth(recorded, estimates,
                                             px_per_mm=self.px_per_mm)
         out = []
+        repeated = (np.zeros(len(estimates), bool) if timing.repeated is None
+                    else timing.repeated)
         for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
             measured = e is not None and e.ok
+            note = e.reason if e is not None else ""
+            if repeated[i]:
+                note = "repeats the previous capture" + (f"; {note}" if note else "")
             out.append(FrameMotion(
                 index=self._frame0 + i, t_recorded_s=times[i],
                 t_s=float(timing.corrected_t_s[i]),
@@ -767,11 +773,12 @@ class MotionStereoPipeline:
                 source=(e.source if measured else ("start" if i == 0 else "predicted")),
                 dropped_before=int(timing.dropped_before[i]),
                 position_px=float(s.position_px), position_sigma_px=float(s.position_sigma_px),
-                speed_px_s=float(s.speed_px_s), note=(e.reason if e is not None else ""),
+                speed_px_s=float(s.speed_px_s), note=note,
             ))
         return MotionSummary(out, float(timing.frame_interval_s), int(timing.n_dropped),
                              bool(timing.timestamps_rewritten), dict(self._motion.counts),
-                             self._warnings)
+                             self._warnings,
+                             [self._frame0 + int(i) for i in np.flatnonzero(repeated)])
 
     def _travel_from_objects(self, pair: StereoPair) -> bool:
         """Whether any travel between the pair's frames was measured on the objects."""

@@ -374,6 +374,14 @@ def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> 
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
+    if motion.repeated_frames:
+        listed = ", ".join(map(str, motion.repeated_frames[:8]))
+        warnings.append(
+            f"{len(motion.repeated_frames)} frame(s) repeat the previous capture (frame "
+            f"{listed}{', ...' if len(motion.repeated_frames) > 8 else ''}; a recorder "
+            "filling its constant frame rate): each is given its predecessor's time, and "
+            "the capture it stands in for counts as dropped (see the note column of "
+            "frames.csv)")
     unreliable = unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm)
     if unreliable:
         warnings.append(unreliable)
@@ -453,6 +461,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "status_counts": t["statuses"],
         "frame_interval_s": motion.frame_interval_s,
         "dropped_frames": motion.n_dropped,
+        "repeated_frames": len(motion.repeated_frames),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),

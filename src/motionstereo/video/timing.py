@@ -74,6 +74,10 @@ class TimingResult:
         recorded_t_s: ``(N,)`` the input timestamps, s.
         confident: ``(N,)`` bool, drop count backed by motion or timestamps.
         drops: the motion-based :class:`DropDetection`.
+        repeated: ``(N,)`` bool, frames that repeat the previous capture (a recorder filling
+            its constant rate: the belt did not move between them although it moved on
+            before and after, by a missing interval's worth); such a frame has its
+            predecessor's capture index and time (all False where none, or not given).
     """
 
     frame_interval_s: float
@@ -86,11 +90,17 @@ class TimingResult:
     recorded_t_s: np.ndarray
     confident: np.ndarray
     drops: DropDetection
+    repeated: np.ndarray | None = None
 
     @property
     def n_dropped(self) -> int:
         """Total frames dropped."""
         return int(self.dropped_before.sum())
+
+    @property
+    def n_repeated(self) -> int:
+        """Delivered frames that repeat the previous capture."""
+        return 0 if self.repeated is None else int(np.count_nonzero(self.repeated))
 
 
 def _local_linear(
@@ -360,6 +370,7 @@ def recover_timing(
     if not np.all(dt > 0):
         raise InputError("recorded timestamps must increase")
     drops = detect_dropped_frames(travel_px, valid=valid, sigma_px=sigma_px, **drop_kwargs)
+    repeated = repeated_frames(travel_px, drops, valid=valid, sigma_px=sigma_px)
     med = float(np.median(dt))
     nominal = float(nominal_interval_s) if nominal_interval_s else med
     uniform = bool(np.all(np.abs(dt - med) <= rewrite_tolerance * med))
@@ -382,6 +393,8 @@ def recover_timing(
         rewritten = False
     else:
         rewritten = motion_drops > 0
+        # a constant-rate recorder that repeated a capture: the repeat is that capture
+        counts[repeated] = 0
         k = np.cumsum(counts).astype(np.float64)
         if rewritten and belt_speed_px_s:
             per = drops.expected_travel_px[drops.confident & (np.arange(len(t)) > 0)]
@@ -407,7 +420,39 @@ def recover_timing(
         recorded_t_s=t,
         confident=confident,
         drops=drops,
+        repeated=repeated,
     )
+
+
+def repeated_frames(travel_px: np.ndarray, drops: DropDetection, *,
+                    valid: np.ndarray | None = None, sigma_px: np.ndarray | None = None,
+                    max_share: float = 0.05) -> np.ndarray:
+    """Delivered frames that repeat the previous capture.
+
+    A frame repeats its predecessor when the belt did not move between them (less than
+    ``max_share`` of the model's travel per interval, and within three sigmas of zero) while
+    the model says it moves, and the next frame's travel shows the interval the repeat took
+    the place of (a count of two or more): a recorder filling its constant rate. A belt that
+    stops is still over several frames and starts again without such a jump.
+
+    Args:
+        travel_px: ``(N,)`` travel from frame ``i-1`` to ``i`` (entry 0 ignored), px.
+        drops: the :class:`DropDetection` of the same travels.
+        valid: ``(N,)`` bool, which travels were measured (default: finite ones).
+        sigma_px: ``(N,)`` their standard errors.
+        max_share: the largest travel, as a share of the expected one, of a repeat.
+
+    Returns:
+        ``(N,)`` bool.
+    """
+    d, ok, sig = _travel_inputs(travel_px, valid, sigma_px)
+    expected = drops.expected_travel_px
+    with np.errstate(invalid="ignore"):
+        still = ok & (np.abs(d) <= max_share * expected) & (np.abs(d) <= 3 * sig + 1e-3)
+        still &= expected > 1.0
+    out = np.zeros(len(d), bool)
+    out[1:-1] = still[1:-1] & (drops.counts[2:] >= 2) & ok[2:]
+    return out
 
 
 def _robust_slope(k: np.ndarray, t: np.ndarray, iterations: int = 5) -> tuple[float, float]:
