@@ -198,6 +198,8 @@ def _write_motion_csv(
             else:
                 tr, sg, src = s.travel_px, s.travel_sigma_px, "predicted"
                 note = e.reason if e is not None else ""
+            if timing.repeated is not None and timing.repeated[i]:
+                note = "repeats the previous capture" + (f"; {note}" if note else "")
             w.writerow([i, f"{timing.corrected_t_s[i]:.6f}", f"{tr:.5f}",
                         f"{tr / px_per_mm:.5f}", f"{sg:.5f}", src,
                         int(timing.dropped_before[i]), f"{times[i]:.6f}",
@@ -211,6 +213,7 @@ def _report(out: Path, motion: Any, timing: Any, source: Any, caught: list) -> N
     print(f"{out}: {len(timing.corrected_t_s)} frames, travel by {dict(motion.counts)}; "
           f"frame interval {timing.frame_interval_s * 1e3:.3f} ms ({timing.method}), "
           f"{timing.n_dropped} dropped frame(s)"
+          + (f", {timing.n_repeated} repeated" if timing.n_repeated else "")
           + (" [timestamps rewritten]" if timing.timestamps_rewritten else ""))
     if timing.method == "nominal":
         _log.info("note: the timestamps were rewritten, so the frame interval is the nominal "
