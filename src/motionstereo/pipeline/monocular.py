@@ -128,6 +128,8 @@ _FOOTPRINT_TOLERANCE_MM = 20.0
 #: the widest band of static content over an object bridged across (mm on the belt): a
 #: line of burnt-in text; broader static regions are left unmeasured
 _STATIC_BRIDGE_MM = 30.0
+#: a pair's earlier frame is moved back onto the later one's rows from this cross shift (px)
+_MIN_CROSS_SHIFT_PX = 0.1
 #: window of the static-surroundings test (px, square)
 _STATIC_WINDOW_PX = 7
 #: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
@@ -683,9 +685,46 @@ class MotionStereoPipeline:
                 interpolation=cv2.INTER_NEAREST).astype(bool)
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
                                          odo.position_sigma_px))
+        if pair is not None:
+            pair = self._aligned_across(pair)
         if self.progress is not None:
             self.progress("frames", i + 1, None)
         return pair
+
+    def cross_shift_px(self, pair: StereoPair) -> tuple[float, float]:
+        """How far the belt moved across its direction (along the aligned rows' normal, px)
+        between a pair's frames: the sum of the measured per-frame shifts (``dv_px``;
+        frames without a measurement count as 0). A camera shaken on its mount, or a belt
+        direction a little off, moves the earlier frame off the later one's rows.
+
+        Returns:
+            ``(shift px, its uncertainty px)``: the travels' sigmas stand for the shifts'
+            (the same measurement, in the other direction).
+        """
+        f0 = self._frame0
+        between = self._frames.estimates[pair.right.index + 1 - f0 : pair.left.index + 1 - f0]
+        measured = [e for e in between
+                    if e is not None and e.ok and math.isfinite(e.dv_px)]
+        return (float(sum(e.dv_px for e in measured)),
+                math.sqrt(sum(min(e.sigma_px, 1e6) ** 2 for e in measured)))
+
+    def _aligned_across(self, pair: StereoPair) -> StereoPair:
+        """The pair with its earlier frame moved back onto the later one's rows (sub-pixel,
+        cubic; its foreground nearest) where :meth:`cross_shift_px` is
+        ``_MIN_CROSS_SHIFT_PX`` or more and three times its uncertainty: the matcher searches
+        along rows only (a pixel off made lab-sd's height p95 4.7 -> 19.9 mm)."""
+        dv, sigma = self.cross_shift_px(pair)
+        if not abs(dv) >= max(_MIN_CROSS_SHIFT_PX, 3.0 * sigma):
+            return pair
+        right = pair.right
+        h, w = right.image.shape[:2]
+        move = np.float32([[1.0, 0.0, 0.0], [0.0, 1.0, dv]])
+        image = cv2.warpAffine(right.image, move, (w, h), flags=cv2.INTER_CUBIC,
+                               borderMode=cv2.BORDER_REPLICATE)
+        foreground = cv2.warpAffine(right.foreground.astype(np.uint8), move, (w, h),
+                                    flags=cv2.INTER_NEAREST,
+                                    borderMode=cv2.BORDER_REPLICATE).astype(bool)
+        return replace(pair, right=replace(right, image=image, foreground=foreground))
 
     def _aligned_frames(
         self, frames: Iterable[tuple[float, np.ndarray]], *, segment: bool
