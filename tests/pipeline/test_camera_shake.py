@@ -44,6 +44,8 @@ def test_a_shaken_camera_keeps_its_heights(tmp_path: Path) -> None:
     summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
                        segmenter=make_segmenter_for("threshold", geometry))
     assert summary["pairs"] >= 5
+    assert any(w.startswith("the earlier frame of") and "moved back onto the later one's rows"
+               in w for w in summary["warnings"]), summary["warnings"]
     scores = evaluate_run(out, clip, force=True)
     errors = scores["height_error_objects"]
     assert scores["object_lost_visible"] < 0.02, scores["object_lost_visible"]

@@ -46,12 +46,15 @@ class StereoPair:
         left, right: the two buffered frames.
         travel_px: belt travel from right to left, aligned px (> 0).
         travel_sigma_px: its standard deviation.
+        cross_shift_px: how far ``right`` was moved across the belt onto ``left``'s rows
+            (0: not moved).
     """
 
     left: BufferedFrame
     right: BufferedFrame
     travel_px: float
     travel_sigma_px: float
+    cross_shift_px: float = 0.0
 
 
 class FrameBuffer:

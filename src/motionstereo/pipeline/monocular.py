@@ -724,7 +724,8 @@ class MotionStereoPipeline:
         foreground = cv2.warpAffine(right.foreground.astype(np.uint8), move, (w, h),
                                     flags=cv2.INTER_NEAREST,
                                     borderMode=cv2.BORDER_REPLICATE).astype(bool)
-        return replace(pair, right=replace(right, image=image, foreground=foreground))
+        return replace(pair, right=replace(right, image=image, foreground=foreground),
+                       cross_shift_px=dv)
 
     def _aligned_frames(
         self, frames: Iterable[tuple[float, np.ndarray]], *, segment: bool

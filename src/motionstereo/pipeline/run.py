@@ -391,6 +391,14 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             "(residual parallax after the belt's travel) but the match reads it below the "
             f"{config.foreground_seed_mm:g} mm seed: a flat object may be missing there (see "
             "the segmentation_check column of pairs.csv)")
+    shifted = [abs(float(r["cross_shift_px"])) for r in t["records"]
+               if isinstance(r.get("cross_shift_px"), int | float) and r["cross_shift_px"]]
+    if shifted:
+        warnings.append(
+            f"the earlier frame of {len(shifted)} pair(s) was moved back onto the later "
+            f"one's rows by up to {max(shifted):.2g} px (the belt moved across its direction "
+            "between them: a camera shaken on its mount, or a belt direction off in belt.yaml;"
+            " cross_shift_px in pairs/<pair>.json)")
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
