@@ -1,9 +1,11 @@
 """The foreground's shortcuts (issue 18) give exactly what the plain computations give.
 
 The height noise's medians come from an exact histogram selection instead of ``np.median``;
-``fill_holes`` and ``geometric_foreground`` work on their mask's box instead of the whole
-frame. Each is checked against the plain computation (``np.median``, SciPy's hole filling,
-the whole-frame foreground) on data that exercise their edges: ties, outliers, infinities,
+``fill_holes``, ``geometric_foreground`` and the fill of the pixels next to the earlier
+frame's edge work on their mask's box instead of the whole frame, and a window of a sub-pixel
+shifted pair is warped from that window's rows only. Each is checked against the plain
+computation (``np.median``, SciPy's hole filling, the whole-frame foreground, a per-pixel
+fill, the whole pair's warp) on data that exercise their edges: ties, outliers, infinities,
 even and odd counts, masks touching the frame's border.
 """
 
@@ -20,7 +22,8 @@ from motionstereo.pipeline.foreground import (
     geometric_foreground,
     height_noise_mm,
 )
-from motionstereo.pipeline.preprocess import painted_with
+from motionstereo.pipeline.monocular import _fill_from_the_right
+from motionstereo.pipeline.preprocess import painted_with, prepare_pair
 
 
 def _noise_by_numpy(height_mm: np.ndarray, region: np.ndarray) -> float:
@@ -125,3 +128,58 @@ def test_painted_with_is_numpys_where_on_windows_of_frames() -> None:
             expected = np.where(mask[:, :, None] if channels else mask, tex, image)
             out = painted_with(image, tex, mask)
             assert np.array_equal(out, expected) and not np.shares_memory(out, frame)
+
+
+def test_a_window_of_a_subpixel_shifted_pair_is_that_part_of_the_whole() -> None:
+    # the window's right frame is warped from its rows and the columns up to its end only
+    rng = np.random.default_rng(6)
+    for trial in range(40):
+        h, w = (int(v) for v in rng.integers(20, 140, 2))
+        shape = (h, w, 3) if trial % 2 else (h, w)
+        left, right = (cv2.GaussianBlur(rng.integers(0, 256, shape).astype(np.uint8),
+                                        (0, 0), 1.5) for _ in range(2))
+        fg = [rng.random((h, w)) < 0.3 for _ in range(2)]
+        travel = float(rng.uniform(0.02, min(w - 2, 30)))
+        y0, x0 = int(rng.integers(0, h - 1)), int(rng.integers(0, w - 1))
+        y1, x1 = int(rng.integers(y0 + 1, h + 1)), int(rng.integers(x0 + 1, w + 1))
+        if trial < 4:  # windows reaching the frame's last columns and rows
+            y1, x1 = h, w
+        window = (slice(y0, y1), slice(x0, x1))
+        whole = prepare_pair(left, right, *fg, travel, paint_belt=False, subpixel=True)
+        part = prepare_pair(left, right, *fg, travel, paint_belt=False, subpixel=True,
+                            window=window)
+        assert np.array_equal(part.right, whole.right[window])
+        assert np.array_equal(part.left, whole.left[window])
+        assert np.array_equal(part.right_valid, whole.right_valid[window])
+        assert part.disparity_offset_px == whole.disparity_offset_px == travel
+
+
+def _fill_by_pixels(disparity: np.ndarray, holes: np.ndarray, reach_px: int) -> np.ndarray:
+    out = disparity.copy()
+    w = disparity.shape[1]
+    for y, x in zip(*np.nonzero(holes), strict=True):
+        out[y, x] = np.nan
+        for k in range(1, reach_px + 1):
+            if x + k < w and not holes[y, x + k] and np.isfinite(disparity[y, x + k]):
+                out[y, x] = disparity[y, x + k]
+                break
+    return out
+
+
+def test_filling_from_the_right_takes_the_nearest_measured_pixel_within_reach() -> None:
+    # the fill works on the holes' box: holes anywhere, up to the frame's last column
+    rng = np.random.default_rng(7)
+    for trial in range(60):
+        h, w = (int(v) for v in rng.integers(1, 60, 2))
+        disparity = rng.normal(20.0, 3.0, (h, w))
+        disparity[rng.random((h, w)) < 0.2] = np.nan
+        holes = np.zeros((h, w), bool)
+        if trial:
+            y0, x0 = int(rng.integers(0, h)), int(rng.integers(0, w))
+            holes[y0 : y0 + int(rng.integers(1, 9)), x0 : x0 + int(rng.integers(1, 12))] = (
+                rng.random() < 0.8)
+            holes |= rng.random((h, w)) < 0.02 * (trial % 3)
+        reach = int(rng.integers(1, 10))
+        expected = _fill_by_pixels(disparity, holes, reach)
+        _fill_from_the_right(disparity, holes, reach_px=reach)
+        assert np.array_equal(disparity, expected, equal_nan=True)

@@ -1570,6 +1570,15 @@ def _static(left: np.ndarray, right: np.ndarray, *, window_px: int = _STATIC_WIN
 def _fill_from_the_right(disparity: np.ndarray, holes: np.ndarray, *, reach_px: int) -> None:
     """Give each ``holes`` pixel the disparity of the nearest pixel to its right (within
     ``reach_px``) that is not a hole, in place; NaN where there is none."""
+    rows = np.flatnonzero(holes.any(axis=1))
+    if not rows.size:
+        return
+    cols = np.flatnonzero(holes[rows[0] : rows[-1] + 1].any(axis=0))
+    # only the holes' box and the reach to its right take part (the whole frame per step
+    # cost 13 ms per 1280x720 pair); a view, so the fill is in place
+    box = (slice(rows[0], rows[-1] + 1),
+           slice(cols[0], min(disparity.shape[1], cols[-1] + 1 + reach_px)))
+    disparity, holes = disparity[box], holes[box]
     disparity[holes] = np.nan
     todo = holes.copy()
     for k in range(1, reach_px + 1):

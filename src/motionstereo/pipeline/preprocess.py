@@ -172,11 +172,15 @@ def prepare_pair(
         raise InputError(f"window {window} is not a part of the {h}x{w} frames")
     shift = math.floor(travel_px)
     if subpixel:
-        # the whole frame is moved: OpenCV's cubic warp gives a pixel values that depend on
-        # where the warped image starts (by 1 DN, now and then), so a part is not the same
+        # OpenCV's cubic warp gives pixel values that depend on the column where the warped
+        # image starts (by 1 DN, now and then), so the warp starts at column 0; the window's
+        # rows alone (a shift along the rows: every row's vertical weights are 0, 1, 0, 0)
+        # and the columns up to its end and the cubic support's 2 beyond give the whole
+        # warp's values there (tests/pipeline/test_foreground_shortcuts.py)
         M = np.array([[1.0, 0.0, float(travel_px)], [0.0, 1.0, 0.0]])
-        right_shifted = cv2.warpAffine(right, M, (w, h), flags=cv2.INTER_CUBIC,
-                                       borderMode=cv2.BORDER_CONSTANT)[y0:y1, x0:x1]
+        source = np.ascontiguousarray(right[y0:y1, : min(w, x1 + 3)])
+        right_shifted = cv2.warpAffine(source, M, (x1, y1 - y0), flags=cv2.INTER_CUBIC,
+                                       borderMode=cv2.BORDER_CONSTANT)[:, x0:x1]
         shift = math.ceil(travel_px) + 1  # the first columns with a whole cubic support
     else:
         right_shifted = _shift_window(right, shift, y0, y1, x0, x1)
