@@ -46,6 +46,7 @@ from motionstereo.pipeline.foreground import (
     eroded,
     geometric_foreground,
     height_noise_mm,
+    mask_box,
     moves_like_belt,
     refine_with_segmenter,
     residual_shift_px,
@@ -1019,7 +1020,12 @@ class MotionStereoPipeline:
         foreground, check, margin = setup.segmented, SegmenterCheck(), self.segmenter_margin_px
         if setup.geometric:
             assert candidates is not None and coarse is not None
-            heights = disparity_to_height(disparity, self.camera, baseline_mm=setup.baseline_mm)
+            # the heights are read on the candidates only (the whole frame's took 5 ms)
+            heights = np.full(disparity.shape, np.nan, np.float32)
+            box = mask_box(candidates)
+            if box is not None:
+                heights[box] = disparity_to_height(disparity[box], self.camera,
+                                                   baseline_mm=setup.baseline_mm)
             ring = candidates & ~dilated(coarse, np.ones((5, 5), np.uint8))
             noise = height_noise_mm(heights, ring) if ring.sum() > 200 else None
             found, _ = geometric_foreground(heights, candidates, px_per_mm=self.px_per_mm,
