@@ -24,8 +24,10 @@ SHAPE = (240, 320)
 SHIFTS = (2.0, 3.37, 5.81, 8.5, 11.13, 17.96)
 
 
-def test_bspline_coefficients_equal_scipy_and_interpolate_the_pixels() -> None:
-    image = np.random.default_rng(3).uniform(0, 255, (37, 53)).astype(np.float32)
+@pytest.mark.parametrize("shape", [(37, 53), (25, 40), (64, 30)])  # rows 8 at a time
+def test_bspline_coefficients_equal_scipy_and_interpolate_the_pixels(
+        shape: tuple[int, int]) -> None:
+    image = np.random.default_rng(3).uniform(0, 255, shape).astype(np.float32)
     coef = bspline_coefficients(image)
     expected = ndimage.spline_filter(image.astype(np.float64), order=3, mode="mirror")
     np.testing.assert_allclose(coef, expected, atol=1e-3)
