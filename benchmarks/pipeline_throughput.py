@@ -26,6 +26,9 @@ alternately; it still grows somewhat with the load, through shared caches and co
 worker (after the warm-up pass: numba's kernels loaded), the profile
 ``docs/performance.md`` keeps.
 
+``--scene lab-grey`` runs the geometry-first clips (an object the segmenter cannot see) instead
+of ``lab``.
+
 Run: ``.venv/bin/python benchmarks/pipeline_throughput.py [--presets motion,default]``.
 Targets (issue 7): >= 10 pairs/s at 640x360 and >= 3 pairs/s at 1280x720 on 2 cores.
 """
@@ -55,6 +58,9 @@ from motionstereo.synth.truth import true_belt_geometry
 from motionstereo.video.source import open_source
 
 SIZES = {"640x360": "lab-sd", "1280x720": "lab"}
+#: ``--scene``: the clips of each size (``lab-grey``: a grey pyramid on the belt's own
+#: texture, which the segmenter cannot see: the geometry-first foreground)
+SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"}}
 
 
 def free_cores(threads: int = 2) -> float:
@@ -128,6 +134,9 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--presets", default="motion")
     parser.add_argument("--sizes", default=",".join(SIZES))
+    parser.add_argument("--scene", default="lab", choices=sorted(SCENES),
+                        help="the clips: lab (colour foreground after the geometric check) "
+                             "or lab-grey (geometry-first)")
     parser.add_argument("--workers", default="1,auto",
                         help="matching threads to run, comma-separated ('auto': the default)")
     parser.add_argument("--profile", type=int, default=0, metavar="N",
@@ -140,10 +149,11 @@ def main() -> None:
           f"{'cpu ms':>8}{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'host ms':>10}"
           "  stages (ms/frame)")
     for size in args.sizes.split(","):
-        clip = args.work / SIZES[size]
-        render_clip(load_scene(SIZES[size], {"frames": args.frames}), clip, overwrite=False)
+        name = SCENES[args.scene][size]
+        clip = args.work / name
+        render_clip(load_scene(name, {"frames": args.frames}), clip, overwrite=False)
         geometry = true_belt_geometry(clip)
-        print(f"{size}: cores free {free_cores():.2f} (of 2)", flush=True)
+        print(f"{size} {name}: cores free {free_cores():.2f} (of 2)", flush=True)
         for preset in args.presets.split(","):
             for workers in worker_counts:
                 pipe = MotionStereoPipeline(geometry, PipelineConfig(preset=preset),

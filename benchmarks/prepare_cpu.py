@@ -9,7 +9,8 @@ work the wall-clock times swing with the load; the CPU time much less, so two ve
 code compare by running this script alternately on each and reading the CPU medians (it still
 grows somewhat with the load, through shared caches and cores).
 
-Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]``.
+Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]
+[--scene lab-grey]``.
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ from motionstereo.synth.truth import true_belt_geometry
 from motionstereo.video.source import open_source
 
 SIZES = {"640x360": "lab-sd", "1280x720": "lab"}
+#: ``--scene``: the clips of each size (``lab-grey``: a grey pyramid on the belt's own
+#: texture, which the segmenter cannot see: the geometry-first foreground)
+SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"}}
 
 
 def measured_pairs(pipe: MotionStereoPipeline, clip: Path) -> list[tuple[int, object]]:
@@ -49,9 +53,12 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--size", default="1280x720", choices=sorted(SIZES))
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--scene", default="lab", choices=sorted(SCENES),
+                        help="the clips: lab, or lab-grey (geometry-first)")
     args = parser.parse_args()
-    clip = args.work / SIZES[args.size]
-    render_clip(load_scene(SIZES[args.size], {"frames": args.frames}), clip, overwrite=False)
+    name = SCENES[args.scene][args.size]
+    clip = args.work / name
+    render_clip(load_scene(name, {"frames": args.frames}), clip, overwrite=False)
     geometry = true_belt_geometry(clip)
     pipe = MotionStereoPipeline(geometry, PipelineConfig(preset="motion"),
                                 segmenter=make_segmenter_for("threshold", geometry), workers=1)
@@ -65,7 +72,7 @@ def main() -> None:
             wall.append(time.perf_counter() - t0)
             for key, values in stages.items():
                 values.append(result.timings_s[key])
-    print(f"{args.size}: {len(pairs)} pairs x {args.repeat}: per pair CPU median "
+    print(f"{args.size} {name}: {len(pairs)} pairs x {args.repeat}: per pair CPU median "
           f"{1e3 * statistics.median(cpu):.1f} ms (mean {1e3 * statistics.fmean(cpu):.1f}), "
           f"wall median {1e3 * statistics.median(wall):.1f} ms; wall medians "
           + " ".join(f"{k} {1e3 * statistics.median(v):.1f}" for k, v in stages.items()),
