@@ -68,15 +68,12 @@ def bspline_coefficients(image: np.ndarray) -> np.ndarray:
     return _prefilter(a, _Z1)
 
 
-@numba.njit(cache=True, nogil=True)
-def _prefilter(s, z):  # pragma: no cover - numba
-    h, w = s.shape
-    out = np.empty((h, w), np.float32)
-    gain = (1.0 - z) * (1.0 - 1.0 / z)
-    end = z / (z * z - 1.0)
+@numba.njit(cache=True, nogil=True, inline="always")
+def _prefilter_rows(s, z, gain, end, out):  # pragma: no cover - numba
     # along the rows (mirror boundaries; z ** 24 < 2e-14 bounds the causal start's sum),
     # _ROWS rows at a time side by side: each row's recursion is a chain of dependent steps,
     # so one row alone waits on every step; the same operations, 1.9x faster
+    h, w = s.shape
     rows = np.zeros((w, _ROWS), np.float64)
     horizon = min(w, 24)
     for y0 in range(0, h, _ROWS):
@@ -100,6 +97,15 @@ def _prefilter(s, z):  # pragma: no cover - numba
         for j in range(n):
             for x in range(w):
                 out[y0 + j, x] = rows[x, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _prefilter(s, z):  # pragma: no cover - numba
+    h, w = s.shape
+    out = np.empty((h, w), np.float32)
+    gain = (1.0 - z) * (1.0 - 1.0 / z)
+    end = z / (z * z - 1.0)
+    _prefilter_rows(s, z, gain, end, out)
     # along the columns, in place, a whole row at a time (contiguous)
     horizon = min(h, 24)
     first = np.zeros(w, np.float64)
