@@ -46,6 +46,7 @@ from motionstereo.pipeline.foreground import (
     eroded,
     geometric_foreground,
     height_noise_mm,
+    mask_box,
     moves_like_belt,
     refine_with_segmenter,
     residual_shift_px,
@@ -1092,7 +1093,12 @@ class MotionStereoPipeline:
         foreground, check, margin = setup.segmented, SegmenterCheck(), self.segmenter_margin_px
         if setup.geometric:
             assert candidates is not None and coarse is not None
-            heights = disparity_to_height(disparity, self.camera, baseline_mm=setup.baseline_mm)
+            # the heights are read on the candidates only (the whole frame's took 5 ms)
+            heights = np.full(disparity.shape, np.nan, np.float32)
+            box = mask_box(candidates)
+            if box is not None:
+                heights[box] = disparity_to_height(disparity[box], self.camera,
+                                                   baseline_mm=setup.baseline_mm)
             ring = candidates & ~dilated(coarse, np.ones((5, 5), np.uint8))
             noise = height_noise_mm(heights, ring) if ring.sum() > 200 else None
             found, _ = geometric_foreground(heights, candidates, px_per_mm=self.px_per_mm,
@@ -1727,6 +1733,15 @@ def _static(left: np.ndarray, right: np.ndarray, *, window_px: int = _STATIC_WIN
 def _fill_from_the_right(disparity: np.ndarray, holes: np.ndarray, *, reach_px: int) -> None:
     """Give each ``holes`` pixel the disparity of the nearest pixel to its right (within
     ``reach_px``) that is not a hole, in place; NaN where there is none."""
+    rows = np.flatnonzero(holes.any(axis=1))
+    if not rows.size:
+        return
+    cols = np.flatnonzero(holes[rows[0] : rows[-1] + 1].any(axis=0))
+    # only the holes' box and the reach to its right take part (the whole frame per step
+    # cost 13 ms per 1280x720 pair); a view, so the fill is in place
+    box = (slice(rows[0], rows[-1] + 1),
+           slice(cols[0], min(disparity.shape[1], cols[-1] + 1 + reach_px)))
+    disparity, holes = disparity[box], holes[box]
     disparity[holes] = np.nan
     todo = holes.copy()
     for k in range(1, reach_px + 1):
