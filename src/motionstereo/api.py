@@ -364,7 +364,9 @@ class Reconstruction:
     def pairs(self) -> pd.DataFrame:
         """``pairs.csv``, one row per pair: ``pair``, ``left_frame``, ``right_frame``,
         ``baseline_mm``, ``status``, ``travel_px``, ``valid_fraction``, ``objects``,
-        ``foreground``, ``segmentation_check`` ("" where segmenter and geometry agreed)...
+        ``foreground``, ``segmentation_check`` ("" where segmenter and geometry agreed),
+        ``scale_check`` ("" where the travel was the belt's or the objects' as the segmenter
+        saw them)...
 
         Example:
             >>> rec.pairs[["pair", "baseline_mm", "valid_fraction", "foreground"]]
@@ -660,7 +662,7 @@ _TABLE_TYPES: dict[str, dict[str, str]] = {
                   "travel_sigma_px": "float64", "belt_contact_mm": "float64",
                   "baseline_sigma_px": "float64", "valid_fraction": "float64",
                   "objects": "int64", "match_s": "float64", "foreground": "str",
-                  "segmentation_check": "str"},
+                  "segmentation_check": "str", "scale_check": "str"},
     "objects.csv": {"pair": "int64", "left_frame": "int64", "track_id": "int64",
                     "length_mm": "float64", "width_mm": "float64", "max_height_mm": "float64",
                     "mean_height_mm": "float64", "volume_mm3": "float64",

@@ -222,8 +222,14 @@ class KeypointTravelEstimator:
     # ------------------------------------------------------------------ matching
     def displacements(self, prev: Features, curr: Features) -> np.ndarray:
         """Ratio-test matches from ``prev`` to ``curr`` as ``(M, 2)`` displacements (du, dv)."""
+        return self._matches(prev, curr)[0]
+
+    def _matches(self, prev: Features, curr: Features) -> tuple[np.ndarray, np.ndarray]:
+        """The displacements of :meth:`displacements` and the ``(M, 2)`` positions in
+        ``curr`` of the matches they belong to."""
+        none = np.zeros((0, 2), np.float64)
         if len(prev) < 2 or len(curr) < 2:
-            return np.zeros((0, 2), np.float64)
+            return none, none
         # FLANN builds its randomised index from OpenCV's per-thread RNG: without a fixed
         # seed, the matches (and the travel, by a few thousandths of a pixel) would depend
         # on whatever drew from that RNG earlier in the process.
@@ -235,26 +241,39 @@ class KeypointTravelEstimator:
                 q.append(pair[0].queryIdx)
                 t.append(pair[0].trainIdx)
         if not q:
-            return np.zeros((0, 2), np.float64)
-        d = curr.points_px[np.array(t)].astype(np.float64) - prev.points_px[np.array(q)]
+            return none, none
+        at = curr.points_px[np.array(t)].astype(np.float64)
+        d = at - prev.points_px[np.array(q)]
         lo, hi = self.travel_range_px
         keep = (d[:, 0] >= lo) & (d[:, 0] <= hi)
-        return d[keep]
+        return d[keep], at[keep]
 
     def estimate(self, prev: Features, curr: Features) -> TravelEstimate:
         """Belt travel from ``prev`` to ``curr`` (see :func:`travel_from_displacements`)."""
+        return self.estimate_with_inliers(prev, curr)[0]
+
+    def estimate_with_inliers(self, prev: Features, curr: Features
+                              ) -> tuple[TravelEstimate, np.ndarray]:
+        """:meth:`estimate`, and the ``(N, 2)`` positions ``(u, v)`` in ``curr`` of the
+        inliers it averaged (none when it failed): where the travel was measured."""
+        none = np.zeros((0, 2), np.float64)
         if len(prev) < self.min_inliers or len(curr) < self.min_inliers:
             return TravelEstimate.failed(
                 SOURCE, f"too few keypoints on the belt ({len(prev)}, {len(curr)})",
                 n_inliers=min(len(prev), len(curr)),
-            )
-        return travel_from_displacements(
-            self.displacements(prev, curr),
+            ), none
+        d, at = self._matches(prev, curr)
+        est, sel = _travel_and_inliers(
+            d,
             bin_px=self.bin_px,
             max_dv_px=self.max_dv_px,
             inlier_sigmas=self.inlier_sigmas,
             min_inliers=self.min_inliers,
         )
+        if not est.ok or sel is None:
+            return est, none
+        finite = np.all(np.isfinite(d), axis=1)
+        return est, at[finite][sel]
 
     def estimate_frames(
         self,
@@ -303,15 +322,34 @@ def travel_from_displacements(
     Returns:
         A :class:`TravelEstimate`; ``ok=False`` with a reason when there is too little support.
     """
+    return _travel_and_inliers(d, bin_px=bin_px, max_dv_px=max_dv_px,
+                               inlier_sigmas=inlier_sigmas, min_inliers=min_inliers,
+                               max_iterations=max_iterations, source=source)[0]
+
+
+def _travel_and_inliers(
+    d: np.ndarray,
+    *,
+    bin_px: float = 0.5,
+    max_dv_px: float = 2.0,
+    inlier_sigmas: float = 1.0,
+    min_inliers: int = 12,
+    max_iterations: int = 20,
+    source: str = SOURCE,
+) -> tuple[TravelEstimate, np.ndarray | None]:
+    """:func:`travel_from_displacements` and its inliers: a boolean mask over the finite
+    rows of ``d`` (None when it failed)."""
     d = np.asarray(d, dtype=np.float64).reshape(-1, 2)
     d = d[np.all(np.isfinite(d), axis=1)]
     if len(d) < min_inliers:
-        return TravelEstimate.failed(source, f"too few matches ({len(d)})", n_inliers=len(d))
+        return TravelEstimate.failed(source, f"too few matches ({len(d)})",
+                                     n_inliers=len(d)), None
     du, dv = d[:, 0], d[:, 1]
     lo = math.floor(du.min() / bin_px) - 2
     hi = math.ceil(du.max() / bin_px) + 3
     if hi - lo > 2_000_000:
-        return TravelEstimate.failed(source, "displacement range too wide", n_inliers=len(d))
+        return TravelEstimate.failed(source, "displacement range too wide",
+                                     n_inliers=len(d)), None
     hist, edges = np.histogram(du, bins=np.arange(lo, hi + 1) * bin_px)
     smooth = np.convolve(hist, [1.0, 2.0, 1.0], mode="same")
     k = int(np.argmax(smooth))
@@ -321,13 +359,13 @@ def travel_from_displacements(
         return TravelEstimate.failed(
             source, f"no clear displacement mode ({int(cand.sum())} matches near it)",
             n_inliers=int(cand.sum()),
-        )
+        ), None
     dv0 = float(np.median(dv[cand]))
     cand &= np.abs(dv - dv0) <= max_dv_px
     if cand.sum() < min_inliers:
         return TravelEstimate.failed(
             source, f"too few matches agree in v ({int(cand.sum())})", n_inliers=int(cand.sum())
-        )
+        ), None
     # robust spread of the candidates (fixed during the clipping, so a one-sigma clip does not
     # shrink onto itself), then iterate the centre
     mu = np.median(d[cand], axis=0)
@@ -344,8 +382,8 @@ def travel_from_displacements(
             break
     n = int(sel.sum())
     if n < min_inliers:
-        return TravelEstimate.failed(source, f"too few inliers ({n})", n_inliers=n)
+        return TravelEstimate.failed(source, f"too few inliers ({n})", n_inliers=n), None
     # standard error from the un-truncated (robust) spread: the truncated inliers' own spread
     # would understate it
     sigma = max(float(scale[0]), float(np.std(du[sel])), 1e-3) / math.sqrt(n)
-    return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True)
+    return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True), sel

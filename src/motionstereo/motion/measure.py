@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from motionstereo.motion.dense_track import DenseTravelTracker
-from motionstereo.motion.estimate import Roi, TravelEstimate, same_frame
+from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixels, same_frame
 from motionstereo.motion.keypoints import Features, KeypointTravelEstimator
 from motionstereo.motion.markers import (
     MarkerDetector,
@@ -46,12 +46,15 @@ from motionstereo.motion.markers import (
     travel_from_markers,
 )
 from motionstereo.motion.phase import PhaseTravelEstimator
+from motionstereo.motion.plain_belt import check_keypoints_on_belt
 
 #: label of static surroundings in foreground label maps (the renderer's convention); a
 #: boolean foreground map has no such label, so the object fallback sees only the ROI
 STATIC_LABEL = 255
 SOURCE_DENSE = "phase"
 SOURCE_KEYPOINTS = "keypoints"
+#: the note of a keypoint travel found to lie on objects (a plain belt, objects missed)
+NOTE_KEYPOINTS_ON_OBJECTS = "keypoints on objects"
 
 
 @dataclass(frozen=True)
@@ -337,8 +340,22 @@ class BeltMotion:
     ) -> TravelEstimate | None:
         """The keypoints' travel, checking the dense tracking's (``tracked``) or, without it,
         cross-checked by the dense estimator started from it; None when the keypoints fail
-        (the reason appended to ``notes`` and warned once)."""
-        kp = self.keypoints.estimate(p_feats, feats)
+        (the reason appended to ``notes`` and warned once). A travel kept from keypoints
+        that lie on a plain belt's objects is theirs (:meth:`_on_missed_objects`)."""
+        kp, inliers_px = self.keypoints.estimate_with_inliers(p_feats, feats)
+        est = self._checked_keypoint_travel(p_frame, frame, p_fg, fg, kp, notes,
+                                            tracked=tracked)
+        if est is not None and est.source == SOURCE_KEYPOINTS:
+            return self._on_missed_objects(frame, fg, est, inliers_px) or est
+        return est
+
+    def _checked_keypoint_travel(
+        self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
+        fg: np.ndarray | None, kp: TravelEstimate, notes: list[str],
+        *, tracked: TravelEstimate | None = None,
+    ) -> TravelEstimate | None:
+        """:meth:`_keypoint_travel` of the keypoints' estimate ``kp``, before the test of
+        where its inliers lie."""
         if kp.ok and tracked is not None and tracked.ok:
             # the check of the dense tracking, every keypoint_interval frames
             diff = tracked.travel_px - kp.travel_px
@@ -361,6 +378,27 @@ class BeltMotion:
         self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
                    "falling back to dense correlation (plain belt? consider markers)")
         return None
+
+    def _on_missed_objects(self, frame: np.ndarray, fg: np.ndarray | None,
+                           kp: TravelEstimate, inliers_px: np.ndarray) -> TravelEstimate | None:
+        """The keypoints' travel as the objects' (source ``"objects"``, its uncertainty
+        covering their height bias) when its inliers lie on a plain belt's non-belt texture
+        (:func:`~motionstereo.motion.plain_belt.check_keypoints_on_belt`: objects the
+        segmenter missed), warned once; None when they lie on the belt."""
+        gray = as_gray(frame)
+        belt = belt_pixels(gray.shape, foreground=fg, roi=self.roi,
+                           dilate_px=self.keypoints.mask_margin_px)
+        check = check_keypoints_on_belt(gray, belt, inliers_px)
+        if not check.on_objects:
+            return None
+        self._warn("missed objects", "the belt is plain, yet keypoints were found on it in "
+                   "some frames: they lie on objects the segmenter missed, so their travel "
+                   "is the objects' (biased by their height; source 'objects', see the notes "
+                   "in frames.csv), not the belt's")
+        sigma = max(kp.sigma_px, self.object_bias * abs(kp.travel_px))
+        note = f"{NOTE_KEYPOINTS_ON_OBJECTS}: {check.describe()}"
+        return TravelEstimate(kp.travel_px, kp.dv_px, sigma, kp.n_inliers, "objects", True,
+                              f"{note}; {kp.reason}" if kp.reason else note)
 
     def _cross_checked(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,

@@ -31,11 +31,17 @@ from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 from motionstereo.errors import InputError
 from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
-from motionstereo.motion.measure import BeltMotion
+from motionstereo.motion.measure import NOTE_KEYPOINTS_ON_OBJECTS, BeltMotion
 from motionstereo.motion.odometry import BeltOdometry
 from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
+from motionstereo.pipeline.feet_scale import (
+    STATUS_UNANCHORED,
+    combined_contact,
+    scale_note,
+    textured_pixels,
+)
 from motionstereo.pipeline.foreground import (
     FOREGROUND_MODES,
     ForegroundThresholds,
@@ -349,6 +355,7 @@ class PairResult:
     foreground_mode: str = "colour"
     check: SegmenterCheck = field(default_factory=SegmenterCheck)
     margin_px: int = 0
+    scale_check: str = ""
 
 
 @dataclass(frozen=True)
@@ -760,9 +767,76 @@ class MotionStereoPipeline:
 
     def _travel_from_objects(self, pair: StereoPair) -> bool:
         """Whether any travel between the pair's frames was measured on the objects."""
+        return any(e.source == "objects" for e in self._measured_between(pair))
+
+    def _measured_between(self, pair: StereoPair) -> list[Any]:
+        """The measured travels between the pair's frames."""
         f0 = self._frame0
         between = self._frames.estimates[pair.right.index + 1 - f0 : pair.left.index + 1 - f0]
-        return any(e is not None and e.ok and e.source == "objects" for e in between)
+        return [e for e in between if e is not None and e.ok]
+
+    def _travel_on_missed_objects(self, pair: StereoPair) -> bool:
+        """Whether a travel between the pair's frames came from keypoints that lay on objects
+        the segmenter missed (a plain belt: :mod:`motionstereo.motion.plain_belt`)."""
+        return any(e.source == "objects" and e.reason.startswith(NOTE_KEYPOINTS_ON_OBJECTS)
+                   for e in self._measured_between(pair))
+
+    def _match_scaled_by_feet(self, index: int, pair: StereoPair) -> PairResult:
+        """:meth:`match_pair` of a pair whose travel came from objects the segmenter missed:
+        the scale from the objects' feet (:meth:`_feet_contact`), then the pair matched at
+        that travel; without an anchor matched at the measured travel, its status
+        :data:`~motionstereo.pipeline.feet_scale.STATUS_UNANCHORED`
+        (see :mod:`motionstereo.pipeline.feet_scale`)."""
+        t0 = time.perf_counter()
+        feet = self._feet_contact(pair)
+        feet_s = time.perf_counter() - t0
+        mode = self.pair_foreground_mode(pair)
+        if not feet.applied:
+            result = self.match_pair(index, pair, mode=mode)
+            result.status = STATUS_UNANCHORED
+        else:
+            scaled = replace(pair, travel_px=feet.travel_px,
+                             travel_sigma_px=feet.travel_sigma_px)
+            result = self.match_pair(index, scaled, mode=mode)
+            result.belt_contact = combined_contact(pair.travel_px, feet, result.belt_contact,
+                                                   self.camera.belt_distance_mm)
+            result.pair = pair
+        result.scale_check = scale_note(pair.travel_px, feet, anchored=feet.applied)
+        result.timings_s["prepare"] += feet_s  # the unpainted match is part of its work
+        return result
+
+    def _feet_contact(self, pair: StereoPair) -> ContactCorrection:
+        """The belt contact of the objects' textured pixels, matched unpainted over the
+        disparities from the deepest the objects' travel can put the belt to the height
+        limit (see :mod:`motionstereo.pipeline.feet_scale`)."""
+        cfg = self.config
+        setup = self._pair_setup(pair, "colour", contact_margin=self._widest_contact_margin())
+        setup = replace(setup, paint=False, segmented=~self.outside)
+        prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, None, None)
+        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        disparity, _ = self._without_unseen(residual, confidence, validity, prepared, offset,
+                                            geometric=False)
+        heights = disparity_to_height(disparity, self.camera, baseline_mm=setup.baseline_mm)
+        measured = ((validity & vbits.VALID) > 0) & ((validity & vbits.FILLED) == 0)
+        # on the belt only: beyond it the static surroundings' texture (and the belt's edges,
+        # along the travel) match at any disparity
+        on_belt = ~self._not_belt
+        objects = textured_pixels(pair.left.image, on_belt) & on_belt & measured
+        contact = belt_contact_travel(heights, objects, setup.travel,
+                                      self.camera.belt_distance_mm,
+                                      percentile=cfg.belt_contact_percentile)
+        if contact.applied and self._floor_cut_off(setup, contact, offset + min_d):
+            return replace(contact, travel_px=setup.travel, applied=False,
+                           reason=f"the objects' floor ({contact.floor_height_mm:+.0f} mm) "
+                           "lies at the bottom of the heights searched")
+        if contact.applied and contact.floor_height_mm > -2 * contact.floor_sigma_mm:
+            # the lowest textured parts move (nearly) at the keypoints' travel: nothing
+            # lower shows where the objects meet the belt
+            return replace(contact, travel_px=setup.travel, applied=False,
+                           reason=f"the objects' floor reads {contact.floor_height_mm:+.1f} "
+                           f"+- {contact.floor_sigma_mm:.1f} mm, not clearly below the "
+                           "travel's: no part of them is seen meeting the belt")
+        return contact
 
     def pair_foreground_mode(self, pair: StereoPair) -> str:
         """``"geometry"`` or ``"colour"``: how the objects of ``pair`` are found.
@@ -803,6 +877,9 @@ class MotionStereoPipeline:
         longer than the margin allows, as with tall objects on a plain belt) is matched again
         with the widest margin the objects' heights allow.
         """
+        if mode is None and self.config.belt_contact != "off" \
+                and self._travel_on_missed_objects(pair):
+            return self._match_scaled_by_feet(index, pair)
         t0 = time.perf_counter()
         setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
                                  contact_margin=contact_margin)

@@ -104,7 +104,7 @@ PRODUCTS_VERSION = 4
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
-                "objects", "match_s", "foreground", "segmentation_check"]
+                "objects", "match_s", "foreground", "segmentation_check", "scale_check"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
@@ -213,6 +213,7 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "foreground": result.foreground_mode,
         "margin_px": result.margin_px,
         "segmentation_check": result.check.describe(),
+        "scale_check": getattr(result, "scale_check", ""),
         "segmenter_missed_objects": result.check.missed_objects,
         "segmentation_disagrees": result.check.disagrees,
         "low_unconfirmed": result.check.low_unconfirmed,
@@ -448,7 +449,7 @@ class ProductWriter:
                         r.get("belt_contact_mm", ""), r.get("baseline_sigma_px", ""),
                         r["valid_fraction"],
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
-                        r.get("segmentation_check", "")])
+                        r.get("segmentation_check", ""), r.get("scale_check", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
         objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
                    for r in records for o in r["objects"]]
