@@ -30,6 +30,7 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.pipeline.feet_scale import STATUS_UNANCHORED
 from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
 from motionstereo.pipeline.monocular import (
     KeptPair,
@@ -307,7 +308,13 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
     low_unconfirmed: list[int] = []
     at_height_limit: dict[int, set[int]] = {}  # pair -> its objects whose top reads the limit
     missed_objects = 0
+    feet_scaled: list[int] = []  # pairs whose scale came from the feet of missed objects
+    unanchored: list[int] = []  # ... and those whose scale nothing anchored
     for record in records:
+        if record.get("status") == STATUS_UNANCHORED:
+            unanchored.append(int(record["pair"]))
+        elif record.get("scale_check"):
+            feet_scaled.append(int(record["pair"]))
         modes[record["foreground"]] = modes.get(record["foreground"], 0) + 1
         statuses[record["status"]] = statuses.get(record["status"], 0) + 1
         if record.get("segmentation_disagrees"):
@@ -321,7 +328,26 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
             at_height_limit[int(record["pair"])] = limited
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
-            "missed_objects": missed_objects, "records": records}
+            "missed_objects": missed_objects, "records": records,
+            "scale": {"from_objects_feet": feet_scaled, "unanchored": unanchored}}
+
+
+def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
+    """The run's warnings about pairs whose travel came from objects the segmenter missed
+    (``scale_check`` of ``pairs.csv``): their scale from the objects' feet, or none."""
+    out = []
+    for key, what in (("unanchored", "nothing anchors their scale (status "
+                       f"'{STATUS_UNANCHORED}'): their heights and sizes are not to be "
+                       "trusted"),
+                      ("from_objects_feet", "their scale comes from where those objects meet "
+                       "the belt (belt_contact_mm), less certain than a belt's travel")):
+        pairs = scale[key]
+        if pairs:
+            listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+            out.append(f"the belt travel of {len(pairs)} pair(s) (pair {listed}) was measured "
+                       f"on objects the segmenter missed (keypoints on a plain belt); {what} "
+                       "(see the scale_check column of pairs.csv)")
+    return out
 
 
 #: a pair whose baseline's uncertainty exceeds this share of it has no usable belt travel
@@ -359,6 +385,7 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     unreliable = unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm)
     if unreliable:
         warnings.append(unreliable)
+    warnings.extend(scale_warnings(t["scale"]))
     if t["low_unconfirmed"]:
         warnings.append(
             f"in {len(t['low_unconfirmed'])} pair(s) a broad region shifts like a low object "
@@ -434,6 +461,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "dropped_frames": motion.n_dropped,
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
+        "scale_from_objects": t["scale"],
         "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),
         "belt_travel_total_mm": float((positions.max() - positions.min()) / pipeline.px_per_mm),
         "px_per_mm": pipeline.px_per_mm,
