@@ -12,7 +12,9 @@ belt-contact correction (:func:`~motionstereo.reconstruct.belt_contact.belt_cont
 puts those on the belt. The pair is then matched at that travel as usual.
 
 When nothing anchors it (too few textured pixels, a floor at the bottom of the search, a
-floor above the belt), the pair's status says so (:data:`STATUS_UNANCHORED`).
+floor not clearly below the measured travel's: less than :data:`FEET_MIN_CORRECTION_PX` or
+twice its own uncertainty), the pair keeps the measured travel and its status says so
+(:data:`STATUS_UNANCHORED`).
 """
 
 from __future__ import annotations
@@ -30,6 +32,12 @@ from motionstereo.reconstruct.belt_contact import ContactCorrection
 STATUS_UNANCHORED = "scale-unanchored"
 #: window of the local spread that outlines the objects on a plain belt, px
 TEXTURE_WINDOW_PX = 5
+#: a feet correction of the travel smaller than this (px of disparity) is not believed: the
+#: 3rd percentile of an unpainted match's heights lies that far below the true floor by
+#: noise alone (rendered `sea` at 640x360 without a segmenter, 1 px = 43 mm there: floors
+#: 0.9-2 px below the fish's travel, baselines 2.7-6.2 % short, where the fish's own
+#: travel was 0-2.6 % long); on the plain-belt lab-sd scene of a 180 mm box it was 13 px
+FEET_MIN_CORRECTION_PX = 2.0
 
 
 def textured_pixels(image: np.ndarray, belt: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.feet_scale import (
+    FEET_MIN_CORRECTION_PX,
     STATUS_UNANCHORED,
     combined_contact,
     scale_note,
@@ -829,6 +830,12 @@ class MotionStereoPipeline:
             return replace(contact, travel_px=setup.travel, applied=False,
                            reason=f"the objects' floor ({contact.floor_height_mm:+.0f} mm) "
                            "lies at the bottom of the heights searched")
+        if contact.applied and setup.travel - contact.travel_px < FEET_MIN_CORRECTION_PX:
+            return replace(contact, travel_px=setup.travel, applied=False,
+                           reason=f"the objects' floor ({contact.floor_height_mm:+.0f} mm) "
+                           f"lies {setup.travel - contact.travel_px:.2f} px below the "
+                           f"measured travel, less than {FEET_MIN_CORRECTION_PX:g} px: at this "
+                           "resolution the matcher's noise, not the objects' feet")
         if contact.applied and contact.floor_height_mm > -2 * contact.floor_sigma_mm:
             # the lowest textured parts move (nearly) at the keypoints' travel: nothing
             # lower shows where the objects meet the belt
