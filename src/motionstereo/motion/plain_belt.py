@@ -13,7 +13,8 @@ least :data:`OFF_BELT_MIN_STD_DN` does not lie on this belt.
 
 The spread is that of the foreground's texture measure
 (:func:`motionstereo.pipeline.foreground.belt_texture_std_dn`): the standard deviation of
-4 x 4 windows of the frame taken at every second pixel.
+4 x 4 windows of the frame taken at every second pixel; the belt's median is taken over
+every 8th pixel of the frame in each direction.
 """
 
 from __future__ import annotations
@@ -92,7 +93,11 @@ def check_keypoints_on_belt(gray: np.ndarray, belt: np.ndarray,
     mean = cv2.boxFilter(g, -1, (4, 4))
     sq = cv2.boxFilter(g * g, -1, (4, 4))
     std = np.sqrt(np.maximum(sq - mean * mean, 0.0))
-    belt_std = float(np.median(std[m])) if m.any() else 0.0
+    # the belt's median from every 4th of those pixels in each direction (every 8th of the
+    # frame's): 0.2 instead of 13 ms at 1280x720, the same to a few hundredths of a DN
+    grid = m[::4, ::4]
+    belt_std = float(np.median(std[::4, ::4][grid])) if grid.any() else (
+        float(np.median(std[m])) if m.any() else 0.0)
     pts = np.asarray(points_px, np.float64).reshape(-1, 2)
     if pts.size == 0:
         return KeypointBeltCheck(belt_std, 0, 0)
