@@ -5,7 +5,9 @@ only on the objects, which the run took for the belt (before: baseline 81.5 mm f
 62, +31 %, with a travel sigma of 0.03 px; the 180 mm box read as 2-3 fragments 14-56 mm
 high). Now the keypoints are found to lie off the plain belt's texture, the travel is the
 objects', and the pair's scale comes from where the objects meet the belt; a box seen
-straight from above shows no such place, and its pairs say that nothing anchors them.
+straight from above shows no such place, and its pairs say that nothing anchors them;
+keypoints on a flat label printed on the belt, under a box that stands above it, keep their
+(right) travel.
 """
 
 from __future__ import annotations
@@ -86,3 +88,21 @@ def test_a_box_seen_from_above_leaves_the_scale_unanchored(tmp_path: Path) -> No
     assert all("UNANCHORED" in p["scale_check"] for p in pairs)
     assert summary["scale_from_objects"]["unanchored"] == [int(p["pair"]) for p in pairs]
     assert any("nothing anchors their scale" in w for w in summary["warnings"])
+
+
+@pytest.mark.slow
+def test_keypoints_on_a_mark_of_the_belt_keep_the_travel(tmp_path: Path) -> None:
+    # a flat printed label (1 mm) holds the keypoints; a 120 mm box stands beside it
+    summary, pairs, frames, clip = _run(tmp_path, [
+        {"kind": "box", "size_mm": [200.0, 120.0, 1.0], "position_mm": [-40.0, 90.0],
+         "tint": [0.8, 0.8, 0.8], "texture": TEXTURE},
+        {"kind": "box", "size_mm": [80.0, 80.0, 120.0], "position_mm": [-60.0, -140.0],
+         "tint": [0.9, 0.6, 0.4],
+         "texture": {"kind": "noise", "feature_mm": 6.0, "contrast": 0.1, "mean": 0.6}}])
+    _keypoints_on_objects(summary, frames)
+    assert pairs and summary["scale_from_objects"]["kept"] == [int(p["pair"]) for p in pairs]
+    assert any("so their travel is kept" in w for w in summary["warnings"])
+    for p in pairs:
+        true_mm = _true_baseline_mm(clip, int(p["left_frame"]), int(p["right_frame"]))
+        assert p["status"] == "ok" and "travel kept" in p["scale_check"]
+        assert float(p["baseline_mm"]) == pytest.approx(true_mm, rel=0.005)

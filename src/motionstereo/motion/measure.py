@@ -392,9 +392,10 @@ class BeltMotion:
         if not check.on_objects:
             return None
         self._warn("missed objects", "the belt is plain, yet keypoints were found on it in "
-                   "some frames: they lie on objects the segmenter missed, so their travel "
-                   "is the objects' (biased by their height; source 'objects', see the notes "
-                   "in frames.csv), not the belt's")
+                   "some frames: they lie on texture the belt does not have, objects the "
+                   "segmenter missed (or marks on the belt), so their travel is taken as the "
+                   "objects' (biased by their height; source 'objects', see the notes in "
+                   "frames.csv), not the belt's")
         sigma = max(kp.sigma_px, self.object_bias * abs(kp.travel_px))
         note = f"{NOTE_KEYPOINTS_ON_OBJECTS}: {check.describe()}"
         return TravelEstimate(kp.travel_px, kp.dv_px, sigma, kp.n_inliers, "objects", True,

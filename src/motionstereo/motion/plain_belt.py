@@ -4,8 +4,10 @@ Keypoints are detected on the pixels the foreground calls belt. On a belt measur
 (the median local spread of its grey levels below :data:`PLAIN_BELT_MAX_STD_DN`, a near-white
 belt) SIFT finds nothing on the belt itself: keypoints found there at all lie on something
 the segmenter missed, objects that stand above the belt and move faster in the image (a
-180 mm box under a camera 750 mm up moves 32 % faster than the belt). Their travel used as
-the belt's gives a baseline as wrong as that with a tiny formal uncertainty.
+180 mm box under a camera 750 mm up moves 32 % faster than the belt), or marks of the belt
+itself (dirt, labels, seams). Their travel used as the belt's gives a baseline as wrong as
+that with a tiny formal uncertainty; which of the two it was, the pair's match tells
+(:mod:`motionstereo.pipeline.feet_scale`).
 
 :func:`check_keypoints_on_belt` measures the local spread at the inliers' positions against
 the belt's: an inlier on texture :data:`OFF_BELT_STD_RATIO` times the belt's median and at
@@ -69,7 +71,7 @@ class KeypointBeltCheck:
         """One line for the travel's note."""
         return (f"{100 * self.share_off_belt:.0f} % of {self.inliers} keypoint inliers lie "
                 f"on texture the plain belt (median local spread {self.belt_std_dn:.1f} DN) "
-                "does not have: objects the segmenter missed")
+                "does not have: objects the segmenter missed, or marks on the belt")
 
 
 def check_keypoints_on_belt(gray: np.ndarray, belt: np.ndarray,

@@ -30,6 +30,9 @@ from motionstereo.reconstruct.belt_contact import ContactCorrection
 
 #: ``status`` of a pair whose travel came from missed objects and whose scale nothing anchors
 STATUS_UNANCHORED = "scale-unanchored"
+#: ``scale_from`` of such a pair's record: the objects' feet, the travel kept (the keypoints
+#: lie lowest), nothing
+SCALE_FROM_FEET, SCALE_KEPT, SCALE_NONE = "feet", "kept", "none"
 #: window of the local spread that outlines the objects on a plain belt, px
 TEXTURE_WINDOW_PX = 5
 #: a feet correction of the travel smaller than this (px of disparity) is not believed: the
@@ -38,6 +41,9 @@ TEXTURE_WINDOW_PX = 5
 #: 0.9-2 px below the fish's travel, baselines 2.7-6.2 % short, where the fish's own
 #: travel was 0-2.6 % long); on the plain-belt lab-sd scene of a 180 mm box it was 13 px
 FEET_MIN_CORRECTION_PX = 2.0
+#: share of the textured pixels standing above the travel's plane that shows the keypoints
+#: lie lowest (the belt-contact correction's percentile)
+ABOVE_SHARE = 0.03
 
 
 def textured_pixels(image: np.ndarray, belt: np.ndarray) -> np.ndarray:
@@ -82,12 +88,29 @@ def combined_contact(measured_px: float, feet: ContactCorrection,
                              floor_sigma_mm=feet.floor_sigma_mm, travel_sigma_px=sigma)
 
 
-def scale_note(measured_px: float, feet: ContactCorrection, *, anchored: bool) -> str:
-    """The ``scale_check`` of a pair whose travel came from objects the segmenter missed."""
-    head = (f"travel {measured_px:.2f} px measured on objects the segmenter missed "
-            "(keypoints on a plain belt)")
-    if anchored:
+def stands_above(disparity_px: np.ndarray, textured: np.ndarray, travel_px: float) -> bool:
+    """Whether at least :data:`ABOVE_SHARE` of the textured pixels stand more than
+    :data:`FEET_MIN_CORRECTION_PX` above the plane the travel puts at the belt: then the
+    keypoints lie on the lowest textured parts of the view, marks of the belt itself (dirt,
+    labels, seams: a plain belt's travel measured right) or objects too low to be told from
+    it, under objects that stand on it."""
+    d = np.asarray(disparity_px)[np.asarray(textured, bool)]
+    d = d[np.isfinite(d)]
+    return bool(d.size and np.mean(d > travel_px + FEET_MIN_CORRECTION_PX) >= ABOVE_SHARE)
+
+
+def scale_note(measured_px: float, feet: ContactCorrection, *, lowest: bool = False) -> str:
+    """The ``scale_check`` of a pair whose travel came from keypoints off a plain belt's
+    texture: the scale from the objects' feet, kept (``lowest``: the keypoints lie lowest,
+    see :func:`stands_above`), or unanchored."""
+    head = (f"travel {measured_px:.2f} px measured on keypoints off the plain belt's "
+            "texture (objects the segmenter missed, or marks on the belt)")
+    if feet.applied:
         return (f"{head}; scale from the objects' feet: floor {feet.floor_height_mm:+.1f} mm "
                 f"over {feet.n_pixels} textured px, travel {feet.travel_px:.2f} px")
+    if lowest:
+        return (f"{head}; travel kept: no feet lie below it ({feet.reason}), and objects "
+                f"stand more than {FEET_MIN_CORRECTION_PX:g} px above it: the keypoints lie "
+                "on the belt's marks or on objects as low")
     return (f"{head}; UNANCHORED: {feet.reason or 'no floor'}; heights and sizes are not to "
             "be trusted")

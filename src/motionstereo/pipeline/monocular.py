@@ -38,9 +38,13 @@ from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ah
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.feet_scale import (
     FEET_MIN_CORRECTION_PX,
+    SCALE_FROM_FEET,
+    SCALE_KEPT,
+    SCALE_NONE,
     STATUS_UNANCHORED,
     combined_contact,
     scale_note,
+    stands_above,
     textured_pixels,
 )
 from motionstereo.pipeline.foreground import (
@@ -357,6 +361,7 @@ class PairResult:
     check: SegmenterCheck = field(default_factory=SegmenterCheck)
     margin_px: int = 0
     scale_check: str = ""
+    scale_from: str = ""
 
 
 @dataclass(frozen=True)
@@ -789,12 +794,13 @@ class MotionStereoPipeline:
         :data:`~motionstereo.pipeline.feet_scale.STATUS_UNANCHORED`
         (see :mod:`motionstereo.pipeline.feet_scale`)."""
         t0 = time.perf_counter()
-        feet = self._feet_contact(pair)
+        feet, lowest = self._feet_contact(pair)
         feet_s = time.perf_counter() - t0
         mode = self.pair_foreground_mode(pair)
         if not feet.applied:
             result = self.match_pair(index, pair, mode=mode)
-            result.status = STATUS_UNANCHORED
+            if not lowest:
+                result.status = STATUS_UNANCHORED
         else:
             scaled = replace(pair, travel_px=feet.travel_px,
                              travel_sigma_px=feet.travel_sigma_px)
@@ -802,14 +808,23 @@ class MotionStereoPipeline:
             result.belt_contact = combined_contact(pair.travel_px, feet, result.belt_contact,
                                                    self.camera.belt_distance_mm)
             result.pair = pair
-        result.scale_check = scale_note(pair.travel_px, feet, anchored=feet.applied)
+        result.scale_check = scale_note(pair.travel_px, feet, lowest=lowest)
+        result.scale_from = (SCALE_FROM_FEET if feet.applied else
+                             SCALE_KEPT if lowest else SCALE_NONE)
         result.timings_s["prepare"] += feet_s  # the unpainted match is part of its work
         return result
 
-    def _feet_contact(self, pair: StereoPair) -> ContactCorrection:
+    def _feet_contact(self, pair: StereoPair) -> tuple[ContactCorrection, bool]:
         """The belt contact of the objects' textured pixels, matched unpainted over the
         disparities from the deepest the objects' travel can put the belt to the height
-        limit (see :mod:`motionstereo.pipeline.feet_scale`)."""
+        limit (see :mod:`motionstereo.pipeline.feet_scale`).
+
+        Returns:
+            ``(the contact, whether the keypoints lie on the lowest textured parts)``: a
+            contact not applied, with textured parts standing clearly above the travel
+            (:func:`~motionstereo.pipeline.feet_scale.stands_above`), says the keypoints lie
+            on marks of the belt or on objects within ``FEET_MIN_CORRECTION_PX`` of it.
+        """
         cfg = self.config
         setup = self._pair_setup(pair, "colour", contact_margin=self._widest_contact_margin())
         setup = replace(setup, paint=False, segmented=~self.outside)
@@ -829,21 +844,22 @@ class MotionStereoPipeline:
         if contact.applied and self._floor_cut_off(setup, contact, offset + min_d):
             return replace(contact, travel_px=setup.travel, applied=False,
                            reason=f"the objects' floor ({contact.floor_height_mm:+.0f} mm) "
-                           "lies at the bottom of the heights searched")
+                           "lies at the bottom of the heights searched"), False
+        lowest = stands_above(disparity, objects, setup.travel)
         if contact.applied and setup.travel - contact.travel_px < FEET_MIN_CORRECTION_PX:
             return replace(contact, travel_px=setup.travel, applied=False,
                            reason=f"the objects' floor ({contact.floor_height_mm:+.0f} mm) "
                            f"lies {setup.travel - contact.travel_px:.2f} px below the "
                            f"measured travel, less than {FEET_MIN_CORRECTION_PX:g} px: at this "
-                           "resolution the matcher's noise, not the objects' feet")
+                           "resolution the matcher's noise, not the objects' feet"), lowest
         if contact.applied and contact.floor_height_mm > -2 * contact.floor_sigma_mm:
             # the lowest textured parts move (nearly) at the keypoints' travel: nothing
             # lower shows where the objects meet the belt
             return replace(contact, travel_px=setup.travel, applied=False,
                            reason=f"the objects' floor reads {contact.floor_height_mm:+.1f} "
                            f"+- {contact.floor_sigma_mm:.1f} mm, not clearly below the "
-                           "travel's: no part of them is seen meeting the belt")
-        return contact
+                           "travel's: no part of them is seen meeting the belt"), lowest
+        return contact, lowest and not contact.applied
 
     def pair_foreground_mode(self, pair: StereoPair) -> str:
         """``"geometry"`` or ``"colour"``: how the objects of ``pair`` are found.

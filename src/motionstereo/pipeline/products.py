@@ -214,6 +214,8 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "margin_px": result.margin_px,
         "segmentation_check": result.check.describe(),
         "scale_check": getattr(result, "scale_check", ""),
+        # only for a pair whose travel came from keypoints off a plain belt's texture
+        **({"scale_from": result.scale_from} if getattr(result, "scale_from", "") else {}),
         "segmenter_missed_objects": result.check.missed_objects,
         "segmentation_disagrees": result.check.disagrees,
         "low_unconfirmed": result.check.low_unconfirmed,

@@ -30,7 +30,12 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
-from motionstereo.pipeline.feet_scale import STATUS_UNANCHORED
+from motionstereo.pipeline.feet_scale import (
+    SCALE_FROM_FEET,
+    SCALE_KEPT,
+    SCALE_NONE,
+    STATUS_UNANCHORED,
+)
 from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
 from motionstereo.pipeline.monocular import (
     KeptPair,
@@ -308,13 +313,13 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
     low_unconfirmed: list[int] = []
     at_height_limit: dict[int, set[int]] = {}  # pair -> its objects whose top reads the limit
     missed_objects = 0
-    feet_scaled: list[int] = []  # pairs whose scale came from the feet of missed objects
-    unanchored: list[int] = []  # ... and those whose scale nothing anchored
+    # pairs whose travel came from keypoints off a plain belt's texture, by what scaled them
+    scale: dict[str, list[int]] = {"from_objects_feet": [], "kept": [], "unanchored": []}
     for record in records:
-        if record.get("status") == STATUS_UNANCHORED:
-            unanchored.append(int(record["pair"]))
-        elif record.get("scale_check"):
-            feet_scaled.append(int(record["pair"]))
+        key = {SCALE_FROM_FEET: "from_objects_feet", SCALE_KEPT: "kept",
+               SCALE_NONE: "unanchored"}.get(record.get("scale_from", ""))
+        if key:
+            scale[key].append(int(record["pair"]))
         modes[record["foreground"]] = modes.get(record["foreground"], 0) + 1
         statuses[record["status"]] = statuses.get(record["status"], 0) + 1
         if record.get("segmentation_disagrees"):
@@ -329,24 +334,29 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
             "missed_objects": missed_objects, "records": records,
-            "scale": {"from_objects_feet": feet_scaled, "unanchored": unanchored}}
+            "scale": scale}
 
 
 def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
-    """The run's warnings about pairs whose travel came from objects the segmenter missed
-    (``scale_check`` of ``pairs.csv``): their scale from the objects' feet, or none."""
+    """The run's warnings about pairs whose travel came from keypoints off a plain belt's
+    texture (``scale_check`` of ``pairs.csv``): scaled by the objects' feet, kept, or not
+    anchored at all."""
     out = []
     for key, what in (("unanchored", "nothing anchors their scale (status "
                        f"'{STATUS_UNANCHORED}'): their heights and sizes are not to be "
                        "trusted"),
                       ("from_objects_feet", "their scale comes from where those objects meet "
-                       "the belt (belt_contact_mm), less certain than a belt's travel")):
+                       "the belt (belt_contact_mm), less certain than a belt's travel"),
+                      ("kept", "they lie lowest, under objects standing above them (marks on "
+                       "the belt, or objects too low to tell from it), so their travel is "
+                       "kept")):
         pairs = scale[key]
         if pairs:
             listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
             out.append(f"the belt travel of {len(pairs)} pair(s) (pair {listed}) was measured "
-                       f"on objects the segmenter missed (keypoints on a plain belt); {what} "
-                       "(see the scale_check column of pairs.csv)")
+                       "on keypoints off the plain belt's texture (objects the segmenter "
+                       f"missed, or marks on the belt); {what} (see the scale_check column "
+                       "of pairs.csv)")
     return out
 
 
