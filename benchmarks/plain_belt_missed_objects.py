@@ -6,9 +6,11 @@ Scenes (rendered into a temporary folder; `lab-sd` geometry, the belt plain near
   and an 80 x 80 x 180 mm orange box (6 frames, 3 pairs): the keypoints lie on the box's
   top, the objects' feet anchor the scale;
 * ``nadir``: a 90 x 90 x 150 mm box under the camera (5 frames): nothing shows where it
-  meets the belt, the pairs say their scale is unanchored.
+  meets the belt, the pairs say their scale is unanchored;
+* ``mark``: a flat printed label (1 mm) on the belt beside an 80 x 80 x 120 mm box (5
+  frames): the keypoints lie on the label, the lowest textured part, and keep the travel.
 
-Run: ``.venv/bin/python benchmarks/plain_belt_missed_objects.py [--scenes edge,nadir]
+Run: ``.venv/bin/python benchmarks/plain_belt_missed_objects.py [--scenes edge,nadir,mark]
 [--segmentation none]``. Printed per pair: the baseline against the truth, its sigma, the
 floor removed, status and ``scale_check``; per object of the truth: its pixels (true height
 > 5 mm) lost (NaN or |error| > 20 mm), their median error and p95 of |error|, and the
@@ -41,6 +43,12 @@ SCENES = {
     "nadir": (5, [
         {"kind": "box", "size_mm": [90.0, 90.0, 150.0], "position_mm": [0.0, 0.0],
          "tint": [0.9, 0.6, 0.4], "texture": TEXTURE}]),
+    "mark": (5, [
+        {"kind": "box", "size_mm": [200.0, 120.0, 1.0], "position_mm": [-40.0, 90.0],
+         "tint": [0.8, 0.8, 0.8], "texture": TEXTURE},
+        {"kind": "box", "size_mm": [80.0, 80.0, 120.0], "position_mm": [-60.0, -140.0],
+         "tint": [0.9, 0.6, 0.4],
+         "texture": {"kind": "noise", "feature_mm": 6.0, "contrast": 0.1, "mean": 0.6}}]),
 }
 
 
@@ -51,6 +59,9 @@ def _pixels(truth, grid, out: Path, pair: int, left: int, n_objects: int) -> lis
     lines = []
     for oid in range(1, n_objects + 1):
         sel = (ids == oid) & (true_h > 5.0)
+        if not sel.any():
+            lines.append(f"    object {oid}: no pixel above 5 mm")
+            continue
         err = (est - true_h)[sel]
         ok = np.isfinite(err) & (np.abs(np.nan_to_num(err, nan=1e9)) <= 20.0)
         fin = err[np.isfinite(err)]
@@ -95,7 +106,7 @@ def run_scene(name: str, base: Path, segmentation: str) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--scenes", default="edge,nadir")
+    parser.add_argument("--scenes", default="edge,nadir,mark")
     parser.add_argument("--segmentation", default="none", choices=["none", "threshold"])
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
