@@ -899,6 +899,9 @@ class MotionStereoPipeline:
         objects' floor lies at the bottom of that search (cut off: the objects' travel is
         longer than the margin allows, as with tall objects on a plain belt) is matched again
         with the widest margin the objects' heights allow.
+
+        A pair whose travel came from keypoints off a plain belt's texture (objects the
+        segmenter missed) is scaled by the objects' feet first (:meth:`_match_scaled_by_feet`).
         """
         if mode is None and self.config.belt_contact != "off" \
                 and self._travel_on_missed_objects(pair):
