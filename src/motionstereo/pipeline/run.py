@@ -30,6 +30,12 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.pipeline.feet_scale import (
+    SCALE_FROM_FEET,
+    SCALE_KEPT,
+    SCALE_NONE,
+    STATUS_UNANCHORED,
+)
 from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
 from motionstereo.pipeline.monocular import (
     KeptPair,
@@ -307,7 +313,13 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
     low_unconfirmed: list[int] = []
     at_height_limit: dict[int, set[int]] = {}  # pair -> its objects whose top reads the limit
     missed_objects = 0
+    # pairs whose travel came from keypoints off a plain belt's texture, by what scaled them
+    scale: dict[str, list[int]] = {"from_objects_feet": [], "kept": [], "unanchored": []}
     for record in records:
+        key = {SCALE_FROM_FEET: "from_objects_feet", SCALE_KEPT: "kept",
+               SCALE_NONE: "unanchored"}.get(record.get("scale_from", ""))
+        if key:
+            scale[key].append(int(record["pair"]))
         modes[record["foreground"]] = modes.get(record["foreground"], 0) + 1
         statuses[record["status"]] = statuses.get(record["status"], 0) + 1
         if record.get("segmentation_disagrees"):
@@ -321,7 +333,31 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
             at_height_limit[int(record["pair"])] = limited
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
-            "missed_objects": missed_objects, "records": records}
+            "missed_objects": missed_objects, "records": records,
+            "scale": scale}
+
+
+def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
+    """The run's warnings about pairs whose travel came from keypoints off a plain belt's
+    texture (``scale_check`` of ``pairs.csv``): scaled by the objects' feet, kept, or not
+    anchored at all."""
+    out = []
+    for key, what in (("unanchored", "nothing anchors their scale (status "
+                       f"'{STATUS_UNANCHORED}'): their heights and sizes are not to be "
+                       "trusted"),
+                      ("from_objects_feet", "their scale comes from where those objects meet "
+                       "the belt (belt_contact_mm), less certain than a belt's travel"),
+                      ("kept", "they lie lowest, under objects standing above them (marks on "
+                       "the belt, or objects too low to tell from it), so their travel is "
+                       "kept")):
+        pairs = scale[key]
+        if pairs:
+            listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+            out.append(f"the belt travel of {len(pairs)} pair(s) (pair {listed}) was measured "
+                       "on keypoints off the plain belt's texture (objects the segmenter "
+                       f"missed, or marks on the belt); {what} (see the scale_check column "
+                       "of pairs.csv)")
+    return out
 
 
 #: a pair whose baseline's uncertainty exceeds this share of it has no usable belt travel
@@ -385,6 +421,7 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     unreliable = unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm)
     if unreliable:
         warnings.append(unreliable)
+    warnings.extend(scale_warnings(t["scale"]))
     if t["low_unconfirmed"]:
         warnings.append(
             f"in {len(t['low_unconfirmed'])} pair(s) a broad region shifts like a low object "
@@ -472,6 +509,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "repeated_frames": len(motion.repeated_frames),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
+        "scale_from_objects": t["scale"],
         "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),
         "belt_travel_total_mm": float((positions.max() - positions.min()) / pipeline.px_per_mm),
         "px_per_mm": pipeline.px_per_mm,
