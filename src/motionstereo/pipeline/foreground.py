@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.reconstruct.measure import PEAK_AREA_MM2, PEAK_PROMINENCE_MM
+from motionstereo.reconstruct.measure import PEAK_AREA_MM2, PEAK_PROMINENCE_MM, STEEP_FACE_SLOPE
 
 FOREGROUND_MODES = ("auto", "geometry", "colour")
 #: local grey-level spread (DN, 7x7 std, median over the belt) above which the belt has texture
@@ -678,3 +678,200 @@ def _band_pass(gray: np.ndarray, region: np.ndarray) -> np.ndarray:
     coarse = cv2.GaussianBlur(g, (0, 0), 6.0) / np.maximum(cv2.GaussianBlur(m, (0, 0), 6.0),
                                                            1e-3)
     return (fine - coarse) * m
+
+
+#: how far in from an object's outline the belt-consistency test looks, px: the matcher's
+#: census window reaches 3 px (7 x 5), and SGM's paths carry a top's disparity up to 3 px
+#: further onto the belt beside it (the ring of belt read 4-7 mm high beside a 25 mm box on
+#: lab-sd reached 6 px from the box)
+RIM_PX = 6
+#: the tiny window the hypotheses are compared over, px (a 3 x 3 box of absolute
+#: differences: a belt pixel next to the object's edge still has two thirds of its window on
+#: the belt)
+RIM_WINDOW_PX = 3
+#: the re-match of a rim pixel over that window: disparities from this far below the travel
+#: ...
+RIM_SEARCH_BELOW_PX = 0.5
+#: ... to this far above it (or the object's disparity next to it, if less) ...
+RIM_SEARCH_ABOVE_PX = 1.5
+#: ... in steps of this; the pixel is belt where the best lies within one step of the travel
+#: (2.3 mm at lab-grey-sd's 41 px travel, 1.1 mm at 1280 x 720)
+RIM_STEP_PX = 0.125
+#: ... and its difference at the travel is below this share of its difference at the
+#: disparity of the object's core nearest to it (the top it was fattened from) ...
+RIM_BETTER_SHARE = 0.5
+#: ... and below this many times the belt's own difference (median over the belt beside the
+#: objects: compression noise, rendering, vignetting)
+RIM_BELT_NOISE_FACTOR = 3.0
+
+
+def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
+                        disparity_px: np.ndarray, foreground: np.ndarray, *,
+                        px_per_mm: float, belt_distance_mm: float, rim_px: int = RIM_PX,
+                        min_piece_px: int = 30) -> np.ndarray:
+    """The pixels of the objects' rims that are belt: they look like the earlier frame moved
+    by the belt's travel, better than at any other disparity, and their object rises beside
+    them more steeply than a face can.
+
+    In motion stereo the belt beside an object is a stereo pair of its own at exactly the
+    travel: ``left(x) = right(x - travel)`` pixel for pixel, while a point of the object moved
+    further. The matcher's window (census, SGM's paths) carries an object's disparity a few
+    pixels onto the belt beside its edge (foreground fattening). Each pixel within ``rim_px``
+    of an outline is matched again over a tiny :data:`RIM_WINDOW_PX` window (mean absolute
+    grey difference, the earlier frame sampled bicubically) at disparities from
+    :data:`RIM_SEARCH_BELOW_PX` below the travel up to :data:`RIM_SEARCH_ABOVE_PX` above it
+    in :data:`RIM_STEP_PX` steps, and at the disparity of the nearest pixel of the object's
+    core (the outline eroded by ``rim_px``). It is belt when
+
+    - its best disparity lies within one step of the travel,
+    - its difference at the travel is below :data:`RIM_BELT_NOISE_FACTOR` times the belt's
+      own (the median over the belt just outside the objects) and below
+      :data:`RIM_BETTER_SHARE` of its difference at the core's disparity, and
+    - the core stands above the pixel's own height by more than a face of
+      :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` rises over the distance
+      between them: a sloping side (a pyramid's base, read a little low by the matcher) is
+      not belt however weakly its low parts differ from it.
+
+    Only such pixels connected to the outside through others are returned (never a hole in
+    an object), and no object loses all of itself or is cut in two: an object whose rest
+    would fall apart into pieces of ``min_piece_px`` or more keeps its outline (crumbs below
+    that go with its rim). Where the earlier frame has no data the differences are NaN and
+    nothing is proven. Where the belt is plain the test is void (every disparity looks
+    alike): callers use it on textured belts only.
+
+    Args:
+        left: ``(H, W)`` grey (or BGR) later frame of the pair, aligned.
+        right: the earlier frame, aligned, the same shape.
+        travel_px: the belt's travel between them, px.
+        disparity_px: ``(H, W)`` the pair's disparity, px (NaN: none).
+        foreground: ``(H, W)`` bool, the objects.
+        px_per_mm: aligned pixels per mm on the belt.
+        belt_distance_mm: camera centre to belt plane, mm (for the heights of disparities).
+        rim_px: how far in from an outline pixels are tested.
+        min_piece_px: a piece of an object's rest this large makes the object keep its rim.
+
+    Returns:
+        ``(H, W)`` bool, the rim pixels that are belt.
+    """
+    fg = np.asarray(foreground, bool)
+    if left.shape[:2] != fg.shape or right.shape != left.shape or disparity_px.shape != fg.shape:
+        raise InputError(f"frames {left.shape}, {right.shape}, disparity {disparity_px.shape} "
+                         f"and foreground {fg.shape} differ")
+    out = np.zeros(fg.shape, bool)
+    pad = rim_px + RIM_WINDOW_PX + 2
+    box = mask_box(fg, pad)
+    if box is None or rim_px < 1 or not travel_px > 0:
+        return out
+    f = fg[box]
+    core = eroded(f, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rim_px + 1,) * 2))
+    disparity = np.asarray(disparity_px[box], np.float32)
+    source = core & np.isfinite(disparity)
+    rim = f & ~core
+    if not rim.any() or not source.any():
+        return out
+    grey_l, grey_r = (g if g.ndim == 2 else cv2.cvtColor(g, cv2.COLOR_BGR2GRAY)
+                      for g in (left, right))
+    differences = _RimDifferences(grey_l, grey_r, box)
+    # the disparity of the core's pixel nearest to each pixel, and how far it is
+    distance_px, nearest = cv2.distanceTransformWithLabels(
+        (~source).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
+    values = np.zeros(int(nearest.max()) + 1, np.float32)
+    values[nearest[source]] = disparity[source]
+    at_core_d = values[nearest]
+    at_belt = differences.at(np.full(f.shape, travel_px, np.float32))
+    beside = dilated(f, np.ones((2 * pad - 3,) * 2, np.uint8)) & ~f
+    noise = at_belt[beside & np.isfinite(at_belt)]
+    if noise.size < 50:
+        return out
+    tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
+    best = _best_residual_px(differences, travel_px, float(np.max(at_core_d[rim])) - travel_px)
+    z = float(belt_distance_mm)
+    own_mm = np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0)
+    core_mm = z * (1.0 - travel_px / at_core_d)
+    rises = core_mm - own_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm
+    with np.errstate(invalid="ignore"):
+        belt = (rim & rises & (np.abs(best) <= RIM_STEP_PX) & (at_belt <= tolerance)
+                & (at_belt < RIM_BETTER_SHARE * differences.at(at_core_d)))
+    # only what the outside reaches through belt pixels (no holes bored into an object)
+    n, parts = cv2.connectedComponents((belt | ~f).astype(np.uint8), connectivity=8)
+    outside = np.zeros(n, bool)
+    outside[np.unique(parts[~f])] = True
+    outside[0] = False
+    belt &= outside[parts]
+    out[box] = _without_splitting(f, belt, min_piece_px)
+    return out
+
+
+def _best_residual_px(differences: _RimDifferences, travel_px: float, above_px: float
+                      ) -> np.ndarray:
+    """The residual disparity (px above the travel) of each pixel's least difference over
+    :data:`RIM_SEARCH_BELOW_PX` below the travel to ``above_px`` above it (at most
+    :data:`RIM_SEARCH_ABOVE_PX`), in :data:`RIM_STEP_PX` steps; NaN never wins."""
+    top = min(max(above_px, RIM_STEP_PX), RIM_SEARCH_ABOVE_PX)
+    steps = np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX)
+    shape = differences.left.shape
+    least = np.full(shape, np.inf, np.float32)
+    best = np.full(shape, np.nan, np.float32)
+    for step in steps:
+        cost = differences.at(np.full(shape, travel_px + step, np.float32))
+        better = cost < least  # NaN compares False
+        least[better] = cost[better]
+        best[better] = step
+    return best
+
+
+#: the difference given to a pixel whose counterpart the earlier frame does not show, DN
+_NO_DATA_DN = 1e4
+
+
+class _RimDifferences:
+    """The mean absolute difference of a box of the later frame and the earlier frame
+    sampled at ``x - d`` (bicubic), over the best :data:`RIM_WINDOW_PX` square that holds
+    each pixel; where the earlier frame has no data the difference is huge."""
+
+    def __init__(self, left: np.ndarray, right: np.ndarray, box: tuple[slice, slice]) -> None:
+        rows, cols = box
+        self.left = left[box].astype(np.float32)
+        self.right = right.astype(np.float32)
+        self.ys, self.xs = (a.astype(np.float32) for a in np.mgrid[rows, cols])
+
+    def at(self, d: np.ndarray) -> np.ndarray:
+        """The differences at disparities ``d`` (``(h, w)`` px; NaN gives NaN)."""
+        sampled = cv2.remap(self.right, self.xs - d, self.ys, cv2.INTER_CUBIC,
+                            borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
+        # no data counts as a difference no belt shows
+        difference = np.nan_to_num(np.abs(self.left - sampled), nan=_NO_DATA_DN)
+        mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
+        # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
+        # to an object's edge is judged on a window that lies on the belt)
+        return cv2.erode(mean, np.ones(k, np.uint8), borderType=cv2.BORDER_REPLICATE)
+
+
+def _without_splitting(objects: np.ndarray, belt: np.ndarray, min_piece_px: int) -> np.ndarray:
+    """``belt`` less the rims of the objects it would empty or cut in two (pieces of their
+    rest of ``min_piece_px`` or more besides the largest); crumbs smaller than that are
+    added to it."""
+    if not belt.any():
+        return belt
+    n, labels = cv2.connectedComponents(objects.astype(np.uint8), connectivity=8)
+    rest = objects & ~belt
+    m, pieces, stats, _ = cv2.connectedComponentsWithStats(rest.astype(np.uint8),
+                                                           connectivity=8)
+    area = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+    area[0] = 0
+    # per object: its largest piece, and whether another piece is no crumb
+    owner = np.zeros(m, np.int64)
+    owner[pieces[rest]] = labels[rest]
+    largest = np.zeros(n, np.int64)
+    np.maximum.at(largest, owner[1:], area[1:])
+    big = np.zeros(n, np.int64)
+    np.add.at(big, owner[1:], (area[1:] >= min_piece_px).astype(np.int64))
+    keep_rim = (largest == 0) | (big > 1)
+    keep_rim[0] = False
+    crumbs = np.zeros(m, bool)
+    crumbs[1:] = area[1:] < np.maximum(min_piece_px, 1)
+    crumbs[1:] &= area[1:] < largest[owner[1:]]
+    out = belt & ~keep_rim[labels]
+    out |= crumbs[pieces] & rest & ~keep_rim[labels]
+    return out

@@ -40,6 +40,7 @@ from motionstereo.pipeline.foreground import (
     FOREGROUND_MODES,
     ForegroundThresholds,
     SegmenterCheck,
+    belt_consistent_rim,
     belt_is_textured,
     belt_texture_std_dn,
     dilated,
@@ -69,7 +70,7 @@ from motionstereo.reconstruct.reproject import (
     height_to_disparity,
     reproject,
 )
-from motionstereo.segment.base import segmentation_margin_px
+from motionstereo.segment.base import label_cores, segmentation_margin_px
 from motionstereo.stereo import result as vbits
 from motionstereo.stereo.matcher import DenseMatcher
 
@@ -831,6 +832,9 @@ class MotionStereoPipeline:
                                                          geometric=setup.geometric)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
+        if setup.geometric or setup.checked:  # a textured belt: its rims can be proven belt
+            foreground = self._outlines_at_belt(pair, setup.travel, disparity, foreground,
+                                                margin)
         belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
                                     right_has_data, reach_px=min_d + num_d)
         self._without_surroundings(disparity, confidence, validity, foreground)
@@ -1036,6 +1040,26 @@ class MotionStereoPipeline:
         foreground = self._with_parts_off_belt(foreground, setup.static_off_belt, disparity,
                                                validity, setup.baseline_mm)
         return foreground, check, margin
+
+    def _outlines_at_belt(self, pair: StereoPair, travel: float, disparity: np.ndarray,
+                          foreground: np.ndarray, margin_px: int) -> np.ndarray:
+        """The objects without the pixels of their rims that are belt
+        (:func:`~motionstereo.pipeline.foreground.belt_consistent_rim`: the matcher's window
+        fattened the objects onto them); with a segmenter's margin around the outlines, the
+        rims of its cores are tested and the margin is kept around what is left."""
+        core = foreground
+        if margin_px > 0:
+            core = label_cores(foreground.astype(np.int32), margin_px) > 0
+        rim = belt_consistent_rim(pair.left.image, pair.right.image, travel, disparity, core,
+                                  px_per_mm=self.px_per_mm,
+                                  belt_distance_mm=self.camera.belt_distance_mm,
+                                  min_piece_px=self._min_object_px) & ~self._not_belt
+        if not rim.any():
+            return foreground
+        if margin_px <= 0:
+            return foreground & ~rim
+        disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+        return foreground & dilated(core & ~rim, disk)
 
     def _belt_at_travel(self, setup: _PairSetup, disparity: np.ndarray,
                         confidence: np.ndarray, validity: np.ndarray, foreground: np.ndarray,
