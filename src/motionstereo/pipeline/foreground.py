@@ -694,8 +694,9 @@ RIM_WINDOW_PX = 3
 RIM_SEARCH_BELOW_PX = 0.5
 #: ... to this far above it (or the object's disparity next to it, if less) ...
 RIM_SEARCH_ABOVE_PX = 1.5
-#: ... in steps of this; the pixel is belt where the best lies within one step of the travel
-#: (2.3 mm at lab-grey-sd's 41 px travel, 1.1 mm at 1280 x 720)
+#: ... in steps of this (2.3 mm at lab-grey-sd's 41 px travel, 1.1 mm at 1280 x 720); the
+#: pixel is belt where its difference at the travel is within the belt's own (median) of
+#: the least ...
 RIM_STEP_PX = 0.125
 #: ... and its difference at the travel is below this share of its difference at the
 #: disparity of the object's core nearest to it (the top it was fattened from) ...
@@ -723,9 +724,10 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     in :data:`RIM_STEP_PX` steps, and at the disparity of the nearest pixel of the object's
     core (the outline eroded by ``rim_px``). It is belt when
 
-    - its best disparity lies within one step of the travel,
+    - its difference at the travel is within the belt's own (the median over the belt just
+      outside the objects) of its least,
     - its difference at the travel is below :data:`RIM_BELT_NOISE_FACTOR` times the belt's
-      own (the median over the belt just outside the objects) and below
+      own and below
       :data:`RIM_BETTER_SHARE` of its difference at the core's disparity, and
     - the core stands above the pixel's own height by more than a face of
       :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` rises over the distance
@@ -783,15 +785,19 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     noise = at_belt[beside & np.isfinite(at_belt)]
     if noise.size < 50:
         return out
-    tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
-    best = _best_residual_px(differences, travel_px, float(np.max(at_core_d[rim])) - travel_px)
+    noise_dn = float(np.median(noise))
+    tolerance = RIM_BELT_NOISE_FACTOR * noise_dn
+    least = _least_difference(differences, travel_px,
+                              float(np.max(at_core_d[rim])) - travel_px)
     z = float(belt_distance_mm)
     own_mm = np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0)
     core_mm = z * (1.0 - travel_px / at_core_d)
     rises = core_mm - own_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm
     with np.errstate(invalid="ignore"):
-        belt = (rim & rises & (np.abs(best) <= RIM_STEP_PX) & (at_belt <= tolerance)
+        belt = (rim & rises & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
                 & (at_belt < RIM_BETTER_SHARE * differences.at(at_core_d)))
+    belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, travel_px, beside,
+                               core_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm)
     # only what the outside reaches through belt pixels (no holes bored into an object)
     n, parts = cv2.connectedComponents((belt | ~f).astype(np.uint8), connectivity=8)
     outside = np.zeros(n, bool)
@@ -802,22 +808,42 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     return out
 
 
-def _best_residual_px(differences: _RimDifferences, travel_px: float, above_px: float
+def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.ndarray,
+                 travel_px: float, beside: np.ndarray, rises: np.ndarray) -> np.ndarray:
+    """The belt an object hid in the earlier frame (upstream of it, as wide as its parallax
+    above the belt): pixels whose counterpart at the travel the ``objects`` (what is left of
+    them) covered in the earlier frame (the object at ``x + core_d - travel``, at the
+    disparity ``core_d`` of the core next to it, moved onto ``x - travel``), which match
+    neither the travel nor ``core_d`` (over the better of a column and a row of
+    :data:`RIM_WINDOW_PX` pixels: a square window by the object's upstream edge would hold
+    the object), and beside which the object ``rises`` more steeply than a face."""
+    ys = differences.ys - differences.ys[0, 0]
+    xs = differences.xs - differences.xs[0, 0] + np.maximum(core_d - travel_px, 0.0)
+    covered = cv2.remap(objects.astype(np.uint8), xs.astype(np.float32), ys,
+                        cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=0).astype(bool)
+    at_belt = differences.at(np.full(objects.shape, travel_px, np.float32), line=True)
+    noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
+    if noise.size < 50:
+        return np.zeros(objects.shape, bool)
+    tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
+    at_core = differences.at(core_d, line=True)
+    seen = at_belt < _NO_DATA_DN / RIM_WINDOW_PX  # the earlier frame has data there
+    return covered & rises & seen & (at_belt > tolerance) & (at_core > tolerance)
+
+
+def _least_difference(differences: _RimDifferences, travel_px: float, above_px: float
                       ) -> np.ndarray:
-    """The residual disparity (px above the travel) of each pixel's least difference over
-    :data:`RIM_SEARCH_BELOW_PX` below the travel to ``above_px`` above it (at most
-    :data:`RIM_SEARCH_ABOVE_PX`), in :data:`RIM_STEP_PX` steps; NaN never wins."""
+    """Each pixel's least difference over the disparities from :data:`RIM_SEARCH_BELOW_PX`
+    below the travel to ``above_px`` above it (at most :data:`RIM_SEARCH_ABOVE_PX`), in
+    :data:`RIM_STEP_PX` steps."""
     top = min(max(above_px, RIM_STEP_PX), RIM_SEARCH_ABOVE_PX)
-    steps = np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX)
     shape = differences.left.shape
     least = np.full(shape, np.inf, np.float32)
-    best = np.full(shape, np.nan, np.float32)
-    for step in steps:
-        cost = differences.at(np.full(shape, travel_px + step, np.float32))
-        better = cost < least  # NaN compares False
-        least[better] = cost[better]
-        best[better] = step
-    return best
+    for step in np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX):
+        np.minimum(least, differences.at(np.full(shape, travel_px + step, np.float32)),
+                   out=least)
+    return least
 
 
 #: the difference given to a pixel whose counterpart the earlier frame does not show, DN
@@ -835,13 +861,18 @@ class _RimDifferences:
         self.right = right.astype(np.float32)
         self.ys, self.xs = (a.astype(np.float32) for a in np.mgrid[rows, cols])
 
-    def at(self, d: np.ndarray) -> np.ndarray:
-        """The differences at disparities ``d`` (``(h, w)`` px; NaN gives NaN)."""
+    def at(self, d: np.ndarray, *, line: bool = False) -> np.ndarray:
+        """The differences at disparities ``d`` (``(h, w)`` px); ``line``: over the better
+        of the pixel's own column and row of :data:`RIM_WINDOW_PX` pixels instead (a line
+        along an edge lies on one side of it)."""
         sampled = cv2.remap(self.right, self.xs - d, self.ys, cv2.INTER_CUBIC,
                             borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
         # no data counts as a difference no belt shows
         difference = np.nan_to_num(np.abs(self.left - sampled), nan=_NO_DATA_DN)
+        if line:
+            return np.minimum(*(cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
+                                for k in ((1, RIM_WINDOW_PX), (RIM_WINDOW_PX, 1))))
+        k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
         mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
         # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
         # to an object's edge is judged on a window that lies on the belt)

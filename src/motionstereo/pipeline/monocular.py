@@ -832,11 +832,13 @@ class MotionStereoPipeline:
                                                          geometric=setup.geometric)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
+        # the heights stay the match's wherever the objects were (belt at the travel only
+        # beyond them): a rim proven belt leaves the outline, not the height map
+        belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
+                                    right_has_data, reach_px=min_d + num_d)
         if setup.geometric or setup.checked:  # a textured belt: its rims can be proven belt
             foreground = self._outlines_at_belt(pair, setup.travel, disparity, foreground,
                                                 margin)
-        belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
-                                    right_has_data, reach_px=min_d + num_d)
         self._without_surroundings(disparity, confidence, validity, foreground)
         recon, contact, baseline_mm = self._reprojected(setup, disparity, validity, foreground,
                                                         belt)
