@@ -698,11 +698,10 @@ RIM_SEARCH_ABOVE_PX = 1.5
 #: pixel is belt where its difference at the travel is within the belt's own (median) of
 #: the least ...
 RIM_STEP_PX = 0.125
-#: ... and its difference at the travel is below this share of its difference at the
-#: disparity of the object's core nearest to it (the top it was fattened from) ...
-RIM_BETTER_SHARE = 0.5
 #: ... and below this many times the belt's own difference (median over the belt beside the
-#: objects: compression noise, rendering, vignetting)
+#: objects: compression noise, rendering, vignetting), and the belt's own below its
+#: difference at the disparity of the object's core nearest to it (the top it was fattened
+#: from)
 RIM_BELT_NOISE_FACTOR = 3.0
 
 
@@ -711,8 +710,8 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
                         px_per_mm: float, belt_distance_mm: float, rim_px: int = RIM_PX,
                         min_piece_px: int = 30) -> np.ndarray:
     """The pixels of the objects' rims that are belt: they look like the earlier frame moved
-    by the belt's travel, better than at any other disparity, and their object rises beside
-    them more steeply than a face can.
+    by the belt's travel (or were hidden in it by the object), not like the object, and
+    their object rises beside them more steeply than a face can.
 
     In motion stereo the belt beside an object is a stereo pair of its own at exactly the
     travel: ``left(x) = right(x - travel)`` pixel for pixel, while a point of the object moved
@@ -727,12 +726,18 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     - its difference at the travel is within the belt's own (the median over the belt just
       outside the objects) of its least,
     - its difference at the travel is below :data:`RIM_BELT_NOISE_FACTOR` times the belt's
-      own and below
-      :data:`RIM_BETTER_SHARE` of its difference at the core's disparity, and
-    - the core stands above the pixel's own height by more than a face of
+      own, and by the belt's own below its difference at the core's disparity, and
+    - the core stands above the pixel's own height (where its own disparity fits it better
+      than the travel; else above the belt) by more than a face of
       :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` rises over the distance
       between them: a sloping side (a pyramid's base, read a little low by the matcher) is
       not belt however weakly its low parts differ from it.
+
+    Beside an object's upstream edge lies the belt it hid in the earlier frame, as wide as
+    its parallax above the belt: no disparity matches it there. A rim pixel whose
+    counterpart at the travel the object covered in the earlier frame, which matches neither
+    the travel nor the core's disparity and beside which the core rises as steeply, is belt
+    too (:func:`_hidden_belt`).
 
     Only such pixels connected to the outside through others are returned (never a hole in
     an object), and no object loses all of itself or is cut in two: an object whose rest
@@ -790,12 +795,15 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     least = _least_difference(differences, travel_px,
                               float(np.max(at_core_d[rim])) - travel_px)
     z = float(belt_distance_mm)
-    own_mm = np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0)
+    # a pixel's own height counts only where its own disparity explains it better than the
+    # travel (a top's disparity carried onto the belt does not)
+    own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) < at_belt
+    own_mm = np.where(own_fits, np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0), 0.0)
     core_mm = z * (1.0 - travel_px / at_core_d)
     rises = core_mm - own_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm
     with np.errstate(invalid="ignore"):
         belt = (rim & rises & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
-                & (at_belt < RIM_BETTER_SHARE * differences.at(at_core_d)))
+                & (at_belt + noise_dn < differences.at(at_core_d)))
     belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, travel_px, beside,
                                core_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm)
     # only what the outside reaches through belt pixels (no holes bored into an object)
