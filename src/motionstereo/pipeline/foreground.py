@@ -694,10 +694,10 @@ RIM_WINDOW_PX = 3
 RIM_SEARCH_BELOW_PX = 0.5
 #: ... to this far above it (or the object's disparity next to it, if less) ...
 RIM_SEARCH_ABOVE_PX = 1.5
-#: ... in steps of this (2.3 mm at lab-grey-sd's 41 px travel, 1.1 mm at 1280 x 720); the
+#: ... in steps of this (4.5 mm at lab-grey-sd's 41 px travel, 2.3 mm at 1280 x 720); the
 #: pixel is belt where its difference at the travel is within the belt's own (median) of
 #: the least ...
-RIM_STEP_PX = 0.125
+RIM_STEP_PX = 0.25
 #: ... and below this many times the belt's own difference (median over the belt beside the
 #: objects: compression noise, rendering, vignetting), and the belt's own below its
 #: difference at the disparity of the object's core nearest to it (the top it was fattened
@@ -778,16 +778,12 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
         return out
     grey_l, grey_r = (g if g.ndim == 2 else cv2.cvtColor(g, cv2.COLOR_BGR2GRAY)
                       for g in (left, right))
-    differences = _RimDifferences(grey_l, grey_r, box)
-    # the disparity of the core's pixel nearest to each pixel, and how far it is
-    distance_px, nearest = cv2.distanceTransformWithLabels(
-        (~source).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
-    values = np.zeros(int(nearest.max()) + 1, np.float32)
-    values[nearest[source]] = disparity[source]
-    at_core_d = values[nearest]
-    at_belt = differences.at(np.full(f.shape, travel_px, np.float32))
-    beside = dilated(f, np.ones((2 * pad - 3,) * 2, np.uint8)) & ~f
-    noise = at_belt[beside & np.isfinite(at_belt)]
+    # the belt just outside the objects (3 px), for the belt's own difference
+    beside = dilated(f, np.ones((7, 7), np.uint8)) & ~f
+    differences = _RimDifferences(grey_l, grey_r, box, rim | beside)
+    at_core_d, distance_px = _nearest_values(disparity, source)
+    at_belt = differences.at(travel_px)
+    noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
     if noise.size < 50:
         return out
     noise_dn = float(np.median(noise))
@@ -806,14 +802,27 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
                 & (at_belt + noise_dn < differences.at(at_core_d)))
     belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, travel_px, beside,
                                core_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm)
-    # only what the outside reaches through belt pixels (no holes bored into an object)
-    n, parts = cv2.connectedComponents((belt | ~f).astype(np.uint8), connectivity=8)
-    outside = np.zeros(n, bool)
-    outside[np.unique(parts[~f])] = True
-    outside[0] = False
-    belt &= outside[parts]
-    out[box] = _without_splitting(f, belt, min_piece_px)
+    out[box] = _without_splitting(f, _reached_from_outside(belt, f), min_piece_px)
     return out
+
+
+def _nearest_values(values: np.ndarray, source: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` of the ``source`` pixel nearest to each pixel, and how far it is (px)."""
+    distance_px, nearest = cv2.distanceTransformWithLabels(
+        (~source).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
+    by_label = np.zeros(int(nearest.max()) + 1, np.float32)
+    by_label[nearest[source]] = values[source]
+    return by_label[nearest], distance_px
+
+
+def _reached_from_outside(belt: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """The pixels of ``belt`` (inside ``objects``) that the outside reaches through others
+    of it (8-connected): no hole is bored into an object."""
+    n, parts = cv2.connectedComponents((belt | ~objects).astype(np.uint8), connectivity=8)
+    outside = np.zeros(n, bool)
+    outside[np.unique(parts[~objects])] = True
+    outside[0] = False
+    return belt & outside[parts]
 
 
 def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.ndarray,
@@ -825,12 +834,12 @@ def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.n
     neither the travel nor ``core_d`` (over the better of a column and a row of
     :data:`RIM_WINDOW_PX` pixels: a square window by the object's upstream edge would hold
     the object), and beside which the object ``rises`` more steeply than a face."""
-    ys = differences.ys - differences.ys[0, 0]
-    xs = differences.xs - differences.xs[0, 0] + np.maximum(core_d - travel_px, 0.0)
-    covered = cv2.remap(objects.astype(np.uint8), xs.astype(np.float32), ys,
+    ys, xs = (a.astype(np.float32) for a in np.mgrid[0:objects.shape[0], 0:objects.shape[1]])
+    xs += np.maximum(core_d - travel_px, 0.0)
+    covered = cv2.remap(objects.astype(np.uint8), xs, ys,
                         cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                         borderValue=0).astype(bool)
-    at_belt = differences.at(np.full(objects.shape, travel_px, np.float32), line=True)
+    at_belt = differences.at(travel_px, line=True)
     noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
     if noise.size < 50:
         return np.zeros(objects.shape, bool)
@@ -846,45 +855,100 @@ def _least_difference(differences: _RimDifferences, travel_px: float, above_px: 
     below the travel to ``above_px`` above it (at most :data:`RIM_SEARCH_ABOVE_PX`), in
     :data:`RIM_STEP_PX` steps."""
     top = min(max(above_px, RIM_STEP_PX), RIM_SEARCH_ABOVE_PX)
-    shape = differences.left.shape
+    shape = differences.shape
     least = np.full(shape, np.inf, np.float32)
     for step in np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX):
-        np.minimum(least, differences.at(np.full(shape, travel_px + step, np.float32)),
-                   out=least)
+        np.minimum(least, differences.at(travel_px + float(step)), out=least)
     return least
 
 
 #: the difference given to a pixel whose counterpart the earlier frame does not show, DN
 _NO_DATA_DN = 1e4
+#: the rim test's tiles, px, and the surroundings each is computed with (the reach of its
+#: windows: a 3 x 3 mean, then the best of the 3 x 3 windows holding a pixel)
+_TILE_PX = 8
+_HALO_PX = 2
 
 
 class _RimDifferences:
     """The mean absolute difference of a box of the later frame and the earlier frame
     sampled at ``x - d`` (bicubic), over the best :data:`RIM_WINDOW_PX` square that holds
-    each pixel; where the earlier frame has no data the difference is huge."""
+    each pixel; where the earlier frame has no data the difference is huge.
 
-    def __init__(self, left: np.ndarray, right: np.ndarray, box: tuple[slice, slice]) -> None:
+    Only the tiles of :data:`_TILE_PX` square that hold a pixel of ``band`` (``(h, w)`` bool
+    of the box: an object's rim and the belt just outside it) are computed, side by side in
+    one image with :data:`_HALO_PX` of their surroundings (the windows' reach): an object's
+    inside costs nothing. Pixels in no tile read :data:`_NO_DATA_DN`."""
+
+    def __init__(self, left: np.ndarray, right: np.ndarray, box: tuple[slice, slice],
+                 band: np.ndarray) -> None:
         rows, cols = box
-        self.left = left[box].astype(np.float32)
+        self.box = box
+        self.shape = (rows.stop - rows.start, cols.stop - cols.start)
         self.right = right.astype(np.float32)
-        self.ys, self.xs = (a.astype(np.float32) for a in np.mgrid[rows, cols])
+        t, halo = _TILE_PX, _HALO_PX
+        th, tw = -(-self.shape[0] // t), -(-self.shape[1] // t)
+        padded = np.zeros((th * t, tw * t), bool)
+        padded[:self.shape[0], :self.shape[1]] = band
+        used = np.flatnonzero(padded.reshape(th, t, tw, t).any(axis=(1, 3)))
+        ty, tx = used // tw, used % tw
+        side = t + 2 * halo
+        n = used.size
+        offsets = np.arange(side) - halo
+        # each tile's pixels with their halo, box coordinates (clamped to the box), stacked
+        # (tile k is rows k * side ... (k + 1) * side - 1)
+        by = np.clip(ty[:, None] * t + offsets[None, :], 0, self.shape[0] - 1)
+        bx = np.clip(tx[:, None] * t + offsets[None, :], 0, self.shape[1] - 1)
+        self.by = np.broadcast_to(by[:, :, None], (n, side, side)).reshape(-1, side)
+        self.bx = np.broadcast_to(bx[:, None, :], (n, side, side)).reshape(-1, side)
+        self.ys = (self.by + rows.start).astype(np.float32)
+        self.xs = (self.bx + cols.start).astype(np.float32)
+        self.left = left[self.by + rows.start, self.bx + cols.start].astype(np.float32)
+        # the tiles' own pixels, and where they go back to in the box (inside it)
+        inner = np.zeros((side, side), bool)
+        inner[halo:halo + t, halo:halo + t] = True
+        self.inner = np.tile(inner, (n, 1))
+        iy = np.broadcast_to((ty[:, None] * t + np.arange(t))[:, :, None], (n, t, t))
+        ix = np.broadcast_to((tx[:, None] * t + np.arange(t))[:, None, :], (n, t, t))
+        keep = ((iy < self.shape[0]) & (ix < self.shape[1])).reshape(-1)
+        self.source = np.flatnonzero(self.inner.ravel())[keep]
+        self.target = (iy.reshape(-1) * self.shape[1] + ix.reshape(-1))[keep]
+        self.stacked_index = (self.by * self.shape[1] + self.bx).ravel()
 
-    def at(self, d: np.ndarray, *, line: bool = False) -> np.ndarray:
-        """The differences at disparities ``d`` (``(h, w)`` px); ``line``: over the better
-        of the pixel's own column and row of :data:`RIM_WINDOW_PX` pixels instead (a line
-        along an edge lies on one side of it)."""
-        sampled = cv2.remap(self.right, self.xs - d, self.ys, cv2.INTER_CUBIC,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        # no data counts as a difference no belt shows
-        difference = np.nan_to_num(np.abs(self.left - sampled), nan=_NO_DATA_DN)
+    def _stacked(self, d: float | np.ndarray) -> np.ndarray | float:
+        """``d`` (a number, or ``(h, w)`` of the box) at the stacked tiles' pixels."""
+        if np.isscalar(d):
+            return d
+        return np.asarray(d, np.float32).ravel().take(self.stacked_index).reshape(self.by.shape)
+
+    def _back(self, stacked: np.ndarray) -> np.ndarray:
+        """The stacked tiles' own pixels put back in the box (:data:`_NO_DATA_DN` beyond)."""
+        out = np.full(self.shape[0] * self.shape[1], _NO_DATA_DN, np.float32)
+        out[self.target] = stacked.ravel().take(self.source)
+        return out.reshape(self.shape)
+
+    def at(self, d: float | np.ndarray, *, line: bool = False) -> np.ndarray:
+        """The differences at disparities ``d`` (px, a number or ``(h, w)`` of the box);
+        ``line``: over the better of the pixel's own column and row of
+        :data:`RIM_WINDOW_PX` pixels instead (a line along an edge lies on one side of it)."""
+        if not self.left.size:
+            return np.full(self.shape, _NO_DATA_DN, np.float32)
+        map_x = (self.xs - self._stacked(d)).astype(np.float32)
+        sampled = cv2.remap(self.right, map_x, self.ys, cv2.INTER_CUBIC,
+                            borderMode=cv2.BORDER_REPLICATE)
+        difference = np.abs(self.left - sampled.astype(np.float32))
+        # beyond the earlier frame (the cubic's support) counts as a difference no belt shows
+        difference[(map_x < 1.0) | (map_x > self.right.shape[1] - 3.0)] = _NO_DATA_DN
         if line:
-            return np.minimum(*(cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
-                                for k in ((1, RIM_WINDOW_PX), (RIM_WINDOW_PX, 1))))
+            return self._back(np.minimum(*(
+                cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
+                for k in ((1, RIM_WINDOW_PX), (RIM_WINDOW_PX, 1)))))
         k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
         mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
         # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
         # to an object's edge is judged on a window that lies on the belt)
-        return cv2.erode(mean, np.ones(k, np.uint8), borderType=cv2.BORDER_REPLICATE)
+        return self._back(cv2.erode(mean, np.ones(k, np.uint8),
+                                    borderType=cv2.BORDER_REPLICATE))
 
 
 def _without_splitting(objects: np.ndarray, belt: np.ndarray, min_piece_px: int) -> np.ndarray:
