@@ -728,7 +728,8 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     - its difference at the travel is below :data:`RIM_BELT_NOISE_FACTOR` times the belt's
       own, and by the belt's own below its difference at the core's disparity, and
     - the core stands above the pixel's own height (where its own disparity fits it better
-      than the travel; else above the belt) by more than a face of
+      than the travel, by the belt's own difference; else above the belt) by more than a
+      face of
       :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` rises over the distance
       between them: a sloping side (a pyramid's base, read a little low by the matcher) is
       not belt however weakly its low parts differ from it.
@@ -739,12 +740,11 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     the travel nor the core's disparity and beside which the core rises as steeply, is belt
     too (:func:`_hidden_belt`).
 
-    Only such pixels connected to the outside through others are returned (never a hole in
-    an object), and no object loses all of itself or is cut in two: an object whose rest
-    would fall apart into pieces of ``min_piece_px`` or more keeps its outline (crumbs below
-    that go with its rim). Where the earlier frame has no data the differences are NaN and
-    nothing is proven. Where the belt is plain the test is void (every disparity looks
-    alike): callers use it on textured belts only.
+    Only such pixels the outside reaches through others are returned (no hole in an object),
+    and no object loses all of itself or is cut in two (one whose rest would fall apart into
+    pieces of ``min_piece_px`` or more keeps its outline; smaller crumbs go with its rim).
+    Where the earlier frame has no data nothing is proven; on a plain belt the test is void
+    (every disparity looks alike): callers use it on textured belts only.
 
     Args:
         left: ``(H, W)`` grey (or BGR) later frame of the pair, aligned.
@@ -792,8 +792,9 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
                               float(np.max(at_core_d[rim])) - travel_px)
     z = float(belt_distance_mm)
     # a pixel's own height counts only where its own disparity explains it better than the
-    # travel (a top's disparity carried onto the belt does not)
-    own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) < at_belt
+    # travel by the belt's own difference (a top's disparity carried onto the belt does not,
+    # nor a few mm read on belt that looks alike at both)
+    own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) + noise_dn < at_belt
     own_mm = np.where(own_fits, np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0), 0.0)
     core_mm = z * (1.0 - travel_px / at_core_d)
     rises = core_mm - own_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm
