@@ -790,21 +790,38 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     tolerance = RIM_BELT_NOISE_FACTOR * noise_dn
     least = _least_difference(differences, travel_px,
                               float(np.max(at_core_d[rim])) - travel_px)
-    z = float(belt_distance_mm)
     # a pixel's own height counts only where its own disparity explains it better than the
     # travel by the belt's own difference (a top's disparity carried onto the belt does not,
     # nor a few mm read on belt that looks alike at both)
     own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) + noise_dn < at_belt
-    own_mm = np.where(own_fits, np.nan_to_num(z * (1.0 - travel_px / disparity), nan=0.0), 0.0)
-    core_mm = z * (1.0 - travel_px / at_core_d)
-    rises = core_mm - own_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm
+    heights = _Rise(float(belt_distance_mm), travel_px, at_core_d, distance_px / px_per_mm)
+    at_core = differences.at(at_core_d)  # no data there: nothing is proven
     with np.errstate(invalid="ignore"):
-        belt = (rim & rises & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
-                & (at_belt + noise_dn < differences.at(at_core_d)))
-    belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, travel_px, beside,
-                               core_mm > STEEP_FACE_SLOPE * distance_px / px_per_mm)
+        belt = (rim & heights.above(np.where(own_fits, disparity, travel_px))
+                & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
+                & (at_belt + noise_dn < np.where(at_core < _NO_DATA_DN, at_core, 0.0)))
+    belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, disparity, travel_px, beside,
+                               heights.above(travel_px))
     out[box] = _without_splitting(f, _reached_from_outside(belt, f), min_piece_px)
     return out
+
+
+@dataclass(frozen=True)
+class _Rise:
+    """The core next to each rim pixel (its disparity, and how far it is, mm) against a
+    steep face (:func:`belt_consistent_rim`)."""
+
+    belt_distance_mm: float
+    travel_px: float
+    core_d: np.ndarray
+    distance_mm: np.ndarray
+
+    def above(self, d: float | np.ndarray) -> np.ndarray:
+        """Where the core stands above a pixel at disparity ``d`` (NaN: the belt) by more
+        than a :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` face rises."""
+        z, t = self.belt_distance_mm, self.travel_px
+        own_mm = np.nan_to_num(z * (1.0 - t / np.asarray(d, np.float64)), nan=0.0)
+        return z * (1.0 - t / self.core_d) - own_mm > STEEP_FACE_SLOPE * self.distance_mm
 
 
 def _nearest_values(values: np.ndarray, source: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -827,12 +844,14 @@ def _reached_from_outside(belt: np.ndarray, objects: np.ndarray) -> np.ndarray:
 
 
 def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.ndarray,
-                 travel_px: float, beside: np.ndarray, rises: np.ndarray) -> np.ndarray:
+                 own_d: np.ndarray, travel_px: float, beside: np.ndarray, rises: np.ndarray
+                 ) -> np.ndarray:
     """The belt an object hid in the earlier frame (upstream of it, as wide as its parallax
     above the belt): pixels whose counterpart at the travel the ``objects`` (what is left of
     them) covered in the earlier frame (the object at ``x + core_d - travel``, at the
     disparity ``core_d`` of the core next to it, moved onto ``x - travel``), which match
-    neither the travel nor ``core_d`` (over the better of a column and a row of
+    neither the travel, ``core_d`` nor their own disparity ``own_d`` (a steep side read
+    right matches that) (over the better of a column and a row of
     :data:`RIM_WINDOW_PX` pixels: a square window by the object's upstream edge would hold
     the object), and beside which the object ``rises`` more steeply than a face."""
     ys, xs = (a.astype(np.float32) for a in np.mgrid[0:objects.shape[0], 0:objects.shape[1]])
@@ -846,8 +865,12 @@ def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.n
         return np.zeros(objects.shape, bool)
     tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
     at_core = differences.at(core_d, line=True)
+    at_own = differences.at(np.nan_to_num(own_d, nan=travel_px), line=True)
     seen = at_belt < _NO_DATA_DN / RIM_WINDOW_PX  # the earlier frame has data there
-    return covered & rises & seen & (at_belt > tolerance) & (at_core > tolerance)
+    for at in (at_core, at_own):  # ... nor where the earlier frame does not show them
+        seen &= at < _NO_DATA_DN / RIM_WINDOW_PX
+    return (covered & rises & seen & (at_belt > tolerance) & (at_core > tolerance)
+            & (at_own > tolerance))
 
 
 def _least_difference(differences: _RimDifferences, travel_px: float, above_px: float
