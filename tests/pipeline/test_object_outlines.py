@@ -111,7 +111,7 @@ def test_a_low_textured_box_measures_its_own_footprint(tmp_path: Path) -> None:
     92.6-95.6 x 66.4-69.1 mm (mean 94.1 x 67.7; on 8 frames 87-97 x 64-75): the census
     window and SGM ramp the top's height down over 3-6 px of belt beside it, and upstream
     lies the belt it hid in the earlier frame (1.7 px of parallax), all in its outline.
-    Now 84.2-88.5 x 62.6-64.2. The bound, 10 % on each side's mean (8 mm = 5 px long, 6 mm
+    Now 84.2-88.6 x 62.6-64.2. The bound, 10 % on each side's mean (8 mm = 5 px long, 6 mm
     = 4 px wide at 0.667 px/mm), leaves a pixel at each edge that mixes box and belt, the
     1-2 px of the hidden band no test proves, and the edge pixels' reprojection at heights
     between the top's and the belt's; the box never reads smaller than it is."""
