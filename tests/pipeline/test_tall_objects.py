@@ -91,7 +91,8 @@ def test_a_tall_box_beside_low_objects_measures_its_own_footprint(tmp_path: Path
     19 px from the top, was in its outline. Now 64-74 x 61-72 mm (60-66 in these two pairs);
     what is left is the top's disparity given to the belt at its corner and to the wall
     facing the camera (they reproject at the top's height, a few mm outside it). The low
-    objects keep part of the matcher's ring of fattened belt: pinned, not fixed."""
+    objects kept part of the matcher's ring of fattened belt (160-185 x 70-85 mm for the green
+    box); the belt-consistent rim test takes most of it off."""
     texture = {"kind": "noise", "feature_mm": 2.0, "contrast": 0.3, "mean": 0.6}
     scene = load_scene("lab-sd", {"frames": 5, "objects": [
         {"kind": "box", "size_mm": [150.0, 60.0, 25.0], "position_mm": [-140.0, -90.0],
@@ -122,5 +123,7 @@ def test_a_tall_box_beside_low_objects_measures_its_own_footprint(tmp_path: Path
         assert 50.0 < red["width_mm"] <= red["length_mm"] < 62.0, red  # 64-68 before
         # 26.9-28.2 mm on this 5-frame clip (25.4-25.7 on 8 frames): not looked into
         assert green["max_height_mm"] == pytest.approx(25.0, rel=0.15)
-        # pinned, not fixed: the ring of belt read 3-8 mm beside the 25 mm box (true 150 x 60)
-        assert 160.0 < green["length_mm"] < 185.0 and 70.0 < green["width_mm"] < 85.0, green
+        # the ring of belt read 3-8 mm beside the 25 mm box (true 150 x 60) made it 160-185 x
+        # 70-85; most of it is proven belt now (foreground.belt_consistent_rim): pinned, what
+        # is left are crumbs at its upstream corners
+        assert 150.0 <= green["length_mm"] < 172.0 and 60.0 <= green["width_mm"] < 76.0, green
