@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.reconstruct.measure import PEAK_AREA_MM2, PEAK_PROMINENCE_MM
+from motionstereo.reconstruct.measure import PEAK_AREA_MM2, PEAK_PROMINENCE_MM, STEEP_FACE_SLOPE
 
 FOREGROUND_MODES = ("auto", "geometry", "colour")
 #: local grey-level spread (DN, 7x7 std, median over the belt) above which the belt has texture
@@ -678,3 +678,327 @@ def _band_pass(gray: np.ndarray, region: np.ndarray) -> np.ndarray:
     coarse = cv2.GaussianBlur(g, (0, 0), 6.0) / np.maximum(cv2.GaussianBlur(m, (0, 0), 6.0),
                                                            1e-3)
     return (fine - coarse) * m
+
+
+#: how far in from an object's outline the belt-consistency test looks, px: the matcher's
+#: census window reaches 3 px (7 x 5), and SGM's paths carry a top's disparity up to 3 px
+#: further onto the belt beside it (the ring of belt read 4-7 mm high beside a 25 mm box on
+#: lab-sd reached 6 px from the box)
+RIM_PX = 6
+#: the tiny window the hypotheses are compared over, px (a 3 x 3 box of absolute
+#: differences: a belt pixel next to the object's edge still has two thirds of its window on
+#: the belt)
+RIM_WINDOW_PX = 3
+#: the re-match of a rim pixel over that window: disparities from this far below the travel
+#: ...
+RIM_SEARCH_BELOW_PX = 0.5
+#: ... to this far above it (or the object's disparity next to it, if less) ...
+RIM_SEARCH_ABOVE_PX = 1.5
+#: ... in steps of this (4.5 mm at lab-grey-sd's 41 px travel, 2.3 mm at 1280 x 720); the
+#: pixel is belt where its difference at the travel is within the belt's own (median) of
+#: the least ...
+RIM_STEP_PX = 0.25
+#: ... and below this many times the belt's own difference (median over the belt beside the
+#: objects: compression noise, rendering, vignetting), and the belt's own below its
+#: difference at the disparity of the object's core nearest to it (the top it was fattened
+#: from)
+RIM_BELT_NOISE_FACTOR = 3.0
+
+
+def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
+                        disparity_px: np.ndarray, foreground: np.ndarray, *,
+                        px_per_mm: float, belt_distance_mm: float, rim_px: int = RIM_PX,
+                        min_piece_px: int = 30) -> np.ndarray:
+    """The pixels of the objects' rims that are belt: they look like the earlier frame moved
+    by the belt's travel (or were hidden in it by the object), not like the object, and
+    their object rises beside them more steeply than a face can.
+
+    In motion stereo the belt beside an object is a stereo pair of its own at exactly the
+    travel: ``left(x) = right(x - travel)`` pixel for pixel, while a point of the object moved
+    further. The matcher's window (census, SGM's paths) carries an object's disparity a few
+    pixels onto the belt beside its edge (foreground fattening). Each pixel within ``rim_px``
+    of an outline is matched again over a tiny :data:`RIM_WINDOW_PX` window (mean absolute
+    grey difference, the earlier frame sampled bicubically) at disparities from
+    :data:`RIM_SEARCH_BELOW_PX` below the travel up to :data:`RIM_SEARCH_ABOVE_PX` above it
+    in :data:`RIM_STEP_PX` steps, and at the disparity of the nearest pixel of the object's
+    core (the outline eroded by ``rim_px``). It is belt when
+
+    - its difference at the travel is within the belt's own (the median over the belt just
+      outside the objects) of its least,
+    - its difference at the travel is below :data:`RIM_BELT_NOISE_FACTOR` times the belt's
+      own, and by the belt's own below its difference at the core's disparity, and
+    - the core stands above the pixel's own height (where its own disparity fits it better
+      than the travel, by the belt's own difference; else above the belt) by more than a
+      face of
+      :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` rises over the distance
+      between them: a sloping side (a pyramid's base, read a little low by the matcher) is
+      not belt however weakly its low parts differ from it.
+
+    Beside an object's upstream edge lies the belt it hid in the earlier frame, as wide as
+    its parallax above the belt: no disparity matches it there. A rim pixel whose
+    counterpart at the travel the object covered in the earlier frame, which matches neither
+    the travel nor the core's disparity and beside which the core rises as steeply, is belt
+    too (:func:`_hidden_belt`).
+
+    Only such pixels the outside reaches through others are returned (no hole in an object),
+    and no object loses all of itself or is cut in two (one whose rest would fall apart into
+    pieces of ``min_piece_px`` or more keeps its outline; smaller crumbs go with its rim).
+    Where the earlier frame has no data nothing is proven; on a plain belt the test is void
+    (every disparity looks alike): callers use it on textured belts only.
+
+    Args:
+        left: ``(H, W)`` grey (or BGR) later frame of the pair, aligned.
+        right: the earlier frame, aligned, the same shape.
+        travel_px: the belt's travel between them, px.
+        disparity_px: ``(H, W)`` the pair's disparity, px (NaN: none).
+        foreground: ``(H, W)`` bool, the objects.
+        px_per_mm: aligned pixels per mm on the belt.
+        belt_distance_mm: camera centre to belt plane, mm (for the heights of disparities).
+        rim_px: how far in from an outline pixels are tested.
+        min_piece_px: a piece of an object's rest this large makes the object keep its rim.
+
+    Returns:
+        ``(H, W)`` bool, the rim pixels that are belt.
+    """
+    fg = np.asarray(foreground, bool)
+    if left.shape[:2] != fg.shape or right.shape != left.shape or disparity_px.shape != fg.shape:
+        raise InputError(f"frames {left.shape}, {right.shape}, disparity {disparity_px.shape} "
+                         f"and foreground {fg.shape} differ")
+    out = np.zeros(fg.shape, bool)
+    pad = rim_px + RIM_WINDOW_PX + 2
+    box = mask_box(fg, pad)
+    if box is None or rim_px < 1 or not travel_px > 0:
+        return out
+    f = fg[box]
+    core = eroded(f, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rim_px + 1,) * 2))
+    disparity = np.asarray(disparity_px[box], np.float32)
+    source = core & np.isfinite(disparity)
+    rim = f & ~core
+    if not rim.any() or not source.any():
+        return out
+    grey_l, grey_r = (g if g.ndim == 2 else cv2.cvtColor(g, cv2.COLOR_BGR2GRAY)
+                      for g in (left, right))
+    # the belt just outside the objects (3 px), for the belt's own difference
+    beside = dilated(f, np.ones((7, 7), np.uint8)) & ~f
+    differences = _RimDifferences(grey_l, grey_r, box, rim | beside)
+    at_core_d, distance_px = _nearest_values(disparity, source)
+    at_belt = differences.at(travel_px)
+    noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
+    if noise.size < 50:
+        return out
+    noise_dn = float(np.median(noise))
+    tolerance = RIM_BELT_NOISE_FACTOR * noise_dn
+    least = _least_difference(differences, travel_px,
+                              float(np.max(at_core_d[rim])) - travel_px)
+    # a pixel's own height counts only where its own disparity explains it better than the
+    # travel by the belt's own difference (a top's disparity carried onto the belt does not,
+    # nor a few mm read on belt that looks alike at both)
+    own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) + noise_dn < at_belt
+    heights = _Rise(float(belt_distance_mm), travel_px, at_core_d, distance_px / px_per_mm)
+    at_core = differences.at(at_core_d)  # no data there: nothing is proven
+    with np.errstate(invalid="ignore"):
+        belt = (rim & heights.above(np.where(own_fits, disparity, travel_px))
+                & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
+                & (at_belt + noise_dn < np.where(at_core < _NO_DATA_DN, at_core, 0.0)))
+    belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, disparity, travel_px, beside,
+                               heights.above(travel_px))
+    out[box] = _without_splitting(f, _reached_from_outside(belt, f), min_piece_px)
+    return out
+
+
+@dataclass(frozen=True)
+class _Rise:
+    """The core next to each rim pixel (its disparity, and how far it is, mm) against a
+    steep face (:func:`belt_consistent_rim`)."""
+
+    belt_distance_mm: float
+    travel_px: float
+    core_d: np.ndarray
+    distance_mm: np.ndarray
+
+    def above(self, d: float | np.ndarray) -> np.ndarray:
+        """Where the core stands above a pixel at disparity ``d`` (NaN: the belt) by more
+        than a :data:`~motionstereo.reconstruct.measure.STEEP_FACE_SLOPE` face rises."""
+        z, t = self.belt_distance_mm, self.travel_px
+        own_mm = np.nan_to_num(z * (1.0 - t / np.asarray(d, np.float64)), nan=0.0)
+        return z * (1.0 - t / self.core_d) - own_mm > STEEP_FACE_SLOPE * self.distance_mm
+
+
+def _nearest_values(values: np.ndarray, source: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` of the ``source`` pixel nearest to each pixel, and how far it is (px)."""
+    distance_px, nearest = cv2.distanceTransformWithLabels(
+        (~source).astype(np.uint8), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL)
+    by_label = np.zeros(int(nearest.max()) + 1, np.float32)
+    by_label[nearest[source]] = values[source]
+    return by_label[nearest], distance_px
+
+
+def _reached_from_outside(belt: np.ndarray, objects: np.ndarray) -> np.ndarray:
+    """The pixels of ``belt`` (inside ``objects``) that the outside reaches through others
+    of it (8-connected): no hole is bored into an object."""
+    n, parts = cv2.connectedComponents((belt | ~objects).astype(np.uint8), connectivity=8)
+    outside = np.zeros(n, bool)
+    outside[np.unique(parts[~objects])] = True
+    outside[0] = False
+    return belt & outside[parts]
+
+
+def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.ndarray,
+                 own_d: np.ndarray, travel_px: float, beside: np.ndarray, rises: np.ndarray
+                 ) -> np.ndarray:
+    """The belt an object hid in the earlier frame (upstream of it, as wide as its parallax
+    above the belt): pixels whose counterpart at the travel the ``objects`` (what is left of
+    them) covered in the earlier frame (the object at ``x + core_d - travel``, at the
+    disparity ``core_d`` of the core next to it, moved onto ``x - travel``), which match
+    neither the travel, ``core_d`` nor their own disparity ``own_d`` (a steep side read
+    right matches that) (over the better of a column and a row of
+    :data:`RIM_WINDOW_PX` pixels: a square window by the object's upstream edge would hold
+    the object), and beside which the object ``rises`` more steeply than a face."""
+    ys, xs = (a.astype(np.float32) for a in np.mgrid[0:objects.shape[0], 0:objects.shape[1]])
+    xs += np.maximum(core_d - travel_px, 0.0)
+    covered = cv2.remap(objects.astype(np.uint8), xs, ys,
+                        cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=0).astype(bool)
+    at_belt = differences.at(travel_px, line=True)
+    noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
+    if noise.size < 50:
+        return np.zeros(objects.shape, bool)
+    tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
+    at_core = differences.at(core_d, line=True)
+    at_own = differences.at(np.nan_to_num(own_d, nan=travel_px), line=True)
+    seen = at_belt < _NO_DATA_DN / RIM_WINDOW_PX  # the earlier frame has data there
+    for at in (at_core, at_own):  # ... nor where the earlier frame does not show them
+        seen &= at < _NO_DATA_DN / RIM_WINDOW_PX
+    return (covered & rises & seen & (at_belt > tolerance) & (at_core > tolerance)
+            & (at_own > tolerance))
+
+
+def _least_difference(differences: _RimDifferences, travel_px: float, above_px: float
+                      ) -> np.ndarray:
+    """Each pixel's least difference over the disparities from :data:`RIM_SEARCH_BELOW_PX`
+    below the travel to ``above_px`` above it (at most :data:`RIM_SEARCH_ABOVE_PX`), in
+    :data:`RIM_STEP_PX` steps."""
+    top = min(max(above_px, RIM_STEP_PX), RIM_SEARCH_ABOVE_PX)
+    shape = differences.shape
+    least = np.full(shape, np.inf, np.float32)
+    for step in np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX):
+        np.minimum(least, differences.at(travel_px + float(step)), out=least)
+    return least
+
+
+#: the difference given to a pixel whose counterpart the earlier frame does not show, DN
+_NO_DATA_DN = 1e4
+#: the rim test's tiles, px, and the surroundings each is computed with (the reach of its
+#: windows: a 3 x 3 mean, then the best of the 3 x 3 windows holding a pixel)
+_TILE_PX = 8
+_HALO_PX = 2
+
+
+class _RimDifferences:
+    """The mean absolute difference of a box of the later frame and the earlier frame
+    sampled at ``x - d`` (bicubic), over the best :data:`RIM_WINDOW_PX` square that holds
+    each pixel; where the earlier frame has no data the difference is huge.
+
+    Only the tiles of :data:`_TILE_PX` square that hold a pixel of ``band`` (``(h, w)`` bool
+    of the box: an object's rim and the belt just outside it) are computed, side by side in
+    one image with :data:`_HALO_PX` of their surroundings (the windows' reach): an object's
+    inside costs nothing. Pixels in no tile read :data:`_NO_DATA_DN`."""
+
+    def __init__(self, left: np.ndarray, right: np.ndarray, box: tuple[slice, slice],
+                 band: np.ndarray) -> None:
+        rows, cols = box
+        self.box = box
+        self.shape = (rows.stop - rows.start, cols.stop - cols.start)
+        self.right = right.astype(np.float32)
+        t, halo = _TILE_PX, _HALO_PX
+        th, tw = -(-self.shape[0] // t), -(-self.shape[1] // t)
+        padded = np.zeros((th * t, tw * t), bool)
+        padded[:self.shape[0], :self.shape[1]] = band
+        used = np.flatnonzero(padded.reshape(th, t, tw, t).any(axis=(1, 3)))
+        ty, tx = used // tw, used % tw
+        side = t + 2 * halo
+        n = used.size
+        offsets = np.arange(side) - halo
+        # each tile's pixels with their halo, box coordinates (clamped to the box), stacked
+        # (tile k is rows k * side ... (k + 1) * side - 1)
+        by = np.clip(ty[:, None] * t + offsets[None, :], 0, self.shape[0] - 1)
+        bx = np.clip(tx[:, None] * t + offsets[None, :], 0, self.shape[1] - 1)
+        self.by = np.broadcast_to(by[:, :, None], (n, side, side)).reshape(-1, side)
+        self.bx = np.broadcast_to(bx[:, None, :], (n, side, side)).reshape(-1, side)
+        self.ys = (self.by + rows.start).astype(np.float32)
+        self.xs = (self.bx + cols.start).astype(np.float32)
+        self.left = left[self.by + rows.start, self.bx + cols.start].astype(np.float32)
+        # the tiles' own pixels, and where they go back to in the box (inside it)
+        inner = np.zeros((side, side), bool)
+        inner[halo:halo + t, halo:halo + t] = True
+        self.inner = np.tile(inner, (n, 1))
+        iy = np.broadcast_to((ty[:, None] * t + np.arange(t))[:, :, None], (n, t, t))
+        ix = np.broadcast_to((tx[:, None] * t + np.arange(t))[:, None, :], (n, t, t))
+        keep = ((iy < self.shape[0]) & (ix < self.shape[1])).reshape(-1)
+        self.source = np.flatnonzero(self.inner.ravel())[keep]
+        self.target = (iy.reshape(-1) * self.shape[1] + ix.reshape(-1))[keep]
+        self.stacked_index = (self.by * self.shape[1] + self.bx).ravel()
+
+    def _stacked(self, d: float | np.ndarray) -> np.ndarray | float:
+        """``d`` (a number, or ``(h, w)`` of the box) at the stacked tiles' pixels."""
+        if np.isscalar(d):
+            return d
+        return np.asarray(d, np.float32).ravel().take(self.stacked_index).reshape(self.by.shape)
+
+    def _back(self, stacked: np.ndarray) -> np.ndarray:
+        """The stacked tiles' own pixels put back in the box (:data:`_NO_DATA_DN` beyond)."""
+        out = np.full(self.shape[0] * self.shape[1], _NO_DATA_DN, np.float32)
+        out[self.target] = stacked.ravel().take(self.source)
+        return out.reshape(self.shape)
+
+    def at(self, d: float | np.ndarray, *, line: bool = False) -> np.ndarray:
+        """The differences at disparities ``d`` (px, a number or ``(h, w)`` of the box);
+        ``line``: over the better of the pixel's own column and row of
+        :data:`RIM_WINDOW_PX` pixels instead (a line along an edge lies on one side of it)."""
+        if not self.left.size:
+            return np.full(self.shape, _NO_DATA_DN, np.float32)
+        map_x = (self.xs - self._stacked(d)).astype(np.float32)
+        sampled = cv2.remap(self.right, map_x, self.ys, cv2.INTER_CUBIC,
+                            borderMode=cv2.BORDER_REPLICATE)
+        difference = np.abs(self.left - sampled.astype(np.float32))
+        # beyond the earlier frame (the cubic's support) counts as a difference no belt shows
+        difference[(map_x < 1.0) | (map_x > self.right.shape[1] - 3.0)] = _NO_DATA_DN
+        if line:
+            return self._back(np.minimum(*(
+                cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
+                for k in ((1, RIM_WINDOW_PX), (RIM_WINDOW_PX, 1)))))
+        k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
+        mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
+        # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
+        # to an object's edge is judged on a window that lies on the belt)
+        return self._back(cv2.erode(mean, np.ones(k, np.uint8),
+                                    borderType=cv2.BORDER_REPLICATE))
+
+
+def _without_splitting(objects: np.ndarray, belt: np.ndarray, min_piece_px: int) -> np.ndarray:
+    """``belt`` less the rims of the objects it would empty or cut in two (pieces of their
+    rest of ``min_piece_px`` or more besides the largest); crumbs smaller than that are
+    added to it."""
+    if not belt.any():
+        return belt
+    n, labels = cv2.connectedComponents(objects.astype(np.uint8), connectivity=8)
+    rest = objects & ~belt
+    m, pieces, stats, _ = cv2.connectedComponentsWithStats(rest.astype(np.uint8),
+                                                           connectivity=8)
+    area = stats[:, cv2.CC_STAT_AREA].astype(np.int64)
+    area[0] = 0
+    # per object: its largest piece, and whether another piece is no crumb
+    owner = np.zeros(m, np.int64)
+    owner[pieces[rest]] = labels[rest]
+    largest = np.zeros(n, np.int64)
+    np.maximum.at(largest, owner[1:], area[1:])
+    big = np.zeros(n, np.int64)
+    np.add.at(big, owner[1:], (area[1:] >= min_piece_px).astype(np.int64))
+    keep_rim = (largest == 0) | (big > 1)
+    keep_rim[0] = False
+    crumbs = np.zeros(m, bool)
+    crumbs[1:] = area[1:] < np.maximum(min_piece_px, 1)
+    crumbs[1:] &= area[1:] < largest[owner[1:]]
+    out = belt & ~keep_rim[labels]
+    out |= crumbs[pieces] & rest & ~keep_rim[labels]
+    return out
