@@ -103,21 +103,34 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     inside = np.ones(a.shape, np.uint8) if region is None else region.astype(np.uint8)
     found &= cv2.erode(inside, np.ones((2 * window_px + 1,) * 2, np.uint8),
                        borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    # chance agreements of a smooth moving texture are specks of a few pixels
+    found = _without_specks(found, min_region_px)
     shift = round(abs(travel_px))
     if found.any() and 0 < shift < a.shape[1]:
-        found &= ~_self_similar(a, mean_a, var_a, shift, k, max_self_zncc)
+        # the rows holding what was found, and a window's reach around them
+        rows = np.flatnonzero(found.any(axis=1))
+        band = slice(max(0, rows[0] - window_px), rows[-1] + window_px + 1)
+        found[band] &= ~_self_similar(a[band], mean_a[band], var_a[band], shift, k,
+                                      max_self_zncc)
+        found = _without_specks(found, min_region_px)
     if not found.any():
         return found
-    # chance agreements of a smooth moving texture are specks of a few pixels
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(found.astype(np.uint8),
-                                                           connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
-    keep[0] = False
-    mask = keep[labels].astype(np.uint8)
+    mask = found.astype(np.uint8)
     if join_px > 0 and mask.any():
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((1, join_px + 1), np.uint8))
     out = cv2.dilate(mask, np.ones(k, np.uint8)).astype(bool)
     return out if region is None else out & region
+
+
+def _without_specks(mask: np.ndarray, min_region_px: int) -> np.ndarray:
+    """``mask`` without its 8-connected regions under ``min_region_px``."""
+    if not mask.any():
+        return mask
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
+                                                           connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
+    keep[0] = False
+    return keep[labels]
 
 
 def _window_moments(image: np.ndarray, k: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
