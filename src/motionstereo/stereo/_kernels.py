@@ -55,6 +55,52 @@ def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
     return out
 
 
+
+@nb.njit(cache=True, nogil=True)
+def _box_subpixel_kernel(
+    vol: np.ndarray, idx: np.ndarray, r: int, mode: int, col: np.ndarray
+) -> np.ndarray:
+    """Offsets of :func:`subpixel_offset` fitted to the costs at ``idx - 1, idx, idx + 1``
+    summed over the ``(2r+1)^2`` box around each pixel (clipped at the image border), 0 where
+    ``idx`` is the first or last index.
+
+    The box's column sums of every disparity are kept for the rows ``y - r .. y + r`` and
+    moved down one row at a time (one row added, one taken off: vectorised over ``x`` and
+    the disparities); each pixel then adds ``2r + 1`` column sums at each of its three
+    disparities. ``col``: ``(W * D,)`` zeros that hold them, int32 for integer costs (exact),
+    float64 for the others."""
+    H, W, D = vol.shape
+    out = np.zeros((H, W), dtype=np.float32)
+    flat = vol.reshape(H, W * D)
+    for yy in range(min(r, H - 1) + 1):
+        src = flat[yy]
+        for i in range(W * D):
+            col[i] += src[i]
+    for y in range(H):
+        for x in range(W):
+            k = idx[y, x]
+            if k <= 0 or k >= D - 1:
+                continue
+            sm = col[0] * 0  # the accumulator's type
+            s0 = sm
+            sp = sm
+            for xx in range(max(x - r, 0), min(x + r + 1, W)):
+                j = xx * D + k
+                sm += col[j - 1]
+                s0 += col[j]
+                sp += col[j + 1]
+            out[y, x] = subpixel_offset(float(sm), float(s0), float(sp), mode)
+        if y + r + 1 < H:
+            src = flat[y + r + 1]
+            for i in range(W * D):
+                col[i] += src[i]
+        if y - r >= 0:
+            src = flat[y - r]
+            for i in range(W * D):
+                col[i] -= src[i]
+    return out
+
+
 # ---------------------------------------------------------------------------- winner-takes-all
 #: start values of running minima in fastmath kernels (which assume that no value is inf); every
 #: cost is below them, so they never survive where a value is used

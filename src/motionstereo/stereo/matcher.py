@@ -23,7 +23,7 @@ from motionstereo.errors import InputError
 from motionstereo.stereo import steps
 from motionstereo.stereo._checks import check_pair, check_range
 from motionstereo.stereo.cost import make_cost
-from motionstereo.stereo.refine import SUBPIXEL_MODES
+from motionstereo.stereo.refine import SUBPIXEL_MODES, SUBPIXEL_SOURCES
 from motionstereo.stereo.result import DisparityResult
 
 #: SGM penalty rules (:attr:`MatcherConfig.sgm_rule`)
@@ -54,6 +54,12 @@ class MatcherConfig:
         lr_check: left-right consistency check on/off.
         lr_tolerance: accepted left-right difference, pixels.
         subpixel: ``"parabola"``, ``"equiangular"`` or ``"none"`` (fit to the cost curve).
+        subpixel_source: the costs ``subpixel`` is fitted to: ``"sgm"`` (the regularised
+            ones, where the winner is taken; they read towards whole pixels) or ``"cost"``
+            (the matching cost, after the cross-based aggregation when that is on, summed over
+            a box of radius ``subpixel_radius`` at SGM's winner:
+            :func:`.refine.box_subpixel_refine`).
+        subpixel_radius: that box's radius, pixels.
         gradient_iterations: Gauss-Newton intensity refinement of the sub-pixel disparity of
             reliable pixels (:func:`.refine.gradient_subpixel`), 0 = off.
         gradient_radius: its window radius, pixels.
@@ -94,6 +100,8 @@ class MatcherConfig:
     lr_check: bool = True
     lr_tolerance: float = 1.0
     subpixel: str = "equiangular"
+    subpixel_source: str = "sgm"
+    subpixel_radius: int = 2
     gradient_iterations: int = 0
     gradient_radius: int = 2
     fill: bool = True
@@ -113,6 +121,11 @@ class MatcherConfig:
             raise InputError(f"sgm_paths must be 0, 4 or 8, got {self.sgm_paths}")
         if self.subpixel not in SUBPIXEL_MODES:
             raise InputError(f"subpixel must be one of {SUBPIXEL_MODES}, got {self.subpixel!r}")
+        if self.subpixel_source not in SUBPIXEL_SOURCES or self.subpixel_radius < 0:
+            raise InputError(
+                f"subpixel_source must be one of {SUBPIXEL_SOURCES} and subpixel_radius >= 0, "
+                f"got {self.subpixel_source!r}, {self.subpixel_radius}"
+            )
         if self.median not in (0, 1, 3, 5, 7):
             raise InputError(f"median must be 0, 3, 5 or 7, got {self.median}")
         if self.sgm_rule not in SGM_RULES:
@@ -272,7 +285,8 @@ class DenseMatcher:
 
         The steps of :mod:`.steps`, in order: features, cost volume, aggregation, SGM
         (:func:`.steps.regularise`, fused with the winners when nothing sits between them),
-        winners and their flags, left-right validation, refinement and filters, confidence;
+        winners (their sub-pixel part from the matching cost when ``subpixel_source`` is
+        ``"cost"``) and their flags, left-right validation, refinement and filters, confidence;
         the seconds each took are ``timings_s`` of the result.
 
         Args:
@@ -300,6 +314,7 @@ class DenseMatcher:
         clock.lap("cost")
         if cfg.aggregation:
             vol = steps.aggregate(vol, left, cfg, cfg.agg_iterations)
+        matching = vol
         clock.lap("aggregate")
         vol, wta = steps.regularise(
             vol,
@@ -313,6 +328,7 @@ class DenseMatcher:
         clock.lap("sgm")
         if wta is None:
             wta = steps.winners(vol, min_d, cfg)
+        wta = steps.subpixel_from_cost(wta, matching, min_d, cfg)
         flags = steps.range_flags(wta, min_d, num_d)
         clock.lap("wta")
         validity = steps.validate(flags, wta, min_d, num_d, cfg)
@@ -367,8 +383,10 @@ register_preset(
         bilateral=True,
     ),
 )
-#: motion stereo: small disparity ranges at video rate; the sub-pixel value comes from the
-#: equiangular fit (add ``gradient_iterations`` or use ``motion-precise`` for < 0.1 px)
+#: motion stereo (the pipeline's): small disparity ranges at video rate; the sub-pixel value
+#: comes from the equiangular fit to the census cost summed over a 7x7 box at SGM's winner
+#: (``subpixel_source="cost"``: within 0.03 px on a belt texture, where the fit to the SGM
+#: costs, ``motion-sgm-fit``, reads up to 0.19 px towards whole pixels)
 register_preset(
     "motion",
     MatcherConfig(
@@ -379,9 +397,13 @@ register_preset(
         P2=80.0,
         border_cost=0.3,
         subpixel="equiangular",
+        subpixel_source="cost",
+        subpixel_radius=3,
         median=3,
     ),
 )
+#: ``motion`` as it was before issue 13's pixel-locking fix (the fit to the SGM costs)
+register_preset("motion-sgm-fit", lambda: get_preset("motion").replace(subpixel_source="sgm"))
 register_preset(
     "motion-precise",
     MatcherConfig(

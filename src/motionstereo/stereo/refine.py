@@ -15,11 +15,12 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.stereo._checks import check_image, check_map, check_volume, to_gray
-from motionstereo.stereo._kernels import _subpixel_kernel
+from motionstereo.stereo._kernels import _box_subpixel_kernel, _subpixel_kernel
 from motionstereo.stereo._kernels import subpixel_offset as subpixel_offset
 
 SUBPIXEL_MODES = ("none", "parabola", "equiangular")
-
+#: the cost a sub-pixel fit is made on: the regularised (SGM) one, or the matching cost
+SUBPIXEL_SOURCES = ("sgm", "cost")
 
 
 def subpixel_refine(volume: np.ndarray, index: np.ndarray, *, mode: str = "parabola") -> np.ndarray:
@@ -36,6 +37,43 @@ def subpixel_refine(volume: np.ndarray, index: np.ndarray, *, mode: str = "parab
     volume = check_volume(volume)
     check_map(index, volume.shape[:2], "disparity index", np.int32)
     return _subpixel_kernel(volume, index, _mode_code(mode))
+
+
+def box_subpixel_refine(
+    volume: np.ndarray, index: np.ndarray, *, radius: int = 2, mode: str = "equiangular"
+) -> np.ndarray:
+    """Sub-pixel offsets of given winners, fitted to the cost summed over a box.
+
+    SGM pulls the costs beside its winner towards each other (a path may step by one
+    disparity for only ``P1``), so a fit to the regularised costs reads sub-pixel disparities
+    towards whole pixels ("pixel locking", up to 0.19 px for the ``motion`` preset on a
+    belt texture: ``benchmarks/subpixel_bias.py``). This fit takes the winners (from SGM) and
+    fits ``mode`` to the *matching* costs at ``index - 1, index, index + 1``, which no path
+    penalty has touched, summed over the ``(2 radius + 1)^2`` box around each pixel; the box
+    averages out the single pixel's noise. (Summing only the box's pixels whose winner is
+    within 1 of the centre's was tried: more object pixels lost beside the walls of a box.)
+
+    Args:
+        volume: ``(H, W, D)`` matching cost volume (before SGM), lower is better.
+        index: ``(H, W)`` int32 winning disparity index (0..D-1), e.g. SGM's.
+        radius: box radius, pixels (0: the pixel alone).
+        mode: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+
+    Returns:
+        ``(H, W)`` float32 offsets in pixels, in ``[-0.5, 0.5]`` (0 at the range ends).
+    """
+    volume = check_volume(volume)
+    check_map(index, volume.shape[:2], "disparity index", np.int32)
+    if radius < 0:
+        raise InputError(f"sub-pixel box radius must be >= 0, got {radius}")
+    H, W, D = volume.shape
+    integer = np.issubdtype(volume.dtype, np.integer)
+    if integer and int(np.iinfo(volume.dtype).max) * min(2 * radius + 1, H) >= 2**31:
+        raise InputError(f"sub-pixel box of radius {radius} overflows {volume.dtype} sums")
+    col = np.zeros(W * D, dtype=np.int32 if integer else np.float64)
+    return _box_subpixel_kernel(
+        np.ascontiguousarray(volume), index, int(radius), _mode_code(mode), col
+    )
 
 
 def _mode_code(mode: str) -> int:

@@ -7,7 +7,9 @@
    :func:`.sgm.sgm_wta` takes the winners inside the last sweep), ``"separate"`` (SGM, then the
    after-SGM aggregation, then the winners), ``"zbontar"`` (:func:`.zbontar.sgm_zbontar`) or
    ``"none"``.
-3. :func:`winners` (winner-takes-all, unless the fused route took them), :func:`range_flags`
+3. :func:`winners` (winner-takes-all, unless the fused route took them),
+   :func:`subpixel_from_cost` (their sub-pixel part refitted to the matching cost),
+   :func:`range_flags`
    (ambiguous, out-of-range and border bits) and :func:`validate` (left-right check: mismatch,
    occlusion, the reliable pixels).
 4. :func:`refine_disparity` (Gauss-Newton sub-pixel refinement, filling),
@@ -19,6 +21,7 @@ can be replaced or tested on its own; results are those of the single function t
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -31,6 +34,7 @@ from motionstereo.stereo.aggregate import cross_aggregate
 from motionstereo.stereo.disparity import WTAResult, winner_takes_all
 from motionstereo.stereo.refine import (
     bilateral_filter,
+    box_subpixel_refine,
     fill_invalid,
     gradient_subpixel,
     median_filter,
@@ -216,6 +220,21 @@ def winners(vol: np.ndarray, min_d: int, cfg: MatcherConfig) -> WTAResult:
     return winner_takes_all(
         vol, min_d, uniqueness=cfg.uniqueness, subpixel=cfg.subpixel, with_right=cfg.lr_check
     )
+
+
+def subpixel_from_cost(
+    wta: WTAResult, matching: np.ndarray, min_d: int, cfg: MatcherConfig
+) -> WTAResult:
+    """The winners with their sub-pixel part fitted to the matching cost ``matching`` (the
+    volume SGM was given) summed over a box (:func:`.refine.box_subpixel_refine`) when
+    ``cfg.subpixel_source`` is ``"cost"``; else ``wta`` unchanged."""
+    if cfg.subpixel_source != "cost" or cfg.subpixel == "none":
+        return wta
+    offset = box_subpixel_refine(
+        matching, wta.index, radius=cfg.subpixel_radius, mode=cfg.subpixel
+    )
+    disp = (wta.index + np.float32(min_d)).astype(np.float32) + offset
+    return dataclasses.replace(wta, disparity_px=disp)
 
 
 def range_flags(wta: WTAResult, min_d: int, num_d: int) -> np.ndarray:
