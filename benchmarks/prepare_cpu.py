@@ -9,7 +9,9 @@ work the wall-clock times swing with the load; the CPU time much less, so two ve
 code compare by running this script alternately on each and reading the CPU medians (it still
 grows somewhat with the load, through shared caches and cores).
 
-Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]``.
+Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]
+[--presets motion-sgm-fit,motion]`` (several presets run in turn, round by round, on the same
+pairs; their CPU medians are given as ratios against the first).
 """
 
 from __future__ import annotations
@@ -44,32 +46,47 @@ def measured_pairs(pipe: MotionStereoPipeline, clip: Path) -> list[tuple[int, ob
 
 
 def main() -> None:
+    """Print each preset's per-pair times and the CPU ratio against the first."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--work", type=Path, default=Path("out/bench-throughput"))
     parser.add_argument("--frames", type=int, default=16)
     parser.add_argument("--size", default="1280x720", choices=sorted(SIZES))
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--presets", default="motion",
+                        help="matcher presets, comma-separated, run in turn on the same pairs "
+                             "(e.g. motion-sgm-fit,motion); ratios are against the first")
     args = parser.parse_args()
     clip = args.work / SIZES[args.size]
     render_clip(load_scene(SIZES[args.size], {"frames": args.frames}), clip, overwrite=False)
     geometry = true_belt_geometry(clip)
-    pipe = MotionStereoPipeline(geometry, PipelineConfig(preset="motion"),
-                                segmenter=make_segmenter_for("threshold", geometry), workers=1)
-    pairs = measured_pairs(pipe, clip)  # also the warm-up: kernels loaded, buffers made
-    cpu, wall, stages = [], [], {"prepare": [], "match": [], "reproject": []}
-    for _ in range(args.repeat):
-        for index, pair in pairs:
-            c0, t0 = time.process_time(), time.perf_counter()
-            result = pipe.match_pair(index, pair)  # type: ignore[arg-type]
-            cpu.append(time.process_time() - c0)
-            wall.append(time.perf_counter() - t0)
-            for key, values in stages.items():
-                values.append(result.timings_s[key])
-    print(f"{args.size}: {len(pairs)} pairs x {args.repeat}: per pair CPU median "
-          f"{1e3 * statistics.median(cpu):.1f} ms (mean {1e3 * statistics.fmean(cpu):.1f}), "
-          f"wall median {1e3 * statistics.median(wall):.1f} ms; wall medians "
-          + " ".join(f"{k} {1e3 * statistics.median(v):.1f}" for k, v in stages.items()),
-          flush=True)
+    presets = args.presets.split(",")
+    pipes = {p: MotionStereoPipeline(geometry, PipelineConfig(preset=p),
+                                     segmenter=make_segmenter_for("threshold", geometry), workers=1)
+             for p in presets}
+    # each pipeline's own streaming pass (the same pairs), also its warm-up: kernels, buffers
+    pairs = {p: measured_pairs(pipe, clip) for p, pipe in pipes.items()}
+    cpu: dict[str, list[float]] = {p: [] for p in presets}
+    wall: dict[str, list[float]] = {p: [] for p in presets}
+    stages = {p: {"prepare": [], "match": [], "reproject": []} for p in presets}
+    for _ in range(args.repeat):  # the presets alternate: each round runs every one
+        for preset, pipe in pipes.items():
+            for index, pair in pairs[preset]:
+                c0, t0 = time.process_time(), time.perf_counter()
+                result = pipe.match_pair(index, pair)  # type: ignore[arg-type]
+                cpu[preset].append(time.process_time() - c0)
+                wall[preset].append(time.perf_counter() - t0)
+                for key, values in stages[preset].items():
+                    values.append(result.timings_s[key])
+    base = statistics.median(cpu[presets[0]])
+    for preset in presets:
+        med = statistics.median(cpu[preset])
+        print(f"{args.size} {preset}: {len(pairs[preset])} pairs x {args.repeat}: per pair CPU "
+              f"median {1e3 * med:.1f} ms (mean {1e3 * statistics.fmean(cpu[preset]):.1f}, "
+              f"{med / base:.3f} x {presets[0]}), wall median "
+              f"{1e3 * statistics.median(wall[preset]):.1f} ms; wall medians "
+              + " ".join(f"{k} {1e3 * statistics.median(v):.1f}"
+                         for k, v in stages[preset].items()),
+              flush=True)
 
 
 if __name__ == "__main__":
