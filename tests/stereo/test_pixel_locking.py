@@ -45,7 +45,7 @@ def test_motion_preset_on_a_slanted_plane(slope: float) -> None:
     assert abs(e.mean()) < 0.03 and np.sqrt(np.mean(e**2)) < 0.05
 
 
-def _reference(vol: np.ndarray, idx: np.ndarray, r: int) -> np.ndarray:
+def _reference(vol: np.ndarray, idx: np.ndarray, r: int, min_slope: float) -> np.ndarray:
     """The box fit pixel by pixel."""
     H, W, D = vol.shape
     out = np.zeros((H, W))
@@ -56,24 +56,29 @@ def _reference(vol: np.ndarray, idx: np.ndarray, r: int) -> np.ndarray:
                 continue
             ys, xs = slice(max(y - r, 0), y + r + 1), slice(max(x - r, 0), x + r + 1)
             c = [float(vol[ys, xs, k + j].astype(np.float64).sum()) for j in (-1, 0, 1)]
-            out[y, x] = subpixel_offset(*c, 2)
+            n = vol[ys, xs, 0].size
+            flat = max(c[0], c[2]) - c[1] < min_slope * n
+            out[y, x] = np.nan if flat else subpixel_offset(*c, 2)
     return out
 
 
 @pytest.mark.parametrize("dtype", [np.uint8, np.float32])
-@pytest.mark.parametrize("radius", [0, 1, 3])
-def test_box_fit_equals_the_pixel_by_pixel_sums(dtype: type, radius: int) -> None:
+@pytest.mark.parametrize(("radius", "min_slope"), [(0, 0.0), (1, 0.0), (3, 0.0), (1, 1.5)])
+def test_box_fit_equals_the_pixel_by_pixel_sums(dtype: type, radius: int, min_slope: float) -> None:
     """The rolling column sums, clipped at the border, beside steps of the winners: the
-    same offsets as the sums taken one by one."""
+    same offsets as the sums taken one by one (NaN where the box's cost is flat, or higher
+    at the winner than at both neighbours)."""
     rng = np.random.default_rng(radius)
     vol = rng.integers(0, 35, (30, 41, 7)).astype(dtype)
     idx = rng.integers(0, 7, (30, 41)).astype(np.int32)
     idx[:, :20] = 3
     idx[:15, :20] = 2
     idx[20:, 5:12] = 5  # a step of 2 inside the block of 3s
-    out = box_subpixel_refine(vol, idx, radius=radius)
+    out = box_subpixel_refine(vol, idx, radius=radius, min_slope=min_slope)
     assert out.dtype == np.float32 and out.shape == idx.shape
-    np.testing.assert_allclose(out, _reference(vol, idx, radius), atol=1e-6)
+    ref = _reference(vol, idx, radius, min_slope)
+    np.testing.assert_allclose(out, ref, atol=1e-6)
+    assert np.isnan(ref).any() or min_slope == 0
     assert (out[(idx == 0) | (idx == 6)] == 0).all()
 
 

@@ -58,11 +58,13 @@ def _subpixel_kernel(vol: np.ndarray, idx: np.ndarray, mode: int) -> np.ndarray:
 
 @nb.njit(cache=True, nogil=True)
 def _box_subpixel_kernel(
-    vol: np.ndarray, idx: np.ndarray, r: int, mode: int, col: np.ndarray
+    vol: np.ndarray, idx: np.ndarray, r: int, mode: int, col: np.ndarray, min_slope: float
 ) -> np.ndarray:
     """Offsets of :func:`subpixel_offset` fitted to the costs at ``idx - 1, idx, idx + 1``
     summed over the ``(2r+1)^2`` box around each pixel (clipped at the image border), 0 where
-    ``idx`` is the first or last index.
+    ``idx`` is the first or last index, NaN where the box's cost rises by less than
+    ``min_slope`` per box pixel from ``idx`` to the higher neighbour (a flat curve; with
+    ``min_slope`` 0: where the box's cost is higher at ``idx`` than at both neighbours).
 
     The box's column sums of every disparity are kept for the rows ``y - r .. y + r`` and
     moved down one row at a time (one row added, one taken off: vectorised over ``x`` and
@@ -84,12 +86,18 @@ def _box_subpixel_kernel(
             sm = col[0] * 0  # the accumulator's type
             s0 = sm
             sp = sm
-            for xx in range(max(x - r, 0), min(x + r + 1, W)):
+            x0 = max(x - r, 0)
+            x1 = min(x + r + 1, W)
+            for xx in range(x0, x1):
                 j = xx * D + k
                 sm += col[j - 1]
                 s0 += col[j]
                 sp += col[j + 1]
-            out[y, x] = subpixel_offset(float(sm), float(s0), float(sp), mode)
+            n = (x1 - x0) * (min(y + r + 1, H) - max(y - r, 0))
+            if float(max(sm, sp) - s0) < min_slope * n:
+                out[y, x] = np.nan
+            else:
+                out[y, x] = subpixel_offset(float(sm), float(s0), float(sp), mode)
         if y + r + 1 < H:
             src = flat[y + r + 1]
             for i in range(W * D):

@@ -60,6 +60,9 @@ class MatcherConfig:
             a box of radius ``subpixel_radius`` at SGM's winner:
             :func:`.refine.box_subpixel_refine`).
         subpixel_radius: that box's radius, pixels.
+        subpixel_min_slope: where the box's cost rises by less than this from the winner to
+            its higher neighbour (cost units per box pixel: census bits), the ``"sgm"`` fit
+            is kept (a surface of little texture: the matching cost is flat, its fit noise).
         gradient_iterations: Gauss-Newton intensity refinement of the sub-pixel disparity of
             reliable pixels (:func:`.refine.gradient_subpixel`), 0 = off.
         gradient_radius: its window radius, pixels.
@@ -102,6 +105,7 @@ class MatcherConfig:
     subpixel: str = "equiangular"
     subpixel_source: str = "sgm"
     subpixel_radius: int = 2
+    subpixel_min_slope: float = 0.0
     gradient_iterations: int = 0
     gradient_radius: int = 2
     fill: bool = True
@@ -386,7 +390,9 @@ register_preset(
 #: motion stereo (the pipeline's): small disparity ranges at video rate; the sub-pixel value
 #: comes from the equiangular fit to the census cost summed over a 7x7 box at SGM's winner
 #: (``subpixel_source="cost"``: within 0.03 px on a belt texture, where the fit to the SGM
-#: costs, ``motion-sgm-fit``, reads up to 0.19 px towards whole pixels)
+#: costs, ``motion-sgm-fit``, reads up to 0.19 px towards whole pixels), except where that
+#: cost rises by less than 2.5 bits per pixel of shift (little texture: the `sea` fish at
+#: 1.2-2.1, belt textures 5-8), where the fit to the SGM costs stays
 register_preset(
     "motion",
     MatcherConfig(
@@ -399,6 +405,7 @@ register_preset(
         subpixel="equiangular",
         subpixel_source="cost",
         subpixel_radius=3,
+        subpixel_min_slope=2.5,
         median=3,
     ),
 )

@@ -40,7 +40,12 @@ def subpixel_refine(volume: np.ndarray, index: np.ndarray, *, mode: str = "parab
 
 
 def box_subpixel_refine(
-    volume: np.ndarray, index: np.ndarray, *, radius: int = 2, mode: str = "equiangular"
+    volume: np.ndarray,
+    index: np.ndarray,
+    *,
+    radius: int = 2,
+    mode: str = "equiangular",
+    min_slope: float = 0.0,
 ) -> np.ndarray:
     """Sub-pixel offsets of given winners, fitted to the cost summed over a box.
 
@@ -58,9 +63,14 @@ def box_subpixel_refine(
         index: ``(H, W)`` int32 winning disparity index (0..D-1), e.g. SGM's.
         radius: box radius, pixels (0: the pixel alone).
         mode: ``"parabola"``, ``"equiangular"`` or ``"none"``.
+        min_slope: NaN where the box's cost rises by less than this (cost units per box
+            pixel) from the winner to the higher of its neighbours: on a surface of little
+            texture the matching cost is nearly flat and its fit is noise.
 
     Returns:
-        ``(H, W)`` float32 offsets in pixels, in ``[-0.5, 0.5]`` (0 at the range ends).
+        ``(H, W)`` float32 offsets in pixels, in ``[-0.5, 0.5]`` (0 at the range ends), NaN
+        where the cost is flatter than ``min_slope`` (or, with 0, higher at the winner than
+        at both neighbours).
     """
     volume = check_volume(volume)
     check_map(index, volume.shape[:2], "disparity index", np.int32)
@@ -72,7 +82,7 @@ def box_subpixel_refine(
         raise InputError(f"sub-pixel box of radius {radius} overflows {volume.dtype} sums")
     col = np.zeros(W * D, dtype=np.int32 if integer else np.float64)
     return _box_subpixel_kernel(
-        np.ascontiguousarray(volume), index, int(radius), _mode_code(mode), col
+        np.ascontiguousarray(volume), index, int(radius), _mode_code(mode), col, float(min_slope)
     )
 
 

@@ -227,13 +227,20 @@ def subpixel_from_cost(
 ) -> WTAResult:
     """The winners with their sub-pixel part fitted to the matching cost ``matching`` (the
     volume SGM was given) summed over a box (:func:`.refine.box_subpixel_refine`) when
-    ``cfg.subpixel_source`` is ``"cost"``; else ``wta`` unchanged."""
+    ``cfg.subpixel_source`` is ``"cost"``, except where that cost is flatter than
+    ``cfg.subpixel_min_slope``; else ``wta`` unchanged."""
     if cfg.subpixel_source != "cost" or cfg.subpixel == "none":
         return wta
     offset = box_subpixel_refine(
-        matching, wta.index, radius=cfg.subpixel_radius, mode=cfg.subpixel
+        matching,
+        wta.index,
+        radius=cfg.subpixel_radius,
+        mode=cfg.subpixel,
+        min_slope=cfg.subpixel_min_slope,
     )
     disp = (wta.index + np.float32(min_d)).astype(np.float32) + offset
+    flat = np.isnan(offset)  # too little texture: the SGM fit stays
+    disp[flat] = wta.disparity_px[flat]
     return dataclasses.replace(wta, disparity_px=disp)
 
 
