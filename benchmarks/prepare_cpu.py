@@ -10,7 +10,7 @@ code compare by running this script alternately on each and reading the CPU medi
 grows somewhat with the load, through shared caches and cores).
 
 Run: ``.venv/bin/python benchmarks/prepare_cpu.py [--size 1280x720] [--repeat 5]
-[--presets motion-sgm-fit,motion]`` (several presets run in turn, round by round, on the same
+[--presets motion,motion-unlocked]`` (several presets run in turn, round by round, on the same
 pairs; their CPU medians are given as ratios against the first).
 """
 
@@ -54,7 +54,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--presets", default="motion",
                         help="matcher presets, comma-separated, run in turn on the same pairs "
-                             "(e.g. motion-sgm-fit,motion); ratios are against the first")
+                             "(e.g. motion,motion-unlocked); ratios are against the first")
     args = parser.parse_args()
     clip = args.work / SIZES[args.size]
     render_clip(load_scene(SIZES[args.size], {"frames": args.frames}), clip, overwrite=False)

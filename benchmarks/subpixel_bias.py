@@ -5,12 +5,12 @@ rendered at 4x, shifted by a fraction of a pixel and brought down to 1x, so the 
 is the left one moved by exactly ``d`` px; the matcher's mean disparity over the image
 (its border left out) against ``d`` is the sub-pixel bias. A cost-curve fit (``equiangular``,
 ``parabola``) to the SGM costs pulls values towards whole pixels (errors of opposite signs at
-d = .25 and .75: ``motion-sgm-fit``, the ``motion`` preset before issue 13's fix, and
-``default``); the same fit to the census cost summed over a box at SGM's winner (``motion``:
-``subpixel_source="cost"``) and Gauss-Newton refinement on the intensities
+d = .25 and .75: ``motion``, the pipeline's, and
+``default``); the same fit to the census cost summed over a box at SGM's winner
+(``motion-unlocked``: ``subpixel_source="cost"``) and Gauss-Newton refinement on the intensities
 (``motion-precise``) do not.
 
-Run: ``.venv/bin/python benchmarks/subpixel_bias.py [--presets motion,motion-sgm-fit]``.
+Run: ``.venv/bin/python benchmarks/subpixel_bias.py [--presets motion-unlocked,motion]``.
 Printed per preset: the error at each shift, the largest |error| and the matcher's time per
 pair against OpenCV's StereoSGBM (3-way, same range) on the same images, in this process.
 """
@@ -50,7 +50,7 @@ def shifted_pair(d_px: float, *, size: tuple[int, int] = (200, 300), contrast: f
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--presets", default="motion,motion-sgm-fit,motion-precise,default")
+    parser.add_argument("--presets", default="motion-unlocked,motion,motion-precise,default")
     args = parser.parse_args()
     pairs = {d: shifted_pair(d) for d in SHIFTS_PX}
     sgbm = cv2.StereoSGBM_create(minDisparity=-3, numDisparities=16, blockSize=5,

@@ -267,10 +267,9 @@ def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path
                                                                          ) -> None:
     """lab-sd with two boxes printed exactly like the belt: one 30 mm high (its shaded sides
     let the colour segmenter see an outline, not its top), one 6 mm high (0.33 px of parallax
-    at 640x360). The 30 mm box is measured from its heights, with the segmenter's miss
-    counted; the 6 mm one is found in most pairs since the sub-pixel fit stopped locking to
-    whole pixels (2026-12-21: 4 of 5, 103-108 x 77-82 mm; before, never: it read below the
-    seed), and flagged in every pair where it is not, never dropped silently."""
+    at 640x360, under what the matcher resolves). The 30 mm box is measured from its heights,
+    with the segmenter's miss counted; the 6 mm one is flagged in every pair, not dropped
+    silently."""
     from motionstereo.synth import load_scene
 
     belt = load_scene("lab-sd")["belt"]
@@ -292,17 +291,9 @@ def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path
     box = [r for r in rows if float(r["centroid_y_mm"]) < -60]
     assert len(box) == pairs
     assert np.median([float(r["max_height_mm"]) for r in box]) == pytest.approx(30.0, abs=5)
-    flat = {r["pair"] for r in rows if float(r["centroid_y_mm"]) > 60}
-    for r in rows:
-        if r["pair"] in flat and float(r["centroid_y_mm"]) > 60:
-            assert float(r["length_mm"]) == pytest.approx(100, abs=15)
-            assert float(r["width_mm"]) == pytest.approx(70, abs=15)
-    flagged = {r["pair"] for r in read_pairs_csv(out)
-               if "broad low region" in r["segmentation_check"]}
-    assert len(flat) >= 3
-    assert len(flat | flagged) == pairs  # found or flagged in every pair
-    if flagged:
-        assert any("a flat object may be missing" in w for w in summary["warnings"])
+    flagged = [r for r in read_pairs_csv(out) if "broad low region" in r["segmentation_check"]]
+    assert len(flagged) == pairs
+    assert any("a flat object may be missing" in w for w in summary["warnings"])
 
 
 def test_a_top_beyond_the_segmenters_mask_is_told_and_a_tall_objects_rim_is_not() -> None:

@@ -25,12 +25,12 @@ def _errors(cfg: MatcherConfig, a: float, b: float = 0.0) -> np.ndarray:
 
 
 @pytest.mark.parametrize("fraction", FRACTIONS)
-def test_motion_preset_recovers_fractional_shifts(fraction: float) -> None:
-    """The pipeline's matcher reads a plane shifted by ``4 + fraction`` px within 0.03 px on
+def test_unlocked_preset_recovers_fractional_shifts(fraction: float) -> None:
+    """``motion-unlocked`` reads a plane shifted by ``4 + fraction`` px within 0.03 px on
     average (0.05 px RMS; measured: 0.005-0.013 and 0.021-0.027 px); the fit to the SGM
-    costs (``motion-sgm-fit``) misses by 0.07-0.2 px, towards 4 or 5."""
-    new = _errors(get_preset("motion"), 4.0 + fraction)
-    old = _errors(get_preset("motion-sgm-fit"), 4.0 + fraction)
+    costs (``motion``) misses by 0.07-0.2 px, towards 4 or 5."""
+    new = _errors(get_preset("motion-unlocked"), 4.0 + fraction)
+    old = _errors(get_preset("motion"), 4.0 + fraction)
     assert abs(new.mean()) < 0.03, f"bias {new.mean():+.3f} px"
     assert np.sqrt(np.mean(new**2)) < 0.05
     # the locking this guards against: the old fit's error points to the nearest whole pixel
@@ -38,10 +38,10 @@ def test_motion_preset_recovers_fractional_shifts(fraction: float) -> None:
 
 
 @pytest.mark.parametrize("slope", [0.012, 0.02])
-def test_motion_preset_on_a_slanted_plane(slope: float) -> None:
+def test_unlocked_preset_on_a_slanted_plane(slope: float) -> None:
     """A slanted plane (disparity 3.4 + slope x) within 0.03 px, RMS below 0.05 px (measured
     0.025-0.028; the SGM fit: 0.11 px)."""
-    e = _errors(get_preset("motion"), 3.4, slope)
+    e = _errors(get_preset("motion-unlocked"), 3.4, slope)
     assert abs(e.mean()) < 0.03 and np.sqrt(np.mean(e**2)) < 0.05
 
 

@@ -45,14 +45,14 @@ def test_steps_composed_by_hand_equal_match() -> None:
     assert (vol[:, :3, 3] == round(0.3 * cost.invalid_cost)).all()  # border cost written
     none, wta = steps.regularise(vol, left, right, 0, cfg)
     assert none is None and wta is not None  # the fused route took the winners
-    refit = steps.subpixel_from_cost(wta, vol, 0, cfg)  # motion: the fit to the census cost
+    unlocked = get_preset("motion-unlocked")
+    refit = steps.subpixel_from_cost(wta, vol, 0, unlocked)  # the fit to the census cost
     assert np.array_equal(refit.index, wta.index)
     inner = np.s_[8:-8, 24:-8]
     assert abs(np.median(refit.disparity_px[inner]) - 6.4) < abs(
         np.median(wta.disparity_px[inner]) - 6.4
     )
-    assert steps.subpixel_from_cost(wta, vol, 0, cfg.replace(subpixel_source="sgm")) is wta
-    wta = refit
+    assert steps.subpixel_from_cost(wta, vol, 0, cfg) is wta  # motion: the SGM fit
     validity = steps.validate(steps.range_flags(wta, 0, 16), wta, 0, 16, cfg)
     out = steps.filter_disparity(
         steps.refine_disparity(wta.disparity_px, validity, left, right, cfg), left, cfg

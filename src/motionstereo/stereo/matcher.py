@@ -388,11 +388,8 @@ register_preset(
     ),
 )
 #: motion stereo (the pipeline's): small disparity ranges at video rate; the sub-pixel value
-#: comes from the equiangular fit to the census cost summed over a 7x7 box at SGM's winner
-#: (``subpixel_source="cost"``: within 0.03 px on a belt texture, where the fit to the SGM
-#: costs, ``motion-sgm-fit``, reads up to 0.19 px towards whole pixels), except where that
-#: cost rises by less than 2.5 bits per pixel of shift (little texture: the `sea` fish at
-#: 1.2-2.1, belt textures 5-8), where the fit to the SGM costs stays
+#: comes from the equiangular fit to the SGM costs, which reads up to 0.19 px towards whole
+#: pixels (add ``gradient_iterations``, or use ``motion-precise`` or ``motion-unlocked``)
 register_preset(
     "motion",
     MatcherConfig(
@@ -403,14 +400,20 @@ register_preset(
         P2=80.0,
         border_cost=0.3,
         subpixel="equiangular",
-        subpixel_source="cost",
-        subpixel_radius=3,
-        subpixel_min_slope=2.5,
         median=3,
     ),
 )
-#: ``motion`` as it was before issue 13's pixel-locking fix (the fit to the SGM costs)
-register_preset("motion-sgm-fit", lambda: get_preset("motion").replace(subpixel_source="sgm"))
+#: ``motion`` with the sub-pixel fit to the census cost summed over a 7x7 box at SGM's winner
+#: (``subpixel_source="cost"``: within 0.03 px on a belt texture), except where that cost
+#: rises by less than 2.5 bits per pixel of shift (little texture: the `sea` fish at
+#: 1.2-2.1, belt textures 5-8), where the fit to the SGM costs stays. Not the pipeline's
+#: default: a thin fish tail reads shorter with it (docs/results.md, 2026-12-21)
+register_preset(
+    "motion-unlocked",
+    lambda: get_preset("motion").replace(
+        subpixel_source="cost", subpixel_radius=3, subpixel_min_slope=2.5
+    ),
+)
 register_preset(
     "motion-precise",
     MatcherConfig(
