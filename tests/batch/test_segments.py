@@ -87,8 +87,15 @@ def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
     spans = [(int(r["first_frame"]), int(r["last_frame"])) for r in got]
     assert any(first < 5 <= last for first, last in spans)  # a track crosses a seam
     assert any(first < 10 <= last for first, last in spans)
-    for mine, theirs in zip(got, expected, strict=True):
-        assert int(theirs["model_points"]) > 200
+    # the box entering on the far side is seen in two pairs, cut by the view's edge: since
+    # the outlines lost the rims the earlier frame proves belt (h-outline) its fused points
+    # fall under min_points (231 before, at 320x180), so it has no model, whole or segmented
+    modelled = [int(r["model_points"]) > 200 for r in expected]
+    assert sum(modelled) >= 2
+    for mine, theirs, has_model in zip(got, expected, modelled, strict=True):
+        if not has_model:
+            assert int(mine["model_points"]) == int(theirs["model_points"]) == 0
+            continue
         assert abs(int(mine["model_points"]) - int(theirs["model_points"])) <= \
             0.001 * int(theirs["model_points"])
         for col in ("model_length_mm", "model_width_mm", "model_height_mm"):
@@ -97,7 +104,7 @@ def test_a_segmented_clip_pools_to_the_whole_clips_pairs_objects_and_tracks(
             float(theirs["model_volume_mm3"]), rel=1e-3)
     merged = split / "a" / "whole"
     assert len(list((merged / "models").glob("*.ply"))) == len(list(
-        (whole / "a" / "models").glob("*.ply"))) == 3
+        (whole / "a" / "models").glob("*.ply"))) == sum(modelled)
     status = _rows(split / "batch.csv")[0]
     assert status["segments"] == "3" and status["pairs"] == str(len(want))
     assert status["tracks"] == "3" and "models fused over the whole clip" in status["note"]
