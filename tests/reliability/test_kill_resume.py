@@ -71,9 +71,12 @@ def _products(out: Path) -> dict[str, object]:
 
 
 @pytest.mark.slow
-def test_killed_at_ten_random_moments_then_rerun_gives_the_clean_products(
+def test_killed_at_six_random_moments_then_rerun_gives_the_clean_products(
     clip: Path, tmp_path: Path,
 ) -> None:
+    """One random moment in each sixth of a clean run's duration (stratified, so start-up,
+    matching, the last pairs and the models are all hit, as ten uniform draws did at nearly
+    twice the cost)."""
     clean = tmp_path / "clean"
     started = time.perf_counter()
     subprocess.run(_command(clip, clean), check=True, capture_output=True)
@@ -81,9 +84,10 @@ def test_killed_at_ten_random_moments_then_rerun_gives_the_clean_products(
     want = _products(clean)
     rng = random.Random(20261219)
     killed = 0
-    for trial in range(10):
+    trials = 6
+    for trial in range(trials):
         out = tmp_path / f"killed-{trial}"
-        moment_s = rng.uniform(0.05, 0.95) * duration_s
+        moment_s = (trial + rng.uniform(0.05, 0.95)) / trials * duration_s
         for _attempt in range(4):  # a run that ended before its moment: an earlier one
             process = subprocess.Popen(_command(clip, out), stdout=subprocess.DEVNULL,
                                        stderr=subprocess.DEVNULL)
@@ -111,7 +115,7 @@ def test_killed_at_ten_random_moments_then_rerun_gives_the_clean_products(
         differing = [name for name in want if got[name] != want[name]]
         assert not differing, (trial, differing)
         assert json.loads(summary.read_text())["models"] == "done"
-    assert killed == 10
+    assert killed == trials
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ origin; sampling maps surface coordinates (mm) to texels and samples bilinearly 
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import cv2
@@ -61,6 +62,12 @@ class Texture:
         return out.ravel()[:n].reshape(shape)
 
 
+#: noise images already made in this process, by their arguments and the generator's state
+#: before: ``key -> (image, state after)``; bounded by :data:`_NOISE_CACHE_BYTES`
+_noise_cache: OrderedDict[str, tuple[np.ndarray, dict]] = OrderedDict()
+_NOISE_CACHE_BYTES = 256 * 2**20
+
+
 def noise_image(
     rows: int,
     cols: int,
@@ -86,6 +93,26 @@ def noise_image(
     """
     if rows < 8 or cols < 8:
         raise InputError(f"texture too small: {rows}x{cols} texels")
+    # a clip's textures are drawn the same way whenever its scene is rendered again (tests
+    # render one preset many times): the same arguments and generator state give the same
+    # image, and the generator is left where drawing it would have left it
+    key = repr((rows, cols, feature_texels, contrast, mean, octaves, rng.bit_generator.state))
+    if key in _noise_cache:
+        _noise_cache.move_to_end(key)
+        image, state_after = _noise_cache[key]
+        rng.bit_generator.state = state_after
+        return image.copy()
+    image = _draw_noise(rows, cols, rng=rng, feature_texels=feature_texels,
+                        contrast=contrast, mean=mean, octaves=octaves)
+    _noise_cache[key] = (image.copy(), rng.bit_generator.state)
+    while sum(im.nbytes for im, _ in _noise_cache.values()) > _NOISE_CACHE_BYTES:
+        _noise_cache.popitem(last=False)
+    return image
+
+
+def _draw_noise(rows: int, cols: int, *, rng: np.random.Generator, feature_texels: float,
+                contrast: float, mean: float, octaves: int) -> np.ndarray:
+    """:func:`noise_image` without the memo."""
     total = np.zeros((rows, cols), np.float32)
     for octave in range(octaves):
         sigma = feature_texels * (2**octave) / 2.0
