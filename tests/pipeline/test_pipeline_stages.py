@@ -40,6 +40,23 @@ def test_buffer_with_a_stopped_belt_emits_nothing() -> None:
         FrameBuffer(0.0)
 
 
+def test_buffer_makes_no_new_pair_while_the_belt_stands_still() -> None:
+    """A belt that stops after the target travel, stands for 20 frames and moves on: the
+    standing frames would each make the pair of the frame the belt stopped at again."""
+    buf = FrameBuffer(60.0, tolerance=0.05)
+    positions = [20.0 * i for i in range(5)] + [80.0 + 0.1 * (k % 2) for k in range(20)] + \
+        [100.0, 120.0, 140.0]
+    pairs = [buf.push(_frame(i, p)) for i, p in enumerate(positions)]
+    made = [(p.left.index, p.right.index) for p in pairs if p is not None]
+    assert made == [(3, 0), (4, 1), (25, 2), (26, 3), (27, 4)]
+    assert buf.unmoved_frames == list(range(5, 25))
+    # a repeated capture (frame 3 again, no travel) makes no pair; the next frame does
+    buf = FrameBuffer(60.0, tolerance=0.05)
+    pairs = [buf.push(_frame(i, p)) for i, p in enumerate([0.0, 20.0, 40.0, 60.0, 60.0, 100.0])]
+    assert pairs[4] is None and buf.unmoved_frames == [4]
+    assert (pairs[5].left.index, pairs[5].right.index) == (5, 2)
+
+
 def test_buffer_uses_the_measured_travel_across_a_drop() -> None:
     """A dropped frame doubles one step; the pair's travel is the real position difference."""
     buf = FrameBuffer(60.0, tolerance=0.05)

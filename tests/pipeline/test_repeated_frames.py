@@ -45,3 +45,8 @@ def test_a_repeated_capture_is_named_and_keeps_the_clock(tmp_path: Path) -> None
         assert float(rows[i]["t_s"]) == pytest.approx(float(truth[i]["t_true_s"]), abs=1e-4)
     assert any("repeat the previous capture (frame 4;" in w for w in summary["warnings"])
     assert json.loads((out / "summary.json").read_text())["repeated_frames"] == 1
+    # the repeat would make the pair of frame 3 again: no pair ends at it, and it says why
+    with open(out / "pairs.csv", newline="") as fh:
+        left_frames = [int(r["left_frame"]) for r in csv.DictReader(fh)]
+    assert 3 in left_frames and 4 not in left_frames
+    assert "no pair made" in rows[4]["note"] and summary["unmoved_frames_not_paired"] == 1

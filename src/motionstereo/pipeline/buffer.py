@@ -67,10 +67,16 @@ class FrameBuffer:
             the one whose travel is closest to the target is used.
         max_frames: frames kept at most (older ones are dropped; a belt that crawls below
             ``target / max_frames`` px per frame emits nothing, by design).
+        min_new_travel_px: a frame completes a pair only if the belt moved at least this
+            far since the last pair's later frame: a frame taken while the belt stood
+            still, or a recorder's repeat of the previous capture, would make the last
+            pair again (a belt stopped for a minute: 1800 copies of one view, each matched
+            and counted). Such frames are listed in :attr:`unmoved_frames`.
     """
 
     def __init__(
-        self, target_travel_px: float, *, tolerance: float = 0.05, max_frames: int = 64
+        self, target_travel_px: float, *, tolerance: float = 0.05, max_frames: int = 64,
+        min_new_travel_px: float = 0.5,
     ) -> None:
         if not target_travel_px > 0:
             raise InputError(f"target travel must be > 0 px, got {target_travel_px}")
@@ -78,7 +84,12 @@ class FrameBuffer:
             raise InputError(f"tolerance must be in [0, 0.5), got {tolerance}")
         self.target_travel_px = float(target_travel_px)
         self.tolerance = float(tolerance)
+        self.min_new_travel_px = float(min_new_travel_px)
         self._frames: deque[BufferedFrame] = deque(maxlen=int(max_frames))
+        self._last_left: BufferedFrame | None = None
+        #: indices of the frames that completed no pair because the belt had not moved
+        #: ``min_new_travel_px`` since the last pair's later frame
+        self.unmoved_frames: list[int] = []
 
     def __len__(self) -> int:
         return len(self._frames)
@@ -87,6 +98,7 @@ class FrameBuffer:
         """Add the newest frame; return the pair it completes, if any."""
         if self._frames and frame.position_px < self._frames[-1].position_px - 1e3:
             self._frames.clear()  # the belt position was reset (a cut in the video)
+            self._last_left = None
         self._frames.append(frame)
         threshold = self.target_travel_px * (1.0 - self.tolerance)
         best: BufferedFrame | None = None
@@ -100,6 +112,11 @@ class FrameBuffer:
                 best = earlier
         if best is None:
             return None
+        last = self._last_left
+        if last is not None and frame.position_px - last.position_px < self.min_new_travel_px:
+            self.unmoved_frames.append(frame.index)
+            return None
+        self._last_left = frame
         while self._frames and self._frames[0].index < best.index:
             self._frames.popleft()
         # the positions are running sums of independent travels: the later one's variance

@@ -524,6 +524,9 @@ class MotionStereoPipeline:
         #: run over the clip from its start made the same pair at the same frame exactly when
         #: their buffers agree from then on (see ``PipelineConfig.lead_in_frames``)
         self.lead_in_pairs: list[tuple[int, int]] = []
+        #: frames that completed no pair: the belt had not moved since the last pair's
+        #: later frame (stood still, or a repeated capture; see ``FrameBuffer``)
+        self.unmoved_frames: list[int] = []
         self._row_time: np.ndarray | None = None
         if self.config.line_time_s:
             # the raw row each aligned pixel comes from sets its exposure offset
@@ -598,6 +601,7 @@ class MotionStereoPipeline:
         self.stage_seconds: dict[str, float] = {}
         buffer = FrameBuffer(cfg.target_baseline_mm(self.px_per_mm) * self.px_per_mm,
                              tolerance=cfg.baseline_tolerance)
+        self.unmoved_frames = buffer.unmoved_frames  # filled as the frames come
         if self.segmenter is not None:
             self.segmenter.reset()
         self._completed = self._emitted = 0
@@ -815,11 +819,15 @@ class MotionStereoPipeline:
         out = []
         repeated = (np.zeros(len(estimates), bool) if timing.repeated is None
                     else timing.repeated)
+        unmoved = set(self.unmoved_frames)
         for i, (e, s) in enumerate(zip(estimates, states, strict=True)):
             measured = e is not None and e.ok
             note = e.reason if e is not None else ""
             if repeated[i]:
                 note = "repeats the previous capture" + (f"; {note}" if note else "")
+            if self._frame0 + i in unmoved:
+                note = (f"{note}; " if note else "") + \
+                    "the belt had not moved since the last pair's frame: no pair made"
             out.append(FrameMotion(
                 index=self._frame0 + i, t_recorded_s=times[i],
                 t_s=float(timing.corrected_t_s[i]),
