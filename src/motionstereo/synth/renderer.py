@@ -589,13 +589,15 @@ class Renderer:
         for board in self._boards:
             R_wb, t_wb = board.poses[frame_index % len(board.poses)]
             nb = R_wb[:, 2]
-            denom = d @ nb
+            # in the board's axes: the ray starts at ``start`` and runs along ``along``, so
+            # its point on the board plane needs no (N, 3) temporaries
+            along = d @ R_wb
+            start = (c - t_wb) @ R_wb
             with np.errstate(divide="ignore", invalid="ignore"):
-                t_b = ((t_wb - c) @ nb) / denom
-            p_local = (c + t_b[:, None] * d - t_wb) @ R_wb
+                t_b = -start[2] / along[:, 2]
             inside = (
-                (np.abs(p_local[:, 0]) <= board.size_mm[0] / 2)
-                & (np.abs(p_local[:, 1]) <= board.size_mm[1] / 2)
+                (np.abs(start[0] + t_b * along[:, 0]) <= board.size_mm[0] / 2)
+                & (np.abs(start[1] + t_b * along[:, 1]) <= board.size_mm[1] / 2)
                 & (t_b > 0)
                 & (t_b < hits.t)
             )
