@@ -214,3 +214,46 @@ def test_frames_pair_by_time_when_recorders_drop_different_frames() -> None:
     assert [(a[1], b[1]) for a, b in near] == [("a", "y")]
     with pytest.raises(InputError, match="tolerance must be positive"):
         list(pair_by_time(left, right, tolerance_s=0.0))
+
+
+def _encode_texture(path: Path, crf: int, frames: int = 8) -> None:
+    """A random texture moving 3 px a frame, H.264 at ``crf``."""
+    rng = np.random.default_rng(1)
+    texture = cv2.GaussianBlur(rng.integers(0, 255, (128, 256, 3)).astype(np.uint8), (0, 0), 0.8)
+    with av.open(str(path), "w") as c:
+        st = c.add_stream("libx264", rate=25)
+        st.width, st.height, st.pix_fmt = 128, 96, "yuv420p"
+        st.options = {"crf": str(crf)}
+        for i in range(frames):
+            img = np.ascontiguousarray(texture[16:112, 3 * i : 3 * i + 128])
+            for p in st.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                c.mux(p)
+        for p in st.encode():
+            c.mux(p)
+
+
+def test_bits_per_pixel_say_how_hard_the_video_was_compressed(tmp_path: Path) -> None:
+    from motionstereo.pipeline.run import LOW_BITS_PER_PIXEL, compression_warning
+
+    rates = {}
+    for crf in (12, 51):
+        path = tmp_path / f"crf{crf}.mp4"
+        _encode_texture(path, crf)
+        src = open_source(path)
+        src.read_all()
+        rates[crf] = src.stats.bits_per_pixel(src.size)
+        # the packets' bytes: the file less its container's few hundred bytes
+        packets = rates[crf] * 8 * 128 * 96 / 8
+        assert path.stat().st_size - 2000 < packets <= path.stat().st_size
+    assert rates[12] > 1.0 > LOW_BITS_PER_PIXEL > rates[51]
+    # an image folder has no bit rate
+    cv2.imwrite(str(tmp_path / "a.png"), np.zeros((8, 8, 3), np.uint8))
+    cv2.imwrite(str(tmp_path / "b.png"), np.zeros((8, 8, 3), np.uint8))
+    folder = ImageFolderSource(tmp_path, fps=10)
+    folder.read_all()
+    assert folder.stats.bits_per_pixel(folder.size) is None
+    # the run warns for a hard-compressed textured belt only (a plain belt compresses well)
+    assert "bits per pixel" in compression_warning(rates[51], [14.0, 15.0])
+    assert compression_warning(rates[51], [2.0, 2.5]) == ""
+    assert compression_warning(LOW_BITS_PER_PIXEL * 1.01, [14.0]) == ""
+    assert compression_warning(None, [14.0]) == ""

@@ -217,7 +217,9 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
         measuring, background=pipeline.workers > 1), Path(out_dir))
     t_total = time.perf_counter() - t1
     return _finish_run(writer, RunTally(clip, inputs, config, segmenter, pipeline, geometry,
-                                        matched, match_time, t_total), models_follow)
+                                        matched, match_time, t_total,
+                                        source.stats.bits_per_pixel(source.size)),
+                       models_follow)
 
 
 def _check_source(source: Any, camera: Any, config: PipelineConfig, clip: str | Path) -> None:
@@ -289,6 +291,7 @@ class RunTally:
     matched: int
     match_time_s: float
     total_s: float
+    bits_per_pixel: float | None = None
 
 
 def _finish_run(writer: RunWriter, tally: RunTally, models_follow: bool) -> dict[str, Any]:
@@ -407,6 +410,31 @@ def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> 
             "interpolated")
 
 
+#: below this many compressed bits per pixel a textured belt's video is heavily compressed
+#: (H.264 at 640x360 on lab-sd's belt: 0.73 as rendered, 0.19 at CRF 24, 0.11 at CRF 28,
+#: 0.056 at CRF 32; docs/results.md, 2026-12-21, compressed archives)
+LOW_BITS_PER_PIXEL = 0.08
+
+
+def compression_warning(bits_per_pixel: float | None, belt_texture_dn: list[float]) -> str:
+    """The warning for a video compressed so hard that its belt's texture cannot be trusted
+    to the sub-pixel ('' when it is not, when the belt is plain, which compresses well
+    losslessly, or when the input is an image folder)."""
+    if bits_per_pixel is None or not belt_texture_dn:
+        return ""
+    if bits_per_pixel >= LOW_BITS_PER_PIXEL:
+        return ""
+    if float(np.median(belt_texture_dn)) < TEXTURED_BELT_MIN_STD_DN:
+        return ""
+    return (f"the video is compressed to {bits_per_pixel:.3f} bits per pixel over a textured "
+            "belt (a low-bitrate recording): the encoder moves blocks of texture by its own "
+            "quantised motion and drops fine texture, so heights are noisier and the belt "
+            "travel reads short (rendered at 0.056: height p95 12 mm against 5, travel "
+            "0.4 % short, phantom objects up to 40 mm in 2 pairs of 9); small or low "
+            "objects need care, and a higher-bitrate export helps (video_bits_per_pixel "
+            "in summary.json)")
+
+
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
@@ -436,6 +464,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             f"one's rows by up to {max(shifted):.2g} px (the belt moved across its direction "
             "between them: a camera shaken on its mount, or a belt direction off in belt.yaml;"
             " cross_shift_px in pairs/<pair>.json)")
+    compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn)
+    if compressed:
+        warnings.append(compressed)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
@@ -507,6 +538,8 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "frame_interval_s": motion.frame_interval_s,
         "dropped_frames": motion.n_dropped,
         "repeated_frames": len(motion.repeated_frames),
+        "video_bits_per_pixel": (None if tally.bits_per_pixel is None
+                                 else round(tally.bits_per_pixel, 4)),
         "unmoved_frames_not_paired": len(pipeline.unmoved_frames),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,

@@ -54,6 +54,7 @@ class DecodeStats:
         missing_timestamps: frames without a PTS whose time was derived from the previous one.
         non_monotonic: frames whose timestamp did not increase (skipped).
         errors: the first few error messages, for the log.
+        packet_bytes: compressed bytes of the packets decoded (0 for image folders).
     """
 
     frames: int = 0
@@ -62,6 +63,7 @@ class DecodeStats:
     missing_timestamps: int = 0
     non_monotonic: int = 0
     errors: list[str] = field(default_factory=list)
+    packet_bytes: int = 0
 
     def note(self, message: str) -> None:
         """Remember an error message (the first 20)."""
@@ -72,6 +74,14 @@ class DecodeStats:
     def damaged(self) -> bool:
         """True when anything was skipped."""
         return bool(self.corrupt_packets or self.corrupt_frames or self.non_monotonic)
+
+    def bits_per_pixel(self, size_px: tuple[int, int] | None) -> float | None:
+        """Compressed bits per pixel of the frames read (how hard the recorder compressed:
+        about 0.4 for a visually lossless H.264 stream, under 0.08 for a low-bitrate CCTV
+        recording); None without packets (an image folder) or frames."""
+        if not self.packet_bytes or not self.frames or size_px is None:
+            return None
+        return 8.0 * self.packet_bytes / (self.frames * size_px[0] * size_px[1])
 
 
 class VideoSource(ABC):
@@ -255,6 +265,7 @@ class PyAVSource(VideoSource):
                     self.stats.corrupt_packets += 1
                     self.stats.note(f"corrupt packet at pts {packet.pts}")
                     continue
+                self.stats.packet_bytes += int(packet.size or 0)
                 try:
                     decoded = packet.decode()
                 except av.error.FFmpegError as exc:
