@@ -13,6 +13,7 @@ All functions take arrays on the aligned grid of a pair's left frame and touch n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -88,6 +89,65 @@ def belt_texture_std_dn(gray: np.ndarray, belt: np.ndarray) -> float:
 def belt_is_textured(texture_std_dn: float) -> bool:
     """Whether a belt with this :func:`belt_texture_std_dn` can be matched on its own."""
     return bool(texture_std_dn >= TEXTURED_BELT_MIN_STD_DN)
+
+
+#: texture that repeats from one frame of a pair to the other at the belt's travel (DN, see
+#: :func:`repeating_texture_dn`) from which a belt can be matched however noisy its frames:
+#: the rendered lab belt 13.4, lab-sd at a quarter of the light with 3 DN of noise 3.4 (its
+#: local spread, 4.0 DN, reads as plain); plain belts (`sea`, `sea-fish-round`, `oblique`)
+#: 0.0-0.1
+REPEATING_TEXTURE_MIN_DN = 1.5
+#: rows about the belt's middle :func:`repeating_texture_dn` looks at
+_REPEATING_BAND_ROWS = 160
+
+
+def repeating_texture_dn(left: np.ndarray, right: np.ndarray, travel_px: float,
+                         belt: np.ndarray) -> float:
+    """The belt texture that repeats from a pair's earlier frame to its later one at the
+    belt's travel, DN: the square root of the median over the belt (a band of 160 rows about
+    its middle) of the two frames' local covariance (9 x 9) of fine detail (grey levels less
+    a 3 px Gaussian), the earlier frame moved by the travel.
+    Sensor noise, independent between the frames, drops out of a covariance; a local spread
+    counts it as texture, so a dark, noisy frame of a textured belt reads as plain there and
+    a noisy plain belt as textured.
+
+    Args:
+        left: ``(H, W[, 3])`` uint8 later frame (aligned).
+        right: ``(H, W[, 3])`` uint8 earlier frame.
+        travel_px: the belt's travel from ``right`` to ``left`` along the rows, px.
+        belt: ``(H, W)`` bool, belt in both frames (on ``left``'s grid; the earlier frame's
+            objects moved by the travel already taken out).
+
+    Returns:
+        The repeating texture, DN (0 when the frames share no texture or no belt).
+    """
+    if left.shape[:2] != belt.shape or right.shape[:2] != belt.shape:
+        raise InputError(f"frames {left.shape}, {right.shape} and belt {belt.shape} differ")
+    rows = np.flatnonzero(belt.any(axis=1))
+    if rows.size == 0:
+        return 0.0
+    # a band of the belt's rows says it as well as the whole belt, at a fraction of the cost
+    middle = (int(rows[0]) + int(rows[-1])) // 2
+    band = slice(max(middle - _REPEATING_BAND_ROWS // 2, 0), middle + _REPEATING_BAND_ROWS // 2)
+    left, right, belt = left[band], right[band], belt[band]
+    grey = [(g if g.ndim == 2 else cv2.cvtColor(g, cv2.COLOR_BGR2GRAY)).astype(np.float32)
+            for g in (left, right)]
+    h, w = belt.shape
+    M = np.array([[1.0, 0.0, float(travel_px)], [0.0, 1.0, 0.0]])
+    grey[1] = cv2.warpAffine(grey[1], M, (w, h), flags=cv2.INTER_LINEAR,
+                             borderMode=cv2.BORDER_CONSTANT, borderValue=-1.0)
+    shared = belt & (grey[1] >= 0)
+    shared = cv2.erode(shared.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    shared[1::2] = False  # every other row is enough
+    if np.count_nonzero(shared) < 100:
+        return 0.0
+    a, b = (g - cv2.GaussianBlur(np.where(g >= 0, g, 0.0).astype(np.float32), (0, 0), 3.0)
+            for g in grey)
+    # the median of local covariances: objects the segmenter missed (their texture repeats
+    # at their own travel, which may be the one measured) cover a minority of the belt
+    local = cv2.boxFilter(a * b, -1, (9, 9))
+    covariance = float(np.median(local[shared]))
+    return math.sqrt(max(covariance, 0.0))
 
 
 def height_noise_mm(height_mm: np.ndarray, region: np.ndarray) -> float:
@@ -606,6 +666,12 @@ def refine_with_segmenter(
                               flat_objects=flat)
 
 
+#: side of the square window over which :func:`moves_like_belt` sums squared differences,
+#: px: the sensor noise averages down over it (a pixel-wise test, at a dark frame's 3 DN of
+#: noise, passed the low parts of a textured object as belt)
+MOVES_WINDOW_PX = 5
+
+
 def moves_like_belt(
     left: np.ndarray,
     right_shifted: np.ndarray,
@@ -614,24 +680,27 @@ def moves_like_belt(
     *,
     tolerance_dn: float | None = None,
     min_area_px: int = 30,
+    window_px: int = MOVES_WINDOW_PX,
 ) -> np.ndarray:
     """Pixels whose appearance moves with the belt between the two frames of a pair.
 
     The right (earlier) frame, already shifted by the integer travel, is shifted by the
     remaining ``residual_px`` and compared with the left frame, both band-passed (a
     difference of Gaussians, so the slow brightness changes of vignetting and lighting across
-    the view do not count); a pixel whose value differs by more than the tolerance did not
-    move like the belt (it stands above it, or it moved on its own). Isolated differing
-    pixels (noise) are ignored.
+    the view do not count), as the root mean square difference over a ``window_px`` square
+    (the sensor noise averages down over it); a pixel whose difference exceeds the tolerance
+    did not move like the belt (it stands above it, or it moved on its own). Isolated
+    differing pixels are ignored.
 
     Args:
         left: ``(H, W[, 3])`` uint8 left frame.
         right_shifted: ``(H, W[, 3])`` uint8 right frame shifted by ``floor(travel)``.
         residual_px: ``travel - floor(travel)``, in [0, 1).
         region: ``(H, W)`` bool, where both frames have data.
-        tolerance_dn: largest band-passed grey-level difference of belt pixels (None: 4 x
-            the robust spread of the differences over ``region``, at least 4).
+        tolerance_dn: largest windowed band-passed difference of belt pixels, DN (None: the
+            median over ``region`` plus 6 robust spreads, at least 4).
         min_area_px: differing regions smaller than this are noise.
+        window_px: side of the comparison window, px.
 
     Returns:
         ``(H, W)`` bool, True where the pixel moved like the belt (or lies outside
@@ -643,21 +712,19 @@ def moves_like_belt(
     gl = left if left.ndim == 2 else cv2.cvtColor(left, cv2.COLOR_BGR2GRAY)
     gr = right_shifted if right_shifted.ndim == 2 else cv2.cvtColor(right_shifted,
                                                                     cv2.COLOR_BGR2GRAY)
-    gl, gr = _band_pass(gl, region), _band_pass(gr, region)
-    M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
-    gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
-    diff = np.abs(gl - gr)
     inside = region.copy()
     inside[:, :2] = False
     if not inside.any():
         return np.ones(region.shape, bool)
+    gl, gr = _band_pass(gl, region), _band_pass(gr, region)
+    M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
+    gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_REPLICATE)
+    rms = np.sqrt(cv2.boxFilter((gl - gr) ** 2, -1, (int(window_px), int(window_px))))
     if tolerance_dn is None:
-        spread = 1.4826 * float(np.median(diff[inside]))
-        tolerance_dn = max(4.0, 4.0 * spread)
-    differs = (diff > tolerance_dn) & inside
-    differs = cv2.morphologyEx(differs.astype(np.uint8), cv2.MORPH_OPEN,
-                               np.ones((3, 3), np.uint8))
+        tolerance_dn = max(4.0, _median_plus_spreads(rms[inside], 6.0))
+    differs = (rms > tolerance_dn) & inside
+    differs = differs.astype(np.uint8)
     # a texture displaced by a few px differs at its edges and blobs, not everywhere: close
     # the gaps so what did not move like the belt is one solid region
     differs = cv2.morphologyEx(differs, cv2.MORPH_CLOSE, cv2.getStructuringElement(
@@ -666,6 +733,12 @@ def moves_like_belt(
     big = stats[:, cv2.CC_STAT_AREA] >= min_area_px
     big[0] = False
     return ~big[labels]
+
+
+def _median_plus_spreads(values: np.ndarray, spreads: float) -> float:
+    """``median + spreads * 1.4826 * MAD`` of ``values``."""
+    median = float(np.median(values))
+    return median + spreads * 1.4826 * float(np.median(np.abs(values - median)))
 
 
 def _band_pass(gray: np.ndarray, region: np.ndarray) -> np.ndarray:

@@ -49,6 +49,7 @@ from motionstereo.pipeline.feet_scale import (
 )
 from motionstereo.pipeline.foreground import (
     FOREGROUND_MODES,
+    REPEATING_TEXTURE_MIN_DN,
     ForegroundThresholds,
     SegmenterCheck,
     belt_consistent_rim,
@@ -61,6 +62,7 @@ from motionstereo.pipeline.foreground import (
     mask_box,
     moves_like_belt,
     refine_with_segmenter,
+    repeating_texture_dn,
     residual_shift_px,
     tops_beyond_mask,
     unconfirmed_low_objects,
@@ -527,6 +529,9 @@ class MotionStereoPipeline:
         #: frames that completed no pair: the belt had not moved since the last pair's
         #: later frame (stood still, or a repeated capture; see ``FrameBuffer``)
         self.unmoved_frames: list[int] = []
+        # the pairs (frames) matched the geometric way because their belt's texture repeats
+        # between their frames although its local spread reads plain (pair_foreground_mode)
+        self._noisy_textured: set[tuple[int, int]] = set()
         self._row_time: np.ndarray | None = None
         if self.config.line_time_s:
             # the raw row each aligned pixel comes from sets its exposure offset
@@ -795,6 +800,12 @@ class MotionStereoPipeline:
         return int(np.count_nonzero(~self._not_belt))
 
     @property
+    def noisy_textured_pairs(self) -> int:
+        """Pairs matched the geometric way because their belt's texture repeats between
+        their frames although its local spread reads plain (:meth:`pair_foreground_mode`)."""
+        return len(self._noisy_textured)
+
+    @property
     def belt_texture_dn(self) -> list[float]:
         """Belt texture (:func:`~motionstereo.pipeline.foreground.belt_texture_std_dn`) of
         every frame seen so far."""
@@ -937,16 +948,27 @@ class MotionStereoPipeline:
         """``"geometry"`` or ``"colour"``: how the objects of ``pair`` are found.
 
         ``auto`` re-checks every pair: geometry when both of its frames showed a textured
-        belt (:func:`~motionstereo.pipeline.foreground.belt_is_textured`), else colour.
+        belt (:func:`~motionstereo.pipeline.foreground.belt_is_textured`), or when the
+        belt's texture repeats from one frame to the other at the travel
+        (:func:`~motionstereo.pipeline.foreground.repeating_texture_dn`: a dark, noisy
+        clip of a textured belt, whose local spread reads plain); else colour. The pairs
+        decided by the second test are counted in :attr:`noisy_textured_pairs`.
         """
         mode = self.config.foreground
         if mode != "auto":
             return mode
         seen = self._frames
         frames = (pair.right.index - self._frame0, pair.left.index - self._frame0)
-        textured = all(0 <= i < len(seen) and belt_is_textured(seen.texture_dn(i))
-                       for i in frames)
-        return "geometry" if textured else "colour"
+        if all(0 <= i < len(seen) and belt_is_textured(seen.texture_dn(i)) for i in frames):
+            return "geometry"
+        shift = round(pair.travel_px)
+        belt = ~pair.left.foreground & ~self._not_belt & ~shift_right_image(
+            pair.right.foreground.astype(np.uint8), shift).astype(bool)
+        if repeating_texture_dn(pair.left.image, pair.right.image, pair.travel_px,
+                                belt) >= REPEATING_TEXTURE_MIN_DN:
+            self._noisy_textured.add((pair.left.index, pair.right.index))
+            return "geometry"
+        return "colour"
 
     def _match_or_keep(self, index: int, pair: StereoPair | KeptPair) -> PairResult | KeptPair:
         """:meth:`match_pair`, or a kept pair as it is."""

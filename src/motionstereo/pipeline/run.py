@@ -608,6 +608,12 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
     median = float(np.median(texture)) if texture.size else 0.0
     if config.foreground != "auto":
         reason = f"--foreground {config.foreground} was asked for"
+    elif not modes.get("colour") and pipeline.noisy_textured_pairs and \
+            median < TEXTURED_BELT_MIN_STD_DN:
+        reason = (f"the belt's local spread reads plain ({median:.1f} DN < "
+                  f"{TEXTURED_BELT_MIN_STD_DN:g}: dark or noisy frames), but its texture "
+                  f"repeats from frame to frame at the travel in "
+                  f"{pipeline.noisy_textured_pairs} pair(s): objects are what stands above it")
     elif not modes.get("colour"):
         reason = (f"the belt shows texture (median local spread {median:.1f} DN >= "
                   f"{TEXTURED_BELT_MIN_STD_DN:g}): objects are what stands above it")
@@ -629,6 +635,7 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
                             "min": float(texture.min()) if texture.size else 0.0,
                             "max": float(texture.max()) if texture.size else 0.0,
                             "textured_from": TEXTURED_BELT_MIN_STD_DN},
+        "pairs_textured_by_repeating_texture": pipeline.noisy_textured_pairs,
         "seed_mm": config.foreground_seed_mm,
         "grow_mm": config.foreground_grow_mm,
         "pairs_disagreeing": disagreeing,

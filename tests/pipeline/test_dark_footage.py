@@ -1,0 +1,88 @@
+"""Dark, noisy footage of a textured belt (a night haul under weak light): the belt's texture
+is still there, below the sensor noise's local spread. Read as a plain belt, its pairs were
+matched painted, and the colour segmenter, which cannot part a dim object from a dim belt,
+let the painting flatten two thirds of the pyramid (lost 66 %, measured 110 x 100 mm for
+190 x 190, every view "whole")."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from motionstereo.evaluate.reconstruction import evaluate_run
+from motionstereo.pipeline.foreground import (
+    REPEATING_TEXTURE_MIN_DN,
+    TEXTURED_BELT_MIN_STD_DN,
+    belt_texture_std_dn,
+    repeating_texture_dn,
+)
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import true_belt_geometry
+
+
+def test_repeating_texture_tells_texture_under_noise_from_noise() -> None:
+    rng = np.random.default_rng(4)
+    h, w, travel = 120, 300, 17.3
+    texture = cv2.GaussianBlur(rng.normal(0, 9.0, (h, w + 40)), (0, 0), 1.2)
+    M = np.array([[1.0, 0.0, travel], [0.0, 1.0, 0.0]])
+    right = 40 + texture[:, :w]
+    left = cv2.warpAffine(right, M, (w, h), flags=cv2.INTER_CUBIC,
+                          borderMode=cv2.BORDER_REFLECT)
+    belt = np.ones((h, w), bool)
+    belt[:, :24] = False  # no counterpart
+
+    def noisy(image: np.ndarray, sigma: float) -> np.ndarray:
+        return np.clip(image + rng.normal(0, sigma, image.shape), 0, 255).astype(np.uint8)
+
+    signal = float(np.std(texture - cv2.GaussianBlur(texture, (0, 0), 3.0)))
+    dim_l, dim_r = noisy(left, 3.0), noisy(right, 3.0)
+    got = repeating_texture_dn(dim_l, dim_r, travel, belt)
+    assert got == pytest.approx(signal, rel=0.15) and got >= REPEATING_TEXTURE_MIN_DN
+    # the same noise on a plain belt: a local spread of several DN, nothing repeats
+    plain_l, plain_r = noisy(np.full((h, w), 40.0), 3.0), noisy(np.full((h, w), 40.0), 3.0)
+    assert belt_texture_std_dn(plain_l, belt) > 2.0
+    assert repeating_texture_dn(plain_l, plain_r, travel, belt) < 0.3 * REPEATING_TEXTURE_MIN_DN
+    # at the wrong travel the belt's texture does not repeat either
+    assert repeating_texture_dn(dim_l, dim_r, travel + 3.0, belt) < REPEATING_TEXTURE_MIN_DN
+
+
+@pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
+def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
+        tmp_path: Path) -> None:
+    clip = render_clip(load_scene("lab-sd", {"frames": 12, "camera": {"motion_blur_samples": 1}}),
+                       tmp_path / "clip")
+    with open(clip / "truth" / "frames.csv", newline="") as fh:
+        truth = list(csv.DictReader(fh))
+    capture = cv2.VideoCapture(str(clip / "clip.mp4"))
+    folder = tmp_path / "dark"
+    folder.mkdir()
+    rng = np.random.default_rng(3)
+    lines = ["file,t_s"]
+    for i, row in enumerate(truth):  # a quarter of the light, 3 DN of sensor noise
+        frame = capture.read()[1].astype(np.float32) / 4 + rng.normal(0, 3.0, (360, 640, 3))
+        cv2.imwrite(str(folder / f"{i:06d}.png"), np.clip(frame, 0, 255).astype(np.uint8))
+        lines.append(f"{i:06d}.png,{row['t_recorded_s']}")
+    (folder / "timestamps.csv").write_text("\n".join(lines) + "\n")
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
+                       segmenter=make_segmenter_for("threshold", geometry))
+    record = summary["foreground"]
+    assert record["belt_texture_dn"]["median"] < TEXTURED_BELT_MIN_STD_DN  # reads plain
+    assert record["pairs_by_mode"] == {"geometry": summary["pairs"]}
+    assert record["pairs_textured_by_repeating_texture"] == summary["pairs"]
+    assert "repeats from frame to frame" in record["reason"]
+    result = evaluate_run(out, clip, cloud_pairs=0, force=True)  # its frames, darkened
+    assert result["object_lost_visible"] < 0.15  # 0.66 painted
+    with open(out / "objects.csv", newline="") as fh:
+        whole = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
+    assert whole  # the 190 x 190 x 132 mm pyramid, whole in the later pairs
+    for row in whole:
+        assert float(row["length_mm"]) > 165 and float(row["width_mm"]) > 160
+        assert float(row["max_height_mm"]) > 115
