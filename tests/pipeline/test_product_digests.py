@@ -21,6 +21,12 @@ runs, found by running twice: wall-clock times (``timings_s``, ``match_s`` and t
 still count). The rendered
 inputs are digested too, so a mismatch says whether the renderer or the pipeline changed.
 
+A PNG is digested by what it holds, not by its bytes: its decoded pixels (shape, dtype,
+values) and its text chunks (the products' encodings), so a change of zlib level or PNG
+filter (``--png-compression``) changes no digest while any changed pixel does. For the same
+reason the pairs' records (``pairs/<pair>.json``) are digested without their files' sizes
+and CRC-32s (which are of those bytes; the list of files stays).
+
 Byte identity holds only on the same CPU and libraries (numba's JIT vectorises for the host
 CPU, with ``fastmath``; OpenCV dispatches SIMD at run time; parallel reductions split by
 thread count). So the file stores the environment key (:func:`environment_key`) with the
@@ -200,14 +206,31 @@ def _clean_json(value: Any, base: str) -> Any:
     return value
 
 
+def _png_content(path: Path) -> bytes:
+    """What a PNG holds, as bytes: its decoded pixels (shape, dtype, values) and text chunks
+    (not the compressed bytes, which depend on the zlib level and filter)."""
+    from motionstereo.io.png import read_text_chunks
+
+    data = path.read_bytes()
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert image is not None, f"{path}: not a readable PNG"
+    head = json.dumps({"shape": list(image.shape), "dtype": str(image.dtype),
+                       "text": read_text_chunks(data)}, sort_keys=True).encode()
+    return head + b"\n" + np.ascontiguousarray(image).tobytes()
+
+
 def _canonical(path: Path, rel: str, base: str) -> bytes:
     """The bytes of ``path`` (``rel`` in its run) that are digested (volatile parts left
-    out, see the module)."""
+    out, PNGs by their content; see the module)."""
     if path.suffix == ".json":
         data = _clean_json(json.loads(path.read_text()), base)
         for key in VOLATILE_FILE_KEYS.get(rel, ()):
             data.pop(key, None)
+        if rel.startswith("pairs/") and isinstance(data.get("files"), dict):
+            data["files"] = sorted(data["files"])  # which files, not their bytes' CRC
         return json.dumps(data, sort_keys=True).encode()
+    if path.suffix == ".png":
+        return _png_content(path)
     if path.suffix in (".csv", ".txt", ".yaml"):
         text = path.read_text().replace(base, "<base>")
         if path.suffix != ".csv":
