@@ -56,7 +56,7 @@ def reconstruct(
     # what is made
     models: bool = True, report: bool = True, products: str | list[str] | None = None,
     segmentation: str | Segmenter | None = "auto", masks: str | Path | None = None,
-    onnx_model: str | Path | None = None,
+    onnx_model: str | Path | None = None, png_compression: int | None = None,
     # how an image folder is timed
     fps: float | None = None, timestamps_from_names: str | None = None,
     timestamps_csv: str | Path | None = None,
@@ -90,10 +90,9 @@ def reconstruct(
             :meth:`Reconstruction.models`.
         report: write ``report.html`` at the end (:func:`motionstereo.report.report_after_run`:
             a report that cannot be made is one warning, never a failed run).
-        products: the per-pair products written (``--products``): names of
-            :data:`~motionstereo.io.product_list.PRODUCTS` as a list or comma-separated
-            (default: all). ``summary.json`` lists those written; ``models`` needs
-            ``heights``, ``foreground``, ``colour`` and ``confidence``.
+        products: the per-pair products written (``--products``, listed in ``summary.json``):
+            names of :data:`~motionstereo.io.product_list.PRODUCTS`, a list or comma-separated
+            (default: all); ``models`` needs heights, foreground, colour and confidence.
         segmentation: the segmenter that refines the objects: ``"auto"`` (the colour
             threshold segmenter, as ``--segmentation auto``), ``"threshold"``,
             ``"belt-model"``, ``"masks"`` (with ``masks``), ``"onnx"`` (with
@@ -101,6 +100,8 @@ def reconstruct(
             :class:`~motionstereo.segment.base.Segmenter` of your own.
         masks: folder of external masks ``NNNNNN.png`` (``segmentation="masks"``).
         onnx_model: ONNX segmentation model (``segmentation="onnx"``).
+        png_compression: zlib level 0-9 of the product PNGs (``--png-compression``; None: the
+            colour frame stored, the maps at 1); no result depends on it.
         fps: image folders: ``t_s = index / fps``, images in name order.
         timestamps_from_names: image folders: a pattern giving each image's time from its
             name (one group = seconds, two = seconds and nanoseconds).
@@ -133,7 +134,7 @@ def reconstruct(
         >>> rec.summary["objects_found"], len(rec)
         (11, 11)
     """
-    from motionstereo.pipeline.run import run_clip
+    from motionstereo.pipeline.run import RunOutputs, run_clip
 
     config = _pipeline_config(settings, _RECONSTRUCT_KEYWORDS)
     timing = _folder_timing(fps, timestamps_from_names, timestamps_csv)
@@ -144,14 +145,15 @@ def reconstruct(
     summary = run_clip(clip, geometry, folder, config=config, segmenter=segmenter,
                        resume=resume, progress=progress, workers=workers, timing=timing,
                        inputs=_run_inputs(inputs, clip, camera, belt), models_follow=models,
-                       products=products)
+                       outputs=RunOutputs(products=products, png_compression=png_compression))
     return _after_run(folder, temporary, summary, progress=progress, report=report)
 
 
 #: :func:`reconstruct`'s own keywords (the rest are :class:`PipelineConfig` fields)
 _RECONSTRUCT_KEYWORDS = ("out", "models", "segmentation", "progress", "masks", "onnx_model",
                          "fps", "timestamps_from_names", "timestamps_csv", "workers", "resume",
-                         "allow_other_camera", "report", "inputs", "products")
+                         "allow_other_camera", "report", "inputs", "products",
+                         "png_compression")
 
 
 def _check_workers(workers: int | None) -> None:

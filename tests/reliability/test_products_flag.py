@@ -14,6 +14,7 @@ from motionstereo.cli import main
 from motionstereo.errors import InputError
 from motionstereo.io.product_list import PRODUCTS, products_written, resolve_products
 from motionstereo.pipeline.run import run_clip
+from motionstereo.pipeline.writer import RunOutputs
 from motionstereo.synth.truth import true_belt_geometry
 from tests.helpers.reliability_clips import calibrated_clip
 
@@ -71,7 +72,8 @@ def test_a_run_writes_only_the_products_asked_for_and_says_so(clip: Path, full: 
                                                               tmp_path: Path) -> None:
     out = tmp_path / "out"
     geometry = true_belt_geometry(clip)
-    summary = run_clip(clip / "clip.mp4", geometry, out, products=",".join(_SUBSET))
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       outputs=RunOutputs(products=",".join(_SUBSET)))
     assert summary["complete"] and summary["pairs"] == 2
     assert summary["products"] == list(_SUBSET) == list(products_written(out))
     assert summary["clouds"]["mode"] == "none"  # no cloud written: none claimed
@@ -128,19 +130,23 @@ def test_a_redo_with_other_products_is_a_settings_change(clip: Path, full: Path,
     out = tmp_path / "out"
     shutil.copytree(full, out)
     geometry = true_belt_geometry(clip)
-    summary = run_clip(clip / "clip.mp4", geometry, out, products=["heights", "foreground"])
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       outputs=RunOutputs(products=["heights", "foreground"]))
     assert summary["pairs_matched_this_run"] == 2  # redone, not kept with other products
     assert _pair_files(out) == {f for f in _pair_files(full)
                                 if f.split("/")[0] in ("height_mm", "foreground")}
-    again = run_clip(clip / "clip.mp4", geometry, out, products="foreground,heights")
+    again = run_clip(clip / "clip.mp4", geometry, out,
+                     outputs=RunOutputs(products="foreground,heights", png_compression=9))
     assert again["pairs_matched_this_run"] == 0  # the same products: resumed
+    assert again["outputs"] == {"png_compression": 9}  # no result depends on the level
+    assert summary["outputs"] == {"png_compression": {"colour": 0, "maps": 1}}
     back = run_clip(clip / "clip.mp4", geometry, out)  # all again: redone, all written
     assert back["pairs_matched_this_run"] == 2 and back["products"] == list(PRODUCTS)
     assert _pair_files(out) == _pair_files(full)
     # without the foreground (the track ids) a kept pair could not carry its tracks on
-    run_clip(clip / "clip.mp4", geometry, out, products="heights")
-    assert run_clip(clip / "clip.mp4", geometry, out,
-                    products="heights")["pairs_matched_this_run"] == 2
+    run_clip(clip / "clip.mp4", geometry, out, outputs=RunOutputs(products="heights"))
+    assert run_clip(clip / "clip.mp4", geometry, out, outputs=RunOutputs(
+        products="heights"))["pairs_matched_this_run"] == 2
 
 
 def test_the_models_need_their_products_before_the_run_starts(clip: Path,

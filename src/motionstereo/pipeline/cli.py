@@ -59,6 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keep every k-th pair")
     add_clouds_arguments(parser)
     add_products_argument(parser)
+    add_png_compression_argument(parser)
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
     parser.add_argument("--workers", type=int_at_least(1),
                         help="threads that match pairs (default: one "
@@ -92,6 +93,15 @@ def add_products_argument(parser: argparse.ArgumentParser) -> None:
                         help="per-pair products to write, comma-separated, of "
                         f"{','.join(PRODUCTS)} (default: all; summary.json lists those "
                         "written; the models need heights,foreground,colour,confidence)")
+
+
+def add_png_compression_argument(parser: argparse.ArgumentParser) -> None:
+    """``--png-compression 0-9``: the product PNGs' zlib level (``run`` and
+    ``run-binocular``)."""
+    parser.add_argument("--png-compression", metavar="LEVEL", type=int, choices=range(10),
+                        help="zlib level of the product PNGs, 0-9: 0 stores them (fastest, "
+                        "largest), 1 is fast, 9 smallest; the pixels are the same at every "
+                        "level (default: the colour frame stored, the maps at 1)")
 
 
 def clouds_from_args(args: argparse.Namespace) -> str:
@@ -147,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
             min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
             markers=args.markers, line_time_s=line_time_s, max_pairs=args.max_pairs,
             pair_stride=args.pair_stride, clouds=clouds, products=args.products,
+            png_compression=args.png_compression,
             target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
             foreground=args.foreground)
     summary = rec.summary

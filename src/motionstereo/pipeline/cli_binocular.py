@@ -21,6 +21,7 @@ from motionstereo.cli_types import finite_float, int_at_least, positive_float
 from motionstereo.log import ProgressReporter
 from motionstereo.pipeline.cli import (
     add_clouds_arguments,
+    add_png_compression_argument,
     add_products_argument,
     clouds_from_args,
 )
@@ -61,6 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
     add_clouds_arguments(parser)
     add_products_argument(parser)
+    add_png_compression_argument(parser)
     parser.add_argument("--no-resume", action="store_true", help="redo finished pairs")
     parser.add_argument("--no-report", action="store_true", help="do not write "
                         "OUT/report.html at the end (see `motionstereo report`)")
@@ -89,7 +91,8 @@ def config_from_args(args: argparse.Namespace) -> BinocularConfig:
         preset=args.preset, min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
         time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
         stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
-        products=args.products, workers=args.workers, segmentation=args.segmentation,
+        products=args.products, png_compression=args.png_compression, workers=args.workers,
+        segmentation=args.segmentation,
         onnx_model=args.onnx_model, allow_other_camera=args.allow_other_camera)
 
 

@@ -242,9 +242,12 @@ class ProductWriter:
     """
 
     def __init__(self, out_dir: str | Path, *, resume: bool = True,
-                 products: tuple[str, ...] | None = None) -> None:
+                 products: tuple[str, ...] | None = None,
+                 png_compression: int | None = None) -> None:
         self.out = Path(out_dir)
         self.products = PRODUCTS if products is None else tuple(products)
+        self._png_maps = png_params(png_compression)
+        self._png_colour = png_params(png_compression, colour=True)
         self._seen: set[int] = set()
         self.out.mkdir(parents=True, exist_ok=True)
         summary = self.out / "summary.json"
@@ -359,21 +362,23 @@ class ProductWriter:
             else:
                 path.unlink(missing_ok=True)  # an earlier run's: not this pair's any more
 
+        maps = self._png_maps
         if validity is not None:
             put("validity", f"validity/{name}.png",
-                lambda p: _write_png(p, validity.astype(np.uint16)))
+                lambda p: _write_png(p, validity.astype(np.uint16), params=maps))
         put("heights", f"height_mm/{name}.npy", lambda p: _save_npy(p, rec.height_mm))
         put("depth", f"depth_mm/{name}.npy", lambda p: _save_npy(p, rec.depth_mm))
         put("heights", f"height_mm/{name}.png", lambda p: _write_png(
-            p, _png16(rec.height_mm, HEIGHT_PNG_OFFSET_MM), encoding=HEIGHT_PNG))
-        put("depth", f"depth_mm/{name}.png",
-            lambda p: _write_png(p, _png16(rec.depth_mm), encoding=DEPTH_PNG))
+            p, _png16(rec.height_mm, HEIGHT_PNG_OFFSET_MM), encoding=HEIGHT_PNG, params=maps))
+        put("depth", f"depth_mm/{name}.png", lambda p: _write_png(
+            p, _png16(rec.depth_mm), encoding=DEPTH_PNG, params=maps))
         put("confidence", f"confidence/{name}.png", lambda p: _write_png(
             p, np.clip(np.nan_to_num(confidence) * 255, 0, 255).astype(np.uint8),
-            encoding=CONFIDENCE_PNG))
-        put("colour", f"colour/{name}.png", lambda p: _write_png(p, colour_bgr))
+            encoding=CONFIDENCE_PNG, params=maps))
+        put("colour", f"colour/{name}.png",
+            lambda p: _write_png(p, colour_bgr, params=self._png_colour))
         put("foreground", f"foreground/{name}.png", lambda p: _write_png(  # > 255 tracks
-            p, np.clip(labels, 0, 65535).astype(np.uint16)))
+            p, np.clip(labels, 0, 65535).astype(np.uint16), params=maps))
         valid = np.isfinite(rec.height_mm)
         cloud = self.out / "clouds" / f"{name}.ply"
         if clouds == "none":
@@ -615,11 +620,57 @@ def _save_npy(path: Path, array: np.ndarray) -> list[int]:
     return _put(path, buffer.getbuffer())
 
 
-def _write_png(path: Path, image: np.ndarray, *, encoding: PngEncoding | None = None
-               ) -> list[int]:
-    """A PNG, whole or not at all; with ``encoding``, its text chunks before the pixels. Its
+#: the zlib levels ``--png-compression`` takes
+PNG_LEVELS = range(10)
+#: the default: the colour frame stored (zlib buys it only 1.8x, for 9x the time), the maps
+#: (heights, depth, confidence, labels, validity: 10-200x smaller compressed) at level 1
+DEFAULT_PNG_LEVELS = {"colour": 0, "maps": 1}
+
+
+def check_png_compression(level: int | None) -> None:
+    """Refuse a PNG compression level that is not None or an integer 0-9.
+
+    Raises:
+        InputError: naming ``--png-compression`` and the value.
+    """
+    if level is None:
+        return
+    if isinstance(level, bool) or not isinstance(level, int | np.integer) or (
+            int(level) not in PNG_LEVELS):
+        raise InputError(f"--png-compression must be an integer 0-9 (0: stored, fastest; "
+                         f"9: smallest), got {level!r}")
+
+
+def png_compression_record(level: int | None) -> dict[str, int] | int:
+    """``summary.json``'s record of a PNG compression level (None: the default's levels)."""
+    return dict(DEFAULT_PNG_LEVELS) if level is None else int(level)
+
+
+def png_params(level: int | None, *, colour: bool = False) -> list[int]:
+    """``cv2.imencode`` parameters of a product PNG at zlib ``level`` (None: the default,
+    :data:`DEFAULT_PNG_LEVELS`; ``colour``: the colour frame).
+
+    Level 0 stores the rows unfiltered (a filter only helps compression); levels 1-9 use
+    the ``sub`` filter and zlib's default strategy: on a 1280x720 run's products that is
+    faster and smaller than OpenCV's own default (level 1, RLE strategy: 1.83 MB and 78 ms
+    of CPU for a pair's six PNGs, against 1.48 MB and 71 ms), while letting libpng choose
+    a filter per row costs twice as much (docs/performance.md).
+    """
+    check_png_compression(level)
+    if level is None:
+        level = DEFAULT_PNG_LEVELS["colour" if colour else "maps"]
+    if level == 0:
+        return [cv2.IMWRITE_PNG_COMPRESSION, 0, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+    return [cv2.IMWRITE_PNG_COMPRESSION, int(level), cv2.IMWRITE_PNG_STRATEGY,
+            cv2.IMWRITE_PNG_STRATEGY_DEFAULT, cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_SUB]
+
+
+def _write_png(path: Path, image: np.ndarray, *, encoding: PngEncoding | None = None,
+               params: list[int] | None = None) -> list[int]:
+    """A PNG, whole or not at all; with ``encoding``, its text chunks before the pixels;
+    ``params``: ``cv2.imencode``'s (:func:`png_params`; None: OpenCV's default). Its
     ``[size, CRC-32]``."""
-    ok, encoded = cv2.imencode(".png", image)
+    ok, encoded = cv2.imencode(".png", image, params or [])
     if not ok:
         raise InputError(f"cannot encode a {image.dtype} image of shape {image.shape} as PNG",
                          path)

@@ -44,7 +44,13 @@ from motionstereo.pipeline.monocular import (
     config_to_dict,
 )
 from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, PRODUCTS_VERSION, pair_record
-from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
+from motionstereo.pipeline.writer import (
+    Measuring,
+    PairProducts,
+    RunOutputs,
+    RunWriter,
+    same_settings,
+)
 from motionstereo.reconstruct.measure import (
     merged_objects_warning,
     never_whole_warning,
@@ -133,7 +139,7 @@ def run_clip(
     workers: int | None = None,
     timing: FolderTiming | None = None,
     models_follow: bool = False,
-    products: str | Iterable[str] | None = None,
+    outputs: RunOutputs | None = None,
 ) -> dict[str, Any]:
     """Reconstruct every pair of a clip into ``out_dir``.
 
@@ -157,9 +163,12 @@ def run_clip(
             (:func:`~motionstereo.reconstruct.model_files.build_object_models`) runs next:
             ``summary.json`` says ``"complete": false, "models": "pending"`` (and
             ``"pairs_complete": true``) until that stage rewrites it, last of all.
-        products: the per-pair products written (``--products``, see
-            :func:`~motionstereo.io.product_list.resolve_products`; None: all);
-            ``summary.json`` lists them. A folder made with other products is redone.
+        outputs: how the products are written (:class:`~motionstereo.pipeline.writer.
+            RunOutputs`; None: the defaults): which per-pair products (``--products``, see
+            :func:`~motionstereo.io.product_list.resolve_products`; ``summary.json`` lists
+            them; a folder made with other products is redone) and the PNGs' compression
+            (``--png-compression``: no result depends on it, so a folder made at another
+            level resumes; ``summary.json`` records it under ``outputs``).
 
     Returns:
         The summary written to ``summary.json``.
@@ -168,23 +177,27 @@ def run_clip(
         InputError: bad inputs, or another run is writing into ``out_dir`` (its lock,
             :func:`~motionstereo.io.lock.output_lock`, names the holder).
     """
-    written = resolve_products(products, (config or PipelineConfig()).clouds)
+    outputs = outputs or RunOutputs()
+    written = resolve_products(outputs.products, (config or PipelineConfig()).clouds)
     if models_follow:  # refused before the folder is touched
         require_products(out_dir, MODELS_NEED, stage="the models stage", written=written,
                          hint=" or run without the models (--no-models, models=False)")
     with output_lock(out_dir, command="run"), ProgressReporter("run") as own:
         return _run_clip(clip, geometry, out_dir, config, segmenter, resume, progress or own,
-                         inputs, workers, timing or FolderTiming(), models_follow, written)
+                         inputs, workers, timing or FolderTiming(), models_follow,
+                         replace(outputs, products=written))
 
 
 def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
               config: PipelineConfig | None, segmenter: Any, resume: bool,
               progress: Callable[[str, int, int | None], None] | None,
               inputs: dict[str, str] | None, workers: int | None,
-              timing: FolderTiming, models_follow: bool = False,
-              written: tuple[str, ...] = PRODUCTS) -> dict[str, Any]:
-    """:func:`run_clip` with the output folder locked (``written``: the products)."""
+              timing: FolderTiming, models_follow: bool, outputs: RunOutputs
+              ) -> dict[str, Any]:
+    """:func:`run_clip` with the output folder locked (``outputs.products``: the products
+    written, resolved)."""
     config = config or PipelineConfig()
+    written = tuple(outputs.products or PRODUCTS)
     if "clouds" not in written and config.clouds != "none":
         config = replace(config, clouds="none", write_clouds=False)
     source = open_source(clip, **timing.as_kwargs())
@@ -197,7 +210,8 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
     declared = getattr(source, "frame_count", None) or len(getattr(source, "files", ())) or None
     if progress is not None and declared:
         progress = _with_total(progress, declared)
-    writer = RunWriter(out_dir, resume=resume, products=written, clouds=config.clouds)
+    writer = RunWriter(out_dir, resume=resume, products=written, clouds=config.clouds,
+                       png_compression=outputs.png_compression)
     save_belt(geometry, Path(out_dir) / "belt.yaml", embed_camera=True)
     pipeline = MotionStereoPipeline(geometry, config, segmenter=segmenter, progress=progress,
                                     workers=workers)

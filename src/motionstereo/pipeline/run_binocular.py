@@ -46,7 +46,11 @@ from motionstereo.pipeline.foreground import (
     geometric_foreground,
     refine_with_segmenter,
 )
-from motionstereo.pipeline.products import PRODUCTS_VERSION, resolve_cloud_mode
+from motionstereo.pipeline.products import (
+    PRODUCTS_VERSION,
+    check_png_compression,
+    resolve_cloud_mode,
+)
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
 from motionstereo.reconstruct.measure import merged_objects_warning, never_whole_warning
@@ -91,6 +95,9 @@ class BinocularConfig:
         products: the per-pair products written (``--products``, comma-separated or a list,
             see :func:`~motionstereo.io.product_list.resolve_products`; None: all); a list is
             kept as a tuple.
+        png_compression: zlib level of the product PNGs, 0-9 (``--png-compression``; None:
+            the colour frame stored, the maps at 1; see
+            :class:`~motionstereo.pipeline.writer.RunOutputs`). No result depends on it.
         workers: matching threads (>= 1; None: one per CPU, at most two; see
             :class:`~motionstereo.pipeline.binocular.BinocularPipeline`); the products are
             then written in a thread of their own. The results do not depend on it.
@@ -121,6 +128,7 @@ class BinocularConfig:
     clouds: str | None = None
     write_clouds: bool = True
     products: str | tuple[str, ...] | None = None
+    png_compression: int | None = None
     workers: int | None = None
     segmentation: str | Segmenter | None = "auto"
     onnx_model: str | Path | None = None
@@ -147,6 +155,7 @@ class BinocularConfig:
         if self.products is not None and not isinstance(self.products, str):
             object.__setattr__(self, "products", tuple(self.products))
         _ = self.written_products  # the clouds and products agree
+        check_png_compression(self.png_compression)
         self._check_segmentation()
 
     def _check_segmentation(self) -> None:
@@ -306,7 +315,8 @@ def _run_binocular(
     settings = binocular_settings((left, right), (timing, right_timing), pipe, belt, config,
                                   belt_speed_mm_s=belt_speed_mm_s, segmenter=segmenter)
     resume = resume and same_settings(Path(out), settings)
-    writer = RunWriter(out, resume=resume, products=products, clouds=clouds)
+    writer = RunWriter(out, resume=resume, products=products, clouds=clouds,
+                       png_compression=config.png_compression)
     save_belt(belt, Path(out) / "belt.yaml", embed_camera=True)
     (lx, ly), _ = pipe.rectification_maps
     rays_to_virtual = pipe.rotation_virtual_from_rectified @ np.linalg.inv(pipe.rig.P1[:, :3])

@@ -13,6 +13,10 @@ Which per-pair products a run writes is ``products`` (``--products``): a subset 
 written (nor kept from an earlier run), and a later stage that needs it says so naming the
 product and the flag (:func:`~motionstereo.io.product_list.require_products`; the list and
 its readers are in :mod:`motionstereo.io.product_list`, below every stage that reads a run).
+
+How a run writes them (which products, how hard its PNGs are compressed) is one
+:class:`RunOutputs`: options that do not change any result, so ``summary.json`` records them
+apart from the pipeline's ``config`` (under ``outputs``) and a run resumes across them.
 """
 
 from __future__ import annotations
@@ -30,7 +34,12 @@ import numpy as np
 
 from motionstereo.io.atomic import write_json_atomic
 from motionstereo.pipeline._workers import BackgroundCalls
-from motionstereo.pipeline.products import OBJECT_CLOUD_MARGIN_MM, ProductWriter
+from motionstereo.pipeline.products import (
+    OBJECT_CLOUD_MARGIN_MM,
+    ProductWriter,
+    check_png_compression,
+    png_compression_record,
+)
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores
 from motionstereo.stereo.result import unmeasured_parts
@@ -71,6 +80,41 @@ def same_settings(out: Path, settings: dict[str, Any], *,
         _log.info("note: %s holds a run with other settings (%s); redoing every pair", out,
                   ", ".join(changed))
     return same
+
+
+@dataclass(frozen=True)
+class RunOutputs:
+    """How a run writes its per-pair products: options that change no result.
+
+    One object, so that an output option added later does not grow the run functions'
+    signatures (:func:`~motionstereo.pipeline.run.run_clip`).
+
+    Attributes:
+        products: the per-pair products written (``--products``): comma-separated names or
+            a sequence of them (kept as a tuple), see
+            :func:`~motionstereo.io.product_list.resolve_products`; None: all.
+        png_compression: zlib level of the product PNGs (``--png-compression``, 0-9: 0
+            stores them uncompressed, fastest and largest; 1 is the fast level, 9 the
+            smallest); None: the default, the colour frame at 0 and the maps at 1 (see
+            :func:`~motionstereo.pipeline.products.png_params`). The pixels are the same
+            at every level.
+
+    Raises:
+        InputError: a level that is not an integer 0-9.
+    """
+
+    products: str | tuple[str, ...] | None = None
+    png_compression: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.products is not None and not isinstance(self.products, str):
+            object.__setattr__(self, "products", tuple(self.products))
+        check_png_compression(self.png_compression)
+
+    def record(self) -> dict[str, Any]:
+        """What ``summary.json`` records of them under ``outputs`` (the products are its
+        ``products`` list)."""
+        return {"png_compression": png_compression_record(self.png_compression)}
 
 
 @dataclass(frozen=True)
@@ -135,14 +179,17 @@ class RunWriter:
         products: the per-pair products to write
             (:func:`~motionstereo.io.product_list.resolve_products`).
         clouds: the cloud mode (``"all"``, ``"objects"``, ``"none"``).
+        png_compression: the PNGs' zlib level (:class:`RunOutputs`; None: the default).
     """
 
     def __init__(self, out_dir: str | Path, *, resume: bool, products: Iterable[str],
-                 clouds: str) -> None:
+                 clouds: str, png_compression: int | None = None) -> None:
         self.out = Path(out_dir)
         self.products = tuple(products)
         self.clouds = clouds if "clouds" in self.products else "none"
-        self.files = ProductWriter(out_dir, resume=resume, products=self.products)
+        self.png_compression = png_compression
+        self.files = ProductWriter(out_dir, resume=resume, products=self.products,
+                                   png_compression=png_compression)
         self._measuring: Measuring | None = None
         self._calls: BackgroundCalls | None = None
 
@@ -202,9 +249,11 @@ class RunWriter:
     def finish(self, summary: dict[str, Any], *, models_follow: bool = False
                ) -> dict[str, Any]:
         """Write ``pairs.csv``, ``objects.csv/json`` and ``summary.json`` (which lists the
-        products written and the cloud mode); see :meth:`ProductWriter.finish`."""
+        products written, the cloud mode and, under ``outputs``, how the PNGs were
+        compressed); see :meth:`ProductWriter.finish`."""
         summary = {**summary, "products": list(self.products),
-                   "clouds": {"mode": self.clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM}}
+                   "clouds": {"mode": self.clouds, "object_margin_mm": OBJECT_CLOUD_MARGIN_MM},
+                   "outputs": RunOutputs(png_compression=self.png_compression).record()}
         return self.files.finish(summary, models_follow=models_follow)
 
 
