@@ -197,7 +197,7 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
     """:func:`run_clip` with the output folder locked (``outputs.products``: the products
     written, resolved)."""
     config = config or PipelineConfig()
-    written = tuple(outputs.products or PRODUCTS)
+    written = PRODUCTS if outputs.products is None else tuple(outputs.products)
     if "clouds" not in written and config.clouds != "none":
         config = replace(config, clouds="none", write_clouds=False)
     source = open_source(clip, **timing.as_kwargs())
