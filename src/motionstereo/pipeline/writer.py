@@ -113,7 +113,8 @@ class RunOutputs:
 
     def record(self) -> dict[str, Any]:
         """What ``summary.json`` records of them under ``outputs`` (the products are its
-        ``products`` list)."""
+        ``products`` list): the level of the files this run wrote (pairs kept from an
+        earlier run keep theirs; their pixels are the same)."""
         return {"png_compression": png_compression_record(self.png_compression)}
 
 
