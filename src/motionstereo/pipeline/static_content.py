@@ -101,8 +101,9 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     # a window must lie inside the region and the frame, a window's width from their edges
     # (an aligned frame's edge is the same in every frame: interpolated, or the view's end)
     inside = np.ones(a.shape, np.uint8) if region is None else region.astype(np.uint8)
-    found &= cv2.erode(inside, np.ones((2 * window_px + 1,) * 2, np.uint8),
+    tested = cv2.erode(inside, np.ones((2 * window_px + 1,) * 2, np.uint8),
                        borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    found &= tested
     # chance agreements of a smooth moving texture are specks of a few pixels
     found = _without_specks(found, min_region_px)
     shift = round(abs(travel_px))
@@ -119,7 +120,19 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     if join_px > 0 and mask.any():
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((1, join_px + 1), np.uint8))
     out = cv2.dilate(mask, np.ones(k, np.uint8)).astype(bool)
+    out |= _to_the_edge(out, inside.astype(bool) & ~tested, window_px)
     return out if region is None else out & region
+
+
+def _to_the_edge(found: np.ndarray, untested: np.ndarray, window_px: int) -> np.ndarray:
+    """The ``untested`` pixels (the band along the region's and the frame's edges that no
+    window fits in) straight across that band from ``found`` pixels: content that reaches
+    the edge of where it could be tested goes on to the edge (a bar across the belt covers
+    the belt's rims too; left out, their match of it is noise beside the bar)."""
+    reach = 2 * window_px + 1
+    grown = cv2.dilate(found.astype(np.uint8), np.ones((reach, 1), np.uint8))
+    grown |= cv2.dilate(found.astype(np.uint8), np.ones((1, reach), np.uint8))
+    return grown.astype(bool) & untested
 
 
 def _without_specks(mask: np.ndarray, min_region_px: int) -> np.ndarray:
