@@ -77,6 +77,22 @@ def test_a_region_limits_where_static_content_is_looked_for() -> None:
         static_textured(later, earlier[:, :-1], TRAVEL_PX)
 
 
+def test_a_bar_across_the_belt_is_static_up_to_the_belt_edges() -> None:
+    """A textured bar crosses the belt (region: rows 20-99) and the room beyond it. No test
+    window fits within 5 px of the belt's edges; before, the bar's 3 px there stayed
+    unmarked, were matched (noise) and made 1-3 phantom objects a pair beside the bar on
+    lab-sd. The bar is static up to the belt's edges, and nothing beside it is."""
+    bar = (slice(None), slice(120, 150))
+    texture = np.where(_belt((120, 30), seed=5) > 128, 220, 30).astype(np.uint8)
+    later, earlier = _moving_pair(texture, bar)
+    region = np.zeros(later.shape, bool)
+    region[20:100] = True
+    found = static_textured(later, earlier, TRAVEL_PX, region=region)
+    assert found[20:100, 122:148].all()
+    assert not found[~region].any()
+    assert not found[:, :110].any() and not found[:, 160:].any()
+
+
 def test_a_thin_static_band_across_an_object_is_bridged_a_broad_one_is_not() -> None:
     rows, cols = np.mgrid[0:60, 0:80].astype(np.float64)
     plane = 30.0 + 0.2 * rows + 0.1 * cols
