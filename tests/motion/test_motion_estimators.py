@@ -324,3 +324,44 @@ def test_flat_plain_belt_streamed_with_shared_detection_equals_pair_by_pair() ->
     assert {r.source for r in results[1:]} == {"objects"}
     errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
     assert np.max(np.abs(errors)) < 0.05, errors
+
+
+def _with_a_static_bar(frames: list) -> list:
+    """The frames with one textured bar pasted at the same place in each (a guard bar over
+    the belt: more texture, and keypoints, than the object riding under it)."""
+    bar = render_shift(periodic_texture((SHAPE[0], 110), seed=11, blur_px=1.0, contrast=60.0),
+                       0.0)
+    bar = quantize(bar + 120.0, noise=0.0, rng=np.random.default_rng(0))
+    out = []
+    for f in frames:
+        g = f.copy()
+        g[:, 205:315] = bar
+        out.append(g)
+    return out
+
+
+@pytest.mark.parametrize("bar_label", [0, 2])
+def test_a_static_bar_over_a_plain_belt_does_not_stop_the_objects_travel(bar_label: int
+                                                                         ) -> None:
+    # before, the bar's keypoints (the histogram's mode, at zero shift) outvoted the object's
+    # on a plain belt: the travel read 0 in every frame and a clip made no pair (the bar
+    # labelled belt: its keypoints are the belt's; labelled an object: the objects')
+    frames, labels = _plain_belt_with_an_object(static_shading=False)
+    frames = _with_a_static_bar(frames)
+    for label in labels:
+        label[:, 205:315][label[:, 205:315] == 0] = bar_label
+    est = KeypointTravelEstimator()
+    on_all = [est.features(f, foreground=None) for f in frames]
+    on_object = len(est.features(frames[0], foreground=labels[0] != 1))
+    assert len(on_all[0]) - on_object > on_object  # the bar's keypoints outnumber the object's
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        motion = BeltMotion()
+        results = [motion.measure(f, foreground=m) for f, m in zip(frames, labels, strict=True)]
+    assert all(r.ok and r.source == "objects" for r in results[1:]), results
+    assert all("zero shift left out" in r.reason for r in results[1:]), results
+    errors = [r.travel_px - t for r, t in zip(results[1:], (3.3, 3.6, 3.3), strict=True)]
+    assert np.max(np.abs(errors)) < 0.05, errors
+    # a belt that stopped (everything at zero shift) still reads zero: no moving mode
+    still = KeypointTravelEstimator().estimate(on_all[0], on_all[0])
+    assert still.ok and abs(still.travel_px) < 0.05 and not still.reason, still

@@ -32,6 +32,9 @@ from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixe
 
 SOURCE = "keypoints"
 
+#: see :attr:`KeypointTravelEstimator.static_px`, px
+STATIC_MODE_PX = 0.3
+
 _FLANN_SEED = 0x5EED
 _FLANN_KDTREE = 1
 _FLANN_KMEANS = 2
@@ -78,6 +81,13 @@ class KeypointTravelEstimator:
             1280x720 frame costs about a quarter of full size while its sub-pixel keypoints,
             averaged over hundreds of inliers, still give the travel to a few hundredths of
             a pixel.
+
+    Attributes:
+        static_px: a displacement mode within this of zero (:data:`STATIC_MODE_PX`) is
+            static content (a fixed bar or a burnt-in overlay over the belt; compressed
+            video's copied blocks) when another mode away from zero holds ``min_inliers``
+            matches: that one is the travel, noted in the estimate's ``reason`` (0: the
+            highest mode, whatever it is). A stopped belt has no moving mode and reads zero.
     """
 
     def __init__(
@@ -123,6 +133,7 @@ class KeypointTravelEstimator:
         self.bin_px = float(bin_px)
         self.inlier_sigmas = float(inlier_sigmas)
         self.min_inliers = int(min_inliers)
+        self.static_px = STATIC_MODE_PX
 
     def copy(self) -> KeypointTravelEstimator:
         """The same estimator with detector and matcher objects of its own (for another
@@ -269,6 +280,7 @@ class KeypointTravelEstimator:
             max_dv_px=self.max_dv_px,
             inlier_sigmas=self.inlier_sigmas,
             min_inliers=self.min_inliers,
+            static_px=self.static_px,
         )
         if not est.ok or sel is None:
             return est, none
@@ -336,6 +348,7 @@ def _travel_and_inliers(
     min_inliers: int = 12,
     max_iterations: int = 20,
     source: str = SOURCE,
+    static_px: float = 0.0,
 ) -> tuple[TravelEstimate, np.ndarray | None]:
     """:func:`travel_from_displacements` and its inliers: a boolean mask over the finite
     rows of ``d`` (None when it failed)."""
@@ -351,9 +364,8 @@ def _travel_and_inliers(
         return TravelEstimate.failed(source, "displacement range too wide",
                                      n_inliers=len(d)), None
     hist, edges = np.histogram(du, bins=np.arange(lo, hi + 1) * bin_px)
-    smooth = np.convolve(hist, [1.0, 2.0, 1.0], mode="same")
-    k = int(np.argmax(smooth))
-    mode = 0.5 * (edges[k] + edges[k + 1])
+    mode, note = _displacement_mode(du, hist, edges, bin_px=bin_px, min_inliers=min_inliers,
+                                    static_px=static_px)
     cand = np.abs(du - mode) <= 2.0 * bin_px
     if cand.sum() < min_inliers:
         return TravelEstimate.failed(
@@ -386,4 +398,29 @@ def _travel_and_inliers(
     # standard error from the un-truncated (robust) spread: the truncated inliers' own spread
     # would understate it
     sigma = max(float(scale[0]), float(np.std(du[sel])), 1e-3) / math.sqrt(n)
-    return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True), sel
+    return TravelEstimate(float(mu[0]), float(mu[1]), sigma, n, source, True, note), sel
+
+
+def _displacement_mode(du: np.ndarray, hist: np.ndarray, edges: np.ndarray, *,
+                       bin_px: float, min_inliers: int, static_px: float
+                       ) -> tuple[float, str]:
+    """The coarse mode of the displacements ``du`` (the peak of their ``hist`` over
+    ``edges``, smoothed [1, 2, 1]), and a note: with ``static_px`` > 0, a peak within
+    ``static_px`` of zero gives way to the highest peak clear of it (two bins beyond) when
+    ``min_inliers`` matches lie within two bins of that one (static content over a moving
+    belt, see :class:`KeypointTravelEstimator`)."""
+    smooth = np.convolve(hist, [1.0, 2.0, 1.0], mode="same")
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    k = int(np.argmax(smooth))
+    if not static_px > 0 or abs(centres[k]) >= static_px:
+        return float(centres[k]), ""
+    clear = np.abs(centres) > static_px + 2.0 * bin_px
+    if not clear.any():
+        return float(centres[k]), ""
+    k2 = int(np.argmax(np.where(clear, smooth, -1.0)))
+    moving = int(np.count_nonzero(np.abs(du - centres[k2]) <= 2.0 * bin_px))
+    if moving < min_inliers:
+        return float(centres[k]), ""
+    still = int(np.count_nonzero(np.abs(du - centres[k]) <= 2.0 * bin_px))
+    return float(centres[k2]), (f"{still} keypoint matches at zero shift left out (static "
+                                f"content over the belt?)")

@@ -346,8 +346,29 @@ class BeltMotion:
         est = self._checked_keypoint_travel(p_frame, frame, p_fg, fg, kp, notes,
                                             tracked=tracked)
         if est is not None and est.source == SOURCE_KEYPOINTS:
-            return self._on_missed_objects(frame, fg, est, inliers_px) or est
+            missed = self._on_missed_objects(frame, fg, est, inliers_px)
+            if missed is not None and abs(missed.travel_px) < self.static_px:
+                return self._moving_objects(p_frame, frame, p_fg, fg, missed) or missed
+            return missed or est
         return est
+
+    def _moving_objects(self, p_frame: np.ndarray, frame: np.ndarray,
+                        p_fg: np.ndarray | None, fg: np.ndarray | None,
+                        still: TravelEstimate) -> TravelEstimate | None:
+        """The objects' travel (:meth:`_objects_or_fail`) when a plain belt's keypoints all
+        lie, at zero shift, on texture the belt does not have (``still``) while the labelled
+        objects move: that texture is static content over the belt (a guard bar), not
+        objects; None when the objects do not move either (a stop)."""
+        obj = self._objects_or_fail(p_frame, frame, p_fg, fg)
+        if not obj.ok or abs(obj.travel_px) < self.static_px:
+            return None
+        self._warn("static keypoints", "the belt is plain and its only keypoints stay put "
+                   "while the objects on it move (static content over the belt?): the "
+                   "travel is the objects' (source 'objects')")
+        note = (f"{still.n_inliers} keypoints on the belt at zero shift, the objects moved "
+                "(static content over the belt?)")
+        return TravelEstimate(obj.travel_px, obj.dv_px, obj.sigma_px, obj.n_inliers,
+                              "objects", True, f"{note}; {obj.reason}" if obj.reason else note)
 
     def _checked_keypoint_travel(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
@@ -448,6 +469,8 @@ class BeltMotion:
             self._warn("objects", "the belt itself shows no usable texture in some "
                        "frames; their travel is measured on the objects riding on it "
                        "(biased by the objects' height, source 'objects')")
+            if obj.reason:
+                notes.append(f"objects: {obj.reason}")
             return TravelEstimate(obj.travel_px, obj.dv_px, obj.sigma_px, obj.n_inliers,
                                   "objects", True, "fallback; " + "; ".join(notes))
         notes.append(f"objects: {obj.reason}")
@@ -586,4 +609,5 @@ class BeltMotion:
         if not est.ok:
             return est
         sigma = max(est.sigma_px, self.object_bias * abs(est.travel_px))
-        return TravelEstimate(est.travel_px, est.dv_px, sigma, est.n_inliers, "objects", True)
+        return TravelEstimate(est.travel_px, est.dv_px, sigma, est.n_inliers, "objects", True,
+                              est.reason)
