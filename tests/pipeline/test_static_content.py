@@ -93,6 +93,21 @@ def test_a_bar_across_the_belt_is_static_up_to_the_belt_edges() -> None:
     assert not found[:, :110].any() and not found[:, 160:].any()
 
 
+def test_a_smooth_bar_whose_edges_are_static_is_static_inside() -> None:
+    """A smooth painted bar (grey 200, texture std 1 DN: under the texture test) over a
+    moving belt of lab-sd's contrast (std 12 DN): only the bar's edges against the belt
+    pass the test; its inside, which did not change either, is static too (before, it was
+    matched and read as an object at the height limit). The belt is not."""
+    belt = (128 + 0.3 * (_belt((120, 300 + TRAVEL_PX)).astype(np.float32) - 128))
+    smooth = 200 + (_belt((120, 50), seed=6).astype(np.float32) - 128) / 40
+    later, earlier = belt[:, :300].copy(), belt[:, TRAVEL_PX:].copy()
+    later[:, 120:170] = earlier[:, 120:170] = smooth
+    later = np.clip(later * 1.05, 0, 255).astype(np.uint8)  # flicker
+    found = static_textured(later, earlier.astype(np.uint8), TRAVEL_PX)
+    assert found[12:108, 118:172].all()
+    assert not found[:, :105].any() and not found[:, 185:].any()
+
+
 def test_a_thin_static_band_across_an_object_is_bridged_a_broad_one_is_not() -> None:
     rows, cols = np.mgrid[0:60, 0:80].astype(np.float64)
     plane = 30.0 + 0.2 * rows + 0.1 * cols
@@ -119,12 +134,32 @@ def test_static_content_warning_counts_the_pairs_and_the_share_of_the_belt() -> 
     assert static_content_warning(records[1:2], belt_area_px=10_000) is None
 
 
+def _with_guard_bars(folder: Path) -> None:
+    """Paste two static guard bars across the belt into every frame of ``folder`` (PNGs):
+    a textured one (columns 420-450) and a smooth painted one (520-570, texture std about
+    3 DN: under the texture test's 5 DN, its edges against the belt above it)."""
+    rng = np.random.default_rng(4)
+    textured = cv2.GaussianBlur((rng.random((360, 30, 3)) * 220 + 20).astype(np.uint8),
+                                (0, 0), 0.8)
+    faint = cv2.GaussianBlur(rng.normal(0, 1, (360, 50)).astype(np.float32), (0, 0), 0.8)
+    faint = np.clip(150 + 4.5 * faint / faint.std(), 0, 255).astype(np.uint8)
+    for path in sorted(folder.glob("*.png")):
+        image = cv2.imread(str(path))
+        image[:, 420:450] = textured
+        image[:, 520:570] = faint[..., None]
+        cv2.imwrite(str(path), image)
+
+
 @pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
-def test_a_burnt_in_clock_makes_no_objects_and_hides_what_is_under_it(tmp_path: Path) -> None:
+def test_a_burnt_in_clock_and_guard_bars_make_no_objects_and_hide_what_is_under_them(
+        tmp_path: Path) -> None:
     """lab-sd with two 100 x 80 x 40 mm boxes; a CCTV clock burnt into every frame crosses
-    one box and runs over the belt, and the frames flicker by up to 5 %. Before, the clock's
-    line read as 2-3 extra objects 36-59 mm high, each "whole"; now every pair holds the two
-    boxes only, the crossed one not whole, and the run warns."""
+    one box and runs over the belt, the frames flicker by up to 5 %, and two static guard
+    bars cross the belt downstream of the boxes, one textured, one smooth. Before, the
+    clock's line read as 2-3 extra objects 36-59 mm high, each "whole"; the textured bar's
+    rims at the belt's edges made 1-3 phantom objects a pair beside it, and the smooth bar
+    (only its edges found static) an object at the height limit. Now every pair holds the
+    two boxes only, the crossed one not whole, and the run warns."""
     texture = {"kind": "noise", "feature_mm": 2.0, "contrast": 0.3, "mean": 0.6}
     box = {"kind": "box", "size_mm": [100.0, 80.0, 40.0], "tint": [0.9, 0.6, 0.4],
            "texture": texture}
@@ -133,6 +168,7 @@ def test_a_burnt_in_clock_makes_no_objects_and_hides_what_is_under_it(tmp_path: 
         "objects": [{**box, "position_mm": [-150.0, 0.0]},
                     {**box, "position_mm": [-150.0, -140.0]}]}), tmp_path / "clip")
     frames = burn_in_clock(clip, tmp_path / "frames", gain_jitter=0.05)
+    _with_guard_bars(frames)
     out = tmp_path / "run"
     summary = run_clip(frames, true_belt_geometry(clip), out,
                        config=PipelineConfig(write_clouds=False, max_height_mm=100.0))
@@ -149,5 +185,5 @@ def test_a_burnt_in_clock_makes_no_objects_and_hides_what_is_under_it(tmp_path: 
         for r in objects:
             assert abs(float(r["max_height_mm"]) - 40.0) < 4.0, r
     for r in read_pairs_csv(out):
-        assert int(r["static_px"]) > 1000, r
+        assert int(r["static_px"]) > 1000 + 80 * 250, r  # the clock, the bars (80 px wide)
     assert any(w.startswith("static content over the belt in") for w in summary["warnings"])

@@ -141,6 +141,9 @@ _FOOTPRINT_TOLERANCE_MM = 20.0
 #: the widest band of static content over an object bridged across (mm on the belt): a
 #: line of burnt-in text; broader static regions are left unmeasured
 _STATIC_BRIDGE_MM = 30.0
+#: an object wholly within a travel of static content over the belt, and this much more (px:
+#: the matcher's window fattens what it reads there), is the content's noise
+_STATIC_NEAR_MARGIN_PX = 8
 #: a pair's earlier frame is moved back onto the later one's rows from this cross shift (px)
 _MIN_CROSS_SHIFT_PX = 0.1
 #: window of the static-surroundings test (px, square)
@@ -1001,6 +1004,8 @@ class MotionStereoPipeline:
                                                        coarse, low_broad, unpainted)
         foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
                                           unobserved)
+        foreground = self._without_objects_of_static(setup, disparity, confidence, validity,
+                                                     foreground, unobserved)
         # the heights stay the match's wherever the objects were (belt at the travel only
         # beyond them): a rim proven belt leaves the outline, not the height map
         belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
@@ -1509,6 +1514,44 @@ class MotionStereoPipeline:
         validity[bridged] |= vbits.VALID | vbits.FILLED
         unobserved &= ~bridged
         return foreground | bridged
+
+    def _without_objects_of_static(self, setup: _PairSetup, disparity: np.ndarray,
+                                   confidence: np.ndarray, validity: np.ndarray,
+                                   foreground: np.ndarray, unobserved: np.ndarray
+                                   ) -> np.ndarray:
+        """The objects without those that touch static content over the belt and lie
+        wholly within a travel of it (and ``_STATIC_NEAR_MARGIN_PX``; along the rows and
+        across them: rows of a faint bar the test missed) on the belt; their pixels are
+        blanked (in place) and marked ``STATIC`` and ``unobserved``, like the content.
+
+        Such an "object" is what the static test left of the content (the plain inside of a
+        smooth bar, a stretch of its edge) or the belt beside it, whose counterpart in the
+        earlier frame the content hides: its match is noise, and it read as objects at the
+        height limit. A real object that shows only there in a pair is hidden in that pair.
+        """
+        static = setup.static_over_belt
+        if not static.any() or not foreground.any():
+            return foreground
+        reach = 2 * (math.ceil(setup.travel) + _STATIC_NEAR_MARGIN_PX) + 1
+        near = cv2.dilate(static.astype(np.uint8), np.ones((reach, reach), np.uint8)
+                          ).astype(bool)
+        touching = cv2.dilate(static.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        n, labels = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
+        if n <= 1:
+            return foreground
+        # (on the belt: an object's parts beyond it join it through the belt)
+        far = np.bincount(labels[foreground & ~near & ~self._not_belt], minlength=n) > 0
+        touches = np.bincount(labels[foreground & touching], minlength=n) > 0
+        drop = touches & ~far
+        drop[0] = False
+        if not drop.any():
+            return foreground
+        hidden = drop[labels]
+        disparity[hidden] = np.nan
+        confidence[hidden] = 0.0
+        validity[hidden] = (validity[hidden] | vbits.STATIC) & ~vbits.VALID
+        unobserved |= hidden
+        return foreground & ~hidden
 
     def _right_has_data(self, shift_px: int) -> np.ndarray:
         """The camera's view in the earlier frame shifted by ``shift_px``, kept per shift."""

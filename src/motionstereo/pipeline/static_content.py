@@ -40,6 +40,13 @@ STATIC_JOIN_PX = 24
 #: static regions smaller than this (px, as found) are chance agreements of a smooth moving
 #: texture, not content (at 1280x720 such specks on lab's belt and pyramid reach 20 px)
 MIN_STATIC_REGION_PX = 48
+#: a gap along a row between static pixels, up to this long (px), is static too where none
+#: of it changed between the frames: the plain inside of a smooth bar whose edges are found
+#: (too faint for the texture test; its edges are not)
+STATIC_FILL_PX = 128
+#: "did not change": the mean absolute difference of the two frames over the window, each
+#: less its window mean (flicker and automatic exposure shift the mean), grey levels
+MAX_UNCHANGED_DN = 3.0
 
 
 def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
@@ -49,7 +56,8 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
                     max_self_zncc: float = MAX_SELF_ZNCC,
                     min_texture_dn: float = MIN_STATIC_TEXTURE_DN,
                     join_px: int = STATIC_JOIN_PX,
-                    min_region_px: int = MIN_STATIC_REGION_PX) -> np.ndarray:
+                    min_region_px: int = MIN_STATIC_REGION_PX,
+                    fill_px: int = STATIC_FILL_PX) -> np.ndarray:
     """Pixels whose textured neighbourhood is the same in two frames of a moving belt.
 
     The test, on grey levels over a ``window_px`` square: the two frames' zero-mean
@@ -59,8 +67,11 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     ``travel_px`` to either side stays below ``max_self_zncc``: a pattern that does, such as
     an edge or a groove along the travel, matches whether or not it moved). Of the pixels
     found, regions under ``min_region_px`` are dropped (chance), the rest joined along rows
-    across gaps of up to ``join_px`` and grown by the window's half-width (the test's
-    support).
+    across gaps of up to ``join_px``, and across gaps of up to ``fill_px`` where the frames
+    did not change (mean absolute difference over the window, less the window means, under
+    :data:`MAX_UNCHANGED_DN`: the plain inside of a smooth bar whose edges were found), and
+    grown by the window's half-width (the test's support); regions that reach the band
+    along the region's and the frame's edges that no window fits in go on to those edges.
 
     Args:
         left, right: ``(H, W)`` grey or ``(H, W, 3)`` BGR uint8 frames of the same view
@@ -75,6 +86,8 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
         min_texture_dn: the std (grey levels) both frames need over the window.
         join_px: gap along a row closed between static regions (0: none).
         min_region_px: the smallest region kept.
+        fill_px: gap along a row closed between static regions where nothing changed
+            (0: none).
 
     Returns:
         ``(H, W)`` bool.
@@ -119,6 +132,8 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     mask = found.astype(np.uint8)
     if join_px > 0 and mask.any():
         mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((1, join_px + 1), np.uint8))
+    if fill_px > join_px:
+        mask |= _unchanged_gaps(mask.astype(bool), a, b, mean_a, mean_b, k, fill_px)
     out = cv2.dilate(mask, np.ones(k, np.uint8)).astype(bool)
     out |= _to_the_edge(out, inside.astype(bool) & ~tested, window_px)
     return out if region is None else out & region
@@ -133,6 +148,45 @@ def _to_the_edge(found: np.ndarray, untested: np.ndarray, window_px: int) -> np.
     grown = cv2.dilate(found.astype(np.uint8), np.ones((reach, 1), np.uint8))
     grown |= cv2.dilate(found.astype(np.uint8), np.ones((1, reach), np.uint8))
     return grown.astype(bool) & untested
+
+
+def _unchanged_gaps(found: np.ndarray, a: np.ndarray, b: np.ndarray, mean_a: np.ndarray,
+                    mean_b: np.ndarray, k: tuple[int, int], max_gap_px: int) -> np.ndarray:
+    """The gaps along rows, then along columns, between ``found`` pixels, up to
+    ``max_gap_px`` long, where the two grey frames ``a`` and ``b`` (window means ``mean_a``,
+    ``mean_b`` over ``k``) did not change (see :data:`MAX_UNCHANGED_DN`); uint8 0/1."""
+    changed = cv2.blur(np.abs((a - mean_a) - (b - mean_b)), k) >= MAX_UNCHANGED_DN
+    out = found.astype(np.uint8)
+    # along the rows, then the columns (rows where only one of a bar's edges was found)
+    for line in ((1, max_gap_px + 1), (max_gap_px + 1, 1)):
+        gaps = cv2.morphologyEx(out, cv2.MORPH_CLOSE, np.ones(line, np.uint8)).astype(bool)
+        gaps &= out == 0
+        if not gaps.any():
+            continue
+        if line[0] == 1:
+            _fill_unchanged_runs(gaps, changed, out)
+        else:
+            _fill_unchanged_runs(gaps.T, changed.T, out.T)
+    out[found] = 0
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _fill_unchanged_runs(gaps, changed, out):  # pragma: no cover
+    h, w = gaps.shape
+    for y in range(h):
+        x = 0
+        while x < w:
+            if not gaps[y, x]:
+                x += 1
+                continue
+            x0 = x
+            clean = True
+            while x < w and gaps[y, x]:
+                clean = clean and not changed[y, x]
+                x += 1
+            if clean:
+                out[y, x0:x] = 1
 
 
 def _without_specks(mask: np.ndarray, min_region_px: int) -> np.ndarray:
