@@ -1520,9 +1520,9 @@ class MotionStereoPipeline:
                                    foreground: np.ndarray, unobserved: np.ndarray
                                    ) -> np.ndarray:
         """The objects without those that touch static content over the belt and lie
-        wholly within a travel of it (and ``_STATIC_NEAR_MARGIN_PX``; along the rows and
-        across them: rows of a faint bar the test missed) on the belt; their pixels are
-        blanked (in place) and marked ``STATIC`` and ``unobserved``, like the content.
+        wholly within a travel and ``_STATIC_NEAR_MARGIN_PX`` of it along the rows, and
+        within that margin across them, on the belt; their pixels are blanked (in place) and
+        marked ``STATIC`` and ``unobserved``, like the content.
 
         Such an "object" is what the static test left of the content (the plain inside of a
         smooth bar, a stretch of its edge) or the belt beside it, whose counterpart in the
@@ -1532,9 +1532,11 @@ class MotionStereoPipeline:
         static = setup.static_over_belt
         if not static.any() or not foreground.any():
             return foreground
-        reach = 2 * (math.ceil(setup.travel) + _STATIC_NEAR_MARGIN_PX) + 1
-        near = cv2.dilate(static.astype(np.uint8), np.ones((reach, reach), np.uint8)
-                          ).astype(bool)
+        # along the rows (the travel) a travel and the margin, across them the margin only:
+        # an object crossed by a line of text reaches beyond it across the rows
+        reach = (2 * _STATIC_NEAR_MARGIN_PX + 1,
+                 2 * (math.ceil(setup.travel) + _STATIC_NEAR_MARGIN_PX) + 1)
+        near = cv2.dilate(static.astype(np.uint8), np.ones(reach, np.uint8)).astype(bool)
         touching = cv2.dilate(static.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         n, labels = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
         if n <= 1:

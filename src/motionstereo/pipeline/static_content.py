@@ -86,8 +86,8 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
         min_texture_dn: the std (grey levels) both frames need over the window.
         join_px: gap along a row closed between static regions (0: none).
         min_region_px: the smallest region kept.
-        fill_px: gap along a row closed between static regions where nothing changed
-            (0: none).
+        fill_px: gap along a row, then along a column, closed between static regions
+            where nothing changed (0: none).
 
     Returns:
         ``(H, W)`` bool.
