@@ -10,6 +10,7 @@ from motionstereo.reconstruct.measure import (
     EdgeReach,
     below_an_occluding_edge,
     measure_objects,
+    unsupported_points,
 )
 from motionstereo.segment.base import disk, label_cores
 
@@ -145,6 +146,50 @@ def test_the_occluded_band_beside_a_tall_box_is_not_its_outline() -> None:
         measure_objects(height, labels, xyz, baseline_mm=0.0, **kw)
 
 
+def test_points_floating_over_the_belt_the_camera_sees_are_not_the_outline() -> None:
+    """A 100 x 60 x 150 mm box seen obliquely (its near faces towards the nadir) with the
+    belt at its near foot labelled and read at the top's height, 5 px wide (what a plain
+    belt's unpainted rim read on oblique-sd: 130 mm, its points 115 mm before the box): the
+    column under such a point would hide the belt the camera sees all along the segment
+    towards the nadir. The traced box itself, its faces included, loses nothing."""
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
+                            nadir_px=nadir)
+    obj = height > 0
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    (clean,) = measure_objects(height, obj.astype(np.int32), xyz, **kw)
+    (same,) = measure_objects(height, obj.astype(np.int32), xyz, nadir_px=nadir, **kw)
+    assert (same.length_mm, same.width_mm) == (clean.length_mm, clean.width_mm)
+    assert clean.length_mm == pytest.approx(100.0, abs=1.0)
+    assert clean.width_mm == pytest.approx(60.0, abs=1.0)
+    rows = np.nonzero(obj.any(axis=1))[0]
+    rim = np.zeros_like(obj)
+    cols = np.nonzero(obj[rows.min()])[0]
+    rim[rows.min() - 5 : rows.min(), cols.min() : cols.max() + 1] = True  # towards the nadir
+    assert not (rim & obj).any()
+    height = np.where(rim, 130.0, height)
+    _belt_point_at(xyz, rim, height)
+    labels = (obj | rim).astype(np.int32)
+    (old,) = measure_objects(height, labels, xyz, baseline_mm=60.0, **kw)
+    (m,) = measure_objects(height, labels, xyz, baseline_mm=60.0, nadir_px=nadir, **kw)
+    assert old.width_mm > 75.0  # the rim's points lie far before the box
+    assert m.length_mm == pytest.approx(100.0, abs=1.0)
+    assert m.width_mm == pytest.approx(60.0, abs=1.0)
+    assert (m.max_height_mm, m.volume_mm3) == (old.max_height_mm, old.volume_mm3)
+    # the rim floats; the box's points do not (but 2 of 57350 on the silhouette's edge,
+    # whose segment runs along it), and neither does a rim point whose column leaves the
+    # grid or the view (unknown) or is hidden by another object
+    v, u = np.nonzero(labels)
+    floating = unsupported_points(np.stack([v, u], axis=1), height[v, u], labels, nadir,
+                                  BELT_DISTANCE_MM)
+    assert floating[rim[v, u]].all() and floating[obj[v, u]].mean() < 1e-4
+    other = np.where(rim | obj, labels, 2)
+    assert not unsupported_points(np.stack([v, u], axis=1), height[v, u], other, nadir,
+                                  BELT_DISTANCE_MM).any()
+    assert not unsupported_points(np.array([[2, 300]]), np.array([130.0]), labels, nadir,
+                                  BELT_DISTANCE_MM, np.zeros_like(obj)).any()
+
+
 @pytest.mark.parametrize(("px_per_mm", "slope"), [(0.667, 1.48), (0.22, 1.48), (2.0, 1.0)])
 def test_a_sloping_face_loses_nothing_to_the_occluded_band_rule(px_per_mm: float,
                                                                  slope: float) -> None:
@@ -234,8 +279,8 @@ def test_measure_objects_rejects_bad_input() -> None:
         measure_objects(height, labels, xyz[..., :2], **ok)
     with pytest.raises(InputError, match="belt_distance_mm"):
         measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM, belt_distance_mm=0.0)
-    with pytest.raises(InputError, match="peak_window_px"):
-        measure_objects(height, labels, xyz, **ok, peak_window_px=4)
+    with pytest.raises(InputError, match="nadir_px"):
+        measure_objects(height, labels, xyz, **ok, nadir_px=(160.0, float("nan")))
 
 
 def test_objects_cut_by_the_field_of_view_are_flagged() -> None:

@@ -209,9 +209,11 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
                    K.principal_point_px[1]], [0, 0, 1.0]])
     writer.files.write_grid(map_x, map_y, np.linalg.inv(Kv), geometry.belt_distance_mm,
                             raw_size_px=tuple(geometry.camera.image_size))
+    # the aligned grid is top-down: its nadir is the aligned camera's principal point
     measuring = Measuring(pipeline.px_per_mm, float(geometry.belt_distance_mm),
                           config.max_height_mm,
-                          in_raw_view(map_x, map_y, geometry.camera.image_size))
+                          in_raw_view(map_x, map_y, geometry.camera.image_size),
+                          nadir_px=tuple(map(float, K.principal_point_px)))
     t1 = time.perf_counter()
     matched, match_time = _make_pairs(pipeline, source, writer.writing(
         measuring, background=pipeline.workers > 1), Path(out_dir))

@@ -83,12 +83,17 @@ class Measuring:
         belt_distance_mm: camera centre to belt plane, mm.
         height_limit_mm: the top of the heights searched (objects reaching it are flagged).
         in_view: ``(H, W)`` bool, the output pixels the (left) camera sees.
+        nadir_px: the output pixel below the camera centre, on a top-down grid (the points
+            floating over belt the camera sees are left out of the objects' length and
+            width, :func:`~motionstereo.reconstruct.measure.unsupported_points`); None: not
+            tested.
     """
 
     px_per_mm: float
     belt_distance_mm: float
     height_limit_mm: float
     in_view: np.ndarray
+    nadir_px: tuple[float, float] | None = None
 
 
 @dataclass
@@ -193,7 +198,8 @@ class RunWriter:
                                   rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
                                   height_limit_mm=m.height_limit_mm, validity=pair.validity,
-                                  baseline_mm=_positive(pair.record.get("baseline_mm")))
+                                  baseline_mm=_positive(pair.record.get("baseline_mm")),
+                                  nadir_px=m.nadir_px)
         self.files.write_arrays(pair.index, rec, pair.confidence, pair.colour_bgr, pair.labels,
                                 objects, record=pair.record, clouds=self.clouds,
                                 cloud_margin_px=round(OBJECT_CLOUD_MARGIN_MM * m.px_per_mm),

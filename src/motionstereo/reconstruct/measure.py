@@ -49,6 +49,20 @@ PEAK_AREA_MM2 = 400.0
 #: invalid pixels inside an object join what surrounds them unless they cover a square this
 #: wide, mm (a gap that wide is no evidence that its sides are one object)
 PEAK_HOLE_MM = 10.0
+#: the maximum height is taken after a median filter of this size, px, so that a few
+#: mismatched pixels at an occluding edge do not set it
+PEAK_WINDOW_PX = 5
+#: a point at height ``h`` stands on what lies under it: in the aligned top-down image the
+#: column from it down to the belt covers the segment from its pixel towards the nadir, as
+#: long as ``h / Z_b`` of the pixel's distance from the nadir; a point whose segment, at
+#: least this long (px), shows the belt (unlabelled pixels in view) over more than
+#: ``1 - SUPPORT_SHARE`` of its length floats over belt the camera sees: a mismatch (a
+#: plain belt's unpainted rim given the top's height, 70 px of belt under it on oblique-sd),
+#: left out of the length and width
+SUPPORT_MIN_PX = 4.0
+SUPPORT_SHARE = 0.5
+#: points sampled along each segment
+SUPPORT_SAMPLES = 16
 
 
 @dataclass(frozen=True)
@@ -107,11 +121,11 @@ def measure_objects(
     belt_distance_mm: float,
     min_height_mm: float = 3.0,
     min_area_px: int = 50,
-    peak_window_px: int = 5,
     in_view: np.ndarray | None = None,
     height_limit_mm: float | None = None,
     validity: np.ndarray | None = None,
     baseline_mm: float | None = None,
+    nadir_px: tuple[float, float] | None = None,
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
@@ -123,7 +137,8 @@ def measure_objects(
     Sizes are taken from above, in the belt frame: the length and width come from the
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
     occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
-    onto); counting pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
+    onto) and those floating over belt the camera sees (:func:`unsupported_points`); counting
+    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -134,8 +149,6 @@ def measure_objects(
             ``((Z - h) / Z)**2`` of its belt area (for the footprint area and the volume).
         min_height_mm: pixels lower than this are not part of the object's footprint.
         min_area_px: objects with a smaller footprint are ignored.
-        peak_window_px: the maximum height is taken after a median filter of this size
-            (3 or 5), so that a few mismatched pixels at an occluding edge do not set it.
         in_view: ``(H, W)`` bool, the pixels the camera sees (default: all).
         height_limit_mm: the highest height the match searched (None: no limit); an object
             whose highest point reads within :data:`HEIGHT_LIMIT_MARGIN_MM` of it, or above,
@@ -145,6 +158,8 @@ def measure_objects(
             ``at_height_limit`` (None: not checked).
         baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
             band beside a tall top left out of the length and width (None: no band).
+        nadir_px: ``(u, v)`` of the pixel below the camera centre on a top-down grid: the
+            points floating over belt are left out of the length and width (None: kept).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -154,14 +169,13 @@ def measure_objects(
     """
     height_mm, labels = _checked_inputs(
         height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm,
-        height_limit_mm=height_limit_mm, peak_window_px=peak_window_px, validity=validity,
-        baseline_mm=baseline_mm)
+        height_limit_mm=height_limit_mm, validity=validity, baseline_mm=baseline_mm,
+        nadir_px=nadir_px)
     edge = EdgeReach(px_per_mm, belt_distance_mm, baseline_mm)
     cut = labels_cut_by_view(labels, in_view)
-    pixel_area = 1.0 / px_per_mm**2
     xyz = np.asarray(xyz_belt_mm)
     out = []
-    reach = peak_window_px // 2  # each box grown by it: the median sees what it would whole
+    reach = PEAK_WINDOW_PX // 2  # each box grown by it: the median sees what it would whole
     for index, box in enumerate(ndimage.find_objects(labels)):
         if box is None:
             continue
@@ -172,22 +186,22 @@ def measure_objects(
         h_sub = np.nan_to_num(height_sub, nan=0.0)
         above = np.clip(h_sub, 0.0, belt_distance_mm)
         # the horizontal area a pixel's patch covers at its height (less nearer the camera)
-        area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
+        area_mm2 = (1.0 / px_per_mm**2) * ((belt_distance_mm - above) / belt_distance_mm) ** 2
         valid = np.isfinite(height_sub[region])
         foot = region & (h_sub >= min_height_mm)
         if foot.sum() < min_area_px:
             continue
         xy = xyz[sub][foot][:, :2].astype(np.float64)
-        a, b = _outline_sides_mm(xyz[sub], foot, np.where(region, h_sub, 0.0), min_area_px,
-                                 edge)
+        floating = _floating_in_box(foot, sub, h_sub, labels, nadir_px, belt_distance_mm, in_view)
+        a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
+                                 np.where(region, h_sub, 0.0), min_area_px, edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
-        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), peak_window_px)
+        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), PEAK_WINDOW_PX)
         top_mm = float(peak[foot].max())
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
-            track_id=int(track_id),
-            length_mm=float(max(a, b)), width_mm=float(min(a, b)),
+            track_id=int(track_id), length_mm=float(max(a, b)), width_mm=float(min(a, b)),
             max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
@@ -345,16 +359,87 @@ def never_whole_warning(records: list[dict]) -> str | None:
             "those of a part (whole_in_view in objects.csv, whole_views in tracks.csv)")
 
 
-def _outline_sides_mm(xyz_box_mm: np.ndarray, foot: np.ndarray, own_height_mm: np.ndarray,
-                      min_area_px: int, edge: EdgeReach) -> tuple[float, float]:
+def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray],
+                      own_height_mm: np.ndarray, min_area_px: int, edge: EdgeReach
+                      ) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
-    footprint ``foot`` (its box's ``(h, w)`` bool), less the pixels on the far side of an
-    occluding edge (unless too few are left); ``own_height_mm`` is its heights, 0 elsewhere."""
+    footprint (``feet``: its box's ``(h, w)`` bool without the floating points, and whole),
+    less the pixels on the far side of an occluding edge (unless fewer than ``min_area_px``
+    are left: then the whole footprint); ``own_height_mm`` is its heights, 0 elsewhere."""
+    foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
-        outline = foot
+        outline = whole_foot
     (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
     return float(a), float(b)
+
+
+def _floating_in_box(foot: np.ndarray, box: tuple[slice, ...], height_mm: np.ndarray,
+                     labels: np.ndarray, nadir_px: tuple[float, float] | None,
+                     belt_distance_mm: float, in_view: np.ndarray | None) -> np.ndarray:
+    """:func:`unsupported_points` of an object's footprint ``foot`` in the ``box`` of the
+    grid (its ``height_mm`` there), as a bool image of the box; none without ``nadir_px``."""
+    floating = np.zeros_like(foot)
+    if nadir_px is None:
+        return floating
+    rows, cols = np.nonzero(foot)
+    floating[rows, cols] = unsupported_points(
+        np.stack([rows + box[0].start, cols + box[1].start], axis=1), height_mm[foot],
+        labels, nadir_px, belt_distance_mm, in_view)
+    return floating
+
+
+def unsupported_points(pixels_rc: np.ndarray, height_mm: np.ndarray, labels: np.ndarray,
+                       nadir_px: tuple[float, float], belt_distance_mm: float,
+                       in_view: np.ndarray | None = None) -> np.ndarray:
+    """Which of an object's points float over belt the camera sees.
+
+    On a top-down grid (pixels map to the belt plane by a scale and a shift) a point at
+    height ``h`` seen at pixel ``P`` lies above the belt point whose pixel is
+    ``G = n + (P - n) (Z - h) / Z`` (``n``: the nadir's pixel). An object rests on the belt:
+    the column under its point, from ``h`` down to the belt, projects onto the segment from
+    ``P`` to ``G``, so the camera sees the object (its label, or another object before it)
+    all along it. Where it sees belt instead (unlabelled pixels in view) over more than
+    ``1 - SUPPORT_SHARE`` of a segment at least :data:`SUPPORT_MIN_PX` long, the height is
+    wrong: a plain belt's unpainted rim that the match gave the top's height (oblique-sd:
+    the belt at a 150 mm box's near foot read 130 mm, its points 115 mm before the box).
+    Overhangs facing the nadir (a part held up by nothing the camera sees under it) count
+    as floating too; pixels of the segment outside the grid or the view count as seen
+    object (unknown), so an object cut by the view keeps its points.
+
+    Args:
+        pixels_rc: ``(n, 2)`` int rows and columns of the points' pixels.
+        height_mm: ``(n,)`` their heights.
+        labels: ``(H, W)`` int instance labels, 0 = belt (any object's label holds a
+            column up: its own, or another one's before it).
+        nadir_px: ``(u, v)`` of the pixel below the camera centre (may lie off the grid).
+        belt_distance_mm: camera centre to belt plane, mm.
+        in_view: ``(H, W)`` bool, the pixels the camera sees (default: all).
+
+    Returns:
+        ``(n,)`` bool, True where the point floats.
+    """
+    rc = np.asarray(pixels_rc, dtype=np.float64).reshape(-1, 2)
+    h = np.clip(np.nan_to_num(np.asarray(height_mm, np.float64), nan=0.0), 0.0, None)
+    lab = np.asarray(labels)
+    rows, cols = lab.shape
+    nu, nv = float(nadir_px[0]), float(nadir_px[1])
+    share = h / float(belt_distance_mm)  # of the way from P to the nadir
+    du, dv = (nu - rc[:, 1]) * share, (nv - rc[:, 0]) * share  # P -> G, px
+    long = np.hypot(du, dv) >= SUPPORT_MIN_PX
+    out = np.zeros(rc.shape[0], bool)
+    if not long.any():
+        return out
+    t = np.arange(1, SUPPORT_SAMPLES + 1, dtype=np.float64) / SUPPORT_SAMPLES
+    v = np.rint(rc[long, 0, None] + dv[long, None] * t).astype(np.int64)
+    u = np.rint(rc[long, 1, None] + du[long, None] * t).astype(np.int64)
+    inside = (v >= 0) & (v < rows) & (u >= 0) & (u < cols)
+    vi, ui = np.clip(v, 0, rows - 1), np.clip(u, 0, cols - 1)
+    belt = inside & (lab[vi, ui] == 0)
+    if in_view is not None:
+        belt &= np.asarray(in_view, bool)[vi, ui]
+    out[long] = belt.mean(axis=1) > 1.0 - SUPPORT_SHARE
+    return out
 
 
 def _at_height_limit(top_mm: float, height_limit_mm: float | None,
@@ -369,8 +454,9 @@ def _at_height_limit(top_mm: float, height_limit_mm: float | None,
 
 def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.ndarray, *,
                     px_per_mm: float, belt_distance_mm: float, height_limit_mm: float | None,
-                    peak_window_px: int, validity: np.ndarray | None,
-                    baseline_mm: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    validity: np.ndarray | None, baseline_mm: float | None = None,
+                    nadir_px: tuple[float, float] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`measure_objects`' arrays, checked (``InputError`` naming the problem)."""
     height_mm = np.asarray(height_mm)  # float64 box by box (below)
     if height_mm.ndim != 2 or height_mm.shape != np.shape(labels):
@@ -384,10 +470,11 @@ def _checked_inputs(height_mm: np.ndarray, labels: np.ndarray, xyz_belt_mm: np.n
         raise InputError(f"belt_distance_mm must be > 0, got {belt_distance_mm}")
     if height_limit_mm is not None and not math.isfinite(height_limit_mm):
         raise InputError(f"height_limit_mm must be finite, got {height_limit_mm}")
-    if peak_window_px not in (3, 5):
-        raise InputError(f"peak_window_px must be 3 or 5, got {peak_window_px}")
     if baseline_mm is not None and not (math.isfinite(baseline_mm) and baseline_mm > 0):
         raise InputError(f"baseline_mm must be > 0, got {baseline_mm}")
+    if nadir_px is not None and not (np.shape(nadir_px) == (2,)
+                                     and np.isfinite(np.asarray(nadir_px, float)).all()):
+        raise InputError(f"nadir_px must be a finite (u, v), got {nadir_px}")
     if validity is not None and np.shape(validity) != height_mm.shape:
         raise InputError(f"validity has shape {np.shape(validity)}, expected {height_mm.shape}")
     labels = np.asarray(labels)
