@@ -1,5 +1,6 @@
 """Tall objects on a plain belt seen obliquely (`oblique-sd`, issue 19): the belt contact's
-search reaches the belt, and a pair with no measured travel is called unreliable.
+search reaches the belt, points floating over the belt leave the box's outline, and a
+pair with no measured travel is called unreliable.
 
 On `oblique-sd` the belt's texture is about 1 DN after H.264, so its travel is measured on
 the box (150 mm) and the cylinder (220 mm) riding on it: up to 24 % long. The belt-contact
@@ -84,9 +85,16 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # percentile sits a few mm up the box's faces: the baselines come out 1-1.5 % long)
     assert all(138.0 < top < 153.0 for top in tops), tops
     assert p95 < 20.0  # 100 mm before; the target is 5 mm (issue 19)
-    heights = [float(o["max_height_mm"]) for o in csv.DictReader(open(out / "objects.csv"))
-               if float(o["max_height_mm"]) > 100.0]
+    boxes = [o for o in csv.DictReader(open(out / "objects.csv"))
+             if float(o["max_height_mm"]) > 100.0]
+    heights = [float(o["max_height_mm"]) for o in boxes]
     assert heights and all(abs(h / 150.0 - 1) < 0.04 for h in heights), heights
+    # the belt at the box's near foot, labelled and read near the top's height (a plain
+    # belt's unpainted rim), put points 100-150 mm before the box: it read 207-255 mm
+    # across (150) and 274-307 mm along (200, the view's edge cuts it); those points float
+    # over belt the camera sees and leave the outline (158-164 and 184-240 mm)
+    sizes = [(float(o["length_mm"]), float(o["width_mm"])) for o in boxes]
+    assert all(abs(w / 150.0 - 1) < 0.12 and length < 250.0 for length, w in sizes), sizes
 
 
 def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:
