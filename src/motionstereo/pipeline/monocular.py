@@ -997,6 +997,9 @@ class MotionStereoPipeline:
                                                          prepared, offset,
                                                          geometric=setup.geometric)
         unobserved = self._without_static(setup, disparity, confidence, validity)
+        # the match beyond the belt, kept for the objects' parts there at the contact's scale
+        kept = ((disparity.copy(), confidence.copy(), validity.copy())
+                if setup.use_contact and self.off_belt.any() else None)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
         foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
@@ -1012,6 +1015,10 @@ class MotionStereoPipeline:
         self._without_surroundings(disparity, confidence, validity, foreground)
         recon, contact, baseline_mm = self._reprojected(setup, disparity, validity, foreground,
                                                         belt)
+        if kept is not None and contact is not None and contact.applied:
+            foreground, recon = self._parts_off_belt_rescaled(setup, kept, foreground,
+                                                              (disparity, confidence, validity),
+                                                              baseline_mm, recon)
         t3 = time.perf_counter()
         if contact_margin is None and self._floor_cut_off(setup, contact, offset + min_d):
             wider = self.match_pair(index, pair, mode=setup.mode,
@@ -1663,6 +1670,40 @@ class MotionStereoPipeline:
         parts = on_belt | (above & joined[labels])
         self._mark_cut_off_belt(parts, candidates & ~above, validity)
         return parts
+
+    def _parts_off_belt_rescaled(self, setup: _PairSetup,
+                                 kept: tuple[np.ndarray, np.ndarray, np.ndarray],
+                                 foreground: np.ndarray,
+                                 match: tuple[np.ndarray, np.ndarray, np.ndarray],
+                                 baseline_mm: float, recon: Reconstruction
+                                 ) -> tuple[np.ndarray, Reconstruction]:
+        """The objects with their parts beyond the belt found again at the baseline the belt
+        contact set (:meth:`_with_parts_off_belt` on the match ``kept`` before the
+        surroundings were blanked), and the reconstruction with them.
+
+        The parts were first looked for at the pair's travel; with the travel measured on
+        the objects riding on a plain belt it is that of their tops (24 % long on
+        oblique-sd), so a 150 mm top beyond the belt read 0-3 mm and a 220 mm one 85 mm,
+        not above the belt or not over the object: the tops were cut off the objects. The
+        baseline and every other pixel stay as they are; the parts found now join the
+        objects (with their match: ``match`` is the pair's disparity, confidence and
+        validity, changed in place), and the pixels that stand above the belt but not over
+        an object are marked :data:`~motionstereo.stereo.result.CUT_OFF_BELT` where they
+        join one.
+        """
+        k_disparity, k_confidence, k_validity = kept
+        disparity, confidence, validity = match
+        parts = self._with_parts_off_belt(foreground & ~self.off_belt, setup.static_off_belt,
+                                          k_disparity, k_validity, baseline_mm)
+        new = parts & ~foreground
+        cut = ((k_validity & vbits.CUT_OFF_BELT) != 0) & ~foreground & ~new
+        validity[cut] |= vbits.CUT_OFF_BELT
+        if not new.any():
+            return foreground, recon
+        disparity[new] = k_disparity[new]
+        confidence[new] = k_confidence[new]
+        validity[new] = k_validity[new]
+        return foreground | new, reproject(disparity, self.camera, baseline_mm=baseline_mm)
 
     @staticmethod
     def _mark_cut_off_belt(objects: np.ndarray, rejected: np.ndarray, validity: np.ndarray
