@@ -29,6 +29,7 @@ from motionstereo.pipeline.run import (
     run_clip,
     unreliable_travel_warning,
 )
+from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
@@ -108,6 +109,11 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
                & (grid.resample(truth.height_mm(left)) > 145.0))
         shares.append(float(np.mean(labels[top] > 0)))
     assert all(share > 0.86 for share in shares), shares
+    # the box's model fused over the pairs leaves the floating points out too (281 x 230 mm
+    # with them, 208 x 172 without; its views are parts, cut by the grid's end)
+    (track,) = [t for t in build_object_models(out, min_views=2, render=False)["tracks"]
+                if t["model_height_mm"] and t["model_height_mm"] > 100.0]
+    assert track["model_width_mm"] < 200.0 and track["model_length_mm"] < 250.0, track
 
 
 def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:

@@ -46,7 +46,7 @@ from motionstereo.io.ply import write_ply
 from motionstereo.io.product_list import MODELS_NEED, require_products
 from motionstereo.io.products import load_grid, read_validity
 from motionstereo.log import ProgressReporter
-from motionstereo.reconstruct.measure import labels_cut_by_view
+from motionstereo.reconstruct.measure import labels_cut_by_view, unsupported_points
 from motionstereo.reconstruct.models import (
     ObjectModel,
     Observation,
@@ -192,6 +192,7 @@ def _build_object_models(
             if tid not in border:
                 whole.setdefault(tid, []).append(obj)
             sel = (cores == tid) & arrays["valid"]
+            sel[sel] = ~_floating(sel, cores, arrays, grid, in_view)
             pending.setdefault(tid, []).append(Observation(
                 pair, arrays["xyz"][sel], arrays["rgb"][sel], arrays["confidence"][sel],
                 positions[left]))
@@ -324,6 +325,21 @@ def _run_identity(out: Path) -> str:
                 pass
         h.update(data)
     return h.hexdigest()
+
+
+def _floating(sel: np.ndarray, cores: np.ndarray, arrays: dict[str, np.ndarray], grid: Any,
+              in_view: np.ndarray) -> np.ndarray:
+    """Which of an object's points ``sel`` (bool image) float over belt the camera sees
+    (:func:`~motionstereo.reconstruct.measure.unsupported_points`: mismatches, such as a
+    plain belt's unpainted rim given a top's height), on a top-down grid (rays whose depth
+    does not depend on the pixel); none on another grid."""
+    rays = np.asarray(grid.pixel_to_ray, dtype=np.float64)
+    rows, cols = np.nonzero(sel)
+    if not np.allclose(rays[2, :2], 0.0, atol=1e-12 * abs(rays[2, 2])) or rows.size == 0:
+        return np.zeros(rows.size, bool)
+    return unsupported_points(np.stack([rows, cols], axis=1), arrays["xyz"][rows, cols, 2],
+                              cores, grid.principal_point_px, grid.belt_distance_mm,
+                              in_view & arrays["seen_in_both"])
 
 
 def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str, np.ndarray]:
