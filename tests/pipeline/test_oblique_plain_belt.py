@@ -1,5 +1,6 @@
 """Tall objects on a plain belt seen obliquely (`oblique-sd`, issue 19): the belt contact's
-search reaches the belt, and a pair with no measured travel is called unreliable.
+search reaches the belt, points floating over the belt leave the box's outline, the top
+beyond the belt is the box's, and a pair with no measured travel is called unreliable.
 
 On `oblique-sd` the belt's texture is about 1 DN after H.264, so its travel is measured on
 the box (150 mm) and the cylinder (220 mm) riding on it: up to 24 % long. The belt-contact
@@ -16,6 +17,7 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -27,6 +29,7 @@ from motionstereo.pipeline.run import (
     run_clip,
     unreliable_travel_warning,
 )
+from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
@@ -84,9 +87,33 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # percentile sits a few mm up the box's faces: the baselines come out 1-1.5 % long)
     assert all(138.0 < top < 153.0 for top in tops), tops
     assert p95 < 20.0  # 100 mm before; the target is 5 mm (issue 19)
-    heights = [float(o["max_height_mm"]) for o in csv.DictReader(open(out / "objects.csv"))
-               if float(o["max_height_mm"]) > 100.0]
+    boxes = [o for o in csv.DictReader(open(out / "objects.csv"))
+             if float(o["max_height_mm"]) > 100.0]
+    heights = [float(o["max_height_mm"]) for o in boxes]
     assert heights and all(abs(h / 150.0 - 1) < 0.04 for h in heights), heights
+    # the belt at the box's near foot, labelled and read near the top's height (a plain
+    # belt's unpainted rim), put points 100-150 mm before the box: it read 207-255 mm
+    # across (150) and 274-307 mm along (200, the view's edge cuts it); those points float
+    # over belt the camera sees and leave the outline (143-188 x 196-240 mm; what is left
+    # across is mostly the top reading 5-10 mm low: its far edge lies 13-16 mm beyond)
+    sizes = [(float(o["length_mm"]), float(o["width_mm"])) for o in boxes]
+    assert all(w < 200.0 and length < 250.0 for length, w in sizes), sizes
+    # the top beyond the belt's far edge is the box's: looked for at the travel measured on
+    # the tops it read 0-3 mm and 18 % of the top was left out; at the contact's baseline
+    # 7-12 % is
+    shares = []
+    for r in csv.DictReader(open(out / "pairs.csv", newline="")):
+        left, pair = int(r["left_frame"]), int(r["pair"])
+        labels = cv2.imread(str(out / "foreground" / f"{pair:06d}.png"), cv2.IMREAD_UNCHANGED)
+        top = ((grid.resample(truth.mask(left)) == 1)
+               & (grid.resample(truth.height_mm(left)) > 145.0))
+        shares.append(float(np.mean(labels[top] > 0)))
+    assert all(share > 0.86 for share in shares), shares
+    # the box's model fused over the pairs leaves the floating points out too (281 x 230 mm
+    # with them, 208 x 172 without; its views are parts, cut by the grid's end)
+    (track,) = [t for t in build_object_models(out, min_views=2, render=False)["tracks"]
+                if t["model_height_mm"] and t["model_height_mm"] > 100.0]
+    assert track["model_width_mm"] < 200.0 and track["model_length_mm"] < 250.0, track
 
 
 def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:
