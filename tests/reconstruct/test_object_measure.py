@@ -168,8 +168,11 @@ def test_a_sloping_face_loses_nothing_to_the_occluded_band_rule(px_per_mm: float
     # 1684 of them on the 56-degree faces, the coarse grid's foot among them)
     edge = EdgeReach(px_per_mm, BELT_DISTANCE_MM, 62.0)
     assert not below_an_occluding_edge(height, edge).any()
-    # the footprint starts at min_height_mm (3 mm) up the faces
-    assert m.length_mm == pytest.approx(2 * (140.0 - 3.0) / slope, abs=3.0 / px_per_mm)
+    # the footprint starts at min_height_mm (3 mm) up the faces, or below where the band
+    # under it is wider than LOW_PART_BAND_PX (a part of its own: measure.low_parts), and
+    # never beyond the base
+    tol = 3.0 / px_per_mm
+    assert 2 * (140.0 - 3.0) / slope - tol <= m.length_mm <= 2 * 140.0 / slope + tol
 
 
 def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
@@ -191,6 +194,36 @@ def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
     assert m.width_mm == pytest.approx(30.0, abs=0.6)
     assert m.max_height_mm == pytest.approx(25.0)  # the spikes do not set it
     assert m.volume_mm3 == pytest.approx(100 * 30 * 25, rel=0.04)
+
+
+def _with_thin_tail(height_mm: np.ndarray, xyz: np.ndarray, rng: np.random.Generator,
+                    tail_mm: float, noise_mm: float) -> np.ndarray:
+    """A tail ``tail_mm`` thick, 25 x 20 mm, behind a box's end at x = 150 mm, read with
+    ``noise_mm`` of noise per pixel (in place); returns its pixels."""
+    x, y = xyz[..., 0], xyz[..., 1]
+    tail = (x >= 150.0) & (x < 175.0) & (np.abs(y + 5.0) < 10.0) & (height_mm == 0)
+    height_mm[tail] = tail_mm + rng.normal(0.0, noise_mm, int(tail.sum()))
+    xyz[tail, 2] = height_mm[tail]
+    return tail
+
+
+def test_a_thin_tail_belongs_to_the_footprint_and_the_belt_margin_does_not() -> None:
+    """A 2 mm tail read without bias (none of it reaches the footprint's 3 mm) is in the
+    length as a region; a label stretched over belt that reads 0 (1 mm noise) is not."""
+    height, xyz = trace_box((50.0, 150.0, -20.0, 10.0, 25.0))
+    tail = _with_thin_tail(height, xyz, np.random.default_rng(7), 2.0, 0.25)
+    assert not (height[tail] >= 3.0).any()
+    labels = ((height > 0) | tail).astype(np.int32)
+    kwargs = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    (m,) = measure_objects(height, labels, xyz, **kwargs)
+    assert m.length_mm == pytest.approx(125.0, abs=1.0)  # 100 mm without the tail
+    assert m.width_mm == pytest.approx(30.0, abs=0.6)
+    # the same label over a tail that is belt: the box alone
+    belt, xyz_belt = trace_box((50.0, 150.0, -20.0, 10.0, 25.0))
+    flat = _with_thin_tail(belt, xyz_belt, np.random.default_rng(7), 0.0, 1.0)
+    (b,) = measure_objects(belt, ((belt > 0) | flat).astype(np.int32), xyz_belt, **kwargs)
+    assert b.length_mm == pytest.approx(100.0, abs=1.0)
+    assert b.width_mm == pytest.approx(30.0, abs=0.6)
 
 
 def cv2_dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:

@@ -49,6 +49,17 @@ PEAK_AREA_MM2 = 400.0
 #: invalid pixels inside an object join what surrounds them unless they cover a square this
 #: wide, mm (a gap that wide is no evidence that its sides are one object)
 PEAK_HOLE_MM = 10.0
+#: an object's labelled pixels below the footprint's threshold still belong to its footprint
+#: where the mean height of its pixels in a square this wide around them, mm, stands at least
+#: :data:`LOW_PART_MIN_MM` (a fish's tail fan 1.5-3 mm thick: as a region it stands clear of
+#: the belt, though each pixel is within the matcher's noise of the threshold) and they join
+#: the footprint through such pixels
+LOW_PART_WINDOW_MM = 6.0
+LOW_PART_MIN_MM = 1.0
+#: ... and stand out of the footprint farther than this, px: a band along the whole outline
+#: is the matcher's fattening (its window's half-width, 3 px) and a sloping base's foot, no
+#: part of its own (mixed-grey-sd's pyramid read 1.5 mm longer with that band)
+LOW_PART_BAND_PX = 5
 
 
 @dataclass(frozen=True)
@@ -116,9 +127,10 @@ def measure_objects(
     """Measure every labelled object of one pair.
 
     The footprint of an object is its labelled pixels standing at least ``min_height_mm``
-    above the belt. Labels should be the objects' own outlines: a segmenter's mask with its
-    safety margin taken off (:func:`~motionstereo.segment.base.label_cores`), or the margin's
-    belt pixels, whose heights are noise and fattening, count as object.
+    above the belt, and its thin low parts (a tail or a fin standing above the belt as a
+    region, :func:`low_parts`). Labels should be the objects' own outlines: a segmenter's
+    mask with its safety margin taken off (:func:`~motionstereo.segment.base.label_cores`),
+    or the margin's belt pixels, whose heights are noise and fattening, count as object.
 
     Sizes are taken from above, in the belt frame: the length and width come from the
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
@@ -175,6 +187,7 @@ def measure_objects(
         area_mm2 = pixel_area * ((belt_distance_mm - above) / belt_distance_mm) ** 2
         valid = np.isfinite(height_sub[region])
         foot = region & (h_sub >= min_height_mm)
+        foot |= low_parts(h_sub, region, foot, px_per_mm=px_per_mm)
         if foot.sum() < min_area_px:
             continue
         xy = xyz[sub][foot][:, :2].astype(np.float64)
@@ -198,6 +211,66 @@ def measure_objects(
                                      min_height_mm=min_height_mm),
         ))
     return out
+
+
+def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
+              px_per_mm: float, window_mm: float = LOW_PART_WINDOW_MM,
+              min_mean_mm: float = LOW_PART_MIN_MM, band_px: int | None = LOW_PART_BAND_PX
+              ) -> np.ndarray:
+    """An object's low parts: its labelled pixels outside the footprint ``foot`` whose
+    neighbourhood stands above the belt as a region.
+
+    A pixel counts when its own height is above 0 and the mean height of the ``region``
+    pixels outside ``foot`` in the ``window_mm`` square around it is at least
+    ``min_mean_mm`` (the low pixels among themselves: a tall part beside the label's belt
+    margin does not lift it), and it joins ``foot`` (8-connected) through such pixels. A
+    thin tail or fin (1.5-3 mm) read without bias scatters around a single pixel's threshold
+    of 3 mm, so only its noise would reach the footprint; as a region it stands clear of
+    the belt, which (the label's margin, its rims) reads about 0 over a window. Of those,
+    only parts that reach farther than ``band_px`` from the footprint count, with the
+    pixels joining them to it: a band along the whole outline is the matcher's fattening
+    and a sloping base's foot, and would only widen the object.
+
+    Args:
+        height_mm: ``(h, w)`` heights (no NaN: 0 where invalid).
+        region: ``(h, w)`` bool, the object's labelled pixels.
+        foot: ``(h, w)`` bool, its footprint so far (``region`` above the threshold).
+        px_per_mm: aligned pixels per mm on the belt.
+        window_mm: the window's side, mm (at least 3 px, odd).
+        min_mean_mm: the mean height over the window a low part stands at, at least, mm.
+        band_px: how far from ``foot`` a low part must reach, px (None: any).
+
+    Returns:
+        ``(h, w)`` bool, the low parts (none of ``foot``).
+    """
+    if not foot.any():
+        return np.zeros(foot.shape, bool)
+    side = max(3, 2 * round(window_mm * px_per_mm / 2) + 1)
+    rest = region & ~foot  # judged among themselves: a tall part beside them does not count
+    h = np.where(rest, height_mm, 0.0).astype(np.float32)
+    k = (side, side)
+    total = cv2.boxFilter(h, -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    count = cv2.boxFilter(rest.astype(np.float32), -1, k, normalize=False,
+                          borderType=cv2.BORDER_CONSTANT)
+    low = rest & (h > 0) & (total >= min_mean_mm * np.maximum(count, 1.0))
+    if not low.any():
+        return low
+    n, parts = cv2.connectedComponents((low | foot).astype(np.uint8), connectivity=8)
+    joined = np.zeros(n, bool)
+    joined[np.unique(parts[foot])] = True
+    joined[0] = False
+    low &= joined[parts]
+    if band_px is None or not low.any():
+        return low
+    # only what stands out of the footprint farther than a band along its outline (a sloping
+    # base, the matcher's fattening): a tail or a fin, with the neck joining it to the foot
+    near = cv2.distanceTransform((~foot).astype(np.uint8), cv2.DIST_L2, 3) <= band_px
+    far = low & ~near
+    if not far.any():
+        return np.zeros(foot.shape, bool)
+    reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * band_px + 3,) * 2)
+    neck = low & near & cv2.dilate(far.astype(np.uint8), reach).astype(bool)
+    return far | neck
 
 
 def count_height_peaks(height_mm: np.ndarray, region: np.ndarray, *, px_per_mm: float,
