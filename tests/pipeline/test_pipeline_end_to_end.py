@@ -312,8 +312,10 @@ def test_a_fish_on_the_lab_rig_measures_its_true_size(tmp_path: Path) -> None:
     assert cut and all(float(r["length_mm"]) < 296.0 for r in cut)
     assert len(whole) >= 8
     for r in whole:
-        # (most of the tail fan is under 3 mm high, the footprint threshold; the length still
-        # comes out within 2-4 mm)
+        # most of the tail fan is under 3 mm high, the footprint threshold: it is in the
+        # footprint as a region (measure.low_parts, 2026-12-21: 296.3-300.2 mm, median
+        # 298.2; 296.3-298.0 before, where only the pixel-locked fit's noise reached it;
+        # with motion-unlocked 297.7-299.9, and 263.6-297.5 without the low parts)
         assert float(r["length_mm"]) == pytest.approx(300.0, abs=5.0), r
         assert float(r["width_mm"]) == pytest.approx(72.0, abs=3.0), r  # 0.24 x 300 mm
         assert float(r["max_height_mm"]) == pytest.approx(33.0, abs=3.0), r  # 0.11 x 300 mm

@@ -89,8 +89,8 @@ def test_a_pair_without_objects_is_not_matched(short_clip: Path, monkeypatch) ->
     calls = []
     original = monocular.MotionStereoPipeline._matcher
 
-    def counting(self: MotionStereoPipeline) -> object:
-        matcher = original(self)
+    def counting(self: MotionStereoPipeline, **kwargs: bool) -> object:
+        matcher = original(self, **kwargs)
         calls.append(matcher)
         return matcher
 
@@ -195,3 +195,17 @@ def test_map_in_order_and_background_calls() -> None:
     with pytest.raises(ValueError, match="item 3"), BackgroundCalls(enabled=True) as io:
         for k in range(8):
             io.submit(fails, k)
+
+
+@pytest.mark.parametrize(("preset", "textured", "plain"), [
+    ("motion-unlocked", "cost", "sgm"), ("motion", "sgm", "sgm")])
+def test_a_plain_belts_pairs_keep_the_sgm_fit(short_clip: Path, preset: str, textured: str,
+                                              plain: str) -> None:
+    """``motion-unlocked`` fits the sub-pixel part to the census cost on a textured belt and
+    to the SGM costs on a plain, painted belt's pairs (their weakly textured objects read
+    better with it: monocular.PLAIN_BELT_PRESETS)."""
+    pipe = MotionStereoPipeline(true_belt_geometry(short_clip), PipelineConfig(preset=preset),
+                                segmenter=None, workers=1)
+    assert pipe._matcher().config.subpixel_source == textured
+    assert pipe._matcher(plain_belt=True).config.subpixel_source == plain
+    assert pipe._matcher(plain_belt=True) is pipe._matcher(plain_belt=True)

@@ -198,10 +198,11 @@ def test_the_segmenters_margin_and_its_noise_do_not_count_as_object() -> None:
 
 def _with_thin_tail(height_mm: np.ndarray, xyz: np.ndarray, rng: np.random.Generator,
                     tail_mm: float, noise_mm: float) -> np.ndarray:
-    """A tail ``tail_mm`` thick, 25 x 20 mm, behind a box's end at x = 150 mm, read with
-    ``noise_mm`` of noise per pixel (in place); returns its pixels."""
+    """A tail ``tail_mm`` thick, 25 x 30 mm, behind a box's end at x = 150 mm (what the
+    box's top does not hide of it), read with ``noise_mm`` of noise per pixel (in place);
+    returns its pixels."""
     x, y = xyz[..., 0], xyz[..., 1]
-    tail = (x >= 150.0) & (x < 175.0) & (np.abs(y + 5.0) < 10.0) & (height_mm == 0)
+    tail = (x >= 150.0) & (x < 175.0) & (np.abs(y + 5.0) < 15.0) & (height_mm == 0)
     height_mm[tail] = tail_mm + rng.normal(0.0, noise_mm, int(tail.sum()))
     xyz[tail, 2] = height_mm[tail]
     return tail

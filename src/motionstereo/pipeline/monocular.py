@@ -148,6 +148,12 @@ _STATIC_WINDOW_PX = 7
 #: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
 #: close to the earlier frame's edge is compared with a window partly outside it
 _WINDOW_EDGE_PX = 3
+#: the matcher of the pairs matched with the colour foreground (a plain belt, painted), by
+#: the pipeline's preset: ``motion-unlocked``'s fit to the census cost is unbiased on a
+#: textured belt, but the weakly textured objects of a plain belt read better with the fit to
+#: the SGM costs (`sea`: lost 3.19 %, IQR 7.98 mm; with the census fit 3.37 %, 8.30 mm;
+#: docs/results.md, 2026-12-21)
+PLAIN_BELT_PRESETS = {"motion-unlocked": "motion"}
 
 
 @dataclass(frozen=True)
@@ -157,7 +163,10 @@ class PipelineConfig:
     Attributes:
         baseline_mm: target belt travel between the two frames of a pair.
         baseline_tolerance: a pair is emitted at ``baseline * (1 - tolerance)`` or more.
-        preset: matcher preset (``motion``, ``default``, ``accurate``, ``mccnn-fast``...).
+        preset: matcher preset (``motion``, ``default``, ``accurate``, ``mccnn-fast``...);
+            with ``motion-unlocked``, the pairs matched with the colour foreground (a plain
+            belt's, painted; or ``foreground="colour"``) use ``motion``
+            (:data:`PLAIN_BELT_PRESETS`).
         min_height_mm, max_height_mm: heights searched (sets the disparity range, and the
             room beyond the belt where a tall object's top can show).
         paint_belt: paint belt pixels with the shared texture (zero residual disparity).
@@ -534,14 +543,18 @@ class MotionStereoPipeline:
             # the belt changes speed (a row-0 reference would be off by dv * mean row time)
             self._row_time -= float(np.mean(self._row_time[~self._not_belt]))
 
-    def _matcher(self, *, coarse: bool = False) -> Any:
+    def _matcher(self, *, coarse: bool = False, plain_belt: bool = False) -> Any:
         """The calling thread's matcher (a matcher keeps per-call work buffers); the coarse
-        one (half-resolution candidates) keeps its own, of its own sizes."""
-        name = "coarse_matcher" if coarse else "matcher"
+        one (half-resolution candidates) keeps its own, of its own sizes; ``plain_belt``: the
+        one for pairs matched with a plain belt painted (:data:`PLAIN_BELT_PRESETS`)."""
+        preset = self.config.preset
+        if plain_belt:
+            preset = PLAIN_BELT_PRESETS.get(preset, preset)
+        name = "coarse_matcher" if coarse else f"matcher-{preset}"
         matcher = getattr(self._local, name, None)
         if matcher is None:
 
-            matcher = DenseMatcher(self.config.preset)
+            matcher = DenseMatcher(preset)
             setattr(self._local, name, matcher)
         return matcher
 
@@ -893,7 +906,8 @@ class MotionStereoPipeline:
         setup = self._pair_setup(pair, "colour", contact_margin=self._widest_contact_margin())
         setup = replace(setup, paint=False, segmented=~self.outside)
         prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, None, None)
-        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        residual, confidence, validity = self._match_visible(
+            prepared, min_d, num_d, plain_belt=setup.mode == "colour")
         disparity, _ = self._without_unseen(residual, confidence, validity, prepared, offset,
                                             geometric=False)
         heights = disparity_to_height(disparity, self.camera, baseline_mm=setup.baseline_mm)
@@ -991,7 +1005,8 @@ class MotionStereoPipeline:
         prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, candidates,
                                                                   unpainted)
         t1 = time.perf_counter()
-        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        residual, confidence, validity = self._match_visible(
+            prepared, min_d, num_d, plain_belt=setup.mode == "colour")
         t2 = time.perf_counter()
         disparity, right_has_data = self._without_unseen(residual, confidence, validity,
                                                          prepared, offset,
@@ -1774,9 +1789,10 @@ class MotionStereoPipeline:
             y0, y1 = max(0, y1 - _MIN_MATCH_WIDTH_PX), min(h, max(y1, _MIN_MATCH_WIDTH_PX))
         return slice(y0, y1), slice(x0, x1)
 
-    def _match_visible(self, prepared: Any, min_d: int, num_d: int
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Match the part of a pair :meth:`_match_box` chose (prepared for it, or None).
+    def _match_visible(self, prepared: Any, min_d: int, num_d: int, *,
+                       plain_belt: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Match the part of a pair :meth:`_match_box` chose (prepared for it, or None);
+        ``plain_belt``: with the matcher of a plain, painted belt (:meth:`_matcher`).
 
         Returns:
             Residual disparity (float32, NaN invalid), confidence and validity, full size;
@@ -1788,8 +1804,8 @@ class MotionStereoPipeline:
         validity = np.full((h, w), vbits.BORDER, np.uint16)
         if prepared is None:
             return disparity, confidence, validity
-        result = self._matcher().match(prepared.left, prepared.right,
-                                       min_disparity=min_d, num_disparities=num_d)
+        result = self._matcher(plain_belt=plain_belt).match(
+            prepared.left, prepared.right, min_disparity=min_d, num_disparities=num_d)
         box = prepared.window if prepared.window is not None else (slice(0, h), slice(0, w))
         disparity[box] = result.disparity_px
         confidence[box] = result.confidence

@@ -60,6 +60,12 @@ LOW_PART_MIN_MM = 1.0
 #: is the matcher's fattening (its window's half-width, 3 px) and a sloping base's foot, no
 #: part of its own (mixed-grey-sd's pyramid read 1.5 mm longer with that band)
 LOW_PART_BAND_PX = 5
+#: ... over at least this area, mm² (a 20 mm square): a label grown from the heights (the
+#: geometric foreground) holds spurs of belt noise a little above its grow threshold (true
+#: height 0, read 2.3-2.7 mm over 16-94 px, 35-210 mm², on lab-grey-sd and mixed-grey-sd),
+#: selected for standing high, which no window mean tells from a part; a tail fan or a fin
+#: covers 800 mm² and more
+LOW_PART_MIN_AREA_MM2 = 400.0
 
 
 @dataclass(frozen=True)
@@ -126,11 +132,9 @@ def measure_objects(
 ) -> list[ObjectMeasurement]:
     """Measure every labelled object of one pair.
 
-    The footprint of an object is its labelled pixels standing at least ``min_height_mm``
-    above the belt, and its thin low parts (a tail or a fin standing above the belt as a
-    region, :func:`low_parts`). Labels should be the objects' own outlines: a segmenter's
-    mask with its safety margin taken off (:func:`~motionstereo.segment.base.label_cores`),
-    or the margin's belt pixels, whose heights are noise and fattening, count as object.
+    The footprint: labelled pixels ``min_height_mm`` or more above the belt, and thin low
+    parts (:func:`low_parts`). Labels should be the objects' own outlines, a segmenter's
+    mask less its margin (:func:`~motionstereo.segment.base.label_cores`).
 
     Sizes are taken from above, in the belt frame: the length and width come from the
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
@@ -215,8 +219,8 @@ def measure_objects(
 
 def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
               px_per_mm: float, window_mm: float = LOW_PART_WINDOW_MM,
-              min_mean_mm: float = LOW_PART_MIN_MM, band_px: int | None = LOW_PART_BAND_PX
-              ) -> np.ndarray:
+              min_mean_mm: float = LOW_PART_MIN_MM, band_px: int | None = LOW_PART_BAND_PX,
+              min_area_mm2: float = LOW_PART_MIN_AREA_MM2) -> np.ndarray:
     """An object's low parts: its labelled pixels outside the footprint ``foot`` whose
     neighbourhood stands above the belt as a region.
 
@@ -228,8 +232,9 @@ def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
     of 3 mm, so only its noise would reach the footprint; as a region it stands clear of
     the belt, which (the label's margin, its rims) reads about 0 over a window. Of those,
     only parts that reach farther than ``band_px`` from the footprint count, with the
-    pixels joining them to it: a band along the whole outline is the matcher's fattening
-    and a sloping base's foot, and would only widen the object.
+    pixels joining them to it, over at least ``min_area_mm2``: a band along the whole
+    outline is the matcher's fattening and a sloping base's foot, and would only widen the
+    object; a small spur is the belt's noise (a label grown from the heights holds them).
 
     Args:
         height_mm: ``(h, w)`` heights (no NaN: 0 where invalid).
@@ -238,7 +243,9 @@ def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
         px_per_mm: aligned pixels per mm on the belt.
         window_mm: the window's side, mm (at least 3 px, odd).
         min_mean_mm: the mean height over the window a low part stands at, at least, mm.
-        band_px: how far from ``foot`` a low part must reach, px (None: any).
+        band_px: how far from ``foot`` a low part must reach, px (None: any, and no area
+            test).
+        min_area_mm2: the least area of a low part (with its neck), mm² on the belt.
 
     Returns:
         ``(h, w)`` bool, the low parts (none of ``foot``).
@@ -270,7 +277,12 @@ def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
         return np.zeros(foot.shape, bool)
     reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * band_px + 3,) * 2)
     neck = low & near & cv2.dilate(far.astype(np.uint8), reach).astype(bool)
-    return far | neck
+    parts_px = far | neck
+    _, pieces, stats, _ = cv2.connectedComponentsWithStats(parts_px.astype(np.uint8),
+                                                           connectivity=8)
+    large = stats[:, cv2.CC_STAT_AREA] >= min_area_mm2 * px_per_mm**2
+    large[0] = False
+    return parts_px & large[pieces]
 
 
 def count_height_peaks(height_mm: np.ndarray, region: np.ndarray, *, px_per_mm: float,

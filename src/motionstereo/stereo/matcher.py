@@ -406,8 +406,10 @@ register_preset(
 #: ``motion`` with the sub-pixel fit to the census cost summed over a 7x7 box at SGM's winner
 #: (``subpixel_source="cost"``: within 0.03 px on a belt texture), except where that cost
 #: rises by less than 2.5 bits per pixel of shift (little texture: the `sea` fish at
-#: 1.2-2.1, belt textures 5-8), where the fit to the SGM costs stays. Not the pipeline's
-#: default: a thin fish tail reads shorter with it (docs/results.md, 2026-12-21)
+#: 1.2-2.1, belt textures 5-8), where the fit to the SGM costs stays; the pipeline matches a
+#: plain, painted belt's pairs with ``motion`` instead (``monocular.PLAIN_BELT_PRESETS``). Not
+#: the pipeline's default: lab-sd's fused pyramid covers less of its CAD with it (0.87 against
+#: 0.89) and mixed-grey-sd loses 0.06 % more pixels (docs/results.md, 2026-12-21, thin tails)
 register_preset(
     "motion-unlocked",
     lambda: get_preset("motion").replace(
