@@ -11,6 +11,13 @@ the true travel the fish would still read -2.2 mm (median); the contact's floor 
 here (its 3rd percentile suits fins and tails; on `sea` it errs the other way, -0.25 %).
 This test holds today's numbers (so a change that moves them is seen, either way) with the
 targets above as where they must go.
+
+2026-12-21: the painted match shifts the earlier frame by the exact travel (the fish's
+residual is their parallax alone): with the true travel the fish read -2.4 mm instead of
+-3.0 mm on these 24 frames, the pipeline's median -3.82 mm (was -3.87), p95 17.5 mm. What is
+left is mostly the clip's H.264 (crf 28): rendered at crf 8 the same fish read -0.06 px
+(-0.6 mm) at the true travel and their disparity IQR is 0.35 px instead of 0.94 px
+(docs/results.md, 2026-12-21: plain-belt heights; ``benchmarks/plain_belt_heights.py``).
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import pytest
 
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.reconstruct.reproject import AlignedCamera
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
@@ -53,7 +61,8 @@ def test_sea_fish_round_plain_belt_bias(tmp_path: Path) -> None:
 
     grid = load_grid(out)
     rows = list(csv.DictReader(open(out / "pairs.csv", newline="")))
-    errors = []
+    z_b = AlignedCamera.from_geometry(geometry).belt_distance_mm
+    errors, at_true = [], []
     for r in rows:
         left, right = int(r["left_frame"]), int(r["right_frame"])
         true_px = _true_travel_px(clip, left, right, geometry.px_per_mm)
@@ -70,13 +79,20 @@ def test_sea_fish_round_plain_belt_bias(tmp_path: Path) -> None:
         t_mask = grid.resample(truth.mask(left))
         fish = (t_mask > 0) & (t_mask < 255) & (t_height > 2.0) & np.isfinite(est)
         errors.append((est - t_height)[fish])
+        # the matcher's part: the same disparities with the true travel as the baseline
+        disparity = baseline_px * z_b / (z_b - est[fish])
+        at_true.append(z_b - true_px * z_b / disparity - t_height[fish])
     e = np.concatenate(errors)
     median, p95 = float(np.median(e)), float(np.percentile(np.abs(e), 95))
-    print(f"sea-fish-round: median {median:+.2f} mm, p95 |e| {p95:.2f} mm")
-    # today's bias (target |median| <= 1 mm, p95 <= 4 mm): if this fails because the heights
-    # got better, tighten it towards the targets
-    assert -6.0 < median < -1.5
-    assert p95 < 22.0
+    median_true = float(np.median(np.concatenate(at_true)))
+    print(f"sea-fish-round: median {median:+.2f} mm, p95 |e| {p95:.2f} mm, with the true "
+          f"travel {median_true:+.2f} mm")
+    # today's bias (target |median| <= 1 mm, p95 <= 4 mm; 2026-12-21: -3.82 mm, 17.5 mm, at
+    # the true travel -2.41 mm, -3.00 with the integer shift): if this fails because the
+    # heights got better, tighten it towards the targets
+    assert -4.4 < median < -3.2
+    assert p95 < 19.0
+    assert -2.8 < median_true < -2.0
     lengths, volumes = _whole_fish(truth, grid, out)
     assert len(lengths) >= 2
     # target 1 %: the large fish meet it; the 180 mm fish lying across the belt near the
@@ -87,7 +103,8 @@ def test_sea_fish_round_plain_belt_bias(tmp_path: Path) -> None:
     for oid, rel in lengths.items():
         assert abs(rel) < 0.12, (oid, rel)
     for oid, rel in volumes.items():
-        assert -0.25 < rel < 0.02, (oid, rel)  # target 8 %: they read low, with the heights
+        # target 8 %: they read low, with the heights (2026-12-21: -20.7, -14.0, +3.6 %)
+        assert -0.25 < rel < 0.06, (oid, rel)
 
 
 def _whole_fish(truth, grid, out: Path) -> tuple[dict[int, float], dict[int, float]]:
