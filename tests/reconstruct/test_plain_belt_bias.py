@@ -12,12 +12,12 @@ here (its 3rd percentile suits fins and tails; on `sea` it errs the other way, -
 This test holds today's numbers (so a change that moves them is seen, either way) with the
 targets above as where they must go.
 
-2026-12-21: the painted match shifts the earlier frame by the exact travel (the fish's
-residual is their parallax alone): with the true travel the fish read -2.4 mm instead of
--3.0 mm on these 24 frames, the pipeline's median -3.82 mm (was -3.87), p95 17.5 mm. What is
-left is mostly the clip's H.264 (crf 28): rendered at crf 8 the same fish read -0.06 px
-(-0.6 mm) at the true travel and their disparity IQR is 0.35 px instead of 0.94 px
-(docs/results.md, 2026-12-21: plain-belt heights; ``benchmarks/plain_belt_heights.py``).
+2026-12-21: with the true travel the fish read -3.00 mm on these 24 frames (the matcher's
+part, pinned below). Most of it is the clip's H.264 (crf 28): rendered at crf 8 the fish's
+disparities read -0.06 px at the true travel instead of -0.25 to -0.31 px, their IQR 0.35 px
+instead of 0.94 (docs/results.md, 2026-12-21: plain-belt heights, the matcher's part;
+``benchmarks/plain_belt_heights.py``). Shifting the earlier frame by the exact travel gave
+-2.41 mm here but moved the contact floor so that the pipeline's heights did not improve.
 """
 
 from __future__ import annotations
@@ -87,12 +87,12 @@ def test_sea_fish_round_plain_belt_bias(tmp_path: Path) -> None:
     median_true = float(np.median(np.concatenate(at_true)))
     print(f"sea-fish-round: median {median:+.2f} mm, p95 |e| {p95:.2f} mm, with the true "
           f"travel {median_true:+.2f} mm")
-    # today's bias (target |median| <= 1 mm, p95 <= 4 mm; 2026-12-21: -3.82 mm, 17.5 mm, at
-    # the true travel -2.41 mm, -3.00 with the integer shift): if this fails because the
-    # heights got better, tighten it towards the targets
-    assert -4.4 < median < -3.2
+    # today's bias (target |median| <= 1 mm, p95 <= 4 mm; 2026-12-21: -3.87 mm, 17.5 mm, at
+    # the true travel -3.00 mm): if this fails because the heights got better, tighten it
+    # towards the targets
+    assert -4.4 < median < -3.3
     assert p95 < 19.0
-    assert -2.8 < median_true < -2.0
+    assert -3.4 < median_true < -2.6
     lengths, volumes = _whole_fish(truth, grid, out)
     assert len(lengths) >= 2
     # target 1 %: the large fish meet it; the 180 mm fish lying across the belt near the
@@ -103,8 +103,8 @@ def test_sea_fish_round_plain_belt_bias(tmp_path: Path) -> None:
     for oid, rel in lengths.items():
         assert abs(rel) < 0.12, (oid, rel)
     for oid, rel in volumes.items():
-        # target 8 %: they read low, with the heights (2026-12-21: -20.7, -14.0, +3.6 %)
-        assert -0.25 < rel < 0.06, (oid, rel)
+        # target 8 %: they read low, with the heights (2026-12-21: -18.9, -12.6, -2.5 %)
+        assert -0.25 < rel < 0.02, (oid, rel)
 
 
 def _whole_fish(truth, grid, out: Path) -> tuple[dict[int, float], dict[int, float]]:

@@ -437,11 +437,6 @@ class _PairSetup:
         baseline_mm: the travel in mm.
         use_contact: the belt-contact correction applies.
         d_lo_px, d_hi_px: disparities of the lowest and highest heights measured.
-        exact_shift: the earlier frame is shifted by the exact (sub-pixel) travel, not its
-            integer part: the geometric foreground's unpainted match, and the painted match
-            of a belt without texture (the objects' residual is then their parallax alone;
-            on `sea-fish-round` the fish's disparities read 0.06 px less low, see
-            docs/results.md, 2026-12-21: plain-belt heights).
     """
 
     travel: float
@@ -457,7 +452,6 @@ class _PairSetup:
     use_contact: bool
     d_lo_px: float
     d_hi_px: float
-    exact_shift: bool = False
 
 
 class MotionStereoPipeline:
@@ -897,7 +891,7 @@ class MotionStereoPipeline:
         """
         cfg = self.config
         setup = self._pair_setup(pair, "colour", contact_margin=self._widest_contact_margin())
-        setup = replace(setup, paint=False, segmented=~self.outside, exact_shift=False)
+        setup = replace(setup, paint=False, segmented=~self.outside)
         prepared, offset, min_d, num_d = self._prepared_for_match(pair, setup, None, None)
         residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
         disparity, _ = self._without_unseen(residual, confidence, validity, prepared, offset,
@@ -940,15 +934,11 @@ class MotionStereoPipeline:
         mode = self.config.foreground
         if mode != "auto":
             return mode
-        return "geometry" if self._belt_textured(pair) else "colour"
-
-    def _belt_textured(self, pair: StereoPair) -> bool:
-        """Whether both frames of ``pair`` showed a textured belt
-        (:func:`~motionstereo.pipeline.foreground.belt_is_textured`)."""
         seen = self._frames
         frames = (pair.right.index - self._frame0, pair.left.index - self._frame0)
-        return all(0 <= i < len(seen) and belt_is_textured(seen.texture_dn(i))
-                   for i in frames)
+        textured = all(0 <= i < len(seen) and belt_is_textured(seen.texture_dn(i))
+                       for i in frames)
+        return "geometry" if textured else "colour"
 
     def _match_or_keep(self, index: int, pair: StereoPair | KeptPair) -> PairResult | KeptPair:
         """:meth:`match_pair`, or a kept pair as it is."""
@@ -1084,15 +1074,13 @@ class MotionStereoPipeline:
         min_height = cfg.min_height_mm - (margin * z_belt if use_contact else 0.0)
         d_lo = float(height_to_disparity(min_height, self.camera, baseline_mm=baseline_mm))
         d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
-        paint = cfg.paint_belt and not geometric
-        plain = paint and mode == "colour" and not self._belt_textured(pair)
-        return _PairSetup(travel=travel, mode=mode, geometric=geometric, paint=paint,
+        return _PairSetup(travel=travel, mode=mode, geometric=geometric,
+                          paint=cfg.paint_belt and not geometric,
                           checked=mode == "colour+checked", segmented=segmented,
                           static_off_belt=static_off_belt,
                           static_over_belt=static_over_belt,
                           static_content=static_content, baseline_mm=baseline_mm,
-                          use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi,
-                          exact_shift=geometric or plain)
+                          use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool]:
@@ -1133,10 +1121,9 @@ class MotionStereoPipeline:
         cfg = self.config
         travel, geometric, paint = setup.travel, setup.geometric, setup.paint
         # the right (earlier) frame is shifted by the travel's integer part, or by the exact
-        # travel (geometry, and the painted match of a plain belt: the belt at a residual of
-        # exactly 0, the objects' residual their parallax alone)
+        # travel (geometry: the belt at a residual of exactly 0)
         shift_px = math.floor(travel)
-        offset = float(travel) if setup.exact_shift else float(shift_px)
+        offset = float(travel) if geometric else float(shift_px)
         min_d = math.floor(setup.d_lo_px - offset) - 1
         num_d = max(4, math.ceil(setup.d_hi_px - offset) + 2 - min_d)
         to_match = (setup.segmented if unpainted is None
@@ -1155,8 +1142,7 @@ class MotionStereoPipeline:
                                 pair.left.foreground & ~static,
                                 pair.right.foreground & ~static, travel,
                                 paint_belt=paint, texture=self._texture,
-                                never_paint=unpainted, subpixel=setup.exact_shift,
-                                window=box)
+                                never_paint=unpainted, subpixel=geometric, window=box)
         if geometric and cfg.paint_belt:
             assert candidates is not None
             prepared = _paint_proven_belt(prepared, candidates, self._texture,

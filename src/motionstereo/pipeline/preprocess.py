@@ -139,9 +139,7 @@ def prepare_pair(
             not move like the belt).
         subpixel: shift the right frame by the exact travel (cubic interpolation) instead of
             its integer part, so the belt lies at a residual of exactly 0, where a matcher's
-            sub-pixel estimate has no pixel-locking bias (unpainted matching of the belt; on
-            a painted pair the earlier frame's foreground is moved by the travel rounded to
-            whole pixels, so the painting leaves its objects whole).
+            sub-pixel estimate has no pixel-locking bias (unpainted matching of the belt).
         window: ``(rows, cols)`` slices (steps of 1, within the frames): make only this part
             of the pair (what is matched), the same pixels as that part of the whole; the
             arrays returned are the window's.
@@ -186,9 +184,8 @@ def prepare_pair(
         shift = math.ceil(travel_px) + 1  # the first columns with a whole cubic support
     else:
         right_shifted = _shift_window(right, shift, y0, y1, x0, x1)
-    right_fg = _shift_window(right_foreground.astype(np.uint8),
-                             round(travel_px) if subpixel and paint_belt else shift,
-                             y0, y1, x0, x1).astype(bool)
+    right_fg = _shift_window(right_foreground.astype(np.uint8), shift, y0, y1, x0, x1
+                             ).astype(bool)
     right_valid = np.broadcast_to(np.arange(x0, x1) >= shift, (y1 - y0, x1 - x0)).copy()
     painted = ~left_foreground[y0:y1, x0:x1].astype(bool)
     right_belt = ~right_fg & right_valid
