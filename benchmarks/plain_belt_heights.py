@@ -14,8 +14,10 @@ pipeline with the `sea` settings and the renderer's exact geometry (``target_dis
 * ``baseline``: the pair's baseline against the true travel (what the contact floor gives).
 
 Run: ``.venv/bin/python benchmarks/plain_belt_heights.py [--scenes sea-fish-round,sea]
-[--frames 24] [--stride 2] [--crf 8]``. Accuracy only: no timing. The figures of
-docs/results.md (2026-12-21: plain-belt heights) came from this script.
+[--frames 24] [--stride 2] [--crf 8]``. Accuracy only: no timing. It measures the per-pair,
+pooled and outline-distance figures of docs/results.md (2026-12-21: plain-belt heights, the
+matcher's part); that section's matcher variants, floors and pair correlations were
+measured offline on the same runs' prepared pairs and products.
 """
 
 from __future__ import annotations
