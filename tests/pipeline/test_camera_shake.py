@@ -4,7 +4,6 @@ along rows only. The measured cross shift must bring them back."""
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import cv2
@@ -16,6 +15,7 @@ from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.frame_folders import spoilt_frames
 
 
 @pytest.mark.slow  # a render, a run and its evaluation: about 20 s on the shared 2 CPUs
@@ -24,21 +24,14 @@ def test_a_shaken_camera_keeps_its_heights(tmp_path: Path) -> None:
     of the pyramid's pixels, |height error| p95 19.9 mm (0.85 % and 4.65 mm unshaken, 12
     frames); after: 0.90 % and 5.2 mm."""
     clip = render_clip(load_scene("lab-sd", {"frames": 9}), tmp_path / "clip")
-    with open(clip / "truth" / "frames.csv", newline="") as fh:
-        truth = list(csv.DictReader(fh))
-    capture = cv2.VideoCapture(str(clip / "clip.mp4"))
     rng = np.random.default_rng(5)
-    folder = tmp_path / "frames"
-    folder.mkdir()
-    lines = ["file,t_s"]
-    for i, row in enumerate(truth):
-        frame = capture.read()[1]
+
+    def shaken(_: int, frame: np.ndarray) -> np.ndarray:
         move = np.float32([[1, 0, 0], [0, 1, rng.uniform(-1.0, 1.0)]])
-        shaken = cv2.warpAffine(frame, move, frame.shape[1::-1], flags=cv2.INTER_CUBIC,
-                                borderMode=cv2.BORDER_REPLICATE)
-        cv2.imwrite(str(folder / f"{i:06d}.png"), shaken)
-        lines.append(f"{i:06d}.png,{row['t_recorded_s']}")
-    (folder / "timestamps.csv").write_text("\n".join(lines) + "\n")
+        return cv2.warpAffine(frame, move, frame.shape[1::-1], flags=cv2.INTER_CUBIC,
+                              borderMode=cv2.BORDER_REPLICATE)
+
+    folder = spoilt_frames(clip, tmp_path / "frames", shaken)
     geometry = true_belt_geometry(clip)
     out = tmp_path / "run"
     summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),

@@ -24,6 +24,7 @@ from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.frame_folders import spoilt_frames
 
 
 def test_repeating_texture_tells_texture_under_noise_from_noise() -> None:
@@ -57,18 +58,13 @@ def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
         tmp_path: Path) -> None:
     clip = render_clip(load_scene("lab-sd", {"frames": 12, "camera": {"motion_blur_samples": 1}}),
                        tmp_path / "clip")
-    with open(clip / "truth" / "frames.csv", newline="") as fh:
-        truth = list(csv.DictReader(fh))
-    capture = cv2.VideoCapture(str(clip / "clip.mp4"))
-    folder = tmp_path / "dark"
-    folder.mkdir()
     rng = np.random.default_rng(3)
-    lines = ["file,t_s"]
-    for i, row in enumerate(truth):  # a quarter of the light, 3 DN of sensor noise
-        frame = capture.read()[1].astype(np.float32) / 4 + rng.normal(0, 3.0, (360, 640, 3))
-        cv2.imwrite(str(folder / f"{i:06d}.png"), np.clip(frame, 0, 255).astype(np.uint8))
-        lines.append(f"{i:06d}.png,{row['t_recorded_s']}")
-    (folder / "timestamps.csv").write_text("\n".join(lines) + "\n")
+
+    def dark(_: int, frame: np.ndarray) -> np.ndarray:  # a quarter of the light, 3 DN noise
+        dim = frame.astype(np.float32) / 4 + rng.normal(0, 3.0, frame.shape)
+        return np.clip(dim, 0, 255).astype(np.uint8)
+
+    folder = spoilt_frames(clip, tmp_path / "dark", dark)
     geometry = true_belt_geometry(clip)
     out = tmp_path / "run"
     summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
