@@ -130,8 +130,11 @@ def test_static_content_warning_counts_the_pairs_and_the_share_of_the_belt() -> 
                {"pair": 2, "static_px": 1000}]
     warned = static_content_warning(records, belt_area_px=10_000)
     assert warned is not None and warned.startswith("static content over the belt in 2 of 3")
-    assert "up to 10 % of the belt" in warned
+    assert "up to 10 % of the belt" in warned and "dropped" not in warned
     assert static_content_warning(records[1:2], belt_area_px=10_000) is None
+    # objects dropped beside it as its noise are counted: a real one there would be hidden
+    records[2]["static_objects_dropped"] = 2
+    assert "2 object(s) lying wholly beside it" in static_content_warning(records, 10_000)
 
 
 def _with_guard_bars(folder: Path) -> None:

@@ -384,6 +384,7 @@ class PairResult:
     margin_px: int = 0
     scale_check: str = ""
     scale_from: str = ""
+    static_objects_dropped: int = 0
 
 
 @dataclass(frozen=True)
@@ -1052,8 +1053,8 @@ class MotionStereoPipeline:
                                                        coarse, low_broad, unpainted)
         foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
                                           unobserved)
-        foreground = self._without_objects_of_static(setup, disparity, confidence, validity,
-                                                     foreground, unobserved)
+        foreground, near_static = self._without_objects_of_static(
+            setup, disparity, confidence, validity, foreground, unobserved)
         # the heights stay the match's wherever the objects were (belt at the travel only
         # beyond them): a rim proven belt leaves the outline, not the height map
         belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
@@ -1082,7 +1083,7 @@ class MotionStereoPipeline:
             foreground=foreground, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
             foreground_mode="geometry+colour" if setup.checked else setup.mode, check=check,
-            margin_px=margin,
+            margin_px=margin, static_objects_dropped=near_static,
         )
 
     def _floor_cut_off(self, setup: _PairSetup, contact: ContactCorrection | None,
@@ -1570,11 +1571,12 @@ class MotionStereoPipeline:
     def _without_objects_of_static(self, setup: _PairSetup, disparity: np.ndarray,
                                    confidence: np.ndarray, validity: np.ndarray,
                                    foreground: np.ndarray, unobserved: np.ndarray
-                                   ) -> np.ndarray:
+                                   ) -> tuple[np.ndarray, int]:
         """The objects without those that touch static content over the belt and lie
         wholly within a travel and ``_STATIC_NEAR_MARGIN_PX`` of it along the rows, and
-        within that margin across them, on the belt; their pixels are blanked (in place) and
-        marked ``STATIC`` and ``unobserved``, like the content.
+        within that margin across them, on the belt, and how many were dropped; their
+        pixels are blanked (in place) and marked ``STATIC`` and ``unobserved``, like the
+        content.
 
         Such an "object" is what the static test left of the content (the plain inside of a
         smooth bar, a stretch of its edge) or the belt beside it, whose counterpart in the
@@ -1583,7 +1585,7 @@ class MotionStereoPipeline:
         """
         static = setup.static_over_belt
         if not static.any() or not foreground.any():
-            return foreground
+            return foreground, 0
         # along the rows (the travel) a travel and the margin, across them the margin only:
         # an object crossed by a line of text reaches beyond it across the rows
         reach = (2 * _STATIC_NEAR_MARGIN_PX + 1,
@@ -1592,20 +1594,20 @@ class MotionStereoPipeline:
         touching = cv2.dilate(static.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         n, labels = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
         if n <= 1:
-            return foreground
+            return foreground, 0
         # (on the belt: an object's parts beyond it join it through the belt)
         far = np.bincount(labels[foreground & ~near & ~self._not_belt], minlength=n) > 0
         touches = np.bincount(labels[foreground & touching], minlength=n) > 0
         drop = touches & ~far
         drop[0] = False
         if not drop.any():
-            return foreground
+            return foreground, 0
         hidden = drop[labels]
         disparity[hidden] = np.nan
         confidence[hidden] = 0.0
         validity[hidden] = (validity[hidden] | vbits.STATIC) & ~vbits.VALID
         unobserved |= hidden
-        return foreground & ~hidden
+        return foreground & ~hidden, int(np.count_nonzero(drop))
 
     def _right_has_data(self, shift_px: int) -> np.ndarray:
         """The camera's view in the earlier frame shifted by ``shift_px``, kept per shift."""

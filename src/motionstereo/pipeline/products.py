@@ -222,6 +222,7 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "segmentation_disagrees": result.check.disagrees,
         "low_unconfirmed": result.check.low_unconfirmed,
         "static_px": int(np.count_nonzero(result.validity & STATIC)),
+        "static_objects_dropped": getattr(result, "static_objects_dropped", 0),
         "cross_shift_px": round(result.pair.cross_shift_px, 4),
     }
 

@@ -418,12 +418,16 @@ def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> 
     if not counts:
         return None
     share = 100.0 * max(counts) / max(belt_area_px, 1)
+    dropped = sum(int(r.get("static_objects_dropped") or 0) for r in records)
     return (f"static content over the belt in {len(counts)} of {len(records)} pair(s), up "
             f"to {share:.2g} % of the belt (a burnt-in overlay, a fixed structure over the "
             "belt or dirt on the lens: textured, and still while the belt moved): nothing "
             "under it is measured (validity bit STATIC, static_px in pairs.csv); objects it "
             "hides in part are not whole, and thin bands of it across an object are "
-            "interpolated")
+            "interpolated" + (
+                f"; {dropped} object(s) lying wholly beside it within a travel were dropped "
+                "as its noise (a real object there is hidden in that pair: "
+                "static_objects_dropped in pairs/<pair>.json)" if dropped else ""))
 
 
 #: below this many compressed bits per pixel a textured belt's video is heavily compressed
