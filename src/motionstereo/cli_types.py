@@ -58,6 +58,20 @@ def int_at_least(minimum: int) -> Callable[[str], int]:
     return parse
 
 
+def int_between(low: int, high: int) -> Callable[[str], int]:
+    """An integer in ``[low, high]``."""
+
+    def parse(text: str) -> int:
+        value = int(_number(text, int))
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"must be an integer from {low} to {high}, "
+                                             f"got {text}")
+        return value
+
+    parse.__name__ = f"int_between_{low}_{high}"
+    return parse
+
+
 def float_between(low: float, high: float) -> Callable[[str], float]:
     """A finite number in ``[low, high]``."""
 

@@ -12,7 +12,13 @@ import json
 import logging
 from pathlib import Path
 
-from motionstereo.cli_types import finite_float, int_at_least, non_negative_float, positive_float
+from motionstereo.cli_types import (
+    finite_float,
+    int_at_least,
+    int_between,
+    non_negative_float,
+    positive_float,
+)
 from motionstereo.errors import InputError
 from motionstereo.io.product_list import PRODUCTS
 from motionstereo.log import ProgressReporter
@@ -98,7 +104,7 @@ def add_products_argument(parser: argparse.ArgumentParser) -> None:
 def add_png_compression_argument(parser: argparse.ArgumentParser) -> None:
     """``--png-compression 0-9``: the product PNGs' zlib level (``run`` and
     ``run-binocular``)."""
-    parser.add_argument("--png-compression", metavar="LEVEL", type=int, choices=range(10),
+    parser.add_argument("--png-compression", metavar="LEVEL", type=int_between(0, 9),
                         help="zlib level of the product PNGs, 0-9: 0 stores them (fastest, "
                         "largest), 1 is fast, 9 smallest; the pixels are the same at every "
                         "level (default: the colour frame stored, the maps at 1)")
