@@ -2,7 +2,8 @@
 is still there, below the sensor noise's local spread. Read as a plain belt, its pairs were
 matched painted, and the colour segmenter, which cannot part a dim object from a dim belt,
 let the painting flatten two thirds of the pyramid (lost 66 %, measured 110 x 100 mm for
-190 x 190, every view "whole")."""
+190 x 190, every view "whole"); and the dense belt tracker gave up on most frames, leaving
+the travel to keypoints that the bright pyramid pulled 0.5-1 % long."""
 
 from __future__ import annotations
 
@@ -75,7 +76,11 @@ def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
     assert record["pairs_textured_by_repeating_texture"] == summary["pairs"]
     assert "repeats from frame to frame" in record["reason"]
     result = evaluate_run(out, clip, cloud_pairs=0, force=True)  # its frames, darkened
-    assert result["object_lost_visible"] < 0.15  # 0.66 painted
+    # painted: 0.66; matched by geometry with the keypoints' travel (the dense tracker's
+    # robust steps did not settle to 1e-4 px in the noise): 0.087, median -4.7 mm
+    assert result["object_lost_visible"] < 0.05
+    assert abs(result["height_error_objects"]["median_mm"]) < 1.5
+    assert summary["motion_sources"].get("phase", 0) >= 8  # of 11 frames
     with open(out / "objects.csv", newline="") as fh:
         whole = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
     assert whole  # the 190 x 190 x 132 mm pyramid, whole in the later pairs

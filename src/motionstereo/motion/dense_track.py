@@ -412,6 +412,12 @@ class DenseTravelTracker:
             if np.max(np.abs(step[:2])) < self.tol_px:
                 converged = True
                 break
+        # noisy frames (a dark belt) make the robust weights, and with them the last steps,
+        # wander by more than tol_px (lab-sd at a quarter of the light, 3 DN of noise: last
+        # steps of 0.0003 px, an eighth of the standard error): a last step under a quarter
+        # of the estimate's own standard error moves it by nothing that matters
+        converged = converged or bool(np.max(np.abs(step[:2])) < 0.25 * math.sqrt(
+            max(float(cov[0, 0]), 0.0)))
         if not converged:
             return TravelEstimate.failed(SOURCE, "alignment did not converge", n_inliers=n)
         sigma = float(math.sqrt(max(cov[0, 0], 0.0)))
