@@ -40,7 +40,6 @@ KNOWN_RUFF_OFFENDERS: set[str] = {
     "src/motionstereo/batch/manifest.py::_csv_clips: C901",
     "src/motionstereo/belt/geometry.py::load_belt: C901",
     "src/motionstereo/io/ply.py::_parse_header: C901",
-    "src/motionstereo/motion/dense_track.py::DenseTravelTracker.estimate_frames: C901",
     "src/motionstereo/pipeline/monocular.py::PipelineConfig.__post_init__: C901",
     "src/motionstereo/reconstruct/model_files.py::build_object_models: PLR0913",
     "src/motionstereo/reconstruct/model_files.py::_build_object_models: PLR0913",

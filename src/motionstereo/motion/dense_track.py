@@ -319,6 +319,33 @@ class DenseTravelTracker:
         valid = belt_pixels(gray.shape, foreground=fg, roi=roi, dilate_px=self.mask_margin_px)
         return gray, valid
 
+    def _correlation_peak(self, a: np.ndarray, b: np.ndarray, okp: np.ndarray,
+                          okc: np.ndarray, stride: int,
+                          predicted_px: float) -> float | TravelEstimate:
+        """The coarse travel, px: the normalised cross-correlation's peak over the integer
+        shifts within ``search_px`` of the prediction, refined by a parabola; a failed
+        estimate (with its reason) when the peak is missing, at the window's edge or weak."""
+        centre = math.floor(predicted_px + 0.5)
+        lo, hi = centre - self.search_px, centre + self.search_px
+        ncc = _ncc_window(a, b, okp, okc, stride, _EDGE_PX, lo, hi)
+        if not np.any(np.isfinite(ncc)):
+            return TravelEstimate.failed(SOURCE, "no overlap of belt pixels near the prediction")
+        k = int(np.nanargmax(ncc))
+        peak = float(ncc[k])
+        if k in (0, len(ncc) - 1):
+            return TravelEstimate.failed(
+                SOURCE, f"correlation peak at the search window's edge ({lo + k:+d} px, "
+                f"predicted {predicted_px:+.2f})")
+        if peak < self.min_ncc:
+            return TravelEstimate.failed(SOURCE, f"correlation peak {peak:.3f} below "
+                                         f"{self.min_ncc} near the predicted travel")
+        du0 = float(lo + k)
+        if np.isfinite(ncc[k - 1]) and np.isfinite(ncc[k + 1]):
+            den = ncc[k - 1] - 2 * ncc[k] + ncc[k + 1]
+            if den < 0:
+                du0 += float(np.clip(0.5 * (ncc[k - 1] - ncc[k + 1]) / den, -0.5, 0.5))
+        return du0
+
     def estimate_frames(
         self,
         prev: np.ndarray,
@@ -357,25 +384,9 @@ class DenseTravelTracker:
         if count < self.min_samples:
             return TravelEstimate.failed(SOURCE, f"too few belt pixels ({count})")
         stride = max(1, round(math.sqrt(count / self.target_samples)))
-        centre = math.floor(predicted_px + 0.5)
-        lo, hi = centre - self.search_px, centre + self.search_px
-        ncc = _ncc_window(a, b, okp, okc, stride, _EDGE_PX, lo, hi)
-        if not np.any(np.isfinite(ncc)):
-            return TravelEstimate.failed(SOURCE, "no overlap of belt pixels near the prediction")
-        k = int(np.nanargmax(ncc))
-        peak = float(ncc[k])
-        if k in (0, len(ncc) - 1):
-            return TravelEstimate.failed(
-                SOURCE, f"correlation peak at the search window's edge ({lo + k:+d} px, "
-                f"predicted {predicted_px:+.2f})")
-        if peak < self.min_ncc:
-            return TravelEstimate.failed(SOURCE, f"correlation peak {peak:.3f} below "
-                                         f"{self.min_ncc} near the predicted travel")
-        du0 = float(lo + k)
-        if np.isfinite(ncc[k - 1]) and np.isfinite(ncc[k + 1]):
-            den = ncc[k - 1] - 2 * ncc[k] + ncc[k + 1]
-            if den < 0:
-                du0 += float(np.clip(0.5 * (ncc[k - 1] - ncc[k + 1]) / den, -0.5, 0.5))
+        du0 = self._correlation_peak(a, b, okp, okc, stride, predicted_px)
+        if isinstance(du0, TravelEstimate):
+            return du0
         coef = bspline_coefficients(b)
         size = len(range(_EDGE_PX, a.shape[0] - _EDGE_PX, stride)) * len(
             range(_EDGE_PX, a.shape[1] - _EDGE_PX, stride))
