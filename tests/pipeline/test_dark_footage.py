@@ -75,6 +75,7 @@ def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
     assert record["pairs_by_mode"] == {"geometry": summary["pairs"]}
     assert record["pairs_textured_by_repeating_texture"] == summary["pairs"]
     assert "repeats from frame to frame" in record["reason"]
+    assert summary["pairs_with_regions_below_belt"] == 0  # the noise never reads as sunk
     result = evaluate_run(out, clip, cloud_pairs=0, force=True)  # its frames, darkened
     # painted: 0.66; matched by geometry with the keypoints' travel (the dense tracker's
     # robust steps did not settle to 1e-4 px in the noise): 0.087, median -4.7 mm

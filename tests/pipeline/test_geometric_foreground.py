@@ -132,6 +132,7 @@ def test_lab_grey_sd_end_to_end(grey_clip: Path, tmp_path: Path) -> None:
     assert summary["complete"] and summary["pairs"] == 11
     assert summary["foreground"]["pairs_by_mode"] == {"geometry": 11}
     assert "texture" in summary["foreground"]["reason"]
+    assert summary["pairs_with_regions_below_belt"] == 0  # every object rests on the belt
     result = evaluate_run(out, grey_clip)
     objects = result["height_error_objects"]
     # issue 13 asks <= 1 % here; 1.10 % is read (missed, see the session-7 note): pixels by

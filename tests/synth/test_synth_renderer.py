@@ -151,6 +151,27 @@ def test_heights_depths_and_rig_geometry_agree() -> None:
     assert 138.0 < np.nanmax(height[mask == 1]) <= 140.0 + 1e-3
 
 
+def test_a_sliding_object_moves_over_the_belt_by_its_own_velocity() -> None:
+    """An object with ``slide_mm_s`` (a fish sliding as the vessel rolls) is where the belt
+    and its own velocity put it: its apex, projected with OpenCV, is cast there at 140 mm;
+    where the belt alone would carry it, the ray meets the pyramid's side far lower."""
+    slide = np.array([-40.0, 25.0])
+    scene = load_scene("lab-sd", {"frames": 1})
+    scene["objects"][0]["slide_mm_s"] = slide.tolist()
+    renderer = Renderer(scene)
+    obj = renderer.objects[0]
+    for t_s in (0.6, 1.0):
+        at_rest = np.array([obj.position_mm[0] + renderer.profile.travel_mm(t_s),
+                            obj.position_mm[1], 140.0])
+        apex = at_rest + np.array([*(slide * t_s), 0.0])
+        _, h_apex, ids = renderer.cast(_cv_project(renderer, apex[None]), t_s)
+        assert ids[0] == 1 and abs(h_apex[0] - 140.0) < 0.5
+        _, h_rest, _ = renderer.cast(_cv_project(renderer, at_rest[None]), t_s)
+        assert h_rest[0] < 140.0 - 20.0  # moved by 29 and 47 mm: down the pyramid's side
+    still = load_scene("lab-sd", {"frames": 1})
+    assert Renderer(still).objects[0].slides is False and obj.slides
+
+
 @pytest.mark.slow
 def test_masks_depth_and_meshes_agree() -> None:
     import open3d as o3d

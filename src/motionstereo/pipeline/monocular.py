@@ -132,6 +132,11 @@ _MIN_UNEXPLAINED_PX = 40
 #: belt around the objects the coarse match found that the full-resolution match sees
 #: unpainted (their low parts, below what the coarse heights resolve), mm
 _CANDIDATE_MARGIN_MM = 12.0
+#: what reads below the belt in a pair's coarse heights (the heights turned upside down, found
+#: like objects): seeds 8 mm below it over 1000 mm², grown to 4 mm below, no broad low seeds
+#: (a belt plane a few mm off must not flag half the belt)
+_BELOW_BELT_THRESHOLDS = ForegroundThresholds(seed_mm=8.0, grow_mm=4.0, min_seed_area_mm2=1000.0,
+                                              low_seed_mm=8.0)
 #: full-resolution px from the view's edge (in either frame) within which the coarse, half-
 #: resolution match's window reads past the edge
 #: half-width (mm) below which a low region the coarse match did not find is a sliver
@@ -385,6 +390,8 @@ class PairResult:
     scale_check: str = ""
     scale_from: str = ""
     static_objects_dropped: int = 0
+    #: area of the regions that read below the belt (``BELOW_BELT``), mm² on the belt plane
+    below_belt_mm2: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1021,9 +1028,9 @@ class MotionStereoPipeline:
         t0 = time.perf_counter()
         setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
                                  contact_margin=contact_margin)
-        candidates = coarse = low_broad = None
+        candidates = coarse = low_broad = below = None
         if setup.geometric:
-            candidates, coarse, low_broad, saw_all = self._height_candidates(pair, setup)
+            candidates, coarse, low_broad, saw_all, below = self._height_candidates(pair, setup)
             if saw_all:
                 # the segmenter saw every object the heights show: its painted match keeps
                 # thin low parts (tails) that an unpainted match smooths into the belt
@@ -1055,6 +1062,9 @@ class MotionStereoPipeline:
                                           unobserved)
         foreground, near_static = self._without_objects_of_static(
             setup, disparity, confidence, validity, foreground, unobserved)
+        below_mm2 = self._blank_below_belt(below, disparity, confidence, validity, unobserved)
+        if below_mm2:
+            foreground &= ~below
         # the heights stay the match's wherever the objects were (belt at the travel only
         # beyond them): a rim proven belt leaves the outline, not the height map
         belt = self._belt_at_travel(setup, disparity, confidence, validity, foreground,
@@ -1083,7 +1093,7 @@ class MotionStereoPipeline:
             foreground=foreground, colour_bgr=pair.left.image,
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
             foreground_mode="geometry+colour" if setup.checked else setup.mode, check=check,
-            margin_px=margin, static_objects_dropped=near_static,
+            margin_px=margin, static_objects_dropped=near_static, below_belt_mm2=below_mm2,
         )
 
     def _floor_cut_off(self, setup: _PairSetup, contact: ContactCorrection | None,
@@ -1141,19 +1151,23 @@ class MotionStereoPipeline:
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool]:
-        """The geometric foreground's coarse candidates (:meth:`_candidates`), and whether the
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool, np.ndarray]:
+        """The geometric foreground's coarse candidates (:meth:`_candidates`), whether the
         pair is to be matched the colour way instead (``auto``: the segmenter saw every object
-        the coarse heights show).
+        the coarse heights show), and what reads below the belt (:meth:`_below_belt`; a pair
+        with such a region stays geometric).
 
         Returns:
-            ``(candidates, coarse objects, low broad objects, segmenter saw them all)``.
+            ``(candidates, coarse objects, low broad objects, segmenter saw them all,
+            below the belt)``.
         """
         cfg = self.config
         travel = setup.travel
+        static = setup.static_off_belt | setup.static_over_belt
         candidates, coarse, low_broad, coarse_mm = self._candidates(
-            pair, setup.d_lo_px - travel, setup.d_hi_px - travel,
-            setup.static_off_belt | setup.static_over_belt)
+            pair, setup.d_lo_px - travel, setup.d_hi_px - travel, static)
+        below = (self._below_belt(coarse_mm, travel, static) if not setup.use_contact
+                 else np.zeros(candidates.shape, bool))
         _, coarse_check = refine_with_segmenter(coarse & ~self.off_belt, setup.segmented,
                                                 margin_px=self.segmenter_margin_px,
                                                 min_missed_px=self._min_object_px)
@@ -1164,7 +1178,35 @@ class MotionStereoPipeline:
                                        px_per_mm=self.px_per_mm,
                                        min_height_mm=cfg.foreground_thresholds.grow_mm,
                                        height_step_px=2) == 0
-        return candidates, coarse, low_broad, saw_all
+        return candidates, coarse, low_broad, saw_all and not below.any(), below
+
+    def _below_belt(self, coarse_mm: np.ndarray, travel: float, static: np.ndarray
+                    ) -> np.ndarray:
+        """``(H, W)`` bool: the broad regions whose coarse heights read below the belt.
+
+        Nothing resting on the belt reads below it. Such a region moved against the belt
+        between the frames: an object that slid back over it (a vessel's roll; one that
+        slides *with* the belt reads too high, like a taller object at rest, and only its
+        contact with the belt, where visible, shows it), or the belt sags under a load, or
+        its plane is wrong. Found like objects, on the heights turned upside down
+        (:data:`_BELOW_BELT_THRESHOLDS`).
+
+        Args:
+            coarse_mm: the half-resolution heights of :meth:`_candidates`, mm.
+            travel: the pair's travel, px.
+            static: ``(H, W)`` bool static content (never counted).
+        """
+        size = coarse_mm.shape[::-1]
+        half, _ = geometric_foreground(-coarse_mm, self._inside_half(size),
+                                       px_per_mm=self.px_per_mm / 2,
+                                       thresholds=_BELOW_BELT_THRESHOLDS)
+        below = np.zeros(static.shape, bool)
+        if not half.any():
+            return below
+        below[: 2 * size[1], : 2 * size[0]] = cv2.resize(
+            half.astype(np.uint8), (2 * size[0], 2 * size[1]),
+            interpolation=cv2.INTER_NEAREST).astype(bool)
+        return below & self._coarse_usable(math.ceil(travel)) & ~static
 
     def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
                             candidates: np.ndarray | None, unpainted: np.ndarray | None
@@ -1567,6 +1609,20 @@ class MotionStereoPipeline:
         validity[bridged] |= vbits.VALID | vbits.FILLED
         unobserved &= ~bridged
         return foreground | bridged
+
+    def _blank_below_belt(self, below: np.ndarray | None, disparity: np.ndarray,
+                          confidence: np.ndarray, validity: np.ndarray,
+                          unobserved: np.ndarray) -> float:
+        """Blank (in place) what reads below the belt (:meth:`_below_belt`): NaN,
+        ``BELOW_BELT``, not valid, ``unobserved`` (not made belt at the travel, where it
+        would vanish into the belt); returns its area, mm² on the belt plane."""
+        if below is None or not below.any():
+            return 0.0
+        disparity[below] = np.nan
+        confidence[below] = 0.0
+        validity[below] = (validity[below] | vbits.BELOW_BELT) & ~vbits.VALID
+        unobserved |= below
+        return round(float(np.count_nonzero(below)) / self.px_per_mm ** 2, 1)
 
     def _without_objects_of_static(self, setup: _PairSetup, disparity: np.ndarray,
                                    confidence: np.ndarray, validity: np.ndarray,

@@ -106,7 +106,7 @@ PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
                 "objects", "match_s", "foreground", "segmentation_check", "scale_check",
-                "static_px"]
+                "static_px", "below_belt_mm2"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
@@ -223,6 +223,7 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "low_unconfirmed": result.check.low_unconfirmed,
         "static_px": int(np.count_nonzero(result.validity & STATIC)),
         "static_objects_dropped": getattr(result, "static_objects_dropped", 0),
+        "below_belt_mm2": getattr(result, "below_belt_mm2", 0.0),
         "cross_shift_px": round(result.pair.cross_shift_px, 4),
     }
 
@@ -462,7 +463,7 @@ class ProductWriter:
                         r["valid_fraction"],
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
                         r.get("segmentation_check", ""), r.get("scale_check", ""),
-                        r.get("static_px", "")])
+                        r.get("static_px", ""), r.get("below_belt_mm2", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
         objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
                    for r in records for o in r["objects"]]

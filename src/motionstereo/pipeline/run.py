@@ -430,6 +430,21 @@ def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> 
                 "static_objects_dropped in pairs/<pair>.json)" if dropped else ""))
 
 
+def below_belt_warning(records: list[dict[str, Any]]) -> str | None:
+    """The run's warning about regions that read below the belt (``below_belt_mm2`` of
+    ``pairs.csv``, validity bit ``BELOW_BELT``); None when no pair had one."""
+    areas = [float(r["below_belt_mm2"]) for r in records
+             if isinstance(r.get("below_belt_mm2"), int | float) and r["below_belt_mm2"] > 0]
+    if not areas:
+        return None
+    return (f"in {len(areas)} of {len(records)} pair(s) a region of up to {max(areas):.0f} mm² "
+            "reads more than 8 mm below the belt, which nothing resting on it can: an object "
+            "that slid back over the belt between the frames (a vessel's roll; one sliding "
+            "forward reads too high instead), a belt that sags, or a wrong belt plane; it is "
+            "not measured (validity bit BELOW_BELT, below_belt_mm2 in pairs.csv) and an "
+            "object there is not whole")
+
+
 #: below this many compressed bits per pixel a textured belt's video is heavily compressed
 #: (H.264 at 640x360 on lab-sd's belt: 0.73 as rendered, 0.19 at CRF 24, 0.11 at CRF 28,
 #: 0.056 at CRF 32; docs/results.md, 2026-12-21, compressed archives)
@@ -487,6 +502,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn)
     if compressed:
         warnings.append(compressed)
+    below = below_belt_warning(t["records"])
+    if below:
+        warnings.append(below)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
@@ -561,6 +579,8 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "video_bits_per_pixel": (None if tally.bits_per_pixel is None
                                  else round(tally.bits_per_pixel, 4)),
         "unmoved_frames_not_paired": len(pipeline.unmoved_frames),
+        "pairs_with_regions_below_belt": sum(
+            1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],

@@ -33,6 +33,10 @@ CUT_OFF_BELT = np.uint16(1 << 8)
 #: a fixed structure, dirt on the lens): not measured, or, across a thin band of it over an
 #: object, interpolated (with FILLED); an object it hides in part is not seen whole
 STATIC = np.uint16(1 << 9)
+#: a broad region that reads below the belt, which nothing resting on the belt can: something
+#: that moved against the belt between the two frames (an object sliding back as a vessel
+#: rolls) or a belt that sags; not measured, and an object touching it is not seen whole
+BELOW_BELT = np.uint16(1 << 10)
 
 BIT_NAMES: dict[str, int] = {
     "VALID": int(VALID),
@@ -45,6 +49,7 @@ BIT_NAMES: dict[str, int] = {
     "OFF_BELT": int(OFF_BELT),
     "CUT_OFF_BELT": int(CUT_OFF_BELT),
     "STATIC": int(STATIC),
+    "BELOW_BELT": int(BELOW_BELT),
 }
 
 
@@ -59,10 +64,11 @@ def without_counterpart(validity: np.ndarray) -> np.ndarray:
 def unmeasured_parts(validity: np.ndarray) -> np.ndarray:
     """``(H, W)`` bool: pixels an object may reach that were left unmeasured: no counterpart
     in the other image (:func:`without_counterpart`), a part past the belt's edge
-    (:data:`CUT_OFF_BELT`) or static content hiding what lies under it (:data:`STATIC`,
-    also where interpolated across). An object touching one is not seen whole."""
+    (:data:`CUT_OFF_BELT`), static content hiding what lies under it (:data:`STATIC`,
+    also where interpolated across) or a region that reads below the belt
+    (:data:`BELOW_BELT`). An object touching one is not seen whole."""
     v = np.asarray(validity)
-    return without_counterpart(v) | ((v & (CUT_OFF_BELT | STATIC)) != 0)
+    return without_counterpart(v) | ((v & (CUT_OFF_BELT | STATIC | BELOW_BELT)) != 0)
 
 
 @dataclass(frozen=True)

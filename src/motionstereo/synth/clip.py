@@ -323,12 +323,13 @@ def _write_objects(folder: Path, rows: list[Capture], renderer: Renderer) -> Non
             t_mid = c.t_true_s + renderer.exposure_s / 2
             s = float(renderer.profile.travel_mm(t_mid))
             for obj in renderer.objects:
+                slid = obj.slide_mm_s * t_mid  # its own travel over the belt
                 w.writerow(
                     [
                         c.frame,
                         obj.index,
-                        f"{obj.position_mm[0] + s:.6f}",
-                        f"{obj.position_mm[1]:.6f}",
+                        f"{obj.position_mm[0] + s + slid[0]:.6f}",
+                        f"{obj.position_mm[1] + slid[1]:.6f}",
                         "0.0",
                         obj.yaw_deg,
                     ]

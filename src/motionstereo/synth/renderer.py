@@ -19,6 +19,7 @@ motion blur exact with one static acceleration structure.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import cv2
 import numpy as np
@@ -106,14 +107,31 @@ class _Object:
     specular: float
     shininess: float
     spec: dict = field(default_factory=dict)
+    #: its own velocity over the belt (x along the travel, y across), mm/s: 0 for an
+    #: object at rest on the belt; a fish sliding as the vessel rolls moves from
+    #: ``position_mm`` at t = 0 by ``slide_mm_s * t``
+    slide_mm_s: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
     @property
     def rotation(self) -> np.ndarray:
         return rotation_z(self.yaw_deg)
 
+    @property
+    def slides(self) -> bool:
+        return bool(np.any(self.slide_mm_s != 0))
+
 
 #: what a ray hit (``_Hits.kind``)
 _HIT_PLANE, _HIT_MESH, _HIT_BOARD = 0, 1, 2
+
+
+@dataclass
+class _RayScene:
+    """Objects cast together: at rest on the belt, or one object sliding over it."""
+
+    scene: Any  # open3d.t.geometry.RaycastingScene
+    slide_mm_s: np.ndarray  # (2,) the objects' own velocity over the belt
+    objects: dict[int, _Object]  # open3d geometry id -> object
 
 
 @dataclass
@@ -124,7 +142,7 @@ class _Hits:
     kind: np.ndarray  # (N,) int16: _HIT_PLANE, _HIT_MESH or _HIT_BOARD
     normal: np.ndarray  # (N, 3) surface normal, world
     ids: np.ndarray  # (N,) int32 label: belt 0, surroundings, object or board index
-    mesh_gid: np.ndarray  # (N,) int64 open3d geometry id of a mesh hit (-1: none)
+    mesh_gid: np.ndarray  # (N,) int64 the index of the object a mesh hit is on (-1: none)
 
 
 @dataclass
@@ -203,16 +221,20 @@ class Renderer:
         self._objects: list[_Object] = []
         self._boards: list[_Board] = []
         self._build_objects()
-        self._scene_rc = o3d.t.geometry.RaycastingScene()
-        self._geometry_to_object: dict[int, _Object] = {}
-        for obj in self._objects:
-            world_v = obj.vertices @ obj.rotation.T
-            world_v[:, :2] += obj.position_mm
-            mesh = o3d.t.geometry.TriangleMesh()
-            mesh.vertex.positions = o3d.core.Tensor(world_v.astype(np.float32))
-            mesh.triangle.indices = o3d.core.Tensor(obj.triangles.astype(np.int32))
-            gid = self._scene_rc.add_triangles(mesh)
-            self._geometry_to_object[int(gid)] = obj
+        # the objects at rest share one ray-casting scene; each sliding object has its own,
+        # cast from a ray origin moved by its own travel over the belt
+        self._ray_scenes: list[_RayScene] = []
+        resting = [obj for obj in self._objects if not obj.slides]
+        for group in ([resting] if resting else []) + [[o] for o in self._objects if o.slides]:
+            ray_scene = _RayScene(o3d.t.geometry.RaycastingScene(), group[0].slide_mm_s, {})
+            for obj in group:
+                world_v = obj.vertices @ obj.rotation.T
+                world_v[:, :2] += obj.position_mm
+                mesh = o3d.t.geometry.TriangleMesh()
+                mesh.vertex.positions = o3d.core.Tensor(world_v.astype(np.float32))
+                mesh.triangle.indices = o3d.core.Tensor(obj.triangles.astype(np.int32))
+                ray_scene.objects[int(ray_scene.scene.add_triangles(mesh))] = obj
+            self._ray_scenes.append(ray_scene)
         self._rays_cache: dict[int, np.ndarray] = {}
         _check_lens_invertible(self.camera, self._rays_cam(1))
         light = np.asarray(scene["lighting"]["direction"], float)
@@ -367,6 +389,7 @@ class Renderer:
                     float(spec["specular"]),
                     float(spec["shininess"]),
                     spec,
+                    np.asarray(spec.get("slide_mm_s", (0.0, 0.0)), float),
                 )
             )
 
@@ -536,10 +559,10 @@ class Renderer:
         d = rays_cam @ pose.rotation_world_from_cam.T  # t along d = camera Z
         belt_mm = self.profile.travel_mm(t_ray)
         c = pose.centre_world_mm
-        hits = self._nearest_hits(c, d, belt_mm, frame_index)
+        hits = self._nearest_hits(c, d, belt_mm, t_ray, frame_index)
         point = c + np.where(np.isfinite(hits.t), hits.t, 0.0)[:, None] * d
         valid = np.isfinite(hits.t) & np.all(np.isfinite(d), axis=1)
-        surface = self._surface_at(point, valid, hits, belt_mm, frame_index)
+        surface = self._surface_at(point, valid, hits, belt_mm, t_ray, frame_index)
         radiance = self._shade(d, point, hits.normal, surface)
         radiance[~valid] = 0.0
         depth = np.where(valid, hits.t, np.nan)
@@ -548,7 +571,7 @@ class Renderer:
         return radiance.astype(np.float32), depth, height, hits.ids
 
     def _nearest_hits(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
-                      frame_index: int) -> _Hits:
+                      t_ray: np.ndarray, frame_index: int) -> _Hits:
         """The nearest surface along each ray from ``c`` along ``d`` (world): the belt /
         surroundings plane ``z = 0``, the objects (moved by ``belt_mm``), the boards."""
         n = d.shape[0]
@@ -560,28 +583,34 @@ class Renderer:
         hits = _Hits(t=t_plane.copy(), kind=np.zeros(n, np.int16), normal=normal,
                      ids=np.zeros(n, np.int32), mesh_gid=np.full(n, -1, np.int64))
         if self._objects:
-            self._hit_objects(c, d, belt_mm, hits)
+            self._hit_objects(c, d, belt_mm, t_ray, hits)
         self._hit_boards(c, d, frame_index, hits)
         return hits
 
     def _hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
-                     hits: _Hits) -> None:
+                     t_ray: np.ndarray, hits: _Hits) -> None:
         """Record in ``hits`` where a ray meets an object's mesh before what it met so far."""
-        cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm))
+        cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm, t_ray))
         if not cand.size:
             return
-        rays = np.empty((cand.size, 6), np.float32)
-        rays[:, :3] = c
-        rays[:, 0] -= belt_mm[cand]
-        rays[:, 3:] = d[cand]
-        hit = self._scene_rc.cast_rays(o3d.core.Tensor(rays))
-        t_hit = hit["t_hit"].numpy().astype(np.float64)
-        ok = np.isfinite(t_hit) & (t_hit < hits.t[cand])
-        idx = cand[ok]
-        hits.t[idx] = t_hit[ok]
-        hits.kind[idx] = _HIT_MESH
-        hits.normal[idx] = hit["primitive_normals"].numpy()[ok]
-        hits.mesh_gid[idx] = hit["geometry_ids"].numpy()[ok].astype(np.int64)
+        for ray_scene in self._ray_scenes:
+            rays = np.empty((cand.size, 6), np.float32)
+            rays[:, :3] = c
+            rays[:, 0] -= belt_mm[cand]
+            if np.any(ray_scene.slide_mm_s != 0):
+                rays[:, :2] -= t_ray[cand, None] * ray_scene.slide_mm_s
+            rays[:, 3:] = d[cand]
+            hit = ray_scene.scene.cast_rays(o3d.core.Tensor(rays))
+            t_hit = hit["t_hit"].numpy().astype(np.float64)
+            ok = np.isfinite(t_hit) & (t_hit < hits.t[cand])
+            idx = cand[ok]
+            hits.t[idx] = t_hit[ok]
+            hits.kind[idx] = _HIT_MESH
+            hits.normal[idx] = hit["primitive_normals"].numpy()[ok]
+            to_index = np.zeros(max(ray_scene.objects) + 1, np.int64)
+            for gid, obj in ray_scene.objects.items():
+                to_index[gid] = obj.index
+            hits.mesh_gid[idx] = to_index[hit["geometry_ids"].numpy()[ok].astype(np.int64)]
 
     def _hit_boards(self, c: np.ndarray, d: np.ndarray, frame_index: int, hits: _Hits) -> None:
         """Record in ``hits`` where a ray meets a board (at its pose of ``frame_index``)
@@ -607,7 +636,7 @@ class Renderer:
             hits.ids[inside] = board.index
 
     def _surface_at(self, point: np.ndarray, valid: np.ndarray, hits: _Hits,
-                    belt_mm: np.ndarray, frame_index: int) -> _Surface:
+                    belt_mm: np.ndarray, t_ray: np.ndarray, frame_index: int) -> _Surface:
         """Texture luminance, tint and specularity at the hit points (world ``point``); the
         surroundings' and objects' ids set in ``hits.ids``."""
         n = len(point)
@@ -631,13 +660,15 @@ class Renderer:
             lum[surround] = self._surround_texture.sample(point[surround, 0], point[surround, 1])
             tint[surround] = self._surround_texture.tint
             ids[surround] = SURROUNDINGS_ID
-        for gid, obj in self._geometry_to_object.items():
-            sel = (kind == _HIT_MESH) & (hits.mesh_gid == gid)
+        for obj in self._objects:
+            sel = (kind == _HIT_MESH) & (hits.mesh_gid == obj.index)
             if not np.any(sel):
                 continue
             ids[sel] = obj.index
             p_belt = point[sel].copy()
             p_belt[:, 0] -= belt_mm[sel]
+            if obj.slides:
+                p_belt[:, :2] -= t_ray[sel, None] * obj.slide_mm_s
             p_obj = (p_belt - np.array([*obj.position_mm, 0.0])) @ obj.rotation
             n_obj = hits.normal[sel] @ obj.rotation
             lum[sel] = _triplanar(obj.texture, p_obj, n_obj)
@@ -678,7 +709,8 @@ class Renderer:
             radiance += (spec_k * ndoth**surface.shin)[:, None].astype(np.float32)
         return radiance
 
-    def _may_hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray) -> np.ndarray:
+    def _may_hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
+                         t_ray: np.ndarray) -> np.ndarray:
         """Rays whose path through the objects' height range crosses an object's box.
 
         Exact culling (a conservative test): a ray can only hit an object if its segment
@@ -693,6 +725,7 @@ class Renderer:
                 boxes.append((v.min(axis=0) - 1.0, v.max(axis=0) + 1.0))
             self._boxes = boxes
             self._z_top = max(hi[2] for _, hi in boxes)
+
         dz = d[:, 2]
         down = dz < -1e-9
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -707,8 +740,13 @@ class Renderer:
         # rays that do not go down to the belt are always cast; rays outside the lens
         # model's domain (NaN) never are
         hit = ~down & np.all(np.isfinite(d), axis=1)
-        for lo, hi in self._boxes:
-            hit |= (xlo <= hi[0]) & (xhi >= lo[0]) & (ylo <= hi[1]) & (yhi >= lo[1])
+        for obj, (lo, hi) in zip(self._objects, self._boxes, strict=True):
+            if obj.slides:
+                sx, sy = t_ray * obj.slide_mm_s[0], t_ray * obj.slide_mm_s[1]
+                hit |= ((xlo - sx <= hi[0]) & (xhi - sx >= lo[0])
+                        & (ylo - sy <= hi[1]) & (yhi - sy >= lo[1]))
+            else:
+                hit |= (xlo <= hi[0]) & (xhi >= lo[0]) & (ylo <= hi[1]) & (yhi >= lo[1])
         return hit
 
     def _sensor(self, radiance: np.ndarray) -> np.ndarray:

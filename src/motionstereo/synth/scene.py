@@ -87,6 +87,9 @@ OBJECT_DEFAULTS: dict[str, Any] = {
     "tint": [0.85, 0.75, 0.6],
     "specular": 0.0,
     "shininess": 40.0,
+    # its own velocity over the belt [along the travel, across], mm/s: a fish sliding as
+    # the vessel rolls (0: at rest on the belt, the motion-stereo assumption)
+    "slide_mm_s": [0.0, 0.0],
     # a board object: "poses" = "auto" gives one random pose per frame, in front of the camera
     "inner_corners": None,
     "square_mm": None,
