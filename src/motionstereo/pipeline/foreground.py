@@ -720,7 +720,8 @@ def moves_like_belt(
     M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
     gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
-    rms = np.sqrt(cv2.boxFilter((gl - gr) ** 2, -1, (int(window_px), int(window_px))))
+    # (the box filter's running sums leave rounding residues that can be slightly negative)
+    rms = np.sqrt(np.maximum(cv2.boxFilter((gl - gr) ** 2, -1, (int(window_px),) * 2), 0.0))
     if tolerance_dn is None:
         tolerance_dn = max(4.0, _median_plus_spreads(rms[inside], 6.0))
     differs = (rms > tolerance_dn) & inside
