@@ -156,3 +156,21 @@ def test_ply_round_trip(tmp_path) -> None:
     (tmp_path / "bad.ply").write_bytes(b"ply\nformat ascii 1.0\nend_header\n")
     with pytest.raises(InputError, match=r"bad\.ply"):
         read_ply(tmp_path / "bad.ply")
+
+
+def test_a_numerical_warning_is_reported_as_a_defect_with_its_place() -> None:
+    """NumPy's RuntimeWarnings (a NaN or an overflow inside a stage) reached summary.json as
+    bare text ("invalid value encountered in sqrt", in every `sea` run), which reads like a
+    property of the clip; they now say what they are and where they arose."""
+    import warnings
+
+    from motionstereo.pipeline.monocular import _warning_text
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        np.sqrt(np.array([-1.0]))
+        warnings.warn("keypoints failed on the belt", stacklevel=1)
+    numerical, user = (_warning_text(w) for w in caught)
+    assert numerical.startswith("numerical warning") and "invalid value" in numerical
+    assert "test_pipeline_stages.py:" in numerical
+    assert user == "keypoints failed on the belt"

@@ -16,6 +16,7 @@ Algorithms see only ``(t_s, frame)`` and arrays; :mod:`motionstereo.pipeline.pro
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 import warnings
@@ -476,6 +477,16 @@ class _PairSetup:
     d_hi_px: float
 
 
+
+def _warning_text(caught: warnings.WarningMessage) -> str:
+    """A caught warning as the run reports it: its message; a numerical one (NumPy's
+    ``RuntimeWarning``: NaN or overflow somewhere, a bug rather than a property of the
+    clip) also says so and where it arose, so it reads as what it is."""
+    if issubclass(caught.category, RuntimeWarning):
+        return (f"numerical warning (a defect, please report it): {caught.message} "
+                f"({os.path.basename(caught.filename)}:{caught.lineno})")
+    return str(caught.message)
+
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -639,7 +650,7 @@ class MotionStereoPipeline:
             pairs = self._front_end(frames, buffer, odometry, skip_pair, yield_kept)
             for result in map_in_order(self._match_or_keep, pairs, workers=self.workers):
                 yield result if isinstance(result, KeptPair) else self._finished(result)
-            self._warnings = sorted({str(w.message) for w in caught})
+            self._warnings = sorted({_warning_text(w) for w in caught})
         if len(self._frames) < 2:
             if cfg.first_frame_read:
                 raise InputError(f"the clip has {len(self._frames)} frame(s) from frame "
