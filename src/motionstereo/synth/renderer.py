@@ -291,8 +291,26 @@ class Renderer:
                     mean=0.0,
                     octaves=2,
                 )
+        elif tex["kind"] == "modular":
+            missing = [k for k in ("pitch_mm", "opening_mm", "opening_depth", "feature_mm",
+                                   "contrast", "mean") if k not in tex]
+            if missing:
+                raise InputError(f"belt.texture (modular) needs {', '.join(missing)}", "scene")
+            wear = textures.noise_image(
+                rows,
+                cols,
+                rng=self._rng,
+                feature_texels=float(tex["feature_mm"]) / texel,
+                contrast=float(tex["contrast"]),
+                mean=float(tex["mean"]),
+            )
+            img = textures.modular_belt_image(
+                rows, cols, texel_mm=texel, pitch_mm=tuple(tex["pitch_mm"]),
+                opening_mm=tuple(tex["opening_mm"]), opening_depth=float(tex["opening_depth"]),
+                wear=wear)
         else:
-            raise InputError(f"belt.texture.kind must be noise or plain, got {tex['kind']!r}")
+            raise InputError("belt.texture.kind must be noise, plain or modular, got "
+                             f"{tex['kind']!r}")
         origin = (0.0, -float(belt["width_mm"]) / 2 + texel / 2)
         if belt["markers"]:
             self._draw_markers(img, belt["markers"], texel, origin)

@@ -124,6 +124,44 @@ def _draw_noise(rows: int, cols: int, *, rng: np.random.Generator, feature_texel
     return np.clip(mean + contrast * total, 0.0, 1.0).astype(np.float32)
 
 
+def modular_belt_image(
+    rows: int,
+    cols: int,
+    *,
+    texel_mm: float,
+    pitch_mm: tuple[float, float],
+    opening_mm: tuple[float, float],
+    opening_depth: float,
+    wear: np.ndarray,
+) -> np.ndarray:
+    """A plastic modular belt: a regular grid of dark openings (``opening_mm`` every
+    ``pitch_mm``, along and across the travel), over ``wear`` (the belt's own faint
+    marks: a luminance image of the same size).
+
+    The grid repeats exactly every pitch, so the belt looks the same after a travel of any
+    whole number of pitches: only the wear tells them apart.
+
+    Args:
+        rows, cols: image size in texels (across, along the travel).
+        texel_mm: texel size, mm.
+        pitch_mm: the grid's period along and across the travel, mm.
+        opening_mm: an opening's size along and across, mm (less than the pitch).
+        opening_depth: how much darker an opening is (0-1: its luminance times ``1 -
+            opening_depth``).
+        wear: ``(rows, cols)`` float32 luminance in [0, 1].
+
+    Returns:
+        ``(rows, cols)`` float32 in [0, 1].
+    """
+    if wear.shape != (rows, cols):
+        raise InputError(f"wear {wear.shape} must be the belt's {rows}x{cols} texels")
+    along = (np.arange(cols) + 0.5) * texel_mm % pitch_mm[0] < opening_mm[0]
+    across = (np.arange(rows) + 0.5) * texel_mm % pitch_mm[1] < opening_mm[1]
+    openings = (across[:, None] & along[None, :]).astype(np.float32)
+    openings = _blur(openings, 0.5, periodic=True)  # the openings' edges, not one texel sharp
+    return np.clip(wear * (1.0 - opening_depth * openings), 0.0, 1.0).astype(np.float32)
+
+
 def prefilter(image: np.ndarray, sigma_texels: float, *, periodic: bool) -> np.ndarray:
     """Blur a texture to the footprint of one pixel, so point sampling does not alias."""
     if sigma_texels <= 0.3:
