@@ -255,5 +255,8 @@ def test_bits_per_pixel_say_how_hard_the_video_was_compressed(tmp_path: Path) ->
     # the run warns for a hard-compressed textured belt only (a plain belt compresses well)
     assert "bits per pixel" in compression_warning(rates[51], [14.0, 15.0])
     assert compression_warning(rates[51], [2.0, 2.5]) == ""
+    # a dim belt whose texture is under the noise's local spread, found textured because its
+    # fine detail repeats at the travel, compresses as badly as a bright one
+    assert "bits per pixel" in compression_warning(rates[51], [2.0, 2.5], 3)
     assert compression_warning(LOW_BITS_PER_PIXEL * 1.01, [14.0]) == ""
     assert compression_warning(None, [14.0]) == ""

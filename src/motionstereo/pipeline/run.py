@@ -451,15 +451,19 @@ def below_belt_warning(records: list[dict[str, Any]]) -> str | None:
 LOW_BITS_PER_PIXEL = 0.08
 
 
-def compression_warning(bits_per_pixel: float | None, belt_texture_dn: list[float]) -> str:
+def compression_warning(bits_per_pixel: float | None, belt_texture_dn: list[float],
+                        textured_by_repetition: int = 0) -> str:
     """The warning for a video compressed so hard that its belt's texture cannot be trusted
     to the sub-pixel ('' when it is not, when the belt is plain, which compresses well
-    losslessly, or when the input is an image folder)."""
+    losslessly, or when the input is an image folder). The belt counts as textured by its
+    local spread, or where pairs were found textured because their fine detail repeats at
+    the travel (``textured_by_repetition`` of them: a dim belt under sensor noise)."""
     if bits_per_pixel is None or not belt_texture_dn:
         return ""
     if bits_per_pixel >= LOW_BITS_PER_PIXEL:
         return ""
-    if float(np.median(belt_texture_dn)) < TEXTURED_BELT_MIN_STD_DN:
+    if float(np.median(belt_texture_dn)) < TEXTURED_BELT_MIN_STD_DN \
+            and not textured_by_repetition:
         return ""
     return (f"the video is compressed to {bits_per_pixel:.3f} bits per pixel over a textured "
             "belt (a low-bitrate recording): the encoder moves blocks of texture by its own "
@@ -499,7 +503,8 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             f"one's rows by up to {max(shifted):.2g} px (the belt moved across its direction "
             "between them: a camera shaken on its mount, or a belt direction off in belt.yaml;"
             " cross_shift_px in pairs/<pair>.json)")
-    compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn)
+    compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn,
+                                     tally.pipeline.noisy_textured_pairs)
     if compressed:
         warnings.append(compressed)
     below = below_belt_warning(t["records"])
