@@ -48,6 +48,13 @@ class StereoPair:
         travel_sigma_px: its standard deviation.
         cross_shift_px: how far ``right`` was moved across the belt onto ``left``'s rows
             (0: not moved).
+        travel_scatter_px: per-frame scatter of the measured travels beyond their sigmas
+            that widened ``travel_sigma_px`` (0: none; see :mod:`motionstereo.motion.
+            scatter`).
+        between: up to two frames between ``right`` and ``left`` (none: the two are
+            adjacent), each a second, shorter baseline with the same later frame: a real
+            object's height is the same at all of them, an encoder's displaced block of
+            belt texture is not (:mod:`motionstereo.pipeline.phantoms`).
     """
 
     left: BufferedFrame
@@ -55,6 +62,18 @@ class StereoPair:
     travel_px: float
     travel_sigma_px: float
     cross_shift_px: float = 0.0
+    travel_scatter_px: float = 0.0
+    between: tuple[BufferedFrame, ...] = ()
+
+    def travel_from(self, frame: BufferedFrame) -> float:
+        """Belt travel from ``frame`` (one of :attr:`between`) to ``left``, px."""
+        return self.left.position_px - frame.position_px
+
+
+#: the second baselines of a pair (:attr:`StereoPair.between`) are the frames between the
+#: pair's nearest these shares of its travel (lab-sd's pairs span three frames: both frames
+#: between; a block an encoder displaced in one frame changes height at one or both)
+BETWEEN_SHARES = (1 / 3, 2 / 3)
 
 
 class FrameBuffer:
@@ -124,7 +143,15 @@ class FrameBuffer:
         # the two counted every travel before the earlier frame, twice: on oblique-sd the
         # 16 unmeasured frames before the box came into view gave each later pair 1885 px)
         sigma = math.sqrt(max(frame.position_sigma_px ** 2 - best.position_sigma_px ** 2, 0.0))
-        return StereoPair(frame, best, frame.position_px - best.position_px, sigma)
+        travel = frame.position_px - best.position_px
+        inside = list(self._frames)[1:-1]
+        between: list[BufferedFrame] = []
+        for share in BETWEEN_SHARES if inside else ():
+            near = min(inside, key=lambda f: abs(frame.position_px - f.position_px
+                                                 - share * travel))
+            if all(near is not b for b in between):
+                between.append(near)
+        return StereoPair(frame, best, travel, sigma, between=tuple(between))
 
     @property
     def pending_travel_px(self) -> float:

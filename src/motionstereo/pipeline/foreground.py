@@ -456,6 +456,10 @@ class SegmenterCheck:
             (:func:`residual_shift_px`) that the match reads below the seed height: a flat
             object may be missing there (never silently).
         low_unconfirmed_px: their pixels.
+        phantoms_dropped: objects the segmenter did not see whose heights changed with the
+            baseline (:mod:`motionstereo.pipeline.phantoms`: an encoder's displaced block of
+            belt texture, dropped; not counted in ``missed_objects``).
+        phantom_px: their pixels.
     """
 
     missed_objects: int = 0
@@ -464,6 +468,8 @@ class SegmenterCheck:
     unpainted_px: int = 0
     low_unconfirmed: int = 0
     low_unconfirmed_px: int = 0
+    phantoms_dropped: int = 0
+    phantom_px: int = 0
 
     @property
     def disagrees(self) -> bool:
@@ -485,6 +491,9 @@ class SegmenterCheck:
             parts.append(f"{self.low_unconfirmed} broad low region(s), {self.low_unconfirmed_px}"
                          " px, shift like an object but read below the seed: a flat object "
                          "may be missing")
+        if self.phantoms_dropped:
+            parts.append(f"{self.phantoms_dropped} phantom(s), {self.phantom_px} px, dropped: "
+                         "their heights changed with the baseline (a compression artefact)")
         return "; ".join(parts)
 
 

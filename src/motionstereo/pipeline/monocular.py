@@ -33,6 +33,7 @@ from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
 from motionstereo.motion.measure import NOTE_KEYPOINTS_ON_OBJECTS, BeltMotion
 from motionstereo.motion.odometry import BeltOdometry
+from motionstereo.motion.scatter import TravelScatter
 from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
@@ -68,6 +69,7 @@ from motionstereo.pipeline.foreground import (
     unconfirmed_low_objects,
 )
 from motionstereo.pipeline.frame_records import FrameRecords
+from motionstereo.pipeline.phantoms import parallax_verdicts, unseen_objects
 from motionstereo.pipeline.preprocess import (
     PreparedPair,
     belt_texture,
@@ -542,6 +544,11 @@ class MotionStereoPipeline:
         #: frames that completed no pair: the belt had not moved since the last pair's
         #: later frame (stood still, or a repeated capture; see ``FrameBuffer``)
         self.unmoved_frames: list[int] = []
+        #: (later frame, verdict) of every object tested for a phantom (:meth:`_without_phantoms`)
+        self.phantom_verdicts: list[tuple[int, Any]] = []
+        #: the per-frame travels' scatter beyond their sigmas (:meth:`_with_scatter`)
+        self.travel_scatter = TravelScatter()
+        self._last_t_s: float | None = None
         # the pairs (frames) matched the geometric way because their belt's texture repeats
         # between their frames although its local spread reads plain (pair_foreground_mode)
         self._noisy_textured: set[tuple[int, int]] = set()
@@ -624,6 +631,9 @@ class MotionStereoPipeline:
         buffer = FrameBuffer(cfg.target_baseline_mm(self.px_per_mm) * self.px_per_mm,
                              tolerance=cfg.baseline_tolerance)
         self.unmoved_frames = buffer.unmoved_frames  # filled as the frames come
+        self.travel_scatter = TravelScatter()
+        self._last_t_s: float | None = None
+        self.phantom_verdicts = []
         if self.segmenter is not None:
             self.segmenter.reset()
         self._completed = self._emitted = 0
@@ -712,6 +722,13 @@ class MotionStereoPipeline:
             texture = belt_texture_std_dn(record.gray, record.labels == 0)
             self._tick("motion", time.perf_counter() - t0)
         self._frames.append(record.t_s, record.estimate, texture)
+        est, last_t = record.estimate, self._last_t_s
+        measured = est is not None and est.ok
+        self.travel_scatter.add(record.t_s - last_t if last_t is not None else 0.0,
+                                est.travel_px if measured else None,
+                                est.sigma_px if measured else None,
+                                est.source if measured else "")
+        self._last_t_s = record.t_s
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
@@ -727,10 +744,22 @@ class MotionStereoPipeline:
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
                                          odo.position_sigma_px))
         if pair is not None:
-            pair = self._aligned_across(pair)
+            pair = self._aligned_across(self._with_scatter(pair))
         if self.progress is not None:
             self.progress("frames", i + 1, None)
         return pair
+
+    def _with_scatter(self, pair: StereoPair) -> StereoPair:
+        """The pair with its travel sigma widened by the per-frame scatter of the measured
+        travels that their sigmas do not explain (:class:`~motionstereo.motion.scatter.
+        TravelScatter`: a compressed video's encoder drift), times its frames (the drift is
+        common to consecutive frames: their errors add up); unchanged where there is none."""
+        excess = self.travel_scatter.excess_px()
+        if not excess > 0:
+            return pair
+        spread = excess * max(pair.left.index - pair.right.index, 1)
+        return replace(pair, travel_sigma_px=math.hypot(pair.travel_sigma_px, spread),
+                       travel_scatter_px=excess)
 
     def cross_shift_px(self, pair: StereoPair) -> tuple[float, float]:
         """How far the belt moved across its direction (along the aligned rows' normal, px)
@@ -753,8 +782,13 @@ class MotionStereoPipeline:
         """The pair with its earlier frame moved back onto the later one's rows (sub-pixel,
         cubic; its foreground nearest) where :meth:`cross_shift_px` is
         ``_MIN_CROSS_SHIFT_PX`` or more and three times its uncertainty: the matcher searches
-        along rows only (a pixel off made lab-sd's height p95 4.7 -> 19.9 mm)."""
+        along rows only (a pixel off made lab-sd's height p95 4.7 -> 19.9 mm). The travels'
+        scatter beyond their sigmas (``travel_scatter_px``: a compressed video's drift,
+        which moved lab-sd's rows by 0.10-0.13 px at CRF 28-32) widens the shift's
+        uncertainty as it widens the travel's."""
         dv, sigma = self.cross_shift_px(pair)
+        sigma = math.hypot(sigma, pair.travel_scatter_px
+                           * max(pair.left.index - pair.right.index, 1))
         if not abs(dv) >= max(_MIN_CROSS_SHIFT_PX, 3.0 * sigma):
             return pair
         right = pair.right
@@ -1051,6 +1085,9 @@ class MotionStereoPipeline:
                 if setup.use_contact and self.off_belt.any() else None)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
+        if setup.geometric:
+            foreground, check = self._without_phantoms(pair, setup, disparity, foreground,
+                                                       check)
         foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
                                           unobserved)
         foreground, near_static = self._without_objects_of_static(
@@ -1282,6 +1319,66 @@ class MotionStereoPipeline:
         foreground = self._with_parts_off_belt(foreground, setup.static_off_belt, disparity,
                                                validity, setup.baseline_mm)
         return foreground, check, margin
+
+    def _without_phantoms(self, pair: StereoPair, setup: _PairSetup, disparity: np.ndarray,
+                          foreground: np.ndarray, check: SegmenterCheck
+                          ) -> tuple[np.ndarray, SegmenterCheck]:
+        """The objects without the phantoms among those the segmenter did not see: heights
+        that change with the baseline (:mod:`motionstereo.pipeline.phantoms`; the second
+        baselines are those of the frames between the pair's, ``pair.between``), counted in
+        the check (``phantoms_dropped``,
+        ``phantom_px``; they are no longer objects the segmenter missed)."""
+        unseen = unseen_objects(foreground, setup.segmented,
+                                min_px=self._min_object_px)
+        box = mask_box(unseen > 0)
+        between = [f for f in pair.between if pair.travel_from(f) >= 1.0]
+        if box is None or not between:
+            return foreground, check
+        heights = np.full(disparity.shape, np.nan, np.float32)
+        heights[box] = disparity_to_height(disparity[box], self.camera,
+                                           baseline_mm=setup.baseline_mm)
+        verdicts = parallax_verdicts(unseen, heights, [
+            self._heights_from(pair, frame, unseen > 0) for frame in between])
+        self.phantom_verdicts.extend((pair.left.index, v) for v in verdicts)
+        dropped = [v for v in verdicts if v.phantom]
+        if not dropped:
+            return foreground, check
+        phantom = np.isin(unseen, [v.label for v in dropped])
+        px = sum(v.pixels for v in dropped)
+        return foreground & ~phantom, replace(
+            check, missed_objects=max(check.missed_objects - len(dropped), 0),
+            missed_px=max(check.missed_px - px, 0), phantoms_dropped=len(dropped),
+            phantom_px=px)
+
+    def _heights_from(self, pair: StereoPair, frame: BufferedFrame, objects: np.ndarray
+                      ) -> np.ndarray:
+        """Heights (mm, NaN where not measured) of ``objects`` matched again, unpainted,
+        with ``frame``, one of the frames between the pair's (``pair.between``; moved onto
+        the later frame's rows like the pair's earlier one: :meth:`_aligned_across`)."""
+        cfg = self.config
+        second = self._aligned_across(replace(pair, right=frame,
+                                              travel_px=pair.travel_from(frame),
+                                              cross_shift_px=0.0))
+        travel = second.travel_px
+        baseline_mm = travel / self.px_per_mm
+        d_lo = float(height_to_disparity(cfg.min_height_mm, self.camera, baseline_mm=baseline_mm))
+        d_hi = float(height_to_disparity(cfg.max_height_mm, self.camera, baseline_mm=baseline_mm))
+        min_d = math.floor(d_lo - travel) - 1
+        num_d = max(4, math.ceil(d_hi - travel) + 2 - min_d)
+        box = self._match_box(objects | self._room_near(objects), math.floor(travel), min_d,
+                              num_d, crop_to_objects=True)
+        heights = np.full(objects.shape, np.nan, np.float32)
+        if box is None:
+            return heights
+        prepared = prepare_pair(second.left.image, second.right.image, second.left.foreground,
+                                second.right.foreground, travel, paint_belt=False,
+                                subpixel=True, window=box)
+        residual, confidence, validity = self._match_visible(prepared, min_d, num_d)
+        disparity, _ = self._without_unseen(residual, confidence, validity, prepared, travel,
+                                            geometric=True)
+        heights[box] = disparity_to_height(disparity[box], self.camera,
+                                           baseline_mm=baseline_mm)
+        return heights
 
     def _outlines_at_belt(self, pair: StereoPair, travel: float, disparity: np.ndarray,
                           foreground: np.ndarray, margin_px: int) -> np.ndarray:

@@ -224,6 +224,12 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "static_px": int(np.count_nonzero(result.validity & STATIC)),
         "static_objects_dropped": getattr(result, "static_objects_dropped", 0),
         "cross_shift_px": round(result.pair.cross_shift_px, 4),
+        # only where the travels scattered beyond their sigmas (travel_sigma_px widened)
+        **({"travel_scatter_px": round(result.pair.travel_scatter_px, 6)}
+           if result.pair.travel_scatter_px > 0 else {}),
+        # only where phantoms were dropped (pipeline.phantoms)
+        **({"phantoms_dropped": result.check.phantoms_dropped,
+            "phantom_px": result.check.phantom_px} if result.check.phantoms_dropped else {}),
     }
 
 

@@ -455,6 +455,46 @@ def compression_warning(bits_per_pixel: float | None, belt_texture_dn: list[floa
             "in summary.json)")
 
 
+def phantom_tally(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """The phantoms the pairs dropped (``phantoms_dropped`` of their records): ``objects``,
+    ``px`` and the ``pairs`` that had any."""
+    pairs = [int(r["pair"]) for r in records if r.get("phantoms_dropped")]
+    return {"objects": sum(int(r.get("phantoms_dropped") or 0) for r in records),
+            "px": sum(int(r.get("phantom_px") or 0) for r in records), "pairs": pairs}
+
+
+def compression_artefact_warnings(records: list[dict[str, Any]],
+                                  scatter_ratio: float) -> list[str]:
+    """The run's warnings about what a compressed video's encoder did, as the pairs found
+    it: phantom objects dropped (:mod:`motionstereo.pipeline.phantoms`), and belt travels
+    scattering from frame to frame ``scatter_ratio`` times beyond their sigmas, which
+    widened the pairs' travel sigmas (:mod:`motionstereo.motion.scatter`)."""
+    out = []
+    phantoms = phantom_tally(records)
+    if phantoms["objects"]:
+        pairs = phantoms["pairs"]
+        listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+        out.append(
+            f"{phantoms['objects']} object candidate(s) ({phantoms['px']} px) in "
+            f"{len(pairs)} pair(s) (pair {listed}) were dropped as phantoms: the segmenter "
+            "did not see them, and matched again with a frame between the pair's their "
+            "heights changed with the baseline (a real object's height stays the same; a "
+            "block of belt texture an encoder displaced does not); see the "
+            "segmentation_check column of pairs.csv and phantoms_dropped in summary.json")
+    widened = [float(r["travel_scatter_px"]) for r in records
+               if isinstance(r.get("travel_scatter_px"), int | float)]
+    if widened:
+        out.append(
+            f"the measured belt travels scatter from frame to frame up to "
+            f"{scatter_ratio:.0f} times more than their own uncertainties say (a compressed "
+            "video's encoder moving the belt's texture by its own motion, or a belt that "
+            f"shakes): the travel sigma of {len(widened)} pair(s) was widened by up to "
+            f"{max(widened):.3g} px per frame of the pair (travel_sigma_px of pairs.csv, "
+            "travel_scatter_px in pairs/<pair>.json); their heights may be biased by as "
+            "much")
+    return out
+
+
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
@@ -487,6 +527,8 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn)
     if compressed:
         warnings.append(compressed)
+    warnings.extend(compression_artefact_warnings(t["records"],
+                                                  tally.pipeline.travel_scatter.max_ratio))
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
@@ -538,6 +580,9 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
                                   target_disparity_px=config.target_disparity_px))
     foreground = _foreground_record(config, pipeline, t["modes"], t["disagreeing"],
                                     t["missed_objects"])
+    phantoms = phantom_tally(records)
+    if phantoms["objects"]:  # (absent when none: the clean runs' summaries stay as they were)
+        foreground["phantoms_dropped"] = phantoms
     warnings = _run_warnings(tally, motion, t)
     n_frames = len(motion.frames)
     summary = {
