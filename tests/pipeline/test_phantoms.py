@@ -71,14 +71,21 @@ def test_a_displaced_block_changes_height_with_the_baseline_and_an_object_does_n
 
 def test_only_objects_the_segmenter_did_not_see_are_judged() -> None:
     """An object mostly under the segmenter's mask is seen (the colours confirm it); one
-    beside it is not; fragments under ``min_px`` are left alone."""
-    fg = np.zeros((50, 120), bool)
+    beside it is not; fragments under ``min_px`` are left alone; with ``core_px``, a broad
+    part of a seen object beyond the mask is judged on its own, its thin rim is not."""
+    fg = np.zeros((60, 160), bool)
     fg[5:25, 5:25] = fg[5:25, 60:80] = fg[40:43, 100:103] = True
+    fg[30:58, 110:150] = True  # seen over 28 x 20 px, a 28 x 18 px part beyond the mask
     seg = np.zeros_like(fg)
     seg[5:25, 5:20] = True
-    unseen = unseen_objects(fg, seg, min_px=20)
-    assert set(np.unique(unseen[fg])) == {0, 1}
+    seg[30:58, 110:130] = True
+    unseen, objects = unseen_objects(fg, seg, min_px=20)
+    assert objects == 1 and set(np.unique(unseen[fg])) == {0, 1}
     assert (unseen[5:25, 60:80] == 1).all() and not unseen[5:25, 5:25].any()
+    unseen, objects = unseen_objects(fg, seg, min_px=20, core_px=3)
+    assert objects == 1 and set(np.unique(unseen[fg])) == {0, 1, 2}
+    assert (unseen[30:58, 133:150] == 2).all() and not unseen[30:58, 110:130].any()
+    assert not unseen[5:25, 20:25].any()  # the 5 px rim of the first object
 
 
 def test_scatter_beyond_the_sigmas_widens_and_agreeing_travels_do_not() -> None:

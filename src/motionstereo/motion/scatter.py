@@ -11,9 +11,10 @@ chains; 9 of 11 negative on lab-sd at CRF 32), so a pair's travel is off by the 
 frames' errors while its formal sigma says 0.002 px.
 
 :class:`TravelScatter` keeps the last frames' speeds and says, for each new pair, how much
-per-frame scatter the sigmas do not explain (robustly: the median absolute difference of
-consecutive speeds, so one genuine speed change does not count); the pipeline widens a
-pair's travel sigma by that scatter times its frames (errors taken as fully correlated).
+per-frame scatter the sigmas do not explain (the root mean square difference of
+consecutive speeds, without jumps far beyond the median one: a genuine speed change does
+not count); the pipeline widens a pair's travel sigma by that scatter and a common bias as
+large (:data:`BIAS_SHARE`), times its frames (errors taken as fully correlated).
 """
 
 from __future__ import annotations
@@ -29,9 +30,13 @@ SCATTER_WINDOW = 30
 #: the clean lab-sd: up to 5 over a few frames; lab-sd at CRF 24: 23; docs/results.md,
 #: 2026-12-21, phantom objects and overconfident travel)
 MIN_SCATTER_RATIO = 8.0
-#: median |difference| of two unit normals, divided by sqrt(2): ``median |v_i - v_i-1| /
-#: _MAD_TO_SIGMA`` estimates one speed's standard deviation
-_MAD_TO_SIGMA = 0.6745 * math.sqrt(2.0)
+#: a difference of consecutive speeds this many times the median one is a change of the
+#: belt's speed, not scatter (left out)
+_JUMP_FACTOR = 10.0
+#: the part of a compressed video's per-frame travel error common to all frames (its mean),
+#: as a share of their scatter: lab-sd at CRF 24, 28, 32: 0.94, 0.90, 1.18; the scatter
+#: cannot show it, so a pair's travel sigma allows for one this large (docs/results.md)
+BIAS_SHARE = 1.0
 
 
 class TravelScatter:
@@ -72,11 +77,16 @@ class TravelScatter:
 
     def excess_px(self) -> float:
         """Per-frame travel scatter (px, one standard deviation) the sigmas do not explain;
-        0 while the speeds agree within ``min_ratio`` times their sigmas, or with fewer
-        than two differences."""
-        if len(self._diffs) < 2:
+        0 while the speeds agree within ``min_ratio`` times their sigmas (one difference
+        is enough to tell: a Gaussian one beyond 8 sigmas is practically never seen), or
+        before two consecutive speeds of one estimator."""
+        if not self._diffs:
             return 0.0
-        observed = float(np.median(self._diffs)) / _MAD_TO_SIGMA
+        diffs = np.asarray(self._diffs)
+        # root mean square, without what jumps far beyond the median (a speed change): the
+        # encoder's errors come in runs of frames, which a median would not see
+        kept = diffs[diffs <= _JUMP_FACTOR * max(float(np.median(diffs)), 1e-12)]
+        observed = float(np.sqrt(np.mean(kept ** 2)) / math.sqrt(2.0))
         expected = float(np.median(self._expected))
         ratio = observed / expected if expected > 0 else math.inf
         self.max_ratio = max(self.max_ratio, ratio)

@@ -33,7 +33,7 @@ from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
 from motionstereo.motion.measure import NOTE_KEYPOINTS_ON_OBJECTS, BeltMotion
 from motionstereo.motion.odometry import BeltOdometry
-from motionstereo.motion.scatter import TravelScatter
+from motionstereo.motion.scatter import BIAS_SHARE, TravelScatter
 from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
@@ -752,12 +752,16 @@ class MotionStereoPipeline:
     def _with_scatter(self, pair: StereoPair) -> StereoPair:
         """The pair with its travel sigma widened by the per-frame scatter of the measured
         travels that their sigmas do not explain (:class:`~motionstereo.motion.scatter.
-        TravelScatter`: a compressed video's encoder drift), times its frames (the drift is
-        common to consecutive frames: their errors add up); unchanged where there is none."""
+        TravelScatter`: a compressed video's encoder drift) and a bias as large, times its
+        frames (the drift is common to consecutive frames: their errors add up); unchanged
+        where there is none."""
         excess = self.travel_scatter.excess_px()
         if not excess > 0:
             return pair
-        spread = excess * max(pair.left.index - pair.right.index, 1)
+        # the scatter, and a bias common to the frames as large (BIAS_SHARE: the scatter
+        # cannot show it), over each of the pair's frames
+        spread = (excess * math.hypot(1.0, BIAS_SHARE)
+                  * max(pair.left.index - pair.right.index, 1))
         return replace(pair, travel_sigma_px=math.hypot(pair.travel_sigma_px, spread),
                        travel_scatter_px=excess)
 
@@ -1328,8 +1332,8 @@ class MotionStereoPipeline:
         baselines are those of the frames between the pair's, ``pair.between``), counted in
         the check (``phantoms_dropped``,
         ``phantom_px``; they are no longer objects the segmenter missed)."""
-        unseen = unseen_objects(foreground, setup.segmented,
-                                min_px=self._min_object_px)
+        unseen, whole = unseen_objects(foreground, setup.segmented, min_px=self._min_object_px,
+                                core_px=max(1, round(_LOW_CORE_MM * self.px_per_mm)))
         box = mask_box(unseen > 0)
         between = [f for f in pair.between if pair.travel_from(f) >= 1.0]
         if box is None or not between:
@@ -1345,10 +1349,11 @@ class MotionStereoPipeline:
             return foreground, check
         phantom = np.isin(unseen, [v.label for v in dropped])
         px = sum(v.pixels for v in dropped)
+        missed = [v for v in dropped if v.label <= whole]  # (not the parts of seen objects)
         return foreground & ~phantom, replace(
-            check, missed_objects=max(check.missed_objects - len(dropped), 0),
-            missed_px=max(check.missed_px - px, 0), phantoms_dropped=len(dropped),
-            phantom_px=px)
+            check, missed_objects=max(check.missed_objects - len(missed), 0),
+            missed_px=max(check.missed_px - sum(v.pixels for v in missed), 0),
+            phantoms_dropped=len(dropped), phantom_px=px)
 
     def _heights_from(self, pair: StereoPair, frame: BufferedFrame, objects: np.ndarray
                       ) -> np.ndarray:

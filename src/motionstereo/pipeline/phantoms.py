@@ -13,7 +13,8 @@ while the displaced block's excess does not (it stays ``delta`` where the block 
 later frame, or vanishes where it was in the earlier one), so its height changes with the
 baseline. :func:`parallax_verdicts` compares each object's median height at the two
 baselines (every frame between the pair's, up to two); only objects the segmenter did not
-see are tested (the others the colours confirm).
+see are tested (the others the colours confirm), and the broad parts of a seen one beyond
+the segmenter's mask (a phantom joined to it).
 """
 
 from __future__ import annotations
@@ -58,19 +59,24 @@ class ParallaxVerdict:
 
 
 def unseen_objects(foreground: np.ndarray, segmented: np.ndarray, *, min_px: int,
-                   min_covered: float = 0.5) -> np.ndarray:
-    """The objects of ``foreground`` the segmenter did not see, labelled.
+                   core_px: int = 0, min_covered: float = 0.5) -> tuple[np.ndarray, int]:
+    """The objects of ``foreground`` the segmenter did not see, and the broad parts of
+    those it saw that lie beyond its mask, labelled.
 
     An object counts as seen where the segmenter's mask (and 2 px around it) covers at least
     ``min_covered`` of it, as in :func:`~motionstereo.pipeline.foreground.
-    refine_with_segmenter`; objects under ``min_px`` pixels are left out (fragments).
+    refine_with_segmenter`; objects under ``min_px`` pixels are left out (fragments). With
+    ``core_px``, a seen object's pixels beyond the mask form parts of their own where they
+    survive an erosion by ``core_px`` (a phantom joined to a real object; not the thin
+    rims the matcher's window fattens an object by), of ``min_px`` pixels or more.
 
     Returns:
-        ``(H, W)`` int32: 0, or the label (1, 2, ...) of an unseen object.
+        ``(labels, objects)``: ``(H, W)`` int32, 0 or the label of an unseen object (1 to
+        ``objects``) or part (above).
     """
     n, labels = cv2.connectedComponents(foreground.astype(np.uint8), connectivity=8)
     if n <= 1:
-        return np.zeros(foreground.shape, np.int32)
+        return np.zeros(foreground.shape, np.int32), 0
     near = cv2.dilate(segmented.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
     area = np.bincount(labels.ravel(), minlength=n)
     covered = np.bincount(labels[near & foreground], minlength=n)
@@ -78,7 +84,19 @@ def unseen_objects(foreground: np.ndarray, segmented: np.ndarray, *, min_px: int
     unseen &= area >= min_px
     unseen[0] = False
     keep = np.cumsum(unseen).astype(np.int32) * unseen
-    return keep[labels]
+    out, objects = keep[labels], int(keep.max(initial=0))
+    beyond = foreground & ~near & (out == 0)
+    if core_px <= 0 or not beyond.any():
+        return out, objects
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * core_px + 1,) * 2)
+    core = cv2.erode(beyond.astype(np.uint8), disk).astype(bool)
+    n_part, parts = cv2.connectedComponents(beyond.astype(np.uint8), connectivity=8)
+    broad = np.zeros(n_part, bool)
+    broad[np.unique(parts[core])] = True
+    broad &= np.bincount(parts.ravel(), minlength=n_part) >= min_px
+    broad[0] = False
+    numbers = (np.cumsum(broad).astype(np.int32) + objects) * broad
+    return np.where(out > 0, out, numbers[parts]), objects
 
 
 def parallax_verdicts(labels: np.ndarray, height_mm: np.ndarray,
