@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from motionstereo.motion.scatter import TravelScatter
+from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer
 from motionstereo.pipeline.phantoms import parallax_verdicts, unseen_objects
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene
@@ -67,6 +68,26 @@ def test_a_displaced_block_changes_height_with_the_baseline_and_an_object_does_n
     # one baseline that agrees does not save an object another one gives away
     assert [v.phantom for v in parallax_verdicts(labels, h1, [h1, h2])] == [
         False, True, True, False]
+
+
+def test_a_pair_carries_the_frames_between_its_own_as_shorter_baselines() -> None:
+    """Frames 20 px apart and a 60 px baseline: pair 3-0 carries frames 2 and 1 (a third and
+    two thirds of its travel); with 30 px steps (pair 2-0) the one frame between; adjacent
+    frames carry none."""
+    def frame(i: int, pos: float) -> BufferedFrame:
+        return BufferedFrame(i, i / 30, np.zeros((4, 4), np.uint8), np.zeros((4, 4), bool),
+                             pos, 0.01)
+
+    buf = FrameBuffer(60.0)
+    pair = [buf.push(frame(i, 20.0 * i)) for i in range(4)][3]
+    assert [f.index for f in pair.between] == [2, 1]
+    assert [pair.travel_from(f) for f in pair.between] == [20.0, 40.0]
+    buf = FrameBuffer(60.0)
+    pair = [buf.push(frame(i, 30.0 * i)) for i in range(3)][2]
+    assert [f.index for f in pair.between] == [1]
+    buf = FrameBuffer(60.0)
+    pair = [buf.push(frame(i, 60.0 * i)) for i in range(2)][1]
+    assert pair.between == ()
 
 
 def test_only_objects_the_segmenter_did_not_see_are_judged() -> None:

@@ -544,8 +544,6 @@ class MotionStereoPipeline:
         #: frames that completed no pair: the belt had not moved since the last pair's
         #: later frame (stood still, or a repeated capture; see ``FrameBuffer``)
         self.unmoved_frames: list[int] = []
-        #: (later frame, verdict) of every object tested for a phantom (:meth:`_without_phantoms`)
-        self.phantom_verdicts: list[tuple[int, Any]] = []
         #: the per-frame travels' scatter beyond their sigmas (:meth:`_with_scatter`)
         self.travel_scatter = TravelScatter()
         self._last_t_s: float | None = None
@@ -633,7 +631,6 @@ class MotionStereoPipeline:
         self.unmoved_frames = buffer.unmoved_frames  # filled as the frames come
         self.travel_scatter = TravelScatter()
         self._last_t_s: float | None = None
-        self.phantom_verdicts = []
         if self.segmenter is not None:
             self.segmenter.reset()
         self._completed = self._emitted = 0
@@ -1343,7 +1340,6 @@ class MotionStereoPipeline:
                                            baseline_mm=setup.baseline_mm)
         verdicts = parallax_verdicts(unseen, heights, [
             self._heights_from(pair, frame, unseen > 0) for frame in between])
-        self.phantom_verdicts.extend((pair.left.index, v) for v in verdicts)
         dropped = [v for v in verdicts if v.phantom]
         if not dropped:
             return foreground, check
