@@ -17,6 +17,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from motionstereo.motion.scatter import TravelScatter
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer
@@ -156,6 +157,7 @@ def _with_displaced_block(clip: Path, folder: Path, *, frame: int, box: tuple[sl
     return folder
 
 
+@pytest.mark.slow  # a 5-frame render and a 2-pair run: about 20 s on the shared 2 CPUs
 def test_a_displaced_block_of_belt_is_dropped_loudly_and_the_pyramid_kept(
         tmp_path: Path) -> None:
     """lab-sd (5 frames: pairs 3-0 and 4-1, the pyramid whole in view) with a 60 x 60 px
