@@ -630,7 +630,7 @@ class MotionStereoPipeline:
                              tolerance=cfg.baseline_tolerance)
         self.unmoved_frames = buffer.unmoved_frames  # filled as the frames come
         self.travel_scatter = TravelScatter()
-        self._last_t_s: float | None = None
+        self._last_t_s = None
         if self.segmenter is not None:
             self.segmenter.reset()
         self._completed = self._emitted = 0
@@ -1324,11 +1324,11 @@ class MotionStereoPipeline:
     def _without_phantoms(self, pair: StereoPair, setup: _PairSetup, disparity: np.ndarray,
                           foreground: np.ndarray, check: SegmenterCheck
                           ) -> tuple[np.ndarray, SegmenterCheck]:
-        """The objects without the phantoms among those the segmenter did not see: heights
-        that change with the baseline (:mod:`motionstereo.pipeline.phantoms`; the second
-        baselines are those of the frames between the pair's, ``pair.between``), counted in
-        the check (``phantoms_dropped``,
-        ``phantom_px``; they are no longer objects the segmenter missed)."""
+        """The objects without the phantoms among those the segmenter did not see (and the
+        broad parts of seen ones beyond its mask): heights that change with the baseline
+        (:mod:`motionstereo.pipeline.phantoms`; the other baselines are those of the frames
+        between the pair's, ``pair.between``), counted in the check (``phantoms_dropped``,
+        ``phantom_px``; a dropped object is no longer one the segmenter missed)."""
         unseen, whole = unseen_objects(foreground, setup.segmented, min_px=self._min_object_px,
                                 core_px=max(1, round(_LOW_CORE_MM * self.px_per_mm)))
         box = mask_box(unseen > 0)
