@@ -100,8 +100,9 @@ _log = logging.getLogger(__name__)
 HEIGHT_PNG_OFFSET_MM = 1000.0
 #: raised whenever what a finished pair's products hold changes (a run made by another
 #: version is redone, not resumed): 2 = objects measured on their own outlines, from above;
-#: 4 = the objects' separate tops counted (``peaks``)
-PRODUCTS_VERSION = 4
+#: 4 = the objects' separate tops counted (``peaks``); 5 = what reads below the belt blanked
+#: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped
+PRODUCTS_VERSION = 5
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
