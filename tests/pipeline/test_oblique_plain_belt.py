@@ -83,19 +83,24 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     e = np.concatenate(errors)
     p95 = float(np.percentile(np.abs(e), 95))
     print(f"oblique box: median {np.median(e):+.2f} mm, p95 |e| {p95:.2f} mm, tops {tops}")
-    # the box's top (150 mm) read 65 mm; it now reads 2-6 mm low (the contact's 3rd
-    # percentile sits a few mm up the box's faces: the baselines come out 1-1.5 % long)
-    assert all(138.0 < top < 153.0 for top in tops), tops
-    assert p95 < 20.0  # 100 mm before; the target is 5 mm (issue 19)
+    # the box's top (150 mm) read 65 mm, then 2-6 mm low: the contact's 3rd percentile sat
+    # up the face the box shows the camera (its heights spread evenly from the belt up, its
+    # foot rounded by the matcher), the baselines 1-1.5 % long; the floor is now
+    # extrapolated along that face (reconstruct.belt_contact): 148.9-151.2 mm
+    assert all(147.0 < top < 153.0 for top in tops), tops
+    assert p95 < 11.0  # 100 mm, then 12-13; the target is 5 mm (issue 19)
     boxes = [o for o in csv.DictReader(open(out / "objects.csv"))
              if float(o["max_height_mm"]) > 100.0]
     heights = [float(o["max_height_mm"]) for o in boxes]
-    assert heights and all(abs(h / 150.0 - 1) < 0.04 for h in heights), heights
+    # the maximum (of the heights median-filtered over 5 px) reads the top's noise above it:
+    # +1.7..+4.1 % now that the top is at its height (the low baseline hid it before)
+    assert heights and all(0.99 < h / 150.0 < 1.05 for h in heights), heights
     # the belt at the box's near foot, labelled and read near the top's height (a plain
     # belt's unpainted rim), put points 100-150 mm before the box: it read 207-255 mm
     # across (150) and 274-307 mm along (200, the view's edge cuts it); those points float
-    # over belt the camera sees and leave the outline (143-188 x 196-240 mm; what is left
-    # across is mostly the top reading 5-10 mm low: its far edge lies 13-16 mm beyond)
+    # over belt the camera sees and leave the outline (143-188 x 196-240 mm; the top read
+    # 5-10 mm low then, but with it at its height the 64-frame clip's box is still 185 mm
+    # across, 188 before: the excess is not the top's height)
     sizes = [(float(o["length_mm"]), float(o["width_mm"])) for o in boxes]
     assert all(w < 200.0 and length < 250.0 for length, w in sizes), sizes
     # the top beyond the belt's far edge is the box's: looked for at the travel measured on

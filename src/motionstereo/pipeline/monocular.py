@@ -1356,6 +1356,9 @@ class MotionStereoPipeline:
                      ) -> tuple[Reconstruction, ContactCorrection | None, float]:
         """Reproject the disparity; with the belt-contact correction the objects' feet set
         the travel (the belt pixels ``belt`` moved to it in place) and it is reprojected again.
+        The aligned grid is top-down, its nadir the aligned camera's principal point: the
+        correction is given it and the belt (the pixels of the belt outside the objects) to
+        find the faces seen at the objects' feet (:mod:`motionstereo.reconstruct.belt_contact`).
 
         Returns:
             ``(reconstruction, belt-contact correction or None, baseline mm)``.
@@ -1366,9 +1369,13 @@ class MotionStereoPipeline:
         contact = None
         if setup.use_contact:
             measured = ((validity & vbits.VALID) > 0) & ((validity & vbits.FILLED) == 0)
+            # the belt and the nadir: faces seen obliquely at the objects' feet (their
+            # heights spread evenly from the belt up) have the floor extrapolated along them
             contact = belt_contact_travel(
                 recon.height_mm, foreground & measured, setup.travel,
-                self.camera.belt_distance_mm, percentile=cfg.belt_contact_percentile)
+                self.camera.belt_distance_mm, percentile=cfg.belt_contact_percentile,
+                belt=~foreground & ~self._not_belt,
+                nadir_px=tuple(map(float, self.camera.principal_point_px)))
             if contact.applied:
                 baseline_mm = contact.travel_px / self.px_per_mm
                 if belt is not None:

@@ -25,6 +25,23 @@ belt have a thickness of their own: a tail fan 2 mm thick makes a flat floor tha
 cannot see); through ``dT/dh_f = T / (Z_b - h_f)`` that gives the travel's sigma
 (on the rendered `sea-fish-round` clip the corrected travel was 0.2 % or less from the truth,
 the objects' own travel 1.7-2.2 % long).
+
+**Faces seen obliquely.** Far from the nadir a camera sees the faces of tall objects that
+look towards it (in the aligned top-down image every point of an object lies away from the
+nadir, by ``h / (Z_b - h)`` of its foot's distance from it): a vertical face of height ``H``
+whose foot lies ``D`` px from the nadir spans ``D H / (Z_b - H)`` px of the image, its
+pixels spread evenly over the heights ``0..H``. Its low tail holds no concentration of
+pixels at the belt, and the matcher rounds the corner where the face meets the belt (the
+foot of the 150 mm box of `oblique-sd` read about 9 mm high): the 3rd percentile lies that
+far up the face and the baseline comes out 1-1.5 % long. Where the objects' feet that face
+the nadir (:func:`feet_facing_nadir`) would show such a face at least
+:data:`FACE_MIN_PX` wide (:func:`face_extent_px`), the floor is extrapolated along the
+face's even spread instead: ``p - (p_3p - p) / 2`` with ``p`` the percentile (exact for
+heights spread evenly from the floor up, and unmoved by height noise narrower than the
+stretch between the two percentiles: a ramp blurred by a symmetric noise keeps its
+asymptote). Objects whose faces are narrower (fish 20-30 mm high: 5-13 px at their feet on
+`sea`) keep the percentile: their low tail is the noise about rims and fins at the belt,
+where the extrapolation would reach below the belt by a quarter of the noise's width.
 """
 
 from __future__ import annotations
@@ -37,6 +54,13 @@ from motionstereo.errors import InputError
 
 #: how far above the belt the parts taken as touching it may be (a tail fan, a rim), mm
 CONTACT_ALLOWANCE_MM = 2.0
+#: a face at the objects' feet at least this wide in the image, px, spreads its pixels
+#: evenly over its heights beyond the matcher's rounding of its foot (a census window and
+#: the smoothing of its paths: 10-20 px): the floor is extrapolated along it
+#: (`oblique-sd`: 31-219 px, median 142; the fish of `sea` and `sea-fish-round`: 5-13 px)
+FACE_MIN_PX = 20.0
+#: the objects' top, for the faces' extent: this percentile of their heights
+FACE_TOP_PERCENTILE = 95.0
 
 
 @dataclass(frozen=True)
@@ -56,6 +80,9 @@ class ContactCorrection:
             (NaN when too few object pixels).
         travel_sigma_px: uncertainty of ``travel_px`` the floor's gives (NaN when not
             ``applied``: the input travel's own uncertainty stands).
+        face_px: width in the image of a vertical face at the objects' feet that face the
+            nadir (:func:`face_extent_px`; NaN without the nadir and the belt); at least
+            :data:`FACE_MIN_PX`, the floor was extrapolated along the faces.
     """
 
     travel_px: float
@@ -66,6 +93,84 @@ class ContactCorrection:
     reason: str = ""
     floor_sigma_mm: float = float("nan")
     travel_sigma_px: float = float("nan")
+    face_px: float = float("nan")
+
+
+def feet_facing_nadir(objects: np.ndarray, belt: np.ndarray,
+                      nadir_px: tuple[float, float]) -> np.ndarray:
+    """The objects' pixels where the camera sees them meet the belt: those whose neighbour one
+    pixel towards the nadir is belt (on a top-down grid an object's points lie away from the
+    nadir from their feet, so its outline there is its foot; on the other sides the outline
+    is the silhouette of its higher parts, standing over the belt beyond).
+
+    Args:
+        objects: ``(H, W)`` bool, the objects' pixels.
+        belt: ``(H, W)`` bool, the pixels labelled belt (not objects, not outside the belt).
+        nadir_px: ``(u, v)`` of the pixel below the camera centre (may lie off the grid).
+
+    Returns:
+        ``(H, W)`` bool; pixels within half a pixel of the nadir are never feet.
+    """
+    obj = np.asarray(objects, dtype=bool)
+    belt = np.asarray(belt, dtype=bool)
+    if obj.ndim != 2 or belt.shape != obj.shape:
+        raise InputError(f"objects {obj.shape} and belt {belt.shape} must be the same HxW")
+    rows, cols = np.nonzero(obj)
+    du, dv = float(nadir_px[0]) - cols, float(nadir_px[1]) - rows
+    r = np.hypot(du, dv)
+    ok = r > 0.5
+    u = np.rint(cols[ok] + du[ok] / r[ok]).astype(np.int64)
+    v = np.rint(rows[ok] + dv[ok] / r[ok]).astype(np.int64)
+    inside = (u >= 0) & (u < obj.shape[1]) & (v >= 0) & (v < obj.shape[0])
+    feet = np.zeros_like(obj)
+    keep = np.flatnonzero(ok)[inside]
+    feet[rows[keep], cols[keep]] = belt[v[inside], u[inside]]
+    return feet
+
+
+def face_extent_px(feet: np.ndarray, face_height_mm: float, nadir_px: tuple[float, float],
+                   belt_distance_mm: float) -> float:
+    """How wide, px, a vertical face of ``face_height_mm`` standing at the objects' feet
+    would be in the image: ``D H / (Z_b - H)``, ``D`` the feet's median distance from the
+    nadir, px (0 without feet or height).
+
+    Args:
+        feet: ``(H, W)`` bool, the feet (:func:`feet_facing_nadir`).
+        face_height_mm: ``H``, the objects' height above their floor, mm.
+        nadir_px: ``(u, v)`` of the pixel below the camera centre.
+        belt_distance_mm: ``Z_b``, mm.
+    """
+    rows, cols = np.nonzero(np.asarray(feet, dtype=bool))
+    height = min(float(face_height_mm), 0.5 * float(belt_distance_mm))
+    if rows.size == 0 or not height > 0:
+        return 0.0
+    distance = float(np.median(np.hypot(cols - float(nadir_px[0]), rows - float(nadir_px[1]))))
+    return distance * height / (float(belt_distance_mm) - height)
+
+
+def _height_above_floor(values: np.ndarray, percentile: float,
+                        belt_distance_mm: float) -> float:
+    """The objects' top (:data:`FACE_TOP_PERCENTILE` of their heights) above their floor
+    (``percentile``), mm, at the scale the floor's travel gives: heights computed with a
+    travel ``r`` times the belt's read ``h' = Z_b - r (Z_b - h)``, and the floor ``h_f``
+    says ``r = 1 - h_f / Z_b``."""
+    z_b = float(belt_distance_mm)
+    floor, top = (float(v) for v in np.percentile(values, [percentile, FACE_TOP_PERCENTILE]))
+    ratio = 1.0 - floor / z_b
+    return z_b - (z_b - top) / ratio if ratio > 0 else 0.0
+
+
+def _floor_of(values: np.ndarray, percentile: float, face_px: float) -> tuple[float, float]:
+    """The floor of the objects' heights and its uncertainty (see the module's notes):
+    ``percentile`` of them, or, along faces at least :data:`FACE_MIN_PX` wide, extrapolated
+    from it and the percentile three times as high."""
+    floor = float(np.percentile(values, percentile))  # alone: a list of q rounds otherwise
+    low, high = (float(v) for v in np.percentile(
+        values, [percentile / 2, min(2 * percentile, 50.0)]))
+    floor_sigma = float(np.hypot((high - low) / 2, CONTACT_ALLOWANCE_MM))
+    if face_px >= FACE_MIN_PX:
+        floor -= (float(np.percentile(values, min(3 * percentile, 50.0))) - floor) / 2
+    return floor, floor_sigma
 
 
 def belt_contact_travel(
@@ -76,6 +181,8 @@ def belt_contact_travel(
     *,
     percentile: float = 3.0,
     min_pixels: int = 200,
+    belt: np.ndarray | None = None,
+    nadir_px: tuple[float, float] | None = None,
 ) -> ContactCorrection:
     """Travel that puts the objects' lowest visible parts on the belt.
 
@@ -88,6 +195,11 @@ def belt_contact_travel(
         percentile: the floor is this percentile of the object heights (the contact parts
             must cover at least this share of the objects' visible area).
         min_pixels: fewer usable object pixels leave the travel unchanged.
+        belt: ``(H, W)`` bool, the pixels labelled belt, and ``nadir_px``, ``(u, v)`` of the
+            pixel below the camera centre on a top-down grid: with both, where the objects'
+            feet facing the nadir would show faces at least :data:`FACE_MIN_PX` wide, the
+            floor is extrapolated along them (see the module's notes); without, the
+            percentile stands.
 
     Returns:
         A :class:`ContactCorrection`; ``applied`` False (with a reason) when the travel is
@@ -103,20 +215,26 @@ def belt_contact_travel(
         raise InputError(f"belt distance must be > 0 mm, got {belt_distance_mm}")
     if not 0 < percentile < 50:
         raise InputError(f"percentile must be in (0, 50), got {percentile}")
-    values = h[m & np.isfinite(h)]
+    if (belt is None) != (nadir_px is None):
+        raise InputError("the belt and the nadir go together (the faces need both)")
+    usable = m & np.isfinite(h)
+    values = h[usable]
     n = int(values.size)
     if n < min_pixels:
         return ContactCorrection(float(travel_px), float(travel_px), float("nan"), n, False,
                                  f"{n} object pixels (< {min_pixels})")
-    floor = float(np.percentile(values, percentile))  # alone: a list of q rounds otherwise
-    low, high = (float(v) for v in np.percentile(
-        values, [percentile / 2, min(2 * percentile, 50.0)]))
-    floor_sigma = float(np.hypot((high - low) / 2, CONTACT_ALLOWANCE_MM))
+    face_px = float("nan")
+    if belt is not None and nadir_px is not None:
+        face_px = face_extent_px(feet_facing_nadir(usable, belt, nadir_px),
+                                 _height_above_floor(values, percentile, belt_distance_mm),
+                                 nadir_px, belt_distance_mm)
+    floor, floor_sigma = _floor_of(values, percentile, face_px)
     if floor >= 0:
         return ContactCorrection(float(travel_px), float(travel_px), floor, n, False,
                                  f"the objects' floor reads {floor:+.1f} mm, above the belt "
-                                 "(contact hidden); travel kept", floor_sigma_mm=floor_sigma)
+                                 "(contact hidden); travel kept", floor_sigma_mm=floor_sigma,
+                                 face_px=face_px)
     corrected = belt_distance_mm * float(travel_px) / (belt_distance_mm - floor)
     sigma = corrected * floor_sigma / (belt_distance_mm - floor)
     return ContactCorrection(corrected, float(travel_px), floor, n, True,
-                             floor_sigma_mm=floor_sigma, travel_sigma_px=sigma)
+                             floor_sigma_mm=floor_sigma, travel_sigma_px=sigma, face_px=face_px)
