@@ -56,7 +56,8 @@ def test_hidden_contact_and_few_pixels_leave_the_travel() -> None:
 @pytest.mark.slow
 def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
     """The lab pyramid on a belt without texture: its travel, measured on the pyramid, reads
-    it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights."""
+    it ~40 mm low; its sloping sides reach the belt, so belt contact recovers the heights
+    (the floor extrapolated along the sides, whose heights spread evenly from the belt up)."""
     from motionstereo.evaluate.reconstruction import evaluate_run
     from motionstereo.pipeline.monocular import PipelineConfig
     from motionstereo.pipeline.run import make_segmenter_for, run_clip
@@ -73,4 +74,6 @@ def test_pyramid_on_a_plain_belt_end_to_end(tmp_path) -> None:
                  segmenter=make_segmenter_for("threshold", geometry))
         medians[mode] = evaluate_run(out, clip, cloud_pairs=0)["height_error_objects"]["median_mm"]
     assert medians["off"] < -25.0
-    assert abs(medians["auto"]) < 4.0
+    # -3.86 mm with the 3rd percentile (it sits up the sloping sides); the pyramid's sides
+    # span 21-32 px at its feet, so the floor is extrapolated along them: -1.76 mm
+    assert abs(medians["auto"]) < 3.0
