@@ -105,3 +105,17 @@ def test_the_feet_are_the_outline_facing_the_nadir() -> None:
         feet_facing_nadir(box, ~box[:10], NADIR_PX)
     with pytest.raises(InputError):
         belt_contact_travel(truth, box, 100.0, Z_B, belt=~box)
+
+
+def test_the_extrapolation_follows_the_percentile() -> None:
+    """With the 10th percentile the line through it and the 30th reaches the belt too (to
+    0.4 %: a vertical face's heights spread a little less evenly further up it, ``h = Z_b s /
+    (D + s)`` at ``s`` px from its foot); the 10th percentile alone leaves it 3.8 % long."""
+    truth = _traced_box(150.0)
+    box = np.isfinite(truth)
+    seen = _measured(truth, 0.24, 0.0)
+    plain = belt_contact_travel(seen, box, TRAVEL_PX * 1.24, Z_B, percentile=10.0)
+    faced = belt_contact_travel(seen, box, TRAVEL_PX * 1.24, Z_B, percentile=10.0,
+                                belt=~box, nadir_px=NADIR_PX)
+    assert plain.travel_px / TRAVEL_PX - 1 > 0.03
+    assert faced.travel_px == pytest.approx(TRAVEL_PX, rel=0.005)

@@ -163,13 +163,15 @@ def _height_above_floor(values: np.ndarray, percentile: float,
 def _floor_of(values: np.ndarray, percentile: float, face_px: float) -> tuple[float, float]:
     """The floor of the objects' heights and its uncertainty (see the module's notes):
     ``percentile`` of them, or, along faces at least :data:`FACE_MIN_PX` wide, extrapolated
-    from it and the percentile three times as high."""
+    along the line through it and the percentile three times as high (at most the median):
+    heights spread evenly from the floor put percentile ``q`` at ``floor + q / slope``."""
     floor = float(np.percentile(values, percentile))  # alone: a list of q rounds otherwise
     low, high = (float(v) for v in np.percentile(
         values, [percentile / 2, min(2 * percentile, 50.0)]))
     floor_sigma = float(np.hypot((high - low) / 2, CONTACT_ALLOWANCE_MM))
-    if face_px >= FACE_MIN_PX:
-        floor -= (float(np.percentile(values, min(3 * percentile, 50.0))) - floor) / 2
+    upper = min(3 * percentile, 50.0)
+    if face_px >= FACE_MIN_PX and upper > percentile:
+        floor -= (float(np.percentile(values, upper)) - floor) * percentile / (upper - percentile)
     return floor, floor_sigma
 
 
