@@ -87,3 +87,32 @@ def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
     for row in whole:
         assert float(row["length_mm"]) > 165 and float(row["width_mm"]) > 160
         assert float(row["max_height_mm"]) > 115
+
+
+@pytest.mark.slow  # a render of 10 SD frames and a run: about 20 s on the shared 2 CPUs
+def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> None:
+    """mixed-grey-sd at a quarter of the light with 3 DN of noise: the noise let the heights
+    grow a few pixels onto the belt beside the 220 x 140 x 70 mm box, and the rim test, its
+    margin the belt's own difference (the noise's mean), proved little of it belt: the box
+    read 272 mm long in pairs 2 and 3 (the others 235-242, as clean)."""
+    clip = render_clip(load_scene("mixed-grey-sd", {"frames": 10,
+                                                    "camera": {"motion_blur_samples": 1}}),
+                       tmp_path / "clip")
+    rng = np.random.default_rng(3)
+
+    def dark(_: int, frame: np.ndarray) -> np.ndarray:
+        dim = frame.astype(np.float32) / 4 + rng.normal(0, 3.0, frame.shape)
+        return np.clip(dim, 0, 255).astype(np.uint8)
+
+    folder = spoilt_frames(clip, tmp_path / "dark", dark)
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["foreground"]["pairs_textured_by_repeating_texture"] == summary["pairs"]
+    with open(out / "objects.csv", newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
+    boxes = [r for r in rows if float(r["max_height_mm"]) > 60]  # the box (70 mm)
+    assert len(boxes) >= 5
+    for row in boxes:
+        assert 225 < float(row["length_mm"]) < 245 and 140 < float(row["width_mm"]) < 156

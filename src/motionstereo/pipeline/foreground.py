@@ -776,12 +776,20 @@ RIM_STEP_PX = 0.25
 #: difference at the disparity of the object's core nearest to it (the top it was fattened
 #: from)
 RIM_BELT_NOISE_FACTOR = 3.0
+#: under sensor noise (``noisy``: a dim belt whose texture shows only as it repeats between
+#: the frames, :func:`repeating_texture_dn`) the hypotheses are compared over this window,
+#: px (a 5 x 5 box: the noise of its mean is 0.6 of a 3 x 3 box's) ...
+RIM_NOISY_WINDOW_PX = 5
+#: ... and the test is run this many times, each on the outline the last one left (a rim
+#: read low a few pixels out, as the noise let the heights grow onto the belt, is the core
+#: of the first test: the object rises beside it only once it is taken off)
+RIM_NOISY_PASSES = 2
 
 
 def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
                         disparity_px: np.ndarray, foreground: np.ndarray, *,
                         px_per_mm: float, belt_distance_mm: float, rim_px: int = RIM_PX,
-                        min_piece_px: int = 30) -> np.ndarray:
+                        min_piece_px: int = 30, noisy: bool = False) -> np.ndarray:
     """The pixels of the objects' rims that are belt: they look like the earlier frame moved
     by the belt's travel (or were hidden in it by the object), not like the object, and
     their object rises beside them more steeply than a face can.
@@ -819,6 +827,18 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     Where the earlier frame has no data nothing is proven; on a plain belt the test is void
     (every disparity looks alike): callers use it on textured belts only.
 
+    Under sensor noise (``noisy``) the belt's own difference is the mean of the noise, not
+    how far its windows scatter: a dim belt's texture barely lifts the difference at a wrong
+    disparity above it (dark mixed-grey-sd: 1.2 DN at the travel, 2.8 at a box's top beside
+    it), so a margin of the belt's own difference proved no belt, and the noisy heights the
+    matcher grew onto it stayed in the outline (the 220 mm box read 260-268 mm long).
+    There the hypotheses are compared over :data:`RIM_NOISY_WINDOW_PX` windows, with the
+    robust spread of the belt's own difference as the margin (the first three tests; the
+    hidden belt's differences stand that spread thrice above the belt's median), a pixel's
+    own disparity counts unless it fits clearly worse than the travel (a sloping base read
+    a few mm high is no belt however alike the noise makes both), and the test is run
+    :data:`RIM_NOISY_PASSES` times, each on what the last one left.
+
     Args:
         left: ``(H, W)`` grey (or BGR) later frame of the pair, aligned.
         right: the earlier frame, aligned, the same shape.
@@ -829,6 +849,7 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
         belt_distance_mm: camera centre to belt plane, mm (for the heights of disparities).
         rim_px: how far in from an outline pixels are tested.
         min_piece_px: a piece of an object's rest this large makes the object keep its rim.
+        noisy: the frames' sensor noise outweighs the belt's texture (see above).
 
     Returns:
         ``(H, W)`` bool, the rim pixels that are belt.
@@ -837,8 +858,28 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
     if left.shape[:2] != fg.shape or right.shape != left.shape or disparity_px.shape != fg.shape:
         raise InputError(f"frames {left.shape}, {right.shape}, disparity {disparity_px.shape} "
                          f"and foreground {fg.shape} differ")
+    frames = (left, right, float(travel_px), disparity_px)
+    out = _belt_rim_pass(frames, fg, px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm,
+                         rim_px=rim_px, min_piece_px=min_piece_px, noisy=noisy)
+    for _ in range(1, RIM_NOISY_PASSES if noisy and out.any() else 1):
+        more = _belt_rim_pass(frames, fg & ~out, px_per_mm=px_per_mm,
+                              belt_distance_mm=belt_distance_mm, rim_px=rim_px,
+                              min_piece_px=min_piece_px, noisy=True)
+        if not more.any():
+            break
+        out |= more
+    return out
+
+
+def _belt_rim_pass(frames: tuple[np.ndarray, np.ndarray, float, np.ndarray], fg: np.ndarray,
+                   *, px_per_mm: float, belt_distance_mm: float, rim_px: int,
+                   min_piece_px: int, noisy: bool) -> np.ndarray:
+    """One run of :func:`belt_consistent_rim`'s test on the objects ``fg`` (``frames``:
+    the later and earlier frame, the travel and the disparity)."""
+    left, right, travel_px, disparity_px = frames
+    window_px = RIM_NOISY_WINDOW_PX if noisy else RIM_WINDOW_PX
     out = np.zeros(fg.shape, bool)
-    pad = rim_px + RIM_WINDOW_PX + 2
+    pad = rim_px + window_px + 2
     box = mask_box(fg, pad)
     if box is None or rim_px < 1 or not travel_px > 0:
         return out
@@ -853,7 +894,7 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
                       for g in (left, right))
     # the belt just outside the objects (3 px), for the belt's own difference
     beside = dilated(f, np.ones((7, 7), np.uint8)) & ~f
-    differences = _RimDifferences(grey_l, grey_r, box, rim | beside)
+    differences = _RimDifferences(grey_l, grey_r, box, rim | beside, window_px=window_px)
     at_core_d, distance_px = _nearest_values(disparity, source)
     at_belt = differences.at(travel_px)
     noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
@@ -861,20 +902,24 @@ def belt_consistent_rim(left: np.ndarray, right: np.ndarray, travel_px: float,
         return out
     noise_dn = float(np.median(noise))
     tolerance = RIM_BELT_NOISE_FACTOR * noise_dn
+    # how much better one hypothesis must fit than another: the belt's own difference, under
+    # sensor noise how far it scatters
+    margin_dn = _robust_spread(noise, noise_dn) if noisy else noise_dn
     least = _least_difference(differences, travel_px,
                               float(np.max(at_core_d[rim])) - travel_px)
     # a pixel's own height counts only where its own disparity explains it better than the
     # travel by the belt's own difference (a top's disparity carried onto the belt does not,
-    # nor a few mm read on belt that looks alike at both)
-    own_fits = differences.at(np.nan_to_num(disparity, nan=travel_px)) + noise_dn < at_belt
+    # nor a few mm read on belt that looks alike at both); under noise unless it fits worse
+    at_own = differences.at(np.nan_to_num(disparity, nan=travel_px))
+    own_fits = (at_own <= at_belt + margin_dn) if noisy else (at_own + noise_dn < at_belt)
     heights = _Rise(float(belt_distance_mm), travel_px, at_core_d, distance_px / px_per_mm)
     at_core = differences.at(at_core_d)  # no data there: nothing is proven
     with np.errstate(invalid="ignore"):
         belt = (rim & heights.above(np.where(own_fits, disparity, travel_px))
-                & (at_belt <= least + noise_dn) & (at_belt <= tolerance)
-                & (at_belt + noise_dn < np.where(at_core < _NO_DATA_DN, at_core, 0.0)))
+                & (at_belt <= least + margin_dn) & (at_belt <= tolerance)
+                & (at_belt + margin_dn < np.where(at_core < _NO_DATA_DN, at_core, 0.0)))
     belt |= rim & _hidden_belt(differences, f & ~belt, at_core_d, disparity, travel_px, beside,
-                               heights.above(travel_px))
+                               heights.above(travel_px), noisy=noisy)
     out[box] = _without_splitting(f, _reached_from_outside(belt, f), min_piece_px)
     return out
 
@@ -916,17 +961,24 @@ def _reached_from_outside(belt: np.ndarray, objects: np.ndarray) -> np.ndarray:
     return belt & outside[parts]
 
 
+def _robust_spread(values: np.ndarray, median: float) -> float:
+    """1.4826 times the median absolute deviation of ``values`` from their ``median``."""
+    return 1.4826 * float(np.median(np.abs(values - median)))
+
+
 def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.ndarray,
-                 own_d: np.ndarray, travel_px: float, beside: np.ndarray, rises: np.ndarray
-                 ) -> np.ndarray:
+                 own_d: np.ndarray, travel_px: float, beside: np.ndarray, rises: np.ndarray,
+                 *, noisy: bool = False) -> np.ndarray:
     """The belt an object hid in the earlier frame (upstream of it, as wide as its parallax
     above the belt): pixels whose counterpart at the travel the ``objects`` (what is left of
     them) covered in the earlier frame (the object at ``x + core_d - travel``, at the
     disparity ``core_d`` of the core next to it, moved onto ``x - travel``), which match
     neither the travel, ``core_d`` nor their own disparity ``own_d`` (a steep side read
-    right matches that) (over the better of a column and a row of
-    :data:`RIM_WINDOW_PX` pixels: a square window by the object's upstream edge would hold
-    the object), and beside which the object ``rises`` more steeply than a face."""
+    right matches that) (over the better of a column and a row of the differences' window:
+    a square window by the object's upstream edge would hold the object), and beside which
+    the object ``rises`` more steeply than a face. Each match fails by more than
+    :data:`RIM_BELT_NOISE_FACTOR` times the belt's own difference (median over ``beside``),
+    under sensor noise (``noisy``) by that many robust spreads of it above its median."""
     ys, xs = (a.astype(np.float32) for a in np.mgrid[0:objects.shape[0], 0:objects.shape[1]])
     xs += np.maximum(core_d - travel_px, 0.0)
     covered = cv2.remap(objects.astype(np.uint8), xs, ys,
@@ -936,12 +988,15 @@ def _hidden_belt(differences: _RimDifferences, objects: np.ndarray, core_d: np.n
     noise = at_belt[beside & (at_belt < _NO_DATA_DN)]
     if noise.size < 50:
         return np.zeros(objects.shape, bool)
-    tolerance = RIM_BELT_NOISE_FACTOR * float(np.median(noise))
+    median = float(np.median(noise))
+    tolerance = (median + RIM_BELT_NOISE_FACTOR * _robust_spread(noise, median) if noisy
+                 else RIM_BELT_NOISE_FACTOR * median)
     at_core = differences.at(core_d, line=True)
     at_own = differences.at(np.nan_to_num(own_d, nan=travel_px), line=True)
-    seen = at_belt < _NO_DATA_DN / RIM_WINDOW_PX  # the earlier frame has data there
+    no_data = _NO_DATA_DN / differences.window_px  # one pixel without data in the line
+    seen = at_belt < no_data  # the earlier frame has data there
     for at in (at_core, at_own):  # ... nor where the earlier frame does not show them
-        seen &= at < _NO_DATA_DN / RIM_WINDOW_PX
+        seen &= at < no_data
     return (covered & rises & seen & (at_belt > tolerance) & (at_core > tolerance)
             & (at_own > tolerance))
 
@@ -961,29 +1016,30 @@ def _least_difference(differences: _RimDifferences, travel_px: float, above_px: 
 
 #: the difference given to a pixel whose counterpart the earlier frame does not show, DN
 _NO_DATA_DN = 1e4
-#: the rim test's tiles, px, and the surroundings each is computed with (the reach of its
-#: windows: a 3 x 3 mean, then the best of the 3 x 3 windows holding a pixel)
+#: the rim test's tiles, px (each is computed with the reach of its windows around it: a
+#: window's mean, then the best of the windows holding a pixel, ``window - 1`` px)
 _TILE_PX = 8
-_HALO_PX = 2
 
 
 class _RimDifferences:
     """The mean absolute difference of a box of the later frame and the earlier frame
-    sampled at ``x - d`` (bicubic), over the best :data:`RIM_WINDOW_PX` square that holds
-    each pixel; where the earlier frame has no data the difference is huge.
+    sampled at ``x - d`` (bicubic), over the best ``window_px`` square (default
+    :data:`RIM_WINDOW_PX`) that holds each pixel; where the earlier frame has no data the
+    difference is huge.
 
     Only the tiles of :data:`_TILE_PX` square that hold a pixel of ``band`` (``(h, w)`` bool
     of the box: an object's rim and the belt just outside it) are computed, side by side in
-    one image with :data:`_HALO_PX` of their surroundings (the windows' reach): an object's
-    inside costs nothing. Pixels in no tile read :data:`_NO_DATA_DN`."""
+    one image with ``window_px - 1`` px of their surroundings (the windows' reach): an
+    object's inside costs nothing. Pixels in no tile read :data:`_NO_DATA_DN`."""
 
     def __init__(self, left: np.ndarray, right: np.ndarray, box: tuple[slice, slice],
-                 band: np.ndarray) -> None:
+                 band: np.ndarray, *, window_px: int = RIM_WINDOW_PX) -> None:
         rows, cols = box
         self.box = box
+        self.window_px = int(window_px)
         self.shape = (rows.stop - rows.start, cols.stop - cols.start)
         self.right = right.astype(np.float32)
-        t, halo = _TILE_PX, _HALO_PX
+        t, halo = _TILE_PX, self.window_px - 1
         th, tw = -(-self.shape[0] // t), -(-self.shape[1] // t)
         padded = np.zeros((th * t, tw * t), bool)
         padded[:self.shape[0], :self.shape[1]] = band
@@ -1026,8 +1082,8 @@ class _RimDifferences:
 
     def at(self, d: float | np.ndarray, *, line: bool = False) -> np.ndarray:
         """The differences at disparities ``d`` (px, a number or ``(h, w)`` of the box);
-        ``line``: over the better of the pixel's own column and row of
-        :data:`RIM_WINDOW_PX` pixels instead (a line along an edge lies on one side of it)."""
+        ``line``: over the better of the pixel's own column and row of the window's side
+        instead (a line along an edge lies on one side of it)."""
         if not self.left.size:
             return np.full(self.shape, _NO_DATA_DN, np.float32)
         map_x = (self.xs - self._stacked(d)).astype(np.float32)
@@ -1039,8 +1095,8 @@ class _RimDifferences:
         if line:
             return self._back(np.minimum(*(
                 cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
-                for k in ((1, RIM_WINDOW_PX), (RIM_WINDOW_PX, 1)))))
-        k = (RIM_WINDOW_PX, RIM_WINDOW_PX)
+                for k in ((1, self.window_px), (self.window_px, 1)))))
+        k = (self.window_px, self.window_px)
         mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
         # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
         # to an object's edge is judged on a window that lies on the belt)

@@ -1288,14 +1288,18 @@ class MotionStereoPipeline:
         """The objects without the pixels of their rims that are belt
         (:func:`~motionstereo.pipeline.foreground.belt_consistent_rim`: the matcher's window
         fattened the objects onto them); with a segmenter's margin around the outlines, the
-        rims of its cores are tested and the margin is kept around what is left."""
+        rims of its cores are tested and the margin is kept around what is left. A pair whose
+        belt reads plain but whose texture repeats between its frames (a dim, noisy belt:
+        :meth:`pair_foreground_mode`) is tested the way sensor noise needs (``noisy``)."""
         core = foreground
         if margin_px > 0:
             core = label_cores(foreground.astype(np.int32), margin_px) > 0
+        noisy = (pair.left.index, pair.right.index) in self._noisy_textured
         rim = belt_consistent_rim(pair.left.image, pair.right.image, travel, disparity, core,
                                   px_per_mm=self.px_per_mm,
                                   belt_distance_mm=self.camera.belt_distance_mm,
-                                  min_piece_px=self._min_object_px) & ~self._not_belt
+                                  min_piece_px=self._min_object_px,
+                                  noisy=noisy) & ~self._not_belt
         if not rim.any():
             return foreground
         if margin_px <= 0:
