@@ -8,6 +8,7 @@ the travel to keypoints that the bright pyramid pulled 0.5-1 % long."""
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import cv2
@@ -16,13 +17,15 @@ import pytest
 
 from motionstereo.evaluate.reconstruction import evaluate_run
 from motionstereo.pipeline.foreground import (
+    NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE,
     REPEATING_TEXTURE_MIN_DN,
     TEXTURED_BELT_MIN_STD_DN,
     belt_texture_std_dn,
     repeating_texture_dn,
+    texture_and_noise_dn,
 )
 from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.pipeline.run import make_segmenter_for, noisy_belt_warning, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import true_belt_geometry
 from tests.helpers.frame_folders import spoilt_frames
@@ -52,6 +55,34 @@ def test_repeating_texture_tells_texture_under_noise_from_noise() -> None:
     assert repeating_texture_dn(plain_l, plain_r, travel, belt) < 0.3 * REPEATING_TEXTURE_MIN_DN
     # at the wrong travel the belt's texture does not repeat either
     assert repeating_texture_dn(dim_l, dim_r, travel + 3.0, belt) < REPEATING_TEXTURE_MIN_DN
+
+
+def test_the_sensor_noise_is_what_the_fine_detail_holds_beyond_the_repeating_texture(
+        ) -> None:
+    rng = np.random.default_rng(5)
+    h, w, travel = 120, 300, 17.3
+    texture = cv2.GaussianBlur(rng.normal(0, 30.0, (h, w + 40)), (0, 0), 1.2)
+    M = np.array([[1.0, 0.0, travel], [0.0, 1.0, 0.0]])
+    right = 100 + texture[:, :w]
+    left = cv2.warpAffine(right, M, (w, h), flags=cv2.INTER_CUBIC,
+                          borderMode=cv2.BORDER_REFLECT)
+    belt = np.ones((h, w), bool)
+    belt[:, :24] = False
+    pairs = []
+    for sigma in (1.0, 5.0, 8.0):
+        dim_l, dim_r = (np.clip(im + rng.normal(0, sigma, im.shape), 0, 255).astype(np.uint8)
+                        for im in (left, right))
+        got_texture, got_noise = texture_and_noise_dn(dim_l, dim_r, travel, belt)
+        assert got_texture == pytest.approx(repeating_texture_dn(dim_l, dim_r, travel, belt))
+        # (what does not repeat: the noise, and the warps' interpolation, 1.7 DN here)
+        assert got_noise == pytest.approx(math.hypot(sigma, 1.7), rel=0.2)
+        pairs.append((got_texture, got_noise))
+    # the texture whatever the noise (about 5 DN of fine detail)
+    assert [t for t, _ in pairs] == pytest.approx([pairs[0][0]] * 3, rel=0.15)
+    # the noise a fifth of the texture: no warning; about it: outlines may be inflated
+    assert noisy_belt_warning(pairs[:1]) == "" and noisy_belt_warning([]) == ""
+    warning = noisy_belt_warning(pairs[1:])
+    assert "sensor noise" in warning and "read long" in warning
 
 
 @pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
@@ -109,7 +140,12 @@ def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> 
     out = tmp_path / "run"
     summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
                        segmenter=make_segmenter_for("threshold", geometry))
-    assert summary["foreground"]["pairs_textured_by_repeating_texture"] == summary["pairs"]
+    record = summary["foreground"]
+    assert record["pairs_textured_by_repeating_texture"] == summary["pairs"]
+    # its texture stands 1.8 times above the noise: outlines the rim test can clear
+    assert record["noisy_belt"]["texture_to_noise"]["median"] > NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE
+    assert not record["noisy_belt"]["outlines_may_be_inflated"]
+    assert not any("sensor noise" in w for w in summary["warnings"])
     with open(out / "objects.csv", newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
     boxes = [r for r in rows if float(r["max_height_mm"]) > 60]  # the box (70 mm)

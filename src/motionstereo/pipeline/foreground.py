@@ -97,19 +97,38 @@ def belt_is_textured(texture_std_dn: float) -> bool:
 #: local spread, 4.0 DN, reads as plain); plain belts (`sea`, `sea-fish-round`, `oblique`)
 #: 0.0-0.1
 REPEATING_TEXTURE_MIN_DN = 1.5
+#: a belt matched by geometry only because its texture repeats (its local spread reads
+#: plain) whose repeating texture stands less than this many times above the frames' sensor
+#: noise (:func:`texture_and_noise_dn`, the median over those pairs) gets outlines the rim
+#: test cannot fully clear of the noisy belt beside the objects (:func:`belt_consistent_rim`,
+#: ``noisy``): rendered mixed-grey-sd at a quarter of the light with 3 DN of noise reads
+#: 1.84 (its 220 mm box 230-240 mm long in every whole view), with 4 DN 1.64 (268 mm in 1 of
+#: 26), with 5 DN 1.44 (250-273 mm in 3 of 26); lab-sd with 3 DN 1.67 (its 190 mm pyramid
+#: 208 x 201 mm in 1 of 3)
+NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE = 1.75
 #: rows about the belt's middle :func:`repeating_texture_dn` looks at
 _REPEATING_BAND_ROWS = 160
 
 
 def repeating_texture_dn(left: np.ndarray, right: np.ndarray, travel_px: float,
                          belt: np.ndarray) -> float:
+    """The belt texture that repeats between a pair's frames at the travel, DN (the first
+    of :func:`texture_and_noise_dn`)."""
+    return texture_and_noise_dn(left, right, travel_px, belt)[0]
+
+
+def texture_and_noise_dn(left: np.ndarray, right: np.ndarray, travel_px: float,
+                         belt: np.ndarray) -> tuple[float, float]:
     """The belt texture that repeats from a pair's earlier frame to its later one at the
     belt's travel, DN: the square root of the median over the belt (a band of 160 rows about
     its middle) of the two frames' local covariance (9 x 9) of fine detail (grey levels less
     a 3 px Gaussian), the earlier frame moved by the travel.
     Sensor noise, independent between the frames, drops out of a covariance; a local spread
     counts it as texture, so a dark, noisy frame of a textured belt reads as plain there and
-    a noisy plain belt as textured.
+    a noisy plain belt as textured. What the later frame's fine detail holds beyond the
+    texture that repeats is the sensor noise (and the warp's interpolation error, some 30 %
+    of a strong texture's): the square root of the median local variance (9 x 9) of its
+    fine detail less the median covariance.
 
     Args:
         left: ``(H, W[, 3])`` uint8 later frame (aligned).
@@ -119,13 +138,14 @@ def repeating_texture_dn(left: np.ndarray, right: np.ndarray, travel_px: float,
             objects moved by the travel already taken out).
 
     Returns:
-        The repeating texture, DN (0 when the frames share no texture or no belt).
+        ``(repeating texture, sensor noise)``, DN (0, 0 when the frames share no belt; the
+        texture 0 when they share no texture).
     """
     if left.shape[:2] != belt.shape or right.shape[:2] != belt.shape:
         raise InputError(f"frames {left.shape}, {right.shape} and belt {belt.shape} differ")
     rows = np.flatnonzero(belt.any(axis=1))
     if rows.size == 0:
-        return 0.0
+        return 0.0, 0.0
     # a band of the belt's rows says it as well as the whole belt, at a fraction of the cost
     middle = (int(rows[0]) + int(rows[-1])) // 2
     band = slice(max(middle - _REPEATING_BAND_ROWS // 2, 0), middle + _REPEATING_BAND_ROWS // 2)
@@ -140,14 +160,16 @@ def repeating_texture_dn(left: np.ndarray, right: np.ndarray, travel_px: float,
     shared = cv2.erode(shared.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
     shared[1::2] = False  # every other row is enough
     if np.count_nonzero(shared) < 100:
-        return 0.0
+        return 0.0, 0.0
     a, b = (g - cv2.GaussianBlur(np.where(g >= 0, g, 0.0).astype(np.float32), (0, 0), 3.0)
             for g in grey)
     # the median of local covariances: objects the segmenter missed (their texture repeats
     # at their own travel, which may be the one measured) cover a minority of the belt
     local = cv2.boxFilter(a * b, -1, (9, 9))
     covariance = float(np.median(local[shared]))
-    return math.sqrt(max(covariance, 0.0))
+    variance = float(np.median(cv2.boxFilter(a * a, -1, (9, 9))[shared]))
+    return (math.sqrt(max(covariance, 0.0)),
+            math.sqrt(max(variance - max(covariance, 0.0), 0.0)))
 
 
 def height_noise_mm(height_mm: np.ndarray, region: np.ndarray) -> float:

@@ -62,8 +62,8 @@ from motionstereo.pipeline.foreground import (
     mask_box,
     moves_like_belt,
     refine_with_segmenter,
-    repeating_texture_dn,
     residual_shift_px,
+    texture_and_noise_dn,
     tops_beyond_mask,
     unconfirmed_low_objects,
 )
@@ -543,8 +543,9 @@ class MotionStereoPipeline:
         #: later frame (stood still, or a repeated capture; see ``FrameBuffer``)
         self.unmoved_frames: list[int] = []
         # the pairs (frames) matched the geometric way because their belt's texture repeats
-        # between their frames although its local spread reads plain (pair_foreground_mode)
-        self._noisy_textured: set[tuple[int, int]] = set()
+        # between their frames although its local spread reads plain (pair_foreground_mode):
+        # that texture and the frames' sensor noise, DN
+        self._noisy_textured: dict[tuple[int, int], tuple[float, float]] = {}
         self._row_time: np.ndarray | None = None
         if self.config.line_time_s:
             # the raw row each aligned pixel comes from sets its exposure offset
@@ -823,6 +824,13 @@ class MotionStereoPipeline:
         return len(self._noisy_textured)
 
     @property
+    def noisy_texture_and_noise_dn(self) -> list[tuple[float, float]]:
+        """The repeating texture and the sensor noise (DN,
+        :func:`~motionstereo.pipeline.foreground.texture_and_noise_dn`) of each pair counted
+        in :attr:`noisy_textured_pairs`."""
+        return list(self._noisy_textured.values())
+
+    @property
     def belt_texture_dn(self) -> list[float]:
         """Belt texture (:func:`~motionstereo.pipeline.foreground.belt_texture_std_dn`) of
         every frame seen so far."""
@@ -968,7 +976,7 @@ class MotionStereoPipeline:
         ``auto`` re-checks every pair: geometry when both of its frames showed a textured
         belt (:func:`~motionstereo.pipeline.foreground.belt_is_textured`), or when the
         belt's texture repeats from one frame to the other at the travel
-        (:func:`~motionstereo.pipeline.foreground.repeating_texture_dn`: a dark, noisy
+        (:func:`~motionstereo.pipeline.foreground.texture_and_noise_dn`: a dark, noisy
         clip of a textured belt, whose local spread reads plain); else colour. The pairs
         decided by the second test are counted in :attr:`noisy_textured_pairs`.
         """
@@ -982,9 +990,10 @@ class MotionStereoPipeline:
         shift = round(pair.travel_px)
         belt = ~pair.left.foreground & ~self._not_belt & ~shift_right_image(
             pair.right.foreground.astype(np.uint8), shift).astype(bool)
-        if repeating_texture_dn(pair.left.image, pair.right.image, pair.travel_px,
-                                belt) >= REPEATING_TEXTURE_MIN_DN:
-            self._noisy_textured.add((pair.left.index, pair.right.index))
+        texture_noise = texture_and_noise_dn(pair.left.image, pair.right.image, pair.travel_px,
+                                             belt)
+        if texture_noise[0] >= REPEATING_TEXTURE_MIN_DN:
+            self._noisy_textured[(pair.left.index, pair.right.index)] = texture_noise
             return "geometry"
         return "colour"
 

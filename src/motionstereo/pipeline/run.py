@@ -36,7 +36,10 @@ from motionstereo.pipeline.feet_scale import (
     SCALE_NONE,
     STATUS_UNANCHORED,
 )
-from motionstereo.pipeline.foreground import TEXTURED_BELT_MIN_STD_DN
+from motionstereo.pipeline.foreground import (
+    NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE,
+    TEXTURED_BELT_MIN_STD_DN,
+)
 from motionstereo.pipeline.monocular import (
     KeptPair,
     MotionStereoPipeline,
@@ -455,6 +458,27 @@ def compression_warning(bits_per_pixel: float | None, belt_texture_dn: list[floa
             "in summary.json)")
 
 
+def noisy_belt_warning(texture_noise_dn: list[tuple[float, float]]) -> str:
+    """The warning for a clip matched by geometry on a dim, noisy belt whose repeating texture
+    stands less than :data:`~motionstereo.pipeline.foreground.NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE`
+    times above the sensor noise (the median over those pairs; '' when not, or none): the
+    objects' outlines may take in noisy belt."""
+    if not texture_noise_dn:
+        return ""
+    texture, noise = (np.asarray(v, float) for v in zip(*texture_noise_dn, strict=True))
+    ratio = float(np.median(texture / np.maximum(noise, 1e-6)))
+    if ratio >= NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE:
+        return ""
+    return (f"the belt's texture repeats at only {ratio:.2f} times the frames' sensor noise "
+            f"({float(np.median(texture)):.1f} against {float(np.median(noise)):.1f} DN, "
+            f"median of {texture.size} pair(s); under {NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE:g}: "
+            "dark, noisy frames): the belt beside the objects cannot all be told from them, "
+            "so their outlines may take in noisy belt and read long or wide (rendered at "
+            "1.4-1.7 times: a 220 mm box 250-273 mm long in 1-3 of 26 views, a 190 mm "
+            "pyramid 208 mm in 1 of 3); more light or less gain helps (foreground.noisy_belt "
+            "in summary.json)")
+
+
 def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     """The run's warnings: the motion's, then what the pair records and inputs say."""
     config, warnings = tally.config, motion.warnings
@@ -487,6 +511,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     compressed = compression_warning(tally.bits_per_pixel, tally.pipeline.belt_texture_dn)
     if compressed:
         warnings.append(compressed)
+    noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
+    if noisy:
+        warnings.append(noisy)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
@@ -647,7 +674,7 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
     else:
         reason = ("the belt's texture varies along the clip: each pair uses geometry where "
                   "both its frames show texture, colour elsewhere")
-    return {
+    record = {
         "mode": config.foreground,
         "pairs_by_mode": modes,
         "reason": reason,
@@ -661,6 +688,23 @@ def _foreground_record(config: PipelineConfig, pipeline: MotionStereoPipeline,
         "pairs_disagreeing": disagreeing,
         "objects_missed_by_segmenter": missed,
     }
+    if pipeline.noisy_textured_pairs:
+        record["noisy_belt"] = _noisy_belt_record(pipeline.noisy_texture_and_noise_dn)
+    return record
+
+
+def _noisy_belt_record(texture_noise_dn: list[tuple[float, float]]) -> dict[str, Any]:
+    """The repeating texture and the sensor noise of the pairs matched by geometry on a belt
+    whose local spread reads plain (``summary.json``'s ``foreground.noisy_belt``)."""
+    texture, noise = (np.asarray(v, float) for v in zip(*texture_noise_dn, strict=True))
+    ratio = texture / np.maximum(noise, 1e-6)
+    return {"repeating_texture_dn": {"median": float(np.median(texture)),
+                                     "min": float(texture.min())},
+            "sensor_noise_dn": {"median": float(np.median(noise)), "max": float(noise.max())},
+            "texture_to_noise": {"median": float(np.median(ratio)),
+                                 "min": float(ratio.min()),
+                                 "warned_below": NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE},
+            "outlines_may_be_inflated": bool(noisy_belt_warning(texture_noise_dn))}
 
 
 def _with_total(progress: Callable[[str, int, int | None], None], total: int
