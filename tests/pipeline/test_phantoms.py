@@ -21,6 +21,7 @@ import pytest
 
 from motionstereo.motion.scatter import TravelScatter
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer
+from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.phantoms import parallax_verdicts, unseen_objects
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene
@@ -170,8 +171,10 @@ def test_a_displaced_block_of_belt_is_dropped_loudly_and_the_pyramid_kept(
     frames = _with_displaced_block(clip, tmp_path / "frames", frame=3,
                                    box=(slice(60, 120), slice(400, 460)), shift_px=2)
     out = tmp_path / "run"
-    summary = run_clip(frames, geometry, out, segmenter=make_segmenter_for("threshold",
-                                                                           geometry))
+    # (a clean clip's travels do not scatter, so "auto" would not test it: one displaced
+    # block is not an encoder's drift)
+    summary = run_clip(frames, geometry, out, config=PipelineConfig(phantom_check="always"),
+                       segmenter=make_segmenter_for("threshold", geometry))
     rows = read_pairs_csv(out)
     assert [r["objects"] for r in rows] == ["1", "1"]
     assert "1 phantom(s)" in rows[0]["segmentation_check"]
@@ -184,3 +187,25 @@ def test_a_displaced_block_of_belt_is_dropped_loudly_and_the_pyramid_kept(
     with open(out / "objects.csv", newline="") as fh:
         heights = [float(o["max_height_mm"]) for o in csv.DictReader(fh)]
     assert len(heights) == 2 and all(125 < h < 150 for h in heights)  # the 140 mm pyramid
+
+
+@pytest.mark.slow  # a 14-frame 320x180 render and its run: about 10 s
+def test_a_clean_clip_keeps_every_object_the_segmenter_did_not_see(tmp_path: Path) -> None:
+    """On a clean clip at 320x180 (no segmenter: every object unseen) an 80 x 70 x 40 mm box
+    read 34 mm at the pair's baseline and 15-17 mm at the frame a third of it away (a
+    sub-pixel excess the match smooths towards the belt), and was dropped as a phantom in 4
+    of 11 pairs. The test runs only where the travels scatter (``phantom_check="auto"``)."""
+    camera = {"image_size": [320, 180], "focal_px": [250.0, 250.0],
+              "principal_point_px": [160.45, 89.3], "motion_blur_samples": 1}
+    objects = [{**load_scene("lab-sd")["objects"][0]},
+               {"kind": "box", "size_mm": [80.0, 70.0, 40.0], "position_mm": [-250.0, 90.0],
+                "yaw_deg": 20.0}]
+    clip = render_preset(tmp_path / "clip", "lab-sd", frames=14, seed=1, camera=camera,
+                         objects=objects)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", true_belt_geometry(clip), out,
+                       config=PipelineConfig(clouds="none"), segmenter=None)
+    assert "phantoms_dropped" not in summary["foreground"]
+    rows = read_pairs_csv(out)
+    assert len(rows) == 11 and all("phantom" not in r["segmentation_check"] for r in rows)
+    assert all(int(r["objects"]) >= 2 for r in rows[2:])  # both, once the box is in view

@@ -108,6 +108,12 @@ class ForegroundSegmenter(Protocol):
 
 
 BELT_CONTACT_MODES = ("auto", "always", "off")
+#: when objects the segmenter did not see are matched again at the baselines of the frames
+#: between a pair's, and dropped as phantoms where their heights change
+#: (:mod:`motionstereo.pipeline.phantoms`): ``"auto"`` only in pairs whose travels scatter
+#: beyond their sigmas (an encoder at work: ``StereoPair.travel_scatter_px``), ``"always"``,
+#: ``"off"``
+PHANTOM_CHECK_MODES = ("auto", "always", "off")
 #: what each pair's PLY cloud holds: every valid point, the objects' points (with a margin of
 #: belt around them, see ``products.OBJECT_CLOUD_MARGIN_MM``), or no cloud at all
 CLOUD_MODES = ("all", "objects", "none")
@@ -214,6 +220,10 @@ class PipelineConfig:
             pair's travel was measured on the objects (a belt without texture), ``"always"``
             or ``"off"``.
         belt_contact_percentile: the objects' floor is this percentile of their heights.
+        phantom_check: when objects the segmenter did not see are tested for phantoms of a
+            compressed video (:data:`PHANTOM_CHECK_MODES`): ``"auto"`` only in pairs whose
+            travels scatter beyond their sigmas (on a clean clip a small object's height at a
+            baseline a third as long reads half its height: it must not be judged by it).
         foreground: how a pair's objects are found (:mod:`motionstereo.pipeline.foreground`):
             ``"geometry"`` matches the pair without painting and takes the objects from their
             heights (the segmenter only refines outlines), ``"colour"`` paints what the
@@ -255,6 +265,7 @@ class PipelineConfig:
     target_disparity_px: float | None = None
     belt_contact: str = "auto"
     belt_contact_percentile: float = 3.0
+    phantom_check: str = "auto"
     foreground: str = "auto"
     foreground_seed_mm: float = 8.0
     foreground_grow_mm: float = 2.0
@@ -316,6 +327,9 @@ class PipelineConfig:
         if self.belt_contact not in BELT_CONTACT_MODES:
             raise InputError(f"belt_contact must be one of {BELT_CONTACT_MODES}, "
                              f"got {self.belt_contact!r}")
+        if self.phantom_check not in PHANTOM_CHECK_MODES:
+            raise InputError(f"phantom_check must be one of {PHANTOM_CHECK_MODES}, "
+                             f"got {self.phantom_check!r}")
         if not self.max_height_mm > self.min_height_mm:
             raise InputError("max_height_mm must exceed min_height_mm")
         if self.pair_stride < 1:
@@ -1113,7 +1127,7 @@ class MotionStereoPipeline:
                 if setup.use_contact and self.off_belt.any() else None)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
                                                        coarse, low_broad, unpainted)
-        if setup.geometric:
+        if setup.geometric and self._checks_phantoms(pair):
             foreground, check = self._without_phantoms(pair, setup, disparity, foreground,
                                                        check)
         foreground = self._bridged_static(setup, disparity, confidence, validity, foreground,
@@ -1382,6 +1396,11 @@ class MotionStereoPipeline:
         foreground = self._with_parts_off_belt(foreground, setup.static_off_belt, disparity,
                                                validity, setup.baseline_mm)
         return foreground, check, margin
+
+    def _checks_phantoms(self, pair: StereoPair) -> bool:
+        """Whether the pair's unseen objects are tested for phantoms (``phantom_check``)."""
+        mode = self.config.phantom_check
+        return mode == "always" or (mode == "auto" and pair.travel_scatter_px > 0)
 
     def _without_phantoms(self, pair: StereoPair, setup: _PairSetup, disparity: np.ndarray,
                           foreground: np.ndarray, check: SegmenterCheck
