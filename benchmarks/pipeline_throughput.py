@@ -22,12 +22,13 @@ and numba's included): on a machine shared with other work the wall-clock figure
 the load, the CPU time much less, so two versions of the code compare better by it (run them
 alternately; it still grows somewhat with the load, through shared caches and cores).
 
-``--profile N`` prints the N largest own times of cProfile over the timed pass with one
-worker (after the warm-up pass: numba's kernels loaded), the profile
-``docs/performance.md`` keeps.
+``--profile N`` prints the N largest own and cumulative times of cProfile over the timed pass
+with one worker (after the warm-up pass: numba's kernels loaded), timed by the profiled
+thread's CPU clock (``time.thread_time``: the load of a shared machine does not count), the
+profile ``docs/performance.md`` keeps.
 
 ``--scene lab-grey`` runs the geometry-first clips (an object the segmenter cannot see) instead
-of ``lab``.
+of ``lab``; ``--scene sea`` the plain belt (colour foreground; 1280x720 only).
 
 Run: ``.venv/bin/python benchmarks/pipeline_throughput.py [--presets motion,default]``.
 Targets (issue 7): >= 10 pairs/s at 640x360 and >= 3 pairs/s at 1280x720 on 2 cores.
@@ -59,8 +60,10 @@ from motionstereo.video.source import open_source
 
 SIZES = {"640x360": "lab-sd", "1280x720": "lab"}
 #: ``--scene``: the clips of each size (``lab-grey``: a grey pyramid on the belt's own
-#: texture, which the segmenter cannot see: the geometry-first foreground)
-SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"}}
+#: texture, which the segmenter cannot see: the geometry-first foreground; ``sea``: a plain
+#: belt, the colour foreground, 1280x720 only)
+SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"},
+          "sea": {"1280x720": "sea"}}
 
 
 def free_cores(threads: int = 2) -> float:
@@ -135,12 +138,13 @@ def main() -> None:
     parser.add_argument("--presets", default="motion")
     parser.add_argument("--sizes", default=",".join(SIZES))
     parser.add_argument("--scene", default="lab", choices=sorted(SCENES),
-                        help="the clips: lab (colour foreground after the geometric check) "
-                             "or lab-grey (geometry-first)")
+                        help="the clips: lab (colour foreground after the geometric check), "
+                             "lab-grey (geometry-first) or sea (a plain belt, 1280x720 only)")
     parser.add_argument("--workers", default="1,auto",
                         help="matching threads to run, comma-separated ('auto': the default)")
     parser.add_argument("--profile", type=int, default=0, metavar="N",
-                        help="print the N largest own times (cProfile) of the 1-worker pass")
+                        help="print the N largest own and cumulative times (cProfile) of the "
+                             "1-worker pass")
     args = parser.parse_args()
     worker_counts = [None if w == "auto" else int(w) for w in args.workers.split(",")]
     captured = _capture_matcher_inputs()
@@ -148,7 +152,10 @@ def main() -> None:
     print(f"{'size':<10}{'preset':<16}{'workers':>8}{'pairs':>6}{'pairs/s':>9}{'ms/pair':>9}"
           f"{'cpu ms':>8}{'match ms':>10}{'SGBM ms':>9}{'match/SGBM':>11}{'host ms':>10}"
           "  stages (ms/frame)")
-    for size in args.sizes.split(","):
+    sizes = args.sizes.split(",")
+    if any(size not in SCENES[args.scene] for size in sizes):
+        parser.error(f"--scene {args.scene} has clips of {', '.join(SCENES[args.scene])} only")
+    for size in sizes:
         name = SCENES[args.scene][size]
         clip = args.work / name
         render_clip(load_scene(name, {"frames": args.frames}), clip, overwrite=False)
@@ -162,7 +169,8 @@ def main() -> None:
                 list(pipe.process(open_source(clip / "clip.mp4")))  # warm-up
                 captured.clear()
                 whole.clear()
-                profile = cProfile.Profile() if args.profile and pipe.workers == 1 else None
+                profile = (cProfile.Profile(time.thread_time) if args.profile and pipe.workers == 1
+                           else None)
                 t0 = time.perf_counter()
                 c0 = time.process_time()
                 if profile is not None:
@@ -189,7 +197,8 @@ def main() -> None:
                       f"{1e3 * sgbm:>9.0f}"
                       f"{match_s / sgbm:>11.2f}{1e3 * host:>10.0f}  {stages}", flush=True)
                 if profile is not None:
-                    pstats.Stats(profile).sort_stats("tottime").print_stats(args.profile)
+                    for key in ("tottime", "cumulative"):
+                        pstats.Stats(profile).sort_stats(key).print_stats(args.profile)
 
 if __name__ == "__main__":
     main()

@@ -29,8 +29,10 @@ from motionstereo.video.source import open_source
 
 SIZES = {"640x360": "lab-sd", "1280x720": "lab"}
 #: ``--scene``: the clips of each size (``lab-grey``: a grey pyramid on the belt's own
-#: texture, which the segmenter cannot see: the geometry-first foreground)
-SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"}}
+#: texture, which the segmenter cannot see: the geometry-first foreground; ``sea``: a plain
+#: belt, the colour foreground, 1280x720 only)
+SCENES = {"lab": SIZES, "lab-grey": {"640x360": "lab-grey-sd", "1280x720": "lab-grey"},
+          "sea": {"1280x720": "sea"}}
 
 
 def measured_pairs(pipe: MotionStereoPipeline, clip: Path) -> list[tuple[int, object]]:
@@ -56,11 +58,14 @@ def main() -> None:
     parser.add_argument("--size", default="1280x720", choices=sorted(SIZES))
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--scene", default="lab", choices=sorted(SCENES),
-                        help="the clips: lab, or lab-grey (geometry-first)")
+                        help="the clips: lab, lab-grey (geometry-first) or sea (a plain belt, "
+                             "1280x720 only)")
     parser.add_argument("--presets", default="motion",
                         help="matcher presets, comma-separated, run in turn on the same pairs "
                              "(e.g. motion,motion-unlocked); ratios are against the first")
     args = parser.parse_args()
+    if args.size not in SCENES[args.scene]:
+        parser.error(f"--scene {args.scene} has no {args.size} clip")
     name = SCENES[args.scene][args.size]
     clip = args.work / name
     render_clip(load_scene(name, {"frames": args.frames}), clip, overwrite=False)

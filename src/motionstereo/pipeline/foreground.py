@@ -14,6 +14,8 @@ All functions take arrays on the aligned grid of a pair's left frame and touch n
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import cv2
@@ -670,6 +672,8 @@ def refine_with_segmenter(
 #: px: the sensor noise averages down over it (a pixel-wise test, at a dark frame's 3 DN of
 #: noise, passed the low parts of a textured object as belt)
 MOVES_WINDOW_PX = 5
+#: side of the elliptic closing of :func:`moves_like_belt`'s differing pixels, px
+_MOVES_CLOSING_PX = 9
 
 
 def moves_like_belt(
@@ -716,7 +720,9 @@ def moves_like_belt(
     inside[:, :2] = False
     if not inside.any():
         return np.ones(region.shape, bool)
-    gl, gr = _band_pass(gl, region), _band_pass(gr, region)
+    # the two frames share the region, so the normalised convolution's weights too
+    weights = _band_pass_weights(region)
+    gl, gr = _band_pass(gl, weights), _band_pass(gr, weights)
     M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
     gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
@@ -724,33 +730,85 @@ def moves_like_belt(
     if tolerance_dn is None:
         tolerance_dn = max(4.0, _median_plus_spreads(rms[inside], 6.0))
     differs = (rms > tolerance_dn) & inside
-    differs = differs.astype(np.uint8)
+    moves = np.ones(region.shape, bool)
+    # the closing and the regions on the differing pixels' box, grown by the closing's reach
+    # (dilation then erosion, 4 px each): the same pixels as on the whole frame
+    box = mask_box(differs, 2 * (_MOVES_CLOSING_PX // 2))
+    if box is None:
+        return moves
+    differs = differs[box].astype(np.uint8)
     # a texture displaced by a few px differs at its edges and blobs, not everywhere: close
     # the gaps so what did not move like the belt is one solid region
     differs = cv2.morphologyEx(differs, cv2.MORPH_CLOSE, cv2.getStructuringElement(
-        cv2.MORPH_ELLIPSE, (9, 9))) & inside.astype(np.uint8)
+        cv2.MORPH_ELLIPSE, (_MOVES_CLOSING_PX, _MOVES_CLOSING_PX))) & inside[box].astype(np.uint8)
     _, labels, stats, _ = cv2.connectedComponentsWithStats(differs, connectivity=8)
     big = stats[:, cv2.CC_STAT_AREA] >= min_area_px
     big[0] = False
-    return ~big[labels]
+    moves[box] = ~big[labels]
+    return moves
 
 
 def _median_plus_spreads(values: np.ndarray, spreads: float) -> float:
-    """``median + spreads * 1.4826 * MAD`` of ``values``."""
+    """``median + spreads * 1.4826 * MAD`` of ``values`` (``np.median``'s values: for
+    float32 values without NaN by :func:`_median_f32`'s exact selection, 4-5x faster)."""
+    if values.dtype == np.float32 and values.size and not np.isnan(values).any():
+        median = float(_median_f32(values))
+        # the same float32 differences as numpy's ``values - median`` (NEP 50)
+        mad = float(_median_f32(np.abs(values - np.float32(median))))
+        return median + spreads * 1.4826 * mad
     median = float(np.median(values))
     return median + spreads * 1.4826 * float(np.median(np.abs(values - median)))
 
 
-def _band_pass(gray: np.ndarray, region: np.ndarray) -> np.ndarray:
-    """Difference of Gaussians over ``region`` only (normalised convolution), so the empty
-    columns of a shifted frame do not bleed into it."""
+#: the last few regions' :func:`_band_pass_weights` (a pair's region is its frames' overlap,
+#: which repeats while the belt's travel per pair stays within a pixel), with its lock
+_WEIGHTS_CACHE: OrderedDict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = OrderedDict()
+_WEIGHTS_CACHE_SIZE = 2
+_WEIGHTS_LOCK = threading.Lock()
+
+
+def _band_pass_weights(region: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``region`` as float32 and its fine and coarse Gaussian weights of :func:`_band_pass`
+    (at least 1e-3), which every frame band-passed over that region shares (read-only
+    arrays; the last :data:`_WEIGHTS_CACHE_SIZE` regions' are kept)."""
+    key = (region.shape, region.tobytes())
+    with _WEIGHTS_LOCK:
+        if key in _WEIGHTS_CACHE:
+            _WEIGHTS_CACHE.move_to_end(key)
+            return _WEIGHTS_CACHE[key]
     m = region.astype(np.float32)
-    g = gray.astype(np.float32) * m
-    weight = np.maximum(cv2.GaussianBlur(m, (0, 0), 1.0), 1e-3)
-    fine = cv2.GaussianBlur(g, (0, 0), 1.0) / weight
-    coarse = cv2.GaussianBlur(g, (0, 0), 6.0) / np.maximum(cv2.GaussianBlur(m, (0, 0), 6.0),
-                                                           1e-3)
-    return (fine - coarse) * m
+    fine = np.maximum(cv2.GaussianBlur(m, (0, 0), 1.0), np.float32(1e-3))
+    coarse = np.maximum(cv2.GaussianBlur(m, (0, 0), 6.0), np.float32(1e-3))
+    for a in (m, fine, coarse):
+        a.flags.writeable = False
+    with _WEIGHTS_LOCK:
+        _WEIGHTS_CACHE[key] = (m, fine, coarse)
+        while len(_WEIGHTS_CACHE) > _WEIGHTS_CACHE_SIZE:
+            _WEIGHTS_CACHE.popitem(last=False)
+    return m, fine, coarse
+
+
+def _band_pass(gray: np.ndarray, weights: tuple[np.ndarray, np.ndarray, np.ndarray]
+               ) -> np.ndarray:
+    """Difference of Gaussians over a region only (normalised convolution, ``weights`` of
+    :func:`_band_pass_weights`), so the empty columns of a shifted frame do not bleed into
+    it."""
+    m, fine_weight, coarse_weight = weights
+    g = np.multiply(gray, m, dtype=np.float32)
+    return _band_pass_combine(cv2.GaussianBlur(g, (0, 0), 1.0), fine_weight,
+                              cv2.GaussianBlur(g, (0, 0), 6.0), coarse_weight, m)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _band_pass_combine(fine, fine_weight, coarse, coarse_weight, m):  # pragma: no cover - numba
+    """``(fine / fine_weight - coarse / coarse_weight) * m`` in one pass (float32, the same
+    operations as numpy's)."""
+    out = np.empty_like(fine)
+    for y in range(fine.shape[0]):
+        for x in range(fine.shape[1]):
+            out[y, x] = (fine[y, x] / fine_weight[y, x]
+                         - coarse[y, x] / coarse_weight[y, x]) * m[y, x]
+    return out
 
 
 #: how far in from an object's outline the belt-consistency test looks, px: the matcher's
