@@ -1842,12 +1842,16 @@ class MotionStereoPipeline:
         if not differs.any():
             return np.zeros_like(differs)
         explained = dilated(segmented | right_fg, np.ones((5, 5), np.uint8))
-        unexplained = differs & ~explained
-        n, labels = cv2.connectedComponents(differs.astype(np.uint8), connectivity=8)
+        # the regions on the differing pixels' box: the same regions as on the whole frame
+        box = mask_box(differs)
+        unexplained = differs[box] & ~explained[box]
+        n, labels = cv2.connectedComponents(differs[box].astype(np.uint8), connectivity=8)
         count = np.bincount(labels[unexplained], minlength=n)
         keep = count >= _MIN_UNEXPLAINED_PX
         keep[0] = False
-        return keep[labels]
+        out = np.zeros_like(differs)
+        out[box] = keep[labels]
+        return out
 
     def _objects_among_unpainted(
         self, disparity: np.ndarray, baseline_mm: float, segmented: np.ndarray,
