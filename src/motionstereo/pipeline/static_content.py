@@ -106,17 +106,15 @@ def static_textured(left: np.ndarray, right: np.ndarray, travel_px: float, *,
     a, b = ((im if im.ndim == 2 else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY)).astype(np.float32)
             for im in (left, right))
     k = (window_px, window_px)
-    mean_a, var_a = _window_moments(a, k)
-    mean_b, var_b = _window_moments(b, k)
-    floor = np.float32(min_texture_dn) ** 2
-    found = (var_a >= floor) & (var_b >= floor)
-    found &= cv2.blur(a * b, k) - mean_a * mean_b >= min_zncc * np.sqrt(var_a * var_b)
     # a window must lie inside the region and the frame, a window's width from their edges
     # (an aligned frame's edge is the same in every frame: interpolated, or the view's end)
     inside = np.ones(a.shape, np.uint8) if region is None else region.astype(np.uint8)
     tested = cv2.erode(inside, np.ones((2 * window_px + 1,) * 2, np.uint8),
                        borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
-    found &= tested
+    mean_a, mean_b = cv2.blur(a, k), cv2.blur(b, k)
+    found, var_a = _textured_alike(
+        mean_a, cv2.blur(a * a, k), mean_b, cv2.blur(b * b, k), cv2.blur(a * b, k), tested,
+        np.float32(min_texture_dn) ** 2, np.float32(min_zncc))
     # chance agreements of a smooth moving texture are specks of a few pixels
     found = _without_specks(found, min_region_px)
     shift = round(abs(travel_px))
@@ -190,20 +188,46 @@ def _fill_unchanged_runs(gaps, changed, out):  # pragma: no cover
 
 
 def _without_specks(mask: np.ndarray, min_region_px: int) -> np.ndarray:
-    """``mask`` without its 8-connected regions under ``min_region_px``."""
+    """``mask`` without its 8-connected regions under ``min_region_px``.
+
+    The regions' areas are counted over the mask's pixels only, and the labelling is Wu's
+    (SAUF, no statistics): the same regions as ``connectedComponentsWithStats``'s, 3-4x
+    faster on the scattered specks of a whole frame."""
     if not mask.any():
         return mask
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
-                                                           connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_region_px
+    n, labels = cv2.connectedComponentsWithAlgorithm(mask.astype(np.uint8), 8, cv2.CV_32S,
+                                                     cv2.CCL_WU)
+    on = labels[mask]
+    keep = np.bincount(on, minlength=n) >= min_region_px
     keep[0] = False
-    return keep[labels]
+    out = np.zeros(mask.shape, bool)
+    out[mask] = keep[on]
+    return out
 
 
-def _window_moments(image: np.ndarray, k: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and variance of ``image`` over a ``k`` box around each pixel."""
-    mean = cv2.blur(image, k)
-    return mean, np.maximum(cv2.blur(image * image, k) - mean * mean, 0.0)
+@numba.njit(cache=True, nogil=True)
+def _textured_alike(mean_a, sq_a, mean_b, sq_b, ab, tested, floor, min_zncc
+                    ):  # pragma: no cover - numba
+    """The first test of :func:`static_textured` from the window means of two grey frames
+    (``cv2.blur`` of a, a*a, b, b*b, a*b): where both windows' variances
+    ``max(mean(a*a) - mean(a)^2, 0)`` reach ``floor`` and the frames' covariance reaches
+    ``min_zncc`` times the square root of their product (inside ``tested``), and ``a``'s
+    variances: ``(found, var_a)``; in float32, numpy's operations one by one."""
+    h, w = mean_a.shape
+    found = np.zeros((h, w), np.bool_)
+    var_a = np.empty((h, w), np.float32)
+    zero = np.float32(0.0)
+    for y in range(h):
+        for x in range(w):
+            ma = mean_a[y, x]
+            mb = mean_b[y, x]
+            va = max(np.float32(sq_a[y, x] - np.float32(ma * ma)), zero)
+            vb = max(np.float32(sq_b[y, x] - np.float32(mb * mb)), zero)
+            var_a[y, x] = va
+            if tested[y, x] and va >= floor and vb >= floor:
+                cov = np.float32(ab[y, x] - np.float32(ma * mb))
+                found[y, x] = cov >= np.float32(min_zncc * np.sqrt(np.float32(va * vb)))
+    return found, var_a
 
 
 def _self_similar(image: np.ndarray, mean: np.ndarray, var: np.ndarray, shift: int,
