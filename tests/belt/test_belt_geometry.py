@@ -306,3 +306,42 @@ def test_object_room_holds_every_tall_point_the_camera_sees() -> None:
     assert aligner.geometry.roi == (x, y, w, h)  # the belt geometry is left as it was
     with pytest.raises(InputError, match="between the belt and the camera"):
         object_room_roi(aligner, 600.0)
+
+
+def test_object_room_reaches_along_the_belt_for_an_oblique_camera() -> None:
+    """Beside the belt, 45 degrees off vertical (issue 19's `oblique`), the belt ROI's ends
+    along the belt are set by its near edge, where the view is narrowest; a tall object
+    near an end shows past it, and the room holds it there too (the room used to widen the
+    ROI across the travel only: a 250 mm point above an end lay up to 160 px beyond it)."""
+    from motionstereo.belt.align import object_room_roi
+
+    cam = make_camera("pinhole", (640, 360))
+    R, _, _ = belt_scene(tilt_deg=45.0, yaw_deg=0.0, distance_mm=780.0)
+    geo = geometry_from_plane(cam, R @ [0, 0, -1.0], 780.0, R @ [1.0, 0, 0])
+    aligner = FrameAligner(geo)
+    # the belt: a band of aligned rows (the view's nearest row to the nadir is its
+    # narrowest along the belt), as far along as the view allows
+    rows = np.zeros_like(aligner.valid_mask)
+    rows[200:500] = True
+    x, y, w, h = largest_rectangle(aligner.valid_mask & rows)
+    geo.roi = (x, y, w, h)
+    rx, ry, rw, rh = object_room_roi(aligner, 250.0)
+    assert rx < x - 50 and rx + rw > x + w + 50  # it reaches past both ends of the ROI
+    # points up to 250 mm above the belt's rows, anywhere along the ROI and 100 mm past its
+    # ends, that the camera sees, lie in the room
+    ends_mm = 100.0 * geo.px_per_mm
+    uu, vv = np.meshgrid(np.linspace(x - ends_mm, x + w + ends_mm, 41),
+                         np.linspace(y, y + h, 21))
+    base = np.stack([uu.ravel(), vv.ravel()], 1)
+    for height in (0.0, 150.0, 250.0):
+        points = geo.belt_point_to_camera(base, height)
+        seen = geo.camera_point_to_aligned(points)
+        raw = geo.camera.project(points)
+        visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= 639) & (raw[:, 1] >= 0) & (raw[:, 1] <= 359))
+        s = seen[visible]
+        beyond = (s[:, 0] < x) | (s[:, 0] > x + w)
+        assert beyond.sum() > 20, height  # the camera sees them past the ROI's ends
+        assert np.all((s[:, 0] >= rx - 1) & (s[:, 0] <= rx + rw + 1) & (s[:, 1] >= ry - 1)
+                      & (s[:, 1] <= ry + rh + 1)), height
+    # the room stays within what the camera sees: every column holds a pixel in view
+    assert aligner.valid_mask[ry : ry + rh, rx : rx + rw].any(axis=0).all()

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -45,10 +46,10 @@ def _true_travel_px(clip: Path, left: int, right: int, px_per_mm: float) -> floa
     return (truth.belt_mm_at_row(left, mid_row) - truth.belt_mm_at_row(right, mid_row)) * px_per_mm
 
 
-def _oblique_scene() -> dict:
+def _oblique_scene(skipped_frames: int = SKIPPED_FRAMES) -> dict:
     scene = load_scene("oblique-sd", {"frames": 8, "camera": {"motion_blur_samples": 1}})
     speed_mm_s = float(scene["belt"]["speed"]["speed_mm_s"])
-    step_mm = speed_mm_s / float(scene["camera"]["fps"]) * SKIPPED_FRAMES
+    step_mm = speed_mm_s / float(scene["camera"]["fps"]) * skipped_frames
     for obj in scene["objects"]:
         obj["position_mm"] = [obj["position_mm"][0] + step_mm, obj["position_mm"][1]]
     return scene
@@ -131,3 +132,46 @@ def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:
     assert warning is not None
     assert "2 pair(s) (pair 0, 3) is unreliable" in warning
     assert "not to be trusted" in warning and "baseline_sigma_px" in warning
+
+
+def _shown_whole(truth: Any, frame: int, object_id: int) -> bool:
+    """The object is in the (raw) frame and touches none of its borders."""
+    mask = truth.mask(frame) == object_id
+    return bool(mask.any()) and not (mask[0].any() or mask[-1].any() or mask[:, 0].any()
+                                     or mask[:, -1].any())
+
+
+@pytest.mark.slow
+def test_a_tall_box_past_the_belt_rois_end_is_whole(tmp_path: Path) -> None:
+    """`oblique-sd`'s frames 29-36: the box (150 mm) is wholly in view, its top past the belt
+    ROI's end along the belt, which the belt's near edge sets (where the view is
+    narrowest); the cylinder (220 mm) is still entering the view. The processing grid
+    reached along the belt only as far as the ROI: its end cut the box in 4 of the 5 pairs.
+    It now reaches as far as a 250 mm object above the ROI shows: the box is whole in most
+    pairs, and an object is called whole only where both frames show all of it."""
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    render_clip(_oblique_scene(skipped_frames=29), clip)
+    geometry = true_belt_geometry(clip)
+    config = PipelineConfig(max_height_mm=250.0, write_clouds=False)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=config,
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["complete"] and summary["pairs"] >= 4
+    room_x, _, room_w, _ = summary["aligned_roi"]
+    belt_x, _, belt_w, _ = summary["belt_roi"]
+    assert room_x < belt_x - 100 and room_x + room_w > belt_x + belt_w + 100
+    truth = load_truth(clip)
+    frames = {r["pair"]: (int(r["left_frame"]), int(r["right_frame"]))
+              for r in csv.DictReader(open(out / "pairs.csv", newline=""))}
+    whole_box = 0
+    for o in csv.DictReader(open(out / "objects.csv", newline="")):
+        if o["whole_in_view"] != "True":
+            continue
+        top = float(o["max_height_mm"])
+        object_id = 1 if abs(top / 150.0 - 1) < 0.1 else 2 if abs(top / 220.0 - 1) < 0.1 else 0
+        assert object_id, o  # a whole object is the box or the cylinder
+        left, right = frames[o["pair"]]
+        # never whole where a frame does not show all of it (the cylinder is entering)
+        assert _shown_whole(truth, left, object_id), o
+        assert _shown_whole(truth, right, object_id), o
+        whole_box += object_id == 1
+    assert whole_box >= 3, whole_box  # 1 of 5 pairs before (cut by the grid's end)

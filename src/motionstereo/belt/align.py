@@ -146,8 +146,12 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     about the nadir ``c``. A tall object near the belt's edge, or any object under an oblique
     camera, therefore shows beyond the belt's ROI (towards and away from the nadir). The room
     is the belt ROI together with its image lifted to ``max_height_mm``, across the travel
-    only (along it an object that shows past the ROI's end is seen whole a few frames later,
-    and the view's slanted ends are no place to measure), cut to the rows the camera sees.
+    and along it, cut to the rows and columns the camera sees: an object near the ROI's end
+    along the belt shows past it too (issue 19: on ``oblique-sd`` the grid's ends cut the box
+    in 10 of the 38 pairs whose frames show all of it), and its counterpart in the earlier
+    frame lies further back still. The ROI's rectangle along the belt is set by the belt's
+    near edge, where the view is narrowest: the far edge and a tall object's top are seen
+    further.
 
     Args:
         aligner: the aligner of the belt geometry (its ``roi`` is the belt).
@@ -175,7 +179,10 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
         return g.roi
     y0 = int(max(lo[1], min(y, rows[0])))
     y1 = int(min(hi[1], max(y + h, rows[-1] + 1)))
-    return x, y0, w, y1 - y0
+    cols = np.flatnonzero(aligner.valid_mask[y0:y1].any(axis=0))
+    x0 = int(max(lo[0], min(x, cols[0])))
+    x1 = int(min(hi[0], max(x + w, cols[-1] + 1)))
+    return x0, y0, x1 - x0, y1 - y0
 
 
 def with_object_room(aligner: FrameAligner, max_height_mm: float) -> FrameAligner:

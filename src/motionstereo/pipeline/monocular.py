@@ -475,7 +475,12 @@ class MotionStereoPipeline:
     The frames are processed over the belt's ROI widened to where an object up to
     ``config.max_height_mm`` can show (:func:`~motionstereo.belt.align.object_room_roi`):
     ``geometry`` has that room as its ROI, ``belt_geometry`` is the one given, and
-    ``off_belt`` marks the room's pixels beyond the belt.
+    ``off_belt`` marks the room's pixels beyond the belt ROI: across the belt (the
+    surroundings, where only the objects' tall parts are measured) and along it, beyond the
+    ROI's ends (the belt goes on there, but its statistics, the travel, texture, segmenter
+    and belt contact, are taken on the ROI only; an object's part there is found by its
+    heights like a top beyond the belt's edge, and an object the ROI's end cuts whose part
+    beyond is not found is not whole).
 
     Args:
         geometry: :class:`~motionstereo.belt.geometry.BeltGeometry` (with its camera; its ROI
@@ -519,6 +524,14 @@ class MotionStereoPipeline:
         self.off_belt[self._belt_box] = False
         self.off_belt &= ~self.outside
         self._not_belt = self.outside | self.off_belt
+        #: the room's pixels beyond the belt ROI's ends along the belt (rows of the belt), and
+        #: the columns just beyond the ends, where an object the ROI cuts goes on
+        self._belt_ends, self._past_ends = _beyond_the_ends(self.off_belt, self._belt_box)
+        self._ends_columns = self.off_belt.copy()
+        self._ends_columns[:, self._belt_box[1]] = False
+        #: the grid's area without the room along the belt: the belt keypoints' count and
+        #: scale do not depend on it (belt statistics stay on the belt)
+        self._room_across_px = int(h * bw)
         self._local = threading.local()
         self.matcher = self._matcher()  # fails early on an unknown preset
         self._texture: np.ndarray | None = None
@@ -607,13 +620,14 @@ class MotionStereoPipeline:
 
         cfg = self.config
         n_features = cfg.motion_features or min(_SIFT_MAX_FEATURES,
-                                                 max(700, self.outside.size // 500))
+                                                 max(700, self._room_across_px // 500))
         scale = cfg.motion_detect_scale or min(1.0, max(0.5, math.sqrt(
-            _SIFT_DETECT_AREA_PX / self.outside.size)))
+            _SIFT_DETECT_AREA_PX / self._room_across_px)))
         keypoints = KeypointTravelEstimator(n_features=n_features, detect_scale=scale)
-        self._motion = BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
-                                  cross_check=cfg.motion_cross_check,
-                                  keypoint_interval=cfg.motion_keypoint_interval)
+        self._motion = _OnBeltColumns(
+            BeltMotion(marker_dictionary=cfg.markers, keypoints=keypoints,
+                       cross_check=cfg.motion_cross_check,
+                       keypoint_interval=cfg.motion_keypoint_interval), self._belt_box[1])
         # live: the run's smoothed track is made again at its end (motion_summary)
         self._tracker = BeltTracker(px_per_mm=self.px_per_mm, keep_history=False)
         odometry = BeltOdometry()
@@ -1070,6 +1084,7 @@ class MotionStereoPipeline:
             foreground, recon = self._parts_off_belt_rescaled(setup, kept, foreground,
                                                               (disparity, confidence, validity),
                                                               baseline_mm, recon)
+        self._cut_at_ends_to_cores(validity, foreground, margin)
         t3 = time.perf_counter()
         if contact_margin is None and self._floor_cut_off(setup, contact, offset + min_d):
             wider = self.match_pair(index, pair, mode=setup.mode,
@@ -1123,7 +1138,7 @@ class MotionStereoPipeline:
         segmented = pair.left.foreground & ~self._not_belt & ~static_over_belt
         with self._texture_lock:
             if self._texture is None or self._texture.shape != pair.left.image.shape:
-                self._texture = belt_texture(pair.left.image.shape)
+                self._texture = _room_texture(pair.left.image.shape, self._belt_box[1])
         baseline_mm = travel / self.px_per_mm
         use_contact = cfg.belt_contact == "always" or (
             cfg.belt_contact == "auto" and self._travel_from_objects(pair))
@@ -1200,7 +1215,8 @@ class MotionStereoPipeline:
                                 pair.left.foreground & ~static,
                                 pair.right.foreground & ~static, travel,
                                 paint_belt=paint, texture=self._texture,
-                                never_paint=unpainted, subpixel=geometric, window=box)
+                                never_paint=self._not_painted(unpainted, shift_px),
+                                subpixel=geometric, window=box)
         if geometric and cfg.paint_belt:
             assert candidates is not None
             prepared = _paint_proven_belt(prepared, candidates, self._texture,
@@ -1208,6 +1224,19 @@ class MotionStereoPipeline:
         if setup.static_content.any():
             prepared = _with_static_flattened(prepared, setup.static_content, travel)
         return prepared, offset, min_d, num_d
+
+    def _not_painted(self, unpainted: np.ndarray | None, shift_px: int) -> np.ndarray | None:
+        """What :func:`~motionstereo.pipeline.preprocess.prepare_pair` paints in neither
+        frame: ``unpainted`` and, with room beyond the belt ROI's ends, the pixels there and
+        those whose counterpart (the earlier frame shifted by ``shift_px``) lies there: no
+        segmenter tells the belt there from the objects, so it is never painted, nor is what
+        it is matched with (a painted belt pixel met the real belt there: on lab-sd a wrong
+        match 222 mm high at the pyramid's trailing foot)."""
+        if not self._belt_ends.any():
+            return unpainted
+        ends = self._belt_ends | shift_right_image(self._belt_ends.astype(np.uint8),
+                                                   shift_px).astype(bool)
+        return ends if unpainted is None else ends | unpainted
 
     def _without_unseen(self, residual: np.ndarray, confidence: np.ndarray,
                         validity: np.ndarray, prepared: Any, offset: float, *,
@@ -1366,8 +1395,12 @@ class MotionStereoPipeline:
         contact = None
         if setup.use_contact:
             measured = ((validity & vbits.VALID) > 0) & ((validity & vbits.FILLED) == 0)
+            # the objects' feet on the belt ROI, matched with the ROI of the earlier frame (a
+            # belt statistic: not beyond its ends)
+            ends = self._not_painted(None, math.floor(setup.travel))
+            on_roi = foreground & measured if ends is None else foreground & measured & ~ends
             contact = belt_contact_travel(
-                recon.height_mm, foreground & measured, setup.travel,
+                recon.height_mm, on_roi, setup.travel,
                 self.camera.belt_distance_mm, percentile=cfg.belt_contact_percentile)
             if contact.applied:
                 baseline_mm = contact.travel_px / self.px_per_mm
@@ -1750,7 +1783,9 @@ class MotionStereoPipeline:
         by = cy + (v - cy) * ratio
         r = round(_FOOTPRINT_TOLERANCE_MM * self.px_per_mm) + 2
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        over_object = dilated(on_belt, disk)
+        # beyond the ROI's ends the belt goes on: an object's footprint there shows as its
+        # own pixels standing above the belt
+        over_object = dilated(on_belt | (above & self._belt_ends), disk)
         iy = np.clip(np.round(by).astype(int), 0, over_object.shape[0] - 1)
         ix = np.clip(np.round(bx).astype(int), 0, over_object.shape[1] - 1)
         candidates = above.copy()
@@ -1760,8 +1795,48 @@ class MotionStereoPipeline:
         joined[np.unique(labels[on_belt])] = True
         joined[0] = False
         parts = on_belt | (above & joined[labels])
-        self._mark_cut_off_belt(parts, candidates & ~above, validity)
+        # beyond the ROI's ends the belt goes on: nothing hangs past its edge there, and what
+        # stands above it but not over an object is a plain belt's mismatch (the band an
+        # object left between the frames); an object the end cuts is told at the end's line
+        self._mark_cut_off_belt(parts, candidates & ~above & ~self._belt_ends, validity)
+        self._mark_cut_at_ends(on_belt, parts, heights, validity)
         return parts
+
+    def _mark_cut_at_ends(self, on_belt: np.ndarray, parts: np.ndarray, heights: np.ndarray,
+                          validity: np.ndarray) -> None:
+        """Mark (in place, :data:`~motionstereo.stereo.result.CUT_OFF_BELT`) the pixels just
+        beyond the belt ROI's ends along the belt next to an object standing there (its
+        pixels at the ROI's last column above ``foreground_grow_mm``) that are neither part of
+        it nor belt (matched, or filled, at most ``foreground_grow_mm`` high): the object
+        goes on past the end unmeasured, so that it is not called whole. (At a box's foot
+        on ``oblique-sd`` the matcher fills a few such pixels at 0 mm.)"""
+        if not self._past_ends.any():
+            return
+        grow = self.config.foreground_grow_mm
+        with np.errstate(invalid="ignore"):
+            standing = on_belt & (heights > grow)
+            belt = ((validity & vbits.VALID) > 0) & (heights <= grow)
+        beside = dilated(standing, np.ones((3, 3), np.uint8))
+        cut = self._past_ends & beside & ~parts & ~belt
+        validity[cut] |= vbits.CUT_OFF_BELT
+
+    def _cut_at_ends_to_cores(self, validity: np.ndarray, foreground: np.ndarray,
+                              margin_px: int) -> None:
+        """Carry (in place) what is unmeasured beyond the ROI's ends next to an object (cut
+        there, :meth:`_mark_cut_at_ends`, or without a counterpart in the earlier frame) over
+        the objects' margin of ``margin_px`` around their outlines, marked
+        :data:`~motionstereo.stereo.result.CUT_OFF_BELT`, so that it reaches the cores the
+        objects are measured on (:func:`~motionstereo.segment.base.label_cores` erodes every
+        outline by the margin, also the parts there, which the heights outline: on
+        ``oblique-sd`` a box entering the view past the ROI's end was called whole)."""
+        if margin_px <= 0 or not self._past_ends.any():
+            return
+        cut = self._ends_columns & ~foreground & (
+            ((validity & vbits.CUT_OFF_BELT) != 0) | vbits.without_counterpart(validity))
+        if cut.any():
+            reach = cv2.getStructuringElement(
+                cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
+            validity[dilated(cut, reach) & foreground] |= vbits.CUT_OFF_BELT
 
     def _parts_off_belt_rescaled(self, setup: _PairSetup,
                                  kept: tuple[np.ndarray, np.ndarray, np.ndarray],
@@ -1788,6 +1863,8 @@ class MotionStereoPipeline:
         parts = self._with_parts_off_belt(foreground & ~self.off_belt, setup.static_off_belt,
                                           k_disparity, k_validity, baseline_mm)
         new = parts & ~foreground
+        # beyond the ROI's ends the match at this baseline decides what is cut
+        validity[self._past_ends & ~foreground] &= ~vbits.CUT_OFF_BELT
         cut = ((k_validity & vbits.CUT_OFF_BELT) != 0) & ~foreground & ~new
         validity[cut] |= vbits.CUT_OFF_BELT
         if not new.any():
@@ -2058,3 +2135,69 @@ def _entering_band(foreground: np.ndarray, seen: np.ndarray, reach_px: int) -> n
 def config_to_dict(config: PipelineConfig) -> dict:
     """The resolved configuration, for ``summary.json``."""
     return asdict(config)
+
+
+class _OnBeltColumns:
+    """A :class:`~motionstereo.motion.measure.BeltMotion` that sees only the belt ROI's
+    columns of each aligned frame (and of its label map): the belt travel is measured on
+    the belt, whatever room the grid has along it (the estimators' windows and their
+    dense, phase and object fallbacks would otherwise see a wider frame, and the travel
+    moved by hundredths of a pixel). A travel is a difference of positions: the same in
+    both. Everything else is the wrapped estimator's."""
+
+    def __init__(self, motion: BeltMotion, columns: slice) -> None:
+        self.motion = motion
+        self.columns = columns
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.motion, name)
+
+    def _crop(self, image: np.ndarray | None) -> np.ndarray | None:
+        if image is None or (self.columns.start == 0 and self.columns.stop == image.shape[1]):
+            return image
+        return np.ascontiguousarray(image[:, self.columns])
+
+    def observe(self, frame: np.ndarray, *, foreground: np.ndarray | None = None) -> Any:
+        """:meth:`BeltMotion.observe` of the belt's columns."""
+        return self.motion.observe(self._crop(frame), foreground=self._crop(foreground))
+
+    def measure(self, frame: np.ndarray, *, foreground: np.ndarray | None = None,
+                observation: Any = None) -> Any:
+        """:meth:`BeltMotion.measure` of the belt's columns."""
+        return self.motion.measure(self._crop(frame), foreground=self._crop(foreground),
+                                   observation=observation)
+
+
+def _beyond_the_ends(off_belt: np.ndarray, belt_box: tuple[slice, slice]
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The room's pixels beyond the belt ROI's ends along the belt (on the belt's rows), and
+    those of the column just beyond each end (where an object the ROI's end cuts goes on).
+
+    Args:
+        off_belt: ``(H, W)`` bool, the room's pixels beyond the belt ROI, in view.
+        belt_box: the belt ROI's ``(rows, columns)`` slices in the room.
+
+    Returns:
+        ``(ends, past_ends)``, ``(H, W)`` bool each (all False when the room's columns are
+        the ROI's).
+    """
+    rows, cols = belt_box
+    ends = np.zeros_like(off_belt)
+    ends[rows] = off_belt[rows]
+    past = np.zeros_like(off_belt)
+    for column in (cols.start - 1, cols.stop):
+        if 0 <= column < off_belt.shape[1]:
+            past[rows, column] = off_belt[rows, column]
+    return ends, past
+
+
+def _room_texture(shape: tuple[int, ...], belt_columns: slice) -> np.ndarray:
+    """The texture the belt is painted with (:func:`~motionstereo.pipeline.preprocess.
+    belt_texture`) on a room of ``shape``: over the belt ROI's columns the one a room of
+    their width gets, so that the room along the belt beyond the ROI's ends changes nothing
+    of the painted belt on the ROI (nor the matches there)."""
+    texture = belt_texture(shape)
+    width = belt_columns.stop - belt_columns.start
+    if width < shape[1]:
+        texture[:, belt_columns] = belt_texture((shape[0], width, *shape[2:]))
+    return texture
