@@ -312,7 +312,7 @@ def test_object_room_reaches_along_the_belt_for_an_oblique_camera() -> None:
     """Beside the belt, 45 degrees off vertical (issue 19's `oblique`), the belt ROI's ends
     along the belt are set by its near edge, where the view is narrowest; a tall object
     near an end shows past it, and the room holds it there too (the room used to widen the
-    ROI across the travel only: a 250 mm point above an end lay up to 160 px beyond it)."""
+    ROI across the travel only, and stopped at its ends)."""
     from motionstereo.belt.align import object_room_roi
 
     cam = make_camera("pinhole", (640, 360))

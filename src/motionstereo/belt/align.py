@@ -16,6 +16,13 @@ from motionstereo.belt.geometry import BeltGeometry
 from motionstereo.errors import InputError
 
 _OUTSIDE = -16.0  # map value that lands outside every image (border value)
+#: the least room past an end of the belt ROI along the belt (a share of the ROI's length)
+#: that the processing grid is given: a top-down camera sees a sliver past the ROI's ends
+#: (lab-sd 18 and 7 px of 649, sea 14 and 49 of 850), which holds no more whole views but
+#: moves every match (the matcher's paths start elsewhere): a 260 mm cylinder on
+#: mixed-grey-sd read 99-114 mm long instead of 100-107; an oblique camera's view reaches
+#: far past them (oblique-sd: 172 and 165 px of 713)
+ROOM_ALONG_MIN_SHARE = 0.1
 
 
 class FrameAligner:
@@ -151,7 +158,8 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     in 10 of the 38 pairs whose frames show all of it), and its counterpart in the earlier
     frame lies further back still. The ROI's rectangle along the belt is set by the belt's
     near edge, where the view is narrowest: the far edge and a tall object's top are seen
-    further.
+    further. An end gains room only where it reaches at least
+    :data:`ROOM_ALONG_MIN_SHARE` of the ROI's length past it.
 
     Args:
         aligner: the aligner of the belt geometry (its ``roi`` is the belt).
@@ -182,6 +190,11 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     cols = np.flatnonzero(aligner.valid_mask[y0:y1].any(axis=0))
     x0 = int(max(lo[0], min(x, cols[0])))
     x1 = int(min(hi[0], max(x + w, cols[-1] + 1)))
+    # an end gains room only where it is worth it (see ROOM_ALONG_MIN_SHARE)
+    if x - x0 < ROOM_ALONG_MIN_SHARE * w:
+        x0 = x
+    if x1 - (x + w) < ROOM_ALONG_MIN_SHARE * w:
+        x1 = x + w
     return x0, y0, x1 - x0, y1 - y0
 
 

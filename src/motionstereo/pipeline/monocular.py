@@ -1783,9 +1783,7 @@ class MotionStereoPipeline:
         by = cy + (v - cy) * ratio
         r = round(_FOOTPRINT_TOLERANCE_MM * self.px_per_mm) + 2
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-        # beyond the ROI's ends the belt goes on: an object's footprint there shows as its
-        # own pixels standing above the belt
-        over_object = dilated(on_belt | (above & self._belt_ends), disk)
+        over_object = dilated(on_belt, disk)
         iy = np.clip(np.round(by).astype(int), 0, over_object.shape[0] - 1)
         ix = np.clip(np.round(bx).astype(int), 0, over_object.shape[1] - 1)
         candidates = above.copy()
