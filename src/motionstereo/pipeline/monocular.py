@@ -146,6 +146,10 @@ _CANDIDATE_MARGIN_MM = 12.0
 #: (a belt plane a few mm off must not flag half the belt)
 _BELOW_BELT_THRESHOLDS = ForegroundThresholds(seed_mm=8.0, grow_mm=4.0, min_seed_area_mm2=1000.0,
                                               low_seed_mm=8.0)
+#: a region below the belt counts only where its coarse heights' 10th to 90th percentiles lie
+#: within this much (mm) of each other (fitted to two clips: a pyramid sliding back, 11-15 mm;
+#: a cylinder taller than searched, 28-75: docs/results.md, 2026-12-21, objects sliding)
+_BELOW_BELT_MAX_SPREAD_MM = 20.0
 #: full-resolution px from the view's edge (in either frame) within which the coarse, half-
 #: resolution match's window reads past the edge
 #: half-width (mm) below which a low region the coarse match did not find is a sliver
@@ -1276,7 +1280,7 @@ class MotionStereoPipeline:
         slides *with* the belt reads too high, like a taller object at rest, and only its
         contact with the belt, where visible, shows it), or the belt sags under a load, or
         its plane is wrong. Found like objects, on the heights turned upside down
-        (:data:`_BELOW_BELT_THRESHOLDS`).
+        (:data:`_BELOW_BELT_THRESHOLDS`), on the belt only.
 
         Args:
             coarse_mm: the half-resolution heights of :meth:`_candidates`, mm.
@@ -1290,10 +1294,27 @@ class MotionStereoPipeline:
         below = np.zeros(static.shape, bool)
         if not half.any():
             return below
+        # what moved against the belt reads coherently low (a pyramid sliding back: its
+        # coarse heights' 10th to 90th percentile span 11-15 mm); an object taller than the
+        # heights searched matches anywhere in the search, below the belt too, and those
+        # regions span 28-75 mm (a 260 mm cylinder under a 200 mm limit): such an object is
+        # said so by at_height_limit, not taken for something below the belt
+        n, regions = cv2.connectedComponents(half.astype(np.uint8), connectivity=8)
+        coherent = np.zeros(n, bool)
+        for k in range(1, n):
+            values = coarse_mm[(regions == k) & np.isfinite(coarse_mm)]
+            if values.size:
+                p10, p90 = np.percentile(values, [10, 90])
+                coherent[k] = p90 - p10 <= _BELOW_BELT_MAX_SPREAD_MM
+        half = coherent[regions]
+        if not half.any():
+            return below
         below[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             half.astype(np.uint8), (2 * size[0], 2 * size[1]),
             interpolation=cv2.INTER_NEAREST).astype(bool)
-        return below & self._coarse_usable(math.ceil(travel)) & ~static
+        # on the belt only: beyond its edges (the room for tall objects) the static
+        # surroundings a tall top uncovers read at no travel, far "below" it
+        return below & self._coarse_usable(math.ceil(travel)) & ~static & ~self._not_belt
 
     def _prepared_for_match(self, pair: StereoPair, setup: _PairSetup,
                             candidates: np.ndarray | None, unpainted: np.ndarray | None
