@@ -174,3 +174,27 @@ def test_a_numerical_warning_is_reported_as_a_defect_with_its_place() -> None:
     assert numerical.startswith("numerical warning") and "invalid value" in numerical
     assert "test_pipeline_stages.py:" in numerical
     assert user == "keypoints failed on the belt"
+
+
+def test_a_travel_nothing_measured_is_not_made_sure_by_the_belt_contact() -> None:
+    """oblique-sd's first pair: 19 frames apart with no travel measured between them (sigma
+    1333 px on a travel of 37), the belt contact rescaled it to a baseline 86 % short and
+    reported its own 0.99 px; its heights were 72 mm off and no warning named it. A travel
+    that uncertain stays that uncertain; a measured one keeps the contact's sigma."""
+    from types import SimpleNamespace
+
+    from motionstereo.pipeline.products import _baseline_sigma_px
+    from motionstereo.pipeline.run import unreliable_travel_warning
+
+    contact = SimpleNamespace(applied=True, travel_sigma_px=0.99, floor_height_mm=-125.0)
+
+    def record(travel_sigma_px: float) -> dict:
+        pair = SimpleNamespace(travel_px=37.4, travel_sigma_px=travel_sigma_px)
+        result = SimpleNamespace(belt_contact=contact, pair=pair)
+        return {"pair": 0, "baseline_mm": 52.4, "status": "ok",
+                "baseline_sigma_px": _baseline_sigma_px(result)}
+
+    lost, measured = record(1333.3), record(1.1)
+    assert lost["baseline_sigma_px"] == 1333.3 and measured["baseline_sigma_px"] == 0.99
+    assert "pair 0" in unreliable_travel_warning([lost], px_per_mm=0.7)
+    assert unreliable_travel_warning([measured], px_per_mm=0.7) is None

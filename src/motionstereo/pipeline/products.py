@@ -793,14 +793,26 @@ def decode_height_png(path: str | Path) -> np.ndarray:
     return decode_product_png(path, expect=HEIGHT_PNG)[0]
 
 
+#: a measured travel uncertain by more than this share of itself is no travel the belt-contact
+#: correction can rescale: the match searched disparities about a travel that may lie
+#: anywhere (oblique-sd's first pair, 19 frames apart with no travel measured between: sigma
+#: 1333 px on 37, rescaled to a baseline 86 % short and "0.99 px" sure, its heights 72 mm off)
+BEYOND_CONTACT_RESCUE_SHARE = 0.1
+
+
 def _baseline_sigma_px(result: Any) -> float:
     """Uncertainty of the travel the pair's heights were computed with, aligned px: the
     belt-contact correction's (its floor's) where it rescaled the travel, else the measured
-    travel's (``travel_sigma_px``, which on a plain belt covers the objects' height bias)."""
+    travel's (``travel_sigma_px``, which on a plain belt covers the objects' height bias);
+    the measured travel's where that is beyond :data:`BEYOND_CONTACT_RESCUE_SHARE`."""
     contact = getattr(result, "belt_contact", None)
-    if contact is not None and contact.applied and np.isfinite(contact.travel_sigma_px):
+    travel_sigma = float(result.pair.travel_sigma_px)
+    if contact is not None and contact.applied and np.isfinite(contact.travel_sigma_px) \
+            and travel_sigma <= BEYOND_CONTACT_RESCUE_SHARE * abs(result.pair.travel_px):
         return round(float(contact.travel_sigma_px), 6)
-    return round(float(result.pair.travel_sigma_px), 6)
+    return round(max(travel_sigma, float(contact.travel_sigma_px))
+                 if contact is not None and contact.applied
+                 and np.isfinite(contact.travel_sigma_px) else travel_sigma, 6)
 
 
 def _contact_mm(result: Any) -> float | str:
