@@ -62,3 +62,16 @@ def burn_in_clock(clip: Path, folder: Path, *, rows: tuple[float, ...] = (0.5,),
     capture.release()
     (folder / "timestamps.csv").write_text("\n".join(lines) + "\n")
     return folder
+
+
+def run_default(source: Path, clip: Path, out: Path) -> dict:
+    """``source`` (a video or image folder of the rendered ``clip``) run as the default
+    command would, with the render's exact belt geometry and the threshold segmenter, no
+    clouds; returns the summary."""
+    from motionstereo.pipeline.monocular import PipelineConfig
+    from motionstereo.pipeline.run import make_segmenter_for, run_clip
+    from motionstereo.synth.truth import true_belt_geometry
+
+    geometry = true_belt_geometry(clip)
+    return run_clip(source, geometry, out, config=PipelineConfig(write_clouds=False),
+                    segmenter=make_segmenter_for("threshold", geometry))

@@ -24,12 +24,26 @@ from motionstereo.pipeline.foreground import (
     repeating_texture_dn,
     texture_and_noise_dn,
 )
-from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, noisy_belt_warning, run_clip
+from motionstereo.pipeline.run import noisy_belt_warning
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import true_belt_geometry
 from tests.helpers.frame_folders import spoilt_frames
+from tests.helpers.pipeline_runs import run_default
 
+
+def _dark_run(preset: str, frames: int, tmp_path: Path) -> tuple[Path, Path, dict]:
+    """``preset`` rendered, then at a quarter of the light with 3 DN of sensor noise (a night
+    haul), run by default; returns the clip, the run folder and its summary."""
+    clip = render_clip(load_scene(preset, {"frames": frames,
+                                           "camera": {"motion_blur_samples": 1}}),
+                       tmp_path / "clip")
+    rng = np.random.default_rng(3)
+
+    def dark(_: int, frame: np.ndarray) -> np.ndarray:
+        dim = frame.astype(np.float32) / 4 + rng.normal(0, 3.0, frame.shape)
+        return np.clip(dim, 0, 255).astype(np.uint8)
+
+    out = tmp_path / "run"
+    return clip, out, run_default(spoilt_frames(clip, tmp_path / "dark", dark), clip, out)
 
 def test_repeating_texture_tells_texture_under_noise_from_noise() -> None:
     rng = np.random.default_rng(4)
@@ -88,19 +102,7 @@ def test_the_sensor_noise_is_what_the_fine_detail_holds_beyond_the_repeating_tex
 @pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
 def test_a_dark_noisy_clip_of_a_textured_belt_is_matched_by_its_geometry(
         tmp_path: Path) -> None:
-    clip = render_clip(load_scene("lab-sd", {"frames": 12, "camera": {"motion_blur_samples": 1}}),
-                       tmp_path / "clip")
-    rng = np.random.default_rng(3)
-
-    def dark(_: int, frame: np.ndarray) -> np.ndarray:  # a quarter of the light, 3 DN noise
-        dim = frame.astype(np.float32) / 4 + rng.normal(0, 3.0, frame.shape)
-        return np.clip(dim, 0, 255).astype(np.uint8)
-
-    folder = spoilt_frames(clip, tmp_path / "dark", dark)
-    geometry = true_belt_geometry(clip)
-    out = tmp_path / "run"
-    summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
-                       segmenter=make_segmenter_for("threshold", geometry))
+    clip, out, summary = _dark_run("lab-sd", 12, tmp_path)
     record = summary["foreground"]
     assert record["belt_texture_dn"]["median"] < TEXTURED_BELT_MIN_STD_DN  # reads plain
     assert record["pairs_by_mode"] == {"geometry": summary["pairs"]}
@@ -127,20 +129,7 @@ def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> 
     grow a few pixels onto the belt beside the 220 x 140 x 70 mm box, and the rim test, its
     margin the belt's own difference (the noise's mean), proved little of it belt: the box
     read 272 mm long in pairs 2 and 3 (the others 235-242, as clean)."""
-    clip = render_clip(load_scene("mixed-grey-sd", {"frames": 10,
-                                                    "camera": {"motion_blur_samples": 1}}),
-                       tmp_path / "clip")
-    rng = np.random.default_rng(3)
-
-    def dark(_: int, frame: np.ndarray) -> np.ndarray:
-        dim = frame.astype(np.float32) / 4 + rng.normal(0, 3.0, frame.shape)
-        return np.clip(dim, 0, 255).astype(np.uint8)
-
-    folder = spoilt_frames(clip, tmp_path / "dark", dark)
-    geometry = true_belt_geometry(clip)
-    out = tmp_path / "run"
-    summary = run_clip(folder, geometry, out, config=PipelineConfig(write_clouds=False),
-                       segmenter=make_segmenter_for("threshold", geometry))
+    _, out, summary = _dark_run("mixed-grey-sd", 10, tmp_path)
     record = summary["foreground"]
     assert record["pairs_textured_by_repeating_texture"] == summary["pairs"]
     # its texture stands 1.8 times above the noise: outlines the rim test can clear

@@ -12,12 +12,10 @@ import numpy as np
 import pytest
 
 from motionstereo.evaluate.reconstruction import evaluate_run
-from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.textures import modular_belt_image
-from motionstereo.synth.truth import load_truth, true_belt_geometry
-from tests.helpers.pipeline_runs import read_pairs_csv
+from motionstereo.synth.truth import load_truth
+from tests.helpers.pipeline_runs import read_pairs_csv, run_default
 
 MODULAR = {"kind": "modular", "pitch_mm": [20.0, 12.7], "opening_mm": [8.0, 6.0],
            "opening_depth": 0.6, "feature_mm": 2.0, "contrast": 0.02, "mean": 0.55}
@@ -38,11 +36,8 @@ def test_a_modular_belt_whose_pitch_is_one_frames_travel(tmp_path: Path) -> None
     scene = load_scene("lab-sd", {"frames": 10, "camera": {"motion_blur_samples": 1},
                                   "belt": {"texture": MODULAR}})
     clip = render_clip(scene, tmp_path / "clip")
-    geometry = true_belt_geometry(clip)
     out = tmp_path / "run"
-    summary = run_clip(clip / "clip.mp4", geometry, out,
-                       config=PipelineConfig(write_clouds=False),
-                       segmenter=make_segmenter_for("threshold", geometry))
+    summary = run_default(clip / "clip.mp4", clip, out)
     truth = load_truth(clip)
     errors_mm = [float(r["baseline_mm"]) - (truth.belt_mm(int(r["left_frame"]))
                                             - truth.belt_mm(int(r["right_frame"])))

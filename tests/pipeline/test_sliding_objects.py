@@ -20,11 +20,10 @@ import numpy as np
 import pytest
 
 from motionstereo.io.products import load_grid
-from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.stereo.result import BELOW_BELT, unmeasured_parts
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import load_truth, true_belt_geometry
+from motionstereo.synth.truth import load_truth
+from tests.helpers.pipeline_runs import run_default
 
 
 @pytest.mark.slow  # a render and a run: about 15 s on the shared 2 CPUs
@@ -33,11 +32,8 @@ def test_an_object_sliding_back_over_the_belt_is_blanked_and_warned_about(
     scene = load_scene("lab-sd", {"frames": 10, "camera": {"motion_blur_samples": 1}})
     scene["objects"][0]["slide_mm_s"] = [-20.0, 0.0]
     clip = render_clip(scene, tmp_path / "clip")
-    geometry = true_belt_geometry(clip)
     out = tmp_path / "run"
-    summary = run_clip(clip / "clip.mp4", geometry, out,
-                       config=PipelineConfig(write_clouds=False),
-                       segmenter=make_segmenter_for("threshold", geometry))
+    summary = run_default(clip / "clip.mp4", clip, out)
     assert summary["pairs_with_regions_below_belt"] == summary["pairs"] >= 5
     warning = [w for w in summary["warnings"] if "below the belt" in w]
     assert len(warning) == 1 and "slid back" in warning[0]

@@ -262,6 +262,13 @@ class Renderer:
         img = textures.prefilter(img, 0.5 * self._gsd_mm / texel, periodic=True)
         return textures.Texture(img, texel, tint=tuple(float(t) for t in tint))
 
+    def _belt_noise(self, tex: dict, rows: int, cols: int, texel: float) -> np.ndarray:
+        """The belt's band-limited noise (``feature_mm``, ``contrast``, ``mean`` of ``tex``),
+        ``(rows, cols)`` texels of ``texel`` mm."""
+        return textures.noise_image(rows, cols, rng=self._rng,
+                                    feature_texels=float(tex["feature_mm"]) / texel,
+                                    contrast=float(tex["contrast"]), mean=float(tex["mean"]))
+
     def _make_belt_texture(self) -> textures.Texture:
         belt = self.scene["belt"]
         texel = float(belt["texel_mm"])
@@ -271,14 +278,7 @@ class Renderer:
             raise InputError("belt texture too large: raise belt.texel_mm or lower loop_mm")
         tex = belt["texture"]
         if tex["kind"] == "noise":
-            img = textures.noise_image(
-                rows,
-                cols,
-                rng=self._rng,
-                feature_texels=float(tex["feature_mm"]) / texel,
-                contrast=float(tex["contrast"]),
-                mean=float(tex["mean"]),
-            )
+            img = self._belt_noise(tex, rows, cols, texel)
         elif tex["kind"] == "plain":
             img = np.full((rows, cols), float(tex["mean"]), np.float32)
             if float(tex.get("contrast", 0)) > 0:
@@ -296,14 +296,7 @@ class Renderer:
                                    "contrast", "mean") if k not in tex]
             if missing:
                 raise InputError(f"belt.texture (modular) needs {', '.join(missing)}", "scene")
-            wear = textures.noise_image(
-                rows,
-                cols,
-                rng=self._rng,
-                feature_texels=float(tex["feature_mm"]) / texel,
-                contrast=float(tex["contrast"]),
-                mean=float(tex["mean"]),
-            )
+            wear = self._belt_noise(tex, rows, cols, texel)
             img = textures.modular_belt_image(
                 rows, cols, texel_mm=texel, pitch_mm=tuple(tex["pitch_mm"]),
                 opening_mm=tuple(tex["opening_mm"]), opening_depth=float(tex["opening_depth"]),
