@@ -807,12 +807,11 @@ def _baseline_sigma_px(result: Any) -> float:
     the measured travel's where that is beyond :data:`BEYOND_CONTACT_RESCUE_SHARE`."""
     contact = getattr(result, "belt_contact", None)
     travel_sigma = float(result.pair.travel_sigma_px)
-    if contact is not None and contact.applied and np.isfinite(contact.travel_sigma_px) \
-            and travel_sigma <= BEYOND_CONTACT_RESCUE_SHARE * abs(result.pair.travel_px):
-        return round(float(contact.travel_sigma_px), 6)
-    return round(max(travel_sigma, float(contact.travel_sigma_px))
-                 if contact is not None and contact.applied
-                 and np.isfinite(contact.travel_sigma_px) else travel_sigma, 6)
+    if contact is None or not contact.applied or not np.isfinite(contact.travel_sigma_px):
+        return round(travel_sigma, 6)
+    if travel_sigma > BEYOND_CONTACT_RESCUE_SHARE * abs(result.pair.travel_px):
+        return round(max(travel_sigma, float(contact.travel_sigma_px)), 6)
+    return round(float(contact.travel_sigma_px), 6)
 
 
 def _contact_mm(result: Any) -> float | str:
