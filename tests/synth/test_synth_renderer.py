@@ -314,3 +314,34 @@ def test_render_clip_writes_the_documented_layout(tmp_path) -> None:
     objects = json.loads((out / "truth/objects/objects.json").read_text())
     assert len(objects["objects"]) == 6
     assert all(o["volume_mm3"] > 0 for o in objects["objects"])
+
+
+def test_an_interlaced_camera_exposes_its_second_field_half_an_interval_later() -> None:
+    """Each field of an interlaced frame is the progressive camera's image at its own
+    instant: the first field's rows at the frame's start, the other rows half a frame
+    interval later (the truth is taken per row at the same instants)."""
+    camera = {"image_size": [160, 90], "focal_px": [125.0, 125.0],
+              "principal_point_px": [80.2, 44.7], "read_noise_dn": 0.0,
+              "shot_noise_gain_dn": 0.0, "motion_blur_samples": 1}
+    order = "bottom-first"  # (the odd rows first: top-first's offsets are checked below)
+    progressive = Renderer(load_scene("lab-sd", {"frames": 1, "camera": camera}))
+    interlaced = Renderer(load_scene("lab-sd", {"frames": 1, "camera": {
+        **camera, "interlace": order}}))
+    t_s, half_s = 0.7, 0.5 / progressive.fps
+    image, truth = interlaced.render(t_s)
+    first = 0 if order == "top-first" else 1
+    at_start, truth_start = progressive.render(t_s)
+    later, truth_later = progressive.render(t_s + half_s)
+    for rows, (ref_image, ref_truth) in ((slice(first, None, 2), (at_start, truth_start)),
+                                         (slice(1 - first, None, 2), (later, truth_later))):
+        assert np.array_equal(truth.height_mm[rows], ref_truth.height_mm[rows])
+        assert np.array_equal(truth.mask[rows], ref_truth.mask[rows])
+        assert np.abs(image[rows].astype(int) - ref_image[rows].astype(int)).max() <= 1
+    assert (truth.mask[first::2] == 1).sum() > 500  # the pyramid is in view
+    # the two fields do disagree: the pyramid moved by 1/60 s x 620 mm/s between them
+    assert not np.array_equal(truth_start.mask[1 - first::2], truth_later.mask[1 - first::2])
+    np.testing.assert_allclose(interlaced.row_times_s(t_s) - progressive.row_times_s(t_s),
+                               np.where(np.arange(90) % 2 == 1, 0.0, half_s))
+    interlaced.interlace = "top-first"
+    np.testing.assert_allclose(interlaced.row_offsets_s(), np.where(np.arange(90) % 2 == 0,
+                               0.0, half_s))

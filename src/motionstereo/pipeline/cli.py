@@ -24,6 +24,7 @@ from motionstereo.io.product_list import PRODUCTS
 from motionstereo.log import ProgressReporter
 from motionstereo.reconstruct.tables import format_model_scores, format_tracks
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
+from motionstereo.video.interlace import INTERLACE_MODES
 
 _log = logging.getLogger(__name__)
 
@@ -60,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
     parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers")
     parser.add_argument("--line-time-s", type=non_negative_float, help="rolling-shutter line time")
+    parser.add_argument("--interlace", default="auto", choices=list(INTERLACE_MODES),
+                        help="the video's fields (auto, default: told from the belt's motion "
+                        "between each frame's two fields; an interlaced frame is made whole "
+                        "at its first field's instant)")
     parser.add_argument("--max-pairs", type=int_at_least(1), help="stop after this many pairs")
     parser.add_argument("--pair-stride", type=int_at_least(1), default=1,
                         help="keep every k-th pair")
@@ -165,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
             pair_stride=args.pair_stride, clouds=clouds, products=args.products,
             png_compression=args.png_compression,
             target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,
-            foreground=args.foreground)
+            foreground=args.foreground, interlace=args.interlace)
     summary = rec.summary
     t = summary["timings_s"]
     print(f"{summary['pairs']} pair(s) from {summary['frames']} frames "

@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from motionstereo.belt.align import FrameAligner, with_object_room
+from motionstereo.belt.fields import FieldWeaver
 from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 from motionstereo.errors import InputError
 from motionstereo.motion.keypoints import KeypointTravelEstimator
@@ -91,6 +92,7 @@ from motionstereo.reconstruct.reproject import (
 from motionstereo.segment.base import label_cores, segmentation_margin_px
 from motionstereo.stereo import result as vbits
 from motionstereo.stereo.matcher import DenseMatcher
+from motionstereo.video.interlace import INTERLACE_MODES, field_frame
 
 
 class ForegroundSegmenter(Protocol):
@@ -247,6 +249,12 @@ class PipelineConfig:
             buffer's reach (64 frames; a pair's frames are at most 63 apart) and the belt
             travel measured in the lead-in's frames, the same frames pair, with the same
             travel up to float rounding (used by ``motionstereo batch --segment-frames``).
+        interlace: the video's fields (:data:`~motionstereo.video.interlace.INTERLACE_MODES`):
+            ``"auto"`` (default) tells an interlaced clip from the belt's motion between a
+            frame's fields and then makes each frame whole at its first field's instant
+            (:meth:`MotionStereoPipeline.read_fields`); ``"progressive"``,
+            ``"top-first"``, ``"bottom-first"`` say what the video is (a contradiction from
+            the frames is a warning). See :mod:`motionstereo.video.interlace`.
     """
 
     baseline_mm: float = 62.0
@@ -276,6 +284,7 @@ class PipelineConfig:
     start_frame: int = 0
     stop_frame: int | None = None
     lead_in_frames: int = 0
+    interlace: str = "auto"
 
     @property
     def foreground_thresholds(self) -> ForegroundThresholds:
@@ -331,6 +340,9 @@ class PipelineConfig:
         if self.belt_contact not in BELT_CONTACT_MODES:
             raise InputError(f"belt_contact must be one of {BELT_CONTACT_MODES}, "
                              f"got {self.belt_contact!r}")
+        if self.interlace not in INTERLACE_MODES:
+            raise InputError(f"interlace (--interlace) must be one of "
+                             f"{', '.join(INTERLACE_MODES)}, got {self.interlace!r}")
         if self.phantom_check not in PHANTOM_CHECK_MODES:
             raise InputError(f"phantom_check must be one of {PHANTOM_CHECK_MODES}, "
                              f"got {self.phantom_check!r}")
@@ -507,6 +519,17 @@ def _warning_text(caught: warnings.WarningMessage) -> str:
                 f"({os.path.basename(caught.filename)}:{caught.lineno})")
     return str(caught.message)
 
+@dataclass
+class _FieldReading:
+    """How an interlaced video's frames are made whole (:meth:`MotionStereoPipeline.
+    read_fields`): the weaver, the second field's offset (s) and the raw frames waiting
+    for their belt speed."""
+
+    weaver: FieldWeaver
+    offset_s: float
+    raw: dict[int, np.ndarray] = field(default_factory=dict)
+
+
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -601,6 +624,7 @@ class MotionStereoPipeline:
         # that texture and the frames' sensor noise, DN
         self._noisy_textured: dict[tuple[int, int], tuple[float, float]] = {}
         self._row_time: np.ndarray | None = None
+        self._fields: _FieldReading | None = None
         if self.config.line_time_s:
             # the raw row each aligned pixel comes from sets its exposure offset
             self._row_time = self.aligner.map_y[y : y + h, x : x + w].astype(np.float64)
@@ -609,6 +633,24 @@ class MotionStereoPipeline:
             # belt points refers to it, so baselines between corrected frames stay exact while
             # the belt changes speed (a row-0 reference would be off by dv * mean row time)
             self._row_time -= float(np.mean(self._row_time[~self._not_belt]))
+
+    def read_fields(self, order: str, field_offset_s: float) -> None:
+        """Read an interlaced video field by field (see :mod:`motionstereo.video.interlace`):
+        every frame is made whole at its first field's instant, its second field moved back
+        along the belt by the travel over ``field_offset_s``
+        (:class:`~motionstereo.belt.fields.FieldWeaver`); motion, segmentation and labels
+        come from the first field alone (made a whole frame).
+
+        Args:
+            order: ``"top-first"`` or ``"bottom-first"``.
+            field_offset_s: the second field's exposure after the first's, s (> 0).
+        """
+        if order not in ("top-first", "bottom-first"):
+            raise InputError(f"a field order is top-first or bottom-first, got {order!r}")
+        if not (math.isfinite(field_offset_s) and field_offset_s > 0):
+            raise InputError(f"the second field's offset must be > 0 s, got {field_offset_s}")
+        parity = 0 if order == "top-first" else 1
+        self._fields = _FieldReading(FieldWeaver(self.aligner, parity), float(field_offset_s))
 
     def _matcher(self, *, coarse: bool = False, plain_belt: bool = False) -> Any:
         """The calling thread's matcher (a matcher keeps per-call work buffers); the coarse
@@ -780,6 +822,9 @@ class MotionStereoPipeline:
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
+        if self._fields is not None:  # (the labels stay the first field's: outlines made
+            # on the woven frame read 2-4 px wider on lab-sd)
+            aligned = self._woven(i, aligned, odo)
         if self._row_time is not None:
             if not odo.speed_known:
                 # no speed yet to undo this frame's shear: measured, never paired
@@ -796,6 +841,19 @@ class MotionStereoPipeline:
         if self.progress is not None:
             self.progress("frames", i + 1, None)
         return pair
+
+    def _woven(self, index: int, first: np.ndarray, odometry: Any) -> np.ndarray:
+        """Frame ``index`` made whole from its two fields (:meth:`read_fields`), aligned: the
+        second moved back by the belt's travel over the field offset (the belt's speed over
+        the last interval); the first field's frame alone where no speed is known yet."""
+        fields = self._fields
+        raw = fields.raw.pop(index, None)
+        for earlier in [k for k in fields.raw if k < index]:  # frames never buffered
+            del fields.raw[earlier]
+        if raw is None or not odometry.speed_known:
+            return first
+        woven = fields.weaver.weave(raw, odometry.speed_px_s * fields.offset_s)
+        return self.aligner.align(woven)
 
     def _with_scatter(self, pair: StereoPair) -> StereoPair:
         """The pair with its travel sigma widened by the per-frame scatter of the measured
@@ -868,7 +926,12 @@ class MotionStereoPipeline:
                 clock = time.perf_counter()
                 continue
             now = time.perf_counter()
-            aligned = self.aligner.align(raw)
+            if self._fields is None:
+                aligned = self.aligner.align(raw)
+            else:  # the first field's frame goes on; the raw frame waits for its speed
+                aligned = self.aligner.align(
+                    field_frame(raw, self._fields.weaver.first_parity))
+                self._fields.raw[i] = raw
             t_a = time.perf_counter()
             seconds = {"decode": now - clock, "align": t_a - now}
             labels = None

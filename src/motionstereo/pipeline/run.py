@@ -62,6 +62,7 @@ from motionstereo.reconstruct.measure import (
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
+from motionstereo.video.interlace import InterlaceDecision, decide_interlace, raw_region
 from motionstereo.video.source import FolderTiming, open_source
 
 _log = logging.getLogger(__name__)
@@ -221,6 +222,10 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
     x, y, w, h = pipeline.geometry.roi  # the belt and the room its tall objects need
     map_x = pipeline.aligner.map_x[y : y + h, x : x + w]
     map_y = pipeline.aligner.map_y[y : y + h, x : x + w]
+    interlace = decide_interlace(source, config.interlace,
+                                 region=raw_region(map_x, map_y, geometry.camera.image_size))
+    if interlace.field_offset_s is not None:
+        pipeline.read_fields(interlace.used, interlace.field_offset_s)
     K = pipeline.camera
     Kv = np.array([[K.focal_px, 0, K.principal_point_px[0]], [0, K.focal_px,
                    K.principal_point_px[1]], [0, 0, 1.0]])
@@ -237,7 +242,7 @@ def _run_clip(clip: str | Path, geometry: Any, out_dir: str | Path,
     t_total = time.perf_counter() - t1
     return _finish_run(writer, RunTally(clip, inputs, config, segmenter, pipeline, geometry,
                                         matched, match_time, t_total,
-                                        source.stats.bits_per_pixel(source.size)),
+                                        source.stats.bits_per_pixel(source.size), interlace),
                        models_follow)
 
 
@@ -311,6 +316,7 @@ class RunTally:
     match_time_s: float
     total_s: float
     bits_per_pixel: float | None = None
+    interlace: InterlaceDecision | None = None
 
 
 def _finish_run(writer: RunWriter, tally: RunTally, models_follow: bool) -> dict[str, Any]:
@@ -634,6 +640,9 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     if phantoms["objects"]:  # (absent when none: the clean runs' summaries stay as they were)
         foreground["phantoms_dropped"] = phantoms
     warnings = _run_warnings(tally, motion, t)
+    if tally.interlace is not None:
+        notes.extend(n for n in [tally.interlace.note] if n)
+        warnings.extend(w for w in [tally.interlace.warning] if w)
     n_frames = len(motion.frames)
     summary = {
         "clip": str(tally.clip),
@@ -655,6 +664,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "repeated_frames": len(motion.repeated_frames),
         "video_bits_per_pixel": (None if tally.bits_per_pixel is None
                                  else round(tally.bits_per_pixel, 4)),
+        "video_interlace": None if tally.interlace is None else tally.interlace.to_dict(),
         "unmoved_frames_not_paired": len(pipeline.unmoved_frames),
         "pairs_with_regions_below_belt": sum(
             1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),

@@ -250,7 +250,7 @@ def _write_frames_csv(path: Path, rows: list[Capture], renderer: Renderer) -> No
 
 
 def _write_belt_track(path: Path, rows: list[Capture], renderer: Renderer) -> None:
-    t_end = rows[-1].t_true_s + renderer.camera.height * renderer.line_time_s + 0.05
+    t_end = rows[-1].t_true_s + float(renderer.row_offsets_s()[-2:].max()) + 0.05
     t = np.arange(0.0, t_end, 0.001)
     data = np.column_stack([t, renderer.profile.travel_mm(t), renderer.profile.speed_mm_s(t)])
     np.savetxt(
@@ -363,8 +363,10 @@ def _write_rig(path: Path, scene: dict, renderer: Renderer) -> None:
         "nominal_fps": float(scene["recorder"]["nominal_fps"] or scene["camera"]["fps"]),
         "line_time_s": renderer.line_time_s,
         "exposure_s": renderer.exposure_s,
+        "interlace": renderer.interlace,
         "row_time_rule": "row r of frame k shows the belt at t_true_s(k) + r * line_time_s + "
-        "exposure_s / 2 (belt_track.csv gives belt_mm at any time)",
+        "exposure_s / 2, plus 0.5 / fps_true for the second field's rows when interlaced "
+        "(belt_track.csv gives belt_mm at any time)",
         "ground_sample_mm_per_px_at_belt": renderer._gsd_mm,
     }
     if scene.get("binocular"):

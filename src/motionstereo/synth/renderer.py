@@ -5,7 +5,9 @@ distortion, see :class:`~motionstereo.camera.model.CameraModel`), intersected wi
 plane analytically and with the object meshes by Open3D's ``RaycastingScene``.
 
 Time model: capture ``k`` starts at ``t_k = k / fps``; sensor row ``r`` is exposed during
-``[t_k + r * line_time_s, t_k + r * line_time_s + exposure_s]``. The image integrates
+``[t_k + o_r, t_k + o_r + exposure_s]`` with ``o_r = r * line_time_s``, plus half a frame
+interval for the rows of an interlaced camera's second field (``camera.interlace``:
+``top-first`` exposes the even rows first, ``bottom-first`` the odd rows). The image integrates
 ``motion_blur_samples`` instants spread over each row's exposure; the ground truth (depth,
 height, mask) is taken at each row's mid-exposure instant, which is also the time of the
 row's belt position reported by :meth:`Renderer.row_times_s`.
@@ -209,6 +211,7 @@ class Renderer:
         self.fps = float(cam["fps"])
         self.exposure_s = float(cam["exposure_s"])
         self.line_time_s = float(cam["line_time_s"])
+        self.interlace = cam.get("interlace")
         self.blur_samples = int(cam["motion_blur_samples"])
         self.supersample = int(cam["supersample"])
         self._rng = np.random.default_rng(int(scene["seed"]))
@@ -481,10 +484,19 @@ class Renderer:
         return R_cam_board, centre_cam
 
     # ------------------------------------------------------------------ timing
+    def row_offsets_s(self) -> np.ndarray:
+        """Start of every sensor row's exposure after the capture's start, s: the rolling
+        shutter's line time, and half a frame interval for an interlaced second field."""
+        rows = np.arange(self.camera.height)
+        offsets = rows * self.line_time_s
+        if self.interlace is not None:
+            second = rows % 2 == (1 if self.interlace == "top-first" else 0)
+            offsets = offsets + np.where(second, 0.5 / self.fps, 0.0)
+        return offsets
+
     def row_times_s(self, t_start_s: float) -> np.ndarray:
         """Mid-exposure instant of every sensor row for a capture starting at ``t_start_s``."""
-        rows = np.arange(self.camera.height)
-        return t_start_s + rows * self.line_time_s + self.exposure_s / 2
+        return t_start_s + self.row_offsets_s() + self.exposure_s / 2
 
     def _rays_cam(self, ss: int) -> np.ndarray:
         if ss not in self._rays_cache:
@@ -518,12 +530,13 @@ class Renderer:
         rays = self._rays_cam(ss)
         n_blur = self.blur_samples
         rows = np.arange(h)
+        row_offsets_s = self.row_offsets_s()
         accum = np.zeros((h, ss, w, ss, 3), np.float32)
         truth = None
         shape = rays.shape[:-1]
         row_of_ray = np.broadcast_to(rows[:, None, None, None], shape).ravel()
         for j in range(n_blur):
-            t_rows = t_start_s + rows * self.line_time_s + (j + 0.5) / n_blur * self.exposure_s
+            t_rows = t_start_s + row_offsets_s + (j + 0.5) / n_blur * self.exposure_s
             out = self._trace(pose, rays.reshape(-1, 3), t_rows[row_of_ray], frame_index)
             accum += out[0].reshape(*shape, 3)
             if ss == 1 and n_blur % 2 == 1 and j == n_blur // 2:

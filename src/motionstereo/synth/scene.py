@@ -40,6 +40,9 @@ DEFAULTS: dict[str, Any] = {
         "fps": 30.0,
         "exposure_s": 0.001,
         "line_time_s": 0.0,
+        # an interlaced camera (analogue CCTV): "top-first" or "bottom-first", the second
+        # field exposed half a frame interval after the first
+        "interlace": None,
         "motion_blur_samples": 1,
         "supersample": 1,
         "read_noise_dn": 1.0,
@@ -287,9 +290,13 @@ def validate_scene(scene: dict, *, source: str = "scene") -> None:
     _check(cam["fps"] > 0, "camera.fps must be > 0")
     _check(cam["exposure_s"] >= 0, "camera.exposure_s must be >= 0")
     _check(cam["line_time_s"] >= 0, "camera.line_time_s must be >= 0")
+    _check(cam.get("interlace") in (None, "top-first", "bottom-first"),
+           "camera.interlace must be null, top-first or bottom-first")
+    field_s = 0.5 / cam["fps"] if cam.get("interlace") else 0.0
     _check(
-        cam["line_time_s"] * h + cam["exposure_s"] < 1.0 / cam["fps"] + 1e-9,
-        "camera: readout (line_time_s * rows) plus exposure must fit in one frame interval",
+        cam["line_time_s"] * h + cam["exposure_s"] + field_s < 1.0 / cam["fps"] + 1e-9,
+        "camera: readout (line_time_s * rows) plus exposure (plus the second field's half "
+        "interval when interlaced) must fit in one frame interval",
     )
     _check(int(cam["motion_blur_samples"]) >= 1, "camera.motion_blur_samples must be >= 1")
     _check(int(cam["supersample"]) in (1, 2, 3, 4), "camera.supersample must be 1..4")

@@ -69,13 +69,18 @@ class ClipTruth:
     def belt_mm_at_row(self, frame: int, row: float) -> float:
         """Belt travel (mm) when sensor row ``row`` of a delivered frame is half exposed: the
         frame's true start, half the exposure and ``row`` line times later, interpolated in
-        ``belt_track.csv`` (the travel a pipeline measures at that row)."""
+        ``belt_track.csv`` (the travel a pipeline measures at that row); an interlaced
+        camera's second field half a frame interval later."""
         track_path = self.folder / "truth" / "belt_track.csv"
         if not track_path.is_file():
             raise InputError("missing truth/belt_track.csv", self.folder)
         track = np.genfromtxt(track_path, delimiter=",", names=True)
         when = (float(self.frames["t_true_s"][frame]) + float(self.rig["exposure_s"]) / 2
                 + row * float(self.rig["line_time_s"]))
+        interlace = self.rig.get("interlace")
+        if interlace is not None:  # the second field's rows half a frame interval later
+            second = round(row) % 2 == (1 if interlace == "top-first" else 0)
+            when += 0.5 / float(self.rig["fps_true"]) if second else 0.0
         return float(np.interp(when, track["t_s"], track["belt_mm"]))
 
     def _truth_dir(self, view: str) -> Path:

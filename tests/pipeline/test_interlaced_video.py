@@ -1,0 +1,51 @@
+"""Interlaced footage (analogue CCTV, many DVR archives) runs as well as its fields allow.
+
+A frame's odd rows were exposed half an interval after its even rows, when the belt had
+moved half a frame's travel on. Read as progressive, lab-sd's pyramid read |height error|
+p95 27.7 mm (4.7 mm from the same scene filmed progressive), without a word. The run now
+tells the field order from the belt's motion and makes each frame whole at its first
+field's instant; the truth it is scored against is that of the same scene filmed by a
+progressive camera, whose frames are taken at those instants.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionstereo.evaluate.reconstruction import evaluate_run
+from motionstereo.synth import load_scene, render_clip
+from tests.helpers.pipeline_runs import run_default
+
+FRAMES = 10
+
+
+@pytest.mark.slow  # two renders and a run: about 40 s on the shared 2 CPUs
+def test_an_interlaced_clip_is_detected_and_made_whole(tmp_path: Path) -> None:
+    clips = {}
+    for order in ("top-first", None):
+        scene = load_scene("lab-sd", {"frames": FRAMES, "camera": {"interlace": order}})
+        clips[order] = render_clip(scene, tmp_path / f"clip-{order}")
+    out = tmp_path / "run"
+    summary = run_default(clips["top-first"] / "clip.mp4", clips["top-first"], out)
+    record = summary["video_interlace"]
+    assert record["mode"] == "auto" and record["used"] == "top-first"
+    assert record["field_ratio"] == pytest.approx(0.5, abs=0.05)
+    assert record["field_offset_s"] == pytest.approx(1 / 60, rel=1e-3)
+    assert any("interlaced video (top field first, detected)" in n for n in summary["notes"])
+    assert summary["pairs"] >= 6
+    scores = evaluate_run(out, clips[None], force=True)  # the progressive twin's truth
+    errors = scores["height_error_objects"]
+    # read as progressive: p95 27.7 mm, RMS 16.5 mm; made whole: 7.4 / 5.3 mm (progressive
+    # footage of the same scene: 4.7 / 4.9 mm)
+    assert errors["p95_abs_mm"] < 11.0 and errors["rms_mm"] < 7.5
+    assert abs(errors["median_mm"]) < 1.0
+    with open(out / "objects.csv", newline="") as fh:
+        whole = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
+    assert len(whole) >= 2
+    lengths = np.array([float(r["length_mm"]) for r in whole])
+    widths = np.array([float(r["width_mm"]) for r in whole])
+    assert abs(np.median(lengths) - 190.0) < 8.0 and abs(np.median(widths) - 190.0) < 8.0
