@@ -143,6 +143,29 @@ def test_belt_standing_still_is_refused(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "belt.yaml").exists()
 
 
+@pytest.mark.slow
+def test_plain_belt_under_objects_is_refused_not_fitted_to_them(tmp_path: Path, capsys) -> None:
+    """The oblique plain blue belt (about 1 DN of texture after H.264) with the box and the
+    cylinder in view: every stereo point that moves lies on them, and their dominant plane
+    (the box's faces) has nearly half of them beneath it. Refused by name, no belt.yaml
+    (fitted to the objects it read Z_b 703 mm for 780)."""
+    folder = tmp_path / "oblique"
+    texture = {"kind": "noise", "feature_mm": 2.5, "contrast": 0.26, "mean": 0.6}
+    render_clip(load_scene("oblique-binocular-sd", {"frames": 8, "objects": [
+        {"kind": "box", "size_mm": [200.0, 150.0, 150.0], "position_mm": [-250.0, 60.0],
+         "yaw_deg": 0.0, "texture": texture, "tint": [0.9, 0.76, 0.58]},
+        {"kind": "cylinder", "size_mm": [110.0, 220.0], "position_mm": [-600.0, 150.0],
+         "yaw_deg": 0.0, "texture": texture, "tint": [0.92, 0.9, 0.84]}]}), folder)
+    rig = save_rig(true_rig(folder), tmp_path / "rig.yaml")
+    out = tmp_path / "belt.yaml"
+    assert main(["calibrate-belt", str(folder), "--rig", str(rig), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    share = int(re.search(r"(\d+) % of the \d+ points that move like the belt lie beneath",
+                          err).group(1))
+    assert share > 20 and str(folder) in err and "--board" in err
+    assert not out.exists()
+
+
 def _truth_corners(folder: Path, length_mm: float = 500.0, width_mm: float = 200.0
                    ) -> np.ndarray:
     """Raw left pixels of a belt rectangle about the camera's nadir (c0 -> c1 along travel)."""
@@ -169,7 +192,8 @@ def test_plain_belt_is_refused_by_name(tmp_path: Path, capsys) -> None:
     out = tmp_path / "belt.yaml"
     assert main(["calibrate-belt", str(folder), "--rig", str(rig), "--out", str(out)]) == 1
     err = capsys.readouterr().err
-    assert "too few belt points" in err and str(folder) in err and "--board" in err
+    # the objects' points are matched but lie on a plane their motion leaves: not the belt
+    assert "no belt plane found" in err and str(folder) in err and "--board" in err
     corners = ",".join(f"{v:.4f}" for v in _truth_corners(folder, 300.0, 160.0).ravel())
     assert main(["calibrate-belt", str(folder / "left.mp4"), "--camera",
                  str(folder / "camera.yaml"), "--corners", corners, "--travel-mm", "100",

@@ -49,6 +49,10 @@ from motionstereo.video.source import FolderTiming, VideoSource, open_source
 
 Frame = tuple[float, np.ndarray]
 
+#: what a belt without stereo points needs instead (named in the refusals)
+_PLAIN_BELT_HINT = ("a plain belt needs a board lying on it (--board, --square-mm) or "
+                    "--corners with --belt-width-mm, on the left clip")
+
 #: names the left and right clips of a binocular clip folder may have (the renderer's layout)
 _SIDE_NAMES = {"left": ("left", "cam0", "l"), "right": ("right", "cam1", "r")}
 
@@ -91,6 +95,10 @@ class RigBeltSettings:
             plane.
         min_coverage: smallest part of the image the belt points must span (their bounding
             box, 1st to 99th percentile).
+        max_beneath_fraction: largest share of the moving points that may lie beyond the
+            plane (farther from the camera by more than ``plane_threshold_px`` of disparity):
+            the belt carries everything that moves like it, so a plane with many moving
+            points beneath it is an object's face.
         roi_margin_mm: the ROI stops this far inside the outermost belt points.
         seed: RANSAC random seed (the result is deterministic).
     """
@@ -108,6 +116,7 @@ class RigBeltSettings:
     min_belt_points: int = 50
     max_off_plane_deg: float = 2.0
     min_coverage: float = 0.1
+    max_beneath_fraction: float = 0.02
     roi_margin_mm: float = 10.0
     seed: int = 0
 
@@ -310,10 +319,13 @@ def coarse_disparity_px(left: np.ndarray, right: np.ndarray, *,
     """
     a, b = cv2.pyrDown(left), cv2.pyrDown(right)
     num = max(16, 16 * math.ceil(max_disparity_px / 2 / 16))
+    # SGBM leaves the leftmost ``num`` columns without a disparity: pad them on
+    a = cv2.copyMakeBorder(a, 0, 0, num, 0, cv2.BORDER_REPLICATE)
+    b = cv2.copyMakeBorder(b, 0, 0, num, 0, cv2.BORDER_REPLICATE)
     sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=num, blockSize=5,
                                  P1=8 * 25, P2=32 * 25, uniquenessRatio=5,
                                  disp12MaxDiff=2, mode=cv2.STEREO_SGBM_MODE_SGBM)
-    d = sgbm.compute(a, b).astype(np.float32) / 16.0
+    d = sgbm.compute(a, b).astype(np.float32)[:, num:] / 16.0
     d[d <= 0] = np.nan
     full = cv2.resize(d, (left.shape[1], left.shape[0]), interpolation=cv2.INTER_NEAREST)
     return 2.0 * full
@@ -587,6 +599,16 @@ class _Sample:
     frames: int
 
 
+def _inside(mask: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Whether pixels ``(N, 2)`` (NaN allowed) fall on ``mask``."""
+    h, w = mask.shape
+    u = np.nan_to_num(np.round(uv[:, 0]), nan=-1).astype(int)
+    v = np.nan_to_num(np.round(uv[:, 1]), nan=-1).astype(int)
+    ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    ok[ok] = mask[v[ok], u[ok]]
+    return ok
+
+
 def _sample_belt_corners(rig: StereoRig, first: FramePair, second: FramePair,
                          valid: tuple[np.ndarray, np.ndarray], max_disparity_px: int,
                          settings: RigBeltSettings) -> tuple[_Sample, dict]:
@@ -601,7 +623,8 @@ def _sample_belt_corners(rig: StereoRig, first: FramePair, second: FramePair,
     moving = okt & (np.linalg.norm(q - pts, axis=1) >= settings.min_motion_px)
     d1, ok1 = match_along_rows(l1, r1, np.where(okt[:, None], q, pts),
                                np.where(okt & ok0, d0, np.nan), settings)
-    keep = ok0 & okt & ok1 & moving
+    keep = (ok0 & okt & ok1 & moving & _inside(valid[1], pts - np.column_stack([d0, 0 * d0]))
+            & _inside(valid[1], q - np.column_stack([d1, 0 * d1])))
     stats.update(matched=int(ok0.sum()), tracked=int(okt.sum()), moving=int(moving.sum()),
                  static=int((okt & ~moving).sum()), kept=int(keep.sum()))
     return _Sample(pts[keep], q[keep], d0[keep], d1[keep], second.t_s - first.t_s,
@@ -753,8 +776,7 @@ def _moving_samples(rig: StereoRig, samples: Sequence[tuple[FramePair, FramePair
         return kept
     moving = sum(st["moving"] for st in stats)
     static = sum(st["static"] for st in stats)
-    hint = ("a plain belt needs a board lying on it (--board, --square-mm) or --corners "
-            "with --belt-width-mm, on the left clip")
+    hint = _PLAIN_BELT_HINT
     if static > 0 and moving < 10:
         raise InputError(
             f"the belt does not move, or shows no texture to follow: all {static} "
@@ -821,7 +843,8 @@ def _belt_plane(rig: StereoRig, uv: np.ndarray, dd: np.ndarray,
 
     Raises:
         InputError: naming ``src``: no plane, too few points on it, a plane parallel to the
-            optical axis, one the common motion leaves, or one the points barely cover.
+            optical axis, one with many moving points beneath it (an object's face), one
+            the common motion leaves, or one the points barely cover.
     """
     try:
         coef, inl = fit_disparity_plane(uv, dd, threshold_px=settings.plane_threshold_px,
@@ -833,6 +856,7 @@ def _belt_plane(rig: StereoRig, uv: np.ndarray, dd: np.ndarray,
     if inl.sum() < settings.min_belt_points:
         raise InputError(f"no belt plane found: only {int(inl.sum())} of {len(dd)} belt "
                          "points lie on one plane", src)
+    _check_nothing_beneath(uv, dd, coef, settings, src)
     normal, distance = plane_from_disparity_plane(rig, coef)
     if normal[2] <= 0.05:
         raise InputError("no belt plane found: the fitted plane is parallel to the optical "
@@ -843,18 +867,43 @@ def _belt_plane(rig: StereoRig, uv: np.ndarray, dd: np.ndarray,
     if off_plane > settings.max_off_plane_deg:
         raise InputError(f"no belt plane found: the points that move like the belt lie on a "
                          f"plane their motion leaves by {off_plane:.1f} deg (objects, not the "
-                         "belt?)", src)
+                         f"belt? {_PLAIN_BELT_HINT})", src)
     lo, hi = np.percentile(uv[inl], [1, 99], axis=0)
     coverage = float(np.prod((hi - lo) / np.asarray(rig.rectified_size, float)))
     if coverage < settings.min_coverage:
         raise InputError(f"no belt plane found: the belt points cover {100 * coverage:.1f} % "
                          f"of the image (at least {100 * settings.min_coverage:.0f} % needed: a "
-                         "belt without texture, only objects?)", src)
+                         f"belt without texture, only objects? {_PLAIN_BELT_HINT})", src)
     r = np.column_stack([uv, np.ones(len(uv))]) @ coef - dd
     X = rectified_to_left_points(rig, uv[inl], dd[inl])
     return _BeltPlane(inl, normal, distance, off_plane, coverage,
                       plane_rms_mm=float(np.sqrt(np.mean((X @ normal - distance) ** 2))),
                       disparity_rms_px=float(np.sqrt(np.mean(r[inl] ** 2))))
+
+
+def _check_nothing_beneath(uv: np.ndarray, dd: np.ndarray, coef: np.ndarray,
+                           settings: RigBeltSettings, src: str | None) -> None:
+    """Raise unless the plane ``coef`` is the lowest surface of the moving points.
+
+    The belt carries everything that moves like it: points farther from the camera than the
+    belt are mismatches, a few. A plane with more beneath it is an object's face (a box's
+    top, a cylinder's side) found because the belt itself gave no stereo points.
+
+    Raises:
+        InputError: naming ``src``, the share of the points beneath and how far.
+    """
+    below_px = np.column_stack([uv, np.ones(len(uv))]) @ coef - dd  # > 0: farther than it
+    beneath = below_px > settings.plane_threshold_px
+    share = float(np.mean(beneath))
+    if share <= settings.max_beneath_fraction:
+        return
+    depth_px = float(np.median(below_px[beneath]))
+    raise InputError(
+        f"no belt plane found: {100 * share:.0f} % of the {len(dd)} points that move like the "
+        f"belt lie beneath the plane fitted to them (median {depth_px:.1f} px of disparity; "
+        f"at most {100 * settings.max_beneath_fraction:.0f} % allowed): that plane is an "
+        f"object's face: the belt itself gave no stereo points, only the objects on it "
+        f"({_PLAIN_BELT_HINT})", src)
 
 
 def _belt_travel(rig: StereoRig, belt: list[_Sample], plane: _BeltPlane, src: str | None
