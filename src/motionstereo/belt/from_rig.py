@@ -15,7 +15,9 @@ The rig measures depth, the belt's motion says which points are belt:
    (``d = a u + b v + c``), and the disparity is what was measured. RANSAC on the
    disparities of all samples pooled (the camera and the belt plane are fixed), then least
    squares on the inliers with the inlier band re-set from their robust spread: the dominant
-   plane; objects on the belt and mismatches are outliers.
+   plane; objects on the belt and mismatches are outliers. The belt carries whatever moves
+   like it: a plane with many of the moving points beneath it is an object's face (a plain
+   belt, whose only stereo points are on the objects) and is refused.
 5. Travel: the belt points' displacements on the fitted plane (their left rays intersected
    with it: image positions and the plane, no single-point depth noise), robustly averaged
    per sample; the travel direction is their mean, in the plane. (The vanishing direction of
@@ -95,7 +97,7 @@ class RigBeltSettings:
             plane.
         min_coverage: smallest part of the image the belt points must span (their bounding
             box, 1st to 99th percentile).
-        max_beneath_fraction: largest share of the moving points that may lie beyond the
+        max_beneath_fraction: largest share of the moving points that may lie beneath the
             plane (farther from the camera by more than ``plane_threshold_px`` of disparity):
             the belt carries everything that moves like it, so a plane with many moving
             points beneath it is an object's face.
@@ -319,7 +321,7 @@ def coarse_disparity_px(left: np.ndarray, right: np.ndarray, *,
     """
     a, b = cv2.pyrDown(left), cv2.pyrDown(right)
     num = max(16, 16 * math.ceil(max_disparity_px / 2 / 16))
-    # SGBM leaves the leftmost ``num`` columns without a disparity: pad them on
+    # SGBM leaves its first ``num`` columns without a disparity: pad the pair on the left
     a = cv2.copyMakeBorder(a, 0, 0, num, 0, cv2.BORDER_REPLICATE)
     b = cv2.copyMakeBorder(b, 0, 0, num, 0, cv2.BORDER_REPLICATE)
     sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=num, blockSize=5,
