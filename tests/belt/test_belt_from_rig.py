@@ -259,6 +259,22 @@ def test_disparity_plane_round_trip_and_ransac(tilted) -> None:
         fit_disparity_plane(uv[:2], d[:2])
 
 
+def test_a_plane_with_moving_points_beneath_is_not_the_belt() -> None:
+    from motionstereo.belt.from_rig import RigBeltSettings, _check_nothing_beneath
+
+    rng = np.random.default_rng(3)
+    uv = rng.uniform([0, 0], [639, 359], (500, 2))
+    coef = np.array([0.01, 0.04, 30.0])  # the belt's disparity plane
+    d = np.column_stack([uv, np.ones(len(uv))]) @ coef + rng.normal(0, 0.05, len(uv))
+    d[:150] += rng.uniform(2.0, 8.0, 150)  # objects, nearer than the belt
+    d[150:155] -= 3.0  # a few mismatches beyond it
+    settings = RigBeltSettings()
+    _check_nothing_beneath(uv, d, coef, settings, "clip.mp4")  # the belt: nothing raised
+    top = coef + [0.0, 0.0, 5.0]  # a plane through the objects: the belt lies beneath it
+    with pytest.raises(InputError, match=r"clip.mp4: .* 8\d % of the 500 points .* beneath"):
+        _check_nothing_beneath(uv, d, top, settings, "clip.mp4")
+
+
 def test_common_translation_and_frame_sampling() -> None:
     rng = np.random.default_rng(2)
     D = np.array([20.0, 1.0, -0.5]) + rng.normal(0, 0.2, (200, 3))
