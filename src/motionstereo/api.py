@@ -654,9 +654,10 @@ class PairView:
 # ---------------------------------------------------------------------- helpers
 _NO_MODELS_NOTE = ("{what} has no per-object models: they need a monocular run's belt "
                    "positions (frames.csv)")
-#: the integer columns of ``tracks.csv`` (the rest of its TRACK_COLUMNS are float64)
+#: the integer (and bool) columns of ``tracks.csv`` (the rest of its TRACK_COLUMNS are float64)
 _TRACK_TYPES = {"track_id": "int64", "pairs": "int64", "first_frame": "int64",
-                "last_frame": "int64", "whole_views": "int64", "model_points": "int64"}
+                "last_frame": "int64", "whole_views": "int64", "model_points": "int64",
+                "resting_on_belt": "bool"}
 #: table -> column -> type ("str" columns keep "" for empty; other columns are read as str)
 _TABLE_TYPES: dict[str, dict[str, str]] = {
     "pairs.csv": {"pair": "int64", "left_frame": "int64", "right_frame": "int64",
@@ -671,7 +672,8 @@ _TABLE_TYPES: dict[str, dict[str, str]] = {
                     "mean_height_mm": "float64", "volume_mm3": "float64",
                     "footprint_area_mm2": "float64", "centroid_x_mm": "float64",
                     "centroid_y_mm": "float64", "valid_fraction": "float64",
-                    "whole_in_view": "bool", "peaks": "int64"},
+                    "whole_in_view": "bool", "peaks": "int64", "foot_height_mm": "float64",
+                    "resting_on_belt": "bool"},
 }
 
 

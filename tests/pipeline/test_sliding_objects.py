@@ -7,6 +7,10 @@ visible, could show it. One sliding *back* reads below the belt, which nothing r
 can: at 20 mm/s on lab-sd's belt the pyramid read 23 mm low, 90-99 % of it more than 20 mm
 off, its lower half blended into the belt, and nothing was said. Those regions are now
 blanked (validity bit ``BELOW_BELT``), counted per pair and warned about.
+
+One sliding forward read 23 mm too tall at 20 mm/s, every view "whole", and nothing was said:
+where its faces meet the belt its feet stand 23 mm up (``foot_height_mm``), in every pair;
+such a track is now not ``resting_on_belt``, none of its views whole, and the run warns.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import numpy as np
 import pytest
 
 from motionstereo.io.products import load_grid
+from motionstereo.reconstruct.measure import FOOT_OFF_BELT_MM, tracks_off_belt
 from motionstereo.stereo.result import BELOW_BELT, unmeasured_parts
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth
@@ -58,3 +63,48 @@ def test_an_object_sliding_back_over_the_belt_is_blanked_and_warned_about(
     assert record["below_belt_mm2"] == float(rows[0]["below_belt_mm2"])
     with open(out / "objects.csv", newline="") as fh:
         assert not any(r["whole_in_view"] == "True" for r in csv.DictReader(fh))
+
+
+@pytest.mark.slow  # a render and a run: about 10 s on the shared 2 CPUs
+def test_an_object_sliding_forward_is_found_standing_off_the_belt(tmp_path: Path) -> None:
+    scene = load_scene("lab-sd", {"frames": 9, "camera": {"motion_blur_samples": 1}})
+    scene["objects"][0]["slide_mm_s"] = [20.0, 0.0]
+    clip = render_clip(scene, tmp_path / "clip")
+    out = tmp_path / "run"
+    summary = run_default(clip / "clip.mp4", clip, out)
+    # it reads as its own copy scaled by 620 / 640 about the camera, resting on nothing:
+    # its feet Z_b v / (V + v) = 750 * 20 / 640 = 23.4 mm above the belt
+    true_foot_mm = 750.0 * 20.0 / 640.0
+    assert summary["objects_not_resting_on_belt"] == 1
+    warning = [w for w in summary["warnings"] if "do not rest on the belt" in w]
+    assert len(warning) == 1 and "(track 1)" in warning[0]
+    with open(out / "objects.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) >= 5 and {r["track_id"] for r in rows} == {"1"}
+    feet = [float(r["foot_height_mm"]) for r in rows if r["foot_height_mm"]]
+    assert len(feet) >= 0.8 * len(rows)  # its faces are seen in (nearly) every pair
+    assert np.all(np.abs(np.asarray(feet) - true_foot_mm) < 4.0)
+    assert all(r["resting_on_belt"] == "False" and r["whole_in_view"] == "False"
+               for r in rows)
+    tracks = out / "tracks.csv"
+    if tracks.is_file():  # the models stage ran: no whole view, no size
+        with open(tracks, newline="") as fh:
+            (track,) = list(csv.DictReader(fh))
+        assert track["resting_on_belt"] == "False" and track["whole_views"] == "0"
+        assert track["length_mm"] == "" and abs(float(track["foot_height_mm"])
+                                               - true_foot_mm) < 4.0
+
+
+def _records(*feet_by_pair: list[float | None]) -> list[dict]:
+    """Pair records of track 1 whose feet read ``feet_by_pair`` (None: not seen)."""
+    return [{"objects": [{"track_id": 1, "foot_height_mm": f}]} for f in feet_by_pair]
+
+
+def test_only_feet_off_the_belt_along_the_track_mean_an_object_not_resting() -> None:
+    off = FOOT_OFF_BELT_MM + 4.0
+    assert tracks_off_belt(_records(off, off, None, off + 2.0)) == {1: off}
+    assert tracks_off_belt(_records(-off, -off, -off - 1.0, 2.0)) == {1: -off}
+    assert tracks_off_belt(_records(off, off)) == {}  # two pairs: not along a track
+    assert tracks_off_belt(_records(off, off, 2.0, 1.0, 3.0)) == {}  # mostly on the belt
+    assert tracks_off_belt(_records(off, off, -off, -off, off)) == {}  # no consistent side
+    assert tracks_off_belt(_records(2.5, 1.9, 2.2, None, 3.0)) == {}

@@ -269,8 +269,11 @@ def track_rows(pairs: list[RetrackedPair]) -> list[dict[str, Any]]:
     """The clip's tracks from its re-tracked pairs, as the models stage counts them (pairs
     with status ok; medians and spreads over the pairs that see a track whole), without the
     model columns."""
+    from motionstereo.reconstruct.measure import track_feet, tracks_off_belt
     from motionstereo.reconstruct.model_files import TRACK_COLUMNS
 
+    seen = [{"objects": p.objects} for p in pairs if p.status == "ok"]
+    off_belt, feet = tracks_off_belt(seen), track_feet(seen)
     measures = {"length_mm": "length_iqr_mm", "width_mm": "width_iqr_mm",
                 "max_height_mm": "max_height_iqr_mm", "volume_mm3": "volume_iqr_mm3"}
     frames: dict[int, list[int]] = {}
@@ -281,14 +284,16 @@ def track_rows(pairs: list[RetrackedPair]) -> list[dict[str, Any]]:
         for obj in p.objects:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(p.left_frame)
-            if tid in p.whole:
+            if tid in p.whole and tid not in off_belt:
                 whole.setdefault(tid, []).append(obj)
     rows = []
     for tid in sorted(frames):
         row: dict[str, Any] = dict.fromkeys(TRACK_COLUMNS)
         views = whole.get(tid, [])
         row.update(track_id=tid, pairs=len(frames[tid]), first_frame=min(frames[tid]),
-                   last_frame=max(frames[tid]), whole_views=len(views), model_points=0)
+                   last_frame=max(frames[tid]), whole_views=len(views), model_points=0,
+                   foot_height_mm=float(np.median(feet[tid])) if tid in feet else None,
+                   resting_on_belt=tid not in off_belt)
         for key, iqr_key in measures.items():
             values = np.array([float(o[key]) for o in views])
             if len(values):

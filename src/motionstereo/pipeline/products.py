@@ -92,7 +92,7 @@ from motionstereo.io.ply import PLY_VERTEX_BYTES, ply_header
 from motionstereo.io.png import add_text_chunks, read_text_chunks
 from motionstereo.io.product_list import PRODUCTS
 from motionstereo.pipeline.monocular import CLOUD_MODES, MotionSummary, PairResult
-from motionstereo.reconstruct.measure import ObjectMeasurement
+from motionstereo.reconstruct.measure import ObjectMeasurement, tracks_off_belt
 from motionstereo.stereo.result import STATIC
 
 _log = logging.getLogger(__name__)
@@ -101,8 +101,9 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: raised whenever what a finished pair's products hold changes (a run made by another
 #: version is redone, not resumed): 2 = objects measured on their own outlines, from above;
 #: 4 = the objects' separate tops counted (``peaks``); 5 = what reads below the belt blanked
-#: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped
-PRODUCTS_VERSION = 5
+#: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped;
+#: 6 = where the objects' faces meet the belt (``foot_height_mm``)
+PRODUCTS_VERSION = 6
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
@@ -111,7 +112,7 @@ PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "t
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
-                  "peaks"]
+                  "peaks", "foot_height_mm", "resting_on_belt"]
 
 
 #: belt kept around the objects in ``clouds="objects"``: their low rims and the belt they
@@ -233,6 +234,23 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         **({"phantoms_dropped": result.check.phantoms_dropped,
             "phantom_px": result.check.phantom_px} if result.check.phantoms_dropped else {}),
     }
+
+
+def objects_of_records(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The rows of ``objects.csv``/``objects.json``: each pair's objects with its pair and
+    left frame, and ``resting_on_belt`` (False for the tracks whose seen feet stand off the
+    belt, :func:`~motionstereo.reconstruct.measure.tracks_off_belt`; their views are then
+    not ``whole_in_view`` either: their sizes are those of a copy of the object scaled about
+    the camera, not its own)."""
+    off = tracks_off_belt(records)
+    rows = []
+    for r in records:
+        for o in r["objects"]:
+            resting = int(o["track_id"]) not in off
+            rows.append({"pair": r["pair"], "left_frame": r["left_frame"], **o,
+                         "whole_in_view": bool(o.get("whole_in_view", True)) and resting,
+                         "resting_on_belt": resting})
+    return rows
 
 
 def pair_name(index: int) -> str:
@@ -472,8 +490,7 @@ class ProductWriter:
                         r.get("segmentation_check", ""), r.get("scale_check", ""),
                         r.get("static_px", ""), r.get("below_belt_mm2", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
-        objects = [{"pair": r["pair"], "left_frame": r["left_frame"], **o}
-                   for r in records for o in r["objects"]]
+        objects = objects_of_records(records)
         fh = io.StringIO(newline="")
         dw = csv.DictWriter(fh, fieldnames=OBJECT_COLUMNS)
         dw.writeheader()

@@ -58,6 +58,8 @@ from motionstereo.reconstruct.measure import (
     merged_objects_warning,
     never_whole_warning,
     objects_of_tracks,
+    off_belt_warning,
+    tracks_off_belt,
 )
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
@@ -576,6 +578,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     below = below_belt_warning(t["records"])
     if below:
         warnings.append(below)
+    off_belt = off_belt_warning(tracks_off_belt(t["records"]))
+    if off_belt:
+        warnings.append(off_belt)
     noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
     if noisy:
         warnings.append(noisy)
@@ -658,6 +663,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "unmoved_frames_not_paired": len(pipeline.unmoved_frames),
         "pairs_with_regions_below_belt": sum(
             1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),
+        "objects_not_resting_on_belt": len(tracks_off_belt(t["records"])),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],

@@ -59,6 +59,12 @@ CONTACT_ALLOWANCE_MM = 2.0
 #: the smoothing of its paths: 10-20 px): the floor is extrapolated along it
 #: (`oblique-sd`: 31-219 px, median 142; the fish of `sea` and `sea-fish-round`: 5-13 px)
 FACE_MIN_PX = 20.0
+#: an object's floor extrapolated along its faces (heights spread evenly from it) puts the
+#: percentile half the one used halfway between it and that one; one further off than this,
+#: mm, was no ramp: the heights step from a few px of the matcher's rounding at the outline
+#: up to the face (mixed-grey-sd's 70 mm box sliding at 80 mm/s: 3rd percentile +13 mm, 9th
+#: +142, "floor" -52): the foot is then the percentile itself
+FOOT_RAMP_TOLERANCE_MM = 6.0
 #: the objects' top, for the faces' extent: this percentile of their heights
 FACE_TOP_PERCENTILE = 95.0
 
@@ -173,6 +179,46 @@ def _floor_of(values: np.ndarray, percentile: float, face_px: float) -> tuple[fl
     if face_px >= FACE_MIN_PX and upper > percentile:
         floor -= (float(np.percentile(values, upper)) - floor) * percentile / (upper - percentile)
     return floor, floor_sigma
+
+
+def object_foot_mm(height_mm: np.ndarray, region: np.ndarray, belt: np.ndarray,
+                   nadir_px: tuple[float, float], belt_distance_mm: float, *,
+                   percentile: float = 3.0, min_pixels: int = 200) -> float | None:
+    """Where one object's faces that look towards the camera meet the belt: the floor of its
+    heights (:func:`belt_contact_travel`'s, extrapolated along the faces), mm, or None where
+    no such face is seen :data:`FACE_MIN_PX` wide or more (an object seen from above, near
+    the nadir: its lowest heights are then its top's rounded edge, not its foot).
+
+    An object resting on the belt reads about 0 there (a label grown from the heights starts
+    2-3 mm up: +1.9 to +2.9 mm for the resting pyramids of lab-sd and mixed-grey-sd); one
+    sliding with the travel at ``v`` is read as its own copy scaled by ``V / (V + v)`` about
+    the camera centre, resting on nothing ``Z_b v / (V + v)`` above the belt (+23 mm at
+    20 mm/s on a 620 mm/s belt under a camera 750 mm up), and one sliding back below it.
+
+    Args:
+        height_mm: ``(h, w)`` heights around the object, NaN invalid.
+        region: ``(h, w)`` bool, its labelled pixels.
+        belt: ``(h, w)`` bool, the pixels labelled belt that the camera sees.
+        nadir_px: ``(u, v)`` of the pixel below the camera centre, in these arrays' pixels.
+        belt_distance_mm: ``Z_b``, mm.
+        percentile: the floor's percentile of the object's heights.
+        min_pixels: fewer measured pixels: None.
+    """
+    h = np.asarray(height_mm)
+    usable = np.asarray(region, dtype=bool) & np.isfinite(h)
+    values = h[usable]
+    if values.size < min_pixels:
+        return None
+    face_px = face_extent_px(feet_facing_nadir(usable, belt, nadir_px),
+                             _height_above_floor(values, percentile, belt_distance_mm),
+                             nadir_px, belt_distance_mm)
+    if not face_px >= FACE_MIN_PX:
+        return None
+    floor = _floor_of(values, percentile, face_px)[0]
+    at, half = (float(v) for v in np.percentile(values, [percentile, percentile / 2]))
+    if abs(half - (floor + at) / 2) > FOOT_RAMP_TOLERANCE_MM:
+        return at  # no even spread up from a floor: the face's foot is not seen as a ramp
+    return floor
 
 
 def belt_contact_travel(

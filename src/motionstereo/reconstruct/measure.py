@@ -11,6 +11,7 @@ import numpy as np
 from scipy import ndimage
 
 from motionstereo.errors import InputError
+from motionstereo.reconstruct.belt_contact import object_foot_mm
 from motionstereo.stereo.result import OUT_OF_RANGE
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
@@ -63,6 +64,15 @@ SUPPORT_MIN_PX = 4.0
 SUPPORT_SHARE = 0.5
 #: points sampled along each segment
 SUPPORT_SAMPLES = 16
+#: an object whose seen feet (``foot_height_mm``) stand further than this from the belt, mm,
+#: is not resting on it: a resting object reads +1.9 to +5.6 mm there (the label's edge
+#: 2-3 mm up, a fish's rims), one sliding with the travel at 10 mm/s on a 620 mm/s belt
+#: under a camera 750 mm up stands 12 mm up, at 20 mm/s 23 mm
+FOOT_OFF_BELT_MM = 8.0
+#: ... in at least this many of its pairs, and in this share of the pairs that see its feet,
+#: all on the same side of the belt (consistently along its track: not a pair's mismatch)
+FOOT_OFF_MIN_PAIRS = 3
+FOOT_OFF_SHARE = 2.0 / 3.0
 #: an object's labelled pixels below the footprint's threshold still belong to its footprint
 #: where the mean height of its pixels in a square this wide around them, mm, stands at least
 #: :data:`LOW_PART_MIN_MM` (a fish's tail fan 1.5-3 mm thick: as a region it stands clear of
@@ -108,6 +118,10 @@ class ObjectMeasurement:
         peaks: the separate tops of its heights (:func:`count_height_peaks`); 2 or more:
             two or more objects touching, read as one (their sizes are the union's), or
             heights broken by wrong matches or a wrong belt travel.
+        foot_height_mm: the height at which its faces seen towards the camera meet the belt
+            (:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm`): about 0 for an
+            object resting on the belt; None where no face is seen wide enough (or no nadir
+            was given: a rig's pair, whose two views are simultaneous).
     """
 
     track_id: int
@@ -123,6 +137,7 @@ class ObjectMeasurement:
     whole_in_view: bool = True
     at_height_limit: bool = False
     peaks: int = 1
+    foot_height_mm: float | None = None
 
     def to_dict(self) -> dict:
         """Plain dictionary (for CSV / JSON)."""
@@ -227,8 +242,28 @@ def measure_objects(
             whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
+            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, in_view, nadir_px,
+                                        belt_distance_mm),
         ))
     return out
+
+
+def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
+                 track_id: int, in_view: np.ndarray | None,
+                 nadir_px: tuple[float, float] | None, belt_distance_mm: float
+                 ) -> float | None:
+    """:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm` of object ``track_id``
+    in the ``box`` of the grid (``height_mm``: its heights there, NaN invalid); None without
+    ``nadir_px``."""
+    if nadir_px is None:
+        return None
+    own = labels[box]
+    belt = own == 0
+    if in_view is not None:
+        belt &= np.asarray(in_view, bool)[box]
+    nadir = (float(nadir_px[0]) - box[1].start, float(nadir_px[1]) - box[0].start)
+    foot = object_foot_mm(height_mm, own == track_id, belt, nadir, belt_distance_mm)
+    return None if foot is None else float(foot)
 
 
 def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
@@ -442,6 +477,52 @@ def never_whole_warning(records: list[dict]) -> str | None:
     return (f"{objects_of_tracks(list(cut))} are seen whole in none of their pairs (cut by "
             "the view's edge, the belt's edge, or the clip's start or end): their sizes are "
             "those of a part (whole_in_view in objects.csv, whole_views in tracks.csv)")
+
+
+def track_feet(records: list[dict]) -> dict[int, list[float]]:
+    """Each track's ``foot_height_mm`` over the pairs that see its feet (pair records, in
+    order); tracks whose feet no pair sees are absent."""
+    feet: dict[int, list[float]] = {}
+    for record in records:
+        for o in record.get("objects", []):
+            value = o.get("foot_height_mm")
+            if isinstance(value, int | float) and math.isfinite(value):
+                feet.setdefault(int(o["track_id"]), []).append(float(value))
+    return feet
+
+
+def tracks_off_belt(records: list[dict]) -> dict[int, float]:
+    """The objects whose seen feet stand clearly off the belt along their track: not resting
+    on it (sliding over it, or heights wrong), from the run's pair records
+    (``pairs/<pair>.json``, their objects' ``foot_height_mm``).
+
+    A track counts when its feet read more than :data:`FOOT_OFF_BELT_MM` off the belt, on
+    the same side, in at least :data:`FOOT_OFF_MIN_PAIRS` pairs and :data:`FOOT_OFF_SHARE`
+    of the pairs in which they are seen.
+
+    Returns:
+        ``{track id: the median of its feet's heights over the pairs that see them, mm}``.
+    """
+    off = {}
+    for tid, values in track_feet(records).items():
+        v = np.asarray(values)
+        side = max(int(np.sum(v > FOOT_OFF_BELT_MM)), int(np.sum(v < -FOOT_OFF_BELT_MM)))
+        if side >= FOOT_OFF_MIN_PAIRS and side >= FOOT_OFF_SHARE * v.size:
+            off[tid] = float(np.median(v))
+    return off
+
+
+def off_belt_warning(off: dict[int, float]) -> str | None:
+    """The run's warning about the objects :func:`tracks_off_belt` found; None when none."""
+    if not off:
+        return None
+    feet = ", ".join(f"{off[t]:+.0f}" for t in sorted(off)[:8])
+    return (f"{objects_of_tracks(list(off))} do not rest on the belt: where their faces meet "
+            f"it, their feet read {feet} mm off it along their tracks (the median over the "
+            "pairs that show them): sliding over the belt (with the travel: read too tall "
+            "and too small; back: too low), or heights wrong; their sizes are not to be "
+            "trusted and none of their views counts as whole (resting_on_belt and "
+            "foot_height_mm in objects.csv and tracks.csv)")
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray],

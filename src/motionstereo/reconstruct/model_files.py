@@ -46,7 +46,12 @@ from motionstereo.io.ply import write_ply
 from motionstereo.io.product_list import MODELS_NEED, require_products
 from motionstereo.io.products import load_grid, read_validity
 from motionstereo.log import ProgressReporter
-from motionstereo.reconstruct.measure import labels_cut_by_view, unsupported_points
+from motionstereo.reconstruct.measure import (
+    labels_cut_by_view,
+    track_feet,
+    tracks_off_belt,
+    unsupported_points,
+)
 from motionstereo.reconstruct.models import (
     ObjectModel,
     Observation,
@@ -63,7 +68,8 @@ TRACK_COLUMNS = [
     "track_id", "pairs", "first_frame", "last_frame", "whole_views", "length_mm",
     "length_iqr_mm", "width_mm", "width_iqr_mm", "max_height_mm", "max_height_iqr_mm",
     "volume_mm3", "volume_iqr_mm3", "model_points", "model_length_mm", "model_width_mm",
-    "model_height_mm", "model_volume_mm3", "merged_pairs",
+    "model_height_mm", "model_volume_mm3", "merged_pairs", "foot_height_mm",
+    "resting_on_belt",
 ]
 #: per-pair measurement -> the column of its spread over the track's whole views
 _MEASURES = {"length_mm": "length_iqr_mm", "width_mm": "width_iqr_mm",
@@ -174,6 +180,7 @@ def _build_object_models(
     whole: dict[int, list[dict[str, Any]]] = {}
     frames: dict[int, list[int]] = {}
     merged: dict[int, int | None] = {}  # track -> its pairs with two or more tops
+    off_belt, feet = tracks_off_belt(records), track_feet(records)
     tracks = []
     for done_pairs, rec in enumerate(records, start=1):
         pair, left = int(rec["pair"]), int(rec["left_frame"])
@@ -189,7 +196,7 @@ def _build_object_models(
             frames.setdefault(tid, []).append(left)
             merged[tid] = (None if "peaks" not in obj or merged.get(tid, 0) is None
                            else merged.get(tid, 0) + (int(obj["peaks"]) >= 2))
-            if tid not in border:
+            if tid not in border and tid not in off_belt:  # a scaled copy's sizes: not whole
                 whole.setdefault(tid, []).append(obj)
             sel = (cores == tid) & arrays["valid"]
             sel[sel] = ~_floating(sel, cores, arrays, grid, in_view)
@@ -206,6 +213,9 @@ def _build_object_models(
                                         elevations_deg=elevations_deg,
                                         view_size_px=view_size_px))
             tracks[-1]["merged_pairs"] = merged[tid]
+            tracks[-1]["foot_height_mm"] = (float(np.median(feet[tid])) if tid in feet
+                                            else None)
+            tracks[-1]["resting_on_belt"] = tid not in off_belt
             _log.debug("track %d: %d pair(s), %d model point(s)", tid, tracks[-1]["pairs"],
                        tracks[-1]["model_points"])
         if progress is not None:
