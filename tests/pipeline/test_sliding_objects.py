@@ -25,6 +25,7 @@ import pytest
 
 from motionstereo.io.products import load_grid
 from motionstereo.reconstruct.measure import FOOT_OFF_BELT_MM, tracks_off_belt
+from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.stereo.result import BELOW_BELT, unmeasured_parts
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth
@@ -86,13 +87,11 @@ def test_an_object_sliding_forward_is_found_standing_off_the_belt(tmp_path: Path
     assert np.all(np.abs(np.asarray(feet) - true_foot_mm) < 4.0)
     assert all(r["resting_on_belt"] == "False" and r["whole_in_view"] == "False"
                for r in rows)
-    tracks = out / "tracks.csv"
-    if tracks.is_file():  # the models stage ran: no whole view, no size
-        with open(tracks, newline="") as fh:
-            (track,) = list(csv.DictReader(fh))
-        assert track["resting_on_belt"] == "False" and track["whole_views"] == "0"
-        assert track["length_mm"] == "" and abs(float(track["foot_height_mm"])
-                                               - true_foot_mm) < 4.0
+    build_object_models(out, min_views=2, render=False)  # tracks.csv: no whole view, no size
+    with open(out / "tracks.csv", newline="") as fh:
+        (track,) = list(csv.DictReader(fh))
+    assert track["resting_on_belt"] == "False" and track["whole_views"] == "0"
+    assert track["length_mm"] == "" and abs(float(track["foot_height_mm"]) - true_foot_mm) < 4.0
 
 
 def _records(*feet_by_pair: list[float | None]) -> list[dict]:

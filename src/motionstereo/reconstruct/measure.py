@@ -190,10 +190,11 @@ def measure_objects(
         baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
             band beside a tall top left out of the length and width (None: no band).
         nadir_px: ``(u, v)`` of the pixel below the camera centre on a top-down grid: the
-            points floating over belt are left out of the length and width (None: kept).
+            points floating over belt are left out of the length and width, and the feet
+            are found (None: neither).
 
     Returns:
-        One :class:`ObjectMeasurement` per object.
+        One :class:`ObjectMeasurement` per object (``foot_height_mm`` given ``nadir_px``).
 
     Raises:
         InputError: shapes that disagree or settings out of range.
@@ -207,10 +208,8 @@ def measure_objects(
     xyz = np.asarray(xyz_belt_mm)
     out = []
     reach = PEAK_WINDOW_PX // 2  # each box grown by it: the median sees what it would whole
-    for index, box in enumerate(ndimage.find_objects(labels)):
-        if box is None:
-            continue
-        track_id = index + 1
+    for track_id, box in ((i + 1, b) for i, b in enumerate(ndimage.find_objects(labels))
+                          if b is not None):
         sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
         region = labels[sub] == track_id
         height_sub = np.asarray(height_mm[sub], dtype=np.float64)
@@ -218,7 +217,6 @@ def measure_objects(
         above = np.clip(h_sub, 0.0, belt_distance_mm)
         # the horizontal area a pixel's patch covers at its height (less nearer the camera)
         area_mm2 = (1.0 / px_per_mm**2) * ((belt_distance_mm - above) / belt_distance_mm) ** 2
-        valid = np.isfinite(height_sub[region])
         foot = region & (h_sub >= min_height_mm)
         foot |= low_parts(h_sub, region, foot, px_per_mm=px_per_mm)
         if foot.sum() < min_area_px:
@@ -238,12 +236,12 @@ def measure_objects(
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
             centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
-            valid_fraction=float(valid.mean()) if valid.size else 0.0,
+            valid_fraction=float(np.isfinite(height_sub[region]).mean()),
             whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
-            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, in_view, nadir_px,
-                                        belt_distance_mm),
+            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, in_view,
+                                        nadir_px, belt_distance_mm),
         ))
     return out
 
