@@ -12,7 +12,7 @@ from scipy import ndimage
 
 from motionstereo.errors import InputError
 from motionstereo.reconstruct.belt_contact import object_foot_mm
-from motionstereo.stereo.result import OUT_OF_RANGE
+from motionstereo.stereo.result import FILLED, OUT_OF_RANGE
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
 HEIGHT_LIMIT_MARGIN_MM = 2.0
@@ -240,25 +240,32 @@ def measure_objects(
             whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
-            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, in_view,
+            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, (in_view, validity),
                                         nadir_px, belt_distance_mm),
         ))
     return out
 
 
 def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
-                 track_id: int, in_view: np.ndarray | None,
+                 track_id: int, seen: tuple[np.ndarray | None, np.ndarray | None],
                  nadir_px: tuple[float, float] | None, belt_distance_mm: float
                  ) -> float | None:
     """:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm` of object ``track_id``
-    in the ``box`` of the grid (``height_mm``: its heights there, NaN invalid); None without
-    ``nadir_px``."""
+    in the ``box`` of the grid (``height_mm``: its heights there, NaN invalid), on its
+    measured heights only (``seen``: the grid's ``in_view`` and the pair's validity bits,
+    either None: all; heights the matcher filled in or clamped at an end of its search are
+    no foot: on the `sea` digest clip a resting fish's filled pixels read 70 mm below the
+    belt in 3 of 5 pairs); None without ``nadir_px``."""
     if nadir_px is None:
         return None
+    in_view, validity = seen
     own = labels[box]
     belt = own == 0
     if in_view is not None:
         belt &= np.asarray(in_view, bool)[box]
+    if validity is not None:
+        unmeasured = (np.asarray(validity)[box] & int(FILLED | OUT_OF_RANGE)) != 0
+        height_mm = np.where(unmeasured, np.nan, height_mm)
     nadir = (float(nadir_px[0]) - box[1].start, float(nadir_px[1]) - box[0].start)
     foot = object_foot_mm(height_mm, own == track_id, belt, nadir, belt_distance_mm)
     return None if foot is None else float(foot)
