@@ -88,9 +88,11 @@ def test_tracks_match_the_truth(notebook: dict, clip: Path) -> None:
     assert list(tracks.columns) == TRACK_COLUMNS
     ints = {"track_id", "pairs", "first_frame", "last_frame", "whole_views", "model_points"}
     assert {c: str(t) for c, t in tracks.dtypes.items()} == {
-        c: "int64" if c in ints else "float64" for c in TRACK_COLUMNS}
+        c: "int64" if c in ints else "bool" if c == "resting_on_belt" else "float64"
+        for c in TRACK_COLUMNS}
     (pyramid,) = tracks.itertuples()
     assert pyramid.pairs == pyramid.whole_views == 2 and pyramid.model_points > 1000
+    assert pyramid.resting_on_belt and abs(pyramid.foot_height_mm) < 5.0
     assert abs(pyramid.max_height_mm - size_mm[2]) < 5.0  # 140 mm; 136.3 measured
     assert abs(pyramid.length_mm - size_mm[0]) < 6 and abs(pyramid.width_mm - size_mm[1]) < 6
     objects = rec.objects
