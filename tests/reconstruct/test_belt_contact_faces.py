@@ -20,6 +20,7 @@ from motionstereo.reconstruct.belt_contact import (
     belt_contact_travel,
     face_extent_px,
     feet_facing_nadir,
+    object_foot_mm,
 )
 
 Z_B = 800.0
@@ -29,14 +30,15 @@ NADIR_PX = (100.0, 600.0)
 TRAVEL_PX = 100.0
 
 
-def _traced_box(height_mm: float, shape: tuple[int, int] = (220, 200)) -> np.ndarray:
+def _traced_box(height_mm: float, shape: tuple[int, int] = (220, 200), *,
+                base_mm: float = 0.0, nadir_px: tuple[float, float] = NADIR_PX) -> np.ndarray:
     """Heights seen of a box on the belt (footprint columns 60-140, rows 140-180 of the
-    belt plane), NaN on the belt."""
+    belt plane; standing on nothing ``base_mm`` above it), NaN on the belt."""
     rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
     seen = np.full(shape, np.nan)
-    for h in np.linspace(0.0, height_mm, 601):  # rising: the highest point hit stays
+    for h in np.linspace(base_mm, height_mm, 601):  # rising: the highest point hit stays
         s = (Z_B - h) / Z_B
-        u, v = NADIR_PX[0] + (cols - NADIR_PX[0]) * s, NADIR_PX[1] + (rows - NADIR_PX[1]) * s
+        u, v = nadir_px[0] + (cols - nadir_px[0]) * s, nadir_px[1] + (rows - nadir_px[1]) * s
         inside = (u >= 60) & (u <= 140) & (v >= 140) & (v <= 180)
         seen[inside] = h
     return seen
@@ -119,3 +121,30 @@ def test_the_extrapolation_follows_the_percentile() -> None:
                                 belt=~box, nadir_px=NADIR_PX)
     assert plain.travel_px / TRAVEL_PX - 1 > 0.03
     assert faced.travel_px == pytest.approx(TRAVEL_PX, rel=0.005)
+
+
+@pytest.mark.parametrize("base_mm", [0.0, 23.4, -12.0])
+def test_the_feet_of_a_box_seen_obliquely_are_where_it_stands(base_mm: float) -> None:
+    """A box standing on nothing ``base_mm`` above the belt (how a box sliding with the
+    travel at 20 mm/s on a 620 mm/s belt reads under a camera 750 mm up) shows its face from
+    there: its feet read that height, through the matcher's noise."""
+    truth = _traced_box(150.0 + base_mm, base_mm=base_mm)
+    box = np.isfinite(truth)
+    seen = _measured(truth, 0.0, 0.1)
+    foot = object_foot_mm(seen, box, ~box, NADIR_PX, Z_B)
+    assert foot is not None and abs(foot - base_mm) < 2.0
+
+
+def test_no_feet_where_no_face_is_seen_or_the_heights_step_up() -> None:
+    # from above (the nadir over the box): its faces are a few px, its lowest heights its top
+    above = _traced_box(150.0, nadir_px=(100.0, 160.0))
+    assert object_foot_mm(above, np.isfinite(above), ~np.isfinite(above), (100.0, 160.0),
+                          Z_B) is None
+    # heights that step from the belt at the outline straight up to the top: no ramp to
+    # extrapolate along (which would put the floor below the belt), the percentile stands
+    truth = _traced_box(150.0)
+    box = np.isfinite(truth)
+    rim = box & (np.cumsum(box, axis=1) <= 6)  # the outline's 6 px read at the belt
+    stepped = np.where(rim, 0.0, np.where(box, np.maximum(truth, 100.0), np.nan))
+    assert 0.03 < rim.sum() / box.sum() < 0.09  # the 3rd percentile at 0, the 9th at 100
+    assert object_foot_mm(stepped, box, ~box, NADIR_PX, Z_B) == pytest.approx(0.0, abs=0.01)

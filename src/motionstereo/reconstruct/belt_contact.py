@@ -189,8 +189,8 @@ def object_foot_mm(height_mm: np.ndarray, region: np.ndarray, belt: np.ndarray,
     no such face is seen :data:`FACE_MIN_PX` wide or more (an object seen from above, near
     the nadir: its lowest heights are then its top's rounded edge, not its foot).
 
-    An object resting on the belt reads about 0 there (a label grown from the heights starts
-    2-3 mm up: +1.9 to +2.9 mm for the resting pyramids of lab-sd and mixed-grey-sd); one
+    An object resting on the belt reads about 0 there (a label starts 2-3 mm up: +1.8 to
+    +3.3 mm for the resting pyramids of lab-sd and mixed-grey-sd); one
     sliding with the travel at ``v`` is read as its own copy scaled by ``V / (V + v)`` about
     the camera centre, resting on nothing ``Z_b v / (V + v)`` above the belt (+23 mm at
     20 mm/s on a 620 mm/s belt under a camera 750 mm up), and one sliding back below it.

@@ -65,9 +65,10 @@ SUPPORT_SHARE = 0.5
 #: points sampled along each segment
 SUPPORT_SAMPLES = 16
 #: an object whose seen feet (``foot_height_mm``) stand further than this from the belt, mm,
-#: is not resting on it: a resting object reads +1.9 to +5.6 mm there (the label's edge
-#: 2-3 mm up, a fish's rims), one sliding with the travel at 10 mm/s on a 620 mm/s belt
-#: under a camera 750 mm up stands 12 mm up, at 20 mm/s 23 mm
+#: is not resting on it: resting objects read +1.8 to +3.3 mm there (the pyramids of lab-sd
+#: and mixed-grey-sd: the label's edge 2-3 mm up) and -3.7 to +4.0 (oblique-sd's box, on a
+#: plain belt); lab-sd's pyramid sliding with the travel at 10 mm/s (its copy's feet 12.1 mm
+#: up) read +11.7 to +12.6, at 20 mm/s +22.8 to +24.4, at 5 mm/s +6.8 to +8.0 (not flagged)
 FOOT_OFF_BELT_MM = 8.0
 #: ... in at least this many of its pairs, and in this share of the pairs that see its feet,
 #: all on the same side of the belt (consistently along its track: not a pair's mismatch)
