@@ -11,7 +11,8 @@ import numpy as np
 from scipy import ndimage
 
 from motionstereo.errors import InputError
-from motionstereo.stereo.result import OUT_OF_RANGE
+from motionstereo.reconstruct.belt_contact import object_foot_mm
+from motionstereo.stereo.result import FILLED, OUT_OF_RANGE
 
 #: an object whose top reads this close to the searched height limit (or above) may be taller
 HEIGHT_LIMIT_MARGIN_MM = 2.0
@@ -63,6 +64,16 @@ SUPPORT_MIN_PX = 4.0
 SUPPORT_SHARE = 0.5
 #: points sampled along each segment
 SUPPORT_SAMPLES = 16
+#: an object whose seen feet (``foot_height_mm``) stand further than this from the belt, mm,
+#: is not resting on it: resting objects read +1.8 to +3.3 mm there (the pyramids of lab-sd
+#: and mixed-grey-sd: the label's edge 2-3 mm up) and -3.7 to +4.0 (oblique-sd's box, on a
+#: plain belt); lab-sd's pyramid sliding with the travel at 10 mm/s (its copy's feet 12.1 mm
+#: up) read +11.7 to +12.6, at 20 mm/s +22.8 to +24.4, at 5 mm/s +6.8 to +8.0 (not flagged)
+FOOT_OFF_BELT_MM = 8.0
+#: ... in at least this many of its pairs, and in this share of the pairs that see its feet,
+#: all on the same side of the belt (consistently along its track: not a pair's mismatch)
+FOOT_OFF_MIN_PAIRS = 3
+FOOT_OFF_SHARE = 2.0 / 3.0
 #: an object's labelled pixels below the footprint's threshold still belong to its footprint
 #: where the mean height of its pixels in a square this wide around them, mm, stands at least
 #: :data:`LOW_PART_MIN_MM` (a fish's tail fan 1.5-3 mm thick: as a region it stands clear of
@@ -108,6 +119,10 @@ class ObjectMeasurement:
         peaks: the separate tops of its heights (:func:`count_height_peaks`); 2 or more:
             two or more objects touching, read as one (their sizes are the union's), or
             heights broken by wrong matches or a wrong belt travel.
+        foot_height_mm: the height at which its faces seen towards the camera meet the belt
+            (:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm`): about 0 for an
+            object resting on the belt; None where no face is seen wide enough (or no nadir
+            was given: a rig's pair, whose two views are simultaneous).
     """
 
     track_id: int
@@ -123,6 +138,7 @@ class ObjectMeasurement:
     whole_in_view: bool = True
     at_height_limit: bool = False
     peaks: int = 1
+    foot_height_mm: float | None = None
 
     def to_dict(self) -> dict:
         """Plain dictionary (for CSV / JSON)."""
@@ -175,10 +191,11 @@ def measure_objects(
         baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
             band beside a tall top left out of the length and width (None: no band).
         nadir_px: ``(u, v)`` of the pixel below the camera centre on a top-down grid: the
-            points floating over belt are left out of the length and width (None: kept).
+            points floating over belt are left out of the length and width, and the feet
+            are found (None: neither).
 
     Returns:
-        One :class:`ObjectMeasurement` per object.
+        One :class:`ObjectMeasurement` per object (``foot_height_mm`` given ``nadir_px``).
 
     Raises:
         InputError: shapes that disagree or settings out of range.
@@ -192,10 +209,8 @@ def measure_objects(
     xyz = np.asarray(xyz_belt_mm)
     out = []
     reach = PEAK_WINDOW_PX // 2  # each box grown by it: the median sees what it would whole
-    for index, box in enumerate(ndimage.find_objects(labels)):
-        if box is None:
-            continue
-        track_id = index + 1
+    for track_id, box in ((i + 1, b) for i, b in enumerate(ndimage.find_objects(labels))
+                          if b is not None):
         sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
         region = labels[sub] == track_id
         height_sub = np.asarray(height_mm[sub], dtype=np.float64)
@@ -203,7 +218,6 @@ def measure_objects(
         above = np.clip(h_sub, 0.0, belt_distance_mm)
         # the horizontal area a pixel's patch covers at its height (less nearer the camera)
         area_mm2 = (1.0 / px_per_mm**2) * ((belt_distance_mm - above) / belt_distance_mm) ** 2
-        valid = np.isfinite(height_sub[region])
         foot = region & (h_sub >= min_height_mm)
         foot |= low_parts(h_sub, region, foot, px_per_mm=px_per_mm)
         if foot.sum() < min_area_px:
@@ -223,12 +237,39 @@ def measure_objects(
             volume_mm3=float(np.sum((above * area_mm2)[region])),
             footprint_area_mm2=float(np.sum(area_mm2[foot])),
             centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
-            valid_fraction=float(valid.mean()) if valid.size else 0.0,
+            valid_fraction=float(np.isfinite(height_sub[region]).mean()),
             whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
             peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
                                      min_height_mm=min_height_mm),
+            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, (in_view, validity),
+                                        nadir_px, belt_distance_mm),
         ))
     return out
+
+
+def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
+                 track_id: int, seen: tuple[np.ndarray | None, np.ndarray | None],
+                 nadir_px: tuple[float, float] | None, belt_distance_mm: float
+                 ) -> float | None:
+    """:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm` of object ``track_id``
+    in the ``box`` of the grid (``height_mm``: its heights there, NaN invalid), on its
+    measured heights only (``seen``: the grid's ``in_view`` and the pair's validity bits,
+    either None: all; heights the matcher filled in or clamped at an end of its search are
+    no foot: on the `sea` digest clip a resting fish's filled pixels read 70 mm below the
+    belt in 3 of 5 pairs); None without ``nadir_px``."""
+    if nadir_px is None:
+        return None
+    in_view, validity = seen
+    own = labels[box]
+    belt = own == 0
+    if in_view is not None:
+        belt &= np.asarray(in_view, bool)[box]
+    if validity is not None:
+        unmeasured = (np.asarray(validity)[box] & int(FILLED | OUT_OF_RANGE)) != 0
+        height_mm = np.where(unmeasured, np.nan, height_mm)
+    nadir = (float(nadir_px[0]) - box[1].start, float(nadir_px[1]) - box[0].start)
+    foot = object_foot_mm(height_mm, own == track_id, belt, nadir, belt_distance_mm)
+    return None if foot is None else float(foot)
 
 
 def low_parts(height_mm: np.ndarray, region: np.ndarray, foot: np.ndarray, *,
@@ -442,6 +483,52 @@ def never_whole_warning(records: list[dict]) -> str | None:
     return (f"{objects_of_tracks(list(cut))} are seen whole in none of their pairs (cut by "
             "the view's edge, the belt's edge, or the clip's start or end): their sizes are "
             "those of a part (whole_in_view in objects.csv, whole_views in tracks.csv)")
+
+
+def track_feet(records: list[dict]) -> dict[int, list[float]]:
+    """Each track's ``foot_height_mm`` over the pairs that see its feet (pair records, in
+    order); tracks whose feet no pair sees are absent."""
+    feet: dict[int, list[float]] = {}
+    for record in records:
+        for o in record.get("objects", []):
+            value = o.get("foot_height_mm")
+            if isinstance(value, int | float) and math.isfinite(value):
+                feet.setdefault(int(o["track_id"]), []).append(float(value))
+    return feet
+
+
+def tracks_off_belt(records: list[dict]) -> dict[int, float]:
+    """The objects whose seen feet stand clearly off the belt along their track: not resting
+    on it (sliding over it, or heights wrong), from the run's pair records
+    (``pairs/<pair>.json``, their objects' ``foot_height_mm``).
+
+    A track counts when its feet read more than :data:`FOOT_OFF_BELT_MM` off the belt, on
+    the same side, in at least :data:`FOOT_OFF_MIN_PAIRS` pairs and :data:`FOOT_OFF_SHARE`
+    of the pairs in which they are seen.
+
+    Returns:
+        ``{track id: the median of its feet's heights over the pairs that see them, mm}``.
+    """
+    off = {}
+    for tid, values in track_feet(records).items():
+        v = np.asarray(values)
+        side = max(int(np.sum(v > FOOT_OFF_BELT_MM)), int(np.sum(v < -FOOT_OFF_BELT_MM)))
+        if side >= FOOT_OFF_MIN_PAIRS and side >= FOOT_OFF_SHARE * v.size:
+            off[tid] = float(np.median(v))
+    return off
+
+
+def off_belt_warning(off: dict[int, float]) -> str | None:
+    """The run's warning about the objects :func:`tracks_off_belt` found; None when none."""
+    if not off:
+        return None
+    feet = ", ".join(f"{off[t]:+.0f}" for t in sorted(off)[:8])
+    return (f"{objects_of_tracks(list(off))} do not rest on the belt: where their faces meet "
+            f"it, their feet read {feet} mm off it along their tracks (the median over the "
+            "pairs that show them): sliding over the belt (with the travel: read too tall "
+            "and too small; back: too low), or heights wrong; their sizes are not to be "
+            "trusted and none of their views counts as whole (resting_on_belt and "
+            "foot_height_mm in objects.csv and tracks.csv)")
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray],
