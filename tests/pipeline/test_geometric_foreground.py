@@ -297,6 +297,35 @@ def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path
     assert any("a flat object may be missing" in w for w in summary["warnings"])
 
 
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 13.2: a fin 1.7-2.9 mm high (0.10-0.16 px of "
+                   "parallax at 640x360) reads about 1 mm unpainted (pixel locking) and is "
+                   "cut; growing the candidates over it does not keep it (docs/results.md, "
+                   "2026-12-21, the mixed-grey fish's fin)")
+def test_a_thin_fin_beyond_a_body_on_a_textured_belt_is_measured(tmp_path: Path) -> None:
+    """A 200 mm fish (40 mm body, a tail fin 40 mm long at 4.0-1.8 mm) printed like the
+    lab-sd belt, so only its heights find it: its length is the fish's, fin included. Today
+    the fin is cut where the body ends (148-153 mm in 4 of the 5 pairs, median 152.7)."""
+    from motionstereo.synth import load_scene
+
+    belt = load_scene("lab-sd")["belt"]
+    fish = {"kind": "fish", "size_mm": [200.0, 50.0, 40.0], "position_mm": [-150.0, 0.0],
+            "yaw_deg": -30.0, "tint": list(belt["tint"]), "texture": dict(belt["texture"])}
+    clip = render_preset(tmp_path / "clip", "lab-sd", frames=8, objects=[fish])
+    geometry = true_belt_geometry(clip)
+    out = tmp_path / "run"
+    summary = run_clip(clip / "clip.mp4", geometry, out,
+                       config=PipelineConfig(write_clouds=False),
+                       segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["foreground"]["pairs_by_mode"] == {"geometry": summary["pairs"]}
+    with open(out / "objects.csv", newline="") as fh:
+        whole = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
+    assert len(whole) == summary["pairs"] == 5
+    # the fin's last 4 mm stand under the 2 mm the foreground grows to (its tip: 1.8 mm)
+    assert np.median([float(r["length_mm"]) for r in whole]) == pytest.approx(198.0, abs=6.0)
+    assert np.median([float(r["width_mm"]) for r in whole]) == pytest.approx(50.0, abs=4.0)
+
+
 def test_a_top_beyond_the_segmenters_mask_is_told_and_a_tall_objects_rim_is_not() -> None:
     """A 100 mm box the segmenter covers joined by a 60 mm band to a 160 mm cylinder it
     does not: most of the joined object is covered (seen, by :func:`refine_with_segmenter`),
