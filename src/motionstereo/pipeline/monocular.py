@@ -81,7 +81,6 @@ from motionstereo.pipeline.preprocess import (
 )
 from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
 from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
-from motionstereo.reconstruct.measure import low_parts
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
     Reconstruction,
@@ -142,13 +141,6 @@ _MIN_UNEXPLAINED_PX = 40
 #: belt around the objects the coarse match found that the full-resolution match sees
 #: unpainted (their low parts, below what the coarse heights resolve), mm
 _CANDIDATE_MARGIN_MM = 12.0
-#: an object's low parts beyond that margin (a fish's tail fin, 1.7-2.9 mm high, runs 42 mm
-#: past the body of mixed-grey-sd's fish): the regions of the residual shift's heights
-#: (3x3 median) above this (mm), of at least ``_LOW_SHIFT_MIN_MM2``, that reach into an
-#: object's candidates, up to ``_LOW_SHIFT_REACH_MM`` from it, are candidates too
-_LOW_SHIFT_MM = 1.5
-_LOW_SHIFT_MIN_MM2 = 45.0
-_LOW_SHIFT_REACH_MM = 60.0
 #: what reads below the belt in a pair's coarse heights (the heights turned upside down, found
 #: like objects): seeds 8 mm below it over 1000 mm², grown to 4 mm below, no broad low seeds
 #: (a belt plane a few mm off must not flag half the belt)
@@ -1123,9 +1115,9 @@ class MotionStereoPipeline:
         t0 = time.perf_counter()
         setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
                                  contact_margin=contact_margin)
-        candidates = coarse = flat = below = beyond = None  # (flat: the broad low objects)
+        candidates = coarse = low_broad = below = None
         if setup.geometric:
-            candidates, coarse, flat, beyond, saw_all, below = self._height_candidates(pair, setup)
+            candidates, coarse, low_broad, saw_all, below = self._height_candidates(pair, setup)
             if saw_all:
                 # the segmenter saw every object the heights show: its painted match keeps
                 # thin low parts (tails) that an unpainted match smooths into the belt
@@ -1152,7 +1144,7 @@ class MotionStereoPipeline:
         kept = ((disparity.copy(), confidence.copy(), validity.copy())
                 if setup.use_contact and self.off_belt.any() else None)
         foreground, check, margin = self._pair_objects(setup, disparity, validity, candidates,
-                                                       coarse, flat, unpainted, beyond)
+                                                       coarse, low_broad, unpainted)
         if setup.geometric and self._checks_phantoms(pair):
             foreground, check = self._without_phantoms(pair, setup, disparity, foreground,
                                                        check)
@@ -1250,21 +1242,20 @@ class MotionStereoPipeline:
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray, bool,
-                                      np.ndarray]:
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool, np.ndarray]:
         """The geometric foreground's coarse candidates (:meth:`_candidates`), whether the
         pair is to be matched the colour way instead (``auto``: the segmenter saw every object
         the coarse heights show), and what reads below the belt (:meth:`_below_belt`; a pair
         with such a region stays geometric).
 
         Returns:
-            ``(candidates, coarse objects, low broad objects, low parts beyond the coarse
-            objects (:meth:`_low_parts_beyond`), segmenter saw them all, below the belt)``.
+            ``(candidates, coarse objects, low broad objects, segmenter saw them all,
+            below the belt)``.
         """
         cfg = self.config
         travel = setup.travel
         static = setup.static_off_belt | setup.static_over_belt
-        candidates, coarse, low_broad, beyond, coarse_mm = self._candidates(
+        candidates, coarse, low_broad, coarse_mm = self._candidates(
             pair, setup.d_lo_px - travel, setup.d_hi_px - travel, static)
         below = (self._below_belt(coarse_mm, travel, static) if not setup.use_contact
                  else np.zeros(candidates.shape, bool))
@@ -1278,7 +1269,7 @@ class MotionStereoPipeline:
                                        px_per_mm=self.px_per_mm,
                                        min_height_mm=cfg.foreground_thresholds.grow_mm,
                                        height_step_px=2) == 0
-        return candidates, coarse, low_broad, beyond, saw_all and not below.any(), below
+        return candidates, coarse, low_broad, saw_all and not below.any(), below
 
     def _below_belt(self, coarse_mm: np.ndarray, travel: float, static: np.ndarray
                     ) -> np.ndarray:
@@ -1420,18 +1411,11 @@ class MotionStereoPipeline:
 
     def _pair_objects(self, setup: _PairSetup, disparity: np.ndarray, validity: np.ndarray,
                       candidates: np.ndarray | None, coarse: np.ndarray | None,
-                      low_broad: np.ndarray | None, unpainted: np.ndarray | None,
-                      beyond: np.ndarray | None = None
+                      low_broad: np.ndarray | None, unpainted: np.ndarray | None
                       ) -> tuple[np.ndarray, SegmenterCheck, int]:
         """The pair's objects: what stands above the belt refined by the segmenter
         (geometric), the segmented pixels plus what did not move like the belt and stands
         above it (colour), or the segmented pixels; with their parts off the belt.
-
-        ``beyond``: the candidates of the geometric objects' low parts that the residual
-        shift showed beyond their coarse outlines (:meth:`_low_parts_beyond`): where their
-        heights stand above the belt as a region, under the grow threshold
-        (:func:`~motionstereo.reconstruct.measure.low_parts`), they are the objects' too (a
-        tail fin read without bias scatters about it).
 
         Returns:
             ``(foreground, segmenter check, margin px of the outlines)``.
@@ -1451,9 +1435,6 @@ class MotionStereoPipeline:
             found, _ = geometric_foreground(heights, candidates, px_per_mm=self.px_per_mm,
                                             thresholds=cfg.foreground_thresholds,
                                             noise_mm=noise)
-            if found.any() and beyond is not None and beyond.any():
-                found |= low_parts(np.nan_to_num(heights, nan=0.0), beyond | found, found,
-                                   px_per_mm=self.px_per_mm)
             foreground, check = refine_with_segmenter(found & ~self.off_belt, setup.segmented,
                                                       margin_px=margin,
                                                       min_missed_px=self._min_object_px)
@@ -1659,8 +1640,7 @@ class MotionStereoPipeline:
 
         Returns:
             ``(H, W)`` bool candidates, the coarse objects and, of those, the broad low ones
-            only the residual shift showed (:meth:`_low_broad_objects`), the candidates of
-            the low parts beyond them (:meth:`_low_parts_beyond`, grown), and the coarse
+            only the residual shift showed (:meth:`_low_broad_objects`), and the coarse
             heights (mm, float32, NaN where not matched; at half resolution: pixel
             ``(r, c)`` of the others lies in ``(r // 2, c // 2)``).
         """
@@ -1699,7 +1679,7 @@ class MotionStereoPipeline:
         num = max(4, math.ceil(residual_hi_px / 2) + 2 - lo)
         x0 = max(0, math.ceil(travel / 2) + 2 + min(lo, 0))  # no data left of it
         if size[0] - x0 < _MIN_MATCH_WIDTH_PX // 2 or size[1] < 8:
-            return found, found, found, found, found_mm
+            return found, found, found, found_mm
         result = self._matcher(coarse=True).match(left[:, x0:], right[:, x0:],
                                                   min_disparity=lo, num_disparities=num)
         heights = disparity_to_height(travel + 2.0 * result.disparity_px.astype(np.float64),
@@ -1719,8 +1699,8 @@ class MotionStereoPipeline:
         # the broad low regions the coarse match missed, but not the thin slivers a coarse
         # object leaves of the region it sits in (its low rim): what survives an erosion by
         # _LOW_CORE_MM is broad, and its whole connected part of the region is kept
-        broad, shift_mm = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
-                                                  halves=halves)
+        broad = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
+                                        halves=halves)
         low = broad & ~found
         if low.any():
             core_px = max(1, round(_LOW_CORE_MM * self.px_per_mm))
@@ -1733,46 +1713,11 @@ class MotionStereoPipeline:
             low = broad_part[regions]
         found |= broad
         if not found.any():
-            return found, found, found, found, found_mm
+            return found, found, found, found_mm
         r = round(_CANDIDATE_MARGIN_MM * self.px_per_mm) + 4
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         candidates = dilated(found, disk)
-        beyond = self._low_parts_beyond(found, candidates, shift_mm, usable & ~static, disk)
-        return (candidates & ~self.outside & ~static) | beyond, found, low, beyond, found_mm
-
-    def _low_parts_beyond(self, objects: np.ndarray, candidates: np.ndarray,
-                          shift_mm: np.ndarray, usable: np.ndarray, disk: np.ndarray
-                          ) -> np.ndarray:
-        """The candidates of the low parts of the coarse ``objects`` beyond their
-        ``candidates``, ``objects`` grown by ``disk`` (a fish's
-        tail fin, 1.7-2.9 mm high: neither the coarse match nor a margin of
-        ``_CANDIDATE_MARGIN_MM`` reaches its end): the regions of the residual shift's heights
-        ``shift_mm`` (3x3 median) above ``_LOW_SHIFT_MM``, over ``_LOW_SHIFT_MIN_MM2`` at
-        least, that reach into the candidates, up to ``_LOW_SHIFT_REACH_MM`` from the objects.
-        The residual shift is meaningless beside a tall object (its box holds the object's
-        parallax, far beyond a pixel): within its window of the objects it is not read, and
-        a low part is joined to its object through the candidates, not its own heights.
-        Only what the full-resolution match is to see unpainted: its heights decide.
-
-        Returns:
-            ``(H, W)`` bool, the low parts grown by ``disk``, within ``usable`` and the
-            camera's view.
-        """
-        h = cv2.medianBlur(np.nan_to_num(shift_mm, nan=0.0).astype(np.float32), 3)
-        distance = cv2.distanceTransform((~objects).astype(np.uint8), cv2.DIST_L2, 3)
-        # (the shift's 15 px window, at half resolution above 1.2 px/mm, holds the object)
-        window_px = 7 if self.px_per_mm < 1.2 else 14
-        high = (h > _LOW_SHIFT_MM) & usable & (distance > window_px)
-        if not (high & candidates).any():
-            return np.zeros(objects.shape, bool)
-        n, regions = cv2.connectedComponents(high.astype(np.uint8), connectivity=8)
-        area = np.bincount(regions.ravel(), minlength=n)
-        keep = np.zeros(n, bool)
-        keep[np.unique(regions[high & candidates])] = True
-        keep &= area >= _LOW_SHIFT_MIN_MM2 * self.px_per_mm ** 2
-        keep[0] = False
-        parts = keep[regions] & (distance <= _LOW_SHIFT_REACH_MM * self.px_per_mm)
-        return dilated(parts, disk) & usable & ~self.outside
+        return candidates & ~self.outside & ~static, found, low, found_mm
 
     def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -1953,8 +1898,7 @@ class MotionStereoPipeline:
 
     def _low_broad_objects(self, left: np.ndarray, right: np.ndarray, travel: float,
                            region: np.ndarray, objects: np.ndarray, *,
-                           halves: tuple[np.ndarray, ...] | None = None
-                           ) -> tuple[np.ndarray, np.ndarray]:
+                           halves: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
         """Broad objects too low for the coarse match (a 6 mm sheet reads 0.33 px of parallax
         at 640x360, under its half-resolution precision): the residual shift of the earlier
         frame, shifted by the exact travel
@@ -1968,12 +1912,7 @@ class MotionStereoPipeline:
 
         ``halves``: ``(left, right, shifted)``, the two frames already brought to half size
         (``cv2.INTER_AREA``) as the coarse match made them, and the right one shifted by the
-        travel (edge replicated) or None, so they are not made twice.
-
-        Returns:
-            ``(H, W)`` bool broad low objects and ``(H, W)`` float32 the residual shift's
-            heights (mm; at half resolution, each pixel of it on its 2 x 2 pixels, NaN
-            beyond them)."""
+        travel (edge replicated) or None, so they are not made twice."""
         scale = 0.5 if self.px_per_mm >= 1.2 else 1.0
         h, w = left.shape
         shifted = None
@@ -2005,15 +1944,12 @@ class MotionStereoPipeline:
         found, _ = geometric_foreground(heights, small, px_per_mm=self.px_per_mm * scale,
                                         thresholds=low_only, noise_mm=noise)
         if scale == 1.0:
-            return found, heights
+            return found
         full = np.zeros((h, w), bool)
         full[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             found.astype(np.uint8), (2 * size[0], 2 * size[1]),
             interpolation=cv2.INTER_NEAREST).astype(bool)
-        full_mm = np.full((h, w), np.nan, np.float32)
-        full_mm[: 2 * size[1], : 2 * size[0]] = cv2.resize(
-            heights, (2 * size[0], 2 * size[1]), interpolation=cv2.INTER_NEAREST)
-        return full & region, full_mm
+        return full & region
 
     def _room_near(self, objects: np.ndarray) -> np.ndarray:
         """The off-belt pixels where the tall parts of the belt's objects can show: their box
