@@ -131,3 +131,31 @@ def test_progressive_frames_stay_as_they_are(tmp_path) -> None:
     decision = decide_interlace(_folder(tmp_path, _clip(None)), "auto")
     assert decision.used == "progressive" and decision.warning is None
     assert decision.to_dict()["detected"] == "progressive"
+
+
+def test_the_commands_that_do_not_weave_read_the_first_field_at_its_instant(tmp_path) -> None:
+    from motionstereo.video.interlace import FirstFieldSource, first_fields
+
+    frames = _clip("bottom-first")
+    source = _folder(tmp_path, frames)
+    read, decision = first_fields(source, "auto")
+    assert isinstance(read, FirstFieldSource) and not decision.woven
+    assert "first field alone" in decision.note
+    assert decision.to_dict()["frames_from"] == "the first field alone, made whole"
+    times, fields = read.read_all()
+    assert np.allclose(times, np.arange(len(frames)) / 25.0)
+    assert read.stats.frames == len(frames)
+    texture = _texture()
+    for k, colour in enumerate(fields):
+        field = colour[..., 0]  # (the PNGs are read as BGR)
+        assert np.array_equal(field[1::2], frames[k][1::2])  # the bottom field, first
+        # its other rows: the texture at the frame's own instant, not half a frame later
+        at_frame = np.clip(_at(texture, k * TRAVEL_PX), 0, 255)
+        later = np.clip(_at(texture, (k + 0.5) * TRAVEL_PX), 0, 255)
+        inner = (slice(4, -4), slice(int(TRAVEL_PX * k) + 4, None))  # (the shift's border)
+        off_now = np.abs(field[inner].astype(float) - at_frame[inner]).mean()
+        assert off_now < 0.5 * np.abs(frames[k][inner].astype(float) - at_frame[inner]).mean()
+        assert off_now < 0.5 * np.abs(field[inner].astype(float) - later[inner]).mean()
+    (tmp_path / "progressive").mkdir()
+    same, kept = first_fields(_folder(tmp_path / "progressive", _clip(None)), "auto")
+    assert kept.used == "progressive" and not isinstance(same, FirstFieldSource)

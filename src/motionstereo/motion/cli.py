@@ -38,6 +38,7 @@ from motionstereo.motion.loop import MotionRecord, measure_clip, to_gray
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.motion.tracker import recover_and_smooth
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
+from motionstereo.video.interlace import INTERLACE_MODES, first_fields, raw_region
 from motionstereo.video.source import open_source
 
 _log = logging.getLogger(__name__)
@@ -63,6 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--belt-speed-mm-s", type=positive_float,
                         help="known belt speed, to time clips whose timestamps were rewritten")
     parser.add_argument("--max-frames", type=int_at_least(2), help="stop after this many frames")
+    parser.add_argument("--interlace", default="auto", choices=list(INTERLACE_MODES),
+                        help="the video's fields (auto: told from the belt's motion; an "
+                        "interlaced clip's frames are each their first field made whole, at "
+                        "its instant)")
     parser.add_argument("--estimate-line-time", action="store_true",
                         help="estimate the rolling-shutter line time from the shear of the "
                         "belt texture (needs speed changes) and print it")
@@ -121,6 +126,13 @@ def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path
         raise InputError(
             f"frames are {source.size[0]}x{source.size[1]} but the camera is "
             f"{camera.width}x{camera.height}", args.camera)
+    x, y, w, h = geometry.roi
+    source, interlace = first_fields(source, args.interlace, region=raw_region(
+        aligner.map_x[y : y + h, x : x + w], aligner.map_y[y : y + h, x : x + w],
+        camera.image_size))
+    for line in (interlace.note, interlace.warning):
+        if line:
+            _log.warning("%s", line)
     masks_dir = Path(args.masks) if args.masks else None
     if masks_dir is not None and not masks_dir.is_dir():
         raise InputError("mask folder not found", masks_dir)

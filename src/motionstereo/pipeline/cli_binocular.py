@@ -28,6 +28,7 @@ from motionstereo.pipeline.cli import (
 from motionstereo.pipeline.run_binocular import SEGMENTATIONS, BinocularConfig, run_binocular
 from motionstereo.report import report_after_run
 from motionstereo.video.cli_options import add_folder_timing_arguments, folder_timing
+from motionstereo.video.interlace import INTERLACE_MODES
 from motionstereo.video.source import FolderTiming
 
 _log = logging.getLogger(__name__)
@@ -51,6 +52,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="right exposure minus left exposure, s")
     parser.add_argument("--belt-speed-mm-s", type=positive_float,
                         help="belt speed (for the offset)")
+    parser.add_argument("--interlace", default="auto", choices=list(INTERLACE_MODES),
+                        help="each clip's fields (auto: told from the belt's motion; an "
+                        "interlaced clip's frames are each their first field made whole)")
     parser.add_argument("--stride", type=int_at_least(1), default=1,
                         help="use every k-th frame pair")
     parser.add_argument("--max-pairs", type=int_at_least(1))
@@ -90,6 +94,7 @@ def config_from_args(args: argparse.Namespace) -> BinocularConfig:
     return BinocularConfig(
         preset=args.preset, min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
         time_offset_s=args.time_offset_s, belt_speed_mm_s=args.belt_speed_mm_s,
+        interlace=args.interlace,
         stride=args.stride, max_pairs=args.max_pairs, clouds=clouds_from_args(args),
         products=args.products, png_compression=args.png_compression, workers=args.workers,
         segmentation=args.segmentation,

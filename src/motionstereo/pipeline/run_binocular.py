@@ -57,6 +57,7 @@ from motionstereo.reconstruct.measure import merged_objects_warning, never_whole
 from motionstereo.segment.base import Segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
+from motionstereo.video.interlace import INTERLACE_MODES, first_fields, raw_region
 from motionstereo.video.pairing import pairing_tolerance_s
 from motionstereo.video.source import FolderTiming, open_source
 
@@ -111,6 +112,11 @@ class BinocularConfig:
         onnx_model: the ONNX model file of ``segmentation="onnx"`` (only then).
         allow_other_camera: use a belt made for another camera than the rig's left one
             (recorded as a warning in the summary); otherwise that is an error.
+        interlace: each clip's fields (:data:`~motionstereo.video.interlace.INTERLACE_MODES`;
+            ``"auto"``: told from the belt's motion between a frame's fields). An interlaced
+            clip's frames are each their first field made whole
+            (:class:`~motionstereo.video.interlace.FirstFieldSource`: synchronised cameras
+            keep their common instants; half the vertical resolution).
 
     Raises:
         InputError: a value of the wrong type or out of range, an unknown or refused
@@ -133,6 +139,7 @@ class BinocularConfig:
     segmentation: str | Segmenter | None = "auto"
     onnx_model: str | Path | None = None
     allow_other_camera: bool = False
+    interlace: str = "auto"
 
     def __post_init__(self) -> None:
         if not isinstance(self.preset, str) or not self.preset:
@@ -156,6 +163,9 @@ class BinocularConfig:
             object.__setattr__(self, "products", tuple(self.products))
         _ = self.written_products  # the clouds and products agree
         check_png_compression(self.png_compression)
+        if self.interlace not in INTERLACE_MODES:
+            raise InputError(f"interlace must be one of {', '.join(INTERLACE_MODES)}, got "
+                             f"{self.interlace!r}")
         self._check_segmentation()
 
     def _check_segmentation(self) -> None:
@@ -311,6 +321,13 @@ def _run_binocular(
             raise InputError(f"frames are {source.size[0]}x{source.size[1]} px, the rig's "
                              f"{side} camera is {camera.image_size[0]}x{camera.image_size[1]} px",
                              source.path)
+    fields = [first_fields(source, config.interlace,
+                           region=raw_region(mx, my, camera.image_size))
+              for source, (mx, my), camera in zip(sources, pipe.rectification_maps,
+                                                  (rig.left, rig.right), strict=True)]
+    sources = tuple(source for source, _ in fields)
+    interlace = {side: decision for side, (_, decision) in zip(("left", "right"), fields,
+                                                               strict=True)}
     clouds, products = config.cloud_mode, config.written_products
     settings = binocular_settings((left, right), (timing, right_timing), pipe, belt, config,
                                   belt_speed_mm_s=belt_speed_mm_s, segmenter=segmenter)
@@ -357,8 +374,11 @@ def _run_binocular(
         "foreground": foreground,
         "pairing": ("by frame index" if pipe.pairing is None else
                     f"by time stamp within {pair_tolerance_s * 1e3:.1f} ms"),
-        "notes": _pairing_notes(pipe),
-        "warnings": ([other_camera] if other_camera else []) + disagreement,
+        "video_interlace": {side: d.to_dict() for side, d in interlace.items()},
+        "notes": _pairing_notes(pipe) + [f"{side}: {d.note}" for side, d in interlace.items()
+                                         if d.note],
+        "warnings": ([other_camera] if other_camera else []) + disagreement
+        + [d.warning for d in interlace.values() if d.warning],
         "clip_fingerprints": {"left": clip_fingerprint(left), "right": clip_fingerprint(right)},
         "timings_s": {"total": elapsed,
                       "pairs_per_s": matched / elapsed if elapsed > 0 else 0.0},
@@ -411,6 +431,8 @@ def binocular_settings(clips: tuple[str | Path, str | Path],
         "products": list(config.written_products),
         "products_version": PRODUCTS_VERSION,
     }
+    if config.interlace != "auto":  # (auto follows the clip, whose fingerprint is here)
+        settings["interlace"] = config.interlace
     if config.onnx_model is not None:  # absent otherwise: earlier records stay the same
         model = Path(config.onnx_model)
         settings["onnx_model"] = {"path": str(model.resolve()),

@@ -22,7 +22,7 @@ along the belt (:class:`~motionstereo.belt.fields.FieldWeaver`).
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from itertools import pairwise
 
 import cv2
@@ -183,6 +183,8 @@ class InterlaceDecision:
         field_offset_s: the second field's exposure after the first's, s (half the frame
             interval; None for progressive frames).
         warning: set when the frames contradict what the run was told.
+        woven: the second field is woven in (False: each frame is its first field alone,
+            :class:`FirstFieldSource`).
     """
 
     mode: str
@@ -190,6 +192,7 @@ class InterlaceDecision:
     detection: InterlaceDetection | None
     field_offset_s: float | None = None
     warning: str | None = None
+    woven: bool = True
 
     def to_dict(self) -> dict[str, object]:
         """``summary.json``'s ``video_interlace``."""
@@ -198,6 +201,8 @@ class InterlaceDecision:
             record.update(self.detection.to_dict())
         if self.field_offset_s is not None:
             record["field_offset_s"] = round(self.field_offset_s, 6)
+            record["frames_from"] = ("both fields, the second moved back along the belt"
+                                     if self.woven else "the first field alone, made whole")
         return record
 
     @property
@@ -206,9 +211,13 @@ class InterlaceDecision:
         if self.used == "progressive":
             return None
         how = "detected" if self.mode == "auto" else "as told (--interlace)"
-        return (f"interlaced video ({self.used.replace('-', ' field ')}, {how}): each "
-                "frame was made whole at its first field's instant, the second field moved "
-                f"back by the belt's travel over {1e3 * (self.field_offset_s or 0):.1f} ms")
+        head = f"interlaced video ({self.used.replace('-', ' field ')}, {how}): each frame "
+        if not self.woven:
+            return head + ("is its first field alone, made whole (half the vertical "
+                           "resolution)")
+        return head + ("was made whole at its first field's instant, the second field moved "
+                       f"back by the belt's travel over {1e3 * (self.field_offset_s or 0):.1f} "
+                       "ms")
 
 
 def decide_interlace(source: VideoSource, mode: str = "auto", *,
@@ -273,3 +282,59 @@ def raw_region(map_x: np.ndarray, map_y: np.ndarray, image_size: tuple[int, int]
     x0, y0 = int(np.floor(xs.min())), int(np.floor(ys.min()))
     x1, y1 = int(np.ceil(xs.max())) + 1, int(np.ceil(ys.max())) + 1
     return x0, y0, min(x1, width) - x0, min(y1, height) - y0
+
+
+class FirstFieldSource(VideoSource):
+    """A video source whose frames are each their first-exposed field made whole
+    (:func:`field_frame`): a progressive camera of half the vertical resolution, each frame
+    at its own instant. For the commands that do not weave the fields (``run-binocular``,
+    ``belt-motion``).
+
+    Args:
+        source: the interlaced source (its time stamps, counts and size are kept).
+        order: ``"top-first"`` or ``"bottom-first"``.
+    """
+
+    def __init__(self, source: VideoSource, order: str) -> None:
+        if order not in ("top-first", "bottom-first"):
+            raise InputError(f"a field order is top-first or bottom-first, got {order!r}")
+        super().__init__(source.path)
+        self.source = source
+        self.parity = 0 if order == "top-first" else 1
+        self.nominal_fps = source.nominal_fps
+        self.size = source.size
+        self.declared_span_s = source.declared_span_s
+        for name in ("frame_count", "files"):
+            if hasattr(source, name):
+                setattr(self, name, getattr(source, name))
+
+    def _frames(self) -> Iterator[tuple[float, np.ndarray]]:
+        for t_s, frame in self.source:
+            yield t_s, field_frame(frame, self.parity)
+
+    def __iter__(self) -> Iterator[tuple[float, np.ndarray]]:
+        # the wrapped source checks the time stamps and counts the frames
+        self.stats = self.source.stats
+        for item in self._frames():
+            self.stats = self.source.stats
+            yield item
+
+    def expect_size(self, size_px: tuple[int, int], whose: str) -> None:
+        """As the wrapped source's."""
+        self.source.expect_size(size_px, whose)
+
+    def close(self) -> None:
+        """Close the wrapped source."""
+        self.source.close()
+
+
+def first_fields(source: VideoSource, mode: str = "auto", *,
+                 region: tuple[int, int, int, int] | None = None
+                 ) -> tuple[VideoSource, InterlaceDecision]:
+    """``source`` as a command that does not weave fields reads it: an interlaced clip's
+    frames each their first field made whole (:class:`FirstFieldSource`), a progressive
+    clip's as they are (see :func:`decide_interlace` for ``mode`` and ``region``)."""
+    decision = decide_interlace(source, mode, region=region)
+    if decision.used == "progressive":
+        return source, decision
+    return FirstFieldSource(source, decision.used), replace(decision, woven=False)
