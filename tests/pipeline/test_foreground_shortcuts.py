@@ -17,6 +17,8 @@ import pytest
 from scipy import ndimage
 
 from motionstereo.pipeline.foreground import (
+    _median_f32,
+    _select_two_f32,
     belt_texture_std_dn,
     fill_holes,
     geometric_foreground,
@@ -61,6 +63,27 @@ def test_height_noise_is_numpys_median_of_absolute_deviations(kind: str) -> None
         heights[rng.random(shape) < 0.02] = np.inf
         region = rng.random(shape) < rng.uniform(0.05, 1.0)
         assert height_noise_mm(heights, region) == _noise_by_numpy(heights, region)
+
+
+@pytest.mark.parametrize("kind", ["normal", "ties", "outlier", "constant", "cauchy", "tiny"])
+def test_two_middle_values_in_one_selection_are_the_sorted_ones(kind: str) -> None:
+    """``_select_two_f32`` (both middle values of an even count at once) against a sort: at
+    every rank near the middle and at the ends, counts small (sorted) and large (narrowed by
+    histograms; the two values in one bin or in neighbouring or distant bins)."""
+    rng = np.random.default_rng(11 + ["normal", "ties", "outlier", "constant", "cauchy",
+                                      "tiny"].index(kind))
+    straddled = 0
+    for n in (2, 3, 2048, 2049, 5000, 60_001, 250_000):
+        values = _heights(kind, rng, (n,))
+        values[~np.isfinite(values)] = 0.0
+        ordered = np.sort(values)
+        for k in sorted({0, n // 2 - 1, n // 2, n - 2, *rng.integers(0, n - 1, 4).tolist()}):
+            k = min(max(k, 0), n - 2)
+            first, second = _select_two_f32(values, k)
+            assert (first, second) == (ordered[k], ordered[k + 1])
+            straddled += ordered[k] != ordered[k + 1]
+        assert _median_f32(values) == np.median(values)
+    assert straddled > 0 or kind == "constant"
 
 
 def test_belt_texture_is_numpys_median() -> None:

@@ -223,51 +223,120 @@ def _median_f32(values):  # pragma: no cover - numba
     n = values.size
     if n % 2:
         return _select_f32(values, n // 2)
-    a = _select_f32(values, n // 2 - 1)
-    b = _select_f32(values, n // 2)
+    a, b = _select_two_f32(values, n // 2 - 1)
     return np.float32(np.float32(a + b) * np.float32(0.5))
 
 
 @numba.njit(cache=True, nogil=True)
-def _select_f32(values, k):  # pragma: no cover - numba
-    """The ``k``-th smallest of ``values`` (0-based), exactly: a histogram of 4096 bins over
-    the values' range finds the bin holding it (the binning is monotonic), which is narrowed
-    the same way until few values are left, and those are sorted."""
+def _select_two_f32(values, k):  # pragma: no cover - numba
+    """The ``k``-th and ``k + 1``-th smallest of ``values`` (0-based, ``k + 1 < size``),
+    exactly, in one selection (:func:`_select_f32`'s histograms): where the two fall in
+    different bins the first is its bin's largest value and the second the least of the
+    next bin that holds any."""
     current = values
     while True:
-        n = current.size
-        lo = current[0]
-        hi = current[0]
-        for i in range(n):
-            v = current[i]
-            if v < lo:
-                lo = v
-            if v > hi:
-                hi = v
+        lo, hi = _range_f32(current)
+        if lo == hi:
+            return lo, lo
+        if current.size <= 2048:
+            ordered = np.sort(current)
+            return ordered[k], ordered[k + 1]
+        scale = (_BINS - 1) / (np.float64(hi) - np.float64(lo))
+        counts = _bin_counts(current, lo, scale)
+        target, below = _bin_of_rank(counts, k)
+        if below + counts[target] <= k + 1:
+            following = target + 1
+            while counts[following] == 0:
+                following += 1
+            return _largest_and_least(current, lo, scale, target, following)
+        current = _in_bin(current, lo, scale, target, counts[target])  # both in it
+        k -= below
+
+
+@numba.njit(cache=True, nogil=True)
+def _select_f32(values, k):  # pragma: no cover - numba
+    """The ``k``-th smallest of ``values`` (0-based), exactly: a histogram of :data:`_BINS`
+    bins over the values' range finds the bin holding it (the binning is monotonic), which is
+    narrowed the same way until few values are left, and those are sorted."""
+    current = values
+    while True:
+        lo, hi = _range_f32(current)
         if lo == hi:
             return lo
-        if n <= 2048:
+        if current.size <= 2048:
             return np.sort(current)[k]
-        bins = 4096
-        scale = (bins - 1) / (np.float64(hi) - np.float64(lo))
-        counts = np.zeros(bins, np.int64)
-        for i in range(n):
-            counts[int((np.float64(current[i]) - np.float64(lo)) * scale)] += 1
-        below = 0
-        target = 0
-        for b in range(bins):
-            if below + counts[b] > k:
-                target = b
-                break
-            below += counts[b]
-        part = np.empty(counts[target], np.float32)
-        m = 0
-        for i in range(n):
-            if int((np.float64(current[i]) - np.float64(lo)) * scale) == target:
-                part[m] = current[i]
-                m += 1
+        scale = (_BINS - 1) / (np.float64(hi) - np.float64(lo))
+        counts = _bin_counts(current, lo, scale)
+        target, below = _bin_of_rank(counts, k)
+        current = _in_bin(current, lo, scale, target, counts[target])
         k -= below
-        current = part
+
+
+#: the selections' histogram bins
+_BINS = 4096
+
+
+@numba.njit(cache=True, nogil=True)
+def _range_f32(values):  # pragma: no cover - numba
+    """The least and largest of ``values`` (float32, not empty)."""
+    lo = values[0]
+    hi = values[0]
+    for i in range(values.size):
+        v = values[i]
+        if v < lo:
+            lo = v
+        if v > hi:
+            hi = v
+    return lo, hi
+
+
+@numba.njit(cache=True, nogil=True)
+def _bin_counts(values, lo, scale):  # pragma: no cover - numba
+    """How many ``values`` fall in each of :data:`_BINS` bins from ``lo`` (``scale``: bins
+    per unit)."""
+    counts = np.zeros(_BINS, np.int64)
+    for i in range(values.size):
+        counts[int((np.float64(values[i]) - np.float64(lo)) * scale)] += 1
+    return counts
+
+
+@numba.njit(cache=True, nogil=True)
+def _bin_of_rank(counts, k):  # pragma: no cover - numba
+    """The bin holding the ``k``-th smallest value, and how many values lie below it."""
+    below = 0
+    for b in range(counts.size):
+        if below + counts[b] > k:
+            return b, below
+        below += counts[b]
+    return counts.size - 1, below
+
+
+@numba.njit(cache=True, nogil=True)
+def _in_bin(values, lo, scale, target, count):  # pragma: no cover - numba
+    """The ``count`` values in bin ``target`` (in their order)."""
+    part = np.empty(count, np.float32)
+    m = 0
+    for i in range(values.size):
+        if int((np.float64(values[i]) - np.float64(lo)) * scale) == target:
+            part[m] = values[i]
+            m += 1
+    return part
+
+
+@numba.njit(cache=True, nogil=True)
+def _largest_and_least(values, lo, scale, first_bin, second_bin):  # pragma: no cover - numba
+    """The largest value in bin ``first_bin`` and the least in ``second_bin`` (both hold
+    values; the first lies below the second)."""
+    first = lo
+    second = np.float32(np.inf)
+    for i in range(values.size):
+        v = values[i]
+        b = int((np.float64(v) - np.float64(lo)) * scale)
+        if b == first_bin and v > first:
+            first = v
+        elif b == second_bin and v < second:
+            second = v
+    return first, second
 
 
 def geometric_foreground(
@@ -1106,6 +1175,9 @@ def _least_difference(differences: _RimDifferences, travel_px: float, above_px: 
 
 #: the difference given to a pixel whose counterpart the earlier frame does not show, DN
 _NO_DATA_DN = 1e4
+#: the rim test samples the earlier frame at its box pixels in rows of this many (cv2.remap
+#: takes images below 32767 px a side)
+_SAMPLE_ROW_PX = 1024
 #: the rim test's tiles, px (each is computed with the reach of its windows around it: a
 #: window's mean, then the best of the windows holding a pixel, ``window - 1`` px)
 _TILE_PX = 8
@@ -1144,9 +1216,19 @@ class _RimDifferences:
         bx = np.clip(tx[:, None] * t + offsets[None, :], 0, self.shape[1] - 1)
         self.by = np.broadcast_to(by[:, :, None], (n, side, side)).reshape(-1, side)
         self.bx = np.broadcast_to(bx[:, None, :], (n, side, side)).reshape(-1, side)
-        self.ys = (self.by + rows.start).astype(np.float32)
-        self.xs = (self.bx + cols.start).astype(np.float32)
-        self.left = left[self.by + rows.start, self.bx + cols.start].astype(np.float32)
+        self.stacked_index = (self.by * self.shape[1] + self.bx).ravel()
+        # a stacked pixel's difference depends on its box pixel alone, and the tiles' halos
+        # overlap (a box pixel is in up to four tiles): each box pixel is sampled once (in
+        # rows of _SAMPLE_ROW_PX, the last one padded with its last pixel: cv2.remap samples
+        # each pixel alone, whatever the layout) and the stacked tiles are gathered from those
+        unique, self.gather = np.unique(self.stacked_index, return_inverse=True)
+        width = max(1, min(unique.size, _SAMPLE_ROW_PX))
+        self.pixels = np.full(-(-unique.size // width) * width, unique[-1] if unique.size else 0)
+        self.pixels[:unique.size] = unique
+        uy, ux = (a.reshape(-1, width) for a in np.divmod(self.pixels, self.shape[1]))
+        self.ys = (uy + rows.start).astype(np.float32)
+        self.xs = (ux + cols.start).astype(np.float32)
+        self.left = left[uy + rows.start, ux + cols.start].astype(np.float32)
         # the tiles' own pixels, and where they go back to in the box (inside it)
         inner = np.zeros((side, side), bool)
         inner[halo:halo + t, halo:halo + t] = True
@@ -1156,13 +1238,12 @@ class _RimDifferences:
         keep = ((iy < self.shape[0]) & (ix < self.shape[1])).reshape(-1)
         self.source = np.flatnonzero(self.inner.ravel())[keep]
         self.target = (iy.reshape(-1) * self.shape[1] + ix.reshape(-1))[keep]
-        self.stacked_index = (self.by * self.shape[1] + self.bx).ravel()
 
-    def _stacked(self, d: float | np.ndarray) -> np.ndarray | float:
-        """``d`` (a number, or ``(h, w)`` of the box) at the stacked tiles' pixels."""
+    def _sampled(self, d: float | np.ndarray) -> np.ndarray | float:
+        """``d`` (a number, or ``(h, w)`` of the box) at the sampled box pixels."""
         if np.isscalar(d):
             return d
-        return np.asarray(d, np.float32).ravel().take(self.stacked_index).reshape(self.by.shape)
+        return np.asarray(d, np.float32).ravel().take(self.pixels).reshape(self.xs.shape)
 
     def _back(self, stacked: np.ndarray) -> np.ndarray:
         """The stacked tiles' own pixels put back in the box (:data:`_NO_DATA_DN` beyond)."""
@@ -1176,12 +1257,13 @@ class _RimDifferences:
         instead (a line along an edge lies on one side of it)."""
         if not self.left.size:
             return np.full(self.shape, _NO_DATA_DN, np.float32)
-        map_x = (self.xs - self._stacked(d)).astype(np.float32)
+        map_x = (self.xs - self._sampled(d)).astype(np.float32)
         sampled = cv2.remap(self.right, map_x, self.ys, cv2.INTER_CUBIC,
                             borderMode=cv2.BORDER_REPLICATE)
-        difference = np.abs(self.left - sampled.astype(np.float32))
+        per_pixel = np.abs(self.left - sampled.astype(np.float32))
         # beyond the earlier frame (the cubic's support) counts as a difference no belt shows
-        difference[(map_x < 1.0) | (map_x > self.right.shape[1] - 3.0)] = _NO_DATA_DN
+        per_pixel[(map_x < 1.0) | (map_x > self.right.shape[1] - 3.0)] = _NO_DATA_DN
+        difference = per_pixel.ravel().take(self.gather).reshape(self.by.shape)
         if line:
             return self._back(np.minimum(*(
                 cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)

@@ -107,6 +107,9 @@ class ForegroundSegmenter(Protocol):
         ...
 
 
+#: frames whose grey and half-size grey the geometric check keeps (a frame's second pair comes
+#: as many pairs after its first as the pairs' frames lie apart: up to 7 frames apart hit)
+_GREY_KEPT = 8
 BELT_CONTACT_MODES = ("auto", "always", "off")
 #: when objects the segmenter did not see are matched again at the baselines of the frames
 #: between a pair's, and dropped as phantoms where their heights change
@@ -1722,8 +1725,9 @@ class MotionStereoPipeline:
     def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
                        ) -> tuple[np.ndarray, np.ndarray]:
         """A frame in grey and that brought to ``size`` (``cv2.INTER_AREA``), kept for the
-        few frames last asked for: every frame is the later frame of one pair and the
-        earlier one of another."""
+        :data:`_GREY_KEPT` frames last made: every frame is the later frame of one pair and
+        the earlier one of another, as many pairs later as the pair's frames lie apart (3 on
+        ``lab``: the 4 kept before missed every time, each pair adding both its frames)."""
         with self._grey_lock:
             for kept, grey, half in self._grey_cache:
                 if kept is image and half.shape == size[::-1]:
@@ -1733,7 +1737,7 @@ class MotionStereoPipeline:
         half.flags.writeable = False  # shared by the frame's two pairs
         with self._grey_lock:
             self._grey_cache.append((image, grey, half))
-            del self._grey_cache[:-4]
+            del self._grey_cache[:-_GREY_KEPT]
         return grey, half
 
     def _inside_half(self, size: tuple[int, int]) -> np.ndarray:
