@@ -15,6 +15,7 @@ cross-check of :mod:`motionstereo.motion.keypoints` and as its fallback on faint
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -22,6 +23,10 @@ import cv2
 import numba
 import numpy as np
 import scipy.fft
+from llvmlite import ir
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
 from scipy import ndimage
 
 from motionstereo.errors import InputError
@@ -219,17 +224,12 @@ def masked_ncc_u(
         raise InputError(f"frames differ in size: {tp.mask.shape} vs {tc.mask.shape}")
     w, n_fft = tp.width, tp.n_fft
 
-    def xcorr(fa: np.ndarray, fb: np.ndarray) -> np.ndarray:
+    def xcorr(row_sum: np.ndarray) -> np.ndarray:
         # sum over rows of sum_u a(u) b(u + s), for s = -(w-1) .. (w-1)
-        c = scipy.fft.irfft((np.conj(fa) * fb).sum(axis=0), n=n_fft)
+        c = scipy.fft.irfft(row_sum, n=n_fft)
         return np.concatenate([c[n_fft - (w - 1) :], c[:w]])
 
-    n = xcorr(tp.mask, tc.mask)
-    sf = xcorr(tp.image, tc.mask)
-    sg = xcorr(tp.mask, tc.image)
-    sff = xcorr(tp.image_sq, tc.mask)
-    sgg = xcorr(tp.mask, tc.image_sq)
-    sfg = xcorr(tp.image, tc.image)
+    n, sf, sg, sff, sgg, sfg = (xcorr(row_sum) for row_sum in _spectra_products(tp, tc))
     shifts = np.arange(-(w - 1), w)
     need = min_overlap * min(tp.count, tc.count)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -238,6 +238,92 @@ def masked_ncc_u(
         ncc = num / np.sqrt(np.maximum(den, 0))
     ncc[~(n > max(need, 16.0)) | ~(den > 0)] = np.nan
     return shifts, ncc
+
+
+def _spectra_products(tp: NccTerms, tc: NccTerms) -> list[np.ndarray]:
+    """The six sums over rows of ``conj(a) * b`` :func:`masked_ncc_u` correlates (mask with
+    mask, image with mask, mask with image, image squared with mask, mask with image
+    squared, image with image), each numpy's ``(np.conj(a) * b).sum(axis=0)`` exactly: in
+    one numba pass (:func:`_row_sums_of_products`, no temporaries) where numpy's complex
+    product is one the kernel makes (:func:`_numpy_complex_product`), else numpy's."""
+    pairs = ((tp.mask, tc.mask), (tp.image, tc.mask), (tp.mask, tc.image),
+             (tp.image_sq, tc.mask), (tp.mask, tc.image_sq), (tp.image, tc.image))
+    kind = _numpy_complex_product()
+    arrays = (tp.mask, tp.image, tp.image_sq, tc.mask, tc.image, tc.image_sq)
+    if kind is None or any(a.dtype != np.complex128 or not a.flags.c_contiguous
+                           for a in arrays):
+        return [(np.conj(a) * b).sum(axis=0) for a, b in pairs]
+    return list(_row_sums_of_products(*arrays, kind == "fused"))
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (LLVM ``fma``), usable inside ``@njit`` code."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                            "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@numba.njit(cache=True, nogil=True)
+def _conj_times(a, b, fused):  # pragma: no cover - numba
+    """``conj(a) * b`` as numpy makes it: with fused multiply-adds (``fused``: numpy's SIMD
+    loops on a CPU with FMA) or without."""
+    ar, ai, br, bi = a.real, -a.imag, b.real, b.imag
+    if fused:
+        return complex(_fma(ar, br, -(ai * bi)), _fma(ar, bi, ai * br))
+    return complex(ar * br - ai * bi, ar * bi + ai * br)
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_sums_of_products(mp, fp, qp, mc, fc, qc, fused):  # pragma: no cover - numba
+    """The sums over rows of ``conj(x) * y`` for (``mp``, ``mc``), (``fp``, ``mc``),
+    (``mp``, ``fc``), (``qp``, ``mc``), (``mp``, ``qc``) and (``fp``, ``fc``), rows added in
+    order from the first (as numpy's sum along axis 0)."""
+    h, n = mp.shape
+    out = np.empty((6, n), np.complex128)
+    for j in range(n):
+        out[0, j] = _conj_times(mp[0, j], mc[0, j], fused)
+        out[1, j] = _conj_times(fp[0, j], mc[0, j], fused)
+        out[2, j] = _conj_times(mp[0, j], fc[0, j], fused)
+        out[3, j] = _conj_times(qp[0, j], mc[0, j], fused)
+        out[4, j] = _conj_times(mp[0, j], qc[0, j], fused)
+        out[5, j] = _conj_times(fp[0, j], fc[0, j], fused)
+    for i in range(1, h):
+        for j in range(n):
+            out[0, j] += _conj_times(mp[i, j], mc[i, j], fused)
+            out[1, j] += _conj_times(fp[i, j], mc[i, j], fused)
+            out[2, j] += _conj_times(mp[i, j], fc[i, j], fused)
+            out[3, j] += _conj_times(qp[i, j], mc[i, j], fused)
+            out[4, j] += _conj_times(mp[i, j], qc[i, j], fused)
+            out[5, j] += _conj_times(fp[i, j], fc[i, j], fused)
+    return out
+
+
+@functools.cache
+def _numpy_complex_product() -> str | None:
+    """How numpy multiplies complex128 arrays on this machine: ``"fused"`` (fused
+    multiply-adds), ``"plain"``, or None where it matches neither (then numpy's own product
+    is used). Probed on rows of several lengths (SIMD bodies and tails), where the two
+    differ."""
+    rng = np.random.default_rng(18)
+    for kind in ("fused", "plain"):
+        if all(_same_as_numpy(rng, n, kind == "fused") for n in (1, 3, 8, 33, 1281)):
+            return kind
+    return None
+
+
+def _same_as_numpy(rng: np.random.Generator, n: int, fused: bool) -> bool:
+    """Whether the kernel's sums of ``conj(a) * b`` over rows are numpy's for ``(3, n)``
+    random spectra."""
+    a, b = (rng.normal(size=(3, n)) + 1j * rng.normal(size=(3, n)) for _ in range(2))
+    got = _row_sums_of_products(a, a, a, b, b, b, fused)[5]
+    return bool(np.array_equal(got, (np.conj(a) * b).sum(axis=0)))
 
 
 def masked_highpass(image: np.ndarray, valid: np.ndarray, sigma_px: float) -> np.ndarray:

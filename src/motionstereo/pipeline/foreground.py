@@ -1221,7 +1221,13 @@ class _RimDifferences:
         # overlap (a box pixel is in up to four tiles): each box pixel is sampled once (in
         # rows of _SAMPLE_ROW_PX, the last one padded with its last pixel: cv2.remap samples
         # each pixel alone, whatever the layout) and the stacked tiles are gathered from those
-        unique, self.gather = np.unique(self.stacked_index, return_inverse=True)
+        # (np.unique's sorted pixels and inverse, by marking them in the box)
+        marked = np.zeros(self.shape[0] * self.shape[1], bool)
+        marked[self.stacked_index] = True
+        unique = np.flatnonzero(marked)
+        rank = np.zeros(marked.size, np.int32)
+        rank[unique] = np.arange(unique.size, dtype=np.int32)
+        self.gather = rank[self.stacked_index]
         width = max(1, min(unique.size, _SAMPLE_ROW_PX))
         self.pixels = np.full(-(-unique.size // width) * width, unique[-1] if unique.size else 0)
         self.pixels[:unique.size] = unique
