@@ -1,4 +1,7 @@
-"""The masked NCC's six correlations in one numba pass are numpy's, bit for bit (issue 18).
+"""The masked NCC's shortcuts give numpy's and SciPy's numbers, bit for bit (issue 18).
+
+The mask's row spectra transform one wholly valid row for all such rows
+(``_mask_spectra``): checked against SciPy's transform of the whole mask.
 
 ``phase.masked_ncc_u`` sums ``conj(a) * b`` over the rows of two frames' spectra six times;
 ``_row_sums_of_products`` does the six in one pass, with numpy's complex product (fused
@@ -49,6 +52,20 @@ def _ncc_by_numpy(tp: phase.NccTerms, tc: phase.NccTerms) -> np.ndarray:
         ncc = num / np.sqrt(np.maximum(den, 0))
     ncc[~(n > max(need, 16.0)) | ~(den > 0)] = np.nan
     return ncc
+
+
+@pytest.mark.parametrize("full_rows", ["none", "one", "some", "all"])
+def test_mask_spectra_are_scipys(full_rows: str) -> None:
+    rng = np.random.default_rng(len(full_rows))
+    h, w = 23, 150
+    valid = np.ones((h, w), bool)
+    cut = {"none": h, "one": h - 1, "some": 9, "all": 0}[full_rows]
+    valid[:cut] = rng.random((cut, w)) > 0.3
+    n_fft = 2 * w + 6
+    got = phase._mask_spectra(valid, n_fft)
+    np.testing.assert_array_equal(
+        got, scipy.fft.rfft(valid.astype(np.float64), n=n_fft, axis=1))
+    assert got.dtype == np.complex128 and got.flags.c_contiguous
 
 
 def test_numpy_product_is_one_the_kernel_makes() -> None:

@@ -194,7 +194,23 @@ def ncc_terms(image: np.ndarray, valid: np.ndarray | None) -> NccTerms:
         # SciPy's pocketfft vectorises across rows: the same spectra, 2.4x faster than NumPy's
         return scipy.fft.rfft(a, n=n_fft, axis=1)
 
-    return NccTerms(w, n_fft, count, spec(m), spec(f), spec(f * f))
+    return NccTerms(w, n_fft, count, _mask_spectra(np.asarray(valid, bool), n_fft), spec(f),
+                    spec(f * f))
+
+
+def _mask_spectra(valid: np.ndarray, n_fft: int) -> np.ndarray:
+    """The row spectra of ``valid`` as float64 (``scipy.fft.rfft`` along rows, ``n_fft``
+    long): a row wholly valid (a row of the belt no object crosses) has the same spectrum as
+    every other such row, so that one is transformed once (each row's spectrum is the same
+    whichever rows are transformed with it)."""
+    full = valid.all(axis=1)
+    if full.sum() < 2:
+        return scipy.fft.rfft(valid.astype(np.float64), n=n_fft, axis=1)
+    out = np.empty((valid.shape[0], n_fft // 2 + 1), np.complex128)
+    out[full] = scipy.fft.rfft(np.ones((1, valid.shape[1])), n=n_fft, axis=1)
+    if not full.all():
+        out[~full] = scipy.fft.rfft(valid[~full].astype(np.float64), n=n_fft, axis=1)
+    return out
 
 
 def masked_ncc_u(
