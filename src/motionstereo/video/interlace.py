@@ -21,6 +21,7 @@ along the belt (:class:`~motionstereo.belt.fields.FieldWeaver`).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from itertools import pairwise
@@ -246,7 +247,9 @@ def decide_interlace(source: VideoSource, mode: str = "auto", *,
             times.append(t_s)
             yield frame
 
-    detection = detect_interlace(frames(), region=region)
+    with warnings.catch_warnings():  # a damaged file's warnings come with the run's pass
+        warnings.simplefilter("ignore")
+        detection = detect_interlace(frames(), region=region)
     found = detection.order
     warning = None
     if mode == "auto":
