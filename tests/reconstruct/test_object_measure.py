@@ -369,3 +369,40 @@ def test_an_object_reading_the_height_limit_is_flagged() -> None:
     with pytest.raises(InputError, match="height_limit_mm"):
         measure_objects(height, labels, xyz, px_per_mm=PX_PER_MM,
                         belt_distance_mm=BELT_DISTANCE_MM, height_limit_mm=float("nan"))
+
+
+def test_points_standing_in_front_of_their_object_are_not_the_outline() -> None:
+    """A 100 x 60 x 150 mm box seen obliquely, the nadir facing its near face and between its
+    ends (as on oblique-sd): the face read 6 mm high and its foot rounded to 15 mm, and a
+    3 px strip of belt beside the face's two vertical edges read 20 mm above the face beside
+    it (oblique-sd: belt beside the box's ends, 100-140 mm, its points 12-30 mm before the
+    face). Their columns run up the face (labelled), so they are not over belt along most of
+    their length, but their feet stand on belt in front of it: they leave the outline; the
+    traced box loses none of its points to that rule."""
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((-50.0, 50.0, -200.0, -140.0, 150.0), shape=(640, 320),
+                            nadir_px=nadir)
+    obj = height > 0
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0}
+    v, u = np.nonzero(obj)
+    assert unsupported_points(np.stack([v, u], axis=1), height[v, u], obj.astype(np.int32),
+                              nadir, BELT_DISTANCE_MM).sum() <= 2  # two silhouette corners
+    face = obj & (height < 149.0)
+    read = height.copy()
+    read[face] = np.maximum(height[face] + 6.0, 15.0)
+    strip = np.zeros_like(obj)
+    for row in np.nonzero(face.any(axis=1))[0]:
+        cols = np.nonzero(face[row])[0]
+        for side in (slice(cols.min() - 3, cols.min()), slice(cols.max() + 1, cols.max() + 4)):
+            strip[row, side] = True
+            read[row, side] = min(read[row, cols.min()] + 20.0, 150.0)
+    strip &= ~obj
+    _belt_point_at(xyz, face | strip, read)
+    labels = (obj | strip).astype(np.int32)
+    (m,) = measure_objects(read, labels, xyz, nadir_px=nadir, **kw)
+    # the rule before (more than half of the column over belt) kept them: 101.6 x 65.8 mm
+    assert m.width_mm == pytest.approx(60.0, abs=1.0)
+    assert m.length_mm == pytest.approx(100.0, abs=2.0)
+    v, u = np.nonzero(strip)
+    assert unsupported_points(np.stack([v, u], axis=1), read[v, u], labels, nadir,
+                              BELT_DISTANCE_MM).mean() > 0.9

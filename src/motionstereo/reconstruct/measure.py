@@ -63,6 +63,13 @@ SUPPORT_MIN_PX = 4.0
 SUPPORT_SHARE = 0.5
 #: points sampled along each segment
 SUPPORT_SAMPLES = 16
+#: ... and a point floats too where its column, this many px short of its foot, stands
+#: among that belt (the pixel and its 8 neighbours): its foot lies 2 px or more in front of
+#: what the camera sees of the object. Belt beside a 150 mm box's ends read at the face's
+#: height or above (100-140 mm) and the face's foot read high put points 12-40 mm in front
+#: of its near face on oblique-sd, their columns running up the labelled face (under half of
+#: them over belt): the box read 186.5 mm across (150), 172.3 without them
+SUPPORT_FOOT_PX = 1.0
 #: an object's labelled pixels below the footprint's threshold still belong to its footprint
 #: where the mean height of its pixels in a square this wide around them, mm, stands at least
 #: :data:`LOW_PART_MIN_MM` (a fish's tail fan 1.5-3 mm thick: as a region it stands clear of
@@ -488,6 +495,10 @@ def unsupported_points(pixels_rc: np.ndarray, height_mm: np.ndarray, labels: np.
     ``1 - SUPPORT_SHARE`` of a segment at least :data:`SUPPORT_MIN_PX` long, the height is
     wrong: a plain belt's unpainted rim that the match gave the top's height (oblique-sd:
     the belt at a 150 mm box's near foot read 130 mm, its points 115 mm before the box).
+    A point floats too where its column's foot stands on that belt, at least 2 px in front
+    of the object (:data:`SUPPORT_FOOT_PX`): a height read too high in front of a face the
+    camera sees, whose column runs up the labelled face for most of its length (belt beside
+    a tall box's ends read at the face's height, a face's foot rounded up by the matcher).
     Overhangs facing the nadir (a part held up by nothing the camera sees under it) count
     as floating too; pixels of the segment outside the grid or the view count as seen
     object (unknown), so an object cut by the view keeps its points.
@@ -523,8 +534,31 @@ def unsupported_points(pixels_rc: np.ndarray, height_mm: np.ndarray, labels: np.
     belt = inside & (lab[vi, ui] == 0)
     if in_view is not None:
         belt &= np.asarray(in_view, bool)[vi, ui]
-    out[long] = belt.mean(axis=1) > 1.0 - SUPPORT_SHARE
+    out[long] = (belt.mean(axis=1) > 1.0 - SUPPORT_SHARE) | _foot_on_belt(
+        rc[long], du[long], dv[long], lab, in_view)
     return out
+
+
+def _foot_on_belt(rc: np.ndarray, du: np.ndarray, dv: np.ndarray, lab: np.ndarray,
+                  in_view: np.ndarray | None) -> np.ndarray:
+    """Whether each point's column, :data:`SUPPORT_FOOT_PX` short of its foot (its pixel
+    ``rc`` moved by ``du, dv`` towards the nadir), stands among belt the camera sees: that
+    pixel and its eight neighbours are unlabelled and in view (the neighbours keep a point
+    on the silhouette, whose column runs along it, from floating by rounding)."""
+    length = np.hypot(du, dv)
+    share = np.clip(1.0 - SUPPORT_FOOT_PX / np.maximum(length, 1e-9), 0.0, 1.0)
+    belt = lab == 0
+    if in_view is not None:
+        belt &= np.asarray(in_view, bool)
+    # off the grid counts as unknown, not belt
+    belt = cv2.erode(belt.astype(np.uint8), np.ones((3, 3), np.uint8),
+                     borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    rows, cols = lab.shape
+    v = np.rint(rc[:, 0] + dv * share).astype(np.int64)
+    u = np.rint(rc[:, 1] + du * share).astype(np.int64)
+    inside = (v >= 0) & (v < rows) & (u >= 0) & (u < cols)
+    return (length > SUPPORT_FOOT_PX) & inside & belt[np.clip(v, 0, rows - 1),
+                                                       np.clip(u, 0, cols - 1)]
 
 
 def _at_height_limit(top_mm: float, height_limit_mm: float | None,
