@@ -108,9 +108,12 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # 19.1) the views hold the box's part there too, where a plain belt's mismatches can
     # join: 184-229 mm wide, 221-252 long (143-188 x 196-240 when the grid's end cut them);
     # with the contact's baseline right as well, one of the five read 273 x 227 mm (these
-    # views are parts, not whole: their sizes are not claimed; the medians are the check)
-    assert np.median([w for _, w in sizes]) < 200.0, sizes
-    assert np.median([length for length, _ in sizes]) < 245.0, sizes
+    # views are parts, not whole: their sizes are not claimed; the medians are the check);
+    # the belt beside the box's ends read at its face's height, and the face's foot read
+    # high, stood 12-40 mm in front of the face, held up by nothing but belt at their feet:
+    # medians 231.0 x 185.9 mm with them, 219.8 x 180.9 without
+    assert np.median([w for _, w in sizes]) < 184.0, sizes
+    assert np.median([length for length, _ in sizes]) < 226.0, sizes
     # the top beyond the belt's far edge is the box's: looked for at the travel measured on
     # the tops it read 0-3 mm and 18 % of the top was left out; at the contact's baseline
     # 7-12 % is

@@ -406,3 +406,27 @@ def test_points_standing_in_front_of_their_object_are_not_the_outline() -> None:
     v, u = np.nonzero(strip)
     assert unsupported_points(np.stack([v, u], axis=1), read[v, u], labels, nadir,
                               BELT_DISTANCE_MM).mean() > 0.9
+
+
+def test_points_floating_over_the_belt_do_not_set_the_maximum_height() -> None:
+    """Belt labelled at a 150 mm box's near foot and read above its top, 170 mm over a 5 px
+    strip (oblique-sd: belt beside the box's end, labelled, read 160-177 mm, set the box's
+    maximum to 167-172 mm in 3 of its 31 whole views): those points float over the belt, so
+    they set no maximum; the heights kept for the volume are unchanged."""
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
+                            nadir_px=nadir)
+    obj = height > 0
+    rows = np.nonzero(obj.any(axis=1))[0]
+    cols = np.nonzero(obj[rows.min()])[0]
+    rim = np.zeros_like(obj)
+    rim[rows.min() - 5 : rows.min(), cols.min() : cols.max() + 1] = True
+    height = np.where(rim, 170.0, height)
+    _belt_point_at(xyz, rim, height)
+    labels = (obj | rim).astype(np.int32)
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0}
+    (kept,) = measure_objects(height, labels, xyz, **kw)  # no nadir: nothing floats
+    (m,) = measure_objects(height, labels, xyz, nadir_px=nadir, **kw)
+    assert kept.max_height_mm == pytest.approx(170.0)
+    assert m.max_height_mm == pytest.approx(150.0, abs=0.5)
+    assert m.volume_mm3 == kept.volume_mm3

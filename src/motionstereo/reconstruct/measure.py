@@ -58,7 +58,7 @@ PEAK_WINDOW_PX = 5
 #: least this long (px), shows the belt (unlabelled pixels in view) over more than
 #: ``1 - SUPPORT_SHARE`` of its length floats over belt the camera sees: a mismatch (a
 #: plain belt's unpainted rim given the top's height, 70 px of belt under it on oblique-sd),
-#: left out of the length and width
+#: left out of the length, the width and the maximum height
 SUPPORT_MIN_PX = 4.0
 SUPPORT_SHARE = 0.5
 #: points sampled along each segment
@@ -98,7 +98,8 @@ class ObjectMeasurement:
         length_mm, width_mm: sides of the minimum-area rectangle of the footprint seen from
             above (the belt-frame ``x, y`` of its points).
         max_height_mm: highest point of the footprint after a small median filter (isolated
-            mismatches do not set it).
+            mismatches do not set it), of the points not floating over the belt
+            (:func:`unsupported_points`; all of them where every point floats).
         mean_height_mm: mean height over the footprint.
         volume_mm3: integral of height over the object's labelled pixels, each pixel
             covering its horizontal area at its height.
@@ -161,7 +162,9 @@ def measure_objects(
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
     occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
     onto) and those floating over belt the camera sees (:func:`unsupported_points`); counting
-    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
+    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``. The floating
+    points do not set the maximum height either (belt labelled and read above the top beside
+    a tall box's end: 172 mm for its 150 on oblique-sd).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -182,7 +185,8 @@ def measure_objects(
         baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
             band beside a tall top left out of the length and width (None: no band).
         nadir_px: ``(u, v)`` of the pixel below the camera centre on a top-down grid: the
-            points floating over belt are left out of the length and width (None: kept).
+            points floating over belt are left out of the length, the width and the maximum
+            height (None: kept).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -221,7 +225,8 @@ def measure_objects(
                                  np.where(region, h_sub, 0.0), min_area_px, edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), PEAK_WINDOW_PX)
-        top_mm = float(peak[foot].max())
+        held = foot & ~floating
+        top_mm = float(peak[held if held.any() else foot].max())
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
