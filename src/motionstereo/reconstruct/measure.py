@@ -162,9 +162,7 @@ def measure_objects(
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
     occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
     onto) and those floating over belt the camera sees (:func:`unsupported_points`); counting
-    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``. The floating
-    points do not set the maximum height either (belt labelled and read above the top beside
-    a tall box's end: 172 mm for its 150 on oblique-sd).
+    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -185,8 +183,7 @@ def measure_objects(
         baseline_mm: the pair's baseline (belt travel, or the rig's), mm: sets the occluded
             band beside a tall top left out of the length and width (None: no band).
         nadir_px: ``(u, v)`` of the pixel below the camera centre on a top-down grid: the
-            points floating over belt are left out of the length, the width and the maximum
-            height (None: kept).
+            points floating over belt leave the length, width and maximum (None: kept).
 
     Returns:
         One :class:`ObjectMeasurement` per object.
@@ -225,8 +222,7 @@ def measure_objects(
                                  np.where(region, h_sub, 0.0), min_area_px, edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), PEAK_WINDOW_PX)
-        held = foot & ~floating
-        top_mm = float(peak[held if held.any() else foot].max())
+        top_mm = float(peak[foot & ~floating if (foot & ~floating).any() else foot].max())
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
