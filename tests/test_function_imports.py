@@ -93,6 +93,7 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "batch/segments.py::retrack: motionstereo.segment.tracking": _NO_NUMBA,
     "batch/segments.py::retrack: motionstereo.stereo.result": _NO_NUMBA,
     "batch/segments.py::track_rows: motionstereo.reconstruct.model_files": _NO_NUMBA,
+    "batch/segments.py::track_rows: motionstereo.reconstruct.measure": _NO_NUMBA,
     "batch/tasks.py::limit_threads: cv2": _WORKER,
     "batch/tasks.py::limit_threads: numba": _NO_NUMBA,
     "batch/tasks.py::run_task: motionstereo.report": _WORKER,

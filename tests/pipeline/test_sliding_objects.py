@@ -107,3 +107,7 @@ def test_only_feet_off_the_belt_along_the_track_mean_an_object_not_resting() -> 
     assert tracks_off_belt(_records(off, off, 2.0, 1.0, 3.0)) == {}  # mostly on the belt
     assert tracks_off_belt(_records(off, off, -off, -off, off)) == {}  # no consistent side
     assert tracks_off_belt(_records(2.5, 1.9, 2.2, None, 3.0)) == {}
+    # feet scattered pair by pair (a resting 260 mm cylinder's curved face, mixed-grey-sd):
+    # heights wrong there, not a slide, whose scaled copy keeps its feet at one height
+    scattered = (28.9, 9.0, 5.8, 39.6, 7.7, 5.3, 44.5, 19.8, 28.2, 29.3, 41.5)
+    assert tracks_off_belt(_records(*scattered)) == {}

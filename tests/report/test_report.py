@@ -65,6 +65,8 @@ def test_the_track_table_is_tracks_csv(report_run: ReportRun) -> None:
             cell, value = row[column], expected[column]
             if value == "":
                 assert cell == EMPTY_CELL, (column, cell)
+            elif value in ("True", "False"):  # resting_on_belt
+                assert cell == value, (column, cell, value)
             else:
                 assert cell == value and float(cell) == float(value), (column, cell, value)
     # and the per-pair table is pairs.csv, less its timings

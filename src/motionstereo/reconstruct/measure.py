@@ -81,6 +81,12 @@ FOOT_OFF_BELT_MM = 8.0
 #: all on the same side of the belt (consistently along its track: not a pair's mismatch)
 FOOT_OFF_MIN_PAIRS = 3
 FOOT_OFF_SHARE = 2.0 / 3.0
+#: ... and read consistently: the interquartile range of all its feet under this share of
+#: their median. An object sliding is its own scaled copy, whose feet stand at one height
+#: (lab-sd's pyramid at 10 / 20 mm/s: +11.7..+12.6 / +22.8..+24.4 mm); a resting 260 mm
+#: cylinder textured like the belt (mixed-grey-sd) read its curved face's feet +5..+45 mm,
+#: pair by pair (interquartile range 31 of a median 28): the face's heights, not a slide
+FOOT_OFF_MAX_SPREAD = 0.5
 #: an object's labelled pixels below the footprint's threshold still belong to its footprint
 #: where the mean height of its pixels in a square this wide around them, mm, stands at least
 #: :data:`LOW_PART_MIN_MM` (a fish's tail fan 1.5-3 mm thick: as a region it stands clear of
@@ -512,7 +518,8 @@ def tracks_off_belt(records: list[dict]) -> dict[int, float]:
 
     A track counts when its feet read more than :data:`FOOT_OFF_BELT_MM` off the belt, on
     the same side, in at least :data:`FOOT_OFF_MIN_PAIRS` pairs and :data:`FOOT_OFF_SHARE`
-    of the pairs in which they are seen.
+    of the pairs in which they are seen, and its feet agree (their interquartile range under
+    :data:`FOOT_OFF_MAX_SPREAD` of their median's size).
 
     Returns:
         ``{track id: the median of its feet's heights over the pairs that see them, mm}``.
@@ -520,8 +527,12 @@ def tracks_off_belt(records: list[dict]) -> dict[int, float]:
     off = {}
     for tid, values in track_feet(records).items():
         v = np.asarray(values)
-        side = max(int(np.sum(v > FOOT_OFF_BELT_MM)), int(np.sum(v < -FOOT_OFF_BELT_MM)))
-        if side >= FOOT_OFF_MIN_PAIRS and side >= FOOT_OFF_SHARE * v.size:
+        above, below = v[v > FOOT_OFF_BELT_MM], v[v < -FOOT_OFF_BELT_MM]
+        stand = above if above.size >= below.size else below
+        if not (stand.size >= FOOT_OFF_MIN_PAIRS and stand.size >= FOOT_OFF_SHARE * v.size):
+            continue
+        q25, q50, q75 = np.percentile(v, [25, 50, 75])
+        if q75 - q25 < FOOT_OFF_MAX_SPREAD * abs(q50):
             off[tid] = float(np.median(v))
     return off
 
