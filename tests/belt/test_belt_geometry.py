@@ -345,3 +345,51 @@ def test_object_room_reaches_along_the_belt_for_an_oblique_camera() -> None:
                       & (s[:, 1] <= ry + rh + 1)), height
     # the room stays within what the camera sees: every column holds a pixel in view
     assert aligner.valid_mask[ry : ry + rh, rx : rx + rw].any(axis=0).all()
+
+
+
+def test_object_room_holds_every_tall_object_the_camera_sees_on_the_belt(tmp_path: Path
+                                                                         ) -> None:
+    """The belt goes on past the ROI's ends along the belt: `oblique-sd`'s camera (45 degrees
+    off vertical, beside the belt) sees its far edge 177 px past the ROI's end, which the
+    near edge sets. A tall object standing there, which the camera sees, lies in the room
+    too (issue 19: the room reached only as far as the ROI's corners lifted to the maximum
+    height, and the cylinder, 13 px past the ROI's end, showed its top past the room's end
+    in the earlier frame of pairs 20-23: cut, though the camera saw all of it)."""
+    from motionstereo.belt.align import object_room_roi
+    from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_belt_geometry
+
+    render_clip(load_scene("oblique-sd", {"frames": 1, "camera": {"motion_blur_samples": 1}}),
+                tmp_path)
+    geo = true_belt_geometry(tmp_path)
+    aligner = FrameAligner(geo)
+    x, y, w, h = geo.roi
+    top_mm = 250.0
+    rx, ry, rw, rh = object_room_roi(aligner, top_mm)
+    # feet on the belt's rows wherever along the belt the camera sees them
+    valid = aligner.valid_mask
+    seen_cols = np.flatnonzero(valid[y : y + h].any(axis=0))
+    uu, vv = np.meshgrid(np.arange(seen_cols[0], seen_cols[-1] + 1, 4.0),
+                         np.arange(y, y + h, 10.0))
+    feet = np.stack([uu.ravel(), vv.ravel()], 1)
+    feet = feet[valid[feet[:, 1].astype(int), feet[:, 0].astype(int)]]
+    # how far the ROI's corners lifted to the top reach (the room's ends before)
+    nadir_u = geo.aligned_camera_matrix[0, 2]
+    z_b = geo.belt_distance_mm
+    lifted = nadir_u + (np.array([x, x + w]) - nadir_u) * z_b / (z_b - top_mm)
+    past_lifted = 0
+    width, height_px = geo.camera.image_size
+    for height in (100.0, 175.0, top_mm):
+        # the point ``height`` straight above each foot (the normal points to the belt)
+        points = geo.belt_point_to_camera(feet) - height * np.asarray(geo.belt_normal)
+        raw = geo.camera.project(points)
+        visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= width - 1) & (raw[:, 1] >= 0)
+                   & (raw[:, 1] <= height_px - 1))
+        s = geo.camera_point_to_aligned(points)[visible]
+        past_lifted += int(((s[:, 0] < lifted[0] - 5) | (s[:, 0] > lifted[1] + 5)).sum())
+        inside = ((s[:, 0] >= rx - 1) & (s[:, 0] <= rx + rw + 1) & (s[:, 1] >= ry - 1)
+                  & (s[:, 1] <= ry + rh + 1))
+        assert inside.all(), (height, s[~inside][:5], (rx, ry, rw, rh))
+    assert past_lifted > 100, past_lifted  # tops the old room's ends cut
+    assert valid[ry : ry + rh, rx : rx + rw].any(axis=0).all()

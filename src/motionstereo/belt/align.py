@@ -7,6 +7,7 @@ pixel is the camera's (distorting) projection of that ray.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import cv2
@@ -159,7 +160,12 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     frame lies further back still. The ROI's rectangle along the belt is set by the belt's
     near edge, where the view is narrowest: the far edge and a tall object's top are seen
     further. An end gains room only where it reaches at least
-    :data:`ROOM_ALONG_MIN_SHARE` of the ROI's length past it.
+    :data:`ROOM_ALONG_MIN_SHARE` of the ROI's length past it; one that does reaches as far
+    as an object standing on the belt the camera sees past the ROI's end can show (the belt
+    goes on there; the ROI's corners lifted stop short: on ``oblique-sd`` the cylinder's top,
+    its foot 13 px past the ROI's end, showed past them in the earlier frame of a pair and
+    was cut by the room although the camera saw all of it), cut to the columns the camera
+    sees on the room's rows.
 
     Args:
         aligner: the aligner of the belt geometry (its ``roi`` is the belt).
@@ -190,12 +196,28 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     cols = np.flatnonzero(aligner.valid_mask[y0:y1].any(axis=0))
     x0 = int(max(lo[0], min(x, cols[0])))
     x1 = int(min(hi[0], max(x + w, cols[-1] + 1)))
-    # an end gains room only where it is worth it (see ROOM_ALONG_MIN_SHARE)
-    if x - x0 < ROOM_ALONG_MIN_SHARE * w:
-        x0 = x
-    if x1 - (x + w) < ROOM_ALONG_MIN_SHARE * w:
-        x1 = x + w
+    # an end gains room only where it is worth it (see ROOM_ALONG_MIN_SHARE); one that does
+    # reaches as far as an object standing on the belt the camera sees past it can show
+    far0, far1 = _lifted_seen_belt(aligner, max_height_mm)
+    x0 = x if x - x0 < ROOM_ALONG_MIN_SHARE * w else int(max(far0, cols[0]))
+    x1 = x + w if x1 - (x + w) < ROOM_ALONG_MIN_SHARE * w else int(min(far1, cols[-1] + 1))
     return x0, y0, x1 - x0, y1 - y0
+
+
+def _lifted_seen_belt(aligner: FrameAligner, max_height_mm: float) -> tuple[float, float]:
+    """The aligned columns between which a point up to ``max_height_mm`` above the belt the
+    camera sees (on the ROI's rows, past its ends too: the belt goes on there) can show."""
+    g = aligner.geometry
+    x, y, w, h = g.roi
+    z_b = float(g.belt_distance_mm)
+    seen = np.flatnonzero(aligner.valid_mask[y : y + h].any(axis=0))
+    if seen.size == 0:
+        return float(x), float(x + w)
+    nadir_u = float(g.aligned_camera_matrix[0, 2])
+    scale = z_b / (z_b - max_height_mm)
+    ends = nadir_u + (np.array([seen[0], seen[-1] + 1], float) - nadir_u) * scale
+    return (math.floor(min(ends.min(), seen[0]) + 1e-6),
+            math.ceil(max(ends.max(), seen[-1] + 1) - 1e-6))
 
 
 def with_object_room(aligner: FrameAligner, max_height_mm: float) -> FrameAligner:
