@@ -190,3 +190,52 @@ def test_a_tall_box_past_the_belt_rois_end_is_whole(tmp_path: Path) -> None:
         assert _shown_whole(truth, right, object_id), o
         whole_box += object_id == 1
     assert whole_box >= 3, whole_box  # 1 of 5 pairs before (cut by the grid's end)
+
+
+def test_specks_beside_a_top_past_the_end_and_the_belt_do_not_cut_it() -> None:
+    """What is cut beyond the ROI's end next to an object is carried over the segmenter's
+    margin onto its core (``_cut_at_ends_to_cores``). Off the belt's rows there (past the
+    end and across the belt at once) `oblique-sd`'s cylinder was cut in pairs 21 and 27,
+    which the camera saw whole, by 1-2 pixels beside its top (the surroundings it uncovered,
+    read near its height, marked as a part hanging past the belt): a speck is no longer
+    carried there; a region of an object's size is, and on the belt's rows any cut is."""
+    from types import SimpleNamespace
+
+    from motionstereo.pipeline.monocular import MotionStereoPipeline
+    from motionstereo.segment.base import label_cores
+    from motionstereo.stereo import result as vbits
+
+    shape, margin = (120, 200), 3
+    off_belt = np.ones(shape, bool)
+    off_belt[60:, 100:] = False  # the belt ROI: rows 60 on, columns 100 on
+    ends = np.zeros(shape, bool)
+    ends[60:, :100] = True  # past the end, on the belt's rows
+    past = np.zeros(shape, bool)
+    past[60:, 99] = True
+    columns = off_belt.copy()
+    columns[:, 100:] = False
+    fake = SimpleNamespace(_past_ends=past, _ends_columns=columns, _belt_ends=ends,
+                           _min_object_px=57)
+
+    def cut_core(cut: np.ndarray) -> bool:
+        foreground = np.zeros(shape, bool)
+        foreground[10:50, 30:70] = True  # a top past the end and beyond the belt's far edge
+        foreground[50:100, 60:130] = True  # its body on the belt
+        validity = np.full(shape, vbits.VALID, np.uint16)
+        validity[cut] |= vbits.CUT_OFF_BELT
+        MotionStereoPipeline._cut_at_ends_to_cores(fake, validity, foreground, margin)
+        core = label_cores(foreground.astype(np.int32), margin) > 0
+        ring = cv2.dilate(core.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        return bool(((validity[ring] & vbits.CUT_OFF_BELT) != 0).any())
+
+    speck = np.zeros(shape, bool)
+    speck[20:22, 29] = True  # 2 px just beside the top
+    assert not cut_core(speck)  # it cut the object before
+    region = np.zeros(shape, bool)
+    region[15:45, 20:30] = True  # 300 px of the top unmeasured beside it
+    assert cut_core(region)
+    on_belt = np.zeros(shape, bool)
+    on_belt[70, 59] = True  # one pixel at the object's foot past the end, on the belt's rows
+    assert cut_core(on_belt)
+    unseen = np.zeros(shape, bool)
+    assert not cut_core(unseen)

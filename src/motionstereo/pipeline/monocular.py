@@ -2118,11 +2118,21 @@ class MotionStereoPipeline:
         :data:`~motionstereo.stereo.result.CUT_OFF_BELT`, so that it reaches the cores the
         objects are measured on (:func:`~motionstereo.segment.base.label_cores` erodes every
         outline by the margin, also the parts there, which the heights outline: on
-        ``oblique-sd`` a box entering the view past the ROI's end was called whole)."""
+        ``oblique-sd`` a box entering the view past the ROI's end was called whole). Off the
+        belt's rows there (past an end and across the belt at once) a cut mark is carried
+        only from a region of the smallest object's size or more (a part standing there
+        over no object the heights found, such as a top whose foot lies past the end): a
+        few pixels beside a tall top (the surroundings it uncovered between the frames, read
+        near its height) are mismatches, and cut ``oblique-sd``'s cylinder in pairs 21 and
+        27, which the camera saw whole."""
         if margin_px <= 0 or not self._past_ends.any():
             return
-        cut = self._ends_columns & ~foreground & (
-            ((validity & vbits.CUT_OFF_BELT) != 0) | vbits.without_counterpart(validity))
+        hanging = self._ends_columns & ~self._belt_ends & ~foreground & (
+            (validity & vbits.CUT_OFF_BELT) != 0)
+        cut = ~foreground & (
+            (self._belt_ends & ((validity & vbits.CUT_OFF_BELT) != 0))
+            | (self._ends_columns & vbits.without_counterpart(validity))
+            | _without_specks(hanging, self._min_object_px))
         if cut.any():
             reach = cv2.getStructuringElement(
                 cv2.MORPH_ELLIPSE, (2 * margin_px + 1, 2 * margin_px + 1))
@@ -2460,6 +2470,17 @@ class _OnBeltColumns:
         """:meth:`BeltMotion.measure` of the belt's columns."""
         return self.motion.measure(self._crop(frame), foreground=self._crop(foreground),
                                    observation=observation)
+
+
+def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """``mask`` less its 8-connected regions smaller than ``min_px`` pixels."""
+    if not mask.any():
+        return mask
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
+                                                          connectivity=8)
+    keep = stats[:, cv2.CC_STAT_AREA] >= min_px
+    keep[0] = False
+    return keep[labels]
 
 
 def _beyond_the_ends(off_belt: np.ndarray, belt_box: tuple[slice, slice]
