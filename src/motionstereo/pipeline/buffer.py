@@ -28,6 +28,9 @@ class BufferedFrame:
         position_px: tracked belt position (aligned px along +u).
         position_sigma_px: its standard deviation (a running sum of independent travels:
             the odometer's, whose variance grows frame by frame).
+        fields: an interlaced frame's raw image and the belt's travel between its fields
+            (aligned px), from which ``image`` was woven (None: a progressive frame, or one
+            not woven), for a second weave once its pair's heights are known.
     """
 
     index: int
@@ -36,6 +39,7 @@ class BufferedFrame:
     foreground: np.ndarray
     position_px: float
     position_sigma_px: float
+    fields: tuple[np.ndarray, float] | None = None
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 
 from motionstereo.belt.align import FrameAligner, with_object_room
-from motionstereo.belt.fields import FieldWeaver
+from motionstereo.belt.fields import FieldWeaver, travel_ratios
 from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 from motionstereo.errors import InputError
 from motionstereo.motion.keypoints import KeypointTravelEstimator
@@ -171,6 +171,9 @@ _STATIC_BRIDGE_MM = 30.0
 _STATIC_NEAR_MARGIN_PX = 8
 #: a pair's earlier frame is moved back onto the later one's rows from this cross shift (px)
 _MIN_CROSS_SHIFT_PX = 0.1
+#: an interlaced pair is woven and matched again at its heights (_rewoven) where a point of
+#: it moves this much beyond the belt between a frame's fields (px)
+_REWEAVE_MIN_PX = 0.1
 #: window of the static-surroundings test (px, square)
 _STATIC_WINDOW_PX = 7
 #: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
@@ -825,9 +828,10 @@ class MotionStereoPipeline:
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
         aligned, fg = record.aligned, record.labels != 0
+        fields = None
         if self._fields is not None:  # (the labels stay the first field's: outlines made
             # on the woven frame read 2-4 px wider on lab-sd)
-            aligned = self._woven(i, aligned, odo)
+            aligned, fields = self._woven(i, aligned, odo)
         if self._row_time is not None:
             if not odo.speed_known:
                 # no speed yet to undo this frame's shear: measured, never paired
@@ -838,25 +842,59 @@ class MotionStereoPipeline:
                 fg.astype(np.uint8), self._row_time, odo.speed_px_s,
                 interpolation=cv2.INTER_NEAREST).astype(bool)
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
-                                         odo.position_sigma_px))
+                                         odo.position_sigma_px, fields))
         if pair is not None:
             pair = self._aligned_across(self._with_scatter(pair))
         if self.progress is not None:
             self.progress("frames", i + 1, None)
         return pair
 
-    def _woven(self, index: int, first: np.ndarray, odometry: Any) -> np.ndarray:
+    def _woven(self, index: int, first: np.ndarray, odometry: Any
+               ) -> tuple[np.ndarray, tuple[np.ndarray, float] | None]:
         """Frame ``index`` made whole from its two fields (:meth:`read_fields`), aligned: the
         second moved back by the belt's travel over the field offset (the belt's speed over
-        the last interval); the first field's frame alone where no speed is known yet."""
+        the last interval); the first field's frame alone where no speed is known yet.
+
+        Returns:
+            The aligned frame, and its raw frame with the travel between its fields (for
+            :meth:`_rewoven`; None where it was not woven).
+        """
         fields = self._fields
         raw = fields.raw.pop(index, None)
         for earlier in [k for k in fields.raw if k < index]:  # frames never buffered
             del fields.raw[earlier]
         if raw is None or not odometry.speed_known:
-            return first
-        woven = fields.weaver.weave(raw, odometry.speed_px_s * fields.offset_s)
-        return self.aligner.align(woven)
+            return first, None
+        travel = float(odometry.speed_px_s * fields.offset_s)
+        return self.aligner.align(fields.weaver.weave(raw, travel)), (raw, travel)
+
+    def _rewoven(self, pair: StereoPair, disparity: np.ndarray) -> StereoPair | None:
+        """The pair with both frames woven again, each second-field pixel moved back by its
+        own point's travel between the fields (its disparity's share of the belt's:
+        :func:`~motionstereo.belt.fields.travel_ratios`) rather than the belt's; None where
+        a frame was not woven (no speed yet), the video is progressive, or nothing in the
+        pair moves :data:`_REWEAVE_MIN_PX` or more beyond the belt between the fields (no
+        object: the same frames)."""
+        if self._fields is None or pair.left.fields is None or pair.right.fields is None:
+            return None
+        later, earlier = travel_ratios(disparity, pair.travel_px)
+        beyond = max(float(np.max(np.abs(ratio - 1.0))) * frame.fields[1]
+                     for frame, ratio in ((pair.left, later), (pair.right, earlier)))
+        if not beyond >= _REWEAVE_MIN_PX:
+            return None
+        origin = self.geometry.roi[:2]
+        frames = []
+        for frame, ratio in ((pair.left, later), (pair.right, earlier)):
+            raw, travel = frame.fields
+            image = self.aligner.align(self._fields.weaver.weave_at(raw, travel, ratio, origin))
+            if self._row_time is not None:
+                speed = travel / self._fields.offset_s
+                image = correct_rolling_shutter(image, self._row_time, speed)
+            frames.append(replace(frame, image=image))
+        right = frames[1]
+        if pair.cross_shift_px:
+            right = replace(right, image=_moved_across(right.image, pair.cross_shift_px))
+        return replace(pair, left=frames[0], right=right)
 
     def _with_scatter(self, pair: StereoPair) -> StereoPair:
         """The pair with its travel sigma widened by the per-frame scatter of the measured
@@ -907,8 +945,7 @@ class MotionStereoPipeline:
         right = pair.right
         h, w = right.image.shape[:2]
         move = np.float32([[1.0, 0.0, 0.0], [0.0, 1.0, dv]])
-        image = cv2.warpAffine(right.image, move, (w, h), flags=cv2.INTER_CUBIC,
-                               borderMode=cv2.BORDER_REPLICATE)
+        image = _moved_across(right.image, dv)
         foreground = cv2.warpAffine(right.foreground.astype(np.uint8), move, (w, h),
                                     flags=cv2.INTER_NEAREST,
                                     borderMode=cv2.BORDER_REPLICATE).astype(bool)
@@ -1150,7 +1187,27 @@ class MotionStereoPipeline:
 
     def _match_or_keep(self, index: int, pair: StereoPair | KeptPair) -> PairResult | KeptPair:
         """:meth:`match_pair`, or a kept pair as it is."""
-        return pair if isinstance(pair, KeptPair) else self.match_pair(index, pair)
+        if isinstance(pair, KeptPair):
+            return pair
+        result = self.match_pair(index, pair)
+        if self._fields is None:
+            return result
+        return self._matched_again(result)
+
+    def _matched_again(self, result: PairResult) -> PairResult:
+        """An interlaced pair matched again with its frames woven at their own heights
+        (:meth:`_rewoven`, from the first match's disparities); the result as it was where
+        the frames were not woven. Its timings hold both matches and the weave."""
+        t0 = time.perf_counter()
+        pair = self._rewoven(result.pair, result.disparity_px)
+        if pair is None:
+            return result
+        weave_s = time.perf_counter() - t0
+        again = self.match_pair(result.index, pair)
+        for stage, seconds in result.timings_s.items():
+            again.timings_s[stage] = again.timings_s.get(stage, 0.0) + seconds
+        again.timings_s["prepare"] += weave_s
+        return again
 
     def match_pair(self, index: int, pair: StereoPair, *, mode: str | None = None,
                    contact_margin: float | None = None) -> PairResult:
@@ -2300,6 +2357,14 @@ class MotionStereoPipeline:
         confidence[box] = result.confidence
         validity[box] = result.validity
         return disparity, confidence, validity
+
+
+def _moved_across(image: np.ndarray, dv_px: float) -> np.ndarray:
+    """``image`` moved ``dv_px`` down its columns (sub-pixel, cubic; the border replicated)."""
+    h, w = image.shape[:2]
+    move = np.float32([[1.0, 0.0, 0.0], [0.0, 1.0, dv_px]])
+    return cv2.warpAffine(image, move, (w, h), flags=cv2.INTER_CUBIC,
+                          borderMode=cv2.BORDER_REPLICATE)
 
 
 def _paint_proven_belt(prepared: Any, candidates: np.ndarray, texture: np.ndarray, *,
