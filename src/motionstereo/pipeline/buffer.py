@@ -29,8 +29,9 @@ class BufferedFrame:
         position_sigma_px: its standard deviation (a running sum of independent travels:
             the odometer's, whose variance grows frame by frame).
         fields: an interlaced frame's raw image and the belt's travel between its fields
-            (aligned px), from which ``image`` was woven (None: a progressive frame, or one
-            not woven), for a second weave once its pair's heights are known.
+            (aligned px) at which ``image`` was woven (NaN: no speed was known yet, the
+            image is its first field's alone), for a second weave once its pair's heights
+            are known; None for a progressive frame.
     """
 
     index: int

@@ -857,14 +857,17 @@ class MotionStereoPipeline:
 
         Returns:
             The aligned frame, and its raw frame with the travel between its fields (for
-            :meth:`_rewoven`; None where it was not woven).
+            :meth:`_rewoven`; the travel NaN where no speed was known, None where there is
+            no raw frame).
         """
         fields = self._fields
         raw = fields.raw.pop(index, None)
-        for earlier in [k for k in fields.raw if k < index]:  # frames never buffered
+        for earlier in [k for k in list(fields.raw) if k < index]:  # frames never buffered
             del fields.raw[earlier]
-        if raw is None or not odometry.speed_known:
+        if raw is None:
             return first, None
+        if not odometry.speed_known:
+            return first, (raw, math.nan)
         travel = float(odometry.speed_px_s * fields.offset_s)
         return self.aligner.align(fields.weaver.weave(raw, travel)), (raw, travel)
 
@@ -872,29 +875,47 @@ class MotionStereoPipeline:
         """The pair with both frames woven again, each second-field pixel moved back by its
         own point's travel between the fields (its disparity's share of the belt's:
         :func:`~motionstereo.belt.fields.travel_ratios`) rather than the belt's; None where
-        a frame was not woven (no speed yet), the video is progressive, or nothing in the
-        pair moves :data:`_REWEAVE_MIN_PX` or more beyond the belt between the fields (no
-        object: the same frames)."""
-        if self._fields is None or pair.left.fields is None or pair.right.fields is None:
+        the video is progressive, or nothing in the pair moves :data:`_REWEAVE_MIN_PX` or
+        more beyond the belt between the fields (no object: the same frames). A frame read
+        before any speed was known (the clip's first: its first field alone) is woven at the
+        pair's mean speed."""
+        travels = self._field_travels(pair)
+        if travels is None:
             return None
         later, earlier = travel_ratios(disparity, pair.travel_px)
-        beyond = max(float(np.max(np.abs(ratio - 1.0))) * frame.fields[1]
-                     for frame, ratio in ((pair.left, later), (pair.right, earlier)))
-        if not beyond >= _REWEAVE_MIN_PX:
-            return None
+        if pair.left.fields[1] == travels[0] and pair.right.fields[1] == travels[1]:
+            beyond = max(float(np.max(np.abs(ratio - 1.0))) * t
+                         for t, ratio in zip(travels, (later, earlier), strict=True))
+            if not beyond >= _REWEAVE_MIN_PX:
+                return None
         origin = self.geometry.roi[:2]
         frames = []
-        for frame, ratio in ((pair.left, later), (pair.right, earlier)):
-            raw, travel = frame.fields
+        for frame, ratio, travel in ((pair.left, later, travels[0]),
+                                     (pair.right, earlier, travels[1])):
+            raw = frame.fields[0]
             image = self.aligner.align(self._fields.weaver.weave_at(raw, travel, ratio, origin))
             if self._row_time is not None:
-                speed = travel / self._fields.offset_s
-                image = correct_rolling_shutter(image, self._row_time, speed)
+                image = correct_rolling_shutter(image, self._row_time,
+                                                travel / self._fields.offset_s)
             frames.append(replace(frame, image=image))
         right = frames[1]
         if pair.cross_shift_px:
             right = replace(right, image=_moved_across(right.image, pair.cross_shift_px))
         return replace(pair, left=frames[0], right=right)
+
+    def _field_travels(self, pair: StereoPair) -> tuple[float, float] | None:
+        """The belt's travel between the fields of a pair's (later, earlier) frame, px: as
+        each was woven, or at the pair's mean speed where no speed was known when it was
+        read; None for progressive frames (or a pair without a duration)."""
+        if self._fields is None or pair.left.fields is None or pair.right.fields is None:
+            return None
+        duration_s = pair.left.t_s - pair.right.t_s
+        speed = pair.travel_px / duration_s if duration_s > 0 else math.nan
+        later, earlier = (t if math.isfinite(t) else speed * self._fields.offset_s
+                          for t in (pair.left.fields[1], pair.right.fields[1]))
+        if not (math.isfinite(later) and math.isfinite(earlier)):
+            return None
+        return later, earlier
 
     def _with_scatter(self, pair: StereoPair) -> StereoPair:
         """The pair with its travel sigma widened by the per-frame scatter of the measured
