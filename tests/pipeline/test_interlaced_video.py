@@ -4,8 +4,9 @@ A frame's odd rows were exposed half an interval after its even rows, when the b
 moved half a frame's travel on. Read as progressive, lab-sd's pyramid read |height error|
 p95 27.7 mm (4.7 mm from the same scene filmed progressive), without a word. The run now
 tells the field order from the belt's motion and makes each frame whole at its first
-field's instant; the truth it is scored against is that of the same scene filmed by a
-progressive camera, whose frames are taken at those instants.
+field's instant (each pair woven again once matched, every point moved back by its own
+height's travel between the fields); the truth it is scored against is that of the same
+scene filmed by a progressive camera, whose frames are taken at those instants.
 """
 
 from __future__ import annotations
@@ -39,9 +40,10 @@ def test_an_interlaced_clip_is_detected_and_made_whole(tmp_path: Path) -> None:
     assert summary["pairs"] >= 6
     scores = evaluate_run(out, clips[None], force=True)  # the progressive twin's truth
     errors = scores["height_error_objects"]
-    # read as progressive: p95 27.7 mm, RMS 16.5 mm; made whole: 7.4 / 5.3 mm (progressive
-    # footage of the same scene: 4.7 / 4.9 mm)
-    assert errors["p95_abs_mm"] < 11.0 and errors["rms_mm"] < 7.5
+    # 12 frames read as progressive: p95 27.7 mm, RMS 16.5 mm; made whole at the belt's
+    # travel: 7.4 / 5.3 mm; woven again at the heights: 6.0 / 4.9 mm (progressive footage of
+    # the same scene: 4.7 / 4.9 mm). These 10 frames: 7.24 / 5.59 woven once, 5.87 / 5.01
+    assert errors["p95_abs_mm"] < 6.6 and errors["rms_mm"] < 5.3
     assert abs(errors["median_mm"]) < 1.0
     with open(out / "objects.csv", newline="") as fh:
         whole = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
@@ -49,3 +51,6 @@ def test_an_interlaced_clip_is_detected_and_made_whole(tmp_path: Path) -> None:
     lengths = np.array([float(r["length_mm"]) for r in whole])
     widths = np.array([float(r["width_mm"]) for r in whole])
     assert abs(np.median(lengths) - 190.0) < 8.0 and abs(np.median(widths) - 190.0) < 8.0
+    # the 140 mm pyramid's top (progressive: 131-137 mm; woven once, one view read 124.9)
+    tops = np.array([float(r["max_height_mm"]) for r in whole])
+    assert np.all(tops > 128.0) and np.all(tops < 145.0)
