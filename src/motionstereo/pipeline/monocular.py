@@ -645,7 +645,8 @@ class MotionStereoPipeline:
         every frame is made whole at its first field's instant, its second field moved back
         along the belt by the travel over ``field_offset_s``
         (:class:`~motionstereo.belt.fields.FieldWeaver`); motion, segmentation and labels
-        come from the first field alone (made a whole frame).
+        come from the first field alone (made a whole frame). Each pair is then woven again
+        at its heights and matched again (:meth:`_matched_again`).
 
         Args:
             order: ``"top-first"`` or ``"bottom-first"``.

@@ -16,7 +16,8 @@ measured from the top field). A belt that does not move cannot tell, and says so
 
 A run then makes each frame whole at its first field's instant: motion and segmentation
 on the first field (made a whole frame), the frame matched with its second field moved back
-along the belt (:class:`~motionstereo.belt.fields.FieldWeaver`).
+along the belt (:class:`~motionstereo.belt.fields.FieldWeaver`), and each pair matched again
+with its frames' second fields moved back by each point's own travel (its height's).
 """
 
 from __future__ import annotations
@@ -202,7 +203,8 @@ class InterlaceDecision:
             record.update(self.detection.to_dict())
         if self.field_offset_s is not None:
             record["field_offset_s"] = round(self.field_offset_s, 6)
-            record["frames_from"] = ("both fields, the second moved back along the belt"
+            record["frames_from"] = ("both fields, the second moved back along the belt, "
+                                     "each pair's again by its heights"
                                      if self.woven else "the first field alone, made whole")
         return record
 
@@ -218,7 +220,8 @@ class InterlaceDecision:
                            "resolution)")
         return head + ("was made whole at its first field's instant, the second field moved "
                        f"back by the belt's travel over {1e3 * (self.field_offset_s or 0):.1f} "
-                       "ms")
+                       "ms, then each pair's by each point's own travel (its height's) once "
+                       "matched, and matched again")
 
 
 def decide_interlace(source: VideoSource, mode: str = "auto", *,
