@@ -23,7 +23,12 @@ import numpy as np
 import pytest
 
 from motionstereo.io.products import load_grid
-from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.monocular import (
+    _MOVED_WINDOW_PX,
+    _STATIC_WINDOW_PX,
+    PipelineConfig,
+    _static,
+)
 from motionstereo.pipeline.run import (
     UNRELIABLE_BASELINE_SHARE,
     make_segmenter_for,
@@ -111,8 +116,10 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # views are parts, not whole: their sizes are not claimed; the medians are the check);
     # the belt beside the box's ends read at its face's height, and the face's foot read
     # high, stood 12-40 mm in front of the face, held up by nothing but belt at their feet:
-    # medians 231.0 x 185.9 mm with them, 219.8 x 180.9 without
-    assert np.median([w for _, w in sizes]) < 184.0, sizes
+    # medians 231.0 x 185.9 mm with them, 219.8 x 180.9 without; the plain surroundings
+    # 2-3 px past the top's far edge (beyond the belt) were labelled with the top's height
+    # (the painting's 7 px window called them moved): 219.8 x 164.0 without them
+    assert np.median([w for _, w in sizes]) < 172.0, sizes
     assert np.median([length for length, _ in sizes]) < 226.0, sizes
     # the top beyond the belt's far edge is the box's: looked for at the travel measured on
     # the tops it read 0-3 mm and 18 % of the top was left out; at the contact's baseline
@@ -130,6 +137,29 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     (track,) = [t for t in build_object_models(out, min_views=2, render=False)["tracks"]
                 if t["model_height_mm"] and t["model_height_mm"] > 100.0]
     assert track["model_width_mm"] < 200.0 and track["model_length_mm"] < 250.0, track
+
+
+def test_plain_surroundings_beside_a_moving_top_are_still() -> None:
+    """A textured top moving along its own edge (a box's far edge along the travel, past the
+    belt) beside plain static surroundings (H.264's +/-1 DN): the surroundings 2 px or more
+    past the edge did not change, so they are no part of the object there. The painting's
+    wider window reached 3 px past the edge, where the matcher's window gives those pixels
+    the top's height (oblique-sd: labelled 1-3 px past the box's top, read 133-147 mm, its
+    far side read 14 mm wide, 9 with them left out)."""
+    rng = np.random.default_rng(3)
+    edge, travel = 40, 23
+    texture = cv2.GaussianBlur(rng.normal(size=(80, 200 + travel)).astype(np.float32), (0, 0), 1.0)
+    top = 150.0 + 40.0 * texture / texture.std()
+    later, earlier = top[:, :200].copy(), top[:, travel:].copy()
+    for frame in (later, earlier):
+        frame[:edge] = 64.0 + rng.normal(0.0, 1.0, (edge, 200))  # static, plain (noise only)
+    later, earlier = (np.clip(f, 0, 255).astype(np.uint8) for f in (later, earlier))
+    still = _static(later, earlier, window_px=_MOVED_WINDOW_PX)
+    assert still[: edge - 2].all()  # 2 px past the edge and beyond
+    assert still[edge:].mean() < 0.01  # the moving top is not still
+    wide = _static(later, earlier, window_px=_STATIC_WINDOW_PX)
+    assert not wide[edge - 2 : edge].any()  # the wider window: 2-3 px of surroundings moved
+    assert np.mean(~wide[edge - 3]) > 0.5
 
 
 def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:

@@ -173,6 +173,11 @@ _STATIC_NEAR_MARGIN_PX = 8
 _MIN_CROSS_SHIFT_PX = 0.1
 #: window of the static-surroundings test (px, square)
 _STATIC_WINDOW_PX = 7
+#: ... and of the test that an off-belt pixel moved, for the parts of objects beyond the belt
+#: (px, square): the wider window's change reaches 3 px past a moving top's edge into plain
+#: static surroundings, where the matcher's window gives them the top's height (oblique-sd:
+#: the box's top beyond the belt's far edge, labelled 1-3 px past it, read 133-147 mm)
+_MOVED_WINDOW_PX = 3
 #: half-width of the matching window (the `motion` preset's 7x5 census): a counterpart this
 #: close to the earlier frame's edge is compared with a window partly outside it
 _WINDOW_EDGE_PX = 3
@@ -488,6 +493,8 @@ class _PairSetup:
         checked: a colour match of a pair whose heights the segmenter saw all objects of.
         segmented: the segmenter's foreground on the belt.
         static_off_belt: the static surroundings beyond the belt (painted like the belt).
+        still_off_belt: the pixels beyond the belt that did not change between the frames
+            by the finer test (:data:`_MOVED_WINDOW_PX`): never an object's part there.
         static_over_belt: textured content over the belt that did not move (a burnt-in
             overlay, a fixed structure, dirt on the lens), and the belt whose counterpart it
             hides: never an object, not measured.
@@ -504,6 +511,7 @@ class _PairSetup:
     checked: bool
     segmented: np.ndarray
     static_off_belt: np.ndarray
+    still_off_belt: np.ndarray
     static_over_belt: np.ndarray
     static_content: np.ndarray
     baseline_mm: float
@@ -1285,7 +1293,7 @@ class MotionStereoPipeline:
         geometric = mode == "geometry"
         # the static surroundings beyond the belt are painted like the belt (their noise
         # would otherwise run along the matcher's paths into the belt beside them)
-        static_off_belt = self._static_off_belt(pair)
+        static_off_belt, still_off_belt = self._static_off_belt(pair)
         static_content, static_over_belt = self._static_over_belt(pair)
         segmented = pair.left.foreground & ~self._not_belt & ~static_over_belt
         with self._texture_lock:
@@ -1302,7 +1310,7 @@ class MotionStereoPipeline:
         return _PairSetup(travel=travel, mode=mode, geometric=geometric,
                           paint=cfg.paint_belt and not geometric,
                           checked=mode == "colour+checked", segmented=segmented,
-                          static_off_belt=static_off_belt,
+                          static_off_belt=static_off_belt, still_off_belt=still_off_belt,
                           static_over_belt=static_over_belt,
                           static_content=static_content, baseline_mm=baseline_mm,
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
@@ -1509,7 +1517,7 @@ class MotionStereoPipeline:
         elif unpainted is not None and unpainted.any():
             foreground, check = self._objects_among_unpainted(
                 disparity, setup.baseline_mm, setup.segmented, unpainted & ~self._not_belt)
-        foreground = self._with_parts_off_belt(foreground, setup.static_off_belt, disparity,
+        foreground = self._with_parts_off_belt(foreground, setup.still_off_belt, disparity,
                                                validity, setup.baseline_mm)
         return foreground, check, margin
 
@@ -1813,20 +1821,30 @@ class MotionStereoPipeline:
             self._inside_cache = inside
         return inside
 
-    def _static_off_belt(self, pair: StereoPair) -> np.ndarray:
+    def _static_off_belt(self, pair: StereoPair) -> tuple[np.ndarray, np.ndarray]:
         """The room's pixels beyond the belt that did not change between the pair's frames
         (:func:`_static`, taken on the bands of rows beyond the belt only, with the test's
         window of belt rows around them: the same pixels); kept for the pair's second pass
-        (``colour+checked``) in the same thread."""
+        (``colour+checked``) in the same thread.
+
+        Returns:
+            ``(static, still)``, ``(H, W)`` bool each: by the window of
+            :data:`_STATIC_WINDOW_PX` (the surroundings painted like the belt) and by that of
+            :data:`_MOVED_WINDOW_PX` (no part of an object beyond the belt).
+        """
         cached = getattr(self._local, "static", None)
         if cached is not None and cached[0] is pair:
             return cached[1]
-        out = np.zeros(self.off_belt.shape, bool)
+        static = np.zeros(self.off_belt.shape, bool)
+        still = np.zeros(self.off_belt.shape, bool)
         for y0, y1 in self._off_belt_bands:
-            out[y0:y1] = _static(pair.left.image[y0:y1], pair.right.image[y0:y1])
-        out &= self.off_belt
-        self._local.static = (pair, out)
-        return out
+            left, right = pair.left.image[y0:y1], pair.right.image[y0:y1]
+            static[y0:y1] = _static(left, right)
+            still[y0:y1] = _static(left, right, window_px=_MOVED_WINDOW_PX)
+        static &= self.off_belt
+        still &= self.off_belt
+        self._local.static = (pair, (static, still))
+        return static, still
 
     def _static_over_belt(self, pair: StereoPair) -> tuple[np.ndarray, np.ndarray]:
         """Textured content over the belt that did not move between the pair's frames
@@ -2150,7 +2168,7 @@ class MotionStereoPipeline:
         """
         k_disparity, k_confidence, k_validity = kept
         disparity, confidence, validity = match
-        parts = self._with_parts_off_belt(foreground & ~self.off_belt, setup.static_off_belt,
+        parts = self._with_parts_off_belt(foreground & ~self.off_belt, setup.still_off_belt,
                                           k_disparity, k_validity, baseline_mm)
         new = parts & ~foreground
         # beyond the ROI's ends the match at this baseline decides what is cut
