@@ -98,10 +98,10 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     boxes = [o for o in csv.DictReader(open(out / "objects.csv"))
              if float(o["max_height_mm"]) > 100.0]
     heights = [float(o["max_height_mm"]) for o in boxes]
-    # the maximum (of the heights median-filtered over 5 px) reads the top's noise above it:
-    # +1.7..+4.1 % now that the top is at its height (the low baseline hid it before), and
-    # +2.5..+5.2 % with the box's part past the ROI's end in the grid (more of its noisy top)
-    assert heights and all(0.99 < h / 150.0 < 1.06 for h in heights), heights
+    # the maximum (of the heights median-filtered over 5 px) read the top's noise above it:
+    # +2.5..+5.2 % (153.7-157.7 mm); a flat top now reads its level, the median of the
+    # points near its maximum (measure.top_height_mm): 149.0-151.6 mm
+    assert heights and all(0.98 < h / 150.0 < 1.02 for h in heights), heights
     # the belt at the box's near foot, labelled and read near the top's height (a plain
     # belt's unpainted rim), put points 100-150 mm before the box: it read 207-255 mm
     # across (150) and 274-307 mm along (200, the view's edge cuts it); those points float

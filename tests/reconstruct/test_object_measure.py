@@ -10,6 +10,7 @@ from motionstereo.reconstruct.measure import (
     EdgeReach,
     below_an_occluding_edge,
     measure_objects,
+    top_height_mm,
     unsupported_points,
 )
 from motionstereo.segment.base import disk, label_cores
@@ -430,3 +431,54 @@ def test_points_floating_over_the_belt_do_not_set_the_maximum_height() -> None:
     assert kept.max_height_mm == pytest.approx(170.0)
     assert m.max_height_mm == pytest.approx(150.0, abs=0.5)
     assert m.volume_mm3 == kept.volume_mm3
+
+
+def _correlated_noise_mm(shape: tuple[int, int], sigma_mm: float, rng: np.random.Generator
+                         ) -> np.ndarray:
+    """Noise as a matcher's heights have it: correlated over its window (about 3 px)."""
+    import cv2
+
+    noise = cv2.GaussianBlur(rng.normal(size=shape).astype(np.float32), (0, 0), 1.5)
+    return noise * (sigma_mm / float(noise.std()))
+
+
+def test_a_flat_top_reads_its_level_not_its_noise() -> None:
+    """A 150 mm box seen obliquely (its faces towards the camera in view), its heights read
+    with correlated noise (2.5 mm, the matcher's window): the maximum of the 5 px median
+    takes the noise's tail (oblique-sd's box: +4.6 %, its top's median +1.2 mm); a flat top
+    (most of the object's points within 8 % of its maximum) reads the median of that top."""
+    rng = np.random.default_rng(5)
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
+                            nadir_px=nadir)
+    obj = height > 0
+    noisy = np.where(obj, height + _correlated_noise_mm(height.shape, 2.5, rng), 0.0)
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
+          "nadir_px": nadir}
+    (m,) = measure_objects(noisy, obj.astype(np.int32), xyz, **kw)
+    import cv2
+
+    peak = cv2.medianBlur(noisy.astype(np.float32), 5)
+    assert peak[obj].max() > 154.5  # the old maximum: the noise's tail, 3 % high or more
+    assert m.max_height_mm == pytest.approx(150.0, abs=1.0)
+
+
+@pytest.mark.parametrize("shape", ["pyramid", "round"])
+def test_pointed_and_round_tops_keep_their_maximum(shape: str) -> None:
+    """A pyramid's apex and a round body's back (an ellipsoid's, a fish's) have few points
+    near their maximum (about 0.6 % and 15 % within 8 % of it): they read it, noise and
+    all, as before."""
+    rng = np.random.default_rng(7)
+    yy, xx = np.mgrid[-1.0:1.0:201j, -1.0:1.0:301j]
+    if shape == "pyramid":
+        height = 140.0 * np.clip(1.0 - np.maximum(np.abs(xx), np.abs(yy)), 0.0, None)
+    else:
+        height = 40.0 * np.sqrt(np.clip(1.0 - xx**2 - yy**2, 0.0, None))
+    obj = height > 3.0
+    noisy = height + _correlated_noise_mm(height.shape, 1.0, rng)
+    assert top_height_mm(noisy[obj]) == float(noisy[obj].max())
+
+
+def test_top_height_rejects_no_heights() -> None:
+    with pytest.raises(InputError):
+        top_height_mm(np.array([]))

@@ -53,6 +53,11 @@ PEAK_HOLE_MM = 10.0
 #: the maximum height is taken after a median filter of this size, px, so that a few
 #: mismatched pixels at an occluding edge do not set it
 PEAK_WINDOW_PX = 5
+#: a flat top: at least FLAT_TOP_MIN_SHARE of an object's points (held up, after that
+#: filter) read within FLAT_TOP_BAND_SHARE of its maximum; its height is then their median,
+#: not the maximum of its noise (see :func:`top_height_mm`)
+FLAT_TOP_BAND_SHARE = 0.08
+FLAT_TOP_MIN_SHARE = 0.25
 #: a point at height ``h`` stands on what lies under it: in the aligned top-down image the
 #: column from it down to the belt covers the segment from its pixel towards the nadir, as
 #: long as ``h / Z_b`` of the pixel's distance from the nadir; a point whose segment, at
@@ -236,7 +241,7 @@ def measure_objects(
                                  np.where(region, h_sub, 0.0), min_area_px, edge)
         # only the object's own heights enter the filter (the belt around it reads 0)
         peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), PEAK_WINDOW_PX)
-        top_mm = float(peak[foot & ~floating if (foot & ~floating).any() else foot].max())
+        top_mm = top_height_mm(peak[foot & ~floating if (foot & ~floating).any() else foot])
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
@@ -253,6 +258,33 @@ def measure_objects(
                                         nadir_px, belt_distance_mm),
         ))
     return out
+
+
+def top_height_mm(peak_mm: np.ndarray, *, band_share: float = FLAT_TOP_BAND_SHARE,
+                  min_share: float = FLAT_TOP_MIN_SHARE) -> float:
+    """An object's highest point from its heights after the median filter (``peak_mm``,
+    the points held up, any shape), robust to a flat top's noise.
+
+    The maximum, unless the object has a flat top: at least ``min_share`` of its points
+    within ``band_share`` of the maximum (below it). Then the maximum is that top's noise
+    (the top's highest filtered pixel), and the top's level is the median of those points.
+    A pointed or rounded top has few points that close to its maximum (a pyramid's apex:
+    about ``band_share**2`` of its footprint; a round body's back: about ``2 band_share``),
+    and keeps its maximum.
+
+    Raises:
+        InputError: no heights.
+    """
+    values = np.asarray(peak_mm, dtype=np.float64).ravel()
+    if values.size == 0:
+        raise InputError("top_height_mm: no heights")
+    top = float(values.max())
+    if top <= 0:
+        return top
+    near = values[values >= top * (1.0 - band_share)]
+    if near.size < min_share * values.size:
+        return top
+    return float(np.median(near))
 
 
 def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
