@@ -54,10 +54,13 @@ PEAK_HOLE_MM = 10.0
 #: mismatched pixels at an occluding edge do not set it
 PEAK_WINDOW_PX = 5
 #: a flat top: at least FLAT_TOP_MIN_SHARE of an object's points (held up, after that
-#: filter) read within FLAT_TOP_BAND_SHARE of its maximum; its height is then their median,
-#: not the maximum of its noise (see :func:`top_height_mm`)
+#: filter) read within FLAT_TOP_BAND_SHARE below its maximum; its height is then their
+#: median, not the maximum of its noise (:func:`top_height_mm`). The band reaches from the
+#: noise's tail to the top (oblique-sd's box: its maximum up to 7 % above its top's level);
+#: the shares read: boxes 0.54-0.94, oblique-sd's cylinder (its side in view) 0.34-0.38,
+#: pyramids 0.01-0.07, fish 0.01-0.24 (mixed-grey-sd's 40 mm fish the most)
 FLAT_TOP_BAND_SHARE = 0.08
-FLAT_TOP_MIN_SHARE = 0.25
+FLAT_TOP_MIN_SHARE = 0.30
 #: a point at height ``h`` stands on what lies under it: in the aligned top-down image the
 #: column from it down to the belt covers the segment from its pixel towards the nadir, as
 #: long as ``h / Z_b`` of the pixel's distance from the nadir; a point whose segment, at
