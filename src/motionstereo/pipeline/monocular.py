@@ -2064,7 +2064,9 @@ class MotionStereoPipeline:
 
         An off-belt pixel is such a part when four things hold: it stands above the belt,
         measured (not filled); it moved between the two frames (the surroundings are static:
-        their matches are noise); and the point its height puts it at lies over the object
+        their matches are noise; ``static`` is the finer test of
+        :meth:`_static_off_belt`, whose window stays out of the plain surroundings past a
+        moving top's edge); and the point its height puts it at lies over the object
         (a point of an object, followed down towards the nadir by ``Z_b / (Z_b - h)``, lands
         on the object's footprint, and the camera sees the object wherever its footprint
         is). It must also join an object on the belt. Off-belt pixels that fail are the
