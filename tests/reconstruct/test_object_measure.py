@@ -479,6 +479,25 @@ def test_pointed_and_round_tops_keep_their_maximum(shape: str) -> None:
     assert top_height_mm(noisy[obj]) == float(noisy[obj].max())
 
 
-def test_top_height_rejects_no_heights() -> None:
+def test_a_small_flat_top_keeps_its_maximum() -> None:
+    """A 30 x 30 mm top (under FLAT_TOP_MIN_AREA_MM2) is the matcher's dome, its level read
+    low by its smoothing (lab-sd's 50 mm cylinder, 40 mm tall: 810-950 mm² near its
+    maximum, their median 36.6-38.4 mm, its maximum 39.0-40.6): it keeps its maximum; the
+    same top 100 x 100 mm reads its level."""
+    rng = np.random.default_rng(11)
+    for side_mm, flat in ((30.0, False), (100.0, True)):
+        side_px = int(side_mm * PX_PER_MM)
+        noisy = 40.0 + _correlated_noise_mm((side_px, side_px), 0.5, rng)
+        area = np.full(noisy.shape, 1.0 / PX_PER_MM**2)
+        top = top_height_mm(noisy, area)
+        if flat:
+            assert top == pytest.approx(40.0, abs=0.3)
+        else:
+            assert top == float(noisy.max())
+
+
+def test_top_height_rejects_bad_input() -> None:
     with pytest.raises(InputError):
         top_height_mm(np.array([]))
+    with pytest.raises(InputError):
+        top_height_mm(np.ones(4), np.ones(3))

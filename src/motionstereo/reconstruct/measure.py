@@ -61,6 +61,12 @@ PEAK_WINDOW_PX = 5
 #: pyramids 0.01-0.07, fish 0.01-0.24 (mixed-grey-sd's 40 mm fish the most)
 FLAT_TOP_BAND_SHARE = 0.08
 FLAT_TOP_MIN_SHARE = 0.30
+#: ... and those points cover at least this horizontal area, mm² (a 45 mm square): a small
+#: top is the matcher's dome, its level read low by its smoothing (a 50 mm cylinder 40 mm
+#: tall on lab-sd: 810-950 mm² within 8 % of its maximum, their median 36.6-38.4 mm, the
+#: maximum 39.0-40.6); a 60 mm box's top 3300-3600 mm² (median 200.0, maximum 201.8-204.4,
+#: truth 200), oblique-sd's cylinder's 9300-10800, the boxes' 19500-31500
+FLAT_TOP_MIN_AREA_MM2 = 2000.0
 #: a point at height ``h`` stands on what lies under it: in the aligned top-down image the
 #: column from it down to the belt covers the segment from its pixel towards the nadir, as
 #: long as ``h / Z_b`` of the pixel's distance from the nadir; a point whose segment, at
@@ -242,9 +248,8 @@ def measure_objects(
         floating = _floating_in_box(foot, sub, h_sub, labels, nadir_px, belt_distance_mm, in_view)
         a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
                                  np.where(region, h_sub, 0.0), min_area_px, edge)
-        # only the object's own heights enter the filter (the belt around it reads 0)
-        peak = cv2.medianBlur(np.where(region, h_sub, 0.0).astype(np.float32), PEAK_WINDOW_PX)
-        top_mm = top_height_mm(peak[foot & ~floating if (foot & ~floating).any() else foot])
+        top_mm = _top_in_box(h_sub, region, foot & ~floating if (foot & ~floating).any()
+                             else foot, area_mm2)
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         out.append(ObjectMeasurement(
@@ -263,31 +268,47 @@ def measure_objects(
     return out
 
 
-def top_height_mm(peak_mm: np.ndarray, *, band_share: float = FLAT_TOP_BAND_SHARE,
-                  min_share: float = FLAT_TOP_MIN_SHARE) -> float:
+def _top_in_box(height_mm: np.ndarray, region: np.ndarray, held: np.ndarray,
+                area_mm2: np.ndarray) -> float:
+    """:func:`top_height_mm` of an object in its box: its heights (``height_mm``, NaN as 0)
+    median-filtered over :data:`PEAK_WINDOW_PX` (only its own, ``region``: the belt around
+    it reads 0), at its ``held`` points, each covering ``area_mm2``."""
+    peak = cv2.medianBlur(np.where(region, height_mm, 0.0).astype(np.float32), PEAK_WINDOW_PX)
+    return top_height_mm(peak[held], area_mm2[held])
+
+
+def top_height_mm(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
+                  band_share: float = FLAT_TOP_BAND_SHARE,
+                  min_share: float = FLAT_TOP_MIN_SHARE,
+                  min_area_mm2: float = FLAT_TOP_MIN_AREA_MM2) -> float:
     """An object's highest point from its heights after the median filter (``peak_mm``,
     the points held up, any shape), robust to a flat top's noise.
 
-    The maximum, unless the object has a flat top: at least ``min_share`` of its points
-    within ``band_share`` of the maximum (below it). Then the maximum is that top's noise
-    (the top's highest filtered pixel), and the top's level is the median of those points.
-    A pointed or rounded top has few points that close to its maximum (a pyramid's apex:
-    about ``band_share**2`` of its footprint; a round body's back: about ``2 band_share``),
-    and keeps its maximum.
+    The maximum, unless the object has a large flat top: at least ``min_share`` of its
+    points within ``band_share`` of the maximum (below it), covering ``min_area_mm2`` or
+    more (``area_mm2``: each point's horizontal area; None: no area test). Then the maximum
+    is that top's noise (the top's highest filtered pixel), and the top's level is the
+    median of those points. A pointed or rounded top has few points that close to its
+    maximum (a pyramid's apex: about ``band_share**2`` of its footprint; a round body's
+    back: about ``2 band_share``), and keeps its maximum, as does a small top.
 
     Raises:
-        InputError: no heights.
+        InputError: no heights, or areas that do not match them.
     """
     values = np.asarray(peak_mm, dtype=np.float64).ravel()
     if values.size == 0:
         raise InputError("top_height_mm: no heights")
+    areas = None if area_mm2 is None else np.asarray(area_mm2, dtype=np.float64).ravel()
+    if areas is not None and areas.shape != values.shape:
+        raise InputError(f"top_height_mm: {areas.size} areas for {values.size} heights")
     top = float(values.max())
     if top <= 0:
         return top
-    near = values[values >= top * (1.0 - band_share)]
-    if near.size < min_share * values.size:
+    near = values >= top * (1.0 - band_share)
+    if near.sum() < min_share * values.size or (
+            areas is not None and float(areas[near].sum()) < min_area_mm2):
         return top
-    return float(np.median(near))
+    return float(np.median(values[near]))
 
 
 def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
