@@ -275,6 +275,14 @@ def test_cli_corners_mode(tmp_path: Path, capsys) -> None:
     assert rc == 1 and "--corners" in capsys.readouterr().err
 
 
+def _above_belt(geo, uv_aligned: np.ndarray, height_mm: float) -> np.ndarray:
+    """Camera-frame points ``height_mm`` straight above the belt points seen at
+    ``uv_aligned`` (not on those pixels' rays: a tall point is seen elsewhere)."""
+    on_belt = geo.belt_point_to_camera(uv_aligned, 0.0)
+    normal = np.asarray(geo.belt_normal, float) / np.linalg.norm(geo.belt_normal)
+    return on_belt - height_mm * normal  # the normal points from the camera to the belt
+
+
 def test_object_room_holds_every_tall_point_the_camera_sees() -> None:
     """A point up to max height above any belt-ROI position, seen by the camera, lies in the
     room; with a zero height the room is the belt ROI."""
@@ -293,11 +301,14 @@ def test_object_room_holds_every_tall_point_the_camera_sees() -> None:
     uu, vv = np.meshgrid(np.linspace(x, x + w, 21), np.linspace(y, y + h, 21))
     base = np.stack([uu.ravel(), vv.ravel()], 1)
     for height in (50.0, 150.0, 250.0):
-        seen = geo.camera_point_to_aligned(geo.belt_point_to_camera(base, height))
-        raw = geo.camera.project(geo.belt_point_to_camera(base, height))
+        points = _above_belt(geo, base, height)
+        seen = geo.camera_point_to_aligned(points)
+        raw = geo.camera.project(points)
         visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= 639) & (raw[:, 1] >= 0) & (raw[:, 1] <= 399))
         assert visible.sum() > 50
         s = seen[visible]
+        outside = ((s[:, 0] < x) | (s[:, 0] > x + w) | (s[:, 1] < y) | (s[:, 1] > y + h))
+        assert outside.sum() > 10, height  # seen beyond the belt ROI: the room's reason
         assert np.all((s[:, 0] >= rx - 1) & (s[:, 0] <= rx + rw + 1) & (s[:, 1] >= ry - 1)
                       & (s[:, 1] <= ry + rh + 1))
     roomy = with_object_room(aligner, 250.0)
@@ -334,7 +345,7 @@ def test_object_room_reaches_along_the_belt_for_an_oblique_camera() -> None:
                          np.linspace(y, y + h, 21))
     base = np.stack([uu.ravel(), vv.ravel()], 1)
     for height in (0.0, 150.0, 250.0):
-        points = geo.belt_point_to_camera(base, height)
+        points = _above_belt(geo, base, height)
         seen = geo.camera_point_to_aligned(points)
         raw = geo.camera.project(points)
         visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= 639) & (raw[:, 1] >= 0) & (raw[:, 1] <= 359))

@@ -188,7 +188,10 @@ def object_room_roi(aligner: FrameAligner, max_height_mm: float) -> tuple[int, i
     lifted = nadir + (corners - nadir) * (z_b / (z_b - max_height_mm))
     lo = np.floor(np.minimum(corners.min(0), lifted.min(0)) + 1e-6)
     hi = np.ceil(np.maximum(corners.max(0), lifted.max(0)) - 1e-6)
-    rows = np.flatnonzero(aligner.valid_mask[:, x : x + w].any(axis=1))
+    # the rows seen in every column the room may take (a tall point beside the ROI's end
+    # is seen on rows the ROI's own columns do not reach: 8 px of a 30 degree view)
+    c0, c1 = int(max(lo[0], 0)), int(min(hi[0], aligner.valid_mask.shape[1]))
+    rows = np.flatnonzero(aligner.valid_mask[:, min(c0, x) : max(c1, x + w)].any(axis=1))
     if rows.size == 0:
         return g.roi
     y0 = int(max(lo[1], min(y, rows[0])))
