@@ -275,12 +275,18 @@ def test_cli_corners_mode(tmp_path: Path, capsys) -> None:
     assert rc == 1 and "--corners" in capsys.readouterr().err
 
 
-def _above_belt(geo, uv_aligned: np.ndarray, height_mm: float) -> np.ndarray:
-    """Camera-frame points ``height_mm`` straight above the belt points seen at
-    ``uv_aligned`` (not on those pixels' rays: a tall point is seen elsewhere)."""
+def _seen_above_belt(geo, uv_aligned: np.ndarray, height_mm: float) -> np.ndarray:
+    """Where the camera sees (aligned px, ``(N, 2)``, those inside its raw frame only) the
+    points ``height_mm`` straight above the belt points seen at ``uv_aligned`` (not on
+    those pixels' rays: a tall point is seen elsewhere)."""
     on_belt = geo.belt_point_to_camera(uv_aligned, 0.0)
     normal = np.asarray(geo.belt_normal, float) / np.linalg.norm(geo.belt_normal)
-    return on_belt - height_mm * normal  # the normal points from the camera to the belt
+    points = on_belt - height_mm * normal  # the normal points from the camera to the belt
+    raw = geo.camera.project(points)
+    width, height = geo.camera.image_size
+    visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= width - 1) & (raw[:, 1] >= 0)
+               & (raw[:, 1] <= height - 1))
+    return geo.camera_point_to_aligned(points)[visible]
 
 
 def test_object_room_holds_every_tall_point_the_camera_sees() -> None:
@@ -301,12 +307,8 @@ def test_object_room_holds_every_tall_point_the_camera_sees() -> None:
     uu, vv = np.meshgrid(np.linspace(x, x + w, 21), np.linspace(y, y + h, 21))
     base = np.stack([uu.ravel(), vv.ravel()], 1)
     for height in (50.0, 150.0, 250.0):
-        points = _above_belt(geo, base, height)
-        seen = geo.camera_point_to_aligned(points)
-        raw = geo.camera.project(points)
-        visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= 639) & (raw[:, 1] >= 0) & (raw[:, 1] <= 399))
-        assert visible.sum() > 50
-        s = seen[visible]
+        s = _seen_above_belt(geo, base, height)
+        assert len(s) > 50
         outside = ((s[:, 0] < x) | (s[:, 0] > x + w) | (s[:, 1] < y) | (s[:, 1] > y + h))
         assert outside.sum() > 10, height  # seen beyond the belt ROI: the room's reason
         assert np.all((s[:, 0] >= rx - 1) & (s[:, 0] <= rx + rw + 1) & (s[:, 1] >= ry - 1)
@@ -345,11 +347,7 @@ def test_object_room_reaches_along_the_belt_for_an_oblique_camera() -> None:
                          np.linspace(y, y + h, 21))
     base = np.stack([uu.ravel(), vv.ravel()], 1)
     for height in (0.0, 150.0, 250.0):
-        points = _above_belt(geo, base, height)
-        seen = geo.camera_point_to_aligned(points)
-        raw = geo.camera.project(points)
-        visible = ((raw[:, 0] >= 0) & (raw[:, 0] <= 639) & (raw[:, 1] >= 0) & (raw[:, 1] <= 359))
-        s = seen[visible]
+        s = _seen_above_belt(geo, base, height)
         beyond = (s[:, 0] < x) | (s[:, 0] > x + w)
         assert beyond.sum() > 20, height  # the camera sees them past the ROI's ends
         assert np.all((s[:, 0] >= rx - 1) & (s[:, 0] <= rx + rw + 1) & (s[:, 1] >= ry - 1)

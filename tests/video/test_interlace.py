@@ -159,3 +159,19 @@ def test_the_commands_that_do_not_weave_read_the_first_field_at_its_instant(tmp_
     (tmp_path / "progressive").mkdir()
     same, kept = first_fields(_folder(tmp_path / "progressive", _clip(None)), "auto")
     assert kept.used == "progressive" and not isinstance(same, FirstFieldSource)
+
+
+def test_a_belt_that_starts_stopped_is_waited_for(tmp_path) -> None:
+    """A clip whose belt stands still at first (start-up) is read until it moves: judged on
+    its first frames alone, an interlaced clip read as progressive, with no word."""
+    from motionstereo.video.interlace import decide_interlace
+
+    frames = _clip("top-first", frames=24, speed_px=0.0) + _clip("top-first", frames=8)
+    found = detect_interlace(frames)
+    assert found.order == "top-first" and found.frames_used == 7
+    (tmp_path / "still").mkdir()
+    still = decide_interlace(_folder(tmp_path / "still", frames[:24]), "auto")
+    assert still.used == "progressive" and "could not be told" in still.undetermined
+    assert decide_interlace(_folder(tmp_path / "still", frames[:24]), "top-first"
+                            ).undetermined is None  # told: nothing to doubt
+    assert decide_interlace(_folder(tmp_path, frames), "auto").undetermined is None

@@ -648,6 +648,8 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     if tally.interlace is not None:
         notes.extend(n for n in [tally.interlace.note] if n)
         warnings.extend(w for w in [tally.interlace.warning] if w)
+        if tally.interlace.undetermined and records:  # the belt moved after all
+            warnings.append(tally.interlace.undetermined)
     n_frames = len(motion.frames)
     summary = {
         "clip": str(tally.clip),

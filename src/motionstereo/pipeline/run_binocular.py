@@ -375,8 +375,8 @@ def _run_binocular(
         "pairing": ("by frame index" if pipe.pairing is None else
                     f"by time stamp within {pair_tolerance_s * 1e3:.1f} ms"),
         "video_interlace": {side: d.to_dict() for side, d in interlace.items()},
-        "notes": _pairing_notes(pipe) + [f"{side}: {d.note}" for side, d in interlace.items()
-                                         if d.note],
+        "notes": _pairing_notes(pipe) + [f"{side}: {line}" for side, d in interlace.items()
+                                         for line in (d.note, d.undetermined) if line],
         "warnings": ([other_camera] if other_camera else []) + disagreement
         + [d.warning for d in interlace.values() if d.warning],
         "clip_fingerprints": {"left": clip_fingerprint(left), "right": clip_fingerprint(right)},

@@ -25,7 +25,6 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
-from itertools import pairwise
 
 import cv2
 import numpy as np
@@ -39,8 +38,11 @@ INTERLACE_MODES = ("auto", "progressive", "top-first", "bottom-first")
 FIELD_RATIO_THRESHOLD = 0.25
 #: a frame pair whose belt moved less than this (px) cannot tell interlaced from progressive
 MIN_FRAME_SHIFT_PX = 2.0
-#: frames a detection looks at (from the clip's start)
-DETECTION_FRAMES = 16
+#: frame pairs whose belt moved that a detection wants (it stops there) ...
+DETECTION_PAIRS = 15
+#: ... and the most frames it reads from the clip's start to find them (a belt that starts
+#: stopped: 10 s at 30 fps)
+DETECTION_MAX_FRAMES = 300
 
 
 def field_frame(frame: np.ndarray, parity: int) -> np.ndarray:
@@ -133,8 +135,9 @@ def detect_interlace(frames: Iterable[np.ndarray], *,
     """Whether a clip's frames are interlaced, and which field is exposed first.
 
     Args:
-        frames: the clip's first frames in order (``(H, W)`` grey or ``(H, W, 3)`` BGR; the
-            first :data:`DETECTION_FRAMES` are used).
+        frames: the clip's frames in order (``(H, W)`` grey or ``(H, W, 3)`` BGR), read
+            until :data:`DETECTION_PAIRS` consecutive frames have moved, at most
+            :data:`DETECTION_MAX_FRAMES` (a belt that starts stopped is waited for).
         region: ``(x, y, w, h)`` of the raw image to look at (the belt's part: still
             surroundings would pull the correlation to zero), None: the whole frame.
 
@@ -142,27 +145,27 @@ def detect_interlace(frames: Iterable[np.ndarray], *,
         An :class:`InterlaceDetection`; ``order`` None when no consecutive frames moved
         :data:`MIN_FRAME_SHIFT_PX` or more.
     """
-    fields: list[tuple[np.ndarray, np.ndarray]] = []
+    ratios: list[float] = []
+    shifts: list[float] = []
+    window, last = None, None
     for index, frame in enumerate(frames):
-        if index >= DETECTION_FRAMES:
+        if index >= DETECTION_MAX_FRAMES or len(ratios) >= DETECTION_PAIRS:
             break
         gray = _gray_crop(frame, region).astype(np.float32)
         if min(gray.shape) < 16:
             raise InputError(f"the region to test for interlacing is {gray.shape[1]}x"
                              f"{gray.shape[0]} px: too small")
-        fields.append((field_frame(gray, 0), field_frame(gray, 1)))
-    if len(fields) < 2:
-        return InterlaceDetection(None, None, 0, None)
-    window = cv2.createHanningWindow(fields[0][0].shape[::-1], cv2.CV_32F)
-    ratios, shifts = [], []
-    for (top, bottom), (next_top, _) in pairwise(fields):
-        frame_shift = _shift_px(top, next_top, window)
-        size = float(np.hypot(*frame_shift))
-        if size < MIN_FRAME_SHIFT_PX:
-            continue
-        field_shift = _shift_px(top, bottom, window)
-        ratios.append(float(field_shift @ frame_shift) / size**2)
-        shifts.append(size)
+        if window is None:
+            window = cv2.createHanningWindow(gray.shape[::-1], cv2.CV_32F)
+        top = field_frame(gray, 0)
+        if last is not None:
+            frame_shift = _shift_px(last[0], top, window)
+            size = float(np.hypot(*frame_shift))
+            if size >= MIN_FRAME_SHIFT_PX:  # (the bottom field made whole only then)
+                field_shift = _shift_px(last[0], field_frame(last[1], 1), window)
+                ratios.append(float(field_shift @ frame_shift) / size**2)
+                shifts.append(size)
+        last = (top, gray)
     if not ratios:
         return InterlaceDetection(None, None, 0, None)
     ratio = float(np.median(ratios))
@@ -207,6 +210,19 @@ class InterlaceDecision:
                                      "each pair's again by its heights"
                                      if self.woven else "the first field alone, made whole")
         return record
+
+    @property
+    def undetermined(self) -> str | None:
+        """Set (what to say) when ``auto`` could not tell the fields apart: the belt moved
+        less than :data:`MIN_FRAME_SHIFT_PX` a frame in every frame the detection read, and
+        the clip is read as progressive, which an interlaced clip whose belt starts later is
+        not."""
+        if self.mode != "auto" or self.detection is None or self.detection.order is not None:
+            return None
+        return (f"whether the video is interlaced could not be told: its belt moved less than "
+                f"{MIN_FRAME_SHIFT_PX:g} px a frame in the first {DETECTION_MAX_FRAMES} frames "
+                "(or all of them); it was read as progressive (if it is interlaced, rerun with "
+                "--interlace top-first or bottom-first)")
 
     @property
     def note(self) -> str | None:
