@@ -54,3 +54,27 @@ def test_an_interlaced_clip_is_detected_and_made_whole(tmp_path: Path) -> None:
     # the 140 mm pyramid's top (progressive: 131-137 mm; woven once, one view read 124.9)
     tops = np.array([float(r["max_height_mm"]) for r in whole])
     assert np.all(tops > 128.0) and np.all(tops < 145.0)
+
+
+@pytest.mark.slow  # two renders and a run at 640x360: about 20 s
+def test_interlaced_binocular_clips_are_read_at_their_first_fields(tmp_path: Path) -> None:
+    from motionstereo.pipeline.run_binocular import run_binocular
+    from motionstereo.synth.truth import true_belt_geometry, true_rig
+
+    camera = {"image_size": [640, 360], "focal_px": [500.0, 500.0],
+              "principal_point_px": [320.9, 178.65]}
+    clips = {}
+    for order in ("top-first", None):
+        scene = load_scene("binocular", {"frames": 8, "camera": dict(camera, interlace=order)})
+        clips[order] = render_clip(scene, tmp_path / f"clip-{order}")
+    clip, out = clips["top-first"], tmp_path / "run"
+    summary = run_binocular(clip / "left.mp4", clip / "right.mp4", true_rig(clip),
+                            true_belt_geometry(clip), out)
+    for side in ("left", "right"):
+        record = summary["video_interlace"][side]
+        assert record["used"] == "top-first" and record["frames_from"].startswith("the first")
+        assert record["field_ratio"] == pytest.approx(0.5, abs=0.05)
+    errors = evaluate_run(out, clips[None], force=True)["height_error_objects"]
+    # 8 frames: the woven frames read as progressive IQR 9.8 mm; the first fields 5.6 mm;
+    # the progressive twin 3.8 mm (one disparity step here is ~18 mm of depth)
+    assert errors["iqr_mm"] < 7.0 and abs(errors["median_mm"]) < 2.5
