@@ -262,6 +262,20 @@ def test_a_clip_without_pairs_says_why() -> None:
     assert "stopped" not in short
 
 
+def test_a_belt_that_ran_backwards_is_said_so() -> None:
+    import numpy as np
+
+    from motionstereo.pipeline.run import belt_reversals, reversal_note
+
+    # forward 20 mm a frame, back 30 mm over frames 4-6, a jitter of 0.1 mm, one step back
+    position_mm = np.array([0, 20, 40, 60, 55, 40, 30, 35, 60, 80, 79.9, 60, 70.0])
+    reversals = belt_reversals(position_mm)
+    assert reversals == [(4, 7, pytest.approx(-30.0)), (11, 12, pytest.approx(-19.9))]
+    note = reversal_note(reversals, list(range(100, 113)))
+    assert "2 time(s): frames 104-106 (-30.0 mm), frame 111 (-19.9 mm)" in note
+    assert belt_reversals(np.linspace(0.0, 100.0, 10)) == []
+
+
 @pytest.mark.parametrize("fps", [-5.0, 0.0, float("nan")])
 def test_an_image_folder_with_an_impossible_frame_rate_is_refused(tmp_path: Path,
                                                                   fps: float) -> None:

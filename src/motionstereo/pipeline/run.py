@@ -639,6 +639,9 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         notes.append(no_pair_note(positions / pipeline.px_per_mm,
                                   config.target_baseline_mm(pipeline.px_per_mm),
                                   target_disparity_px=config.target_disparity_px))
+    reversals = belt_reversals(positions / pipeline.px_per_mm)
+    if reversals and has_first_pair:
+        notes.append(reversal_note(reversals, [f.index for f in motion.frames]))
     foreground = _foreground_record(config, pipeline, t["modes"], t["disagreeing"],
                                     t["missed_objects"])
     phantoms = phantom_tally(records)
@@ -680,6 +683,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],
         "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),
+        "reversed_frames": int(sum(stop - start for start, stop, _ in reversals)),
         "belt_travel_total_mm": float((positions.max() - positions.min()) / pipeline.px_per_mm),
         "px_per_mm": pipeline.px_per_mm,
         "belt_distance_mm": float(tally.geometry.belt_distance_mm),
@@ -707,6 +711,42 @@ def _kept_labels(out: Path, index: int) -> np.ndarray:
     if labels is None or labels.ndim != 2:
         raise InputError("unreadable track ids of a kept pair (rerun with --no-resume)", path)
     return labels
+
+
+#: a frame whose belt moved backwards by more than this (mm) ran in reverse: the measured
+#: travel's noise is 0.001-0.01 px, a recorder's jitter well under this
+REVERSE_MIN_MM = 0.5
+
+
+def belt_reversals(position_mm: np.ndarray) -> list[tuple[int, int, float]]:
+    """The stretches where the belt ran backwards.
+
+    Args:
+        position_mm: the belt position of every frame (odometry), shape ``(N,)``, mm.
+
+    Returns:
+        ``(first, stop, travel_mm)`` per stretch: the frames ``first .. stop - 1`` (indices
+        into ``position_mm``) each moved back more than :data:`REVERSE_MIN_MM` from the frame
+        before, ``travel_mm`` (< 0) the belt's travel over the stretch.
+    """
+    position_mm = np.asarray(position_mm, float)
+    step = np.diff(position_mm)
+    back = np.concatenate([[False], step < -REVERSE_MIN_MM, [False]])
+    edges = np.flatnonzero(np.diff(back.astype(np.int8))) + 1  # first reversed, first not
+    return [(int(a), int(b), float(position_mm[b - 1] - position_mm[a - 1]))
+            for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def reversal_note(reversals: list[tuple[int, int, float]], frame_indices: list[int]) -> str:
+    """One line saying where the belt ran backwards (:func:`belt_reversals`) and what the
+    run did about it; ``frame_indices`` are the clip's frame numbers of the positions."""
+    spans = ", ".join(
+        (f"frame {frame_indices[a]}" if b == a + 1
+         else f"frames {frame_indices[a]}-{frame_indices[b - 1]}") + f" ({travel:+.1f} mm)"
+        for a, b, travel in reversals)
+    return (f"the belt ran backwards {len(reversals)} time(s): {spans}; no pair is made "
+            "while it runs backwards, nor until it is past the last pair's later frame again "
+            "(that belt was measured then)")
 
 
 def no_pair_note(position_mm: np.ndarray, target_mm: float, *,
