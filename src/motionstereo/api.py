@@ -673,7 +673,8 @@ _TABLE_TYPES: dict[str, dict[str, str]] = {
                     "footprint_area_mm2": "float64", "centroid_x_mm": "float64",
                     "centroid_y_mm": "float64", "valid_fraction": "float64",
                     "whole_in_view": "bool", "peaks": "int64", "foot_height_mm": "float64",
-                    "resting_on_belt": "bool"},
+                    "resting_on_belt": "bool", "outline_length_mm": "float64",
+                    "outline_width_mm": "float64"},
 }
 
 

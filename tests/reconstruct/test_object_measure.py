@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.reconstruct.measure import (
     EdgeReach,
+    ObjectMeasurement,
     below_an_occluding_edge,
     measure_objects,
+    thin_parts_warning,
     top_height_mm,
     unsupported_points,
 )
@@ -271,6 +275,34 @@ def test_a_thin_tail_belongs_to_the_footprint_and_the_belt_margin_does_not() -> 
     (b,) = measure_objects(belt, ((belt > 0) | flat).astype(np.int32), xyz_belt, **kwargs)
     assert b.length_mm == pytest.approx(100.0, abs=1.0)
     assert b.width_mm == pytest.approx(30.0, abs=0.6)
+
+
+def test_a_tail_too_thin_to_measure_is_in_the_outline_and_said_so() -> None:
+    """A tail fin 0.3 mm thick read with 0.5 mm of noise stands clear of the belt neither
+    pixel by pixel nor as a region: the length is the body's, the outline's the whole
+    object's, and the run's warning names the object."""
+    height, xyz = trace_box((50.0, 150.0, -20.0, 10.0, 25.0))
+    tail = _with_thin_tail(height, xyz, np.random.default_rng(7), 0.3, 0.5)
+    labels = ((height > 0) | tail).astype(np.int32)
+    kwargs = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM}
+    (m,) = measure_objects(height, labels, xyz, **kwargs)
+    assert m.length_mm == pytest.approx(100.0, abs=1.0)
+    assert m.outline_length_mm == pytest.approx(125.0, abs=1.0)
+    assert m.outline_width_mm == pytest.approx(30.0, abs=0.6)
+    box_only = (height > 3.0).astype(np.int32)
+    (b,) = measure_objects(height, box_only, xyz, **kwargs)
+    assert b.outline_length_mm == pytest.approx(b.length_mm, abs=1.0)
+
+    def records(*views: ObjectMeasurement) -> list[dict]:
+        return [{"pair": k, "objects": [{**v.to_dict(), "track_id": 3}]}
+                for k, v in enumerate(views)]
+
+    said = thin_parts_warning(records(m, m, b))
+    assert said is not None and "1 object(s) (track 3)" in said
+    assert thin_parts_warning(records(b, b, m)) is None  # one view in three: noise
+    cut = replace(m, whole_in_view=False)
+    assert thin_parts_warning(records(b, b, cut, cut, cut)) is None  # its whole views rule
+    assert thin_parts_warning(records(cut, cut)) is None  # never whole: warned as such
 
 
 def cv2_dilate(mask: np.ndarray, radius_px: int) -> np.ndarray:

@@ -102,8 +102,9 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: version is redone, not resumed): 2 = objects measured on their own outlines, from above;
 #: 4 = the objects' separate tops counted (``peaks``); 5 = what reads below the belt blanked
 #: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped;
-#: 6 = where the objects' faces meet the belt (``foot_height_mm``)
-PRODUCTS_VERSION = 6
+#: 6 = where the objects' faces meet the belt (``foot_height_mm``); 7 = the sizes of the
+#: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``)
+PRODUCTS_VERSION = 7
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
@@ -112,7 +113,8 @@ PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "t
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
-                  "peaks", "foot_height_mm", "resting_on_belt"]
+                  "peaks", "foot_height_mm", "resting_on_belt", "outline_length_mm",
+                  "outline_width_mm"]
 
 
 #: belt kept around the objects in ``clouds="objects"``: their low rims and the belt they

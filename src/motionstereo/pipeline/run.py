@@ -59,6 +59,7 @@ from motionstereo.reconstruct.measure import (
     never_whole_warning,
     objects_of_tracks,
     off_belt_warning,
+    thin_parts_warning,
     tracks_off_belt,
 )
 from motionstereo.segment.base import make_segmenter, segmentation_margin_px
@@ -593,12 +594,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
-    merged = merged_objects_warning(t["records"])
-    if merged:
-        warnings.append(merged)
-    cut = never_whole_warning(t["records"])
-    if cut:
-        warnings.append(cut)
+    warnings.extend(w for w in (merged_objects_warning(t["records"]),
+                                thin_parts_warning(t["records"]),
+                                never_whole_warning(t["records"])) if w)
     if t["at_height_limit"]:
         tracks = list(set().union(*t["at_height_limit"].values()))
         warnings.append(

@@ -147,6 +147,11 @@ class ObjectMeasurement:
         peaks: the separate tops of its heights (:func:`count_height_peaks`); 2 or more:
             two or more objects touching, read as one (their sizes are the union's), or
             heights broken by wrong matches or a wrong belt travel.
+        outline_length_mm, outline_width_mm: the same rectangle's sides around all of its
+            labelled points (the segmenter's outline), its parts too thin to stand clear of
+            the belt's noise included: a fish's tail fin 0.5-1.5 mm thick, but also a
+            shadow or a stain the outline took in. Where they exceed ``length_mm`` /
+            ``width_mm`` much, the object has such a part (:func:`thin_parts_warning`).
         foot_height_mm: the height at which its faces seen towards the camera meet the belt
             (:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm`): about 0 for an
             object resting on the belt; None where no face is seen wide enough (or no nadir
@@ -167,6 +172,8 @@ class ObjectMeasurement:
     at_height_limit: bool = False
     peaks: int = 1
     foot_height_mm: float | None = None
+    outline_length_mm: float | None = None
+    outline_width_mm: float | None = None
 
     def to_dict(self) -> dict:
         """Plain dictionary (for CSV / JSON)."""
@@ -258,6 +265,7 @@ def measure_objects(
                              else foot, area_mm2)
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
+        outline = _outline_of_region(xyz[sub], region)
         out.append(ObjectMeasurement(
             track_id=int(track_id), length_mm=float(max(a, b)), width_mm=float(min(a, b)),
             max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
@@ -270,6 +278,8 @@ def measure_objects(
                                      min_height_mm=min_height_mm),
             foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, (in_view, validity),
                                         nadir_px, belt_distance_mm),
+            outline_length_mm=max(outline, default=None),
+            outline_width_mm=min(outline, default=None),
         ))
     return out
 
@@ -555,6 +565,42 @@ def never_whole_warning(records: list[dict]) -> str | None:
             "those of a part (whole_in_view in objects.csv, whole_views in tracks.csv)")
 
 
+#: an object whose outline (all its labelled points) is longer than its footprint (its
+#: points standing clear of the belt) by this share and :data:`THIN_PART_MIN_MM` in most of
+#: the pairs that see it whole has a part too thin to measure: an 80 x 18 x 10 mm fish on
+#: lab-sd, its tail fan 0.5-1.5 mm thick, read 43-81 mm long (median 52) and 91 mm outlined
+#: with the margin, 82 without; the clean clips' objects 0-2 %
+THIN_PART_MIN_SHARE = 0.12
+THIN_PART_MIN_MM = 6.0
+
+
+def thin_parts_warning(records: list[dict]) -> str | None:
+    """The run's warning about objects with parts too thin for their heights to tell from
+    the belt (a fish's tail fin), or an outline that took in something flat beside them (a
+    shadow, a stain), from its pair records (``pairs/<pair>.json``): their outline is longer
+    than their footprint (``outline_length_mm`` against ``length_mm``, by
+    :data:`THIN_PART_MIN_SHARE` and :data:`THIN_PART_MIN_MM`) in at least half of the pairs
+    that see them whole (an object never seen whole is warned about as such,
+    :func:`never_whole_warning`: a cut outline says nothing); None when there is none."""
+    whole: dict[int, list[bool]] = {}
+    for record in records:
+        for o in record.get("objects", []):
+            outline, length = o.get("outline_length_mm"), o.get("length_mm")
+            if outline is None or length is None or not o.get("whole_in_view", True):
+                continue
+            whole.setdefault(int(o["track_id"]), []).append(
+                outline - length >= THIN_PART_MIN_MM
+                and outline >= (1.0 + THIN_PART_MIN_SHARE) * length)
+    thin = [tid for tid, longer in whole.items() if 2 * sum(longer) >= len(longer)]
+    if not thin:
+        return None
+    return (f"{objects_of_tracks(thin)} have an outline longer than the part of them that "
+            "stands clear of the belt: a part too thin for its height to be measured (a "
+            "fish's tail fin: the object is then as long as its outline) or something flat "
+            "the outline took in (a shadow, a stain: then as long as measured); length_mm "
+            "is the part standing clear, outline_length_mm the outline (objects.csv)")
+
+
 def track_feet(records: list[dict]) -> dict[int, list[float]]:
     """Each track's ``foot_height_mm`` over the pairs that see its feet (pair records, in
     order); tracks whose feet no pair sees are absent."""
@@ -618,6 +664,18 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     if outline.sum() < min_area_px:
         outline = whole_foot
     (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
+    return float(a), float(b)
+
+
+def _outline_of_region(xyz_box_mm: np.ndarray, region: np.ndarray) -> tuple[float, ...]:
+    """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of all of an
+    object's labelled points with a position (``region``: its box's ``(h, w)`` bool); empty
+    where fewer than 3 have one."""
+    xy = xyz_box_mm[region][:, :2].astype(np.float32)
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    if len(xy) < 3:
+        return ()
+    (_, _), (a, b), _ = cv2.minAreaRect(xy)
     return float(a), float(b)
 
 
