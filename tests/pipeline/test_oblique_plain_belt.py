@@ -269,3 +269,53 @@ def test_specks_beside_a_top_past_the_end_and_the_belt_do_not_cut_it() -> None:
     assert cut_core(on_belt)
     unseen = np.zeros(shape, bool)
     assert not cut_core(unseen)
+
+
+
+def test_the_margin_of_belt_at_the_rois_end_does_not_cut_an_object() -> None:
+    """An object the ROI's end cuts is marked cut where it stands at the end's column with
+    what is just past the end neither its part nor belt (``_mark_cut_at_ends``). It stood
+    wherever its outline reached the end column, and the outline holds the segmenter's
+    margin of belt: behind a tall object the belt it hid in the earlier frame reads at its
+    height past the end (occluded, filled from it), and `oblique-sd`'s box (pairs 7-9) and
+    cylinder (pair 22), which the camera saw whole, were cut where only the margin of their
+    rounded outlines reached the end. The object now stands at the end where its core (the
+    outline less the margin, taken as going on past the end) does: one going on past the
+    end is still cut, and so is one whose straight side lies within the margin of the end
+    (there the margin is not told from the core: not fixed)."""
+    from types import SimpleNamespace
+
+    from motionstereo.pipeline.monocular import MotionStereoPipeline
+    from motionstereo.stereo import result as vbits
+
+    shape, margin = (120, 200), 3
+    belt_box = (slice(40, 120), slice(100, 200))  # the belt ROI: rows 40 on, columns 100 on
+    past = np.zeros(shape, bool)
+    past[belt_box[0], 99] = True  # the column just past the ROI's end
+    fake = SimpleNamespace(_past_ends=past, _belt_box=belt_box,
+                           config=SimpleNamespace(foreground_grow_mm=2.0))
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1,) * 2)
+
+    def marked(seen: np.ndarray) -> int:
+        """Pixels marked cut beside an object the segmenter saw at ``seen``, its outline
+        with the margin, cut at the ROI's end; past the end the belt it hid in the earlier
+        frame (columns 92-99) is filled at its height."""
+        outline = cv2.dilate(seen.astype(np.uint8), disk).astype(bool)
+        on_belt = outline.copy()
+        on_belt[:, :100] = False
+        heights = np.zeros(shape, np.float32)
+        heights[outline] = 130.0
+        heights[50:100, 92:100] = 130.0
+        validity = np.full(shape, vbits.VALID, np.uint16)
+        validity[50:100, 92:100] |= vbits.OCCLUDED | vbits.FILLED
+        MotionStereoPipeline._mark_cut_at_ends(fake, on_belt, on_belt, heights, validity,
+                                               margin)
+        return int(np.count_nonzero(validity & vbits.CUT_OFF_BELT))
+
+    v, u = np.mgrid[:shape[0], :shape[1]]
+    round_at = lambda first: (v - 75) ** 2 + (u - first - 20) ** 2 <= 20 ** 2  # noqa: E731
+    assert marked(round_at(103)) == 0  # 3 px from the end: cut before
+    assert marked(round_at(90)) > 0  # going on past the end
+    side = np.zeros(shape, bool)
+    side[60:90, 102:160] = True
+    assert marked(side) > 0  # a straight side 2 px from the end

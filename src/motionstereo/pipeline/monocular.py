@@ -1322,7 +1322,7 @@ class MotionStereoPipeline:
         if kept is not None and contact is not None and contact.applied:
             foreground, recon = self._parts_off_belt_rescaled(setup, kept, foreground,
                                                               (disparity, confidence, validity),
-                                                              baseline_mm, recon)
+                                                              baseline_mm, recon, margin)
         self._cut_at_ends_to_cores(validity, foreground, margin)
         t3 = time.perf_counter()
         if contact_margin is None and self._floor_cut_off(setup, contact, offset + min_d):
@@ -1597,7 +1597,7 @@ class MotionStereoPipeline:
             foreground, check = self._objects_among_unpainted(
                 disparity, setup.baseline_mm, setup.segmented, unpainted & ~self._not_belt)
         foreground = self._with_parts_off_belt(foreground, setup.still_off_belt, disparity,
-                                               validity, setup.baseline_mm)
+                                               validity, setup.baseline_mm, margin)
         return foreground, check, margin
 
     def _checks_phantoms(self, pair: StereoPair) -> bool:
@@ -2136,8 +2136,8 @@ class MotionStereoPipeline:
         return box & self.off_belt
 
     def _with_parts_off_belt(self, foreground: np.ndarray, static: np.ndarray,
-                             disparity: np.ndarray, validity: np.ndarray, baseline_mm: float
-                             ) -> np.ndarray:
+                             disparity: np.ndarray, validity: np.ndarray, baseline_mm: float,
+                             margin_px: int) -> np.ndarray:
         """The objects on the belt with their parts that show beyond it (a tall object's top
         under an oblique camera).
 
@@ -2149,7 +2149,8 @@ class MotionStereoPipeline:
         (a point of an object, followed down towards the nadir by ``Z_b / (Z_b - h)``, lands
         on the object's footprint, and the camera sees the object wherever its footprint
         is). It must also join an object on the belt. Off-belt pixels that fail are the
-        surroundings: no height, :data:`~motionstereo.stereo.result.OFF_BELT`.
+        surroundings: no height, :data:`~motionstereo.stereo.result.OFF_BELT`. ``margin_px``
+        is the margin of belt around the objects' outlines (:meth:`_mark_cut_at_ends`).
         """
         on_belt = foreground & ~self.off_belt
         if not self.off_belt.any() or not on_belt.any():
@@ -2188,22 +2189,37 @@ class MotionStereoPipeline:
         # stands above it but not over an object is a plain belt's mismatch (the band an
         # object left between the frames); an object the end cuts is told at the end's line
         self._mark_cut_off_belt(parts, candidates & ~above & ~self._belt_ends, validity)
-        self._mark_cut_at_ends(on_belt, parts, heights, validity)
+        self._mark_cut_at_ends(on_belt, parts, heights, validity, margin_px)
         return parts
 
     def _mark_cut_at_ends(self, on_belt: np.ndarray, parts: np.ndarray, heights: np.ndarray,
-                          validity: np.ndarray) -> None:
+                          validity: np.ndarray, margin_px: int) -> None:
         """Mark (in place, :data:`~motionstereo.stereo.result.CUT_OFF_BELT`) the pixels just
         beyond the belt ROI's ends along the belt next to an object standing there (its
         pixels at the ROI's last column above ``foreground_grow_mm``) that are neither part of
         it nor belt (matched, or filled, at most ``foreground_grow_mm`` high): the object
         goes on past the end unmeasured, so that it is not called whole. (At a box's foot
-        on ``oblique-sd`` the matcher fills a few such pixels at 0 mm.)"""
+        on ``oblique-sd`` the matcher fills a few such pixels at 0 mm.)
+
+        The object stands at the end where its core does (its outline less the margin of
+        ``margin_px`` of belt around it, the end's column taken as going on past the end):
+        the margin a segmenter adds is belt, and behind a tall object the belt it hid in the
+        earlier frame reads at its height past the end (occluded or mismatched, filled from
+        it): where only the margin of a rounded outline reached the end, ``oblique-sd``'s box
+        (pairs 7-9) and cylinder (pair 22) were cut although the camera saw them whole.
+        (Along a side within the margin of the end the core is not told from the margin:
+        such an object is still cut.)"""
         if not self._past_ends.any():
             return
         grow = self.config.foreground_grow_mm
+        core = on_belt
+        if margin_px > 0:
+            disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+            core = np.zeros_like(on_belt)
+            core[self._belt_box] = cv2.erode(on_belt[self._belt_box].astype(np.uint8), disk,
+                                             borderType=cv2.BORDER_REPLICATE).astype(bool)
         with np.errstate(invalid="ignore"):
-            standing = on_belt & (heights > grow)
+            standing = core & (heights > grow)
             belt = ((validity & vbits.VALID) > 0) & (heights <= grow)
         beside = dilated(standing, np.ones((3, 3), np.uint8))
         cut = self._past_ends & beside & ~parts & ~belt
@@ -2241,8 +2257,8 @@ class MotionStereoPipeline:
                                  kept: tuple[np.ndarray, np.ndarray, np.ndarray],
                                  foreground: np.ndarray,
                                  match: tuple[np.ndarray, np.ndarray, np.ndarray],
-                                 baseline_mm: float, recon: Reconstruction
-                                 ) -> tuple[np.ndarray, Reconstruction]:
+                                 baseline_mm: float, recon: Reconstruction,
+                                 margin_px: int) -> tuple[np.ndarray, Reconstruction]:
         """The objects with their parts beyond the belt found again at the baseline the belt
         contact set (:meth:`_with_parts_off_belt` on the match ``kept`` before the
         surroundings were blanked), and the reconstruction with them.
@@ -2255,12 +2271,12 @@ class MotionStereoPipeline:
         objects (with their match: ``match`` is the pair's disparity, confidence and
         validity, changed in place), and the pixels that stand above the belt but not over
         an object are marked :data:`~motionstereo.stereo.result.CUT_OFF_BELT` where they
-        join one.
+        join one. ``margin_px``: the margin of belt around the objects' outlines.
         """
         k_disparity, k_confidence, k_validity = kept
         disparity, confidence, validity = match
         parts = self._with_parts_off_belt(foreground & ~self.off_belt, setup.still_off_belt,
-                                          k_disparity, k_validity, baseline_mm)
+                                          k_disparity, k_validity, baseline_mm, margin_px)
         new = parts & ~foreground
         # beyond the ROI's ends the match at this baseline decides what is cut
         validity[self._past_ends & ~foreground] &= ~vbits.CUT_OFF_BELT
