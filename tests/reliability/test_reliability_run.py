@@ -276,6 +276,16 @@ def test_a_belt_that_ran_backwards_is_said_so() -> None:
     assert belt_reversals(np.linspace(0.0, 100.0, 10)) == []
 
 
+def test_pairs_longer_than_the_baseline_asked_for_are_said_so() -> None:
+    from motionstereo.pipeline.run import long_baseline_note
+
+    note = long_baseline_note([120.0, 123.99, 124.2], 62.0, 0.05)  # lab-sd at 5 fps: 124
+    assert note is not None and "120.0-124.2 mm" in note and "62.0 mm" in note
+    assert "baselines 124.0 mm" in long_baseline_note([123.97, 123.99], 62.0, 0.05)
+    assert long_baseline_note([62.5, 64.0, 61.0], 62.0, 0.05) is None
+    assert long_baseline_note([], 62.0, 0.05) is None
+
+
 @pytest.mark.parametrize("fps", [-5.0, 0.0, float("nan")])
 def test_an_image_folder_with_an_impossible_frame_rate_is_refused(tmp_path: Path,
                                                                   fps: float) -> None:

@@ -640,6 +640,11 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     reversals = belt_reversals(positions / pipeline.px_per_mm)
     if reversals and has_first_pair:
         notes.append(reversal_note(reversals, [f.index for f in motion.frames]))
+    longer = long_baseline_note([float(r["baseline_mm"]) for r in records],
+                                config.target_baseline_mm(pipeline.px_per_mm),
+                                config.baseline_tolerance)
+    if longer:
+        notes.append(longer)
     foreground = _foreground_record(config, pipeline, t["modes"], t["disagreeing"],
                                     t["missed_objects"])
     phantoms = phantom_tally(records)
@@ -745,6 +750,21 @@ def reversal_note(reversals: list[tuple[int, int, float]], frame_indices: list[i
     return (f"the belt ran backwards {len(reversals)} time(s): {spans}; no pair is made "
             "while it runs backwards, nor until it is past the last pair's later frame again "
             "(that belt was measured then)")
+
+
+def long_baseline_note(baselines_mm: list[float], target_mm: float, tolerance: float
+                       ) -> str | None:
+    """A note when most pairs' baselines exceed the one asked for beyond its tolerance: the
+    belt moved farther than that between consecutive frames (a low frame rate, a fast belt),
+    so each pair is two consecutive frames; None otherwise (or without pairs)."""
+    if not baselines_mm or np.median(baselines_mm) <= target_mm * (1.0 + tolerance):
+        return None
+    low, high = f"{min(baselines_mm):.1f}", f"{max(baselines_mm):.1f}"
+    return (f"the belt moved farther between frames than the {target_mm:.1f} mm baseline "
+            f"asked for (+{tolerance:.0%}): pairs are consecutive frames, their baselines "
+            f"{low if low == high else low + '-' + high} mm (pairs.csv); a low frame rate "
+            "or a fast belt (heights stay right; more of the belt beside tall objects is hidden "
+            "in one frame)")
 
 
 def no_pair_note(position_mm: np.ndarray, target_mm: float, *,
