@@ -53,7 +53,11 @@ from motionstereo.pipeline.products import (
 )
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.pipeline.writer import Measuring, PairProducts, RunWriter, same_settings
-from motionstereo.reconstruct.measure import merged_objects_warning, never_whole_warning
+from motionstereo.reconstruct.measure import (
+    merged_objects_warning,
+    never_whole_warning,
+    thin_parts_warning,
+)
 from motionstereo.segment.base import Segmenter, segmentation_margin_px
 from motionstereo.segment.tracking import InstanceTracker
 from motionstereo.video.fingerprint import clip_fingerprint
@@ -521,12 +525,8 @@ class BinocularObjects:
                   if isinstance(r.get("belt_level_mm"), (int, float))}
         off = sorted(p for p, v in levels.items() if abs(v) > BELT_LEVEL_LIMIT_MM)
         record["pairs_belt_off_plane"] = off
-        merged = merged_objects_warning(records)
-        if merged:
-            warnings.append(merged)
-        cut = never_whole_warning(records)
-        if cut:
-            warnings.append(cut)
+        warnings.extend(w for w in (merged_objects_warning(records), thin_parts_warning(records),
+                                    never_whole_warning(records)) if w)
         if off:
             worst = max((levels[p] for p in off), key=abs)
             warnings.append(
