@@ -35,6 +35,7 @@ from motionstereo.pipeline.run import (
     run_clip,
     unreliable_travel_warning,
 )
+from motionstereo.pipeline.surroundings import SurroundingsBackground
 from motionstereo.reconstruct.model_files import build_object_models
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
@@ -160,6 +161,45 @@ def test_plain_surroundings_beside_a_moving_top_are_still() -> None:
     wide = _static(later, earlier, window_px=_STATIC_WINDOW_PX)
     assert not wide[edge - 2 : edge].any()  # the wider window: 2-3 px of surroundings moved
     assert np.mean(~wide[edge - 3]) > 0.5
+
+
+def test_the_band_a_top_uncovers_beyond_the_belt_shows_the_surroundings() -> None:
+    """A textured top moving past the belt's far edge over plain static surroundings (H.264's
+    +/-1 DN): behind its trailing end lies the band it uncovered between the pair's frames.
+    That band changed (the top was there in the earlier frame), so the pair's own test calls
+    it moved, and the matcher gave the surround shown there a height whose point fell on the
+    box (oblique-sd: 9-14 px behind the box's trailing end read 84-111 mm, the box 183-233 mm
+    wide in 5 of its 31 whole views). The surroundings' background, learnt where nothing
+    moved in the frames before, tells it: the band reads the background, the top does not."""
+    rng = np.random.default_rng(5)
+    rows, cols, top_px, step_px, pair_frames = 40, 260, 90, 12, 3
+    texture = cv2.GaussianBlur(rng.normal(size=(rows, 2 * cols)).astype(np.float32), (0, 0), 1.0)
+    texture = 150.0 + 40.0 * texture / texture.std()
+    surround = 64.0 + 6.0 * np.linspace(0, 1, cols)[None, :]  # plain, a little vignetting
+    background = SurroundingsBackground([(0, rows)])
+    frames = []
+    for k in range(16):
+        frame = surround + rng.normal(0.0, 1.0, (rows, cols))
+        start = -top_px + step_px * k  # the top enters from the left, moving along +u
+        c0, c1 = max(start, 0), min(start + top_px, cols)
+        if c1 > c0:  # the top's texture moves with it
+            frame[:, c0:c1] = texture[:, c0 - start + 200 : c1 - start + 200]
+        frames.append(np.clip(frame, 0, 255).astype(np.uint8))
+        background.observe(frames[-1])
+        background.keep_for(k)
+    left_index = 15
+    left, right = frames[left_index], frames[left_index - pair_frames]
+    end = -top_px + step_px * left_index  # the top's trailing end in the later frame
+    band = slice(end - step_px * pair_frames + 2, end - 2)  # uncovered since the earlier one
+    moved = ~_static(left, right, window_px=_MOVED_WINDOW_PX)
+    assert moved[:, band].mean() > 0.9  # the pair's test calls the band moved: no help
+    shows = background.shows_background(left_index, left, left.shape)
+    assert shows[2:-2, band].mean() > 0.95
+    assert not shows[:, end + 2 : end + top_px - 2].any()  # the top is not the background
+    assert shows[2:-2, end + top_px + 2 :].mean() > 0.95  # nor the surroundings ahead of it
+    # nothing is the background before it was learnt, nor for a frame it was not kept for
+    assert not SurroundingsBackground([(0, rows)]).shows_background(0, left, left.shape).any()
+    assert not background.shows_background(99, left, left.shape).any()
 
 
 def test_a_pair_with_no_measured_travel_is_called_unreliable() -> None:

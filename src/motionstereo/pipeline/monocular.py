@@ -81,6 +81,7 @@ from motionstereo.pipeline.preprocess import (
     without_right_counterpart,
 )
 from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
+from motionstereo.pipeline.surroundings import SurroundingsBackground
 from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
@@ -622,6 +623,8 @@ class MotionStereoPipeline:
         half = _STATIC_WINDOW_PX // 2
         self._off_belt_bands = [(max(0, int(r[0]) - half), min(h, int(r[-1]) + 1 + half))
                                 for r in runs]
+        #: what the static surroundings there look like, learnt frame by frame
+        self._surroundings = SurroundingsBackground(self._off_belt_bands)
         self._frame0 = 0  # the clip's number of the first frame processed (see process)
         #: ``(left, right)`` frames of the pairs the lead-in's frames completed (not made): a
         #: run over the clip from its start made the same pair at the same frame exactly when
@@ -739,6 +742,7 @@ class MotionStereoPipeline:
         self.unmoved_frames = buffer.unmoved_frames  # filled as the frames come
         self.travel_scatter = TravelScatter()
         self._last_t_s = None
+        self._surroundings.reset()
         if self.segmenter is not None:
             self.segmenter.reset()
         self._completed = self._emitted = 0
@@ -850,9 +854,13 @@ class MotionStereoPipeline:
             fg = correct_rolling_shutter(
                 fg.astype(np.uint8), self._row_time, odo.speed_px_s,
                 interpolation=cv2.INTER_NEAREST).astype(bool)
+        if self._off_belt_bands:
+            self._surroundings.observe(aligned)
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
                                          odo.position_sigma_px, fields))
         if pair is not None:
+            if self._off_belt_bands:
+                self._surroundings.keep_for(pair.left.index)
             pair = self._aligned_across(self._with_scatter(pair))
         if self.progress is not None:
             self.progress("frames", i + 1, None)
@@ -1921,6 +1929,11 @@ class MotionStereoPipeline:
             static[y0:y1] = _static(left, right)
             still[y0:y1] = _static(left, right, window_px=_MOVED_WINDOW_PX)
         static &= self.off_belt
+        # ... and those across the belt that read the surroundings' background (a band a
+        # top uncovered between the frames changed, but shows the surroundings: no part of
+        # the object); not on the belt's rows past its ends, where the belt goes on
+        still |= self._surroundings.shows_background(pair.left.index, pair.left.image,
+                                                     self.off_belt.shape) & ~self._belt_ends
         still &= self.off_belt
         self._local.static = (pair, (static, still))
         return static, still
