@@ -81,7 +81,11 @@ from motionstereo.pipeline.preprocess import (
     without_right_counterpart,
 )
 from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
-from motionstereo.pipeline.surroundings import SurroundingsBackground
+from motionstereo.pipeline.surroundings import (
+    KEPT_PAIRS,
+    STILL_WINDOW_PX,
+    SurroundingsBackground,
+)
 from motionstereo.reconstruct.belt_contact import ContactCorrection, belt_contact_travel
 from motionstereo.reconstruct.reproject import (
     AlignedCamera,
@@ -618,13 +622,11 @@ class MotionStereoPipeline:
         self._grey_cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._grey_lock = threading.Lock()
         # row bands holding the room beyond the belt, widened by _static's window
-        rows = np.flatnonzero(self.off_belt.any(axis=1))
-        runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1) if rows.size else []
-        half = _STATIC_WINDOW_PX // 2
-        self._off_belt_bands = [(max(0, int(r[0]) - half), min(h, int(r[-1]) + 1 + half))
-                                for r in runs]
-        #: what the static surroundings there look like, learnt frame by frame
-        self._surroundings = SurroundingsBackground(self._off_belt_bands)
+        self._off_belt_bands = _row_bands(self.off_belt, _STATIC_WINDOW_PX // 2)
+        #: what the static surroundings across the belt look like, learnt frame by frame
+        self._surroundings = SurroundingsBackground(
+            _row_bands(self.off_belt & ~self._belt_ends, STILL_WINDOW_PX // 2),
+            keep_pairs=max(KEPT_PAIRS, self.workers + 3))
         self._frame0 = 0  # the clip's number of the first frame processed (see process)
         #: ``(left, right)`` frames of the pairs the lead-in's frames completed (not made): a
         #: run over the clip from its start made the same pair at the same frame exactly when
@@ -854,12 +856,12 @@ class MotionStereoPipeline:
             fg = correct_rolling_shutter(
                 fg.astype(np.uint8), self._row_time, odo.speed_px_s,
                 interpolation=cv2.INTER_NEAREST).astype(bool)
-        if self._off_belt_bands:
+        if self._surroundings.bands:
             self._surroundings.observe(aligned)
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
                                          odo.position_sigma_px, fields))
         if pair is not None:
-            if self._off_belt_bands:
+            if self._surroundings.bands:
                 self._surroundings.keep_for(pair.left.index)
             pair = self._aligned_across(self._with_scatter(pair))
         if self.progress is not None:
@@ -1931,9 +1933,12 @@ class MotionStereoPipeline:
         static &= self.off_belt
         # ... and those across the belt that read the surroundings' background (a band a
         # top uncovered between the frames changed, but shows the surroundings: no part of
-        # the object); not on the belt's rows past its ends, where the belt goes on
-        still |= self._surroundings.shows_background(pair.left.index, pair.left.image,
-                                                     self.off_belt.shape) & ~self._belt_ends
+        # the object), in regions of the smallest object's size or more (a textured top's
+        # dark specks read it by chance); not on the belt's rows past its ends, where the
+        # belt goes on
+        shows = self._surroundings.shows_background(pair.left.index, pair.left.image,
+                                                    self.off_belt.shape)
+        still |= _without_specks(shows & ~self._belt_ends, self._min_object_px)
         still &= self.off_belt
         self._local.static = (pair, (static, still))
         return static, still
@@ -2601,6 +2606,14 @@ def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
     keep = stats[:, cv2.CC_STAT_AREA] >= min_px
     keep[0] = False
     return keep[labels]
+
+
+def _row_bands(mask: np.ndarray, half_px: int) -> list[tuple[int, int]]:
+    """``(y0, y1)`` bands of the rows holding ``mask``, each widened by ``half_px`` rows."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    runs = np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1) if rows.size else []
+    h = mask.shape[0]
+    return [(max(0, int(r[0]) - half_px), min(h, int(r[-1]) + 1 + half_px)) for r in runs]
 
 
 def _beyond_the_ends(off_belt: np.ndarray, belt_box: tuple[slice, slice]
