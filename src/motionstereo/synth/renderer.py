@@ -148,6 +148,35 @@ class _Hits:
 
 
 @dataclass
+class _Rays:
+    """What a set of rays from one camera centre makes that no instant changes.
+
+    The rays of a view are the same at every capture and motion-blur instant, so these are
+    computed once per view (:meth:`Renderer._view_rays`) by the same expressions that each
+    trace evaluated before: the same bits, without the per-trace cost (the directions'
+    ``(N, 3) @ (3, 3)`` product alone was a sixth of a trace).
+    """
+
+    c: np.ndarray  # (3,) the centre, world mm
+    d: np.ndarray  # (N, 3) directions, world (t along d = camera Z)
+    finite: np.ndarray  # (N,) bool: every component of d finite
+    d_unit: np.ndarray  # (N, 3) unit directions
+    t_plane: np.ndarray  # (N,) distance to the plane z = 0 (inf: the ray does not go down)
+    #: the objects' culling terms (:meth:`Renderer._may_hit_objects`), made on first use
+    culling: tuple[np.ndarray, ...] | None = None
+
+
+def _rays_from(pose: CameraPose, rays_cam: np.ndarray) -> _Rays:
+    """The :class:`_Rays` of ``(N, 3)`` camera rays (Z = 1) seen from ``pose``."""
+    d = rays_cam @ pose.rotation_world_from_cam.T  # t along d = camera Z
+    c = pose.centre_world_mm
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_plane = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
+    return _Rays(c, d, np.all(np.isfinite(d), axis=1),
+                 d / np.linalg.norm(d, axis=1, keepdims=True), t_plane)
+
+
+@dataclass
 class _Surface:
     """Material of each hit point (see :meth:`Renderer._surface_at`)."""
 
@@ -239,6 +268,7 @@ class Renderer:
                 ray_scene.objects[int(ray_scene.scene.add_triangles(mesh))] = obj
             self._ray_scenes.append(ray_scene)
         self._rays_cache: dict[int, np.ndarray] = {}
+        self._view_rays_cache: dict[tuple, _Rays] = {}
         _check_lens_invertible(self.camera, self._rays_cam(1))
         light = np.asarray(scene["lighting"]["direction"], float)
         self._light = light / np.linalg.norm(light)
@@ -510,6 +540,14 @@ class Renderer:
             self._rays_cache[ss] = rays
         return self._rays_cache[ss]
 
+    def _view_rays(self, pose: CameraPose, ss: int) -> _Rays:
+        """The :class:`_Rays` of the ``ss`` x ``ss`` supersampled pixel rays from ``pose``
+        (kept per pose: a view's pose is fixed, so every capture reuses them)."""
+        key = (ss, pose.rotation_world_from_cam.tobytes(), pose.centre_world_mm.tobytes())
+        if key not in self._view_rays_cache:
+            self._view_rays_cache[key] = _rays_from(pose, self._rays_cam(ss).reshape(-1, 3))
+        return self._view_rays_cache[key]
+
     # ------------------------------------------------------------------ rendering
     def render(
         self, t_start_s: float, *, view: str = "left", frame_index: int = 0
@@ -527,24 +565,27 @@ class Renderer:
         pose = camera_pose_from_scene(self.scene, view)
         h, w = self.camera.height, self.camera.width
         ss = self.supersample
-        rays = self._rays_cam(ss)
+        rays = self._view_rays(pose, ss)
         n_blur = self.blur_samples
         rows = np.arange(h)
         row_offsets_s = self.row_offsets_s()
         accum = np.zeros((h, ss, w, ss, 3), np.float32)
         truth = None
-        shape = rays.shape[:-1]
+        shape = (h, ss, w, ss)
         row_of_ray = np.broadcast_to(rows[:, None, None, None], shape).ravel()
         for j in range(n_blur):
             t_rows = t_start_s + row_offsets_s + (j + 0.5) / n_blur * self.exposure_s
-            out = self._trace(pose, rays.reshape(-1, 3), t_rows[row_of_ray], frame_index)
+            # the belt's travel is a function of the instant alone: once a row, not a ray
+            belt_rows = self.profile.travel_mm(t_rows)
+            out = self._trace(rays, t_rows[row_of_ray], frame_index,
+                              belt_mm=belt_rows[row_of_ray])
             accum += out[0].reshape(*shape, 3)
             if ss == 1 and n_blur % 2 == 1 and j == n_blur // 2:
                 truth = tuple(a.reshape(h, w) for a in out[1:])
         if truth is None:
-            centre = self._rays_cam(1).reshape(-1, 3)
             t_rows = self.row_times_s(t_start_s)
-            out = self._trace(pose, centre, np.repeat(t_rows, w), frame_index)
+            out = self._trace(self._view_rays(pose, 1), np.repeat(t_rows, w), frame_index,
+                              belt_mm=np.repeat(self.profile.travel_mm(t_rows), w))
             truth = tuple(a.reshape(h, w) for a in out[1:])
         image = accum.mean(axis=(1, 3)) / n_blur
         image = self._sensor(image)
@@ -573,50 +614,50 @@ class Renderer:
         rays = self.camera.unproject(np.asarray(uv, float))
         t = np.broadcast_to(np.asarray(t_s, float), (len(rays),))
         pose = camera_pose_from_scene(self.scene, view)
-        _, depth, height, ids = self._trace(pose, rays, t, frame_index)
+        _, depth, height, ids = self._trace(_rays_from(pose, rays), t, frame_index)
         return depth, height, ids
 
     def _trace(
-        self, pose: CameraPose, rays_cam: np.ndarray, t_ray: np.ndarray, frame_index: int
+        self, rays: _Rays, t_ray: np.ndarray, frame_index: int,
+        belt_mm: np.ndarray | None = None,
     ) -> tuple[np.ndarray, ...]:
-        """Trace ``(N, 3)`` camera rays (Z = 1) at instants ``t_ray``; flat outputs."""
-        d = rays_cam @ pose.rotation_world_from_cam.T  # t along d = camera Z
-        belt_mm = self.profile.travel_mm(t_ray)
-        c = pose.centre_world_mm
-        hits = self._nearest_hits(c, d, belt_mm, t_ray, frame_index)
+        """Trace ``rays`` at instants ``t_ray`` (the belt's travel then: ``belt_mm``, or
+        computed); flat outputs."""
+        if belt_mm is None:
+            belt_mm = self.profile.travel_mm(t_ray)
+        c, d = rays.c, rays.d
+        hits = self._nearest_hits(rays, belt_mm, t_ray, frame_index)
         point = c + np.where(np.isfinite(hits.t), hits.t, 0.0)[:, None] * d
-        valid = np.isfinite(hits.t) & np.all(np.isfinite(d), axis=1)
+        valid = np.isfinite(hits.t) & rays.finite
         surface = self._surface_at(point, valid, hits, belt_mm, t_ray, frame_index)
-        radiance = self._shade(d, point, hits.normal, surface)
+        radiance = self._shade(rays.d_unit, point, hits.normal, surface)
         radiance[~valid] = 0.0
         depth = np.where(valid, hits.t, np.nan)
         height = np.where(valid, point[:, 2], np.nan)
         height[surface.on_plane] = 0.0
         return radiance.astype(np.float32), depth, height, hits.ids
 
-    def _nearest_hits(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
-                      t_ray: np.ndarray, frame_index: int) -> _Hits:
-        """The nearest surface along each ray from ``c`` along ``d`` (world): the belt /
-        surroundings plane ``z = 0``, the objects (moved by ``belt_mm``), the boards."""
-        n = d.shape[0]
-        # belt / surroundings plane z = 0 (world)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t_plane = np.where(d[:, 2] < 0, -c[2] / d[:, 2], np.inf)
+    def _nearest_hits(self, rays: _Rays, belt_mm: np.ndarray, t_ray: np.ndarray,
+                      frame_index: int) -> _Hits:
+        """The nearest surface along each ray (world): the belt / surroundings plane
+        ``z = 0``, the objects (moved by ``belt_mm``), the boards."""
+        n = rays.d.shape[0]
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
-        hits = _Hits(t=t_plane.copy(), kind=np.zeros(n, np.int16), normal=normal,
+        hits = _Hits(t=rays.t_plane.copy(), kind=np.zeros(n, np.int16), normal=normal,
                      ids=np.zeros(n, np.int32), mesh_gid=np.full(n, -1, np.int64))
         if self._objects:
-            self._hit_objects(c, d, belt_mm, t_ray, hits)
-        self._hit_boards(c, d, frame_index, hits)
+            self._hit_objects(rays, belt_mm, t_ray, hits)
+        self._hit_boards(rays.c, rays.d, frame_index, hits)
         return hits
 
-    def _hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
-                     t_ray: np.ndarray, hits: _Hits) -> None:
+    def _hit_objects(self, rays: _Rays, belt_mm: np.ndarray, t_ray: np.ndarray,
+                     hits: _Hits) -> None:
         """Record in ``hits`` where a ray meets an object's mesh before what it met so far."""
-        cand = np.flatnonzero(self._may_hit_objects(c, d, belt_mm, t_ray))
+        cand = np.flatnonzero(self._may_hit_objects(rays, belt_mm, t_ray))
         if not cand.size:
             return
+        c, d = rays.c, rays.d
         for ray_scene in self._ray_scenes:
             rays = np.empty((cand.size, 6), np.float32)
             rays[:, :3] = c
@@ -709,11 +750,10 @@ class Renderer:
                 tint[sel] = (1.0, 1.0, 1.0)
         return surface
 
-    def _shade(self, d: np.ndarray, point: np.ndarray, normal: np.ndarray,
+    def _shade(self, d_unit: np.ndarray, point: np.ndarray, normal: np.ndarray,
                surface: _Surface) -> np.ndarray:
-        """Radiance ``(N, 3)`` of the hit points: Lambert + Blinn-Phong, with the normals
-        turned to face the camera (in place)."""
-        d_unit = d / np.linalg.norm(d, axis=1, keepdims=True)
+        """Radiance ``(N, 3)`` of the hit points seen along the unit rays ``d_unit``:
+        Lambert + Blinn-Phong, with the normals turned to face the camera (in place)."""
         facing = np.einsum("ij,ij->i", normal, d_unit) > 0
         normal[facing] *= -1
         light = self._light
@@ -733,7 +773,7 @@ class Renderer:
             radiance += (spec_k * ndoth**surface.shin)[:, None].astype(np.float32)
         return radiance
 
-    def _may_hit_objects(self, c: np.ndarray, d: np.ndarray, belt_mm: np.ndarray,
+    def _may_hit_objects(self, rays: _Rays, belt_mm: np.ndarray,
                          t_ray: np.ndarray) -> np.ndarray:
         """Rays whose path through the objects' height range crosses an object's box.
 
@@ -750,20 +790,13 @@ class Renderer:
             self._boxes = boxes
             self._z_top = max(hi[2] for _, hi in boxes)
 
-        dz = d[:, 2]
-        down = dz < -1e-9
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t0 = np.where(down, -c[2] / dz, 0.0)
-            t1 = np.where(down, (self._z_top - c[2]) / dz, 0.0)
-        x0 = c[0] + t0 * d[:, 0] - belt_mm
-        x1 = c[0] + t1 * d[:, 0] - belt_mm
-        y0 = c[1] + t0 * d[:, 1]
-        y1 = c[1] + t1 * d[:, 1]
-        xlo, xhi = np.minimum(x0, x1), np.maximum(x0, x1)
-        ylo, yhi = np.minimum(y0, y1), np.maximum(y0, y1)
-        # rays that do not go down to the belt are always cast; rays outside the lens
-        # model's domain (NaN) never are
-        hit = ~down & np.all(np.isfinite(d), axis=1)
+        if rays.culling is None:
+            rays.culling = _culling_terms(rays, self._z_top)
+        x_lo, x_hi, ylo, yhi, always = rays.culling
+        # x - belt is monotonic in x, so the least (greatest) of the two ends less the travel
+        # is the least (greatest) end less it: the same bits as subtracting from both
+        xlo, xhi = x_lo - belt_mm, x_hi - belt_mm
+        hit = always.copy()
         for obj, (lo, hi) in zip(self._objects, self._boxes, strict=True):
             if obj.slides:
                 sx, sy = t_ray * obj.slide_mm_s[0], t_ray * obj.slide_mm_s[1]
@@ -800,6 +833,25 @@ class Renderer:
     def boards(self) -> list[_Board]:
         """Free-standing boards with per-frame poses."""
         return self._boards
+
+
+def _culling_terms(rays: _Rays, z_top_mm: float) -> tuple[np.ndarray, ...]:
+    """Where each ray crosses the belt plane and the objects' top height, before the belt's
+    travel: ``(x_lo, x_hi, y_lo, y_hi, always)``, the two ends' least and greatest world x
+    and y, and the rays always cast (those that do not go down to the belt; rays outside
+    the lens model's domain (NaN) never are)."""
+    c, d = rays.c, rays.d
+    dz = d[:, 2]
+    down = dz < -1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t0 = np.where(down, -c[2] / dz, 0.0)
+        t1 = np.where(down, (z_top_mm - c[2]) / dz, 0.0)
+    x0 = c[0] + t0 * d[:, 0]
+    x1 = c[0] + t1 * d[:, 0]
+    y0 = c[1] + t0 * d[:, 1]
+    y1 = c[1] + t1 * d[:, 1]
+    return (np.minimum(x0, x1), np.maximum(x0, x1), np.minimum(y0, y1), np.maximum(y0, y1),
+            ~down & rays.finite)
 
 
 def _check_lens_invertible(camera: CameraModel, rays: np.ndarray) -> None:
