@@ -56,22 +56,35 @@ def _threadsafe_numba() -> bool:
     import numba  # not at the top: import motionstereo.batch (batch.executors) loads no numba
 
     try:
-        layer = numba.threading_layer()
-    except ValueError:  # no parallel kernel has run yet: run one, which picks the layer
+        return numba.threading_layer() != "workqueue"
+    except ValueError:  # no parallel kernel has run yet: start the layer as the first would
+        pass
+    # numba's own launcher, which every parallel kernel calls before it runs: it picks the
+    # layer in 0.05 s of CPU, where compiling a kernel to run (a closure: never cached) took
+    # 1-1.5 s in every process that matched in threads (each `motionstereo run`)
+    launch = getattr(getattr(getattr(numba.np, "ufunc", None), "parallel", None),
+                     "_launch_threads", None)
+    with warnings.catch_warnings():
+        # numba tells of each layer it passes over (an old TBB, say): not our concern
+        warnings.simplefilter("ignore", numba.NumbaWarning)
+        if launch is not None:
+            launch()
+        else:  # a numba without that launcher
+            _run_a_parallel_kernel(numba)
+    return numba.threading_layer() != "workqueue"
 
-        @numba.njit(parallel=True)
-        def _sum(a: np.ndarray) -> float:
-            s = 0.0
-            for i in numba.prange(a.shape[0]):
-                s += a[i]
-            return s
 
-        with warnings.catch_warnings():
-            # numba tells of each layer it passes over (an old TBB, say): not our concern
-            warnings.simplefilter("ignore", numba.NumbaWarning)
-            _sum(np.zeros(2))
-        layer = numba.threading_layer()
-    return layer != "workqueue"
+def _run_a_parallel_kernel(numba: Any) -> None:
+    """Compile and run a parallel kernel of the ``numba`` module, which picks the layer."""
+
+    @numba.njit(parallel=True)
+    def _sum(a: np.ndarray) -> float:
+        s = 0.0
+        for i in numba.prange(a.shape[0]):
+            s += a[i]
+        return s
+
+    _sum(np.zeros(2))
 
 
 _DONE = object()
