@@ -96,7 +96,6 @@ KNOWN_FUNCTION_IMPORTS: dict[str, str] = {
     "batch/segments.py::track_rows: motionstereo.reconstruct.measure": _NO_NUMBA,
     "batch/tasks.py::limit_threads: cv2": _WORKER,
     "batch/tasks.py::limit_threads: numba": _NO_NUMBA,
-    "batch/tasks.py::run_task: motionstereo.report": _WORKER,
     "belt/estimate.py::refine_rigid_travel: scipy.optimize":
         "SciPy's optimizer (240 modules, 0.6 s here) only to refine: synth.truth imports this",
     "camera/media.py::count_video_frames: av":

@@ -52,6 +52,8 @@ def test_the_batch_status_says_what_each_clip_made(local_root: Path) -> None:
         summary = json.loads((local_root / clip_id / "summary.json").read_text())
         assert row["status"] == "done" and row["reason"] == ""
         assert summary["complete"] and summary["models"] == "done"
+        # no clip report without --report (a batch wrote each clip's before 2026-12-21)
+        assert not (local_root / clip_id / "report.html").exists()
         assert int(row["pairs"]) == summary["pairs"] == 3
         assert int(row["objects"]) == summary["objects_found"]
         assert int(row["tracks"]) == len(_rows(local_root / clip_id / "tracks.csv"))

@@ -129,12 +129,11 @@ def run_task(task: Task) -> dict[str, Any]:
     out = Path(task.out)
     try:
         limit_threads(task.threads)
+        # the clip's report.html only when asked (``--report``): reconstruct writes one by
+        # default, which every clip of a batch wrote (twice with --report) since e5af40c
         rec = motionstereo.reconstruct(task.clip, camera=task.camera, belt=task.belt, out=out,
-                                       workers=task.threads, **task.settings)
-        if task.report:
-            from motionstereo.report import report_after_run
-
-            report_after_run(out)
+                                       workers=task.threads, report=task.report,
+                                       **task.settings)
         result.update(status="done", pairs=int(rec.summary.get("pairs", 0)),
                       objects=int(rec.summary.get("objects_found", 0)),
                       tracks=_count_rows(out / "tracks.csv"))
