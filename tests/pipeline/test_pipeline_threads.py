@@ -209,3 +209,36 @@ def test_a_plain_belts_pairs_keep_the_sgm_fit(short_clip: Path, preset: str, tex
     assert pipe._matcher().config.subpixel_source == textured
     assert pipe._matcher(plain_belt=True).config.subpixel_source == plain
     assert pipe._matcher(plain_belt=True) is pipe._matcher(plain_belt=True)
+
+
+_LAYER_CHECK = """
+import sys
+import numba
+from motionstereo.pipeline import _workers
+if sys.argv[1] == "fallback":  # a numba without the launcher: the kernel picks the layer
+    _workers._numba_launcher = lambda numba: None
+else:  # numba's launcher alone: no kernel compiled
+    _workers._run_a_parallel_kernel = None
+try:
+    numba.threading_layer()
+    raise SystemExit("the layer was picked before the check")
+except ValueError:
+    pass
+safe = _workers._threadsafe_numba()
+print(numba.threading_layer(), safe)
+"""
+
+
+@pytest.mark.parametrize("how", ["launcher", "fallback"])
+def test_the_thread_check_starts_numbas_layer_in_a_fresh_process(how: str) -> None:
+    """The check picks the layer the matching threads then use (each way it can), and says
+    the workqueue layer alone is unsafe."""
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-c", _LAYER_CHECK, how], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    layer, safe = done.stdout.split()
+    assert layer in ("omp", "tbb", "workqueue")
+    assert safe == str(layer != "workqueue")

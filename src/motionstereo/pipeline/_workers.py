@@ -59,11 +59,10 @@ def _threadsafe_numba() -> bool:
         return numba.threading_layer() != "workqueue"
     except ValueError:  # no parallel kernel has run yet: start the layer as the first would
         pass
-    # numba's own launcher, which every parallel kernel calls before it runs: it picks the
-    # layer in 0.05 s of CPU, where compiling a kernel to run (a closure: never cached) took
-    # 1-1.5 s in every process that matched in threads (each `motionstereo run`)
-    launch = getattr(getattr(getattr(numba.np, "ufunc", None), "parallel", None),
-                     "_launch_threads", None)
+    # numba's own launcher picks the layer in 0.05 s of CPU, where compiling a kernel to run
+    # (a closure: never cached) took 1-1.5 s in every process that matched in threads (each
+    # `motionstereo run`)
+    launch = _numba_launcher(numba)
     with warnings.catch_warnings():
         # numba tells of each layer it passes over (an old TBB, say): not our concern
         warnings.simplefilter("ignore", numba.NumbaWarning)
@@ -72,6 +71,13 @@ def _threadsafe_numba() -> bool:
         else:  # a numba without that launcher
             _run_a_parallel_kernel(numba)
     return numba.threading_layer() != "workqueue"
+
+
+def _numba_launcher(numba: Any) -> Callable[[], None] | None:
+    """numba's launcher of its threading layer (``numba.np.ufunc.parallel._launch_threads``,
+    what every parallel kernel calls before it runs), or None where ``numba`` has none."""
+    parallel = getattr(getattr(numba.np, "ufunc", None), "parallel", None)
+    return getattr(parallel, "_launch_threads", None)
 
 
 def _run_a_parallel_kernel(numba: Any) -> None:
