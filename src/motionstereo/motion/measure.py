@@ -13,7 +13,10 @@ returns the travel since the previous frame as a :class:`TravelEstimate`:
    every belt pixel of a sparse grid, the search narrowed to the previous travel): keypoints
    are detected on two consecutive frames every N frames to verify it (a disagreement beyond
    ``cross_check_px`` is noted, the estimate with the smaller uncertainty kept) and whenever
-   the tracking fails (the frame is then measured as without tracking);
+   the tracking fails (the frame is then measured as without tracking). A plain belt (too
+   few keypoints on it) is likewise measured by the dense correlation checked against the
+   previous frame's travel instead of the objects' keypoints (3 below) between the check's
+   frames, wherever the previous travel passed that check and was not a zero shift;
 3. the dense estimator alone (masked NCC + direct alignment) when the keypoints fail, with a
    warning (faint or white belt); on such a belt the result must agree with the objects
    riding on it when there are any, and a zero shift is not believed without them
@@ -30,6 +33,7 @@ Every fallback is logged through :mod:`warnings` once per kind and counted in
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections import Counter, deque
 from dataclasses import dataclass
@@ -55,6 +59,8 @@ SOURCE_DENSE = "phase"
 SOURCE_KEYPOINTS = "keypoints"
 #: the note of a keypoint travel found to lie on objects (a plain belt, objects missed)
 NOTE_KEYPOINTS_ON_OBJECTS = "keypoints on objects"
+#: the note of a plain belt's travel checked against the previous frame's, not the objects'
+NOTE_PLAIN_TRACKED = "plain belt tracked from the previous travel"
 
 
 @dataclass(frozen=True)
@@ -124,7 +130,9 @@ class BeltMotion:
         keypoint_interval: 0 (default): keypoints on every frame. N > 0: track the belt
             densely from the previous frame's travel wherever it was measured on the belt,
             with keypoints on two consecutive frames every N frames (a check) and wherever
-            the tracking fails.
+            the tracking fails; on a plain belt the dense correlation is checked against the
+            previous frame's travel between the check's frames instead of against the
+            objects' keypoints (:meth:`_plain_tracked`).
         dense_tracker: a configured :class:`DenseTravelTracker` (default settings if None).
     """
 
@@ -175,7 +183,15 @@ class BeltMotion:
         # the belt travel of the previous frame, where it was measured on the belt: the
         # dense tracker's prediction (None: measure the next frame without tracking)
         self._tracked_from: float | None = None
+        # a plain belt's previous travel, checked (see _predictions): the prediction that
+        # its correlation is checked against instead of the objects' keypoints
+        self._plain_from: float | None = None
         self._own_keypoints: KeypointTravelEstimator | None = None
+        self._plain_seen = False  # the speed hint of _detect (observe's, in this thread)
+        # a plain belt's coarse correlation peak at (nearly) zero shift on the last frame it
+        # was correlated, while its objects moved: static content (see _dense_travel)
+        self._locked_px: float | None = None
+        self._on_check = True  # whether this frame is on the keypoints' schedule
 
     def _warn(self, key: str, message: str) -> None:
         if key not in self._warned:
@@ -188,7 +204,8 @@ class BeltMotion:
         self._object_features = None
         self._belt_looked_plain = False
         self._observed = 0
-        self._tracked_from = None
+        self._tracked_from = self._plain_from = self._locked_px = None
+        self._plain_seen = False
         self._recent.clear()
 
     def observe(
@@ -203,16 +220,16 @@ class BeltMotion:
         belt), the next frame's keypoints on the objects come out of the same detection (the
         objects' travel will be needed; the features are those a separate detection finds).
         With ``keypoint_interval`` N > 0 it detects keypoints only on the frames of the
-        check (two consecutive frames every N, counted from the first since :meth:`reset`)
-        and, after a plain-looking belt, on every frame; :meth:`measure` detects on the
-        others itself when it needs them (the same features).
+        check (two consecutive frames every N, counted from the first since :meth:`reset`),
+        on a textured belt and a plain one alike; :meth:`measure` detects on the others
+        itself when it needs them (the same features).
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
             foreground: optional ``(H, W)`` map, non-zero on objects.
         """
         feats = scene = None
-        scheduled = (self.keypoint_interval == 0 or self._belt_looked_plain
+        scheduled = (self.keypoint_interval == 0
                      or self._observed % self.keypoint_interval in (0, 1))
         self._observed += 1
         if self.use_keypoints and scheduled:
@@ -260,36 +277,100 @@ class BeltMotion:
             return None
         p_frame, p_fg, p_feats, p_marks, p_scene = prev
         scenes = (p_scene, observation.scene_features)
-        tracked = None
-        if self.keypoint_interval and self._tracked_from is not None and not (
-                marks is not None and p_marks is not None):
-            tracked = self.dense_tracker.estimate_frames(
-                p_frame, frame, predicted_px=self._tracked_from, foreground_prev=p_fg,
-                foreground_curr=foreground, roi=self.roi)
-        if tracked is not None and tracked.ok and (feats is None or p_feats is None):
+        tracked = plain = None
+        off_check = feats is None or p_feats is None  # a frame off the keypoints' schedule
+        if self.keypoint_interval and not (marks is not None and p_marks is not None):
+            if self._tracked_from is not None:
+                tracked = self.dense_tracker.estimate_frames(
+                    p_frame, frame, predicted_px=self._tracked_from, foreground_prev=p_fg,
+                    foreground_curr=foreground, roi=self.roi)
+            elif self._plain_from is not None and off_check:
+                plain = self._plain_tracked(p_frame, frame, p_fg, foreground, self._plain_from)
+        if tracked is not None and tracked.ok and off_check:
             result = tracked
+        elif plain is not None:
+            result = plain
         else:
             if self.keypoint_interval and self.use_keypoints:
                 # the frames observe() did not detect (off its schedule): the same features
                 if p_feats is None:
-                    p_feats = self._detect(p_frame, p_fg)
+                    p_feats, p_scene = self._detect(p_frame, p_fg)
                 if feats is None:
-                    feats = self._detect(frame, foreground)
-                    self._prev = (frame, foreground, feats, marks, observation.scene_features)
+                    feats, scene = self._detect(frame, foreground)
+                    self._prev = (frame, foreground, feats, marks, scene)
+                    scenes = (p_scene, scene)
+                scenes = (scenes[0] or p_scene, scenes[1])
+            self._on_check = not off_check or not self.keypoint_interval
             result = self._estimate(p_frame, frame, p_fg, foreground, p_feats, feats, p_marks,
                                     marks, scenes, tracked=tracked)
-        self._tracked_from = (result.travel_px if result.ok and result.source in (
-            SOURCE_KEYPOINTS, SOURCE_DENSE, "markers") and not result.reason.startswith(
-            "fallback") else None)
+        if not result.reason.startswith("fallback"):
+            self._locked_px = None  # not a plain belt's fallback: the lock is not kept
+        self._tracked_from, self._plain_from = self._predictions(
+            result, plain is not None or (feats is not None
+                                          and len(feats) < self.keypoints.min_inliers))
         self.counts[result.source if result.ok else "failed"] += 1
         return result
 
-    def _detect(self, frame: np.ndarray, foreground: np.ndarray | None) -> Features:
+    def _predictions(self, result: TravelEstimate, plain_belt: bool
+                     ) -> tuple[float | None, float | None]:
+        """The next frame's predictions from this frame's travel ``result``: ``(the dense
+        tracker's on a textured belt, the plain belt's correlation's)``, each None where the
+        next frame is measured without it. A plain belt (``plain_belt``: its keypoints too
+        few to measure it) is predicted from a correlation that passed the plain belt's
+        guard (checked against the objects, or not a zero shift) or was itself predicted,
+        never from a (near) zero travel: a stop, or a correlation locked onto static
+        compression blocks, is measured in full on every frame."""
+        if not result.ok or result.source not in (SOURCE_KEYPOINTS, SOURCE_DENSE, "markers"):
+            return None, None
+        if result.reason.startswith(NOTE_PLAIN_TRACKED):
+            return None, result.travel_px
+        if not result.reason.startswith("fallback"):
+            return result.travel_px, None
+        guarded = (result.source == SOURCE_DENSE and result.reason.startswith("fallback; ")
+                   and abs(result.travel_px) >= self.static_px)
+        return None, result.travel_px if guarded and plain_belt else None
+
+    def _plain_tracked(self, p_frame: np.ndarray, frame: np.ndarray,
+                       p_fg: np.ndarray | None, fg: np.ndarray | None,
+                       predicted_px: float) -> TravelEstimate | None:
+        """A plain belt's travel without keypoints (``keypoint_interval`` N > 0, a frame
+        off their schedule): the dense correlation checked against the previous frame's
+        travel ``predicted_px`` instead of the objects' (their keypoints are detected only on
+        the check's frames, two every N, and wherever this fails), within the tolerance the
+        objects' travel would give it (3 ``object_bias`` of the travel, at least
+        ``static_px``). None where the correlation fails or disagrees (a belt that stops,
+        speeds up or jumps: the frame is then measured in full)."""
+        tolerance = max(3.0 * self.object_bias * abs(predicted_px), self.static_px)
+        est = self.phase.estimate_frames(p_frame, frame, foreground_prev=p_fg,
+                                         foreground_curr=fg, roi=self.roi,
+                                         expected_px=(predicted_px, tolerance))
+        if not est.ok or abs(est.travel_px - predicted_px) > tolerance:
+            return None
+        note = (f"{NOTE_PLAIN_TRACKED} {predicted_px:+.2f} px (within {tolerance:.2f} px)")
+        return TravelEstimate(est.travel_px, est.dv_px, est.sigma_px, est.n_inliers,
+                              est.source, True, f"{note}; {est.reason}" if est.reason else note)
+
+    def _detect(self, frame: np.ndarray, foreground: np.ndarray | None
+                ) -> tuple[Features, Features | None]:
         """The belt keypoints :meth:`observe` would have found, detected in this thread (by
-        an estimator of its own: detectors are not shared between threads)."""
+        an estimator of its own: detectors are not shared between threads), and after a
+        plain-looking belt those on its objects too, out of the same detection (as
+        :meth:`observe` finds them; None otherwise).
+
+        Returns:
+            ``(the belt's features, the scene's or None)``.
+        """
         if self._own_keypoints is None:
             self._own_keypoints = self.keypoints.copy()
-        return self._own_keypoints.features(frame, foreground=foreground, roi=self.roi)
+        scene = None
+        if self._plain_seen and self.object_fallback and _is_label_map(foreground):
+            scene, feats = self._own_keypoints.features_and_subset(
+                frame, foreground=np.asarray(foreground) == STATIC_LABEL,
+                subset_foreground=foreground, roi=self.roi)
+        else:
+            feats = self._own_keypoints.features(frame, foreground=foreground, roi=self.roi)
+        self._plain_seen = len(feats) < self.keypoints.min_inliers
+        return feats, scene
 
     def _estimate(
         self,
@@ -509,10 +590,16 @@ class BeltMotion:
             obj = self._objects_or_fail(p_frame, frame, p_fg, fg, scenes)
             if obj.ok:
                 expected = (obj.travel_px, max(3 * obj.sigma_px, 0.1))
+        if expected is not None and self._locked_px is not None and not self._on_check:
+            return TravelEstimate.failed(
+                SOURCE_DENSE, f"not correlated between the checks: locked at "
+                f"{self._locked_px:+.2f} px (static content?) while the objects moved"), obj
         dense = self.phase.estimate_frames(
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
             expected_px=expected,
         )
+        if notes and self.keypoint_interval:
+            self._locked_px = self._static_lock(dense, expected)
         if dense.ok and notes:
             if expected is not None:
                 if abs(dense.travel_px - expected[0]) > expected[1]:
@@ -524,6 +611,20 @@ class BeltMotion:
                     SOURCE_DENSE, f"zero shift ({dense.travel_px:+.2f} px) on a plain belt is "
                     "a stop or a compression artefact; nothing confirms a stop")
         return dense, obj
+
+    def _static_lock(self, dense: TravelEstimate,
+                     expected: tuple[float, float] | None) -> float | None:
+        """The coarse peak of a plain belt's correlation that locked at (nearly) zero shift
+        (below ``static_px``) while its objects moved (``expected``, at least ``static_px``)
+        and so failed, else None: with ``keypoint_interval`` N > 0 the frames up to the next
+        check are not correlated (the static content it locked onto, a camera's fixed pattern
+        or a codec's copied blocks, stays; the objects' travel is what the frame gets either
+        way), from the check's frames on it is again."""
+        coarse = self.phase.last_coarse_px
+        if (dense.ok or expected is None or not math.isfinite(coarse)
+                or abs(coarse) >= self.static_px or abs(expected[0]) < self.static_px):
+            return None
+        return coarse
 
     def _objects_or_fail(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,

@@ -509,6 +509,10 @@ class PhaseTravelEstimator:
         self.blur_px = float(blur_px)
         # the latest frame's NCC terms, with copies of the (frame, foreground) they came from
         self._last_terms: tuple[np.ndarray, np.ndarray | None, Roi | None, NccTerms] | None = None
+        #: the coarse NCC peak of the latest :meth:`estimate_frames` (NaN where it found none
+        #: or was started from ``initial_px``), kept for a caller that tells a lock onto
+        #: static content from a failure
+        self.last_coarse_px = math.nan
 
     def _terms(self, frame: np.ndarray, foreground: np.ndarray | None, roi: Roi | None,
                gray: np.ndarray, valid: np.ndarray) -> NccTerms:
@@ -553,6 +557,7 @@ class PhaseTravelEstimator:
         Returns:
             A :class:`TravelEstimate` with ``source="phase"``.
         """
+        self.last_coarse_px = math.nan
         a = as_float_gray(prev, "prev")
         b = as_float_gray(curr, "curr")
         if a.shape != b.shape:
@@ -599,6 +604,7 @@ class PhaseTravelEstimator:
                 if den < 0:
                     du0 += float(np.clip(0.5 * (ncc[k - 1] - ncc[k + 1]) / den, -0.5, 0.5))
             peak_note = f"ncc={peak:.3f}"
+            self.last_coarse_px = du0
             if expected_px is not None:
                 expected, tolerance = expected_px
                 if abs(du0 - expected) > tolerance + MAX_REFINE_STEP_PX:
