@@ -277,6 +277,8 @@ class BeltMotion:
             return None
         p_frame, p_fg, p_feats, p_marks, p_scene = prev
         scenes = (p_scene, observation.scene_features)
+        if feats is not None:  # the hint of _detect, as observe() has it
+            self._plain_seen = len(feats) < self.keypoints.min_inliers
         tracked = plain = None
         off_check = feats is None or p_feats is None  # a frame off the keypoints' schedule
         if self.keypoint_interval and not (marks is not None and p_marks is not None):
