@@ -295,13 +295,13 @@ class BeltMotion:
         else:
             if self.keypoint_interval and self.use_keypoints:
                 # the frames observe() did not detect (off its schedule): the same features
+                scene = observation.scene_features
                 if p_feats is None:
                     p_feats, p_scene = self._detect(p_frame, p_fg)
                 if feats is None:
                     feats, scene = self._detect(frame, foreground)
                     self._prev = (frame, foreground, feats, marks, scene)
-                    scenes = (p_scene, scene)
-                scenes = (scenes[0] or p_scene, scenes[1])
+                scenes = (p_scene, scene)
             self._on_check = not off_check or not self.keypoint_interval
             result = self._estimate(p_frame, frame, p_fg, foreground, p_feats, feats, p_marks,
                                     marks, scenes, tracked=tracked)
