@@ -141,4 +141,7 @@ def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> 
     boxes = [r for r in rows if float(r["max_height_mm"]) > 60]  # the box (70 mm)
     assert len(boxes) >= 5
     for row in boxes:
-        assert 225 < float(row["length_mm"]) < 245 and 140 < float(row["width_mm"]) < 156
+        # 235-241 x 147-149 mm around all of its points; where 95 % of them stand under its
+        # flat top, the top projected down (measure.top_points): 221-224 x 138-140 in 3 of
+        # the 6 views (truth 220 x 140)
+        assert 218 < float(row["length_mm"]) < 245 and 136 < float(row["width_mm"]) < 156

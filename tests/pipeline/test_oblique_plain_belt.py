@@ -120,8 +120,21 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # medians 231.0 x 185.9 mm with them, 219.8 x 180.9 without; the plain surroundings
     # 2-3 px past the top's far edge (beyond the belt) were labelled with the top's height
     # (the painting's 7 px window called them moved): 219.8 x 164.0 without them
-    assert np.median([w for _, w in sizes]) < 172.0, sizes
-    assert np.median([length for length, _ in sizes]) < 226.0, sizes
+    # the rectangle around all of the box's points took the outermost of its faces' noise
+    # and of the belt its outline carried: 215.6-225.2 x 160.1-171.6 mm (medians 219.4 x
+    # 163.3, +9.7 / +8.9 %); its flat top stands over all else it has, and its top at its
+    # level, projected down, is its length and width (measure.top_points): 205.5-209.7 x
+    # 153.7-157.8 (medians 207.6 x 156.6, +3.8 / +4.4 %; issue 19's 2 % is not met: the
+    # top's own outline holds the matcher's and the outline's 1-2 px at each edge)
+    length_mm = float(np.median([length for length, _ in sizes]))
+    width_mm = float(np.median([w for _, w in sizes]))
+    assert abs(length_mm / 200.0 - 1) < 0.05 and abs(width_mm / 150.0 - 1) < 0.055, sizes
+    assert all(abs(length / 200.0 - 1) < 0.06 and abs(w / 150.0 - 1) < 0.06
+               for length, w in sizes), sizes
+    whole = [(float(o["length_mm"]), float(o["width_mm"])) for o in boxes
+             if o["whole_in_view"] == "True"]
+    assert whole and all(abs(length / 200.0 - 1) < 0.06 and abs(w / 150.0 - 1) < 0.06
+                         for length, w in whole), whole
     # the top beyond the belt's far edge is the box's: looked for at the travel measured on
     # the tops it read 0-3 mm and 18 % of the top was left out; at the contact's baseline
     # 7-12 % is

@@ -533,3 +533,70 @@ def test_top_height_rejects_bad_input() -> None:
         top_height_mm(np.array([]))
     with pytest.raises(InputError):
         top_height_mm(np.ones(4), np.ones(3))
+
+
+def test_a_box_seen_obliquely_measures_its_top_projected_down() -> None:
+    """A 100 x 60 x 150 mm box 140-200 mm beside the nadir, its faces towards the camera in
+    view, its heights read with correlated noise (3 mm, the matcher's window): a point's
+    height error moves it along its ray, sideways by ``|x, y| / (Z - h)`` mm a mm, and the
+    rectangle around all of its points takes the outermost of the faces' noise (oblique-sd's
+    box: 6-8 mm a side). Its flat top, placed at its level, stands over everything else it
+    has: its length and width are the top's, projected down."""
+    import cv2
+
+    rng = np.random.default_rng(21)
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
+                            nadir_px=nadir)
+    obj = height > 0
+    noisy = np.where(obj, height + _correlated_noise_mm(height.shape, 3.0, rng), 0.0)
+    scale = (BELT_DISTANCE_MM - noisy) / (BELT_DISTANCE_MM - height)
+    seen = np.concatenate([xyz[..., :2] * scale[..., None], noisy[..., None]], axis=-1)
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
+          "nadir_px": nadir}
+    (m,) = measure_objects(noisy, obj.astype(np.int32), seen, **kw)
+    (_, _), sides, _ = cv2.minAreaRect(seen[obj & (noisy >= 3.0)][:, :2].astype(np.float32))
+    assert max(sides) > 102.5 and min(sides) > 64.0  # around every point: the noise's tail
+    # the top's points: those within twice its noise (3 mm) of its level, the top 6 mm of
+    # its near face with them, placed at the level 2 mm in front of it (200 mm off nadir)
+    assert 99.5 < m.length_mm < 101.0
+    assert 59.5 < m.width_mm < 62.5
+    assert m.max_height_mm == pytest.approx(150.0, abs=1.0)
+
+
+def _trace_frustum(base_mm: tuple[float, float], top_mm: tuple[float, float],
+                   height_mm: float, shape=(300, 360), nadir_px=(180.0, 150.0)
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Height map and belt-frame points of a flat-topped frustum centred below the camera
+    (its sloping faces all seen): each pixel's ray meets it where the height of the
+    frustum's surface at the ray's point equals the ray's height."""
+    vv, uu = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
+    px, py = (uu - nadir_px[0]) / PX_PER_MM, (nadir_px[1] - vv) / PX_PER_MM
+    z = BELT_DISTANCE_MM
+    h = np.zeros(shape)
+    for _ in range(60):  # the ray's point at height h: (px, py) (Z - h) / Z
+        x, y = px * (z - h) / z, py * (z - h) / z
+        rise = np.minimum((base_mm[0] / 2 - np.abs(x)) / ((base_mm[0] - top_mm[0]) / 2),
+                          (base_mm[1] / 2 - np.abs(y)) / ((base_mm[1] - top_mm[1]) / 2))
+        h = height_mm * np.clip(rise, 0.0, 1.0)
+    s = (z - h) / z
+    return h, np.stack([px * s, py * s, h], axis=-1)
+
+
+def test_a_flat_top_over_sloping_faces_keeps_the_outline_of_all_its_points() -> None:
+    """A frustum (base 120 x 80 mm, top 90 x 50, 20 mm tall: its flat top is 47 % of it,
+    read as its level; its faces slope at 53 degrees, no occluding edge) does not stand
+    under its top: its faces slope out below it, their points far outside the top's
+    rectangle at its level and along their rays; its length and width are those of all its
+    points, its base's."""
+    rng = np.random.default_rng(23)
+    height, xyz = _trace_frustum((120.0, 80.0), (90.0, 50.0), 20.0)
+    obj = height > 0
+    noisy = np.where(obj, height + _correlated_noise_mm(height.shape, 0.3, rng), 0.0)
+    (m,) = measure_objects(noisy, obj.astype(np.int32), xyz, px_per_mm=PX_PER_MM,
+                           belt_distance_mm=BELT_DISTANCE_MM, baseline_mm=60.0,
+                           nadir_px=(180.0, 150.0))
+    assert m.max_height_mm == pytest.approx(20.0, abs=0.3)  # a flat top
+    # the base less the 3 mm footprint threshold's rim: 3 / 20 of the faces' 15 mm run
+    assert m.length_mm == pytest.approx(120.0 - 2 * 2.25, abs=1.5)
+    assert m.width_mm == pytest.approx(80.0 - 2 * 2.25, abs=1.5)

@@ -67,6 +67,15 @@ FLAT_TOP_MIN_SHARE = 0.30
 #: maximum 39.0-40.6); a 60 mm box's top 3300-3600 mm² (median 200.0, maximum 201.8-204.4,
 #: truth 200), oblique-sd's cylinder's 9300-10800, the boxes' 19500-31500
 FLAT_TOP_MIN_AREA_MM2 = 2000.0
+#: a flat top's points (:func:`top_points`): its held-up points reading within this many of
+#: its heights' spread (1.4826 MAD about its level, over the band above) of its level, and
+#: at least :data:`TOP_MIN_TOLERANCE_MM` (noiseless heights)
+TOP_SPREAD_SIGMAS = 2.0
+TOP_MIN_TOLERANCE_MM = 0.5
+#: an object stands under its flat top (its sides vertical, or hidden under it: a box, a
+#: cylinder) when at least this share of its other points lie within the top's rectangle
+#: seen from above; its length and width are then the top's (:func:`_outline_sides_mm`)
+UNDER_TOP_SHARE = 0.95
 #: a point at height ``h`` stands on what lies under it: in the aligned top-down image the
 #: column from it down to the belt covers the segment from its pixel towards the nadir, as
 #: long as ``h / Z_b`` of the pixel's distance from the nadir; a point whose segment, at
@@ -127,7 +136,9 @@ class ObjectMeasurement:
     Attributes:
         track_id: instance id (stable across pairs when tracked).
         length_mm, width_mm: sides of the minimum-area rectangle of the footprint seen from
-            above (the belt-frame ``x, y`` of its points).
+            above (the belt-frame ``x, y`` of its points); of an object that stands under
+            its flat top (a box, a cylinder: :func:`top_points`), of its top at its level,
+            projected down.
         max_height_mm: highest point of the footprint after a small median filter (isolated
             mismatches do not set it), of the points not floating over the belt
             (:func:`unsupported_points`; all of them where every point floats).
@@ -205,7 +216,12 @@ def measure_objects(
     reconstructed ``x, y`` of the footprint's points, less those on the far side of an
     occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
     onto) and those floating over belt the camera sees (:func:`unsupported_points`); counting
-    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``.
+    pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``. An object with a
+    large flat top (:func:`flat_top_level`) over :data:`UNDER_TOP_SHARE` of its other points
+    (its sides vertical or hidden under it) takes the rectangle of its top's points
+    (:func:`top_points`) placed at the top's level along their rays: a height error moves a
+    point along its ray, and the outermost of a seen face's noise, or of a top edge read
+    low, set the rectangle around all of them (oblique-sd's box: 6-8 mm a side).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -259,10 +275,10 @@ def measure_objects(
             continue
         xy = xyz[sub][foot][:, :2].astype(np.float64)
         floating = _floating_in_box(foot, sub, h_sub, labels, nadir_px, belt_distance_mm, in_view)
+        top_mm, level_mm = _top_in_box(h_sub, region, foot & ~floating
+                                       if (foot & ~floating).any() else foot, area_mm2)
         a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
-                                 np.where(region, h_sub, 0.0), min_area_px, edge)
-        top_mm = _top_in_box(h_sub, region, foot & ~floating if (foot & ~floating).any()
-                             else foot, area_mm2)
+                                 np.where(region, h_sub, 0.0), min_area_px, edge, level_mm)
         limited = _at_height_limit(top_mm, height_limit_mm,
                                    None if validity is None else np.asarray(validity)[sub][region])
         outline = _outline_of_region(xyz[sub], region)
@@ -285,12 +301,14 @@ def measure_objects(
 
 
 def _top_in_box(height_mm: np.ndarray, region: np.ndarray, held: np.ndarray,
-                area_mm2: np.ndarray) -> float:
-    """:func:`top_height_mm` of an object in its box: its heights (``height_mm``, NaN as 0)
+                area_mm2: np.ndarray) -> tuple[float, float | None]:
+    """:func:`top_height_mm` of an object in its box, and its flat top's level
+    (:func:`flat_top_level`, None: none): its heights (``height_mm``, NaN as 0)
     median-filtered over :data:`PEAK_WINDOW_PX` (only its own, ``region``: the belt around
     it reads 0), at its ``held`` points, each covering ``area_mm2``."""
     peak = cv2.medianBlur(np.where(region, height_mm, 0.0).astype(np.float32), PEAK_WINDOW_PX)
-    return top_height_mm(peak[held], area_mm2[held])
+    level = flat_top_level(peak[held], area_mm2[held])
+    return (float(peak[held].max()) if level is None else level), level
 
 
 def top_height_mm(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
@@ -300,13 +318,29 @@ def top_height_mm(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
     """An object's highest point from its heights after the median filter (``peak_mm``,
     the points held up, any shape), robust to a flat top's noise.
 
-    The maximum, unless the object has a large flat top: at least ``min_share`` of its
-    points within ``band_share`` of the maximum (below it), covering ``min_area_mm2`` or
-    more (``area_mm2``: each point's horizontal area; None: no area test). Then the maximum
-    is that top's noise (the top's highest filtered pixel), and the top's level is the
-    median of those points. A pointed or rounded top has few points that close to its
-    maximum (a pyramid's apex: about ``band_share**2`` of its footprint; a round body's
+    The maximum, unless the object has a large flat top (:func:`flat_top_level`): then the
+    maximum is that top's noise (the top's highest filtered pixel), and the top's level is
+    the median of the points near it. A pointed or rounded top has few points that close to
+    its maximum (a pyramid's apex: about ``band_share**2`` of its footprint; a round body's
     back: about ``2 band_share``), and keeps its maximum, as does a small top.
+
+    Raises:
+        InputError: no heights, or areas that do not match them.
+    """
+    level = flat_top_level(peak_mm, area_mm2, band_share=band_share, min_share=min_share,
+                           min_area_mm2=min_area_mm2)
+    return float(np.max(peak_mm)) if level is None else level
+
+
+def flat_top_level(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
+                   band_share: float = FLAT_TOP_BAND_SHARE,
+                   min_share: float = FLAT_TOP_MIN_SHARE,
+                   min_area_mm2: float = FLAT_TOP_MIN_AREA_MM2) -> float | None:
+    """The level of an object's large flat top, from its heights after the median filter
+    (``peak_mm``, the points held up): at least ``min_share`` of its points within
+    ``band_share`` of the maximum (below it), covering ``min_area_mm2`` or more
+    (``area_mm2``: each point's horizontal area; None: no area test); the level is those
+    points' median. None where the object has no such top (or its maximum is 0 or less).
 
     Raises:
         InputError: no heights, or areas that do not match them.
@@ -319,11 +353,11 @@ def top_height_mm(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
         raise InputError(f"top_height_mm: {areas.size} areas for {values.size} heights")
     top = float(values.max())
     if top <= 0:
-        return top
+        return None
     near = values >= top * (1.0 - band_share)
     if near.sum() < min_share * values.size or (
             areas is not None and float(areas[near].sum()) < min_area_mm2):
-        return top
+        return None
     return float(np.median(values[near]))
 
 
@@ -653,18 +687,101 @@ def off_belt_warning(off: dict[int, float]) -> str | None:
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray],
-                      own_height_mm: np.ndarray, min_area_px: int, edge: EdgeReach
-                      ) -> tuple[float, float]:
+                      own_height_mm: np.ndarray, min_area_px: int, edge: EdgeReach,
+                      level_mm: float | None = None) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
     footprint (``feet``: its box's ``(h, w)`` bool without the floating points, and whole),
     less the pixels on the far side of an occluding edge (unless fewer than ``min_area_px``
-    are left: then the whole footprint); ``own_height_mm`` is its heights, 0 elsewhere."""
+    are left: then the whole footprint); ``own_height_mm`` is its heights, 0 elsewhere.
+
+    Given a flat top's level ``level_mm``, an object whose other points stand under its top
+    (:data:`UNDER_TOP_SHARE` of them within the top's rectangle, :func:`top_points`) takes
+    the top's rectangle: its top seen from above, projected down."""
     foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
         outline = whole_foot
-    (_, _), (a, b), _ = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
+    rect = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
+    if level_mm is not None:
+        top, spread_mm = top_points(own_height_mm, outline, level_mm)
+        if top.sum() >= min_area_px:
+            z = edge.belt_distance_mm
+            top_rect = cv2.minAreaRect(at_level_mm(xyz_box_mm[top], level_mm, z))
+            rest = xyz_box_mm[outline & ~top].astype(np.float64)
+            if not len(rest) or np.mean(_under_top(rest, top_rect, level_mm, spread_mm, z)
+                                        ) >= UNDER_TOP_SHARE:
+                rect = top_rect
+    (_, _), (a, b), _ = rect
     return float(a), float(b)
+
+
+def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float) -> np.ndarray:
+    """A flat top's points: the ``held`` points reading within :data:`TOP_SPREAD_SIGMAS` of
+    the top's spread of its level (the spread: 1.4826 times the median absolute deviation
+    about ``level_mm`` of the held heights within :data:`FLAT_TOP_BAND_SHARE` of it, and
+    at least :data:`TOP_MIN_TOLERANCE_MM` wide), the largest 8-connected part of them.
+
+    The spread is the matcher's noise on the top; the band leaves out the upper part of a
+    face the camera sees below the top's edge (a box's, seen obliquely), whose points,
+    placed at the top's level, would stand in front of the face.
+
+    Args:
+        height_mm: ``(h, w)`` the object's heights (no NaN).
+        held: ``(h, w)`` bool, its points held up (the outline measured).
+        level_mm: the flat top's level (:func:`flat_top_level`).
+
+    Returns:
+        ``(h, w)`` bool, and the spread, mm.
+    """
+    h = np.asarray(height_mm, np.float64)
+    band = held & (np.abs(h - level_mm) <= FLAT_TOP_BAND_SHARE * level_mm)
+    if not band.any():
+        return band, 0.0
+    spread = 1.4826 * float(np.median(np.abs(h[band] - level_mm)))
+    near = band & (np.abs(h - level_mm) <= max(TOP_SPREAD_SIGMAS * spread,
+                                                TOP_MIN_TOLERANCE_MM))
+    n, parts = cv2.connectedComponents(near.astype(np.uint8), connectivity=8)
+    if n > 2:
+        near = parts == 1 + int(np.argmax(np.bincount(parts[near])[1:]))
+    return near, spread
+
+
+def _under_top(xyz_mm: np.ndarray, top_rect: tuple, level_mm: float, spread_mm: float,
+               belt_distance_mm: float) -> np.ndarray:
+    """Whether each point (``(n, 3)`` belt frame) stands under a flat top (its rectangle
+    ``top_rect`` at ``level_mm``): it lies within the rectangle, or its ray at the top's
+    level does (the top's edge read low: a low height moves a point along its ray away
+    from the camera), either within the sideways shift a height error of
+    :data:`TOP_SPREAD_SIGMAS` times the top's ``spread_mm`` gives it (``|x, y| / (Z - h)``
+    mm a mm). A point of a face sloping out below the top (a frustum, a pile) lies further
+    out at both."""
+    z = belt_distance_mm
+    h = np.clip(np.nan_to_num(xyz_mm[:, 2]), 0.0, 0.95 * z)
+    shift_mm = (TOP_SPREAD_SIGMAS * max(spread_mm, TOP_MIN_TOLERANCE_MM)
+                * np.hypot(xyz_mm[:, 0], xyz_mm[:, 1]) / (z - h))
+    seen = _outside_rect_mm(xyz_mm[:, :2], top_rect)
+    raised = _outside_rect_mm(at_level_mm(xyz_mm, level_mm, z), top_rect)
+    return np.minimum(seen, raised) <= shift_mm
+
+
+def at_level_mm(xyz_mm: np.ndarray, level_mm: float, belt_distance_mm: float) -> np.ndarray:
+    """``(n, 2)`` float32 belt-frame ``x, y`` of points ``xyz_mm`` (``(n, 3)``, their
+    heights in ``z``) moved along their rays to ``level_mm``: the camera centre stands
+    ``belt_distance_mm`` above the belt frame's origin, so a point at height ``h`` seen
+    where the ray meets ``level_mm`` lies at ``(x, y) (Z - level) / (Z - h)``."""
+    p = np.asarray(xyz_mm, np.float64)
+    scale = (belt_distance_mm - level_mm) / np.maximum(belt_distance_mm - p[:, 2], 1e-9)
+    return (p[:, :2] * scale[:, None]).astype(np.float32)
+
+
+def _outside_rect_mm(xy_mm: np.ndarray, rect: tuple) -> np.ndarray:
+    """How far each point ``xy_mm`` (``(n, 2)``) lies outside the rotated rectangle ``rect``
+    (``cv2.minAreaRect``'s), mm along its axes; 0 or less inside."""
+    (cx, cy), (w, h), angle = rect
+    t = math.radians(angle)
+    axes = np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+    q = (np.asarray(xy_mm, np.float64) - (cx, cy)) @ axes.T
+    return np.maximum(np.abs(q[:, 0]) - w / 2.0, np.abs(q[:, 1]) - h / 2.0)
 
 
 def _outline_of_region(xyz_box_mm: np.ndarray, region: np.ndarray) -> tuple[float, ...]:
