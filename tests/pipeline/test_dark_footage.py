@@ -142,6 +142,6 @@ def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> 
     assert len(boxes) >= 5
     for row in boxes:
         # 235-241 x 147-149 mm around all of its points; where 95 % of them stand under its
-        # flat top, the top projected down (measure.top_points): 221-224 x 138-140 in 3 of
-        # the 6 views (truth 220 x 140)
+        # flat top, the top projected down (measure.top_points): 220.7-222.9 x 137.8-140.1
+        # in 4 of the 6 views (truth 220 x 140)
         assert 218 < float(row["length_mm"]) < 245 and 136 < float(row["width_mm"]) < 156

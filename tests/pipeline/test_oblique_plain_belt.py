@@ -122,18 +122,21 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # (the painting's 7 px window called them moved): 219.8 x 164.0 without them
     # the rectangle around all of the box's points took the outermost of its faces' noise
     # and of the belt its outline carried: 215.6-225.2 x 160.1-171.6 mm (medians 219.4 x
-    # 163.3, +9.7 / +8.9 %); its flat top stands over all else it has, and its top at its
-    # level, projected down, is its length and width (measure.top_points): 205.5-209.7 x
-    # 153.7-157.8 (medians 207.6 x 156.6, +3.8 / +4.4 %; issue 19's 2 % is not met: the
-    # top's own outline holds the matcher's and the outline's 1-2 px at each edge)
+    # 163.3, +9.7 / +8.9 %); its flat top stands over all else it has, and its top seen
+    # from above, projected down, is its length and width (measure.top_points): at its
+    # level, 205.5-209.7 x 153.7-157.8 (medians 207.6 x 156.6: the upper 4 mm of the faces
+    # it shows the camera, placed at the level, stood 4-5 mm in front of them); with the
+    # points below the level on its sides facing the nadir where measured, 204.0-209.0 x
+    # 150.7-154.4 (medians 206.7 x 153.9, +3.4 / +2.6 %; issue 19's 2 %: W met on the
+    # 64-frame clip, L not: the top's heights fattened down its end face, 2-5 mm)
     length_mm = float(np.median([length for length, _ in sizes]))
     width_mm = float(np.median([w for _, w in sizes]))
-    assert abs(length_mm / 200.0 - 1) < 0.05 and abs(width_mm / 150.0 - 1) < 0.055, sizes
-    assert all(abs(length / 200.0 - 1) < 0.06 and abs(w / 150.0 - 1) < 0.06
+    assert abs(length_mm / 200.0 - 1) < 0.045 and abs(width_mm / 150.0 - 1) < 0.035, sizes
+    assert all(abs(length / 200.0 - 1) < 0.055 and abs(w / 150.0 - 1) < 0.04
                for length, w in sizes), sizes
     whole = [(float(o["length_mm"]), float(o["width_mm"])) for o in boxes
              if o["whole_in_view"] == "True"]
-    assert whole and all(abs(length / 200.0 - 1) < 0.06 and abs(w / 150.0 - 1) < 0.06
+    assert whole and all(abs(length / 200.0 - 1) < 0.055 and abs(w / 150.0 - 1) < 0.04
                          for length, w in whole), whole
     # the top beyond the belt's far edge is the box's: looked for at the travel measured on
     # the tops it read 0-3 mm and 18 % of the top was left out; at the contact's baseline

@@ -706,7 +706,7 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
         top, spread_mm = top_points(own_height_mm, outline, level_mm)
         if top.sum() >= min_area_px:
             z = edge.belt_distance_mm
-            top_rect = cv2.minAreaRect(at_level_mm(xyz_box_mm[top], level_mm, z))
+            top_rect = cv2.minAreaRect(_top_seen_from_above(xyz_box_mm[top], level_mm, z))
             rest = xyz_box_mm[outline & ~top].astype(np.float64)
             if not len(rest) or np.mean(_under_top(rest, top_rect, level_mm, spread_mm, z)
                                         ) >= UNDER_TOP_SHARE:
@@ -762,6 +762,23 @@ def _under_top(xyz_mm: np.ndarray, top_rect: tuple, level_mm: float, spread_mm: 
     seen = _outside_rect_mm(xyz_mm[:, :2], top_rect)
     raised = _outside_rect_mm(at_level_mm(xyz_mm, level_mm, z), top_rect)
     return np.minimum(seen, raised) <= shift_mm
+
+
+def _top_seen_from_above(xyz_mm: np.ndarray, level_mm: float, belt_distance_mm: float
+                         ) -> np.ndarray:
+    """``(n, 2)`` float32 belt-frame ``x, y`` of a flat top's points (``(n, 3)``): at the
+    top's level along their rays (:func:`at_level_mm`), except a point reading below the
+    level on a side of the top that faces the nadir (the nadir lies ahead of it, seen from
+    the top's centre): there a face below the top's edge is in view, and a point that low
+    may be on it, where it was measured (at the level it would stand in front of the face)."""
+    p = np.asarray(xyz_mm, np.float64)
+    xy = at_level_mm(p, level_mm, belt_distance_mm)
+    centre = p[:, :2].mean(axis=0)
+    out = p[:, :2] - centre
+    faces_nadir = np.einsum("ij,ij->i", out, -p[:, :2]) > 0.0  # the nadir is (0, 0)
+    keep = faces_nadir & (p[:, 2] < level_mm)
+    xy[keep] = p[keep, :2]
+    return xy
 
 
 def at_level_mm(xyz_mm: np.ndarray, level_mm: float, belt_distance_mm: float) -> np.ndarray:
