@@ -540,8 +540,9 @@ def test_a_box_seen_obliquely_measures_its_top_projected_down() -> None:
     view, its heights read with correlated noise (3 mm, the matcher's window): a point's
     height error moves it along its ray, sideways by ``|x, y| / (Z - h)`` mm a mm, and the
     rectangle around all of its points takes the outermost of the faces' noise (oblique-sd's
-    box: 6-8 mm a side). Its flat top, placed at its level, stands over everything else it
-    has: its length and width are the top's, projected down."""
+    box: 4.6-9.4 mm a side, the medians over its test's pairs). Its flat top, placed at its
+    level, stands over everything else it has: its length and width are the top's,
+    projected down."""
     import cv2
 
     rng = np.random.default_rng(21)

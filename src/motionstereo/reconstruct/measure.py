@@ -221,7 +221,8 @@ def measure_objects(
     (its sides vertical or hidden under it) takes the rectangle of its top's points
     (:func:`top_points`) placed at the top's level along their rays: a height error moves a
     point along its ray, and the outermost of a seen face's noise, or of a top edge read
-    low, set the rectangle around all of them (oblique-sd's box: 6-8 mm a side).
+    low, set the rectangle around all of them (oblique-sd's box: 4.6-9.4 mm a side, the
+    medians over its test's pairs).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
