@@ -217,12 +217,8 @@ def measure_objects(
     occluding edge (:func:`below_an_occluding_edge`: belt the matcher fattened the object
     onto) and those floating over belt the camera sees (:func:`unsupported_points`); counting
     pixels would magnify the outline by ``Z / (Z - h)`` at height ``h``. An object with a
-    large flat top (:func:`flat_top_level`) over :data:`UNDER_TOP_SHARE` of its other points
-    (its sides vertical or hidden under it) takes the rectangle of its top's points
-    (:func:`top_points`) placed at the top's level along their rays: a height error moves a
-    point along its ray, and the outermost of a seen face's noise, or of a top edge read
-    low, set the rectangle around all of them (oblique-sd's box: 4.6-9.4 mm a side, the
-    medians over its test's pairs).
+    large flat top (:func:`flat_top_level`) standing over its other points takes its top's
+    rectangle seen from above (:func:`_outline_sides_mm`).
 
     Args:
         height_mm: ``(H, W)`` height above the belt, NaN invalid.
@@ -256,49 +252,94 @@ def measure_objects(
         height_mm, labels, xyz_belt_mm, px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm,
         height_limit_mm=height_limit_mm, validity=validity, baseline_mm=baseline_mm,
         nadir_px=nadir_px)
-    edge = EdgeReach(px_per_mm, belt_distance_mm, baseline_mm)
-    cut = labels_cut_by_view(labels, in_view)
+    at = _MeasureSettings(
+        px_per_mm=px_per_mm, belt_distance_mm=belt_distance_mm, min_height_mm=min_height_mm,
+        min_area_px=min_area_px, in_view=in_view, height_limit_mm=height_limit_mm,
+        validity=validity, nadir_px=nadir_px,
+        edge=EdgeReach(px_per_mm, belt_distance_mm, baseline_mm),
+        cut=labels_cut_by_view(labels, in_view))
     xyz = np.asarray(xyz_belt_mm)
     out = []
     reach = PEAK_WINDOW_PX // 2  # each box grown by it: the median sees what it would whole
     for track_id, box in ((i + 1, b) for i, b in enumerate(ndimage.find_objects(labels))
                           if b is not None):
         sub = tuple(slice(max(s.start - reach, 0), s.stop + reach) for s in box)
-        region = labels[sub] == track_id
-        height_sub = np.asarray(height_mm[sub], dtype=np.float64)
-        h_sub = np.nan_to_num(height_sub, nan=0.0)
-        above = np.clip(h_sub, 0.0, belt_distance_mm)
-        # the horizontal area a pixel's patch covers at its height (less nearer the camera)
-        area_mm2 = (1.0 / px_per_mm**2) * ((belt_distance_mm - above) / belt_distance_mm) ** 2
-        foot = region & (h_sub >= min_height_mm)
-        foot |= low_parts(h_sub, region, foot, px_per_mm=px_per_mm)
-        if foot.sum() < min_area_px:
-            continue
-        xy = xyz[sub][foot][:, :2].astype(np.float64)
-        floating = _floating_in_box(foot, sub, h_sub, labels, nadir_px, belt_distance_mm, in_view)
-        top_mm, level_mm = _top_in_box(h_sub, region, foot & ~floating
-                                       if (foot & ~floating).any() else foot, area_mm2)
-        a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
-                                 np.where(region, h_sub, 0.0), min_area_px, edge, level_mm)
-        limited = _at_height_limit(top_mm, height_limit_mm,
-                                   None if validity is None else np.asarray(validity)[sub][region])
-        outline = _outline_of_region(xyz[sub], region)
-        out.append(ObjectMeasurement(
-            track_id=int(track_id), length_mm=float(max(a, b)), width_mm=float(min(a, b)),
-            max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
-            volume_mm3=float(np.sum((above * area_mm2)[region])),
-            footprint_area_mm2=float(np.sum(area_mm2[foot])),
-            centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
-            valid_fraction=float(np.isfinite(height_sub[region]).mean()),
-            whole_in_view=int(track_id) not in cut, at_height_limit=bool(limited),
-            peaks=count_height_peaks(height_sub, region, px_per_mm=px_per_mm,
-                                     min_height_mm=min_height_mm),
-            foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id, (in_view, validity),
-                                        nadir_px, belt_distance_mm),
-            outline_length_mm=max(outline, default=None),
-            outline_width_mm=min(outline, default=None),
-        ))
+        measured = _measure_in_box(int(track_id), sub, height_mm, labels, xyz, at)
+        if measured is not None:
+            out.append(measured)
     return out
+
+
+@dataclass(frozen=True)
+class _MeasureSettings:
+    """:func:`measure_objects`'s settings for each object, with the pair's occluding-edge
+    reach (``edge``) and the labels cut by the camera's view (``cut``)."""
+
+    px_per_mm: float
+    belt_distance_mm: float
+    min_height_mm: float
+    min_area_px: int
+    in_view: np.ndarray | None
+    height_limit_mm: float | None
+    validity: np.ndarray | None
+    nadir_px: tuple[float, float] | None
+    edge: EdgeReach
+    cut: set[int]
+
+
+def _measure_in_box(track_id: int, sub: tuple[slice, ...], height_mm: np.ndarray,
+                    labels: np.ndarray, xyz: np.ndarray, at: _MeasureSettings
+                    ) -> ObjectMeasurement | None:
+    """:func:`measure_objects` for the object ``track_id`` in its box ``sub`` (grown by
+    half the peak window), None where its footprint is smaller than ``at.min_area_px``."""
+    region = labels[sub] == track_id
+    height_sub = np.asarray(height_mm[sub], dtype=np.float64)
+    h_sub = np.nan_to_num(height_sub, nan=0.0)
+    above, area_mm2, foot = _footprint_in_box(h_sub, region, px_per_mm=at.px_per_mm,
+                                              belt_distance_mm=at.belt_distance_mm,
+                                              min_height_mm=at.min_height_mm)
+    if foot.sum() < at.min_area_px:
+        return None
+    xy = xyz[sub][foot][:, :2].astype(np.float64)
+    floating = _floating_in_box(foot, sub, h_sub, labels, at.nadir_px, at.belt_distance_mm,
+                                at.in_view)
+    top_mm, level_mm = _top_in_box(h_sub, region, foot & ~floating
+                                   if (foot & ~floating).any() else foot, area_mm2)
+    a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
+                             np.where(region, h_sub, 0.0), at.min_area_px, at.edge, level_mm)
+    limited = _at_height_limit(top_mm, at.height_limit_mm, None if at.validity is None
+                               else np.asarray(at.validity)[sub][region])
+    outline = _outline_of_region(xyz[sub], region)
+    return ObjectMeasurement(
+        track_id=track_id, length_mm=float(max(a, b)), width_mm=float(min(a, b)),
+        max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
+        volume_mm3=float(np.sum((above * area_mm2)[region])),
+        footprint_area_mm2=float(np.sum(area_mm2[foot])),
+        centroid_x_mm=float(np.mean(xy[:, 0])), centroid_y_mm=float(np.mean(xy[:, 1])),
+        valid_fraction=float(np.isfinite(height_sub[region]).mean()),
+        whole_in_view=track_id not in at.cut, at_height_limit=bool(limited),
+        peaks=count_height_peaks(height_sub, region, px_per_mm=at.px_per_mm,
+                                 min_height_mm=at.min_height_mm),
+        foot_height_mm=_foot_in_box(height_sub, labels, sub, track_id,
+                                    (at.in_view, at.validity), at.nadir_px,
+                                    at.belt_distance_mm),
+        outline_length_mm=max(outline, default=None),
+        outline_width_mm=min(outline, default=None),
+    )
+
+
+def _footprint_in_box(height_mm: np.ndarray, region: np.ndarray, *, px_per_mm: float,
+                      belt_distance_mm: float, min_height_mm: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An object's heights held to ``[0, Z]`` (``height_mm``: NaN as 0), the horizontal
+    area in mm² each pixel's patch covers at its height (less nearer the camera: ``((Z - h)
+    / Z)**2`` of its belt area), and its footprint: its pixels (``region``) at least
+    ``min_height_mm`` high and its thin low parts (:func:`low_parts`)."""
+    above = np.clip(height_mm, 0.0, belt_distance_mm)
+    area_mm2 = (1.0 / px_per_mm**2) * ((belt_distance_mm - above) / belt_distance_mm) ** 2
+    foot = region & (height_mm >= min_height_mm)
+    foot |= low_parts(height_mm, region, foot, px_per_mm=px_per_mm)
+    return above, area_mm2, foot
 
 
 def _top_in_box(height_mm: np.ndarray, region: np.ndarray, held: np.ndarray,
@@ -697,7 +738,10 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
 
     Given a flat top's level ``level_mm``, an object whose other points stand under its top
     (:data:`UNDER_TOP_SHARE` of them within the top's rectangle, :func:`top_points`) takes
-    the top's rectangle: its top seen from above, projected down."""
+    the top's rectangle: its top seen from above, projected down, its points placed at the
+    top's level along their rays. A height error moves a point along its ray, and the
+    outermost of a seen face's noise, or of a top edge read low, set the rectangle around all
+    of them (oblique-sd's box: 4.6-9.4 mm a side, the medians over its test's pairs)."""
     foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
@@ -716,7 +760,8 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     return float(a), float(b)
 
 
-def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float) -> np.ndarray:
+def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float
+               ) -> tuple[np.ndarray, float]:
     """A flat top's points: the ``held`` points reading within :data:`TOP_SPREAD_SIGMAS` of
     the top's spread of its level (the spread: 1.4826 times the median absolute deviation
     about ``level_mm`` of the held heights within :data:`FLAT_TOP_BAND_SHARE` of it, and
