@@ -94,7 +94,7 @@ from motionstereo.reconstruct.reproject import (
     height_to_disparity,
     reproject,
 )
-from motionstereo.segment.base import label_cores, segmentation_margin_px
+from motionstereo.segment.base import mask_cores, segmentation_margin_px
 from motionstereo.stereo import result as vbits
 from motionstereo.stereo.matcher import DenseMatcher
 from motionstereo.video.interlace import INTERLACE_MODES, field_frame
@@ -1685,7 +1685,7 @@ class MotionStereoPipeline:
         :meth:`pair_foreground_mode`) is tested the way sensor noise needs (``noisy``)."""
         core = foreground
         if margin_px > 0:
-            core = label_cores(foreground.astype(np.int32), margin_px) > 0
+            core = mask_cores(foreground, margin_px)
         noisy = (pair.left.index, pair.right.index) in self._noisy_textured
         rim = belt_consistent_rim(pair.left.image, pair.right.image, travel, disparity, core,
                                   px_per_mm=self.px_per_mm,

@@ -325,12 +325,63 @@ def label_cores(labels: np.ndarray, margin_px: int) -> np.ndarray:
     out = lab.astype(np.int64)
     if margin == 0 or not out.any():
         return out
-    if out.min() < 0 or out.max() >= 2**24:
+    top = int(out.max())
+    if out.min() < 0 or top >= 2**24:
         raise InputError("labels must lie in [0, 2**24) (exact in float32)")
-    f = out.astype(np.float32)
+    # only the labelled pixels' disks matter: the box around them, grown by the margin, is
+    # tested (a disk never reaches past it but where the frame's border does, which does
+    # not erode either way), in the narrowest type the labels fit (erosion and dilation are
+    # minima and maxima: the same in any type)
+    y0, y1, x0, x1 = _grown_box(out != 0, margin)
+    box = out[y0:y1, x0:x1]
+    f = box.astype(np.uint8 if top < 256 else np.uint16 if top < 65536 else np.float32)
     k = disk(margin)
     same = (cv2.erode(f, k) == f) & (cv2.dilate(f, k) == f)
-    return np.where(same, out, 0)
+    cores = np.zeros_like(out)
+    cores[y0:y1, x0:x1] = np.where(same, box, 0)
+    return cores
+
+
+def mask_cores(mask: np.ndarray, margin_px: int) -> np.ndarray:
+    """:func:`label_cores` of a single object mask: the pixels whose whole disk of radius
+    ``margin_px`` lies in ``mask`` (the image border does not erode).
+
+    The same pixels as ``label_cores(mask.astype(np.int32), margin_px) > 0``, eroded on the
+    mask's bounding box (grown by the margin) only.
+
+    Args:
+        mask: ``(H, W)`` bool (or 0/non-zero) mask.
+        margin_px: the segmenter's ``margin_px`` (0 returns the mask).
+
+    Returns:
+        ``(H, W)`` bool.
+
+    Raises:
+        InputError: mask not 2-D, or a negative margin.
+    """
+    m = np.asarray(mask)
+    if m.ndim != 2:
+        raise InputError(f"mask must be 2-D, got shape {m.shape}")
+    margin = int(margin_px)
+    if margin < 0:
+        raise InputError(f"margin_px must be >= 0, got {margin_px}")
+    m = m.astype(bool, copy=False)
+    if margin == 0 or not m.any():
+        return m.copy()
+    y0, y1, x0, x1 = _grown_box(m, margin)
+    cores = np.zeros(m.shape, bool)
+    cores[y0:y1, x0:x1] = cv2.erode(m[y0:y1, x0:x1].view(np.uint8), disk(margin)) != 0
+    return cores
+
+
+def _grown_box(mask: np.ndarray, grow_px: int) -> tuple[int, int, int, int]:
+    """``(y0, y1, x0, x1)``: the bounding box of a non-empty ``mask`` grown by ``grow_px``
+    on every side (within the image)."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    h, w = mask.shape
+    return (max(0, int(rows[0]) - grow_px), min(h, int(rows[-1]) + 1 + grow_px),
+            max(0, int(cols[0]) - grow_px), min(w, int(cols[-1]) + 1 + grow_px))
 
 
 def segmentation_margin_px(segmenter: Any) -> int:
