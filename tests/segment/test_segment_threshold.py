@@ -133,3 +133,62 @@ def test_frame_without_belt_is_an_error(lab_clip):
         ThresholdSegmenter().core(image, exclude=exclude)
     with pytest.raises(InputError, match="exclude"):
         ThresholdSegmenter().core(image, exclude=exclude[:-1])
+
+
+def _distance_by_opencv(lab: np.ndarray, belt: np.ndarray, lt: np.ndarray) -> np.ndarray:
+    """The steps :func:`mahalanobis_f32` replaces, one OpenCV pass each."""
+    y = cv2.transform(cv2.subtract(lab, belt), lt)
+    return cv2.sqrt(cv2.transform(cv2.multiply(y, y), np.ones((1, 3), np.float32)))
+
+
+def test_one_pass_distance_equals_opencvs_steps_bit_for_bit(lab_clip):
+    """On a rendered frame's Lab (every size's last pixels: OpenCV's own tail) and on random
+    values (tiny images: OpenCV throughout), the same float32 values; bad input is refused."""
+    from motionstereo.segment.base import to_lab
+    from motionstereo.segment.threshold import mahalanobis_f32
+
+    rng = np.random.default_rng(4)
+    frame = lab_clip[0].image
+    for crop in ((slice(None), slice(None)), (slice(3, -5), slice(7, -2))):
+        lab = to_lab(np.ascontiguousarray(frame[crop]), "rgb")
+        belt = cv2.blur(lab, (31, 31))
+        a = rng.normal(size=(3, 3))
+        lt = np.linalg.cholesky(a @ a.T + np.eye(3)).T.astype(np.float32)
+        d = mahalanobis_f32(lab, belt, lt)
+        assert d.dtype == np.float32 and d.shape == lab.shape[:2]
+        assert np.array_equal(d, _distance_by_opencv(lab, belt, lt))
+    for shape in [(1, 1), (3, 5), (13, 17), (64, 3)]:
+        lab, belt = (rng.normal(0, 40, size=(*shape, 3)).astype(np.float32) for _ in range(2))
+        lt = rng.normal(size=(3, 3)).astype(np.float32)
+        assert np.array_equal(mahalanobis_f32(lab, belt, lt), _distance_by_opencv(lab, belt, lt))
+    with pytest.raises(InputError, match="float32"):
+        mahalanobis_f32(lab.astype(np.float64), belt, lt)
+
+
+def test_unrolled_fit_kernels_equal_the_general_ones():
+    """The 6-term (order 2) kernels give the general kernels' values exactly; order 1 and 3
+    (other term counts) still fit with the general ones."""
+    from motionstereo.segment import threshold as th
+
+    rng = np.random.default_rng(5)
+    v, u = np.mgrid[2:300:4, 2:400:4]
+    un, vn = u.ravel() / 399 * 2 - 1.0, v.ravel() / 299 * 2 - 1.0
+    A = th._design(un, vn, 2)
+    assert A.shape[1] == th._TERMS_UNROLLED
+    x = rng.normal(50.0, 10.0, size=(len(A), 3))
+    coeffs = rng.normal(size=(6, 3))
+    for inliers in (rng.random(len(A)) < 0.8, np.zeros(len(A), bool)):
+        ata, atx = th._inlier_normal_equations_6(A, x, inliers)
+        ref_ata, ref_atx = th._inlier_normal_equations(A, x, inliers)
+        assert np.array_equal(ata, ref_ata) and np.array_equal(atx, ref_atx)
+        r, cov = th._residuals_and_covariance_6(A, x, coeffs, inliers)
+        ref_r, ref_cov = th._residuals_and_covariance(A, x, coeffs, inliers)
+        assert np.array_equal(r, ref_r)
+        assert np.array_equal(cov, ref_cov, equal_nan=True)
+    frame = np.full((60, 80, 3), 120, np.uint8)
+    frame[20:40, 30:50] = (200, 40, 40)
+    noise = np.random.default_rng(6).integers(-3, 4, frame.shape)
+    frame = np.clip(frame + noise, 0, 255).astype(np.uint8)
+    for order in (1, 3):
+        mask = ThresholdSegmenter(background_order=order, sample_step=2).core(frame)
+        assert mask[22:38, 32:48].all() and not mask[:15].any()
