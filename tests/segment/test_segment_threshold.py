@@ -192,3 +192,36 @@ def test_unrolled_fit_kernels_equal_the_general_ones():
     for order in (1, 3):
         mask = ThresholdSegmenter(background_order=order, sample_step=2).core(frame)
         assert mask[22:38, 32:48].all() and not mask[:15].any()
+
+
+def test_hysteresis_keeps_the_low_regions_that_reach_high():
+    """Regions above ``low`` joined through corners (8-connected), one reaching ``high`` at a
+    single pixel, one never reaching it, one at the border: only those reaching ``high`` are
+    kept, whole; the same as labelling every region of the frame; bad input is refused."""
+    from motionstereo.segment.threshold import hysteresis
+
+    d = np.zeros((12, 16), np.float32)
+    d[1:4, 1:4] = 5.0  # kept: reaches high at one pixel
+    d[2, 2] = 10.0
+    d[4, 4] = 5.0  # joined to it through a corner only
+    d[7:10, 7:10] = 8.0  # never reaches high: dropped
+    d[10:12, 13:16] = 9.5  # at the border, above high: kept
+    d[0, 15] = 4.0  # at low exactly: not above it
+    out = hysteresis(d, 4.0, 9.0)
+    expected = np.zeros_like(out)
+    expected[1:4, 1:4] = expected[4, 4] = True
+    expected[10:12, 13:16] = True
+    assert out.dtype == bool and np.array_equal(out, expected)
+    assert not hysteresis(d, 4.0, 20.0).any()
+    rng = np.random.default_rng(8)
+    noisy = cv2.GaussianBlur(rng.random((90, 120)).astype(np.float32), (0, 0), 1.5) * 10
+    n, labels = cv2.connectedComponents((noisy > 4.8).astype(np.uint8), connectivity=8)
+    seeded = np.zeros(n, bool)
+    seeded[np.unique(labels[noisy > 5.3])] = True
+    seeded[0] = False
+    assert 0 < seeded.sum() < n - 1  # some regions kept, some dropped
+    assert np.array_equal(hysteresis(noisy, 4.8, 5.3), seeded[labels])
+    with pytest.raises(InputError, match=">= low"):
+        hysteresis(d, 5.0, 4.0)
+    with pytest.raises(InputError, match="2-D float"):
+        hysteresis(d.astype(np.uint8), 4.0, 9.0)

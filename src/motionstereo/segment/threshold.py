@@ -177,20 +177,12 @@ class ThresholdSegmenter:
     def raw(self, frame: np.ndarray, *, exclude: np.ndarray | None = None) -> np.ndarray:
         """Thresholded distance before any morphology (``(H, W)`` bool)."""
         dist = self.distance(frame, exclude=exclude)
-        low = dist > self.k_low
         if self.method == "otsu":
             top = float(np.percentile(dist, 99.9)) or 1.0
             scaled = np.clip(dist * (255.0 / top), 0, 255).astype(np.uint8)
             t, _ = cv2.threshold(scaled, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
             return dist > max(self.k_low, t * top / 255.0)
-        high = dist > self.k_high
-        if not high.any():
-            return np.zeros_like(low)
-        n, labels = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
-        seeded = np.zeros(n, bool)
-        seeded[np.unique(labels[high])] = True
-        seeded[0] = False
-        return seeded[labels]
+        return hysteresis(dist, self.k_low, self.k_high)
 
     def distance(self, frame: np.ndarray, *, exclude: np.ndarray | None = None) -> np.ndarray:
         """Mahalanobis distance of every pixel from the belt model (``(H, W)`` float32).
@@ -330,6 +322,55 @@ class ThresholdSegmenter:
         belt = cv2.resize(coarse, (w, h), interpolation=cv2.INTER_LINEAR)
         L = np.linalg.cholesky(model.precision)  # precision = L L^T, so d^2 = |L^T r|^2
         return mahalanobis_f32(lab, belt, L.T.astype(np.float32))
+
+
+def hysteresis(distance: np.ndarray, low: float, high: float) -> np.ndarray:
+    """The 8-connected regions of ``distance > low`` that reach ``distance > high``
+    somewhere (one scan and a flood of those regions: no labelling of the whole frame).
+
+    Args:
+        distance: ``(H, W)`` float32 (or float64) distances.
+        low: the threshold a pixel must pass to join a region.
+        high: the threshold a region must pass somewhere to be kept (``>= low``).
+
+    Returns:
+        ``(H, W)`` bool.
+
+    Raises:
+        InputError: not a 2-D float image, or ``high < low``.
+    """
+    d = np.asarray(distance)
+    if d.ndim != 2 or d.dtype not in (np.float32, np.float64):
+        raise InputError(f"expected a 2-D float image, got {d.dtype} {d.shape}", "segmenter")
+    if not high >= low:
+        raise InputError(f"high ({high}) must be >= low ({low})", "segmenter")
+    out = np.zeros(d.shape, np.uint8)
+    if d.size:
+        _hysteresis_kernel(np.ascontiguousarray(d), d.dtype.type(low), d.dtype.type(high), out)
+    return out.view(bool)
+
+
+@numba.njit(cache=True, nogil=True)
+def _hysteresis_kernel(d, low, high, out):  # pragma: no cover - numba
+    """``out = 1`` on the 8-connected regions of ``d > low`` holding a pixel ``d > high``."""
+    h, w = d.shape
+    stack = np.empty(h * w, np.int64)
+    for y in range(h):
+        for x in range(w):
+            if out[y, x] or not d[y, x] > high:
+                continue
+            out[y, x] = 1
+            stack[0] = y * w + x
+            top = 1
+            while top:
+                top -= 1
+                cy, cx = divmod(stack[top], w)
+                for ny in range(max(cy - 1, 0), min(cy + 2, h)):
+                    for nx in range(max(cx - 1, 0), min(cx + 2, w)):
+                        if not out[ny, nx] and d[ny, nx] > low:
+                            out[ny, nx] = 1
+                            stack[top] = ny * w + nx
+                            top += 1
 
 
 #: the last pixels of an image :func:`mahalanobis_f32` leaves to OpenCV (a suffix from a
