@@ -345,32 +345,34 @@ def hysteresis(distance: np.ndarray, low: float, high: float) -> np.ndarray:
     if not high >= low:
         raise InputError(f"high ({high}) must be >= low ({low})", "segmenter")
     out = np.zeros(d.shape, np.uint8)
-    if d.size:
-        _hysteresis_kernel(np.ascontiguousarray(d), d.dtype.type(low), d.dtype.type(high), out)
+    d = np.ascontiguousarray(d)
+    seeds = np.flatnonzero(d > d.dtype.type(high))  # the comparison numpy makes (float32)
+    if seeds.size:
+        _hysteresis_kernel(d, d.dtype.type(low), seeds, out)
     return out.view(bool)
 
 
 @numba.njit(cache=True, nogil=True)
-def _hysteresis_kernel(d, low, high, out):  # pragma: no cover - numba
-    """``out = 1`` on the 8-connected regions of ``d > low`` holding a pixel ``d > high``."""
+def _hysteresis_kernel(d, low, seeds, out):  # pragma: no cover - numba
+    """``out = 1`` on the 8-connected regions of ``d > low`` holding a flat index of
+    ``seeds``."""
     h, w = d.shape
     stack = np.empty(h * w, np.int64)
-    for y in range(h):
-        for x in range(w):
-            if out[y, x] or not d[y, x] > high:
-                continue
-            out[y, x] = 1
-            stack[0] = y * w + x
-            top = 1
-            while top:
-                top -= 1
-                cy, cx = divmod(stack[top], w)
-                for ny in range(max(cy - 1, 0), min(cy + 2, h)):
-                    for nx in range(max(cx - 1, 0), min(cx + 2, w)):
-                        if not out[ny, nx] and d[ny, nx] > low:
-                            out[ny, nx] = 1
-                            stack[top] = ny * w + nx
-                            top += 1
+    for seed in seeds:
+        if out.flat[seed]:
+            continue
+        out.flat[seed] = 1
+        stack[0] = seed
+        top = 1
+        while top:
+            top -= 1
+            cy, cx = divmod(stack[top], w)
+            for ny in range(max(cy - 1, 0), min(cy + 2, h)):
+                for nx in range(max(cx - 1, 0), min(cx + 2, w)):
+                    if not out[ny, nx] and d[ny, nx] > low:
+                        out[ny, nx] = 1
+                        stack[top] = ny * w + nx
+                        top += 1
 
 
 #: the last pixels of an image :func:`mahalanobis_f32` leaves to OpenCV (a suffix from a
