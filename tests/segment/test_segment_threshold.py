@@ -8,6 +8,9 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.segment import ThresholdSegmenter
+from motionstereo.segment import threshold as th
+from motionstereo.segment.base import to_lab
+from motionstereo.segment.threshold import hysteresis, mahalanobis_f32
 from tests.helpers.segment_truth import iou, recall
 
 
@@ -144,9 +147,6 @@ def _distance_by_opencv(lab: np.ndarray, belt: np.ndarray, lt: np.ndarray) -> np
 def test_one_pass_distance_equals_opencvs_steps_bit_for_bit(lab_clip):
     """On a rendered frame's Lab (every size's last pixels: OpenCV's own tail) and on random
     values (tiny images: OpenCV throughout), the same float32 values; bad input is refused."""
-    from motionstereo.segment.base import to_lab
-    from motionstereo.segment.threshold import mahalanobis_f32
-
     rng = np.random.default_rng(4)
     frame = lab_clip[0].image
     for crop in ((slice(None), slice(None)), (slice(3, -5), slice(7, -2))):
@@ -168,8 +168,6 @@ def test_one_pass_distance_equals_opencvs_steps_bit_for_bit(lab_clip):
 def test_unrolled_fit_kernels_equal_the_general_ones():
     """The 6-term (order 2) kernels give the general kernels' values exactly; order 1 and 3
     (other term counts) still fit with the general ones."""
-    from motionstereo.segment import threshold as th
-
     rng = np.random.default_rng(5)
     v, u = np.mgrid[2:300:4, 2:400:4]
     un, vn = u.ravel() / 399 * 2 - 1.0, v.ravel() / 299 * 2 - 1.0
@@ -198,8 +196,6 @@ def test_hysteresis_keeps_the_low_regions_that_reach_high():
     """Regions above ``low`` joined through corners (8-connected), one reaching ``high`` at a
     single pixel, one never reaching it, one at the border: only those reaching ``high`` are
     kept, whole; the same as labelling every region of the frame; bad input is refused."""
-    from motionstereo.segment.threshold import hysteresis
-
     d = np.zeros((12, 16), np.float32)
     d[1:4, 1:4] = 5.0  # kept: reaches high at one pixel
     d[2, 2] = 10.0
