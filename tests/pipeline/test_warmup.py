@@ -9,8 +9,9 @@ import sys
 KERNELS = {
     "motionstereo.motion.dense_track": ["_prefilter", "_ncc_window", "_residuals",
                                         "_weighted_normal_equations"],
-    "motionstereo.segment.threshold": ["_inlier_normal_equations", "_residuals_and_covariance",
-                                       "_within"],
+    "motionstereo.segment.threshold": ["_inlier_normal_equations_6",
+                                       "_residuals_and_covariance_6", "_within",
+                                       "_mahalanobis_kernel", "_hysteresis_kernel"],
     "motionstereo.stereo.cost.census": ["_hamming_volume"],
     "motionstereo.reconstruct.reproject": ["_reproject_kernel"],
     "motionstereo.pipeline.products": ["_png16_kernel", "_gather_vertices"],

@@ -29,6 +29,7 @@ from motionstereo.pipeline.products import ProductWriter
 from motionstereo.pipeline.run import make_segmenter_for
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores
+from motionstereo.segment.threshold import hysteresis
 
 #: synthetic rig: a camera straight above the belt
 _SIZE_PX = (320, 240)
@@ -94,6 +95,9 @@ def warm_up() -> tuple[float, int]:
                                       belt_distance_mm=_BELT_DISTANCE_MM, in_view=in_view)
             writer.write_pair(result, labels, objects, clouds="all")
             writer.write_pair(result, labels, objects, clouds="objects", cloud_margin_px=3)
+    # the segmenter's flood runs only where a pixel passes k_high, which the synthetic
+    # frames' plain objects may not give: compiled on a frame that has one
+    hysteresis(np.array([[0.0, 10.0, 5.0]], np.float32), 4.0, 9.0)
     return time.perf_counter() - t0, pairs
 
 
