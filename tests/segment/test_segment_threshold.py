@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -144,6 +147,26 @@ def _distance_by_opencv(lab: np.ndarray, belt: np.ndarray, lt: np.ndarray) -> np
     return cv2.sqrt(cv2.transform(cv2.multiply(y, y), np.ones((1, 3), np.float32)))
 
 
+def _digests_environment() -> bool:
+    """This OpenCV and CPU are those the product digests were made on (and the one-pass
+    distance's rounding matched to: OpenCV's vector transform rounds as its build and the
+    CPU's instructions do)."""
+    import llvmlite.binding as llvm
+
+    stored = json.loads((Path(__file__).resolve().parents[1] / "data" / "digests"
+                         / "products.json").read_text())["environment"]
+    return (stored["opencv"], stored["llvm_host_cpu"]) == (cv2.__version__,
+                                                          llvm.get_host_cpu_name())
+
+
+def _assert_same_distance(d: np.ndarray, ref: np.ndarray) -> None:
+    """Bit for bit on the digests' environment, within float32 rounding elsewhere."""
+    if _digests_environment():
+        assert np.array_equal(d, ref)
+    else:
+        np.testing.assert_allclose(d, ref, rtol=2e-6, atol=1e-5)
+
+
 def test_one_pass_distance_equals_opencvs_steps_bit_for_bit(lab_clip):
     """On a rendered frame's Lab (every size's last pixels: OpenCV's own tail) and on random
     values (tiny images: OpenCV throughout), the same float32 values; bad input is refused."""
@@ -156,11 +179,11 @@ def test_one_pass_distance_equals_opencvs_steps_bit_for_bit(lab_clip):
         lt = np.linalg.cholesky(a @ a.T + np.eye(3)).T.astype(np.float32)
         d = mahalanobis_f32(lab, belt, lt)
         assert d.dtype == np.float32 and d.shape == lab.shape[:2]
-        assert np.array_equal(d, _distance_by_opencv(lab, belt, lt))
+        _assert_same_distance(d, _distance_by_opencv(lab, belt, lt))
     for shape in [(1, 1), (3, 5), (13, 17), (64, 3)]:
         lab, belt = (rng.normal(0, 40, size=(*shape, 3)).astype(np.float32) for _ in range(2))
         lt = rng.normal(size=(3, 3)).astype(np.float32)
-        assert np.array_equal(mahalanobis_f32(lab, belt, lt), _distance_by_opencv(lab, belt, lt))
+        _assert_same_distance(mahalanobis_f32(lab, belt, lt), _distance_by_opencv(lab, belt, lt))
     with pytest.raises(InputError, match="float32"):
         mahalanobis_f32(lab.astype(np.float64), belt, lt)
 
