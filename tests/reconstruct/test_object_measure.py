@@ -474,19 +474,27 @@ def _correlated_noise_mm(shape: tuple[int, int], sigma_mm: float, rng: np.random
     return noise * (sigma_mm / float(noise.std()))
 
 
+def _oblique_noisy_box(*, seed: int, noise_mm: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """A 100 x 60 x 150 mm box traced off the nadir (its faces towards the camera in view):
+    its true heights and points, its pixels, its heights with correlated noise of
+    ``noise_mm`` and the measurement's keywords."""
+    nadir = (160.0, 120.0)
+    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
+                            nadir_px=nadir)
+    obj = height > 0
+    noise = _correlated_noise_mm(height.shape, noise_mm, np.random.default_rng(seed))
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
+          "nadir_px": nadir}
+    return height, xyz, obj, np.where(obj, height + noise, 0.0), kw
+
+
 def test_a_flat_top_reads_its_level_not_its_noise() -> None:
     """A 150 mm box seen obliquely (its faces towards the camera in view), its heights read
     with correlated noise (2.5 mm, the matcher's window): the maximum of the 5 px median
     takes the noise's tail (oblique-sd's box: +4.6 %, its top's median +1.2 mm); a flat top
     (most of the object's points within 8 % of its maximum) reads the median of that top."""
-    rng = np.random.default_rng(5)
-    nadir = (160.0, 120.0)
-    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
-                            nadir_px=nadir)
-    obj = height > 0
-    noisy = np.where(obj, height + _correlated_noise_mm(height.shape, 2.5, rng), 0.0)
-    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
-          "nadir_px": nadir}
+    _, xyz, obj, noisy, kw = _oblique_noisy_box(seed=5, noise_mm=2.5)
     (m,) = measure_objects(noisy, obj.astype(np.int32), xyz, **kw)
     import cv2
 
@@ -545,16 +553,9 @@ def test_a_box_seen_obliquely_measures_its_top_projected_down() -> None:
     projected down."""
     import cv2
 
-    rng = np.random.default_rng(21)
-    nadir = (160.0, 120.0)
-    height, xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=(640, 620),
-                            nadir_px=nadir)
-    obj = height > 0
-    noisy = np.where(obj, height + _correlated_noise_mm(height.shape, 3.0, rng), 0.0)
+    height, xyz, obj, noisy, kw = _oblique_noisy_box(seed=21, noise_mm=3.0)
     scale = (BELT_DISTANCE_MM - noisy) / (BELT_DISTANCE_MM - height)
     seen = np.concatenate([xyz[..., :2] * scale[..., None], noisy[..., None]], axis=-1)
-    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
-          "nadir_px": nadir}
     (m,) = measure_objects(noisy, obj.astype(np.int32), seen, **kw)
     (_, _), sides, _ = cv2.minAreaRect(seen[obj & (noisy >= 3.0)][:, :2].astype(np.float32))
     assert max(sides) > 102.5 and min(sides) > 64.0  # around every point: the noise's tail
