@@ -263,6 +263,57 @@ def test_residual_shift_recovers_a_known_sub_pixel_shift() -> None:
         assert np.median(dx) == pytest.approx(shift, abs=0.02)
 
 
+def _residual_shift_by_definition(left: np.ndarray, right: np.ndarray, window_px: int,
+                                  iterations: int) -> np.ndarray:
+    """The residual shift's steps in numpy and OpenCV, one operation at a time (the code
+    before its passes were fused)."""
+    a, b = left.astype(np.float32), right.astype(np.float32)
+    h, w = a.shape
+    columns = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    box = (window_px, window_px)
+    dx = np.zeros((h, w), np.float32)
+    moved = b
+    for step in range(iterations):
+        ix = cv2.Sobel((a + moved) * 0.5, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+        sxx = cv2.boxFilter(ix * ix, -1, box)
+        sxt = cv2.boxFilter(ix * (a - moved), -1, box)
+        dx -= sxt / np.maximum(sxx, 1e-3)
+        if step < iterations - 1:
+            moved = cv2.remap(b, columns - dx, rows, cv2.INTER_CUBIC,
+                              borderMode=cv2.BORDER_REPLICATE)
+    return dx
+
+
+@pytest.mark.parametrize("shape", [(353, 607), (37, 61), (2, 2), (1, 9), (9, 1), (1, 1)])
+def test_residual_shift_equals_its_definition_bit_for_bit(shape: tuple[int, int]) -> None:
+    """The fused passes (:func:`_gradient_products`, :func:`_lk_step`) give the same float32
+    shifts as OpenCV's Sobel filter and numpy's steps: a textured frame and that moved by
+    0.3 px with noise, uint8 like the pipeline's and float32, flat regions (``sxx`` under
+    its floor) included, at 2 and 3 steps and two windows."""
+    from motionstereo.pipeline.foreground import residual_shift_px
+
+    rng = np.random.default_rng(11)
+    h, w = shape
+    base = cv2.GaussianBlur(rng.uniform(0, 255, (h + 8, w + 8)).astype(np.float32),
+                            (0, 0), 1.2)
+    base[: (h + 8) // 3] = 100.0  # a flat band: no gradient there
+    M = np.array([[1.0, 0.0, 0.3], [0.0, 1.0, 0.0]])
+    moved = cv2.warpAffine(base, M, (w + 8, h + 8), flags=cv2.INTER_CUBIC,
+                           borderMode=cv2.BORDER_REFLECT)
+    moved += rng.normal(0.0, 2.0, moved.shape).astype(np.float32)
+    left, right = moved[4:-4, 4:-4], base[4:-4, 4:-4]
+    for pair in ((left, right),
+                 (np.clip(left, 0, 255).astype(np.uint8), np.clip(right, 0, 255).astype(np.uint8))):
+        for window, steps in ((15, 2), (5, 3)):
+            got = residual_shift_px(*pair, window_px=window, iterations=steps)
+            want = _residual_shift_by_definition(*pair, window, steps)
+            assert got.dtype == np.float32 and got.shape == shape
+            assert np.array_equal(got, want, equal_nan=True)
+            if min(shape) > 30 and steps == 3 and window == 15:
+                assert np.median(got[h // 2:, 10:-10]) == pytest.approx(0.3, abs=0.05)
+
+
 @pytest.mark.slow
 def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path: Path
                                                                          ) -> None:

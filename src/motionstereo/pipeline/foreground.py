@@ -424,22 +424,112 @@ def residual_shift_px(left: np.ndarray, right: np.ndarray, *, window_px: int = 1
     """
     if left.shape != right.shape or left.ndim != 2:
         raise InputError(f"grey frames of one shape needed, got {left.shape}, {right.shape}")
-    a, b = left.astype(np.float32), right.astype(np.float32)
-    h, w = a.shape
-    columns = np.broadcast_to(np.arange(w, dtype=np.float32), (h, w))
+    h, w = left.shape
+    # the frames in float32 and the passes' work arrays, kept by the thread (fresh ones cost
+    # more in page faults than the passes themselves)
+    a, b, rowpass, ixx, ixt, sxx, sxt, columns = _work_arrays("residual_shift", (h, w), 8)
+    np.copyto(a, left)
+    np.copyto(b, right)
     rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     box = (window_px, window_px)
     dx = np.zeros((h, w), np.float32)
     moved = b
     for step in range(iterations):
-        ix = cv2.Sobel((a + moved) * 0.5, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-        sxx = cv2.boxFilter(ix * ix, -1, box)
-        sxt = cv2.boxFilter(ix * (a - moved), -1, box)
-        dx -= sxt / np.maximum(sxx, 1e-3)
-        if step < iterations - 1:  # the last step's frame moved by its shift is not used
-            moved = cv2.remap(b, columns - dx, rows, cv2.INTER_CUBIC,
+        # ix = Sobel((a + moved) / 2) / 8, and its products with itself and a - moved, in
+        # one pass (_gradient_products: the same float32 values as those numpy and OpenCV
+        # steps); then dx -= box(ix It) / max(box(ix^2), 1e-3) and the map x - dx, in one
+        _gradient_products(a, moved, rowpass, ixx, ixt)
+        cv2.boxFilter(ixx, -1, box, dst=sxx)
+        cv2.boxFilter(ixt, -1, box, dst=sxt)
+        more = step < iterations - 1  # the last step's frame moved by its shift is not used
+        _lk_step(dx, sxt, sxx, columns, more)
+        if more:
+            moved = cv2.remap(b, columns, rows, cv2.INTER_CUBIC,
                               borderMode=cv2.BORDER_REPLICATE)
     return dx
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _reflect101(i, n):  # pragma: no cover - numba
+    """Index ``i`` of a line of ``n`` samples, reflected at its ends without repeating them
+    (OpenCV's ``BORDER_REFLECT_101``; 0 for a single sample)."""
+    if n == 1:
+        return 0
+    if i < 0:
+        return -i
+    if i >= n:
+        return 2 * n - 2 - i
+    return i
+
+
+@numba.njit(cache=True, nogil=True)
+def _gradient_products(a, moved, r, ixx, ixt):  # pragma: no cover - numba
+    """``ixx = ix * ix`` and ``ixt = ix * (a - moved)`` (written into them; ``r``: work
+    array) of ``ix = cv2.Sobel((a + moved) * 0.5, cv2.CV_32F, 1, 0, ksize=3) / 8.0``
+    (float32, ``(H, W)`` each), bit for bit: the Sobel filter's
+    row pass is ``s[x + 1] - s[x - 1]`` and its column pass ``(r[y - 1] + r[y + 1]) +
+    r[y] * 2``, in float32, with OpenCV's default border (reflect 101), as OpenCV rounds
+    them (its test compares them with OpenCV's)."""
+    h, w = a.shape
+    half = np.float32(0.5)
+    s = np.empty(w, np.float32)
+    for y in range(h):
+        ay = a[y]
+        my = moved[y]
+        for x in range(w):
+            s[x] = (ay[x] + my[x]) * half
+        ry = r[y]
+        for x in range(1, w - 1):  # branch-free: vector lanes
+            ry[x] = s[x + 1] - s[x - 1]
+        for x in (0, w - 1):
+            if x < w:
+                ry[x] = s[_reflect101(x + 1, w)] - s[_reflect101(x - 1, w)]
+    two = np.float32(2.0)
+    eighth = np.float32(0.125)  # a power of 2: x * 0.125 is x / 8 exactly
+    for y in range(h):
+        ru = r[_reflect101(y - 1, h)]
+        rc = r[y]
+        rd = r[_reflect101(y + 1, h)]
+        ay = a[y]
+        my = moved[y]
+        xx = ixx[y]
+        xt = ixt[y]
+        for x in range(w):
+            ix = ((ru[x] + rd[x]) + rc[x] * two) * eighth
+            xx[x] = ix * ix
+            xt[x] = ix * (ay[x] - my[x])
+
+
+@numba.njit(cache=True, nogil=True)
+def _lk_step(dx, sxt, sxx, columns, with_map):  # pragma: no cover - numba
+    """``dx -= sxt / np.maximum(sxx, 1e-3)`` in place (float32, as numpy rounds it), and,
+    when ``with_map``, the remap's columns ``x - dx`` of the new ``dx`` into ``columns``."""
+    h, w = dx.shape
+    floor = np.float32(1e-3)
+    for y in range(h):
+        dy = dx[y]
+        ty = sxt[y]
+        xy = sxx[y]
+        for x in range(w):
+            s = xy[x]
+            dy[x] = dy[x] - ty[x] / (s if not s < floor else floor)
+        if with_map:
+            cy = columns[y]
+            for x in range(w):
+                cy[x] = np.float32(x) - dy[x]
+
+
+_WORK = threading.local()
+
+
+def _work_arrays(name: str, shape: tuple[int, ...], count: int) -> list[np.ndarray]:
+    """``count`` float32 arrays of ``shape`` kept by the calling thread under ``name`` (their
+    contents are the last call's: every caller overwrites them)."""
+    kept = getattr(_WORK, name, None)
+    if kept is None or kept[0].shape != shape:
+        kept = [np.empty(shape, np.float32) for _ in range(count)]
+        setattr(_WORK, name, kept)
+    return kept
 
 
 def mask_box(mask: np.ndarray, pad_px: int = 0) -> tuple[slice, slice] | None:
