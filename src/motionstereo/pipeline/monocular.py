@@ -1869,11 +1869,14 @@ class MotionStereoPipeline:
             core_px = max(1, round(_LOW_CORE_MM * self.px_per_mm))
             core = eroded(low, cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
                                                          (2 * core_px + 1,) * 2))
-            n, regions = cv2.connectedComponents(low.astype(np.uint8), connectivity=8)
+            # labelled on the box of the low pixels: the same regions as on the whole frame
+            box = mask_box(low, 0)
+            n, regions = cv2.connectedComponents(low[box].astype(np.uint8), connectivity=8)
             broad_part = np.zeros(n, bool)
-            broad_part[np.unique(regions[core])] = True
+            broad_part[np.unique(regions[core[box]])] = True
             broad_part[0] = False
-            low = broad_part[regions]
+            low = np.zeros_like(low)
+            low[box] = broad_part[regions]
         found |= broad
         if not found.any():
             return found, found, found, found_mm
