@@ -314,6 +314,37 @@ def test_residual_shift_equals_its_definition_bit_for_bit(shape: tuple[int, int]
                 assert np.median(got[h // 2:, 10:-10]) == pytest.approx(0.3, abs=0.05)
 
 
+def test_geometric_foregrounds_passes_equal_numpys() -> None:
+    """The foreground's one-pass kernels equal the numpy steps they replace: the region's
+    finite heights in float32 (float64 heights rounded, NaN and inf to 0) and the pixels
+    above the grow and low thresholds, compared in float32 as numpy compares a float32 array
+    with a Python float (a height one float32 step above a threshold that float64 would put
+    below it, and one exactly at it)."""
+    from motionstereo.pipeline.foreground import _above_f32, _region_heights_f32
+
+    rng = np.random.default_rng(3)
+    region = rng.random((47, 53)) > 0.2
+    for dtype in (np.float64, np.float32):
+        heights = rng.normal(2.0, 4.0, region.shape).astype(dtype)
+        heights[rng.random(region.shape) < 0.1] = np.nan
+        heights[0, :3] = (np.inf, -np.inf, 1e-40)
+        want = np.where(region & np.isfinite(heights), heights, 0.0).astype(np.float32)
+        got = _region_heights_f32(heights, region)
+        assert got.dtype == np.float32 and np.array_equal(got, want)
+    h = cv2.medianBlur(want, 3)
+    grow_mm, low_mm = 1.3, 2.7  # Python floats, as geometric_foreground's thresholds
+    h[1, :4] = (np.float32(grow_mm), np.nextafter(np.float32(grow_mm), np.float32(9)),
+                np.float32(low_mm), np.nextafter(np.float32(low_mm), np.float32(9)))
+    region[1, :4] = True
+    assert np.float64(h[1, 2]) > low_mm  # in float64 it would pass: float32 keeps it out
+    grow = (h > grow_mm) & region
+    low = (h > low_mm) & grow
+    got_grow, got_low = _above_f32(h, region, np.float32(grow_mm), np.float32(low_mm))
+    assert got_grow.dtype == np.uint8 and np.array_equal(got_grow, grow.astype(np.uint8))
+    assert got_low.dtype == bool and np.array_equal(got_low, low)
+    assert got_grow[1, :4].tolist() == [0, 1, 1, 1] and got_low[1, :4].tolist() == [0, 0, 0, 1]
+
+
 @pytest.mark.slow
 def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path: Path
                                                                          ) -> None:

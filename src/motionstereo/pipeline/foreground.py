@@ -381,17 +381,17 @@ def geometric_foreground(
         out[box] = part
         return out, noise
     th = thresholds or ForegroundThresholds()
-    h = np.where(region & np.isfinite(height_mm), height_mm, 0.0).astype(np.float32)
-    h = cv2.medianBlur(h, 3)
+    region = np.ascontiguousarray(region, bool)
+    h = cv2.medianBlur(_region_heights_f32(np.ascontiguousarray(height_mm), region), 3)
     noise = height_noise_mm(h, region) if noise_mm is None else float(noise_mm)
     seed_mm = max(th.seed_mm, th.noise_factor_seed * noise)
     low_mm = min(seed_mm, max(th.low_seed_mm, th.noise_factor_low_seed * noise))
     grow_mm = min(low_mm, max(th.grow_mm, th.noise_factor_grow * noise))
-    grow = (h > grow_mm) & region
-    low = (h > low_mm) & grow
+    # numpy compares float32 heights with a Python float in float32: so do the kernels
+    grow8, low = _above_f32(h, region, np.float32(grow_mm), np.float32(low_mm))
     if not low.any():
         return np.zeros_like(region), noise
-    n, labels = cv2.connectedComponents(grow.astype(np.uint8), connectivity=8)
+    n, labels = cv2.connectedComponents(grow8, connectivity=8)
     px2 = px_per_mm * px_per_mm
     seed_area = np.bincount(labels[low & (h > seed_mm)], minlength=n)
     low_area = np.bincount(labels[low], minlength=n)
@@ -400,6 +400,38 @@ def geometric_foreground(
     keep[0] = False
     fg = keep[labels]
     return fill_holes(fg), noise
+
+
+@numba.njit(cache=True, nogil=True)
+def _region_heights_f32(height_mm, region):  # pragma: no cover - numba
+    """``np.where(region & np.isfinite(height_mm), height_mm, 0.0).astype(np.float32)`` in
+    one pass (float32 or float64 heights: the same rounding to float32)."""
+    out = np.empty(height_mm.shape, np.float32)
+    hf = height_mm.reshape(-1)  # views (C-contiguous arrays)
+    rf = region.reshape(-1)
+    of = out.reshape(-1)
+    for i in range(hf.size):
+        v = hf[i]
+        of[i] = np.float32(v) if rf[i] and np.isfinite(v) else np.float32(0.0)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _above_f32(h, region, grow_mm, low_mm):  # pragma: no cover - numba
+    """``((h > grow_mm) & region)`` as uint8 (0/1) and ``(h > low_mm) & that`` as bool, in
+    one pass (float32 heights and thresholds)."""
+    grow = np.empty(h.shape, np.uint8)
+    low = np.empty(h.shape, np.bool_)
+    hf = h.reshape(-1)  # views (C-contiguous arrays)
+    rf = region.reshape(-1)
+    gf = grow.reshape(-1)
+    lf = low.reshape(-1)
+    for i in range(hf.size):
+        v = hf[i]
+        g = rf[i] and v > grow_mm
+        gf[i] = 1 if g else 0
+        lf[i] = g and v > low_mm
+    return grow, low
 
 
 def residual_shift_px(left: np.ndarray, right: np.ndarray, *, window_px: int = 15,
