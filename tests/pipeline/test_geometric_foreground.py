@@ -345,6 +345,27 @@ def test_geometric_foregrounds_passes_equal_numpys() -> None:
     assert got_grow[1, :4].tolist() == [0, 1, 1, 1] and got_low[1, :4].tolist() == [0, 0, 0, 1]
 
 
+@pytest.mark.parametrize("shape", [(720, 1280), (6, 10), (2, 2), (7, 10), (6, 11), (3, 3)])
+def test_half_area_equals_opencvs(shape: tuple[int, int]) -> None:
+    """:func:`half_area_u8` gives OpenCV's ``INTER_AREA`` halving pixel for pixel (random
+    values: every rounding of the 2x2 sums; odd sizes, OpenCV's other weights, included),
+    and refuses what it does not halve."""
+    from motionstereo.pipeline.foreground import half_area_u8
+
+    rng = np.random.default_rng(sum(shape))
+    image = rng.integers(0, 256, shape, dtype=np.uint8)
+    want = cv2.resize(image, (shape[1] // 2, shape[0] // 2), interpolation=cv2.INTER_AREA)
+    got = half_area_u8(image)
+    assert got.dtype == np.uint8 and np.array_equal(got, want)
+    assert np.array_equal(half_area_u8(image[:, ::-1]), cv2.resize(
+        np.ascontiguousarray(image[:, ::-1]), (shape[1] // 2, shape[0] // 2),
+        interpolation=cv2.INTER_AREA))  # a strided view
+    with pytest.raises(InputError):
+        half_area_u8(image.astype(np.float32))
+    with pytest.raises(InputError):
+        half_area_u8(image[:1])
+
+
 @pytest.mark.slow
 def test_belt_coloured_objects_are_found_and_a_flat_one_is_never_silent(tmp_path: Path
                                                                          ) -> None:

@@ -16,7 +16,8 @@ KERNELS = {
     "motionstereo.reconstruct.reproject": ["_reproject_kernel"],
     "motionstereo.pipeline.products": ["_png16_kernel", "_gather_vertices"],
     "motionstereo.pipeline.foreground": ["_gradient_products", "_lk_step",
-                                         "_region_heights_f32", "_above_f32"],
+                                         "_region_heights_f32", "_above_f32",
+                                         "_half_area_kernel"],
 }
 
 SCRIPT = f"""

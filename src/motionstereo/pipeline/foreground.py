@@ -434,6 +434,44 @@ def _above_f32(h, region, grow_mm, low_mm):  # pragma: no cover - numba
     return grow, low
 
 
+def half_area_u8(image: np.ndarray) -> np.ndarray:
+    """``cv2.resize(image, (W // 2, H // 2), interpolation=cv2.INTER_AREA)`` of a uint8
+    grey image, the same pixels: for even sizes ``(a + b + c + d + 2) >> 2`` of each 2x2
+    block (OpenCV's exact halving) in one serial numba pass, which spares the frame OpenCV's
+    thread hand-off; odd sizes (other weights) go to OpenCV.
+
+    Args:
+        image: ``(H, W)`` uint8, ``H, W >= 2``.
+
+    Returns:
+        ``(H // 2, W // 2)`` uint8.
+    """
+    if image.dtype != np.uint8 or image.ndim != 2:
+        raise InputError(f"a uint8 grey image needed, got {image.dtype} {image.shape}")
+    h, w = image.shape
+    if h < 2 or w < 2:
+        raise InputError(f"an image of at least 2x2 pixels needed, got {image.shape}")
+    if h % 2 or w % 2:
+        return cv2.resize(image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    return _half_area_kernel(np.ascontiguousarray(image))
+
+
+@numba.njit(cache=True, nogil=True)
+def _half_area_kernel(image):  # pragma: no cover - numba
+    """The rounded mean of each 2x2 block of an even-sized uint8 image."""
+    h, w = image.shape
+    out = np.empty((h // 2, w // 2), np.uint8)
+    for y in range(h // 2):
+        top = image[2 * y]
+        bottom = image[2 * y + 1]
+        row = out[y]
+        for x in range(w // 2):
+            total = (np.int32(top[2 * x]) + np.int32(top[2 * x + 1])
+                     + np.int32(bottom[2 * x]) + np.int32(bottom[2 * x + 1]) + 2)
+            row[x] = np.uint8(total >> 2)
+    return out
+
+
 def residual_shift_px(left: np.ndarray, right: np.ndarray, *, window_px: int = 15,
                       iterations: int = 3) -> np.ndarray:
     """How far each neighbourhood of ``left`` lies right of ``right`` along the rows, px.

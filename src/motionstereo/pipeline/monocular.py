@@ -61,6 +61,7 @@ from motionstereo.pipeline.foreground import (
     dilated,
     eroded,
     geometric_foreground,
+    half_area_u8,
     height_noise_mm,
     mask_box,
     moves_like_belt,
@@ -1896,7 +1897,10 @@ class MotionStereoPipeline:
                 if kept is image and half.shape == size[::-1]:
                     return grey, half
         grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        half = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
+        if size == (grey.shape[1] // 2, grey.shape[0] // 2) and grey.dtype == np.uint8:
+            half = half_area_u8(grey)  # the same pixels, serially
+        else:
+            half = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
         half.flags.writeable = False  # shared by the frame's two pairs
         with self._grey_lock:
             self._grey_cache.append((image, grey, half))
