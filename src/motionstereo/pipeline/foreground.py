@@ -498,8 +498,8 @@ def residual_shift_px(left: np.ndarray, right: np.ndarray, *, window_px: int = 1
     # the frames in float32 and the passes' work arrays, kept by the thread (fresh ones cost
     # more in page faults than the passes themselves)
     a, b, rowpass, ixx, ixt, sxx, sxt, columns = _work_arrays("residual_shift", (h, w), 8)
-    np.copyto(a, left)
-    np.copyto(b, right)
+    np.copyto(a, left, casting="unsafe")  # as astype(np.float32)
+    np.copyto(b, right, casting="unsafe")
     rows = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
     box = (window_px, window_px)
     dx = np.zeros((h, w), np.float32)
