@@ -550,6 +550,24 @@ class _FieldReading:
     raw: dict[int, np.ndarray] = field(default_factory=dict)
 
 
+def _broad_parts(mask: np.ndarray, core_px: int) -> np.ndarray:
+    """The 8-connected parts of ``mask`` (``(H, W)`` bool) that keep a pixel after an
+    erosion by a disk of radius ``core_px``: broad regions, whole, without the thin slivers
+    (a coarse object's low rim). Labelled on the mask's box: the same parts as on the
+    whole frame."""
+    if not mask.any():
+        return mask
+    core = eroded(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * core_px + 1,) * 2))
+    box = mask_box(mask, 0)
+    n, regions = cv2.connectedComponents(mask[box].astype(np.uint8), connectivity=8)
+    broad_part = np.zeros(n, bool)
+    broad_part[np.unique(regions[core[box]])] = True
+    broad_part[0] = False
+    out = np.zeros_like(mask)
+    out[box] = broad_part[regions]
+    return out
+
+
 class MotionStereoPipeline:
     """Monocular motion stereo over a clip.
 
@@ -1865,19 +1883,7 @@ class MotionStereoPipeline:
         # _LOW_CORE_MM is broad, and its whole connected part of the region is kept
         broad = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
                                         halves=halves)
-        low = broad & ~found
-        if low.any():
-            core_px = max(1, round(_LOW_CORE_MM * self.px_per_mm))
-            core = eroded(low, cv2.getStructuringElement(cv2.MORPH_ELLIPSE,
-                                                         (2 * core_px + 1,) * 2))
-            # labelled on the box of the low pixels: the same regions as on the whole frame
-            box = mask_box(low, 0)
-            n, regions = cv2.connectedComponents(low[box].astype(np.uint8), connectivity=8)
-            broad_part = np.zeros(n, bool)
-            broad_part[np.unique(regions[core[box]])] = True
-            broad_part[0] = False
-            low = np.zeros_like(low)
-            low[box] = broad_part[regions]
+        low = _broad_parts(broad & ~found, max(1, round(_LOW_CORE_MM * self.px_per_mm)))
         found |= broad
         if not found.any():
             return found, found, found, found_mm
