@@ -111,6 +111,21 @@ def _is_label_map(foreground: np.ndarray | None) -> bool:
     return foreground is not None and np.asarray(foreground).dtype != bool
 
 
+
+def _belt_and_scene_features(keypoints: KeypointTravelEstimator, frame: np.ndarray,
+                             foreground: np.ndarray | None, roi: Roi | None, *,
+                             with_scene: bool) -> tuple[Features, Features | None]:
+    """A frame's belt features and, ``with_scene`` (a plain belt: the objects' keypoints
+    may be its travel) and given a label map, its scene's (everything but the static
+    surroundings), from one detection (the same features as two detections, see
+    :meth:`KeypointTravelEstimator.features_and_subset`); None for the scene otherwise."""
+    if with_scene and _is_label_map(foreground):
+        scene, feats = keypoints.features_and_subset(
+            frame, foreground=np.asarray(foreground) == STATIC_LABEL,
+            subset_foreground=foreground, roi=roi)
+        return feats, scene
+    return keypoints.features(frame, foreground=foreground, roi=roi), None
+
 class BeltMotion:
     """Frame-to-frame belt travel of a stream of aligned frames.
 
@@ -233,14 +248,9 @@ class BeltMotion:
                      or self._observed % self.keypoint_interval in (0, 1))
         self._observed += 1
         if self.use_keypoints and scheduled:
-            if self._belt_looked_plain and self.object_fallback and _is_label_map(foreground):
-                # one detection serves the belt and, on a plain belt, the objects (the same
-                # features as two detections, see KeypointTravelEstimator.features_and_subset)
-                scene, feats = self.keypoints.features_and_subset(
-                    frame, foreground=np.asarray(foreground) == STATIC_LABEL,
-                    subset_foreground=foreground, roi=self.roi)
-            else:
-                feats = self.keypoints.features(frame, foreground=foreground, roi=self.roi)
+            feats, scene = _belt_and_scene_features(
+                self.keypoints, frame, foreground, self.roi,
+                with_scene=self._belt_looked_plain and self.object_fallback)
             self._belt_looked_plain = len(feats) < self.keypoints.min_inliers
         marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
                  if self.markers is not None else None)
@@ -364,13 +374,9 @@ class BeltMotion:
         """
         if self._own_keypoints is None:
             self._own_keypoints = self.keypoints.copy()
-        scene = None
-        if self._plain_seen and self.object_fallback and _is_label_map(foreground):
-            scene, feats = self._own_keypoints.features_and_subset(
-                frame, foreground=np.asarray(foreground) == STATIC_LABEL,
-                subset_foreground=foreground, roi=self.roi)
-        else:
-            feats = self._own_keypoints.features(frame, foreground=foreground, roi=self.roi)
+        feats, scene = _belt_and_scene_features(
+            self._own_keypoints, frame, foreground, self.roi,
+            with_scene=self._plain_seen and self.object_fallback)
         self._plain_seen = len(feats) < self.keypoints.min_inliers
         return feats, scene
 
