@@ -37,6 +37,24 @@ def _alive(pid: int) -> bool:
     return lock_sees_alive(pid)
 
 
+
+def _kill_once_running(process: subprocess.Popen, root: Path, after_s: float) -> bool:
+    """SIGKILL a batch process ``after_s`` seconds after its ``batch.csv`` (rewritten whole
+    at every change) first shows a clip running, whatever its start-up took; False when it
+    had ended first."""
+    deadline = time.monotonic() + 120.0
+    while process.poll() is None and time.monotonic() < deadline:
+        rows = _status(root) if (root / "batch.csv").exists() else {}
+        if any(r["status"] == "running" for r in rows.values()):
+            time.sleep(after_s)
+            break
+        time.sleep(0.02)
+    alive = process.poll() is None
+    if alive:
+        os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    return alive
+
 @pytest.mark.slow
 def test_killed_workers_and_a_killed_batch_give_the_uninterrupted_tables(
         clips: dict[str, Path], tmp_path: Path) -> None:
@@ -56,7 +74,10 @@ def test_killed_workers_and_a_killed_batch_give_the_uninterrupted_tables(
     def killer() -> None:
         for _ in range(3):
             time.sleep(rng.uniform(0.5, 0.25 * clean_s))
-            busy = executor.pool.busy_pids()
+            # a clip killed at each of its tries (3) fails, as it should: kill each at most
+            # twice, so every clip must end done
+            busy = {k: pid for k, pid in executor.pool.busy_pids().items()
+                    if killed.count(k) < 2}
             if busy:
                 key = rng.choice(sorted(busy))
                 os.kill(busy[key], signal.SIGKILL)
@@ -83,11 +104,7 @@ def test_killed_workers_and_a_killed_batch_give_the_uninterrupted_tables(
     for _attempt in range(4):
         process = subprocess.Popen(command, stdout=subprocess.DEVNULL,
                                    stderr=subprocess.DEVNULL)
-        time.sleep(3.0 + rng.uniform(0.2, 0.7) * clean_s)  # ~3 s to start up
-        alive = process.poll() is None
-        if alive:
-            os.kill(process.pid, signal.SIGKILL)
-        process.wait()
+        alive = _kill_once_running(process, root, rng.uniform(0.0, 0.3) * clean_s)
         if alive and any(r["status"] != "done" for r in _status(root).values()):
             break
     else:
