@@ -566,6 +566,34 @@ def test_a_box_seen_obliquely_measures_its_top_projected_down() -> None:
     assert m.max_height_mm == pytest.approx(150.0, abs=1.0)
 
 
+@pytest.mark.parametrize("plate_mm", [15.0, 25.0])
+def test_a_low_plate_beside_a_flat_top_keeps_the_length(plate_mm: float) -> None:
+    """The oblique box of the test above with a 6 mm plate joined to its end away from the
+    nadir (one object; each ray takes the first surface it meets, so the box hides most of
+    the plate): the plate is under 5 % of the points off the top, but it is a part, not the
+    scattered noise of the faces and of the top's edges read low; the length takes it in
+    (the top's rectangle alone read 100.4 mm for each plate)."""
+    nadir, shape = (160.0, 120.0), (640, 620)
+    box_h, box_xyz = trace_box((60.0, 160.0, -200.0, -140.0, 150.0), shape=shape,
+                               nadir_px=nadir)
+    plate_h, plate_xyz = trace_box((160.0, 160.0 + plate_mm, -200.0, -140.0, 6.0),
+                                   shape=shape, nadir_px=nadir)
+    on_plate = plate_h > box_h  # the higher surface is the nearer one on a ray
+    height = np.where(on_plate, plate_h, box_h)
+    xyz = np.where(on_plate[..., None], plate_xyz, box_xyz)
+    obj = height > 0
+    noisy = np.where(obj, height + _correlated_noise_mm(shape, 2.0, np.random.default_rng(5)),
+                     0.0)
+    scale = (BELT_DISTANCE_MM - noisy) / (BELT_DISTANCE_MM - height)
+    seen = np.concatenate([xyz[..., :2] * scale[..., None], noisy[..., None]], axis=-1)
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
+          "nadir_px": nadir}
+    (m,) = measure_objects(noisy, obj.astype(np.int32), seen, **kw)
+    assert m.length_mm == pytest.approx(100.0 + plate_mm, abs=1.5)
+    assert 59.5 < m.width_mm < 62.5
+    assert m.max_height_mm == pytest.approx(150.0, abs=1.0)
+
+
 def _trace_frustum(base_mm: tuple[float, float], top_mm: tuple[float, float],
                    height_mm: float, shape=(300, 360), nadir_px=(180.0, 150.0)
                    ) -> tuple[np.ndarray, np.ndarray]:

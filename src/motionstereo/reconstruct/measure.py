@@ -741,7 +741,10 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     the top's rectangle: its top seen from above, projected down, its points placed at the
     top's level along their rays. A height error moves a point along its ray, and the
     outermost of a seen face's noise, or of a top edge read low, set the rectangle around all
-    of them (oblique-sd's box: 4.6-9.4 mm a side, the medians over its test's pairs)."""
+    of them (oblique-sd's box: 4.6-9.4 mm a side, the medians over its test's pairs). The
+    points not under the top that form a part of ``min_area_px`` or more (a low plate joined
+    to a box) stay in the rectangle with it: oblique-sd's box has 3-72 scattered points off
+    its top, 35-128 mm high and within 10 mm of its rectangle."""
     foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
@@ -751,13 +754,32 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
         top, spread_mm = top_points(own_height_mm, outline, level_mm)
         if top.sum() >= min_area_px:
             z = edge.belt_distance_mm
-            top_rect = cv2.minAreaRect(_top_seen_from_above(xyz_box_mm[top], level_mm, z))
-            rest = xyz_box_mm[outline & ~top].astype(np.float64)
-            if not len(rest) or np.mean(_under_top(rest, top_rect, level_mm, spread_mm, z)
-                                        ) >= UNDER_TOP_SHARE:
-                rect = top_rect
+            top_xy = _top_seen_from_above(xyz_box_mm[top], level_mm, z)
+            top_rect = cv2.minAreaRect(top_xy)
+            rest = outline & ~top
+            under = _under_top(xyz_box_mm[rest].astype(np.float64), top_rect, level_mm,
+                               spread_mm, z)
+            if not under.size or np.mean(under) >= UNDER_TOP_SHARE:
+                beside = np.zeros_like(rest)
+                beside[rest] = ~under
+                parts = _parts_of_at_least(beside, min_area_px)
+                rect = cv2.minAreaRect(np.concatenate(
+                    [cv2.boxPoints(top_rect), xyz_box_mm[parts][:, :2]]).astype(np.float32))
     (_, _), (a, b), _ = rect
     return float(a), float(b)
+
+
+def _parts_of_at_least(mask: np.ndarray, min_area_px: int) -> np.ndarray:
+    """``(h, w)`` bool: the 8-connected parts of ``mask`` of at least ``min_area_px`` pixels
+    (a part of an object beside its top, such as a low plate joined to a box: the scattered
+    noise of its faces and of its top's edges read low stays out)."""
+    if mask.sum() < min_area_px:
+        return np.zeros_like(mask)
+    n, parts, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
+                                                          connectivity=8)
+    big = np.zeros(n, bool)
+    big[1:] = stats[1:, cv2.CC_STAT_AREA] >= min_area_px
+    return big[parts]
 
 
 def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float
