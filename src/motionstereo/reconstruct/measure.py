@@ -743,8 +743,11 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     outermost of a seen face's noise, or of a top edge read low, set the rectangle around all
     of them (oblique-sd's box: 4.6-9.4 mm a side, the medians over its test's pairs). The
     points not under the top that form a part of ``min_area_px`` or more (a low plate joined
-    to a box) stay in the rectangle with it: oblique-sd's box has 3-72 scattered points off
-    its top, 35-128 mm high and within 10 mm of its rectangle."""
+    to a box) stay in the rectangle with it. A face's noise forms such a part now and then:
+    on oblique-sd's 64 frames 4 parts of 63-94 px in 3 of 103 views (one box view 9 mm
+    wider, two cylinder views 8 and 13 mm longer; the medians moved 0.1-0.3 mm); they read
+    as slopes (17-60 deg, 3-5 mm off their plane), a plate flat, so no surface test parts
+    them from a flap lying on the belt."""
     foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
