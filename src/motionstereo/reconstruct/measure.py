@@ -746,8 +746,8 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     to a box) stay in the rectangle with it. A face's noise forms such a part now and then:
     on oblique-sd's 64 frames 4 parts of 63-94 px in 3 of 103 views (one box view 9 mm
     wider, two cylinder views 8 and 13 mm longer; the medians moved 0.1-0.3 mm); they read
-    as slopes (17-60 deg, 3-5 mm off their plane), a plate flat, so no surface test parts
-    them from a flap lying on the belt."""
+    as slopes (17-60 deg, 3-5 mm off their plane), but a flap on the belt may slope too:
+    no surface test tells them apart."""
     foot, whole_foot = feet
     outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
     if outline.sum() < min_area_px:
