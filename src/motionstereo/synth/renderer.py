@@ -113,6 +113,8 @@ class _Object:
     #: object at rest on the belt; a fish sliding as the vessel rolls moves from
     #: ``position_mm`` at t = 0 by ``slide_mm_s * t``
     slide_mm_s: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    #: the height of the belt's surface under its centre (a crowned belt), mm
+    base_mm: float = 0.0
 
     @property
     def rotation(self) -> np.ndarray:
@@ -164,6 +166,8 @@ class _Rays:
     t_plane: np.ndarray  # (N,) distance to the plane z = 0 (inf: the ray does not go down)
     #: the objects' culling terms (:meth:`Renderer._may_hit_objects`), made on first use
     culling: tuple[np.ndarray, ...] | None = None
+    #: (N,) distance to a crowned belt's surface (:meth:`Renderer._belt_t`), made on first use
+    t_belt: np.ndarray | None = None
 
 
 def _rays_from(pose: CameraPose, rays_cam: np.ndarray) -> _Rays:
@@ -250,6 +254,7 @@ class Renderer:
         self._surround_texture = self._make_noise_texture(
             scene["surroundings"], 2048, feature_mm=6.0, tint=scene["surroundings"]["tint"]
         )
+        self._crown_mm = float(scene["belt"].get("crown_mm", 0.0))
         self._objects: list[_Object] = []
         self._boards: list[_Board] = []
         self._build_objects()
@@ -262,6 +267,7 @@ class Renderer:
             for obj in group:
                 world_v = obj.vertices @ obj.rotation.T
                 world_v[:, :2] += obj.position_mm
+                world_v[:, 2] += obj.base_mm
                 mesh = o3d.t.geometry.TriangleMesh()
                 mesh.vertex.positions = o3d.core.Tensor(world_v.astype(np.float32))
                 mesh.triangle.indices = o3d.core.Tensor(obj.triangles.astype(np.int32))
@@ -434,8 +440,37 @@ class Renderer:
                     float(spec["shininess"]),
                     spec,
                     np.asarray(spec.get("slide_mm_s", (0.0, 0.0)), float),
+                    float(self.belt_surface_mm(pos[1:2])[0]),
                 )
             )
+
+    def belt_surface_mm(self, y_mm: np.ndarray) -> np.ndarray:
+        """Height of the belt's surface above the plane ``z = 0`` at world ``y_mm`` (``(N,)``,
+        across the travel): ``crown_mm (1 - (2 y / width)^2)`` on the belt, 0 beside it."""
+        y = np.asarray(y_mm, float)
+        if self._crown_mm == 0.0:
+            return np.zeros_like(y)
+        u = 2.0 * y / float(self.scene["belt"]["width_mm"])
+        return np.where(np.abs(u) <= 1.0, self._crown_mm * (1.0 - u * u), 0.0)
+
+    def _belt_t(self, rays: _Rays) -> np.ndarray:
+        """Distance along each ray to the belt's surface (the plane ``z = 0`` beside the
+        belt and for a flat one): Newton's steps from the plane's, a crown being shallow."""
+        if self._crown_mm == 0.0:
+            return rays.t_plane
+        if rays.t_belt is None:
+            c, d = rays.c, rays.d
+            t = rays.t_plane.copy()
+            go = np.isfinite(t)
+            k = 4.0 * self._crown_mm / float(self.scene["belt"]["width_mm"]) ** 2
+            for _ in range(6):
+                y = c[1] + t[go] * d[go, 1]
+                s = self.belt_surface_mm(y)
+                slope = np.where(s != 0.0, -2.0 * k * y, 0.0)  # ds/dy on the belt
+                f = c[2] + t[go] * d[go, 2] - s
+                t[go] -= f / (d[go, 2] - slope * d[go, 1])
+            rays.t_belt = t
+        return rays.t_belt
 
     def _make_board(self, index: int, spec: dict, frames: int) -> _Board:
         texel = 0.25
@@ -633,7 +668,8 @@ class Renderer:
         radiance = self._shade(rays.d_unit, point, hits.normal, surface)
         radiance[~valid] = 0.0
         depth = np.where(valid, hits.t, np.nan)
-        height = np.where(valid, point[:, 2], np.nan)
+        # above the belt's surface beneath the point (a crowned belt's, or the plane)
+        height = np.where(valid, point[:, 2] - self.belt_surface_mm(point[:, 1]), np.nan)
         height[surface.on_plane] = 0.0
         return radiance.astype(np.float32), depth, height, hits.ids
 
@@ -644,7 +680,7 @@ class Renderer:
         n = rays.d.shape[0]
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
-        hits = _Hits(t=rays.t_plane.copy(), kind=np.zeros(n, np.int16), normal=normal,
+        hits = _Hits(t=self._belt_t(rays).copy(), kind=np.zeros(n, np.int16), normal=normal,
                      ids=np.zeros(n, np.int32), mesh_gid=np.full(n, -1, np.int64))
         if self._objects:
             self._hit_objects(rays, belt_mm, t_ray, hits)
@@ -734,7 +770,7 @@ class Renderer:
             p_belt[:, 0] -= belt_mm[sel]
             if obj.slides:
                 p_belt[:, :2] -= t_ray[sel, None] * obj.slide_mm_s
-            p_obj = (p_belt - np.array([*obj.position_mm, 0.0])) @ obj.rotation
+            p_obj = (p_belt - np.array([*obj.position_mm, obj.base_mm])) @ obj.rotation
             n_obj = hits.normal[sel] @ obj.rotation
             lum[sel] = _triplanar(obj.texture, p_obj, n_obj)
             tint[sel] = obj.texture.tint
@@ -786,12 +822,14 @@ class Renderer:
             for obj in self._objects:
                 v = obj.vertices @ obj.rotation.T
                 v[:, :2] += obj.position_mm
+                v[:, 2] += obj.base_mm
                 boxes.append((v.min(axis=0) - 1.0, v.max(axis=0) + 1.0))
             self._boxes = boxes
             self._z_top = max(hi[2] for _, hi in boxes)
+            self._z_bottom = min(0.0, *(lo[2] for lo, _ in boxes)) if self._crown_mm < 0 else 0.0
 
         if rays.culling is None:
-            rays.culling = _culling_terms(rays, self._z_top)
+            rays.culling = _culling_terms(rays, self._z_top, self._z_bottom)
         x_lo, x_hi, ylo, yhi, always = rays.culling
         # x - belt is monotonic in x, so the least (greatest) of the two ends less the travel
         # is the least (greatest) end less it: the same bits as subtracting from both
@@ -835,16 +873,18 @@ class Renderer:
         return self._boards
 
 
-def _culling_terms(rays: _Rays, z_top_mm: float) -> tuple[np.ndarray, ...]:
-    """Where each ray crosses the belt plane and the objects' top height, before the belt's
-    travel: ``(x_lo, x_hi, y_lo, y_hi, always)``, the two ends' least and greatest world x
-    and y, and the rays always cast (those that do not go down to the belt; rays outside
-    the lens model's domain (NaN) never are)."""
+def _culling_terms(rays: _Rays, z_top_mm: float, z_bottom_mm: float = 0.0
+                   ) -> tuple[np.ndarray, ...]:
+    """Where each ray crosses the objects' lowest (the belt plane, or below it in a
+    trough) and top heights, before the belt's travel: ``(x_lo, x_hi, y_lo, y_hi,
+    always)``, the two ends' least and greatest world x and y, and the rays always cast
+    (those that do not go down to the belt; rays outside the lens model's domain (NaN)
+    never are)."""
     c, d = rays.c, rays.d
     dz = d[:, 2]
     down = dz < -1e-9
     with np.errstate(divide="ignore", invalid="ignore"):
-        t0 = np.where(down, -c[2] / dz, 0.0)
+        t0 = np.where(down, (z_bottom_mm - c[2]) / dz, 0.0)
         t1 = np.where(down, (z_top_mm - c[2]) / dz, 0.0)
     x0 = c[0] + t0 * d[:, 0]
     x1 = c[0] + t1 * d[:, 0]

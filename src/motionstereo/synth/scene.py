@@ -62,6 +62,10 @@ DEFAULTS: dict[str, Any] = {
         "specular": 0.0,
         "shininess": 40.0,
         "specular_line_mm": None,
+        # a belt that is not flat across (a crowned bed, a belt cupped by wear): its surface
+        # stands crown_mm * (1 - (2 y / width)^2) above the plane z = 0 (the edges on it,
+        # negative: a trough); flat along the travel; objects rest on it at their centres
+        "crown_mm": 0.0,
         "markers": None,  # {"dictionary", "size_mm", "spacing_mm", "inset_mm"}
         "chessboard": None,  # {"inner_corners", "square_mm", "position_mm", "yaw_deg"}
         "speed": {"profile": "constant", "speed_mm_s": 600.0},
@@ -306,6 +310,8 @@ def validate_scene(scene: dict, *, source: str = "scene") -> None:
     _check(belt["width_mm"] > 0 and belt["loop_mm"] > 0, "belt.width_mm and loop_mm > 0")
     _check(belt["specular"] >= 0 and belt["shininess"] > 0,
            "belt.specular must be >= 0 and belt.shininess > 0")
+    _check(_is_number(belt["crown_mm"]) and abs(belt["crown_mm"]) <= belt["width_mm"] / 8,
+           "belt.crown_mm must be a number no larger than width_mm / 8 in size")
     line = belt["specular_line_mm"]
     _check(
         line is None
