@@ -38,6 +38,7 @@ from motionstereo.motion.odometry import BeltOdometry
 from motionstereo.motion.scatter import BIAS_SHARE, TravelScatter
 from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
+from motionstereo.pipeline.belt_surface import belt_surface_cells, cell_px
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.feet_scale import (
     FEET_MIN_CORRECTION_PX,
@@ -442,6 +443,10 @@ class PairResult:
     static_objects_dropped: int = 0
     #: area of the regions that read below the belt (``BELOW_BELT``), mm² on the belt plane
     below_belt_mm2: float = 0.0
+    #: the belt's height in cells fixed in the aligned image, by the geometric check's
+    #: unpainted match (:func:`~motionstereo.pipeline.belt_surface.belt_surface_cells`;
+    #: None: not matched unpainted), mm from the calibrated plane
+    belt_cells_mm: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -1284,12 +1289,10 @@ class MotionStereoPipeline:
 
         With the belt-contact correction the disparities are searched down to
         ``contact_margin`` x Z_b below the belt (default ``_CONTACT_MARGIN``); a pair whose
-        objects' floor lies at the bottom of that search (cut off: the objects' travel is
-        longer than the margin allows, as with tall objects on a plain belt) is matched again
-        with the widest margin the objects' heights allow.
-
-        A pair whose travel came from keypoints off a plain belt's texture (objects the
-        segmenter missed) is scaled by the objects' feet first (:meth:`_match_scaled_by_feet`).
+        objects' floor lies at the bottom of that search (cut off: tall objects on a plain
+        belt) is matched again with the widest margin the objects' heights allow. A pair
+        whose travel came from keypoints off a plain belt's texture (objects the segmenter
+        missed) is scaled by the objects' feet first (:meth:`_match_scaled_by_feet`).
         """
         if mode is None and self.config.belt_contact != "off" \
                 and self._travel_on_missed_objects(pair):
@@ -1297,9 +1300,10 @@ class MotionStereoPipeline:
         t0 = time.perf_counter()
         setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
                                  contact_margin=contact_margin)
-        candidates = coarse = low_broad = below = None
+        candidates = coarse = low_broad = below = belt_cells = None
         if setup.geometric:
-            candidates, coarse, low_broad, saw_all, below = self._height_candidates(pair, setup)
+            candidates, coarse, low_broad, saw_all, below, belt_cells = \
+                self._height_candidates(pair, setup)
             if saw_all:
                 # the segmenter saw every object the heights show: its painted match keeps
                 # thin low parts (tails) that an unpainted match smooths into the belt
@@ -1308,7 +1312,7 @@ class MotionStereoPipeline:
                 checked_result = self.match_pair(index, pair, mode="colour+checked",
                                                  contact_margin=contact_margin)
                 checked_result.timings_s["prepare"] += check_s
-                return checked_result
+                return replace(checked_result, belt_cells_mm=belt_cells)
         # (a pair the heights checked needs no test of what moves like the belt)
         unpainted = (self._moving_on_their_own(pair, setup.segmented)
                      & ~setup.static_over_belt if setup.paint and not setup.checked else None)
@@ -1367,6 +1371,7 @@ class MotionStereoPipeline:
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
             foreground_mode="geometry+colour" if setup.checked else setup.mode, check=check,
             margin_px=margin, static_objects_dropped=near_static, below_belt_mm2=below_mm2,
+            belt_cells_mm=belt_cells,
         )
 
     def _floor_cut_off(self, setup: _PairSetup, contact: ContactCorrection | None,
@@ -1424,20 +1429,21 @@ class MotionStereoPipeline:
                           use_contact=use_contact, d_lo_px=d_lo, d_hi_px=d_hi)
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool, np.ndarray]:
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool,
+                                      np.ndarray, np.ndarray]:
         """The geometric foreground's coarse candidates (:meth:`_candidates`), whether the
         pair is to be matched the colour way instead (``auto``: the segmenter saw every object
-        the coarse heights show), and what reads below the belt (:meth:`_below_belt`; a pair
-        with such a region stays geometric).
+        the coarse heights show), what reads below the belt (:meth:`_below_belt`; a pair
+        with such a region stays geometric) and the belt's surface (:meth:`_belt_cells`).
 
         Returns:
             ``(candidates, coarse objects, low broad objects, segmenter saw them all,
-            below the belt)``.
+            below the belt, belt cells mm)``.
         """
         cfg = self.config
         travel = setup.travel
         static = setup.static_off_belt | setup.static_over_belt
-        candidates, coarse, low_broad, coarse_mm = self._candidates(
+        candidates, coarse, low_broad, coarse_mm, belt_cells = self._candidates(
             pair, setup.d_lo_px - travel, setup.d_hi_px - travel, static)
         below = (self._below_belt(coarse_mm, travel, static) if not setup.use_contact
                  else np.zeros(candidates.shape, bool))
@@ -1451,7 +1457,7 @@ class MotionStereoPipeline:
                                        px_per_mm=self.px_per_mm,
                                        min_height_mm=cfg.foreground_thresholds.grow_mm,
                                        height_step_px=2) == 0
-        return candidates, coarse, low_broad, saw_all and not below.any(), below
+        return candidates, coarse, low_broad, saw_all and not below.any(), below, belt_cells
 
     def _below_belt(self, coarse_mm: np.ndarray, travel: float, static: np.ndarray
                     ) -> np.ndarray:
@@ -1804,7 +1810,8 @@ class MotionStereoPipeline:
 
     def _candidates(self, pair: StereoPair, residual_lo_px: float, residual_hi_px: float,
                     static: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                               np.ndarray | None]:
         """Where objects may be: a half-resolution unpainted match of the whole pair.
 
         Both frames are taken to grey at half resolution and the earlier one is shifted by
@@ -1824,7 +1831,8 @@ class MotionStereoPipeline:
             ``(H, W)`` bool candidates, the coarse objects and, of those, the broad low ones
             only the residual shift showed (:meth:`_low_broad_objects`), and the coarse
             heights (mm, float32, NaN where not matched; at half resolution: pixel
-            ``(r, c)`` of the others lies in ``(r // 2, c // 2)``).
+            ``(r, c)`` of the others lies in ``(r // 2, c // 2)``), and the belt's surface
+            by the residual shift (:meth:`_low_broad_objects`; None where not run).
         """
         travel = pair.travel_px
         h, w = pair.left.image.shape[:2]
@@ -1861,7 +1869,7 @@ class MotionStereoPipeline:
         num = max(4, math.ceil(residual_hi_px / 2) + 2 - lo)
         x0 = max(0, math.ceil(travel / 2) + 2 + min(lo, 0))  # no data left of it
         if size[0] - x0 < _MIN_MATCH_WIDTH_PX // 2 or size[1] < 8:
-            return found, found, found, found_mm
+            return found, found, found, found_mm, None
         result = self._matcher(coarse=True).match(left[:, x0:], right[:, x0:],
                                                   min_disparity=lo, num_disparities=num)
         heights = disparity_to_height(travel + 2.0 * result.disparity_px.astype(np.float64),
@@ -1881,16 +1889,16 @@ class MotionStereoPipeline:
         # the broad low regions the coarse match missed, but not the thin slivers a coarse
         # object leaves of the region it sits in (its low rim): what survives an erosion by
         # _LOW_CORE_MM is broad, and its whole connected part of the region is kept
-        broad = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
-                                        halves=halves)
+        broad, belt_cells = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
+                                                    halves=halves)
         low = _broad_parts(broad & ~found, max(1, round(_LOW_CORE_MM * self.px_per_mm)))
         found |= broad
         if not found.any():
-            return found, found, found, found_mm
+            return found, found, found, found_mm, belt_cells
         r = round(_CANDIDATE_MARGIN_MM * self.px_per_mm) + 4
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         candidates = dilated(found, disk)
-        return candidates & ~self.outside & ~static, found, low, found_mm
+        return candidates & ~self.outside & ~static, found, low, found_mm, belt_cells
 
     def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -2093,7 +2101,8 @@ class MotionStereoPipeline:
 
     def _low_broad_objects(self, left: np.ndarray, right: np.ndarray, travel: float,
                            region: np.ndarray, objects: np.ndarray, *,
-                           halves: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+                           halves: tuple[np.ndarray, ...] | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """Broad objects too low for the coarse match (a 6 mm sheet reads 0.33 px of parallax
         at 640x360, under its half-resolution precision): the residual shift of the earlier
         frame, shifted by the exact travel
@@ -2107,7 +2116,13 @@ class MotionStereoPipeline:
 
         ``halves``: ``(left, right, shifted)``, the two frames already brought to half size
         (``cv2.INTER_AREA``) as the coarse match made them, and the right one shifted by the
-        travel (edge replicated) or None, so they are not made twice."""
+        travel (edge replicated) or None, so they are not made twice.
+
+        Returns:
+            ``(H, W)`` bool, the broad low objects, and the belt's surface by the same
+            heights (:func:`belt_surface_cells` on the belt, away from the ``objects``: the
+            residual shift has no pixel-locking, where the coarse match's sub-pixel steps
+            read a 12 mm crown as 5 mm)."""
         scale = 0.5 if self.px_per_mm >= 1.2 else 1.0
         h, w = left.shape
         shifted = None
@@ -2138,13 +2153,29 @@ class MotionStereoPipeline:
         low_only = replace(self.config.foreground_thresholds, seed_mm=np.inf)
         found, _ = geometric_foreground(heights, small, px_per_mm=self.px_per_mm * scale,
                                         thresholds=low_only, noise_mm=noise)
+        cells = self._belt_cells(heights, small, objects, scale)
         if scale == 1.0:
-            return found
+            return found, cells
         full = np.zeros((h, w), bool)
         full[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             found.astype(np.uint8), (2 * size[0], 2 * size[1]),
             interpolation=cv2.INTER_NEAREST).astype(bool)
-        return full & region
+        return full & region, cells
+
+    def _belt_cells(self, heights: np.ndarray, region: np.ndarray, objects: np.ndarray,
+                    scale: float) -> np.ndarray:
+        """The belt's height per cell (:func:`belt_surface_cells`) from heights at ``scale``
+        times the aligned grid, over the ``region`` (at that scale) on the belt, away from
+        the ``objects`` (full resolution) by their candidates' margin and a coarse window."""
+        size = heights.shape[::-1]
+        r = round((_CANDIDATE_MARGIN_MM * self.px_per_mm + _COARSE_EDGE_PX) * scale)
+        square = np.ones((2 * r + 1, 2 * r + 1), np.uint8)  # separable: cheap
+        near = (objects | self._not_belt).astype(np.uint8)
+        if scale != 1.0:
+            near = cv2.resize(near, size, interpolation=cv2.INTER_NEAREST)
+        away = cv2.dilate(near, square) == 0
+        return belt_surface_cells(heights, region & away,
+                                  side_px=cell_px(self.px_per_mm, scale))
 
     def _room_near(self, objects: np.ndarray) -> np.ndarray:
         """The off-belt pixels where the tall parts of the belt's objects can show: their box

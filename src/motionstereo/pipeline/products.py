@@ -103,8 +103,9 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: 4 = the objects' separate tops counted (``peaks``); 5 = what reads below the belt blanked
 #: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped;
 #: 6 = where the objects' faces meet the belt (``foot_height_mm``); 7 = the sizes of the
-#: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``)
-PRODUCTS_VERSION = 7
+#: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``); 8 = the belt's
+#: surface by the unpainted match (``belt_cells_mm``)
+PRODUCTS_VERSION = 8
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
@@ -228,6 +229,10 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         "static_px": int(np.count_nonzero(result.validity & STATIC)),
         "static_objects_dropped": getattr(result, "static_objects_dropped", 0),
         "below_belt_mm2": getattr(result, "below_belt_mm2", 0.0),
+        # only where the pair was matched unpainted (a textured belt): the belt's surface
+        **({"belt_cells_mm": [[None if not np.isfinite(v) else round(float(v), 2) for v in row]
+                              for row in result.belt_cells_mm]}
+           if getattr(result, "belt_cells_mm", None) is not None else {}),
         "cross_shift_px": round(result.pair.cross_shift_px, 4),
         # only where the travels scattered beyond their sigmas (travel_sigma_px widened)
         **({"travel_scatter_px": round(result.pair.travel_scatter_px, 6)}

@@ -30,6 +30,7 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
+from motionstereo.pipeline.belt_surface import belt_surface_summary, belt_surface_warning
 from motionstereo.pipeline.feet_scale import (
     SCALE_FROM_FEET,
     SCALE_KEPT,
@@ -591,6 +592,9 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
     if noisy:
         warnings.append(noisy)
+    surface = belt_surface_warning(belt_surface_summary(t["records"]))
+    if surface:
+        warnings.append(surface)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
     if static:
         warnings.append(static)
@@ -682,6 +686,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "pairs_with_regions_below_belt": sum(
             1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),
         "objects_not_resting_on_belt": len(tracks_off_belt(t["records"])),
+        "belt_surface": belt_surface_summary(t["records"]),
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],

@@ -1,0 +1,132 @@
+"""The belt's surface read by the unpainted match: cells against a known surface, the run's
+surface over its pairs, and the warning on a rendered crowned belt (a scene built to break
+"the belt is the calibrated plane")."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionstereo.errors import InputError
+from motionstereo.pipeline.belt_surface import (
+    BELT_SURFACE_WARN_MM,
+    belt_surface_cells,
+    belt_surface_summary,
+    belt_surface_warning,
+    cell_px,
+)
+
+
+def _tilted_belt(shape=(100, 160), *, slope_mm_px=0.02, noise_mm=0.8, seed=0):
+    """Heights of a belt tilted along its rows, with noise, 2 % gross mismatches and NaNs."""
+    rng = np.random.default_rng(seed)
+    rows = np.arange(shape[0], dtype=np.float64)[:, None]
+    truth = np.broadcast_to(slope_mm_px * rows, shape)
+    h = truth + rng.normal(0.0, noise_mm, shape)
+    wild = rng.random(shape) < 0.02
+    h[wild] = rng.uniform(-60.0, 60.0, wild.sum())
+    h[rng.random(shape) < 0.05] = np.nan
+    return truth, h
+
+
+def test_cells_read_a_tilted_belt_through_noise_and_mismatches() -> None:
+    truth, h = _tilted_belt()
+    belt = np.ones(h.shape, bool)
+    belt[30:60, 40:90] = False  # an object
+    cells = belt_surface_cells(h, belt, side_px=20)
+    assert cells.shape == (5, 8)
+    expected = np.array([truth[r * 20:(r + 1) * 20, 0].mean() for r in range(5)])
+    finite = np.isfinite(cells)
+    # the object's cells that keep a quarter of their belt still count; the clipped
+    # mismatches move a cell by a little (their share beyond the belt's 1st-99th percentile)
+    assert finite.sum() >= 36
+    err = (cells - expected[:, None])[finite]
+    assert np.abs(err).max() < 0.35 and abs(np.median(err)) < 0.1
+
+
+def test_cells_with_too_little_belt_are_not_measured() -> None:
+    h = np.zeros((40, 41), np.float32)
+    belt = np.ones(h.shape, bool)
+    belt[:20, :20] = False
+    belt[:20, :20][::5, ::5] = True  # 16 of 400 pixels: under a quarter of the cell
+    cells = belt_surface_cells(h, belt, side_px=20)
+    assert cells.shape == (2, 3)
+    assert np.isnan(cells[0, 0]) and np.isfinite(cells[1, 1])
+    # the last column of cells is 1 px wide (20 px of a whole cell's 400): not a cell
+    assert np.isnan(cells[:, 2]).all()
+    assert np.isnan(belt_surface_cells(h, np.zeros_like(belt), side_px=20)).all()
+
+
+def test_cells_refuse_bad_input() -> None:
+    with pytest.raises(InputError, match="same 2-D shape"):
+        belt_surface_cells(np.zeros((4, 4)), np.ones((4, 5), bool), side_px=2)
+    with pytest.raises(InputError, match="at least 1 px"):
+        belt_surface_cells(np.zeros((4, 4)), np.ones((4, 4), bool), side_px=0)
+    with pytest.raises(InputError, match="positive"):
+        cell_px(0.0)
+    assert cell_px(0.6666, 0.5) == 17 and cell_px(0.01) == 4
+
+
+def _record(grid: list[list[float | None]]) -> dict:
+    return {"pair": 0, "belt_cells_mm": grid}
+
+
+def test_the_runs_surface_is_each_cells_median_over_enough_pairs() -> None:
+    records = [_record([[0.1, 2.0, None], [0.0, -1.0, 5.0]]),
+               _record([[0.3, 2.4, None], [0.2, -1.2, None]]),
+               _record([[0.2, 2.2, 7.0], [-0.1, -0.8, None]]),
+               {"pair": 3}]  # a painted pair: no cells
+    s = belt_surface_summary(records)
+    assert s["measured"] and s["pairs"] == 3 and s["cells"] == 4
+    assert s["cells_mm"] == [[0.2, 2.2, None], [0.0, -1.0, None]]
+    assert s["level_mm"] == pytest.approx(0.1)
+    assert s["lowest_from_level_mm"] == pytest.approx(-1.1)
+    assert s["highest_from_level_mm"] == pytest.approx(2.1)
+    assert "from -1.1 to +2.1 mm about its level over 4 cells" in belt_surface_warning(s)
+    assert belt_surface_summary(records[:2]) == {"measured": False, "pairs": 2}
+    assert belt_surface_summary([{"pair": 0}]) == {"measured": False, "pairs": 0}
+    assert belt_surface_warning({"measured": False, "pairs": 0}) is None
+    flat = belt_surface_summary([_record([[0.0, BELT_SURFACE_WARN_MM - 0.1]])] * 3)
+    assert belt_surface_warning(flat) is None
+    with pytest.raises(InputError, match="different shapes"):
+        belt_surface_summary([_record([[0.0]]), _record([[0.0, 1.0]])])
+
+
+@pytest.mark.slow
+def test_a_crowned_belt_is_warned_about_and_its_shape_read(tmp_path: Path) -> None:
+    """``lab-sd`` on a belt crowned 12 mm across its 800 mm (its surface 12 (1 - (2y/W)^2)
+    mm above the plane): across the ROI (about 450 mm of it) 4-5 mm from its middle to its
+    sides, its objects read +3.3 mm (median error, +0.1 on the flat belt) and nothing said
+    so. The travel is measured on the belt, so the level reads about 0 and the cells give
+    the shape: a parabola across the rows of the aligned grid with (most of) the crown's
+    curvature."""
+    from motionstereo.pipeline.monocular import PipelineConfig
+    from motionstereo.pipeline.run import make_segmenter_for, run_clip
+    from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_belt_geometry
+
+    crown_mm, width_mm = 12.0, 800.0
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    render_clip(load_scene("lab-sd", {"frames": 8, "belt": {"crown_mm": crown_mm,
+                                                             "width_mm": width_mm}}), clip)
+    geometry = true_belt_geometry(clip)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(),
+                       segmenter=make_segmenter_for("threshold", geometry))
+    s = summary["belt_surface"]
+    assert s["measured"] and s["pairs"] >= 4, s
+    assert any(w.startswith("the belt is not flat") for w in summary["warnings"])
+    cells = np.array(s["cells_mm"], np.float64)
+    measured = np.isfinite(cells).any(axis=1)
+    rows = np.array([np.nanmean(row) for row in cells[measured]])
+    r = np.flatnonzero(measured).astype(np.float64)
+    ok = np.ones(len(rows), bool)
+    curvature = np.polyfit(r[ok], rows[ok], 2)[0]  # mm per cell row squared
+    # the residual shift reads a smooth surface short (0.6-0.65 of it on lab-sd's texture)
+    ratio = curvature / (-crown_mm * 4.0 / width_mm**2 * s["cell_mm"] ** 2)
+    assert 0.5 < ratio < 1.05, ratio
+    # each pair's record holds its cells (so a resumed run sums the same)
+    record = json.loads((out / "pairs" / "000000.json").read_text())
+    assert np.array(record["belt_cells_mm"], np.float64).shape == cells.shape
