@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from motionstereo.errors import InputError
 from motionstereo.pipeline import static_content
 
 
@@ -54,3 +55,35 @@ def test_without_specks_keeps_the_regions_connected_components_keep(density: flo
         keep[0] = False
         np.testing.assert_array_equal(static_content._without_specks(mask, min_region_px),
                                       keep[labels])
+
+
+@pytest.mark.parametrize("split_rows", [1, 3, 16])
+def test_without_small_regions_in_row_segments_keeps_what_the_whole_labelling_keeps(
+        split_rows: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Labelled in segments of rows (split at runs of empty rows), the regions kept are
+    those the whole mask's labelling keeps: bands of specks separated by 1, 2, 3, 16 and 17
+    empty rows, regions at the frame's edges, one joined across rows only diagonally, one
+    of exactly ``min_px`` pixels."""
+    monkeypatch.setattr(static_content, "_SPLIT_ROWS", split_rows)
+    rng = np.random.default_rng(split_rows)
+    mask = np.zeros((160, 230), bool)
+    y = 0
+    for gap in (1, 2, 3, 16, 17, 1):
+        mask[y:y + 6] = rng.random((6, 230)) < 0.35
+        y += 6 + gap
+    mask[-3:, -40:] = rng.random((3, 40)) < 0.5  # at the bottom and right edges
+    mask[y + 2:y + 8, 50:58] = np.eye(6, 8, dtype=bool)  # a diagonal line, 6 px
+    mask[y + 2:y + 4, 100:103] = True  # exactly 6 px
+    for min_px in (1, 6, 7, 30):
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
+                                                               connectivity=8)
+        keep = stats[:, cv2.CC_STAT_AREA] >= min_px
+        keep[0] = False
+        got = static_content.without_small_regions(mask, min_px)
+        assert got.dtype == bool and np.array_equal(got, keep[labels])
+    assert static_content.without_small_regions(mask, 6)[y + 2, 50]  # the diagonal kept
+    assert not static_content.without_small_regions(mask, 7)[y + 2, 100]
+    empty = np.zeros((5, 7), bool)
+    assert not static_content.without_small_regions(empty, 1).any()
+    with pytest.raises(InputError):
+        static_content.without_small_regions(np.zeros((2, 3, 4), bool), 1)

@@ -82,7 +82,11 @@ from motionstereo.pipeline.preprocess import (
     shift_right_image,
     without_right_counterpart,
 )
-from motionstereo.pipeline.static_content import bridge_static_gaps, static_textured
+from motionstereo.pipeline.static_content import (
+    bridge_static_gaps,
+    static_textured,
+    without_small_regions,
+)
 from motionstereo.pipeline.surroundings import (
     KEPT_PAIRS,
     STILL_WINDOW_PX,
@@ -2658,14 +2662,9 @@ class _OnBeltColumns:
 
 
 def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
-    """``mask`` less its 8-connected regions smaller than ``min_px`` pixels."""
-    if not mask.any():
-        return mask
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8),
-                                                          connectivity=8)
-    keep = stats[:, cv2.CC_STAT_AREA] >= min_px
-    keep[0] = False
-    return keep[labels]
+    """``mask`` less its 8-connected regions smaller than ``min_px`` pixels
+    (:func:`~motionstereo.pipeline.static_content.without_small_regions`)."""
+    return without_small_regions(mask, min_px)
 
 
 def _row_bands(mask: np.ndarray, half_px: int) -> list[tuple[int, int]]:

@@ -188,20 +188,53 @@ def _fill_unchanged_runs(gaps, changed, out):  # pragma: no cover
 
 
 def _without_specks(mask: np.ndarray, min_region_px: int) -> np.ndarray:
-    """``mask`` without its 8-connected regions under ``min_region_px``.
+    """``mask`` without its 8-connected regions under ``min_region_px``
+    (:func:`without_small_regions`)."""
+    return without_small_regions(mask, min_region_px)
 
-    The regions' areas are counted over the mask's pixels only, and the labelling is Wu's
-    (SAUF, no statistics): the same regions as ``connectedComponentsWithStats``'s, 3-4x
-    faster on the scattered specks of a whole frame."""
-    if not mask.any():
+
+#: :func:`without_small_regions` labels the mask in segments of rows split where at least
+#: this many rows hold no pixel of it (fewer, smaller labellings: no region crosses a row
+#: without pixels)
+_SPLIT_ROWS = 16
+
+
+def without_small_regions(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """``mask`` less its 8-connected regions of fewer than ``min_px`` pixels.
+
+    The same pixels as labelling the whole mask (``cv2.connectedComponentsWithStats``) and
+    keeping the regions whose area reaches ``min_px``: no 8-connected region crosses a row
+    that holds none of the mask's pixels, so the mask is labelled in segments of rows split
+    at runs of at least :data:`_SPLIT_ROWS` such rows, each on the columns its pixels span;
+    the labelling is Wu's (SAUF, no statistics) and the areas are counted over the mask's
+    pixels only (3-4x faster than the statistics on the scattered specks of a whole frame).
+
+    Args:
+        mask: ``(H, W)`` bool.
+        min_px: the smallest region kept, px.
+
+    Returns:
+        ``(H, W)`` bool (``mask`` itself where it is empty).
+    """
+    if mask.ndim != 2:
+        raise InputError(f"without_small_regions: a 2-D mask needed, got {mask.shape}")
+    mask = np.asarray(mask, bool)
+    rows = np.flatnonzero(mask.any(axis=1))
+    if not rows.size:
         return mask
-    n, labels = cv2.connectedComponentsWithAlgorithm(mask.astype(np.uint8), 8, cv2.CV_32S,
-                                                     cv2.CCL_WU)
-    on = labels[mask]
-    keep = np.bincount(on, minlength=n) >= min_region_px
-    keep[0] = False
     out = np.zeros(mask.shape, bool)
-    out[mask] = keep[on]
+    cuts = np.flatnonzero(np.diff(rows) > _SPLIT_ROWS) + 1
+    for first, last in zip(np.r_[0, cuts], np.r_[cuts, rows.size] - 1, strict=True):
+        y0, y1 = int(rows[first]), int(rows[last]) + 1
+        cols = np.flatnonzero(mask[y0:y1].any(axis=0))
+        box = (slice(y0, y1), slice(int(cols[0]), int(cols[-1]) + 1))
+        part = mask[box]
+        n, labels = cv2.connectedComponentsWithAlgorithm(part.astype(np.uint8), 8, cv2.CV_32S,
+                                                         cv2.CCL_WU)
+        on = labels[part]
+        keep = np.bincount(on, minlength=n) >= min_px
+        keep[0] = False
+        out[box][part] = keep[on]
     return out
 
 
