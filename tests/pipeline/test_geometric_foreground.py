@@ -433,3 +433,37 @@ def test_a_top_beyond_the_segmenters_mask_is_told_and_a_tall_objects_rim_is_not(
     with pytest.raises(InputError, match="differ in shape"):
         tops_beyond_mask(geometric, heights[:, :10], segmented, px_per_mm=PX_PER_MM,
                          min_height_mm=2.0)
+
+
+def test_filtered_heights_given_equal_those_made_inside() -> None:
+    """``geometric_foreground`` on the caller's filtered heights (``region_heights_median``,
+    made once for the noise too) finds the same objects as on its own, whether it crops to
+    a small region's box (cropped filtered heights: the median filter's reach from the box's
+    edge reads 0 mm either way) or not, at the frame's border too; the filtered heights are
+    the 3x3 median of the region's finite heights."""
+    from motionstereo.pipeline.foreground import region_heights_median
+
+    rng = np.random.default_rng(5)
+    _, measured = _frustum_heights((120, 200), rng, noise_mm=0.4)
+    measured[rng.random(measured.shape) < 0.05] = np.nan
+    vv, uu = np.mgrid[0:120, 0:200]
+    regions = [np.ones(measured.shape, bool),  # the whole frame: no crop
+               (np.abs(uu - 100) < 80) & (np.abs(vv - 60) < 50),  # a box inside the frame
+               (uu < 120) & (vv < 70)]  # at the frame's corner
+    regions[1][rng.random(measured.shape) < 0.1] = False
+    for region in regions:
+        filtered = region_heights_median(measured, region)
+        want = cv2.medianBlur(np.where(region & np.isfinite(measured), measured, 0.0)
+                              .astype(np.float32), 3)
+        assert filtered.dtype == np.float32 and np.array_equal(filtered, want)
+        for noise_mm in (None, 0.4):
+            fg, noise = geometric_foreground(measured, region, px_per_mm=PX_PER_MM,
+                                             noise_mm=noise_mm)
+            got, got_noise = geometric_foreground(measured, region, px_per_mm=PX_PER_MM,
+                                                  noise_mm=noise_mm, filtered_mm=filtered)
+            assert fg.any() and np.array_equal(got, fg) and got_noise == noise
+    with pytest.raises(InputError):
+        geometric_foreground(measured, regions[0], px_per_mm=PX_PER_MM,
+                             filtered_mm=filtered.astype(np.float64))
+    with pytest.raises(InputError):
+        region_heights_median(measured, regions[0][:10])

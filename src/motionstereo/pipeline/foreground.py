@@ -346,6 +346,7 @@ def geometric_foreground(
     px_per_mm: float,
     thresholds: ForegroundThresholds | None = None,
     noise_mm: float | None = None,
+    filtered_mm: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """Objects found by their height alone: seeds above ``seed_mm``, grown down to ``grow_mm``.
 
@@ -363,26 +364,37 @@ def geometric_foreground(
         thresholds: the :class:`ForegroundThresholds`.
         noise_mm: the belt's height noise, where ``region`` is not mostly belt (None: its
             robust spread over ``region``).
+        filtered_mm: the median-filtered heights already made by the caller
+            (:func:`region_heights_median`, of these heights and region), so they are not
+            made twice; None: made here.
 
     Returns:
         ``(H, W)`` bool foreground and the belt height noise (mm) the thresholds allowed for.
     """
     if height_mm.shape != region.shape:
         raise InputError(f"heights {height_mm.shape} and region {region.shape} differ")
+    if filtered_mm is not None and (filtered_mm.shape != region.shape
+                                    or filtered_mm.dtype != np.float32):
+        raise InputError(f"filtered heights {filtered_mm.dtype} {filtered_mm.shape}: float32 "
+                         f"of the region's shape {region.shape} needed")
     # only the region's box (and 2 px of what lies around it, which reads 0 mm as outside
     # it) can hold an object: the same objects at a fraction of the cost for a small region
+    # (the median filter's 3x3 reach from the box's edge, 2 px from the region, reads 0 mm
+    # in the box and beyond it alike: the box's filtered heights are the whole frame's)
     box = mask_box(region, 2)
     if box is None:
         return np.zeros(region.shape, bool), (0.0 if noise_mm is None else float(noise_mm))
     if (box[0].stop - box[0].start) * (box[1].stop - box[1].start) < 0.8 * region.size:
-        part, noise = geometric_foreground(height_mm[box], region[box], px_per_mm=px_per_mm,
-                                           thresholds=thresholds, noise_mm=noise_mm)
+        part, noise = geometric_foreground(
+            height_mm[box], region[box], px_per_mm=px_per_mm, thresholds=thresholds,
+            noise_mm=noise_mm, filtered_mm=None if filtered_mm is None else filtered_mm[box])
         out = np.zeros(region.shape, bool)
         out[box] = part
         return out, noise
     th = thresholds or ForegroundThresholds()
     region = np.ascontiguousarray(region, bool)
-    h = cv2.medianBlur(_region_heights_f32(np.ascontiguousarray(height_mm), region), 3)
+    h = (region_heights_median(height_mm, region) if filtered_mm is None
+         else np.ascontiguousarray(filtered_mm))
     noise = height_noise_mm(h, region) if noise_mm is None else float(noise_mm)
     seed_mm = max(th.seed_mm, th.noise_factor_seed * noise)
     low_mm = min(seed_mm, max(th.low_seed_mm, th.noise_factor_low_seed * noise))
@@ -400,6 +412,23 @@ def geometric_foreground(
     keep[0] = False
     fg = keep[labels]
     return fill_holes(fg), noise
+
+
+def region_heights_median(height_mm: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """The 3x3 median filter (``cv2.medianBlur``) of the heights of ``region``'s finite
+    pixels, float32, 0 mm elsewhere: what :func:`geometric_foreground` seeds and grows on.
+
+    Args:
+        height_mm: ``(H, W)`` float32 or float64 heights, NaN invalid.
+        region: ``(H, W)`` bool.
+
+    Returns:
+        ``(H, W)`` float32.
+    """
+    if height_mm.shape != region.shape:
+        raise InputError(f"heights {height_mm.shape} and region {region.shape} differ")
+    return cv2.medianBlur(_region_heights_f32(np.ascontiguousarray(height_mm),
+                                              np.ascontiguousarray(region, bool)), 3)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -67,6 +67,7 @@ from motionstereo.pipeline.foreground import (
     mask_box,
     moves_like_belt,
     refine_with_segmenter,
+    region_heights_median,
     residual_shift_px,
     texture_and_noise_dn,
     tops_beyond_mask,
@@ -2152,11 +2153,13 @@ class MotionStereoPipeline:
         if scale != 1.0:
             near = cv2.resize(near, size, interpolation=cv2.INTER_NEAREST)
         heights = heights.astype(np.float32)
-        noise = height_noise_mm(cv2.medianBlur(np.where(small & np.isfinite(heights), heights, 0.0)
-                                               .astype(np.float32), 3), small & ~near.astype(bool))
+        # the same filtered heights the objects are found on (made once)
+        filtered = region_heights_median(heights, small)
+        noise = height_noise_mm(filtered, small & ~near.astype(bool))
         low_only = replace(self.config.foreground_thresholds, seed_mm=np.inf)
         found, _ = geometric_foreground(heights, small, px_per_mm=self.px_per_mm * scale,
-                                        thresholds=low_only, noise_mm=noise)
+                                        thresholds=low_only, noise_mm=noise,
+                                        filtered_mm=filtered)
         cells = self._belt_cells(heights, small, objects, scale)
         if scale == 1.0:
             return found, cells
