@@ -126,3 +126,24 @@ def test_empty_band() -> None:
     box = (slice(0, 90), slice(0, 160))
     got = _RimDifferences(left, right, box, np.zeros((90, 160), bool)).at(7.3)
     assert got.shape == (90, 160) and np.all(got == _NO_DATA_DN)
+
+
+@pytest.mark.parametrize("window_px", [3, 5])
+def test_least_difference_is_the_least_of_the_steps(window_px: int) -> None:
+    """The least difference over the searched disparities, taken on the tiles' own pixels
+    and put back in the box once, equals the least of each step's whole box
+    (:meth:`_RimDifferences.at`), for a short and the longest search, and with no band."""
+    rng = np.random.default_rng(11)
+    left, right, band = _scene(rng)
+    box = (slice(5, 85), slice(0, 150))
+    for above_px in (0.0, 2.3, 99.0):
+        differences = _RimDifferences(left, right, box, band[box], window_px=window_px)
+        top = min(max(above_px, fg_mod.RIM_STEP_PX), fg_mod.RIM_SEARCH_ABOVE_PX)
+        want = np.full(band[box].shape, np.inf, np.float32)
+        for step in np.arange(-fg_mod.RIM_SEARCH_BELOW_PX, top + 1e-6, fg_mod.RIM_STEP_PX):
+            want = np.minimum(want, differences.at(7.3 + float(step)))
+        got = fg_mod._least_difference(differences, 7.3, above_px)
+        assert got.dtype == np.float32 and np.array_equal(got, want)
+        assert (got == _NO_DATA_DN).any() and (got < 3).any()
+    empty = _RimDifferences(left, right, box, np.zeros(band[box].shape, bool))
+    assert np.all(fg_mod._least_difference(empty, 7.3, 2.0) == _NO_DATA_DN)

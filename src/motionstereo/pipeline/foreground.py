@@ -1355,11 +1355,16 @@ def _least_difference(differences: _RimDifferences, travel_px: float, above_px: 
     below the travel to ``above_px`` above it (at most :data:`RIM_SEARCH_ABOVE_PX`), in
     :data:`RIM_STEP_PX` steps."""
     top = min(max(above_px, RIM_STEP_PX), RIM_SEARCH_ABOVE_PX)
-    shape = differences.shape
-    least = np.full(shape, np.inf, np.float32)
+    if not differences.left.size:
+        return differences.at(travel_px)
+    # the least over the tiles' own pixels, put back in the box once (every step puts
+    # them in the same places, and _NO_DATA_DN beyond: the same values as the least of
+    # each step's whole box, with a fraction of the work)
+    least = None
     for step in np.arange(-RIM_SEARCH_BELOW_PX, top + 1e-6, RIM_STEP_PX):
-        np.minimum(least, differences.at(travel_px + float(step)), out=least)
-    return least
+        own = differences.own(travel_px + float(step))
+        least = own if least is None else np.minimum(least, own, out=least)
+    return differences.back_own(least)
 
 
 #: the difference given to a pixel whose counterpart the earlier frame does not show, DN
@@ -1442,9 +1447,19 @@ class _RimDifferences:
 
     def _back(self, stacked: np.ndarray) -> np.ndarray:
         """The stacked tiles' own pixels put back in the box (:data:`_NO_DATA_DN` beyond)."""
+        return self.back_own(stacked.ravel().take(self.source))
+
+    def back_own(self, own: np.ndarray) -> np.ndarray:
+        """The tiles' own pixels (:meth:`own`'s order) put back in the box
+        (:data:`_NO_DATA_DN` beyond)."""
         out = np.full(self.shape[0] * self.shape[1], _NO_DATA_DN, np.float32)
-        out[self.target] = stacked.ravel().take(self.source)
+        out[self.target] = own
         return out.reshape(self.shape)
+
+    def own(self, d: float | np.ndarray) -> np.ndarray:
+        """:meth:`at` ``d`` at the tiles' own pixels only (1-D, in the order
+        :meth:`back_own` puts them back in the box; there are some)."""
+        return self._stacked(d).ravel().take(self.source)
 
     def at(self, d: float | np.ndarray, *, line: bool = False) -> np.ndarray:
         """The differences at disparities ``d`` (px, a number or ``(h, w)`` of the box);
@@ -1452,6 +1467,11 @@ class _RimDifferences:
         instead (a line along an edge lies on one side of it)."""
         if not self.left.size:
             return np.full(self.shape, _NO_DATA_DN, np.float32)
+        return self._back(self._stacked(d, line=line))
+
+    def _stacked(self, d: float | np.ndarray, *, line: bool = False) -> np.ndarray:
+        """:meth:`at` on the stacked tiles with their halos (the tiles' own pixels not yet
+        put back in the box)."""
         map_x = (self.xs - self._sampled(d)).astype(np.float32)
         sampled = cv2.remap(self.right, map_x, self.ys, cv2.INTER_CUBIC,
                             borderMode=cv2.BORDER_REPLICATE)
@@ -1460,15 +1480,14 @@ class _RimDifferences:
         per_pixel[(map_x < 1.0) | (map_x > self.right.shape[1] - 3.0)] = _NO_DATA_DN
         difference = per_pixel.ravel().take(self.gather).reshape(self.by.shape)
         if line:
-            return self._back(np.minimum(*(
+            return np.minimum(*(
                 cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
-                for k in ((1, self.window_px), (self.window_px, 1)))))
+                for k in ((1, self.window_px), (self.window_px, 1))))
         k = (self.window_px, self.window_px)
         mean = cv2.boxFilter(difference, -1, k, borderType=cv2.BORDER_REPLICATE)
         # the best of the windows that hold the pixel (shiftable windows: a belt pixel next
         # to an object's edge is judged on a window that lies on the belt)
-        return self._back(cv2.erode(mean, np.ones(k, np.uint8),
-                                    borderType=cv2.BORDER_REPLICATE))
+        return cv2.erode(mean, np.ones(k, np.uint8), borderType=cv2.BORDER_REPLICATE)
 
 
 def _without_splitting(objects: np.ndarray, belt: np.ndarray, min_piece_px: int) -> np.ndarray:
