@@ -647,8 +647,10 @@ class MotionStereoPipeline:
         self._texture_lock = threading.Lock()
         self._usable_cache: dict[Any, np.ndarray] = {}
         self._inside_cache: np.ndarray | None = None
-        #: (frame image, its grey, that at half size) of the last frames (_grey_and_half)
+        #: (frame image, its grey, that at half size) of the last frames (_grey_and_half),
+        #: and (frame image, its grey) (_grey)
         self._grey_cache: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._grey_frames: list[tuple[np.ndarray, np.ndarray]] = []
         self._grey_lock = threading.Lock()
         # row bands holding the room beyond the belt, widened by _static's window
         self._off_belt_bands = _row_bands(self.off_belt, _STATIC_WINDOW_PX // 2)
@@ -1717,7 +1719,8 @@ class MotionStereoPipeline:
         if margin_px > 0:
             core = mask_cores(foreground, margin_px)
         noisy = (pair.left.index, pair.right.index) in self._noisy_textured
-        rim = belt_consistent_rim(pair.left.image, pair.right.image, travel, disparity, core,
+        rim = belt_consistent_rim(self._grey(pair.left.image), self._grey(pair.right.image),
+                                  travel, disparity, core,
                                   px_per_mm=self.px_per_mm,
                                   belt_distance_mm=self.camera.belt_distance_mm,
                                   min_piece_px=self._min_object_px,
@@ -1915,7 +1918,7 @@ class MotionStereoPipeline:
             for kept, grey, half in self._grey_cache:
                 if kept is image and half.shape == size[::-1]:
                     return grey, half
-        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        grey = self._grey(image)
         if size == (grey.shape[1] // 2, grey.shape[0] // 2) and grey.dtype == np.uint8:
             half = half_area_u8(grey)  # the same pixels, serially
         else:
@@ -1925,6 +1928,24 @@ class MotionStereoPipeline:
             self._grey_cache.append((image, grey, half))
             del self._grey_cache[:-_GREY_KEPT]
         return grey, half
+
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        """An aligned frame in grey (``cv2.COLOR_BGR2GRAY``; a grey frame as it is), kept
+        for the :data:`_GREY_KEPT` frames last converted: the pair's stages that test grey
+        levels (the coarse match, the static tests, the surroundings' background, the rim
+        test) share one conversion of each frame (read-only)."""
+        if image.ndim == 2:
+            return image
+        with self._grey_lock:
+            for kept, grey in self._grey_frames:
+                if kept is image:
+                    return grey
+        grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        grey.flags.writeable = False
+        with self._grey_lock:
+            self._grey_frames.append((image, grey))
+            del self._grey_frames[:-_GREY_KEPT]
+        return grey
 
     def _inside_half(self, size: tuple[int, int]) -> np.ndarray:
         """The camera's view (``~outside``) at ``size`` (nearest), kept."""
@@ -1952,8 +1973,9 @@ class MotionStereoPipeline:
             return cached[1]
         static = np.zeros(self.off_belt.shape, bool)
         still = np.zeros(self.off_belt.shape, bool)
+        grey_l, grey_r = self._grey(pair.left.image), self._grey(pair.right.image)
         for y0, y1 in self._off_belt_bands:
-            left, right = pair.left.image[y0:y1], pair.right.image[y0:y1]
+            left, right = grey_l[y0:y1], grey_r[y0:y1]
             static[y0:y1] = _static(left, right)
             still[y0:y1] = _static(left, right, window_px=_MOVED_WINDOW_PX)
         static &= self.off_belt
@@ -1962,7 +1984,7 @@ class MotionStereoPipeline:
         # the object), in regions of the smallest object's size or more (a textured top's
         # dark specks read it by chance); not on the belt's rows past its ends, where the
         # belt goes on
-        shows = self._surroundings.shows_background(pair.left.index, pair.left.image,
+        shows = self._surroundings.shows_background(pair.left.index, grey_l,
                                                     self.off_belt.shape)
         still |= _without_specks(shows & ~self._belt_ends, self._min_object_px)
         still &= self.off_belt
@@ -1981,7 +2003,8 @@ class MotionStereoPipeline:
         cached = getattr(self._local, "static_over", None)
         if cached is not None and cached[0] is pair:
             return cached[1]
-        content = static_textured(pair.left.image, pair.right.image, pair.travel_px,
+        content = static_textured(self._grey(pair.left.image), self._grey(pair.right.image),
+                                  pair.travel_px,
                                   region=~self._not_belt)
         hidden = content | (_moved_on(content, pair.travel_px) & ~self._not_belt)
         self._local.static_over = (pair, (content, hidden))
