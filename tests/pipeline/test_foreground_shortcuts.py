@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
+from motionstereo.pipeline import foreground as fg_mod
 from motionstereo.pipeline.foreground import (
     _median_f32,
+    _median_radix_f32,
     _select_two_f32,
     belt_texture_std_dn,
     fill_holes,
@@ -84,6 +86,48 @@ def test_two_middle_values_in_one_selection_are_the_sorted_ones(kind: str) -> No
             straddled += ordered[k] != ordered[k + 1]
         assert _median_f32(values) == np.median(values)
     assert straddled > 0 or kind == "constant"
+
+
+@pytest.mark.parametrize("kind", ["normal", "ties", "outlier", "constant", "cauchy", "tiny"])
+def test_the_radix_median_is_numpys(kind: str) -> None:
+    """``_median_radix_f32`` (the medians of many values by their bits' histograms) equals
+    ``np.median``: odd and even counts, the two middle values equal, in one upper-bits bin
+    (neighbouring floats), in the next bin that holds any after empty ones, negative and
+    positive, -0.0 beside 0.0 (the same number)."""
+    rng = np.random.default_rng(31 + ["normal", "ties", "outlier", "constant", "cauchy",
+                                      "tiny"].index(kind))
+    for n in (1, 2, 3, 1000, 65_536, 65_537, 200_000):
+        values = _heights(kind, rng, (n,))
+        values[~np.isfinite(values)] = 0.0
+        assert _median_radix_f32(values.copy()) == np.median(values)
+    half = 40_000
+    one = np.float32(1.0)
+    cases = [np.r_[np.full(half, 1.0), np.full(half, 1000.0)],  # distant bins, gaps between
+             np.r_[np.full(half, -7.5), np.full(half, 3.25)],  # across the sign
+             np.r_[np.full(half, one), np.full(half, np.nextafter(one, np.float32(2)))],
+             np.r_[np.full(half, one), np.full(half - 1, 5.0), [one + np.float32(2 ** -10)]],
+             np.r_[np.full(half, -0.0), np.full(half + 1, 0.0), np.full(half, 1e-40)]]
+    for values in cases:
+        values = rng.permutation(values.astype(np.float32))
+        assert _median_radix_f32(values.copy()) == np.median(values)
+        assert _median_radix_f32(values[:-1].copy()) == np.median(values[:-1])
+
+
+@pytest.mark.parametrize("kind", ["normal", "ties", "cauchy"])
+def test_height_noise_of_many_heights_is_numpys(kind: str) -> None:
+    """The height noise of regions of :data:`_RADIX_MIN_VALUES` heights or more (the radix
+    medians) and just fewer (the histogram selections) equals numpy's."""
+    rng = np.random.default_rng(["normal", "ties", "cauchy"].index(kind))
+    heights = _heights(kind, rng, (300, 400))
+    heights[rng.random(heights.shape) < 0.05] = np.nan
+    finite = np.isfinite(heights)
+    order = np.flatnonzero(finite.ravel())
+    for count in (fg_mod._RADIX_MIN_VALUES - 1, fg_mod._RADIX_MIN_VALUES, order.size):
+        region = np.zeros(heights.size, bool)
+        region[order[:count]] = True
+        region = region.reshape(heights.shape)
+        region |= ~finite  # NaN heights in the region do not count
+        assert height_noise_mm(heights, region) == _noise_by_numpy(heights, region)
 
 
 def test_belt_texture_is_numpys_median() -> None:

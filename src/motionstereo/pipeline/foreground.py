@@ -211,10 +211,99 @@ def _mad_f32(values, region):  # pragma: no cover - numba
     if n < 100:
         return n, np.float32(0.0)
     buffer = buffer[:n]
-    med = _median_f32(buffer)
+    radix = n >= _RADIX_MIN_VALUES
+    med = _median_radix_f32(buffer) if radix else _median_f32(buffer)
     for i in range(n):
         buffer[i] = np.float32(abs(np.float32(buffer[i] - med)))
-    return n, _median_f32(buffer)
+    return n, (_median_radix_f32(buffer) if radix else _median_f32(buffer))
+
+
+#: from this many values on, :func:`_mad_f32` selects its medians by the values' bits
+#: (:func:`_median_radix_f32`: two passes of 65,536-bin histograms, 2.0 -> 1.3 ms on a coarse
+#: match's 207,409 heights), below by :func:`_median_f32` (whose smaller histograms cost
+#: less there: 0.38 against 0.42 ms on 16,267)
+_RADIX_MIN_VALUES = 65536
+
+
+@numba.njit(cache=True, nogil=True)
+def _radix_key(bits):  # pragma: no cover - numba
+    """A float32's bits (uint32) as a key that orders as the numbers do (-0.0 as 0.0)."""
+    if bits == np.uint32(0x80000000):
+        bits = np.uint32(0)
+    if bits >> np.uint32(31):
+        return ~bits
+    return bits | np.uint32(0x80000000)
+
+
+@numba.njit(cache=True, nogil=True)
+def _radix_value(key, scratch):  # pragma: no cover - numba
+    """The float32 whose :func:`_radix_key` is ``key`` (``scratch``: one float32)."""
+    bits = scratch.view(np.uint32)
+    bits[0] = (key & np.uint32(0x7FFFFFFF)) if key >> np.uint32(31) else ~key
+    return scratch[0]
+
+
+@numba.njit(cache=True, nogil=True)
+def _rank_bin(counts, k):  # pragma: no cover - numba
+    """The bin holding the ``k``-th smallest (0-based) of the counted values, and how many
+    lie below it."""
+    below = 0
+    for b in range(counts.size):
+        if below + counts[b] > k:
+            return b, below
+        below += counts[b]
+    return counts.size - 1, below
+
+
+@numba.njit(cache=True, nogil=True)
+def _median_radix_f32(values):  # pragma: no cover - numba
+    """``np.median`` of a float32 array without NaN (the two middle values' float32 mean),
+    by their order keys (:func:`_radix_key`): a histogram of the keys' upper 16 bits finds
+    the middle value's bin, one of the lower 16 bits of that bin's keys the value; the next
+    value (an even count) is the next key counted there, or the least key of the next
+    bin that holds any."""
+    n = values.size
+    keys = np.empty(n, np.uint32)
+    high = np.zeros(65536, np.int64)
+    bits = values.view(np.uint32)
+    for i in range(n):
+        key = _radix_key(bits[i])
+        keys[i] = key
+        high[key >> np.uint32(16)] += 1
+    k = (n - 1) // 2
+    top, below = _rank_bin(high, k)
+    top_bits = np.uint32(top)
+    low = np.zeros(65536, np.int64)
+    for i in range(n):
+        key = keys[i]
+        if key >> np.uint32(16) == top_bits:
+            low[key & np.uint32(0xFFFF)] += 1
+    bottom, below_low = _rank_bin(low, k - below)
+    first = (top_bits << np.uint32(16)) | np.uint32(bottom)
+    scratch = np.empty(1, np.float32)
+    a = _radix_value(first, scratch)
+    if n % 2:
+        return a
+    second = first
+    if below + below_low + low[bottom] <= k + 1:  # the next value has another key
+        found = False
+        for b in range(bottom + 1, 65536):
+            if low[b]:
+                second = (top_bits << np.uint32(16)) | np.uint32(b)
+                found = True
+                break
+        if not found:
+            following = top + 1
+            while high[following] == 0:
+                following += 1
+            next_bits = np.uint32(following)
+            second = np.uint32(0xFFFFFFFF)
+            for i in range(n):
+                key = keys[i]
+                if key >> np.uint32(16) == next_bits and key < second:
+                    second = key
+    b = _radix_value(second, scratch)
+    return np.float32(np.float32(a + b) * np.float32(0.5))
 
 
 @numba.njit(cache=True, nogil=True)
