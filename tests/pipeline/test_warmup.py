@@ -18,6 +18,7 @@ KERNELS = {
     "motionstereo.pipeline.foreground": ["_gradient_products", "_lk_step",
                                          "_region_heights_f32", "_above_f32",
                                          "_half_area_kernel"],
+    "motionstereo.pipeline.monocular": ["_mark_kernel"],
 }
 
 SCRIPT = f"""
