@@ -85,7 +85,7 @@ def test_moves_like_belt_of_a_belt_that_moved_alike_is_all_belt() -> None:
     np.testing.assert_array_equal(moves_like_belt(left, left, 0.0, region), True)
 
 
-@pytest.mark.parametrize("n", [1, 2, 5000, 5001, 200_000])
+@pytest.mark.parametrize("n", [1, 2, 5000, 5001, 65_535, 65_536, 200_000])
 def test_median_plus_spreads_is_numpys(n: int) -> None:
     rng = np.random.default_rng(n)
     values = rng.gamma(2.0, 1.0, n).astype(np.float32)

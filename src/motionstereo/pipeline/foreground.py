@@ -1129,11 +1129,15 @@ def moves_like_belt(
 
 def _median_plus_spreads(values: np.ndarray, spreads: float) -> float:
     """``median + spreads * 1.4826 * MAD`` of ``values`` (``np.median``'s values: for
-    float32 values without NaN by :func:`_median_f32`'s exact selection, 4-5x faster)."""
+    float32 values without NaN by :func:`_median_f32`'s exact selection, 4-5x faster; from
+    :data:`_RADIX_MIN_VALUES` values on by :func:`_median_radix_f32`, whose passes over
+    continuous values such as these cost less: 1.19 -> 0.67 ms for 700,000 of them; over
+    values with few distinct ones, such as quantised heights, they cost more)."""
     if values.dtype == np.float32 and values.size and not np.isnan(values).any():
-        median = float(_median_f32(values))
+        select = _median_radix_f32 if values.size >= _RADIX_MIN_VALUES else _median_f32
+        median = float(select(values))
         # the same float32 differences as numpy's ``values - median`` (NEP 50)
-        mad = float(_median_f32(np.abs(values - np.float32(median))))
+        mad = float(select(np.abs(values - np.float32(median))))
         return median + spreads * 1.4826 * mad
     median = float(np.median(values))
     return median + spreads * 1.4826 * float(np.median(np.abs(values - median)))
