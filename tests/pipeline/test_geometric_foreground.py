@@ -145,6 +145,10 @@ def test_lab_grey_sd_end_to_end(grey_clip: Path, tmp_path: Path) -> None:
     assert pyramid["cloud_to_cad_median_mm"] < 1.0
     length, width, height = pyramid["bbox_mm"]
     assert abs(length - 190) < 4 and abs(width - 190) < 4 and abs(height - 140) < 10
+    # its points > 5 mm against the truth's (issue 13's measure): +5.6 / +2.7 mm until the
+    # low faces were read as surfaces (+3.9 / -0.5)
+    box_error_mm = pyramid["bbox_5mm_error_mm"]
+    assert abs(box_error_mm[0]) < 4.5 and abs(box_error_mm[1]) < 1.5
     rows = read_pairs_csv(out)
     assert all(r["foreground"] == "geometry" for r in rows)
     # the threshold segmenter sees no object: the self-check says so in every pair

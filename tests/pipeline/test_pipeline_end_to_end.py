@@ -65,6 +65,10 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> Non
     assert pyramid["cloud_to_cad_median_mm"] < 1.5  # lab-sd target: 3.5 mm
     length, width, height = pyramid["bbox_mm"]
     assert abs(length - 190) < 6 and abs(width - 190) < 6 and abs(height - 140) < 10
+    # its points > 5 mm against the truth's (issue 13's measure): the noisy foot's highest
+    # pixels set it (+4.9 / +2.9 mm) until the low faces were read as surfaces (+3.2 / +1.8)
+    box_error_mm = pyramid["bbox_5mm_error_mm"]
+    assert 0 < box_error_mm[0] < 4.0 and 0 < box_error_mm[1] < 2.5
     # products: layout, units, readable clouds
     name = "000005"  # the pyramid wholly in view
     for rel in (f"height_mm/{name}.npy", f"height_mm/{name}.png", f"depth_mm/{name}.npy",

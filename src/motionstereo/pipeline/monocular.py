@@ -104,6 +104,7 @@ from motionstereo.reconstruct.reproject import (
 )
 from motionstereo.segment.base import mask_cores, segmentation_margin_px
 from motionstereo.stereo import result as vbits
+from motionstereo.stereo.low_faces import smooth_low_faces
 from motionstereo.stereo.matcher import DenseMatcher
 from motionstereo.video.interlace import INTERLACE_MODES, field_frame
 
@@ -1778,8 +1779,10 @@ class MotionStereoPipeline:
     def _reprojected(self, setup: _PairSetup, disparity: np.ndarray, validity: np.ndarray,
                      foreground: np.ndarray, belt: np.ndarray | None
                      ) -> tuple[Reconstruction, ContactCorrection | None, float]:
-        """Reproject the disparity; with the belt-contact correction the objects' feet set
-        the travel (the belt pixels ``belt`` moved to it in place) and it is reprojected again.
+        """Reproject the disparity, the objects' low faces read as planes first where they
+        are (in place, :mod:`motionstereo.stereo.low_faces`); with the belt-contact
+        correction the objects' feet set the travel (the belt pixels ``belt`` moved to it in
+        place) and it is reprojected again.
         The aligned grid is top-down, its nadir the aligned camera's principal point: the
         correction is given it and the belt (the pixels of the belt outside the objects) to
         find the faces seen at the objects' feet (:mod:`motionstereo.reconstruct.belt_contact`).
@@ -1789,6 +1792,9 @@ class MotionStereoPipeline:
         """
         cfg = self.config
         baseline_mm = setup.baseline_mm
+        if setup.geometric or setup.checked:  # a textured belt: the objects' feet matched
+            # the objects' low faces read as the smooth surfaces they are, where they are
+            smooth_low_faces(disparity, foreground, setup.travel, self.camera.belt_distance_mm)
         recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         contact = None
         if setup.use_contact:
