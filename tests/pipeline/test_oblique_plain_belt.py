@@ -128,7 +128,11 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     # it shows the camera, placed at the level, stood 4-5 mm in front of them); with the
     # points below the level on its sides facing the nadir where measured, 204.0-209.0 x
     # 150.7-154.4 (medians 206.7 x 153.9, +3.4 / +2.6 %; issue 19's 2 %: W met on the
-    # 64-frame clip, L not: the top's heights fattened down its end face, 2-5 mm)
+    # 64-frame clip, L not: the top's heights fattened down its end face, 2-5 mm, and the
+    # belt past its ends inside the segmenter's outline read at the top's level); with the
+    # outlines at their colour edges where they read the top's level (segment.colour_edges)
+    # 204.0-209.0 x 150.7-154.4 (medians 207.3 x 153.6: these early views' ends hold
+    # little such belt; the 64-frame clip's box 207.4 -> 204.1 mm long)
     length_mm = float(np.median([length for length, _ in sizes]))
     width_mm = float(np.median([w for _, w in sizes]))
     assert abs(length_mm / 200.0 - 1) < 0.045 and abs(width_mm / 150.0 - 1) < 0.035, sizes

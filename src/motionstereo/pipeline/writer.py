@@ -2,11 +2,11 @@
 
 A run hands each pair's arrays and object labels to a :class:`RunWriter`; the writer
 measures the objects (:func:`~motionstereo.reconstruct.measure.measure_objects`, on the
-labels' cores), writes the products asked for (:class:`~motionstereo.pipeline.products.
-ProductWriter`), in a background thread when the run has more than one worker, and at the
-end writes ``pairs.csv``, ``objects.csv`` and ``summary.json`` (listing the products
-written). ``grid.npz`` and the resume records (``pairs/<pair>.json``) are the product
-writer's.
+labels' cores at their colour edges: :mod:`motionstereo.segment.colour_edges`), writes
+the products asked for (:class:`~motionstereo.pipeline.products.ProductWriter`), in a
+background thread when the run has more than one worker, and at the end writes
+``pairs.csv``, ``objects.csv`` and ``summary.json`` (listing the products written).
+``grid.npz`` and the resume records (``pairs/<pair>.json``) are the product writer's.
 
 Which per-pair products a run writes is ``products`` (``--products``): a subset of
 :data:`~motionstereo.io.product_list.PRODUCTS`, all by default. A product left out is not
@@ -42,6 +42,7 @@ from motionstereo.pipeline.products import (
 )
 from motionstereo.reconstruct.measure import measure_objects
 from motionstereo.segment.base import label_cores
+from motionstereo.segment.colour_edges import cores_at_colour_edges
 from motionstereo.stereo.result import unmeasured_parts
 
 _log = logging.getLogger(__name__)
@@ -242,8 +243,10 @@ class RunWriter:
         rec = pair.reconstruction
         seen = m.in_view if pair.validity is None else (
             m.in_view & ~unmeasured_parts(pair.validity))
-        objects = measure_objects(rec.height_mm, label_cores(pair.labels, pair.margin_px),
-                                  rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
+        # measured on the segmenter's outlines less its margin, at their colour edges
+        cores = cores_at_colour_edges(label_cores(pair.labels, pair.margin_px),
+                                      pair.colour_bgr, rec.height_mm)
+        objects = measure_objects(rec.height_mm, cores, rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
                                   height_limit_mm=m.height_limit_mm, validity=pair.validity,
                                   baseline_mm=_positive(pair.record.get("baseline_mm")),

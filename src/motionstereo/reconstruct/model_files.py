@@ -60,6 +60,7 @@ from motionstereo.reconstruct.models import (
 )
 from motionstereo.reconstruct.render import orbit_views, render_points
 from motionstereo.segment.base import label_cores
+from motionstereo.segment.colour_edges import cores_at_colour_edges
 from motionstereo.stereo.result import FILLED, without_counterpart
 
 _log = logging.getLogger(__name__)
@@ -189,8 +190,11 @@ def _build_object_models(
         arrays = _read_pair(out, pair, grid, measured_only)
         labels = arrays["labels"]
         border = labels_cut_by_view(labels, in_view & arrays["seen_in_both"])
-        # the objects' own outlines: the segmenter's safety margin is belt
-        cores = label_cores(labels, int(rec.get("margin_px", margin_px)))
+        # the objects' own outlines: the segmenter's safety margin is belt, and so is what
+        # lies past their colour edges (as measured: pipeline.writer)
+        cores = cores_at_colour_edges(label_cores(labels, int(rec.get("margin_px", margin_px))),
+                                      arrays["rgb"],
+                                      np.where(arrays["valid"], arrays["xyz"][..., 2], np.nan))
         for obj in rec["objects"]:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(left)

@@ -1,0 +1,160 @@
+"""Objects' outlines placed at their colour edges (the edge's half contrast).
+
+A segmenter that tests each pixel against the belt's spread (the threshold segmenter's
+4-sigma test of a plain belt) takes an object's edge from its first rise: the edge's grey
+rises over 3-4 aligned px (the grid samples an SD frame about twice), so the outline lies
+1-3 px out on the belt. Those pixels carry the object's heights: beside a tall top a plain
+belt matches itself at the top's disparity as well as at its own (and the belt the top hid
+in the earlier frame cannot be matched at all), so their points stand at the top's level
+past its end and lengthen it (``oblique-sd``'s box: 207.4 mm long for 200, 5.2 mm of it such
+belt; docs/results.md, 2026-12-21, session 19). Where an edge's two sides differ clearly, the
+edge lies where the colour is half way between them: an outline pixel nearer in colour to
+the belt just outside than to the object just inside is belt.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from motionstereo.errors import InputError
+
+#: at most this many px are taken off an outline (the edge's blur: 1-3 px past the truth)
+COLOUR_EDGE_MAX_PX = 2
+#: the belt's and the object's mean colours are taken within this radius of an outline pixel,
+#: the belt's 2 px or more outside the outline, the object's 3 px or more inside it
+COLOUR_EDGE_RING_PX = 3
+#: ... and the edge is clear where those means lie this far apart (Euclidean, 8-bit levels)
+#: and further than the two sides' spreads together (their texture: ``oblique-sd``'s box
+#: 22 levels, its plain belt 7, the means 68 apart); a grey object on a grey belt, or a
+#: textured object as varied as its difference from the belt, keeps its outline
+COLOUR_EDGE_MIN_LEVELS = 20.0
+COLOUR_EDGE_SPREADS = 1.0
+#: fewest pixels of each side within the radius for the means to count
+COLOUR_EDGE_MIN_PIXELS = 3
+#: given the heights, only outline pixels that read their object's top level are tested:
+#: within this share below its height at this quantile. Beside a top the belt reads the
+#: top's level (the match's fattening); a body's rim, lower than its top, stays whatever its
+#: colour (a fish's side shaded or lit unlike its back: tested there too, a
+#: `sea-fish-round` fish read 25.9 % low in volume, and a `sea` fish 6.3 mm short once more)
+COLOUR_EDGE_TOP_SHARE = 0.08
+COLOUR_EDGE_TOP_QUANTILE = 0.98
+
+
+def cores_at_colour_edges(cores: np.ndarray, colour: np.ndarray,
+                          height_mm: np.ndarray | None = None) -> np.ndarray:
+    """Instance labels with their outlines moved in to their colour edges.
+
+    Up to :data:`COLOUR_EDGE_MAX_PX` times, every labelled pixel on the labels' outline
+    (8-connected to an unlabelled one) that reads its object's top level (given
+    ``height_mm``: within :data:`COLOUR_EDGE_TOP_SHARE` of its object's
+    :data:`COLOUR_EDGE_TOP_QUANTILE` height) is unlabelled where its colour is nearer the mean of
+    the unlabelled pixels around it (2-:data:`COLOUR_EDGE_RING_PX` px outside) than the mean
+    of the labelled ones 3 px or more inside, and those two means differ clearly
+    (:data:`COLOUR_EDGE_MIN_LEVELS`, :data:`COLOUR_EDGE_SPREADS`). Only the outline moves:
+    heights are not touched, an object never grows, and a pixel with too few of either side
+    near it (a thin part, the image's border) stays.
+
+    Args:
+        cores: ``(H, W)`` int instance labels (0 = belt), a segmenter's mask less its margin
+            (:func:`~motionstereo.segment.base.label_cores`).
+        colour: ``(H, W, C)`` or ``(H, W)`` image the labels were drawn on (8-bit levels).
+        height_mm: ``(H, W)`` heights (NaN: none), or None: every outline pixel is tested.
+
+    Returns:
+        ``(H, W)`` labels of the same type, a subset of ``cores``.
+
+    Raises:
+        InputError: shapes that disagree, or labels that are not integers.
+    """
+    lab = np.asarray(cores)
+    img = np.asarray(colour)
+    if img.ndim == 2:
+        img = img[..., None]
+    if lab.ndim != 2 or not np.issubdtype(lab.dtype, np.integer):
+        raise InputError(f"cores must be a 2-D integer image, got {lab.dtype} {lab.shape}")
+    if img.ndim != 3 or img.shape[:2] != lab.shape:
+        raise InputError(f"colour {np.shape(colour)} does not match the labels {lab.shape}")
+    if height_mm is not None and np.shape(height_mm) != lab.shape:
+        raise InputError(f"height_mm {np.shape(height_mm)} does not match the labels "
+                         f"{lab.shape}")
+    out = lab.copy()
+    grow = COLOUR_EDGE_RING_PX + COLOUR_EDGE_MAX_PX + 2
+    for index, found in enumerate(ndimage.find_objects(np.maximum(lab, 0))):
+        if found is None:
+            continue
+        # each object's box, grown; every label in it is object (none is belt), but only
+        # this object's pixels are taken here
+        box = tuple(slice(max(s.start - grow, 0), s.stop + grow) for s in found)
+        sub, pixels = out[box], img[box].astype(np.float64)
+        squares = pixels * pixels
+        tested = _at_top_level(sub == index + 1, None if height_mm is None
+                               else np.asarray(height_mm)[box])
+        for _ in range(COLOUR_EDGE_MAX_PX):
+            belt = _colour_edge_belt(sub != 0, pixels, squares) & (sub == index + 1) & tested
+            if not belt.any():
+                break
+            sub[belt] = 0
+    return out
+
+
+def _at_top_level(own: np.ndarray, height_mm: np.ndarray | None) -> np.ndarray:
+    """Of an object's pixels (``own``), those reading its top level: within
+    :data:`COLOUR_EDGE_TOP_SHARE` below its :data:`COLOUR_EDGE_TOP_QUANTILE` height
+    (``height_mm``; None: all of them)."""
+    if height_mm is None:
+        return own
+    h = np.asarray(height_mm, np.float64)
+    finite = own & np.isfinite(h)
+    if not finite.any():
+        return np.zeros_like(own)
+    top = float(np.quantile(h[finite], COLOUR_EDGE_TOP_QUANTILE))
+    return finite & (h >= (1.0 - COLOUR_EDGE_TOP_SHARE) * top) & (top > 0)
+
+
+def _colour_edge_belt(objects: np.ndarray, pixels: np.ndarray, squares: np.ndarray
+                      ) -> np.ndarray:
+    """The outline pixels of ``objects`` (``(h, w)`` bool) that are belt by their colour
+    (``pixels``, ``(h, w, C)`` float64, and their ``squares``): one step of
+    :func:`cores_at_colour_edges`."""
+    obj = objects.astype(np.uint8)
+    square = np.ones((3, 3), np.uint8)
+    outline = objects & (cv2.erode(obj, square, borderType=cv2.BORDER_REPLICATE) == 0)
+    result = np.zeros_like(outline)
+    rows, cols = np.nonzero(outline)
+    if not len(rows):
+        return result
+    belt = (cv2.dilate(obj, square) == 0).astype(np.float64)[..., None]
+    inner = cv2.erode(obj, np.ones((5, 5), np.uint8),
+                      borderType=cv2.BORDER_REPLICATE).astype(np.float64)[..., None]
+    stats = []
+    for side in (belt, inner):
+        n = np.maximum(_window_sums(side, rows, cols)[:, 0], 1.0)[:, None]
+        mean = _window_sums(pixels * side, rows, cols) / n
+        square_mean = _window_sums(squares * side, rows, cols) / n
+        n = n[:, 0]
+        spread = np.sqrt(np.maximum(square_mean - mean * mean, 0.0).sum(axis=1))
+        stats.append((n, mean, spread))
+    (n_belt, belt_mean, belt_spread), (n_inner, inner_mean, inner_spread) = stats
+    apart = np.linalg.norm(belt_mean - inner_mean, axis=1)
+    clear = ((n_belt >= COLOUR_EDGE_MIN_PIXELS) & (n_inner >= COLOUR_EDGE_MIN_PIXELS)
+             & (apart >= np.maximum(COLOUR_EDGE_MIN_LEVELS,
+                                    COLOUR_EDGE_SPREADS * (belt_spread + inner_spread))))
+    own = pixels[rows, cols]
+    nearer_belt = (np.linalg.norm(own - belt_mean, axis=1)
+                   < np.linalg.norm(own - inner_mean, axis=1))
+    result[rows, cols] = clear & nearer_belt
+    return result
+
+
+def _window_sums(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """``(n, C)`` sums of ``values`` (``(h, w, C)``) over the square of radius
+    :data:`COLOUR_EDGE_RING_PX` around each pixel ``(rows, cols)``, cut by the image's edge
+    (an integral image, read at those pixels only)."""
+    h, w, c = values.shape
+    table = cv2.integral(values).reshape(h + 1, w + 1, c)
+    r = COLOUR_EDGE_RING_PX
+    y0, y1 = np.clip(rows - r, 0, h), np.clip(rows + r + 1, 0, h)
+    x0, x1 = np.clip(cols - r, 0, w), np.clip(cols + r + 1, 0, w)
+    return table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
