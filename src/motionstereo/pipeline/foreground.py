@@ -244,18 +244,6 @@ def _radix_value(key, scratch):  # pragma: no cover - numba
 
 
 @numba.njit(cache=True, nogil=True)
-def _rank_bin(counts, k):  # pragma: no cover - numba
-    """The bin holding the ``k``-th smallest (0-based) of the counted values, and how many
-    lie below it."""
-    below = 0
-    for b in range(counts.size):
-        if below + counts[b] > k:
-            return b, below
-        below += counts[b]
-    return counts.size - 1, below
-
-
-@numba.njit(cache=True, nogil=True)
 def _median_radix_f32(values):  # pragma: no cover - numba
     """``np.median`` of a float32 array without NaN (the two middle values' float32 mean),
     by their order keys (:func:`_radix_key`): a histogram of the keys' upper 16 bits finds
@@ -271,14 +259,14 @@ def _median_radix_f32(values):  # pragma: no cover - numba
         keys[i] = key
         high[key >> np.uint32(16)] += 1
     k = (n - 1) // 2
-    top, below = _rank_bin(high, k)
+    top, below = _bin_of_rank(high, k)
     top_bits = np.uint32(top)
     low = np.zeros(65536, np.int64)
     for i in range(n):
         key = keys[i]
         if key >> np.uint32(16) == top_bits:
             low[key & np.uint32(0xFFFF)] += 1
-    bottom, below_low = _rank_bin(low, k - below)
+    bottom, below_low = _bin_of_rank(low, k - below)
     first = (top_bits << np.uint32(16)) | np.uint32(bottom)
     scratch = np.empty(1, np.float32)
     a = _radix_value(first, scratch)
