@@ -86,8 +86,12 @@ def test_the_runs_surface_is_each_cells_median_over_enough_pairs() -> None:
     assert s["lowest_from_level_mm"] == pytest.approx(-1.1)
     assert s["highest_from_level_mm"] == pytest.approx(2.1)
     assert "from -1.1 to +2.1 mm about its level over 4 cells" in belt_surface_warning(s)
-    assert belt_surface_summary(records[:2]) == {"measured": False, "pairs": 2}
-    assert belt_surface_summary([{"pair": 0}]) == {"measured": False, "pairs": 0}
+    too_few = belt_surface_summary(records[:2])
+    assert not too_few["measured"] and too_few["pairs"] == 2
+    assert "3 pairs or more" in too_few["reason"]
+    painted = belt_surface_summary([{"pair": 0}])
+    assert not painted["measured"] and painted["pairs"] == 0
+    assert "painted" in painted["reason"]
     assert belt_surface_warning({"measured": False, "pairs": 0}) is None
     flat = belt_surface_summary([_record([[0.0, BELT_SURFACE_WARN_MM - 0.1]])] * 3)
     assert belt_surface_warning(flat) is None

@@ -38,6 +38,9 @@ def _run(clip: Path, out: Path) -> dict:
     summary = run_clip(clip / "clip.mp4", geometry, out, config=config,
                        segmenter=make_segmenter_for("threshold", geometry))
     assert summary["complete"] and summary["pairs"] >= 3
+    # a plain belt is painted, not matched: its surface is not read, and the summary says so
+    surface = summary["belt_surface"]
+    assert not surface["measured"] and "painted" in surface["reason"], surface
     return evaluate_run(out, clip, cloud_pairs=0)
 
 

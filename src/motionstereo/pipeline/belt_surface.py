@@ -98,8 +98,9 @@ def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT
     ``min_pairs`` pairs measured the cell.
 
     Returns:
-        ``{"measured": False, "pairs": n}`` when no cell was measured by enough pairs (a
-        plain belt is painted, not matched: nothing to read); else also ``cell_mm``,
+        ``{"measured": False, "pairs": n, "reason": ...}`` when no cell was measured by
+        enough pairs (the reason says which: no pair read the belt, as on a plain belt,
+        painted, not matched; or too few pairs read each cell); else also ``cell_mm``,
         ``level_mm`` (the median of the cells), ``lowest_from_level_mm``,
         ``highest_from_level_mm`` (the cells' extremes less the level), ``cells`` (how
         many), ``cells_mm`` (the grid, None where not measured), mm from the calibrated
@@ -115,7 +116,9 @@ def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT
     if len(shapes) > 1:  # a grid is fixed by the run's aligned image: never mixed
         raise InputError(f"the pairs' belt cells have different shapes {sorted(shapes)}")
     if not grids:
-        return {"measured": False, "pairs": 0}
+        return {"measured": False, "pairs": 0,
+                "reason": "no pair read the belt's surface (a plain belt is painted, not "
+                          "matched; or every pair was matched with the belt painted)"}
     stack = np.stack(grids)
     count = np.isfinite(stack).sum(axis=0)
     with warnings.catch_warnings():
@@ -124,7 +127,8 @@ def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT
     surface[count < min_pairs] = np.nan
     good = np.isfinite(surface)
     if not good.any():
-        return {"measured": False, "pairs": len(grids)}
+        return {"measured": False, "pairs": len(grids),
+                "reason": f"no cell of the belt was read by {min_pairs} pairs or more"}
     values = surface[good]
     level = float(np.median(values))
     return {
