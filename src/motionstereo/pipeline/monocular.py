@@ -1779,8 +1779,8 @@ class MotionStereoPipeline:
     def _reprojected(self, setup: _PairSetup, disparity: np.ndarray, validity: np.ndarray,
                      foreground: np.ndarray, belt: np.ndarray | None
                      ) -> tuple[Reconstruction, ContactCorrection | None, float]:
-        """Reproject the disparity, the objects' low faces read as planes first where they
-        are (in place, :mod:`motionstereo.stereo.low_faces`); with the belt-contact
+        """Reproject the disparity, the objects' low faces read as the smooth surfaces
+        they are first (in place, :mod:`motionstereo.stereo.low_faces`); with the belt-contact
         correction the objects' feet set the travel (the belt pixels ``belt`` moved to it in
         place) and it is reprojected again.
         The aligned grid is top-down, its nadir the aligned camera's principal point: the

@@ -366,7 +366,7 @@ def _record_tallies(records: list[dict[str, Any]]) -> dict[str, Any]:
     return {"modes": modes, "statuses": statuses, "disagreeing": disagreeing,
             "low_unconfirmed": low_unconfirmed, "at_height_limit": at_height_limit,
             "missed_objects": missed_objects, "records": records,
-            "scale": scale}
+            "scale": scale, "belt_surface": belt_surface_summary(records)}
 
 
 def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
@@ -592,7 +592,7 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
     if noisy:
         warnings.append(noisy)
-    surface = belt_surface_warning(belt_surface_summary(t["records"]))
+    surface = belt_surface_warning(t["belt_surface"])
     if surface:
         warnings.append(surface)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
@@ -686,7 +686,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "pairs_with_regions_below_belt": sum(
             1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),
         "objects_not_resting_on_belt": len(tracks_off_belt(t["records"])),
-        "belt_surface": belt_surface_summary(t["records"]),
+        "belt_surface": t["belt_surface"],
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],
