@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from motionstereo.io.products import load_grid
+from motionstereo.pipeline import writer
 from motionstereo.pipeline.monocular import (
     _MOVED_WINDOW_PX,
     _STATIC_WINDOW_PX,
@@ -36,7 +37,10 @@ from motionstereo.pipeline.run import (
     unreliable_travel_warning,
 )
 from motionstereo.pipeline.surroundings import SurroundingsBackground
+from motionstereo.reconstruct import model_files
 from motionstereo.reconstruct.model_files import build_object_models
+from motionstereo.segment import colour_edges
+from motionstereo.segment.base import label_cores
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
@@ -61,12 +65,31 @@ def _oblique_scene(skipped_frames: int = SKIPPED_FRAMES) -> dict:
     return scene
 
 
+def _recording_outlines(monkeypatch: pytest.MonkeyPatch, module: Any
+                        ) -> dict[bytes, list[tuple[np.ndarray, int]]]:
+    """The outlines ``module`` takes for its objects, by the labels they came from, each
+    with the number of pixels its colour edges took off the labels' cores."""
+    taken: dict[bytes, list[tuple[np.ndarray, int]]] = {}
+
+    def recorded(labels: np.ndarray, margin_px: int, *args: Any) -> np.ndarray:
+        outlines = colour_edges.object_outlines(labels, margin_px, *args)
+        moved = int((label_cores(labels, margin_px) > 0).sum() - (outlines > 0).sum())
+        taken.setdefault(np.asarray(labels, np.int64).tobytes(), []).append((outlines, moved))
+        return outlines
+
+    monkeypatch.setattr(module, "object_outlines", recorded)
+    return taken
+
+
 @pytest.mark.slow
-def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: Path) -> None:
+def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     clip, out = tmp_path / "clip", tmp_path / "out"
     render_clip(_oblique_scene(), clip)
     geometry = true_belt_geometry(clip)
     config = PipelineConfig(max_height_mm=250.0, write_clouds=False)
+    measured = _recording_outlines(monkeypatch, writer)
+    modelled = _recording_outlines(monkeypatch, model_files)
     summary = run_clip(clip / "clip.mp4", geometry, out, config=config,
                        segmenter=make_segmenter_for("threshold", geometry))
     assert summary["complete"] and summary["pairs"] >= 4
@@ -158,6 +181,13 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(tmp_path: 
     (track,) = [t for t in build_object_models(out, min_views=2, render=False)["tracks"]
                 if t["model_height_mm"] and t["model_height_mm"] > 100.0]
     assert track["model_width_mm"] < 200.0 and track["model_length_mm"] < 250.0, track
+    # the models take each pair's objects with the outlines it was measured on, to the pixel
+    # (filled heights included, which the models' points leave out), and the colour edges
+    # moved some of those outlines in
+    assert modelled.keys() == measured.keys() and len(measured) >= 4
+    for labels, taken in modelled.items():
+        assert all(np.array_equal(o, measured[labels][0][0]) for o, _ in taken)
+    assert sum(v[0][1] for v in measured.values()) > 0
 
 
 def test_plain_surroundings_beside_a_moving_top_are_still() -> None:

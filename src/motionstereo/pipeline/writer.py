@@ -41,8 +41,7 @@ from motionstereo.pipeline.products import (
     png_compression_record,
 )
 from motionstereo.reconstruct.measure import measure_objects
-from motionstereo.segment.base import label_cores
-from motionstereo.segment.colour_edges import cores_at_colour_edges
+from motionstereo.segment.colour_edges import object_outlines
 from motionstereo.stereo.result import unmeasured_parts
 
 _log = logging.getLogger(__name__)
@@ -244,8 +243,9 @@ class RunWriter:
         seen = m.in_view if pair.validity is None else (
             m.in_view & ~unmeasured_parts(pair.validity))
         # measured on the segmenter's outlines less its margin, at their colour edges
-        cores = cores_at_colour_edges(label_cores(pair.labels, pair.margin_px),
-                                      pair.colour_bgr, rec.height_mm)
+        # (the heights as written, float32: the models take the outlines from those)
+        cores = object_outlines(pair.labels, pair.margin_px, pair.colour_bgr,
+                                np.asarray(rec.height_mm, np.float32))
         objects = measure_objects(rec.height_mm, cores, rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
                                   height_limit_mm=m.height_limit_mm, validity=pair.validity,

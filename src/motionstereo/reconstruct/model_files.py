@@ -59,8 +59,7 @@ from motionstereo.reconstruct.models import (
     measure_model,
 )
 from motionstereo.reconstruct.render import orbit_views, render_points
-from motionstereo.segment.base import label_cores
-from motionstereo.segment.colour_edges import cores_at_colour_edges
+from motionstereo.segment.colour_edges import object_outlines
 from motionstereo.stereo.result import FILLED, without_counterpart
 
 _log = logging.getLogger(__name__)
@@ -190,11 +189,10 @@ def _build_object_models(
         arrays = _read_pair(out, pair, grid, measured_only)
         labels = arrays["labels"]
         border = labels_cut_by_view(labels, in_view & arrays["seen_in_both"])
-        # the objects' own outlines: the segmenter's safety margin is belt, and so is what
-        # lies past their colour edges (as measured: pipeline.writer)
-        cores = cores_at_colour_edges(label_cores(labels, int(rec.get("margin_px", margin_px))),
-                                      arrays["rgb"],
-                                      np.where(arrays["valid"], arrays["xyz"][..., 2], np.nan))
+        # the objects' own outlines, exactly as measured (pipeline.writer): from every
+        # height written, filled ones too, whatever ``measured_only`` keeps for the points
+        cores = object_outlines(labels, int(rec.get("margin_px", margin_px)), arrays["rgb"],
+                                arrays["height_mm"])
         for obj in rec["objects"]:
             tid = int(obj["track_id"])
             frames.setdefault(tid, []).append(left)
@@ -374,7 +372,7 @@ def _read_pair(out: Path, pair: int, grid: Any, measured_only: bool) -> dict[str
         if measured_only:
             valid &= (validity & int(FILLED)) == 0  # not filled by interpolation
         seen = ~without_counterpart(validity)
-    return {"labels": images["foreground"].astype(np.int64), "valid": valid,
+    return {"labels": images["foreground"].astype(np.int64), "valid": valid, "height_mm": height,
             "seen_in_both": seen,
             "xyz": grid.xyz_belt_mm(np.nan_to_num(height)),
             "rgb": images["colour"][..., ::-1], "confidence": images["confidence"] / 255.0}

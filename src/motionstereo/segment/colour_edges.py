@@ -19,6 +19,7 @@ import numpy as np
 from scipy import ndimage
 
 from motionstereo.errors import InputError
+from motionstereo.segment.base import label_cores
 
 #: at most this many px are taken off an outline (the edge's blur: 1-3 px past the truth)
 COLOUR_EDGE_MAX_PX = 2
@@ -40,6 +41,29 @@ COLOUR_EDGE_MIN_PIXELS = 3
 #: `sea-fish-round` fish read 25.9 % low in volume, and a `sea` fish 6.3 mm short once more)
 COLOUR_EDGE_TOP_SHARE = 0.08
 COLOUR_EDGE_TOP_QUANTILE = 0.98
+
+
+def object_outlines(labels: np.ndarray, margin_px: int, colour: np.ndarray,
+                    height_mm: np.ndarray | None) -> np.ndarray:
+    """The objects as they are measured: a segmenter's instance labels less its safety margin
+    (:func:`~motionstereo.segment.base.label_cores`), at their colour edges
+    (:func:`cores_at_colour_edges`).
+
+    The one place both a pair's measurements (:mod:`motionstereo.pipeline.writer`) and its
+    per-object models (:mod:`motionstereo.reconstruct.model_files`, from the written
+    products) take their outlines, so the two agree to the pixel: give it the pair's heights
+    as written (every matched pixel, filled ones too).
+
+    Args:
+        labels: ``(H, W)`` int instance labels with the margin (0 = belt).
+        margin_px: the segmenter's margin, px.
+        colour: ``(H, W, C)`` or ``(H, W)`` image the labels were drawn on (8-bit levels).
+        height_mm: ``(H, W)`` heights (NaN: none), or None.
+
+    Returns:
+        ``(H, W)`` labels, a subset of ``labels``.
+    """
+    return cores_at_colour_edges(label_cores(labels, margin_px), colour, height_mm)
 
 
 def cores_at_colour_edges(cores: np.ndarray, colour: np.ndarray,
