@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 from motionstereo.errors import InputError
+from motionstereo.io.products import read_validity
 from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.stereo.result import SMOOTHED, VALID
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 from tests.helpers.pipeline_runs import read_pairs_csv
@@ -71,6 +73,16 @@ def test_lab_sd_reconstruction_is_accurate(lab_sd_clip: Path, lab_sd_run) -> Non
     assert 0 < box_error_mm[0] < 4.0 and 0 < box_error_mm[1] < 2.5
     # products: layout, units, readable clouds
     name = "000005"  # the pyramid wholly in view
+    # the low faces given their fitted surface's values say so: on the pyramid's foot only
+    # (labelled, measured, read at most 20 mm up: the fit's band; its value within the fit's
+    # 0.22 px of residual, about 2 mm)
+    heights = np.load(out / "height_mm" / f"{name}.npy")
+    validity = read_validity(out, 5, heights.shape)
+    assert validity is not None
+    smoothed = (validity & SMOOTHED) != 0
+    labels = cv2.imread(str(out / "foreground" / f"{name}.png"), cv2.IMREAD_UNCHANGED)
+    assert smoothed.sum() > 200 and np.all(labels[smoothed] > 0)
+    assert np.all(validity[smoothed] & VALID) and np.all(heights[smoothed] < 23.0)
     for rel in (f"height_mm/{name}.npy", f"height_mm/{name}.png", f"depth_mm/{name}.npy",
                 f"clouds/{name}.ply", f"confidence/{name}.png", "objects.csv", "summary.json"):
         assert (out / rel).is_file(), rel

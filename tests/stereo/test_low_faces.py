@@ -10,6 +10,7 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.stereo.low_faces import low_face_surfaces, smooth_low_faces
+from motionstereo.stereo.result import SMOOTHED, VALID
 
 Z_MM = 750.0  # the belt's distance
 BELT_PX = 82.67  # the lab rig's travel: about 0.11 px of disparity per mm of height
@@ -56,8 +57,15 @@ def test_a_noisy_foot_is_averaged_onto_its_planes_and_steps_keep_their_values() 
     # the pipeline sets at the travel)
     read = truth + np.where(objects, rng.normal(0.0, 0.08, truth.shape), 0.0)
     smoothed = read.copy()
-    changed = smooth_low_faces(smoothed, objects, BELT_PX, Z_MM)
+    validity = np.full(read.shape, VALID, np.uint16)
+    changed = smooth_low_faces(smoothed, objects, BELT_PX, Z_MM, validity=validity)
     assert changed > 0
+    # every pixel given a fitted value says so, and no other
+    marked = (validity & SMOOTHED) != 0
+    assert marked.sum() == changed and np.all(marked == (smoothed != read))
+    assert np.all(validity & VALID) and not marked[~objects].any()
+    with pytest.raises(InputError, match="validity"):
+        smooth_low_faces(read.copy(), objects, BELT_PX, Z_MM, validity=validity[1:])
     pyramid = parts["pyramid"]
     foot = pyramid & (height > 3.0) & (height < 18.0) & (_height(truth) < 18.0)
     # the foot's planes: noise down (7 x 7 px of independent noise: 7x less), no bias

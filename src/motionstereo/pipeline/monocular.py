@@ -1780,7 +1780,8 @@ class MotionStereoPipeline:
                      foreground: np.ndarray, belt: np.ndarray | None
                      ) -> tuple[Reconstruction, ContactCorrection | None, float]:
         """Reproject the disparity, the objects' low faces read as the smooth surfaces
-        they are first (in place, :mod:`motionstereo.stereo.low_faces`); with the belt-contact
+        they are first (in place, validity bit ``SMOOTHED``: :mod:`motionstereo.stereo.low_faces`);
+        with the belt-contact
         correction the objects' feet set the travel (the belt pixels ``belt`` moved to it in
         place) and it is reprojected again.
         The aligned grid is top-down, its nadir the aligned camera's principal point: the
@@ -1794,7 +1795,8 @@ class MotionStereoPipeline:
         baseline_mm = setup.baseline_mm
         if setup.geometric or setup.checked:  # a textured belt: the objects' feet matched
             # the objects' low faces read as the smooth surfaces they are, where they are
-            smooth_low_faces(disparity, foreground, setup.travel, self.camera.belt_distance_mm)
+            smooth_low_faces(disparity, foreground, setup.travel, self.camera.belt_distance_mm,
+                             validity=validity)
         recon = reproject(disparity, self.camera, baseline_mm=baseline_mm)
         contact = None
         if setup.use_contact:

@@ -104,8 +104,9 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: (``BELOW_BELT``, ``below_belt_mm2``) and phantom objects of a compressed video dropped;
 #: 6 = where the objects' faces meet the belt (``foot_height_mm``); 7 = the sizes of the
 #: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``); 8 = the belt's
-#: surface by the unpainted match (``belt_cells_mm``)
-PRODUCTS_VERSION = 8
+#: surface by the unpainted match (``belt_cells_mm``); 9 = the low faces' fitted disparities
+#: marked (validity bit ``SMOOTHED``)
+PRODUCTS_VERSION = 9
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",

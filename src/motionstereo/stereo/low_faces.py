@@ -22,6 +22,7 @@ import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.stereo.result import SMOOTHED
 
 #: the window's half-width (11 x 11 px): the match's noise is correlated over its census
 #: window (7 x 5), so a smaller window averages out little of it
@@ -120,14 +121,28 @@ def _quadratic_fit(r: np.ndarray, uu: np.ndarray, vv: np.ndarray, radius_px: int
 
 
 def smooth_low_faces(disparity_px: np.ndarray, objects: np.ndarray, belt_px: float,
-                     belt_distance_mm: float, **options: Any) -> int:
+                     belt_distance_mm: float, *, validity: np.ndarray | None = None,
+                     **options: Any) -> int:
     """Give the low object pixels whose window is a smooth surface its value, in place
     (:func:`low_face_surfaces`, whose keyword ``options`` it takes).
 
+    Args:
+        disparity_px, objects, belt_px, belt_distance_mm: as :func:`low_face_surfaces`.
+        validity: ``(H, W)`` uint16 validity bits of the same pair, or None; the pixels
+            changed get :data:`~motionstereo.stereo.result.SMOOTHED`, in place.
+
     Returns:
         The number of pixels changed.
+
+    Raises:
+        InputError: a validity map of another shape.
     """
+    if validity is not None and np.shape(validity) != np.shape(disparity_px):
+        raise InputError(f"validity {np.shape(validity)} does not match the disparities "
+                         f"{np.shape(disparity_px)}")
     changed, values = low_face_surfaces(disparity_px, objects, belt_px, belt_distance_mm,
                                        **options)
     disparity_px[changed] = values[changed]
+    if validity is not None:
+        validity[changed] |= SMOOTHED
     return int(changed.sum())

@@ -37,6 +37,10 @@ STATIC = np.uint16(1 << 9)
 #: that moved against the belt between the two frames (an object sliding back as a vessel
 #: rolls) or a belt that sags; not measured, and an object touching it is not seen whole
 BELOW_BELT = np.uint16(1 << 10)
+#: measured, then given the value of a quadratic surface fitted over its window: a low object
+#: face (at most 20 mm up on a textured belt) whose window the fit matches to a fraction of a
+#: pixel, read as the smooth surface it is (:mod:`motionstereo.stereo.low_faces`)
+SMOOTHED = np.uint16(1 << 11)
 
 BIT_NAMES: dict[str, int] = {
     "VALID": int(VALID),
@@ -50,6 +54,7 @@ BIT_NAMES: dict[str, int] = {
     "CUT_OFF_BELT": int(CUT_OFF_BELT),
     "STATIC": int(STATIC),
     "BELOW_BELT": int(BELOW_BELT),
+    "SMOOTHED": int(SMOOTHED),
 }
 
 
