@@ -345,3 +345,28 @@ def test_an_interlaced_camera_exposes_its_second_field_half_an_interval_later() 
     interlaced.interlace = "top-first"
     np.testing.assert_allclose(interlaced.row_offsets_s(), np.where(np.arange(90) % 2 == 0,
                                0.0, half_s))
+
+
+def test_a_defocused_lens_spreads_the_image_by_its_gaussian_and_leaves_the_truth() -> None:
+    """``camera.defocus_px`` spreads each frame by a Gaussian of that sigma before the
+    sensor: without noise or vignetting the frame is the sharp one blurred by it, to the
+    8-bit rounding; the truth is the sharp scene's."""
+    camera = {"image_size": [160, 90], "focal_px": [125.0, 125.0],
+              "principal_point_px": [80.2, 44.7], "read_noise_dn": 0.0,
+              "shot_noise_gain_dn": 0.0, "vignetting": 0.0, "motion_blur_samples": 1}
+    sharp = Renderer(load_scene("lab-sd", {"frames": 1, "camera": camera}))
+    soft = Renderer(load_scene("lab-sd", {"frames": 1, "camera": {**camera,
+                                                                  "defocus_px": 2.0}}))
+    image, truth = sharp.render(0.3)
+    blurred, blurred_truth = soft.render(0.3)
+    assert np.array_equal(truth.height_mm, blurred_truth.height_mm, equal_nan=True)
+    expected = cv2.GaussianBlur(image.astype(np.float32), (0, 0), 2.0,
+                                borderType=cv2.BORDER_REFLECT)
+    # (the sharp frame was rounded to 8 bits before this blur, the soft one after it)
+    assert np.abs(blurred.astype(np.float32) - expected).max() <= 1.5
+    # the texture's fine detail is gone: the Laplacian's spread falls several times
+    def detail(img: np.ndarray) -> float:
+        return float(np.std(cv2.Laplacian(img[..., 1].astype(np.float32), cv2.CV_32F)))
+    assert detail(blurred) < 0.3 * detail(image)
+    with pytest.raises(InputError, match=r"camera\.defocus_px"):
+        load_scene("lab-sd", {"camera": {"defocus_px": -1.0}})

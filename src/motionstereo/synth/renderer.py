@@ -623,6 +623,9 @@ class Renderer:
                               belt_mm=np.repeat(self.profile.travel_mm(t_rows), w))
             truth = tuple(a.reshape(h, w) for a in out[1:])
         image = accum.mean(axis=(1, 3)) / n_blur
+        defocus_px = float(self.scene["camera"]["defocus_px"])
+        if defocus_px > 0:  # a lens out of focus (or a misted housing): a Gaussian spread
+            image = cv2.GaussianBlur(image, (0, 0), defocus_px, borderType=cv2.BORDER_REFLECT)
         image = self._sensor(image)
         belt_rows = self.profile.travel_mm(self.row_times_s(t_start_s))
         return image, FrameTruth(

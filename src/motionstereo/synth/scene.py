@@ -45,6 +45,9 @@ DEFAULTS: dict[str, Any] = {
         "interlace": None,
         "motion_blur_samples": 1,
         "supersample": 1,
+        # a lens out of focus (or spray on the housing): each frame spread by a Gaussian of
+        # this sigma, px, before the sensor's noise (0: sharp)
+        "defocus_px": 0.0,
         "read_noise_dn": 1.0,
         "shot_noise_gain_dn": 0.04,
         "vignetting": 0.15,
@@ -304,6 +307,8 @@ def validate_scene(scene: dict, *, source: str = "scene") -> None:
     )
     _check(int(cam["motion_blur_samples"]) >= 1, "camera.motion_blur_samples must be >= 1")
     _check(int(cam["supersample"]) in (1, 2, 3, 4), "camera.supersample must be 1..4")
+    _check(_is_number(cam["defocus_px"]) and 0 <= cam["defocus_px"] <= 20,
+           "camera.defocus_px must be a number from 0 to 20 (px)")
     n = 4 if cam["model"] == "fisheye" else 5
     _check(len(cam["distortion"]) in ((4,) if n == 4 else (4, 5, 8)), "camera.distortion size")
     belt = scene["belt"]
