@@ -1,6 +1,7 @@
 """The belt's surface read by the unpainted match: cells against a known surface, the run's
 surface over its pairs, and the warning on a rendered crowned belt (a scene built to break
-"the belt is the calibrated plane")."""
+"the belt is the calibrated plane"); and the same heights' spread, the run's matching
+precision, on a lens out of focus (a scene built to break "the frames are sharp")."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.belt_surface import (
+    BELT_NOISE_WARN_PX,
     BELT_SURFACE_WARN_MM,
+    belt_noise_summary,
+    belt_noise_warning,
     belt_surface_cells,
     belt_surface_summary,
     belt_surface_warning,
@@ -134,3 +138,58 @@ def test_a_crowned_belt_is_warned_about_and_its_shape_read(tmp_path: Path) -> No
     # each pair's record holds its cells (so a resumed run sums the same)
     record = json.loads((out / "pairs" / "000000.json").read_text())
     assert np.array(record["belt_cells_mm"], np.float64).shape == cells.shape
+    # sharp frames: the surface warning is the belt's, not the frames' imprecision
+    # (sharp flat belts read 0.035-0.042 px; the crown adds its slope within a cell)
+    assert summary["belt_noise"]["median_px"] < BELT_NOISE_WARN_PX
+    assert not any("imprecisely" in w for w in summary["warnings"])
+    (surface,) = [w for w in summary["warnings"] if w.startswith("the belt is not flat")]
+    assert "recalibrate the belt" in surface and "imprecisely" not in surface
+
+
+def test_the_runs_matching_precision_is_the_median_spread_and_warns_above_its_bound(
+        ) -> None:
+    records = [{"pair": i, "travel_px": 40.0, "belt_noise_px": v}
+               for i, v in enumerate((0.05, 0.08, 0.09))]
+    records.append({"pair": 3, "travel_px": 40.0})  # painted: not read
+    s = belt_noise_summary(records, belt_distance_mm=800.0)
+    assert s["pairs"] == 3 and s["median_px"] == 0.08 and s["max_px"] == 0.09
+    assert s["median_mm"] == pytest.approx(0.08 * 800.0 / 40.0)  # Z_b / travel mm a px
+    warning = belt_noise_warning(s)
+    assert "0.080 px of disparity (1.6 mm)" in warning and "median of 3 pair(s)" in warning
+    assert belt_noise_warning(belt_noise_summary(records[:1], belt_distance_mm=800.0)) is None
+    painted = belt_noise_summary(records[3:], belt_distance_mm=800.0)
+    assert painted["pairs"] == 0 and "painted" in painted["reason"]
+    assert belt_noise_warning(painted) is None
+    # a belt read as not flat on such frames says its shape may be theirs
+    surface = {"measured": True, "pairs": 3, "cells": 4, "cell_mm": 50.0,
+               "lowest_from_level_mm": -2.0, "highest_from_level_mm": 1.0}
+    assert "check it on sharp footage" in belt_surface_warning(surface, noise=s)
+    assert "check it" not in belt_surface_warning(surface)
+
+
+@pytest.mark.slow
+def test_a_lens_out_of_focus_is_warned_about_with_its_precision(tmp_path: Path) -> None:
+    """``lab-sd`` through a lens defocused by 2.5 px (a Gaussian spread before the sensor,
+    ``camera.defocus_px``): the belt's texture is soft, its own heights in the unpainted
+    check scatter several times as much as on the sharp clip (0.043 px), and the run says
+    its frames match imprecisely, with the spread in each pair's record."""
+    import csv
+
+    from motionstereo.pipeline.monocular import PipelineConfig
+    from motionstereo.pipeline.run import make_segmenter_for, run_clip
+    from motionstereo.synth import load_scene, render_clip
+    from motionstereo.synth.truth import true_belt_geometry
+
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    render_clip(load_scene("lab-sd", {"frames": 8, "camera": {"defocus_px": 2.5}}), clip)
+    geometry = true_belt_geometry(clip)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(),
+                       segmenter=make_segmenter_for("threshold", geometry))
+    noise = summary["belt_noise"]
+    assert noise["pairs"] == summary["pairs"] >= 4
+    assert noise["median_px"] > 2 * BELT_NOISE_WARN_PX, noise
+    (warned,) = [w for w in summary["warnings"] if w.startswith("the frames match imprecisely")]
+    assert f"{noise['median_px']:.3f} px" in warned
+    with open(out / "pairs.csv", newline="") as fh:
+        read = [float(r["belt_noise_px"]) for r in csv.DictReader(fh)]
+    assert len(read) == summary["pairs"] and min(read) > BELT_NOISE_WARN_PX

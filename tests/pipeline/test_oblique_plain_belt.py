@@ -181,9 +181,14 @@ def test_oblique_box_heights_with_the_travel_measured_on_tall_objects(
     (track,) = [t for t in build_object_models(out, min_views=2, render=False)["tracks"]
                 if t["model_height_mm"] and t["model_height_mm"] > 100.0]
     assert track["model_width_mm"] < 200.0 and track["model_length_mm"] < 250.0, track
-    # the models take each pair's objects with the outlines it was measured on, to the pixel
-    # (filled heights included, which the models' points leave out), and the colour edges
-    # moved some of those outlines in
+    _assert_the_same_outlines(measured, modelled)
+
+
+def _assert_the_same_outlines(measured: dict[bytes, list[tuple[np.ndarray, int]]],
+                              modelled: dict[bytes, list[tuple[np.ndarray, int]]]) -> None:
+    """The models took each pair's objects with the outlines it was measured on, to the
+    pixel (filled heights included, which the models' points leave out), and the colour
+    edges moved some of those outlines in."""
     assert modelled.keys() == measured.keys() and len(measured) >= 4
     for labels, taken in modelled.items():
         assert all(np.array_equal(o, measured[labels][0][0]) for o, _ in taken)

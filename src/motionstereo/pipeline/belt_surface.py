@@ -14,14 +14,22 @@ not flat in its plane. The residual shift reads a smooth surface short: on ``lab
 (texture of 2 mm at 0.67 px/mm) about two thirds of a crown's shape (0.65 times the truth,
 cell by cell); a warning at :data:`BELT_SURFACE_WARN_MM` read is about 2.3 mm true.
 
+The same heights say how precisely the pair's frames can be matched at all: their spread on
+bare belt (:attr:`UnpaintedBelt.noise_px`). Soft frames (a lens out of focus, spray on the
+housing, motion blur), sensor noise and heavy compression all widen it, and every height and
+outline of the run is then less precise than the sharp renders' figures; the run says so
+(:func:`belt_noise_warning`) instead of leaving it to a misleading symptom (a belt read as
+not flat, regions below the belt).
+
 Plain functions on arrays and records; the pipeline calls :func:`belt_surface_cells` per
-pair, the run :func:`belt_surface_summary` and :func:`belt_surface_warning`.
+pair, the run :func:`belt_surface_summary`, :func:`belt_noise_summary` and their warnings.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -37,6 +45,29 @@ BELT_SURFACE_MIN_PAIRS = 3
 #: a run warns when a cell of the belt's surface (its median over the pairs) stands this far
 #: from the surface's level, mm: the heights are off by as much there
 BELT_SURFACE_WARN_MM = 1.5
+#: a run warns when the belt's own heights in the unpainted check scatter by this much or
+#: more about their cells (the median over its pairs), px of disparity. Sharp renders of
+#: textured belts read 0.035-0.045 px (`lab`, `lab-sd`, `lab-grey-sd`, `mixed-grey-sd`; at
+#: most 0.055 in a pair); `lab-grey-sd` through a lens defocused by 1.5 px reads 0.076 px
+#: (its pyramid 5 % long and 11 mm low at the apex), by 3 px 0.24 px (9 % of the object
+#: pixels lost); dark noisy frames 0.087-0.11 px (docs/results.md, 2026-12-21, session 20)
+BELT_NOISE_WARN_PX = 0.07
+
+
+@dataclass(frozen=True)
+class UnpaintedBelt:
+    """The belt as one pair's unpainted check read it.
+
+    Attributes:
+        cells_mm: its height per cell (:func:`belt_surface_cells`), mm.
+        noise_px: the robust spread of its heights about their cells'
+            (:func:`belt_spread_about_cells_mm`) as disparity: mm times the travel over the
+            belt's distance (the slope of height against disparity at the belt); how
+            precisely the frames match (NaN: too little belt read).
+    """
+
+    cells_mm: np.ndarray
+    noise_px: float
 
 
 def cell_px(px_per_mm: float, scale: float = 0.5) -> int:
@@ -91,6 +122,35 @@ def belt_surface_cells(height_mm: np.ndarray, belt: np.ndarray, *, side_px: int
     return out.reshape(rows, cols)
 
 
+def belt_spread_about_cells_mm(height_mm: np.ndarray, belt: np.ndarray, cells_mm: np.ndarray,
+                               *, side_px: int) -> float:
+    """How far the belt's heights scatter about their cell's height: the robust spread
+    (1.4826 MAD) of each belt pixel's height less its cell's (:func:`belt_surface_cells`).
+    The belt's own shape (a crown, a tilt: smooth over a cell) is left out; what remains is
+    the match's imprecision.
+
+    Args:
+        height_mm: ``(H, W)`` heights, mm (NaN: not matched).
+        belt: ``(H, W)`` bool, the belt pixels the cells were taken over.
+        cells_mm: the cells of those heights (:func:`belt_surface_cells`, ``side_px``).
+        side_px: a cell's side, px.
+
+    Returns:
+        mm; NaN where fewer than 100 pixels lie in measured cells.
+    """
+    h = np.asarray(height_mm)
+    if h.shape != belt.shape or cells_mm.shape != (-(-h.shape[0] // side_px),
+                                                   -(-h.shape[1] // side_px)):
+        raise InputError(f"heights {h.shape}, belt {belt.shape} and cells {cells_mm.shape} "
+                         f"of {side_px} px do not agree")
+    r, c = np.nonzero(belt & np.isfinite(h))
+    residual = h[r, c].astype(np.float64) - cells_mm[r // side_px, c // side_px]
+    residual = residual[np.isfinite(residual)]
+    if residual.size < 100:
+        return math.nan
+    return float(1.4826 * np.median(np.abs(residual - np.median(residual))))
+
+
 def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT_CELL_MM,
                          min_pairs: int = BELT_SURFACE_MIN_PAIRS) -> dict[str, Any]:
     """The run's belt surface: per cell the median over the pairs of ``belt_cells_mm`` (each
@@ -143,10 +203,12 @@ def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT
 
 
 def belt_surface_warning(summary: dict[str, Any], *,
-                         limit_mm: float = BELT_SURFACE_WARN_MM) -> str | None:
+                         limit_mm: float = BELT_SURFACE_WARN_MM,
+                         noise: dict[str, Any] | None = None) -> str | None:
     """The run's warning when the belt's surface (:func:`belt_surface_summary`) stands more
     than ``limit_mm`` off the calibrated plane in a cell; None when it does not or was not
-    measured."""
+    measured. Given the run's :func:`belt_noise_summary` and frames that match imprecisely
+    (:func:`belt_noise_warning`), it says the shape may be theirs rather than the belt's."""
     if not summary.get("measured"):
         return None
     low, high = summary["lowest_from_level_mm"], summary["highest_from_level_mm"]
@@ -158,4 +220,48 @@ def belt_surface_warning(summary: dict[str, Any], *,
             f"{summary['pairs']} pairs; belt_surface in summary.json); every height is "
             "measured from the plane, so objects read off by as much where they lie: a belt "
             "that is not flat (crowned, cupped, sagging) or a belt.yaml tilted against it "
-            "(made before the camera moved); recalibrate the belt")
+            "(made before the camera moved); recalibrate the belt"
+            + ("; but these frames match imprecisely (see that warning): the shape may be "
+               "theirs, so check it on sharp footage first"
+               if noise is not None and belt_noise_warning(noise) else ""))
+
+
+def belt_noise_summary(records: list[dict[str, Any]], *, belt_distance_mm: float,
+                       warn_px: float = BELT_NOISE_WARN_PX) -> dict[str, Any]:
+    """The run's matching precision: the pairs' ``belt_noise_px`` (:class:`UnpaintedBelt`).
+
+    Args:
+        records: the pairs' records (``belt_noise_px`` where the check ran, ``travel_px``).
+        belt_distance_mm: camera centre to belt, mm (to give the spread as height).
+        warn_px: the median from which the run warns (:func:`belt_noise_warning`).
+
+    Returns:
+        ``{"pairs": 0, "reason": ...}`` when no pair read it (a plain belt is painted);
+        else ``pairs``, ``median_px``, ``max_px``, ``median_mm`` (each pair's spread as
+        height at the belt, their median) and ``warn_from_px``.
+    """
+    read = [(float(r["belt_noise_px"]), float(r["travel_px"])) for r in records
+            if isinstance(r.get("belt_noise_px"), int | float)
+            and math.isfinite(r["belt_noise_px"]) and float(r.get("travel_px") or 0) > 0]
+    if not read:
+        return {"pairs": 0, "reason": "no pair matched the belt unpainted (a plain belt is "
+                                      "painted, not matched)"}
+    noise = np.array([n for n, _ in read])
+    noise_mm = np.array([n * belt_distance_mm / t for n, t in read])
+    return {"pairs": len(read), "median_px": round(float(np.median(noise)), 4),
+            "max_px": round(float(noise.max()), 4),
+            "median_mm": round(float(np.median(noise_mm)), 3), "warn_from_px": warn_px}
+
+
+def belt_noise_warning(summary: dict[str, Any]) -> str | None:
+    """The run's warning when its frames match imprecisely (:func:`belt_noise_summary`'s
+    median at ``warn_from_px`` or more); None when they do not or it was not read."""
+    if not summary.get("pairs") or summary["median_px"] < summary["warn_from_px"]:
+        return None
+    return (f"the frames match imprecisely: the belt's own heights scatter by "
+            f"{summary['median_px']:.3f} px of disparity ({summary['median_mm']:.1f} mm) in "
+            f"the median of {summary['pairs']} pair(s), where sharp frames of a textured belt "
+            "read 0.035-0.045 px: soft frames (a lens out of focus, spray on the housing, "
+            "motion blur), sensor noise or heavy compression; every height is less precise "
+            "and outlines may read wide (belt_noise_px in pairs.csv, belt_noise in "
+            "summary.json)")

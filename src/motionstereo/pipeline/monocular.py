@@ -39,7 +39,12 @@ from motionstereo.motion.odometry import BeltOdometry
 from motionstereo.motion.scatter import BIAS_SHARE, TravelScatter
 from motionstereo.motion.tracker import BeltTracker, recover_and_smooth
 from motionstereo.pipeline._workers import map_in_order, resolve_workers, run_ahead
-from motionstereo.pipeline.belt_surface import belt_surface_cells, cell_px
+from motionstereo.pipeline.belt_surface import (
+    UnpaintedBelt,
+    belt_spread_about_cells_mm,
+    belt_surface_cells,
+    cell_px,
+)
 from motionstereo.pipeline.buffer import BufferedFrame, FrameBuffer, StereoPair
 from motionstereo.pipeline.feet_scale import (
     FEET_MIN_CORRECTION_PX,
@@ -454,6 +459,9 @@ class PairResult:
     #: unpainted match (:func:`~motionstereo.pipeline.belt_surface.belt_surface_cells`;
     #: None: not matched unpainted), mm from the calibrated plane
     belt_cells_mm: np.ndarray | None = None
+    #: the spread of the belt's own heights in the same unpainted check, px of disparity
+    #: (:attr:`UnpaintedBelt.noise_px`; None where not run)
+    belt_noise_px: float | None = None
 
 
 @dataclass(frozen=True)
@@ -482,6 +490,15 @@ class MotionSummary:
     counts: dict[str, int]
     warnings: list[str] = field(default_factory=list)
     repeated_frames: list[int] = field(default_factory=list)
+
+
+def _belt_fields(belt: UnpaintedBelt | None) -> dict[str, Any]:
+    """A :class:`PairResult`'s fields of the belt its unpainted check read (None: not run)."""
+    if belt is None:
+        return {"belt_cells_mm": None, "belt_noise_px": None}
+    noise = float(belt.noise_px)
+    return {"belt_cells_mm": belt.cells_mm, "belt_noise_px": noise if math.isfinite(noise)
+            else None}
 
 
 def _segment(segmenter: ForegroundSegmenter | None, image: np.ndarray, index: int,
@@ -1309,9 +1326,9 @@ class MotionStereoPipeline:
         t0 = time.perf_counter()
         setup = self._pair_setup(pair, mode or self.pair_foreground_mode(pair),
                                  contact_margin=contact_margin)
-        candidates = coarse = low_broad = below = belt_cells = None
+        candidates = coarse = low_broad = below = unpainted_belt = None
         if setup.geometric:
-            candidates, coarse, low_broad, saw_all, below, belt_cells = \
+            candidates, coarse, low_broad, saw_all, below, unpainted_belt = \
                 self._height_candidates(pair, setup)
             if saw_all:
                 # the segmenter saw every object the heights show: its painted match keeps
@@ -1321,7 +1338,7 @@ class MotionStereoPipeline:
                 checked_result = self.match_pair(index, pair, mode="colour+checked",
                                                  contact_margin=contact_margin)
                 checked_result.timings_s["prepare"] += check_s
-                return replace(checked_result, belt_cells_mm=belt_cells)
+                return replace(checked_result, **_belt_fields(unpainted_belt))
         # (a pair the heights checked needs no test of what moves like the belt)
         unpainted = (self._moving_on_their_own(pair, setup.segmented)
                      & ~setup.static_over_belt if setup.paint and not setup.checked else None)
@@ -1380,7 +1397,7 @@ class MotionStereoPipeline:
             timings_s={"prepare": t1 - t0, "match": t2 - t1, "reproject": t3 - t2},
             foreground_mode="geometry+colour" if setup.checked else setup.mode, check=check,
             margin_px=margin, static_objects_dropped=near_static, below_belt_mm2=below_mm2,
-            belt_cells_mm=belt_cells,
+            **_belt_fields(unpainted_belt),
         )
 
     def _floor_cut_off(self, setup: _PairSetup, contact: ContactCorrection | None,
@@ -1439,20 +1456,21 @@ class MotionStereoPipeline:
 
     def _height_candidates(self, pair: StereoPair, setup: _PairSetup
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, bool,
-                                      np.ndarray, np.ndarray]:
+                                      np.ndarray, UnpaintedBelt | None]:
         """The geometric foreground's coarse candidates (:meth:`_candidates`), whether the
         pair is to be matched the colour way instead (``auto``: the segmenter saw every object
         the coarse heights show), what reads below the belt (:meth:`_below_belt`; a pair
-        with such a region stays geometric) and the belt's surface (:meth:`_belt_cells`).
+        with such a region stays geometric) and the belt as the residual shift reads it
+        (:meth:`_unpainted_belt`).
 
         Returns:
             ``(candidates, coarse objects, low broad objects, segmenter saw them all,
-            below the belt, belt cells mm)``.
+            below the belt, the belt as the residual shift read it or None)``.
         """
         cfg = self.config
         travel = setup.travel
         static = setup.static_off_belt | setup.static_over_belt
-        candidates, coarse, low_broad, coarse_mm, belt_cells = self._candidates(
+        candidates, coarse, low_broad, coarse_mm, unpainted_belt = self._candidates(
             pair, setup.d_lo_px - travel, setup.d_hi_px - travel, static)
         below = (self._below_belt(coarse_mm, travel, static) if not setup.use_contact
                  else np.zeros(candidates.shape, bool))
@@ -1466,7 +1484,7 @@ class MotionStereoPipeline:
                                        px_per_mm=self.px_per_mm,
                                        min_height_mm=cfg.foreground_thresholds.grow_mm,
                                        height_step_px=2) == 0
-        return candidates, coarse, low_broad, saw_all and not below.any(), below, belt_cells
+        return candidates, coarse, low_broad, saw_all and not below.any(), below, unpainted_belt
 
     def _below_belt(self, coarse_mm: np.ndarray, travel: float, static: np.ndarray
                     ) -> np.ndarray:
@@ -1822,7 +1840,7 @@ class MotionStereoPipeline:
     def _candidates(self, pair: StereoPair, residual_lo_px: float, residual_hi_px: float,
                     static: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                               np.ndarray | None]:
+                               UnpaintedBelt | None]:
         """Where objects may be: a half-resolution unpainted match of the whole pair.
 
         Both frames are taken to grey at half resolution and the earlier one is shifted by
@@ -1842,8 +1860,8 @@ class MotionStereoPipeline:
             ``(H, W)`` bool candidates, the coarse objects and, of those, the broad low ones
             only the residual shift showed (:meth:`_low_broad_objects`), and the coarse
             heights (mm, float32, NaN where not matched; at half resolution: pixel
-            ``(r, c)`` of the others lies in ``(r // 2, c // 2)``), and the belt's surface
-            by the residual shift (:meth:`_low_broad_objects`; None where not run).
+            ``(r, c)`` of the others lies in ``(r // 2, c // 2)``), and the belt as the
+            residual shift read it (:meth:`_low_broad_objects`; None where not run).
         """
         travel = pair.travel_px
         h, w = pair.left.image.shape[:2]
@@ -1900,16 +1918,16 @@ class MotionStereoPipeline:
         # the broad low regions the coarse match missed, but not the thin slivers a coarse
         # object leaves of the region it sits in (its low rim): what survives an erosion by
         # _LOW_CORE_MM is broad, and its whole connected part of the region is kept
-        broad, belt_cells = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
+        broad, unpainted_belt = self._low_broad_objects(grey[0], grey[1], travel, usable, found,
                                                     halves=halves)
         low = _broad_parts(broad & ~found, max(1, round(_LOW_CORE_MM * self.px_per_mm)))
         found |= broad
         if not found.any():
-            return found, found, found, found_mm, belt_cells
+            return found, found, found, found_mm, unpainted_belt
         r = round(_CANDIDATE_MARGIN_MM * self.px_per_mm) + 4
         disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
         candidates = dilated(found, disk)
-        return candidates & ~self.outside & ~static, found, low, found_mm, belt_cells
+        return candidates & ~self.outside & ~static, found, low, found_mm, unpainted_belt
 
     def _grey_and_half(self, image: np.ndarray, size: tuple[int, int]
                        ) -> tuple[np.ndarray, np.ndarray]:
@@ -2132,7 +2150,7 @@ class MotionStereoPipeline:
     def _low_broad_objects(self, left: np.ndarray, right: np.ndarray, travel: float,
                            region: np.ndarray, objects: np.ndarray, *,
                            halves: tuple[np.ndarray, ...] | None = None
-                           ) -> tuple[np.ndarray, np.ndarray]:
+                           ) -> tuple[np.ndarray, UnpaintedBelt]:
         """Broad objects too low for the coarse match (a 6 mm sheet reads 0.33 px of parallax
         at 640x360, under its half-resolution precision): the residual shift of the earlier
         frame, shifted by the exact travel
@@ -2149,10 +2167,10 @@ class MotionStereoPipeline:
         travel (edge replicated) or None, so they are not made twice.
 
         Returns:
-            ``(H, W)`` bool, the broad low objects, and the belt's surface by the same
-            heights (:func:`belt_surface_cells` on the belt, away from the ``objects``: the
-            residual shift has no pixel-locking, where the coarse match's sub-pixel steps
-            read a 12 mm crown as 5 mm)."""
+            ``(H, W)`` bool, the broad low objects, and the belt as the same heights read it
+            (:class:`UnpaintedBelt`: its surface, :func:`belt_surface_cells` on the belt away
+            from the ``objects``, where the residual shift has no pixel-locking and the coarse
+            match's sub-pixel steps read a 12 mm crown as 5 mm; and their spread there)."""
         scale = 0.5 if self.px_per_mm >= 1.2 else 1.0
         h, w = left.shape
         shifted = None
@@ -2185,29 +2203,33 @@ class MotionStereoPipeline:
         found, _ = geometric_foreground(heights, small, px_per_mm=self.px_per_mm * scale,
                                         thresholds=low_only, noise_mm=noise,
                                         filtered_mm=filtered)
-        cells = self._belt_cells(heights, small, objects, scale)
+        belt = self._unpainted_belt(heights, small, objects, scale, travel)
         if scale == 1.0:
-            return found, cells
+            return found, belt
         full = np.zeros((h, w), bool)
         full[: 2 * size[1], : 2 * size[0]] = cv2.resize(
             found.astype(np.uint8), (2 * size[0], 2 * size[1]),
             interpolation=cv2.INTER_NEAREST).astype(bool)
-        return full & region, cells
+        return full & region, belt
 
-    def _belt_cells(self, heights: np.ndarray, region: np.ndarray, objects: np.ndarray,
-                    scale: float) -> np.ndarray:
-        """The belt's height per cell (:func:`belt_surface_cells`) from heights at ``scale``
-        times the aligned grid, over the ``region`` (at that scale) on the belt, away from
-        the ``objects`` (full resolution) by their candidates' margin and a coarse window."""
+    def _unpainted_belt(self, heights: np.ndarray, region: np.ndarray, objects: np.ndarray,
+                        scale: float, travel: float) -> UnpaintedBelt:
+        """The belt as the heights at ``scale`` times the aligned grid read it, over the
+        ``region`` (at that scale) on the belt, away from the ``objects`` (full resolution)
+        by their candidates' margin and a coarse window: its height per cell
+        (:func:`belt_surface_cells`) and the spread about them, as disparity at the
+        ``travel`` (:func:`belt_spread_about_cells_mm`)."""
         size = heights.shape[::-1]
         r = round((_CANDIDATE_MARGIN_MM * self.px_per_mm + _COARSE_EDGE_PX) * scale)
         square = np.ones((2 * r + 1, 2 * r + 1), np.uint8)  # separable: cheap
         near = (objects | self._not_belt).astype(np.uint8)
         if scale != 1.0:
             near = cv2.resize(near, size, interpolation=cv2.INTER_NEAREST)
-        away = cv2.dilate(near, square) == 0
-        return belt_surface_cells(heights, region & away,
-                                  side_px=cell_px(self.px_per_mm, scale))
+        belt = region & (cv2.dilate(near, square) == 0)
+        side_px = cell_px(self.px_per_mm, scale)
+        cells = belt_surface_cells(heights, belt, side_px=side_px)
+        spread_mm = belt_spread_about_cells_mm(heights, belt, cells, side_px=side_px)
+        return UnpaintedBelt(cells, spread_mm * travel / self.camera.belt_distance_mm)
 
     def _room_near(self, objects: np.ndarray) -> np.ndarray:
         """The off-belt pixels where the tall parts of the belt's objects can show: their box

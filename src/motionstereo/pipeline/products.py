@@ -105,13 +105,13 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: 6 = where the objects' faces meet the belt (``foot_height_mm``); 7 = the sizes of the
 #: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``); 8 = the belt's
 #: surface by the unpainted match (``belt_cells_mm``); 9 = the low faces' fitted disparities
-#: marked (validity bit ``SMOOTHED``)
+#: marked (validity bit ``SMOOTHED``) and the belt's own heights' spread (``belt_noise_px``)
 PRODUCTS_VERSION = 9
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
                 "objects", "match_s", "foreground", "segmentation_check", "scale_check",
-                "static_px", "below_belt_mm2"]
+                "static_px", "below_belt_mm2", "belt_noise_px"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
@@ -234,6 +234,9 @@ def pair_record(result: PairResult) -> dict[str, Any]:
         **({"belt_cells_mm": [[None if not np.isfinite(v) else round(float(v), 2) for v in row]
                               for row in result.belt_cells_mm]}
            if getattr(result, "belt_cells_mm", None) is not None else {}),
+        # only where the pair's unpainted check read enough belt: how precisely it matched
+        **({"belt_noise_px": round(float(result.belt_noise_px), 5)}
+           if getattr(result, "belt_noise_px", None) is not None else {}),
         "cross_shift_px": round(result.pair.cross_shift_px, 4),
         # only where the travels scattered beyond their sigmas (travel_sigma_px widened)
         **({"travel_scatter_px": round(result.pair.travel_scatter_px, 6)}
@@ -496,7 +499,8 @@ class ProductWriter:
                         r["valid_fraction"],
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
                         r.get("segmentation_check", ""), r.get("scale_check", ""),
-                        r.get("static_px", ""), r.get("below_belt_mm2", "")])
+                        r.get("static_px", ""), r.get("below_belt_mm2", ""),
+                        r.get("belt_noise_px", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
         objects = objects_of_records(records)
         fh = io.StringIO(newline="")

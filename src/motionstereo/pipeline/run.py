@@ -30,7 +30,12 @@ from motionstereo.io.product_list import (
 )
 from motionstereo.io.products import in_raw_view
 from motionstereo.log import ProgressReporter
-from motionstereo.pipeline.belt_surface import belt_surface_summary, belt_surface_warning
+from motionstereo.pipeline.belt_surface import (
+    belt_noise_summary,
+    belt_noise_warning,
+    belt_surface_summary,
+    belt_surface_warning,
+)
 from motionstereo.pipeline.feet_scale import (
     SCALE_FROM_FEET,
     SCALE_KEPT,
@@ -592,7 +597,10 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
     noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
     if noisy:
         warnings.append(noisy)
-    surface = belt_surface_warning(t["belt_surface"])
+    imprecise = belt_noise_warning(t["belt_noise"])
+    if imprecise:
+        warnings.append(imprecise)
+    surface = belt_surface_warning(t["belt_surface"], noise=t["belt_noise"])
     if surface:
         warnings.append(surface)
     static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
@@ -635,6 +643,8 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     """
     config, pipeline = tally.config, tally.pipeline
     t = _record_tallies(records)
+    t["belt_noise"] = belt_noise_summary(records,
+                                         belt_distance_mm=float(tally.geometry.belt_distance_mm))
     positions = np.array([f.position_px for f in motion.frames])
     notes = []
     if not has_first_pair:
@@ -687,6 +697,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
             1 for r in t["records"] if float(r.get("below_belt_mm2") or 0.0) > 0),
         "objects_not_resting_on_belt": len(tracks_off_belt(t["records"])),
         "belt_surface": t["belt_surface"],
+        "belt_noise": t["belt_noise"],
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],
