@@ -107,3 +107,64 @@ def test_bad_inputs_are_refused_clearly() -> None:
         low_face_surfaces(d, np.ones((20, 20), bool), 0.0, Z_MM)
     with pytest.raises(InputError, match="ceiling_mm"):
         low_face_surfaces(d, np.ones((20, 20), bool), BELT_PX, 10.0)
+
+
+def _smoothed_on_the_whole_frame(d: np.ndarray, objects: np.ndarray, validity: np.ndarray
+                                 ) -> int:
+    """``smooth_low_faces`` as it was (session 19): the low pixels, the copy of the values
+    and the writes on the whole frame, the fit on the low pixels' box."""
+    import cv2
+
+    from motionstereo.stereo import low_faces
+
+    radius = low_faces.LOW_FACE_RADIUS_PX
+    changed = np.zeros(d.shape, bool)
+    values = np.asarray(d, np.float64).copy()
+    ceiling_px = (BELT_PX * Z_MM / (Z_MM - low_faces.LOW_FACE_CEILING_MM) - BELT_PX)
+    with np.errstate(invalid="ignore"):
+        low = objects & np.isfinite(d) & (d - BELT_PX <= ceiling_px)
+    rows, cols = np.nonzero(low.any(axis=1))[0], np.nonzero(low.any(axis=0))[0]
+    if len(rows):
+        box = (slice(max(rows[0] - radius, 0), rows[-1] + radius + 1),
+               slice(max(cols[0] - radius, 0), cols[-1] + radius + 1))
+        crop = d[box]
+        finite = np.isfinite(crop)
+        r = np.where(finite, crop - BELT_PX, 0.0).astype(np.float64)
+
+        def mean(a: np.ndarray) -> np.ndarray:
+            return cv2.boxFilter(a, cv2.CV_64F, (2 * radius + 1,) * 2, normalize=True,
+                                 borderType=cv2.BORDER_CONSTANT)
+
+        vv, uu = np.mgrid[0:crop.shape[0], 0:crop.shape[1]].astype(np.float64)
+        full = mean(finite.astype(np.float64)) > 1.0 - 1e-9
+        fitted, residual2 = low_faces._quadratic_fit(r, uu, vv, radius, mean)
+        changed[box] = low[box] & full & (
+            residual2 <= low_faces.LOW_FACE_MAX_RESIDUAL_PX ** 2)
+        values[box] = np.where(changed[box], fitted + BELT_PX, values[box])
+    d[changed] = values[changed]
+    validity[changed] |= SMOOTHED
+    return int(changed.sum())
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (-190, 0), (0, -190), (150, 300)])
+def test_the_low_pixels_box_changes_what_the_whole_frame_did(shift: tuple[int, int]) -> None:
+    """Worked on the low pixels' box only, the pixels changed, their values (float64 and
+    float32 disparities), the validity bits and the count are those of the whole-frame
+    version, with objects at the frame's edges (the scene rolled onto them), holes and
+    none low."""
+    height, objects, _ = _scene()
+    height, objects = (np.roll(a, shift, axis=(0, 1)) for a in (height, objects))
+    rng = np.random.default_rng(sum(shift) + 500)
+    read = _disparity(height) + np.where(objects, rng.normal(0.0, 0.08, height.shape), 0.0)
+    read[rng.random(read.shape) < 0.002] = np.nan
+    for dtype in (np.float64, np.float32):
+        for mask in (objects, objects & (height > 30.0), np.zeros_like(objects)):
+            d = read.astype(dtype)
+            want, got = d.copy(), d.copy()
+            want_bits = np.full(d.shape, VALID, np.uint16)
+            got_bits = want_bits.copy()
+            count = _smoothed_on_the_whole_frame(want, mask, want_bits)
+            assert smooth_low_faces(got, mask, BELT_PX, Z_MM, validity=got_bits) == count
+            assert got.tobytes() == want.tobytes() and np.array_equal(got_bits, want_bits)
+            if mask is objects and dtype is np.float64:
+                assert count > 1000

@@ -61,6 +61,26 @@ def low_face_surfaces(disparity_px: np.ndarray, objects: np.ndarray, belt_px: fl
         InputError: shapes differ or a parameter is out of range.
     """
     d = np.asarray(disparity_px)
+    found = _low_face_box(d, objects, belt_px, belt_distance_mm, radius_px=radius_px,
+                          max_residual_px=max_residual_px, ceiling_mm=ceiling_mm)
+    changed = np.zeros(d.shape, bool)
+    values = np.asarray(d, np.float64).copy()
+    if found is not None:
+        box, changed[box], fitted = found
+        values[box] = np.where(changed[box], fitted, values[box])
+    return changed, values
+
+
+def _low_face_box(d: np.ndarray, objects: np.ndarray, belt_px: float,
+                  belt_distance_mm: float, *, radius_px: int = LOW_FACE_RADIUS_PX,
+                  max_residual_px: float = LOW_FACE_MAX_RESIDUAL_PX,
+                  ceiling_mm: float = LOW_FACE_CEILING_MM
+                  ) -> tuple[tuple[slice, slice], np.ndarray, np.ndarray] | None:
+    """:func:`low_face_surfaces` (its checks, its arguments) on the box of the low pixels
+    widened by a window's half-width, the only pixels it changes or reads:
+    ``(box, changed, values)`` there (float64 surface values, meaningful where
+    ``changed``); None where no pixel is low. The low pixels are looked for on the objects'
+    box only (a low pixel is an object's)."""
     if d.ndim != 2 or np.shape(objects) != d.shape:
         raise InputError(f"disparity {d.shape} and objects {np.shape(objects)} must be the "
                          "same 2-D shape")
@@ -69,17 +89,22 @@ def low_face_surfaces(disparity_px: np.ndarray, objects: np.ndarray, belt_px: fl
         raise InputError(f"need belt_px > 0, belt_distance_mm > ceiling_mm > 0, radius_px >= "
                          f"1 and max_residual_px > 0 (got {belt_px}, {belt_distance_mm}, "
                          f"{ceiling_mm}, {radius_px}, {max_residual_px})")
-    changed = np.zeros(d.shape, bool)
-    values = np.asarray(d, np.float64).copy()
+    objects = np.asarray(objects, bool)
     ceiling_px = belt_px * belt_distance_mm / (belt_distance_mm - ceiling_mm) - belt_px
-    with np.errstate(invalid="ignore"):
-        low = np.asarray(objects, bool) & np.isfinite(d) & (d - belt_px <= ceiling_px)
-    rows, cols = np.nonzero(low.any(axis=1))[0], np.nonzero(low.any(axis=0))[0]
-    if not len(rows):
-        return changed, values
+
+    def low_in(box: tuple[slice, slice]) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return objects[box] & np.isfinite(d[box]) & (d[box] - belt_px <= ceiling_px)
+
+    seen = _box_of(objects)
+    inner = None if seen is None else _box_of(low_in(seen))
+    if inner is None:
+        return None
     # only the low pixels' windows count: their box, widened by a window's half-width
-    box = (slice(max(rows[0] - radius_px, 0), rows[-1] + radius_px + 1),
-           slice(max(cols[0] - radius_px, 0), cols[-1] + radius_px + 1))
+    y0, x0 = seen[0].start + inner[0].start, seen[1].start + inner[1].start
+    y1, x1 = seen[0].start + inner[0].stop, seen[1].start + inner[1].stop
+    box = (slice(max(y0 - radius_px, 0), y1 + radius_px),
+           slice(max(x0 - radius_px, 0), x1 + radius_px))
     crop = d[box]
     finite = np.isfinite(crop)
     # residuals to the belt keep the sums' precision (the belt reads 0)
@@ -94,9 +119,16 @@ def low_face_surfaces(disparity_px: np.ndarray, objects: np.ndarray, belt_px: fl
     # a window beyond the image's edge is not full either: outside counts as missing
     full = mean(finite.astype(np.float64)) > 1.0 - 1e-9
     fitted, residual2 = _quadratic_fit(r, uu, vv, radius_px, mean)
-    changed[box] = low[box] & full & (residual2 <= max_residual_px ** 2)
-    values[box] = np.where(changed[box], fitted + belt_px, values[box])
-    return changed, values
+    changed = low_in(box) & full & (residual2 <= max_residual_px ** 2)
+    return box, changed, fitted + belt_px
+
+
+def _box_of(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The rows and columns that hold ``mask``'s pixels; None where it has none."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not rows.size:
+        return None
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
 
 
 def _quadratic_fit(r: np.ndarray, uu: np.ndarray, vv: np.ndarray, radius_px: int,
@@ -140,9 +172,13 @@ def smooth_low_faces(disparity_px: np.ndarray, objects: np.ndarray, belt_px: flo
     if validity is not None and np.shape(validity) != np.shape(disparity_px):
         raise InputError(f"validity {np.shape(validity)} does not match the disparities "
                          f"{np.shape(disparity_px)}")
-    changed, values = low_face_surfaces(disparity_px, objects, belt_px, belt_distance_mm,
-                                       **options)
-    disparity_px[changed] = values[changed]
+    # only the low pixels' box: no whole-frame copy, mask or write
+    found = _low_face_box(np.asarray(disparity_px), objects, belt_px, belt_distance_mm,
+                          **options)
+    if found is None:
+        return 0
+    box, changed, values = found
+    disparity_px[box][changed] = values[changed]
     if validity is not None:
-        validity[changed] |= SMOOTHED
-    return int(changed.sum())
+        validity[box][changed] |= SMOOTHED
+    return int(np.count_nonzero(changed))
