@@ -12,6 +12,7 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.belt_surface import (
+    BELT_CELL_MIN_SHARE,
     BELT_SURFACE_WARN_MM,
     belt_surface_cells,
     belt_surface_summary,
@@ -134,3 +135,30 @@ def test_a_crowned_belt_is_warned_about_and_its_shape_read(tmp_path: Path) -> No
     # each pair's record holds its cells (so a resumed run sums the same)
     record = json.loads((out / "pairs" / "000000.json").read_text())
     assert np.array(record["belt_cells_mm"], np.float64).shape == cells.shape
+
+
+@pytest.mark.parametrize(("shape", "side_px", "share"),
+                         [((353, 649), 33, 0.6), ((40, 57), 4, 0.3), ((9, 7), 10, 0.9)])
+def test_the_cells_are_the_bincounts_of_the_clipped_heights(shape: tuple[int, int],
+                                                             side_px: int, share: float) -> None:
+    """The one pass gives, bit for bit, the cells of the formula it replaced: the belt
+    pixels' cells and heights as arrays, clipped to the percentiles, ``np.bincount``-ed."""
+    rng = np.random.default_rng(side_px)
+    h = rng.normal(0.0, 1.5, shape).astype(np.float32)
+    h[rng.random(shape) < 0.05] = np.nan
+    h[rng.random(shape) < 0.01] = 40.0  # mismatches: clipped
+    belt = rng.random(shape) < share
+    rows, cols = -(-shape[0] // side_px), -(-shape[1] // side_px)
+    use = belt & np.isfinite(h)
+    r, c = np.nonzero(use)
+    cell = (r // side_px) * cols + c // side_px
+    values = h[use].astype(np.float64)
+    lo, hi = np.percentile(values, [1, 99])
+    values = np.clip(values, lo, hi)
+    n = np.bincount(cell, minlength=rows * cols)
+    total = np.bincount(cell, weights=values, minlength=rows * cols)
+    want = np.full(rows * cols, np.nan, np.float32)
+    ok = (n > 0) & (n >= BELT_CELL_MIN_SHARE * side_px * side_px)
+    want[ok] = total[ok] / n[ok]
+    got = belt_surface_cells(h, belt, side_px=side_px)
+    assert got.shape == (rows, cols) and got.tobytes() == want.reshape(rows, cols).tobytes()

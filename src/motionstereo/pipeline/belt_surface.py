@@ -24,6 +24,7 @@ import math
 import warnings
 from typing import Any
 
+import numba
 import numpy as np
 
 from motionstereo.errors import InputError
@@ -77,18 +78,33 @@ def belt_surface_cells(height_mm: np.ndarray, belt: np.ndarray, *, side_px: int
     out = np.full(rows * cols, np.nan, np.float32)
     if not use.any():
         return out.reshape(rows, cols)
-    r, c = np.nonzero(use)
-    cell = (r // side_px) * cols + c // side_px
-    values = h[use].astype(np.float64)
-    lo, hi = np.percentile(values, [1, 99])
-    values = np.clip(values, lo, hi)
-    n = np.bincount(cell, minlength=rows * cols)
-    total = np.bincount(cell, weights=values, minlength=rows * cols)
+    lo, hi = np.percentile(h[use].astype(np.float64), [1, 99])
+    n, total = _cell_sums(h, use, side_px, cols, rows * cols, float(lo), float(hi))
     # of a whole cell: a sliver of a partial cell at the image's edge (its last columns,
     # where the coarse match reads up to 1.3 mm high) does not count
     ok = (n > 0) & (n >= BELT_CELL_MIN_SHARE * side_px * side_px)
     out[ok] = total[ok] / n[ok]
     return out.reshape(rows, cols)
+
+
+
+@numba.njit(cache=True, nogil=True)
+def _cell_sums(h, use, side, cols, cells, lo, hi):  # pragma: no cover - numba
+    """Per cell the count of the ``use`` pixels and the sum of their heights (float64)
+    clipped to ``lo .. hi``, in one pass over the image: ``np.bincount`` of their cells
+    (their heights as weights, ``np.clip``-ped), whose sums run in the same (raster) order,
+    without the pixels' coordinates, cells and values as arrays."""
+    n = np.zeros(cells, np.int64)
+    total = np.zeros(cells, np.float64)
+    height, width = h.shape
+    for y in range(height):
+        base = (y // side) * cols
+        for x in range(width):
+            if use[y, x]:
+                cell = base + x // side
+                n[cell] += 1
+                total[cell] += min(max(np.float64(h[y, x]), lo), hi)
+    return n, total
 
 
 def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT_CELL_MM,
