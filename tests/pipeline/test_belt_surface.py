@@ -13,10 +13,12 @@ import pytest
 
 from motionstereo.errors import InputError
 from motionstereo.pipeline.belt_surface import (
+    BELT_CELL_MIN_SHARE,
     BELT_NOISE_WARN_PX,
     BELT_SURFACE_WARN_MM,
     belt_noise_summary,
     belt_noise_warning,
+    belt_spread_about_cells_mm,
     belt_surface_cells,
     belt_surface_summary,
     belt_surface_warning,
@@ -49,6 +51,21 @@ def test_cells_read_a_tilted_belt_through_noise_and_mismatches() -> None:
     assert finite.sum() >= 36
     err = (cells - expected[:, None])[finite]
     assert np.abs(err).max() < 0.35 and abs(np.median(err)) < 0.1
+
+
+def test_the_spread_about_the_cells_is_the_noise_whatever_the_belts_shape() -> None:
+    for slope_mm_px in (0.0, 0.02):
+        _, h = _tilted_belt(slope_mm_px=slope_mm_px, noise_mm=0.8, seed=1)
+        belt = np.ones(h.shape, bool)
+        belt[30:60, 40:90] = False
+        cells = belt_surface_cells(h, belt, side_px=20)
+        spread = belt_spread_about_cells_mm(h, belt, cells, side_px=20)
+        # the robust spread of the noise (the 2 % mismatches barely move it), the tilt of
+        # 2 mm over the rows left out (0.4 mm across a cell)
+        assert spread == pytest.approx(0.8, rel=0.12), (slope_mm_px, spread)
+    assert np.isnan(belt_spread_about_cells_mm(h, np.zeros_like(belt), cells, side_px=20))
+    with pytest.raises(InputError, match="do not agree"):
+        belt_spread_about_cells_mm(h, belt, cells[:-1], side_px=20)
 
 
 def test_cells_with_too_little_belt_are_not_measured() -> None:
@@ -193,3 +210,30 @@ def test_a_lens_out_of_focus_is_warned_about_with_its_precision(tmp_path: Path) 
     with open(out / "pairs.csv", newline="") as fh:
         read = [float(r["belt_noise_px"]) for r in csv.DictReader(fh)]
     assert len(read) == summary["pairs"] and min(read) > BELT_NOISE_WARN_PX
+
+
+@pytest.mark.parametrize(("shape", "side_px", "share"),
+                         [((353, 649), 33, 0.6), ((40, 57), 4, 0.3), ((9, 7), 10, 0.9)])
+def test_the_cells_are_the_bincounts_of_the_clipped_heights(shape: tuple[int, int],
+                                                             side_px: int, share: float) -> None:
+    """The one pass gives, bit for bit, the cells of the formula it replaced: the belt
+    pixels' cells and heights as arrays, clipped to the percentiles, ``np.bincount``-ed."""
+    rng = np.random.default_rng(side_px)
+    h = rng.normal(0.0, 1.5, shape).astype(np.float32)
+    h[rng.random(shape) < 0.05] = np.nan
+    h[rng.random(shape) < 0.01] = 40.0  # mismatches: clipped
+    belt = rng.random(shape) < share
+    rows, cols = -(-shape[0] // side_px), -(-shape[1] // side_px)
+    use = belt & np.isfinite(h)
+    r, c = np.nonzero(use)
+    cell = (r // side_px) * cols + c // side_px
+    values = h[use].astype(np.float64)
+    lo, hi = np.percentile(values, [1, 99])
+    values = np.clip(values, lo, hi)
+    n = np.bincount(cell, minlength=rows * cols)
+    total = np.bincount(cell, weights=values, minlength=rows * cols)
+    want = np.full(rows * cols, np.nan, np.float32)
+    ok = (n > 0) & (n >= BELT_CELL_MIN_SHARE * side_px * side_px)
+    want[ok] = total[ok] / n[ok]
+    got = belt_surface_cells(h, belt, side_px=side_px)
+    assert got.shape == (rows, cols) and got.tobytes() == want.reshape(rows, cols).tobytes()

@@ -32,9 +32,11 @@ import warnings
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from motionstereo.errors import InputError
+from motionstereo.pipeline.foreground import height_noise_mm
 
 #: side of a cell on the belt, mm
 BELT_CELL_MM = 50.0
@@ -108,13 +110,8 @@ def belt_surface_cells(height_mm: np.ndarray, belt: np.ndarray, *, side_px: int
     out = np.full(rows * cols, np.nan, np.float32)
     if not use.any():
         return out.reshape(rows, cols)
-    r, c = np.nonzero(use)
-    cell = (r // side_px) * cols + c // side_px
-    values = h[use].astype(np.float64)
-    lo, hi = np.percentile(values, [1, 99])
-    values = np.clip(values, lo, hi)
-    n = np.bincount(cell, minlength=rows * cols)
-    total = np.bincount(cell, weights=values, minlength=rows * cols)
+    lo, hi = np.percentile(h[use].astype(np.float64), [1, 99])
+    n, total = _cell_sums(h, use, side_px, cols, rows * cols, float(lo), float(hi))
     # of a whole cell: a sliver of a partial cell at the image's edge (its last columns,
     # where the coarse match reads up to 1.3 mm high) does not count
     ok = (n > 0) & (n >= BELT_CELL_MIN_SHARE * side_px * side_px)
@@ -143,12 +140,32 @@ def belt_spread_about_cells_mm(height_mm: np.ndarray, belt: np.ndarray, cells_mm
                                                    -(-h.shape[1] // side_px)):
         raise InputError(f"heights {h.shape}, belt {belt.shape} and cells {cells_mm.shape} "
                          f"of {side_px} px do not agree")
-    r, c = np.nonzero(belt & np.isfinite(h))
-    residual = h[r, c].astype(np.float64) - cells_mm[r // side_px, c // side_px]
-    residual = residual[np.isfinite(residual)]
-    if residual.size < 100:
+    # each pixel's cell's height (float32, NaN where the cell was not measured), taken off
+    cell_of_pixel = np.repeat(np.repeat(cells_mm.astype(np.float32), side_px, axis=0),
+                              side_px, axis=1)[: h.shape[0], : h.shape[1]]
+    residual = np.asarray(h, np.float32) - cell_of_pixel
+    use = np.asarray(belt, bool) & np.isfinite(residual)
+    if np.count_nonzero(use) < 100:
         return math.nan
-    return float(1.4826 * np.median(np.abs(residual - np.median(residual))))
+    return height_noise_mm(residual, use)
+
+@numba.njit(cache=True, nogil=True)
+def _cell_sums(h, use, side, cols, cells, lo, hi):  # pragma: no cover - numba
+    """Per cell the count of the ``use`` pixels and the sum of their heights (float64)
+    clipped to ``lo .. hi``, in one pass over the image: ``np.bincount`` of their cells
+    (their heights as weights, ``np.clip``-ped), whose sums run in the same (raster) order,
+    without the pixels' coordinates, cells and values as arrays."""
+    n = np.zeros(cells, np.int64)
+    total = np.zeros(cells, np.float64)
+    height, width = h.shape
+    for y in range(height):
+        base = (y // side) * cols
+        for x in range(width):
+            if use[y, x]:
+                cell = base + x // side
+                n[cell] += 1
+                total[cell] += min(max(np.float64(h[y, x]), lo), hi)
+    return n, total
 
 
 def belt_surface_summary(records: list[dict[str, Any]], *, cell_mm: float = BELT_CELL_MM,
