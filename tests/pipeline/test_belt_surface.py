@@ -161,6 +161,8 @@ def test_a_crowned_belt_is_warned_about_and_its_shape_read(tmp_path: Path) -> No
     assert not any("imprecisely" in w for w in summary["warnings"])
     (surface,) = [w for w in summary["warnings"] if w.startswith("the belt is not flat")]
     assert "recalibrate the belt" in surface and "imprecisely" not in surface
+    assert summary["edge_blur"]["median_px"] < 1.0  # sharp
+    assert not any(w.startswith("the frames are soft") for w in summary["warnings"])
 
 
 def test_the_runs_matching_precision_is_the_median_spread_and_warns_above_its_bound(
@@ -189,7 +191,8 @@ def test_a_lens_out_of_focus_is_warned_about_with_its_precision(tmp_path: Path) 
     """``lab-sd`` through a lens defocused by 2.5 px (a Gaussian spread before the sensor,
     ``camera.defocus_px``): the belt's texture is soft, its own heights in the unpainted
     check scatter several times as much as on the sharp clip (0.043 px), and the run says
-    its frames match imprecisely, with the spread in each pair's record."""
+    its frames match imprecisely, with the spread in each pair's record; and that they are
+    soft, from the blur of the pyramid's edges."""
     import csv
 
     from motionstereo.pipeline.monocular import PipelineConfig
@@ -210,6 +213,11 @@ def test_a_lens_out_of_focus_is_warned_about_with_its_precision(tmp_path: Path) 
     with open(out / "pairs.csv", newline="") as fh:
         read = [float(r["belt_noise_px"]) for r in csv.DictReader(fh)]
     assert len(read) == summary["pairs"] and min(read) > BELT_NOISE_WARN_PX
+    # the pyramid's coloured edges read the blur too (1.77 px: its edges are no clean
+    # steps, their shaded faces and texture within the ring; the sharp lab-sd reads 0.68)
+    blur = summary["edge_blur"]
+    assert blur["pairs"] >= 3 and 1.4 < blur["median_px"] < 3.2, blur
+    assert any(w.startswith("the frames are soft") for w in summary["warnings"])
 
 
 @pytest.mark.parametrize(("shape", "side_px", "share"),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from motionstereo.errors import InputError
-from motionstereo.segment.colour_edges import cores_at_colour_edges
+from motionstereo.segment.colour_edges import cores_at_colour_edges, edge_blur_px
 
 SHAPE = (120, 200)
 TRUE_BOX = (slice(30, 90), slice(50, 150))  # rows, columns of the object
@@ -124,3 +124,46 @@ def test_bad_input_is_refused() -> None:
     grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)  # a single channel works as well
     assert cores_at_colour_edges(_grown(truth, 2).astype(np.int32), grey).sum() < \
         _grown(truth, 2).sum()
+
+
+def _blurred_disc(sigma_px: float, *, radius_px: float = 40.0, contrast: float = 80.0,
+                  shape: tuple[int, int] = (160, 200)) -> tuple[np.ndarray, np.ndarray]:
+    """A disc ``contrast`` levels above a plain belt, rendered 4x supersampled (its edge
+    anti-aliased), blurred by a Gaussian of ``sigma_px``; with its true footprint as labels."""
+    h, w = shape
+    ss = 4
+    yy, xx = np.mgrid[0:h * ss, 0:w * ss]
+    inside = np.hypot((yy + 0.5) / ss - h / 2, (xx + 0.5) / ss - w / 2) < radius_px
+    fine = 60.0 + contrast * inside
+    image = fine.reshape(h, ss, w, ss).mean(axis=(1, 3))
+    if sigma_px > 0:
+        image = cv2.GaussianBlur(image, (0, 0), sigma_px)
+    yy, xx = np.mgrid[0:h, 0:w]
+    labels = (np.hypot(yy + 0.5 - h / 2, xx + 0.5 - w / 2) < radius_px).astype(np.int32)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8), labels
+
+
+@pytest.mark.parametrize("sigma_px", [0.0, 1.5, 2.5])
+def test_the_edge_blur_is_the_gaussian_that_spread_the_edge(sigma_px: float) -> None:
+    image, labels = _blurred_disc(sigma_px)
+    blur, used = edge_blur_px(labels, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR))
+    assert used > 200
+    if sigma_px == 0:
+        # a sharp (anti-aliased) edge: the central difference's own reach, 0.6-0.8 px
+        assert 0.6 < blur < 0.8
+    else:
+        # the blur and that reach in quadrature
+        assert blur == pytest.approx(float(np.hypot(sigma_px, 0.6)), rel=0.08)
+    # an outline a pixel or two off the edge (a segmenter's first rise) reads the same
+    grown = cv2.dilate(labels.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(np.int32)
+    assert edge_blur_px(grown, image)[0] == pytest.approx(blur, rel=0.08)
+
+
+def test_no_clear_edge_reads_no_blur() -> None:
+    rng = np.random.default_rng(2)
+    textured = np.clip(100 + rng.normal(0, 30, (160, 200)), 0, 255).astype(np.uint8)
+    _, labels = _blurred_disc(1.0)
+    assert edge_blur_px(labels, textured)[0] is None
+    assert edge_blur_px(np.zeros_like(labels), textured) == (None, 0)
+    with pytest.raises(InputError, match="does not match"):
+        edge_blur_px(labels[1:], textured)

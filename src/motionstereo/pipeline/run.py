@@ -36,6 +36,7 @@ from motionstereo.pipeline.belt_surface import (
     belt_surface_summary,
     belt_surface_warning,
 )
+from motionstereo.pipeline.edge_blur import edge_blur_summary, edge_blur_warning
 from motionstereo.pipeline.feet_scale import (
     SCALE_FROM_FEET,
     SCALE_KEPT,
@@ -588,24 +589,12 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
         warnings.append(compressed)
     warnings.extend(compression_artefact_warnings(t["records"],
                                                   tally.pipeline.travel_scatter.max_ratio))
-    below = below_belt_warning(t["records"])
-    if below:
-        warnings.append(below)
-    off_belt = off_belt_warning(tracks_off_belt(t["records"]))
-    if off_belt:
-        warnings.append(off_belt)
-    noisy = noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn)
-    if noisy:
-        warnings.append(noisy)
-    imprecise = belt_noise_warning(t["belt_noise"])
-    if imprecise:
-        warnings.append(imprecise)
-    surface = belt_surface_warning(t["belt_surface"], noise=t["belt_noise"])
-    if surface:
-        warnings.append(surface)
-    static = static_content_warning(t["records"], tally.pipeline.belt_area_px)
-    if static:
-        warnings.append(static)
+    warnings.extend(w for w in (
+        below_belt_warning(t["records"]), off_belt_warning(tracks_off_belt(t["records"])),
+        noisy_belt_warning(tally.pipeline.noisy_texture_and_noise_dn),
+        belt_noise_warning(t["belt_noise"]), edge_blur_warning(t["edge_blur"]),
+        belt_surface_warning(t["belt_surface"], noise=t["belt_noise"]),
+        static_content_warning(t["records"], tally.pipeline.belt_area_px)) if w)
     warnings.extend(w for w in (merged_objects_warning(t["records"]),
                                 thin_parts_warning(t["records"]),
                                 never_whole_warning(t["records"])) if w)
@@ -645,6 +634,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     t = _record_tallies(records)
     t["belt_noise"] = belt_noise_summary(records,
                                          belt_distance_mm=float(tally.geometry.belt_distance_mm))
+    t["edge_blur"] = edge_blur_summary(records)
     positions = np.array([f.position_px for f in motion.frames])
     notes = []
     if not has_first_pair:
@@ -698,6 +688,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "objects_not_resting_on_belt": len(tracks_off_belt(t["records"])),
         "belt_surface": t["belt_surface"],
         "belt_noise": t["belt_noise"],
+        "edge_blur": t["edge_blur"],
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
         "scale_from_objects": t["scale"],

@@ -41,7 +41,7 @@ from motionstereo.pipeline.products import (
     png_compression_record,
 )
 from motionstereo.reconstruct.measure import measure_objects
-from motionstereo.segment.colour_edges import object_outlines
+from motionstereo.segment.colour_edges import edge_blur_px, object_outlines
 from motionstereo.stereo.result import unmeasured_parts
 
 _log = logging.getLogger(__name__)
@@ -246,13 +246,17 @@ class RunWriter:
         # (the heights as written, float32: the models take the outlines from those)
         cores = object_outlines(pair.labels, pair.margin_px, pair.colour_bgr,
                                 np.asarray(rec.height_mm, np.float32))
+        blur_px, blur_pixels = edge_blur_px(cores, pair.colour_bgr)
         objects = measure_objects(rec.height_mm, cores, rec.xyz_belt_mm, px_per_mm=m.px_per_mm,
                                   belt_distance_mm=m.belt_distance_mm, in_view=seen,
                                   height_limit_mm=m.height_limit_mm, validity=pair.validity,
                                   baseline_mm=_positive(pair.record.get("baseline_mm")),
                                   nadir_px=m.nadir_px)
         self.files.write_arrays(pair.index, rec, pair.confidence, pair.colour_bgr, pair.labels,
-                                objects, record=pair.record, clouds=self.clouds,
+                                objects, clouds=self.clouds,
+                                record={**pair.record, "edge_blur_pixels": blur_pixels,
+                                        **({"edge_blur_px": round(blur_px, 4)}
+                                           if blur_px is not None else {})},
                                 cloud_margin_px=round(OBJECT_CLOUD_MARGIN_MM * m.px_per_mm),
                                 validity=pair.validity)
 

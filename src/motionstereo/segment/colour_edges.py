@@ -1,4 +1,5 @@
-"""Objects' outlines placed at their colour edges (the edge's half contrast).
+"""Objects' outlines placed at their colour edges (the edge's half contrast), and how far
+those edges are spread (the frames' blur: :func:`edge_blur_px`).
 
 A segmenter that tests each pixel against the belt's spread (the threshold segmenter's
 4-sigma test of a plain belt) takes an object's edge from its first rise: the edge's grey
@@ -13,6 +14,8 @@ the belt just outside than to the object just inside is belt.
 """
 
 from __future__ import annotations
+
+import math
 
 import cv2
 import numpy as np
@@ -41,6 +44,20 @@ COLOUR_EDGE_MIN_PIXELS = 3
 #: `sea-fish-round` fish read 25.9 % low in volume, and a `sea` fish 6.3 mm short once more)
 COLOUR_EDGE_TOP_SHARE = 0.08
 COLOUR_EDGE_TOP_QUANTILE = 0.98
+#: an edge whose blur is read lies between sides this far apart in grey (8-bit levels) and
+#: further than their spreads together (a textured side's own gradients would pass for a
+#: sharp edge): their means within this radius of the outline pixel, the belt's
+#: :data:`EDGE_BLUR_SIDE_PX` or more outside, the object's as far inside (beyond a blurred
+#: edge's ramp)
+EDGE_BLUR_MIN_LEVELS = 20.0
+EDGE_BLUR_SPREADS = 1.0
+EDGE_BLUR_RING_PX = 8
+EDGE_BLUR_SIDE_PX = 4
+#: the edge's steepest grey is looked for within this square around an outline pixel, px
+#: (a blurred edge's outline may lie a few pixels off its middle)
+EDGE_BLUR_WINDOW_PX = 7
+#: fewest such edge pixels for a blur to be read
+EDGE_BLUR_MIN_PIXELS = 20
 
 
 def object_outlines(labels: np.ndarray, margin_px: int, colour: np.ndarray,
@@ -172,13 +189,87 @@ def _colour_edge_belt(objects: np.ndarray, pixels: np.ndarray, squares: np.ndarr
     return result
 
 
-def _window_sums(values: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """``(n, C)`` sums of ``values`` (``(h, w, C)``) over the square of radius
-    :data:`COLOUR_EDGE_RING_PX` around each pixel ``(rows, cols)``, cut by the image's edge
-    (an integral image, read at those pixels only)."""
+def _window_sums(values: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                 r: int = COLOUR_EDGE_RING_PX) -> np.ndarray:
+    """``(n, C)`` sums of ``values`` (``(h, w, C)``) over the square of radius ``r`` around
+    each pixel ``(rows, cols)``, cut by the image's edge (an integral image, read at those
+    pixels only)."""
     h, w, c = values.shape
     table = cv2.integral(values).reshape(h + 1, w + 1, c)
-    r = COLOUR_EDGE_RING_PX
     y0, y1 = np.clip(rows - r, 0, h), np.clip(rows + r + 1, 0, h)
     x0, x1 = np.clip(cols - r, 0, w), np.clip(cols + r + 1, 0, w)
     return table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
+
+
+def edge_blur_px(cores: np.ndarray, colour: np.ndarray) -> tuple[float | None, int]:
+    """How far the objects' edges are spread in the image: the sigma of a Gaussian blur
+    that gives each clear edge its steepest slope, the median over the edge pixels.
+
+    A step of contrast ``C`` blurred by a Gaussian of sigma ``s`` rises at most ``C / (s
+    sqrt(2 pi))`` a pixel. At every outline pixel of ``cores`` whose two sides differ
+    clearly in grey (:data:`EDGE_BLUR_MIN_LEVELS` and :data:`EDGE_BLUR_SPREADS` times their
+    spreads: the means within :data:`EDGE_BLUR_RING_PX` of the belt
+    :data:`EDGE_BLUR_SIDE_PX` or more outside and of the object as far inside), ``C`` is
+    their difference and the slope the
+    largest grey gradient (Sobel) within :data:`EDGE_BLUR_WINDOW_PX`. The central
+    difference reaches about 0.6 px itself (a blurred edge reads its blur and that in
+    quadrature), a texture's own gradients beside the edge read lower: sharp renders read
+    0.5-0.8 px (motion blur, the video's compression and the aligned grid's resampling
+    included), `sea` through a lens defocused by 1.5 px 1.60.
+
+    Args:
+        cores: ``(H, W)`` int instance labels (0 = belt), the objects as measured
+            (:func:`object_outlines`).
+        colour: ``(H, W, 3)`` BGR or ``(H, W)`` grey image they were drawn on.
+
+    Returns:
+        ``(sigma px or None, edge pixels used)``: None with fewer than
+        :data:`EDGE_BLUR_MIN_PIXELS` clear edge pixels (grey objects on a grey belt, a
+        textured belt, no object).
+
+    Raises:
+        InputError: shapes that disagree.
+    """
+    lab = np.asarray(cores)
+    img = np.asarray(colour)
+    if img.shape[:2] != lab.shape or img.ndim not in (2, 3):
+        raise InputError(f"colour {img.shape} does not match the labels {lab.shape}")
+    ys, xs = np.nonzero((lab > 0).any(axis=1))[0], np.nonzero((lab > 0).any(axis=0))[0]
+    if not len(ys):
+        return None, 0
+    pad = EDGE_BLUR_RING_PX + EDGE_BLUR_SIDE_PX + 2  # the objects' box, and around it
+    box = (slice(max(ys[0] - pad, 0), ys[-1] + pad + 1),
+           slice(max(xs[0] - pad, 0), xs[-1] + pad + 1))
+    lab, img = lab[box], img[box]
+    grey = (cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img).astype(np.float32)
+    obj = (lab > 0).astype(np.uint8)
+    outline = (obj > 0) & (cv2.erode(obj, np.ones((3, 3), np.uint8),
+                                     borderType=cv2.BORDER_REPLICATE) == 0)
+    rows, cols = np.nonzero(outline)
+    if len(rows) < EDGE_BLUR_MIN_PIXELS:
+        return None, 0
+    g = grey.astype(np.float64)[..., None]
+    square_px = np.ones((2 * EDGE_BLUR_SIDE_PX + 1,) * 2, np.uint8)
+    sides = (cv2.dilate(obj, square_px) == 0,
+             cv2.erode(obj, square_px, borderType=cv2.BORDER_REPLICATE) > 0)
+    stats = []
+    for side in sides:
+        weight = side.astype(np.float64)[..., None]
+        r = EDGE_BLUR_RING_PX
+        n = np.maximum(_window_sums(weight, rows, cols, r)[:, 0], 1.0)
+        mean = _window_sums(g * weight, rows, cols, r)[:, 0] / n
+        square = _window_sums(g * g * weight, rows, cols, r)[:, 0] / n
+        stats.append((n, mean, np.sqrt(np.maximum(square - mean * mean, 0.0))))
+    (n_belt, belt_mean, belt_spread), (n_inner, inner_mean, inner_spread) = stats
+    contrast = np.abs(belt_mean - inner_mean)
+    clear = ((n_belt >= COLOUR_EDGE_MIN_PIXELS) & (n_inner >= COLOUR_EDGE_MIN_PIXELS)
+             & (contrast >= np.maximum(EDGE_BLUR_MIN_LEVELS,
+                                       EDGE_BLUR_SPREADS * (belt_spread + inner_spread))))
+    used = int(clear.sum())
+    if used < EDGE_BLUR_MIN_PIXELS:
+        return None, used
+    slope = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3),
+                     cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3)) / 8.0  # levels a pixel
+    steepest = cv2.dilate(slope, np.ones((EDGE_BLUR_WINDOW_PX,) * 2, np.uint8))[rows, cols]
+    sigma = contrast[clear] / (math.sqrt(2.0 * math.pi) * np.maximum(steepest[clear], 1e-3))
+    return float(np.median(sigma)), used
