@@ -135,7 +135,12 @@ def test_a_dark_noisy_clip_keeps_the_outlines_at_the_objects(tmp_path: Path) -> 
     # its texture stands 1.8 times above the noise: outlines the rim test can clear
     assert record["noisy_belt"]["texture_to_noise"]["median"] > NOISY_OUTLINE_MIN_TEXTURE_TO_NOISE
     assert not record["noisy_belt"]["outlines_may_be_inflated"]
-    assert not any("sensor noise" in w for w in summary["warnings"])
+    assert not any(w.startswith("the belt's texture repeats at only") for w in
+                   summary["warnings"])
+    # but its frames are imprecise, and the run says so: the belt's own heights scatter
+    # about twice as much as on the clean clip (0.087 px against 0.035)
+    assert summary["belt_noise"]["median_px"] > 0.07
+    assert any(w.startswith("the frames match imprecisely") for w in summary["warnings"])
     with open(out / "objects.csv", newline="") as fh:
         rows = [r for r in csv.DictReader(fh) if r["whole_in_view"] == "True"]
     boxes = [r for r in rows if float(r["max_height_mm"]) > 60]  # the box (70 mm)
