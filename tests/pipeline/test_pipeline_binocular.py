@@ -47,8 +47,11 @@ def test_binocular_run_is_accurate_and_agrees_with_motion_stereo(
 
     geometry = true_belt_geometry(binocular_clip)
     bino, mono = tmp_path / "bino", tmp_path / "mono"
-    run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4",
-                  true_rig(binocular_clip), geometry, bino)
+    summary = run_binocular(binocular_clip / "left.mp4", binocular_clip / "right.mp4",
+                            true_rig(binocular_clip), geometry, bino)
+    # sharp frames: the pyramid's edges read the grid's own blur, and no warning
+    assert summary["edge_blur"]["pairs"] > 0 and summary["edge_blur"]["median_px"] < 1.0
+    assert not any(w.startswith("the frames are soft") for w in summary["warnings"])
     # the colour foreground: its interpolated pixels are what the last assertion is about
     run_clip(binocular_clip / "left.mp4", geometry, mono, config=PipelineConfig(
         foreground="colour"), segmenter=make_segmenter_for("threshold", geometry))

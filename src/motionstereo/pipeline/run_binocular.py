@@ -40,6 +40,7 @@ from motionstereo.log import ProgressReporter
 from motionstereo.motion.loop import measure_clip
 from motionstereo.motion.measure import BeltMotion
 from motionstereo.pipeline.binocular import BinocularPipeline, KeptBinocularPair
+from motionstereo.pipeline.edge_blur import edge_blur_summary, edge_blur_warning
 from motionstereo.pipeline.foreground import (
     ForegroundThresholds,
     SegmenterCheck,
@@ -365,7 +366,9 @@ def _run_binocular(
     elapsed = time.perf_counter() - t0
     if n == 0:
         raise InputError("no frame pairs could be read", left)
-    foreground, disagreement = objects.record(writer.files.kept_records())
+    kept = writer.files.kept_records()
+    foreground, disagreement = objects.record(kept)
+    blur = edge_blur_summary(kept)
     return writer.finish({
         "mode": "binocular", "left": str(left), "right": str(right),
         "baseline_mm": pipe.rig.baseline_mm, "rectified_focal_px": pipe.rig.focal_px,
@@ -381,8 +384,10 @@ def _run_binocular(
         "video_interlace": {side: d.to_dict() for side, d in interlace.items()},
         "notes": _pairing_notes(pipe) + [f"{side}: {line}" for side, d in interlace.items()
                                          for line in (d.note, d.undetermined) if line],
+        "edge_blur": blur,
         "warnings": ([other_camera] if other_camera else []) + disagreement
-        + [d.warning for d in interlace.values() if d.warning],
+        + [d.warning for d in interlace.values() if d.warning]
+        + [w for w in [edge_blur_warning(blur)] if w],
         "clip_fingerprints": {"left": clip_fingerprint(left), "right": clip_fingerprint(right)},
         "timings_s": {"total": elapsed,
                       "pairs_per_s": matched / elapsed if elapsed > 0 else 0.0},
