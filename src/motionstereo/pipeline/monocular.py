@@ -1798,10 +1798,10 @@ class MotionStereoPipeline:
                      foreground: np.ndarray, belt: np.ndarray | None
                      ) -> tuple[Reconstruction, ContactCorrection | None, float]:
         """Reproject the disparity, the objects' low faces read as the smooth surfaces
-        they are first (in place, validity bit ``SMOOTHED``: :mod:`motionstereo.stereo.low_faces`);
-        with the belt-contact
-        correction the objects' feet set the travel (the belt pixels ``belt`` moved to it in
-        place) and it is reprojected again.
+        they are first (in place, validity bit ``SMOOTHED``:
+        :mod:`motionstereo.stereo.low_faces`); with the belt-contact correction the objects'
+        feet set the travel (the belt pixels ``belt`` moved to it in place) and it is
+        reprojected again.
         The aligned grid is top-down, its nadir the aligned camera's principal point: the
         correction is given it and the belt (the pixels of the belt outside the objects) to
         find the faces seen at the objects' feet (:mod:`motionstereo.reconstruct.belt_contact`).
