@@ -211,8 +211,11 @@ def test_a_lens_out_of_focus_is_warned_about_with_its_precision(tmp_path: Path) 
     (warned,) = [w for w in summary["warnings"] if w.startswith("the frames match imprecisely")]
     assert f"{noise['median_px']:.3f} px" in warned
     with open(out / "pairs.csv", newline="") as fh:
-        read = [float(r["belt_noise_px"]) for r in csv.DictReader(fh)]
+        rows = list(csv.DictReader(fh))
+    read = [float(r["belt_noise_px"]) for r in rows]
     assert len(read) == summary["pairs"] and min(read) > BELT_NOISE_WARN_PX
+    soft = [float(r["edge_blur_px"]) for r in rows if r["edge_blur_px"]]
+    assert len(soft) == summary["edge_blur"]["pairs"] and min(soft) > 1.2
     # the pyramid's coloured edges read the blur too (1.77 px: its edges are no clean
     # steps, their shaded faces and texture within the ring; the sharp lab-sd reads 0.68)
     blur = summary["edge_blur"]

@@ -6,7 +6,7 @@ lens defocused by 1.5 px read its fish's heights 3.7 mm lower (median error -0.3
 mm) and their widths 1-9 mm wider, with no warning (docs/results.md, 2026-12-21, session 20).
 Each pair's writer reads the blur of its objects' clear edges
 (:func:`~motionstereo.segment.colour_edges.edge_blur_px`: ``edge_blur_px`` in the pair's
-record); the run takes their median (:func:`edge_blur_summary`) and warns
+record and ``pairs.csv``); the run takes their median (:func:`edge_blur_summary`) and warns
 (:func:`edge_blur_warning`). On a textured belt the matching precision says as much
 (:func:`~motionstereo.pipeline.belt_surface.belt_noise_warning`); grey objects on a grey belt
 have no clear edge to read.
@@ -57,4 +57,4 @@ def edge_blur_warning(summary: dict[str, Any]) -> str | None:
             f"{summary['median_px']:.2f} px (sigma, the median of {summary['pairs']} pair(s)), "
             "where sharp frames read 0.5-0.8 px: a lens out of focus, spray on the housing or "
             "motion blur; outlines read wide and, on a plain belt, heights low (edge_blur_px "
-            "in pairs/<pair>.json, edge_blur in summary.json)")
+            "in pairs.csv, edge_blur in summary.json)")

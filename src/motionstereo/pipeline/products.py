@@ -111,7 +111,7 @@ PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",
                 "travel_sigma_px", "belt_contact_mm", "baseline_sigma_px", "valid_fraction",
                 "objects", "match_s", "foreground", "segmentation_check", "scale_check",
-                "static_px", "below_belt_mm2", "belt_noise_px"]
+                "static_px", "below_belt_mm2", "belt_noise_px", "edge_blur_px"]
 OBJECT_COLUMNS = ["pair", "left_frame", "track_id", "length_mm", "width_mm", "max_height_mm",
                   "mean_height_mm", "volume_mm3", "footprint_area_mm2", "centroid_x_mm",
                   "centroid_y_mm", "valid_fraction", "whole_in_view", "at_height_limit",
@@ -500,7 +500,7 @@ class ProductWriter:
                         len(r["objects"]), r["match_s"], r.get("foreground", ""),
                         r.get("segmentation_check", ""), r.get("scale_check", ""),
                         r.get("static_px", ""), r.get("below_belt_mm2", ""),
-                        r.get("belt_noise_px", "")])
+                        r.get("belt_noise_px", ""), r.get("edge_blur_px", "")])
         write_text_atomic(self.out / "pairs.csv", fh.getvalue())
         objects = objects_of_records(records)
         fh = io.StringIO(newline="")
