@@ -149,6 +149,7 @@ def belt_spread_about_cells_mm(height_mm: np.ndarray, belt: np.ndarray, cells_mm
         return math.nan
     return height_noise_mm(residual, use)
 
+
 @numba.njit(cache=True, nogil=True)
 def _cell_sums(h, use, side, cols, cells, lo, hi):  # pragma: no cover - numba
     """Per cell the count of the ``use`` pixels and the sum of their heights (float64)

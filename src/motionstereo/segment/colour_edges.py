@@ -160,33 +160,55 @@ def _colour_edge_belt(objects: np.ndarray, pixels: np.ndarray, squares: np.ndarr
     (``pixels``, ``(h, w, C)`` float64, and their ``squares``): one step of
     :func:`cores_at_colour_edges`."""
     obj = objects.astype(np.uint8)
-    square = np.ones((3, 3), np.uint8)
-    outline = objects & (cv2.erode(obj, square, borderType=cv2.BORDER_REPLICATE) == 0)
+    outline = _outline(obj)
     result = np.zeros_like(outline)
     rows, cols = np.nonzero(outline)
     if not len(rows):
         return result
-    belt = (cv2.dilate(obj, square) == 0).astype(np.float64)[..., None]
-    inner = cv2.erode(obj, np.ones((5, 5), np.uint8),
-                      borderType=cv2.BORDER_REPLICATE).astype(np.float64)[..., None]
-    stats = []
-    for side in (belt, inner):
-        n = np.maximum(_window_sums(side, rows, cols)[:, 0], 1.0)[:, None]
-        mean = _window_sums(pixels * side, rows, cols) / n
-        square_mean = _window_sums(squares * side, rows, cols) / n
-        n = n[:, 0]
-        spread = np.sqrt(np.maximum(square_mean - mean * mean, 0.0).sum(axis=1))
-        stats.append((n, mean, spread))
-    (n_belt, belt_mean, belt_spread), (n_inner, inner_mean, inner_spread) = stats
-    apart = np.linalg.norm(belt_mean - inner_mean, axis=1)
-    clear = ((n_belt >= COLOUR_EDGE_MIN_PIXELS) & (n_inner >= COLOUR_EDGE_MIN_PIXELS)
-             & (apart >= np.maximum(COLOUR_EDGE_MIN_LEVELS,
-                                    COLOUR_EDGE_SPREADS * (belt_spread + inner_spread))))
+    belt = cv2.dilate(obj, np.ones((3, 3), np.uint8)) == 0
+    inner = cv2.erode(obj, np.ones((5, 5), np.uint8), borderType=cv2.BORDER_REPLICATE) > 0
+    belt_side, inner_side = (_side_stats(pixels, squares, side, rows, cols,
+                                         COLOUR_EDGE_RING_PX) for side in (belt, inner))
+    _, clear = _clear_edges(belt_side, inner_side, COLOUR_EDGE_MIN_LEVELS,
+                            COLOUR_EDGE_SPREADS)
     own = pixels[rows, cols]
-    nearer_belt = (np.linalg.norm(own - belt_mean, axis=1)
-                   < np.linalg.norm(own - inner_mean, axis=1))
+    nearer_belt = (np.linalg.norm(own - belt_side[1], axis=1)
+                   < np.linalg.norm(own - inner_side[1], axis=1))
     result[rows, cols] = clear & nearer_belt
     return result
+
+
+def _outline(obj: np.ndarray) -> np.ndarray:
+    """``(h, w)`` bool: the pixels of ``obj`` (uint8 0/1) 8-connected to one outside it."""
+    return (obj > 0) & (cv2.erode(obj, np.ones((3, 3), np.uint8),
+                                  borderType=cv2.BORDER_REPLICATE) == 0)
+
+
+def _side_stats(pixels: np.ndarray, squares: np.ndarray, side: np.ndarray, rows: np.ndarray,
+                cols: np.ndarray, radius_px: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One side of an edge around each outline pixel ``(rows, cols)``: how many of the
+    ``side`` pixels (``(h, w)`` bool) lie within ``radius_px``, their mean of ``pixels``
+    (``(h, w, C)`` float64, ``squares`` their squares) and its spread (the channels'
+    standard deviations summed): ``(n,)``, ``(n, C)``, ``(n,)``."""
+    weight = side.astype(np.float64)[..., None]
+    n = np.maximum(_window_sums(weight, rows, cols, radius_px)[:, 0], 1.0)[:, None]
+    mean = _window_sums(pixels * weight, rows, cols, radius_px) / n
+    square_mean = _window_sums(squares * weight, rows, cols, radius_px) / n
+    spread = np.sqrt(np.maximum(square_mean - mean * mean, 0.0).sum(axis=1))
+    return n[:, 0], mean, spread
+
+
+def _clear_edges(belt_side: tuple[np.ndarray, ...], inner_side: tuple[np.ndarray, ...],
+                 min_levels: float, spreads: float) -> tuple[np.ndarray, np.ndarray]:
+    """How far the two sides' means lie apart (:func:`_side_stats`), and where that is a
+    clear edge: enough pixels of each side, at least ``min_levels`` apart and further than
+    ``spreads`` times their spreads together."""
+    (n_belt, belt_mean, belt_spread), (n_inner, inner_mean, inner_spread) = belt_side, inner_side
+    apart = np.linalg.norm(belt_mean - inner_mean, axis=1)
+    clear = ((n_belt >= COLOUR_EDGE_MIN_PIXELS) & (n_inner >= COLOUR_EDGE_MIN_PIXELS)
+             & (apart >= np.maximum(min_levels, spreads * (belt_spread + inner_spread))))
+    return apart, clear
 
 
 def _window_sums(values: np.ndarray, rows: np.ndarray, cols: np.ndarray,
@@ -210,8 +232,8 @@ def edge_blur_px(cores: np.ndarray, colour: np.ndarray) -> tuple[float | None, i
     clearly in grey (:data:`EDGE_BLUR_MIN_LEVELS` and :data:`EDGE_BLUR_SPREADS` times their
     spreads: the means within :data:`EDGE_BLUR_RING_PX` of the belt
     :data:`EDGE_BLUR_SIDE_PX` or more outside and of the object as far inside), ``C`` is
-    their difference and the slope the
-    largest grey gradient (Sobel) within :data:`EDGE_BLUR_WINDOW_PX`. The central
+    their difference and the slope the largest grey gradient (Sobel) within
+    :data:`EDGE_BLUR_WINDOW_PX`. The central
     difference reaches about 0.6 px itself (a blurred edge reads its blur and that in
     quadrature), a texture's own gradients beside the edge read lower: sharp renders read
     0.5-0.8 px (motion blur, the video's compression and the aligned grid's resampling
@@ -243,28 +265,17 @@ def edge_blur_px(cores: np.ndarray, colour: np.ndarray) -> tuple[float | None, i
     lab, img = lab[box], img[box]
     grey = (cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if img.ndim == 3 else img).astype(np.float32)
     obj = (lab > 0).astype(np.uint8)
-    outline = (obj > 0) & (cv2.erode(obj, np.ones((3, 3), np.uint8),
-                                     borderType=cv2.BORDER_REPLICATE) == 0)
-    rows, cols = np.nonzero(outline)
+    rows, cols = np.nonzero(_outline(obj))
     if len(rows) < EDGE_BLUR_MIN_PIXELS:
         return None, 0
     g = grey.astype(np.float64)[..., None]
     square_px = np.ones((2 * EDGE_BLUR_SIDE_PX + 1,) * 2, np.uint8)
     sides = (cv2.dilate(obj, square_px) == 0,
              cv2.erode(obj, square_px, borderType=cv2.BORDER_REPLICATE) > 0)
-    stats = []
-    for side in sides:
-        weight = side.astype(np.float64)[..., None]
-        r = EDGE_BLUR_RING_PX
-        n = np.maximum(_window_sums(weight, rows, cols, r)[:, 0], 1.0)
-        mean = _window_sums(g * weight, rows, cols, r)[:, 0] / n
-        square = _window_sums(g * g * weight, rows, cols, r)[:, 0] / n
-        stats.append((n, mean, np.sqrt(np.maximum(square - mean * mean, 0.0))))
-    (n_belt, belt_mean, belt_spread), (n_inner, inner_mean, inner_spread) = stats
-    contrast = np.abs(belt_mean - inner_mean)
-    clear = ((n_belt >= COLOUR_EDGE_MIN_PIXELS) & (n_inner >= COLOUR_EDGE_MIN_PIXELS)
-             & (contrast >= np.maximum(EDGE_BLUR_MIN_LEVELS,
-                                       EDGE_BLUR_SPREADS * (belt_spread + inner_spread))))
+    belt_side, inner_side = (_side_stats(g, g * g, side, rows, cols, EDGE_BLUR_RING_PX)
+                             for side in sides)
+    contrast, clear = _clear_edges(belt_side, inner_side, EDGE_BLUR_MIN_LEVELS,
+                                   EDGE_BLUR_SPREADS)
     used = int(clear.sum())
     if used < EDGE_BLUR_MIN_PIXELS:
         return None, used
