@@ -20,9 +20,10 @@ from typing import Any
 import numpy as np
 
 #: a run warns when its objects' edges read this blurred or more (the median over its pairs'
-#: medians), sigma px on the aligned grid: sharp renders read 0.5-0.8 px (`lab` 0.56,
-#: `lab-sd` 0.48, `sea` 0.70, `sea-fish-round` 0.71, `oblique-sd` 0.75, at most 0.80 in a
-#: pair; motion blur, the video's compression and the grid's resampling included); `sea`
+#: medians), sigma px on the aligned grid: sharp renders read 0.5-0.95 px (`lab` 0.56,
+#: `lab-sd` 0.48, `sea` 0.70, `sea-fish-round` 0.71, `oblique-sd` 0.75, `markers` 0.94,
+#: its printed squares; motion blur, the video's compression and the grid's resampling
+#: included); `sea`
 #: through a lens defocused by 1.5 px reads 1.60, `lab-sd` by 2.5 px 1.77
 EDGE_BLUR_WARN_PX = 1.2
 
@@ -55,6 +56,6 @@ def edge_blur_warning(summary: dict[str, Any]) -> str | None:
         return None
     return (f"the frames are soft: the objects' edges are spread by a blur of "
             f"{summary['median_px']:.2f} px (sigma, the median of {summary['pairs']} pair(s)), "
-            "where sharp frames read 0.5-0.8 px: a lens out of focus, spray on the housing or "
+            "where sharp frames read 0.5-0.95 px: a lens out of focus, spray on the housing or "
             "motion blur; outlines read wide and, on a plain belt, heights low (edge_blur_px "
             "in pairs.csv, edge_blur in summary.json)")

@@ -105,7 +105,8 @@ HEIGHT_PNG_OFFSET_MM = 1000.0
 #: 6 = where the objects' faces meet the belt (``foot_height_mm``); 7 = the sizes of the
 #: objects' whole outlines (``outline_length_mm``, ``outline_width_mm``); 8 = the belt's
 #: surface by the unpainted match (``belt_cells_mm``); 9 = the low faces' fitted disparities
-#: marked (validity bit ``SMOOTHED``) and the belt's own heights' spread (``belt_noise_px``)
+#: marked (validity bit ``SMOOTHED``), the belt's own heights' spread (``belt_noise_px``) and the
+#: objects' edge blur (``edge_blur_px``)
 PRODUCTS_VERSION = 9
 PNG_STEPS_PER_MM = 10.0
 PAIR_COLUMNS = ["pair", "left_frame", "right_frame", "baseline_mm", "status", "travel_px",

@@ -236,7 +236,7 @@ def edge_blur_px(cores: np.ndarray, colour: np.ndarray) -> tuple[float | None, i
     :data:`EDGE_BLUR_WINDOW_PX`. The central
     difference reaches about 0.6 px itself (a blurred edge reads its blur and that in
     quadrature), a texture's own gradients beside the edge read lower: sharp renders read
-    0.5-0.8 px (motion blur, the video's compression and the aligned grid's resampling
+    0.5-0.95 px (motion blur, the video's compression and the aligned grid's resampling
     included), `sea` through a lens defocused by 1.5 px 1.60.
 
     Args:
