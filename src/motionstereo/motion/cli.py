@@ -57,8 +57,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--masks", help="folder of foreground masks NNNNNN.png in raw image "
                         "coordinates (0 belt, 1..254 objects, 255 static surroundings), e.g. "
                         "a renderer's truth/mask")
-    parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers, "
-                        "e.g. DICT_4X4_100")
+    parser.add_argument("--markers", metavar="DICT", default="auto",
+                        help="ArUco dictionary of belt markers, e.g. DICT_4X4_100; auto "
+                        "(default): looked for in the first frames and every 30th; none: "
+                        "no markers")
     parser.add_argument("--no-cross-check", action="store_true",
                         help="skip the dense cross-check of the keypoint travel (faster)")
     parser.add_argument("--belt-speed-mm-s", type=positive_float,
@@ -78,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
     """Run the sub-command; returns the exit code."""
     geometry, aligner, source, masks_dir = _open_inputs(args)
     px_per_mm = float(geometry.px_per_mm)
-    motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check)
+    markers = None if args.markers.lower() == "none" else args.markers
+    motion = BeltMotion(marker_dictionary=markers, cross_check=not args.no_cross_check)
     progress = ProgressReporter("belt-motion")
     with warnings.catch_warnings(record=True) as caught, progress:
         warnings.simplefilter("always")

@@ -20,6 +20,10 @@ from motionstereo.errors import InputError
 Roi = tuple[int, int, int, int]
 
 
+#: label of static surroundings in foreground label maps (the renderer's convention); a
+#: boolean foreground map has no such label, so the object fallback sees only the ROI
+STATIC_LABEL = 255
+
 @dataclass(frozen=True)
 class TravelEstimate:
     """Belt travel between two aligned frames.

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from motionstereo.motion.estimate import TravelEstimate
-from motionstereo.motion.measure import BeltMotion, FrameObservation
+from motionstereo.motion.measure import BeltMotion, FrameObservation, without_markers
 from motionstereo.motion.odometry import BeltOdometry, OdometryState
 from motionstereo.motion.tracker import BeltState, BeltTracker
 
@@ -81,6 +81,9 @@ class MotionRecord:
             ``segment`` (the label map, where made here) and ``motion`` (observation,
             measurement, tracker and odometer).
         payload: the :class:`StagedFrame`'s ``payload``.
+        markers: ``(H, W)`` bool, the regions of the segmenter's objects found to be printed
+            belt markers (belt in ``labels``: proven belt, they move with it); None when
+            there are none.
     """
 
     index: int
@@ -93,6 +96,7 @@ class MotionRecord:
     odometry: OdometryState | None
     seconds: dict[str, float]
     payload: Any = None
+    markers: np.ndarray | None = None
 
     @property
     def measured(self) -> bool:
@@ -129,7 +133,8 @@ def observe_frame(
     frame: StagedFrame, motion: BeltMotion, *, labels: LabelFn | None = None
 ) -> StagedFrame:
     """The stages before the measurement: label map, grey frame, observation (those not
-    done yet).
+    done yet); the label map's regions that are belt markers
+    (:attr:`~motionstereo.motion.markers.MarkerObservation.on_markers`) become belt.
 
     It may run ahead of :func:`measure_frames` (in another thread, with a
     :class:`BeltMotion` only that thread observes with, see :meth:`BeltMotion.observe`)
@@ -148,7 +153,9 @@ def observe_frame(
     observation = frame.observation
     if observation is None:
         observation = motion.observe(gray, foreground=frame.labels)
-    return replace(frame, gray=gray, observation=observation)
+    # printed markers a segmenter called objects are belt (they move with it, flat)
+    labels = without_markers(frame.labels, observation.markers)
+    return replace(frame, labels=labels, gray=gray, observation=observation)
 
 
 def measure_frames(
@@ -196,10 +203,12 @@ def measure_frames(
                                 est.travel_px if measured else state.travel_px,
                                 est.sigma_px if measured else state.travel_sigma_px)
         last_t = t_s
+        marks = staged.observation.markers if staged.observation is not None else None
         seconds = dict(staged.seconds)
         seconds["motion"] = seconds.get("motion", 0.0) + time.perf_counter() - t0
         yield MotionRecord(staged.index, t_s, staged.aligned, staged.gray, staged.labels,
-                           est, state, odo, seconds, staged.payload)
+                           est, state, odo, seconds, staged.payload,
+                           marks.on_markers if marks is not None else None)
 
 
 def measure_clip(

@@ -10,13 +10,13 @@ that does not accumulate frame-to-frame error while any known marker is in view.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
 
 from motionstereo.errors import InputError
-from motionstereo.motion.estimate import Roi, TravelEstimate, as_float_gray, as_gray, belt_pixels
+from motionstereo.motion.estimate import STATIC_LABEL, Roi, TravelEstimate, as_float_gray, as_gray
 from motionstereo.motion.phase import refine_translation
 
 SOURCE = "markers"
@@ -36,10 +36,14 @@ class MarkerObservation:
     Attributes:
         ids: ``(N,)`` int marker ids.
         corners_px: ``(N, 4, 2)`` float64 corner positions ``(u, v)`` in OpenCV's order.
+        on_markers: ``(H, W)`` bool, the foreground pixels that are the kept markers
+            themselves (a segmenter that calls a printed marker an object), to be read as
+            belt; None when no foreground was given or none lay on a marker.
     """
 
     ids: np.ndarray
     corners_px: np.ndarray
+    on_markers: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
@@ -96,12 +100,17 @@ class MarkerDetector:
         foreground: np.ndarray | None = None,
         roi: Roi | None = None,
     ) -> MarkerObservation:
-        """Markers in one aligned frame; those touching the foreground or leaving the ROI are
-        dropped (an object over a marker moves its apparent corners).
+        """Markers in one aligned frame; those whose centre lies outside the ROI, and those
+        the foreground
+        touches beyond the marker itself, are dropped (an object over a marker moves its
+        apparent corners). A foreground region that lies within a marker (grown by
+        :data:`MARKER_GROW` of its side) is the marker, seen by a segmenter as an object: the
+        marker is kept and the region returned as ``on_markers``.
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned image.
-            foreground: optional ``(H, W)`` map, non-zero on objects.
+            foreground: optional ``(H, W)`` map, non-zero on objects (a label map's
+                ``STATIC_LABEL``, the static surroundings, is no object).
             roi: optional ``(x0, y0, w, h)``.
 
         Returns:
@@ -122,16 +131,206 @@ class MarkerDetector:
         inside = np.all((c[..., 0] >= 0.5) & (c[..., 0] <= w - 1.5)
                         & (c[..., 1] >= 0.5) & (c[..., 1] <= h - 1.5), axis=1)
         ids, c = ids[inside], c[inside]
-        if foreground is not None or roi is not None:
-            ok_px = belt_pixels(gray.shape, foreground=foreground, roi=roi, dilate_px=2)
-            keep = []
-            for quad in c:
-                m = np.zeros(gray.shape, np.uint8)
-                cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
-                keep.append(bool(np.all(ok_px[m != 0])))
-            keep_arr = np.array(keep, dtype=bool)
-            ids, c = ids[keep_arr], c[keep_arr]
-        return MarkerObservation(ids, c)
+        if roi is not None:  # markers along the belt's edges may reach past the ROI's inset
+            x0, y0, rw, rh = (float(v) for v in roi)
+            centre = c.mean(axis=1)
+            keep = ((centre[:, 0] >= x0) & (centre[:, 0] < x0 + rw)
+                    & (centre[:, 1] >= y0) & (centre[:, 1] < y0 + rh))
+            ids, c = ids[keep], c[keep]
+        if foreground is None or len(ids) == 0:
+            return MarkerObservation(ids, c)
+        fg = np.asarray(foreground)
+        objects = fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
+        keep, on_markers = markers_clear_of_objects(c, objects)
+        return MarkerObservation(ids[keep], c[keep], on_markers if on_markers.any() else None)
+
+
+#: the dictionaries ``"auto"`` looks for, each family's largest (its smaller dictionaries
+#: are its first ids)
+AUTO_DICTIONARIES = ("DICT_4X4_1000", "DICT_5X5_1000", "DICT_6X6_1000", "DICT_7X7_1000",
+                     "DICT_ARUCO_ORIGINAL", "DICT_APRILTAG_36h11")
+#: markers of one dictionary, with distinct ids, in a frame's ROI for ``"auto"`` to take
+#: it: single codes turn up by chance on textured objects (one 4X4 code on a fish of
+#: `sea-fish-round` in 2 of 12 frames, of `sea-fisheye` in 1; none on the textured belts of
+#: `lab`, `lab-grey`, `mixed-grey` or `oblique`); the `markers` preset shows 14-16
+AUTO_MIN_MARKERS = 4
+#: ``"auto"`` looks at the first frames, then at two in a row every this many
+AUTO_FIRST_FRAMES = 4
+AUTO_INTERVAL = 30
+
+
+class MarkerSearch:
+    """Finds which ArUco dictionary, if any, the belt's markers are printed in
+    (:data:`AUTO_DICTIONARIES`, in one detection: ``detectMarkersMultiDict``).
+
+    It looks at the first :data:`AUTO_FIRST_FRAMES` frames offered, then at two in a row
+    every :data:`AUTO_INTERVAL`, and takes a dictionary once a frame shows
+    :data:`AUTO_MIN_MARKERS` of its markers (distinct ids) in the ROI. Markers fewer or
+    sparser than that are not found: name their dictionary.
+
+    Attributes:
+        found: the dictionary's name, None until found.
+        found_at: the number of the frame (counted from 0 as offered) it was found at.
+        frames_searched: frames looked at.
+    """
+
+    def __init__(self) -> None:
+        dictionaries = [cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+                        for name in AUTO_DICTIONARIES]
+        self._detector = cv2.aruco.ArucoDetector(dictionaries[0],
+                                                 cv2.aruco.DetectorParameters())
+        self._detector.setDictionaries(dictionaries)
+        self.found: str | None = None
+        self.found_at: int | None = None
+        self.frames_searched = 0
+        self._offered = 0
+
+    def offer(self, frame: np.ndarray, *, roi: Roi | None = None) -> str | None:
+        """Look at the next frame (when on the schedule).
+
+        Args:
+            frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
+            roi: ``(x0, y0, w, h)`` of the belt; markers whose centre lies outside it are
+                not counted.
+
+        Returns:
+            The dictionary found (this frame or earlier), or None.
+        """
+        k = self._offered
+        self._offered += 1
+        if self.found is not None or not (k < AUTO_FIRST_FRAMES or k % AUTO_INTERVAL in (0, 1)):
+            return self.found
+        self.frames_searched += 1
+        corners, ids, _, which = self._detector.detectMarkersMultiDict(as_gray(frame))
+        seen: dict[int, set[int]] = {}
+        if ids is not None and len(ids):
+            centres = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2).mean(axis=1)
+            for (u, v), i, d in zip(centres, np.ravel(ids), np.ravel(which), strict=True):
+                if roi is None or (roi[0] <= u < roi[0] + roi[2] and roi[1] <= v < roi[1] + roi[3]):
+                    seen.setdefault(int(d), set()).add(int(i))
+        for d, i in seen.items():
+            if len(i) >= AUTO_MIN_MARKERS:
+                self.found, self.found_at = AUTO_DICTIONARIES[d], k
+                break
+        return self.found
+
+
+#: a foreground region within a marker's quad grown by this fraction of its side (and
+#: :data:`MARKER_GROW_PX`) is the marker itself: its quiet zone, blur and the segmenter's
+#: margin reach that far
+MARKER_GROW = 0.15
+#: the least growth of a marker's quad, px
+MARKER_GROW_PX = 3
+
+
+def _quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
+               ) -> np.ndarray:
+    """``(H, W)`` uint8, 1 inside ``quad`` (``(4, 2)`` px) grown about its centre by
+    ``grow_px`` on each side."""
+    m = np.zeros(shape, np.uint8)
+    if grow_px:
+        centre = quad.mean(axis=0)
+        half = 0.5 * max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+        quad = centre + (quad - centre) * (1.0 + grow_px / half)
+    cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
+    return m
+
+
+def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """Which markers no object touches, and the foreground that is the markers themselves.
+
+    A marker is kept when every foreground region (8-connected) that reaches its quad or
+    the two pixels around it lies inside the quad grown by :data:`MARKER_GROW` of its side:
+    such a region is the printed marker, not an object over it.
+
+    Args:
+        corners_px: ``(N, 4, 2)`` marker corners, px.
+        foreground: ``(H, W)`` bool, non-belt pixels.
+
+    Returns:
+        ``(keep, on_markers)``: ``(N,)`` bool, and ``(H, W)`` bool, the foreground regions
+        found to be kept markers.
+    """
+    fg = np.asarray(foreground, dtype=bool)
+    on_markers = np.zeros(fg.shape, bool)
+    keep = np.zeros(len(corners_px), bool)
+    if not fg.any():
+        keep[:] = True
+        return keep, on_markers
+    n, comp, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
+    area = stats[:, cv2.CC_STAT_AREA]
+    h, w = fg.shape
+    for k, quad in enumerate(corners_px):
+        side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+        grow = max(MARKER_GROW * side, float(MARKER_GROW_PX))
+        x0, y0 = (max(int(v - grow) - 2, 0) for v in quad.min(axis=0))
+        x1, y1 = (int(v + grow) + 3 for v in quad.max(axis=0))
+        window = (slice(y0, min(y1, h)), slice(x0, min(x1, w)))
+        local = quad - (x0, y0)
+        shape = comp[window].shape
+        grown = (_quad_mask(shape, local, grow_px=grow) != 0) & fg[window]
+        near = (_quad_mask(shape, local, grow_px=2.0) != 0) & fg[window]
+        touching = np.unique(comp[window][near])
+        inside = np.bincount(comp[window][grown], minlength=n)
+        if np.all(inside[touching] == area[touching]):
+            keep[k] = True
+            on_markers[window] |= grown & np.isin(comp[window], touching)
+    return keep, on_markers
+
+
+@dataclass
+class LostMarkers:
+    """The markers seen earlier and lost since (cut by the view's edge as they leave it, a
+    marker under an object), where they are now: each one's last quad moved by the belt's
+    travel since (the markers seen in both of two frames give it). Their foreground, where
+    confined to them, is the markers' (:func:`markers_clear_of_objects`; a marker an object
+    covers stays the object's).
+
+    Attributes:
+        quads_px: ``{id: (4, 2)}`` predicted corners of the markers lost.
+    """
+
+    quads_px: dict[int, np.ndarray] = field(default_factory=dict)
+    _last: MarkerObservation | None = None
+
+    def reset(self) -> None:
+        """Forget the markers (e.g. after a cut in the video)."""
+        self.quads_px, self._last = {}, None
+
+    def step(self, curr: MarkerObservation, foreground: np.ndarray | None, *,
+             width_px: int) -> MarkerObservation:
+        """Advance to a new frame.
+
+        Args:
+            curr: its markers (:meth:`MarkerDetector.detect`).
+            foreground: its ``(H, W)`` map, non-zero on objects (``STATIC_LABEL`` is none),
+                or None.
+            width_px: its width: quads wholly beyond it are forgotten.
+
+        Returns:
+            ``curr`` with the foreground on the lost markers added to ``on_markers``.
+        """
+        last, self._last = self._last, curr
+        travel = travel_from_markers(last, curr) if last is not None else None
+        if travel is None or not travel.ok:
+            self.quads_px = {}
+            return curr
+        seen = curr.as_dict()
+        shift = np.array([travel.travel_px, travel.dv_px])
+        moved = {i: q + shift for i, q in {**self.quads_px, **last.as_dict()}.items()
+                 if i not in seen}
+        self.quads_px = {i: q for i, q in moved.items()
+                         if q[:, 0].max() >= 0 and q[:, 0].min() < width_px}
+        if foreground is None or not self.quads_px:
+            return curr
+        fg = np.asarray(foreground)
+        objects = fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
+        keep, lost = markers_clear_of_objects(np.stack(list(self.quads_px.values())), objects)
+        if not (keep.any() and lost.any()):
+            return curr
+        on_markers = lost if curr.on_markers is None else curr.on_markers | lost
+        return replace(curr, on_markers=on_markers)
 
 
 def travel_from_markers(

@@ -41,20 +41,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from motionstereo.motion.dense_track import DenseTravelTracker
-from motionstereo.motion.estimate import Roi, TravelEstimate, as_gray, belt_pixels, same_frame
+from motionstereo.motion.estimate import (
+    STATIC_LABEL,
+    Roi,
+    TravelEstimate,
+    as_gray,
+    belt_pixels,
+    same_frame,
+)
 from motionstereo.motion.keypoints import Features, KeypointTravelEstimator
 from motionstereo.motion.markers import (
+    LostMarkers,
     MarkerDetector,
     MarkerObservation,
+    MarkerSearch,
     refine_travel_on_markers,
     travel_from_markers,
 )
 from motionstereo.motion.phase import PhaseTravelEstimator
 from motionstereo.motion.plain_belt import check_keypoints_on_belt
 
-#: label of static surroundings in foreground label maps (the renderer's convention); a
-#: boolean foreground map has no such label, so the object fallback sees only the ROI
-STATIC_LABEL = 255
 SOURCE_DENSE = "phase"
 SOURCE_KEYPOINTS = "keypoints"
 #: the note of a keypoint travel found to lie on objects (a plain belt, objects missed)
@@ -78,6 +84,23 @@ class FrameObservation:
     features: Features | None
     markers: MarkerObservation | None
     scene_features: Features | None = None
+
+
+def without_markers(foreground: np.ndarray | None, markers: MarkerObservation | None
+                    ) -> np.ndarray | None:
+    """``foreground`` with the regions that are printed belt markers
+    (:attr:`MarkerObservation.on_markers`) set to 0 (belt); ``foreground`` itself when
+    there are none.
+
+    Args:
+        foreground: ``(H, W)`` map, non-zero on objects, or None.
+        markers: the frame's markers, or None.
+    """
+    if foreground is None or markers is None or markers.on_markers is None:
+        return foreground
+    cleared = np.array(foreground, copy=True)
+    cleared[markers.on_markers] = 0
+    return cleared
 
 
 @dataclass(frozen=True)
@@ -131,8 +154,9 @@ class BeltMotion:
 
     Args:
         roi: ``(x0, y0, w, h)`` measurement region of the aligned image (default: all).
-        marker_dictionary: ArUco dictionary of belt markers (e.g. ``"DICT_4X4_100"``); None
-            disables markers.
+        marker_dictionary: ArUco dictionary of belt markers (e.g. ``"DICT_4X4_100"``);
+            ``"auto"``: looked for (:class:`~motionstereo.motion.markers.MarkerSearch`) and
+            used once found (:attr:`marker_dictionary`); None disables markers.
         use_keypoints: try SIFT + FLANN keypoints.
         cross_check: run the dense estimator from the keypoints' travel as a cross-check.
         cross_check_px: disagreement (px) that is reported in ``reason``.
@@ -178,7 +202,11 @@ class BeltMotion:
         self.object_fallback = bool(fallbacks.object_fallback)
         self.object_bias = float(fallbacks.object_bias)
         self.roi = roi
-        self.markers = MarkerDetector(marker_dictionary) if marker_dictionary else None
+        auto = isinstance(marker_dictionary, str) and marker_dictionary.lower() == "auto"
+        self.marker_search = MarkerSearch() if auto else None
+        self.markers = (MarkerDetector(marker_dictionary) if marker_dictionary and not auto
+                        else None)
+        self._lost_markers = LostMarkers()
         self.use_keypoints = bool(use_keypoints)
         self.cross_check = bool(cross_check)
         self.cross_check_px = float(cross_check_px)
@@ -222,6 +250,12 @@ class BeltMotion:
         self._tracked_from = self._plain_from = self._locked_px = None
         self._plain_seen = False
         self._recent.clear()
+        self._lost_markers.reset()
+
+    @property
+    def marker_dictionary(self) -> str | None:
+        """The ArUco dictionary the markers are detected in (None: none, or not found yet)."""
+        return self.markers.dictionary if self.markers is not None else None
 
     def observe(
         self, frame: np.ndarray, *, foreground: np.ndarray | None = None
@@ -237,7 +271,11 @@ class BeltMotion:
         With ``keypoint_interval`` N > 0 it detects keypoints only on the frames of the
         check (two consecutive frames every N, counted from the first since :meth:`reset`),
         on a textured belt and a plain one alike; :meth:`measure` detects on the others
-        itself when it needs them (the same features).
+        itself when it needs them (the same features). Markers: with ``"auto"`` it looks
+        for their dictionary on its schedule (:class:`~motionstereo.motion.markers.
+        MarkerSearch`); the foreground on the markers seen and on those lost from view since
+        (:class:`~motionstereo.motion.markers.LostMarkers`: frames must be observed in
+        order) is the observation's ``markers.on_markers``, belt to the keypoints.
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned frame.
@@ -247,13 +285,20 @@ class BeltMotion:
         scheduled = (self.keypoint_interval == 0
                      or self._observed % self.keypoint_interval in (0, 1))
         self._observed += 1
+        if self.marker_search is not None and self.markers is None:
+            found = self.marker_search.offer(frame, roi=self.roi)
+            if found is not None:
+                self.markers = MarkerDetector(found)
+        marks = None
+        if self.markers is not None:
+            marks = self.markers.detect(frame, foreground=foreground, roi=self.roi)
+            marks = self._lost_markers.step(marks, foreground, width_px=np.shape(frame)[1])
+        foreground = without_markers(foreground, marks)
         if self.use_keypoints and scheduled:
             feats, scene = _belt_and_scene_features(
                 self.keypoints, frame, foreground, self.roi,
                 with_scene=self._belt_looked_plain and self.object_fallback)
             self._belt_looked_plain = len(feats) < self.keypoints.min_inliers
-        marks = (self.markers.detect(frame, foreground=foreground, roi=self.roi)
-                 if self.markers is not None else None)
         return FrameObservation(feats, marks, scene)
 
     def measure(

@@ -32,6 +32,8 @@ class BufferedFrame:
             (aligned px) at which ``image`` was woven (NaN: no speed was known yet, the
             image is its first field's alone), for a second weave once its pair's heights
             are known; None for a progressive frame.
+        markers: ``(H, W)`` bool, printed belt markers the segmenter had called objects
+            (belt in ``foreground``, proven belt: they move with it); None when none.
     """
 
     index: int
@@ -41,6 +43,7 @@ class BufferedFrame:
     position_px: float
     position_sigma_px: float
     fields: tuple[np.ndarray, float] | None = None
+    markers: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "belt; auto (default) = geometry wherever the belt shows texture")
     parser.add_argument("--masks", help="folder of masks NNNNNN.png (segmentation 'masks')")
     parser.add_argument("--onnx-model", help="ONNX segmentation model (segmentation 'onnx')")
-    parser.add_argument("--markers", metavar="DICT", help="ArUco dictionary of belt markers")
+    parser.add_argument("--markers", metavar="DICT", default="auto",
+                        help="ArUco dictionary of belt markers, e.g. DICT_4X4_100; auto "
+                        "(default): looked for in the first frames and every 30th; none: "
+                        "no markers")
     parser.add_argument("--line-time-s", type=non_negative_float, help="rolling-shutter line time")
     parser.add_argument("--interlace", default="auto", choices=list(INTERLACE_MODES),
                         help="the video's fields (auto, default: told from the belt's motion "
@@ -166,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
             report=not args.no_report and truth is None, inputs=inputs,
             baseline_mm=args.baseline_mm, preset=args.preset,
             min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
-            markers=args.markers, line_time_s=line_time_s, max_pairs=args.max_pairs,
+            markers=None if args.markers.lower() == "none" else args.markers,
+            line_time_s=line_time_s, max_pairs=args.max_pairs,
             pair_stride=args.pair_stride, clouds=clouds, products=args.products,
             png_compression=args.png_compression,
             target_disparity_px=args.target_disparity_px, belt_contact=args.belt_contact,

@@ -34,6 +34,7 @@ from motionstereo.belt.rolling_shutter import correct_rolling_shutter
 from motionstereo.errors import InputError
 from motionstereo.motion.keypoints import KeypointTravelEstimator
 from motionstereo.motion.loop import MotionRecord, StagedFrame, measure_frames, observe_frame
+from motionstereo.motion.markers import MarkerDetector
 from motionstereo.motion.measure import NOTE_KEYPOINTS_ON_OBJECTS, BeltMotion
 from motionstereo.motion.odometry import BeltOdometry
 from motionstereo.motion.scatter import BIAS_SHARE, TravelScatter
@@ -225,7 +226,10 @@ class PipelineConfig:
         min_height_mm, max_height_mm: heights searched (sets the disparity range, and the
             room beyond the belt where a tall object's top can show).
         paint_belt: paint belt pixels with the shared texture (zero residual disparity).
-        markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``.
+        markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``; ``"auto"``
+            (default): looked for in the first frames and every 30th
+            (:class:`~motionstereo.motion.markers.MarkerSearch`), used once found; None: no
+            markers. Markers found are belt, whatever the segmenter calls them.
         line_time_s: rolling-shutter line time (None or 0: global shutter).
         max_pairs: stop after this many pairs.
         motion_features: SIFT features per frame for the belt travel (None: one per 500 px
@@ -293,7 +297,7 @@ class PipelineConfig:
     min_height_mm: float = -15.0
     max_height_mm: float = 200.0
     paint_belt: bool = True
-    markers: str | None = None
+    markers: str | None = "auto"
     line_time_s: float | None = None
     max_pairs: int | None = None
     pair_stride: int = 1
@@ -356,6 +360,11 @@ class PipelineConfig:
         if self.motion_detect_scale is not None and not 0.1 <= self.motion_detect_scale <= 1:
             raise InputError(f"motion_detect_scale must lie in [0.1, 1], got "
                              f"{self.motion_detect_scale}")
+        if self.markers is not None and str(self.markers).lower() != "auto":
+            try:
+                MarkerDetector(self.markers)
+            except InputError as exc:
+                raise InputError(f"markers (--markers): {exc}; or 'auto', or 'none'") from exc
         if self.motion_features is not None and self.motion_features < 10:
             raise InputError(f"motion_features must be >= 10, got {self.motion_features}")
         interval = self.motion_keypoint_interval
@@ -892,7 +901,7 @@ class MotionStereoPipeline:
         self._last_t_s = record.t_s
         # the label map is 255 off the belt and the segmenter's 0 belt / 1 object on it:
         # non-zero is the foreground of _segment (objects and all that is not belt)
-        aligned, fg = record.aligned, record.labels != 0
+        aligned, fg, markers = record.aligned, record.labels != 0, record.markers
         fields = None
         if self._fields is not None:  # (the labels stay the first field's: outlines made
             # on the woven frame read 2-4 px wider on lab-sd)
@@ -903,13 +912,13 @@ class MotionStereoPipeline:
                 return None
 
             aligned = correct_rolling_shutter(aligned, self._row_time, odo.speed_px_s)
-            fg = correct_rolling_shutter(
-                fg.astype(np.uint8), self._row_time, odo.speed_px_s,
-                interpolation=cv2.INTER_NEAREST).astype(bool)
+            fg, markers = (None if m is None else correct_rolling_shutter(
+                m.astype(np.uint8), self._row_time, odo.speed_px_s,
+                interpolation=cv2.INTER_NEAREST).astype(bool) for m in (fg, markers))
         if self._surroundings.bands:
             self._surroundings.observe(aligned)
         pair = buffer.push(BufferedFrame(i, record.t_s, aligned, fg, odo.position_px,
-                                         odo.position_sigma_px, fields))
+                                         odo.position_sigma_px, fields, markers))
         if pair is not None:
             if self._surroundings.bands:
                 self._surroundings.keep_for(pair.left.index)
@@ -1089,6 +1098,21 @@ class MotionStereoPipeline:
         fg = _segment(self.segmenter, aligned, index, travel_px, self._not_belt,
                       self._belt_box)
         return np.where(self._not_belt, np.uint8(255), fg.astype(np.uint8))
+
+    @property
+    def belt_markers(self) -> dict[str, Any]:
+        """The belt's markers: the dictionary asked for (``config.markers``), the one used
+        (None: none, or none found), and with ``"auto"`` the frames looked at and the
+        frame (counted from the first processed) the dictionary was found at."""
+        motion = getattr(self, "_motion", None)
+        record: dict[str, Any] = {"mode": self.config.markers,
+                                  "dictionary": None if motion is None
+                                  else motion.marker_dictionary}
+        search = None if motion is None else motion.marker_search
+        if search is not None:
+            record["frames_searched"] = search.frames_searched
+            record["found_at_frame"] = search.found_at
+        return record
 
     @property
     def belt_area_px(self) -> int:
@@ -2449,7 +2473,12 @@ class MotionStereoPipeline:
         differs = ~moves & region
         if not differs.any():
             return np.zeros_like(differs)
-        explained = dilated(segmented | right_fg, np.ones((5, 5), np.uint8))
+        explained = segmented | right_fg
+        # printed markers move with the belt, their sharp edges differ by the codec's ringing
+        for frame, s in ((pair.left, 0), (pair.right, shift)):
+            if frame.markers is not None:
+                explained |= shift_right_image(frame.markers.astype(np.uint8), s).astype(bool)
+        explained = dilated(explained, np.ones((5, 5), np.uint8))
         # the regions on the differing pixels' box: the same regions as on the whole frame
         box = mask_box(differs)
         unexplained = differs[box] & ~explained[box]
@@ -2701,8 +2730,16 @@ class _OnBeltColumns:
         return np.ascontiguousarray(image[:, self.columns])
 
     def observe(self, frame: np.ndarray, *, foreground: np.ndarray | None = None) -> Any:
-        """:meth:`BeltMotion.observe` of the belt's columns."""
-        return self.motion.observe(self._crop(frame), foreground=self._crop(foreground))
+        """:meth:`BeltMotion.observe` of the belt's columns; the markers' ``on_markers``
+        made the whole frame's (it clears the frame's label map), their corners stay the
+        columns' (the travel's)."""
+        observation = self.motion.observe(self._crop(frame), foreground=self._crop(foreground))
+        marks = observation.markers
+        if marks is None or marks.on_markers is None or marks.on_markers.shape == frame.shape[:2]:
+            return observation
+        whole = np.zeros(frame.shape[:2], bool)
+        whole[:, self.columns] = marks.on_markers
+        return replace(observation, markers=replace(marks, on_markers=whole))
 
     def measure(self, frame: np.ndarray, *, foreground: np.ndarray | None = None,
                 observation: Any = None) -> Any:

@@ -655,6 +655,11 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
     if phantoms["objects"]:  # (absent when none: the clean runs' summaries stay as they were)
         foreground["phantoms_dropped"] = phantoms
     warnings = _run_warnings(tally, motion, t)
+    markers = pipeline.belt_markers
+    if markers.get("found_at_frame") is not None:
+        notes.append(f"belt markers found ({markers['dictionary']}, from frame "
+                     f"{markers['found_at_frame']}): the belt's travel is measured on them, "
+                     "and they are belt, not objects")
     if tally.interlace is not None:
         notes.extend(n for n in [tally.interlace.note] if n)
         warnings.extend(w for w in [tally.interlace.warning] if w)
@@ -691,6 +696,7 @@ def run_summary(tally: RunTally, motion: Any, records: list[dict[str, Any]], *,
         "edge_blur": t["edge_blur"],
         "timestamps_rewritten": motion.timestamps_rewritten,
         "motion_sources": motion.counts,
+        "belt_markers": pipeline.belt_markers,
         "scale_from_objects": t["scale"],
         "stopped_frames": int(sum(1 for f in motion.frames[1:] if abs(f.travel_px) < 0.05)),
         "reversed_frames": int(sum(stop - start for start, stop, _ in reversals)),

@@ -1,0 +1,59 @@
+"""A plain belt with printed ArUco markers (the `markers` preset), run as a new user runs it:
+no flags.
+
+The colour segmenter calls every dark marker an object. Before markers were belt, the
+default run measured the travel on those "objects" (no marker dictionary named), and the
+belt contact, fitted to the plain belt's noise around them, cut every baseline by 1.1 %. It
+wrote 149 objects in 9 pairs, markers read 10-20 mm tall, with no warning about them; with
+``--markers DICT_4X4_100`` every marker touched the foreground and was dropped ("0
+marker(s) seen in both frames"), with the same result (2026-12-21). Checked against the
+renderer's truth: the belt's travel and the pyramid's size.
+"""
+
+from __future__ import annotations
+
+import csv
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from motionstereo.pipeline.monocular import PipelineConfig
+from motionstereo.pipeline.run import make_segmenter_for, run_clip
+from motionstereo.synth import load_scene, render_clip
+from motionstereo.synth.truth import load_truth, true_belt_geometry
+
+
+@pytest.mark.slow
+def test_a_belt_with_markers_is_measured_on_them_and_they_are_no_objects(
+        tmp_path: Path) -> None:
+    clip, out = tmp_path / "clip", tmp_path / "out"
+    render_clip(load_scene("markers", {"frames": 8, "camera": {"motion_blur_samples": 1}}),
+                clip)
+    geometry = true_belt_geometry(clip)
+    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
+        write_clouds=False), segmenter=make_segmenter_for("threshold", geometry))
+    assert summary["complete"] and summary["pairs"] >= 4
+    assert summary["belt_markers"] == {"mode": "auto", "dictionary": "DICT_4X4_1000",
+                                       "frames_searched": 1, "found_at_frame": 0}
+    assert any("belt markers found" in n for n in summary["notes"])
+    # every frame's travel is the markers' (none measured on the objects)
+    assert set(summary["motion_sources"]) == {"markers"}
+    assert not any("riding on it" in w for w in summary["warnings"]), summary["warnings"]
+    truth = load_truth(clip)
+    rows = list(csv.DictReader(open(out / "pairs.csv", newline="")))
+    for r in rows:
+        left, right = int(r["left_frame"]), int(r["right_frame"])
+        mid = truth.height_mm(left).shape[0] / 2
+        true_mm = truth.belt_mm_at_row(left, mid) - truth.belt_mm_at_row(right, mid)
+        assert abs(float(r["baseline_mm"]) / true_mm - 1) < 0.002, (r, true_mm)
+        assert r["belt_contact_mm"] == ""  # no contact correction: the belt was measured
+    # one object per pair, the pyramid (190 x 190 x 140 mm): no marker is one
+    objects = list(csv.DictReader(open(out / "objects.csv", newline="")))
+    assert Counter(o["pair"] for o in objects) == Counter({r["pair"]: 1 for r in rows})
+    whole = [o for o in objects if o["whole_in_view"] == "True"]
+    assert whole
+    for o in whole:
+        assert abs(float(o["length_mm"]) - 190.0) < 4.0, o
+        assert abs(float(o["width_mm"]) - 190.0) < 4.0, o
+        assert abs(float(o["max_height_mm"]) - 140.0) < 7.0, o
