@@ -100,8 +100,8 @@ def test_auto_finds_the_dictionary_and_ignores_single_codes() -> None:
     lone = MarkerSearch()
     for _ in range(AUTO_INTERVAL + 2):
         assert lone.offer(_belt(ids=range(1))) is None
-    # the first frames and then two in a row every AUTO_INTERVAL are looked at
-    assert lone.frames_searched == AUTO_FIRST_FRAMES + 2
+    # the first frames and then one every AUTO_INTERVAL are looked at
+    assert lone.frames_searched == AUTO_FIRST_FRAMES + 1
 
 
 def test_belt_motion_auto_measures_travel_on_the_markers() -> None:

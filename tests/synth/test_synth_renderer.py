@@ -370,3 +370,33 @@ def test_a_defocused_lens_spreads_the_image_by_its_gaussian_and_leaves_the_truth
     assert detail(blurred) < 0.3 * detail(image)
     with pytest.raises(InputError, match=r"camera\.defocus_px"):
         load_scene("lab-sd", {"camera": {"defocus_px": -1.0}})
+
+
+def test_a_flickering_light_scales_each_row_by_the_sine_over_its_exposure() -> None:
+    """``camera.flicker_amplitude`` at ``flicker_hz``: each row's brightness is scaled by the
+    light's sine averaged over the row's exposure (a global shutter: one gain per frame; a
+    rolling one: bands); the truth is the steady scene's."""
+    camera = {"image_size": [160, 90], "focal_px": [125.0, 125.0],
+              "principal_point_px": [80.2, 44.7], "read_noise_dn": 0.0,
+              "shot_noise_gain_dn": 0.0, "vignetting": 0.0, "motion_blur_samples": 1,
+              "exposure_s": 0.002}
+    for line_time_s in (0.0, 1e-4):
+        steady = Renderer(load_scene("lab-sd", {"frames": 1, "camera": {
+            **camera, "line_time_s": line_time_s}}))
+        image, truth = steady.render(0.3)
+        cam = {**camera, "flicker_amplitude": 0.2, "flicker_hz": 100.0,
+               "line_time_s": line_time_s}
+        lit = Renderer(load_scene("lab-sd", {"frames": 1, "camera": cam}))
+        flickered, lit_truth = lit.render(0.3)
+        assert np.array_equal(truth.height_mm, lit_truth.height_mm, equal_nan=True)
+        t_mid = 0.3 + line_time_s * np.arange(90) + 0.001
+        # the sine's mean over [t - e/2, t + e/2] is sin(2 pi f t) sinc(f e)
+        gain = 1 + 0.2 * np.sinc(100.0 * 0.002) * np.sin(2 * np.pi * 100.0 * t_mid)
+        expected = image.astype(np.float64) * gain[:, None, None]
+        bright = (expected > 20) & (expected < 235)
+        ratio = flickered.astype(np.float64)[bright] / image.astype(np.float64)[bright]
+        # (the steady frame was rounded to 8 bits before this gain: 0.5 x 1.2, then 0.5)
+        assert np.abs(flickered.astype(np.float64) - expected)[bright].max() <= 1.15
+        assert np.ptp(ratio) > (0.1 if line_time_s else 0.0)  # bands, or one gain
+    with pytest.raises(InputError, match=r"camera\.flicker_amplitude"):
+        load_scene("lab-sd", {"camera": {"flicker_amplitude": 1.5}})

@@ -154,8 +154,9 @@ AUTO_DICTIONARIES = ("DICT_4X4_1000", "DICT_5X5_1000", "DICT_6X6_1000", "DICT_7X
 #: `sea-fish-round` in 2 of 12 frames, of `sea-fisheye` in 1; none on the textured belts of
 #: `lab`, `lab-grey`, `mixed-grey` or `oblique`); the `markers` preset shows 14-16
 AUTO_MIN_MARKERS = 4
-#: ``"auto"`` looks at the first frames, then at two in a row every this many
-AUTO_FIRST_FRAMES = 4
+#: ``"auto"`` looks at the first frames, then at one every this many (a search costs about
+#: 30 ms at 1280x720: 3 in a 60-frame clip)
+AUTO_FIRST_FRAMES = 2
 AUTO_INTERVAL = 30
 
 
@@ -163,8 +164,8 @@ class MarkerSearch:
     """Finds which ArUco dictionary, if any, the belt's markers are printed in
     (:data:`AUTO_DICTIONARIES`, in one detection: ``detectMarkersMultiDict``).
 
-    It looks at the first :data:`AUTO_FIRST_FRAMES` frames offered, then at two in a row
-    every :data:`AUTO_INTERVAL`, and takes a dictionary once a frame shows
+    It looks at the first :data:`AUTO_FIRST_FRAMES` frames offered, then at one every
+    :data:`AUTO_INTERVAL`, and takes a dictionary once a frame shows
     :data:`AUTO_MIN_MARKERS` of its markers (distinct ids) in the ROI. Markers fewer or
     sparser than that are not found: name their dictionary.
 
@@ -198,7 +199,7 @@ class MarkerSearch:
         """
         k = self._offered
         self._offered += 1
-        if self.found is not None or not (k < AUTO_FIRST_FRAMES or k % AUTO_INTERVAL in (0, 1)):
+        if self.found is not None or not (k < AUTO_FIRST_FRAMES or k % AUTO_INTERVAL == 0):
             return self.found
         self.frames_searched += 1
         corners, ids, _, which = self._detector.detectMarkersMultiDict(as_gray(frame))

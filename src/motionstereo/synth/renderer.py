@@ -583,6 +583,19 @@ class Renderer:
             self._view_rays_cache[key] = _rays_from(pose, self._rays_cam(ss).reshape(-1, 3))
         return self._view_rays_cache[key]
 
+    def flicker_gain(self, t_start_s: float) -> np.ndarray:
+        """``(H,)`` brightness of every sensor row for a capture starting at ``t_start_s``
+        under the scene's flickering light (``camera.flicker_amplitude`` at
+        ``flicker_hz``): ``1 + a sin(2 pi f t) sinc(f e)``, the sine averaged over the
+        row's exposure ``e`` about its mid-instant ``t``; ones for a steady light."""
+        cam = self.scene["camera"]
+        amplitude, f_hz = float(cam["flicker_amplitude"]), float(cam["flicker_hz"])
+        t_rows = self.row_times_s(t_start_s)
+        if amplitude == 0 or f_hz == 0:
+            return np.ones_like(t_rows)
+        return 1.0 + amplitude * np.sinc(f_hz * self.exposure_s) * np.sin(
+            2 * np.pi * f_hz * t_rows)
+
     # ------------------------------------------------------------------ rendering
     def render(
         self, t_start_s: float, *, view: str = "left", frame_index: int = 0
@@ -623,6 +636,7 @@ class Renderer:
                               belt_mm=np.repeat(self.profile.travel_mm(t_rows), w))
             truth = tuple(a.reshape(h, w) for a in out[1:])
         image = accum.mean(axis=(1, 3)) / n_blur
+        image *= self.flicker_gain(t_start_s)[:, None, None].astype(np.float32)
         defocus_px = float(self.scene["camera"]["defocus_px"])
         if defocus_px > 0:  # a lens out of focus (or a misted housing): a Gaussian spread
             image = cv2.GaussianBlur(image, (0, 0), defocus_px, borderType=cv2.BORDER_REFLECT)

@@ -48,6 +48,12 @@ DEFAULTS: dict[str, Any] = {
         # a lens out of focus (or spray on the housing): each frame spread by a Gaussian of
         # this sigma, px, before the sensor's noise (0: sharp)
         "defocus_px": 0.0,
+        # lights on mains power (fluorescent tubes, LEDs on cheap drivers) flicker at twice
+        # the mains frequency: each row's brightness scaled by 1 + amplitude * sin(2 pi f t)
+        # averaged over its exposure, t its exposure's mid-instant (a rolling shutter shows
+        # moving bands, a global one a frame-to-frame change); 0: steady light
+        "flicker_amplitude": 0.0,
+        "flicker_hz": 100.0,
         "read_noise_dn": 1.0,
         "shot_noise_gain_dn": 0.04,
         "vignetting": 0.15,
@@ -309,6 +315,10 @@ def validate_scene(scene: dict, *, source: str = "scene") -> None:
     _check(int(cam["supersample"]) in (1, 2, 3, 4), "camera.supersample must be 1..4")
     _check(_is_number(cam["defocus_px"]) and 0 <= cam["defocus_px"] <= 20,
            "camera.defocus_px must be a number from 0 to 20 (px)")
+    _check(_is_number(cam["flicker_amplitude"]) and 0 <= cam["flicker_amplitude"] < 1,
+           "camera.flicker_amplitude must be a number in [0, 1)")
+    _check(_is_number(cam["flicker_hz"]) and cam["flicker_hz"] >= 0,
+           "camera.flicker_hz must be a number >= 0 (Hz)")
     n = 4 if cam["model"] == "fisheye" else 5
     _check(len(cam["distortion"]) in ((4,) if n == 4 else (4, 5, 8)), "camera.distortion size")
     belt = scene["belt"]
