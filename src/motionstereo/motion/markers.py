@@ -101,11 +101,10 @@ class MarkerDetector:
         roi: Roi | None = None,
     ) -> MarkerObservation:
         """Markers in one aligned frame; those whose centre lies outside the ROI, and those
-        the foreground
-        touches beyond the marker itself, are dropped (an object over a marker moves its
-        apparent corners). A foreground region that lies within a marker (grown by
-        :data:`MARKER_GROW` of its side) is the marker, seen by a segmenter as an object: the
-        marker is kept and the region returned as ``on_markers``.
+        the foreground touches beyond the marker itself, are dropped (an object over a
+        marker moves its apparent corners). A foreground region that lies within a marker
+        (grown by :data:`MARKER_GROW` of its side) is the marker, seen by a segmenter as an
+        object: the marker is kept and the region returned as ``on_markers``.
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned image.
@@ -139,9 +138,7 @@ class MarkerDetector:
             ids, c = ids[keep], c[keep]
         if foreground is None or len(ids) == 0:
             return MarkerObservation(ids, c)
-        fg = np.asarray(foreground)
-        objects = fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
-        keep, on_markers = markers_clear_of_objects(c, objects)
+        keep, on_markers = markers_clear_of_objects(c, _objects(foreground))
         return MarkerObservation(ids[keep], c[keep], on_markers if on_markers.any() else None)
 
 
@@ -222,6 +219,13 @@ class MarkerSearch:
 MARKER_GROW = 0.15
 #: the least growth of a marker's quad, px
 MARKER_GROW_PX = 3
+
+
+def _objects(foreground: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool objects of a foreground map: a boolean map as it is; a label map's
+    non-zero labels but ``STATIC_LABEL`` (the static surroundings)."""
+    fg = np.asarray(foreground)
+    return fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
 
 
 def _quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
@@ -325,9 +329,8 @@ class LostMarkers:
                          if q[:, 0].max() >= 0 and q[:, 0].min() < width_px}
         if foreground is None or not self.quads_px:
             return curr
-        fg = np.asarray(foreground)
-        objects = fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
-        keep, lost = markers_clear_of_objects(np.stack(list(self.quads_px.values())), objects)
+        keep, lost = markers_clear_of_objects(np.stack(list(self.quads_px.values())),
+                                              _objects(foreground))
         if not (keep.any() and lost.any()):
             return curr
         on_markers = lost if curr.on_markers is None else curr.on_markers | lost
