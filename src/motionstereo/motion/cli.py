@@ -230,6 +230,10 @@ def _report(out: Path, motion: Any, timing: Any, source: Any, caught: list) -> N
           f"{timing.n_dropped} dropped frame(s)"
           + (f", {timing.n_repeated} repeated" if timing.n_repeated else "")
           + (" [timestamps rewritten]" if timing.timestamps_rewritten else ""))
+    search = getattr(motion, "marker_search", None)
+    if search is not None and search.found is not None:
+        _log.info("note: belt markers found (%s, from frame %d): the travel is measured on "
+                  "them", search.found, search.found_at)
     if timing.method == "nominal":
         _log.info("note: the timestamps were rewritten, so the frame interval is the nominal "
                   "one; give --belt-speed-mm-s to measure it from the belt")
