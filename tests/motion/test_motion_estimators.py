@@ -365,3 +365,22 @@ def test_a_static_bar_over_a_plain_belt_does_not_stop_the_objects_travel(bar_lab
     # a belt that stopped (everything at zero shift) still reads zero: no moving mode
     still = KeypointTravelEstimator().estimate(on_all[0], on_all[0])
     assert still.ok and abs(still.travel_px) < 0.05 and not still.reason, still
+
+
+@pytest.mark.parametrize("coverage", [0.2, 0.4])
+def test_a_cross_check_pulled_by_unmasked_objects_keeps_the_keypoints(coverage: float) -> None:
+    """No foreground given (``belt-motion`` without masks): the dense correlation averages in
+    the objects, which move 10 % faster, and disagrees with the keypoints' histogram mode by
+    far more than either's uncertainty; the keypoints' travel is kept and its uncertainty
+    covers half the disagreement (the smaller uncertainty, the dense one's, was kept, 0.25-0.6
+    px long)."""
+    f0, f1, _, _ = pair_with_objects((240, 480), 13.3, coverage=coverage, object_gain=1.1,
+                                     seed=3)
+    motion = BeltMotion(cross_check=True)
+    assert motion.measure(f0) is None
+    est = motion.measure(f1)
+    assert est.ok and est.source == "keypoints" and "disagree" in est.reason
+    disagreement = float(est.reason.split("disagree by ")[1].split(" px")[0])
+    assert disagreement > 0.2
+    assert abs(est.travel_px - 13.3) < 0.01
+    assert est.sigma_px >= disagreement / 2 - 0.001  # (the note rounds to 0.001 px)

@@ -119,6 +119,30 @@ def test_white_belt_with_markers(tmp_path_factory) -> None:
 
 
 @pytest.mark.slow
+def test_belt_motion_cli_finds_markers_past_the_rois_inset(tmp_path_factory,
+                                                           tmp_path: Path) -> None:
+    """``belt-motion`` with the default ``--markers auto`` on a belt whose ROI stops 15 mm
+    inside its edges, as the renderer's exact calibration does: the markers along the edges
+    reach past it. Its frames were cropped to the ROI, so none was decoded and the travel
+    came from the phase correlation and the objects; they now hold room across the belt."""
+    from motionstereo.cli import main
+
+    out = render("markers", tmp_path_factory.mktemp("synth") / "markers-cli",
+                 {"frames": 6, "objects": [], "camera": {
+                     "image_size": [640, 360], "focal_px": [500.0, 500.0],
+                     "principal_point_px": [320.9, 178.65], "motion_blur_samples": 1}})
+    save_belt(truth_geometry(out, margin_mm=15.0), tmp_path / "belt.yaml")
+    csv_path = tmp_path / "motion.csv"
+    assert main(["belt-motion", str(out / "clip.mp4"), "--camera", str(out / "camera.yaml"),
+                 "--belt", str(tmp_path / "belt.yaml"), "--out", str(csv_path),
+                 "--quiet"]) == 0
+    rows = list(csv.DictReader(open(csv_path, newline="")))
+    assert [r["source"] for r in rows[1:]] == ["markers"] * 5
+    mm = np.array([float(r["travel_mm"]) for r in rows[1:]])
+    np.testing.assert_allclose(mm, np.diff(read_frames_csv(out)["belt_mid_mm"]), atol=0.15)
+
+
+@pytest.mark.slow
 def test_plain_belt_without_markers_warns(tmp_path_factory) -> None:
     out = render("markers", tmp_path_factory.mktemp("synth") / "plain",
                  {"frames": 10, "objects": [], "belt": {"markers": None}, "camera": {

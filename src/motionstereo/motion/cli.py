@@ -20,6 +20,7 @@ import logging
 import math
 import warnings
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,11 @@ from motionstereo.video.interlace import INTERLACE_MODES, first_fields, raw_regi
 from motionstereo.video.source import open_source
 
 _log = logging.getLogger(__name__)
+
+#: room across the belt ROI the frames hold when markers are looked for: markers along the
+#: belt's edges reach past the ROI's inset (the renderer's exact ROI stops 15 mm inside the
+#: belt; `markers` has 40 mm markers centred 32 mm in)
+MARKER_ROOM_MM = 60.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,12 +87,16 @@ def run(args: argparse.Namespace) -> int:
     geometry, aligner, source, masks_dir = _open_inputs(args)
     px_per_mm = float(geometry.px_per_mm)
     markers = None if args.markers.lower() == "none" else args.markers
-    motion = BeltMotion(marker_dictionary=markers, cross_check=not args.no_cross_check)
+    view = aligner.geometry.roi  # the belt ROI and, with markers, the room across it
+    x, y, w, h = geometry.roi
+    belt_in_view = (x - view[0], y - view[1], w, h) if markers else None
+    motion = BeltMotion(marker_dictionary=markers, cross_check=not args.no_cross_check,
+                        roi=belt_in_view)
     progress = ProgressReporter("belt-motion")
     with warnings.catch_warnings(record=True) as caught, progress:
         warnings.simplefilter("always")
-        times, estimates, bands = _measure(args, source, motion, aligner, geometry.roi,
-                                           masks_dir, progress)
+        times, estimates, bands = _measure(args, source, motion, aligner, view,
+                                           masks_dir, progress, belt_roi=belt_in_view)
     if len(times) < 2:
         raise InputError("need at least two frames", args.clip)
 
@@ -121,7 +131,12 @@ def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path
                                      allow_other_camera=args.allow_other_camera)
     if other_camera:
         _log.warning("%s", other_camera)
-    aligner = FrameAligner(geometry, crop_to_roi=True)
+    # markers along the belt's edges reach past its ROI's inset: with markers the frames
+    # hold the belt ROI and MARKER_ROOM_MM across it (measured on the ROI alone)
+    view = geometry
+    if args.markers.lower() != "none":
+        view = replace(geometry, roi=_with_room_across(geometry, MARKER_ROOM_MM))
+    aligner = FrameAligner(view, crop_to_roi=True)
     source = open_source(args.clip, **folder_timing(args).as_kwargs())
     if source.size is None:  # an image folder: the first image of another size is named
         source.expect_size(camera.image_size, "the camera's frames")
@@ -142,11 +157,24 @@ def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path
     return geometry, aligner, source, masks_dir
 
 
+def _with_room_across(geometry: Any, room_mm: float) -> tuple[int, int, int, int]:
+    """The belt ROI grown by ``room_mm`` on both sides across the belt (rows of the aligned
+    image), within the aligned image."""
+    x, y, w, h = geometry.roi
+    room = round(room_mm * float(geometry.px_per_mm))
+    top = max(y - room, 0)
+    bottom = min(y + h + room, int(geometry.aligned_size[1]))
+    return (x, top, w, bottom - top)
+
+
 def _measure(
     args: argparse.Namespace, source: Any, motion: Any, aligner: FrameAligner,
     roi: tuple[int, int, int, int], masks_dir: Path | None, progress: ProgressReporter,
+    *, belt_roi: tuple[int, int, int, int] | None = None,
 ) -> tuple[list[float], list, list[tuple[int, np.ndarray, np.ndarray]]]:
-    """The belt-motion loop over the clip (:func:`~motionstereo.motion.loop.measure_clip`).
+    """The belt-motion loop over the clip (:func:`~motionstereo.motion.loop.measure_clip`):
+    ``roi`` is the part of the aligned image the frames hold, ``belt_roi`` the belt's within
+    them (None: all of them); beyond the belt the label map is static.
 
     Returns:
         ``(times, estimates, bands)``: recorded times (s), one travel estimate per frame
@@ -154,6 +182,11 @@ def _measure(
         measured frame (``(frame, travel_px, sigma_px)``).
     """
     usable = _roi_crop(aligner.valid_mask, roi, aligner)
+    if belt_roi is not None:
+        bx, by, bw, bh = belt_roi
+        on_belt = np.zeros(usable.shape, bool)
+        on_belt[by : by + bh, bx : bx + bw] = True
+        usable = usable & on_belt
 
     def labels(i: int, aligned: np.ndarray, _travel_px: float | None) -> np.ndarray:
         # label map: 0 belt, 1..254 objects, 255 static (outside the camera's view)
@@ -184,10 +217,13 @@ def _measure(
                        est.reason if est is not None else "no estimate")
         if args.estimate_line_time:
             if rec.measured and prev is not None:
-                travel_b, sigma_b, _ = band_travels(prev.gray, rec.gray, n_bands=8,
+                # the bands split the belt's rows (not the room across it)
+                rows = (slice(belt_roi[1], belt_roi[1] + belt_roi[3]) if belt_roi is not None
+                        else slice(None))
+                travel_b, sigma_b, _ = band_travels(prev.gray[rows], rec.gray[rows], n_bands=8,
                                                     initial_px=est.travel_px,
-                                                    foreground_prev=prev.labels != 0,
-                                                    foreground_curr=rec.labels != 0)
+                                                    foreground_prev=prev.labels[rows] != 0,
+                                                    foreground_curr=rec.labels[rows] != 0)
                 bands.append((i, travel_b, sigma_b))
             prev = rec
         progress("frames", i + 1, declared)

@@ -478,7 +478,7 @@ class BeltMotion:
         that lie on a plain belt's objects is theirs (:meth:`_on_missed_objects`)."""
         kp, inliers_px = self.keypoints.estimate_with_inliers(p_feats, feats)
         est = self._checked_keypoint_travel(p_frame, frame, p_fg, fg, kp, notes,
-                                            tracked=tracked)
+                                            tracked=tracked, inliers_px=inliers_px)
         if est is not None and est.source == SOURCE_KEYPOINTS:
             missed = self._on_missed_objects(frame, fg, est, inliers_px)
             if missed is not None and abs(missed.travel_px) < self.static_px:
@@ -507,10 +507,10 @@ class BeltMotion:
     def _checked_keypoint_travel(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
         fg: np.ndarray | None, kp: TravelEstimate, notes: list[str],
-        *, tracked: TravelEstimate | None = None,
+        *, tracked: TravelEstimate | None = None, inliers_px: np.ndarray | None = None,
     ) -> TravelEstimate | None:
-        """:meth:`_keypoint_travel` of the keypoints' estimate ``kp``, before the test of
-        where its inliers lie."""
+        """:meth:`_keypoint_travel` of the keypoints' estimate ``kp`` (its inliers at
+        ``inliers_px``), before the test of where its inliers lie."""
         if kp.ok and tracked is not None and tracked.ok:
             # the check of the dense tracking, every keypoint_interval frames
             diff = tracked.travel_px - kp.travel_px
@@ -527,8 +527,8 @@ class BeltMotion:
             kp = TravelEstimate(kp.travel_px, kp.dv_px, kp.sigma_px, kp.n_inliers, kp.source,
                                 True, f"dense tracking: {tracked.reason}")
         if kp.ok:
-            return kp if not self.cross_check else self._cross_checked(p_frame, frame, p_fg,
-                                                                       fg, kp)
+            return kp if not self.cross_check else self._cross_checked(
+                p_frame, frame, p_fg, fg, kp, inliers_px)
         notes.append(f"keypoints: {kp.reason}")
         self._warn("keypoints", f"keypoints failed on the belt ({kp.reason}); "
                    "falling back to dense correlation (plain belt? consider markers)")
@@ -558,11 +558,18 @@ class BeltMotion:
 
     def _cross_checked(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
-        fg: np.ndarray | None, kp: TravelEstimate,
+        fg: np.ndarray | None, kp: TravelEstimate, inliers_px: np.ndarray | None = None,
     ) -> TravelEstimate:
         """The keypoints' travel ``kp`` cross-checked by the dense estimator started from it:
-        a disagreement beyond ``cross_check_px`` is noted and the estimate with the smaller
-        uncertainty kept."""
+        a disagreement beyond ``cross_check_px`` is noted. Where the two agree within their
+        uncertainties the one with the smaller is kept. Where they do not, one is biased by
+        the objects riding on the belt: the dense correlation, which averages every pixel it
+        is given, when the keypoints (their histogram mode) lie on the belt; the keypoints
+        when they lie on a plain belt's objects (:meth:`_on_missed_objects`' test). The other
+        is kept; the keypoints' with their uncertainty widened to half the disagreement.
+        (`lab-sd` through ``belt-motion`` without masks: the dense travel, 0.10-0.13 px long
+        on one frame, 40 of its sigmas, was kept as the smaller uncertainty; on `sea` the
+        dense travel, on the belt's faint texture, is the one kept.)"""
         dense = self.phase.estimate_frames(
             p_frame, frame, foreground_prev=p_fg, foreground_curr=fg, roi=self.roi,
             initial_px=kp.travel_px,
@@ -570,13 +577,22 @@ class BeltMotion:
         if not dense.ok:
             return kp
         diff = dense.travel_px - kp.travel_px
-        best = dense if dense.sigma_px < kp.sigma_px else kp
-        if abs(diff) > self.cross_check_px:
-            note = (f"keypoints and dense disagree by {diff:+.3f} px "
-                    f"(kept {best.source})")
-            return TravelEstimate(best.travel_px, best.dv_px, best.sigma_px,
-                                  best.n_inliers, best.source, True, note)
-        return kp
+        if abs(diff) <= self.cross_check_px:
+            return kp
+        consistent = abs(diff) <= 3.0 * math.hypot(dense.sigma_px, kp.sigma_px)
+        if consistent:
+            best = dense if dense.sigma_px < kp.sigma_px else kp
+        else:
+            on_objects = inliers_px is not None and check_keypoints_on_belt(
+                as_gray(frame), belt_pixels(np.shape(frame)[:2], foreground=fg, roi=self.roi,
+                                            dilate_px=self.keypoints.mask_margin_px),
+                inliers_px).on_objects
+            best = dense if on_objects else kp
+        sigma = best.sigma_px if consistent or best is dense else max(kp.sigma_px,
+                                                                      abs(diff) / 2)
+        note = f"keypoints and dense disagree by {diff:+.3f} px (kept {best.source})"
+        return TravelEstimate(best.travel_px, best.dv_px, sigma, best.n_inliers, best.source,
+                              True, note)
 
     def _fallback_travel(
         self, p_frame: np.ndarray, frame: np.ndarray, p_fg: np.ndarray | None,
