@@ -114,3 +114,20 @@ def test_belt_motion_auto_measures_travel_on_the_markers() -> None:
     for est in estimates[1:]:
         assert est.ok and est.source == "markers"
         assert abs(est.travel_px - 7.0) < 0.05
+
+
+def test_the_runs_belt_columns_give_markers_in_the_whole_frames_coordinates() -> None:
+    """The run measures the travel on the belt ROI's columns of a wider grid
+    (``_OnBeltColumns``): the markers' pixels come back in the whole frame, where the label
+    map they clear lies."""
+    from motionstereo.pipeline.monocular import _OnBeltColumns
+
+    belt = _belt(width=640)
+    frame = np.full((200, 840), BELT_DN, np.uint8)
+    frame[:, 100:740] = belt
+    labels = _threshold_labels(frame)
+    columns = _OnBeltColumns(BeltMotion(marker_dictionary="DICT_4X4_100"), slice(100, 740))
+    obs = columns.observe(frame, foreground=labels)
+    assert sorted(obs.markers.ids.tolist()) == [0, 1, 2, 3, 4]
+    assert obs.markers.on_markers.shape == frame.shape
+    assert np.array_equal(obs.markers.on_markers, labels != 0)
