@@ -23,13 +23,23 @@ from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
+#: the preset as it is, and at 640x360 (27 px markers: their regions, grown by the
+#: segmenter's margin and the motion blur, reached 4-6 px past the quads along the travel and
+#: were taken for objects over them until the quads were grown by 6 px more)
+#: (frames, camera, the apex's bound, mm: at 640x360 the pyramid's apex reads 131-133 mm, as
+#: on `lab-sd`)
+CAMERAS = {"1280x720": (8, {"motion_blur_samples": 1}, 7.0),
+           "640x360": (10, {"image_size": [640, 360], "focal_px": [500.0, 500.0],
+                            "principal_point_px": [320.9, 178.65]}, 10.0)}
+
 
 @pytest.mark.slow
+@pytest.mark.parametrize("size", list(CAMERAS))
 def test_a_belt_with_markers_is_measured_on_them_and_they_are_no_objects(
-        tmp_path: Path) -> None:
+        tmp_path: Path, size: str) -> None:
     clip, out = tmp_path / "clip", tmp_path / "out"
-    render_clip(load_scene("markers", {"frames": 8, "camera": {"motion_blur_samples": 1}}),
-                clip)
+    frames, camera, apex_mm = CAMERAS[size]
+    render_clip(load_scene("markers", {"frames": frames, "camera": camera}), clip)
     geometry = true_belt_geometry(clip)
     summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
         write_clouds=False), segmenter=make_segmenter_for("threshold", geometry))
@@ -52,8 +62,8 @@ def test_a_belt_with_markers_is_measured_on_them_and_they_are_no_objects(
     objects = list(csv.DictReader(open(out / "objects.csv", newline="")))
     assert Counter(o["pair"] for o in objects) == Counter({r["pair"]: 1 for r in rows})
     whole = [o for o in objects if o["whole_in_view"] == "True"]
-    assert whole
+    assert whole, objects
     for o in whole:
         assert abs(float(o["length_mm"]) - 190.0) < 4.0, o
         assert abs(float(o["width_mm"]) - 190.0) < 4.0, o
-        assert abs(float(o["max_height_mm"]) - 140.0) < 7.0, o
+        assert abs(float(o["max_height_mm"]) - 140.0) < apex_mm, o

@@ -213,12 +213,14 @@ class MarkerSearch:
         return self.found
 
 
-#: a foreground region within a marker's quad grown by this fraction of its side (and
-#: :data:`MARKER_GROW_PX`) is the marker itself: its quiet zone, blur and the segmenter's
+#: a foreground region within a marker's quad grown by this fraction of its side plus
+#: :data:`MARKER_GROW_PX` is the marker itself: its quiet zone, blur and the segmenter's
 #: margin reach that far
 MARKER_GROW = 0.15
-#: the least growth of a marker's quad, px
-MARKER_GROW_PX = 3
+#: growth of a marker's quad beyond :data:`MARKER_GROW` of its side, px: the segmenter's
+#: margin (3 px) and the motion blur along the travel (the `markers` preset at 640x360, 27 px
+#: markers: their regions reached 4-6 px past the quad along the travel, 3 across)
+MARKER_GROW_PX = 6
 
 
 def _objects(foreground: np.ndarray) -> np.ndarray:
@@ -246,8 +248,8 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
     """Which markers no object touches, and the foreground that is the markers themselves.
 
     A marker is kept when every foreground region (8-connected) that reaches its quad or
-    the two pixels around it lies inside the quad grown by :data:`MARKER_GROW` of its side:
-    such a region is the printed marker, not an object over it.
+    the two pixels around it lies inside the quad grown by :data:`MARKER_GROW` of its side
+    and :data:`MARKER_GROW_PX`: such a region is the printed marker, not an object over it.
 
     Args:
         corners_px: ``(N, 4, 2)`` marker corners, px.
@@ -268,7 +270,7 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
     h, w = fg.shape
     for k, quad in enumerate(corners_px):
         side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
-        grow = max(MARKER_GROW * side, float(MARKER_GROW_PX))
+        grow = MARKER_GROW * side + MARKER_GROW_PX
         x0, y0 = (max(int(v - grow) - 2, 0) for v in quad.min(axis=0))
         x1, y1 = (int(v + grow) + 3 for v in quad.max(axis=0))
         window = (slice(y0, min(y1, h)), slice(x0, min(x1, w)))
