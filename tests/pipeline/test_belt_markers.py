@@ -23,11 +23,10 @@ from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
 
-#: the preset as it is, and at 640x360 (27 px markers: their regions, grown by the
-#: segmenter's margin and the motion blur, reached 4-6 px past the quads along the travel and
-#: were taken for objects over them until the quads were grown by 6 px more)
-#: (frames, camera, the apex's bound, mm: at 640x360 the pyramid's apex reads 131-133 mm, as
-#: on `lab-sd`)
+#: (frames, camera, the apex's bound in mm) of the preset as it is and at 640x360: its 27 px
+#: markers' regions, grown by the segmenter's margin and the motion blur, reached 4-6 px past
+#: the quads along the travel and were taken for objects over them until the quads were
+#: grown by 6 px more; the pyramid's apex reads 131-133 mm there, as on `lab-sd`
 CAMERAS = {"1280x720": (8, {"motion_blur_samples": 1}, 7.0),
            "640x360": (10, {"image_size": [640, 360], "focal_px": [500.0, 500.0],
                             "principal_point_px": [320.9, 178.65]}, 10.0)}
