@@ -86,11 +86,10 @@ def run(args: argparse.Namespace) -> int:
     """Run the sub-command; returns the exit code."""
     geometry, aligner, source, masks_dir = _open_inputs(args)
     px_per_mm = float(geometry.px_per_mm)
-    markers = None if args.markers.lower() == "none" else args.markers
     view = aligner.geometry.roi  # the belt ROI and, with markers, the room across it
     x, y, w, h = geometry.roi
-    belt_in_view = (x - view[0], y - view[1], w, h) if markers else None
-    motion = BeltMotion(marker_dictionary=markers, cross_check=not args.no_cross_check,
+    belt_in_view = (x - view[0], y - view[1], w, h) if _wants_markers(args) else None
+    motion = BeltMotion(marker_dictionary=args.markers, cross_check=not args.no_cross_check,
                         roi=belt_in_view)
     progress = ProgressReporter("belt-motion")
     with warnings.catch_warnings(record=True) as caught, progress:
@@ -134,7 +133,7 @@ def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path
     # markers along the belt's edges reach past its ROI's inset: with markers the frames
     # hold the belt ROI and MARKER_ROOM_MM across it (measured on the ROI alone)
     view = geometry
-    if args.markers.lower() != "none":
+    if _wants_markers(args):
         view = replace(geometry, roi=_with_room_across(geometry, MARKER_ROOM_MM))
     aligner = FrameAligner(view, crop_to_roi=True)
     source = open_source(args.clip, **folder_timing(args).as_kwargs())
@@ -155,6 +154,11 @@ def _open_inputs(args: argparse.Namespace) -> tuple[Any, FrameAligner, Any, Path
     if masks_dir is not None and not masks_dir.is_dir():
         raise InputError("mask folder not found", masks_dir)
     return geometry, aligner, source, masks_dir
+
+
+def _wants_markers(args: argparse.Namespace) -> bool:
+    """Whether markers are looked for (``--markers`` not ``none``)."""
+    return args.markers.lower() != "none"
 
 
 def _with_room_across(geometry: Any, room_mm: float) -> tuple[int, int, int, int]:

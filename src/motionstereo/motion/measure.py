@@ -156,7 +156,8 @@ class BeltMotion:
         roi: ``(x0, y0, w, h)`` measurement region of the aligned image (default: all).
         marker_dictionary: ArUco dictionary of belt markers (e.g. ``"DICT_4X4_100"``);
             ``"auto"``: looked for (:class:`~motionstereo.motion.markers.MarkerSearch`) and
-            used once found (:attr:`marker_dictionary`); None disables markers.
+            used once found (:attr:`marker_dictionary`); None or ``"none"`` disables
+            markers.
         use_keypoints: try SIFT + FLANN keypoints.
         cross_check: run the dense estimator from the keypoints' travel as a cross-check.
         cross_check_px: disagreement (px) that is reported in ``reason``.
@@ -202,9 +203,9 @@ class BeltMotion:
         self.object_fallback = bool(fallbacks.object_fallback)
         self.object_bias = float(fallbacks.object_bias)
         self.roi = roi
-        auto = isinstance(marker_dictionary, str) and marker_dictionary.lower() == "auto"
-        self.marker_search = MarkerSearch() if auto else None
-        self.markers = (MarkerDetector(marker_dictionary) if marker_dictionary and not auto
+        name = (marker_dictionary or "none").lower()
+        self.marker_search = MarkerSearch() if name == "auto" else None
+        self.markers = (MarkerDetector(marker_dictionary) if name not in ("auto", "none")
                         else None)
         self._lost_markers = LostMarkers()
         self.use_keypoints = bool(use_keypoints)
@@ -588,8 +589,9 @@ class BeltMotion:
                                             dilate_px=self.keypoints.mask_margin_px),
                 inliers_px).on_objects
             best = dense if on_objects else kp
-        sigma = best.sigma_px if consistent or best is dense else max(kp.sigma_px,
-                                                                      abs(diff) / 2)
+        sigma = best.sigma_px
+        if best is kp and not consistent:
+            sigma = max(kp.sigma_px, abs(diff) / 2)
         note = f"keypoints and dense disagree by {diff:+.3f} px (kept {best.source})"
         return TravelEstimate(best.travel_px, best.dv_px, sigma, best.n_inliers, best.source,
                               True, note)

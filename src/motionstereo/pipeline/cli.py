@@ -169,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
             report=not args.no_report and truth is None, inputs=inputs,
             baseline_mm=args.baseline_mm, preset=args.preset,
             min_height_mm=args.min_height_mm, max_height_mm=args.max_height_mm,
-            markers=None if args.markers.lower() == "none" else args.markers,
+            markers=args.markers,
             line_time_s=line_time_s, max_pairs=args.max_pairs,
             pair_stride=args.pair_stride, clouds=clouds, products=args.products,
             png_compression=args.png_compression,

@@ -228,8 +228,8 @@ class PipelineConfig:
         paint_belt: paint belt pixels with the shared texture (zero residual disparity).
         markers: ArUco dictionary of belt markers, e.g. ``"DICT_4X4_100"``; ``"auto"``
             (default): looked for in the first frames and every 30th
-            (:class:`~motionstereo.motion.markers.MarkerSearch`), used once found; None: no
-            markers. Markers found are belt, whatever the segmenter calls them.
+            (:class:`~motionstereo.motion.markers.MarkerSearch`), used once found; None or
+            ``"none"``: no markers. Markers found are belt, whatever the segmenter calls them.
         line_time_s: rolling-shutter line time (None or 0: global shutter).
         max_pairs: stop after this many pairs.
         motion_features: SIFT features per frame for the belt travel (None: one per 500 px
@@ -360,7 +360,7 @@ class PipelineConfig:
         if self.motion_detect_scale is not None and not 0.1 <= self.motion_detect_scale <= 1:
             raise InputError(f"motion_detect_scale must lie in [0.1, 1], got "
                              f"{self.motion_detect_scale}")
-        if self.markers is not None and str(self.markers).lower() != "auto":
+        if self.markers is not None and str(self.markers).lower() not in ("auto", "none"):
             try:
                 MarkerDetector(self.markers)
             except InputError as exc:
