@@ -1,6 +1,7 @@
 """Printed belt markers are belt: a segmenter that calls them objects is overruled where the
-foreground is confined to a marker (seen, or lost from view as it leaves it), never where an
-object touches one; ``"auto"`` finds the markers' dictionary.
+foreground is confined to a marker (seen, or lost from view as it leaves it), and on the
+quad of a marker an object lies beside, never where an object covers one or on a tag printed
+on an object; ``"auto"`` finds the markers' dictionary.
 
 The frames are drawn here: markers of known ids at known places on a plain belt, shifted by
 a known travel, with a foreground that is what a colour threshold makes of them (their dark
@@ -15,8 +16,8 @@ import numpy as np
 from motionstereo.motion.markers import (
     AUTO_FIRST_FRAMES,
     AUTO_INTERVAL,
-    LostMarkers,
     MarkerDetector,
+    MarkerMemory,
     MarkerSearch,
 )
 from motionstereo.motion.measure import STATIC_LABEL, BeltMotion
@@ -76,7 +77,7 @@ def test_a_marker_an_object_touches_stays_the_objects() -> None:
 def test_markers_leaving_the_view_stay_belt() -> None:
     """Marker 4 (x 500..548) leaves the 560 px view at 12 px a frame: cut by the edge it is
     not decoded, and its part in view is predicted from its last sighting."""
-    detector, lost = MarkerDetector("DICT_4X4_100"), LostMarkers()
+    detector, lost = MarkerDetector("DICT_4X4_100"), MarkerMemory()
     cut_frames = 0
     for k in range(8):
         frame = _belt(12 * k, width=560)
@@ -131,3 +132,74 @@ def test_the_runs_belt_columns_give_markers_in_the_whole_frames_coordinates() ->
     assert sorted(obs.markers.ids.tolist()) == [0, 1, 2, 3, 4]
     assert obs.markers.on_markers.shape == frame.shape
     assert np.array_equal(obs.markers.on_markers, labels != 0)
+
+
+def _with_object(frame: np.ndarray, box: tuple[int, int, int, int], *, tag: int | None = None,
+                 tag_at: tuple[int, int] = (0, 0)) -> np.ndarray:
+    """``frame`` with a dark object ``(x0, y0, x1, y1)`` drawn on it, and on that a marker
+    ``tag`` (4X4_100) at ``tag_at`` when given."""
+    out = frame.copy()
+    x0, y0, x1, y1 = box
+    out[y0:y1, x0:x1] = 90
+    if tag is not None:
+        d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_100)
+        u, v = tag_at
+        # a white quiet zone around it, as printed on a label
+        out[v - 8 : v + SIDE_PX + 8, u - 8 : u + SIDE_PX + 8] = BELT_DN
+        out[v : v + SIDE_PX, u : u + SIDE_PX] = (
+            cv2.aruco.generateImageMarker(d, tag, SIDE_PX) * 0.75 + 30).astype(np.uint8)
+    return out
+
+
+def _segmented(frame: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
+    """A segmenter's labels: the dark cells, and the object ``box`` whole, grown by a 3 px
+    margin (which joins the object to a marker 3 px beside it)."""
+    labels = _threshold_labels(frame)
+    x0, y0, x1, y1 = box
+    labels[y0:y1, x0:x1] = 1
+    return cv2.dilate(labels, np.ones((7, 7), np.uint8))
+
+
+def test_a_marker_an_object_lies_beside_is_belt_and_the_object_keeps_its_own_pixels() -> None:
+    """Marker 2 (x 260..308 at the start) with an object 3 px beside it: their regions
+    join, so the marker is not used for the travel, yet its quad is belt in every frame,
+    and none of the object's pixels is."""
+    detector, memory = MarkerDetector("DICT_4X4_100"), MarkerMemory()
+    for k in range(6):
+        box = (311 + 7 * k, 30, 368 + 7 * k, 110)
+        frame = _with_object(_belt(7 * k), box)
+        labels = _segmented(frame, box)
+        obs = memory.step(detector.detect(frame, foreground=labels), labels, width_px=640)
+        assert 2 not in obs.ids.tolist() and obs.touched_ids.tolist() == [2], k
+        quad = np.zeros_like(labels)
+        quad[40:88, 260 + 7 * k : 308 + 7 * k] = 1
+        assert obs.on_markers is not None
+        # every labelled pixel of the quad is belt (the marker's light cells were already)
+        assert (obs.on_markers | (labels == 0))[quad != 0].all(), k
+        x0, y0, x1, y1 = box
+        assert not obs.on_markers[y0:y1, x0:x1].any(), k
+    assert memory.touched_on_belt == {2}
+
+
+def test_a_tag_printed_on_an_object_stays_the_objects() -> None:
+    """Two parcels with tag 7 on them, moving 8 px a frame on a belt moving 7 (a parcel
+    about 90 mm tall under a camera 750 mm up): one tag in the middle of its parcel (the
+    outline encloses it: the object's from the first frame), one at its parcel's edge (not
+    enclosed: taken for belt until it has run ahead of the belt, from the second frame)."""
+    for tag_u, box_x0, first_judged in ((330, 300, 0), (322, 300, 2)):
+        detector, memory = MarkerDetector("DICT_4X4_100"), MarkerMemory()
+        for k in range(6):
+            box = (box_x0 + 8 * k, 30, box_x0 + 120 + 8 * k, 170)
+            if tag_u - box_x0 < 30:  # at the edge: the parcel lies to its right only
+                box = (tag_u + SIDE_PX + 8 + 8 * k, 30, tag_u + 160 + 8 * k, 170)
+            frame = _with_object(_belt(7 * k, ids=range(2)), box, tag=7,
+                                 tag_at=(tag_u + 8 * k, 60))
+            labels = _segmented(frame, box)
+            labels[52 : 60 + SIDE_PX + 8, tag_u - 8 + 8 * k : tag_u + SIDE_PX + 8 + 8 * k] = 1
+            obs = memory.step(detector.detect(frame, foreground=labels), labels, width_px=640)
+            assert obs.touched_ids.tolist() == [7], (tag_u, k)
+            tag = np.zeros(labels.shape, bool)
+            tag[60 : 60 + SIDE_PX, tag_u + 8 * k : tag_u + SIDE_PX + 8 * k] = True
+            if k >= first_judged:
+                assert obs.on_markers is None or not (obs.on_markers & tag).any(), (tag_u, k)
+        assert 7 not in memory.touched_on_belt

@@ -39,11 +39,18 @@ class MarkerObservation:
         on_markers: ``(H, W)`` bool, the foreground pixels that are the kept markers
             themselves (a segmenter that calls a printed marker an object), to be read as
             belt; None when no foreground was given or none lay on a marker.
+        touched_ids: ``(M,)`` int ids of the markers decoded whole but touched by the
+            foreground beyond themselves (an object beside a marker, or a tag printed on an
+            object): not used for the travel; :class:`MarkerMemory` tells which lie on the
+            belt.
+        touched_corners_px: ``(M, 4, 2)`` their corners.
     """
 
     ids: np.ndarray
     corners_px: np.ndarray
     on_markers: np.ndarray | None = None
+    touched_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    touched_corners_px: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 2)))
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
@@ -104,7 +111,8 @@ class MarkerDetector:
         the foreground touches beyond the marker itself, are dropped (an object over a
         marker moves its apparent corners). A foreground region that lies within a marker
         (grown by :data:`MARKER_GROW` of its side) is the marker, seen by a segmenter as an
-        object: the marker is kept and the region returned as ``on_markers``.
+        object: the marker is kept and the region returned as ``on_markers``. Those dropped
+        for the foreground's touch, decoded whole, are ``touched_ids``.
 
         Args:
             frame: ``(H, W)`` or ``(H, W, 3)`` aligned image.
@@ -139,7 +147,8 @@ class MarkerDetector:
         if foreground is None or len(ids) == 0:
             return MarkerObservation(ids, c)
         keep, on_markers = markers_clear_of_objects(c, _objects(foreground))
-        return MarkerObservation(ids[keep], c[keep], on_markers if on_markers.any() else None)
+        return MarkerObservation(ids[keep], c[keep], on_markers if on_markers.any() else None,
+                                 ids[~keep], c[~keep])
 
 
 #: the dictionaries ``"auto"`` looks for, each family's largest (its smaller dictionaries
@@ -286,24 +295,56 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
     return keep, on_markers
 
 
+#: a marker an object touches is printed on it (a tag on a parcel) when it moves further
+#: than the belt since its first sighting by more than this many px along the travel (a
+#: marker's centre, from its corners, scatters by up to 0.9 px at 27 px markers in H.264:
+#: the `markers` preset at 640x360) ...
+TOUCHED_TOLERANCE_PX = 1.0
+#: ... plus this fraction of the belt's travel since: a point h above the belt, Z below the
+#: camera, moves (Z / (Z - h)) times as far in the aligned image, so 0.006 is 4.5 mm at
+#: Z 750 mm (a tag on a 50 mm parcel is told after 16 px of travel, on a 20 mm one after 48)
+TOUCHED_TOLERANCE = 0.006
+#: ... or when the foreground encloses it: this share of the ring around it, beyond its own
+#: reach (:data:`MARKER_GROW`), is foreground (a marker beside an object has the object on
+#: one side, two in a corner)
+TOUCHED_ENCLOSED_SHARE = 0.6
+#: the pixels of a touched marker on the belt that become belt: its quad grown by this
+#: (px; its corners' precision and the blur), never the neighbour's pixels beyond
+TOUCHED_GROW_PX = 2.0
+
+
 @dataclass
-class LostMarkers:
-    """The markers seen earlier and lost since (cut by the view's edge as they leave it, a
-    marker under an object), where they are now: each one's last quad moved by the belt's
-    travel since (the markers seen in both of two frames give it). Their foreground, where
-    confined to them, is the markers' (:func:`markers_clear_of_objects`; a marker an object
-    covers stays the object's).
+class MarkerMemory:
+    """What the markers of earlier frames tell about the current one.
+
+    Markers lost from view (cut by the view's edge as they leave it, a marker under an
+    object): each one's last quad moved by the belt's travel since (the markers seen in both
+    of two frames give it). Their foreground, where confined to them, is the markers'
+    (:func:`markers_clear_of_objects`).
+
+    Markers an object touches (decoded whole, ``touched_ids``): one printed on an object (a
+    tag on a parcel) stands above the belt, so it moves further than the belt
+    (:data:`TOUCHED_TOLERANCE_PX`, :data:`TOUCHED_TOLERANCE`: then it stays the object's
+    from then on), and the object's outline encloses it (:data:`TOUCHED_ENCLOSED_SHARE`).
+    One that does neither lies on the belt beside the object, and its quad is belt.
 
     Attributes:
         quads_px: ``{id: (4, 2)}`` predicted corners of the markers lost.
+        touched_on_belt: ids of the touched markers on the belt (in the last frame).
     """
 
     quads_px: dict[int, np.ndarray] = field(default_factory=dict)
+    touched_on_belt: set[int] = field(default_factory=set)
     _last: MarkerObservation | None = None
+    #: id -> (centre at its first sighting, the belt's travel since), px
+    _touched: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    #: touched markers found to move further than the belt
+    _raised: set[int] = field(default_factory=set)
 
     def reset(self) -> None:
         """Forget the markers (e.g. after a cut in the video)."""
-        self.quads_px, self._last = {}, None
+        self.quads_px, self._last, self._touched = {}, None, {}
+        self.touched_on_belt, self._raised = set(), set()
 
     def step(self, curr: MarkerObservation, foreground: np.ndarray | None, *,
              width_px: int) -> MarkerObservation:
@@ -316,27 +357,91 @@ class LostMarkers:
             width_px: its width: quads wholly beyond it are forgotten.
 
         Returns:
-            ``curr`` with the foreground on the lost markers added to ``on_markers``.
+            ``curr`` with the foreground on the lost markers, and on the quads of the touched
+            markers on the belt, added to ``on_markers``.
         """
         last, self._last = self._last, curr
         travel = travel_from_markers(last, curr) if last is not None else None
-        if travel is None or not travel.ok:
-            self.quads_px = {}
+        shift = None if travel is None or not travel.ok else np.array(
+            [travel.travel_px, travel.dv_px])
+        if shift is None:
+            self.quads_px, self._touched, self._raised = {}, {}, set()
+        self._follow_touched(curr, shift)
+        self._touched = {i: (c, t) for i, (c, t) in self._touched.items()
+                         if -width_px <= c[0] + t[0] < 2 * width_px}
+        self._raised &= set(self._touched)
+        touched = _touched_quads(curr)
+        if shift is not None:
+            last_quads = {**last.as_dict(), **{i: q for i, q in _touched_quads(last).items()
+                                               if i in self.touched_on_belt}}
+            moved = {i: q + shift for i, q in {**self.quads_px, **last_quads}.items()
+                     if i not in curr.as_dict() and i not in touched}
+            self.quads_px = {i: q for i, q in moved.items()
+                             if q[:, 0].max() >= 0 and q[:, 0].min() < width_px}
+        if foreground is None:
             return curr
-        seen = curr.as_dict()
-        shift = np.array([travel.travel_px, travel.dv_px])
-        moved = {i: q + shift for i, q in {**self.quads_px, **last.as_dict()}.items()
-                 if i not in seen}
-        self.quads_px = {i: q for i, q in moved.items()
-                         if q[:, 0].max() >= 0 and q[:, 0].min() < width_px}
-        if foreground is None or not self.quads_px:
+        objects = _objects(foreground)
+        beside = {i for i, q in touched.items()
+                  if i not in self._raised and not _enclosed(objects, q)}
+        self.touched_on_belt = {i for i in self.touched_on_belt if i in self.quads_px} | beside
+        on_markers = np.zeros(objects.shape, bool)
+        for i, quad in {**self.quads_px, **touched}.items():
+            if i in self.touched_on_belt:
+                on_markers |= _quad_mask(objects.shape, quad, grow_px=TOUCHED_GROW_PX) != 0
+        on_markers &= objects
+        lost = {i: q for i, q in self.quads_px.items() if i not in self.touched_on_belt}
+        if lost:
+            keep, on_lost = markers_clear_of_objects(np.stack(list(lost.values())), objects)
+            if keep.any():
+                on_markers |= on_lost
+        if not on_markers.any():
             return curr
-        keep, lost = markers_clear_of_objects(np.stack(list(self.quads_px.values())),
-                                              _objects(foreground))
-        if not (keep.any() and lost.any()):
-            return curr
-        on_markers = lost if curr.on_markers is None else curr.on_markers | lost
+        if curr.on_markers is not None:
+            on_markers |= curr.on_markers
         return replace(curr, on_markers=on_markers)
+
+    def _follow_touched(self, curr: MarkerObservation, shift: np.ndarray | None) -> None:
+        """Move the touched markers' tracks by the belt's ``shift`` (None: start afresh) and
+        find those seen in ``curr`` that move further than the belt."""
+        if shift is not None:
+            self._touched = {i: (c, t + shift) for i, (c, t) in self._touched.items()}
+        for i, quad in _touched_quads(curr).items():
+            centre = quad.mean(axis=0)
+            if i not in self._touched:
+                self._touched[i] = (centre, np.zeros(2))
+                continue
+            first, travelled = self._touched[i]
+            ahead = abs(centre[0] - first[0] - travelled[0])
+            if ahead > TOUCHED_TOLERANCE_PX + TOUCHED_TOLERANCE * abs(travelled[0]):
+                self._raised.add(i)
+
+def _enclosed(objects: np.ndarray, quad: np.ndarray) -> bool:
+    """Whether the foreground ``objects`` (``(H, W)`` bool) covers
+    :data:`TOUCHED_ENCLOSED_SHARE` of the ring around ``quad`` (``(4, 2)`` px) beyond the
+    marker's own reach: a quarter of its side wide."""
+    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+    inner = MARKER_GROW * side + MARKER_GROW_PX
+    outer = inner + 0.25 * side
+    h, w = objects.shape
+    x0, y0 = (max(int(v - outer) - 2, 0) for v in quad.min(axis=0))
+    x1, y1 = (min(int(v + outer) + 3, n) for v, n in zip(quad.max(axis=0), (w, h), strict=True))
+    if x1 <= x0 or y1 <= y0:
+        return False
+    local = quad - (x0, y0)
+    shape = (y1 - y0, x1 - x0)
+    ring = (_quad_mask(shape, local, grow_px=outer) != 0) & (
+        _quad_mask(shape, local, grow_px=inner) == 0)
+    return bool(ring.any()) and float(objects[y0:y1, x0:x1][ring].mean()) >= \
+        TOUCHED_ENCLOSED_SHARE
+
+
+def _touched_quads(observation: MarkerObservation) -> dict[int, np.ndarray]:
+    """``{id: (4, 2)}`` of an observation's touched markers (a duplicated id left out)."""
+    ids, counts = np.unique(observation.touched_ids, return_counts=True)
+    single = set(ids[counts == 1].tolist())
+    return {int(i): q for i, q in zip(observation.touched_ids,
+                                      observation.touched_corners_px, strict=True)
+            if int(i) in single}
 
 
 def travel_from_markers(

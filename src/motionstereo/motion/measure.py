@@ -51,8 +51,8 @@ from motionstereo.motion.estimate import (
 )
 from motionstereo.motion.keypoints import Features, KeypointTravelEstimator
 from motionstereo.motion.markers import (
-    LostMarkers,
     MarkerDetector,
+    MarkerMemory,
     MarkerObservation,
     MarkerSearch,
     refine_travel_on_markers,
@@ -207,7 +207,7 @@ class BeltMotion:
         self.marker_search = MarkerSearch() if name == "auto" else None
         self.markers = (MarkerDetector(marker_dictionary) if name not in ("auto", "none")
                         else None)
-        self._lost_markers = LostMarkers()
+        self._marker_memory = MarkerMemory()
         self.use_keypoints = bool(use_keypoints)
         self.cross_check = bool(cross_check)
         self.cross_check_px = float(cross_check_px)
@@ -251,7 +251,7 @@ class BeltMotion:
         self._tracked_from = self._plain_from = self._locked_px = None
         self._plain_seen = False
         self._recent.clear()
-        self._lost_markers.reset()
+        self._marker_memory.reset()
 
     @property
     def marker_dictionary(self) -> str | None:
@@ -275,7 +275,7 @@ class BeltMotion:
         itself when it needs them (the same features). Markers: with ``"auto"`` it looks
         for their dictionary on its schedule (:class:`~motionstereo.motion.markers.
         MarkerSearch`); the foreground on the markers seen and on those lost from view since
-        (:class:`~motionstereo.motion.markers.LostMarkers`: frames must be observed in
+        (:class:`~motionstereo.motion.markers.MarkerMemory`: frames must be observed in
         order) is the observation's ``markers.on_markers``, belt to the keypoints.
 
         Args:
@@ -293,7 +293,7 @@ class BeltMotion:
         marks = None
         if self.markers is not None:
             marks = self.markers.detect(frame, foreground=foreground, roi=self.roi)
-            marks = self._lost_markers.step(marks, foreground, width_px=np.shape(frame)[1])
+            marks = self._marker_memory.step(marks, foreground, width_px=np.shape(frame)[1])
         foreground = without_markers(foreground, marks)
         if self.use_keypoints and scheduled:
             feats, scene = _belt_and_scene_features(
