@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pytest
 
 from motionstereo.motion.markers import (
     AUTO_FIRST_FRAMES,
@@ -203,3 +204,31 @@ def test_a_tag_printed_on_an_object_stays_the_objects() -> None:
             if k >= first_judged:
                 assert obs.on_markers is None or not (obs.on_markers & tag).any(), (tag_u, k)
         assert 7 not in memory.touched_on_belt
+
+
+@pytest.mark.parametrize(("object_dn", "lost_px"), [(30, 8), (90, 0), (235, 8)])
+def test_the_visible_part_of_a_marker_an_object_hides_in_part_is_belt(object_dn: int,
+                                                                      lost_px: int) -> None:
+    """Marker 2 (x 260..308 at the start) half under an object: not decoded, its visible
+    half joined to the object by the segmenter. Its quad comes from the row of the others
+    (ids 0..4 every 120 px), and the pixels that look like its pattern are belt; none of
+    a grey object's. One as dark as the marker's black cells (30 DN) or as light as its
+    white ones (235 DN for 221) may lose where it lies over them within a cell (8 px) of
+    its edge: there it looks like the marker."""
+    detector, memory = MarkerDetector("DICT_4X4_100"), MarkerMemory()
+    for k in range(4):
+        box = (286 + 7 * k, 30, 345 + 7 * k, 100)
+        frame = _belt(7 * k)
+        frame[box[1] : box[3], box[0] : box[2]] = object_dn
+        labels = _segmented(frame, box)
+        obs = memory.step(detector.detect(frame, foreground=labels), labels, width_px=640,
+                          frame=frame, detector=detector)
+        assert sorted(obs.ids.tolist()) == [0, 1, 3, 4], k
+        visible = np.zeros(labels.shape, bool)
+        visible[40:88, 260 + 7 * k : 284 + 7 * k] = True
+        visible &= labels != 0
+        assert obs.on_markers is not None, k
+        assert obs.on_markers[visible].mean() > 0.9, (k, obs.on_markers[visible].mean())
+        x0, y0, x1, y1 = box
+        assert not obs.on_markers[y0:y1, x0 + lost_px : x1].any(), k
+        assert memory.hidden_px > 0

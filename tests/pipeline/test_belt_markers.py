@@ -68,16 +68,24 @@ def test_a_belt_with_markers_is_measured_on_them_and_they_are_no_objects(
         assert abs(float(o["max_height_mm"]) - 140.0) < apex_mm, o
 
 
+#: where the small box lies, belt x mm, by its marker: 3.6 mm beside it, or over its edge
+BOX_BY_MARKER = {"beside": -140.0, "over its edge": -150.0}
+
+
 @pytest.mark.slow
-def test_a_box_beside_a_marker_is_measured_without_it(tmp_path: Path) -> None:
-    """A 60 x 60 x 15 mm box 3.6 mm beside a marker of the `markers` preset at 640x360:
-    the segmenter's margin joins the two, so the marker is not used for the travel and its
-    pixels were the box's: lengths 85-155 mm for 60 in every pair, and the box's height read
-    84-88 mm where it later touched a second marker, with no warning (2026-12-22). The
-    marker's quad is belt now (it kept to the belt's motion and no outline encloses it)."""
+@pytest.mark.parametrize("where", list(BOX_BY_MARKER))
+def test_a_box_by_a_marker_is_measured_without_it(tmp_path: Path, where: str) -> None:
+    """A 60 x 60 x 15 mm box by a marker of the `markers` preset at 640x360. Beside it, the
+    segmenter's margin joins the two, so the marker is not used for the travel and its
+    pixels were the box's: lengths 85-155 mm for 60 in every pair, and the box's height
+    read 84-88 mm where it later touched a second marker, with no warning. Over its edge,
+    the marker is not decoded and its visible part was the box's: 69-99 mm (2026-12-22).
+    Now the marker beside is belt (it keeps to the belt's motion and no outline encloses
+    it), and the hidden one's quad comes from its row, its visible part from its pattern."""
     clip, out = tmp_path / "clip", tmp_path / "out"
-    box = {"kind": "box", "size_mm": [60.0, 60.0, 15.0], "position_mm": [-140.0, -180.0],
-           "yaw_deg": 0.0, "tint": [0.2, 0.2, 0.2],
+    box = {"kind": "box", "size_mm": [60.0, 60.0, 15.0],
+           "position_mm": [BOX_BY_MARKER[where], -180.0], "yaw_deg": 0.0,
+           "tint": [0.2, 0.2, 0.2],
            "texture": {"kind": "noise", "feature_mm": 2.5, "contrast": 0.25, "mean": 0.4}}
     render_clip(load_scene("markers", {"frames": 12, "camera": CAMERAS["640x360"][1],
                                        "objects": [box]}), clip)
@@ -92,7 +100,9 @@ def test_a_box_beside_a_marker_is_measured_without_it(tmp_path: Path) -> None:
     assert len(pairs) == summary["pairs"]
     for o in objects:
         assert o["whole_in_view"] == "True", o
-        assert abs(float(o["length_mm"]) - 60.0) < 6.0, o
+        # (it rides 15 mm from the belt's edge, whose noise its outline's margin takes in
+        # a pair or two: 60-67 mm)
+        assert abs(float(o["length_mm"]) - 60.0) < 7.5, o
         assert abs(float(o["width_mm"]) - 60.0) < 4.0, o
         assert float(o["outline_length_mm"]) < 70.0, o
         # (1 px of disparity is 18 mm here: the top's highest point reads 15-20 mm)

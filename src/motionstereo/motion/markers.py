@@ -17,6 +17,12 @@ import numpy as np
 
 from motionstereo.errors import InputError
 from motionstereo.motion.estimate import STATIC_LABEL, Roi, TravelEstimate, as_float_gray, as_gray
+from motionstereo.motion.marker_layout import (
+    MarkerRows,
+    marker_levels,
+    quad_mask,
+    visible_marker_pixels,
+)
 from motionstereo.motion.phase import refine_translation
 
 SOURCE = "markers"
@@ -96,9 +102,21 @@ class MarkerDetector:
         params.cornerRefinementMaxIterations = 50
         params.cornerRefinementMinAccuracy = 0.001
         self.dictionary = key
+        self._patterns: dict[int, np.ndarray] = {}
         self._detector = cv2.aruco.ArucoDetector(
             cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key)), params
         )
+
+    def pattern(self, marker_id: int) -> np.ndarray | None:
+        """``(S, S)`` uint8 image of marker ``marker_id`` (0 black, 255 white, 8 px a bit,
+        its border included); None for an id beyond the dictionary."""
+        if marker_id not in self._patterns:
+            d = self._detector.getDictionary()
+            if not 0 <= marker_id < len(d.bytesList):
+                return None
+            self._patterns[marker_id] = cv2.aruco.generateImageMarker(
+                d, int(marker_id), 8 * (d.markerSize + 2))
+        return self._patterns[marker_id]
 
     def detect(
         self,
@@ -239,19 +257,6 @@ def _objects(foreground: np.ndarray) -> np.ndarray:
     return fg if fg.dtype == bool else (fg != 0) & (fg != STATIC_LABEL)
 
 
-def _quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
-               ) -> np.ndarray:
-    """``(H, W)`` uint8, 1 inside ``quad`` (``(4, 2)`` px) grown about its centre by
-    ``grow_px`` on each side."""
-    m = np.zeros(shape, np.uint8)
-    if grow_px:
-        centre = quad.mean(axis=0)
-        half = 0.5 * max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
-        quad = centre + (quad - centre) * (1.0 + grow_px / half)
-    cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
-    return m
-
-
 def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
                              ) -> tuple[np.ndarray, np.ndarray]:
     """Which markers no object touches, and the foreground that is the markers themselves.
@@ -285,8 +290,8 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
         window = (slice(y0, min(y1, h)), slice(x0, min(x1, w)))
         local = quad - (x0, y0)
         shape = comp[window].shape
-        grown = (_quad_mask(shape, local, grow_px=grow) != 0) & fg[window]
-        near = (_quad_mask(shape, local, grow_px=2.0) != 0) & fg[window]
+        grown = (quad_mask(shape, local, grow_px=grow) != 0) & fg[window]
+        near = (quad_mask(shape, local, grow_px=2.0) != 0) & fg[window]
         touching = np.unique(comp[window][near])
         inside = np.bincount(comp[window][grown], minlength=n)
         if np.all(inside[touching] == area[touching]):
@@ -328,14 +333,26 @@ class MarkerMemory:
     from then on), and the object's outline encloses it (:data:`TOUCHED_ENCLOSED_SHARE`).
     One that does neither lies on the belt beside the object, and its quad is belt.
 
+    Markers an object hides in part (not decoded at all): where the layout of those decoded
+    (:class:`~motionstereo.motion.marker_layout.MarkerRows`) puts one under an object, the
+    object's pixels that look like its pattern are the marker
+    (:func:`~motionstereo.motion.marker_layout.visible_marker_pixels`; given the frame and
+    the detector that draws the patterns).
+
     Attributes:
         quads_px: ``{id: (4, 2)}`` predicted corners of the markers lost.
         touched_on_belt: ids of the touched markers on the belt (in the last frame).
+        rows: the markers' layout.
+        hidden_px: pixels found to be hidden markers' in the last frame.
     """
 
     quads_px: dict[int, np.ndarray] = field(default_factory=dict)
     touched_on_belt: set[int] = field(default_factory=set)
+    rows: MarkerRows = field(default_factory=MarkerRows)
+    hidden_px: int = 0
     _last: MarkerObservation | None = None
+    #: the belt's position (u, v) since the layout was started, px
+    _position: np.ndarray = field(default_factory=lambda: np.zeros(2))
     #: id -> (centre at its first sighting, the belt's travel since), px
     _touched: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     #: touched markers found to move further than the belt
@@ -345,9 +362,12 @@ class MarkerMemory:
         """Forget the markers (e.g. after a cut in the video)."""
         self.quads_px, self._last, self._touched = {}, None, {}
         self.touched_on_belt, self._raised = set(), set()
+        self.rows.reset()
+        self._position = np.zeros(2)
 
     def step(self, curr: MarkerObservation, foreground: np.ndarray | None, *,
-             width_px: int) -> MarkerObservation:
+             width_px: int, frame: np.ndarray | None = None,
+             detector: MarkerDetector | None = None) -> MarkerObservation:
         """Advance to a new frame.
 
         Args:
@@ -355,10 +375,14 @@ class MarkerMemory:
             foreground: its ``(H, W)`` map, non-zero on objects (``STATIC_LABEL`` is none),
                 or None.
             width_px: its width: quads wholly beyond it are forgotten.
+            frame: its ``(H, W)`` grey image, to look for hidden markers in (None: none
+                looked for).
+            detector: the detector of ``curr``, which draws the markers' patterns.
 
         Returns:
-            ``curr`` with the foreground on the lost markers, and on the quads of the touched
-            markers on the belt, added to ``on_markers``.
+            ``curr`` with the foreground on the lost markers, on the quads of the touched
+            markers on the belt and on the hidden markers' visible parts added to
+            ``on_markers``.
         """
         last, self._last = self._last, curr
         travel = travel_from_markers(last, curr) if last is not None else None
@@ -366,6 +390,11 @@ class MarkerMemory:
             [travel.travel_px, travel.dv_px])
         if shift is None:
             self.quads_px, self._touched, self._raised = {}, {}, set()
+            self.rows.reset()
+            self._position = np.zeros(2)
+        else:
+            self._position = self._position + shift
+        self.rows.learn(curr.as_dict(), self._position)
         self._follow_touched(curr, shift)
         self._touched = {i: (c, t) for i, (c, t) in self._touched.items()
                          if -width_px <= c[0] + t[0] < 2 * width_px}
@@ -387,13 +416,25 @@ class MarkerMemory:
         on_markers = np.zeros(objects.shape, bool)
         for i, quad in {**self.quads_px, **touched}.items():
             if i in self.touched_on_belt:
-                on_markers |= _quad_mask(objects.shape, quad, grow_px=TOUCHED_GROW_PX) != 0
+                on_markers |= quad_mask(objects.shape, quad, grow_px=TOUCHED_GROW_PX) != 0
         on_markers &= objects
         lost = {i: q for i, q in self.quads_px.items() if i not in self.touched_on_belt}
         if lost:
             keep, on_lost = markers_clear_of_objects(np.stack(list(lost.values())), objects)
             if keep.any():
                 on_markers |= on_lost
+        self.hidden_px = 0
+        if frame is not None and detector is not None:
+            gray = as_gray(frame)
+            levels = marker_levels(gray, curr.as_dict())
+            decoded = set(curr.as_dict()) | set(curr.touched_ids.tolist())
+            hidden = self.rows.predict(self._position, decoded) if levels else {}
+            found = _patterns_in(hidden, objects, gray, detector, levels)
+            self.hidden_px = int((found & ~on_markers).sum())
+            # a touched marker's edges and margin, between it and the object beside it
+            beside = {i: q for i, q in {**self.quads_px, **touched}.items()
+                      if i in self.touched_on_belt}
+            on_markers |= found | _patterns_in(beside, objects, gray, detector, levels)
         if not on_markers.any():
             return curr
         if curr.on_markers is not None:
@@ -429,10 +470,30 @@ def _enclosed(objects: np.ndarray, quad: np.ndarray) -> bool:
         return False
     local = quad - (x0, y0)
     shape = (y1 - y0, x1 - x0)
-    ring = (_quad_mask(shape, local, grow_px=outer) != 0) & (
-        _quad_mask(shape, local, grow_px=inner) == 0)
+    ring = (quad_mask(shape, local, grow_px=outer) != 0) & (
+        quad_mask(shape, local, grow_px=inner) == 0)
     return bool(ring.any()) and float(objects[y0:y1, x0:x1][ring].mean()) >= \
         TOUCHED_ENCLOSED_SHARE
+
+
+def _patterns_in(quads: dict[int, np.ndarray], objects: np.ndarray, gray: np.ndarray,
+                 detector: MarkerDetector, levels: tuple[float, float] | None) -> np.ndarray:
+    """``(H, W)`` bool, the ``objects`` pixels that look like the markers ``quads`` (``{id:
+    (4, 2)}``; :func:`~motionstereo.motion.marker_layout.visible_marker_pixels`)."""
+    out = np.zeros(objects.shape, bool)
+    if levels is None:
+        return out
+    for i, quad in quads.items():
+        pattern = detector.pattern(i)
+        if pattern is None:
+            continue
+        side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+        found = visible_marker_pixels(gray, objects, quad, pattern, levels,
+                                      grow_px=MARKER_GROW * side + MARKER_GROW_PX)
+        if found is not None:
+            window, pixels = found
+            out[window] |= pixels
+    return out
 
 
 def _touched_quads(observation: MarkerObservation) -> dict[int, np.ndarray]:

@@ -293,7 +293,8 @@ class BeltMotion:
         marks = None
         if self.markers is not None:
             marks = self.markers.detect(frame, foreground=foreground, roi=self.roi)
-            marks = self._marker_memory.step(marks, foreground, width_px=np.shape(frame)[1])
+            marks = self._marker_memory.step(marks, foreground, width_px=np.shape(frame)[1],
+                                             frame=frame, detector=self.markers)
         foreground = without_markers(foreground, marks)
         if self.use_keypoints and scheduled:
             feats, scene = _belt_and_scene_features(

@@ -1,0 +1,321 @@
+"""Belt markers an object hides in part: where they are, from the layout of those decoded,
+and which of their pixels are still the marker, from its pattern.
+
+A marker an object partly covers is not decoded, and a segmenter takes its visible part,
+joined to the object, for the object's: on a plain belt its heights scatter about the belt's
+level by a few mm, as a thin part's would, so the object reads long. Markers are printed in
+rows, ids in sequence at a fixed spacing: :class:`MarkerRows` learns each row from the
+markers decoded (their belt coordinates) and predicts the quads of those hidden.
+:func:`visible_marker_pixels` then compares the frame with the hidden marker's pattern (its
+dictionary draws it): the pixels that look like it, black cells and white, are the marker;
+the object over it does not look like it.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+#: a row's markers lie within this fraction of a marker's side of its fitted line
+ROW_TOLERANCE = 0.2
+#: a row is fitted from at least this many markers
+ROW_MIN_MARKERS = 3
+#: hidden ids are predicted this many places beyond a row's first and last decoded ids
+ROW_EXTRAPOLATE = 2
+#: a pixel matches the pattern when its 3x3 mean difference from it is within this fraction
+#: of the black-to-white contrast
+MATCH_TOLERANCE = 0.15
+#: ... and beyond the quad, where the pattern is the belt's flat level (an object as light
+#: as the white cells is rarely as flat as the belt)
+RING_TOLERANCE = 0.06
+#: the layout's quad is moved by up to this (px, in half pixels) to fit the frame best
+ALIGN_PX = 1.5
+#: a region of matching pixels is the marker's when it holds this fraction of the marker's
+#: area on black cells and as much on white (a dark or a light object over a marker matches
+#: one kind of cell only)
+MATCH_MIN_SHARE = 0.02
+
+
+def quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
+              ) -> np.ndarray:
+    """``(H, W)`` uint8, 1 inside ``quad`` (``(4, 2)`` px) grown about its centre by
+    ``grow_px`` on each side."""
+    m = np.zeros(shape, np.uint8)
+    if grow_px:
+        centre = quad.mean(axis=0)
+        half = 0.5 * max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+        quad = centre + (quad - centre) * (1.0 + grow_px / half)
+    cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
+    return m
+
+
+@dataclass
+class MarkerRows:
+    """The belt's markers as rows of ids in sequence at a fixed spacing, in belt
+    coordinates (px in the aligned frame at belt position 0).
+
+    Attributes:
+        centres_px: ``{id: (2,)}`` each decoded marker's mean belt centre.
+        shapes_px: ``{id: (4, 2)}`` its corners about its centre.
+    """
+
+    centres_px: dict[int, np.ndarray] = field(default_factory=dict)
+    shapes_px: dict[int, np.ndarray] = field(default_factory=dict)
+    _seen: dict[int, int] = field(default_factory=dict)
+
+    def reset(self) -> None:
+        """Forget the layout."""
+        self.centres_px, self.shapes_px, self._seen = {}, {}, {}
+
+    def learn(self, quads_px: dict[int, np.ndarray], position_px: np.ndarray) -> None:
+        """Add decoded markers seen with the belt at ``position_px`` (``(2,)`` u, v).
+
+        Args:
+            quads_px: ``{id: (4, 2)}`` their corners in the frame.
+            position_px: the belt's position in that frame.
+        """
+        for i, quad in quads_px.items():
+            centre = quad.mean(axis=0)
+            belt = centre - position_px
+            n = self._seen.get(i, 0)
+            if n:
+                self.centres_px[i] = (self.centres_px[i] * n + belt) / (n + 1)
+                self.shapes_px[i] = (self.shapes_px[i] * n + (quad - centre)) / (n + 1)
+            else:
+                self.centres_px[i], self.shapes_px[i] = belt, quad - centre
+            self._seen[i] = n + 1
+
+    def predict(self, position_px: np.ndarray, exclude: set[int]) -> dict[int, np.ndarray]:
+        """The quads of the markers the rows hold that are not in ``exclude``.
+
+        Args:
+            position_px: the belt's position in the frame, ``(2,)`` u, v.
+            exclude: ids decoded in the frame.
+
+        Returns:
+            ``{id: (4, 2)}`` predicted corners in the frame.
+        """
+        out: dict[int, np.ndarray] = {}
+        rows = self._rows()
+        if not rows:
+            return out
+        known = np.stack(list(self.centres_px.values()))
+        for ids, fit_u, fit_v, shape in rows:
+            side = max(float(np.ptp(shape[:, 0])), float(np.ptp(shape[:, 1])), 1.0)
+            lo, hi = min(ids) - ROW_EXTRAPOLATE, max(ids) + ROW_EXTRAPOLATE
+            for j in range(max(lo, 0), hi + 1):
+                if j in exclude or (j in self.centres_px and j not in ids):
+                    continue
+                belt = np.array([np.polyval(fit_u, j), np.polyval(fit_v, j)])
+                # (beyond a run's end, where the strip's ids start again, lies another)
+                others = np.hypot(*(known - belt).T)
+                if j not in self.centres_px and others.min() < side:
+                    continue
+                out[j] = belt + position_px + shape
+        return out
+
+    def _rows(self) -> list[tuple[list[int], np.ndarray, np.ndarray, np.ndarray]]:
+        """``(ids, u fit, v fit, mean shape)`` of each row: markers within a side of each
+        other across the travel, ids in sequence at a fixed spacing (a line in id fits
+        their centres within :data:`ROW_TOLERANCE` of a side). A row whose ids start again
+        (a belt loop's strip: ..., 36, 37, 0, 1, ...) is two."""
+        if len(self.centres_px) < ROW_MIN_MARKERS:
+            return []
+        sides = [max(np.ptp(s[:, 0]), np.ptp(s[:, 1])) for s in self.shapes_px.values()]
+        side = float(np.median(sides))
+        order = sorted(self.centres_px, key=lambda i: self.centres_px[i][1])
+        groups: list[list[int]] = [[order[0]]]
+        for i in order[1:]:
+            if self.centres_px[i][1] - self.centres_px[groups[-1][-1]][1] > side:
+                groups.append([])
+            groups[-1].append(i)
+        rows = []
+        for ids in (run for g in groups for run in self._runs(g)):
+            if len(ids) < ROW_MIN_MARKERS:
+                continue
+            x = np.array(ids, dtype=np.float64)
+            c = np.stack([self.centres_px[i] for i in ids])
+            fit_u, fit_v = np.polyfit(x, c[:, 0], 1), np.polyfit(x, c[:, 1], 1)
+            off = np.hypot(c[:, 0] - np.polyval(fit_u, x), c[:, 1] - np.polyval(fit_v, x))
+            if off.max() <= ROW_TOLERANCE * side and abs(fit_u[0]) >= side:
+                shape = np.mean([self.shapes_px[i] for i in ids], axis=0)
+                rows.append((sorted(ids), fit_u, fit_v, shape))
+        return rows
+
+    def _runs(self, ids: list[int]) -> list[list[int]]:
+        """A row's ids along the travel, split where they stop rising (or falling) with it."""
+        along = sorted(ids, key=lambda i: self.centres_px[i][0])
+        steps = np.diff(along)
+        if not len(steps):
+            return [along]
+        rising = np.median(np.sign(steps)) >= 0
+        runs = [[along[0]]]
+        for prev, i in itertools.pairwise(along):
+            if (i > prev) != rising or i == prev:
+                runs.append([])
+            runs[-1].append(i)
+        return runs
+
+
+def marker_levels(gray: np.ndarray, quads_px: dict[int, np.ndarray]
+                  ) -> tuple[float, float] | None:
+    """The black and white levels (DN) of the decoded markers ``quads_px`` in ``gray``:
+    the 5th and 95th percentiles of their pixels; None without markers."""
+    if not quads_px:
+        return None
+    values = []
+    h, w = gray.shape
+    for quad in quads_px.values():
+        x0, y0 = (max(int(v), 0) for v in quad.min(axis=0))
+        x1, y1 = (min(int(v) + 2, n) for v, n in zip(quad.max(axis=0), (w, h), strict=True))
+        if x1 <= x0 or y1 <= y0:
+            continue
+        inside = quad_mask((y1 - y0, x1 - x0), quad - (x0, y0)) != 0
+        values.append(gray[y0:y1, x0:x1][inside])
+    if not values:
+        return None
+    black, white = np.percentile(np.concatenate(values), [5, 95])
+    return (float(black), float(white)) if white - black > 20 else None
+
+
+def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarray,
+                          pattern: np.ndarray, levels: tuple[float, float], *,
+                          grow_px: float) -> tuple[tuple[slice, slice], np.ndarray] | None:
+    """The ``objects`` pixels around a hidden marker that are the marker.
+
+    The marker's pattern is drawn into its quad at the frame's black and white levels (the
+    belt's own level, the median of the ring, beyond it up to ``grow_px``), blurred a
+    little and moved by up to :data:`ALIGN_PX` to fit the frame best (the layout's quad is
+    good to a pixel or so). The object over the marker is what does not look like it,
+    reached from the object's pixels beyond the grown quad; what is left, in regions
+    holding black cells and white (:data:`MATCH_MIN_SHARE`), is the marker, with its
+    blurred edges and the segmenter's margin around it.
+
+    Args:
+        gray: ``(H, W)`` frame.
+        objects: ``(H, W)`` bool foreground.
+        quad: ``(4, 2)`` the marker's predicted corners.
+        pattern: ``(S, S)`` uint8 the marker's image (0 black, 255 white, its border bits
+            included).
+        levels: ``(black, white)`` DN (:func:`marker_levels`).
+        grow_px: how far around the quad to look.
+
+    Returns:
+        ``(window, pixels)``: the window's slices and its ``bool`` pixels that are the
+        marker; None where the quad lies beyond the frame.
+    """
+    h, w = gray.shape
+    x0, y0 = (int(v - grow_px - ALIGN_PX) - 2 for v in quad.min(axis=0))
+    x1, y1 = (int(v + grow_px + ALIGN_PX) + 3 for v in quad.max(axis=0))
+    if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
+        return None
+    window = (slice(y0, y1), slice(x0, x1))
+    shape = (y1 - y0, x1 - x0)
+    obj = objects[window] & (quad_mask(shape, quad - (x0, y0), grow_px=grow_px) != 0)
+    if not obj.any():
+        return window, np.zeros(shape, bool)
+    g = gray[window].astype(np.float32)
+    drawn = _best_drawn(g, obj, quad - (x0, y0), pattern, levels, grow_px=grow_px)
+    local, cells, like, unlike = drawn
+    grown = quad_mask(shape, local, grow_px=grow_px) != 0
+    inside = quad_mask(shape, local) != 0
+    obj = objects[window] & grown
+    like, unlike = like & obj, _without_specks(unlike & obj, 4)
+    k3 = np.ones((3, 3), np.uint8)
+    # the object over the marker: what does not look like it, reached from the object's
+    # pixels beyond the grown quad; closed a cell and a half wide (the pieces of the object
+    # over cells it does not look like joined across those it does: a dark object over
+    # black cells), and grown over the pattern's boundaries beside it
+    beyond = cv2.dilate((objects[window] & ~grown).astype(np.uint8), k3) != 0
+    n, comp = cv2.connectedComponents(unlike.astype(np.uint8), connectivity=8)
+    reached = np.zeros(n, bool)
+    reached[np.unique(comp[beyond & unlike])] = True
+    reached[0] = False
+    cell = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3 * _cell_px(quad, pattern) + 1,) * 2)
+    over = cv2.morphologyEx((reached[comp] | unlike).astype(np.uint8), cv2.MORPH_CLOSE, cell)
+    n, comp = cv2.connectedComponents(over, connectivity=8)
+    reached = np.zeros(n, bool)
+    reached[np.unique(comp[beyond & (over != 0)])] = True
+    reached[0] = False
+    over = reached[comp]
+    over |= (cv2.dilate(over.astype(np.uint8), k3) != 0) & ~like
+    rest = obj & ~over
+    # the marker: regions of what is left (its cells' boundaries bridged) holding black
+    # cells and white
+    least = MATCH_MIN_SHARE * float(inside.sum())
+    n, comp = cv2.connectedComponents(cv2.dilate((like & rest).astype(np.uint8), k3),
+                                      connectivity=8)
+    on_black = np.bincount(comp[like & rest & inside & (cells < 0.5)], minlength=n)
+    on_white = np.bincount(comp[like & rest & inside & (cells >= 0.5)], minlength=n)
+    keep = (on_black >= least) & (on_white >= least)
+    keep[0] = False
+    marker = keep[comp] & rest
+    # with what else is left beside it: its blurred edges, the segmenter's margin around it
+    n, comp = cv2.connectedComponents(rest.astype(np.uint8), connectivity=8)
+    joined = np.zeros(n, bool)
+    joined[np.unique(comp[marker])] = True
+    joined[0] = False
+    return window, joined[comp]
+
+
+def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.ndarray,
+                levels: tuple[float, float], *, grow_px: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The marker's pattern drawn at ``local`` moved by the offset (a grid of half pixels
+    within :data:`ALIGN_PX`) at which most of the ``obj`` pixels look like it.
+
+    Returns:
+        ``(quad, cells, like, unlike)``: the moved quad, the pattern's ``(h, w)`` float
+        cells (0 black, 1 white; 1 around the quad), and the pixels on the cores of its
+        dark and light areas (a pixel from their boundaries, where the blurred pattern
+        passes every grey) that look like it and that do not.
+    """
+    black, white = levels
+    s = float(pattern.shape[0])
+    src = np.array([[-0.5, -0.5], [s - 0.5, -0.5], [s - 0.5, s - 0.5], [-0.5, s - 0.5]],
+                   np.float32)
+    k3 = np.ones((3, 3), np.uint8)
+    best: tuple | None = None
+    steps = np.arange(-ALIGN_PX, ALIGN_PX + 0.25, 0.5)
+    for dx, dy in itertools.product(steps, steps):
+        quad = local + (dx, dy)
+        shape = g.shape
+        inside = quad_mask(shape, quad) != 0
+        grown = quad_mask(shape, quad, grow_px=grow_px) != 0
+        warp = cv2.getPerspectiveTransform(src, quad.astype(np.float32))
+        cells = cv2.warpPerspective(pattern, warp, (shape[1], shape[0]), flags=cv2.INTER_AREA,
+                                    borderValue=255).astype(np.float32) / 255.0
+        ring = grown & ~(quad_mask(shape, quad, grow_px=2.0) != 0)
+        belt = float(np.median(g[ring])) if ring.any() else white
+        expected = np.where(inside, black + (white - black) * cells, belt).astype(np.float32)
+        expected = cv2.GaussianBlur(expected, (0, 0), 0.8)
+        diff = cv2.blur(np.abs(g - expected), (3, 3))
+        tolerance = np.where(inside, MATCH_TOLERANCE, RING_TOLERANCE) * (white - black)
+        dark = inside & (cells < 0.5) if belt > 0.5 * (black + white) else ~(
+            inside & (cells >= 0.5))
+        core = (cv2.erode(dark.astype(np.uint8), k3) != 0) | (
+            cv2.erode((~dark).astype(np.uint8), k3) != 0)
+        like = core & (diff < tolerance) & grown
+        score = int((like & obj).sum())
+        if best is None or score > best[0]:
+            best = (score, quad, cells, like, core & ~like & grown)
+    assert best is not None
+    return best[1], best[2], best[3], best[4]
+
+
+def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
+    """``mask`` without its 8-connected pieces smaller than ``min_px``."""
+    _, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    big = stats[:, cv2.CC_STAT_AREA] >= min_px
+    big[0] = False
+    return big[comp]
+
+
+def _cell_px(quad: np.ndarray, pattern: np.ndarray) -> int:
+    """A marker's bit (cell) size in the frame, px, rounded up: ``pattern`` draws 8 px a
+    bit."""
+    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+    return int(np.ceil(side * 8.0 / pattern.shape[0]))
