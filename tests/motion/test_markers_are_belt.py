@@ -232,3 +232,20 @@ def test_the_visible_part_of_a_marker_an_object_hides_in_part_is_belt(object_dn:
         x0, y0, x1, y1 = box
         assert not obs.on_markers[y0:y1, x0 + lost_px : x1].any(), k
         assert memory.hidden_px > 0
+
+
+def test_a_small_object_lying_on_a_hidden_marker_stays_an_object() -> None:
+    """A 14 px grey object (DN 120) on marker 2's middle: the marker is not decoded and the
+    segmenter joins the object to the marker's dark cells around it. The marker's visible
+    cells are belt; the object, joined to nothing beyond the marker, does not vanish."""
+    detector, memory = MarkerDetector("DICT_4X4_100"), MarkerMemory()
+    for k in range(3):
+        frame = _belt(7 * k)
+        x0 = 277 + 7 * k
+        frame[57:71, x0 : x0 + 14] = 120
+        labels = cv2.dilate(_threshold_labels(frame), np.ones((7, 7), np.uint8))
+        obs = memory.step(detector.detect(frame, foreground=labels), labels, width_px=640,
+                          frame=frame, detector=detector)
+        assert 2 not in obs.ids.tolist(), k
+        assert obs.on_markers is not None and memory.hidden_px > 0, k
+        assert not obs.on_markers[57:71, x0 : x0 + 14].any(), k

@@ -183,14 +183,16 @@ def marker_levels(gray: np.ndarray, quads_px: dict[int, np.ndarray]
 
 def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarray,
                           pattern: np.ndarray, levels: tuple[float, float], *,
-                          grow_px: float) -> tuple[tuple[slice, slice], np.ndarray] | None:
+                          grow_px: float, align_px: float = ALIGN_PX, decoded: bool = False
+                          ) -> tuple[tuple[slice, slice], np.ndarray] | None:
     """The ``objects`` pixels around a hidden marker that are the marker.
 
     The marker's pattern is drawn into its quad at the frame's black and white levels (the
     belt's own level, the median of the ring, beyond it up to ``grow_px``), blurred a
-    little and moved by up to :data:`ALIGN_PX` to fit the frame best (the layout's quad is
-    good to a pixel or so). The object over the marker is what does not look like it,
-    reached from the object's pixels beyond the grown quad; what is left, in regions
+    little and moved by up to ``align_px`` to fit the frame best (the layout's quad is
+    good to a pixel or so; a decoded one's needs none). The object over the marker is what
+    does not look like it, reached from the object's pixels beyond the grown quad (or a
+    cell's area of it, an object lying on the marker); what is left, in regions
     holding black cells and white (:data:`MATCH_MIN_SHARE`), is the marker, with its
     blurred edges and the segmenter's margin around it.
 
@@ -202,14 +204,17 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
             included).
         levels: ``(black, white)`` DN (:func:`marker_levels`).
         grow_px: how far around the quad to look.
+        align_px: how far to move the pattern to fit, px (in half pixels).
+        decoded: the marker was decoded: what is left of ``objects`` is its, with no test
+            of its cells.
 
     Returns:
         ``(window, pixels)``: the window's slices and its ``bool`` pixels that are the
         marker; None where the quad lies beyond the frame.
     """
     h, w = gray.shape
-    x0, y0 = (int(v - grow_px - ALIGN_PX) - 2 for v in quad.min(axis=0))
-    x1, y1 = (int(v + grow_px + ALIGN_PX) + 3 for v in quad.max(axis=0))
+    x0, y0 = (int(v - grow_px - align_px) - 2 for v in quad.min(axis=0))
+    x1, y1 = (int(v + grow_px + align_px) + 3 for v in quad.max(axis=0))
     if x0 < 0 or y0 < 0 or x1 > w or y1 > h:
         return None
     window = (slice(y0, y1), slice(x0, x1))
@@ -218,7 +223,8 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     if not obj.any():
         return window, np.zeros(shape, bool)
     g = gray[window].astype(np.float32)
-    drawn = _best_drawn(g, obj, quad - (x0, y0), pattern, levels, grow_px=grow_px)
+    drawn = _best_drawn(g, obj, quad - (x0, y0), pattern, levels, grow_px=grow_px,
+                        align_px=align_px)
     local, cells, like, unlike = drawn
     grown = quad_mask(shape, local, grow_px=grow_px) != 0
     inside = quad_mask(shape, local) != 0
@@ -234,15 +240,20 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     reached = np.zeros(n, bool)
     reached[np.unique(comp[beyond & unlike])] = True
     reached[0] = False
-    cell = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3 * _cell_px(quad, pattern) + 1,) * 2)
+    cell_px = _cell_px(quad, pattern)
+    cell = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3 * cell_px + 1,) * 2)
     over = cv2.morphologyEx((reached[comp] | unlike).astype(np.uint8), cv2.MORPH_CLOSE, cell)
     n, comp = cv2.connectedComponents(over, connectivity=8)
     reached = np.zeros(n, bool)
     reached[np.unique(comp[beyond & (over != 0)])] = True
+    # (and an object of its own lying on the marker: a cell's area unlike it, or more)
+    reached |= np.bincount(comp[unlike], minlength=n) >= cell_px**2
     reached[0] = False
     over = reached[comp]
     over |= (cv2.dilate(over.astype(np.uint8), k3) != 0) & ~like
     rest = obj & ~over
+    if decoded:
+        return window, rest
     # the marker: regions of what is left (its cells' boundaries bridged) holding black
     # cells and white
     least = MATCH_MIN_SHARE * float(inside.sum())
@@ -262,10 +273,10 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
 
 
 def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.ndarray,
-                levels: tuple[float, float], *, grow_px: float
+                levels: tuple[float, float], *, grow_px: float, align_px: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The marker's pattern drawn at ``local`` moved by the offset (a grid of half pixels
-    within :data:`ALIGN_PX`) at which most of the ``obj`` pixels look like it.
+    within ``align_px``) at which most of the ``obj`` pixels look like it.
 
     Returns:
         ``(quad, cells, like, unlike)``: the moved quad, the pattern's ``(h, w)`` float
@@ -279,7 +290,7 @@ def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.n
                    np.float32)
     k3 = np.ones((3, 3), np.uint8)
     best: tuple | None = None
-    steps = np.arange(-ALIGN_PX, ALIGN_PX + 0.25, 0.5)
+    steps = np.arange(-align_px, align_px + 0.25, 0.5)
     for dx, dy in itertools.product(steps, steps):
         quad = local + (dx, dy)
         shape = g.shape
