@@ -183,14 +183,14 @@ def marker_levels(gray: np.ndarray, quads_px: dict[int, np.ndarray]
 
 def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarray,
                           pattern: np.ndarray, levels: tuple[float, float], *,
-                          grow_px: float, align_px: float = ALIGN_PX, decoded: bool = False
+                          grow_px: float, align_px: float = ALIGN_PX
                           ) -> tuple[tuple[slice, slice], np.ndarray] | None:
     """The ``objects`` pixels around a hidden marker that are the marker.
 
     The marker's pattern is drawn into its quad at the frame's black and white levels (the
     belt's own level, the median of the ring, beyond it up to ``grow_px``), blurred a
     little and moved by up to ``align_px`` to fit the frame best (the layout's quad is
-    good to a pixel or so; a decoded one's needs none). The object over the marker is what
+    good to a pixel or so). The object over the marker is what
     does not look like it, reached from the object's pixels beyond the grown quad (or a
     cell's area of it, an object lying on the marker); what is left, in regions
     holding black cells and white (:data:`MATCH_MIN_SHARE`), is the marker, with its
@@ -205,8 +205,6 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
         levels: ``(black, white)`` DN (:func:`marker_levels`).
         grow_px: how far around the quad to look.
         align_px: how far to move the pattern to fit, px (in half pixels).
-        decoded: the marker was decoded: what is left of ``objects`` is its, with no test
-            of its cells.
 
     Returns:
         ``(window, pixels)``: the window's slices and its ``bool`` pixels that are the
@@ -252,8 +250,6 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     over = reached[comp]
     over |= (cv2.dilate(over.astype(np.uint8), k3) != 0) & ~like
     rest = obj & ~over
-    if decoded:
-        return window, rest
     # the marker: regions of what is left (its cells' boundaries bridged) holding black
     # cells and white
     least = MATCH_MIN_SHARE * float(inside.sum())
