@@ -425,21 +425,27 @@ class MarkerMemory:
                 on_markers |= on_lost
         self.hidden_px = 0
         if frame is not None and detector is not None:
-            gray = as_gray(frame)
-            levels = marker_levels(gray, curr.as_dict())
-            decoded = set(curr.as_dict()) | set(curr.touched_ids.tolist())
-            hidden = self.rows.predict(self._position, decoded) if levels else {}
-            found = _patterns_in(hidden, objects, gray, detector, levels)
-            self.hidden_px = int((found & ~on_markers).sum())
-            # a touched marker's edges and margin, between it and the object beside it
-            beside = {i: q for i, q in {**self.quads_px, **touched}.items()
-                      if i in self.touched_on_belt}
-            on_markers |= found | _patterns_in(beside, objects, gray, detector, levels)
+            hidden, beside_px = self._by_pattern(curr, objects, as_gray(frame), detector)
+            self.hidden_px = int((hidden & ~on_markers).sum())
+            on_markers |= hidden | beside_px
         if not on_markers.any():
             return curr
         if curr.on_markers is not None:
             on_markers |= curr.on_markers
         return replace(curr, on_markers=on_markers)
+
+    def _by_pattern(self, curr: MarkerObservation, objects: np.ndarray, gray: np.ndarray,
+                    detector: MarkerDetector) -> tuple[np.ndarray, np.ndarray]:
+        """``(H, W)`` bool ``objects`` pixels that look like a marker: of the hidden ones the
+        layout puts where none was decoded, and of the touched ones on the belt (their
+        edges and margin, between them and the object beside them)."""
+        levels = marker_levels(gray, curr.as_dict())
+        decoded = set(curr.as_dict()) | set(curr.touched_ids.tolist())
+        hidden = self.rows.predict(self._position, decoded) if levels else {}
+        beside = {i: q for i, q in {**self.quads_px, **_touched_quads(curr)}.items()
+                  if i in self.touched_on_belt}
+        return (_patterns_in(hidden, objects, gray, detector, levels),
+                _patterns_in(beside, objects, gray, detector, levels))
 
     def _follow_touched(self, curr: MarkerObservation, shift: np.ndarray | None) -> None:
         """Move the touched markers' tracks by the belt's ``shift`` (None: start afresh) and
@@ -455,6 +461,7 @@ class MarkerMemory:
             ahead = abs(centre[0] - first[0] - travelled[0])
             if ahead > TOUCHED_TOLERANCE_PX + TOUCHED_TOLERANCE * abs(travelled[0]):
                 self._raised.add(i)
+
 
 def _enclosed(objects: np.ndarray, quad: np.ndarray) -> bool:
     """Whether the foreground ``objects`` (``(H, W)`` bool) covers
