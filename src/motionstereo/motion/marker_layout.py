@@ -190,11 +190,11 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     The marker's pattern is drawn into its quad at the frame's black and white levels (the
     belt's own level, the median of the ring, beyond it up to ``grow_px``), blurred a
     little and moved by up to ``align_px`` to fit the frame best (the layout's quad is
-    good to a pixel or so). The object over the marker is what
-    does not look like it, reached from the object's pixels beyond the grown quad (or a
-    cell's area of it, an object lying on the marker); what is left, in regions
-    holding black cells and white (:data:`MATCH_MIN_SHARE`), is the marker, with its
-    blurred edges and the segmenter's margin around it.
+    good to a pixel or so). The object over the marker is what does not look like it,
+    reached from the object's pixels beyond the grown quad (or a cell's area of it, an
+    object lying on the marker: :func:`_object_over`); what is left, in regions holding
+    black cells and white (:data:`MATCH_MIN_SHARE`), is the marker, with its blurred edges
+    and the segmenter's margin around it.
 
     Args:
         gray: ``(H, W)`` frame.
@@ -229,26 +229,8 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     obj = objects[window] & grown
     like, unlike = like & obj, _without_specks(unlike & obj, 4)
     k3 = np.ones((3, 3), np.uint8)
-    # the object over the marker: what does not look like it, reached from the object's
-    # pixels beyond the grown quad; closed a cell and a half wide (the pieces of the object
-    # over cells it does not look like joined across those it does: a dark object over
-    # black cells), and grown over the pattern's boundaries beside it
     beyond = cv2.dilate((objects[window] & ~grown).astype(np.uint8), k3) != 0
-    n, comp = cv2.connectedComponents(unlike.astype(np.uint8), connectivity=8)
-    reached = np.zeros(n, bool)
-    reached[np.unique(comp[beyond & unlike])] = True
-    reached[0] = False
-    cell_px = _cell_px(quad, pattern)
-    cell = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3 * cell_px + 1,) * 2)
-    over = cv2.morphologyEx((reached[comp] | unlike).astype(np.uint8), cv2.MORPH_CLOSE, cell)
-    n, comp = cv2.connectedComponents(over, connectivity=8)
-    reached = np.zeros(n, bool)
-    reached[np.unique(comp[beyond & (over != 0)])] = True
-    # (and an object of its own lying on the marker: a cell's area unlike it, or more)
-    reached |= np.bincount(comp[unlike], minlength=n) >= cell_px**2
-    reached[0] = False
-    over = reached[comp]
-    over |= (cv2.dilate(over.astype(np.uint8), k3) != 0) & ~like
+    over = _object_over(like, unlike, beyond, cell_px=_cell_px(quad, pattern))
     rest = obj & ~over
     # the marker: regions of what is left (its cells' boundaries bridged) holding black
     # cells and white
@@ -266,6 +248,25 @@ def visible_marker_pixels(gray: np.ndarray, objects: np.ndarray, quad: np.ndarra
     joined[np.unique(comp[marker])] = True
     joined[0] = False
     return window, joined[comp]
+
+
+def _object_over(like: np.ndarray, unlike: np.ndarray, beyond: np.ndarray, *, cell_px: int
+                 ) -> np.ndarray:
+    """The object over a hidden marker, of :func:`visible_marker_pixels`' window: the pixels
+    unlike the pattern, closed a cell and a half wide (the pieces of the object over cells
+    it does not look like, joined across those it does: a dark object over black cells),
+    in regions that reach the object's pixels ``beyond`` the grown quad or hold a cell's
+    area unlike it (an object of its own lying on the marker), grown over the pattern's
+    boundaries beside them."""
+    cell = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3 * cell_px + 1,) * 2)
+    closed = cv2.morphologyEx(unlike.astype(np.uint8), cv2.MORPH_CLOSE, cell)
+    n, comp = cv2.connectedComponents(closed, connectivity=8)
+    reached = np.zeros(n, bool)
+    reached[np.unique(comp[beyond & (closed != 0)])] = True
+    reached |= np.bincount(comp[unlike], minlength=n) >= cell_px**2
+    reached[0] = False
+    over = reached[comp]
+    return over | ((cv2.dilate(over.astype(np.uint8), np.ones((3, 3), np.uint8)) != 0) & ~like)
 
 
 def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.ndarray,
