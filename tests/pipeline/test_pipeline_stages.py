@@ -198,3 +198,28 @@ def test_a_travel_nothing_measured_is_not_made_sure_by_the_belt_contact() -> Non
     assert lost["baseline_sigma_px"] == 1333.3 and measured["baseline_sigma_px"] == 0.99
     assert "pair 0" in unreliable_travel_warning([lost], px_per_mm=0.7)
     assert unreliable_travel_warning([measured], px_per_mm=0.7) is None
+
+
+def test_heights_a_travels_uncertainty_leaves_uncertain_are_warned_about() -> None:
+    """A travel error of a share of the travel moves every height by that share of its
+    distance from the camera: 1 % at 750 mm is 7.5 mm. Two boxes on the `markers` preset's
+    plain belt without markers (their feet hidden from straight above) had baselines
+    uncertain by 0.8-1.5 % and 2-3.5 % long, heights 22 % low, with no warning saying how
+    far to trust them (2026-12-22)."""
+    from motionstereo.pipeline.run import uncertain_heights_warning
+
+    px_per_mm = 0.7
+
+    def record(pair: int, share: float, status: str = "ok") -> dict:
+        return {"pair": pair, "status": status, "baseline_mm": 62.0,
+                "baseline_sigma_px": share * 62.0 * px_per_mm}
+
+    good, poor, worse = record(0, 0.002), record(1, 0.01), record(2, 0.013)
+    unreliable, failed = record(3, 0.2), record(4, 0.5, "failed")
+    assert uncertain_heights_warning([good, unreliable, failed], px_per_mm, 750.0) is None
+    warning = uncertain_heights_warning([good, poor, worse, unreliable, failed], px_per_mm,
+                                        750.0)
+    assert warning is not None
+    assert "2 pair(s) (pair 1, 2)" in warning and "9.8 mm" in warning and "1.3 %" in warning
+    # at 400 mm the same 1 % is 4 mm: within what a pair's heights may be off
+    assert uncertain_heights_warning([poor], px_per_mm, 400.0) is None

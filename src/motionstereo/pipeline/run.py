@@ -427,6 +427,43 @@ def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -
             "one); their heights and sizes are not to be trusted")
 
 
+#: a pair's heights are uncertain when its baseline's uncertainty, times the belt's
+#: distance, exceeds this (mm): a travel error of a share ``e`` of the travel moves every
+#: height by about ``e`` times the point's distance from the camera (0.2 % of the travel
+#: is 1.5 mm at 750 mm; `sea` 2.2-2.6 mm, the `markers` preset's pyramid without its
+#: markers 2.7-3.7; two boxes on that plain belt, their feet hidden from straight above,
+#: 6.2-11.2 mm, for heights 22 % low)
+UNCERTAIN_HEIGHT_MM = 5.0
+
+
+def uncertain_heights_warning(records: list[dict[str, Any]], px_per_mm: float,
+                              belt_distance_mm: float) -> str | None:
+    """The run's warning about pairs whose heights the baseline's uncertainty
+    (``baseline_sigma_px`` of ``pairs.csv``) leaves uncertain by more than
+    :data:`UNCERTAIN_HEIGHT_MM`; pairs beyond :data:`UNRELIABLE_BASELINE_SHARE` are
+    :func:`unreliable_travel_warning`'s. None when there is none."""
+    worst: dict[int, float] = {}
+    for record in records:
+        sigma_px, baseline_mm = record.get("baseline_sigma_px"), record.get("baseline_mm")
+        if not isinstance(sigma_px, int | float) or not isinstance(baseline_mm, int | float) \
+                or not baseline_mm > 0 or record.get("status", "ok") != "ok":
+            continue
+        share = float(sigma_px) / (float(baseline_mm) * px_per_mm)
+        if share <= UNRELIABLE_BASELINE_SHARE and share * belt_distance_mm > UNCERTAIN_HEIGHT_MM:
+            worst[int(record["pair"])] = share
+    if not worst:
+        return None
+    pairs = sorted(worst)
+    listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+    share = max(worst.values())
+    return (f"the heights of {len(pairs)} pair(s) (pair {listed}) are uncertain by up to "
+            f"{share * belt_distance_mm:.2g} mm: their belt travel is uncertain by up to "
+            f"{100 * share:.2g} % (baseline_sigma_px of pairs.csv): on a plain belt it is "
+            "measured on the objects, and where their contact with the belt is hidden (a box "
+            "seen from straight above) it cannot be corrected well; markers fixed to the "
+            "belt give its travel")
+
+
 def static_content_warning(records: list[dict[str, Any]], belt_area_px: int) -> str | None:
     """The run's warning about static content over the belt (``static_px`` of
     ``pairs.csv``: pixels whose view of the belt a burnt-in overlay, a fixed structure or
@@ -565,9 +602,10 @@ def _run_warnings(tally: RunTally, motion: Any, t: dict[str, Any]) -> list[str]:
             "filling its constant frame rate): each is given its predecessor's time, and "
             "the capture it stands in for counts as dropped (see the note column of "
             "frames.csv)")
-    unreliable = unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm)
-    if unreliable:
-        warnings.append(unreliable)
+    warnings.extend(w for w in (
+        unreliable_travel_warning(t["records"], tally.pipeline.px_per_mm),
+        uncertain_heights_warning(t["records"], tally.pipeline.px_per_mm,
+                                  float(tally.geometry.belt_distance_mm))) if w)
     warnings.extend(scale_warnings(t["scale"]))
     if t["low_unconfirmed"]:
         warnings.append(
