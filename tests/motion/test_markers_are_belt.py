@@ -249,3 +249,24 @@ def test_a_small_object_lying_on_a_hidden_marker_stays_an_object() -> None:
         assert 2 not in obs.ids.tolist(), k
         assert obs.on_markers is not None and memory.hidden_px > 0, k
         assert not obs.on_markers[57:71, x0 : x0 + 14].any(), k
+
+
+def test_a_small_object_beside_a_marker_within_its_reach_stays_an_object() -> None:
+    """An 8 x 30 px object (DN 120) 2 px beside marker 2 (x 260..308): joined to the
+    marker's cells by the segmenter's margin and all within the marker's reach (its quad
+    grown by MARKER_GROW of its side and MARKER_GROW_PX), so the whole region was taken for
+    the marker and the object vanished (2026-12-22). The other markers' regions reach 3 px
+    past their quads: beyond that the object stays one."""
+    frame = _belt()
+    frame[45:75, 310:318] = 120
+    labels = cv2.dilate(_threshold_labels(frame), np.ones((7, 7), np.uint8))
+    obs = MarkerDetector("DICT_4X4_100").detect(frame, foreground=labels)
+    assert 2 in obs.ids.tolist()
+    assert obs.on_markers is not None
+    assert not obs.on_markers[45:75, 313:318].any()
+    assert (labels[45:75, 313:318] != 0).all()
+    # the markers' own labelled pixels are belt, those of marker 2 too
+    for k in range(5):
+        quad = np.zeros(labels.shape, bool)
+        quad[40:88, 20 + 120 * k : 68 + 120 * k] = True
+        assert obs.on_markers[quad & (labels != 0)].all(), k

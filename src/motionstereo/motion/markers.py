@@ -282,6 +282,7 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
     n, comp, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
     area = stats[:, cv2.CC_STAT_AREA]
     h, w = fg.shape
+    regions: list[tuple[tuple[slice, slice], np.ndarray, np.ndarray]] = []
     for k, quad in enumerate(corners_px):
         side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
         grow = MARKER_GROW * side + MARKER_GROW_PX
@@ -296,8 +297,42 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
         inside = np.bincount(comp[window][grown], minlength=n)
         if np.all(inside[touching] == area[touching]):
             keep[k] = True
-            on_markers[window] |= grown & np.isin(comp[window], touching)
+            region = grown & np.isin(comp[window], touching)
+            away = cv2.distanceTransform((quad_mask(shape, local) == 0).astype(np.uint8),
+                                         cv2.DIST_L2, 3)
+            regions.append((window, region, away))
+    for window, region in _within_the_markers_reach(regions):
+        on_markers[window] |= region
     return keep, on_markers
+
+
+#: the foreground confined to a marker's reach is the marker's within the farthest its
+#: fellow markers' regions reach, plus this (px); beyond, with at least
+#: :data:`OWN_OBJECT_PX` pixels, it is an object of its own lying beside it
+REACH_SLACK_PX = 2
+#: (see :data:`REACH_SLACK_PX`)
+OWN_OBJECT_PX = 6
+
+
+def _within_the_markers_reach(
+    regions: list[tuple[tuple[slice, slice], np.ndarray, np.ndarray]],
+) -> list[tuple[tuple[slice, slice], np.ndarray]]:
+    """The markers' regions ``(window, region, distance from the quad)`` cut to the reach
+    that the markers' blur and the segmenter's margin give them all: the median over the
+    markers of how far each region reaches (with 3 or more markers; otherwise the regions
+    as they are). A small object lying beside a marker, joined to it, reaches further than
+    the others' regions; its pixels beyond :data:`REACH_SLACK_PX` of theirs stay it."""
+    if len(regions) < 3:
+        return [(window, region) for window, region, _ in regions]
+    reach = float(np.median([away[region].max() if region.any() else 0.0
+                             for _, region, away in regions]))
+    out = []
+    for window, region, away in regions:
+        beyond = region & (away > reach + REACH_SLACK_PX)
+        if beyond.sum() >= OWN_OBJECT_PX:
+            region = region & (away <= reach + 1)
+        out.append((window, region))
+    return out
 
 
 #: a marker an object touches is printed on it (a tag on a parcel) when it moves further
