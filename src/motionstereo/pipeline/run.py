@@ -403,27 +403,37 @@ def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
 UNRELIABLE_BASELINE_SHARE = 0.1
 
 
-def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -> str | None:
-    """The run's warning about pairs whose baseline is uncertain by more than
-    :data:`UNRELIABLE_BASELINE_SHARE` of itself (``baseline_sigma_px`` of ``pairs.csv``):
-    their heights and sizes rest on no measured belt travel. None when there is none."""
+def _baseline_shares(records: list[dict[str, Any]], px_per_mm: float) -> dict[int, float]:
+    """``{pair: baseline_sigma_px / baseline px}`` of the ``ok`` pair records that give
+    both (NaN and inf kept)."""
     shares: dict[int, float] = {}
     for record in records:
         sigma_px, baseline_mm = record.get("baseline_sigma_px"), record.get("baseline_mm")
         if not isinstance(sigma_px, int | float) or not isinstance(baseline_mm, int | float) \
                 or not baseline_mm > 0 or record.get("status", "ok") != "ok":
             continue
-        share = float(sigma_px) / (float(baseline_mm) * px_per_mm)
-        if not share <= UNRELIABLE_BASELINE_SHARE:  # NaN and inf count
-            shares[int(record["pair"])] = share
+        shares[int(record["pair"])] = float(sigma_px) / (float(baseline_mm) * px_per_mm)
+    return shares
+
+
+def _listed(pairs: list[int]) -> str:
+    """The first 8 pair numbers, then "..."."""
+    return ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
+
+
+def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -> str | None:
+    """The run's warning about pairs whose baseline is uncertain by more than
+    :data:`UNRELIABLE_BASELINE_SHARE` of itself (``baseline_sigma_px`` of ``pairs.csv``):
+    their heights and sizes rest on no measured belt travel. None when there is none."""
+    shares = {pair: share for pair, share in _baseline_shares(records, px_per_mm).items()
+              if not share <= UNRELIABLE_BASELINE_SHARE}  # NaN and inf count
     if not shares:
         return None
     pairs = sorted(shares)
-    listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
     worst = max(shares.values())
-    return (f"the belt travel of {len(pairs)} pair(s) (pair {listed}) is unreliable: its "
-            f"uncertainty is up to {100 * worst:.3g} % of the travel (baseline_sigma_px of "
-            "pairs.csv; no belt travel was measured between their frames, or only a poor "
+    return (f"the belt travel of {len(pairs)} pair(s) (pair {_listed(pairs)}) is unreliable: "
+            f"its uncertainty is up to {100 * worst:.3g} % of the travel (baseline_sigma_px "
+            "of pairs.csv; no belt travel was measured between their frames, or only a poor "
             "one); their heights and sizes are not to be trusted")
 
 
@@ -442,23 +452,16 @@ def uncertain_heights_warning(records: list[dict[str, Any]], px_per_mm: float,
     (``baseline_sigma_px`` of ``pairs.csv``) leaves uncertain by more than
     :data:`UNCERTAIN_HEIGHT_MM`; pairs beyond :data:`UNRELIABLE_BASELINE_SHARE` are
     :func:`unreliable_travel_warning`'s. None when there is none."""
-    worst: dict[int, float] = {}
-    for record in records:
-        sigma_px, baseline_mm = record.get("baseline_sigma_px"), record.get("baseline_mm")
-        if not isinstance(sigma_px, int | float) or not isinstance(baseline_mm, int | float) \
-                or not baseline_mm > 0 or record.get("status", "ok") != "ok":
-            continue
-        share = float(sigma_px) / (float(baseline_mm) * px_per_mm)
-        if share <= UNRELIABLE_BASELINE_SHARE and share * belt_distance_mm > UNCERTAIN_HEIGHT_MM:
-            worst[int(record["pair"])] = share
-    if not worst:
+    shares = {pair: share for pair, share in _baseline_shares(records, px_per_mm).items()
+              if share <= UNRELIABLE_BASELINE_SHARE
+              and share * belt_distance_mm > UNCERTAIN_HEIGHT_MM}
+    if not shares:
         return None
-    pairs = sorted(worst)
-    listed = ", ".join(map(str, pairs[:8])) + (", ..." if len(pairs) > 8 else "")
-    share = max(worst.values())
-    return (f"the heights of {len(pairs)} pair(s) (pair {listed}) are uncertain by up to "
-            f"{share * belt_distance_mm:.2g} mm: their belt travel is uncertain by up to "
-            f"{100 * share:.2g} % (baseline_sigma_px of pairs.csv): on a plain belt it is "
+    pairs = sorted(shares)
+    share = max(shares.values())
+    return (f"the heights of {len(pairs)} pair(s) (pair {_listed(pairs)}) are uncertain by "
+            f"up to {share * belt_distance_mm:.2g} mm: their belt travel is uncertain by up "
+            f"to {100 * share:.2g} % (baseline_sigma_px of pairs.csv): on a plain belt it is "
             "measured on the objects, and where their contact with the belt is hidden (a box "
             "seen from straight above) it cannot be corrected well; markers fixed to the "
             "belt give its travel")
