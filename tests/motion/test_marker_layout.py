@@ -43,3 +43,21 @@ def test_markers_in_no_row_predict_nothing() -> None:
                  2: np.array([420.0, 60.0]) + SIDE, 9: np.array([90.0, 250.0]) + SIDE}
     rows.learn(scattered, np.zeros(2))
     assert rows.predict(np.zeros(2), set(scattered)) == {}
+
+
+def test_a_belt_loop_bringing_the_markers_round_again_is_followed() -> None:
+    """A 38-marker strip on a belt loop 3040 px long: after a loop ids 0..3 come into view
+    again where they were, the summed position 3040 px on, so their belt coordinates are
+    3040 px less. Averaged with their first pass they would lie 1520 px off and no row
+    would fit; they start afresh."""
+    rows = MarkerRows()
+    first = _quads([0, 1, 2, 3], first_id=0, u0=100.0, v=60.0, spacing=80.0)
+    rows.learn(first, np.zeros(2))
+    for k in range(1, 62):  # the belt runs on (other rows, elsewhere, keep the clip going)
+        rows.learn({}, np.array([50.0 * k, 0.0]))
+    position = np.array([3040.0, 0.0])
+    again = _quads([0, 1, 3], first_id=0, u0=100.0, v=60.0, spacing=80.0)
+    rows.learn(again, position)
+    hidden = rows.predict(position, set(again))
+    assert 2 in hidden
+    np.testing.assert_allclose(hidden[2].mean(axis=0), (100.0 + 160.0, 60.0), atol=0.01)

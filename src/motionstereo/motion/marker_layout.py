@@ -25,6 +25,9 @@ ROW_TOLERANCE = 0.2
 ROW_MIN_MARKERS = 3
 #: hidden ids are predicted this many places beyond a row's first and last decoded ids
 ROW_EXTRAPOLATE = 2
+#: the rows are fitted to the markers seen in this many frames, each one's belt centre the
+#: mean of as many sightings (the belt's position, summed from frame to frame, drifts)
+ROW_MEMORY_FRAMES = 60
 #: a pixel matches the pattern when its 3x3 mean difference from it is within this fraction
 #: of the black-to-white contrast
 MATCH_TOLERANCE = 0.15
@@ -58,35 +61,46 @@ class MarkerRows:
     coordinates (px in the aligned frame at belt position 0).
 
     Attributes:
-        centres_px: ``{id: (2,)}`` each decoded marker's mean belt centre.
+        centres_px: ``{id: (2,)}`` each decoded marker's mean belt centre (of its recent
+            sightings).
         shapes_px: ``{id: (4, 2)}`` its corners about its centre.
     """
 
     centres_px: dict[int, np.ndarray] = field(default_factory=dict)
     shapes_px: dict[int, np.ndarray] = field(default_factory=dict)
     _seen: dict[int, int] = field(default_factory=dict)
+    #: the number of the frame (:meth:`learn` call) each id was last seen in
+    _last: dict[int, int] = field(default_factory=dict)
+    _frames: int = 0
 
     def reset(self) -> None:
         """Forget the layout."""
-        self.centres_px, self.shapes_px, self._seen = {}, {}, {}
+        self.centres_px, self.shapes_px, self._seen, self._last = {}, {}, {}, {}
+        self._frames = 0
 
     def learn(self, quads_px: dict[int, np.ndarray], position_px: np.ndarray) -> None:
         """Add decoded markers seen with the belt at ``position_px`` (``(2,)`` u, v).
+
+        A marker's belt centre is the mean of its last :data:`ROW_MEMORY_FRAMES` sightings
+        (the position, summed from frame to frame, drifts); one seen again half a side or
+        more from it starts afresh (the belt's loop has brought it round again).
 
         Args:
             quads_px: ``{id: (4, 2)}`` their corners in the frame.
             position_px: the belt's position in that frame.
         """
+        self._frames += 1
         for i, quad in quads_px.items():
             centre = quad.mean(axis=0)
             belt = centre - position_px
-            n = self._seen.get(i, 0)
-            if n:
+            n = min(self._seen.get(i, 0), ROW_MEMORY_FRAMES)
+            side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+            if n and np.hypot(*(belt - self.centres_px[i])) < 0.5 * side:
                 self.centres_px[i] = (self.centres_px[i] * n + belt) / (n + 1)
                 self.shapes_px[i] = (self.shapes_px[i] * n + (quad - centre)) / (n + 1)
             else:
-                self.centres_px[i], self.shapes_px[i] = belt, quad - centre
-            self._seen[i] = n + 1
+                self.centres_px[i], self.shapes_px[i], n = belt, quad - centre, 0
+            self._seen[i], self._last[i] = n + 1, self._frames
 
     def predict(self, position_px: np.ndarray, exclude: set[int]) -> dict[int, np.ndarray]:
         """The quads of the markers the rows hold that are not in ``exclude``.
@@ -102,17 +116,18 @@ class MarkerRows:
         rows = self._rows()
         if not rows:
             return out
-        known = np.stack(list(self.centres_px.values()))
+        recent = self._recent()
+        known = np.stack([self.centres_px[i] for i in recent])
         for ids, fit_u, fit_v, shape in rows:
             side = max(float(np.ptp(shape[:, 0])), float(np.ptp(shape[:, 1])), 1.0)
             lo, hi = min(ids) - ROW_EXTRAPOLATE, max(ids) + ROW_EXTRAPOLATE
             for j in range(max(lo, 0), hi + 1):
-                if j in exclude or (j in self.centres_px and j not in ids):
+                if j in exclude or (j in recent and j not in ids):
                     continue
                 belt = np.array([np.polyval(fit_u, j), np.polyval(fit_v, j)])
                 # (beyond a run's end, where the strip's ids start again, lies another)
                 others = np.hypot(*(known - belt).T)
-                if j not in self.centres_px and others.min() < side:
+                if j not in recent and others.min() < side:
                     continue
                 out[j] = belt + position_px + shape
         return out
@@ -122,11 +137,13 @@ class MarkerRows:
         other across the travel, ids in sequence at a fixed spacing (a line in id fits
         their centres within :data:`ROW_TOLERANCE` of a side). A row whose ids start again
         (a belt loop's strip: ..., 36, 37, 0, 1, ...) is two."""
-        if len(self.centres_px) < ROW_MIN_MARKERS:
+        recent = self._recent()
+        if len(recent) < ROW_MIN_MARKERS:
             return []
-        sides = [max(np.ptp(s[:, 0]), np.ptp(s[:, 1])) for s in self.shapes_px.values()]
+        sides = [max(np.ptp(self.shapes_px[i][:, 0]), np.ptp(self.shapes_px[i][:, 1]))
+                 for i in recent]
         side = float(np.median(sides))
-        order = sorted(self.centres_px, key=lambda i: self.centres_px[i][1])
+        order = sorted(recent, key=lambda i: self.centres_px[i][1])
         groups: list[list[int]] = [[order[0]]]
         for i in order[1:]:
             if self.centres_px[i][1] - self.centres_px[groups[-1][-1]][1] > side:
@@ -144,6 +161,11 @@ class MarkerRows:
                 shape = np.mean([self.shapes_px[i] for i in ids], axis=0)
                 rows.append((sorted(ids), fit_u, fit_v, shape))
         return rows
+
+    def _recent(self) -> list[int]:
+        """The ids seen within the last :data:`ROW_MEMORY_FRAMES` frames."""
+        return [i for i, last in self._last.items()
+                if self._frames - last < ROW_MEMORY_FRAMES]
 
     def _runs(self, ids: list[int]) -> list[list[int]]:
         """A row's ids along the travel, split where they stop rising (or falling) with it."""
