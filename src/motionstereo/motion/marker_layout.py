@@ -34,7 +34,8 @@ MATCH_TOLERANCE = 0.15
 #: ... and beyond the quad, where the pattern is the belt's flat level (an object as light
 #: as the white cells is rarely as flat as the belt)
 RING_TOLERANCE = 0.06
-#: the layout's quad is moved by up to this (px, in half pixels) to fit the frame best
+#: the layout's quad is moved by up to this (px: whole pixels, then half pixels about the
+#: best) to fit the frame best
 ALIGN_PX = 1.5
 #: a region of matching pixels is the marker's when it holds this fraction of the marker's
 #: area on black cells and as much on white (a dark or a light object over a marker matches
@@ -294,8 +295,9 @@ def _object_over(like: np.ndarray, unlike: np.ndarray, beyond: np.ndarray, *, ce
 def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.ndarray,
                 levels: tuple[float, float], *, grow_px: float, align_px: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The marker's pattern drawn at ``local`` moved by the offset (a grid of half pixels
-    within ``align_px``) at which most of the ``obj`` pixels look like it.
+    """The marker's pattern drawn at ``local`` moved by the offset within ``align_px`` at
+    which most of the ``obj`` pixels look like it: whole pixels first, then half pixels
+    about the best.
 
     Returns:
         ``(quad, cells, like, unlike)``: the moved quad, the pattern's ``(h, w)`` float
@@ -303,37 +305,48 @@ def _best_drawn(g: np.ndarray, obj: np.ndarray, local: np.ndarray, pattern: np.n
         dark and light areas (a pixel from their boundaries, where the blurred pattern
         passes every grey) that look like it and that do not.
     """
+    whole = np.arange(-np.floor(align_px), np.floor(align_px) + 0.5)
+    tried: dict[tuple[float, float], tuple] = {}
+
+    def best_of(offsets: list[tuple[float, float]]) -> tuple:
+        for offset in offsets:
+            if offset not in tried and max(abs(offset[0]), abs(offset[1])) <= align_px:
+                tried[offset] = _drawn(g, obj, local + offset, pattern, levels, grow_px)
+        return max(tried.items(), key=lambda item: item[1][0])
+
+    (bx, by), _ = best_of([(float(dx), float(dy)) for dx, dy in itertools.product(whole, whole)])
+    _, best = best_of([(bx + dx, by + dy) for dx, dy in itertools.product((-0.5, 0.0, 0.5),
+                                                                           repeat=2)])
+    return best[1], best[2], best[3], best[4]
+
+
+def _drawn(g: np.ndarray, obj: np.ndarray, quad: np.ndarray, pattern: np.ndarray,
+           levels: tuple[float, float], grow_px: float) -> tuple:
+    """``(score, quad, cells, like, unlike)`` of :func:`_best_drawn` at ``quad``; the score
+    is how many ``obj`` pixels look like the pattern."""
     black, white = levels
     s = float(pattern.shape[0])
     src = np.array([[-0.5, -0.5], [s - 0.5, -0.5], [s - 0.5, s - 0.5], [-0.5, s - 0.5]],
                    np.float32)
     k3 = np.ones((3, 3), np.uint8)
-    best: tuple | None = None
-    steps = np.arange(-align_px, align_px + 0.25, 0.5)
-    for dx, dy in itertools.product(steps, steps):
-        quad = local + (dx, dy)
-        shape = g.shape
-        inside = quad_mask(shape, quad) != 0
-        grown = quad_mask(shape, quad, grow_px=grow_px) != 0
-        warp = cv2.getPerspectiveTransform(src, quad.astype(np.float32))
-        cells = cv2.warpPerspective(pattern, warp, (shape[1], shape[0]), flags=cv2.INTER_AREA,
-                                    borderValue=255).astype(np.float32) / 255.0
-        ring = grown & ~(quad_mask(shape, quad, grow_px=2.0) != 0)
-        belt = float(np.median(g[ring])) if ring.any() else white
-        expected = np.where(inside, black + (white - black) * cells, belt).astype(np.float32)
-        expected = cv2.GaussianBlur(expected, (0, 0), 0.8)
-        diff = cv2.blur(np.abs(g - expected), (3, 3))
-        tolerance = np.where(inside, MATCH_TOLERANCE, RING_TOLERANCE) * (white - black)
-        dark = inside & (cells < 0.5) if belt > 0.5 * (black + white) else ~(
-            inside & (cells >= 0.5))
-        core = (cv2.erode(dark.astype(np.uint8), k3) != 0) | (
-            cv2.erode((~dark).astype(np.uint8), k3) != 0)
-        like = core & (diff < tolerance) & grown
-        score = int((like & obj).sum())
-        if best is None or score > best[0]:
-            best = (score, quad, cells, like, core & ~like & grown)
-    assert best is not None
-    return best[1], best[2], best[3], best[4]
+    shape = g.shape
+    inside = quad_mask(shape, quad) != 0
+    grown = quad_mask(shape, quad, grow_px=grow_px) != 0
+    warp = cv2.getPerspectiveTransform(src, quad.astype(np.float32))
+    cells = cv2.warpPerspective(pattern, warp, (shape[1], shape[0]), flags=cv2.INTER_AREA,
+                                borderValue=255).astype(np.float32) / 255.0
+    ring = grown & ~(quad_mask(shape, quad, grow_px=2.0) != 0)
+    belt = float(np.median(g[ring])) if ring.any() else white
+    expected = np.where(inside, black + (white - black) * cells, belt).astype(np.float32)
+    expected = cv2.GaussianBlur(expected, (0, 0), 0.8)
+    diff = cv2.blur(np.abs(g - expected), (3, 3))
+    tolerance = np.where(inside, MATCH_TOLERANCE, RING_TOLERANCE) * (white - black)
+    dark = inside & (cells < 0.5) if belt > 0.5 * (black + white) else ~(
+        inside & (cells >= 0.5))
+    core = (cv2.erode(dark.astype(np.uint8), k3) != 0) | (
+        cv2.erode((~dark).astype(np.uint8), k3) != 0)
+    like = core & (diff < tolerance) & grown
+    return int((like & obj).sum()), quad, cells, like, core & ~like & grown
 
 
 def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
