@@ -403,17 +403,20 @@ def scale_warnings(scale: dict[str, list[int]]) -> list[str]:
 UNRELIABLE_BASELINE_SHARE = 0.1
 
 
-def _baseline_shares(records: list[dict[str, Any]], px_per_mm: float) -> dict[int, float]:
-    """``{pair: baseline_sigma_px / baseline px}`` of the ``ok`` pair records that give
-    both (NaN and inf kept)."""
+def _baseline_shares(records: list[dict[str, Any]], px_per_mm: float,
+                     where: Callable[[float], bool]) -> tuple[list[int], float] | None:
+    """The ``ok`` pairs whose ``baseline_sigma_px / baseline`` (NaN and inf included)
+    passes ``where``, and the largest such share; None when there is none."""
     shares: dict[int, float] = {}
     for record in records:
         sigma_px, baseline_mm = record.get("baseline_sigma_px"), record.get("baseline_mm")
         if not isinstance(sigma_px, int | float) or not isinstance(baseline_mm, int | float) \
                 or not baseline_mm > 0 or record.get("status", "ok") != "ok":
             continue
-        shares[int(record["pair"])] = float(sigma_px) / (float(baseline_mm) * px_per_mm)
-    return shares
+        share = float(sigma_px) / (float(baseline_mm) * px_per_mm)
+        if where(share):
+            shares[int(record["pair"])] = share
+    return (sorted(shares), max(shares.values())) if shares else None
 
 
 def _listed(pairs: list[int]) -> str:
@@ -425,12 +428,11 @@ def unreliable_travel_warning(records: list[dict[str, Any]], px_per_mm: float) -
     """The run's warning about pairs whose baseline is uncertain by more than
     :data:`UNRELIABLE_BASELINE_SHARE` of itself (``baseline_sigma_px`` of ``pairs.csv``):
     their heights and sizes rest on no measured belt travel. None when there is none."""
-    shares = {pair: share for pair, share in _baseline_shares(records, px_per_mm).items()
-              if not share <= UNRELIABLE_BASELINE_SHARE}  # NaN and inf count
-    if not shares:
+    found = _baseline_shares(records, px_per_mm,
+                             lambda share: not share <= UNRELIABLE_BASELINE_SHARE)  # NaN, inf
+    if found is None:
         return None
-    pairs = sorted(shares)
-    worst = max(shares.values())
+    pairs, worst = found
     return (f"the belt travel of {len(pairs)} pair(s) (pair {_listed(pairs)}) is unreliable: "
             f"its uncertainty is up to {100 * worst:.3g} % of the travel (baseline_sigma_px "
             "of pairs.csv; no belt travel was measured between their frames, or only a poor "
@@ -452,13 +454,12 @@ def uncertain_heights_warning(records: list[dict[str, Any]], px_per_mm: float,
     (``baseline_sigma_px`` of ``pairs.csv``) leaves uncertain by more than
     :data:`UNCERTAIN_HEIGHT_MM`; pairs beyond :data:`UNRELIABLE_BASELINE_SHARE` are
     :func:`unreliable_travel_warning`'s. None when there is none."""
-    shares = {pair: share for pair, share in _baseline_shares(records, px_per_mm).items()
-              if share <= UNRELIABLE_BASELINE_SHARE
-              and share * belt_distance_mm > UNCERTAIN_HEIGHT_MM}
-    if not shares:
+    found = _baseline_shares(
+        records, px_per_mm, lambda share: share <= UNRELIABLE_BASELINE_SHARE
+        and share * belt_distance_mm > UNCERTAIN_HEIGHT_MM)
+    if found is None:
         return None
-    pairs = sorted(shares)
-    share = max(shares.values())
+    pairs, share = found
     return (f"the heights of {len(pairs)} pair(s) (pair {_listed(pairs)}) are uncertain by "
             f"up to {share * belt_distance_mm:.2g} mm: their belt travel is uncertain by up "
             f"to {100 * share:.2g} % (baseline_sigma_px of pairs.csv): on a plain belt it is "
