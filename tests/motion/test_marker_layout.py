@@ -61,3 +61,26 @@ def test_a_belt_loop_bringing_the_markers_round_again_is_followed() -> None:
     hidden = rows.predict(position, set(again))
     assert 2 in hidden
     np.testing.assert_allclose(hidden[2].mean(axis=0), (100.0 + 160.0, 60.0), atol=0.01)
+
+
+def test_an_id_is_placed_in_its_own_row_not_where_another_strip_starts_again() -> None:
+    """Two strips: the top one's ids 0..33, the bottom one's 34..67, each starting again
+    along the view (..., 31, 32, 33, 0, 1, ...; ..., 66, 67, 34, 35, ...). A light box hides
+    32 at the top, a fish 65 and 66 at the bottom. Extrapolated two places down from 34,
+    32 would land where 66 lies hidden and be drawn there (the `markers` preset at
+    1280x720 with a fish across the bottom row: the top box read 147-160 mm for 80 before
+    the layout, 114-118 with 32 put in the bottom row; 2026-12-22)."""
+    rows = MarkerRows()
+    top = {**_quads([29, 30, 31, 33], first_id=29, u0=40.0, v=60.0, spacing=80.0),
+           **_quads([0, 1, 2, 3], first_id=0, u0=440.0, v=60.0, spacing=80.0)}
+    bottom = {**_quads([62, 63, 64, 67], first_id=62, u0=40.0, v=310.0, spacing=80.0),
+              **_quads([34, 35, 36, 37], first_id=34, u0=520.0, v=310.0, spacing=80.0)}
+    rows.learn({**top, **bottom}, np.zeros(2))
+    hidden = rows.predict(np.zeros(2), set(top) | set(bottom))
+    np.testing.assert_allclose(hidden[32].mean(axis=0), (40.0 + 3 * 80.0, 60.0), atol=0.01)
+    for i, u in ((65, 40.0 + 3 * 80.0), (66, 40.0 + 4 * 80.0)):
+        np.testing.assert_allclose(hidden[i].mean(axis=0), (u, 310.0), atol=0.01)
+    # nothing else is drawn between the bottom strip's runs
+    between = [i for i, q in hidden.items()
+               if abs(q.mean(axis=0)[1] - 310.0) < 1 and 300.0 < q.mean(axis=0)[0] < 500.0]
+    assert sorted(between) == [66], between

@@ -43,6 +43,12 @@ ALIGN_PX = 1.5
 MATCH_MIN_SHARE = 0.02
 
 
+def quad_side(quad: np.ndarray) -> float:
+    """A marker's side in the image, px: the larger extent of its ``(4, 2)`` corners (at
+    least 1)."""
+    return max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+
+
 def quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
               ) -> np.ndarray:
     """``(H, W)`` uint8, 1 inside ``quad`` (``(4, 2)`` px) grown about its centre by
@@ -50,7 +56,7 @@ def quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
     m = np.zeros(shape, np.uint8)
     if grow_px:
         centre = quad.mean(axis=0)
-        half = 0.5 * max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+        half = 0.5 * quad_side(quad)
         quad = centre + (quad - centre) * (1.0 + grow_px / half)
     cv2.fillConvexPoly(m, np.rint(quad).astype(np.int32), 1)
     return m
@@ -95,7 +101,7 @@ class MarkerRows:
             centre = quad.mean(axis=0)
             belt = centre - position_px
             n = min(self._seen.get(i, 0), ROW_MEMORY_FRAMES)
-            side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+            side = quad_side(quad)
             if n and np.hypot(*(belt - self.centres_px[i])) < 0.5 * side:
                 self.centres_px[i] = (self.centres_px[i] * n + belt) / (n + 1)
                 self.shapes_px[i] = (self.shapes_px[i] * n + (quad - centre)) / (n + 1)
@@ -113,54 +119,70 @@ class MarkerRows:
         Returns:
             ``{id: (4, 2)}`` predicted corners in the frame.
         """
-        out: dict[int, np.ndarray] = {}
-        rows = self._rows()
+        groups = self._groups()
+        rows = self._rows(groups)
         if not rows:
-            return out
+            return {}
         recent = self._recent()
         known = np.stack([self.centres_px[i] for i in recent])
-        for ids, fit_u, fit_v, shape in rows:
-            side = max(float(np.ptp(shape[:, 0])), float(np.ptp(shape[:, 1])), 1.0)
+        placed: dict[int, list[tuple[bool, np.ndarray]]] = {}
+        for group, ids, fit_u, fit_v, shape in rows:
+            side = quad_side(shape)
+            spacing = abs(float(fit_u[0]))
+            # the rest of its row: beyond a run's end, where a strip's ids start again, lie
+            # other ids (hidden ones too)
+            others = [self.centres_px[i][0] for i in groups[group] if i not in ids]
+            spans = [(min(others) - 0.5 * spacing, max(others) + 0.5 * spacing)] if others else []
             lo, hi = min(ids) - ROW_EXTRAPOLATE, max(ids) + ROW_EXTRAPOLATE
             for j in range(max(lo, 0), hi + 1):
                 if j in exclude or (j in recent and j not in ids):
                     continue
                 belt = np.array([np.polyval(fit_u, j), np.polyval(fit_v, j)])
-                # (beyond a run's end, where the strip's ids start again, lies another)
-                others = np.hypot(*(known - belt).T)
-                if j not in recent and others.min() < side:
+                within = min(ids) <= j <= max(ids)
+                if not within and (any(a <= belt[0] <= b for a, b in spans) or (
+                        j not in recent and np.hypot(*(known - belt).T).min() < side)):
                     continue
-                out[j] = belt + position_px + shape
+                placed.setdefault(j, []).append((within, belt + position_px + shape))
+        out: dict[int, np.ndarray] = {}
+        for j, places in placed.items():
+            # an id two runs place: the one it lies within, or none (ambiguous)
+            inside = [quad for within, quad in places if within]
+            if len(inside) == 1 or (not inside and len(places) == 1):
+                out[j] = inside[0] if inside else places[0][1]
         return out
 
-    def _rows(self) -> list[tuple[list[int], np.ndarray, np.ndarray, np.ndarray]]:
-        """``(ids, u fit, v fit, mean shape)`` of each row: markers within a side of each
-        other across the travel, ids in sequence at a fixed spacing (a line in id fits
-        their centres within :data:`ROW_TOLERANCE` of a side). A row whose ids start again
-        (a belt loop's strip: ..., 36, 37, 0, 1, ...) is two."""
+    def _groups(self) -> list[list[int]]:
+        """The recent markers in rows: within a side of each other across the travel."""
         recent = self._recent()
         if len(recent) < ROW_MIN_MARKERS:
             return []
-        sides = [max(np.ptp(self.shapes_px[i][:, 0]), np.ptp(self.shapes_px[i][:, 1]))
-                 for i in recent]
-        side = float(np.median(sides))
+        side = float(np.median([quad_side(self.shapes_px[i]) for i in recent]))
         order = sorted(recent, key=lambda i: self.centres_px[i][1])
         groups: list[list[int]] = [[order[0]]]
         for i in order[1:]:
             if self.centres_px[i][1] - self.centres_px[groups[-1][-1]][1] > side:
                 groups.append([])
             groups[-1].append(i)
+        return groups
+
+    def _rows(self, groups: list[list[int]]
+              ) -> list[tuple[int, list[int], np.ndarray, np.ndarray, np.ndarray]]:
+        """``(row, ids, u fit, v fit, mean shape)`` of each run of the rows ``groups``: ids
+        in sequence at a fixed spacing (a line in id fits their centres within
+        :data:`ROW_TOLERANCE` of a side). A row whose ids start again (a belt loop's strip:
+        ..., 36, 37, 0, 1, ...) has two runs."""
         rows = []
-        for ids in (run for g in groups for run in self._runs(g)):
+        for row, ids in ((k, run) for k, g in enumerate(groups) for run in self._runs(g)):
             if len(ids) < ROW_MIN_MARKERS:
                 continue
             x = np.array(ids, dtype=np.float64)
             c = np.stack([self.centres_px[i] for i in ids])
             fit_u, fit_v = np.polyfit(x, c[:, 0], 1), np.polyfit(x, c[:, 1], 1)
             off = np.hypot(c[:, 0] - np.polyval(fit_u, x), c[:, 1] - np.polyval(fit_v, x))
+            shape = np.mean([self.shapes_px[i] for i in ids], axis=0)
+            side = quad_side(shape)
             if off.max() <= ROW_TOLERANCE * side and abs(fit_u[0]) >= side:
-                shape = np.mean([self.shapes_px[i] for i in ids], axis=0)
-                rows.append((sorted(ids), fit_u, fit_v, shape))
+                rows.append((row, sorted(ids), fit_u, fit_v, shape))
         return rows
 
     def _recent(self) -> list[int]:
@@ -360,5 +382,4 @@ def _without_specks(mask: np.ndarray, min_px: int) -> np.ndarray:
 def _cell_px(quad: np.ndarray, pattern: np.ndarray) -> int:
     """A marker's bit (cell) size in the frame, px, rounded up: ``pattern`` draws 8 px a
     bit."""
-    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
-    return int(np.ceil(side * 8.0 / pattern.shape[0]))
+    return int(np.ceil(quad_side(quad) * 8.0 / pattern.shape[0]))

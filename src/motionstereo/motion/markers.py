@@ -429,7 +429,9 @@ class MarkerMemory:
             self._position = np.zeros(2)
         else:
             self._position = self._position + shift
-        self.rows.learn(curr.as_dict(), self._position)
+        # (a marker beside an object, decoded and found on the belt, places its row too)
+        self.rows.learn({**curr.as_dict(), **{i: q for i, q in _touched_quads(curr).items()
+                                              if i in self.touched_on_belt}}, self._position)
         self._follow_touched(curr, shift)
         self._touched = {i: (c, t) for i, (c, t) in self._touched.items()
                          if -width_px <= c[0] + t[0] < 2 * width_px}
