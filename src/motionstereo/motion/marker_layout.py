@@ -62,6 +62,22 @@ def quad_mask(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
     return m
 
 
+def quad_window(shape: tuple[int, int], quad: np.ndarray, *, grow_px: float = 0.0
+                ) -> tuple[tuple[slice, slice], np.ndarray]:
+    """The window of an ``(H, W)`` image around ``quad`` (``(4, 2)`` px) grown by
+    ``grow_px``, cut to the image, and the grown quad's ``bool`` mask in it (empty beyond
+    the image)."""
+    h, w = shape
+    x0, y0 = (min(max(int(v - grow_px) - 2, 0), n) for v, n in zip(quad.min(axis=0), (w, h),
+                                                                   strict=True))
+    x1, y1 = (min(max(int(v + grow_px) + 3, 0), n) for v, n in zip(quad.max(axis=0), (w, h),
+                                                                   strict=True))
+    window = (slice(y0, y1), slice(x0, x1))
+    if y1 <= y0 or x1 <= x0:
+        return window, np.zeros((max(y1 - y0, 0), max(x1 - x0, 0)), bool)
+    return window, quad_mask((y1 - y0, x1 - x0), quad - (x0, y0), grow_px=grow_px) != 0
+
+
 @dataclass
 class MarkerRows:
     """The belt's markers as rows of ids in sequence at a fixed spacing, in belt

@@ -21,6 +21,8 @@ from motionstereo.motion.marker_layout import (
     MarkerRows,
     marker_levels,
     quad_mask,
+    quad_side,
+    quad_window,
     visible_marker_pixels,
 )
 from motionstereo.motion.phase import refine_translation
@@ -284,8 +286,7 @@ def markers_clear_of_objects(corners_px: np.ndarray, foreground: np.ndarray
     h, w = fg.shape
     regions: list[tuple[tuple[slice, slice], np.ndarray, np.ndarray]] = []
     for k, quad in enumerate(corners_px):
-        side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
-        grow = MARKER_GROW * side + MARKER_GROW_PX
+        grow = MARKER_GROW * quad_side(quad) + MARKER_GROW_PX
         x0, y0 = (max(int(v - grow) - 2, 0) for v in quad.min(axis=0))
         x1, y1 = (int(v + grow) + 3 for v in quad.max(axis=0))
         window = (slice(y0, min(y1, h)), slice(x0, min(x1, w)))
@@ -429,19 +430,19 @@ class MarkerMemory:
             self._position = np.zeros(2)
         else:
             self._position = self._position + shift
+        seen, touched = curr.as_dict(), _touched_quads(curr)
         # (a marker beside an object, decoded and found on the belt, places its row too)
-        self.rows.learn({**curr.as_dict(), **{i: q for i, q in _touched_quads(curr).items()
-                                              if i in self.touched_on_belt}}, self._position)
-        self._follow_touched(curr, shift)
+        self.rows.learn({**seen, **{i: q for i, q in touched.items()
+                                    if i in self.touched_on_belt}}, self._position)
+        self._follow_touched(touched, shift)
         self._touched = {i: (c, t) for i, (c, t) in self._touched.items()
                          if -width_px <= c[0] + t[0] < 2 * width_px}
         self._raised &= set(self._touched)
-        touched = _touched_quads(curr)
         if shift is not None:
             last_quads = {**last.as_dict(), **{i: q for i, q in _touched_quads(last).items()
                                                if i in self.touched_on_belt}}
             moved = {i: q + shift for i, q in {**self.quads_px, **last_quads}.items()
-                     if i not in curr.as_dict() and i not in touched}
+                     if i not in seen and i not in touched}
             self.quads_px = {i: q for i, q in moved.items()
                              if q[:, 0].max() >= 0 and q[:, 0].min() < width_px}
         if foreground is None:
@@ -451,10 +452,11 @@ class MarkerMemory:
                   if i not in self._raised and not _enclosed(objects, q)}
         self.touched_on_belt = {i for i in self.touched_on_belt if i in self.quads_px} | beside
         on_markers = np.zeros(objects.shape, bool)
-        for i, quad in {**self.quads_px, **touched}.items():
-            if i in self.touched_on_belt:
-                on_markers |= quad_mask(objects.shape, quad, grow_px=TOUCHED_GROW_PX) != 0
-        on_markers &= objects
+        beside_quads = {i: q for i, q in {**self.quads_px, **touched}.items()
+                        if i in self.touched_on_belt}
+        for quad in beside_quads.values():
+            window, grown = quad_window(objects.shape, quad, grow_px=TOUCHED_GROW_PX)
+            on_markers[window] |= grown & objects[window]
         lost = {i: q for i, q in self.quads_px.items() if i not in self.touched_on_belt}
         if lost:
             keep, on_lost = markers_clear_of_objects(np.stack(list(lost.values())), objects)
@@ -462,34 +464,27 @@ class MarkerMemory:
                 on_markers |= on_lost
         self.hidden_px = 0
         if frame is not None and detector is not None:
-            hidden, beside_px = self._by_pattern(curr, objects, as_gray(frame), detector)
+            gray = as_gray(frame)
+            levels = _Levels(gray, seen)
+            hidden = _patterns_in(self.rows.predict(self._position, set(seen) | set(touched)),
+                                  objects, gray, detector, levels)
             self.hidden_px = int((hidden & ~on_markers).sum())
-            on_markers |= hidden | beside_px
+            # a touched marker's edges and margin, between it and the object beside it
+            on_markers |= hidden | _patterns_in(beside_quads, objects, gray, detector, levels)
         if not on_markers.any():
             return curr
         if curr.on_markers is not None:
             on_markers |= curr.on_markers
         return replace(curr, on_markers=on_markers)
 
-    def _by_pattern(self, curr: MarkerObservation, objects: np.ndarray, gray: np.ndarray,
-                    detector: MarkerDetector) -> tuple[np.ndarray, np.ndarray]:
-        """``(H, W)`` bool ``objects`` pixels that look like a marker: of the hidden ones the
-        layout puts where none was decoded, and of the touched ones on the belt (their
-        edges and margin, between them and the object beside them)."""
-        levels = marker_levels(gray, curr.as_dict())
-        decoded = set(curr.as_dict()) | set(curr.touched_ids.tolist())
-        hidden = self.rows.predict(self._position, decoded) if levels else {}
-        beside = {i: q for i, q in {**self.quads_px, **_touched_quads(curr)}.items()
-                  if i in self.touched_on_belt}
-        return (_patterns_in(hidden, objects, gray, detector, levels),
-                _patterns_in(beside, objects, gray, detector, levels))
-
-    def _follow_touched(self, curr: MarkerObservation, shift: np.ndarray | None) -> None:
+    def _follow_touched(self, touched: dict[int, np.ndarray], shift: np.ndarray | None
+                        ) -> None:
         """Move the touched markers' tracks by the belt's ``shift`` (None: start afresh) and
-        find those seen in ``curr`` that move further than the belt."""
+        find those of the frame's ``touched`` (``{id: (4, 2)}``) that move further than the
+        belt."""
         if shift is not None:
             self._touched = {i: (c, t + shift) for i, (c, t) in self._touched.items()}
-        for i, quad in _touched_quads(curr).items():
+        for i, quad in touched.items():
             centre = quad.mean(axis=0)
             if i not in self._touched:
                 self._touched[i] = (centre, np.zeros(2))
@@ -504,7 +499,7 @@ def _enclosed(objects: np.ndarray, quad: np.ndarray) -> bool:
     """Whether the foreground ``objects`` (``(H, W)`` bool) covers
     :data:`TOUCHED_ENCLOSED_SHARE` of the ring around ``quad`` (``(4, 2)`` px) beyond the
     marker's own reach: a quarter of its side wide."""
-    side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
+    side = quad_side(quad)
     inner = MARKER_GROW * side + MARKER_GROW_PX
     outer = inner + 0.25 * side
     h, w = objects.shape
@@ -520,20 +515,36 @@ def _enclosed(objects: np.ndarray, quad: np.ndarray) -> bool:
         TOUCHED_ENCLOSED_SHARE
 
 
+class _Levels:
+    """The black and white levels of a frame's decoded markers
+    (:func:`~motionstereo.motion.marker_layout.marker_levels`), found when first asked for
+    (most frames have no marker an object touches)."""
+
+    def __init__(self, gray: np.ndarray, quads: dict[int, np.ndarray]) -> None:
+        self._gray, self._quads = gray, quads
+        self._levels: tuple[float, float] | None = None
+        self._found = False
+
+    def __call__(self) -> tuple[float, float] | None:
+        if not self._found:
+            self._levels, self._found = marker_levels(self._gray, self._quads), True
+        return self._levels
+
+
 def _patterns_in(quads: dict[int, np.ndarray], objects: np.ndarray, gray: np.ndarray,
-                 detector: MarkerDetector, levels: tuple[float, float] | None) -> np.ndarray:
+                 detector: MarkerDetector, levels: _Levels) -> np.ndarray:
     """``(H, W)`` bool, the ``objects`` pixels that look like the markers ``quads`` (``{id:
     (4, 2)}``; :func:`~motionstereo.motion.marker_layout.visible_marker_pixels`)."""
     out = np.zeros(objects.shape, bool)
-    if levels is None:
-        return out
     for i, quad in quads.items():
+        grow = MARKER_GROW * quad_side(quad) + MARKER_GROW_PX
+        window, grown = quad_window(objects.shape, quad, grow_px=grow)
+        if not (grown & objects[window]).any():
+            continue  # (no object by it; or beyond the frame)
         pattern = detector.pattern(i)
-        if pattern is None:
+        if pattern is None or levels() is None:
             continue
-        side = max(float(np.ptp(quad[:, 0])), float(np.ptp(quad[:, 1])), 1.0)
-        found = visible_marker_pixels(gray, objects, quad, pattern, levels,
-                                      grow_px=MARKER_GROW * side + MARKER_GROW_PX)
+        found = visible_marker_pixels(gray, objects, quad, pattern, levels(), grow_px=grow)
         if found is not None:
             window, pixels = found
             out[window] |= pixels
