@@ -100,10 +100,11 @@ def test_a_box_by_a_marker_is_measured_without_it(tmp_path: Path, where: str) ->
     assert len(pairs) == summary["pairs"]
     for o in objects:
         assert o["whole_in_view"] == "True", o
-        # (it rides 15 mm from the belt's edge, whose noise its outline's margin takes in
-        # a pair or two: 60-67 mm)
-        assert abs(float(o["length_mm"]) - 60.0) < 7.5, o
+        # (60-67 mm until the belt behind it, where its displaced edge's change spread,
+        # was painted: 60-65)
+        assert abs(float(o["length_mm"]) - 60.0) < 5.5, o
         assert abs(float(o["width_mm"]) - 60.0) < 4.0, o
         assert float(o["outline_length_mm"]) < 70.0, o
-        # (1 px of disparity is 18 mm here: the top's highest point reads 15-20 mm)
-        assert abs(float(o["max_height_mm"]) - 15.0) < 6.0, o
+        # (1 px of disparity is 18 mm here: the top's highest point reads 15-21 mm, its
+        # median 12-12.5)
+        assert abs(float(o["max_height_mm"]) - 15.0) < 7.0, o

@@ -1051,6 +1051,7 @@ def moves_like_belt(
     tolerance_dn: float | None = None,
     min_area_px: int = 30,
     window_px: int = MOVES_WINDOW_PX,
+    explained: np.ndarray | None = None,
 ) -> np.ndarray:
     """Pixels whose appearance moves with the belt between the two frames of a pair.
 
@@ -1071,6 +1072,12 @@ def moves_like_belt(
             median over ``region`` plus 6 robust spreads, at least 4).
         min_area_px: differing regions smaller than this are noise.
         window_px: side of the comparison window, px.
+        explained: ``(H, W)`` bool or None, pixels whose difference something else accounts
+            for (the objects seen in either frame): it is set to 0 before the band-pass (a
+            linear filter, so the frames' difference is band-passed once), so that its spread
+            over the belt beside them does not count, and the tolerance is taken without
+            them. The band-pass's coarse Gaussian spread the change of a dark box's edge,
+            displaced 2-3 px by its height, 10-13 px onto a plain belt beside it.
 
     Returns:
         ``(H, W)`` bool, True where the pixel moved like the belt (or lies outside
@@ -1088,12 +1095,28 @@ def moves_like_belt(
         return np.ones(region.shape, bool)
     # the two frames share the region, so the normalised convolution's weights too
     weights = _band_pass_weights(region)
-    gl, gr = _band_pass(gl, weights), _band_pass(gr, weights)
     M = np.array([[1.0, 0.0, float(residual_px)], [0.0, 1.0, 0.0]])
-    gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_REPLICATE)
+    if explained is None:
+        gl, gr = _band_pass(gl, weights), _band_pass(gr, weights)
+        gr = cv2.warpAffine(gr, M, (gr.shape[1], gr.shape[0]), flags=cv2.INTER_LINEAR,
+                            borderMode=cv2.BORDER_REPLICATE)
+        difference = gl - gr
+    else:
+        if explained.shape != region.shape:
+            raise InputError(f"explained {explained.shape} and region {region.shape} differ")
+        gr = cv2.warpAffine(gr.astype(np.float32), M, (gr.shape[1], gr.shape[0]),
+                            flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        difference = np.subtract(gl, gr, dtype=np.float32)
+        # (and where the sub-pixel shift mixed in the empty columns beyond the region)
+        whole = cv2.warpAffine(region.astype(np.float32), M, (gr.shape[1], gr.shape[0]),
+                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        difference[explained | (whole < 0.999) | ~region] = 0.0
+        difference = _band_pass(difference, weights)
+        inside &= ~explained
+        if not inside.any():
+            return np.ones(region.shape, bool)
     # (the box filter's running sums leave rounding residues that can be slightly negative)
-    rms = np.sqrt(np.maximum(cv2.boxFilter((gl - gr) ** 2, -1, (int(window_px),) * 2), 0.0))
+    rms = np.sqrt(np.maximum(cv2.boxFilter(difference ** 2, -1, (int(window_px),) * 2), 0.0))
     if tolerance_dn is None:
         tolerance_dn = max(4.0, _median_plus_spreads(rms[inside], 6.0))
     differs = (rms > tolerance_dn) & inside

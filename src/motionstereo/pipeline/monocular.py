@@ -194,6 +194,13 @@ _MIN_CROSS_SHIFT_PX = 0.1
 #: an interlaced pair is woven and matched again at its heights (_rewoven) where a point of
 #: it moves this much beyond the belt between a frame's fields (px)
 _REWEAVE_MIN_PX = 0.1
+#: the largest speck (px) of pixels matched beyond the earlier frame's edge that may be a
+#: mismatch (:func:`_unsupported_beyond_view`): an object's part beyond the edge is broader
+_UNSUPPORTED_SPECK_PX = 16
+#: ... the window (px, square) of the measured pixels around it ...
+_UNSUPPORTED_WINDOW_PX = 9
+#: ... and how far above all of them it is matched (px of disparity) to be one
+_UNSUPPORTED_ABOVE_PX = 1.0
 #: window of the static-surroundings test (px, square)
 _STATIC_WINDOW_PX = 7
 #: ... and of the test that an off-belt pixel moved, for the parts of objects beyond the belt
@@ -1631,6 +1638,11 @@ class MotionStereoPipeline:
         unseen = np.zeros(residual.shape, bool)
         if prepared is not None:
             unseen[rows] = without_right_counterpart(residual[rows], right_has_data[rows])
+        mismatched = _unsupported_beyond_view(residual, unseen)
+        unseen &= ~mismatched
+        # (the border bit of the matcher's first columns goes too: they are not cut)
+        _mark(mismatched, disparity, np.nan, confidence, 0.0, validity, vbits.MISMATCH,
+              vbits.VALID | vbits.BORDER)
         _mark(unseen, disparity, np.nan, confidence, 0.0, validity, vbits.BORDER, vbits.VALID)
         if geometric:
             # a counterpart within the matching window's reach of the earlier frame's edge
@@ -2469,16 +2481,18 @@ class MotionStereoPipeline:
         right_fg = shift_right_image(pair.right.foreground.astype(np.uint8), shift).astype(bool)
         region = shift_right_image(np.ones(right_fg.shape, np.uint8), shift).astype(bool)
         region &= ~self._not_belt
-        moves = moves_like_belt(pair.left.image, right, pair.travel_px - shift, region)
-        differs = ~moves & region
-        if not differs.any():
-            return np.zeros_like(differs)
         explained = segmented | right_fg
         # printed markers move with the belt, their sharp edges differ by the codec's ringing
         for frame, s in ((pair.left, 0), (pair.right, shift)):
             if frame.markers is not None:
                 explained |= shift_right_image(frame.markers.astype(np.uint8), s).astype(bool)
         explained = dilated(explained, np.ones((5, 5), np.uint8))
+        # (their differences are taken out before the comparison's band-pass spreads them)
+        moves = moves_like_belt(pair.left.image, right, pair.travel_px - shift, region,
+                                explained=explained)
+        differs = ~moves & region
+        if not differs.any():
+            return np.zeros_like(differs)
         # the regions on the differing pixels' box: the same regions as on the whole frame
         box = mask_box(differs)
         unexplained = differs[box] & ~explained[box]
@@ -2746,6 +2760,33 @@ class _OnBeltColumns:
         """:meth:`BeltMotion.measure` of the belt's columns."""
         return self.motion.measure(self._crop(frame), foreground=self._crop(foreground),
                                    observation=observation)
+
+
+def _unsupported_beyond_view(residual: np.ndarray, unseen: np.ndarray) -> np.ndarray:
+    """``(H, W)`` bool: the specks of ``unseen`` (pixels whose match lies beyond the earlier
+    frame's edge; at most :data:`_UNSUPPORTED_SPECK_PX` together) matched more than
+    :data:`_UNSUPPORTED_ABOVE_PX` above every measured pixel within
+    :data:`_UNSUPPORTED_WINDOW_PX` of them: mismatches, not points the earlier frame does not
+    show. An object entering the view is cut where its measured pixels beside the edge read
+    its heights too; by the 1280x720 ``markers`` pyramid's steep face, 19 px from where the
+    shifted earlier frame begins, two pixels read 180 mm among faces of 10-100 mm and had
+    the pyramid, which both frames see whole, called cut."""
+    out = np.zeros(unseen.shape, bool)
+    box = mask_box(unseen, _UNSUPPORTED_WINDOW_PX // 2)
+    if box is None:
+        return out
+    sub, seen = residual[box], unseen[box]
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(seen.astype(np.uint8),
+                                                           connectivity=8)
+    speck = stats[:, cv2.CC_STAT_AREA] <= _UNSUPPORTED_SPECK_PX
+    speck[0] = False
+    if not speck.any():
+        return out
+    measured = np.where(np.isfinite(sub) & ~seen, sub, -np.inf).astype(np.float32)
+    around = cv2.dilate(measured, np.ones((_UNSUPPORTED_WINDOW_PX,) * 2, np.uint8))
+    with np.errstate(invalid="ignore"):
+        out[box] = speck[labels] & np.isfinite(around) & (sub > around + _UNSUPPORTED_ABOVE_PX)
+    return out
 
 
 def _mark(mask: np.ndarray, disparity: np.ndarray, value: float, confidence: np.ndarray,
