@@ -119,9 +119,16 @@ def test_object_model_fused_over_the_pairs_matches_the_cad(lab_sd_clip: Path,
                                  view_size_px=128)
     assert not result["skipped"]
     (track,) = [t for t in result["tracks"] if t["model"]]
-    # pairs 0-4 see the pyramid entering: part of it has no counterpart in the earlier frame
-    # (1506 pixels in pair 3, 14 at its trailing rim in pair 4), so they are not whole views
-    assert track["pairs"] == 11 and track["whole_views"] == 6
+    # pairs 0-3 see the pyramid entering: the earlier frame shows part of it only (the
+    # truth's footprint reaches the raw frame's edge), so they are not whole views; from
+    # pair 4 on both frames show it whole (14 pixels at its trailing rim in pair 4, matched
+    # far above their neighbours beyond the earlier frame's edge, once called it cut)
+    truth = load_truth(lab_sd_clip)
+    seen_whole = [all(np.flatnonzero(truth.height_mm(int(r[f])).max(axis=0) > 0)[0] > 0
+                      for f in ("left_frame", "right_frame"))
+                  for r in read_pairs_csv(out)]
+    assert seen_whole == [False] * 4 + [True] * 7
+    assert track["pairs"] == 11 and track["whole_views"] == sum(seen_whole)
     # measurements: the pyramid is 190 x 190 x 140 mm, 1.685 litres
     assert track["length_mm"] == pytest.approx(190, abs=12)
     assert track["model_length_mm"] == pytest.approx(190, abs=10)

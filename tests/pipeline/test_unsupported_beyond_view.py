@@ -1,5 +1,6 @@
 """Pixels matched beyond the earlier frame's edge: a speck matched far above everything
-measured around it is a mismatch; an object's part beyond the edge stays cut."""
+measured around it, whose counterpart at its neighbours' height the earlier frame shows, is
+a mismatch; an object's part beyond the edge stays cut."""
 
 from __future__ import annotations
 
@@ -20,7 +21,12 @@ def test_a_speck_matched_above_its_neighbours_is_a_mismatch() -> None:
     unseen = np.zeros(residual.shape, bool)
     residual[20, 29:31] = 27.0  # its match would lie beyond the edge
     unseen[20, 29:31] = True
-    np.testing.assert_array_equal(_unsupported_beyond_view(residual, unseen), unseen)
+    has_data = np.ones(residual.shape, bool)
+    np.testing.assert_array_equal(_unsupported_beyond_view(residual, unseen, has_data),
+                                  unseen)
+    # ... unless the earlier frame does not show it at its neighbours' height either
+    has_data[:, :20] = False
+    assert not _unsupported_beyond_view(residual, unseen, has_data).any()
 
 
 def test_an_objects_part_beyond_the_edge_stays_unseen() -> None:
@@ -34,9 +40,10 @@ def test_an_objects_part_beyond_the_edge_stays_unseen() -> None:
     part[25:35, 0:8] = True
     residual[part] = 20.0
     unseen = speck | part
-    assert not _unsupported_beyond_view(residual, unseen).any()
+    assert not _unsupported_beyond_view(residual, unseen, np.ones(residual.shape, bool)).any()
 
 
 def test_nothing_unseen_is_nothing_mismatched() -> None:
     residual = _residual_with_a_face()
-    assert not _unsupported_beyond_view(residual, np.zeros(residual.shape, bool)).any()
+    nothing = np.zeros(residual.shape, bool)
+    assert not _unsupported_beyond_view(residual, nothing, ~nothing).any()

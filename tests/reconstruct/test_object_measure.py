@@ -536,6 +536,34 @@ def test_a_small_flat_top_keeps_its_maximum() -> None:
             assert top == float(noisy.max())
 
 
+def test_a_low_flat_top_reads_its_level_through_wide_noise_and_patches() -> None:
+    """An 80 x 60 mm top 25 mm up whose noise (1.5 mm, correlated) spreads wider than 8 % of
+    its height, with two mismatched patches 5 mm over it by its edge (a dark 25 mm box at
+    1280x720 read 28-30 mm, its top not found flat: 0-15 % of its points within 8 % of the
+    maximum): it reads its level, as does the same top 40 mm up with patches."""
+    rng = np.random.default_rng(13)
+    h_px, w_px = int(60 * PX_PER_MM), int(80 * PX_PER_MM)
+    area = np.full((h_px, w_px), 1.0 / PX_PER_MM**2)
+    for level in (25.0, 40.0):
+        heights = level + _correlated_noise_mm((h_px, w_px), 1.5, rng)
+        heights[2:8, 10:18] += 5.0
+        heights[-9:-2, -20:-12] += 5.0
+        assert top_height_mm(heights, area) == pytest.approx(level, abs=0.4)
+
+
+def test_a_low_round_back_keeps_its_maximum() -> None:
+    """A round body 25-40 mm high (a small fish's back), whose band is the 3 mm floor, not 8 %
+    of it: still no flat top."""
+    rng = np.random.default_rng(17)
+    yy, xx = np.mgrid[-1.0:1.0:201j, -1.0:1.0:301j]
+    for top in (25.0, 30.0, 40.0):
+        height = top * np.sqrt(np.clip(1.0 - xx**2 - yy**2, 0.0, None))
+        obj = height > 3.0
+        noisy = height + _correlated_noise_mm(height.shape, 0.5, rng)
+        area = np.full(height.shape, 0.25)
+        assert top_height_mm(noisy[obj], area[obj]) == float(noisy[obj].max())
+
+
 def test_top_height_rejects_bad_input() -> None:
     with pytest.raises(InputError):
         top_height_mm(np.array([]))

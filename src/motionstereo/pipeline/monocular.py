@@ -1638,7 +1638,7 @@ class MotionStereoPipeline:
         unseen = np.zeros(residual.shape, bool)
         if prepared is not None:
             unseen[rows] = without_right_counterpart(residual[rows], right_has_data[rows])
-        mismatched = _unsupported_beyond_view(residual, unseen)
+        mismatched = _unsupported_beyond_view(residual, unseen, right_has_data)
         unseen &= ~mismatched
         # (the border bit of the matcher's first columns goes too: they are not cut)
         _mark(mismatched, disparity, np.nan, confidence, 0.0, validity, vbits.MISMATCH,
@@ -2762,15 +2762,18 @@ class _OnBeltColumns:
                                    observation=observation)
 
 
-def _unsupported_beyond_view(residual: np.ndarray, unseen: np.ndarray) -> np.ndarray:
+def _unsupported_beyond_view(residual: np.ndarray, unseen: np.ndarray,
+                             right_has_data: np.ndarray) -> np.ndarray:
     """``(H, W)`` bool: the specks of ``unseen`` (pixels whose match lies beyond the earlier
     frame's edge; at most :data:`_UNSUPPORTED_SPECK_PX` together) matched more than
     :data:`_UNSUPPORTED_ABOVE_PX` above every measured pixel within
-    :data:`_UNSUPPORTED_WINDOW_PX` of them: mismatches, not points the earlier frame does not
-    show. An object entering the view is cut where its measured pixels beside the edge read
-    its heights too; by the 1280x720 ``markers`` pyramid's steep face, 19 px from where the
-    shifted earlier frame begins, two pixels read 180 mm among faces of 10-100 mm and had
-    the pyramid, which both frames see whole, called cut."""
+    :data:`_UNSUPPORTED_WINDOW_PX` of them, and whose counterpart at the highest of those
+    (``right_has_data``: the earlier frame's pixels with data, as matched) the earlier frame
+    does show: mismatches, not points it does not show. An object entering the view is cut
+    where its measured pixels beside the edge read its heights too; by the 1280x720
+    ``markers`` pyramid's steep face, 19 px from where the shifted earlier frame begins,
+    two pixels read 180 mm among faces of 10-100 mm and had the pyramid, which both frames
+    see whole, called cut."""
     out = np.zeros(unseen.shape, bool)
     box = mask_box(unseen, _UNSUPPORTED_WINDOW_PX // 2)
     if box is None:
@@ -2785,7 +2788,15 @@ def _unsupported_beyond_view(residual: np.ndarray, unseen: np.ndarray) -> np.nda
     measured = np.where(np.isfinite(sub) & ~seen, sub, -np.inf).astype(np.float32)
     around = cv2.dilate(measured, np.ones((_UNSUPPORTED_WINDOW_PX,) * 2, np.uint8))
     with np.errstate(invalid="ignore"):
-        out[box] = speck[labels] & np.isfinite(around) & (sub > around + _UNSUPPORTED_ABOVE_PX)
+        above = speck[labels] & np.isfinite(around) & (sub > around + _UNSUPPORTED_ABOVE_PX)
+    if not above.any():
+        return out
+    # (on the box's whole rows: the counterpart may lie left of the box)
+    rows, cols = box
+    at_neighbours = np.full((above.shape[0], unseen.shape[1]), np.nan, np.float32)
+    at_neighbours[:, cols][above] = around[above]
+    shown = ~without_right_counterpart(at_neighbours, right_has_data[rows])
+    out[box] = above & shown[:, cols]
     return out
 
 

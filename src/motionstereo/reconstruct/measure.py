@@ -67,6 +67,18 @@ FLAT_TOP_MIN_SHARE = 0.30
 #: maximum 39.0-40.6); a 60 mm box's top 3300-3600 mm² (median 200.0, maximum 201.8-204.4,
 #: truth 200), oblique-sd's cylinder's 9300-10800, the boxes' 19500-31500
 FLAT_TOP_MIN_AREA_MM2 = 2000.0
+#: ... the band is at least this wide, mm: a low top's noise spreads wider than 8 % of its
+#: height (a dark 80 x 60 x 25 mm box at 1280x720: its filtered top's heights 2 mm IQR, 0-15 %
+#: of its points within 8 % of its maximum: read as no flat top, 28-30 mm high, its length
+#: and width those of its footprint, 85-91 x 66-68 mm)
+FLAT_TOP_MIN_BAND_MM = 3.0
+#: ... and reaches down from the height that this much of the object's area reaches (mm²),
+#: not from its highest point: a few mismatched patches by a top's edge stand over its
+#: noise (a 40 mm box's top: 99 % of its filtered heights under 40.7-41.2 mm, its maximum
+#: 42.2-43.7)
+FLAT_TOP_REACH_AREA_MM2 = 50.0
+#: the most steps that centre a flat top's level on its points (:func:`flat_top_level`)
+_FLAT_TOP_CENTRING_STEPS = 20
 #: a flat top's points (:func:`top_points`): its held-up points reading within this many of
 #: its heights' spread (1.4826 MAD about its level, over the band above) of its level, and
 #: at least :data:`TOP_MIN_TOLERANCE_MM` (noiseless heights)
@@ -374,15 +386,26 @@ def top_height_mm(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
     return float(np.max(peak_mm)) if level is None else level
 
 
+def flat_top_band_mm(level_mm: float, band_share: float = FLAT_TOP_BAND_SHARE) -> float:
+    """How far from a flat top's level (mm) its noise reaches: ``band_share`` of it, at
+    least :data:`FLAT_TOP_MIN_BAND_MM`."""
+    return max(band_share * level_mm, FLAT_TOP_MIN_BAND_MM)
+
+
 def flat_top_level(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
                    band_share: float = FLAT_TOP_BAND_SHARE,
                    min_share: float = FLAT_TOP_MIN_SHARE,
                    min_area_mm2: float = FLAT_TOP_MIN_AREA_MM2) -> float | None:
     """The level of an object's large flat top, from its heights after the median filter
-    (``peak_mm``, the points held up): at least ``min_share`` of its points within
-    ``band_share`` of the maximum (below it), covering ``min_area_mm2`` or more
-    (``area_mm2``: each point's horizontal area; None: no area test); the level is those
-    points' median. None where the object has no such top (or its maximum is 0 or less).
+    (``peak_mm``, the points held up): at least ``min_share`` of its points within half the
+    band (:func:`flat_top_band_mm`) of the top's level, covering ``min_area_mm2`` or more
+    (``area_mm2``: each point's horizontal area; None: no area test). The level: the median
+    of the points within the band below the object's reach (the height
+    :data:`FLAT_TOP_REACH_AREA_MM2` of its area reaches; with no areas, its maximum),
+    centred on the points within half the band of it until it stays (a reach stands over the top's
+    noise: below it, the median is that of the noise's upper half, and the top's noise can
+    spread wider than the band). None where the object has no such top (or its reach is 0
+    or less).
 
     Raises:
         InputError: no heights, or areas that do not match them.
@@ -393,14 +416,31 @@ def flat_top_level(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
     areas = None if area_mm2 is None else np.asarray(area_mm2, dtype=np.float64).ravel()
     if areas is not None and areas.shape != values.shape:
         raise InputError(f"top_height_mm: {areas.size} areas for {values.size} heights")
-    top = float(values.max())
+    top = float(values.max()) if areas is None else _reach_mm(values, areas)
     if top <= 0:
         return None
-    near = values >= top * (1.0 - band_share)
-    if near.sum() < min_share * values.size or (
-            areas is not None and float(areas[near].sum()) < min_area_mm2):
+    band = flat_top_band_mm(top, band_share)
+    level = float(np.median(values[values >= top - band]))
+    for _ in range(_FLAT_TOP_CENTRING_STEPS):
+        centred = np.abs(values - level) <= 0.5 * band
+        step = float(np.median(values[centred])) - level
+        level += step
+        if abs(step) < 0.01:
+            break
+    centred = np.abs(values - level) <= 0.5 * band
+    if centred.sum() < min_share * values.size or (
+            areas is not None and float(areas[centred].sum()) < min_area_mm2):
         return None
-    return float(np.median(values[near]))
+    return level
+
+
+def _reach_mm(values: np.ndarray, areas: np.ndarray) -> float:
+    """The height that :data:`FLAT_TOP_REACH_AREA_MM2` of the points' area reaches or
+    exceeds (the lowest point's where they cover less)."""
+    order = np.argsort(values)[::-1]
+    covered = np.cumsum(areas[order])
+    k = int(np.searchsorted(covered, FLAT_TOP_REACH_AREA_MM2))
+    return float(values[order[min(k, values.size - 1)]])
 
 
 def _foot_in_box(height_mm: np.ndarray, labels: np.ndarray, box: tuple[slice, ...],
@@ -789,7 +829,7 @@ def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float
                ) -> tuple[np.ndarray, float]:
     """A flat top's points: the ``held`` points reading within :data:`TOP_SPREAD_SIGMAS` of
     the top's spread of its level (the spread: 1.4826 times the median absolute deviation
-    about ``level_mm`` of the held heights within :data:`FLAT_TOP_BAND_SHARE` of it, and
+    about ``level_mm`` of the held heights within the band of it (:func:`flat_top_band_mm`), and
     at least :data:`TOP_MIN_TOLERANCE_MM` wide), the largest 8-connected part of them.
 
     The spread is the matcher's noise on the top; the band leaves out the upper part of a
@@ -805,7 +845,7 @@ def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float
         ``(h, w)`` bool, and the spread, mm.
     """
     h = np.asarray(height_mm, np.float64)
-    band = held & (np.abs(h - level_mm) <= FLAT_TOP_BAND_SHARE * level_mm)
+    band = held & (np.abs(h - level_mm) <= flat_top_band_mm(level_mm))
     if not band.any():
         return band, 0.0
     spread = 1.4826 * float(np.median(np.abs(h[band] - level_mm)))
