@@ -277,6 +277,23 @@ def test_a_thin_tail_belongs_to_the_footprint_and_the_belt_margin_does_not() -> 
     assert b.width_mm == pytest.approx(30.0, abs=0.6)
 
 
+def test_the_belt_beside_a_tall_top_is_not_in_the_outline() -> None:
+    """A 60 x 60 x 150 mm box off the nadir, outlined with a ring of belt around it (the
+    segmenter's margin): beside its top, seen far from its footprint, that belt lies beyond an
+    occluding edge and is no part of the object (a 60 x 150 mm cylinder at 1280x720 was
+    outlined 61-118 mm long and warned about as having a thin part)."""
+    import cv2
+
+    height, xyz = trace_box((100.0, 160.0, -30.0, 30.0, 150.0), shape=(240, 560))
+    ring = cv2.dilate((height > 0).astype(np.uint8), np.ones((9, 9), np.uint8))
+    kw = {"px_per_mm": PX_PER_MM, "belt_distance_mm": BELT_DISTANCE_MM, "baseline_mm": 60.0,
+          "nadir_px": (160.0, 120.0)}
+    (m,) = measure_objects(height, ring.astype(np.int32), xyz, **kw)
+    assert m.length_mm == pytest.approx(60.0, abs=1.5)
+    assert m.outline_length_mm == pytest.approx(60.0, abs=4.0)
+    assert thin_parts_warning([{"pair": 0, "objects": [{**m.to_dict(), "track_id": 1}]}]) is None
+
+
 def test_a_tail_too_thin_to_measure_is_in_the_outline_and_said_so() -> None:
     """A tail fin 0.3 mm thick read with 0.5 mm of noise stands clear of the belt neither
     pixel by pixel nor as a region: the length is the body's, the outline's the whole

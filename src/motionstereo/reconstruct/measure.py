@@ -175,6 +175,10 @@ class ObjectMeasurement:
             the belt's noise included: a fish's tail fin 0.5-1.5 mm thick, but also a
             shadow or a stain the outline took in. Where they exceed ``length_mm`` /
             ``width_mm`` much, the object has such a part (:func:`thin_parts_warning`).
+            Not its pixels on the far side of an occluding edge
+            (:func:`below_an_occluding_edge`): the belt beside a tall top, its points far
+            from the object (a 60 x 150 mm cylinder at 1280x720 was outlined 61-118 mm
+            long).
         foot_height_mm: the height at which its faces seen towards the camera meet the belt
             (:func:`~motionstereo.reconstruct.belt_contact.object_foot_mm`): about 0 for an
             object resting on the belt; None where no face is seen wide enough (or no nadir
@@ -317,11 +321,13 @@ def _measure_in_box(track_id: int, sub: tuple[slice, ...], height_mm: np.ndarray
                                 at.in_view)
     top_mm, level_mm = _top_in_box(h_sub, region, foot & ~floating
                                    if (foot & ~floating).any() else foot, area_mm2)
-    a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot),
-                             np.where(region, h_sub, 0.0), at.min_area_px, at.edge, level_mm)
+    own_height = np.where(region, h_sub, 0.0)
+    far_side = below_an_occluding_edge(own_height, at.edge)
+    a, b = _outline_sides_mm(xyz[sub], (foot & ~floating, foot), own_height, far_side,
+                             at.min_area_px, at.edge, level_mm)
     limited = _at_height_limit(top_mm, at.height_limit_mm, None if at.validity is None
                                else np.asarray(at.validity)[sub][region])
-    outline = _outline_of_region(xyz[sub], region)
+    outline = _outline_of_region(xyz[sub], region & ~far_side)
     return ObjectMeasurement(
         track_id=track_id, length_mm=float(max(a, b)), width_mm=float(min(a, b)),
         max_height_mm=top_mm, mean_height_mm=float(np.mean(height_sub[foot])),
@@ -769,12 +775,13 @@ def off_belt_warning(off: dict[int, float]) -> str | None:
 
 
 def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray],
-                      own_height_mm: np.ndarray, min_area_px: int, edge: EdgeReach,
-                      level_mm: float | None = None) -> tuple[float, float]:
+                      own_height_mm: np.ndarray, far_side: np.ndarray, min_area_px: int,
+                      edge: EdgeReach, level_mm: float | None = None) -> tuple[float, float]:
     """Sides (mm) of the smallest rectangle around the belt-frame ``x, y`` of an object's
     footprint (``feet``: its box's ``(h, w)`` bool without the floating points, and whole),
-    less the pixels on the far side of an occluding edge (unless fewer than ``min_area_px``
-    are left: then the whole footprint); ``own_height_mm`` is its heights, 0 elsewhere.
+    less the pixels on the far side of an occluding edge (``far_side``,
+    :func:`below_an_occluding_edge`; unless fewer than ``min_area_px`` are left: then the
+    whole footprint); ``own_height_mm`` is its heights, 0 elsewhere.
 
     Given a flat top's level ``level_mm``, an object whose other points stand under its top
     (:data:`UNDER_TOP_SHARE` of them within the top's rectangle, :func:`top_points`) takes
@@ -789,7 +796,7 @@ def _outline_sides_mm(xyz_box_mm: np.ndarray, feet: tuple[np.ndarray, np.ndarray
     as slopes (17-60 deg, 3-5 mm off their plane), but a flap on the belt may slope too:
     no surface test tells them apart."""
     foot, whole_foot = feet
-    outline = foot & ~below_an_occluding_edge(own_height_mm, edge)
+    outline = foot & ~far_side
     if outline.sum() < min_area_px:
         outline = whole_foot
     rect = cv2.minAreaRect(xyz_box_mm[outline][:, :2].astype(np.float32))
