@@ -22,6 +22,7 @@ from motionstereo.pipeline.monocular import PipelineConfig
 from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
 from motionstereo.synth.truth import load_truth, true_belt_geometry
+from tests.helpers.pipeline_runs import run_default
 
 #: (frames, camera, the apex's bound in mm) of the preset as it is and at 640x360: its 27 px
 #: markers' regions, grown by the segmenter's margin and the motion blur, reached 4-6 px past
@@ -89,9 +90,7 @@ def test_a_box_by_a_marker_is_measured_without_it(tmp_path: Path, where: str) ->
            "texture": {"kind": "noise", "feature_mm": 2.5, "contrast": 0.25, "mean": 0.4}}
     render_clip(load_scene("markers", {"frames": 12, "camera": CAMERAS["640x360"][1],
                                        "objects": [box]}), clip)
-    geometry = true_belt_geometry(clip)
-    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
-        write_clouds=False), segmenter=make_segmenter_for("threshold", geometry))
+    summary = run_default(clip / "clip.mp4", clip, out)
     assert summary["complete"] and summary["pairs"] >= 8
     assert set(summary["motion_sources"]) == {"markers"}
     objects = list(csv.DictReader(open(out / "objects.csv", newline="")))

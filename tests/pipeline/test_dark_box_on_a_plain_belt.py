@@ -18,10 +18,8 @@ from pathlib import Path
 
 import pytest
 
-from motionstereo.pipeline.monocular import PipelineConfig
-from motionstereo.pipeline.run import make_segmenter_for, run_clip
 from motionstereo.synth import load_scene, render_clip
-from motionstereo.synth.truth import true_belt_geometry
+from tests.helpers.pipeline_runs import run_default
 
 _SD_CAMERA = {"image_size": [640, 360], "focal_px": [500.0, 500.0],
               "principal_point_px": [320.9, 178.65]}
@@ -35,9 +33,7 @@ def test_a_dark_box_on_a_plain_belt_is_as_long_as_it_is(tmp_path: Path) -> None:
            "texture": {"kind": "noise", "feature_mm": 2.5, "contrast": 0.25, "mean": 0.4}}
     render_clip(load_scene("markers", {"frames": 12, "camera": _SD_CAMERA,
                                        "objects": [box]}), clip)
-    geometry = true_belt_geometry(clip)
-    summary = run_clip(clip / "clip.mp4", geometry, out, config=PipelineConfig(
-        write_clouds=False), segmenter=make_segmenter_for("threshold", geometry))
+    summary = run_default(clip / "clip.mp4", clip, out)
     assert summary["complete"] and summary["pairs"] >= 8
     assert set(summary["motion_sources"]) == {"markers"}
     objects = list(csv.DictReader(open(out / "objects.csv", newline="")))
