@@ -2794,7 +2794,8 @@ def _unsupported_beyond_view(residual: np.ndarray, unseen: np.ndarray,
     # (on the box's whole rows: the counterpart may lie left of the box)
     rows, cols = box
     at_neighbours = np.full((above.shape[0], unseen.shape[1]), np.nan, np.float32)
-    at_neighbours[:, cols][above] = around[above]
+    in_box = at_neighbours[:, cols]  # a view
+    in_box[above] = around[above]
     shown = ~without_right_counterpart(at_neighbours, right_has_data[rows])
     out[box] = above & shown[:, cols]
     return out

@@ -408,10 +408,10 @@ def flat_top_level(peak_mm: np.ndarray, area_mm2: np.ndarray | None = None, *,
     (``area_mm2``: each point's horizontal area; None: no area test). The level: the median
     of the points within the band below the object's reach (the height
     :data:`FLAT_TOP_REACH_AREA_MM2` of its area reaches; with no areas, its maximum),
-    centred on the points within half the band of it until it stays (a reach stands over the top's
-    noise: below it, the median is that of the noise's upper half, and the top's noise can
-    spread wider than the band). None where the object has no such top (or its reach is 0
-    or less).
+    centred on the points within half the band of it until it stays (a reach stands over
+    the top's noise: below it, the median is that of the noise's upper half, and the top's
+    noise can spread wider than the band). None where the object has no such top (or its
+    reach is 0 or less).
 
     Raises:
         InputError: no heights, or areas that do not match them.
@@ -836,8 +836,8 @@ def top_points(height_mm: np.ndarray, held: np.ndarray, level_mm: float
                ) -> tuple[np.ndarray, float]:
     """A flat top's points: the ``held`` points reading within :data:`TOP_SPREAD_SIGMAS` of
     the top's spread of its level (the spread: 1.4826 times the median absolute deviation
-    about ``level_mm`` of the held heights within the band of it (:func:`flat_top_band_mm`), and
-    at least :data:`TOP_MIN_TOLERANCE_MM` wide), the largest 8-connected part of them.
+    about ``level_mm`` of the held heights within the band of it, :func:`flat_top_band_mm`,
+    and at least :data:`TOP_MIN_TOLERANCE_MM` wide), the largest 8-connected part of them.
 
     The spread is the matcher's noise on the top; the band leaves out the upper part of a
     face the camera sees below the top's edge (a box's, seen obliquely), whose points,
